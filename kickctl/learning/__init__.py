@@ -1,0 +1,1 @@
+"""The learner: associative memory, LWR, learning loops and staged transfer."""
