@@ -37,7 +37,7 @@ def test_empty_index_returns_empty_arrays():
 def test_bulk_queries_match_brute_force(d):
     rng = np.random.default_rng(d)
     pts = rng.normal(size=(3000, d))
-    index = GrowingIndex(pts)
+    index = GrowingIndex(points=pts)
     assert index.n_buffered == 0
     for k in (1, 2, 17, 41):
         for xq in rng.normal(size=(10, d)) * 1.5:
@@ -47,7 +47,7 @@ def test_bulk_queries_match_brute_force(d):
 def test_k_is_clipped_to_the_number_of_points():
     rng = np.random.default_rng(1)
     pts = rng.random((5, 2))
-    index = GrowingIndex(pts)
+    index = GrowingIndex(points=pts)
     dist, idx = index.query(rng.random(2), 50)
     assert len(idx) == 5 and sorted(idx) == list(range(5))
     assert np.all(np.diff(dist) >= 0)
@@ -78,7 +78,7 @@ def test_ties_are_broken_by_index_across_tree_and_buffer():
     # Integer grid points with duplicates: many exactly equal distances.
     rng = np.random.default_rng(3)
     pts = rng.integers(-3, 4, size=(700, 2)).astype(float)
-    index = GrowingIndex(dim=2)
+    index = GrowingIndex(2)
     for n, p in enumerate(pts, start=1):
         index.add(p)
         if n % 5 == 0:
@@ -89,7 +89,7 @@ def test_ties_are_broken_by_index_across_tree_and_buffer():
 
 def test_all_points_identical():
     pts = np.ones((300, 2))
-    index = GrowingIndex(pts)
+    index = GrowingIndex(points=pts)
     dist, idx = index.query([1.0, 1.0], 12)
     np.testing.assert_array_equal(idx, np.arange(12))
     np.testing.assert_array_equal(dist, np.zeros(12))
@@ -98,7 +98,7 @@ def test_all_points_identical():
 def test_batch_queries_equal_single_queries():
     rng = np.random.default_rng(4)
     pts = rng.random((500, 4))
-    index = GrowingIndex(pts[:450])
+    index = GrowingIndex(points=pts[:450])
     index.add(pts[450:])  # some points in the buffer
     assert index.n_buffered == 50
     Q = rng.random((20, 4))
@@ -111,7 +111,7 @@ def test_batch_queries_equal_single_queries():
 
 
 def test_points_view_is_read_only_and_in_insertion_order():
-    index = GrowingIndex([[1.0, 2.0], [3.0, 4.0]])
+    index = GrowingIndex(points=[[1.0, 2.0], [3.0, 4.0]])
     index.add([5.0, 6.0])
     np.testing.assert_array_equal(index.points, [[1, 2], [3, 4], [5, 6]])
     with pytest.raises(ValueError):
@@ -119,7 +119,7 @@ def test_points_view_is_read_only_and_in_insertion_order():
 
 
 def test_bad_input_is_refused():
-    index = GrowingIndex(dim=2)
+    index = GrowingIndex(2)
     with pytest.raises(ValueError, match="dimension"):
         index.add([1.0, 2.0, 3.0])
     with pytest.raises(ValueError, match="finite"):

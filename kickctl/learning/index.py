@@ -44,11 +44,11 @@ class GrowingIndex:
 
     Parameters
     ----------
-    points : array_like, shape (n, d) or (d,), optional
-        Initial points (added as by :meth:`add`).
     dim : int, optional
         Dimension of the points. If omitted, it is fixed by the first points
         added. ``dim=0`` is allowed (every distance is then 0).
+    points : array_like, shape (n, d) or (d,), optional
+        Initial points (added as by :meth:`add`).
     leafsize : int, default 16
         Leaf size of the k-d tree.
 
@@ -59,13 +59,13 @@ class GrowingIndex:
 
     Examples
     --------
-    >>> index = GrowingIndex(dim=2)
+    >>> index = GrowingIndex(2)
     >>> index.add([[0.0, 0.0], [1.0, 0.0], [0.0, 2.0]])
     >>> index.query([0.9, 0.1], 2)
     (array([0.14142136, 0.90553851]), array([1, 0]))
     """
 
-    def __init__(self, points=None, *, dim: int | None = None, leafsize: int = 16):
+    def __init__(self, dim: int | None = None, *, points=None, leafsize: int = 16):
         if dim is not None and (int(dim) != dim or dim < 0):
             raise ValueError(f"dim must be a non-negative integer (got {dim!r})")
         if leafsize < 1:
