@@ -1,0 +1,582 @@
+"""A fast, physically motivated kick model: the analytic backend.
+
+``AnalyticBackend`` executes a kick in closed form plus a short fixed-step
+integration of the flight. It has the condition spaces of both tasks of
+:mod:`kickctl.tasks` and is meant for the learning core's tests and for
+research runs of hundreds of episodes; the PyBullet backend is the main world.
+
+Frames are the tasks' frames: ``x`` toward the goal, ``z`` up, ``y`` left, the
+kick spot at the origin of the ground plane.
+
+The model
+---------
+**Foot.** The foot's striking face is a spherical cap of radius ``R_f``
+(curvature of the instep, 0.5 m: almost flat) and half-width ``w_f`` (0.07 m).
+Near the ball the face's centre (the *sweet spot*) moves on a straight line at
+the swing speed ``S`` along ``d = (cos(loft) cos(yaw), cos(loft) sin(yaw),
+sin(loft))``; the face's normal at the sweet spot is ``d``. It passes the *aim
+point* (the ball's centre at the kick spot, raised by the impact height
+``zeta``) at time ``t_f``.
+
+**Ball.** Rolling task: the ball rolls on the ground (centre at ``z = r``) in
+direction ``(-sin(angle), cos(angle), 0)`` and passes the kick spot at
+``t_b = 0`` with the x0 speed; the rolling deceleration (0.35 m/s^2) acts over
+its approach (it is rolled in from further out; see ``record=True``) but is
+neglected over the few milliseconds around contact. Stand task: the ball rests
+on a stand with its centre at 0.16 m.
+
+**Contact.** Sphere (ball, radius ``r``) against sphere (face, ``R_f``): the
+first time ``t`` at which ``|c(t) - o(t)| = r + R_f`` (``c`` the ball's
+centre, ``o`` the face sphere's centre) is the root of a quadratic, in closed
+form. No root: "missed". The contact normal ``n`` (face centre -> ball centre)
+tilts away from ``d`` when the ball is hit off the sweet spot; a contact point
+further than ``w_f`` from the sweet spot is off the foot: "missed". In the
+rolling task the foot's timing offset ``tau`` times the ball's speed sets the
+off-centre distance, so a kick timed too far off misses (at 4 m/s the window is
+about +-20 ms; at 1 m/s the whole ``tau`` range hits).
+
+**Impact.** An instantaneous impulse with restitution ``e`` (0.75) along ``n``
+between the ball (mass from the task) and the foot's effective mass
+``M_f / (1 + (delta / rho_g)^2)`` (``M_f`` = 2.5 kg, radius of gyration
+``rho_g`` = 0.06 m, ``delta`` the contact point's distance from the sweet spot:
+an off-centre hit twists the foot and loses energy), plus a tangential grip
+that removes a fraction ``beta`` (0.25) of the relative tangential velocity::
+
+    v_launch = v_ball + (1 + e) mu ((u_foot - v_ball) . n) n - beta v_t,
+    mu = M_eff / (M_eff + m_ball)
+
+so the incoming ball's speed and direction change the launch velocity (what
+stages 1 and 2 of the paper compensate for). A downward launch component is
+absorbed by the ground (or the stand): ``vz`` is clipped at 0.
+
+**Explicit cross-coupling** (scaled by the ``coupling`` option, 1 by default),
+the paper's example: yawing the swing changes the time of impact (rolling:
+``tau_eff = tau + coupling * 0.01 s/rad * yaw``) or the height of impact
+(stand: ``zeta_eff = zeta + coupling * 0.02 m/rad * yaw``). The impact physics
+couples the components anyway (the incoming velocity enters multiplied by the
+foot's direction), so ``coupling = 0`` does not make the task separable.
+
+**Flight.** Gravity (9.81 m/s^2) and quadratic air drag,
+``a = -g z - k |v| v`` with ``k = rho Cd pi r^2 / (2 m)`` (air density 1.2,
+``Cd`` = 0.25 by default, radius and mass from the task), no spin and no wind.
+Written with the horizontal distance ``x`` as the independent variable the
+lateral slope ``vy / vx`` is constant (drag is along the velocity and nothing
+else pushes sideways), so the lateral crossing is exact, and the rest is a
+3-state ODE in the slope ``q = vz / vx`` and ``w = 1 / vx^2``::
+
+    dz/dx = q,   dq/dx = -g w,   dw/dx = 2 k w sqrt(1 + p^2 + q^2),   dt/dx = sqrt(w)
+
+integrated with 8 classical Runge-Kutta steps from the contact point to the goal
+plane, so the crossing is at the last node (no interpolation). Against a
+tolerance-1e-10 time-domain integration (``scipy.integrate.solve_ivp``) the
+crossing agrees to better than 0.1 mm. Drag-free (``drag_coefficient=0``) the
+integration is exact: the flight is a parabola, which RK4 integrates exactly.
+
+**Bounce.** None. A ball whose centre comes down to ``z = r`` before the goal
+plane lands, keeps 70% of its horizontal speed and rolls on (rolling
+deceleration plus drag, in closed form); it crosses the plane along the ground
+at ``z = r`` if it still has speed there, else the trial is "no_crossing". A
+ball launched with ``vx <= 0`` is "no_crossing" too. So the crossing height is
+a continuous, non-decreasing function of loft with a plateau at ``z = r``.
+
+**Noise** (``noise`` option, std in m, default 0): measurement noise, drawn only
+from the ``rng`` passed to :meth:`AnalyticBackend.trial` (``None``: noise-free).
+The reported crossing gets N(0, noise) on ``y`` and ``z``; the reported launch
+velocity gets N(0, noise / distance * |v|) on each component (the same angular
+error). With ``outlier_rate`` > 0 the reported crossing is, with that
+probability, displaced by one ball diameter in a random direction (the paper's
+motion-capture misidentifications). ``in_goal`` judges the reported crossing.
+
+Speed: about 170,000 ``trial()`` calls per second on one core of the 2-core
+development machine (``python -m timeit`` style median over 20,000 calls of
+a feasible rolling kick; see :func:`_measure_rate`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
+from kickctl.tasks import Component, Task
+
+__all__ = ["AnalyticBackend", "KickConstants", "fly_to_plane", "drag_constant"]
+
+GRAVITY = 9.81
+AIR_DENSITY = 1.2
+#: RK4 steps of the flight, from the contact point to the goal plane
+FLIGHT_STEPS = 8
+
+
+@dataclass(frozen=True)
+class KickConstants:
+    """Physical constants of the kick model (see the module docstring)."""
+
+    foot_radius: float = 0.5            #: curvature radius of the striking face (m)
+    foot_half_width: float = 0.07       #: half-width of the striking face (m)
+    foot_mass: float = 2.5              #: effective mass of the foot at the sweet spot (kg)
+    foot_gyration: float = 0.06         #: radius of gyration of the foot about the sweet spot (m)
+    restitution: float = 0.75           #: ball-foot coefficient of restitution
+    grip: float = 0.25                  #: fraction of relative tangential velocity removed
+    rolling_deceleration: float = 0.35  #: ball rolling on the ground (m/s^2)
+    landing_retention: float = 0.7      #: fraction of horizontal speed kept on landing
+    stand_height: float = 0.16          #: ball centre height on the stand (m)
+    yaw_timing: float = 0.01            #: rolling: timing shift per rad of yaw (s/rad), x coupling
+    yaw_height: float = 0.02            #: stand: impact height shift per rad of yaw (m/rad), x coupling
+
+
+def drag_constant(radius: float, mass: float, drag_coefficient: float,
+                  air_density: float = AIR_DENSITY) -> float:
+    """Quadratic drag constant ``k`` (1/m) such that ``a_drag = -k |v| v``."""
+    return air_density * drag_coefficient * math.pi * radius * radius / (2.0 * mass)
+
+
+# ---------------------------------------------------------------------------
+# Flight
+# ---------------------------------------------------------------------------
+
+def _rhs(q: float, w: float, c: float, k2: float) -> tuple[float, float, float, float]:
+    """Derivatives of (z, q, w, t) with respect to x; c = 1 + p^2."""
+    return q, -GRAVITY * w, k2 * w * math.sqrt(c + q * q), math.sqrt(w)
+
+
+def fly_to_plane(position, velocity, distance: float, k: float, radius: float, *,
+                 rolling_deceleration: float = 0.35, landing_retention: float = 0.7,
+                 steps: int = FLIGHT_STEPS, samples: list | None = None):
+    """Fly a ball from ``position`` with ``velocity`` to the plane ``x = distance``.
+
+    Parameters
+    ----------
+    position, velocity : sequence of 3 floats
+        The ball centre's position (m) and velocity (m/s) at launch.
+    distance : float
+        The goal plane's ``x`` (m).
+    k : float
+        Quadratic drag constant (1/m), see :func:`drag_constant`; 0 for none.
+    radius : float
+        Ball radius (m): the centre lands at ``z = radius``.
+    rolling_deceleration, landing_retention : float
+        The roll after a landing (see the module docstring).
+    steps : int
+        RK4 steps over the flight.
+    samples : list or None
+        If a list, ``(t, x, y, z)`` tuples of the flight are appended to it
+        (the integration nodes, then the roll).
+
+    Returns
+    -------
+    (y, z, t, landed) or None
+        Crossing point (m), time of the crossing after launch (s), and whether
+        the ball landed before the plane; ``None`` if it never gets there.
+    """
+    x0, y0, z0 = position
+    vx, vy, vz = velocity
+    if not vx > 0.0 or x0 >= distance:
+        return None
+    p = vy / vx
+    c = 1.0 + p * p
+    k2 = 2.0 * k
+    length = distance - x0
+    hx = length / steps
+    z, q, w, t = z0, vz / vx, 1.0 / (vx * vx), 0.0
+    if samples is not None:
+        samples.append((0.0, x0, y0, z0))
+    landed_at = None
+    for i in range(steps):
+        dz1, dq1, dw1, dt1 = _rhs(q, w, c, k2)
+        h2 = 0.5 * hx
+        dz2, dq2, dw2, dt2 = _rhs(q + h2 * dq1, w + h2 * dw1, c, k2)
+        dz3, dq3, dw3, dt3 = _rhs(q + h2 * dq2, w + h2 * dw2, c, k2)
+        dz4, dq4, dw4, dt4 = _rhs(q + hx * dq3, w + hx * dw3, c, k2)
+        h6 = hx / 6.0
+        zn = z + h6 * (dz1 + 2.0 * dz2 + 2.0 * dz3 + dz4)
+        qn = q + h6 * (dq1 + 2.0 * dq2 + 2.0 * dq3 + dq4)
+        wn = w + h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4)
+        tn = t + h6 * (dt1 + 2.0 * dt2 + 2.0 * dt3 + dt4)
+        if zn < radius:
+            # lands inside this step: linear interpolation is enough, the
+            # landing point only decides how far the ball still has to roll
+            f = (z - radius) / (z - zn) if z > zn else 0.0
+            landed_at = (x0 + (i + f) * hx, t + f * (tn - t), w + f * (wn - w))
+            break
+        z, q, w, t = zn, qn, wn, tn
+        if samples is not None:
+            samples.append((t, x0 + (i + 1) * hx, y0 + p * (i + 1) * hx, z))
+    y = y0 + p * length
+    if landed_at is None:
+        return y, z, t, False
+    xl, tl, wl = landed_at
+    # roll from xl to the plane: dv/ds = -a/v - k v  =>  v^2(s) = (v0^2 + a/k) e^{-2ks} - a/k
+    v0 = landing_retention * math.sqrt(c / wl)
+    s_total = (distance - xl) * math.sqrt(c)
+    a = rolling_deceleration
+    if samples is not None:
+        samples.append((tl, xl, y0 + p * (xl - x0), radius))
+    if k > 0.0:
+        v2 = (v0 * v0 + a / k) * math.exp(-2.0 * k * s_total) - a / k
+    else:
+        v2 = v0 * v0 - 2.0 * a * s_total
+    if v2 <= 0.0:
+        return None
+    # time to roll there: t = integral ds / v, with the simple-quadrature mean
+    # of 1/v at a few points (exact enough: only reported, never judged)
+    n = 16
+    inv = 0.0
+    for j in range(n):
+        s = (j + 0.5) / n * s_total
+        vs2 = ((v0 * v0 + a / k) * math.exp(-2.0 * k * s) - a / k) if k > 0.0 else v0 * v0 - 2.0 * a * s
+        inv += 1.0 / math.sqrt(max(vs2, 1e-12))
+        if samples is not None and j % 4 == 3 and j < n - 1:
+            ts = tl + inv * s_total / n
+            xs = xl + (j + 1) / n * s_total / math.sqrt(c)
+            samples.append((ts, xs, y0 + p * (xs - x0), radius))
+    t_cross = tl + inv * s_total / n
+    if samples is not None:
+        samples.append((t_cross, distance, y, radius))
+    return y, radius, t_cross, True
+
+
+# ---------------------------------------------------------------------------
+# Per-task parameterisation
+# ---------------------------------------------------------------------------
+
+_ROLLING_H = ParameterSpace(
+    components=(
+        Component("timing", "s", -0.02, 0.04,
+                  "foot's arrival at the kick spot minus the ball's (late > 0)"),
+        Component("swing_speed", "m/s", 6.0, 16.0, "speed of the foot's sweet spot at impact"),
+        Component("yaw", "rad", -0.8, 0.8, "swing direction from +x toward +y"),
+        Component("loft", "rad", -0.1, 0.6, "swing direction's elevation above the ground"),
+    ),
+    nominal=(0.011, 11.0, -0.12, 0.30),
+)
+
+_STAND_H = ParameterSpace(
+    components=(
+        Component("impact_height", "m", -0.1, 0.1,
+                  "height of the foot's sweet spot above the ball's centre at impact"),
+        Component("swing_speed", "m/s", 3.5, 7.0, "speed of the foot's sweet spot at impact"),
+        Component("yaw", "rad", -0.5, 0.5, "swing direction from +x toward +y"),
+        Component("loft", "rad", -0.1, 0.7, "swing direction's elevation above the ground"),
+    ),
+    nominal=(0.0, 5.5, 0.0, 0.33),
+)
+
+
+class AnalyticBackend(Backend):
+    """Closed-form kick with drag-integrated flight, for the rolling and stand tasks.
+
+    Parameters
+    ----------
+    task : Task
+        ``kickctl.tasks.ROLLING`` or ``kickctl.tasks.STAND``.
+    noise : float
+        Std (m) of the measurement noise on the reported crossing; the launch
+        velocity gets a proportional noise of ``noise / goal distance`` (see the
+        module docstring). Drawn only from the ``rng`` given to :meth:`trial`.
+    outlier_rate : float
+        Probability that a reported crossing is off by one ball diameter.
+    coupling : float
+        Scale of the explicit yaw -> timing (rolling) / impact height (stand) coupling.
+    drag_coefficient : float
+        Air drag coefficient of the ball (0 switches drag off).
+    flight_steps : int
+        RK4 steps of the flight.
+    """
+
+    name = "analytic"
+
+    def __init__(self, task: Task, *, noise: float = 0.0, outlier_rate: float = 0.0,
+                 coupling: float = 1.0, drag_coefficient: float = 0.25,
+                 flight_steps: int = FLIGHT_STEPS):
+        super().__init__(task)
+        if task.name == "rolling":
+            self._h = _ROLLING_H
+        elif task.name == "stand":
+            self._h = _STAND_H
+        else:
+            raise ValueError(f"the analytic backend has no model of task {task.name!r}")
+        for label, value in (("noise", noise), ("outlier_rate", outlier_rate),
+                             ("drag_coefficient", drag_coefficient)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"{label} must be a finite number >= 0 (got {value})")
+        if outlier_rate > 1:
+            raise ValueError(f"outlier_rate must be <= 1 (got {outlier_rate})")
+        if not math.isfinite(coupling):
+            raise ValueError(f"coupling must be finite (got {coupling})")
+        if int(flight_steps) != flight_steps or flight_steps < 1:
+            raise ValueError(f"flight_steps must be a positive integer (got {flight_steps})")
+        self.noise = float(noise)
+        self.outlier_rate = float(outlier_rate)
+        self.coupling = float(coupling)
+        self.drag_coefficient = float(drag_coefficient)
+        self.flight_steps = int(flight_steps)
+        self.constants = KickConstants()
+        self.k = drag_constant(task.ball_radius, task.ball_mass, self.drag_coefficient)
+        self._rolling = task.name == "rolling"
+        self._lo = tuple(float(v) for v in self._h.low)
+        self._hi = tuple(float(v) for v in self._h.high)
+        self._nx0 = len(task.x0)
+        self._demo_v = None
+
+    # -- protocol ----------------------------------------------------------
+    @property
+    def h_space(self) -> ParameterSpace:
+        return self._h
+
+    def describe(self) -> dict[str, Any]:
+        d = super().describe()
+        c = self.constants
+        d.update({
+            "model": "sphere-cap foot, restitution impulse, RK4 flight with quadratic drag",
+            "noise": self.noise,
+            "outlier_rate": self.outlier_rate,
+            "coupling": self.coupling,
+            "drag_coefficient": self.drag_coefficient,
+            "drag_constant": self.k,
+            "air_density": AIR_DENSITY,
+            "gravity": GRAVITY,
+            "flight_steps": self.flight_steps,
+            "bounce": "none: a landed ball rolls on along the ground",
+            "constants": {f: getattr(c, f) for f in c.__dataclass_fields__},
+            "demo_launch_velocity": list(self.demo_launch_velocity()) if self._rolling else None,
+        })
+        return d
+
+    def trial(self, x0, h, rng: np.random.Generator | None = None, *,
+              record: bool = False) -> TrialOutcome:
+        """Execute one kick (see the module docstring for the model).
+
+        Raises
+        ------
+        ValueError
+            If ``x0`` or ``h`` has the wrong length, or ``x0`` is not finite.
+            An ``h`` outside :attr:`h_space` is not an error: the outcome is
+            infeasible with reason "out_of_range".
+        """
+        x0 = [float(v) for v in np.ravel(np.asarray(x0, dtype=float))]
+        h = [float(v) for v in np.ravel(np.asarray(h, dtype=float))]
+        if len(x0) != self._nx0:
+            raise ValueError(f"x0 must have {self._nx0} components {self.task.x0_names} "
+                             f"for task {self.task.name!r} (got {len(x0)})")
+        if not all(math.isfinite(v) for v in x0):
+            raise ValueError(f"x0 must be finite (got {x0})")
+        if len(h) != len(self._lo):
+            raise ValueError(f"h must have {len(self._lo)} components {self._h.names} (got {len(h)})")
+        for v, lo, hi in zip(h, self._lo, self._hi):
+            if not lo <= v <= hi:  # also catches NaN
+                return TrialOutcome(feasible=False, reason="out_of_range")
+        reason, launch, crossing, info = self._kick(x0, h, record)
+        if reason is not None:
+            return TrialOutcome(feasible=False, contact=reason != "missed", reason=reason,
+                                launch_velocity=np.array(launch if launch else (np.nan,) * 3),
+                                info=info)
+        vx, vy, vz = launch
+        y, zc = crossing
+        if rng is not None and (self.noise > 0.0 or self.outlier_rate > 0.0):
+            if self.noise > 0.0:
+                ey, ez = rng.normal(0.0, self.noise, 2)
+                y += float(ey)
+                zc += float(ez)
+                sv = self.noise / self.task.goal.distance * math.sqrt(vx * vx + vy * vy + vz * vz)
+                ex, ey, ez = rng.normal(0.0, sv, 3)
+                vx, vy, vz = vx + float(ex), vy + float(ey), vz + float(ez)
+            if self.outlier_rate > 0.0 and rng.random() < self.outlier_rate:
+                phi = 2.0 * math.pi * rng.random()
+                dia = 2.0 * self.task.ball_radius
+                y += dia * math.cos(phi)
+                zc += dia * math.sin(phi)
+                info["outlier"] = True
+        return TrialOutcome(
+            feasible=True,
+            launch_velocity=np.array((vx, vy, vz)),
+            crossing=np.array((y, zc)),
+            contact=True,
+            reached_plane=True,
+            in_goal=self.task.goal.contains(y, zc),
+            info=info,
+        )
+
+    # -- the model -----------------------------------------------------------
+    def _kick(self, x0, h, record: bool):
+        """Noise-free kick: (reason, launch velocity, crossing, info).
+
+        ``reason`` is None for a feasible kick, else "missed" (launch and
+        crossing None) or "no_crossing" (crossing None).
+        """
+        c = self.constants
+        r = self.task.ball_radius
+        if self._rolling:
+            tau, speed, yaw, loft = h
+            s, ang = x0
+            bvx, bvy = -s * math.sin(ang), s * math.cos(ang)
+            bz = r
+            zeta = 0.0
+            tau += self.coupling * c.yaw_timing * yaw
+        else:
+            zeta, speed, yaw, loft = h
+            bvx = bvy = 0.0
+            bz = c.stand_height
+            tau = 0.0
+            zeta += self.coupling * c.yaw_height * yaw
+        cl = math.cos(loft)
+        dx, dy, dz = cl * math.cos(yaw), cl * math.sin(yaw), math.sin(loft)
+        rf = c.foot_radius
+        rho = r + rf
+        # relative position of ball centre and face-sphere centre: p + w u, u = time after t_b
+        # ball: (0, 0, bz) + vb u ; sweet spot: (0, 0, bz + zeta) + S d (u - tau) ; sphere centre = sweet spot - rf d
+        px = (rf + speed * tau) * dx
+        py = (rf + speed * tau) * dy
+        pz = (rf + speed * tau) * dz - zeta
+        wx, wy, wz = bvx - speed * dx, bvy - speed * dy, -speed * dz
+        ww = wx * wx + wy * wy + wz * wz
+        pw = px * wx + py * wy + pz * wz
+        pp = px * px + py * py + pz * pz
+        disc = pw * pw - ww * (pp - rho * rho)
+        if disc < 0.0 or ww == 0.0:
+            return "missed", None, None, {}
+        u = (-pw - math.sqrt(disc)) / ww
+        nx, ny, nz = (px + wx * u) / rho, (py + wy * u) / rho, (pz + wz * u) / rho
+        cos_phi = nx * dx + ny * dy + nz * dz
+        sin_phi = math.sqrt(max(0.0, 1.0 - cos_phi * cos_phi))
+        delta = rf * sin_phi  # contact point's distance from the sweet spot
+        # signed offsets on the face (left, up): the normal's components along
+        # the face's lateral axis (-sin yaw, cos yaw, 0) and its upward axis
+        lateral = rf * (ny * math.cos(yaw) - nx * math.sin(yaw))
+        vertical = rf * (nz * cl - (nx * math.cos(yaw) + ny * math.sin(yaw)) * dz)
+        info = {"contact_offset": delta, "contact_lateral": lateral, "contact_vertical": vertical,
+                "contact_time": u}
+        if cos_phi <= 0.0 or delta > c.foot_half_width:
+            return "missed", None, None, info
+        # impulse
+        m = self.task.ball_mass
+        m_eff = c.foot_mass / (1.0 + (delta / c.foot_gyration) ** 2)
+        mu = m_eff / (m_eff + m)
+        ux, uy, uz = speed * dx, speed * dy, speed * dz
+        rvx, rvy, rvz = bvx - ux, bvy - uy, -uz          # ball relative to foot
+        vn = -(rvx * nx + rvy * ny + rvz * nz)           # approach speed along n (> 0)
+        tx, ty, tz = rvx + vn * nx, rvy + vn * ny, rvz + vn * nz  # tangential relative velocity
+        j = (1.0 + c.restitution) * mu * vn
+        g = c.grip
+        vx = bvx + j * nx - g * tx
+        vy = bvy + j * ny - g * ty
+        vz = max(0.0, j * nz - g * tz)
+        # flight from the ball's position at contact
+        pos = (bvx * u, bvy * u, bz)
+        samples = [] if record else None
+        fl = fly_to_plane(pos, (vx, vy, vz), self.task.goal.distance, self.k, r,
+                          rolling_deceleration=c.rolling_deceleration,
+                          landing_retention=c.landing_retention,
+                          steps=self.flight_steps, samples=samples)
+        info["launch_position"] = list(pos)
+        if record:
+            info.update(self._record(pos, (bvx, bvy), u, samples))
+        if fl is None:
+            return "no_crossing", (vx, vy, vz), None, info
+        y, z, t, landed = fl
+        info["flight_time"] = t
+        info["landed"] = landed
+        return None, (vx, vy, vz), (y, z), info
+
+    def _record(self, pos, ball_velocity, u, samples):
+        """``ball_t`` (s; 0 = the ball at the kick spot) and ``ball_pos`` (n, 3):
+        the last 0.5 s of the roll-in (rolling task; the stand's ball rests),
+        then the flight (and roll) to the goal plane."""
+        pts = []
+        bvx, bvy = ball_velocity
+        s = math.hypot(bvx, bvy)
+        a = self.constants.rolling_deceleration if s > 0 else 0.0
+        ex, ey = (bvx / s, bvy / s) if s > 0 else (0.0, 0.0)
+        for i in range(10, 0, -1):
+            dt = 0.05 * i  # time before contact; the ball was faster then
+            back = s * dt + 0.5 * a * dt * dt
+            pts.append((u - dt, pos[0] - ex * back, pos[1] - ey * back, pos[2]))
+        for t, x, y, z in samples:
+            if u + t > pts[-1][0]:  # a ball landing at once repeats its launch point
+                pts.append((u + t, x, y, z))
+        arr = np.array(pts, dtype=float)
+        return {"ball_t": arr[:, 0], "ball_pos": arr[:, 1:]}
+
+    # -- demonstrations --------------------------------------------------------
+    def demo_launch_velocity(self) -> tuple[float, float, float]:
+        """The rolling demonstrations' common launch velocity (m/s): the nominal
+        kick of a 2.5 m/s ball at angle 0, aimed by Newton at the goal centre."""
+        if not self._rolling:
+            raise ValueError("only the rolling task has a common demonstration launch velocity")
+        if self._demo_v is not None:
+            return self._demo_v
+        h = self._solve((2.5, 0.0), self._h.nominal, target=("crossing", (0.0, self.task.goal.height / 2)),
+                        free=(2, 3))
+        self._demo_v = tuple(self._kick([2.5, 0.0], list(h), False)[1])
+        return self._demo_v
+
+    def demonstrations(self) -> list[Demonstration]:
+        """Working kicks: rolling, five speeds over [1, 4] m/s at angle 0, all
+        launched along :meth:`demo_launch_velocity`, each struck on the sweet
+        spot; stand, four kicks near the goal centre."""
+        demos = []
+        if self._rolling:
+            v = self.demo_launch_velocity()
+            for s in (1.0, 1.75, 2.5, 3.25, 4.0):
+                h = self._solve((s, 0.0), self._h.nominal, target=("launch", v), free=(0, 1, 2, 3))
+                demos.append(Demonstration(x0=(s, 0.0), h=tuple(h),
+                                           note=f"speed {s} m/s, angle 0, launch {tuple(round(c, 3) for c in v)}"))
+        else:
+            gz = self.task.goal.height / 2
+            for y, z in ((0.0, gz), (-0.3, gz), (0.3, gz), (0.0, gz + 0.2)):
+                h = self._solve((), self._h.nominal, target=("crossing", (y, z)), free=(2, 3))
+                demos.append(Demonstration(x0=(), h=tuple(h), note=f"aimed at y={y} m, z={z} m"))
+        return demos
+
+    def _residual(self, x0, h, target):
+        kind, want = target
+        reason, launch, crossing, info = self._kick(list(x0), list(h), False)
+        if reason is not None:
+            return None
+        if kind == "crossing":
+            return np.array(crossing) - want
+        # launch velocity, plus the contact point's sideways offset on the face
+        return np.append(np.array(launch) - want, info["contact_lateral"])
+
+    def _solve(self, x0, h0, target, free, iterations: int = 30):
+        """Newton (finite-difference Jacobian, least-norm steps) on the ``free`` h components."""
+        h = np.array(h0, dtype=float)
+        lo, hi = self._h.low, self._h.high
+        for _ in range(iterations):
+            r0 = self._residual(x0, h, target)
+            if r0 is None:
+                raise RuntimeError(f"demonstration solve left the feasible region at h={h}")
+            if np.max(np.abs(r0)) < 1e-10:
+                break
+            jac = np.empty((len(r0), len(free)))
+            for col, i in enumerate(free):
+                step = 1e-6 * (hi[i] - lo[i])
+                hp = h.copy()
+                hp[i] += step
+                rp = self._residual(x0, hp, target)
+                jac[:, col] = (rp - r0) / step
+            dh = np.linalg.lstsq(jac, -r0, rcond=None)[0]
+            h[list(free)] += dh
+            h = np.clip(h, lo, hi)
+        return [float(v) for v in h]
+
+
+def _measure_rate(n: int = 20000, repeats: int = 5) -> float:
+    """trial() calls per second (median of ``repeats`` runs of ``n`` calls)."""
+    import time
+
+    from kickctl.tasks import ROLLING
+
+    b = AnalyticBackend(ROLLING)
+    x0 = np.array([2.5, 0.3])
+    h = np.array(b.h_space.nominal)
+    rates = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(n):
+            b.trial(x0, h)
+        rates.append(n / (time.perf_counter() - t0))
+    return float(np.median(rates))
