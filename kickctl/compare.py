@@ -1,0 +1,134 @@
+"""Statistics across the episodes of runs, and rank tests between runs.
+
+Per run and metric: mean ± standard error with n, median and interquartile
+range over the run's episodes. Between every pair of runs: a two-sided
+Mann-Whitney U test on trials to learn and on mean evaluation error (episodes
+are independent trainings, so the samples are independent; the test makes no
+normality assumption, which trial counts do not meet).
+"""
+
+from __future__ import annotations
+
+import math
+from itertools import combinations
+from typing import Any, Sequence
+
+import numpy as np
+
+from kickctl.runs import Run
+
+__all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test"]
+
+#: Metrics read from each episode, in display order.
+METRICS = ("trials_total", "demonstrations", "mean_error", "worst_error", "success_rate")
+
+
+def describe(values: Sequence[float]) -> dict[str, Any]:
+    """mean, standard error (s / sqrt(n), ddof 1), n, median, q25, q75 and IQR of finite values."""
+    v = np.array([x for x in values if x is not None and math.isfinite(x)], float)
+    n = len(v)
+    if n == 0:
+        return {"n": 0, "mean": None, "se": None, "median": None, "q25": None, "q75": None, "iqr": None}
+    q25, med, q75 = np.percentile(v, [25, 50, 75])
+    se = float(v.std(ddof=1) / math.sqrt(n)) if n > 1 else None
+    return {"n": n, "mean": float(v.mean()), "se": se, "median": float(med), "q25": float(q25),
+            "q75": float(q75), "iqr": float(q75 - q25)}
+
+
+def episode_metrics(run: Run) -> list[dict[str, Any]]:
+    """One dict per episode: status, trial counts (total and per stage) and evaluation results."""
+    rows = []
+    for i in range(run.episodes()):
+        s = run.episode_summary(i) or {"status": "not_started"}
+        ev = run.evaluation(i) or {}
+        rows.append({
+            "episode": i, "status": s.get("status"), "converged": bool(s.get("converged")),
+            "trials_total": s.get("trials_total"), "demonstrations": s.get("demonstrations"),
+            "trials_by_stage": dict(s.get("trials_by_stage") or {}),
+            "mean_error": ev.get("mean_error"), "median_error": ev.get("median_error"),
+            "worst_error": ev.get("worst_error"), "success_rate": ev.get("success_rate"),
+            "evaluated": bool(ev),
+        })
+    return rows
+
+
+def run_stats(run: Run) -> dict[str, Any]:
+    """Across-episode statistics of one run."""
+    rows = episode_metrics(run)
+    info = run.info()
+    stages: list[str] = []
+    for r in rows:
+        for name in r["trials_by_stage"]:
+            if name not in stages:
+                stages.append(name)
+    return {
+        "run": str(run.path), "name": run.path.name, "status": run.status(), "task": info.get("task"),
+        "backend": info.get("backend"), "regimen": info.get("regimen"),
+        "episodes": len(rows), "finished": sum(r["status"] in ("completed", "not_converged") for r in rows),
+        "converged": sum(r["converged"] for r in rows), "evaluated": sum(r["evaluated"] for r in rows),
+        "metrics": {m: describe([r[m] for r in rows]) for m in METRICS},
+        "trials_by_stage": {st: describe([r["trials_by_stage"].get(st) for r in rows]) for st in stages},
+        "per_episode": rows,
+    }
+
+
+def rank_test(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
+    """Two-sided Mann-Whitney U test; ``p`` is None when either sample is empty."""
+    from scipy.stats import mannwhitneyu
+
+    a = [x for x in a if x is not None and math.isfinite(x)]
+    b = [x for x in b if x is not None and math.isfinite(x)]
+    if not a or not b:
+        return {"test": "mannwhitneyu", "U": None, "p": None, "n": [len(a), len(b)]}
+    res = mannwhitneyu(a, b, alternative="two-sided")
+    p = float(res.pvalue)
+    return {"test": "mannwhitneyu", "U": float(res.statistic), "p": p if math.isfinite(p) else None,
+            "n": [len(a), len(b)]}
+
+
+def compare(runs: Sequence[Run]) -> dict[str, Any]:
+    """Statistics of every run and a rank test for every pair of runs."""
+    stats = [run_stats(r) for r in runs]
+    tests = []
+    for (i, a), (j, b) in combinations(enumerate(stats), 2):
+        tests.append({
+            "a": a["name"], "b": b["name"],
+            "trials_total": rank_test([r["trials_total"] for r in a["per_episode"]],
+                                      [r["trials_total"] for r in b["per_episode"]]),
+            "mean_error": rank_test([r["mean_error"] for r in a["per_episode"]],
+                                    [r["mean_error"] for r in b["per_episode"]]),
+        })
+    return {"runs": stats, "tests": tests}
+
+
+def _fmt(d: dict, digits: int = 3) -> str:
+    if not d or d["n"] == 0:
+        return "-"
+    se = f" ± {d['se']:.{digits}g}" if d["se"] is not None else ""
+    return (f"{d['mean']:.{digits}g}{se} (n={d['n']}), median {d['median']:.{digits}g}, "
+            f"IQR {d['iqr']:.{digits}g}")
+
+
+def format_comparison(result: dict[str, Any]) -> str:
+    """A plain-text report of :func:`compare`'s result."""
+    lines = []
+    labels = {"trials_total": "trials to learn", "demonstrations": "demonstrations",
+              "mean_error": "eval mean error (m)", "worst_error": "eval worst error (m)",
+              "success_rate": "eval success rate"}
+    for s in result["runs"]:
+        lines.append(f"{s['name']}  ({s['task']} task, {s['backend']}, {s['status']}; {s['episodes']} episode(s), "
+                     f"{s['converged']} converged, {s['evaluated']} evaluated)")
+        for m in METRICS:
+            lines.append(f"  {labels[m]:<22} {_fmt(s['metrics'][m])}")
+        for st, d in s["trials_by_stage"].items():
+            lines.append(f"  {'trials, stage ' + st:<22} {_fmt(d)}")
+    if result["tests"]:
+        lines.append("Mann-Whitney U, two-sided (p):")
+        for t in result["tests"]:
+            def p(x):
+                return "-" if x["p"] is None else f"{x['p']:.3g}"
+            lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={p(t['trials_total'])}, "
+                         f"mean error p={p(t['mean_error'])}")
+    if "plot" in result:
+        lines.append(f"plot {result['plot']}")
+    return "\n".join(lines)

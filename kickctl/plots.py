@@ -1,0 +1,238 @@
+"""Figures of runs (matplotlib, Agg backend, PNG files).
+
+* :func:`goals_figure`: the paper's Figures 1 and 3: goal points as ``x``, the
+  results as ``o``, each pair linked, for the last stage's goals (with the
+  training order written beside each goal for one-stage tasks such as the stand).
+* :func:`errors_figure`: error against trial, stage boundaries and tolerances marked.
+* :func:`evaluation_figure`: the evaluation kicks of one episode, goal x / result o.
+* :func:`comparison_figure`: box plots of trials to learn and evaluation error, and
+  learning curves, for several runs.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from kickctl.runs import Run
+
+__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _task(run: Run):
+    from kickctl.tasks import get_task
+
+    return get_task(run.info()["task"])
+
+
+def _yz(values, task) -> tuple[float, float] | None:
+    if values is None:
+        return None
+    iy, iz = task.xf_index(("y", "z"))
+    y, z = values[iy], values[iz]
+    if y is None or z is None:
+        return None
+    return float(y), float(z)
+
+
+def _goal_mouth(ax, task) -> None:
+    g = task.goal
+    ax.plot([-g.width / 2, -g.width / 2, g.width / 2, g.width / 2], [0, g.height, g.height, 0], color="0.3", lw=2)
+    ax.axhline(0, color="0.6", lw=0.8)
+    ax.set_xlabel("y (m), goal plane")
+    ax.set_ylabel("z (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+
+
+def _pairs(ax, pairs, *, order: bool, label_targets: str, label_results: str) -> None:
+    for k, (t, r) in enumerate(pairs):
+        if r is not None:
+            ax.plot([t[0], r[0]], [t[1], r[1]], color="0.55", lw=0.8, zorder=1)
+        if order:
+            ax.annotate(str(k + 1), t, textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:blue")
+    if pairs:
+        ts = np.array([p[0] for p in pairs])
+        ax.scatter(ts[:, 0], ts[:, 1], marker="x", color="tab:blue", label=label_targets, zorder=2)
+        rs = np.array([p[1] for p in pairs if p[1] is not None])
+        if len(rs):
+            ax.scatter(rs[:, 0], rs[:, 1], marker="o", facecolors="none", edgecolors="tab:red",
+                       label=label_results, zorder=3)
+        ax.legend(loc="upper right", fontsize=8)
+
+
+def goals_figure(run: Run, episode: int, path: Path) -> Path | None:
+    """Goal x / result o pairs of the last stage's goal trials (training order for one-stage regimens)."""
+    records = run.trials(episode)
+    if not records:
+        return None
+    task = _task(run)
+    last = max(int(r["stage"]) for r in records)
+    one_stage = all(int(r["stage"]) == 0 for r in records)
+    pairs = []
+    for r in records:
+        if int(r["stage"]) != last or r.get("kind") != "goal":
+            continue
+        t = _yz(r.get("xf_target"), task)
+        if t is None:
+            continue
+        pairs.append((t, _yz(r.get("xf"), task) if r.get("feasible") else None))
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.6) if task.goal.width > 2 * task.goal.height else (6, 4))
+    _goal_mouth(ax, task)
+    name = records[-1].get("stage_name", str(last))
+    _pairs(ax, pairs, order=one_stage, label_targets="goal", label_results="result")
+    ax.set_title(f"{run.path.name} episode {episode}: goals of stage {name!r}"
+                 + (" (numbers: training order)" if one_stage else ""), fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -> Path | None:
+    """Error against trial for up to ten episodes; stage boundaries and tolerances of the first."""
+    from kickctl.regimen import load_regimen
+
+    reg = load_regimen(run.regimen_yaml)
+    eps = list(episodes if episodes is not None else range(min(run.episodes(), 10)))
+    logs = {i: run.trials(i) for i in eps}
+    logs = {i: r for i, r in logs.items() if r}
+    if not logs:
+        return None
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(8, 3.8))
+    first = min(logs)
+    for i, recs in logs.items():
+        t = np.array([r["trial"] for r in recs])
+        e = np.array([np.nan if r.get("error") is None else r["error"] for r in recs], float)
+        ok = np.array([bool(r.get("success")) for r in recs])
+        alpha = 1.0 if i == first else 0.35
+        ax.plot(t, e, lw=0.7, color="tab:blue" if i == first else "0.5", alpha=alpha,
+                label=f"episode {i}" if i == first else None)
+        if i == first:
+            ax.scatter(t[ok], e[ok], s=8, color="tab:green", zorder=3, label="success")
+            bad = ~np.isfinite(e)
+            if bad.any():
+                ax.scatter(t[bad], np.full(bad.sum(), np.nanmax(e) if np.isfinite(e).any() else 1.0), marker="v",
+                           s=10, color="tab:red", label="infeasible")
+    recs = logs[first]
+    stages = [int(r["stage"]) for r in recs]
+    starts = [0] + [k for k in range(1, len(stages)) if stages[k] != stages[k - 1]]
+    for a, b in zip(starts, starts[1:] + [len(stages)]):
+        s = stages[a]
+        if a > 0:
+            ax.axvline(a - 0.5, color="k", lw=0.8, ls="--")
+        spec = reg.stages[s]
+        ax.hlines(spec.tolerance, a, b - 1 if b - 1 > a else a + 0.5, color="tab:orange", lw=1)
+        ax.annotate(spec.name, (a, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+                    textcoords="offset points", fontsize=8)
+    ax.set_yscale("log")
+    ax.set_xlabel("trial")
+    ax.set_ylabel("error (stage units: m/s or m)")
+    ax.set_title(f"{run.path.name}: error against trial (dashed: stage boundaries, orange: tolerance)", fontsize=9)
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def evaluation_figure(run: Run, episode: int, path: Path | None = None) -> Path | None:
+    """The evaluation kicks of one episode: goal x, result o, pairs linked."""
+    ev = run.evaluation(episode)
+    if ev is None:
+        return None
+    task = _task(run)
+    run.figures.mkdir(exist_ok=True)
+    path = Path(path) if path is not None else run.figures / f"evaluation-{episode:03d}.png"
+    pairs = []
+    for k in ev["conditions"]:
+        t = tuple(k["target"])
+        c = k.get("crossing")
+        r = tuple(c) if k.get("feasible") and c and None not in c else None
+        pairs.append((t, r))
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.6) if task.goal.width > 2 * task.goal.height else (6, 4))
+    _goal_mouth(ax, task)
+    _pairs(ax, pairs, order=False, label_targets="goal", label_results="result")
+    ax.set_title(f"{run.path.name} episode {episode}: evaluation, mean error {ev['mean_error']:.3g} m, "
+                 f"success {ev['success_rate']:.0%} (n={ev['n']}, {ev['n_infeasible']} infeasible)", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def run_figures(run: Run) -> list[Path]:
+    """The run's standard figures, in ``RUN/figures/``; returns the paths written."""
+    run.figures.mkdir(exist_ok=True)
+    out = []
+    for p in (goals_figure(run, 0, run.figures / "goals.png"), errors_figure(run, run.figures / "errors.png")):
+        if p is not None:
+            out.append(p)
+    return out
+
+
+def _learning_curve(records: list[dict], window: int = 15) -> tuple[np.ndarray, np.ndarray]:
+    """Running success rate of goal and practice trials (a unit-free curve across stages)."""
+    ok = np.array([1.0 if r.get("success") else 0.0 for r in records if r.get("kind") != "demo"])
+    if len(ok) == 0:
+        return np.zeros(0), np.zeros(0)
+    c = np.cumsum(np.insert(ok, 0, 0.0))
+    k = np.arange(1, len(ok) + 1)
+    lo = np.maximum(0, k - window)
+    return k, (c[k] - c[lo]) / (k - lo)
+
+
+def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
+    """Box plots (trials to learn, evaluation mean error) and learning curves of several runs."""
+    from kickctl.compare import episode_metrics
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    names = [r.path.name for r in runs]
+    rows = [episode_metrics(r) for r in runs]
+    trials = [[x["trials_total"] for x in rr if x["trials_total"] is not None] for rr in rows]
+    errors = [[x["mean_error"] for x in rr if x["mean_error"] is not None] for rr in rows]
+    for ax, data, title in ((axes[0], trials, "trials to learn"), (axes[1], errors, "evaluation mean error (m)")):
+        if any(data):
+            ax.boxplot([d if d else [math.nan] for d in data], tick_labels=names)
+        ax.set_title(title, fontsize=9)
+        ax.tick_params(axis="x", labelrotation=20, labelsize=7)
+    ax = axes[2]
+    for name, run in zip(names, runs):
+        curves = [_learning_curve(run.trials(i)) for i in range(run.episodes())]
+        curves = [c for c in curves if len(c[0])]
+        if not curves:
+            continue
+        n = max(len(c[0]) for c in curves)
+        m = np.full((len(curves), n), np.nan)
+        for j, (_, y) in enumerate(curves):
+            m[j, : len(y)] = y
+        with np.errstate(all="ignore"):
+            med = np.nanmedian(m, axis=0)
+        ax.plot(np.arange(1, n + 1), med, label=name)
+    ax.set_xlabel("trial (demonstrations excluded)")
+    ax.set_ylabel("running success rate (median over episodes)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7)
+    ax.set_title("learning curves", fontsize=9)
+    fig.tight_layout()
+    path = Path(path)
+    if path.parent and not path.parent.exists():
+        path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
