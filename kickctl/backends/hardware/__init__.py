@@ -1,0 +1,21 @@
+"""The hardware backend: a bridge client with a safety envelope, robust motion capture, an emulated cell.
+
+Modules
+-------
+protocol   wire format, message types, error codes, addresses, tokens (docs/hardware-protocol.md)
+envelope   the safety envelope every trajectory passes before it is sent
+mocap      robust goal-plane crossing from raw tracker frames; the tracker model
+client     BridgeClient: timeouts, reconnection with backoff, idempotent trials
+backend    HardwareBackend (``--backend hardware``), stand task only
+emulator   EmulatedCell and ``kickctl bridge --emulate`` (serve_cli)
+"""
+
+from kickctl.backends.hardware.backend import HardwareBackend
+from kickctl.backends.hardware.client import BridgeClient, BridgeUnavailable, EmergencyStop
+from kickctl.backends.hardware.envelope import LBR4_LIMITS, EnvelopeCheck, JointLimits, SafetyEnvelope, Workspace
+from kickctl.backends.hardware.mocap import FlightFit, TrackerModel, fit_flight, plain_fit
+from kickctl.backends.hardware.protocol import BridgeError
+
+__all__ = ["HardwareBackend", "BridgeClient", "BridgeUnavailable", "EmergencyStop", "BridgeError",
+           "SafetyEnvelope", "EnvelopeCheck", "JointLimits", "Workspace", "LBR4_LIMITS",
+           "FlightFit", "TrackerModel", "fit_flight", "plain_fit"]

@@ -1,0 +1,608 @@
+"""Robust goal-plane crossing from raw motion-capture frames of the ball.
+
+The paper's dominant error source was tracking: a passive marker tracker
+(OptiTrack V120:Trio, about 120 Hz) sporadically misidentifies the ball's dot
+pattern and reports it about one ball diameter away from where it is, and it
+drops frames. This module turns the raw frames of one trial (world frame,
+``NaN`` rows for dropped frames) into the ball's launch velocity and its
+crossing of the goal plane ``x = plane_x``.
+
+Method
+------
+1. *Segment.* The ball rests on the stand before the kick: its rest position is
+   the median of the first valid frames. Launch is the first frame that starts
+   a run of three frames moving steadily toward the goal; frames are used from
+   just before it up to a short time after the ball has passed the plane.
+2. *Hypothesise (RANSAC).* Minimal fits through three frames of a quadratic in
+   time per axis (constant acceleration), kept only if the vertical
+   acceleration is within a few m/s^2 of ``-g`` and the horizontal one is a
+   plausible drag deceleration. Each is scored by a truncated quadratic loss
+   (MSAC) over all frames; the best gives the inlier set. A misidentified frame
+   is ~0.2 m off the arc and cannot join it.
+3. *Refine.* On the inliers, two physical models are fitted with a robust loss
+   (``scipy.optimize.least_squares``, ``loss="soft_l1"``): a drag-free ballistic
+   arc (6 parameters) and an arc with linear drag ``a = g - c v`` (7 parameters,
+   closed form; ``c`` stands for the quadratic drag ``k|v|`` at flight speed).
+   The drag model is kept only if the data supports it (lower BIC and ``c > 0``).
+   Inliers are re-identified with the refined model and it is refitted once.
+4. *Bounce.* If the fitted arc reaches the ground before the plane, the frames
+   after the landing are fitted as a new arc (up to ``max_arcs``).
+5. *Cross.* The crossing time solves ``x(t) = plane_x`` on the last arc; the
+   crossing is ``(y, z)`` there. The launch velocity is the first arc's velocity
+   when it leaves the rest position.
+
+A flight is infeasible ("tracking") when too few frames fit, the fit residual
+is too large, or the crossing would be extrapolated too far beyond the data;
+"no_crossing" when the ball plainly never reaches the plane; "missed" when the
+ball never moves.
+
+:func:`plain_fit` is the naive baseline: an ordinary least-squares ballistic
+fit to every frame between first movement and the plane, with no rejection.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.optimize import brentq, least_squares
+
+__all__ = ["FlightFit", "fit_flight", "plain_fit", "TrackerModel", "simulate_frames"]
+
+G = 9.81
+
+
+@dataclass
+class FlightFit:
+    """Result of fitting one trial's ball frames.
+
+    Attributes
+    ----------
+    feasible : bool
+        True when a crossing was measured.
+    reason : str or None
+        ``"tracking"``, ``"no_crossing"`` or ``"missed"`` when not feasible.
+    detail : str
+        Human-readable explanation of the outcome.
+    crossing : ndarray, shape (2,)
+        ``(y, z)`` at the goal plane (NaN when not measured).
+    crossing_time : float
+        Tracker time of the crossing (s).
+    launch_velocity : ndarray, shape (3,)
+        Velocity of the first arc where it leaves the rest position (m/s).
+    launch_time : float
+        Tracker time of launch (s).
+    model : str
+        ``"ballistic"`` or ``"drag"`` (of the last arc).
+    drag : float
+        Linear drag coefficient ``c`` (1/s) of the last arc, 0 for ballistic.
+    residual_rms : float
+        RMS distance (m) of the inlier frames from the fitted arcs.
+    n_inliers, n_frames, n_dropped, n_outliers : int
+        Frames used, valid frames in the flight window, NaN frames in the
+        whole record, window frames rejected.
+    arcs : int
+        Number of arcs fitted (2 or more after a bounce before the plane).
+    inliers : ndarray of bool
+        Per input frame, True where the frame supports the fit.
+    """
+
+    feasible: bool
+    reason: str | None = None
+    detail: str = ""
+    crossing: np.ndarray = field(default_factory=lambda: np.full(2, np.nan))
+    crossing_time: float = math.nan
+    launch_velocity: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    launch_time: float = math.nan
+    model: str = ""
+    drag: float = 0.0
+    residual_rms: float = math.nan
+    n_inliers: int = 0
+    n_frames: int = 0
+    n_dropped: int = 0
+    n_outliers: int = 0
+    arcs: int = 0
+    inliers: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+
+    def to_dict(self) -> dict[str, Any]:
+        """A JSON-ready summary (no per-frame arrays)."""
+
+        def num(v):
+            v = float(v)
+            return v if math.isfinite(v) else None
+
+        return {
+            "feasible": self.feasible, "reason": self.reason, "detail": self.detail,
+            "crossing": [num(v) for v in self.crossing], "crossing_time": num(self.crossing_time),
+            "launch_velocity": [num(v) for v in self.launch_velocity],
+            "launch_time": num(self.launch_time), "model": self.model, "drag": num(self.drag),
+            "residual_rms": num(self.residual_rms), "n_inliers": self.n_inliers,
+            "n_frames": self.n_frames, "n_dropped": self.n_dropped, "n_outliers": self.n_outliers,
+            "arcs": self.arcs,
+        }
+
+
+# ---------------------------------------------------------------------------
+# arc models: position as a function of tau = t - t_ref
+# ---------------------------------------------------------------------------
+_GVEC = np.array([0.0, 0.0, -G])
+
+
+def _drag_terms(c: float, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """For ``a = g - c v``: ``p = p0 + v0 f + g s``, ``v = v0 f' + g s'``.
+
+    ``f = (1 - e^{-c tau}) / c`` and ``s = (tau - f) / c`` (-> tau, tau^2/2 as c -> 0).
+    """
+    ct = c * tau
+    if abs(c) * float(np.max(np.abs(tau), initial=0.0)) < 1e-5:
+        f = tau - c * tau**2 / 2
+        s = tau**2 / 2 - c * tau**3 / 6
+        fd = 1 - ct
+        sd = tau - c * tau**2 / 2
+    else:
+        f = -np.expm1(-ct) / c
+        s = (tau - f) / c
+        fd = np.exp(-ct)
+        sd = (1 - fd) / c
+    return f, s, fd, sd
+
+
+def _arc_pos(params: np.ndarray, tau: np.ndarray) -> np.ndarray:
+    p0, v0 = params[:3], params[3:6]
+    c = params[6] if len(params) > 6 else 0.0
+    f, s, _, _ = _drag_terms(c, tau)
+    return p0 + np.outer(f, v0) + np.outer(s, _GVEC)
+
+
+def _arc_vel(params: np.ndarray, tau: float) -> np.ndarray:
+    v0 = params[3:6]
+    c = params[6] if len(params) > 6 else 0.0
+    _, _, fd, sd = _drag_terms(c, np.array([tau], float))
+    return v0 * fd[0] + _GVEC * sd[0]
+
+
+@dataclass
+class _Arc:
+    params: np.ndarray
+    t_ref: float
+    idx: np.ndarray          # indices (into the valid-frame arrays) of the inliers
+    rms: float
+    model: str
+
+    def pos(self, t) -> np.ndarray:
+        return _arc_pos(self.params, np.atleast_1d(np.asarray(t, float)) - self.t_ref)
+
+    def vel(self, t: float) -> np.ndarray:
+        return _arc_vel(self.params, t - self.t_ref)
+
+    def time_at_x(self, x: float, t_lo: float, t_hi: float) -> float | None:
+        """First time in [t_lo, t_hi] where the arc's x equals ``x`` (x must be increasing)."""
+        g = lambda tt: float(self.pos(tt)[0, 0]) - x
+        lo, hi = g(t_lo), g(t_hi)
+        if lo > 0 or hi < 0:
+            return None
+        return brentq(g, t_lo, t_hi, xtol=1e-9)
+
+    def time_at_z(self, z: float, t_lo: float, t_hi: float) -> float | None:
+        """First time in (t_lo, t_hi] where the arc descends through height ``z``."""
+        ts = np.linspace(t_lo, t_hi, 400)
+        zs = self.pos(ts)[:, 2] - z
+        down = np.nonzero((zs[:-1] >= 0) & (zs[1:] < 0))[0]
+        if len(down) == 0:
+            return None
+        i = down[0]
+        return brentq(lambda tt: float(self.pos(tt)[0, 2]) - z, ts[i], ts[i + 1], xtol=1e-9)
+
+
+# ---------------------------------------------------------------------------
+# fitting pieces
+# ---------------------------------------------------------------------------
+def _ballistic_lstsq(t: np.ndarray, p: np.ndarray, t_ref: float) -> np.ndarray:
+    """Ordinary least squares for p = p0 + v0 tau + g tau^2/2 (closed form)."""
+    tau = t - t_ref
+    A = np.column_stack([np.ones_like(tau), tau])
+    y = p - 0.5 * np.outer(tau**2, _GVEC)
+    sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+    return np.concatenate([sol[0], sol[1]])
+
+
+def _ransac_quadratic(t: np.ndarray, p: np.ndarray, thr: float, rng: np.random.Generator,
+                      n_hyp: int, min_span: float) -> np.ndarray:
+    """Best inlier mask of constant-acceleration arcs through 3 frames (MSAC score)."""
+    n = len(t)
+    if n < 3:
+        return np.ones(n, bool)
+    tm = t - t.mean()
+    # candidate triples: sorted random draws, plus deterministic evenly spread ones
+    trip = np.sort(rng.integers(0, n, size=(n_hyp, 3)), axis=1)
+    q = np.linspace(0, n - 1, 7).round().astype(int)
+    grid = np.array([(q[i], q[j], q[k]) for i in range(7) for j in range(i + 1, 7) for k in range(j + 1, 7)])
+    trip = np.vstack([trip, grid])
+    ta, tb, tc = tm[trip[:, 0]], tm[trip[:, 1]], tm[trip[:, 2]]
+    ok = (tb - ta > 1e-6) & (tc - tb > 1e-6) & (tc - ta >= min_span)
+    trip, ta, tb, tc = trip[ok], ta[ok], tb[ok], tc[ok]
+    if len(trip) == 0:
+        return np.ones(n, bool)
+    pa, pb, pc = p[trip[:, 0]], p[trip[:, 1]], p[trip[:, 2]]
+    # divided differences: p(t) = pa + d1 (t - ta) + acc/2 (t - ta)(t - tb)
+    d1 = (pb - pa) / (tb - ta)[:, None]
+    d2 = ((pc - pb) / (tc - tb)[:, None] - d1) / (tc - ta)[:, None]   # = acc / 2
+    acc = 2 * d2
+    plausible = ((acc[:, 2] > -G - 4.0) & (acc[:, 2] < -G + 2.0)
+                 & (np.abs(acc[:, 1]) < 4.0) & (acc[:, 0] < 1.0) & (acc[:, 0] > -8.0))
+    if not np.any(plausible):
+        plausible[:] = True
+    trip, ta, tb, pa, d1, d2 = trip[plausible], ta[plausible], tb[plausible], pa[plausible], d1[plausible], d2[plausible]
+    dt_a = tm[None, :] - ta[:, None]
+    dt_b = tm[None, :] - tb[:, None]
+    pred = pa[:, None, :] + d1[:, None, :] * dt_a[..., None] + d2[:, None, :] * (dt_a * dt_b)[..., None]
+    r2 = np.sum((pred - p[None]) ** 2, axis=2)
+    cost = np.minimum(r2, thr**2).sum(axis=1)
+    best = int(np.argmin(cost))
+    return r2[best] < thr**2
+
+
+def _robust_refine(t: np.ndarray, p: np.ndarray, t_ref: float, init: np.ndarray, scale: float,
+                   drag: bool) -> tuple[np.ndarray, float]:
+    """Robust (soft-L1) fit of a ballistic or linear-drag arc; returns params and cost."""
+    x0 = np.concatenate([init[:6], [0.02]]) if drag else init[:6]
+    tau = t - t_ref
+
+    def res(x):
+        return (_arc_pos(x, tau) - p).ravel()
+
+    bounds = (-np.inf, np.inf)
+    if drag:
+        lo = np.full(7, -np.inf)
+        hi = np.full(7, np.inf)
+        lo[6], hi[6] = -0.5, 3.0
+        bounds = (lo, hi)
+    sol = least_squares(res, x0, loss="soft_l1", f_scale=scale, bounds=bounds, x_scale="jac",
+                        max_nfev=200)
+    return sol.x, float(np.sum(sol.fun**2))
+
+
+def _fit_arc(t: np.ndarray, p: np.ndarray, idx_all: np.ndarray, *, thr: float, jitter: float,
+             rng: np.random.Generator, n_hyp: int, drag_mode: str, min_inliers: int) -> _Arc | None:
+    """Fit one arc to frames ``idx_all`` (indices into t, p) with outlier rejection."""
+    if len(idx_all) < min_inliers:
+        return None
+    ts, ps = t[idx_all], p[idx_all]
+    span = ts[-1] - ts[0]
+    mask = _ransac_quadratic(ts, ps, thr, rng, n_hyp, min_span=0.3 * span)
+    if mask.sum() < min_inliers:
+        return None
+    t_ref = float(ts[mask][0])
+    for _ in range(2):
+        ti, pi = ts[mask], ps[mask]
+        init = _ballistic_lstsq(ti, pi, t_ref)
+        candidates = []
+        if drag_mode in ("auto", "off"):
+            prm, _ = _robust_refine(ti, pi, t_ref, init, jitter, drag=False)
+            candidates.append(("ballistic", prm))
+        if drag_mode in ("auto", "on") and len(ti) >= min_inliers + 2:
+            prm, _ = _robust_refine(ti, pi, t_ref, init, jitter, drag=True)
+            candidates.append(("drag", prm))
+        m = 3 * len(ti)
+        best = None
+        for name, prm in candidates:
+            rss = float(np.sum((_arc_pos(prm, ti - t_ref) - pi) ** 2))
+            bic = m * math.log(max(rss / m, 1e-14)) + len(prm) * math.log(m)
+            if name == "drag" and drag_mode == "auto" and prm[6] <= 0:
+                continue
+            if best is None or bic < best[0]:
+                best = (bic, name, prm)
+        _, name, prm = best
+        # re-identify inliers with the refined model
+        r = np.linalg.norm(_arc_pos(prm, ts - t_ref) - ps, axis=1)
+        new_mask = r < thr
+        if new_mask.sum() < min_inliers:
+            break
+        if np.array_equal(new_mask, mask):
+            break
+        mask = new_mask
+    r_in = np.linalg.norm(_arc_pos(prm, ts[mask] - t_ref) - ps[mask], axis=1)
+    return _Arc(params=prm, t_ref=t_ref, idx=idx_all[mask], rms=float(np.sqrt(np.mean(r_in**2))),
+                model=name)
+
+
+def _segment(t: np.ndarray, p: np.ndarray, plane_x: float, after: float, move_step: float):
+    """Rest position, launch index and end of the flight window (indices into valid frames)."""
+    n = len(t)
+    k = min(5, n)
+    rest = np.median(p[:k], axis=0)
+    dx = np.diff(p[:, 0])
+    steady = dx > move_step
+    launch = None
+    for i in range(n - 3):
+        if steady[i] and steady[i + 1] and steady[i + 2] and p[i + 1, 0] > rest[0] + 0.5 * move_step:
+            launch = i
+            break
+    if launch is None:
+        return rest, None, None
+    # end: some time after the first steady passage of the plane
+    past = np.nonzero(p[launch:, 0] > plane_x)[0]
+    end = n
+    for j in past:
+        j = launch + j
+        if j + 2 < n and p[j + 1, 0] > plane_x and p[j + 2, 0] > plane_x:
+            end = int(np.searchsorted(t, t[j] + after, side="right"))
+            break
+    return rest, launch, end
+
+
+def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_threshold: float = 0.03,
+               jitter: float = 0.004, drag: str = "auto", max_residual: float = 0.015,
+               min_inliers: int = 8, max_extrapolation: float = 0.6, max_arcs: int = 3,
+               after_plane: float = 0.1, n_hypotheses: int = 400,
+               rng: np.random.Generator | None = None) -> FlightFit:
+    """Measure a trial's launch velocity and goal-plane crossing from raw ball frames.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Frame times (s), increasing.
+    pos : array_like, shape (n, 3)
+        Ball positions in the world frame (m); rows of NaN are dropped frames.
+        The record must start with the ball at rest, before the kick.
+    plane_x : float
+        The goal plane ``x = plane_x`` (m).
+    ball_radius : float
+        Ball radius (m): an arc lands when its centre descends to this height.
+    inlier_threshold : float
+        A frame farther than this (m) from the arc is an outlier. Must be well
+        below a misidentification jump (about one ball diameter).
+    jitter : float
+        Expected per-frame tracker noise (m); the robust loss's scale.
+    drag : {"auto", "on", "off"}
+        Whether the refined arc may include linear drag (``auto``: if BIC says so).
+    max_residual : float
+        An inlier RMS above this (m) makes the flight infeasible.
+    min_inliers : int
+        Fewest inlier frames an arc needs.
+    max_extrapolation : float
+        Farthest (m, along x) the crossing may lie beyond the last inlier frame.
+    max_arcs : int
+        Arcs fitted at most (bounces before the plane).
+    after_plane : float
+        Seconds of frames kept after the ball has passed the plane.
+    n_hypotheses : int
+        Random RANSAC triples (plus a fixed grid of spread ones).
+    rng : numpy.random.Generator, optional
+        Source of the RANSAC draws; ``None`` uses a fixed seed, so a fit is a
+        pure function of its input.
+
+    Returns
+    -------
+    FlightFit
+    """
+    rng = np.random.default_rng(0x5EED) if rng is None else rng
+    t = np.asarray(t, float).ravel()
+    pos = np.asarray(pos, float).reshape(-1, 3)
+    valid = np.all(np.isfinite(pos), axis=1) & np.isfinite(t)
+    n_dropped = int(np.count_nonzero(~valid))
+    vidx = np.nonzero(valid)[0]
+    tv, pv = t[valid], pos[valid]
+    out = FlightFit(feasible=False, n_dropped=n_dropped, inliers=np.zeros(len(t), bool))
+    if len(tv) < min_inliers + 3:
+        out.reason, out.detail = "tracking", f"only {len(tv)} valid frames"
+        return out
+    # frames move at least ~1 m/s toward the goal once kicked
+    med_dt = float(np.median(np.diff(tv)))
+    rest, launch, end = _segment(tv, pv, plane_x, after_plane, move_step=1.0 * med_dt)
+    if launch is None:
+        moved = np.linalg.norm(pv - rest, axis=1)
+        if np.median(moved) < 0.05:
+            out.reason, out.detail = "missed", "the ball never left its rest position"
+        else:
+            out.reason, out.detail = "tracking", "no steady flight toward the goal found"
+        return out
+    start = max(launch - 1, 0)
+    window = np.arange(start, end)
+    out.n_frames = len(window)
+    kw = dict(thr=inlier_threshold, jitter=jitter, rng=rng, n_hyp=n_hypotheses, drag_mode=drag,
+              min_inliers=min_inliers)
+    arcs: list[_Arc] = []
+    remaining = window
+    cross_t = None
+    fallback = None      # time of a crossing just after a landing, if no later arc fits
+    t_from = None        # an arc after a bounce is valid from the previous landing on
+    while len(arcs) < max_arcs:
+        arc = _fit_arc(tv, pv, remaining, **kw)
+        if arc is None:
+            break
+        arcs.append(arc)
+        fallback = None
+        t_lo = float(tv[arc.idx[0]]) if t_from is None else min(t_from, float(tv[arc.idx[0]]))
+        t_hi = float(tv[remaining[-1]]) + 1.0
+        t_land = arc.time_at_z(ball_radius, t_lo, t_hi)
+        t_x = arc.time_at_x(plane_x, t_lo, t_land if t_land is not None else t_hi)
+        if t_x is not None:
+            cross_t = t_x
+            break
+        if t_land is None:
+            break
+        # the ball lands just before the plane: its centre crosses at about ball height
+        t_sink = arc.time_at_z(0.5 * ball_radius, t_lo, t_hi)
+        t_x = arc.time_at_x(plane_x, t_lo, t_sink if t_sink is not None else t_hi)
+        if t_x is not None:
+            fallback = t_x
+        # bounce before the plane: continue with the frames after landing
+        remaining = remaining[tv[remaining] > t_land + 0.01]
+        t_from = t_land
+        if len(remaining) < min_inliers:
+            break
+    if cross_t is None and fallback is not None:
+        cross_t = fallback
+    if not arcs:
+        out.reason, out.detail = "tracking", "no ballistic arc fits the frames"
+        return out
+    used = np.concatenate([a.idx for a in arcs])
+    out.inliers[vidx[used]] = True
+    out.n_inliers = len(used)
+    out.n_outliers = out.n_frames - out.n_inliers
+    out.arcs = len(arcs)
+    last = arcs[-1]
+    out.model, out.drag = last.model, float(last.params[6]) if len(last.params) > 6 else 0.0
+    sq = sum(a.rms**2 * len(a.idx) for a in arcs)
+    out.residual_rms = float(math.sqrt(sq / max(len(used), 1)))
+    first = arcs[0]
+    t0 = float(tv[first.idx[0]])
+    t_launch = first.time_at_x(rest[0], t0 - 0.2, t0) if first.pos(t0)[0, 0] >= rest[0] else t0
+    out.launch_time = float(t_launch if t_launch is not None else t0)
+    out.launch_velocity = first.vel(out.launch_time)
+    if cross_t is None:
+        if float(np.max(pv[window, 0])) < plane_x - max_extrapolation and arcs[-1].time_at_x(
+                plane_x, float(tv[last.idx[0]]), float(tv[last.idx[0]]) + 5.0) is None:
+            out.reason, out.detail = "no_crossing", "the ball does not reach the goal plane"
+        else:
+            out.reason, out.detail = "tracking", "the fitted flight does not reach the goal plane"
+        return out
+    last_x = float(np.max(pv[last.idx, 0]))
+    if plane_x - last_x > max_extrapolation:
+        out.reason = "tracking"
+        out.detail = f"crossing extrapolated {plane_x - last_x:.2f} m beyond the last frame"
+        return out
+    if out.residual_rms > max_residual:
+        out.reason = "tracking"
+        out.detail = f"fit residual {out.residual_rms * 1000:.1f} mm exceeds {max_residual * 1000:.0f} mm"
+        return out
+    out.crossing_time = float(cross_t)
+    out.crossing = last.pos(cross_t)[0, 1:3].copy()
+    out.crossing[1] = max(out.crossing[1], ball_radius)   # the centre never passes below ball height
+    out.feasible = True
+    out.detail = (f"{out.model} fit, {out.n_inliers}/{out.n_frames} frames, "
+                  f"rms {out.residual_rms * 1000:.1f} mm")
+    return out
+
+
+def plain_fit(t, pos, *, plane_x: float) -> FlightFit:
+    """The naive baseline: ordinary least squares, no outlier rejection.
+
+    Every valid frame from the first one more than 3 cm from the rest position
+    up to the first frame beyond the plane is fitted with a drag-free ballistic
+    arc, which is intersected with the plane.
+    """
+    t = np.asarray(t, float).ravel()
+    pos = np.asarray(pos, float).reshape(-1, 3)
+    valid = np.all(np.isfinite(pos), axis=1)
+    tv, pv = t[valid], pos[valid]
+    out = FlightFit(feasible=False, n_dropped=int(np.count_nonzero(~valid)), model="ballistic")
+    if len(tv) < 6:
+        out.reason = "tracking"
+        return out
+    rest = np.median(pv[:5], axis=0)
+    moving = np.nonzero(np.linalg.norm(pv - rest, axis=1) > 0.03)[0]
+    if len(moving) == 0:
+        out.reason = "missed"
+        return out
+    i0 = moving[0]
+    beyond = np.nonzero(pv[i0:, 0] > plane_x)[0]
+    i1 = i0 + beyond[0] + 1 if len(beyond) else len(tv)
+    ts, ps = tv[i0:i1], pv[i0:i1]
+    if len(ts) < 3:
+        out.reason = "tracking"
+        return out
+    prm = _ballistic_lstsq(ts, ps, float(ts[0]))
+    out.n_frames = out.n_inliers = len(ts)
+    r = np.linalg.norm(_arc_pos(prm, ts - ts[0]) - ps, axis=1)
+    out.residual_rms = float(np.sqrt(np.mean(r**2)))
+    if prm[3] <= 0:
+        out.reason = "no_crossing"
+        return out
+    tc = (plane_x - prm[0]) / prm[3]
+    out.crossing_time = float(ts[0] + tc)
+    out.crossing = _arc_pos(prm, np.array([tc]))[0, 1:3]
+    out.launch_velocity = prm[3:6].copy()
+    out.feasible = True
+    return out
+
+
+# ---------------------------------------------------------------------------
+# tracker model (used by the emulated cell and by tests)
+# ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class TrackerModel:
+    """A passive marker tracker like the OptiTrack V120:Trio, applied to a true ball path.
+
+    Parameters
+    ----------
+    rate_hz : float
+        Frame rate (the V120:Trio runs at 120 Hz).
+    jitter : float
+        Standard deviation (m) of independent Gaussian noise per axis and frame.
+    dropout : float
+        Probability that a frame is dropped (reported as NaN).
+    misid : float
+        Probability that a frame starts a misidentification: the dot pattern is
+        matched wrongly and the ball is reported ``misid_jump`` metres away.
+    misid_jump : float
+        Size of a misidentification offset (about one ball diameter).
+    misid_frames : int
+        A misidentification lasts 1 to this many consecutive frames.
+    """
+
+    rate_hz: float = 120.0
+    jitter: float = 0.002
+    dropout: float = 0.03
+    misid: float = 0.03
+    misid_jump: float = 0.22
+    misid_frames: int = 3
+
+    def to_dict(self) -> dict[str, float]:
+        return {"rate_hz": self.rate_hz, "jitter": self.jitter, "dropout": self.dropout,
+                "misid": self.misid, "misid_jump": self.misid_jump, "misid_frames": self.misid_frames}
+
+
+#: a noise-free tracker (same frame rate, exact positions)
+EXACT_TRACKER = TrackerModel(jitter=0.0, dropout=0.0, misid=0.0)
+
+
+def simulate_frames(ball_t, ball_pos, model: TrackerModel, rng: np.random.Generator | None,
+                    *, t_end: float | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample a true ball path as the tracker would report it.
+
+    Parameters
+    ----------
+    ball_t, ball_pos : array_like
+        True ball path (times, (n, 3) positions), at any rate at least the
+        tracker's; positions between samples are interpolated linearly.
+    model : TrackerModel
+    rng : numpy.random.Generator or None
+        Noise source; ``None`` gives exact frames (no jitter, drops or misidentifications)
+        at a zero phase.
+    t_end : float, optional
+        Last frame time (default: the end of ``ball_t``).
+
+    Returns
+    -------
+    t : ndarray, shape (m,)
+    pos : ndarray, shape (m, 3)
+        Reported positions, NaN rows for dropped frames.
+    misid : ndarray of bool, shape (m,)
+        True where a frame is misidentified (ground truth for tests).
+    """
+    bt = np.asarray(ball_t, float)
+    bp = np.asarray(ball_pos, float).reshape(-1, 3)
+    t_end = float(bt[-1]) if t_end is None else t_end
+    dt = 1.0 / model.rate_hz
+    phase = 0.0 if rng is None else float(rng.uniform(0, dt))
+    ft = np.arange(bt[0] + phase, t_end + 1e-12, dt)
+    fp = np.column_stack([np.interp(ft, bt, bp[:, k]) for k in range(3)])
+    mis = np.zeros(len(ft), bool)
+    if rng is None:
+        return ft, fp, mis
+    fp = fp + rng.normal(0.0, model.jitter, size=fp.shape) if model.jitter > 0 else fp
+    starts = rng.random(len(ft)) < model.misid
+    lengths = rng.integers(1, model.misid_frames + 1, size=len(ft))
+    dirs = rng.normal(size=(len(ft), 3))
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    for i in np.nonzero(starts)[0]:
+        j = min(i + lengths[i], len(ft))
+        fp[i:j] += model.misid_jump * dirs[i]
+        mis[i:j] = True
+    drop = rng.random(len(ft)) < model.dropout
+    fp[drop] = np.nan
+    return ft, fp, mis
