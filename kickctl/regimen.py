@@ -282,7 +282,7 @@ def _mark(file: str, mark) -> Source:
     return Source(file, mark.line + 1, mark.column + 1)
 
 
-def _convert(node: yaml.Node, file: str, loader: _Loader) -> _Node:
+def _convert(node: yaml.Node, file: str, loader: _Loader, path: tuple = ()) -> _Node:
     src = _mark(file, node.start_mark)
     if isinstance(node, yaml.MappingNode):
         out: dict[str, _Node] = {}
@@ -293,14 +293,14 @@ def _convert(node: yaml.Node, file: str, loader: _Loader) -> _Node:
             if not isinstance(key, str):
                 key = str(key)
             if key in out:
-                raise RegimenError([RegimenIssue(_mark(file, knode.start_mark), (key,),
+                raise RegimenError([RegimenIssue(_mark(file, knode.start_mark), path + (key,),
                                                  f"duplicate key (first given at line {out[key].key_source.line})")])
-            child = _convert(vnode, file, loader)
+            child = _convert(vnode, file, loader, path + (key,))
             child.key_source = _mark(file, knode.start_mark)
             out[key] = child
         return _Node(out, src)
     if isinstance(node, yaml.SequenceNode):
-        return _Node([_convert(v, file, loader) for v in node.value], src)
+        return _Node([_convert(v, file, loader, path + (j,)) for j, v in enumerate(node.value)], src)
     return _Node(loader.construct_object(node), src)
 
 
@@ -719,6 +719,9 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                                            f"({diag:.3g} {units[0]}), else every kick succeeds (got {st.tolerance:g})")
         demos = st.demonstrations if st.demonstrations is not None else (reg.demonstrations if si == 0 else None)
         dpath = base + ("demonstrations",) if st.demonstrations is not None else ("demonstrations",)
+        if si > 0 and isinstance(demos, BackendDemos):
+            add(dpath + ("source",), "the backend's demonstrations are absolute kicks; a later stage learns "
+                                     "corrections, so give it {perturb: N, scale: S} or an explicit list")
         if isinstance(demos, list):
             for j, d in enumerate(demos):
                 if len(d.x0) != len(x0_names):

@@ -1,0 +1,9 @@
+task: stand
+stages:
+  - name: goal
+    xf: [y, z]
+    conditions: {y: [-0.9, 0.9], z: [0.1, 0.9]}
+    tolerance: 0.05
+  - name: goal
+    xf: [y]
+    tolerance: 0.02

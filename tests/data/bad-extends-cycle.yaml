@@ -1,0 +1,2 @@
+extends: bad-extends-cycle.yaml
+budget: 200

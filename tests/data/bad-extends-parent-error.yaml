@@ -1,0 +1,2 @@
+extends: bad-parent.yaml
+budget: 200

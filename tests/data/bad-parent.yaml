@@ -1,0 +1,8 @@
+task: stand
+budget: 300
+stages:
+  - name: goal
+    xf: [y, z]
+    conditions: {y: [-0.9, 0.9], z: [0.1, 0.9]}
+    tolerance: 0.05
+    prowess: 0

@@ -1,0 +1,6 @@
+task: stand
+stages:
+  - name: goal
+    xf: [y, z]
+    conditions: {y: [-0.9, 0.9], z: [0.1, 0.9]}
+    tolerance: 5.0
