@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import numpy as np
@@ -10,8 +11,8 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import minimize
 
-from kickctl.backends import make_backend
-from kickctl.backends.analytic import AnalyticBackend, drag_constant, fly_to_plane
+from kickctl.backends import TrialOutcome, make_backend
+from kickctl.backends.analytic import DEMO_LAUNCH_VELOCITY, AnalyticBackend, drag_constant, fly_to_plane
 from kickctl.tasks import ROLLING, STAND
 
 G = 9.81
@@ -456,6 +457,9 @@ def test_rolling_demonstrations_share_one_launch_velocity(rolling):
     v = np.array([o.launch_velocity for o in outs])
     spread = np.linalg.norm(v - v.mean(axis=0), axis=1).max()
     assert spread < 0.02 * np.linalg.norm(v.mean(axis=0))
+    # ... and it is the documented one, which a regimen's stage 1 can target exactly
+    np.testing.assert_allclose(v, np.tile(DEMO_LAUNCH_VELOCITY, (len(demos), 1)), atol=1e-6)
+    assert rolling.describe()["demo_launch_velocity"] == list(DEMO_LAUNCH_VELOCITY)
     # toward the goal centre
     centre = np.array([0.0, ROLLING.goal.height / 2])
     assert all(np.linalg.norm(o.crossing - centre) < 0.3 for o in outs)
@@ -536,6 +540,16 @@ def test_record_holds_the_ball_trajectory_to_the_crossing(task, x0, h):
                                    atol=1e-12)
         speed = np.linalg.norm(step, axis=1) / np.diff(t[before])
         assert np.all(np.diff(speed) < 0) and speed[-1] > s  # decelerating toward the spot
-    # the record is JSON-ready
-    rec = o.to_record()
+    # the record is JSON-ready and reads back
+    rec = json.loads(json.dumps(o.to_record(), allow_nan=False))
     assert len(rec["info"]["ball_pos"]) == len(t)
+    back = TrialOutcome.from_record(rec)
+    assert back.crossing.tobytes() == o.crossing.tobytes() and back.in_goal == o.in_goal
+
+
+def test_infeasible_outcomes_serialise_without_nan(rolling):
+    for h in ((0.04, 11.0, -0.12, 0.3), (1.0, 11.0, -0.12, 0.3)):
+        o = rolling.trial((4.0, 0.0), h)
+        assert not o.feasible
+        rec = json.loads(json.dumps(o.to_record(), allow_nan=False))
+        assert rec["crossing"] == [None, None] and rec["reason"] in ("missed", "out_of_range")

@@ -69,7 +69,7 @@ else pushes sideways), so the lateral crossing is exact, and the rest is a
 integrated with 8 classical Runge-Kutta steps from the contact point to the goal
 plane, so the crossing is at the last node (no interpolation). Against a
 tolerance-1e-10 time-domain integration (``scipy.integrate.solve_ivp``) the
-crossing agrees to better than 0.1 mm. Drag-free (``drag_coefficient=0``) the
+crossing agrees to a few micrometres (0.1 mm is asserted in the tests). Drag-free (``drag_coefficient=0``) the
 integration is exact: the flight is a parabola, which RK4 integrates exactly.
 
 **Bounce.** None. A ball whose centre comes down to ``z = r`` before the goal
@@ -87,9 +87,10 @@ error). With ``outlier_rate`` > 0 the reported crossing is, with that
 probability, displaced by one ball diameter in a random direction (the paper's
 motion-capture misidentifications). ``in_goal`` judges the reported crossing.
 
-Speed: about 170,000 ``trial()`` calls per second on one core of the 2-core
-development machine (``python -m timeit`` style median over 20,000 calls of
-a feasible rolling kick; see :func:`_measure_rate`).
+Speed (measured by hand with :func:`_measure_rate`, median of 5 x 20,000 calls
+of the nominal rolling kick, on one core of the shared 2-core development
+machine): about 59,000 ``trial()`` calls per second noise-free (stand: 60,000),
+47,000 with noise drawn from an rng, 39,000 with ``record=True``.
 """
 
 from __future__ import annotations
@@ -103,12 +104,15 @@ import numpy as np
 from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
 from kickctl.tasks import Component, Task
 
-__all__ = ["AnalyticBackend", "KickConstants", "fly_to_plane", "drag_constant"]
+__all__ = ["AnalyticBackend", "KickConstants", "fly_to_plane", "drag_constant", "DEMO_LAUNCH_VELOCITY"]
 
 GRAVITY = 9.81
 AIR_DENSITY = 1.2
 #: RK4 steps of the flight, from the contact point to the goal plane
 FLIGHT_STEPS = 8
+#: rolling task: the launch velocity (m/s) shared by the demonstrations (stage 1 of the paper);
+#: it crosses the goal plane about 2 cm above the goal centre
+DEMO_LAUNCH_VELOCITY = (16.0, 0.0, 5.0)
 
 
 @dataclass(frozen=True)
@@ -320,7 +324,6 @@ class AnalyticBackend(Backend):
         self._lo = tuple(float(v) for v in self._h.low)
         self._hi = tuple(float(v) for v in self._h.high)
         self._nx0 = len(task.x0)
-        self._demo_v = None
 
     # -- protocol ----------------------------------------------------------
     @property
@@ -502,16 +505,15 @@ class AnalyticBackend(Backend):
 
     # -- demonstrations --------------------------------------------------------
     def demo_launch_velocity(self) -> tuple[float, float, float]:
-        """The rolling demonstrations' common launch velocity (m/s): the nominal
-        kick of a 2.5 m/s ball at angle 0, aimed by Newton at the goal centre."""
+        """The rolling demonstrations' common launch velocity (m/s).
+
+        :data:`DEMO_LAUNCH_VELOCITY`, a round vector that sends the ball close
+        to the goal centre, so a regimen's stage-1 target can be written down
+        exactly (``vx: 16.0, vy: 0.0, vz: 5.0``).
+        """
         if not self._rolling:
             raise ValueError("only the rolling task has a common demonstration launch velocity")
-        if self._demo_v is not None:
-            return self._demo_v
-        h = self._solve((2.5, 0.0), self._h.nominal, target=("crossing", (0.0, self.task.goal.height / 2)),
-                        free=(2, 3))
-        self._demo_v = tuple(self._kick([2.5, 0.0], list(h), False)[1])
-        return self._demo_v
+        return DEMO_LAUNCH_VELOCITY
 
     def demonstrations(self) -> list[Demonstration]:
         """Working kicks: rolling, five speeds over [1, 4] m/s at angle 0, all
