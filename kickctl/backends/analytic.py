@@ -8,6 +8,32 @@ research runs of hundreds of episodes; the PyBullet backend is the main world.
 Frames are the tasks' frames: ``x`` toward the goal, ``z`` up, ``y`` left, the
 kick spot at the origin of the ground plane.
 
+Trajectory parameters ``h``
+---------------------------
+============  =====  ================  ============================================
+task          unit   range             meaning
+============  =====  ================  ============================================
+rolling       s      [-0.02, 0.04]     ``timing``: foot's arrival at the kick spot
+                                       minus the ball's (late > 0); ~0.011 centres
+                                       the hit
+both          m/s    [6, 16] / [3.5,7] ``swing_speed`` of the sweet spot
+both          rad    [-0.8, 0.8] /     ``yaw``: swing direction from +x toward +y
+                     [-0.5, 0.5]
+both          rad    [-0.1, 0.6] /     ``loft``: swing direction's elevation
+                     [-0.1, 0.7]
+stand         m      [-0.1, 0.1]       ``impact_height`` of the sweet spot above the
+                                       ball's centre (below lofts, beyond ~0.085
+                                       misses)
+============  =====  ================  ============================================
+
+Rolling ``h = (timing, swing_speed, yaw, loft)``, nominal
+``(0.011, 11, -0.12, 0.30)``; stand ``h = (impact_height, swing_speed, yaw,
+loft)``, nominal ``(0, 5.5, 0, 0.33)``. Both nominals put the ball within a few
+cm of the goal centre (rolling: at speed 2.5 m/s, angle 0). Over the whole
+rolling condition space every corner of the goal is reachable; 75-100% of the h
+box hits the ball (the timing window narrows as the ball gets faster). An x0
+outside the task's declared ranges is simulated as given.
+
 The model
 ---------
 **Foot.** The foot's striking face is a spherical cap of radius ``R_f``
