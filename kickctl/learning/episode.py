@@ -1,0 +1,469 @@
+"""One training episode: demonstrations, then the stages in order, each until it shows prowess.
+
+:func:`train_episode` is the whole learning programme of a regimen on one
+backend, from an empty memory, driven by one seed. It calls ``on_trial`` with
+a JSON-ready record after every executed trial (the run layer appends it to
+``trials.jsonl``), and can *replay* a log: records passed as ``replay`` are
+served instead of running the backend, after checking that the episode, re-derived
+from the same seed, asks for exactly the logged trial. A resumed run is
+therefore identical to an uninterrupted one.
+
+Per stage (see docs/algorithm.md): run the stage's demonstrations; then draw a
+fresh goal from the stage's conditions and attempt it once with the current
+model (a "goal" trial). A success extends the streak of first-attempt
+successes; ``prowess`` of them in a row and the stage is learned and frozen.
+A failure resets the streak and the stage practises at that goal with its
+strategy (zero-beat, stochastic or directed-random) until it succeeds or a
+budget runs out, then draws the next goal.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable, Sequence
+
+import numpy as np
+
+from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
+from kickctl.learning.loops import STRATEGIES, TrialResult
+from kickctl.learning.stages import StagePlan, StageStack, make_plans
+from kickctl.regimen import BackendDemos, ExplicitDemo, PerturbDemos, Regimen
+from kickctl.tasks import Task, get_task
+
+__all__ = ["train_episode", "EpisodeResult", "TrainedModel", "evaluate_model",
+           "plan_demonstrations", "ResumeMismatch", "evaluation_conditions"]
+
+
+class ResumeMismatch(RuntimeError):
+    """A logged trial is not the one the re-derived episode would run."""
+
+
+def _floats(a) -> list[float | None]:
+    return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float).ravel()]
+
+
+def _array(values) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+def _compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
+    """The outcome as a record, without large arrays (trajectories stay out of the log)."""
+    rec = outcome.to_record()
+    rec["info"] = {k: v for k, v in rec["info"].items()
+                   if not isinstance(v, list) or len(v) <= 16}
+    return rec
+
+
+# ---------------------------------------------------------------------------
+# demonstrations
+# ---------------------------------------------------------------------------
+
+def _demo_spec(regimen: Regimen, i: int, h_dim: int):
+    spec = regimen.stages[i].demonstrations
+    if spec is None and i == 0:
+        spec = regimen.demonstrations
+    if spec is None:
+        spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=h_dim + 1, scale=0.03)
+    return spec
+
+
+def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: ParameterSpace,
+                 rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
+    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0."""
+    spec = _demo_spec(regimen, plan.index, h_space.dim)
+    out = []
+    if isinstance(spec, BackendDemos):
+        demos = backend.demonstrations()
+        if spec.count is not None:
+            demos = demos[: spec.count]
+        if plan.index > 0:
+            raise ValueError(f"stage {plan.name!r}: backend demonstrations give absolute kicks; "
+                             "a later stage needs 'perturb' demonstrations or an explicit list")
+        for d in demos:
+            out.append((np.array(d.x0, float), plan.default_target(), np.array(d.h, float), d.note or "backend"))
+    elif isinstance(spec, PerturbDemos):
+        span = h_space.high - h_space.low
+        if isinstance(spec.scale, dict):
+            std = np.array([spec.scale.get(n, 0.0) for n in h_space.names], float)
+        else:
+            std = spec.scale * span
+        centre = np.array(h_space.nominal, float) if plan.index == 0 else np.zeros(h_space.dim)
+        for j in range(spec.perturb):
+            x0, xf = plan.draw_goal(rng)
+            h = centre if j == 0 else centre + std * rng.standard_normal(h_space.dim)
+            out.append((x0, xf, h, "nominal" if j == 0 else f"perturbation {j}"))
+    else:  # explicit list
+        for d in spec:
+            out.append((np.array(d.x0, float), plan.default_target(), np.array(d.h, float), "explicit"))
+    return out
+
+
+def plan_demonstrations(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence):
+    """Every (stage index, x0, absolute h) the episode's demonstrations would send.
+
+    Absolute h of a later stage's demonstration is its correction on top of the
+    nominal kick (the earlier stages are not learned yet when planning), so this
+    is what a dry run can check against a safety envelope.
+    """
+    task = get_task(regimen.task)
+    h_space = backend.h_space
+    plans = make_plans(regimen, task)
+    learn_ss, _ = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
+    rng = np.random.default_rng(learn_ss)
+    out = []
+    nominal = np.array(h_space.nominal, float)
+    for plan in plans:
+        for x0, _xf, h, _note in _stage_demos(regimen, plan, backend, h_space, rng):
+            out.append((plan.index, x0, h if plan.index == 0 else nominal + h))
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the trained model
+# ---------------------------------------------------------------------------
+
+class TrainedModel:
+    """The frozen stack of stage learners: maps (x0, wanted xf) to h."""
+
+    def __init__(self, regimen: Regimen, task: Task, h_space: ParameterSpace,
+                 stack: StageStack | None = None):
+        self.regimen, self.task, self.h_space = regimen, task, h_space
+        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space.dim)
+
+    @property
+    def plans(self) -> list[StagePlan]:
+        return self.stack.plans
+
+    @classmethod
+    def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
+                     records: Iterable[dict]) -> "TrainedModel":
+        """Rebuild the memories from a trial log (``eval`` records are ignored)."""
+        model = cls(regimen, task, h_space)
+        for rec in records:
+            if rec.get("kind") == "eval" or not rec.get("feasible"):
+                continue
+            i = int(rec["stage"])
+            plan = model.stack.plans[i]
+            u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
+            model.stack.memories[i].add(u, _array(rec["h_stage"]), trial=int(rec["trial"]),
+                                        kind=rec["kind"], stage=i)
+        return model
+
+    def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
+        """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
+        xf = self.plans[-1].default_target()
+        if isinstance(target, dict):
+            for name, v in target.items():
+                xf[self.task.xf_names.index(name)] = float(v)
+        else:
+            t = np.asarray(target, float)
+            xf = np.where(np.isfinite(t), t, xf)
+        return xf
+
+    def predict(self, x0, target) -> np.ndarray:
+        """Trajectory parameters for initial conditions ``x0`` and a wanted outcome.
+
+        ``target`` maps xf component names to wanted values (e.g. ``{"y": 0.5, "z": 1.2}``), or is
+        a full xf vector with NaN for components left to the stages' conditions.
+        """
+        xf = self.full_target(target)
+        n = len(self.plans)
+        h = self.stack.base(n, np.asarray(x0, float), xf)
+        return self.h_space.clip(h)
+
+
+# ---------------------------------------------------------------------------
+# the episode
+# ---------------------------------------------------------------------------
+
+@dataclass
+class EpisodeResult:
+    status: str  # "completed" | "not_converged" | "interrupted"
+    converged: bool
+    trials_total: int
+    trials_by_stage: dict[str, int]
+    demonstrations: int
+    stages: list[dict]
+    wall_time: float
+    model: TrainedModel
+    demonstrations_by_stage: dict[str, int] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "converged": self.converged,
+            "trials_total": self.trials_total,
+            "trials_by_stage": self.trials_by_stage,
+            "demonstrations": self.demonstrations,
+            "demonstrations_by_stage": self.demonstrations_by_stage,
+            "stages": self.stages,
+            "wall_time": self.wall_time,
+        }
+
+
+class _Interrupted(Exception):
+    pass
+
+
+class _Episode:
+    """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
+
+    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop):
+        self.regimen, self.backend = regimen, backend
+        self.task = get_task(regimen.task)
+        if backend.task.name != self.task.name:
+            raise ValueError(f"backend is set up for task {backend.task.name!r}, regimen wants {self.task.name!r}")
+        self.h_space = backend.h_space
+        self.stack = StageStack(make_plans(regimen, self.task), self.h_space.dim)
+        learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
+        self.rng = np.random.default_rng(learn_ss)
+        self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
+        self.on_trial, self.progress, self.should_stop = on_trial, progress, should_stop
+        self.replay = list(replay)
+        self.n = 0  # trials executed in the episode
+        self.stage_trials = 0
+        self.plan: StagePlan | None = None
+        self.goal = 0
+        self.last_error = math.nan
+
+    # -- Practice protocol -------------------------------------------------
+    def predict(self, x0, xf) -> np.ndarray:
+        return self.stack.stage_output(self.plan.index, x0, xf)[0]
+
+    def nearest(self, u) -> np.ndarray:
+        mem = self.stack.memories[self.plan.index]
+        _, rows = mem.nearest(u, 1)
+        return mem.inputs[rows[0]].copy()
+
+    def stop_reason(self) -> str | None:
+        if self.n >= self.regimen.budget:
+            return f"episode budget of {self.regimen.budget} trials spent"
+        if self.stage_trials >= self.plan.spec.stage_budget:
+            return f"stage budget of {self.plan.spec.stage_budget} trials spent"
+        if self.should_stop is not None and self.n >= len(self.replay) and self.should_stop():
+            raise _Interrupted()
+        return None
+
+    def trial(self, kind, x0, xf, h_stage, walk=None) -> TrialResult:
+        plan = self.plan
+        x0 = np.asarray(x0, float)
+        xf = np.asarray(xf, float)
+        base = self.stack.base(plan.index, x0, xf)
+        h = self.h_space.clip(base + np.asarray(h_stage, float))
+        h_stage = h - base  # what was actually executed on top of the frozen stages
+        noise_seed = self.noise_words + [self.n]
+        if self.n < len(self.replay):
+            rec = self.replay[self.n]
+            if (rec.get("trial") != self.n or rec.get("stage") != plan.index
+                    or _array(rec["x0"]).tolist() != x0.tolist() or _array(rec["h"]).tolist() != h.tolist()):
+                raise ResumeMismatch(
+                    f"logged trial {self.n} (stage {rec.get('stage')}, h={rec.get('h')}) is not the trial "
+                    f"the episode re-derives from its seed (stage {plan.index}, h={h.tolist()}); "
+                    "the log belongs to another regimen, seed or version")
+            outcome = TrialOutcome.from_record(rec["outcome"])
+        else:
+            if self.should_stop is not None and self.should_stop():
+                raise _Interrupted()
+            outcome = self.backend.trial(x0, h, np.random.default_rng(noise_seed))
+        xf_got = outcome.xf
+        feasible = bool(outcome.feasible) and bool(np.all(np.isfinite(xf_got[plan.xf_idx])))
+        error = plan.error(xf_got, xf) if feasible else math.inf
+        success = feasible and error < plan.spec.tolerance
+        u = plan.input_of(x0, xf_got) if feasible else None
+        if feasible:
+            self.stack.memories[plan.index].add(u, h_stage, trial=self.n, kind=kind, stage=plan.index)
+        record = {
+            "trial": self.n, "stage": plan.index, "stage_name": plan.name, "kind": kind, "goal": self.goal,
+            "x0": _floats(x0), "xf_target": _floats(xf), "h": _floats(h), "h_stage": _floats(h_stage),
+            "xf": _floats(xf_got), "error": error if feasible else None, "success": bool(success),
+            "feasible": feasible, "reason": outcome.reason if not feasible else None,
+            "walk": walk, "noise_seed": noise_seed, "outcome": _compact_outcome(outcome),
+        }
+        replayed = self.n < len(self.replay)
+        self.n += 1
+        self.stage_trials += 1
+        self.last_error = error
+        if not replayed and self.on_trial is not None:
+            self.on_trial(record)
+        if self.progress is not None:
+            self.progress({"stage": plan.index, "stage_name": plan.name, "trials": self.n,
+                           "stage_trials": self.stage_trials, "error": record["error"], "kind": kind,
+                           "success": success, "replayed": replayed})
+        return TrialResult(feasible, error, success, u, h_stage)
+
+    # -- stages ------------------------------------------------------------
+    def run_stage(self, plan: StagePlan) -> dict:
+        self.plan, self.stage_trials, self.goal = plan, 0, 0
+        spec = plan.spec
+        info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
+                "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
+        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng):
+            if (why := self.stop_reason()) is not None:
+                info.update(status="not_converged", reason=why)
+                break
+            self.trial("demo", x0, xf, h, walk={"note": note})
+            info["demonstrations"] += 1
+        if len(self.stack.memories[plan.index]) == 0:
+            info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
+        loop = STRATEGIES[spec.strategy]
+        streak = 0
+        while info["status"] == "learned" and streak < spec.prowess:
+            if (why := self.stop_reason()) is not None:
+                info.update(status="not_converged", reason=why)
+                break
+            self.goal += 1
+            info["goals"] += 1
+            x0, xf = plan.draw_goal(self.rng)
+            first = self.trial("goal", x0, xf, self.predict(x0, xf), walk=None)
+            if first.success:
+                streak += 1
+                info["first_try_successes"] += 1
+                continue
+            streak = 0
+            budget = spec.goal_budget
+            res = loop(self, x0, xf, budget=budget, first=first)
+            if res.status == "limit_cycle":
+                info["limit_cycles"] += 1
+            if res.status == "stopped":
+                info.update(status="not_converged", reason=res.reason)
+            elif not res.success:
+                info["goals_failed"] += 1
+        info["trials"] = self.stage_trials
+        return info
+
+
+def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,
+                  on_trial: Callable[[dict], None] | None = None, replay: Sequence[dict] = (),
+                  progress: Callable[[dict], None] | None = None,
+                  should_stop: Callable[[], bool] | None = None) -> EpisodeResult:
+    """Train one episode of ``regimen`` on ``backend`` from an empty memory.
+
+    Parameters
+    ----------
+    regimen : Regimen
+    backend : Backend
+        Set up for the regimen's task.
+    seed : numpy.random.SeedSequence
+        Drives every decision of the episode (goals, practice draws, perturbations)
+        and the per-trial measurement-noise generators.
+    on_trial : callable, optional
+        Called with each new trial's record (not for replayed ones).
+    replay : sequence of dict
+        Records of a previous, interrupted execution of the same episode.
+    progress : callable, optional
+        Called after every trial with a small dict for display.
+    should_stop : callable, optional
+        Polled before every new trial; True interrupts the episode.
+    """
+    t0 = time.perf_counter()
+    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop)
+    stages: list[dict] = []
+    status = "completed"
+    try:
+        for plan in ep.stack.plans:
+            info = ep.run_stage(plan)
+            stages.append(info)
+            if info["status"] != "learned":
+                status = "not_converged"
+                if ep.n >= regimen.budget:
+                    break
+    except _Interrupted:
+        status = "interrupted"
+        if ep.plan is not None and (not stages or stages[-1]["name"] != ep.plan.name):
+            stages.append({"name": ep.plan.name, "status": "interrupted", "trials": ep.stage_trials})
+    converged = status == "completed" and all(s["status"] == "learned" for s in stages)
+    return EpisodeResult(
+        status=status, converged=converged, trials_total=ep.n,
+        trials_by_stage={s["name"]: s["trials"] for s in stages},
+        demonstrations=sum(s.get("demonstrations", 0) for s in stages),
+        demonstrations_by_stage={s["name"]: s.get("demonstrations", 0) for s in stages},
+        stages=stages, wall_time=time.perf_counter() - t0,
+        model=TrainedModel(regimen, ep.task, ep.h_space, ep.stack))
+
+
+# ---------------------------------------------------------------------------
+# evaluation
+# ---------------------------------------------------------------------------
+
+def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: float = 0.0,
+                          points: Sequence[Sequence[float]] = ()) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Test conditions: (x0, wanted crossing (y, z)) over the full ranges and the goal mouth.
+
+    ``random``: uniform draws. ``grid``: goal points on a near-square grid over
+    the mouth, initial conditions on a stratified grid (a seeded permutation per
+    component). ``points``: the given (y, z), each with drawn x0.
+    """
+    rng = np.random.default_rng(seed)
+    ylo, yhi = -task.goal.width / 2 + margin, task.goal.width / 2 - margin
+    zlo, zhi = margin, task.goal.height - margin
+    x0lo = np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])
+    if mode == "points":
+        goals = np.asarray(points, float).reshape(-1, 2)
+        x0s = rng.uniform(x0lo[0], x0lo[1], size=(len(goals), len(task.x0)))
+    elif mode == "grid":
+        ny = max(1, round(math.sqrt(n * (yhi - ylo) / max(zhi - zlo, 1e-9))))
+        nz = max(1, math.ceil(n / ny))
+        ys = np.linspace(ylo, yhi, ny) if ny > 1 else np.array([0.5 * (ylo + yhi)])
+        zs = np.linspace(zlo, zhi, nz) if nz > 1 else np.array([0.5 * (zlo + zhi)])
+        goals = np.array([(y, z) for z in zs for y in ys])[:n]
+        m = len(goals)
+        strata = (np.arange(m) + 0.5) / m
+        x0s = np.column_stack([x0lo[0][j] + (x0lo[1][j] - x0lo[0][j]) * rng.permutation(strata)
+                               for j in range(len(task.x0))]) if task.x0 else np.zeros((m, 0))
+    else:
+        goals = np.column_stack([rng.uniform(ylo, yhi, n), rng.uniform(zlo, zhi, n)])
+        x0s = rng.uniform(x0lo[0], x0lo[1], size=(n, len(task.x0)))
+    return [(x0s[i], goals[i]) for i in range(len(goals))]
+
+
+def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | None = None,
+                   mode: str | None = None, seed: int | None = None, tolerance: float | None = None,
+                   on_trial: Callable[[dict], None] | None = None) -> dict[str, Any]:
+    """Kick with the frozen model over the full range of conditions and goal points.
+
+    Infeasible kicks are failures: they count in ``n`` and in the success
+    rate, and their error is the distance from the goal point to the farthest
+    corner of the goal mouth (a miss is at least as bad as the worst in-goal
+    error), reported separately as ``n_infeasible``.
+    """
+    ev = model.regimen.evaluation
+    n = conditions or ev.conditions
+    mode = mode or ev.mode
+    seed = ev.seed if seed is None else seed
+    tol = tolerance or ev.tolerance or model.regimen.stages[-1].tolerance
+    task = model.task
+    iy, iz = task.xf_index(("y", "z"))
+    kicks = []
+    for i, (x0, goal) in enumerate(evaluation_conditions(task, n, mode, seed, ev.margin, ev.points)):
+        target = {"y": float(goal[0]), "z": float(goal[1])}
+        h = model.predict(x0, target)
+        noise_seed = [int(seed), i]
+        out = backend.trial(x0, h, np.random.default_rng(noise_seed))
+        crossing = out.xf[[iy, iz]]
+        feasible = bool(out.feasible) and bool(np.all(np.isfinite(crossing)))
+        if feasible:
+            err = float(np.hypot(*(crossing - goal)))
+        else:
+            corners = np.array([(sy * task.goal.width / 2, z) for sy in (-1, 1) for z in (0, task.goal.height)])
+            err = float(np.max(np.hypot(corners[:, 0] - goal[0], corners[:, 1] - goal[1])))
+        rec = {"condition": i, "kind": "eval", "x0": _floats(x0), "target": _floats(goal),
+               "xf_target": _floats(model.full_target(target)), "h": _floats(h),
+               "xf": _floats(out.xf), "crossing": _floats(crossing), "error": err, "feasible": feasible,
+               "reason": out.reason if not feasible else None, "in_goal": bool(out.in_goal),
+               "success": bool(feasible and err < tol), "noise_seed": noise_seed}
+        kicks.append(rec)
+        if on_trial is not None:
+            on_trial(rec)
+    errs = np.array([k["error"] for k in kicks])
+    return {
+        "n": len(kicks), "mode": mode, "seed": seed, "tolerance": tol,
+        "mean_error": float(errs.mean()), "median_error": float(np.median(errs)),
+        "worst_error": float(errs.max()),
+        "mean_error_feasible": float(np.mean([k["error"] for k in kicks if k["feasible"]]))
+        if any(k["feasible"] for k in kicks) else None,
+        "success_rate": float(np.mean([k["success"] for k in kicks])),
+        "n_infeasible": int(sum(not k["feasible"] for k in kicks)),
+        "conditions": kicks,
+    }

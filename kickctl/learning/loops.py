@@ -1,0 +1,256 @@
+"""The three learning loops of the paper (section 2.2), each at one goal.
+
+A loop decides *what to try*; the :class:`Practice` context it is given
+executes a trial (base trajectory of the frozen stages + this stage's
+prediction, backend, logging, storing into memory) and answers the stage's
+learner queries. Every loop stops with a :class:`GoalResult`: success, or a
+non-convergence reason (the goal's budget spent, a limit cycle where the same
+trajectory repeats, or the stage/episode running out), never by running on.
+
+How the paper's pseudo-code maps onto this code, and where we chose, is
+written down in docs/algorithm.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from kickctl.learning.stages import StagePlan
+
+__all__ = ["TrialResult", "GoalResult", "Practice", "zero_beat", "stochastic", "directed_random",
+           "STRATEGIES", "LimitCycleDetector"]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """What a loop needs to know of an executed trial."""
+
+    feasible: bool
+    error: float  # stage metric, physical units; inf when infeasible
+    success: bool  # feasible and error < tolerance
+    u: np.ndarray | None  # achieved stage input (x0 projection, achieved xf projection); None if infeasible
+    h: np.ndarray  # the stage's part of h that was executed
+
+
+@dataclass
+class GoalResult:
+    """How learning at one goal ended."""
+
+    status: str  # "success" | "goal_budget" | "limit_cycle" | "stopped" (stage/episode budget, interrupt)
+    trials: int = 0
+    reason: str = ""
+    errors: list[float] = field(default_factory=list)
+
+    @property
+    def success(self) -> bool:
+        return self.status == "success"
+
+
+class Practice(Protocol):
+    """The context a loop runs in (implemented by the episode)."""
+
+    plan: StagePlan
+    rng: np.random.Generator
+
+    def predict(self, x0: np.ndarray, xf: np.ndarray) -> np.ndarray:
+        """This stage's estimate of its part of h for desired conditions."""
+
+    def trial(self, kind: str, x0: np.ndarray, xf: np.ndarray, h_stage: np.ndarray,
+              walk: dict | None = None) -> TrialResult:
+        """Execute, log and store one trial."""
+
+    def nearest(self, u: np.ndarray) -> np.ndarray:
+        """Input of the stored experience nearest to ``u`` (normalised distance)."""
+
+    def stop_reason(self) -> str | None:
+        """Why no further trial may run (stage or episode budget, interrupt), else None."""
+
+
+class LimitCycleDetector:
+    """Flags a trajectory that is executed again at the same target (the paper's limit cycles).
+
+    With an unchanged neighbourhood LWR returns the same h for the same query,
+    so a repeat means the memory stopped informing the prediction (for
+    instance, the last outcome fell outside the neighbourhood, or the kicks are
+    infeasible and are not stored).
+    """
+
+    def __init__(self, rtol: float = 1e-9):
+        self.rtol = rtol
+        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def repeats(self, target: np.ndarray, h: np.ndarray) -> bool:
+        for t, g in self.seen:
+            if np.allclose(t, target, rtol=0, atol=1e-12) and \
+                    np.linalg.norm(g - h) <= self.rtol * max(1.0, np.linalg.norm(h)):
+                return True
+        self.seen.append((np.array(target, float), np.array(h, float)))
+        return False
+
+
+def _target_key(plan: StagePlan, x0, xf) -> np.ndarray:
+    return plan.input_of(x0, xf)
+
+
+def zero_beat(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
+              first: TrialResult | None = None) -> GoalResult:
+    """Predict, try, store, until within tolerance (paper, eq. 8 and its loop).
+
+    ``first`` is the goal's already executed first attempt, counted as the
+    loop's first iteration.
+    """
+    res = GoalResult("goal_budget")
+    cycles = LimitCycleDetector()
+    key = _target_key(ctx.plan, x0, xf)
+    if first is not None:
+        res.trials, res.errors = 1, [first.error]
+        if first.success:
+            res.status = "success"
+            return res
+        cycles.repeats(key, first.h)
+    while res.trials < budget:
+        if (why := ctx.stop_reason()) is not None:
+            res.status, res.reason = "stopped", why
+            return res
+        h = ctx.predict(x0, xf)
+        if cycles.repeats(key, h):
+            res.status, res.reason = "limit_cycle", "the same trajectory was predicted again for the same goal"
+            return res
+        r = ctx.trial("practice", x0, xf, h)
+        res.trials += 1
+        res.errors.append(r.error)
+        if r.success:
+            res.status = "success"
+            return res
+    res.reason = f"{budget} trials at this goal without success"
+    return res
+
+
+def _draw(ctx: Practice, centre_u: np.ndarray) -> np.ndarray:
+    std = ctx.plan.noise_std()
+    return centre_u + std * ctx.rng.standard_normal(centre_u.size)
+
+
+def stochastic(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
+               first: TrialResult | None = None) -> GoalResult:
+    """Stochastic learning: practise at targets drawn around the goal.
+
+    Practice targets are ``x0^ ~ N(x0, eta)`` and ``xf^ ~ N(xf, mu)`` over the
+    stage's projection (standard deviations as fractions of each component's
+    range). A practice trial counts when its target lies within ``delta`` of
+    the goal (normalised units) and its outcome within ``tolerance`` of its
+    target; the loop ends after ``repeats`` (the paper's n) counted trials and
+    then demonstrates the goal itself: a success there ends the goal, a
+    failure starts another round.
+    """
+    plan = ctx.plan
+    res = GoalResult("goal_budget")
+    g = plan.input_of(x0, xf)
+    cycles = LimitCycleDetector()
+    if first is not None:
+        res.trials, res.errors = 1, [first.error]
+        if first.success:
+            res.status = "success"
+            return res
+        cycles.repeats(g, first.h)
+    counted = 0
+    while res.trials < budget:
+        if (why := ctx.stop_reason()) is not None:
+            res.status, res.reason = "stopped", why
+            return res
+        if counted >= plan.spec.repeats:
+            h = ctx.predict(x0, xf)
+            if cycles.repeats(g, h):
+                res.status, res.reason = "limit_cycle", "the same trajectory was predicted again for the goal"
+                return res
+            r = ctx.trial("goal", x0, xf, h, walk={"phase": "demonstrate", "counted": counted})
+            res.trials += 1
+            res.errors.append(r.error)
+            if r.success:
+                res.status = "success"
+                return res
+            counted = 0
+            continue
+        u = _draw(ctx, g)
+        tx0, txf = plan.with_input(x0, xf, u)
+        u = plan.input_of(tx0, txf)  # after clipping to the task ranges
+        near = plan.distance(u, g) < plan.delta
+        h = ctx.predict(tx0, txf)
+        r = ctx.trial("practice", tx0, txf, h, walk={"phase": "practice", "counted": counted,
+                                                     "near_goal": near})
+        res.trials += 1
+        res.errors.append(r.error)
+        if near and r.success:
+            counted += 1
+    res.reason = f"{budget} trials at this goal without success"
+    return res
+
+
+def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
+                    first: TrialResult | None = None) -> GoalResult:
+    """Directed random learning: a random walk from the nearest experience to the goal.
+
+    The walk starts at the stored experience nearest to the goal (eq. 9).
+    Practice targets are drawn around the walk point with eta and mu; when a
+    trial's outcome is acceptable (within ``tolerance`` of its target) and its
+    achieved conditions lie closer to the goal than the walk point, the walk
+    advances to them. Once the walk point is within ``delta`` of the goal, the
+    goal itself is attempted; success ends the loop (the walk reached the goal
+    and demonstrated it). After a failed attempt the walk must advance again
+    before the next one, so that a goal is not retried on unchanged knowledge.
+    """
+    plan = ctx.plan
+    res = GoalResult("goal_budget")
+    g = plan.input_of(x0, xf)
+    if first is not None:
+        res.trials, res.errors = 1, [first.error]
+        if first.success:
+            res.status = "success"
+            return res
+        # the failed first attempt is itself an experience; the walk starts from the nearest one
+    w = ctx.nearest(g)
+    d_w = plan.distance(w, g)
+    cycles = LimitCycleDetector()
+    if first is not None:
+        cycles.repeats(g, first.h)
+    steps = 0
+    while res.trials < budget:
+        if (why := ctx.stop_reason()) is not None:
+            res.status, res.reason = "stopped", why
+            return res
+        walk = {"point": w.tolist(), "distance": d_w, "steps": steps}
+        if d_w < plan.delta:
+            # Final approach: the walk stands within delta of the goal, so the
+            # goal's neighbourhood is known; attempt the goal itself, zero-beat
+            # style, as long as each failed attempt changes the prediction.
+            h = ctx.predict(x0, xf)
+            if not cycles.repeats(g, h):
+                r = ctx.trial("goal", x0, xf, h, walk={**walk, "phase": "attempt"})
+                res.trials += 1
+                res.errors.append(r.error)
+                if r.success:
+                    res.status = "success"
+                    return res
+                if r.feasible and plan.distance(r.u, g) < d_w:
+                    w, d_w = r.u, plan.distance(r.u, g)
+                continue
+            # the same trajectory again: the memory no longer informs it; explore around the goal
+        u = _draw(ctx, w)
+        tx0, txf = plan.with_input(x0, xf, u)
+        h = ctx.predict(tx0, txf)
+        r = ctx.trial("practice", tx0, txf, h, walk={**walk, "phase": "walk"})
+        res.trials += 1
+        res.errors.append(r.error)
+        if r.success:
+            d = plan.distance(r.u, g)
+            if d < d_w:
+                w, d_w = r.u, d
+                steps += 1
+    res.reason = f"{budget} trials at this goal; the walk got within {d_w:.3f} (normalised) of it"
+    return res
+
+
+STRATEGIES = {"zero-beat": zero_beat, "stochastic": stochastic, "directed-random": directed_random}

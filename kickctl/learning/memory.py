@@ -1,0 +1,146 @@
+"""The associative memory: an append-only store of experiences with a neighbour index.
+
+An experience is one executed trial as a stage's learner sees it: the input
+``u`` (the stage's projection of the initial conditions and of the *achieved*
+final conditions, in physical units) and the output ``h`` (the stage's part of
+the trajectory parameters). Every feasible trial is a true sample of the
+manifold of the paper (section 2.2), whether or not it hit its target, so every
+one is stored. Infeasible trials carry no ``xf`` and are not stored.
+
+Distances are taken in normalised units: each input component divided by its
+declared range (``scale``), see GUIDE.md section 2. The neighbour index grows
+with the memory (:class:`~kickctl.learning.index.GrowingIndex`), so a query
+stays fast at 100,000 entries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kickctl.learning.index import GrowingIndex
+from kickctl.learning.lwr import local_fit
+
+__all__ = ["Memory", "Experience"]
+
+
+@dataclass(frozen=True)
+class Experience:
+    """Bookkeeping that travels with an experience (not used by the regression)."""
+
+    trial: int
+    kind: str
+    stage: int
+
+
+class Memory:
+    """Append-only store of ``(u, h)`` experiences.
+
+    Parameters
+    ----------
+    scale : array_like, shape (d,)
+        Range of each input component (physical units); inputs are divided by it.
+    h_dim : int
+        Length of the output vector.
+    """
+
+    def __init__(self, scale, h_dim: int):
+        self.scale = np.asarray(scale, dtype=float).reshape(-1)
+        if np.any(self.scale <= 0) or not np.all(np.isfinite(self.scale)):
+            raise ValueError(f"input scales must be positive and finite (got {self.scale})")
+        self.h_dim = int(h_dim)
+        self._u: list[np.ndarray] = []
+        self._h: list[np.ndarray] = []
+        self._meta: list[Experience] = []
+        self._U = np.empty((0, self.dim))
+        self._H = np.empty((0, self.h_dim))
+        self._stale = False
+        self.duplicates = 0
+        self.index = GrowingIndex(self.dim)
+
+    @property
+    def dim(self) -> int:
+        return self.scale.size
+
+    def __len__(self) -> int:
+        return len(self._u)
+
+    def normalise(self, u) -> np.ndarray:
+        return np.asarray(u, dtype=float).reshape(-1) / self.scale
+
+    def add(self, u, h, *, trial: int = -1, kind: str = "", stage: int = 0) -> int:
+        """Store one experience; returns its row.
+
+        An exact repeat of a stored experience (same ``u``, same ``h``) is not
+        stored again (counted in ``duplicates``); its row is returned.
+        """
+        u = np.asarray(u, dtype=float).reshape(-1)
+        h = np.asarray(h, dtype=float).reshape(-1)
+        if u.size != self.dim or h.size != self.h_dim:
+            raise ValueError(f"experience has u of length {u.size} and h of length {h.size}; "
+                             f"the memory holds u of length {self.dim} and h of length {self.h_dim}")
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(h))):
+            raise ValueError("experiences must be finite (infeasible trials are not stored)")
+        if len(self._u):
+            dist, rows = self.index.query(u / self.scale, 1)
+            if dist[0] == 0.0 and np.array_equal(self._h[rows[0]], h):
+                # An exact repeat (a deterministic world gives the same outcome for the
+                # same h) carries no information; stored twice it would give
+                # leave-one-out residuals of zero and pull PRESS toward a
+                # neighbourhood of copies, freezing the prediction.
+                self.duplicates += 1
+                return int(rows[0])
+        self._u.append(u)
+        self._h.append(h)
+        self._meta.append(Experience(trial, kind, stage))
+        self.index.add(u / self.scale)
+        self._stale = True
+        return len(self._u) - 1
+
+    def _arrays(self):
+        if self._stale:
+            self._U = np.array(self._u).reshape(-1, self.dim)
+            self._H = np.array(self._h).reshape(-1, self.h_dim)
+            self._stale = False
+        return self._U, self._H
+
+    @property
+    def inputs(self) -> np.ndarray:
+        """All inputs, physical units, shape (n, d)."""
+        return self._arrays()[0]
+
+    @property
+    def outputs(self) -> np.ndarray:
+        """All outputs, shape (n, h_dim)."""
+        return self._arrays()[1]
+
+    def meta(self, row: int) -> Experience:
+        return self._meta[row]
+
+    def nearest(self, u, k: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        """The ``k`` nearest experiences to ``u``: (normalised distances, rows)."""
+        return self.index.query(self.normalise(u), k)
+
+    def predict(self, u, *, kernel="tricube", degree=1, neighbors="press",
+                min_neighbors=None, max_neighbors=40, ridge=0.0) -> tuple[np.ndarray, dict]:
+        """Locally weighted estimate of ``h`` at input ``u`` (physical units).
+
+        Returns ``(h, info)``; ``info`` is the learner's (``k``, ``press``,
+        ``fallback``, ...) with ``rows`` (memory rows of the neighbourhood used).
+        An empty memory raises ``ValueError``.
+        """
+        if len(self) == 0:
+            raise ValueError("cannot predict from an empty memory: it needs demonstrations first")
+        uq = self.normalise(u)
+        m = len(self) if max_neighbors is None else min(len(self), int(max_neighbors))
+        if neighbors != "press":
+            m = min(len(self), max(m, int(neighbors)))
+        dist, rows = self.index.query(uq, m)
+        U, H = self._arrays()
+        y, info = local_fit(U[rows] / self.scale, H[rows], dist, uq, kernel=kernel, degree=degree,
+                            neighbors=neighbors, min_neighbors=min_neighbors,
+                            max_neighbors=max_neighbors, ridge=ridge)
+        info = dict(info)
+        info["rows"] = rows[np.asarray(info["indices"], dtype=int)]
+        return y, info

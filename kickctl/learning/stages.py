@@ -1,0 +1,181 @@
+"""Projections and the additive stack of stages (the paper's transfer learning, section 3.1).
+
+A stage sees a projection of the conditions: some components of ``x0`` and some
+of ``xf`` (:class:`StagePlan`). Its learner maps that projection to its part
+of the trajectory parameters. The executed trajectory is the sum of every
+stage's output (:class:`StageStack`): the first stage gives absolute
+parameters, each later one a correction learned on top of the frozen earlier
+ones. While a stage learns, the components it does not see are drawn from
+their conditions (uniformly over a range), so it learns to average over them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from kickctl.learning.memory import Memory
+from kickctl.regimen import LearnerSpec, Regimen, StageSpec
+from kickctl.tasks import Task
+
+__all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans"]
+
+
+@dataclass(frozen=True)
+class Condition:
+    """How one component is set for a trial: fixed (low == high) or uniform on [low, high]."""
+
+    low: float
+    high: float
+
+    @property
+    def fixed(self) -> bool:
+        return self.low == self.high
+
+    @property
+    def centre(self) -> float:
+        return 0.5 * (self.low + self.high)
+
+    def draw(self, rng: np.random.Generator) -> float:
+        return self.low if self.fixed else float(rng.uniform(self.low, self.high))
+
+
+def _condition(task: Task, name: str, value) -> Condition:
+    c = task.component(name)
+    if value == "range":
+        return Condition(c.low, c.high)
+    if isinstance(value, (tuple, list)):
+        return Condition(float(value[0]), float(value[1]))
+    return Condition(float(value), float(value))
+
+
+def resolve_conditions(regimen: Regimen, task: Task) -> list[dict[str, Condition]]:
+    """Each stage's full condition map, after inheritance from earlier stages.
+
+    A component a stage does not mention keeps the previous stage's setting; an
+    x0 component nobody mentions is drawn over the task's range; a component a
+    stage sees but nobody set is drawn over the task's range too.
+    """
+    out: list[dict[str, Condition]] = []
+    current: dict[str, Condition] = {}
+    for spec in regimen.stages:
+        current = dict(current)
+        for name, value in spec.conditions.items():
+            current[name] = _condition(task, name, value)
+        for name in task.x0_names + tuple(spec.xf):
+            current.setdefault(name, _condition(task, name, "range"))
+        out.append(current)
+    return out
+
+
+@dataclass
+class StagePlan:
+    """What one stage sees and how its goals are drawn.
+
+    ``x0_idx`` / ``xf_idx`` index the stage's projection into the task's full
+    x0 / xf vectors. Inputs of the stage's learner are ``(x0[x0_idx], xf[xf_idx])``.
+    """
+
+    index: int
+    spec: StageSpec
+    task: Task
+    conditions: dict[str, Condition]
+    learner: LearnerSpec
+
+    def __post_init__(self):
+        self.x0_idx = np.array(self.task.x0_index(self.spec.x0), dtype=int)
+        self.xf_idx = np.array(self.task.xf_index(self.spec.xf), dtype=int)
+        x0s, xfs = self.task.x0_scale(), self.task.xf_scale()
+        self.scale = np.concatenate([x0s[self.x0_idx], xfs[self.xf_idx]])
+        lo = [self.task.component(n).low for n in self.spec.x0 + self.spec.xf]
+        hi = [self.task.component(n).high for n in self.spec.x0 + self.spec.xf]
+        self.input_low, self.input_high = np.array(lo, float), np.array(hi, float)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def n_x0(self) -> int:
+        return self.x0_idx.size
+
+    # -- goals -------------------------------------------------------------
+    def draw_goal(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """A fresh goal: full x0, and full xf target (NaN where not targeted)."""
+        x0 = np.array([self.conditions[n].draw(rng) for n in self.task.x0_names], dtype=float)
+        xf = np.array([self.conditions[n].draw(rng) if n in self.conditions else np.nan
+                       for n in self.task.xf_names], dtype=float)
+        return x0, xf
+
+    def default_target(self) -> np.ndarray:
+        """Full xf target from the conditions alone (interval centres), NaN where free."""
+        return np.array([self.conditions[n].centre if n in self.conditions else np.nan
+                         for n in self.task.xf_names], dtype=float)
+
+    # -- projections ---------------------------------------------------------
+    def input_of(self, x0, xf) -> np.ndarray:
+        """The stage learner's input for full vectors ``x0`` and ``xf``."""
+        return np.concatenate([np.asarray(x0, float)[self.x0_idx], np.asarray(xf, float)[self.xf_idx]])
+
+    def with_input(self, x0, xf, u) -> tuple[np.ndarray, np.ndarray]:
+        """Full vectors with the stage's projection replaced by ``u`` (clipped to the task ranges)."""
+        u = np.clip(np.asarray(u, float), self.input_low, self.input_high)
+        x0 = np.array(x0, float)
+        xf = np.array(xf, float)
+        x0[self.x0_idx] = u[: self.n_x0]
+        xf[self.xf_idx] = u[self.n_x0:]
+        return x0, xf
+
+    def noise_std(self) -> np.ndarray:
+        """Standard deviations (physical units) of practice draws around a point: eta for x0, mu for xf."""
+        return np.concatenate([np.full(self.n_x0, self.spec.eta), np.full(self.xf_idx.size, self.spec.mu)]) * self.scale
+
+    def distance(self, u, v) -> float:
+        """Distance between two stage inputs in normalised units."""
+        return float(np.linalg.norm((np.asarray(u, float) - np.asarray(v, float)) / self.scale))
+
+    def error(self, xf_achieved, xf_target) -> float:
+        """The stage's outcome error: Euclidean over its xf components, physical units."""
+        a = np.asarray(xf_achieved, float)[self.xf_idx]
+        t = np.asarray(xf_target, float)[self.xf_idx]
+        return float(np.linalg.norm(a - t))
+
+    @property
+    def delta(self) -> float:
+        s = self.spec
+        return s.delta if s.delta is not None else max(0.02, 2.0 * max(s.eta, s.mu))
+
+
+def make_plans(regimen: Regimen, task: Task) -> list[StagePlan]:
+    conds = resolve_conditions(regimen, task)
+    return [StagePlan(i, spec, task, conds[i], regimen.learner_for(spec))
+            for i, spec in enumerate(regimen.stages)]
+
+
+class StageStack:
+    """The additive stack: one memory per stage; the trajectory is the sum of stage outputs."""
+
+    def __init__(self, plans: list[StagePlan], h_dim: int):
+        self.plans = plans
+        self.h_dim = h_dim
+        self.memories = [Memory(p.scale, h_dim) for p in plans]
+
+    def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
+        """Stage ``i``'s prediction for desired conditions; zero correction while its memory is empty."""
+        mem, plan = self.memories[i], self.plans[i]
+        if len(mem) == 0:
+            if i == 0:
+                raise ValueError("the first stage has no experiences: it needs demonstrations")
+            return np.zeros(self.h_dim), {"k": 0, "fallback": "empty memory"}
+        L = plan.learner
+        return mem.predict(plan.input_of(x0, xf_target), kernel=L.kernel, degree=L.degree,
+                           neighbors=L.neighbors, min_neighbors=L.min_neighbors,
+                           max_neighbors=L.max_neighbors, ridge=L.ridge)
+
+    def base(self, upto: int, x0, xf_target) -> np.ndarray:
+        """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones)."""
+        h = np.zeros(self.h_dim)
+        for i in range(upto):
+            h += self.stage_output(i, x0, xf_target)[0]
+        return h
