@@ -6,7 +6,10 @@ GUI-less :class:`~kickctl.backends.pybullet.PyBulletBackend` serves only as the
 *trajectory generator* (``h -> (t, q)``) and as forward kinematics for the
 workspace check; every outcome comes from the cell. A trial:
 
-1. generate the joint trajectory at the cell's controller rate;
+1. generate the joint trajectory at the cell's controller rate, and prefix it
+   with an approach move (minimum jerk, at most half of each limit, then a
+   50 ms hold) from the pose the robot reports to the kick's first pose, since
+   the kick's start pose depends on ``h``;
 2. check it against the :class:`~kickctl.backends.hardware.envelope.SafetyEnvelope`
    (the cell's limits, its workspace box, continuity with the pose the robot
    reports); a failing trajectory is never sent and comes back as
@@ -33,7 +36,7 @@ import numpy as np
 from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
 from kickctl.backends.hardware.client import BridgeClient
 from kickctl.backends.hardware.envelope import (
-    DEFAULT_WORKSPACE, LBR4_LIMITS, EnvelopeCheck, JointLimits, SafetyEnvelope, Workspace,
+    DEFAULT_WORKSPACE, LBR4_LIMITS, EnvelopeCheck, JointLimits, SafetyEnvelope, Workspace, approach,
 )
 from kickctl.backends.hardware.mocap import fit_flight
 from kickctl.backends.hardware.protocol import read_token
@@ -184,10 +187,24 @@ class HardwareBackend(Backend):
             return EnvelopeCheck(ok=False, reason="h lies outside the parameter space",
                                  violations=[{"kind": "h", "message": "h outside h_space"}],
                                  limits_source=env.limits.source, notes=notes)
-        t, q = self.generator.joint_trajectory(_x0(x0), h, rate_hz=env.rate_hz)
+        t, q = self.command(_x0(x0), h, env, current)
         res = env.check(t, q, current)
         res.notes = notes + res.notes
         return res
+
+    def command(self, x0, h, env: SafetyEnvelope, current_q=None) -> tuple[np.ndarray, np.ndarray]:
+        """The full trajectory sent for ``h``: an approach from ``current_q`` (if it is not
+        already the kick's start pose), then the kick, at the cell's controller rate."""
+        t, q = self.generator.joint_trajectory(x0, h, rate_hz=env.rate_hz)
+        t, q = np.asarray(t, float), np.asarray(q, float)
+        if current_q is None:
+            return t, q
+        cur = np.asarray(current_q, float)
+        if cur.shape == q[0].shape and np.max(np.abs(q[0] - cur)) > 1e-9:
+            ta, qa = approach(cur, q[0], env.limits, env.rate_hz)
+            q = np.vstack([qa, q[1:]])
+            t = np.arange(len(q)) / env.rate_hz
+        return t, q
 
     # -- trials ----------------------------------------------------------------
     def trial(self, x0, h, rng: np.random.Generator | None = None, *, record: bool = False) -> TrialOutcome:
@@ -201,9 +218,8 @@ class HardwareBackend(Backend):
         if not self.h_space.contains(h):
             return TrialOutcome(feasible=False, reason="out_of_range")
         env = self.envelope()
-        t, q = self.generator.joint_trajectory(x0, h, rate_hz=env.rate_hz)
-        t, q = np.asarray(t, float), np.asarray(q, float)
         current = self.client.status().get("q")
+        t, q = self.command(x0, h, env, current)
         check = env.check(t, q, current)
         if not check.ok:
             self.refused += 1

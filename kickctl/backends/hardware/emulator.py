@@ -175,12 +175,16 @@ class PyBulletWorld(World):
     The cell reports the scene's own joint limits (position and velocity from
     ``joint_limits()``); acceleration and jerk limits, which the URDF does not
     have, are those of ``acceleration`` and ``jerk`` (rad/s^2, rad/s^3; scalars or
-    per joint), sized so that the scene's own kicks pass with a margin.
+    per joint), sized so that the scene's own kicks pass with a margin: over the
+    corners of the stand scene's h box its strokes need at most 46 rad/s^2 and
+    1320 rad/s^3 (joint 2), so the defaults are 80 and 3000. The robot's home
+    pose is the nominal kick's start pose; after each trial the robot returns
+    there while the ball is put back.
     """
 
     name = "pybullet-stand"
 
-    def __init__(self, *, acceleration: float | np.ndarray = 200.0, jerk: float | np.ndarray = 2.0e4,
+    def __init__(self, *, acceleration: float | np.ndarray = 80.0, jerk: float | np.ndarray = 3000.0,
                  tracker_window: float = 1.5):
         from kickctl.backends.pybullet import PyBulletBackend
         from kickctl.tasks import STAND
@@ -658,7 +662,7 @@ def serve_cli(emulate: bool, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
               record: str | None = None, tracker_noise: bool = True, *, seed: int = 0) -> int:
     """Run ``kickctl bridge``: serve the emulated cell until interrupted.
 
-    Returns an exit code: 0 after Ctrl-C, 2 for bad usage (no ``--emulate``, a
+    Returns an exit code: 130 after Ctrl-C, 2 for bad usage (no ``--emulate``, a
     non-loopback address without a token, a bad fault string), 3 after a
     ``crash-after`` fault.
     """
@@ -681,6 +685,6 @@ def serve_cli(emulate: bool, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
     try:
         return cell.serve_forever()
     except KeyboardInterrupt:
-        return 0
+        return 130
     finally:
         cell.stop()

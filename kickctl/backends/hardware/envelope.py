@@ -124,7 +124,7 @@ class Workspace:
 
 
 #: around the kick spot of the stand task: behind and beside the ball, never into the ground
-DEFAULT_WORKSPACE = Workspace(low=(-1.5, -1.0, 0.02), high=(0.8, 1.0, 2.0))
+DEFAULT_WORKSPACE = Workspace(low=(-1.5, -1.0, 0.02), high=(1.2, 1.0, 2.0))
 
 
 @dataclass
@@ -299,3 +299,36 @@ class SafetyEnvelope:
             more = f" (+{len(viol) - 1} more)" if len(viol) > 1 else ""
             res.reason = viol[0]["message"] + more
         return res
+
+
+def approach(q_from, q_to, limits: JointLimits, rate_hz: float, *, fraction: float = 0.5,
+             min_duration: float = 0.2, settle: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
+    """A rest-to-rest minimum-jerk move from ``q_from`` to ``q_to``, then a hold.
+
+    The duration is the shortest (rounded up to the controller period, at least
+    ``min_duration``) that keeps every joint's peak velocity, acceleration and
+    jerk within ``fraction`` of its limit; closed-form peaks of the quintic
+    ``10 s^3 - 15 s^4 + 6 s^5`` over a move ``A`` in time ``T`` are
+    ``1.875 A / T``, ``5.774 A / T^2`` and ``60 A / T^3``.
+
+    Returns
+    -------
+    t : ndarray, shape (n,)
+        From 0, at ``rate_hz``; the last sample equals ``q_to``.
+    q : ndarray, shape (n, n_joints)
+    """
+    q_from = np.asarray(q_from, float)
+    q_to = np.asarray(q_to, float)
+    a = np.abs(q_to - q_from)
+    T = max(min_duration,
+            float(np.max(1.875 * a / (fraction * limits.velocity))),
+            float(np.max(np.sqrt(10 / math.sqrt(3) * a / (fraction * limits.acceleration)))),
+            float(np.max(np.cbrt(60 * a / (fraction * limits.jerk)))))
+    n_move = int(math.ceil(T * rate_hz - 1e-9))
+    n_hold = int(math.ceil(settle * rate_hz - 1e-9))
+    s = np.arange(n_move + 1) / n_move
+    shape = 10 * s**3 - 15 * s**4 + 6 * s**5
+    q = np.vstack([q_from + np.outer(shape, q_to - q_from), np.tile(q_to, (n_hold, 1))])
+    q[n_move:] = q_to
+    t = np.arange(len(q)) / rate_hz
+    return t, q
