@@ -76,13 +76,35 @@ def _errors():
         raise typer.Exit(e.code) from None
 
 
+@contextmanager
+def _stdout_to_stderr():
+    """Send what C libraries print to fd 1 (pybullet's build banner) to stderr, keeping stdout for results."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no real stdout (e.g. under a test runner)
+        yield
+        return
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        try:
+            sys.stdout.flush()
+        except ValueError:
+            pass
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
 def _make_backend(regimen, **extra):
     from kickctl.backends import make_backend
 
     opts = dict(regimen.backend_options)
     opts.update(extra)
     try:
-        return make_backend(regimen.backend, regimen.task, **opts)
+        with _stdout_to_stderr():
+            return make_backend(regimen.backend, regimen.task, **opts)
     except (TypeError, ValueError) as e:
         raise CliError(f"cannot set up the {regimen.backend} backend for task {regimen.task!r}: {e}") from None
     except ImportError as e:
@@ -212,7 +234,8 @@ def _worker_episode(run_path: str, i: int, regimen, seed, fsync: bool) -> dict:
 
     if _W["backend"] is None:
         name, task, options = _W["backend_args"]
-        _W["backend"] = make_backend(name, task, **options)
+        with _stdout_to_stderr():
+            _W["backend"] = make_backend(name, task, **options)
     queue = _W["queue"]
 
     def report(ep, stage, trials, error):
@@ -454,7 +477,7 @@ def _print_train_result(run: Run, status: str, summaries: dict[int, dict], figs:
     trials = [s.get("trials_total") for s in summaries.values() if s.get("trials_total") is not None]
     _out(f"run      {run.path}")
     _out(f"status   {status}: {n} episode(s), {conv} converged"
-         + (f", trials {min(trials)}-{max(trials)}" if len(trials) > 1 else (f", {trials[0]} trials" if trials else "")))
+         + (f", trials {min(trials)}-{max(trials)}" if len(set(trials)) > 1 else f", {trials[0]} trials each" if len(trials) > 1 else (f", {trials[0]} trials" if trials else "")))
     for s in summaries.values():
         if s.get("error"):
             _out(f"episode {s.get('episode', '?'):03d} failed: {s['error']}")
@@ -647,7 +670,8 @@ def replay(
             replayed = _compact(outcome)
             gif = None
             if render is not None:
-                be.render(x0, h, str(render))
+                with _stdout_to_stderr():
+                    be.render(x0, h, str(render))
                 gif = str(render)
         finally:
             be.close()

@@ -117,6 +117,7 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
     for i, recs in logs.items():
         t = np.array([r["trial"] for r in recs])
         e = np.array([np.nan if r.get("error") is None else r["error"] for r in recs], float)
+        e = np.maximum(e, min(s.tolerance for s in reg.stages) * 1e-3)
         ok = np.array([bool(r.get("success")) for r in recs])
         alpha = 1.0 if i == first else 0.35
         ax.plot(t, e, lw=0.7, color="tab:blue" if i == first else "0.5", alpha=alpha,
@@ -130,15 +131,19 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
     recs = logs[first]
     stages = [int(r["stage"]) for r in recs]
     starts = [0] + [k for k in range(1, len(stages)) if stages[k] != stages[k - 1]]
-    for a, b in zip(starts, starts[1:] + [len(stages)]):
+    for k, (a, b) in enumerate(zip(starts, starts[1:] + [len(stages)])):
         s = stages[a]
         if a > 0:
             ax.axvline(a - 0.5, color="k", lw=0.8, ls="--")
         spec = reg.stages[s]
         ax.hlines(spec.tolerance, a, b - 1 if b - 1 > a else a + 0.5, color="tab:orange", lw=1)
-        ax.annotate(spec.name, (a, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10),
+        ax.annotate(spec.name, (a, 1.0), xycoords=("data", "axes fraction"), xytext=(2, -10 - 10 * (k % 2)),
                     textcoords="offset points", fontsize=8)
     ax.set_yscale("log")
+    # a demonstration aimed exactly at its own outcome has error ~1e-13: keep the axis on the tolerances
+    floor = min(s.tolerance for s in reg.stages) * 1e-3
+    top = max((r["error"] for rs in logs.values() for r in rs if r.get("error") is not None), default=1.0)
+    ax.set_ylim(floor, max(top * 2, floor * 10))
     ax.set_xlabel("trial")
     ax.set_ylabel("error (stage units: m/s or m)")
     ax.set_title(f"{run.path.name}: error against trial (dashed: stage boundaries, orange: tolerance)", fontsize=9)

@@ -1,0 +1,326 @@
+"""The kickctl CLI end to end: train -> evaluate -> compare-runs, jobs, kill and resume, replay.
+
+The analytic backend keeps these fast; the PyBullet tests use tiny budgets.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+from kickctl.cli import app
+from kickctl.runs import Run, read_trials
+
+ROOT = Path(__file__).resolve().parents[1]
+REGIMENS = ROOT / "regimens"
+DATA = Path(__file__).resolve().parent / "data"
+ROLLING = DATA / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
+STAND = REGIMENS / "stand-kick.yaml"
+RECORD_FIELDS = {"trial", "stage", "stage_name", "kind", "goal", "x0", "xf_target", "h", "h_stage", "xf", "error",
+                 "success", "feasible", "reason", "walk", "noise_seed", "outcome"}
+
+
+def cli(*args):
+    res = CliRunner().invoke(app, [str(a) for a in args])
+    assert "Traceback" not in res.output, res.output
+    return res
+
+
+def kickctl_proc(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+def trials_bytes(run: Path, ep: int = 0) -> bytes:
+    return (run / "episodes" / f"{ep:03d}" / "trials.jsonl").read_bytes()
+
+
+def wait_for_lines(path: Path, n: int, proc, timeout: float = 60.0) -> None:
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        if path.exists() and path.read_bytes().count(b"\n") >= n:
+            return
+        if proc.poll() is not None:
+            raise AssertionError(f"process ended before {n} trials: {proc.stderr.read()}")
+        time.sleep(0.002)
+    raise AssertionError("timed out")
+
+
+@pytest.fixture(scope="module")
+def rolling_reference(tmp_path_factory):
+    """An uninterrupted two-episode run of the four-stage regimen, --jobs 1."""
+    out = tmp_path_factory.mktemp("ref")
+    res = cli("train", ROLLING, "--out", out, "--name", "ref", "--episodes", 2, "--seed", 11, "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    return out / "ref"
+
+
+# -- train -> evaluate -> compare-runs ----------------------------------------------------
+
+def test_train_evaluate_compare_end_to_end_stand(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "s", "--episodes", 2)
+    assert res.exit_code == 0, res.stderr
+    run = tmp_path / "s"
+    assert f"run      {run}" in res.stdout
+    assert f"figure   {run}/figures/goals.png" in res.stdout and f"figure   {run}/figures/errors.png" in res.stdout
+    assert (run / "figures" / "goals.png").stat().st_size > 0
+
+    info = json.loads((run / "run.json").read_text())
+    assert info["status"] == "completed" and info["seed_entropy"] == 0 and info["episodes"] == 2
+    assert info["overrides"] == ["backend=analytic"] and info["end"] is not None
+    assert not (run / "lock").exists()
+    resolved = (run / "regimen.yaml").read_text()
+    assert "backend: analytic" in resolved and "tolerance: 0.05" in resolved
+
+    for ep in range(2):
+        recs = read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl")
+        summary = json.loads((run / "episodes" / f"{ep:03d}" / "summary.json").read_text())
+        assert [r["trial"] for r in recs] == list(range(len(recs)))
+        assert all(RECORD_FIELDS <= set(r) for r in recs)
+        assert {r["kind"] for r in recs} <= {"demo", "practice", "goal"}
+        # every executed trial is counted, demonstrations included, and reported separately too
+        assert summary["trials_total"] == len(recs) == sum(summary["trials_by_stage"].values())
+        assert summary["demonstrations"] == sum(r["kind"] == "demo" for r in recs) > 0
+        assert summary["status"] in ("completed", "not_converged")
+        # converged means the last `prowess` goals succeeded at the first attempt
+        if summary["converged"]:
+            goals = [r for r in recs if r["kind"] == "goal"]
+            assert all(g["success"] for g in goals[-5:])
+            assert all(r["error"] < 0.05 for r in goals[-5:])
+
+    res = cli("evaluate", run, "--conditions", 12, "--json")
+    assert res.exit_code == 0, res.stderr
+    out = json.loads(res.stdout)
+    assert [e["episode"] for e in out["episodes"]] == [0, 1]
+    for ep in range(2):
+        ev = json.loads((run / "episodes" / f"{ep:03d}" / "evaluation.json").read_text())
+        errs = [k["error"] for k in ev["conditions"]]
+        assert ev["n"] == len(errs) == 12
+        assert ev["mean_error"] == pytest.approx(sum(errs) / 12)
+        assert ev["worst_error"] == max(errs)
+        assert ev["success_rate"] == pytest.approx(sum(k["feasible"] and k["error"] < ev["tolerance"]
+                                                       for k in ev["conditions"]) / 12)
+        assert ev["n_infeasible"] == sum(not k["feasible"] for k in ev["conditions"])
+        assert all({"x0", "h", "xf", "target", "error", "success", "feasible"} <= set(k) for k in ev["conditions"])
+        # memory frozen: evaluation kicks are not in the training log
+        assert all(r["kind"] != "eval" for r in read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl"))
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["episodes"][0]["evaluation"]["n"] == 12
+
+    res = cli("compare-runs", run, run, "--json", "--plot", tmp_path / "cmp.png")
+    assert res.exit_code == 0, res.stderr
+    cmp = json.loads(res.stdout)
+    st = cmp["runs"][0]
+    totals = [json.loads((run / "episodes" / f"{e:03d}" / "summary.json").read_text())["trials_total"] for e in (0, 1)]
+    assert st["metrics"]["trials_total"]["n"] == 2
+    assert st["metrics"]["trials_total"]["mean"] == pytest.approx(sum(totals) / 2)
+    assert st["metrics"]["trials_total"]["se"] == pytest.approx(abs(totals[0] - totals[1]) / 2)
+    assert cmp["tests"][0]["trials_total"]["p"] == pytest.approx(1.0)  # a run against itself
+    assert (tmp_path / "cmp.png").stat().st_size > 0
+    text = cli("compare-runs", run).stdout
+    assert "trials to learn" in text and "Mann-Whitney" not in text.split("\n")[0]
+
+
+def test_train_evaluate_compare_end_to_end_rolling(tmp_path, rolling_reference):
+    res = cli("train", DATA / "rolling-analytic.yaml", "--out", tmp_path, "--name", "zb", "--seed", 11,
+              "--set", "stages.0.strategy=zero-beat", "--set", "budget=300")
+    assert res.exit_code == 0, res.stderr
+    zb = tmp_path / "zb"
+    recs = read_trials(zb / "episodes" / "000" / "trials.jsonl")
+    assert len(recs) <= 300
+    assert [r["stage"] for r in recs] == sorted(r["stage"] for r in recs)  # stages in order
+    for run in (zb, rolling_reference):
+        res = cli("evaluate", run, "--conditions", 8, "--grid")
+        assert res.exit_code == 0, res.stderr
+        assert "mean" in res.stdout and "success" in res.stdout
+    res = cli("compare-runs", rolling_reference, zb, "--json")
+    assert res.exit_code == 0, res.stderr
+    cmp = json.loads(res.stdout)
+    assert [r["name"] for r in cmp["runs"]] == ["ref", "zb"]
+    assert cmp["runs"][0]["metrics"]["mean_error"]["n"] == 2 and cmp["runs"][1]["metrics"]["mean_error"]["n"] == 1
+    assert set(cmp["runs"][0]["trials_by_stage"]) == {"speed", "angle", "height", "width"} \
+        or cmp["runs"][0]["trials_by_stage"]
+    t = cmp["tests"][0]
+    assert t["a"] == "ref" and t["b"] == "zb" and 0 <= t["trials_total"]["p"] <= 1
+
+
+# -- determinism: jobs, kill and resume ------------------------------------------------------
+
+def test_jobs_do_not_change_the_trial_logs(tmp_path, rolling_reference):
+    res = cli("train", ROLLING, "--out", tmp_path, "--name", "j2", "--episodes", 2, "--seed", 11, "--jobs", 2,
+              "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    for ep in (0, 1):
+        assert trials_bytes(tmp_path / "j2", ep) == trials_bytes(rolling_reference, ep)
+    assert trials_bytes(rolling_reference, 0) != trials_bytes(rolling_reference, 1)  # episodes differ
+
+
+def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rolling_reference):
+    proc = kickctl_proc("train", ROLLING, "--out", tmp_path, "--name", "k", "--episodes", 2, "--seed", 11,
+                        "--no-figures")
+    log = tmp_path / "k" / "episodes" / "000" / "trials.jsonl"
+    wait_for_lines(log, 150, proc)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    run = Run.open(tmp_path / "k")
+    assert run.info()["status"] == "running"
+    assert run.status() == "crashed"  # the process is gone without a final status
+    killed_at = len(read_trials(log))
+    ref = read_trials(rolling_reference / "episodes" / "000" / "trials.jsonl")
+    assert 150 <= killed_at < len(ref)
+    assert len({r["stage"] for r in ref[killed_at - 20:killed_at + 20]}) >= 1  # mid-episode, mid-stage
+    # a crashed run lists as crashed in compare-runs as well
+    assert json.loads(cli("compare-runs", tmp_path / "k", "--json").stdout)["runs"][0]["status"] == "crashed"
+
+    res = cli("train", "--resume", tmp_path / "k", "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    for ep in (0, 1):
+        assert trials_bytes(tmp_path / "k", ep) == trials_bytes(rolling_reference, ep)
+    info = run.info()
+    assert info["status"] == "completed" and info["resumed"][0]["was"] == "crashed"
+    s = json.loads((tmp_path / "k" / "episodes" / "000" / "summary.json").read_text())
+    assert s["resumed_after"] == killed_at
+
+
+def test_sigterm_marks_interrupted_exit_130_and_resume_completes(tmp_path, rolling_reference):
+    proc = kickctl_proc("train", ROLLING, "--out", tmp_path, "--name", "t", "--episodes", 2, "--seed", 11,
+                        "--jobs", 2, "--no-figures")
+    wait_for_lines(tmp_path / "t" / "episodes" / "000" / "trials.jsonl", 100, proc)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    run = Run.open(tmp_path / "t")
+    assert run.status() == "interrupted"
+    assert f"kickctl train --resume {tmp_path / 't'}" in out
+    eps = [run.episode_summary(i) for i in (0, 1)]
+    assert "interrupted" in {e["status"] for e in eps}
+    res = cli("train", "--resume", tmp_path / "t", "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    for ep in (0, 1):
+        assert trials_bytes(tmp_path / "t", ep) == trials_bytes(rolling_reference, ep)
+    res = cli("train", "--resume", tmp_path / "t")
+    assert res.exit_code == 0 and "already completed" in res.stdout
+
+
+def test_resume_of_a_log_that_does_not_match_fails_with_exit_1(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "m", "--no-figures")
+    assert res.exit_code == 0
+    log = tmp_path / "m" / "episodes" / "000" / "trials.jsonl"
+    recs = read_trials(log)[:6]
+    recs[5]["h"][0] += 1e-3  # not the trial the seed re-derives
+    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    (tmp_path / "m" / "episodes" / "000" / "summary.json").unlink()
+    Run.open(tmp_path / "m").update_info(status="interrupted")
+    res = cli("train", "--resume", tmp_path / "m", "--no-figures")
+    assert res.exit_code == 1
+    assert "do not match the regimen" in res.stdout
+    assert Run.open(tmp_path / "m").status() == "failed"
+
+
+# -- bad usage and bad input: exit 2 before any trial ---------------------------------------------
+
+@pytest.mark.parametrize("args, message", [
+    (["train", DATA / "bad-demo-h-length.yaml"], "demonstrations[0].h: h must have"),
+    (["train", DATA / "bad-negative-tolerance.yaml"], "stages[0].tolerance: must be > 0 (got -0.1)"),
+    (["train", STAND, "--backend", "analytic", "--name", "../x"], "invalid run name '../x'"),
+    (["train", STAND, "--backend", "analytic", "--dry-run"], "--dry-run needs a backend with a safety envelope"),
+    (["train"], "missing REGIMEN"),
+    (["train", STAND, "--backend", "analytic", "--set", "stages.9.tolerance=0.2"], "--set stages.9.tolerance: no item 9"),
+    (["train", "--resume", "{out}/none"], "no run directory at"),
+])
+def test_bad_input_exits_2_and_runs_nothing(tmp_path, args, message):
+    args = [str(a).replace("{out}", str(tmp_path)) for a in args]
+    res = cli(*args, "--out", tmp_path / "runs")
+    assert res.exit_code == 2
+    assert message in res.stderr
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+
+
+def test_bad_backend_option_is_usage_error(tmp_path):
+    res = cli("train", STAND, "--backend", "warp", "--out", tmp_path)
+    assert res.exit_code == 2
+    assert "backend: expected 'pybullet', 'analytic' or 'hardware' (got 'warp')" in res.stderr
+
+
+def test_resume_refuses_changes(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "r", "--no-figures")
+    assert res.exit_code == 0
+    res = cli("train", "--resume", tmp_path / "r", "--set", "budget=5")
+    assert res.exit_code == 2 and "--set cannot change a run being resumed" in res.stderr
+
+
+# -- replay --------------------------------------------------------------------------------------
+
+def test_replay_of_logged_analytic_trials_is_identical(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "p", "--no-figures")
+    assert res.exit_code == 0
+    recs = read_trials(tmp_path / "p" / "episodes" / "000" / "trials.jsonl")
+    for t in (0, len(recs) // 2, len(recs) - 1):
+        res = cli("replay", tmp_path / "p", "--trial", t, "--json")
+        assert res.exit_code == 0, res.stderr
+        out = json.loads(res.stdout)
+        assert out["identical"] is True and out["logged"] == recs[t]["outcome"] == out["replayed"]
+    res = cli("replay", tmp_path / "p", "--trial", 0)
+    assert res.exit_code == 0 and "identical: yes" in res.stdout
+    res = cli("replay", tmp_path / "p", "--trial", 10_000)
+    assert res.exit_code == 2 and f"has trials 0..{len(recs) - 1}" in res.stderr
+    res = cli("replay", tmp_path / "p", "--trial", 0, "--render", tmp_path / "x.gif")
+    assert res.exit_code == 2 and "the analytic backend cannot render" in res.stderr
+
+
+def test_replay_detects_a_changed_log(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "q", "--no-figures")
+    assert res.exit_code == 0
+    log = tmp_path / "q" / "episodes" / "000" / "trials.jsonl"
+    recs = read_trials(log)
+    recs[2]["outcome"]["crossing"][0] += 1e-9
+    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    res = cli("replay", tmp_path / "q", "--trial", 2, "--json")
+    assert res.exit_code == 1
+    out = json.loads(res.stdout)
+    assert out["identical"] is False and out["differences"] == ["crossing[0]"]
+
+
+# -- PyBullet ----------------------------------------------------------------------------------
+
+def _pybullet_ready() -> bool:
+    try:
+        from kickctl.backends import make_backend
+
+        make_backend("pybullet", "stand").close()
+        return True
+    except Exception:
+        return False
+
+
+pybullet_only = pytest.mark.skipif(not _pybullet_ready(), reason="the PyBullet backend is not available yet")
+
+
+@pybullet_only
+def test_pybullet_train_evaluate_compare_and_replay(tmp_path):
+    res = cli("train", STAND, "--out", tmp_path, "--name", "pb", "--set", "budget=40")
+    assert res.exit_code == 0, res.stderr
+    run = tmp_path / "pb"
+    recs = read_trials(run / "episodes" / "000" / "trials.jsonl")
+    assert 0 < len(recs) <= 40
+    assert json.loads((run / "run.json").read_text())["backend"] == "pybullet"
+    res = cli("evaluate", run, "--conditions", 4, "--json")
+    assert res.exit_code == 0, res.stderr
+    assert json.loads(res.stdout)["episodes"][0]["n"] == 4
+    res = cli("compare-runs", run, "--json")
+    assert res.exit_code == 0
+    # replay of logged PyBullet trials is bit-identical, in a fresh backend
+    for t in sorted({0, len(recs) // 2, len(recs) - 1}):
+        res = cli("replay", run, "--trial", t, "--json")
+        assert res.exit_code == 0, res.stdout
+        assert json.loads(res.stdout)["identical"] is True

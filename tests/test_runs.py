@@ -1,0 +1,159 @@
+"""Run directories: append-only logs, atomic summaries, locks, crashed runs, names, statistics."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from kickctl.compare import describe, rank_test
+from kickctl.runs import Run, RunError, TrialLog, jsonable, read_trials, validate_name, write_json_atomic
+
+
+def _run(tmp_path, name="r", episodes=2) -> Run:
+    return Run.create(tmp_path, name, regimen_text="task: stand\n", episodes=episodes,
+                      info={"task": "stand", "backend": "analytic", "seed_entropy": 3})
+
+
+def test_trial_log_appends_one_line_per_record(tmp_path):
+    p = tmp_path / "trials.jsonl"
+    recs = [{"trial": i, "x0": np.array([0.5, i]), "error": np.float64(0.1 * i), "nan": math.nan,
+             "ok": np.bool_(i % 2)} for i in range(5)]
+    with TrialLog(p) as log:
+        for r in recs:
+            log.append(r)
+            # flushed as it happens: a separate reader sees it at once
+            assert len(read_trials(p)) == r["trial"] + 1
+    back = read_trials(p)
+    assert back == [jsonable(r) for r in recs]
+    assert back[3] == {"trial": 3, "x0": [0.5, 3.0], "error": 0.1 * 3, "nan": None, "ok": True}
+    assert p.read_text().count("\n") == 5
+
+
+def test_truncated_last_line_is_tolerated_and_cut_on_reopen(tmp_path):
+    p = tmp_path / "trials.jsonl"
+    with TrialLog(p) as log:
+        for i in range(3):
+            log.append({"trial": i})
+    whole = p.read_bytes()
+    with open(p, "ab") as f:
+        f.write(b'{"trial": 3, "x0": [1.0, ')  # the writer died here
+    assert read_trials(p) == [{"trial": 0}, {"trial": 1}, {"trial": 2}]
+    with TrialLog(p) as log:
+        assert log.existing == [{"trial": 0}, {"trial": 1}, {"trial": 2}]
+        assert p.read_bytes() == whole  # the partial line is gone before anything is appended
+        log.append({"trial": 3})
+    assert [r["trial"] for r in read_trials(p)] == [0, 1, 2, 3]
+
+
+def test_garbage_line_ends_the_readable_prefix(tmp_path):
+    p = tmp_path / "trials.jsonl"
+    p.write_text('{"trial": 0}\nnot json\n{"trial": 2}\n')
+    assert read_trials(p) == [{"trial": 0}]
+
+
+def test_atomic_json_leaves_no_temporary_files(tmp_path):
+    p = tmp_path / "summary.json"
+    write_json_atomic(p, {"a": np.arange(3), "b": float("inf")})
+    write_json_atomic(p, {"a": 2})
+    assert json.loads(p.read_text()) == {"a": 2}
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["summary.json"]
+
+
+def test_create_writes_the_layout_and_provenance(tmp_path):
+    run = _run(tmp_path, episodes=3)
+    assert run.path == tmp_path / "r"
+    assert sorted(x.name for x in (run.path / "episodes").iterdir()) == ["000", "001", "002"]
+    assert run.regimen_yaml.read_text() == "task: stand\n"
+    info = run.info()
+    assert info["status"] == "running" and info["seed_entropy"] == 3 and info["episodes"] == 3
+    assert set(info["versions"]) >= {"kickctl", "numpy", "scipy", "pybullet"}
+    assert info["versions"]["numpy"] == np.__version__
+    assert set(info["git"]) == {"commit", "dirty"} and info["host"] and info["start"]
+
+
+def test_names_are_checked_and_never_reused(tmp_path):
+    for bad in ("../x", "a/b", "", ".hidden", "a\\b", "x..y"):
+        with pytest.raises(RunError):
+            validate_name(bad)
+    _run(tmp_path, "same")
+    with pytest.raises(RunError, match="already exists"):
+        _run(tmp_path, "same")
+    fresh = {Run.create(tmp_path, None, regimen_text="", episodes=1, info={}).path for _ in range(20)}
+    assert len(fresh) == 20 and all(p.parent == tmp_path for p in fresh)
+
+
+def _dead_pid() -> int:
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+def test_a_run_whose_process_died_reads_as_crashed(tmp_path):
+    run = _run(tmp_path)
+    assert run.status() == "crashed"  # running but nobody holds the lock
+    run.acquire()
+    assert run.status() == "running"  # this process holds it
+    run.lock_path.write_text(json.dumps({"pid": _dead_pid(), "host": os.uname().nodename}))
+    assert run.status() == "crashed"
+    run.acquire()  # a dead owner's lock can be taken over
+    run.finish("interrupted")
+    assert run.status() == "interrupted" and not run.lock_path.exists()
+    assert run.info()["end"] is not None
+
+
+def test_a_live_lock_is_refused(tmp_path):
+    run = _run(tmp_path)
+    p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        run.lock_path.write_text(json.dumps({"pid": p.pid, "host": os.uname().nodename}))
+        assert run.status() == "running"
+        with pytest.raises(RunError, match=f"in use by process {p.pid}"):
+            run.acquire()
+    finally:
+        p.kill()
+        p.wait()
+    assert run.status() == "crashed"
+
+
+def test_summary_gathers_episodes_and_evaluations(tmp_path):
+    run = _run(tmp_path)
+    run.write_episode_summary(0, {"status": "completed", "trials_total": 12})
+    run.write_evaluation(0, {"mean_error": 0.1, "median_error": 0.05, "worst_error": 0.4, "success_rate": 0.9,
+                             "n": 10, "n_infeasible": 1, "tolerance": 0.1, "conditions": [{}] * 10})
+    run.finish("interrupted")
+    s = run.write_summary()
+    assert s == json.loads(run.summary_json.read_text())
+    assert s["status"] == "interrupted"
+    assert s["episodes"][0]["trials_total"] == 12 and s["episodes"][0]["evaluation"]["n"] == 10
+    assert "conditions" not in s["episodes"][0]["evaluation"]  # the small file stays small
+    assert s["episodes"][1]["status"] == "not_started"
+
+
+def test_describe_matches_direct_computation():
+    rng = np.random.default_rng(4)
+    v = rng.normal(10, 3, size=17)
+    d = describe(list(v) + [None, math.nan])  # missing values are not counted
+    assert d["n"] == 17
+    assert d["mean"] == pytest.approx(sum(v) / 17)
+    assert d["se"] == pytest.approx(math.sqrt(sum((x - d["mean"]) ** 2 for x in v) / 16) / math.sqrt(17))
+    s = sorted(v)
+    assert d["median"] == pytest.approx(s[8])
+    # numpy's linear percentile at 25 %: position 0.25 * 16 = 4 exactly
+    assert d["q25"] == pytest.approx(s[4]) and d["q75"] == pytest.approx(s[12])
+    assert describe([]) == {"n": 0, "mean": None, "se": None, "median": None, "q25": None, "q75": None, "iqr": None}
+
+
+def test_rank_test_exact_small_samples():
+    # completely separated samples of 3 and 3: U = 0, exact two-sided p = 2 / C(6, 3) = 0.1
+    r = rank_test([1, 2, 3], [4, 5, 6])
+    assert r["U"] == 0 and r["p"] == pytest.approx(0.1)
+    # interleaved 1,4 | 2,3: U = 2 of 4, the middle of the distribution, p = 1
+    assert rank_test([1, 4], [2, 3])["p"] == pytest.approx(1.0)
+    assert rank_test([], [1, 2])["p"] is None
