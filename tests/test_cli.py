@@ -147,8 +147,9 @@ def test_train_evaluate_compare_end_to_end_rolling(tmp_path, rolling_reference):
     cmp = json.loads(res.stdout)
     assert [r["name"] for r in cmp["runs"]] == ["ref", "zb"]
     assert cmp["runs"][0]["metrics"]["mean_error"]["n"] == 2 and cmp["runs"][1]["metrics"]["mean_error"]["n"] == 1
-    assert set(cmp["runs"][0]["trials_by_stage"]) == {"speed", "angle", "height", "width"} \
-        or cmp["runs"][0]["trials_by_stage"]
+    by_stage = cmp["runs"][0]["trials_by_stage"]
+    assert "speed" in by_stage and set(by_stage) <= {"speed", "angle", "height", "width"}
+    assert all(d["n"] >= 1 for d in by_stage.values())
     t = cmp["tests"][0]
     assert t["a"] == "ref" and t["b"] == "zb" and 0 <= t["trials_total"]["p"] <= 1
 
@@ -177,7 +178,8 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
     killed_at = len(read_trials(log))
     ref = read_trials(rolling_reference / "episodes" / "000" / "trials.jsonl")
     assert 150 <= killed_at < len(ref)
-    assert len({r["stage"] for r in ref[killed_at - 20:killed_at + 20]}) >= 1  # mid-episode, mid-stage
+    # killed mid-stage: the reference run goes on in the same stage after the last logged trial
+    assert ref[killed_at]["stage"] == ref[killed_at - 1]["stage"]
     # a crashed run lists as crashed in compare-runs as well
     assert json.loads(cli("compare-runs", tmp_path / "k", "--json").stdout)["runs"][0]["status"] == "crashed"
 
