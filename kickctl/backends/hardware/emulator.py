@@ -75,7 +75,8 @@ class Faults:
     ----------
     drop_after : set of int
         After executing the N-th trial (1-based, counted over executions, not
-        replays), close the connection without replying (once per N).
+        replays), close the connection without replying (once per N;
+        ``drop-after=2,5`` drops twice).
     delay : float
         Seconds slept before every reply.
     estop_at : int or None
@@ -96,30 +97,35 @@ class Faults:
     @classmethod
     def parse(cls, items: list[str] | tuple[str, ...] | None) -> "Faults":
         f = cls()
+        pieces: list[str] = []
         for raw in items or ():
-            for item in str(raw).split(","):
-                item = item.strip()
-                if not item:
+            for piece in str(raw).split(","):
+                piece = piece.strip()
+                if not piece:
                     continue
-                key, sep, value = item.partition("=")
-                if not sep:
-                    raise ValueError(f"fault {item!r}: expected NAME=VALUE")
-                try:
-                    if key == "drop-after":
-                        f.drop_after.add(_positive_int(value))
-                    elif key == "delay":
-                        f.delay = _nonneg(value)
-                    elif key == "estop-at":
-                        f.estop_at = _positive_int(value)
-                    elif key == "slow-reset":
-                        f.slow_reset = _nonneg(value)
-                    elif key == "crash-after":
-                        f.crash_after = _positive_int(value)
-                    else:
-                        raise ValueError(f"unknown fault {key!r}; expected drop-after, delay, estop-at, "
-                                         "slow-reset or crash-after")
-                except ValueError as exc:
-                    raise ValueError(f"fault {item!r}: {exc}") from None
+                if "=" not in piece and pieces and pieces[-1].startswith("drop-after="):
+                    piece = "drop-after=" + piece       # drop-after=2,4 means two drops
+                pieces.append(piece)
+        for item in pieces:
+            key, sep, value = item.partition("=")
+            if not sep:
+                raise ValueError(f"fault {item!r}: expected NAME=VALUE")
+            try:
+                if key == "drop-after":
+                    f.drop_after.add(_positive_int(value))
+                elif key == "delay":
+                    f.delay = _nonneg(value)
+                elif key == "estop-at":
+                    f.estop_at = _positive_int(value)
+                elif key == "slow-reset":
+                    f.slow_reset = _nonneg(value)
+                elif key == "crash-after":
+                    f.crash_after = _positive_int(value)
+                else:
+                    raise ValueError(f"unknown fault {key!r}; expected drop-after, delay, estop-at, "
+                                     "slow-reset or crash-after")
+            except ValueError as exc:
+                raise ValueError(f"fault {item!r}: {exc}") from None
         return f
 
     def to_dict(self) -> dict[str, Any]:
