@@ -1,0 +1,650 @@
+"""Locally weighted regression with PRESS-chosen neighbourhoods.
+
+The learner of the paper (section 2.2): to estimate ``h`` at a query ``x``, fit
+a weighted local polynomial (affine by default) to the ``k`` stored points
+nearest to ``x`` and evaluate it at ``x``. The neighbourhood size ``k`` is not
+fixed: every ``k`` from ``min_neighbors`` to ``max_neighbors`` is tried and the
+one with the least leave-one-out (PRESS) criterion is used.
+
+Two entry points share one core:
+
+* :func:`local_fit` -- the pure core. It takes the candidate neighbours of one
+  query, already sorted by distance (the caller found them with a
+  :class:`~kickctl.learning.index.GrowingIndex`), and returns the estimate and
+  a diagnostic ``info`` dict. The associative memory calls it directly.
+* :class:`LocallyWeightedRegression` -- a scikit-learn style estimator
+  (``fit`` / ``predict``) over the same core.
+
+The fit, for a neighbourhood of the k nearest candidates
+----------------------------------------------------------
+*Design.* Rows ``a_i`` of the design matrix ``A`` are polynomial terms of
+``dx = x_i - c``: degree 0 ``[1]``; degree 1 ``[1, dx]`` (affine); degree 2
+``[1, dx, dx_j dx_l for j <= l]`` (full quadratic). ``q`` is the number of
+terms. The centre ``c`` is the nearest candidate, not the query: the fit is the
+same, but when the query lies far outside the data (extrapolation) a design
+centred on it has nearly parallel columns and loses digits. The estimate is the
+fitted polynomial evaluated at the query. (The outputs are likewise taken
+relative to the nearest candidate's, which changes nothing but rounding.)
+
+*Kernel weights* (``d_i`` distance of candidate i, ``d_k`` of the k-th):
+
+* ``"tricube"``: ``w_i = (1 - (d_i / h_k)^3)^3``,
+* ``"gaussian"``: ``w_i = exp(-(d_i / h_k)^2 / 2)``,
+* ``"uniform"``: ``w_i = 1``,
+
+for the k nearest candidates and ``w_i = 0`` beyond them, with the bandwidth
+``h_k = d_k * (1 + 1e-6) + 1e-12`` (for both tricube and gaussian). The
+k-th point therefore keeps a small non-zero weight (about ``2.7e-17`` with the
+tricube, ``exp(-1/2)`` with the gaussian), and ``h_k > 0`` even when all k
+points coincide with the query.
+
+*Weighted least squares.* ``G = A^T W A + P``, ``beta = G^-1 A^T W Y``, with
+``W = diag(w)`` and ``P = diag(0, lambda, ..., lambda)``: the ridge penalty
+``lambda`` (the ``ridge`` parameter, an absolute value in units of weight
+times X squared) acts on the non-constant terms only, so it never shrinks the
+estimate itself towards zero. (Penalising the intercept as well would bias
+predictions towards 0 in the units of Y.) The estimate is ``beta[0]``.
+
+*PRESS.* With the hat matrix ``H = A G^-1 A^T W``, the leave-one-out residual
+of point i is ``r_i / (1 - H_ii)`` (exact for weighted least squares, with or
+without a fixed ridge penalty), and the criterion of a neighbourhood is
+
+    ``PRESS(k) = sum_i w_i (r_i / (1 - H_ii))^2 / sum_i w_i``, summed over outputs.
+
+All candidate ``k`` are evaluated at once, as a batch of small normal
+equations over a (K, m) weight matrix. A candidate is excluded (criterion
+``inf``) when its normal matrix is singular or nearly so (condition number of
+its unit-diagonal scaling above ``1e12``) or when some point with ``w_i > 0``
+has ``H_ii >= 1 - 1e-10`` (its leave-one-out residual is undefined). (The
+bound used for the condition number is ``q^2 max |S_ij|`` with ``S`` the
+inverse of the unit-diagonal scaled normal matrix.) The
+least criterion wins; ties go to the smaller k.
+
+*Fallbacks.* When no candidate survives (too few points for the fit,
+duplicate or collinear points) the fit is retried, in this order, and the
+first step with a surviving candidate is used; ``info["fallback"]`` names it:
+
+1. ``"ridge"``: the same degree with an extra penalty on the linear terms of
+   ``1e-6`` times the mean of their diagonal entries of ``A^T W A``, and
+   likewise (separately) on the quadratic terms; ``1e-12 * sum w`` where those
+   entries are all zero. The penalty is isotropic within each group, so along
+   collinear points the slope across the line comes out (nearly) zero and the
+   estimate off the line is the value at the foot of the perpendicular. With a
+   fixed penalty the PRESS identity is still exact.
+2. ``"degree g"`` then ``"degree g, ridge"`` for each lower degree ``g >= 1``.
+3. ``"degree 0"``: the weighted mean, with its own PRESS.
+4. ``"weighted mean"``: the kernel-weighted mean of the candidates, no
+   criterion (``press = inf``); with a single candidate this is its output.
+
+When fewer candidates are given than the fit's ``min_neighbors``, the
+fallbacks use all of them (``info["reason"] == "too few points"``); when
+there are enough but every candidate is excluded, ``info["reason"] ==
+"degenerate neighbourhood"``. The result is never NaN and no exception is
+raised for one or more (finite) candidates.
+
+*Extrapolation* outside the data's hull is the local polynomial's own
+extrapolation (no clipping), as the paper relies on it.
+"""
+
+from __future__ import annotations
+
+import math
+from numbers import Integral
+
+import numpy as np
+
+from kickctl.learning.index import GrowingIndex
+
+__all__ = ["KERNELS", "LocallyWeightedRegression", "local_fit", "kernel_weights", "n_terms", "design_matrix"]
+
+#: Kernels understood by :func:`local_fit`.
+KERNELS = ("tricube", "gaussian", "uniform")
+
+#: Bandwidth of a k-neighbourhood: ``d_k * BANDWIDTH_FACTOR + BANDWIDTH_EPS``.
+BANDWIDTH_FACTOR = 1.0 + 1e-6
+BANDWIDTH_EPS = 1e-12
+#: A candidate with a leverage ``H_ii`` at or above this is excluded.
+LEVERAGE_LIMIT = 1.0 - 1e-10
+#: A candidate whose scaled normal matrix has a larger condition number is excluded.
+CONDITION_LIMIT = 1e12
+#: Neighbourhoods with a leverage above this get their criterion by QR (accurate 1 - H_ii).
+PRECISE_LEVERAGE = 1.0 - 1e-3
+#: Relative ridge of the "ridge" fallback (on the unit-diagonal scaled normal matrix).
+FALLBACK_RIDGE = 1e-6
+
+
+def n_terms(d: int, degree: int) -> int:
+    """Number of terms of a full polynomial of ``degree`` (0, 1 or 2) in ``d`` variables."""
+    if degree == 0:
+        return 1
+    if degree == 1:
+        return 1 + d
+    if degree == 2:
+        return 1 + d + d * (d + 1) // 2
+    raise ValueError(f"degree must be 0, 1 or 2 (got {degree!r})")
+
+
+def design_matrix(X: np.ndarray, centre: np.ndarray, degree: int) -> np.ndarray:
+    """Polynomial terms of ``X - centre``: shape (m, n_terms(d, degree)), first column ones."""
+    dx = X - centre
+    m, d = dx.shape
+    cols = [np.ones((m, 1))]
+    if degree >= 1:
+        cols.append(dx)
+    if degree >= 2:
+        j, l = np.triu_indices(d)
+        cols.append(dx[:, j] * dx[:, l])
+    return np.concatenate(cols, axis=1) if len(cols) > 1 else cols[0]
+
+
+def kernel_weights(dist: np.ndarray, ks, kernel: str = "tricube") -> np.ndarray:
+    """Kernel weights of the candidates for each neighbourhood size.
+
+    Parameters
+    ----------
+    dist : ndarray, shape (m,)
+        Ascending distances of the candidates to the query.
+    ks : array_like of int, shape (K,)
+        Neighbourhood sizes, each in ``1..m``.
+    kernel : {"tricube", "gaussian", "uniform"}
+
+    Returns
+    -------
+    W : ndarray, shape (K, m)
+        ``W[j, i]`` is the weight of candidate i in the neighbourhood of the
+        ``ks[j]`` nearest (zero for ``i >= ks[j]``); see the module docstring.
+    """
+    ks = np.asarray(ks, dtype=np.intp)
+    m = len(dist)
+    inside = np.arange(m)[None, :] < ks[:, None]
+    if kernel == "uniform":
+        return inside.astype(float)
+    h = dist[ks - 1] * BANDWIDTH_FACTOR + BANDWIDTH_EPS
+    u = np.minimum(dist[None, :] / h[:, None], 1.0)
+    if kernel == "tricube":
+        w = 1.0 - u * u * u  # (products, not **: float powers are slow)
+        w = w * w * w
+    elif kernel == "gaussian":
+        w = np.exp(-0.5 * u * u)
+    else:
+        raise ValueError(f"kernel must be one of {KERNELS} (got {kernel!r})")
+    return w * inside
+
+
+def _gradient(coef: np.ndarray, dq: np.ndarray, degree: int) -> np.ndarray:
+    """Gradient at ``centre + dq`` of the polynomial with coefficients ``coef``: shape (d, p)."""
+    d = len(dq)
+    if degree == 0:
+        return np.zeros((d, coef.shape[1]))
+    grad = coef[1 : 1 + d].copy()
+    if degree == 2:
+        j, l = np.triu_indices(d)
+        D = np.zeros((d, len(j)))  # D[i, t] = d(dx_j dx_l)/dx_i at dq
+        np.add.at(D, (j, np.arange(len(j))), dq[l])
+        np.add.at(D, (l, np.arange(len(j))), dq[j])
+        grad += D @ coef[1 + d :]
+    return grad
+
+
+def _press_batch(A, Y, W, ridge, auto_ridge, d):
+    """Closed-form PRESS of the weighted polynomial fits of a batch of neighbourhoods.
+
+    Parameters
+    ----------
+    A : (m, q) design matrix; Y : (m, p) outputs; W : (K, m) weights.
+    ridge : absolute penalty on the non-constant terms.
+    auto_ridge : add the fallback's relative penalty (module docstring).
+    d : number of input dimensions (to tell linear from quadratic terms).
+
+    Returns
+    -------
+    crit : (K,) criterion, ``inf`` where excluded.
+    beta : (K, q, p) coefficients.
+    penalty : (K, q) the diagonal penalty used.
+    max_leverage : (K,) the largest H_ii over points of positive weight.
+    """
+    K, m = W.shape
+    q, p = A.shape[1], Y.shape[1]
+    # Per-point outer products, so that every G_k = sum_i w_ki a_i a_i^T and
+    # B_k = sum_i w_ki a_i y_i^T come out of one (K, m) @ (m, q*q + q*p) product.
+    AA = (A[:, :, None] * A[:, None, :]).reshape(m, q * q)
+    AY = (A[:, :, None] * Y[:, None, :]).reshape(m, q * p)
+    GB = W @ np.concatenate([AA, AY], axis=1)
+    G = GB[:, : q * q].reshape(K, q, q)
+    B = GB[:, q * q :].reshape(K, q, p)
+    diag = np.einsum("kii->ki", G)  # a view: writing to it writes G's diagonal
+    penalty = np.zeros((K, q))
+    if q > 1:
+        penalty[:, 1:] = ridge
+        if auto_ridge:
+            # Isotropic within each group of terms (linear, quadratic), so that
+            # e.g. along collinear points the fit does not depend on the axes.
+            floor = 1e-12 * diag[:, :1]  # 1e-12 * sum of weights
+            for group in (slice(1, 1 + d), slice(1 + d, q)):
+                if group.start < group.stop:
+                    level = FALLBACK_RIDGE * diag[:, group].mean(axis=1, keepdims=True)
+                    penalty[:, group] += np.where(level > 0, level, floor)
+        diag += penalty
+    valid = (diag > 0).all(axis=1)
+    if not valid.all():
+        G[~valid] = np.eye(q)  # placeholders so the batch stays invertible
+    s = 1.0 / np.sqrt(diag)  # Jacobi scaling: the scaled matrix has a unit diagonal
+    ss = s[:, :, None] * s[:, None, :]
+    Gs = G * ss
+    try:
+        Ginv_s = np.linalg.inv(Gs)
+    except np.linalg.LinAlgError:  # an exactly singular member: invert one by one
+        Ginv_s = np.empty_like(Gs)
+        for j in range(K):
+            try:
+                Ginv_s[j] = np.linalg.inv(Gs[j])
+            except np.linalg.LinAlgError:
+                Ginv_s[j] = np.eye(q)
+                valid[j] = False
+    # Gs is positive semi-definite with a unit diagonal, so ||Gs||_2 <= q and
+    # ||Gs^-1||_2 <= q max|Gs^-1_ij|: q^2 max|Gs^-1_ij| bounds its condition number.
+    valid &= q * q * np.abs(Ginv_s).reshape(K, q * q).max(axis=1) < CONDITION_LIMIT
+    Ginv = Ginv_s * ss
+    beta = Ginv @ B  # (K, q, p)
+    lev = W * (Ginv.reshape(K, q * q) @ AA.T)  # H_ii = w_i a_i^T G^-1 a_i
+    max_lev = np.where(W > 0, lev, -np.inf).max(axis=1)
+    # 1 - H_ii by subtraction loses the digits that matter when H_ii is close to
+    # 1: such neighbourhoods are redone by QR below, which gets 1 - H_ii directly.
+    precise = valid & (max_lev > PRECISE_LEVERAGE)
+    valid &= (max_lev < LEVERAGE_LIMIT) | precise
+    resid = Y - A @ beta  # (K, m, p)
+    r2 = (resid * resid) @ np.ones(p)
+    denom = np.where(valid[:, None], 1.0 - lev, 1.0)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        crit = (W * r2 / (denom * denom)).sum(axis=1) / W.sum(axis=1)
+    if precise.any():
+        crit[precise], max_lev[precise] = _press_qr(A, Y, W[precise], penalty[precise])
+        valid[precise] = max_lev[precise] < LEVERAGE_LIMIT
+    valid &= np.isfinite(crit) & np.isfinite(beta[:, 0, :]).all(axis=1)
+    crit = np.where(valid, crit, np.inf)
+    return crit, beta, penalty, max_lev
+
+
+def _press_qr(A, Y, W, penalty):
+    """PRESS of a few neighbourhoods by a complete QR factorisation.
+
+    With ``Z = [sqrt(W) A; sqrt(P)]`` (ridge rows appended) and ``Z = [Q1 Q2] R``,
+    the symmetric hat matrix is ``Q1 Q1^T``, so ``1 - H_ii = ||Q2_i||^2``
+    without cancellation, and ``sqrt(w_i) r_i = (Q2 Q2^T z)_i``. Slower than the
+    normal equations, so used only where some ``H_ii`` is close to 1.
+
+    Returns
+    -------
+    crit : (K,) criterion; max_leverage : (K,) largest H_ii over points of positive weight.
+    """
+    K, m = W.shape
+    q = A.shape[1]
+    m = int((W > 0).sum(axis=1).max())  # rows beyond every neighbourhood are zero
+    W = W[:, :m]
+    sw = np.sqrt(W)
+    ridge_rows = np.sqrt(penalty)[:, :, None] * np.eye(q)  # (K, q, q)
+    Z = np.concatenate([sw[:, :, None] * A[:m], ridge_rows], axis=1)  # (K, m + q, q)
+    z = np.concatenate([sw[:, :, None] * Y[:m], np.zeros((K, q, Y.shape[1]))], axis=1)
+    Q = np.linalg.qr(Z, mode="complete").Q
+    Q2 = Q[:, :m, q:]  # data rows of the orthogonal complement
+    one_minus_h = np.einsum("kmj,kmj->km", Q2, Q2)
+    scaled_resid = Q2 @ (Q[:, :, q:].transpose(0, 2, 1) @ z)  # (K, m, p)
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        terms = np.where(W > 0, (scaled_resid * scaled_resid).sum(axis=2) / (one_minus_h * one_minus_h), 0.0)
+        crit = terms.sum(axis=1) / W.sum(axis=1)
+    max_lev = np.where(W > 0, 1.0 - one_minus_h, -np.inf).max(axis=1)
+    return crit, max_lev
+
+
+def _check_count(name, value, allow_none=True):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, Integral) or value < 1:
+        raise ValueError(f"{name} must be a whole number >= 1 (got {value!r})")
+    return int(value)
+
+
+def _check_options(kernel, degree, neighbors, min_neighbors, max_neighbors, ridge):
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {KERNELS} (got {kernel!r})")
+    if isinstance(degree, bool) or degree not in (0, 1, 2):
+        raise ValueError(f"degree must be 0, 1 or 2 (got {degree!r})")
+    if neighbors != "press":
+        if isinstance(neighbors, str):
+            raise ValueError(f"neighbors must be 'press' or a whole number >= 1 (got {neighbors!r})")
+        _check_count("neighbors", neighbors, allow_none=False)
+    mn = _check_count("min_neighbors", min_neighbors)
+    mx = _check_count("max_neighbors", max_neighbors)
+    if mn is not None and mx is not None and mn > mx:
+        raise ValueError(f"min_neighbors ({mn}) must be <= max_neighbors ({mx})")
+    if not (isinstance(ridge, (int, float, np.floating, np.integer)) and math.isfinite(ridge) and ridge >= 0):
+        raise ValueError(f"ridge must be a finite number >= 0 (got {ridge!r})")
+
+
+def default_min_neighbors(d: int, degree: int) -> int:
+    """Smallest neighbourhood with a defined leave-one-out residual: ``n_terms + 1``, at least 2."""
+    return max(n_terms(d, degree) + 1, 2)
+
+
+def local_fit(X, Y, dist, xq, *, kernel="tricube", degree=1, neighbors="press",
+              min_neighbors=None, max_neighbors=None, ridge=0.0):
+    """Locally weighted polynomial estimate at one query from its sorted candidate neighbours.
+
+    Parameters
+    ----------
+    X : array_like, shape (m, d)
+        Candidate neighbours of ``xq``, nearest first.
+    Y : array_like, shape (m, p) or (m,)
+        Their outputs.
+    dist : array_like, shape (m,)
+        Their distances to ``xq``, ascending.
+    xq : array_like, shape (d,)
+        The query.
+    kernel : {"tricube", "gaussian", "uniform"}, default "tricube"
+    degree : {0, 1, 2}, default 1
+        Local polynomial: weighted mean, affine, full quadratic.
+    neighbors : "press" or int, default "press"
+        ``"press"`` chooses k in ``min_neighbors..max_neighbors`` by the
+        leave-one-out criterion; an int fixes k (clipped to m).
+    min_neighbors : int, optional
+        Smallest k tried; default ``n_terms(d, degree) + 1`` (at least 2).
+    max_neighbors : int, optional
+        Largest k tried; default (and at most) m.
+    ridge : float, default 0.0
+        Absolute ridge penalty on the non-constant terms.
+
+    Returns
+    -------
+    y : ndarray, shape (p,)
+        The estimate (shape ``()`` if ``Y`` was 1-D).
+    info : dict
+        ``k`` (neighbourhood size used), ``indices`` (positions of its points
+        among the candidates, i.e. ``0..k-1``), ``weights`` (their kernel
+        weights), ``press`` (criterion at k; ``inf`` if undefined),
+        ``press_curve`` ({k: criterion} of every candidate k of the step
+        used, ``inf`` for excluded ones), ``fallback`` (None or the step's
+        name, see the module docstring), ``reason`` (None, ``"too few
+        points"`` or ``"degenerate neighbourhood"``), ``degree`` (degree
+        used), ``penalty`` (diagonal ridge penalty per term at k),
+        ``max_leverage`` (largest ``H_ii`` at k), ``coef`` (coefficients,
+        shape (n_terms, p), in powers of ``x - centre``), ``centre`` (the
+        nearest candidate, ``X[0]``) and ``gradient`` (d y / d x at ``xq``,
+        shape (d, p); zero for the weighted mean).
+
+    Raises
+    ------
+    ValueError
+        If there are no candidates, the shapes disagree, an input is not
+        finite, ``dist`` is not ascending, or an option is invalid.
+    """
+    _check_options(kernel, degree, neighbors, min_neighbors, max_neighbors, ridge)
+    X = np.asarray(X, dtype=float)
+    Y = np.asarray(Y, dtype=float)
+    dist = np.asarray(dist, dtype=float)
+    xq = np.asarray(xq, dtype=float)
+    y_1d = Y.ndim == 1
+    if y_1d:
+        Y = Y[:, None]
+    m = len(X)
+    if m == 0:
+        raise ValueError("local_fit needs at least one candidate neighbour (got none)")
+    if X.ndim != 2 or Y.ndim != 2 or len(Y) != m or dist.shape != (m,) or xq.shape != (X.shape[1],):
+        raise ValueError(f"shapes disagree: X {X.shape}, Y {Y.shape}, dist {dist.shape}, xq {xq.shape}")
+    if not (np.isfinite(X).all() and np.isfinite(Y).all() and np.isfinite(dist).all() and np.isfinite(xq).all()):
+        raise ValueError("local_fit inputs must be finite")
+    if m > 1 and (dist[1:] < dist[:-1]).any():
+        raise ValueError("candidates must be sorted by ascending distance")
+    d = X.shape[1]
+    # Residuals, leverages and slopes do not change when a constant is taken off
+    # Y (every fit has an unpenalised constant term); taking off the nearest
+    # candidate's output keeps the residuals' digits when Y has a large offset.
+    y0 = Y[0].copy()
+    Y = Y - y0
+    # The polynomial is centred on the nearest candidate, not on xq: far from the
+    # data (extrapolation) a design centred on xq has nearly parallel columns.
+    centre = X[0]
+
+    kmax = m if max_neighbors is None else min(int(max_neighbors), m)
+    if neighbors == "press":
+        def ks_for(g):
+            kmin = default_min_neighbors(d, g) if min_neighbors is None else int(min_neighbors)
+            return np.arange(min(kmin, kmax), kmax + 1), kmin <= kmax
+    else:
+        fixed = min(int(neighbors), m)
+
+        def ks_for(g):
+            return np.array([fixed]), fixed >= default_min_neighbors(d, g)
+
+    # Steps: (degree, add fallback ridge, name); the first with a valid candidate wins.
+    steps = [(degree, False, None)]
+    if degree > 0:
+        steps.append((degree, True, "ridge"))
+    for g in range(degree - 1, 0, -1):
+        steps += [(g, False, f"degree {g}"), (g, True, f"degree {g}, ridge")]
+    if degree > 0:
+        steps.append((0, False, "degree 0"))
+
+    enough = ks_for(degree)[1]
+    reason = None if enough else "too few points"
+    A_by_degree = {}
+    for g, auto, name in steps:
+        ks, ok = ks_for(g)
+        if name is None and not ok and neighbors == "press":
+            continue  # too few points for the requested fit: straight to the fallbacks
+        if ks[0] < 2:
+            ks = ks[ks >= 2]  # one point has no leave-one-out residual
+            if len(ks) == 0:
+                continue
+        if g not in A_by_degree:
+            A_by_degree[g] = design_matrix(X, centre, g)
+        A = A_by_degree[g]
+        W = kernel_weights(dist, ks, kernel)
+        crit, beta, penalty, max_lev = _press_batch(A, Y, W, float(ridge), auto, d)
+        best = int(np.argmin(crit))
+        if np.isfinite(crit[best]):
+            k = int(ks[best])
+            if name is not None and reason is None:
+                reason = "degenerate neighbourhood"
+            coef = beta[best].copy()
+            coef[0] += y0
+            y = design_matrix(xq[None, :], centre, g)[0] @ coef
+            info = {
+                "k": k,
+                "indices": np.arange(k),
+                "weights": W[best, :k].copy(),
+                "press": float(crit[best]),
+                "press_curve": {int(kk): float(c) for kk, c in zip(ks, crit)},
+                "fallback": name,
+                "reason": reason,
+                "degree": g,
+                "penalty": penalty[best].copy(),
+                "max_leverage": float(max_lev[best]),
+                "coef": coef,
+                "centre": centre.copy(),
+                "gradient": _gradient(coef, xq - centre, g),
+            }
+            return (y[0] if y_1d else y.copy()), info
+
+    # Last resort: the kernel-weighted mean of the candidates.
+    k = kmax if neighbors == "press" else min(int(neighbors), m)
+    w = kernel_weights(dist, [k], kernel)[0, :k]
+    if not w.sum() > 0:
+        w = np.ones(k)
+    y = w @ Y[:k] / w.sum() + y0
+    info = {
+        "k": k,
+        "indices": np.arange(k),
+        "weights": w,
+        "press": math.inf,
+        "press_curve": {k: math.inf},
+        "fallback": "weighted mean",
+        "reason": reason or ("too few points" if k == 1 else "degenerate neighbourhood"),
+        "degree": 0,
+        "penalty": np.zeros(1),
+        "max_leverage": float(w.max() / w.sum()),
+        "coef": y[None, :].copy(),
+        "centre": centre.copy(),
+        "gradient": np.zeros((d, Y.shape[1])),
+    }
+    return (y[0] if y_1d else y), info
+
+
+class LocallyWeightedRegression:
+    """Locally weighted polynomial regression with PRESS-chosen neighbourhoods.
+
+    A scikit-learn style estimator over :func:`local_fit`: ``fit`` stores the
+    data in a :class:`~kickctl.learning.index.GrowingIndex`; ``predict`` finds
+    the ``max_neighbors`` nearest points of each query and fits there.
+    X is used as given (no scaling): normalise it before calling.
+
+    Parameters
+    ----------
+    kernel : {"tricube", "gaussian", "uniform"}, default "tricube"
+        Weight of a neighbour as a function of its distance (module docstring).
+    degree : {0, 1, 2}, default 1
+        Local polynomial: weighted mean, affine, full quadratic.
+    neighbors : "press" or int, default "press"
+        ``"press"``: every k from ``min_neighbors`` to ``max_neighbors`` is
+        tried and the one with the least leave-one-out criterion is used; an
+        int fixes k.
+    min_neighbors : int, optional
+        Default ``n_terms + 1`` (at least 2): the smallest k with a defined
+        leave-one-out residual.
+    max_neighbors : int, optional
+        Default ``min(n, max(40, 4 * n_terms))``.
+    ridge : float, default 0.0
+        Absolute ridge penalty on the non-constant terms.
+
+    Attributes
+    ----------
+    X_ : ndarray, shape (n, d)
+    Y_ : ndarray, shape (n, p) (or (n,) if fitted with 1-D Y)
+    index_ : GrowingIndex
+    n_features_in_ : int
+    n_outputs_ : int
+    min_neighbors_, max_neighbors_ : int
+        The resolved neighbourhood bounds.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.random((200, 2))
+    >>> Y = np.c_[X @ [2.0, -1.0] + 0.5, np.sin(3 * X[:, 0])]
+    >>> model = LocallyWeightedRegression().fit(X, Y)
+    >>> y, info = model.predict([0.4, 0.6], return_info=True)
+    >>> bool(abs(y[0] - 0.7) < 1e-9), info["fallback"]
+    (True, None)
+    """
+
+    _param_names = ("kernel", "degree", "neighbors", "min_neighbors", "max_neighbors", "ridge")
+
+    def __init__(self, kernel="tricube", degree=1, neighbors="press", min_neighbors=None,
+                 max_neighbors=None, ridge=0.0):
+        self.kernel = kernel
+        self.degree = degree
+        self.neighbors = neighbors
+        self.min_neighbors = min_neighbors
+        self.max_neighbors = max_neighbors
+        self.ridge = ridge
+
+    def get_params(self, deep: bool = True) -> dict:
+        """The constructor parameters, as a dict."""
+        return {name: getattr(self, name) for name in self._param_names}
+
+    def set_params(self, **params) -> LocallyWeightedRegression:
+        """Set constructor parameters (takes effect at the next ``fit``)."""
+        for name, value in params.items():
+            if name not in self._param_names:
+                raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(self._param_names)}")
+            setattr(self, name, value)
+        return self
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"LocallyWeightedRegression({args})"
+
+    def fit(self, X, Y) -> LocallyWeightedRegression:
+        """Store the training data.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, d)
+        Y : array_like, shape (n, p) or (n,)
+
+        Returns
+        -------
+        self
+
+        Raises
+        ------
+        ValueError
+            If there are no samples, shapes disagree, a value is not finite or
+            a parameter is invalid.
+        """
+        _check_options(self.kernel, self.degree, self.neighbors, self.min_neighbors,
+                       self.max_neighbors, self.ridge)
+        X = np.asarray(X, dtype=float)
+        Y = np.asarray(Y, dtype=float)
+        if X.ndim != 2:
+            raise ValueError(f"X must have shape (n, d) (got shape {X.shape})")
+        if Y.ndim not in (1, 2) or len(Y) != len(X):
+            raise ValueError(f"Y must have shape (n, p) or (n,) with n = {len(X)} (got shape {Y.shape})")
+        if len(X) == 0:
+            raise ValueError("cannot fit LocallyWeightedRegression on 0 samples")
+        if not (np.isfinite(X).all() and np.isfinite(Y).all()):
+            raise ValueError("X and Y must be finite")
+        n, d = X.shape
+        q = n_terms(d, self.degree)
+        self.X_ = X.copy()
+        self.Y_ = Y.copy()
+        self.n_features_in_ = d
+        self.n_outputs_ = 1 if Y.ndim == 1 else Y.shape[1]
+        self.max_neighbors_ = min(n, max(40, 4 * q)) if self.max_neighbors is None else int(self.max_neighbors)
+        self.min_neighbors_ = default_min_neighbors(d, self.degree) if self.min_neighbors is None else int(
+            self.min_neighbors)
+        self.index_ = GrowingIndex(d, points=self.X_)
+        return self
+
+    def predict(self, X, return_info: bool = False):
+        """Estimate outputs at query points.
+
+        Parameters
+        ----------
+        X : array_like, shape (m, d) or (d,)
+            Query points, or one query point.
+        return_info : bool, default False
+            Also return the :func:`local_fit` diagnostics, with ``indices``
+            mapped to rows of the training data (a list of dicts for a batch).
+
+        Returns
+        -------
+        Y : ndarray, shape (m, p) or (p,) for one point (``p`` dropped if
+            fitted with 1-D Y)
+        info : dict or list of dict, only if ``return_info``
+        """
+        if not hasattr(self, "index_"):
+            raise RuntimeError("this LocallyWeightedRegression is not fitted yet: call fit(X, Y) first")
+        Xq = np.asarray(X, dtype=float)
+        single = Xq.ndim <= 1
+        Xq = Xq.reshape(1, -1) if single else Xq
+        if Xq.ndim != 2 or Xq.shape[1] != self.n_features_in_:
+            raise ValueError(f"queries must have {self.n_features_in_} features (got shape {np.shape(X)})")
+        if self.neighbors == "press":
+            kc = self.max_neighbors_
+        else:
+            kc = int(self.neighbors)
+        dist, idx = self.index_.query(Xq, kc)
+        out = np.empty((len(Xq),) + self.Y_.shape[1:])
+        infos = []
+        for row in range(len(Xq)):
+            rows = idx[row]
+            out[row], info = local_fit(
+                self.X_[rows], self.Y_[rows], dist[row], Xq[row], kernel=self.kernel, degree=self.degree,
+                neighbors=self.neighbors, min_neighbors=self.min_neighbors, max_neighbors=kc, ridge=self.ridge)
+            if return_info:
+                info["indices"] = rows[info["indices"]]
+                infos.append(info)
+        if single:
+            return (out[0], infos[0]) if return_info else out[0]
+        return (out, infos) if return_info else out

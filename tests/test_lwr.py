@@ -1,0 +1,440 @@
+"""Locally weighted regression: the closed-form PRESS against brute-force leave-one-out refits.
+
+The references here are deliberately naive and independent of kickctl.learning.lwr:
+weights from the documented kernel formulas, uncentred polynomial features built
+with itertools, and one np.linalg.lstsq refit per left-out point.
+"""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from kickctl import LocallyWeightedRegression
+from kickctl.learning.lwr import local_fit
+
+KERNELS = ("tricube", "gaussian", "uniform")
+
+
+# ----------------------------------------------------------------- references
+def ref_weights(dist, k, kernel):
+    """The documented kernel: bandwidth h = d_k (1 + 1e-6) + 1e-12, zero beyond k."""
+    dist = np.asarray(dist, dtype=float)
+    w = np.zeros(len(dist))
+    h = dist[k - 1] * (1 + 1e-6) + 1e-12
+    for i in range(k):
+        if kernel == "uniform":
+            w[i] = 1.0
+        elif kernel == "tricube":
+            w[i] = (1 - (dist[i] / h) ** 3) ** 3
+        else:
+            w[i] = math.exp(-((dist[i] / h) ** 2) / 2)
+    return w
+
+
+def ref_features(X, degree):
+    """Uncentred polynomial terms: 1, x_j, x_j x_l (j <= l)."""
+    X = np.atleast_2d(X)
+    d = X.shape[1]
+    cols = [np.ones(len(X))]
+    if degree >= 1:
+        cols += [X[:, j] for j in range(d)]
+    if degree >= 2:
+        cols += [X[:, j] * X[:, l] for j, l in itertools.combinations_with_replacement(range(d), 2)]
+    return np.stack(cols, axis=1)
+
+
+def ref_wls(F, Y, w, penalty=None):
+    """Weighted least squares by lstsq on sqrt(w)-scaled rows, ridge as extra rows."""
+    sw = np.sqrt(w)
+    A, b = F * sw[:, None], Y * sw[:, None]
+    if penalty is not None:
+        P = np.diag(np.sqrt(penalty))
+        A = np.vstack([A, P])
+        b = np.vstack([b, np.zeros((len(P), Y.shape[1]))])
+    return np.linalg.lstsq(A, b, rcond=None)[0]
+
+
+def ref_loo(X, Y, dist, k, kernel, degree, penalty=None):
+    """Weighted mean squared leave-one-out residual by refitting without each point."""
+    w = ref_weights(dist, k, kernel)[:k]
+    F = ref_features(X[:k], degree)
+    total = 0.0
+    for i in range(k):
+        keep = np.arange(k) != i
+        beta = ref_wls(F[keep], Y[:k][keep], w[keep], penalty)
+        r = Y[i] - F[i] @ beta
+        total += w[i] * np.sum(r**2)
+    return total / w.sum()
+
+
+def sorted_candidates(X, xq, m):
+    d = np.sqrt(((X - xq) ** 2).sum(axis=1))
+    order = np.argsort(d, kind="stable")[:m]
+    return X[order], d[order], order
+
+
+def smooth(X, p, rng):
+    """A smooth nonlinear test function with p outputs, plus a little noise."""
+    A = rng.normal(size=(X.shape[1], p))
+    return np.sin(2.0 * X @ A) + 0.3 * (X**2) @ A + 0.01 * rng.normal(size=(len(X), p))
+
+
+# ------------------------------------------------------------------ PRESS = LOO
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("d", [1, 2, 3, 4])
+def test_press_equals_brute_force_leave_one_out(kernel, d):
+    rng = np.random.default_rng(100 * d + KERNELS.index(kernel))
+    q = 1 + d
+    for p in range(1, 6):
+        X = rng.random((60, d))
+        Y = smooth(X, p, rng)
+        xq = rng.random(d)
+        Xc, dist, rows = sorted_candidates(X, xq, 30)
+        Yc = Y[rows]
+        y, info = local_fit(Xc, Yc, dist, xq, kernel=kernel, degree=1)
+        assert info["fallback"] is None and info["degree"] == 1
+        curve = info["press_curve"]
+        assert sorted(curve) == list(range(q + 1, 31))
+        brute = {}
+        for k, value in curve.items():
+            if math.isinf(value):
+                continue
+            brute[k] = ref_loo(Xc, Yc, dist, k, kernel, 1)
+            assert value == pytest.approx(brute[k], rel=1e-9, abs=0), (k, p)
+        # Which k are excluded is known independently: only a neighbourhood whose
+        # points of non-negligible weight number exactly q interpolates them
+        # (H_ii = 1). With the tricube the k-th point's weight is ~2.7e-17, so that
+        # is k = q + 1; with the other kernels no k is excluded.
+        excluded = sorted(k for k, v in curve.items() if math.isinf(v))
+        assert excluded == ([q + 1] if kernel == "tricube" else [])
+        # The chosen k is the argmin of the brute-force curve.
+        k_best = min(brute, key=brute.get)
+        assert info["k"] == k_best
+        assert info["press"] == pytest.approx(brute[k_best], rel=1e-9)
+        # And the estimate is the weighted fit on those k points, evaluated at xq.
+        w = ref_weights(dist, k_best, kernel)[:k_best]
+        beta = ref_wls(ref_features(Xc[:k_best], 1), Yc[:k_best], w)
+        np.testing.assert_allclose(y, ref_features(xq, 1)[0] @ beta, rtol=1e-9, atol=1e-12)
+        # (the k-th tricube weight, ~2.7e-17, is itself a difference: 1e-9 relative)
+        np.testing.assert_allclose(info["weights"], w, rtol=1e-9, atol=0)
+        np.testing.assert_array_equal(info["indices"], np.arange(k_best))
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_press_equals_brute_force_for_quadratic_fits(kernel, d):
+    rng = np.random.default_rng(7 * d + KERNELS.index(kernel))
+    X = rng.random((80, d))
+    Y = smooth(X, 3, rng)
+    xq = rng.random(d)
+    Xc, dist, rows = sorted_candidates(X, xq, 45)
+    y, info = local_fit(Xc, Y[rows], dist, xq, kernel=kernel, degree=2)
+    assert info["fallback"] is None
+    finite = {k: v for k, v in info["press_curve"].items() if math.isfinite(v)}
+    assert len(finite) >= len(info["press_curve"]) - 1
+    for k in list(finite)[::3] + [info["k"]]:
+        assert finite[k] == pytest.approx(ref_loo(Xc, Y[rows], dist, k, kernel, 2), rel=1e-9)
+
+
+def test_press_with_a_ridge_equals_brute_force_with_the_same_penalty():
+    rng = np.random.default_rng(5)
+    X = rng.random((50, 3))
+    Y = smooth(X, 2, rng)
+    xq = rng.random(3)
+    Xc, dist, rows = sorted_candidates(X, xq, 25)
+    ridge = 0.05
+    y, info = local_fit(Xc, Y[rows], dist, xq, kernel="gaussian", degree=1, ridge=ridge)
+    np.testing.assert_array_equal(info["penalty"], [0.0, ridge, ridge, ridge])
+    penalty = np.array([0.0, ridge, ridge, ridge])
+    for k in (5, 12, 25):
+        ref = ref_loo(Xc, Y[rows], dist, k, "gaussian", 1, penalty)
+        assert info["press_curve"][k] == pytest.approx(ref, rel=1e-9)
+    # the estimate is the penalised fit at xq (centred on xq: the ridge leaves
+    # the intercept alone, and for an affine fit that is centring-invariant)
+    k = info["k"]
+    w = ref_weights(dist, k, "gaussian")[:k]
+    beta = ref_wls(ref_features(Xc[:k] - xq, 1), Y[rows][:k], w, penalty)
+    np.testing.assert_allclose(y, beta[0], rtol=1e-9)
+
+
+def test_fixed_neighbourhood_size():
+    rng = np.random.default_rng(6)
+    X = rng.random((40, 2))
+    Y = smooth(X, 2, rng)
+    xq = rng.random(2)
+    Xc, dist, rows = sorted_candidates(X, xq, 40)
+    y, info = local_fit(Xc, Y[rows], dist, xq, kernel="uniform", neighbors=9)
+    assert info["k"] == 9 and list(info["press_curve"]) == [9]
+    assert info["press"] == pytest.approx(ref_loo(Xc, Y[rows], dist, 9, "uniform", 1), rel=1e-9)
+    beta = ref_wls(ref_features(Xc[:9], 1), Y[rows][:9], np.ones(9))
+    np.testing.assert_allclose(y, ref_features(xq, 1)[0] @ beta, rtol=1e-9)
+
+
+# ------------------------------------------------------------- exact recovery
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("degree", [1, 2])
+def test_a_globally_linear_function_is_recovered_exactly(kernel, degree):
+    rng = np.random.default_rng(11)
+    d, p = 3, 4
+    B = rng.normal(size=(d, p))
+    c = rng.normal(size=p)
+    X = rng.random((200, d))
+    model = LocallyWeightedRegression(kernel=kernel, degree=degree).fit(X, X @ B + c)
+    # inside the data and far outside it (extrapolation is the local linear fit's)
+    inside = rng.random((5, d))
+    np.testing.assert_allclose(model.predict(inside), inside @ B + c, rtol=0, atol=1e-12)
+    # A quadratic fit amplifies rounding in its (zero) curvature terms by the
+    # square of (distance out / neighbourhood radius), about 30^2 here.
+    far = np.array([[3.0, -2.0, 1.5], [-1.0, -1.0, -1.0]])
+    np.testing.assert_allclose(model.predict(far), far @ B + c, rtol=0, atol=1e-12 if degree == 1 else 1e-6)
+    Q = np.vstack([inside, far])
+    y, info = model.predict(Q[-1], return_info=True)
+    assert info["fallback"] is None
+    np.testing.assert_allclose(info["gradient"], B, atol=1e-8)
+
+
+def test_extrapolation_follows_the_local_slope():
+    # y = x^2 sampled on [0, 1]: beyond the hull the estimate continues the
+    # tangent of the last neighbourhood rather than flattening or clipping.
+    X = np.linspace(0.0, 1.0, 101)[:, None]
+    model = LocallyWeightedRegression(kernel="uniform", neighbors=5).fit(X, X[:, 0] ** 2)
+    # uniform fit of the 5 points 0.96..1.0: slope 2 * 0.98, value at 0.98 is 0.98^2 + 0.0002
+    slope, mid = 2 * 0.98, 0.98**2 + 0.0002
+    for x in (1.1, 1.5, 2.0):
+        assert model.predict([x]) == pytest.approx(mid + slope * (x - 0.98), rel=1e-9)
+
+
+# --------------------------------------------------------------- degeneracies
+def test_a_single_sample_predicts_its_output_everywhere():
+    model = LocallyWeightedRegression().fit([[0.2, 0.3]], [[1.0, -2.0, 3.0]])
+    for xq in ([0.2, 0.3], [5.0, -4.0]):
+        y, info = model.predict(xq, return_info=True)
+        np.testing.assert_array_equal(y, [1.0, -2.0, 3.0])
+        assert info["fallback"] == "weighted mean" and info["reason"] == "too few points"
+        assert info["k"] == 1 and list(info["indices"]) == [0]
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("n", [2, 3, 4, 5])
+def test_fewer_points_than_the_fit_needs(kernel, n):
+    rng = np.random.default_rng(n)
+    X = rng.random((n, 4))  # an affine fit in 4-d has 5 terms: needs 6 points
+    Y = rng.normal(size=(n, 5))
+    model = LocallyWeightedRegression(kernel=kernel).fit(X, Y)
+    for xq in rng.random((4, 4)) * 3 - 1:
+        y, info = model.predict(xq, return_info=True)
+        assert np.isfinite(y).all() and y.shape == (5,)
+        assert info["reason"] == "too few points"
+        assert info["fallback"] in ("ridge", "degree 0", "weighted mean")
+        assert info["k"] == n
+        # an affine fit (ridge or not) reproduces the outputs at the data points
+        # only approximately; but it never leaves the convex span of sensible
+        # values by orders of magnitude
+        assert np.abs(y).max() < 1e3 * np.abs(Y).max()
+
+
+def test_ridge_fallback_on_too_few_points_interpolates_nearly():
+    # 3 points in 4-d, uniform weights: the ridge fit is (almost) the minimum-norm
+    # affine interpolant, which reproduces the data at the data points.
+    rng = np.random.default_rng(3)
+    X = rng.random((3, 4))
+    Y = rng.normal(size=(3, 2))
+    model = LocallyWeightedRegression(kernel="uniform").fit(X, Y)
+    for i in range(3):
+        y, info = model.predict(X[i], return_info=True)
+        assert info["fallback"] == "ridge"
+        np.testing.assert_allclose(y, Y[i], atol=1e-4 * np.abs(Y).max())
+
+
+def test_duplicate_points_give_their_mean():
+    rng = np.random.default_rng(4)
+    X = np.tile([[0.5, 0.5]], (20, 1))
+    Y = rng.normal(size=(20, 3))
+    for kernel in KERNELS:
+        model = LocallyWeightedRegression(kernel=kernel).fit(X, Y)
+        for xq in ([0.5, 0.5], [0.1, 0.9]):
+            y, info = model.predict(xq, return_info=True)
+            assert info["fallback"] == "ridge" and info["reason"] == "degenerate neighbourhood"
+            k = info["k"]
+            # all k duplicates are at one distance, so their weights are equal
+            np.testing.assert_allclose(y, Y[info["indices"]].mean(axis=0), rtol=1e-8, atol=1e-10)
+            assert info["press"] == pytest.approx(ref_loo(X[info["indices"]], Y[info["indices"]],
+                                                          np.full(k, np.linalg.norm(X[0] - xq)), k, kernel, 0),
+                                                  rel=1e-6)
+
+
+def test_collinear_points_fall_back_to_ridge_along_the_line():
+    # Points on a line in the plane, y linear along it: the slope across the line
+    # is undetermined. The ridge fallback sets it to ~0, so the estimate off the
+    # line is the value at the foot of the perpendicular.
+    t = np.linspace(0.0, 1.0, 30)
+    direction = np.array([0.6, 0.8])
+    X = np.outer(t, direction) + [0.1, 0.2]
+    Y = (2.0 + 3.0 * t)[:, None]
+    model = LocallyWeightedRegression(kernel="gaussian").fit(X, Y)
+    for s, off in ((0.3, 0.0), (0.5, 0.2), (0.7, -0.1)):
+        xq = [0.1, 0.2] + s * direction + off * np.array([-0.8, 0.6])
+        y, info = model.predict(xq, return_info=True)
+        assert info["fallback"] == "ridge" and info["reason"] == "degenerate neighbourhood"
+        assert y[0] == pytest.approx(2.0 + 3.0 * s, abs=1e-4)
+        # the criterion is the leave-one-out of the penalised fit that was used
+        k = info["k"]
+        Xc, dist, rows = sorted_candidates(X, np.asarray(xq), k)
+        np.testing.assert_array_equal(rows, info["indices"])
+        assert info["press"] == pytest.approx(ref_loo(Xc, Y[rows], dist, k, "gaussian", 1, info["penalty"]),
+                                              rel=1e-6)
+
+
+def test_degree_two_with_too_few_points_lowers_the_degree_or_uses_ridge():
+    rng = np.random.default_rng(8)
+    X = rng.random((8, 3))  # a full quadratic in 3-d has 10 terms
+    Y = smooth(X, 2, rng)
+    model = LocallyWeightedRegression(degree=2, kernel="uniform").fit(X, Y)
+    y, info = model.predict(rng.random(3), return_info=True)
+    assert np.isfinite(y).all()
+    assert info["reason"] == "too few points"
+    assert info["fallback"] == "ridge"
+
+
+def test_duplicates_exclude_small_neighbourhoods_only():
+    # The nearest two candidates coincide. Leaving out the third point at k = 3
+    # (or either point at k = 2) leaves no slope information, so H_ii = 1 there:
+    # both are excluded and the criterion is used from k = 4 on; no fallback.
+    X = np.array([[0.0], [0.0], [1.0], [1.0], [2.0]])
+    Y = np.array([[1.0], [1.2], [3.0], [2.9], [5.1]])
+    y, info = local_fit(X, Y, np.abs(X[:, 0]), np.array([0.0]), kernel="uniform", degree=1, min_neighbors=2)
+    assert info["fallback"] is None
+    assert math.isinf(info["press_curve"][2]) and math.isinf(info["press_curve"][3])
+    for k in (4, 5):
+        assert info["press_curve"][k] == pytest.approx(ref_loo(X, Y, np.abs(X[:, 0]), k, "uniform", 1), rel=1e-9)
+
+
+def test_lower_degree_fallback(monkeypatch):
+    # Two distinct locations, each twice: a quadratic in 1-d is singular there.
+    X = np.array([[0.0], [0.0], [1.0], [1.0]])
+    Y = np.array([[1.0], [1.2], [3.0], [2.9]])
+    dist = np.abs(X[:, 0] - 0.3)
+    order = np.argsort(dist, kind="stable")
+    X, Y, dist = X[order], Y[order], dist[order]
+    xq = np.array([0.3])
+    y, info = local_fit(X, Y, dist, xq, kernel="uniform", degree=2)
+    assert info["fallback"] == "ridge" and info["degree"] == 2
+    # Without the ridge step's penalty the next step is the lower degree, whose
+    # estimate is the plain line through the two pairs' means.
+    import kickctl.learning.lwr as lwr
+
+    monkeypatch.setattr(lwr, "FALLBACK_RIDGE", 0.0)
+    y, info = local_fit(X, Y, dist, xq, kernel="uniform", degree=2)
+    assert info["fallback"] == "degree 1" and info["degree"] == 1 and info["k"] == 4
+    assert y[0] == pytest.approx(1.1 + 0.3 * (2.95 - 1.1), rel=1e-12)
+    assert info["press"] == pytest.approx(ref_loo(X, Y, dist, 4, "uniform", 1), rel=1e-9)
+
+
+def test_weighted_mean_is_the_last_resort():
+    # two points with the tricube: the second (the k-th) carries ~2.7e-17 of the
+    # weight, so the first has leverage ~1 in a fit of any degree and no
+    # leave-one-out residual is defined: the estimate is the weighted mean,
+    # i.e. (to 1e-16) the nearest point's output.
+    X = np.array([[0.0], [1.0]])
+    Y = np.array([[1.0], [3.0]])
+    y, info = local_fit(X, Y, np.array([0.2, 0.8]), np.array([0.2]), kernel="tricube")
+    assert info["fallback"] == "weighted mean" and info["reason"] == "too few points"
+    assert y[0] == pytest.approx(1.0, abs=1e-15)
+    assert math.isinf(info["press"])
+
+
+def test_random_degenerate_memories_never_give_nan():
+    rng = np.random.default_rng(9)
+    seen = set()
+    for trial in range(150):
+        n = int(rng.integers(1, 25))
+        d = int(rng.integers(1, 5))
+        # coarse integer grids: many duplicates and collinear subsets
+        X = rng.integers(0, 2, size=(n, d)).astype(float)
+        Y = rng.normal(size=(n, 2))
+        model = LocallyWeightedRegression(kernel=KERNELS[trial % 3], degree=int(rng.integers(0, 3))).fit(X, Y)
+        Q = rng.integers(-1, 3, size=(3, d)).astype(float)
+        out, infos = model.predict(Q, return_info=True)
+        assert np.isfinite(out).all()
+        for info in infos:
+            assert np.isfinite(info["weights"]).all() and (info["weights"] >= 0).all()
+            assert not math.isnan(info["press"])
+            seen.add(info["fallback"])
+    assert {"ridge", "weighted mean"} <= seen
+
+
+# ----------------------------------------------------------------- estimator
+def test_batch_and_single_predictions_agree():
+    rng = np.random.default_rng(10)
+    X = rng.random((300, 4))
+    Y = smooth(X, 5, rng)
+    model = LocallyWeightedRegression().fit(X, Y)
+    Q = rng.random((15, 4)) * 1.2 - 0.1
+    batch, infos = model.predict(Q, return_info=True)
+    assert batch.shape == (15, 5)
+    np.testing.assert_array_equal(model.predict(Q), batch)
+    for row, xq in enumerate(Q):
+        y, info = model.predict(xq, return_info=True)
+        np.testing.assert_array_equal(y, batch[row])
+        assert info["k"] == infos[row]["k"]
+        np.testing.assert_array_equal(info["indices"], infos[row]["indices"])
+
+
+def test_info_indices_are_the_k_nearest_training_rows():
+    rng = np.random.default_rng(12)
+    X = rng.random((500, 3))
+    Y = smooth(X, 2, rng)
+    model = LocallyWeightedRegression(kernel="uniform").fit(X, Y)
+    xq = rng.random(3)
+    y, info = model.predict(xq, return_info=True)
+    k = info["k"]
+    nearest = np.argsort(np.linalg.norm(X - xq, axis=1))[:k]
+    np.testing.assert_array_equal(info["indices"], nearest)
+    np.testing.assert_array_equal(info["weights"], np.ones(k))
+    beta = ref_wls(ref_features(X[nearest], 1), Y[nearest], np.ones(k))
+    np.testing.assert_allclose(y, ref_features(xq, 1)[0] @ beta, rtol=1e-9)
+    # default bounds: min = terms + 1 = 5, max = max(40, 4 * terms) = 40
+    assert sorted(info["press_curve"]) == list(range(5, 41))
+
+
+def test_one_dimensional_outputs_and_inputs():
+    X = np.linspace(0, 1, 50)[:, None]
+    model = LocallyWeightedRegression().fit(X, 3 * X[:, 0] - 1)
+    assert model.predict([0.5]).shape == ()
+    assert model.predict([[0.2], [0.4]]).shape == (2,)
+    assert model.predict([0.5]) == pytest.approx(0.5)
+    assert model.n_outputs_ == 1 and model.n_features_in_ == 1
+
+
+def test_params_and_validation():
+    model = LocallyWeightedRegression(kernel="gaussian", max_neighbors=12)
+    assert model.get_params() == {"kernel": "gaussian", "degree": 1, "neighbors": "press",
+                                  "min_neighbors": None, "max_neighbors": 12, "ridge": 0.0}
+    assert model.set_params(ridge=0.1) is model and model.ridge == 0.1
+    with pytest.raises(ValueError):
+        model.set_params(bandwidth=1.0)
+    with pytest.raises(RuntimeError, match="not fitted"):
+        model.predict([0.0, 0.0])
+    with pytest.raises(ValueError, match="0 samples"):
+        LocallyWeightedRegression().fit(np.empty((0, 2)), np.empty((0, 1)))
+    for bad in (dict(kernel="box"), dict(degree=3), dict(neighbors="loo"), dict(neighbors=0),
+                dict(min_neighbors=10, max_neighbors=5), dict(ridge=-1.0)):
+        with pytest.raises(ValueError):
+            LocallyWeightedRegression(**bad).fit(np.zeros((3, 1)), np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="finite"):
+        LocallyWeightedRegression().fit([[0.0], [np.nan]], [[1.0], [2.0]])
+    fitted = LocallyWeightedRegression().fit(np.zeros((3, 2)), np.zeros((3, 1)))
+    with pytest.raises(ValueError, match="features"):
+        fitted.predict([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="ascending"):
+        local_fit(np.zeros((2, 1)), np.zeros((2, 1)), np.array([1.0, 0.5]), np.zeros(1))
+    with pytest.raises(ValueError, match="at least one"):
+        local_fit(np.zeros((0, 1)), np.zeros((0, 1)), np.zeros(0), np.zeros(1))
+
+
+def test_top_level_export():
+    import kickctl
+
+    assert kickctl.LocallyWeightedRegression is LocallyWeightedRegression
