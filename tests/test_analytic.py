@@ -485,6 +485,29 @@ def test_nominal_kicks_near_the_middle_of_the_goal(rolling, stand):
         assert o.in_goal and np.linalg.norm(o.crossing - centre) < 0.1 * b.task.goal.width
 
 
+def test_staged_decomposition_leaves_a_small_residual(rolling):
+    # Perfect stages 1-2 (every ball launched along the demonstrations' velocity, solved
+    # per condition), then one yaw correction for a wide target, the same for every
+    # condition (the width stage sees no x0): the best such correction cannot serve
+    # every incoming ball (weak coupling), but it misses by well under a metre.
+    lo, hi = rolling.h_space.low, rolling.h_space.high
+    conds = [(s, a) for s in (1.0, 2.5, 4.0) for a in (-math.pi / 4, 0.0, math.pi / 4)]
+    base = {x0: np.array(rolling._solve(x0, rolling.h_space.nominal,
+                                        target=("launch", DEMO_LAUNCH_VELOCITY), free=(0, 1, 2, 3)))
+            for x0 in conds}
+    for x0, h in base.items():
+        np.testing.assert_allclose(rolling.trial(x0, h).launch_velocity, DEMO_LAUNCH_VELOCITY, atol=1e-6)
+    target = 3.0
+
+    def errors(dyaw):
+        return np.array([rolling.trial(x0, np.clip(h + [0, 0, dyaw, 0], lo, hi)).crossing[0] - target
+                         for x0, h in base.items()])
+
+    best = min(np.linspace(0.2, 0.45, 51), key=lambda d: np.sum(errors(d) ** 2))
+    worst = np.max(np.abs(errors(best)))
+    assert 0.1 < worst < 0.6
+
+
 def _reach(b, x0, target):
     """Least goal-plane distance to ``target`` found by a coarse grid over h and a local polish."""
     hs = b.h_space

@@ -27,7 +27,7 @@ stand         m      [-0.1, 0.1]       ``impact_height`` of the sweet spot above
 ============  =====  ================  ============================================
 
 Rolling ``h = (timing, swing_speed, yaw, loft)``, nominal
-``(0.011, 11, -0.12, 0.30)``; stand ``h = (impact_height, swing_speed, yaw,
+``(0.011, 11, -0.095, 0.30)``; stand ``h = (impact_height, swing_speed, yaw,
 loft)``, nominal ``(0, 5.5, 0, 0.33)``. Both nominals put the ball within a few
 cm of the goal centre (rolling: at speed 2.5 m/s, angle 0). Over the whole
 rolling condition space every corner of the goal is reachable; 75-100% of the h
@@ -66,7 +66,9 @@ between the ball (mass from the task) and the foot's effective mass
 ``M_f / (1 + (delta / rho_g)^2)`` (``M_f`` = 2.5 kg, radius of gyration
 ``rho_g`` = 0.06 m, ``delta`` the contact point's distance from the sweet spot:
 an off-centre hit twists the foot and loses energy), plus a tangential grip
-that removes a fraction ``beta`` (0.25) of the relative tangential velocity::
+that removes a fraction ``beta`` (0.4: a thin shell, I = 2/3 m r^2, that sticks
+to the foot loses 2/5 of it; spin is not modelled) of the relative tangential
+velocity::
 
     v_launch = v_ball + (1 + e) mu ((u_foot - v_ball) . n) n - beta v_t,
     mu = M_eff / (M_eff + m_ball)
@@ -150,7 +152,7 @@ class KickConstants:
     foot_mass: float = 2.5              #: effective mass of the foot at the sweet spot (kg)
     foot_gyration: float = 0.06         #: radius of gyration of the foot about the sweet spot (m)
     restitution: float = 0.75           #: ball-foot coefficient of restitution
-    grip: float = 0.25                  #: fraction of relative tangential velocity removed
+    grip: float = 0.4                   #: fraction of relative tangential velocity removed (sticking shell: 2/5)
     rolling_deceleration: float = 0.35  #: ball rolling on the ground (m/s^2)
     landing_retention: float = 0.7      #: fraction of horizontal speed kept on landing
     stand_height: float = 0.16          #: ball centre height on the stand (m)
@@ -281,7 +283,7 @@ _ROLLING_H = ParameterSpace(
         Component("yaw", "rad", -0.8, 0.8, "swing direction from +x toward +y"),
         Component("loft", "rad", -0.1, 0.6, "swing direction's elevation above the ground"),
     ),
-    nominal=(0.011, 11.0, -0.12, 0.30),
+    nominal=(0.011, 11.0, -0.095, 0.30),
 )
 
 _STAND_H = ParameterSpace(
