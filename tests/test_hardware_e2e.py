@@ -1,0 +1,112 @@
+"""The whole hardware path on one machine: the stand-kick regimen trains through the emulated
+cell (PyBullet stand scene behind a real socket, noisy tracker), by library and by CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("pybullet")
+
+from kickctl.backends.hardware import HardwareBackend  # noqa: E402
+from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, PyBulletWorld  # noqa: E402
+from kickctl.tasks import STAND  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+REGIMEN = ROOT / "regimens" / "stand-kick.yaml"
+
+pytestmark = pytest.mark.slow
+
+
+def _demo_overrides():
+    """The shipped regimen asks the backend for demonstrations; if the scene has none yet,
+    seed with perturbations of the nominal kick instead."""
+    from kickctl.backends.pybullet import PyBulletBackend
+
+    with PyBulletBackend(STAND) as pb:
+        has = bool(pb.demonstrations())
+    return [] if has else ["demonstrations={perturb: 5, scale: 0.04}"]
+
+
+def _journal(path):
+    return [json.loads(line) for line in Path(path).read_text().splitlines() if line.strip()]
+
+
+def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
+    from kickctl.learning.episode import train_episode
+    from kickctl.regimen import load_regimen
+
+    reg = load_regimen(REGIMEN, ["budget=60", *_demo_overrides()])
+    journal = tmp_path / "cell.jsonl"
+    records = []
+    with EmulatedCell(PyBulletWorld, tracker=NOISY_TRACKER, record=journal, seed=1) as cell:
+        with HardwareBackend(STAND, bridge=cell.address, timeout=5.0, give_up_after=10.0) as be:
+            res = train_episode(reg, be, np.random.SeedSequence(0), on_trial=records.append)
+    assert res.status in ("completed", "not_converged")
+    assert res.trials_total == len(records) > 5
+    sent = [r for r in records if r["reason"] != "refused"]
+    ids = [r["outcome"]["info"]["trial_id"] for r in sent]
+    results = {r["trial_id"]: r for r in _journal(journal) if r["event"] == "result"}
+    # every trial sent was executed exactly once, and nothing else was
+    assert len(set(ids)) == len(ids) and set(ids) == set(results)
+    # what the tracker fit measured agrees with the scene's true crossing
+    errs = []
+    for r in sent:
+        truth = results[r["outcome"]["info"]["trial_id"]]["truth"]
+        if r["feasible"] and truth["feasible"]:
+            errs.append(np.hypot(*(np.array(r["xf"][3:]) - np.array(truth["crossing"]))))
+    assert len(errs) >= 0.8 * len(sent)
+    assert max(errs) < 0.02 and np.median(errs) < 0.005
+
+
+def _start_bridge(tmp_path, *extra):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    err = open(tmp_path / "bridge.err", "w+")
+    proc = subprocess.Popen([sys.executable, "-m", "kickctl.cli", "bridge", "--emulate", "--port", "0",
+                             "--record", str(tmp_path / "cell.jsonl"), *extra],
+                            stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=ROOT)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        m = re.search(r"listening on (tcp://\S+)", (tmp_path / "bridge.err").read_text())
+        if m:
+            return proc, m.group(1)
+        if proc.poll() is not None:
+            break
+        time.sleep(0.1)
+    proc.kill()
+    raise AssertionError("bridge did not start: " + (tmp_path / "bridge.err").read_text())
+
+
+def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
+    proc, address = _start_bridge(tmp_path)
+    try:
+        sets = ["--set", "budget=25"]
+        for o in _demo_overrides():
+            sets += ["--set", o]
+        base = [sys.executable, "-m", "kickctl.cli", "train", str(REGIMEN), "--backend", "hardware",
+                "--bridge", address, *sets]
+        dry = subprocess.run(base + ["--dry-run"], capture_output=True, text=True, cwd=ROOT, timeout=120)
+        assert dry.returncode == 0, dry.stderr
+        journal = tmp_path / "cell.jsonl"
+        assert not journal.exists() or not [r for r in _journal(journal) if r.get("type") == "execute"]
+        run = subprocess.run(base + ["--out", str(tmp_path / "runs"), "--no-figures", "--json"],
+                             capture_output=True, text=True, cwd=ROOT, timeout=300)
+        assert run.returncode == 0, run.stderr
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    trials = [json.loads(line) for f in (tmp_path / "runs").rglob("trials.jsonl")
+              for line in f.read_text().splitlines() if line.strip()]
+    assert len(trials) == 25
+    executed = [r for r in _journal(tmp_path / "cell.jsonl") if r["event"] == "result"]
+    sent = [t for t in trials if t["reason"] != "refused"]
+    assert len(executed) == len(sent)
+    assert {r["trial_id"] for r in executed} == {t["outcome"]["info"]["trial_id"] for t in sent}
