@@ -195,6 +195,24 @@ def test_a_globally_linear_function_is_recovered_exactly(kernel, degree):
     np.testing.assert_allclose(info["gradient"], B, atol=1e-8)
 
 
+def test_a_quadratic_is_recovered_exactly_by_degree_two_with_its_gradient():
+    rng = np.random.default_rng(13)
+    d = 2
+    S = np.array([[1.5, -0.4], [-0.4, 0.7]])
+    g = np.array([0.3, -1.2])
+
+    def f(X):
+        return np.einsum("ni,ij,nj->n", X, S, X) + X @ g + 2.0
+
+    X = rng.random((150, d))
+    model = LocallyWeightedRegression(kernel="gaussian", degree=2).fit(X, f(X))
+    for xq in (np.array([0.4, 0.6]), np.array([1.3, -0.2])):
+        y, info = model.predict(xq, return_info=True)
+        assert info["fallback"] is None and info["degree"] == 2
+        assert y == pytest.approx(f(xq[None])[0], abs=1e-9)
+        np.testing.assert_allclose(info["gradient"][:, 0], 2 * S @ xq + g, atol=1e-8)
+
+
 def test_extrapolation_follows_the_local_slope():
     # y = x^2 sampled on [0, 1]: beyond the hull the estimate continues the
     # tangent of the last neighbourhood rather than flattening or clipping.

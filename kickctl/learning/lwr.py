@@ -109,7 +109,7 @@ LEVERAGE_LIMIT = 1.0 - 1e-10
 CONDITION_LIMIT = 1e12
 #: Neighbourhoods with a leverage above this get their criterion by QR (accurate 1 - H_ii).
 PRECISE_LEVERAGE = 1.0 - 1e-3
-#: Relative ridge of the "ridge" fallback (on the unit-diagonal scaled normal matrix).
+#: Relative ridge of the "ridge" fallback (times the mean diagonal of each group of terms).
 FALLBACK_RIDGE = 1e-6
 
 
@@ -250,8 +250,8 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
     max_lev = np.where(W > 0, lev, -np.inf).max(axis=1)
     # 1 - H_ii by subtraction loses the digits that matter when H_ii is close to
     # 1: such neighbourhoods are redone by QR below, which gets 1 - H_ii directly.
+    valid &= max_lev < LEVERAGE_LIMIT
     precise = valid & (max_lev > PRECISE_LEVERAGE)
-    valid &= (max_lev < LEVERAGE_LIMIT) | precise
     resid = Y - A @ beta  # (K, m, p)
     r2 = (resid * resid) @ np.ones(p)
     denom = np.where(valid[:, None], 1.0 - lev, 1.0)
@@ -453,7 +453,7 @@ def local_fit(X, Y, dist, xq, *, kernel="tricube", degree=1, neighbors="press",
                 "indices": np.arange(k),
                 "weights": W[best, :k].copy(),
                 "press": float(crit[best]),
-                "press_curve": {int(kk): float(c) for kk, c in zip(ks, crit)},
+                "press_curve": dict(zip(ks.tolist(), crit.tolist())),
                 "fallback": name,
                 "reason": reason,
                 "degree": g,
