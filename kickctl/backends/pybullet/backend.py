@@ -1,0 +1,621 @@
+"""PyBulletBackend: the kicking robot and ball of the two tasks, in PyBullet.
+
+See ``docs/scene.md`` for the robot, its limits, the balls, the trajectory
+parameterisation and the time-step check.
+
+A trial
+-------
+1. ``h`` is mapped to a :class:`~kickctl.backends.pybullet.trajectory.KickPlan`
+   (impact pose, impact joint velocities, a minimum-jerk stroke); a plan that
+   leaves the joint position, velocity or torque limits (torques from inverse
+   dynamics of the planned motion) is refused as ``limits`` before anything runs.
+2. The scene is restored from its saved initial state; robot and ball are put
+   where the trial starts. The rolling task's ball is placed on its closed-form
+   roll-in path at the start of the stroke (``fast=True``) or rolled in from its
+   start two seconds out (``fast=False``, the fully stepped reference).
+3. PyBullet is stepped at ``time_step`` while the foot swings in and strikes;
+   the joints are driven by PyBullet's position motors with the planned
+   position and velocity as targets and the torque limits as their force limits.
+4. Once the ball has left the foot (no contact for three steps) its flight to
+   the goal plane is integrated with RK4 (gravity + quadratic drag), or, if it
+   comes down first, PyBullet takes over again for the bounce and roll. With
+   ``fast=False`` PyBullet steps the whole way (drag applied as a force).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
+from kickctl.backends.pybullet.flight import fly_bounce_roll, roll_state
+from kickctl.backends.pybullet.impact import cylinder_sphere, cylinder_sphere_gap, impact_impulse
+from kickctl.backends.pybullet.robot import (FOOT_LENGTH, FOOT_LINK, FOOT_RADIUS, LIMITS, N_JOINTS,
+                                             Kinematics)
+from kickctl.backends.pybullet.scene import FOOT_FRICTION, GROUND, STAND_HEIGHT, Scene
+from kickctl.backends.pybullet.trajectory import KickPlan, plan_kick
+from kickctl.tasks import Component, Task
+
+__all__ = ["PyBulletBackend", "DEFAULT_TIME_STEP", "APPROACH_STEP", "ROLL_TIME", "TRACKER_RATE"]
+
+#: physics step (s) of the contact phase, chosen by the convergence check in docs/scene.md
+DEFAULT_TIME_STEP = 1.0 / 8000.0
+#: physics step (s) away from the foot-ball contact (approach, stepped flight and roll)
+APPROACH_STEP = 1.0 / 1000.0
+#: the contact phase starts when the foot comes this close (m) to the ball
+_CONTACT_GAP = 0.04
+#: the rolling task's ball is released this long (s) before it reaches the kick spot
+ROLL_TIME = 2.0
+#: the stand task's tracker (OptiTrack V120:Trio) rate, Hz; also the rate of ``ball_t``
+TRACKER_RATE = 120.0
+#: tracker noise: jitter std (m), probability per sample of a misidentified marker
+#: pattern, and the size of that error (one ball diameter)
+TRACKER_JITTER = 0.003
+TRACKER_SWAP_P = 0.04
+_LIMIT_MARGIN = 1.0
+_POSITION_GAIN = 0.5
+_VELOCITY_GAIN = 1.0
+_MAX_TIME = 6.0          # s of simulated time after which a trial gives up
+
+_H_SPACES = {
+    "stand": ParameterSpace(
+        components=(
+            Component("yaw", "rad", -0.40, 0.40,
+                      "direction of the foot's swing at impact, from +x toward +y (left)"),
+            Component("loft", "rad", 0.30, 0.70,
+                      "elevation of the planned contact normal: the foot strikes this far below the "
+                      "ball's centre, as an angle seen from the ball's centre"),
+            Component("speed", "m/s", 6.5, 8.5, "foot speed at impact, along the swing direction"),
+            Component("duration", "s", 0.42, 0.55,
+                      "duration of the minimum-jerk stroke (back-swing to follow-through)"),
+        ),
+        nominal=(0.0, 0.50, 7.6, 0.48),
+    ),
+    "rolling": ParameterSpace(
+        components=(
+            Component("timing", "s", -0.03, 0.03,
+                      "planned impact time minus the ball's predicted arrival at the kick spot"),
+            Component("yaw", "rad", -0.50, 0.50,
+                      "direction of the foot's swing at impact, from +x toward +y (left)"),
+            Component("loft", "rad", 0.25, 0.62,
+                      "elevation of the planned contact normal (strike below the ball's centre)"),
+            Component("speed", "m/s", 10.0, 14.5, "foot speed at impact, along the swing direction"),
+            Component("duration", "s", 0.45, 0.60, "duration of the minimum-jerk stroke"),
+        ),
+        nominal=(0.0, -0.12, 0.45, 12.5, 0.52),
+    ),
+}
+
+
+class PyBulletBackend(Backend):
+    """The PyBullet world of the rolling and stand tasks.
+
+    Parameters
+    ----------
+    task : Task
+        ``kickctl.tasks.ROLLING`` or ``kickctl.tasks.STAND``.
+    time_step : float
+        Physics step (s) of the contact phase.
+    tracker_noise : bool
+        Stand task: report the flight as a motion tracker would, with jitter and
+        occasional marker misidentification (needs an ``rng`` in :meth:`trial`).
+    gui : bool
+        Open a live PyBullet window (needs a display).
+    fast : bool
+        Closed-form roll-in and RK4 flight (default); ``False`` steps PyBullet the
+        whole way (the reference the fast path is tested against).
+    """
+
+    name = "pybullet"
+
+    def __init__(self, task: Task, *, time_step: float = DEFAULT_TIME_STEP,
+                 tracker_noise: bool = False, gui: bool = False, fast: bool = True):
+        super().__init__(task)
+        if task.name not in _H_SPACES:
+            raise ValueError(f"PyBulletBackend has no scene for task {task.name!r}")
+        if not 0.0 < float(time_step) <= APPROACH_STEP:
+            raise ValueError(f"time_step must be in (0, {APPROACH_STEP}] s (got {time_step})")
+        self.time_step = float(time_step)
+        self.tracker_noise = bool(tracker_noise)
+        self.gui = bool(gui)
+        self.fast = bool(fast)
+        self.limits = LIMITS[task.name]
+        self.scene = Scene(task, time_step=self.time_step, gui=self.gui)
+        self.kin = Kinematics()
+        self.ball = self.scene.ball_spec
+        self._vlim = np.array(self.limits.velocity)
+        self._tlim = np.array(self.limits.torque)
+        self._qlo = np.array(self.limits.low)
+        self._qhi = np.array(self.limits.high)
+        self._restitution = self.ball.restitution
+        self._friction = self.ball.lateral_friction * FOOT_FRICTION
+        self._ground_restitution = self.ball.restitution * GROUND["restitution"]
+        self._ground_friction = self.ball.lateral_friction * GROUND["lateral_friction"]
+        orn = p.getBasePositionAndOrientation(self.scene.robot, physicsClientId=self.scene.client)[1]
+        self._rot_base = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
+        self._last_impact = {}
+
+    # -- the Backend interface ------------------------------------------------
+    @property
+    def h_space(self) -> ParameterSpace:
+        return _H_SPACES[self.task.name]
+
+    def describe(self) -> dict[str, Any]:
+        d = super().describe()
+        d.update({
+            "time_step": self.time_step,
+            "approach_step": APPROACH_STEP,
+            "fast": self.fast,
+            "tracker_noise": self.tracker_noise,
+            "robot": "kuka_iiwa (pybullet_data) hung from an A-frame, with a cylindrical kicking foot",
+            "limits": self.limits.as_dict(),
+            "ball": asdict(self.ball),
+            "roll_time": ROLL_TIME if self.task.name == "rolling" else None,
+            "tracker_rate": TRACKER_RATE,
+        })
+        return d
+
+    def demonstrations(self) -> list[Demonstration]:
+        from kickctl.backends.pybullet.calibrate import DEMONSTRATIONS
+        return [Demonstration(tuple(x0), tuple(h), note) for x0, h, note in DEMONSTRATIONS[self.task.name]]
+
+    def close(self) -> None:
+        if getattr(self, "scene", None) is not None:
+            self.scene.close()
+            self.scene = None
+        if getattr(self, "kin", None) is not None:
+            self.kin.close()
+            self.kin = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:
+            pass
+
+    # -- conditions -------------------------------------------------------------
+    def _check_x0(self, x0) -> np.ndarray:
+        x0 = np.asarray(x0, dtype=float).ravel()
+        if x0.shape != (len(self.task.x0),):
+            raise ValueError(f"x0 for task {self.task.name!r} has {len(self.task.x0)} components "
+                             f"({', '.join(self.task.x0_names) or 'none'}); got {x0.shape[0]}")
+        for v, c in zip(x0, self.task.x0):
+            if not (math.isfinite(v) and c.contains(v, slack=0.05 * c.span)):
+                raise ValueError(f"x0 {c.name} = {v} lies outside [{c.low}, {c.high}] {c.unit}")
+        return x0
+
+    def _ball_target(self) -> np.ndarray:
+        r = self.ball.radius
+        if self.task.name == "stand":
+            return np.array([0.0, 0.0, STAND_HEIGHT + r])
+        return np.array([0.0, 0.0, r])
+
+    @staticmethod
+    def _direction(angle: float) -> np.ndarray:
+        return np.array([-math.sin(angle), math.cos(angle), 0.0])
+
+    # -- planning -----------------------------------------------------------------
+    def plan(self, x0, h) -> KickPlan | None:
+        """The kick that ``h`` asks for (``None``: impact pose out of reach)."""
+        h = np.asarray(h, dtype=float)
+        if self.task.name == "stand":
+            yaw, loft, speed, duration = h
+            t_impact = 0.5 * duration
+        else:
+            timing, yaw, loft, speed, duration = h
+            t_impact = ROLL_TIME + timing
+        return plan_kick(self.kin, self._ball_target(), yaw=yaw, loft=loft, speed=speed,
+                         duration=duration, t_impact=t_impact, ball_radius=self.ball.radius,
+                         velocity_limits=self._vlim)
+
+    def _trial_span(self, plan: KickPlan) -> tuple[float, float]:
+        """Start time of the commanded trajectory and the end of its stroke."""
+        start = 0.0
+        return start, max(plan.t_end, start)
+
+    def check_limits(self, plan: KickPlan, n: int = 41) -> dict[str, Any]:
+        """Planned peaks of |q| margin, |qd| and inverse-dynamics torque over the stroke."""
+        t = np.linspace(plan.t_start, plan.t_end, n)
+        q, qd, qdd = plan.q(t), plan.qd(t), plan.qdd(t)
+        tau = np.empty_like(q)
+        kc, kb = self.kin.client, self.kin.body
+        for i in range(n):
+            tau[i] = p.calculateInverseDynamics(kb, q[i].tolist(), qd[i].tolist(), qdd[i].tolist(),
+                                                physicsClientId=kc)[:N_JOINTS]
+        pos_ok = bool(np.all(q >= self._qlo) and np.all(q <= self._qhi))
+        peak_qd = np.abs(qd).max(axis=0)
+        peak_tau = np.abs(tau).max(axis=0)
+        return {
+            "positions_ok": pos_ok,
+            "velocity_ok": bool(np.all(peak_qd <= _LIMIT_MARGIN * self._vlim)),
+            "torque_ok": bool(np.all(peak_tau <= _LIMIT_MARGIN * self._tlim)),
+            "planned_peak_speed": peak_qd.tolist(),
+            "planned_peak_torque": peak_tau.tolist(),
+        }
+
+    # -- the public trial API ---------------------------------------------------------
+    def trial(self, x0, h, rng: np.random.Generator | None = None, *, record: bool = False) -> TrialOutcome:
+        x0 = self._check_x0(x0)
+        h = np.asarray(h, dtype=float).ravel()
+        if h.shape != (self.h_space.dim,) or not self.h_space.contains(h):
+            return TrialOutcome(feasible=False, reason="out_of_range",
+                                info={"h_names": list(self.h_space.names)})
+        plan = self.plan(x0, h)
+        if plan is None:
+            return TrialOutcome(feasible=False, reason="limits", info={"limit": "impact pose out of reach"})
+        lim = self.check_limits(plan)
+        if not (lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]):
+            return TrialOutcome(feasible=False, reason="limits", info=lim)
+        out = self._execute(x0, plan.q, plan.qd, plan.t_end, rng, record=record,
+                            t_swing=plan.t_start)
+        out.info.update({k: v for k, v in lim.items() if k.startswith("planned")})
+        return out
+
+    def joint_trajectory(self, x0, h, rate_hz: float = 1000.0) -> tuple[np.ndarray, np.ndarray]:
+        """The timed joint trajectory a kick commands, sampled at ``rate_hz``.
+
+        Returns
+        -------
+        t : ndarray (n,)
+            Seconds from trial start (the rolling task's ball is released at 0 and
+            reaches the kick spot at ``ROLL_TIME``).
+        q : ndarray (n, 7)
+            Commanded joint angles (rad).
+        """
+        x0 = self._check_x0(x0)
+        plan = self.plan(x0, h)
+        if plan is None:
+            raise ValueError("the impact pose of this h is out of the robot's reach")
+        n = int(math.floor(plan.t_end * rate_hz + 1e-9)) + 1
+        t = np.arange(n) / rate_hz
+        return t, plan.q(t)
+
+    def execute_joint_trajectory(self, x0, t, q, rng: np.random.Generator | None = None, *,
+                                 record: bool = True) -> TrialOutcome:
+        """Run an arbitrary commanded joint trajectory ``q(t)`` in the scene.
+
+        Targets between samples are linearly interpolated (velocity targets are
+        the finite differences); after the last sample the last pose is held.
+        """
+        x0 = self._check_x0(x0)
+        t = np.asarray(t, float)
+        q = np.asarray(q, float)
+        if t.ndim != 1 or q.shape != (t.shape[0], N_JOINTS) or t.shape[0] < 2 or np.any(np.diff(t) <= 0):
+            raise ValueError("t must be increasing, shape (n,), and q shape (n, 7), n >= 2")
+        qd_s = np.gradient(q, t, axis=0)
+
+        def q_of(tt):
+            tt = np.asarray(tt, float)
+            return np.stack([np.interp(tt, t, q[:, j]) for j in range(N_JOINTS)], axis=-1)
+
+        def qd_of(tt):
+            tt = np.asarray(tt, float)
+            inside = (tt >= t[0]) & (tt <= t[-1])
+            return np.stack([np.where(inside, np.interp(tt, t, qd_s[:, j]), 0.0)
+                             for j in range(N_JOINTS)], axis=-1)
+
+        # the swing starts where the command first moves
+        moving = np.nonzero(np.any(np.abs(np.diff(q, axis=0)) > 1e-12, axis=1))[0]
+        t_swing = float(t[moving[0]]) if moving.size else float(t[0])
+        return self._execute(x0, q_of, qd_of, float(t[-1]), rng, record=record, t_swing=t_swing)
+
+    def joint_limits(self) -> dict:
+        """Position low/high (rad), velocity (rad/s) and torque (N m) per joint, with names."""
+        return self.limits.as_dict()
+
+    def foot_position(self, q) -> np.ndarray:
+        """Forward kinematics: world position (m) of the foot cylinder's centre."""
+        return self.kin.foot_position(np.asarray(q, float))
+
+    # -- execution ----------------------------------------------------------------------
+    def _ball_start(self, x0, t0: float):
+        r = self.ball.radius
+        if self.task.name == "stand":
+            return np.array([0.0, 0.0, STAND_HEIGHT + r]), np.zeros(3), np.zeros(3)
+        speed, angle = x0
+        return roll_state(self.ball, self._direction(angle), speed, ROLL_TIME, t0)
+
+    def _execute(self, x0, q_of, qd_of, t_stroke_end: float, rng, *, record: bool,
+                 t_swing: float) -> TrialOutcome:
+        sc = self.scene
+        c, robot, ballid = sc.client, sc.robot, sc.ball
+        dt_c, dt_f = APPROACH_STEP, self.time_step
+        goal = self.task.goal
+        # where the stepped simulation begins
+        if self.task.name == "rolling" and self.fast:
+            t0 = max(0.0, math.floor(t_swing / dt_c) * dt_c)
+        else:
+            t0 = 0.0
+        bpos, bvel, bomega = self._ball_start(x0, t0)
+        sc.reset(q_of(t0), qd_of(t0), bpos, bvel, bomega)
+        sc.set_step(dt_c)
+        joints = list(range(N_JOINTS))
+        forces = self._tlim.tolist()
+        kp = [_POSITION_GAIN] * N_JOINTS
+        kd = [_VELOCITY_GAIN] * N_JOINTS
+        cd = self.ball.drag_constant
+        keep_path = record or self.tracker_noise or not self.fast
+        bt, bp = [t0], [np.array(bpos)]
+        jt, jq = ([t0], [np.asarray(q_of(t0), float)]) if record else (None, None)
+        pk_qd = [0.0] * N_JOINTS
+        pk_tau = [0.0] * N_JOINTS
+        stop_at = t_stroke_end + 0.05
+        # commands on the approach grid (t0 + k dt_c), computed at once
+        n_cmd = int(math.ceil((stop_at - t0) / dt_c)) + 2
+        t_grid = t0 + dt_c * np.arange(1, n_cmd + 1)
+        q_grid = np.asarray(q_of(t_grid), float).tolist()
+        qd_grid = np.asarray(qd_of(t_grid), float).tolist()
+        phase = "approach"       # -> "contact" (fine steps) -> "flight" (reference only)
+        k_grid = 0               # approach steps taken on the grid
+        contact = False
+        t_contact = t_launch = launch = crossing = t_cross = None
+        event = None
+        g_prev = None
+        steps = fine_steps = 0
+        t = t0
+        prev = np.array(bpos)
+        while True:
+            if phase == "approach" and k_grid < n_cmd and abs(t - (t0 + k_grid * dt_c)) < 1e-12:
+                dt = dt_c
+                tq, tqd = q_grid[k_grid], qd_grid[k_grid]
+                k_grid += 1
+            else:
+                dt = dt_f if phase == "contact" else dt_c
+                tq = np.asarray(q_of(t + dt), float).tolist()
+                tqd = np.asarray(qd_of(t + dt), float).tolist()
+            p.setJointMotorControlArray(robot, joints, p.POSITION_CONTROL,
+                                        targetPositions=tq, targetVelocities=tqd,
+                                        forces=forces, positionGains=kp, velocityGains=kd,
+                                        physicsClientId=c)
+            v = p.getBaseVelocity(ballid, physicsClientId=c)[0]
+            s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            if s > 0.0:
+                p.applyExternalForce(ballid, -1, [-cd * s * v[0], -cd * s * v[1], -cd * s * v[2]],
+                                     [0, 0, 0], p.LINK_FRAME, physicsClientId=c)
+            p.stepSimulation(physicsClientId=c)
+            steps += 1
+            t = t + dt
+            if phase == "contact":
+                fine_steps += 1
+            if launch is None:
+                js = p.getJointStates(robot, joints, physicsClientId=c)  # peaks before the strike
+                for i, j in enumerate(js):
+                    a = abs(j[1])
+                    if a > pk_qd[i]:
+                        pk_qd[i] = a
+                    a = abs(j[3])
+                    if a > pk_tau[i]:
+                        pk_tau[i] = a
+                if record:
+                    jt.append(t)
+                    jq.append(np.array([j[0] for j in js]))
+            pos = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0]
+            if keep_path:
+                bt.append(t)
+                bp.append(np.array(pos))
+            if phase in ("approach", "contact") and t >= t_swing:
+                gap, hit = self._gap(pos)
+                if phase == "approach":
+                    if gap < _CONTACT_GAP:
+                        phase = "contact"
+                        sc.set_step(dt_f)
+                    elif t > stop_at:
+                        break         # the swing is over and the foot never came near the ball
+                elif gap <= 0.0:
+                    frac = g_prev / (g_prev - gap) if g_prev is not None and g_prev > 0 else 1.0
+                    launch = self._strike(pos, hit, (1.0 - frac) * dt)
+                    contact, t_contact = True, t - (1.0 - frac) * dt
+                    t_launch = t
+                    if self.fast:
+                        break
+                    phase = "flight"
+                    sc.set_step(dt_c)
+                elif gap > _CONTACT_GAP:
+                    phase = "approach"     # the foot went by without touching
+                    sc.set_step(dt_c)
+                    if t > stop_at:
+                        break
+                g_prev = gap
+            elif phase == "approach" and t > stop_at:
+                break
+            else:
+                # fully stepped flight: detect the plane crossing between steps
+                if pos[0] >= goal.distance:
+                    a = (goal.distance - prev[0]) / (pos[0] - prev[0])
+                    crossing = np.array([prev[1] + a * (pos[1] - prev[1]), prev[2] + a * (pos[2] - prev[2])])
+                    t_cross = t - dt + a * dt
+                    event = "plane"
+                    break
+                vnow = p.getBaseVelocity(ballid, physicsClientId=c)[0]
+                if vnow[0] <= 0.0 or math.sqrt(sum(w * w for w in vnow)) < 0.05:
+                    event = "stopped"
+                    break
+            prev = np.asarray(pos)
+            if t - t0 > _MAX_TIME:
+                event = "timeout"
+                break
+        peak_qd, peak_tau = np.array(pk_qd), np.array(pk_tau)
+        info: dict[str, Any] = {"t_contact": t_contact, "t_start": t0,
+                                "steps": steps, "fine_steps": fine_steps}
+        if contact:
+            info.update(self._last_impact)
+        if launch is None:
+            return self._outcome(False, None, None, None, "missed", peak_qd, peak_tau, info,
+                                 bt, bp, jt, jq, record, rng, t_launch)
+        if self.fast:
+            pos, _ = p.getBasePositionAndOrientation(ballid, physicsClientId=c)
+            vel, omega = p.getBaseVelocity(ballid, physicsClientId=c)
+            fl = fly_bounce_roll(self.ball, pos, vel, omega, goal.distance,
+                                 restitution=self._ground_restitution, friction=self._ground_friction,
+                                 t_max=_MAX_TIME)
+            event = fl["event"]
+            ts, xs, ys, zs = fl["samples"]
+            if keep_path:
+                bt.extend((t + ts[1:]).tolist())
+                bp.extend(np.column_stack([xs, ys, zs])[1:])
+            if event in ("plane", "bounced", "rolled"):
+                crossing = fl["pos"][1:]
+                t_cross = t + fl["t"]
+            info["bounces"] = fl["bounces"]
+        info["flight"] = event
+        info["t_cross"] = t_cross
+        return self._outcome(True, launch, crossing, t_cross, None, peak_qd, peak_tau, info,
+                             bt, bp, jt, jq, record, rng, t_launch)
+
+    def _foot(self):
+        st = p.getLinkState(self.scene.robot, FOOT_LINK, computeLinkVelocity=1,
+                            computeForwardKinematics=1, physicsClientId=self.scene.client)
+        return st
+
+    def _gap(self, ball_pos):
+        """Surface gap (m) between foot and ball, and the foot's link state."""
+        st = self._foot()
+        x, y, z, w = st[5]
+        axis = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))
+        gap = cylinder_sphere_gap(st[4], axis, FOOT_RADIUS, FOOT_LENGTH, ball_pos, self.ball.radius)
+        return gap, st
+
+    def _strike(self, ball_pos, st, rewind: float) -> np.ndarray:
+        """Apply the foot's impact to ball and arm; returns the ball's launch velocity.
+
+        ``rewind`` (s) is how long ago, within the last step, the surfaces met: the
+        ball is moved back by that much relative motion so that the impact is
+        resolved with the geometry of the moment of contact.
+        """
+        sc = self.scene
+        c, robot, ballid = sc.client, sc.robot, sc.ball
+        b = self.ball
+        r = b.radius
+        vb, wb = (np.array(v) for v in p.getBaseVelocity(ballid, physicsClientId=c))
+        com, com_orn = np.array(st[0]), st[1]
+        vcom, wf = np.array(st[6]), np.array(st[7])
+        axis = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)[:, 2]
+        bpos = np.array(ball_pos)
+        point, n, _ = cylinder_sphere(st[4], axis, FOOT_RADIUS, FOOT_LENGTH, bpos, r)
+        vfoot = vcom + np.cross(wf, point - com)
+        bpos = bpos - rewind * (vb - vfoot)
+        point, n, _ = cylinder_sphere(st[4], axis, FOOT_RADIUS, FOOT_LENGTH, bpos, r)
+        vfoot = vcom + np.cross(wf, point - com)
+        u = vb + np.cross(wb, -r * n) - vfoot
+        # the arm's inverse inertia at the contact point
+        js = p.getJointStates(robot, list(range(N_JOINTS)), physicsClientId=c)
+        q = [j[0] for j in js]
+        qd = np.array([j[1] for j in js])
+        rot_com = np.array(p.getMatrixFromQuaternion(com_orn)).reshape(3, 3)
+        local = (rot_com.T @ (point - com)).tolist()
+        jl, _ = p.calculateJacobian(robot, FOOT_LINK, local, q, qd.tolist(), [0.0] * N_JOINTS,
+                                    physicsClientId=c)
+        jac = self._rot_base @ np.array(jl)
+        mass = np.array(p.calculateMassMatrix(robot, q, physicsClientId=c))
+        minv_jt = np.linalg.solve(mass, jac.T)
+        k_foot = jac @ minv_jt
+        eye = np.eye(3)
+        k_ball = eye / b.mass + (r * r / b.inertia) * (eye - np.outer(n, n))
+        imp = impact_impulse(u, n, k_ball + k_foot, self._restitution, self._friction)
+        vb_new = vb + imp / b.mass
+        wb_new = wb + np.cross(-r * n, imp) / b.inertia
+        qd_new = qd - minv_jt @ imp
+        orn = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[1]
+        p.resetBasePositionAndOrientation(ballid, bpos.tolist(), orn, physicsClientId=c)
+        p.resetBaseVelocity(ballid, vb_new.tolist(), wb_new.tolist(), physicsClientId=c)
+        for j in range(N_JOINTS):
+            p.resetJointState(robot, j, q[j], float(qd_new[j]), physicsClientId=c)
+        self._last_impact = {"impulse": imp.tolist(), "normal": n.tolist(),
+                             "approach_speed": float(-u @ n)}
+        return vb_new
+
+    def _step_after_landing(self, fl, omega, t_land, bt, bp, keep_path):
+        """The ball came down before the plane: let PyBullet bounce and roll it on."""
+        sc = self.scene
+        c, ballid = sc.client, sc.ball
+        dt = APPROACH_STEP
+        goal = self.task.goal
+        cd = self.ball.drag_constant
+        pos = fl["pos"].copy()
+        pos[2] = self.ball.radius + 1e-4
+        p.resetBasePositionAndOrientation(ballid, pos.tolist(), [0, 0, 0, 1], physicsClientId=c)
+        p.resetBaseVelocity(ballid, fl["vel"].tolist(), list(omega), physicsClientId=c)
+        prev = pos
+        t = t_land
+        while t - t_land < _MAX_TIME:
+            v = p.getBaseVelocity(ballid, physicsClientId=c)[0]
+            s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            if v[0] <= 0.0 or s < 0.05:
+                return None, None, "stopped" if s < 0.05 else "away"
+            p.applyExternalForce(ballid, -1, [-cd * s * v[0], -cd * s * v[1], -cd * s * v[2]],
+                                 [0, 0, 0], p.LINK_FRAME, physicsClientId=c)
+            p.stepSimulation(physicsClientId=c)
+            t += dt
+            cur = np.array(p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0])
+            if keep_path:
+                bt.append(t)
+                bp.append(cur)
+            if cur[0] >= goal.distance:
+                a = (goal.distance - prev[0]) / (cur[0] - prev[0])
+                return prev[1:] + a * (cur[1:] - prev[1:]), t - dt + a * dt, "bounced"
+            prev = cur
+        return None, None, "timeout"
+
+    # -- outcome, tracker ------------------------------------------------------------------
+    def _outcome(self, contact, launch, crossing, t_cross, reason, peak_qd, peak_tau, info,
+                 bt, bp, jt, jq, record, rng, t_launch) -> TrialOutcome:
+        goal = self.task.goal
+        lv = np.full(3, np.nan) if launch is None else np.asarray(launch, float)
+        cr = np.full(2, np.nan) if crossing is None else np.asarray(crossing, float)
+        reached = crossing is not None
+        if reason is None and not reached:
+            reason = "no_crossing"
+        ball_t = np.asarray(bt, float)
+        ball_pos = np.asarray(bp, float)
+        if record or (self.tracker_noise and rng is not None):
+            # resample at the tracker rate
+            ts = np.arange(ball_t[0], ball_t[-1] + 1e-12, 1.0 / TRACKER_RATE)
+            samp = np.column_stack([np.interp(ts, ball_t, ball_pos[:, i]) for i in range(3)])
+        if self.tracker_noise and rng is not None and reached and launch is not None:
+            info["true_launch_velocity"] = lv.tolist()
+            info["true_crossing"] = cr.tolist()
+            lv, cr = self._tracked(ts, samp, t_launch, t_cross, rng)
+            if not np.all(np.isfinite(cr)):
+                reason, reached = "tracking", False
+        if record:
+            info["ball_t"] = ts
+            info["ball_pos"] = samp
+            if jt is not None:
+                info["joint_t"] = np.asarray(jt)
+                info["joint_q"] = np.asarray(jq)
+        feasible = reason is None
+        return TrialOutcome(
+            feasible=feasible, launch_velocity=lv, crossing=cr, contact=bool(contact),
+            reached_plane=bool(reached), in_goal=bool(reached and goal.contains(cr[0], cr[1])),
+            reason=reason, peak_joint_speed=peak_qd.tolist(), peak_joint_torque=peak_tau.tolist(),
+            info=info)
+
+    def _tracked(self, ts, samp, t_launch, t_cross, rng):
+        """What the tracker reports: a quadratic fit to noisy samples of the flight."""
+        sel = (ts >= t_launch) & (ts <= t_cross + 0.5 / TRACKER_RATE)
+        tt = ts[sel]
+        xyz = samp[sel].copy()
+        if tt.size < 4:
+            return np.full(3, np.nan), np.full(2, np.nan)
+        xyz += rng.normal(0.0, TRACKER_JITTER, xyz.shape)
+        swap = rng.random(tt.size) < TRACKER_SWAP_P
+        if np.any(swap):
+            d = rng.normal(size=(int(swap.sum()), 3))
+            d /= np.linalg.norm(d, axis=1, keepdims=True)
+            xyz[swap] += 2.0 * self.ball.radius * d
+        tau = tt - t_launch
+        coef = [np.polyfit(tau, xyz[:, i], 2) for i in range(3)]
+        vel = np.array([np.polyval(np.polyder(cf), 0.0) for cf in coef])
+        # crossing: where the fitted x reaches the plane
+        a, b, c0 = coef[0]
+        roots = np.roots([a, b, c0 - self.task.goal.distance])
+        roots = roots[np.isreal(roots)].real
+        roots = roots[roots > 0]
+        if roots.size == 0:
+            return vel, np.full(2, np.nan)
+        tc = float(roots.min())
+        return vel, np.array([np.polyval(coef[1], tc), np.polyval(coef[2], tc)])

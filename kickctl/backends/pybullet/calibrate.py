@@ -1,0 +1,1 @@
+DEMONSTRATIONS = {"stand": [], "rolling": []}

@@ -1,0 +1,178 @@
+"""The PyBullet world: ground, goal, A-frame, stand, ball and the kicker.
+
+Built once per process in a DIRECT (or GUI) client; a trial restores the saved
+initial state and resets the robot and ball, never reloads.
+
+Collision filtering: the robot collides with nothing inside PyBullet (the foot's
+strike on the ball is an impulsive impact computed by the backend, see
+``impact.py``; the foot passes through the ground and the stand, so the stand
+never disturbs a kick); the goal frame and the A-frame are visual geometry (a
+shot is judged at the goal plane from the ball centre's crossing point).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pybullet as p
+
+from kickctl.backends.pybullet.flight import Ball
+from kickctl.backends.pybullet.robot import FOOT_LINK, HIP_HEIGHT, N_JOINTS, load_kicker
+from kickctl.tasks import Task
+
+__all__ = ["BALLS", "STAND_HEIGHT", "STAND_RADIUS", "GROUND", "FOOT_FRICTION", "Scene"]
+
+#: The two balls. The FIFA size-5 ball: thin-shell inertia, Cd 0.25 (a ball at
+#: 10-25 m/s, past the drag crisis), rolling resistance 0.4 m/s^2 (cut grass).
+#: The stand task's red rubber ball (hardware trial): same size, 0.30 kg, Cd 0.47
+#: (smooth ball below the drag crisis), livelier bounce.
+BALLS: dict[str, Ball] = {
+    "rolling": Ball("FIFA size 5", radius=0.11, mass=0.43, inertia_ratio=2.0 / 3.0,
+                    drag_coefficient=0.25, rolling_friction=0.0075, restitution=0.8,
+                    lateral_friction=0.6),
+    "stand": Ball("red rubber ball", radius=0.11, mass=0.30, inertia_ratio=2.0 / 3.0,
+                  drag_coefficient=0.47, rolling_friction=0.0030, restitution=0.85,
+                  lateral_friction=0.8),
+}
+
+#: Ground contact: lateral friction 1 (so the ball's rolling friction is the
+#: rolling coefficient), no rolling friction of its own (PyBullet combines
+#: rolling friction as r_a f_b + f_a r_b), restitution 0.75 (x 0.8 ball = 0.6, grass).
+GROUND = {"lateral_friction": 1.0, "rolling_friction": 0.0, "restitution": 0.75}
+
+STAND_HEIGHT = 0.05   # m, top of the stand (ball centre at STAND_HEIGHT + r)
+STAND_RADIUS = 0.03   # m
+
+CONTACT_BREAKING_THRESHOLD = 1e-4   # m
+FOOT_FRICTION = 0.5
+_FOOT_RESTITUTION = 1.0   # combined = the ball's restitution
+
+
+class Scene:
+    """One physics client holding the whole scene of a task."""
+
+    def __init__(self, task: Task, *, time_step: float, gui: bool = False):
+        self.task = task
+        self.ball_spec = BALLS[task.name]
+        self.time_step = float(time_step)     # the step the scene is built with
+        if gui:
+            self.client = p.connect(p.GUI)
+            if self.client < 0:
+                raise RuntimeError("PyBullet could not open a GUI window (no display?); "
+                                   "use gui=False")
+        else:
+            self.client = p.connect(p.DIRECT)
+        c = self.client
+        p.resetSimulation(physicsClientId=c)
+        # contactBreakingThreshold (a process-wide Bullet global): with the default
+        # 0.02 m, contacts are created that far ahead of touching and Bullet's
+        # speculative-contact term eats the restitution, the more so the smaller the
+        # step (a 0.64 bounce comes out 0.17 at 1 ms)
+        p.setPhysicsEngineParameter(fixedTimeStep=self.time_step, deterministicOverlappingPairs=1,
+                                    contactBreakingThreshold=CONTACT_BREAKING_THRESHOLD,
+                                    physicsClientId=c)
+        p.setGravity(0, 0, -9.81, physicsClientId=c)
+        # ground
+        self.ground = p.createMultiBody(
+            0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c),
+            p.createVisualShape(p.GEOM_BOX, halfExtents=[12, 8, 0.001], rgbaColor=[0.25, 0.55, 0.25, 1],
+                                physicsClientId=c),
+            basePosition=[0, 0, 0], physicsClientId=c)
+        p.changeDynamics(self.ground, -1, lateralFriction=GROUND["lateral_friction"],
+                         rollingFriction=GROUND["rolling_friction"], spinningFriction=0.0,
+                         restitution=GROUND["restitution"], physicsClientId=c)
+        self._build_goal()
+        self._build_frame()
+        # robot
+        self.robot = load_kicker(c)
+        for j in range(-1, FOOT_LINK + 1):
+            p.changeDynamics(self.robot, j, linearDamping=0.0, angularDamping=0.0,
+                             jointDamping=0.0, physicsClientId=c)
+            p.setCollisionFilterPair(self.robot, self.ground, j, -1, 0, physicsClientId=c)
+        p.changeDynamics(self.robot, FOOT_LINK, lateralFriction=FOOT_FRICTION,
+                         restitution=_FOOT_RESTITUTION, rollingFriction=0.0, spinningFriction=0.0,
+                         physicsClientId=c)
+        # the motors of every joint start disabled; trials command them
+        for j in range(N_JOINTS):
+            p.setJointMotorControl2(self.robot, j, p.VELOCITY_CONTROL, force=0.0, physicsClientId=c)
+        # ball
+        b = self.ball_spec
+        self.ball = p.createMultiBody(
+            b.mass, p.createCollisionShape(p.GEOM_SPHERE, radius=b.radius, physicsClientId=c),
+            p.createVisualShape(p.GEOM_SPHERE, radius=b.radius,
+                                rgbaColor=[0.95, 0.95, 0.95, 1] if task.name == "rolling" else [0.85, 0.1, 0.1, 1],
+                                physicsClientId=c),
+            basePosition=[0, 0, b.radius + 2.0], physicsClientId=c)
+        p.changeDynamics(self.ball, -1, linearDamping=0.0, angularDamping=0.0,
+                         lateralFriction=b.lateral_friction, rollingFriction=b.rolling_friction,
+                         spinningFriction=0.0, restitution=b.restitution,
+                         localInertiaDiagonal=[b.inertia] * 3, physicsClientId=c)
+        # no link of the robot collides with the ball inside PyBullet: the foot's
+        # strike is an impulsive impact applied by the backend (see impact.py)
+        for j in range(-1, FOOT_LINK + 1):
+            p.setCollisionFilterPair(self.robot, self.ball, j, -1, 0, physicsClientId=c)
+        # stand
+        self.stand = None
+        if task.name == "stand":
+            self.stand = p.createMultiBody(
+                0, p.createCollisionShape(p.GEOM_CYLINDER, radius=STAND_RADIUS, height=STAND_HEIGHT,
+                                          physicsClientId=c),
+                p.createVisualShape(p.GEOM_CYLINDER, radius=STAND_RADIUS, length=STAND_HEIGHT,
+                                    rgbaColor=[0.3, 0.3, 0.35, 1], physicsClientId=c),
+                basePosition=[0, 0, STAND_HEIGHT / 2], physicsClientId=c)
+            p.changeDynamics(self.stand, -1, lateralFriction=0.3, restitution=0.0,
+                             rollingFriction=0.0, physicsClientId=c)
+            p.setCollisionFilterPair(self.robot, self.stand, FOOT_LINK, -1, 0, physicsClientId=c)
+        self.initial_state = p.saveState(physicsClientId=c)
+
+    # -- static geometry ---------------------------------------------------
+    def _visual(self, shape, pos, orn=(0, 0, 0, 1), **kw) -> int:
+        vis = p.createVisualShape(shape, physicsClientId=self.client, **kw)
+        return p.createMultiBody(0, -1, vis, basePosition=pos, baseOrientation=orn,
+                                 physicsClientId=self.client)
+
+    def _build_goal(self) -> None:
+        g = self.task.goal
+        post = 0.06 if self.task.name == "rolling" else 0.03
+        white = [1, 1, 1, 1]
+        for y in (-g.width / 2 - post, g.width / 2 + post):
+            self._visual(p.GEOM_CYLINDER, [g.distance + post, y, g.height / 2], radius=post,
+                         length=g.height, rgbaColor=white)
+        self._visual(p.GEOM_CYLINDER, [g.distance + post, 0, g.height + post],
+                     p.getQuaternionFromEuler([math.pi / 2, 0, 0]), radius=post,
+                     length=g.width + 4 * post, rgbaColor=white)
+        # a goal line on the ground
+        self._visual(p.GEOM_BOX, [g.distance, 0, 0.002], halfExtents=[0.03, g.width / 2 + 1.0, 0.001],
+                     rgbaColor=white)
+
+    def _build_frame(self) -> None:
+        grey = [0.55, 0.57, 0.6, 1]
+        top = HIP_HEIGHT + 0.36 + 0.06
+        x = -0.45
+        for y in (-0.65, 0.65):
+            self._visual(p.GEOM_BOX, [x, y, top / 2], halfExtents=[0.04, 0.04, top / 2], rgbaColor=grey)
+        self._visual(p.GEOM_BOX, [x, 0, top], halfExtents=[0.05, 0.7, 0.05], rgbaColor=grey)
+        self._visual(p.GEOM_BOX, [x / 2, 0, top], halfExtents=[-x / 2 + 0.12, 0.06, 0.05],
+                     rgbaColor=grey)
+
+    # -- state ---------------------------------------------------------------
+    def set_step(self, dt: float) -> None:
+        """Change the physics step (deterministic: part of the command sequence)."""
+        p.setPhysicsEngineParameter(fixedTimeStep=float(dt), physicsClientId=self.client)
+
+    def reset(self, q, qd, ball_pos, ball_vel, ball_omega) -> None:
+        """Restore the initial state, then put the robot and ball where a trial starts."""
+        c = self.client
+        p.restoreState(self.initial_state, physicsClientId=c)
+        for j in range(N_JOINTS):
+            p.resetJointState(self.robot, j, float(q[j]), float(qd[j]), physicsClientId=c)
+        p.resetBasePositionAndOrientation(self.ball, [float(v) for v in ball_pos], [0, 0, 0, 1],
+                                          physicsClientId=c)
+        p.resetBaseVelocity(self.ball, [float(v) for v in ball_vel], [float(v) for v in ball_omega],
+                            physicsClientId=c)
+
+    def close(self) -> None:
+        if self.client is not None and p.isConnected(self.client):
+            p.disconnect(self.client)
+        self.client = None
