@@ -83,6 +83,13 @@ the paper's example: yawing the swing changes the time of impact (rolling:
 (stand: ``zeta_eff = zeta + coupling * 0.02 m/rad * yaw``). The impact physics
 couples the components anyway (the incoming velocity enters multiplied by the
 foot's direction), so ``coupling = 0`` does not make the task separable.
+The paper's four-stage decomposition therefore has a residual: with stages 1-2
+solved exactly (every ball launched at :data:`DEMO_LAUNCH_VELOCITY`) and one
+yaw and one loft correction per target shared by all incoming balls, the
+goal-plane error over the goal mouth is about 0.16 m on average and 0.55 m at
+worst (fast balls from +-45 degrees aimed at the posts); a yaw correction aimed
+at y = 3 m misses by up to 0.36 m. Most of it is physical: a ball coming
+toward the foot takes a larger impulse, so the same yaw turns it further.
 
 **Flight.** Gravity (9.81 m/s^2) and quadratic air drag,
 ``a = -g z - k |v| v`` with ``k = rho Cd pi r^2 / (2 m)`` (air density 1.2,
@@ -115,10 +122,12 @@ error). With ``outlier_rate`` > 0 the reported crossing is, with that
 probability, displaced by one ball diameter in a random direction (the paper's
 motion-capture misidentifications). ``in_goal`` judges the reported crossing.
 
-Speed (measured by hand with :func:`_measure_rate`, median of 5 x 20,000 calls
-of the nominal rolling kick, on one core of the shared 2-core development
-machine): about 59,000 ``trial()`` calls per second noise-free (stand: 60,000),
-47,000 with noise drawn from an rng, 39,000 with ``record=True``.
+Speed, measured by hand with ``python -c "from kickctl.backends.analytic import
+_measure_rate; print(_measure_rate())"`` (median of 5 x 20,000 calls of the
+nominal rolling kick, one core of the shared 2-core development machine):
+about 60,000 ``trial()`` calls per second with the machine otherwise idle
+(stand the same; about 47,000 with noise drawn from an rng, 39,000 with
+``record=True``), and 30,000-48,000 while other jobs load both cores.
 """
 
 from __future__ import annotations
@@ -170,11 +179,6 @@ def drag_constant(radius: float, mass: float, drag_coefficient: float,
 # Flight
 # ---------------------------------------------------------------------------
 
-def _rhs(q: float, w: float, c: float, k2: float) -> tuple[float, float, float, float]:
-    """Derivatives of (z, q, w, t) with respect to x; c = 1 + p^2."""
-    return q, -GRAVITY * w, k2 * w * math.sqrt(c + q * q), math.sqrt(w)
-
-
 def fly_to_plane(position, velocity, distance: float, k: float, radius: float, *,
                  rolling_deceleration: float = 0.35, landing_retention: float = 0.7,
                  steps: int = FLIGHT_STEPS, samples: list | None = None):
@@ -217,17 +221,25 @@ def fly_to_plane(position, velocity, distance: float, k: float, radius: float, *
     if samples is not None:
         samples.append((0.0, x0, y0, z0))
     landed_at = None
+    sqrt = math.sqrt
+    h2 = 0.5 * hx
+    h6 = hx / 6.0
+    gh2 = GRAVITY * h2
     for i in range(steps):
-        dz1, dq1, dw1, dt1 = _rhs(q, w, c, k2)
-        h2 = 0.5 * hx
-        dz2, dq2, dw2, dt2 = _rhs(q + h2 * dq1, w + h2 * dw1, c, k2)
-        dz3, dq3, dw3, dt3 = _rhs(q + h2 * dq2, w + h2 * dw2, c, k2)
-        dz4, dq4, dw4, dt4 = _rhs(q + hx * dq3, w + hx * dw3, c, k2)
-        h6 = hx / 6.0
-        zn = z + h6 * (dz1 + 2.0 * dz2 + 2.0 * dz3 + dz4)
-        qn = q + h6 * (dq1 + 2.0 * dq2 + 2.0 * dq3 + dq4)
+        # classical RK4 on (z, q, w, t) in x, written out for speed:
+        # z' = q, q' = -g w, w' = 2 k w sqrt(1 + p^2 + q^2), t' = sqrt(w)
+        q1, w1 = q, w
+        dw1 = k2 * w1 * sqrt(c + q1 * q1)
+        q2, w2 = q - gh2 * w1, w + h2 * dw1
+        dw2 = k2 * w2 * sqrt(c + q2 * q2)
+        q3, w3 = q - gh2 * w2, w + h2 * dw2
+        dw3 = k2 * w3 * sqrt(c + q3 * q3)
+        q4, w4 = q - GRAVITY * hx * w3, w + hx * dw3
+        dw4 = k2 * w4 * sqrt(c + q4 * q4)
+        zn = z + h6 * (q1 + 2.0 * q2 + 2.0 * q3 + q4)
+        qn = q - GRAVITY * h6 * (w1 + 2.0 * w2 + 2.0 * w3 + w4)
         wn = w + h6 * (dw1 + 2.0 * dw2 + 2.0 * dw3 + dw4)
-        tn = t + h6 * (dt1 + 2.0 * dt2 + 2.0 * dt3 + dt4)
+        tn = t + h6 * (sqrt(w1) + 2.0 * sqrt(w2) + 2.0 * sqrt(w3) + sqrt(w4))
         if zn < radius:
             # lands inside this step: linear interpolation is enough, the
             # landing point only decides how far the ball still has to roll
