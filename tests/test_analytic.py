@@ -5,6 +5,8 @@ from __future__ import annotations
 import itertools
 import json
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -379,6 +381,17 @@ def test_same_inputs_give_identical_floats():
             assert again.crossing.tobytes() == o.crossing.tobytes()
 
 
+def test_a_fresh_process_gives_the_same_floats(rolling):
+    code = ("import numpy as np; from kickctl.backends.analytic import AnalyticBackend; "
+            "from kickctl.tasks import ROLLING; b = AnalyticBackend(ROLLING, noise=0.05); "
+            "o = b.trial((3.1, -0.4), (0.012, 12.5, 0.1, 0.2), np.random.default_rng(42)); "
+            "print(*[float(v).hex() for v in o.xf])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    here = AnalyticBackend(ROLLING, noise=0.05).trial((3.1, -0.4), (0.012, 12.5, 0.1, 0.2),
+                                                       np.random.default_rng(42))
+    assert out.split() == [float(v).hex() for v in here.xf]
+
+
 def test_noise_only_with_an_rng_and_reproducible_with_the_same_seed():
     clean = AnalyticBackend(ROLLING)
     noisy = AnalyticBackend(ROLLING, noise=0.1)
@@ -526,7 +539,8 @@ def _reach(b, x0, target):
 
 def test_every_goal_corner_is_reachable_for_random_conditions(rolling, stand):
     rng = np.random.default_rng(10)
-    cases = [(rolling, x0) for x0 in _x0s(rng, 3) + [(4.0, -math.pi / 4), (1.0, math.pi / 4)]]
+    corners = [(s, a) for s in (1.0, 4.0) for a in (-math.pi / 4, math.pi / 4)]
+    cases = [(rolling, x0) for x0 in _x0s(rng, 2) + corners]
     cases.append((stand, ()))
     for b, x0 in cases:
         g = b.task.goal
