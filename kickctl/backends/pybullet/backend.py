@@ -69,11 +69,11 @@ _H_SPACES = {
             Component("loft", "rad", 0.30, 0.70,
                       "elevation of the planned contact normal: the foot strikes this far below the "
                       "ball's centre, as an angle seen from the ball's centre"),
-            Component("speed", "m/s", 6.5, 8.5, "foot speed at impact, along the swing direction"),
+            Component("speed", "m/s", 6.0, 9.5, "foot speed at impact, along the swing direction"),
             Component("duration", "s", 0.42, 0.55,
                       "duration of the minimum-jerk stroke (back-swing to follow-through)"),
         ),
-        nominal=(0.0, 0.50, 7.6, 0.48),
+        nominal=(-0.00012, 0.5, 7.17069, 0.48),   # calibrate.py: to (0, 0.5)
     ),
     "rolling": ParameterSpace(
         components=(
@@ -81,12 +81,12 @@ _H_SPACES = {
                       "planned impact time minus the ball's predicted arrival at the kick spot"),
             Component("yaw", "rad", -0.50, 0.50,
                       "direction of the foot's swing at impact, from +x toward +y (left)"),
-            Component("loft", "rad", 0.25, 0.62,
+            Component("loft", "rad", 0.25, 0.75,
                       "elevation of the planned contact normal (strike below the ball's centre)"),
             Component("speed", "m/s", 10.0, 14.5, "foot speed at impact, along the swing direction"),
             Component("duration", "s", 0.45, 0.60, "duration of the minimum-jerk stroke"),
         ),
-        nominal=(0.0, -0.12, 0.45, 12.5, 0.52),
+        nominal=(0.0, -0.13423, 0.45, 12.49452, 0.52),   # calibrate.py
     ),
 }
 

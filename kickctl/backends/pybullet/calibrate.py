@@ -1,1 +1,135 @@
-DEMONSTRATIONS = {"stand": [], "rolling": []}
+"""Working kicks of each task, found by Newton iteration on the scene itself.
+
+``python -m kickctl.backends.pybullet.calibrate`` re-derives the table
+:data:`DEMONSTRATIONS` (the nominal kicks of ``h_space`` included) and prints it;
+paste the output over the table when the scene changes. A test checks that the
+table still does what it says.
+
+* Stand task: kicks to the goal's centre and to four points around it, solved
+  for (yaw, speed) with loft and duration at their nominal values.
+* Rolling task: balls rolled at angle 0 with speeds 1 to 4 m/s, all kicked along
+  one launch velocity vector (the paper's stage 1): the vector of the kick that
+  sends a 2.5 m/s ball to the centre of the goal mouth, solved for (yaw, loft,
+  speed) with timing and duration at their nominal values.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["DEMONSTRATIONS", "newton", "STAND_POINTS", "ROLLING_SPEEDS"]
+
+STAND_POINTS = ((0.0, 0.5), (-0.5, 0.3), (0.5, 0.3), (-0.5, 0.7), (0.5, 0.7))
+ROLLING_SPEEDS = (1.0, 1.75, 2.5, 3.25, 4.0)
+
+#: task -> [(x0, h, note)]; the first entry of each task is its ``h_space.nominal``.
+DEMONSTRATIONS: dict[str, list[tuple[tuple, tuple, str]]] = {
+    "stand": [
+        ((), (-0.00012, 0.5, 7.17069, 0.48), 'to (y, z) = (0.0, 0.5) m (nominal)'),
+        ((), (-0.16526, 0.5, 6.4546, 0.48), 'to (y, z) = (-0.5, 0.3) m'),
+        ((), (0.16503, 0.5, 6.45457, 0.48), 'to (y, z) = (0.5, 0.3) m'),
+        ((), (-0.16527, 0.5, 8.34816, 0.48), 'to (y, z) = (-0.5, 0.7) m'),
+        ((), (0.16504, 0.5, 8.3482, 0.48), 'to (y, z) = (0.5, 0.7) m'),
+    ],
+    "rolling": [
+        ((2.5, 0.0), (0.0, -0.13423, 0.45, 12.49452, 0.52), '2.5 m/s at angle 0 into the middle of the goal (nominal)'),
+        ((1.0, 0.0), (0.0, -0.0537, 0.46626, 12.77668, 0.52), '1.0 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
+        ((1.75, 0.0), (0.0, -0.09422, 0.45977, 12.6647, 0.52), '1.75 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
+        ((3.25, 0.0), (0.0, -0.17334, 0.43723, 12.27143, 0.52), '3.25 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
+        ((4.0, 0.0), (0.0, -0.21192, 0.42161, 11.99737, 0.52), '4.0 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
+    ],
+}
+
+
+def newton(backend, x0, h0, free, target, measure, *, tol=1e-3, max_iter=12, step=None):
+    """Solve ``measure(trial(x0, h)) = target`` for the components ``free`` of ``h``.
+
+    Finite-difference Newton with the step clipped to the parameter box.
+
+    Returns
+    -------
+    h : ndarray
+        The solution (or the last iterate).
+    residual : float
+        Max-norm of the remaining error.
+    """
+    space = backend.h_space
+    h = np.array(h0, float)
+    free = list(free)
+    span = (space.high - space.low)[free]
+    fd = 1e-3 * span if step is None else np.asarray(step, float)
+    target = np.asarray(target, float)
+    res = np.inf
+    for _ in range(max_iter):
+        f0 = measure(backend.trial(x0, h))
+        err = f0 - target
+        res = float(np.max(np.abs(err)))
+        if not np.all(np.isfinite(err)):
+            raise RuntimeError(f"infeasible kick while calibrating at h = {h}")
+        if res < tol:
+            break
+        jac = np.empty((len(target), len(free)))
+        for k, i in enumerate(free):
+            hp = h.copy()
+            hp[i] += fd[k]
+            jac[:, k] = (measure(backend.trial(x0, hp)) - f0) / fd[k]
+        dh = np.linalg.lstsq(jac, -err, rcond=None)[0]
+        h[free] = np.clip(h[free] + dh, space.low[free], space.high[free])
+    return h, res
+
+
+def calibrate_stand(backend):
+    """Nominal and demonstrations of the stand task (see the module docstring)."""
+    space = backend.h_space
+    h0 = np.array(space.nominal, float)
+    names = space.names
+    free = [names.index("yaw"), names.index("speed")]
+    out = []
+    for k, (y, z) in enumerate(STAND_POINTS):
+        h, res = newton(backend, (), h0, free, (y, z), lambda o: np.asarray(o.crossing))
+        out.append(((), tuple(round(float(v), 5) for v in h),
+                    f"to (y, z) = ({y}, {z}) m" + (" (nominal)" if k == 0 else "")))
+    return out
+
+
+def calibrate_rolling(backend):
+    """Nominal and demonstrations of the rolling task (see the module docstring)."""
+    space = backend.h_space
+    names = space.names
+    h0 = np.array(space.nominal, float)
+    goal = backend.task.goal
+    # the nominal: a 2.5 m/s ball at angle 0 into the middle of the mouth
+    free2 = [names.index("yaw"), names.index("speed")]
+    h_nom, _ = newton(backend, (2.5, 0.0), h0, free2, (0.0, goal.height / 2),
+                      lambda o: np.asarray(o.crossing))
+    v_star = np.asarray(backend.trial((2.5, 0.0), h_nom).launch_velocity)
+    free3 = [names.index("yaw"), names.index("loft"), names.index("speed")]
+    out = [((2.5, 0.0), tuple(round(float(v), 5) for v in h_nom),
+            "2.5 m/s at angle 0 into the middle of the goal (nominal)")]
+    for s in ROLLING_SPEEDS:
+        if s == 2.5:
+            continue
+        h, res = newton(backend, (s, 0.0), h_nom, free3, v_star,
+                        lambda o: np.asarray(o.launch_velocity), tol=2e-3)
+        out.append(((s, 0.0), tuple(round(float(v), 5) for v in h),
+                    f"{s} m/s at angle 0 along v = ({v_star[0]:.2f}, {v_star[1]:.2f}, {v_star[2]:.2f}) m/s"))
+    return out
+
+
+def main() -> None:
+    from kickctl.backends.pybullet import PyBulletBackend
+    from kickctl.tasks import ROLLING, STAND
+
+    print("DEMONSTRATIONS = {")
+    for task, fn in ((STAND, calibrate_stand), (ROLLING, calibrate_rolling)):
+        with PyBulletBackend(task) as b:
+            rows = fn(b)
+        print(f'    "{task.name}": [')
+        for x0, h, note in rows:
+            print(f"        ({x0!r}, {h!r}, {note!r}),")
+        print("    ],")
+    print("}")
+
+
+if __name__ == "__main__":
+    main()
