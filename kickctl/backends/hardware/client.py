@@ -168,8 +168,7 @@ class BridgeClient:
             if not was_connected and attempt == 1:
                 return                      # a first connection that simply worked
             self.reconnects += int(was_connected)
-            self._say("reconnected", f"bridge {self.address} is back ({context}); resuming",
-                      level=logging.INFO)
+            self._say("reconnected", f"bridge {self.address} is back ({context}); resuming")
             return
 
     def request(self, kind: str, timeout: float | None = None, **fields) -> dict[str, Any]:
