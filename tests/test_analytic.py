@@ -491,6 +491,23 @@ def test_stand_demonstrations_land_near_the_goal_centre(stand):
         assert np.linalg.norm(o.crossing - centre) < 0.45
 
 
+def test_solve_inverts_the_model(rolling, stand):
+    rng = np.random.default_rng(11)
+    for x0 in _x0s(rng, 4):
+        target = rng.uniform([-3.0, 0.4], [3.0, 2.2])
+        h = rolling.solve(x0, crossing=target)
+        assert rolling.h_space.contains(h)
+        np.testing.assert_allclose(rolling.trial(x0, h).crossing, target, atol=1e-8)
+    h = stand.solve((), launch=(7.0, 1.0, 3.0), free=(1, 2, 3))
+    np.testing.assert_allclose(stand.trial((), h).launch_velocity, (7.0, 1.0, 3.0), atol=1e-8)
+    with pytest.raises(ValueError):
+        stand.solve(())
+    with pytest.raises(ValueError):
+        stand.solve((), launch=(7.0, 0, 3), crossing=(0, 0.5))
+    with pytest.raises(RuntimeError):
+        stand.solve((), crossing=(0.0, 5.0))  # out of reach inside the h box
+
+
 def test_nominal_kicks_near_the_middle_of_the_goal(rolling, stand):
     for b, x0 in ((rolling, (2.5, 0.0)), (stand, ())):
         o = b.trial(x0, b.h_space.nominal)
@@ -505,9 +522,7 @@ def test_staged_decomposition_leaves_a_small_residual(rolling):
     # every incoming ball (weak coupling), but it misses by well under a metre.
     lo, hi = rolling.h_space.low, rolling.h_space.high
     conds = [(s, a) for s in (1.0, 2.5, 4.0) for a in (-math.pi / 4, 0.0, math.pi / 4)]
-    base = {x0: np.array(rolling._solve(x0, rolling.h_space.nominal,
-                                        target=("launch", DEMO_LAUNCH_VELOCITY), free=(0, 1, 2, 3)))
-            for x0 in conds}
+    base = {x0: np.array(rolling.solve(x0, launch=DEMO_LAUNCH_VELOCITY)) for x0 in conds}
     for x0, h in base.items():
         np.testing.assert_allclose(rolling.trial(x0, h).launch_velocity, DEMO_LAUNCH_VELOCITY, atol=1e-6)
     target = 3.0

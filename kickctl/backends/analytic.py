@@ -121,6 +121,7 @@ velocity gets N(0, noise / distance * |v|) on each component (the same angular
 error). With ``outlier_rate`` > 0 the reported crossing is, with that
 probability, displaced by one ball diameter in a random direction (the paper's
 motion-capture misidentifications). ``in_goal`` judges the reported crossing.
+Infeasible trials report no noise and draw nothing from the rng.
 
 Speed, measured by hand with ``python -c "from kickctl.backends.analytic import
 _measure_rate; print(_measure_rate())"`` (median of 5 x 20,000 calls of the
@@ -563,47 +564,91 @@ class AnalyticBackend(Backend):
         if self._rolling:
             v = self.demo_launch_velocity()
             for s in (1.0, 1.75, 2.5, 3.25, 4.0):
-                h = self._solve((s, 0.0), self._h.nominal, target=("launch", v), free=(0, 1, 2, 3))
-                demos.append(Demonstration(x0=(s, 0.0), h=tuple(h),
-                                           note=f"speed {s} m/s, angle 0, launch {tuple(round(c, 3) for c in v)}"))
+                h = self.solve((s, 0.0), launch=v)
+                demos.append(Demonstration(x0=(s, 0.0), h=h,
+                                           note=f"speed {s} m/s, angle 0, launch {v}"))
         else:
             gz = self.task.goal.height / 2
             for y, z in ((0.0, gz), (-0.3, gz), (0.3, gz), (0.0, gz + 0.2)):
-                h = self._solve((), self._h.nominal, target=("crossing", (y, z)), free=(2, 3))
-                demos.append(Demonstration(x0=(), h=tuple(h), note=f"aimed at y={y} m, z={z} m"))
+                h = self.solve((), crossing=(y, z))
+                demos.append(Demonstration(x0=(), h=h, note=f"aimed at y={y} m, z={z} m"))
         return demos
 
-    def _residual(self, x0, h, target):
-        kind, want = target
-        reason, launch, crossing, info = self._kick(list(x0), list(h), False)
-        if reason is not None:
-            return None
-        if kind == "crossing":
-            return np.array(crossing) - want
-        # launch velocity, plus the contact point's sideways offset on the face
-        return np.append(np.array(launch) - want, info["contact_lateral"])
+    # -- inverse model (an oracle for demonstrations and research) -------------
+    def solve(self, x0, *, launch=None, crossing=None, free=None, h0=None,
+              iterations: int = 40, tol: float = 1e-9) -> tuple[float, ...]:
+        """An ``h`` that gives a wanted launch velocity or crossing, by Newton's method.
 
-    def _solve(self, x0, h0, target, free, iterations: int = 30):
-        """Newton (finite-difference Jacobian, least-norm steps) on the ``free`` h components."""
-        h = np.array(h0, dtype=float)
+        Parameters
+        ----------
+        x0 : sequence of float
+            Initial conditions.
+        launch : sequence of 3 floats, optional
+            Wanted launch velocity (m/s). The rolling task also asks for the
+            hit to be on the sweet spot sideways (a fourth equation).
+        crossing : sequence of 2 floats, optional
+            Wanted goal-plane crossing ``(y, z)`` (m). Exactly one of
+            ``launch`` and ``crossing`` must be given.
+        free : sequence of int, optional
+            Indices of the h components solved for (the others stay at
+            ``h0``); default all four for ``launch``, yaw and loft for
+            ``crossing``.
+        h0 : sequence of float, optional
+            Starting point; default the nominal h.
+        iterations, tol : int, float
+            Newton iterations at most; convergence when every residual is
+            below ``tol`` (m/s or m).
+
+        Returns
+        -------
+        tuple of float
+            The solution, inside :attr:`h_space`.
+
+        Raises
+        ------
+        RuntimeError
+            If the iteration leaves the feasible region or does not converge.
+        """
+        if (launch is None) == (crossing is None):
+            raise ValueError("give exactly one of launch= and crossing=")
+        target = ("launch", np.asarray(launch, float)) if launch is not None else \
+            ("crossing", np.asarray(crossing, float))
+        if free is None:
+            free = (0, 1, 2, 3) if launch is not None else (2, 3)
+        free = list(free)
+        h = np.array(self._h.nominal if h0 is None else h0, dtype=float)
         lo, hi = self._h.low, self._h.high
+        x0 = [float(v) for v in x0]
         for _ in range(iterations):
             r0 = self._residual(x0, h, target)
             if r0 is None:
-                raise RuntimeError(f"demonstration solve left the feasible region at h={h}")
-            if np.max(np.abs(r0)) < 1e-10:
-                break
+                raise RuntimeError(f"solve left the feasible region at h={h.tolist()}")
+            if np.max(np.abs(r0)) < tol:
+                return tuple(float(v) for v in h)
             jac = np.empty((len(r0), len(free)))
             for col, i in enumerate(free):
                 step = 1e-6 * (hi[i] - lo[i])
                 hp = h.copy()
-                hp[i] += step
+                hp[i] += step if hp[i] + step <= hi[i] else -step
                 rp = self._residual(x0, hp, target)
-                jac[:, col] = (rp - r0) / step
-            dh = np.linalg.lstsq(jac, -r0, rcond=None)[0]
-            h[list(free)] += dh
+                if rp is None:
+                    raise RuntimeError(f"solve reached the edge of the feasible region at h={h.tolist()}")
+                jac[:, col] = (rp - r0) / (hp[i] - h[i])
+            h[free] += np.linalg.lstsq(jac, -r0, rcond=None)[0]
             h = np.clip(h, lo, hi)
-        return [float(v) for v in h]
+        raise RuntimeError(f"solve did not converge in {iterations} iterations (h={h.tolist()})")
+
+    def _residual(self, x0, h, target):
+        kind, want = target
+        reason, launch, crossing, info = self._kick(x0, [float(v) for v in h], False)
+        if reason is not None:
+            return None
+        if kind == "crossing":
+            return np.array(crossing) - want
+        out = np.array(launch) - want
+        if self._rolling:  # and the contact point's sideways offset on the face
+            out = np.append(out, info["contact_lateral"])
+        return out
 
 
 def _measure_rate(n: int = 20000, repeats: int = 5) -> float:
