@@ -349,3 +349,41 @@ def test_fault_strings():
     for bad in ("drop-after=0", "delay=-1", "boom=1", "delay"):
         with pytest.raises(ValueError):
             Faults.parse([bad])
+
+
+# -- outcomes the tracker cannot measure ------------------------------------------------------
+class _ScrambledWorld(ToyWorld):
+    """The tracker loses the ball after the kick: positions scattered at random."""
+
+    def execute(self, t, q):
+        out = super().execute(t, q)
+        rng = np.random.default_rng(0)
+        bp = out["ball_pos"].copy()
+        after = out["ball_t"] > 0.32
+        bp[after] = rng.uniform([0, -1, 0], [4, 1, 1.5], size=(int(after.sum()), 3))
+        out["ball_pos"] = bp
+        return out
+
+
+class _StillWorld(ToyWorld):
+    """The foot misses: the ball stays on the stand."""
+
+    def execute(self, t, q):
+        out = super().execute(t, q)
+        out["ball_pos"] = np.tile(out["ball_pos"][0], (len(out["ball_t"]), 1))
+        return out
+
+
+@pytest.mark.parametrize("world, reason", [(_ScrambledWorld, "tracking"), (_StillWorld, "missed")])
+def test_unmeasurable_flights_are_infeasible(world, reason):
+    c = EmulatedCell(world, tracker=QUIET_TRACKER).start()
+    try:
+        with backend_for(c) as be:
+            out = be.trial((), (0.1, 0.1), record=True)
+        assert not out.feasible and out.reason == reason
+        assert np.all(np.isnan(out.crossing))
+        assert out.info["fit"]["reason"] == reason and out.info["fit"]["detail"]
+        # the raw frames come back in the world frame (the tracker's frame is y-up)
+        assert np.allclose(out.info["ball_pos"][0], [0.0, 0.0, 0.2], atol=1e-9)
+    finally:
+        c.stop()
