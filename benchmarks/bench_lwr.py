@@ -17,7 +17,8 @@ queries (what the learning loops do: one query per trial) and reports medians:
   ``np.linalg.pinv`` per k). Its estimates are checked against ``lwr``'s.
 
 A second table grows a ``GrowingIndex`` one point at a time (as the memory does)
-and reports the median cost of one add plus one 40-neighbour query.
+and reports the cost of one add plus one 40-neighbour query, beside the same
+index with the rebuild rule ``max(64, n / 8)`` as a baseline.
 """
 
 from __future__ import annotations
@@ -96,12 +97,19 @@ def bench_queries(sizes, n_queries, repeats, n_naive):
     return rows
 
 
-def bench_growth(n_final, step_report):
+class _EighthBuffer(GrowingIndex):
+    """Baseline rebuild rule: buffer up to max(64, n / 8) points."""
+
+    @staticmethod
+    def buffer_limit(n: int) -> int:
+        return max(64, n // 8)
+
+
+def bench_growth(cls, n_final, marks):
     rng = np.random.default_rng(7)
     pts = rng.random((n_final, D))
-    index = GrowingIndex(D)
+    index = cls(D)
     out, times = [], []
-    marks = set(step_report)
     for i, p in enumerate(pts, start=1):
         t0 = time.perf_counter_ns()
         index.add(p)
@@ -135,11 +143,15 @@ def main():
 
     n_final = 20_000 if args.quick else 100_000
     marks = [m for m in (1_000, 10_000, 100_000) if m <= n_final]
-    print(f"\nGrowingIndex grown one point at a time: add + {MAX_NEIGHBORS}-NN query, "
-          f"median (mean) over the second half of the growth")
-    print(f"{'n':>8} {'median us':>10} {'mean us':>9} {'rebuilds':>9}")
-    for n, med, mean, rebuilds in bench_growth(n_final, marks):
-        print(f"{n:>8} {med:>10.1f} {mean:>9.1f} {rebuilds:>9}")
+    print(f"\nGrowingIndex grown one point at a time: add + {MAX_NEIGHBORS}-NN query per step, "
+          f"median and mean over the second half of the growth to n; rebuild rule max(64, 2 sqrt n) "
+          f"against the baseline max(64, n/8), same run")
+    print(f"{'n':>8} {'median us':>10} {'mean us':>9} {'rebuilds':>9} {'n/8 median':>11} {'n/8 mean':>9} "
+          f"{'n/8 rebuilds':>13} {'mean ratio':>11}")
+    ours = bench_growth(GrowingIndex, n_final, marks)
+    eighth = bench_growth(_EighthBuffer, n_final, marks)
+    for (n, med, mean, rb), (_, med8, mean8, rb8) in zip(ours, eighth):
+        print(f"{n:>8} {med:>10.1f} {mean:>9.1f} {rb:>9} {med8:>11.1f} {mean8:>9.1f} {rb8:>13} {mean8 / mean:>11.2f}")
 
 
 if __name__ == "__main__":

@@ -64,7 +64,7 @@ def test_growing_one_point_at_a_time_matches_brute_force():
         index.add(p)
         assert len(index) == n
         # the buffer of recent points stays within its bound
-        assert index.n_buffered <= max(64, n // 8)
+        assert index.n_buffered <= max(64, 2 * np.sqrt(n))
         rebuilds.append(index.rebuilds)
         if n % 7 == 0 or n < 80:
             for xq in queries:

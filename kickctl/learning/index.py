@@ -5,10 +5,10 @@ every trial, so the index must answer k-nearest-neighbour queries quickly while
 it grows. :class:`GrowingIndex` keeps a static :class:`scipy.spatial.cKDTree`
 over the bulk of the points and a small brute-force buffer of the most recent
 ones; the tree is rebuilt over everything once the buffer holds more than
-``max(64, n / 8)`` points. A rebuild costs O(n log n) and happens after
-Θ(n) additions, so additions cost amortised O(log n); a query costs a tree
-search plus a scan of at most ``max(64, n / 8)`` buffered points (vectorised,
-so cheap compared with the tree search up to a few 10,000 points).
+``max(64, 2 sqrt(n))`` points (:meth:`GrowingIndex.buffer_limit`). A query
+costs a tree search (O(log n)) plus a vectorised scan of the buffer; a rebuild
+costs O(n log n) once every ~2 sqrt(n) additions. Up to n ~ 10^5 both stay
+small next to the fixed cost of a tree query (see ``benchmarks/bench_lwr.py``).
 
 Results are deterministic: neighbours come in ascending Euclidean distance,
 ties broken by ascending index (insertion order), and the distances returned
@@ -17,6 +17,8 @@ index (tree or buffer) a point lives in.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -138,11 +140,26 @@ class GrowingIndex:
             self._data = grown
         self._data[self._n : need] = pts
         self._n = need
-        if self._n - self._n_tree > max(64, self._n // 8) and self._dim > 0:
+        if self._n - self._n_tree > self.buffer_limit(self._n) and self._dim > 0:
             self._rebuild()  # (in R^0 every distance is 0: the buffer alone serves)
 
+    @staticmethod
+    def buffer_limit(n: int) -> int:
+        """Most points left out of the tree at size n: ``max(64, 2 sqrt(n))``.
+
+        A query scans the buffer (cost ~ buffer size) and a rebuild costs
+        ~ n log n once every ~buffer-size additions; with one query per
+        addition (the memory's pattern) the sum is smallest for a buffer of
+        order sqrt(n). (``n / 8`` would make rebuilds cheaper, O(log n) amortised,
+        but every query then scans O(n) points: 12,500 at n = 100,000.)
+        """
+        return max(64, int(2.0 * math.sqrt(n)))
+
     def _rebuild(self) -> None:
-        self._tree = cKDTree(self._data[: self._n], leafsize=self._leafsize, copy_data=False)
+        # Sliding-midpoint (balanced_tree=False) builds about twice as fast as
+        # median splits here, with the same query times.
+        self._tree = cKDTree(self._data[: self._n], leafsize=self._leafsize, balanced_tree=False,
+                             copy_data=False)
         self._n_tree = self._n
         self.rebuilds += 1
 
@@ -187,32 +204,37 @@ class GrowingIndex:
     def _query_many(self, Q: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
         m = len(Q)
         n_tree, n = self._n_tree, self._n
-        parts = []
-        kt = 0
+        cands, cdists = [], []
         if n_tree:
             kt = min(k + 1, n_tree)
             tree_dist, tree_idx = self._tree.query(Q, kt)
             if kt == 1:
                 tree_dist, tree_idx = tree_dist[:, None], tree_idx[:, None]
-            parts.append(tree_idx.astype(np.intp, copy=False))
-        if n > n_tree:
-            parts.append(np.broadcast_to(np.arange(n_tree, n), (m, n - n_tree)))
-        cand = parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
-        cdist = _distances(self._data[cand], Q)
+            tree_idx = tree_idx.astype(np.intp, copy=False)
+            cands.append(tree_idx)
+            cdists.append(_distances(self._data[tree_idx], Q))
+        if n > n_tree:  # brute force over the buffer
+            cands.append(np.broadcast_to(np.arange(n_tree, n), (m, n - n_tree)))
+            cdists.append(_distances(self._data[None, n_tree:n], Q))
+        cand = cands[0] if len(cands) == 1 else np.concatenate(cands, axis=1)
+        cdist = cdists[0] if len(cdists) == 1 else np.concatenate(cdists, axis=1)
         dist, idx = _smallest(cdist, cand, k)
-        if kt and kt < n_tree:
+        if n_tree and kt < n_tree:
             # Points the tree did not return are at least as far (by the tree's
             # distances) as the farthest it did. If that is (about) the k-th
-            # distance, one of them may tie with the k-th neighbour: redo the
-            # row with every tree point within the k-th distance.
+            # distance, one of them may tie with the k-th neighbour: redo the row.
             unsure = tree_dist[:, -1] <= dist[:, -1] * (1 + _TIE_SLACK) + 1e-300
             for row in np.flatnonzero(unsure):
-                dist[row], idx[row] = self._query_ties(Q[row], k, dist[row, -1])
+                dist[row], idx[row] = self._query_exact(Q[row], k, dist[row, -1])
         return dist, idx
 
-    def _query_ties(self, x: np.ndarray, k: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
-        inside = self._tree.query_ball_point(x, radius * (1 + 2 * _TIE_SLACK) + 1e-300)
-        cand = np.concatenate([np.asarray(inside, dtype=np.intp), np.arange(self._n_tree, self._n)])
+    def _query_exact(self, x: np.ndarray, k: int, radius: float) -> tuple[np.ndarray, np.ndarray]:
+        """The k nearest, ties by index, given that they all lie within ``radius``."""
+        parts = [np.arange(self._n_tree, self._n)]
+        if self._n_tree:
+            inside = self._tree.query_ball_point(x, radius * (1 + 2 * _TIE_SLACK) + 1e-300)
+            parts.insert(0, np.asarray(inside, dtype=np.intp))
+        cand = np.concatenate(parts)
         dist, idx = _smallest(_distances(self._data[cand], x)[None, :], cand[None, :], k)
         return dist[0], idx[0]
 
