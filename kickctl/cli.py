@@ -397,6 +397,8 @@ def train(
             entropy = resolved.regimen.seed
             n_episodes = episodes
         reg = resolved.regimen
+        if jobs > 1 and reg.backend == "hardware":
+            raise CliError("--jobs must be 1 with the hardware backend: one robot kicks one ball at a time")
         seeds = np.random.SeedSequence(entropy).spawn(n_episodes)
         be = _make_backend(reg)
         try:

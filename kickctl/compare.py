@@ -36,11 +36,22 @@ def describe(values: Sequence[float]) -> dict[str, Any]:
 
 
 def episode_metrics(run: Run) -> list[dict[str, Any]]:
-    """One dict per episode: status, trial counts (total and per stage) and evaluation results."""
+    """One dict per episode: status, trial counts (total and per stage) and evaluation results.
+
+    Read from the run's one ``summary.json`` when it is there (a finished run), else from
+    each episode's files (a crashed or running run).
+    """
+    n = run.episodes()
+    whole = run.summary()
+    from_summary = bool(whole) and len(whole.get("episodes", [])) == n
     rows = []
-    for i in range(run.episodes()):
-        s = run.episode_summary(i) or {"status": "not_started"}
-        ev = run.evaluation(i) or {}
+    for i in range(n):
+        if from_summary:
+            s = whole["episodes"][i]
+            ev = s.get("evaluation") or {}
+        else:
+            s = run.episode_summary(i) or {"status": "not_started"}
+            ev = run.evaluation(i) or {}
         rows.append({
             "episode": i, "status": s.get("status"), "converged": bool(s.get("converged")),
             "trials_total": s.get("trials_total"), "demonstrations": s.get("demonstrations"),
