@@ -17,7 +17,7 @@ import pytest
 pytest.importorskip("pybullet")
 
 from kickctl.backends.hardware import HardwareBackend  # noqa: E402
-from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, PyBulletWorld  # noqa: E402
+from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, Faults, PyBulletWorld  # noqa: E402
 from kickctl.tasks import STAND  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,7 +47,10 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
     reg = load_regimen(REGIMEN, ["budget=60", *_demo_overrides()])
     journal = tmp_path / "cell.jsonl"
     records = []
-    with EmulatedCell(PyBulletWorld, tracker=NOISY_TRACKER, record=journal, seed=1) as cell:
+    # two connection drops mid-run, after the 2nd and the 4th trial (an episode has >= 8:
+    # demonstrations plus the 5 first-attempt successes that prowess 5 asks for)
+    with EmulatedCell(PyBulletWorld, tracker=NOISY_TRACKER, record=journal, seed=1,
+                      faults=Faults.parse(["drop-after=2,4"])) as cell:
         with HardwareBackend(STAND, bridge=cell.address, timeout=5.0, give_up_after=10.0) as be:
             res = train_episode(reg, be, np.random.SeedSequence(0), on_trial=records.append)
     assert res.status in ("completed", "not_converged")
@@ -57,6 +60,8 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
     results = {r["trial_id"]: r for r in _journal(journal) if r["event"] == "result"}
     # every trial sent was executed exactly once, and nothing else was
     assert len(set(ids)) == len(ids) and set(ids) == set(results)
+    replayed = [r["trial_id"] for r in _journal(journal) if r.get("action") == "replayed"]
+    assert len(replayed) == 2 and set(replayed) <= set(ids)
     # what the tracker fit measured agrees with the scene's true crossing
     errs = []
     for r in sent:

@@ -20,6 +20,7 @@ that owns the world (a PyBullet client must not be shared between threads).
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import logging
 import math
@@ -429,7 +430,7 @@ class EmulatedCell:
                     elif not greeted:
                         raise BridgeError("bad_request", "say hello first")
                     elif kind == "auth":
-                        if self.token is None or __import__("hmac").compare_digest(
+                        if self.token is None or hmac.compare_digest(
                                 str(msg.get("mac", "")), auth_mac(self.token, nonce)):
                             authed = True
                             reply = {"authenticated": True}
