@@ -387,3 +387,21 @@ def test_unmeasurable_flights_are_infeasible(world, reason):
         assert np.allclose(out.info["ball_pos"][0], [0.0, 0.0, 0.2], atol=1e-9)
     finally:
         c.stop()
+
+
+def test_emulated_tracker_noise_is_reproducible_across_cells_and_sessions():
+    from kickctl.backends.hardware.emulator import NOISY_TRACKER
+
+    frames = []
+    for seed in (5, 5, 6):
+        c = EmulatedCell(ToyWorld, tracker=NOISY_TRACKER, seed=seed).start()
+        try:
+            with backend_for(c) as be:
+                frames.append([be.trial((), (0.1, 0.1), record=True).info["ball_pos"] for _ in range(2)])
+        finally:
+            c.stop()
+    same = lambda a, b: np.array_equal(a, b, equal_nan=True)
+    assert same(frames[0][0], frames[1][0]) and same(frames[0][1], frames[1][1])
+    assert not same(frames[0][0], frames[0][1])       # a repeated kick gets fresh noise
+    assert not same(frames[0][0], frames[2][0])       # another seed, other noise
+    assert np.isnan(frames[0][0]).any()               # noisy indeed: some frames dropped

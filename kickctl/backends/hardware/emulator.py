@@ -19,7 +19,6 @@ that owns the world (a PyBullet client must not be shared between threads).
 
 from __future__ import annotations
 
-import hashlib
 import hmac
 import json
 import logging
@@ -261,8 +260,8 @@ class EmulatedCell:
         JSONL journal: every request received, every result; reloaded at start
         so a restarted cell keeps its stored results.
     seed : int
-        Root of the tracker noise; a trial's noise depends only on ``seed`` and
-        its trial id.
+        Root of the tracker noise; a trial's noise depends only on ``seed``, its
+        trajectory and how many times that trajectory ran before on this cell.
     reset_time : float
         Seconds to put the ball back after a trial (``slow-reset`` fault overrides).
     """
@@ -283,6 +282,7 @@ class EmulatedCell:
         self.executions = 0
         self.state = "starting"
         self._results: dict[str, tuple[str, dict[str, Any]]] = {}
+        self._digest_count: dict[str, int] = {}
         self._inflight: dict[str, threading.Event] = {}
         self._dropped: set[int] = set()
         self._ready_at = 0.0
@@ -353,6 +353,7 @@ class EmulatedCell:
                     continue          # a truncated last line
                 if rec.get("event") == "result":
                     self._results[rec["trial_id"]] = (rec["digest"], rec["reply"])
+                    self._digest_count[rec["digest"]] = self._digest_count.get(rec["digest"], 0) + 1
                     self.executions = max(self.executions, int(rec.get("execution", 0)))
 
     def _journal(self, rec: dict[str, Any]) -> None:
@@ -589,7 +590,9 @@ class EmulatedCell:
             else:
                 t_run, q_run = t, q
             res = self._run_physics(lambda w: w.execute(t_run, q_run))
-            reply = self._make_reply(tid, n_exec, res, estop)
+            with self._lock:
+                nth = self._digest_count[digest] = self._digest_count.get(digest, 0) + 1
+            reply = self._make_reply(tid, n_exec, res, estop, digest, nth)
             self._note({"type": "execute", "trial_id": tid, "digest": digest, "action": "executed",
                         "execution": n_exec, "samples": int(len(t))})
             with self._lock:
@@ -631,9 +634,10 @@ class EmulatedCell:
             return "joint velocity limit"
         return None
 
-    def _make_reply(self, tid, n_exec, res, estop) -> dict[str, Any]:
-        seed = int.from_bytes(hashlib.sha256(tid.encode()).digest()[:8], "little")
-        rng = np.random.default_rng([self.seed, seed])
+    def _make_reply(self, tid, n_exec, res, estop, digest, nth) -> dict[str, Any]:
+        # tracker noise from (seed, trajectory, how often this trajectory ran): a fresh cell
+        # with the same seed reproduces a run's frames whatever the client's trial ids
+        rng = np.random.default_rng([self.seed, int(digest[:16], 16), nth])
         quiet = self.tracker.jitter == 0 and self.tracker.dropout == 0 and self.tracker.misid == 0
         ft, fp, _ = simulate_frames(res["ball_t"], res["ball_pos"], self.tracker, None if quiet else rng)
         R = np.asarray(TRACKER_FRAME["rotation"])
