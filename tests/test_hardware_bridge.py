@@ -7,7 +7,6 @@ talks to it with the real client; short timeouts keep them fast.
 from __future__ import annotations
 
 import json
-import logging
 import os
 import socket
 import threading

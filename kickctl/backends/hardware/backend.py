@@ -27,7 +27,6 @@ at the robot, which the paper's cell (and this protocol) does not have.
 from __future__ import annotations
 
 import logging
-import math
 import uuid
 from typing import Any, Callable
 
