@@ -12,7 +12,10 @@ x0 components and xf components, see :mod:`kickctl.tasks`) is set for a trial:
 
 * a number: held fixed at that value;
 * ``[low, high]``: drawn uniformly from that interval for every goal;
-* ``range``: drawn uniformly from the task's declared range.
+* ``range``: drawn uniformly from the task's declared range;
+* ``demonstrated`` (xf components only): held fixed at the mean outcome of the
+  first stage's feasible demonstrations, e.g. "kick along the outbound velocity
+  the demonstrations share" (the paper's stages 1 and 2), whatever the backend.
 
 Components the stage *sees* (its ``x0`` and ``xf`` projections) define the
 stage's goal points; the others are the unseen components the stage must learn
@@ -37,7 +40,7 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-ConditionValue = Union[float, tuple[float, float], Literal["range"]]
+ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrated"]]
 
 
 class LearnerSpec(_Model):
@@ -108,6 +111,8 @@ class StageSpec(_Model):
     mu: Annotated[float, Field(ge=0)] = 0.02
     """Std of practice xf draws around the goal, as a fraction of each component's range."""
     strategy: Literal["zero-beat", "stochastic", "directed-random"] = "directed-random"
+    walk_step: Annotated[float, Field(ge=0)] = 0.0
+    """Directed random learning: how far (normalised units) the centre of the practice draws is moved from the walk point toward the goal. 0 is the paper's walk (draws centred on the walk point)."""
     goal_budget: Annotated[int, Field(ge=1)] = 60
     """Trials at most per goal (practice included) before the goal is given up as non-converged."""
     stage_budget: Annotated[int, Field(ge=1)] = 1000
@@ -441,7 +446,8 @@ def _apply_set(tree: _Node, key: str, value) -> None:
 # -- mapping pydantic errors to nodes ----------------------------------------
 
 _UNION_EXPECT = {
-    "conditions": "expected a number (fixed), [low, high] (uniform) or 'range' (the task's range)",
+    "conditions": "expected a number (fixed), [low, high] (uniform), 'range' (the task's range) or "
+                  "'demonstrated' (fixed at the mean outcome of the first stage's demonstrations)",
     "demonstrations": "expected a list of {x0, h}, {perturb: N, scale: S} or {source: backend}",
     "neighbors": "expected 'press' or a whole number >= 1",
     "scale": "expected a number > 0 or a mapping from h component to a std >= 0",
@@ -692,6 +698,10 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                     add(p, f"interval bounds must be finite (got [{lo}, {hi}])")
                 elif not (c.contains(lo) and c.contains(hi)):
                     add(p, f"interval must lie inside {n}'s range [{c.low:g}, {c.high:g}] {c.unit} (got [{lo:g}, {hi:g}])")
+            elif v == "demonstrated":
+                if n not in xf_names:
+                    add(p, f"'demonstrated' fixes an xf component at the demonstrations' mean outcome; "
+                           f"{n!r} is an x0 component (give a number, [low, high] or range)")
             elif isinstance(v, float):
                 if not math.isfinite(v) or not c.contains(v):
                     add(p, f"must lie inside {n}'s range [{c.low:g}, {c.high:g}] {c.unit} (got {v:g})")

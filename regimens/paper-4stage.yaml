@@ -22,12 +22,12 @@ stages:
     conditions:
       speed: range
       angle: 0.0
-      # The launch velocity the stage-1 demonstrations share (m/s): PLACEHOLDER
-      # until the backends' demonstrations are measured; set from
-      # Backend.demonstrations() at angle 0.
-      vx: 8.0
-      vy: 0.0
-      vz: 3.0
+      # Kick along the outbound velocity the stage-1 demonstrations share
+      # (their mean launch velocity, whatever the backend): the paper's
+      # "same outbound velocity vector irrespective of its initial velocity".
+      vx: demonstrated
+      vy: demonstrated
+      vz: demonstrated
     tolerance: 0.05
     prowess: 1
     strategy: directed-random

@@ -28,7 +28,7 @@ import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.loops import STRATEGIES, TrialResult
-from kickctl.learning.stages import StagePlan, StageStack, make_plans
+from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.regimen import BackendDemos, ExplicitDemo, PerturbDemos, Regimen
 from kickctl.tasks import Task, get_task
 
@@ -141,6 +141,11 @@ class TrainedModel:
                      records: Iterable[dict]) -> "TrainedModel":
         """Rebuild the memories from a trial log (``eval`` records are ignored)."""
         model = cls(regimen, task, h_space)
+        records = list(records)
+        demo_xf = [_array(r["xf"]) for r in records
+                   if r.get("kind") == "demo" and r.get("stage") == 0 and r.get("feasible")]
+        if demo_xf:
+            bind_demonstrated(model.stack.plans, np.array(demo_xf))
         for rec in records:
             if rec.get("kind") == "eval" or not rec.get("feasible"):
                 continue
@@ -227,6 +232,8 @@ class _Episode:
         self.plan: StagePlan | None = None
         self.goal = 0
         self.last_error = math.nan
+        self.demo_xf: list[np.ndarray] = []
+        self.demonstrated: list[str] = []
 
     # -- Practice protocol -------------------------------------------------
     def predict(self, x0, xf) -> np.ndarray:
@@ -270,14 +277,18 @@ class _Episode:
         xf_got = outcome.xf
         feasible = bool(outcome.feasible) and bool(np.all(np.isfinite(xf_got[plan.xf_idx])))
         error = plan.error(xf_got, xf) if feasible else math.inf
-        success = feasible and error < plan.spec.tolerance
+        # a demonstration's target may be undefined ('demonstrated' before it is bound)
+        scored = math.isfinite(error)
+        success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
             self.stack.memories[plan.index].add(u, h_stage, trial=self.n, kind=kind, stage=plan.index)
+            if kind == "demo" and plan.index == 0:
+                self.demo_xf.append(xf_got)
         record = {
             "trial": self.n, "stage": plan.index, "stage_name": plan.name, "kind": kind, "goal": self.goal,
             "x0": _floats(x0), "xf_target": _floats(xf), "h": _floats(h), "h_stage": _floats(h_stage),
-            "xf": _floats(xf_got), "error": error if feasible else None, "success": bool(success),
+            "xf": _floats(xf_got), "error": error if scored else None, "success": bool(success),
             "feasible": feasible, "reason": outcome.reason if not feasible else None,
             "walk": walk, "noise_seed": noise_seed, "outcome": _compact_outcome(outcome),
         }
@@ -307,6 +318,11 @@ class _Episode:
             info["demonstrations"] += 1
         if len(self.stack.memories[plan.index]) == 0:
             info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
+        elif plan.index == 0:
+            try:
+                self.demonstrated = bind_demonstrated(self.stack.plans, np.array(self.demo_xf))
+            except ValueError as exc:
+                info.update(status="not_converged", reason=str(exc))
         loop = STRATEGIES[spec.strategy]
         streak = 0
         while info["status"] == "learned" and streak < spec.prowess:

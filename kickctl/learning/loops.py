@@ -238,7 +238,11 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
                     w, d_w = r.u, plan.distance(r.u, g)
                 continue
             # the same trajectory again: the memory no longer informs it; explore around the goal
-        u = _draw(ctx, w)
+        centre = w
+        if plan.spec.walk_step > 0:
+            # the improved walk: draws centred a step ahead of the walk point, toward the goal
+            centre = w + (g - w) * min(1.0, plan.spec.walk_step / max(d_w, 1e-12))
+        u = _draw(ctx, centre)
         tx0, txf = plan.with_input(x0, xf, u)
         h = ctx.predict(tx0, txf)
         r = ctx.trial("practice", tx0, txf, h, walk={**walk, "phase": "walk"})

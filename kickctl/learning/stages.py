@@ -11,7 +11,8 @@ their conditions (uniformly over a range), so it learns to average over them.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -19,15 +20,21 @@ from kickctl.learning.memory import Memory
 from kickctl.regimen import LearnerSpec, Regimen, StageSpec
 from kickctl.tasks import Task
 
-__all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans"]
+__all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans", "bind_demonstrated"]
 
 
 @dataclass(frozen=True)
 class Condition:
-    """How one component is set for a trial: fixed (low == high) or uniform on [low, high]."""
+    """How one component is set for a trial: fixed (low == high) or uniform on [low, high].
+
+    ``demonstrated`` marks a component fixed at the demonstrations' mean outcome,
+    unknown (NaN) until the first stage's demonstrations have run
+    (:func:`bind_demonstrated`).
+    """
 
     low: float
     high: float
+    demonstrated: bool = False
 
     @property
     def fixed(self) -> bool:
@@ -45,6 +52,8 @@ def _condition(task: Task, name: str, value) -> Condition:
     c = task.component(name)
     if value == "range":
         return Condition(c.low, c.high)
+    if value == "demonstrated":
+        return Condition(math.nan, math.nan, demonstrated=True)
     if isinstance(value, (tuple, list)):
         return Condition(float(value[0]), float(value[1]))
     return Condition(float(value), float(value))
@@ -145,6 +154,28 @@ class StagePlan:
     def delta(self) -> float:
         s = self.spec
         return s.delta if s.delta is not None else max(0.02, 2.0 * max(s.eta, s.mu))
+
+
+def bind_demonstrated(plans: list[StagePlan], demo_xf: np.ndarray) -> list[str]:
+    """Fix every ``demonstrated`` condition at the mean of the demonstrations' outcomes.
+
+    ``demo_xf`` has one row per feasible first-stage demonstration (full xf).
+    Returns the names bound; raises ``ValueError`` if there is nothing to average.
+    """
+    bound = []
+    for plan in plans:
+        for name, c in list(plan.conditions.items()):
+            if c.demonstrated and math.isnan(c.low):
+                j = plan.task.xf_names.index(name)
+                values = np.asarray(demo_xf, float).reshape(-1, len(plan.task.xf_names))[:, j]
+                values = values[np.isfinite(values)]
+                if values.size == 0:
+                    raise ValueError(f"stage {plan.name!r}: {name} is 'demonstrated' but no demonstration "
+                                     "of the first stage produced it")
+                v = float(values.mean())
+                plan.conditions[name] = replace(c, low=v, high=v)
+                bound.append(name)
+    return sorted(set(bound))
 
 
 def make_plans(regimen: Regimen, task: Task) -> list[StagePlan]:
