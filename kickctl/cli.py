@@ -423,7 +423,6 @@ def train(
                     "seed_entropy": entropy, "overrides": overrides, "argv": sys.argv,
                     "jobs": jobs, "cwd": os.getcwd(),
                 })
-                run.acquire()
             _say(f"run {run.path}: {reg.task} task on the {reg.backend} backend, {n_episodes} episode(s), seed {entropy}")
             todo = [i for i in range(n_episodes) if not run.episode_done(i)]
             reporter = Reporter(list(range(n_episodes)), reg.budget)

@@ -287,9 +287,10 @@ class Run:
     @classmethod
     def create(cls, root: Path | str, name: str | None = None, *, regimen_text: str,
                info: dict[str, Any], episodes: int) -> "Run":
-        """Make ``root/name`` (or a fresh timestamped name), write regimen.yaml and run.json.
+        """Make ``root/name`` (or a fresh timestamped name), take its lock, write regimen.yaml and run.json.
 
         ``info`` is merged into run.json (seed entropy, argv, backend description ...).
+        The calling process holds the lock until :meth:`finish`.
         """
         root = Path(root)
         root.mkdir(parents=True, exist_ok=True)
@@ -312,6 +313,7 @@ class Run:
             else:  # pragma: no cover - 100 clashes of 24 random bits
                 raise RunError(f"could not create a fresh run directory under {root}")
         run = cls(path)
+        run.acquire()  # before run.json says "running", so the run never reads as crashed while alive
         (path / "episodes").mkdir()
         for i in range(episodes):
             run.episode_dir(i).mkdir()

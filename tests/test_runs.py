@@ -97,9 +97,11 @@ def _dead_pid() -> int:
 
 def test_a_run_whose_process_died_reads_as_crashed(tmp_path):
     run = _run(tmp_path)
+    assert run.status() == "running"  # the creating process holds the lock
+    run.lock_path.unlink()
     assert run.status() == "crashed"  # running but nobody holds the lock
     run.acquire()
-    assert run.status() == "running"  # this process holds it
+    assert run.status() == "running"
     run.lock_path.write_text(json.dumps({"pid": _dead_pid(), "host": os.uname().nodename}))
     assert run.status() == "crashed"
     run.acquire()  # a dead owner's lock can be taken over
@@ -110,6 +112,7 @@ def test_a_run_whose_process_died_reads_as_crashed(tmp_path):
 
 def test_a_live_lock_is_refused(tmp_path):
     run = _run(tmp_path)
+    run.release()
     p = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
     try:
         run.lock_path.write_text(json.dumps({"pid": p.pid, "host": os.uname().nodename}))
