@@ -69,7 +69,7 @@ _H_SPACES = {
             Component("loft", "rad", 0.30, 0.70,
                       "elevation of the planned contact normal: the foot strikes this far below the "
                       "ball's centre, as an angle seen from the ball's centre"),
-            Component("speed", "m/s", 6.0, 9.5, "foot speed at impact, along the swing direction"),
+            Component("speed", "m/s", 6.0, 9.0, "foot speed at impact, along the swing direction"),
             Component("duration", "s", 0.42, 0.55,
                       "duration of the minimum-jerk stroke (back-swing to follow-through)"),
         ),
@@ -303,6 +303,14 @@ class PyBulletBackend(Backend):
         t_swing = float(t[moving[0]]) if moving.size else float(t[0])
         return self._execute(x0, q_of, qd_of, float(t[-1]), rng, record=record, t_swing=t_swing)
 
+    def render(self, x0, h, gif_path: str, *, frames_dir: str | None = None, width: int = 320,
+               height: int = 240, fps: float = 25.0) -> list[str]:
+        """Render one kick offscreen to an animated GIF (and PNG frames); returns the paths."""
+        from kickctl.backends.pybullet.render import render_kick
+
+        return render_kick(self, x0, h, gif_path, frames_dir=frames_dir, width=width,
+                           height=height, fps=fps)
+
     def joint_limits(self) -> dict:
         """Position low/high (rad), velocity (rad/s) and torque (N m) per joint, with names."""
         return self.limits.as_dict()
@@ -371,11 +379,7 @@ class PyBulletBackend(Backend):
                                         targetPositions=tq, targetVelocities=tqd,
                                         forces=forces, positionGains=kp, velocityGains=kd,
                                         physicsClientId=c)
-            v = p.getBaseVelocity(ballid, physicsClientId=c)[0]
-            s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-            if s > 0.0:
-                p.applyExternalForce(ballid, -1, [-cd * s * v[0], -cd * s * v[1], -cd * s * v[2]],
-                                     [0, 0, 0], p.LINK_FRAME, physicsClientId=c)
+            sc.apply_drag(cd)
             p.stepSimulation(physicsClientId=c)
             steps += 1
             t = t + dt
@@ -420,9 +424,10 @@ class PyBulletBackend(Backend):
                     if t > stop_at:
                         break
                 g_prev = gap
-            elif phase == "approach" and t > stop_at:
-                break
-            else:
+            elif phase == "approach":
+                if t > stop_at:
+                    break
+            elif phase == "flight":
                 # fully stepped flight: detect the plane crossing between steps
                 if pos[0] >= goal.distance:
                     a = (goal.distance - prev[0]) / (pos[0] - prev[0])
@@ -527,38 +532,6 @@ class PyBulletBackend(Backend):
         self._last_impact = {"impulse": imp.tolist(), "normal": n.tolist(),
                              "approach_speed": float(-u @ n)}
         return vb_new
-
-    def _step_after_landing(self, fl, omega, t_land, bt, bp, keep_path):
-        """The ball came down before the plane: let PyBullet bounce and roll it on."""
-        sc = self.scene
-        c, ballid = sc.client, sc.ball
-        dt = APPROACH_STEP
-        goal = self.task.goal
-        cd = self.ball.drag_constant
-        pos = fl["pos"].copy()
-        pos[2] = self.ball.radius + 1e-4
-        p.resetBasePositionAndOrientation(ballid, pos.tolist(), [0, 0, 0, 1], physicsClientId=c)
-        p.resetBaseVelocity(ballid, fl["vel"].tolist(), list(omega), physicsClientId=c)
-        prev = pos
-        t = t_land
-        while t - t_land < _MAX_TIME:
-            v = p.getBaseVelocity(ballid, physicsClientId=c)[0]
-            s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-            if v[0] <= 0.0 or s < 0.05:
-                return None, None, "stopped" if s < 0.05 else "away"
-            p.applyExternalForce(ballid, -1, [-cd * s * v[0], -cd * s * v[1], -cd * s * v[2]],
-                                 [0, 0, 0], p.LINK_FRAME, physicsClientId=c)
-            p.stepSimulation(physicsClientId=c)
-            t += dt
-            cur = np.array(p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0])
-            if keep_path:
-                bt.append(t)
-                bp.append(cur)
-            if cur[0] >= goal.distance:
-                a = (goal.distance - prev[0]) / (cur[0] - prev[0])
-                return prev[1:] + a * (cur[1:] - prev[1:]), t - dt + a * dt, "bounced"
-            prev = cur
-        return None, None, "timeout"
 
     # -- outcome, tracker ------------------------------------------------------------------
     def _outcome(self, contact, launch, crossing, t_cross, reason, peak_qd, peak_tau, info,

@@ -13,6 +13,8 @@ shot is judged at the goal plane from the ball centre's crossing point).
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numpy as np
 import pybullet as p
@@ -57,6 +59,9 @@ class Scene:
         self.ball_spec = BALLS[task.name]
         self.time_step = float(time_step)     # the step the scene is built with
         if gui:
+            if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+                raise RuntimeError("gui=True needs a display (DISPLAY is not set); "
+                                   "use gui=False and render() for pictures")
             self.client = p.connect(p.GUI)
             if self.client < 0:
                 raise RuntimeError("PyBullet could not open a GUI window (no display?); "
@@ -157,6 +162,17 @@ class Scene:
                      rgbaColor=grey)
 
     # -- state ---------------------------------------------------------------
+    def apply_drag(self, drag_constant: float) -> None:
+        """Air drag ``-c |v| v`` on the ball for the next step (a world-frame force at its centre)."""
+        c = self.client
+        v = p.getBaseVelocity(self.ball, physicsClientId=c)[0]
+        s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+        if s > 0.0:
+            pos = p.getBasePositionAndOrientation(self.ball, physicsClientId=c)[0]
+            k = -drag_constant * s
+            p.applyExternalForce(self.ball, -1, [k * v[0], k * v[1], k * v[2]], pos, p.WORLD_FRAME,
+                                 physicsClientId=c)
+
     def set_step(self, dt: float) -> None:
         """Change the physics step (deterministic: part of the command sequence)."""
         p.setPhysicsEngineParameter(fixedTimeStep=float(dt), physicsClientId=self.client)
