@@ -92,7 +92,7 @@ at y = 3 m misses by up to 0.36 m. Most of it is physical: a ball coming
 toward the foot takes a larger impulse, so the same yaw turns it further.
 
 **Flight.** Gravity (9.81 m/s^2) and quadratic air drag,
-``a = -g z - k |v| v`` with ``k = rho Cd pi r^2 / (2 m)`` (air density 1.2,
+``a = -g e_z - k |v| v`` with ``k = rho Cd pi r^2 / (2 m)`` (air density 1.2,
 ``Cd`` = 0.25 by default, radius and mass from the task), no spin and no wind.
 Written with the horizontal distance ``x`` as the independent variable the
 lateral slope ``vy / vx`` is constant (drag is along the velocity and nothing
@@ -103,9 +103,10 @@ else pushes sideways), so the lateral crossing is exact, and the rest is a
 
 integrated with 8 classical Runge-Kutta steps from the contact point to the goal
 plane, so the crossing is at the last node (no interpolation). Against a
-tolerance-1e-10 time-domain integration (``scipy.integrate.solve_ivp``) the
-crossing agrees to a few micrometres (0.1 mm is asserted in the tests). Drag-free (``drag_coefficient=0``) the
-integration is exact: the flight is a parabola, which RK4 integrates exactly.
+tolerance-1e-11 time-domain integration (``scipy.integrate.solve_ivp``) the
+crossing agrees to a few micrometres (the tests assert 0.1 mm). Drag-free
+(``drag_coefficient=0``) the integration is exact: the flight is a parabola,
+which RK4 integrates exactly.
 
 **Bounce.** None. A ball whose centre comes down to ``z = r`` before the goal
 plane lands, keeps 70% of its horizontal speed and rolls on (rolling
