@@ -43,7 +43,7 @@ points coincide with the query.
 ``lambda`` (the ``ridge`` parameter, an absolute value in units of weight
 times X squared) acts on the non-constant terms only, so it never shrinks the
 estimate itself towards zero. (Penalising the intercept as well would bias
-predictions towards 0 in the units of Y.) The estimate is ``beta[0]``.
+predictions towards 0 in the units of Y.)
 
 *PRESS.* With the hat matrix ``H = A G^-1 A^T W``, the leave-one-out residual
 of point i is ``r_i / (1 - H_ii)`` (exact for weighted least squares, with or
@@ -52,13 +52,22 @@ without a fixed ridge penalty), and the criterion of a neighbourhood is
     ``PRESS(k) = sum_i w_i (r_i / (1 - H_ii))^2 / sum_i w_i``, summed over outputs.
 
 All candidate ``k`` are evaluated at once, as a batch of small normal
-equations over a (K, m) weight matrix. A candidate is excluded (criterion
-``inf``) when its normal matrix is singular or nearly so (condition number of
-its unit-diagonal scaling above ``1e12``) or when some point with ``w_i > 0``
-has ``H_ii >= 1 - 1e-10`` (its leave-one-out residual is undefined). (The
-bound used for the condition number is ``q^2 max |S_ij|`` with ``S`` the
-inverse of the unit-diagonal scaled normal matrix.) The
-least criterion wins; ties go to the smaller k.
+equations over a (K, m) weight matrix (one matrix product gives every
+``A^T W_k A`` and ``A^T W_k Y``; one batched inverse). A candidate is
+excluded (criterion ``inf``) when its normal matrix is singular or nearly so
+(a bound on the condition number of its unit-diagonal scaling, ``q^2 max
+|S_ij|`` with ``S`` the scaled inverse, above ``1e12``) or when some point with
+``w_i > 0`` has ``H_ii >= 1 - 1e-10`` (its leave-one-out residual is
+undefined). The least criterion wins; ties go to the smaller k.
+
+*Precision.* ``1 - H_ii`` computed by subtraction keeps only
+``eps / (1 - H_ii)`` relative precision, and high leverages are common with
+the tricube (a neighbourhood's outer points carry little weight). Candidates
+with some ``H_ii > 1 - 1e-3`` are therefore recomputed from a complete QR
+factorisation of ``[sqrt(W) A; sqrt(P)]``, where ``1 - H_ii`` is the squared
+norm of a row of the orthogonal complement (no cancellation). The criterion
+then agrees with brute-force leave-one-out refits (one least-squares solve
+per left-out point, same weights) to about 1e-10 relative (tested to 1e-9).
 
 *Fallbacks.* When no candidate survives (too few points for the fit,
 duplicate or collinear points) the fit is retried, in this order, and the
@@ -247,16 +256,16 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
     Ginv = Ginv_s * ss
     beta = Ginv @ B  # (K, q, p)
     lev = W * (Ginv.reshape(K, q * q) @ AA.T)  # H_ii = w_i a_i^T G^-1 a_i
-    max_lev = np.where(W > 0, lev, -np.inf).max(axis=1)
+    max_lev = lev.max(axis=1)  # (points of zero weight have H_ii = 0)
     # 1 - H_ii by subtraction loses the digits that matter when H_ii is close to
     # 1: such neighbourhoods are redone by QR below, which gets 1 - H_ii directly.
     valid &= max_lev < LEVERAGE_LIMIT
     precise = valid & (max_lev > PRECISE_LEVERAGE)
     resid = Y - A @ beta  # (K, m, p)
     r2 = (resid * resid) @ np.ones(p)
-    denom = np.where(valid[:, None], 1.0 - lev, 1.0)
-    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
-        crit = (W * r2 / (denom * denom)).sum(axis=1) / W.sum(axis=1)
+    one_minus_h = 1.0 - lev
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):  # (excluded ones: inf below)
+        crit = (W * r2 / (one_minus_h * one_minus_h)).sum(axis=1) / W.sum(axis=1)
     if precise.any():
         crit[precise], max_lev[precise] = _press_qr(A, Y, W[precise], penalty[precise])
         valid[precise] = max_lev[precise] < LEVERAGE_LIMIT
