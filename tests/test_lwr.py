@@ -245,12 +245,21 @@ def test_fewer_points_than_the_fit_needs(kernel, n):
         y, info = model.predict(xq, return_info=True)
         assert np.isfinite(y).all() and y.shape == (5,)
         assert info["reason"] == "too few points"
-        assert info["fallback"] in ("ridge", "degree 0", "weighted mean")
         assert info["k"] == n
-        # an affine fit (ridge or not) reproduces the outputs at the data points
-        # only approximately; but it never leaves the convex span of sensible
-        # values by orders of magnitude
-        assert np.abs(y).max() < 1e3 * np.abs(Y).max()
+        rows = info["indices"]
+        dist = np.linalg.norm(X[rows] - xq, axis=1)
+        w = ref_weights(dist, n, kernel)
+        np.testing.assert_allclose(info["weights"], w, rtol=1e-9)
+        if info["fallback"] == "ridge":
+            # the penalised affine fit on all n points, evaluated at xq (the
+            # fallback's ridge leaves a condition number ~1e6, and xq may lie
+            # well outside the points: 1e-7 relative)
+            beta = ref_wls(ref_features(X[rows], 1), Y[rows], w, info["penalty"])
+            np.testing.assert_allclose(y, ref_features(xq, 1)[0] @ beta, rtol=1e-7, atol=0)
+        else:
+            # tricube, n = 2: the nearest point carries all but ~1e-17 of the weight
+            assert info["fallback"] == "weighted mean" and kernel == "tricube" and n == 2
+            np.testing.assert_allclose(y, w @ Y[rows] / w.sum(), rtol=1e-12)
 
 
 def test_ridge_fallback_on_too_few_points_interpolates_nearly():
