@@ -48,6 +48,8 @@ def test_paper_regimen_follows_the_paper():
     assert [s.xf for s in reg.stages] == [("vx", "vy", "vz")] * 2 + [("z",), ("y",)]
     assert reg.stages[0].x0 == ("speed",) and reg.stages[1].x0 == ("angle",)
     assert reg.stages[0].conditions["angle"] == 0.0
+    # stages 1 and 2 kick along the launch velocity the demonstrations share, whatever the backend
+    assert all(reg.stages[0].conditions[c] == "demonstrated" for c in ("vx", "vy", "vz"))
     assert reg.learner.kernel == "tricube" and reg.learner.neighbors == "press" and reg.learner.max_neighbors == 40
     assert reg.evaluation.conditions == 50 and reg.evaluation.tolerance == 0.4
 
@@ -89,7 +91,8 @@ BROKEN = {
     "bad-interval-outside.yaml": "bad-interval-outside.yaml:6:10 stages[0].conditions.y: interval must lie inside "
                                  "y's range [-1, 1] m (got [-2, 0.5])",
     "bad-condition-value.yaml": "bad-condition-value.yaml:7:10 stages[0].conditions.z: expected a number (fixed), "
-                                "[low, high] (uniform) or 'range' (the task's range) (got 'rnge')",
+                                "[low, high] (uniform), 'range' (the task's range) or 'demonstrated' (fixed at the "
+                                "mean outcome of the first stage's demonstrations) (got 'rnge')",
     "bad-interval-reversed.yaml": "bad-interval-reversed.yaml:6:10 stages[0].conditions.y: interval must have "
                                   "low <= high (got [0.9, -0.9])",
     "bad-first-stage-x0.yaml": "bad-first-stage-x0.yaml:7:7 stages[0].conditions: the first stage must set every x0 "
