@@ -46,6 +46,8 @@ __all__ = ["PyBulletBackend", "DEFAULT_TIME_STEP", "APPROACH_STEP", "ROLL_TIME",
 DEFAULT_TIME_STEP = 1.0 / 8000.0
 #: physics step (s) away from the foot-ball contact (approach, stepped flight and roll)
 APPROACH_STEP = 1.0 / 1000.0
+#: the fast path of trial() starts stepping this long (s) before the planned impact
+PRE_IMPACT = 0.06
 #: the contact phase starts when the foot comes this close (m) to the ball
 _CONTACT_GAP = 0.04
 #: the rolling task's ball is released this long (s) before it reaches the kick spot
@@ -251,7 +253,7 @@ class PyBulletBackend(Backend):
         if not (lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]):
             return TrialOutcome(feasible=False, reason="limits", info=lim)
         out = self._execute(x0, plan.q, plan.qd, plan.t_end, rng, record=record,
-                            t_swing=plan.t_start)
+                            t_swing=plan.t_start, t_begin=plan.t_impact - PRE_IMPACT)
         out.info.update({k: v for k, v in lim.items() if k.startswith("planned")})
         return out
 
@@ -328,16 +330,17 @@ class PyBulletBackend(Backend):
         return roll_state(self.ball, self._direction(angle), speed, ROLL_TIME, t0)
 
     def _execute(self, x0, q_of, qd_of, t_stroke_end: float, rng, *, record: bool,
-                 t_swing: float) -> TrialOutcome:
+                 t_swing: float, t_begin: float | None = None) -> TrialOutcome:
         sc = self.scene
         c, robot, ballid = sc.client, sc.robot, sc.ball
         dt_c, dt_f = APPROACH_STEP, self.time_step
         goal = self.task.goal
-        # where the stepped simulation begins
-        if self.task.name == "rolling" and self.fast:
-            t0 = max(0.0, math.floor(t_swing / dt_c) * dt_c)
-        else:
-            t0 = 0.0
+        # where the stepped simulation begins: the fast path starts shortly before the
+        # planned impact, with the arm on its plan (it tracks it to within 0.01 rad/s)
+        # and the ball on its closed-form roll-in; the reference steps from t = 0
+        t0 = 0.0
+        if self.fast and t_begin is not None:
+            t0 = max(0.0, math.floor(t_begin / dt_c) * dt_c)
         bpos, bvel, bomega = self._ball_start(x0, t0)
         sc.reset(q_of(t0), qd_of(t0), bpos, bvel, bomega)
         sc.set_step(dt_c)
