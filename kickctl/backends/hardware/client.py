@@ -14,6 +14,8 @@ import socket
 import time
 from typing import Any, Callable
 
+import numpy as np
+
 from kickctl.backends.hardware.protocol import (
     PROTOCOL_VERSION, Address, BridgeError, LineReader, auth_mac, encode, is_loopback, parse_address,
 )
@@ -226,7 +228,7 @@ class BridgeClient:
             self.wait_ready()
             try:
                 return self.request("execute", timeout=timeout, trial_id=trial_id,
-                                    t=list(map(float, t)), q=[list(map(float, r)) for r in q])
+                                    t=np.asarray(t, float).tolist(), q=np.asarray(q, float).tolist())
             except BridgeError as exc:
                 if exc.code == "not_ready":
                     continue

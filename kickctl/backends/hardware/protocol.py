@@ -153,7 +153,7 @@ def trajectory_digest(t, q) -> str:
 # ---------------------------------------------------------------------------
 def _default(obj):
     if isinstance(obj, np.ndarray):
-        return obj.tolist()
+        return _finite(obj) if obj.dtype.kind == "f" and not np.all(np.isfinite(obj)) else obj.tolist()
     if isinstance(obj, np.generic):
         return obj.item()
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
@@ -161,7 +161,10 @@ def _default(obj):
 
 def encode(msg: dict[str, Any]) -> bytes:
     """One message as a line: compact JSON (non-finite numbers as null) plus newline."""
-    data = json.dumps(_finite(msg), separators=(",", ":"), default=_default, allow_nan=False)
+    try:            # the common case, all numbers finite: json's C encoder
+        data = json.dumps(msg, separators=(",", ":"), default=_default, allow_nan=False)
+    except ValueError:
+        data = json.dumps(_finite(msg), separators=(",", ":"), default=_default, allow_nan=False)
     return data.encode("utf-8") + b"\n"
 
 
