@@ -154,7 +154,7 @@ def test_interface_and_limits(stand):
     d = stand.describe()
     assert d["time_step"] > 0 and d["limits"]["velocity"] == jl["velocity"]
     assert stand.trial((), stand.h_space.high + 0.1).reason == "out_of_range"
-    assert stand.trial((), [np.nan, 0.5, 7.0, 0.48]).reason == "out_of_range"
+    assert stand.trial((), [np.nan, 0.5, 7.0, 0.56]).reason == "out_of_range"
     with pytest.raises(ValueError):
         stand.trial((1.0,), stand.h_space.nominal)
 
@@ -162,9 +162,9 @@ def test_interface_and_limits(stand):
 def test_joint_limits_hold_during_kicks(stand, rolling):
     """Measured joint speeds, torques and positions stay inside the limits."""
     for b, x0, hs in (
-        (stand, (), [stand.h_space.nominal, _h(stand, speed=9.0, duration=0.48),
-                     _h(stand, yaw=0.4, loft=0.7, speed=8.5)]),
-        (rolling, (4.0, -0.7), [rolling.h_space.nominal, _h(rolling, speed=14.0, duration=0.55)]),
+        (stand, (), [stand.h_space.nominal, _h(stand, speed=8.0, duration=0.55),
+                     _h(stand, yaw=0.4, loft=0.65, speed=8.0, duration=0.52)]),
+        (rolling, (4.0, -0.7), [rolling.h_space.nominal, _h(rolling, speed=13.5, duration=0.6)]),
     ):
         jl = b.joint_limits()
         for h in hs:
@@ -264,7 +264,7 @@ def _hex(o):
 
 def test_trials_repeat_bit_for_bit_in_process_and_in_a_fresh_one(stand, rolling):
     a = stand.trial((), stand.h_space.nominal)
-    stand.trial((), _h(stand, yaw=0.3, speed=9.0))      # something else in between
+    stand.trial((), _h(stand, yaw=0.3, speed=7.9))      # something else in between
     rolling.trial((1.0, -0.5), rolling.h_space.nominal)
     b = stand.trial((), stand.h_space.nominal)
     assert _hex(a) == _hex(b)
@@ -349,3 +349,22 @@ def test_render_writes_gif_and_frames(stand, tmp_path):
     assert len(paths) - 1 >= 5 and gif.n_frames >= 5   # (identical frames may be merged)
     frame = np.asarray(Image.open(paths[1]))
     assert frame.shape == (48, 64, 3) and frame.std() > 5      # not a blank picture
+
+
+def test_inverse_dynamics_holds_the_hanging_arm_still(stand):
+    """The scene's gravity torques come out right for the upside-down base (PyBullet applies
+    gravity in the base frame): torque = ID(q, 0, 0) keeps a bent leg where it is."""
+    sc = stand.scene
+    c = sc.client
+    q0 = np.array([0.2, 0.6, 0.1, 1.0, -0.2, 0.3, 0.1])
+    sc.reset(q0, np.zeros(7), [3.0, 3.0, 0.11], np.zeros(3), np.zeros(3))
+    sc.set_step(APPROACH_STEP)
+    for _ in range(300):
+        q = [j[0] for j in p.getJointStates(sc.robot, list(range(7)), physicsClientId=c)]
+        tau = stand.kin.inverse_dynamics(q, [0.0] * 7, [0.0] * 7)
+        p.setJointMotorControlArray(sc.robot, list(range(7)), p.TORQUE_CONTROL, forces=tau,
+                                    physicsClientId=c)
+        p.stepSimulation(physicsClientId=c)
+    q = np.array([j[0] for j in p.getJointStates(sc.robot, list(range(7)), physicsClientId=c)])
+    assert np.abs(q - q0).max() < 1e-4
+    assert abs(tau[1]) > 5.0          # and gravity does pull on the hip

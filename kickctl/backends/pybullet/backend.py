@@ -13,9 +13,10 @@ A trial
    where the trial starts. The rolling task's ball is placed on its closed-form
    roll-in path at the start of the stroke (``fast=True``) or rolled in from its
    start two seconds out (``fast=False``, the fully stepped reference).
-3. PyBullet is stepped at ``time_step`` while the foot swings in and strikes;
-   the joints are driven by PyBullet's position motors with the planned
-   position and velocity as targets and the torque limits as their force limits.
+3. PyBullet steps the arm (torque control: inverse dynamics of the planned
+   acceleration plus PD feedback, clipped to the torque limits) and the ball at
+   ``APPROACH_STEP``, and at ``time_step`` once the foot is within 4 cm of the
+   ball; the strike itself is an impulsive impact (:mod:`.impact`).
 4. Once the ball has left the foot (no contact for three steps) its flight to
    the goal plane is integrated with RK4 (gravity + quadratic drag), or, if it
    comes down first, PyBullet takes over again for the bounce and roll. With
@@ -59,8 +60,9 @@ TRACKER_RATE = 120.0
 TRACKER_JITTER = 0.003
 TRACKER_SWAP_P = 0.04
 _LIMIT_MARGIN = 1.0
-_POSITION_GAIN = 0.5
-_VELOCITY_GAIN = 1.0
+#: computed-torque feedback gains (1/s^2, 1/s): critically damped, 50 rad/s bandwidth
+CONTROL_KP = 2500.0
+CONTROL_KD = 100.0
 _MAX_TIME = 6.0          # s of simulated time after which a trial gives up
 
 _H_SPACES = {
@@ -68,14 +70,14 @@ _H_SPACES = {
         components=(
             Component("yaw", "rad", -0.40, 0.40,
                       "direction of the foot's swing at impact, from +x toward +y (left)"),
-            Component("loft", "rad", 0.30, 0.70,
+            Component("loft", "rad", 0.25, 0.65,
                       "elevation of the planned contact normal: the foot strikes this far below the "
                       "ball's centre, as an angle seen from the ball's centre"),
-            Component("speed", "m/s", 6.0, 9.0, "foot speed at impact, along the swing direction"),
-            Component("duration", "s", 0.42, 0.55,
+            Component("speed", "m/s", 5.0, 8.0, "foot speed at impact, along the swing direction"),
+            Component("duration", "s", 0.52, 0.62,
                       "duration of the minimum-jerk stroke (back-swing to follow-through)"),
         ),
-        nominal=(-0.00012, 0.5, 7.17069, 0.48),   # calibrate.py: to (0, 0.5)
+        nominal=(-0.00012, 0.55, 6.40675, 0.56),   # calibrate.py: to (0, 0.5)
     ),
     "rolling": ParameterSpace(
         components=(
@@ -83,12 +85,12 @@ _H_SPACES = {
                       "planned impact time minus the ball's predicted arrival at the kick spot"),
             Component("yaw", "rad", -0.50, 0.50,
                       "direction of the foot's swing at impact, from +x toward +y (left)"),
-            Component("loft", "rad", 0.25, 0.75,
+            Component("loft", "rad", 0.25, 0.68,
                       "elevation of the planned contact normal (strike below the ball's centre)"),
-            Component("speed", "m/s", 10.0, 14.5, "foot speed at impact, along the swing direction"),
-            Component("duration", "s", 0.45, 0.60, "duration of the minimum-jerk stroke"),
+            Component("speed", "m/s", 9.0, 13.5, "foot speed at impact, along the swing direction"),
+            Component("duration", "s", 0.58, 0.68, "duration of the minimum-jerk stroke"),
         ),
-        nominal=(0.0, -0.13423, 0.45, 12.49452, 0.52),   # calibrate.py
+        nominal=(0.0, -0.13355, 0.45, 12.05547, 0.62),   # calibrate.py
     ),
 }
 
@@ -224,10 +226,8 @@ class PyBulletBackend(Backend):
         t = np.linspace(plan.t_start, plan.t_end, n)
         q, qd, qdd = plan.q(t), plan.qd(t), plan.qdd(t)
         tau = np.empty_like(q)
-        kc, kb = self.kin.client, self.kin.body
         for i in range(n):
-            tau[i] = p.calculateInverseDynamics(kb, q[i].tolist(), qd[i].tolist(), qdd[i].tolist(),
-                                                physicsClientId=kc)[:N_JOINTS]
+            tau[i] = self.kin.inverse_dynamics(q[i].tolist(), qd[i].tolist(), qdd[i].tolist())
         pos_ok = bool(np.all(q >= self._qlo) and np.all(q <= self._qhi))
         peak_qd = np.abs(qd).max(axis=0)
         peak_tau = np.abs(tau).max(axis=0)
@@ -252,7 +252,7 @@ class PyBulletBackend(Backend):
         lim = self.check_limits(plan)
         if not (lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]):
             return TrialOutcome(feasible=False, reason="limits", info=lim)
-        out = self._execute(x0, plan.q, plan.qd, plan.t_end, rng, record=record,
+        out = self._execute(x0, plan.q, plan.qd, plan.qdd, plan.t_end, rng, record=record,
                             t_swing=plan.t_start, t_begin=plan.t_impact - PRE_IMPACT)
         out.info.update({k: v for k, v in lim.items() if k.startswith("planned")})
         return out
@@ -289,6 +289,7 @@ class PyBulletBackend(Backend):
         if t.ndim != 1 or q.shape != (t.shape[0], N_JOINTS) or t.shape[0] < 2 or np.any(np.diff(t) <= 0):
             raise ValueError("t must be increasing, shape (n,), and q shape (n, 7), n >= 2")
         qd_s = np.gradient(q, t, axis=0)
+        qdd_s = np.gradient(qd_s, t, axis=0)
 
         def q_of(tt):
             tt = np.asarray(tt, float)
@@ -300,10 +301,17 @@ class PyBulletBackend(Backend):
             return np.stack([np.where(inside, np.interp(tt, t, qd_s[:, j]), 0.0)
                              for j in range(N_JOINTS)], axis=-1)
 
+        def qdd_of(tt):
+            tt = np.asarray(tt, float)
+            inside = (tt >= t[0]) & (tt <= t[-1])
+            return np.stack([np.where(inside, np.interp(tt, t, qdd_s[:, j]), 0.0)
+                             for j in range(N_JOINTS)], axis=-1)
+
         # the swing starts where the command first moves
         moving = np.nonzero(np.any(np.abs(np.diff(q, axis=0)) > 1e-12, axis=1))[0]
         t_swing = float(t[moving[0]]) if moving.size else float(t[0])
-        return self._execute(x0, q_of, qd_of, float(t[-1]), rng, record=record, t_swing=t_swing)
+        return self._execute(x0, q_of, qd_of, qdd_of, float(t[-1]), rng, record=record,
+                             t_swing=t_swing)
 
     def render(self, x0, h, gif_path: str, *, frames_dir: str | None = None, width: int = 320,
                height: int = 240, fps: float = 25.0) -> list[str]:
@@ -329,7 +337,18 @@ class PyBulletBackend(Backend):
         speed, angle = x0
         return roll_state(self.ball, self._direction(angle), speed, ROLL_TIME, t0)
 
-    def _execute(self, x0, q_of, qd_of, t_stroke_end: float, rng, *, record: bool,
+    def _computed_torque(self, js, qr, qdr, qddr, tlim) -> list[float]:
+        """Computed-torque control: inverse dynamics of the reference acceleration plus
+        PD feedback (``CONTROL_KP``, ``CONTROL_KD``) at the measured state, clipped to
+        the torque limits."""
+        q = [j[0] for j in js]
+        qd = [j[1] for j in js]
+        acc = [qddr[i] + CONTROL_KP * (qr[i] - q[i]) + CONTROL_KD * (qdr[i] - qd[i])
+               for i in range(N_JOINTS)]
+        tau = self.kin.inverse_dynamics(q, qd, acc)
+        return [min(max(tau[i], -tlim[i]), tlim[i]) for i in range(N_JOINTS)]
+
+    def _execute(self, x0, q_of, qd_of, qdd_of, t_stroke_end: float, rng, *, record: bool,
                  t_swing: float, t_begin: float | None = None) -> TrialOutcome:
         sc = self.scene
         c, robot, ballid = sc.client, sc.robot, sc.ball
@@ -345,9 +364,7 @@ class PyBulletBackend(Backend):
         sc.reset(q_of(t0), qd_of(t0), bpos, bvel, bomega)
         sc.set_step(dt_c)
         joints = list(range(N_JOINTS))
-        forces = self._tlim.tolist()
-        kp = [_POSITION_GAIN] * N_JOINTS
-        kd = [_VELOCITY_GAIN] * N_JOINTS
+        tlim = self._tlim.tolist()
         cd = self.ball.drag_constant
         keep_path = record or self.tracker_noise or not self.fast
         bt, bp = [t0], [np.array(bpos)]
@@ -355,11 +372,11 @@ class PyBulletBackend(Backend):
         pk_qd = [0.0] * N_JOINTS
         pk_tau = [0.0] * N_JOINTS
         stop_at = t_stroke_end + 0.05
-        # commands on the approach grid (t0 + k dt_c), computed at once
+        # references on the approach grid (t0 + k dt_c), computed at once
         n_cmd = int(math.ceil((stop_at - t0) / dt_c)) + 2
-        t_grid = t0 + dt_c * np.arange(1, n_cmd + 1)
-        q_grid = np.asarray(q_of(t_grid), float).tolist()
-        qd_grid = np.asarray(qd_of(t_grid), float).tolist()
+        t_grid = t0 + dt_c * np.arange(n_cmd)
+        ref_grid = (np.asarray(q_of(t_grid), float), np.asarray(qd_of(t_grid), float),
+                    np.asarray(qdd_of(t_grid), float))
         phase = "approach"       # -> "contact" (fine steps) -> "flight" (reference only)
         k_grid = 0               # approach steps taken on the grid
         contact = False
@@ -369,18 +386,18 @@ class PyBulletBackend(Backend):
         steps = fine_steps = 0
         t = t0
         prev = np.array(bpos)
+        js = p.getJointStates(robot, joints, physicsClientId=c)
         while True:
-            if phase == "approach" and k_grid < n_cmd and abs(t - (t0 + k_grid * dt_c)) < 1e-12:
+            if phase == "approach" and k_grid < n_cmd and abs(t - t_grid[k_grid]) < 1e-12:
                 dt = dt_c
-                tq, tqd = q_grid[k_grid], qd_grid[k_grid]
+                qr, qdr, qddr = ref_grid[0][k_grid], ref_grid[1][k_grid], ref_grid[2][k_grid]
                 k_grid += 1
             else:
                 dt = dt_f if phase == "contact" else dt_c
-                tq = np.asarray(q_of(t + dt), float).tolist()
-                tqd = np.asarray(qd_of(t + dt), float).tolist()
-            p.setJointMotorControlArray(robot, joints, p.POSITION_CONTROL,
-                                        targetPositions=tq, targetVelocities=tqd,
-                                        forces=forces, positionGains=kp, velocityGains=kd,
+                qr, qdr, qddr = (np.asarray(q_of(t), float), np.asarray(qd_of(t), float),
+                                 np.asarray(qdd_of(t), float))
+            tau = self._computed_torque(js, qr, qdr, qddr, tlim)
+            p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=tau,
                                         physicsClientId=c)
             sc.apply_drag(cd)
             p.stepSimulation(physicsClientId=c)
@@ -388,13 +405,13 @@ class PyBulletBackend(Backend):
             t = t + dt
             if phase == "contact":
                 fine_steps += 1
-            if launch is None:
-                js = p.getJointStates(robot, joints, physicsClientId=c)  # peaks before the strike
+            js = p.getJointStates(robot, joints, physicsClientId=c)
+            if launch is None:                      # peaks up to the strike
                 for i, j in enumerate(js):
                     a = abs(j[1])
                     if a > pk_qd[i]:
                         pk_qd[i] = a
-                    a = abs(j[3])
+                    a = abs(tau[i])
                     if a > pk_tau[i]:
                         pk_tau[i] = a
                 if record:
@@ -533,7 +550,8 @@ class PyBulletBackend(Backend):
         for j in range(N_JOINTS):
             p.resetJointState(robot, j, q[j], float(qd_new[j]), physicsClientId=c)
         self._last_impact = {"impulse": imp.tolist(), "normal": n.tolist(),
-                             "approach_speed": float(-u @ n)}
+                             "approach_speed": float(-u @ n), "qd_before": qd.tolist(),
+                             "foot_velocity": vfoot.tolist()}
         return vb_new
 
     # -- outcome, tracker ------------------------------------------------------------------

@@ -25,18 +25,18 @@ ROLLING_SPEEDS = (1.0, 1.75, 2.5, 3.25, 4.0)
 #: task -> [(x0, h, note)]; the first entry of each task is its ``h_space.nominal``.
 DEMONSTRATIONS: dict[str, list[tuple[tuple, tuple, str]]] = {
     "stand": [
-        ((), (-0.00012, 0.5, 7.17069, 0.48), 'to (y, z) = (0.0, 0.5) m (nominal)'),
-        ((), (-0.16526, 0.5, 6.4546, 0.48), 'to (y, z) = (-0.5, 0.3) m'),
-        ((), (0.16503, 0.5, 6.45457, 0.48), 'to (y, z) = (0.5, 0.3) m'),
-        ((), (-0.16527, 0.5, 8.34816, 0.48), 'to (y, z) = (-0.5, 0.7) m'),
-        ((), (0.16504, 0.5, 8.3482, 0.48), 'to (y, z) = (0.5, 0.7) m'),
+        ((), (-0.00012, 0.55, 6.40675, 0.56), 'to (y, z) = (0.0, 0.5) m (nominal)'),
+        ((), (-0.16526, 0.55, 5.79169, 0.56), 'to (y, z) = (-0.5, 0.3) m'),
+        ((), (0.16503, 0.55, 5.79169, 0.56), 'to (y, z) = (0.5, 0.3) m'),
+        ((), (-0.16526, 0.55, 7.35984, 0.56), 'to (y, z) = (-0.5, 0.7) m'),
+        ((), (0.16503, 0.55, 7.35987, 0.56), 'to (y, z) = (0.5, 0.7) m'),
     ],
     "rolling": [
-        ((2.5, 0.0), (0.0, -0.13423, 0.45, 12.49452, 0.52), '2.5 m/s at angle 0 into the middle of the goal (nominal)'),
-        ((1.0, 0.0), (0.0, -0.0537, 0.46626, 12.77668, 0.52), '1.0 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
-        ((1.75, 0.0), (0.0, -0.09422, 0.45977, 12.6647, 0.52), '1.75 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
-        ((3.25, 0.0), (0.0, -0.17334, 0.43723, 12.27143, 0.52), '3.25 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
-        ((4.0, 0.0), (0.0, -0.21192, 0.42161, 11.99737, 0.52), '4.0 m/s at angle 0 along v = (14.69, 0.00, 5.08) m/s'),
+        ((2.5, 0.0), (0.0, -0.13355, 0.45, 12.05547, 0.62), '2.5 m/s at angle 0 into the middle of the goal (nominal)'),
+        ((1.0, 0.0), (0.0, -0.05404, 0.46598, 12.33424, 0.62), '1.0 m/s at angle 0 along v = (14.72, 0.00, 5.08) m/s'),
+        ((1.75, 0.0), (0.0, -0.09414, 0.45961, 12.22314, 0.62), '1.75 m/s at angle 0 along v = (14.72, 0.00, 5.08) m/s'),
+        ((3.25, 0.0), (0.0, -0.17202, 0.43742, 11.83598, 0.62), '3.25 m/s at angle 0 along v = (14.72, 0.00, 5.08) m/s'),
+        ((4.0, 0.0), (0.0, -0.20936, 0.42222, 11.57047, 0.62), '4.0 m/s at angle 0 along v = (14.72, 0.00, 5.08) m/s'),
     ],
 }
 
@@ -71,8 +71,9 @@ def newton(backend, x0, h0, free, target, measure, *, tol=1e-3, max_iter=12, ste
         jac = np.empty((len(target), len(free)))
         for k, i in enumerate(free):
             hp = h.copy()
-            hp[i] += fd[k]
-            jac[:, k] = (measure(backend.trial(x0, hp)) - f0) / fd[k]
+            step_k = fd[k] if h[i] + fd[k] <= space.high[i] else -fd[k]   # stay in the box
+            hp[i] += step_k
+            jac[:, k] = (measure(backend.trial(x0, hp)) - f0) / step_k
         dh = np.linalg.lstsq(jac, -err, rcond=None)[0]
         h[free] = np.clip(h[free] + dh, space.low[free], space.high[free])
     return h, res
@@ -116,9 +117,59 @@ def calibrate_rolling(backend):
     return out
 
 
+#: kicks of the time-step check: (task name, x0, changes to the nominal h)
+CHECK_KICKS = (
+    ("stand", (), {}),
+    ("stand", (), {"yaw": 0.3, "loft": 0.4, "speed": 6.0}),
+    ("stand", (), {"yaw": -0.3, "loft": 0.65, "speed": 7.8}),
+    ("rolling", (2.5, 0.0), {}),
+    ("rolling", (1.0, 0.7), {"yaw": 0.1, "loft": 0.6}),
+    ("rolling", (4.0, -0.7), {"yaw": -0.3, "loft": 0.6, "speed": 13.5}),
+)
+
+
+def timestep_check(steps=(1 / 1000, 1 / 2000, 1 / 4000, 1 / 8000, 1 / 16000, 1 / 32000)):
+    """Max change of launch velocity and crossing against the finest step, per task.
+
+    Returns
+    -------
+    dict
+        task -> list of (time_step, max |d launch velocity| (m/s), max |d crossing| (m)).
+    """
+    from kickctl.backends.pybullet import PyBulletBackend
+    from kickctl.tasks import get_task
+
+    out = {}
+    for name in ("stand", "rolling"):
+        kicks = [(x0, kw) for t, x0, kw in CHECK_KICKS if t == name]
+        res = {}
+        for dt in steps:
+            with PyBulletBackend(get_task(name), time_step=dt) as b:
+                rows = []
+                for x0, kw in kicks:
+                    h = np.array(b.h_space.nominal, float)
+                    for k, v in kw.items():
+                        h[b.h_space.names.index(k)] = v
+                    rows.append(b.trial(x0, h).xf)
+                res[dt] = np.array(rows)
+        ref = res[steps[-1]]
+        out[name] = [(dt, float(np.abs(v[:, :3] - ref[:, :3]).max()),
+                      float(np.abs(v[:, 3:] - ref[:, 3:]).max())) for dt, v in res.items()]
+    return out
+
+
 def main() -> None:
+    import sys
+
     from kickctl.backends.pybullet import PyBulletBackend
     from kickctl.tasks import ROLLING, STAND
+
+    if "--timestep" in sys.argv:
+        for name, rows in timestep_check().items():
+            print(f"{name}: contact step | max |dv| (m/s) | max |dc| (m)   (against the finest)")
+            for dt, dv, dc in rows:
+                print(f"  1/{1 / dt:.0f} s | {dv:.4f} | {dc:.4f}")
+        return
 
     print("DEMONSTRATIONS = {")
     for task, fn in ((STAND, calibrate_stand), (ROLLING, calibrate_rolling)):

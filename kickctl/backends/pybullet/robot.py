@@ -78,14 +78,7 @@ _URDF = JointLimits(
         "ball about a metre out: it cannot loft it into a goal 3 m away, let alone 9 m")
 LIMITS: dict[str, JointLimits] = {
     "stand": _URDF,
-    "rolling": JointLimits(
-        "purpose-built leg", _POS_LOW, _POS_HIGH,
-        velocity=(12.0,) * 7,
-        torque=(600.0, 600.0, 300.0, 400.0, 300.0, 300.0, 300.0),
-        doc="a purpose-built kicking leg with the iiwa's kinematics and masses and stronger, "
-            "faster drives (12 rad/s; 600 N m at hip, 400 N m at knee, 300 N m elsewhere): "
-            "the URDF's 300 N m cannot swing the leg fast enough (about 370 N m at the hip "
-            "for a 11 m/s foot) to launch the 0.43 kg ball at the 13-17 m/s a 9 m shot needs"),
+    "rolling": _URDF,
 }
 
 
@@ -149,6 +142,10 @@ class Kinematics:
 
     def __init__(self):
         self.client = p.connect(p.DIRECT)
+        # calculateInverseDynamics applies the client's gravity in the robot's *base*
+        # frame; the base hangs upside down, so this client's gravity is reversed to
+        # get the torques of world gravity (tested: they hold the arm still)
+        p.setGravity(0, 0, 9.81, physicsClientId=self.client)
         self.body = load_kicker(self.client)
 
     def _set(self, q) -> None:
@@ -177,6 +174,11 @@ class Kinematics:
         _, orn = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
         rot = np.array(p.getMatrixFromQuaternion(orn)).reshape(3, 3)
         return rot @ np.array(jl)          # PyBullet gives it in the base frame
+
+    def inverse_dynamics(self, q, qd, qdd) -> list[float]:
+        """Joint torques (N m) for acceleration ``qdd`` at state ``(q, qd)`` under world gravity."""
+        return p.calculateInverseDynamics(self.body, list(q), list(qd), list(qdd),
+                                          physicsClientId=self.client)[:N_JOINTS]
 
     def close(self) -> None:
         if self.client is not None and p.isConnected(self.client):
