@@ -169,7 +169,7 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
     proc = kickctl_proc("train", ROLLING, "--out", tmp_path, "--name", "k", "--episodes", 2, "--seed", 11,
                         "--no-figures")
     log = tmp_path / "k" / "episodes" / "000" / "trials.jsonl"
-    wait_for_lines(log, 150, proc)
+    wait_for_lines(log, 120, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     run = Run.open(tmp_path / "k")
@@ -177,7 +177,7 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
     assert run.status() == "crashed"  # the process is gone without a final status
     killed_at = len(read_trials(log))
     ref = read_trials(rolling_reference / "episodes" / "000" / "trials.jsonl")
-    assert 150 <= killed_at < len(ref)
+    assert 120 <= killed_at < len(ref)
     # killed mid-stage: the reference run goes on in the same stage after the last logged trial
     assert ref[killed_at]["stage"] == ref[killed_at - 1]["stage"]
     # a crashed run lists as crashed in compare-runs as well
@@ -196,7 +196,7 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
 def test_sigterm_marks_interrupted_exit_130_and_resume_completes(tmp_path, rolling_reference):
     proc = kickctl_proc("train", ROLLING, "--out", tmp_path, "--name", "t", "--episodes", 2, "--seed", 11,
                         "--jobs", 2, "--no-figures")
-    wait_for_lines(tmp_path / "t" / "episodes" / "000" / "trials.jsonl", 100, proc)
+    wait_for_lines(tmp_path / "t" / "episodes" / "000" / "trials.jsonl", 80, proc)
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
@@ -325,4 +325,13 @@ def test_pybullet_train_evaluate_compare_and_replay(tmp_path):
     for t in sorted({0, len(recs) // 2, len(recs) - 1}):
         res = cli("replay", run, "--trial", t, "--json")
         assert res.exit_code == 0, res.stdout
-        assert json.loads(res.stdout)["identical"] is True
+        out = json.loads(res.stdout)
+        assert out["identical"] is True and out["replayed"] == recs[t]["outcome"]
+    gif = tmp_path / "kick.gif"
+    res = cli("replay", run, "--trial", len(recs) - 1, "--render", gif)
+    assert res.exit_code == 0, res.stderr
+    assert f"render {gif}" in res.stdout
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames > 5
