@@ -44,7 +44,7 @@ from kickctl.tasks import Component, Task
 __all__ = ["PyBulletBackend", "DEFAULT_TIME_STEP", "APPROACH_STEP", "ROLL_TIME", "TRACKER_RATE"]
 
 #: physics step (s) of the contact phase, chosen by the convergence check in docs/scene.md
-DEFAULT_TIME_STEP = 1.0 / 8000.0
+DEFAULT_TIME_STEP = 1.0 / 2000.0
 #: physics step (s) away from the foot-ball contact (approach, stepped flight and roll)
 APPROACH_STEP = 1.0 / 1000.0
 #: the fast path of trial() starts stepping this long (s) before the planned impact

@@ -128,33 +128,53 @@ CHECK_KICKS = (
 )
 
 
+def _outcomes(name, time_step, approach_step=None):
+    """xf of the CHECK_KICKS of task ``name`` at the given steps."""
+    import kickctl.backends.pybullet.backend as bk
+    from kickctl.backends.pybullet import PyBulletBackend
+    from kickctl.tasks import get_task
+
+    base = bk.APPROACH_STEP
+    if approach_step is not None:
+        bk.APPROACH_STEP = approach_step
+    try:
+        with PyBulletBackend(get_task(name), time_step=time_step) as b:
+            rows = []
+            for t, x0, kw in CHECK_KICKS:
+                if t != name:
+                    continue
+                h = np.array(b.h_space.nominal, float)
+                for k, v in kw.items():
+                    h[b.h_space.names.index(k)] = v
+                rows.append(b.trial(x0, h).xf)
+    finally:
+        bk.APPROACH_STEP = base
+    return np.array(rows)
+
+
 def timestep_check(steps=(1 / 1000, 1 / 2000, 1 / 4000, 1 / 8000, 1 / 16000, 1 / 32000)):
-    """Max change of launch velocity and crossing against the finest step, per task.
+    """Max change of launch velocity and crossing against the finest contact step, per task,
+    and the change when the approach step (1 ms) is halved.
 
     Returns
     -------
     dict
-        task -> list of (time_step, max |d launch velocity| (m/s), max |d crossing| (m)).
+        task -> {"contact": [(time_step, max |dv| (m/s), max |dc| (m)), ...],
+                 "approach_halved": (max |dv|, max |dc|)}.
     """
-    from kickctl.backends.pybullet import PyBulletBackend
-    from kickctl.tasks import get_task
+    from kickctl.backends.pybullet.backend import APPROACH_STEP, DEFAULT_TIME_STEP
 
     out = {}
     for name in ("stand", "rolling"):
-        kicks = [(x0, kw) for t, x0, kw in CHECK_KICKS if t == name]
-        res = {}
-        for dt in steps:
-            with PyBulletBackend(get_task(name), time_step=dt) as b:
-                rows = []
-                for x0, kw in kicks:
-                    h = np.array(b.h_space.nominal, float)
-                    for k, v in kw.items():
-                        h[b.h_space.names.index(k)] = v
-                    rows.append(b.trial(x0, h).xf)
-                res[dt] = np.array(rows)
+        res = {dt: _outcomes(name, dt) for dt in steps}
         ref = res[steps[-1]]
-        out[name] = [(dt, float(np.abs(v[:, :3] - ref[:, :3]).max()),
-                      float(np.abs(v[:, 3:] - ref[:, 3:]).max())) for dt, v in res.items()]
+        rows = [(dt, float(np.abs(v[:, :3] - ref[:, :3]).max()),
+                 float(np.abs(v[:, 3:] - ref[:, 3:]).max())) for dt, v in res.items()]
+        a = _outcomes(name, DEFAULT_TIME_STEP)
+        b = _outcomes(name, DEFAULT_TIME_STEP, APPROACH_STEP / 2)
+        out[name] = {"contact": rows,
+                     "approach_halved": (float(np.abs(a[:, :3] - b[:, :3]).max()),
+                                         float(np.abs(a[:, 3:] - b[:, 3:]).max()))}
     return out
 
 
@@ -165,10 +185,12 @@ def main() -> None:
     from kickctl.tasks import ROLLING, STAND
 
     if "--timestep" in sys.argv:
-        for name, rows in timestep_check().items():
+        for name, r in timestep_check().items():
             print(f"{name}: contact step | max |dv| (m/s) | max |dc| (m)   (against the finest)")
-            for dt, dv, dc in rows:
+            for dt, dv, dc in r["contact"]:
                 print(f"  1/{1 / dt:.0f} s | {dv:.4f} | {dc:.4f}")
+            dv, dc = r["approach_halved"]
+            print(f"  approach step 1/1000 -> 1/2000 s: {dv:.4f} m/s | {dc:.4f} m")
         return
 
     print("DEMONSTRATIONS = {")
