@@ -370,8 +370,8 @@ def train(
         if resume is not None:
             if regimen is not None:
                 raise CliError("give a REGIMEN or --resume RUN, not both")
-            clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name), ("--set", set_),
-                                    ("--bridge", bridge)) if v]
+            # --bridge is only where to reach the cell (it may have moved); it changes no result
+            clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name), ("--set", set_)) if v]
             if episodes != 1:
                 clash.append("--episodes")
             if clash:
@@ -400,7 +400,7 @@ def train(
         if jobs > 1 and reg.backend == "hardware":
             raise CliError("--jobs must be 1 with the hardware backend: one robot kicks one ball at a time")
         seeds = np.random.SeedSequence(entropy).spawn(n_episodes)
-        be = _make_backend(reg)
+        be = _make_backend(reg, **({"bridge": bridge} if resume is not None and bridge else {}))
         try:
             check_against_backend(resolved, be)
             if dry_run:

@@ -20,7 +20,7 @@ from kickctl.runs import Run
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test"]
 
 #: Metrics read from each episode, in display order.
-METRICS = ("trials_total", "demonstrations", "mean_error", "worst_error", "success_rate")
+METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
 
 
 def describe(values: Sequence[float]) -> dict[str, Any]:
@@ -124,7 +124,8 @@ def format_comparison(result: dict[str, Any]) -> str:
     """A plain-text report of :func:`compare`'s result."""
     lines = []
     labels = {"trials_total": "trials to learn", "demonstrations": "demonstrations",
-              "mean_error": "eval mean error (m)", "worst_error": "eval worst error (m)",
+              "mean_error": "eval mean error (m)", "median_error": "eval median error (m)",
+              "worst_error": "eval worst error (m)",
               "success_rate": "eval success rate"}
     for s in result["runs"]:
         lines.append(f"{s['name']}  ({s['task']} task, {s['backend']}, {s['status']}; {s['episodes']} episode(s), "

@@ -193,11 +193,12 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
     assert s["resumed_after"] == killed_at
 
 
-def test_sigterm_marks_interrupted_exit_130_and_resume_completes(tmp_path, rolling_reference):
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_signal_marks_interrupted_exit_130_and_resume_completes(tmp_path, rolling_reference, sig):
     proc = kickctl_proc("train", ROLLING, "--out", tmp_path, "--name", "t", "--episodes", 2, "--seed", 11,
                         "--jobs", 2, "--no-figures")
     wait_for_lines(tmp_path / "t" / "episodes" / "000" / "trials.jsonl", 80, proc)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, err
     assert "Traceback" not in err
