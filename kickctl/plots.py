@@ -6,7 +6,7 @@
 * :func:`errors_figure`: error against trial, stage boundaries and tolerances marked.
 * :func:`evaluation_figure`: the evaluation kicks of one episode, goal x / result o.
 * :func:`comparison_figure`: box plots of trials to learn and evaluation error, and
-  learning curves, for several runs.
+  learning curves (fraction of episodes that have learned every stage by trial t), for several runs.
 """
 
 from __future__ import annotations
@@ -190,17 +190,6 @@ def run_figures(run: Run) -> list[Path]:
     return out
 
 
-def _learning_curve(records: list[dict], window: int = 15) -> tuple[np.ndarray, np.ndarray]:
-    """Running success rate of goal and practice trials (a unit-free curve across stages)."""
-    ok = np.array([1.0 if r.get("success") else 0.0 for r in records if r.get("kind") != "demo"])
-    if len(ok) == 0:
-        return np.zeros(0), np.zeros(0)
-    c = np.cumsum(np.insert(ok, 0, 0.0))
-    k = np.arange(1, len(ok) + 1)
-    lo = np.maximum(0, k - window)
-    return k, (c[k] - c[lo]) / (k - lo)
-
-
 def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     """Box plots (trials to learn, evaluation mean error) and learning curves of several runs."""
     from kickctl.compare import episode_metrics
@@ -211,26 +200,24 @@ def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     rows = [episode_metrics(r) for r in runs]
     trials = [[x["trials_total"] for x in rr if x["trials_total"] is not None] for rr in rows]
     errors = [[x["mean_error"] for x in rr if x["mean_error"] is not None] for rr in rows]
-    for ax, data, title in ((axes[0], trials, "trials to learn"), (axes[1], errors, "evaluation mean error (m)")):
+    for ax, data, title in ((axes[0], trials, "trials to learn (all spent if not converged)"), (axes[1], errors, "evaluation mean error (m)")):
         if any(data):
             ax.boxplot([d if d else [math.nan] for d in data], tick_labels=names)
         ax.set_title(title, fontsize=9)
         ax.tick_params(axis="x", labelrotation=20, labelsize=7)
     ax = axes[2]
-    for name, run in zip(names, runs):
-        curves = [_learning_curve(run.trials(i)) for i in range(run.episodes())]
-        curves = [c for c in curves if len(c[0])]
-        if not curves:
+    for name, rr in zip(names, rows):
+        # learning curve: the fraction of the run's episodes that have learned every stage by trial t
+        done = sorted(x["trials_total"] for x in rr if x["converged"] and x["trials_total"] is not None)
+        n = len(rr)
+        if n == 0:
             continue
-        n = max(len(c[0]) for c in curves)
-        m = np.full((len(curves), n), np.nan)
-        for j, (_, y) in enumerate(curves):
-            m[j, : len(y)] = y
-        with np.errstate(all="ignore"):
-            med = np.nanmedian(m, axis=0)
-        ax.plot(np.arange(1, n + 1), med, label=name)
-    ax.set_xlabel("trial (demonstrations excluded)")
-    ax.set_ylabel("running success rate (median over episodes)")
+        t = [0] + [v for v in done for _ in (0, 1)]
+        f = [0.0] + [k / n for k in range(len(done)) for k in (k, k + 1)]
+        end = max([x["trials_total"] or 0 for x in rr] + [1])
+        ax.plot(t + [end], f + [f[-1]], drawstyle="default", label=f"{name} (n={n})")
+    ax.set_xlabel("trials (demonstrations included)")
+    ax.set_ylabel("fraction of episodes that have learned")
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=7)
     ax.set_title("learning curves", fontsize=9)
