@@ -185,13 +185,15 @@ class PyBulletWorld(World):
     corners of the stand scene's h box its strokes need at most 46 rad/s^2 and
     1320 rad/s^3 (joint 2), so the defaults are 80 and 3000. The robot's home
     pose is the nominal kick's start pose; after each trial the robot returns
-    there while the ball is put back.
+    there while the ball is put back. The scene follows the ball only up to the
+    goal plane; the emulated tracker sees it ``after_plane`` seconds longer
+    (free motion from its last velocity), as a real tracker would.
     """
 
     name = "pybullet-stand"
 
     def __init__(self, *, acceleration: float | np.ndarray = 80.0, jerk: float | np.ndarray = 3000.0,
-                 tracker_window: float = 1.5):
+                 tracker_window: float = 1.5, after_plane: float = 0.15):
         from kickctl.backends.pybullet import PyBulletBackend
         from kickctl.tasks import STAND
 
@@ -210,6 +212,7 @@ class PyBulletWorld(World):
                      "height": STAND.goal.height}
         self.ball_radius = STAND.ball_radius
         self.tracker_window = tracker_window
+        self.after_plane = after_plane
         self.workspace = DEFAULT_WORKSPACE
 
     def execute(self, t, q):
@@ -218,12 +221,37 @@ class PyBulletWorld(World):
         truth = {"feasible": out.feasible, "reason": out.reason,
                  "launch_velocity": _list(out.launch_velocity), "crossing": _list(out.crossing),
                  "contact": out.contact, "reached_plane": out.reached_plane}
-        return {"ball_t": np.asarray(info["ball_t"], float), "ball_pos": np.asarray(info["ball_pos"], float),
+        bt, bp = _continue_path(np.asarray(info["ball_t"], float), np.asarray(info["ball_pos"], float),
+                                self.ball_radius, self.after_plane)
+        return {"ball_t": bt, "ball_pos": bp,
                 "joint_t": np.asarray(info["joint_t"], float), "joint_q": np.asarray(info["joint_q"], float),
                 "truth": truth}
 
     def close(self):
         self.backend.close()
+
+
+def _continue_path(bt: np.ndarray, bp: np.ndarray, radius: float, extra: float):
+    """Extend a ball path that stops at the goal plane by ``extra`` seconds of free motion.
+
+    The scene stops following the ball where it crosses the plane; a real
+    tracker keeps seeing it (into the net). The continuation keeps the last
+    sampled velocity, under gravity if the ball is in the air; a ball at rest
+    stays put.
+    """
+    if extra <= 0 or len(bt) < 2:
+        return bt, bp
+    dt = float(bt[-1] - bt[-2])
+    v = (bp[-1] - bp[-2]) / dt
+    if not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-6 or dt <= 0:
+        return bt, bp
+    airborne = bp[-1, 2] > radius + 1e-3 or v[2] > 1e-3
+    tau = np.arange(1, int(math.ceil(extra / dt)) + 1) * dt
+    ext = bp[-1] + np.outer(tau, v)
+    if airborne:
+        ext[:, 2] -= 0.5 * 9.81 * tau**2
+        ext[:, 2] = np.maximum(ext[:, 2], radius)
+    return np.concatenate([bt, bt[-1] + tau]), np.vstack([bp, ext])
 
 
 def _list(a):

@@ -26,7 +26,11 @@ Method
    The drag model is kept only if the data supports it (lower BIC and ``c > 0``).
    Inliers are re-identified with the refined model and it is refitted once.
 4. *Bounce.* If the fitted arc reaches the ground before the plane, the frames
-   after the landing are fitted as a new arc (up to ``max_arcs``).
+   after the landing are fitted as a new arc (up to ``max_arcs``); if only a
+   few frames follow the landing (fewer than ``min_inliers``), a bounce arc
+   constrained by the landing point and horizontal velocity is fitted through
+   them (one parameter: the upward speed); with none, the crossing is taken
+   at ball height where the arc comes down.
 5. *Cross.* The crossing time solves ``x(t) = plane_x`` on the last arc; the
    crossing is ``(y, z)`` there. The launch velocity is the first arc's velocity
    when it leaves the rest position.
@@ -408,6 +412,7 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
     remaining = window
     cross_t = None
     fallback = None      # time of a crossing just after a landing, if no later arc fits
+    short = None         # a short bounce arc through the last few frames, if that is all there is
     t_from = None        # an arc after a bounce is valid from the previous landing on
     while len(arcs) < max_arcs:
         arc = _fit_arc(tv, pv, remaining, **kw)
@@ -430,20 +435,24 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
         if t_x is not None:
             fallback = t_x
         # bounce before the plane: continue with the frames after landing
-        remaining = remaining[tv[remaining] > t_land + 0.01]
+        remaining = remaining[tv[remaining] > t_land + 0.004]
         t_from = t_land
         if len(remaining) < min_inliers:
+            # too few frames for a free arc: a bounce arc constrained by the landing state
+            short = _short_bounce(arc, t_land, tv, pv, remaining, plane_x, inlier_threshold, ball_radius)
+            if short is not None:
+                fallback = None
             break
     if cross_t is None and fallback is not None:
         cross_t = fallback
     if not arcs:
         out.reason, out.detail = "tracking", "no ballistic arc fits the frames"
         return out
-    used = np.concatenate([a.idx for a in arcs])
+    used = np.concatenate([a.idx for a in arcs] + ([short["idx"]] if short is not None else []))
     out.inliers[vidx[used]] = True
     out.n_inliers = len(used)
     out.n_outliers = out.n_frames - out.n_inliers
-    out.arcs = len(arcs)
+    out.arcs = len(arcs) + (short is not None)
     last = arcs[-1]
     out.model, out.drag = last.model, float(last.params[6]) if len(last.params) > 6 else 0.0
     sq = sum(a.rms**2 * len(a.idx) for a in arcs)
@@ -453,6 +462,8 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
     t_launch = first.time_at_x(rest[0], t0 - 0.2, t0) if first.pos(t0)[0, 0] >= rest[0] else t0
     out.launch_time = float(t_launch if t_launch is not None else t0)
     out.launch_velocity = first.vel(out.launch_time)
+    if short is not None:
+        cross_t = short["time"]
     if cross_t is None:
         if float(np.max(pv[window, 0])) < plane_x - max_extrapolation and arcs[-1].time_at_x(
                 plane_x, float(tv[last.idx[0]]), float(tv[last.idx[0]]) + 5.0) is None:
@@ -460,7 +471,7 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
         else:
             out.reason, out.detail = "tracking", "the fitted flight does not reach the goal plane"
         return out
-    last_x = float(np.max(pv[last.idx, 0]))
+    last_x = float(np.max(pv[used, 0]))
     if plane_x - last_x > max_extrapolation:
         out.reason = "tracking"
         out.detail = f"crossing extrapolated {plane_x - last_x:.2f} m beyond the last frame"
@@ -470,12 +481,44 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
         out.detail = f"fit residual {out.residual_rms * 1000:.1f} mm exceeds {max_residual * 1000:.0f} mm"
         return out
     out.crossing_time = float(cross_t)
-    out.crossing = last.pos(cross_t)[0, 1:3].copy()
+    out.crossing = short["crossing"].copy() if short is not None else last.pos(cross_t)[0, 1:3].copy()
     out.crossing[1] = max(out.crossing[1], ball_radius)   # the centre never passes below ball height
     out.feasible = True
-    out.detail = (f"{out.model} fit, {out.n_inliers}/{out.n_frames} frames, "
-                  f"rms {out.residual_rms * 1000:.1f} mm")
+    out.detail = (f"{out.model} fit{' + short bounce' if short is not None else ''}, "
+                  f"{out.n_inliers}/{out.n_frames} frames, rms {out.residual_rms * 1000:.1f} mm")
     return out
+
+
+def _short_bounce(arc: _Arc, t_land: float, tv: np.ndarray, pv: np.ndarray, idx: np.ndarray,
+                  plane_x: float, thr: float, radius: float) -> dict[str, Any] | None:
+    """The crossing on a bounce seen in only a few frames.
+
+    The ball leaves the ground where the arc lands, with the arc's horizontal
+    velocity (drag and the bounce's friction are neglected over this short
+    span) and an unknown upward speed, estimated as the median over the frames
+    whose horizontal position agrees with that motion.
+    """
+    p_l = arc.pos(t_land)[0]
+    v_l = arc.vel(t_land)
+    if v_l[0] <= 0 or len(idx) == 0:
+        return None
+    tau = tv[idx] - t_land
+    P = pv[idx]
+    ok = tau > 1e-4
+    ok &= np.linalg.norm(P[:, :2] - (p_l[:2] + np.outer(tau, v_l[:2])), axis=1) < thr
+    if not np.any(ok):
+        return None
+    vz = (P[ok, 2] - p_l[2] + 0.5 * G * tau[ok] ** 2) / tau[ok]
+    vz_up = float(np.median(vz))
+    z_fit = p_l[2] + vz_up * tau - 0.5 * G * tau**2
+    ok &= np.abs(P[:, 2] - z_fit) < thr
+    if vz_up <= 0 or not np.any(ok):
+        return None
+    tc = (plane_x - p_l[0]) / v_l[0]
+    z = p_l[2] + vz_up * tc - 0.5 * G * tc**2
+    if tc < 0 or z < radius:
+        return None
+    return {"time": t_land + tc, "crossing": np.array([p_l[1] + v_l[1] * tc, z]), "idx": idx[ok]}
 
 
 def plain_fit(t, pos, *, plane_x: float) -> FlightFit:
