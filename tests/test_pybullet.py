@@ -275,9 +275,11 @@ def test_trials_repeat_bit_for_bit_in_process_and_in_a_fresh_one(stand, rolling)
 
 
 def test_fast_path_agrees_with_the_fully_stepped_reference():
-    """Closed-form roll-in + RK4 flight against PyBullet stepping the whole way."""
+    """Closed-form roll-in + RK4 flight against PyBullet stepping the whole way (roll-in
+    from 2 s out, the whole stroke, the flight with drag as a force)."""
     cases = ((STAND, [((), None)]),
-             (ROLLING, [((2.5, 0.0), None), ((4.0, -0.7), {"yaw": -0.3, "loft": 0.6}), ((1.0, 0.7), {"loft": 0.6})]))
+             (ROLLING, [((2.5, 0.0), None), ((4.0, -0.7), {"yaw": -0.3, "loft": 0.6}),
+                        ((1.0, 0.7), {"loft": 0.6})]))
     for task, kicks in cases:
         fast, ref = PyBulletBackend(task), PyBulletBackend(task, fast=False)
         for x0, kw in kicks:
@@ -286,6 +288,33 @@ def test_fast_path_agrees_with_the_fully_stepped_reference():
             assert a.feasible and b.feasible and a.info["flight"] == "plane"
             assert np.abs(a.launch_velocity - b.launch_velocity).max() < 0.01
             assert np.abs(a.crossing - b.crossing).max() < 0.01
+        fast.close()
+        ref.close()
+
+
+def test_fast_path_residual_is_the_references_own_step_error(monkeypatch):
+    """On random airborne kicks the 1 ms reference differs from the fast path by up to a few
+    hundredths of a m/s (PyBullet's semi-implicit Euler roll-in lags the exact roll by about
+    a v dt / 2, half a millimetre); with a 4x finer reference step the two agree far inside
+    the tightest tolerances."""
+    import kickctl.backends.pybullet.backend as bk
+
+    monkeypatch.setattr(bk, "APPROACH_STEP", 2.5e-4)
+    rng = np.random.default_rng(5)
+    for task, n in ((STAND, 2), (ROLLING, 3)):
+        fast = PyBulletBackend(task, time_step=2.5e-4)
+        ref = PyBulletBackend(task, time_step=2.5e-4, fast=False)
+        hs, done = fast.h_space, 0
+        while done < n:
+            h = hs.low + rng.random(hs.dim) * (hs.high - hs.low)
+            x0 = () if task is STAND else (rng.uniform(1, 4), rng.uniform(-0.78, 0.78))
+            a = fast.trial(x0, h)
+            if not (a.feasible and a.info["flight"] == "plane"):
+                continue
+            b = ref.trial(x0, h)
+            done += 1
+            assert np.abs(a.launch_velocity - b.launch_velocity).max() < TIGHTEST_V / 5
+            assert np.abs(a.crossing - b.crossing).max() < 0.005
         fast.close()
         ref.close()
 
