@@ -97,11 +97,13 @@ class StageSpec(_Model):
     name: Annotated[str, Field(min_length=1)]
     x0: tuple[str, ...] = ()
     xf: tuple[str, ...] = Field(min_length=1)
+    h: tuple[str, ...] = ()
+    """The trajectory parameters this stage corrects (names of the backend's h components); empty: all. Its correction of the others is zero."""
     conditions: dict[str, ConditionValue] = Field(default_factory=dict)
     tolerance: Annotated[float, Field(gt=0)]
     """Outcome tolerance, in the physical units of the stage's xf components (the paper's epsilon for zero-beat, delta for the stochastic loop)."""
     delta: Annotated[float, Field(gt=0)] | None = None
-    """How near (normalised condition units) a practice target must be to the goal, or the walk to the goal, to count (the paper's epsilon in the stochastic and directed-random loops). Default: 2 * max(eta, mu), at least 0.02."""
+    """How near (normalised condition units) a practice target must be to the goal, or the walk to the goal, to count (the paper's epsilon in the stochastic and directed-random loops). Default: 3 * max(eta, mu), at least 0.1."""
     prowess: Annotated[int, Field(ge=1)] = 1
     """Consecutive fresh goals that must succeed at the first attempt before the stage is learned."""
     repeats: Annotated[int, Field(ge=1)] = 1

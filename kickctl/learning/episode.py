@@ -65,7 +65,8 @@ def _demo_spec(regimen: Regimen, i: int, h_dim: int):
     if spec is None and i == 0:
         spec = regimen.demonstrations
     if spec is None:
-        spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=h_dim + 1, scale=0.03)
+        n_own = len(regimen.stages[i].h) or h_dim
+        spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=n_own + 2, scale=0.03)
     return spec
 
 
@@ -89,6 +90,9 @@ def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: P
             std = np.array([spec.scale.get(n, 0.0) for n in h_space.names], float)
         else:
             std = spec.scale * span
+        own = np.zeros(h_space.dim, bool)
+        own[[h_space.names.index(n) for n in (plan.spec.h or h_space.names) if n in h_space.names]] = True
+        std = np.where(own, std, 0.0)
         centre = np.array(h_space.nominal, float) if plan.index == 0 else np.zeros(h_space.dim)
         for j in range(spec.perturb):
             x0, xf = plan.draw_goal(rng)
@@ -130,7 +134,7 @@ class TrainedModel:
     def __init__(self, regimen: Regimen, task: Task, h_space: ParameterSpace,
                  stack: StageStack | None = None):
         self.regimen, self.task, self.h_space = regimen, task, h_space
-        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space.dim)
+        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space)
 
     @property
     def plans(self) -> list[StagePlan]:
@@ -152,7 +156,7 @@ class TrainedModel:
             i = int(rec["stage"])
             plan = model.stack.plans[i]
             u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
-            model.stack.memories[i].add(u, _array(rec["h_stage"]), trial=int(rec["trial"]),
+            model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
                                         kind=rec["kind"], stage=i)
         return model
 
@@ -221,7 +225,7 @@ class _Episode:
         if backend.task.name != self.task.name:
             raise ValueError(f"backend is set up for task {backend.task.name!r}, regimen wants {self.task.name!r}")
         self.h_space = backend.h_space
-        self.stack = StageStack(make_plans(regimen, self.task), self.h_space.dim)
+        self.stack = StageStack(make_plans(regimen, self.task), self.h_space)
         learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
@@ -282,7 +286,7 @@ class _Episode:
         success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.memories[plan.index].add(u, h_stage, trial=self.n, kind=kind, stage=plan.index)
+            self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
         record = {

@@ -13,6 +13,7 @@ written down in docs/algorithm.md.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -194,53 +195,60 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
     """Directed random learning: a random walk from the nearest experience to the goal.
 
     The walk starts at the stored experience nearest to the goal (eq. 9).
-    Practice targets are drawn around the walk point with eta and mu; when a
+    Practice targets are drawn around the walk point with eta and mu (centred
+    ``walk_step`` ahead of it, toward the goal, when that is set); when a
     trial's outcome is acceptable (within ``tolerance`` of its target) and its
     achieved conditions lie closer to the goal than the walk point, the walk
     advances to them. Once the walk point is within ``delta`` of the goal, the
-    goal itself is attempted; success ends the loop (the walk reached the goal
-    and demonstrated it). After a failed attempt the walk must advance again
-    before the next one, so that a goal is not retried on unchanged knowledge.
+    goal's neighbourhood is known and the goal itself is attempted, zero-beat
+    style; success ends the loop (the walk reached the goal and demonstrated
+    it). A failed attempt is itself a new experience next to the goal, so
+    attempts go on while they improve on the best error at this goal and change
+    the prediction; otherwise the walk draws again (which adds the missing
+    information) and attempts resume after the next advance.
     """
     plan = ctx.plan
     res = GoalResult("goal_budget")
     g = plan.input_of(x0, xf)
+    cycles = LimitCycleDetector()
+    best = math.inf
     if first is not None:
         res.trials, res.errors = 1, [first.error]
         if first.success:
             res.status = "success"
             return res
-        # the failed first attempt is itself an experience; the walk starts from the nearest one
+        cycles.repeats(g, first.h)
+        best = first.error
+    # the failed first attempt is itself an experience: the walk starts from the nearest one
     w = ctx.nearest(g)
     d_w = plan.distance(w, g)
-    cycles = LimitCycleDetector()
-    if first is not None:
-        cycles.repeats(g, first.h)
     steps = 0
+    attempt = True
     while res.trials < budget:
         if (why := ctx.stop_reason()) is not None:
             res.status, res.reason = "stopped", why
             return res
         walk = {"point": w.tolist(), "distance": d_w, "steps": steps}
-        if d_w < plan.delta:
-            # Final approach: the walk stands within delta of the goal, so the
-            # goal's neighbourhood is known; attempt the goal itself, zero-beat
-            # style, as long as each failed attempt changes the prediction.
+        if d_w < plan.delta and attempt:
             h = ctx.predict(x0, xf)
-            if not cycles.repeats(g, h):
-                r = ctx.trial("goal", x0, xf, h, walk={**walk, "phase": "attempt"})
-                res.trials += 1
-                res.errors.append(r.error)
-                if r.success:
-                    res.status = "success"
-                    return res
-                if r.feasible and plan.distance(r.u, g) < d_w:
-                    w, d_w = r.u, plan.distance(r.u, g)
+            if cycles.repeats(g, h):
+                attempt = False  # the memory no longer informs the prediction: explore first
                 continue
-            # the same trajectory again: the memory no longer informs it; explore around the goal
+            r = ctx.trial("goal", x0, xf, h, walk={**walk, "phase": "attempt"})
+            res.trials += 1
+            res.errors.append(r.error)
+            if r.success:
+                res.status = "success"
+                return res
+            if r.error < best:
+                best = r.error
+            else:
+                attempt = False  # not improving: walk around the goal before the next attempt
+            if r.feasible and plan.distance(r.u, g) < d_w:
+                w, d_w = r.u, plan.distance(r.u, g)
+            continue
         centre = w
         if plan.spec.walk_step > 0:
-            # the improved walk: draws centred a step ahead of the walk point, toward the goal
             centre = w + (g - w) * min(1.0, plan.spec.walk_step / max(d_w, 1e-12))
         u = _draw(ctx, centre)
         tx0, txf = plan.with_input(x0, xf, u)
@@ -253,6 +261,7 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
             if d < d_w:
                 w, d_w = r.u, d
                 steps += 1
+                attempt = True
     res.reason = f"{budget} trials at this goal; the walk got within {d_w:.3f} (normalised) of it"
     return res
 

@@ -38,7 +38,7 @@ class Condition:
 
     @property
     def fixed(self) -> bool:
-        return self.low == self.high
+        return self.demonstrated or self.low == self.high
 
     @property
     def centre(self) -> float:
@@ -153,7 +153,7 @@ class StagePlan:
     @property
     def delta(self) -> float:
         s = self.spec
-        return s.delta if s.delta is not None else max(0.02, 2.0 * max(s.eta, s.mu))
+        return s.delta if s.delta is not None else max(0.1, 3.0 * max(s.eta, s.mu))
 
 
 def bind_demonstrated(plans: list[StagePlan], demo_xf: np.ndarray) -> list[str]:
@@ -185,24 +185,46 @@ def make_plans(regimen: Regimen, task: Task) -> list[StagePlan]:
 
 
 class StageStack:
-    """The additive stack: one memory per stage; the trajectory is the sum of stage outputs."""
+    """The additive stack: one memory per stage; the trajectory is the sum of stage outputs.
 
-    def __init__(self, plans: list[StagePlan], h_dim: int):
+    A stage corrects only the h components its spec names (``StageSpec.h``, all
+    by default): its memory stores, and its learner predicts, just those; the
+    others of its correction are zero. This is the output-side counterpart of
+    the input projection.
+    """
+
+    def __init__(self, plans: list[StagePlan], h_space):
         self.plans = plans
-        self.h_dim = h_dim
-        self.memories = [Memory(p.scale, h_dim) for p in plans]
+        self.h_space = h_space
+        self.h_dim = h_space.dim
+        self.h_idx = []
+        for plan in plans:
+            names = plan.spec.h or h_space.names
+            unknown = [n for n in names if n not in h_space.names]
+            if unknown:
+                raise ValueError(f"stage {plan.name!r} corrects h component(s) {', '.join(unknown)}, "
+                                 f"which the backend does not have (its h: {', '.join(h_space.names)})")
+            self.h_idx.append(np.array([h_space.names.index(n) for n in names], dtype=int))
+        self.memories = [Memory(p.scale, idx.size) for p, idx in zip(plans, self.h_idx)]
+
+    def store(self, i: int, u, h_stage, **meta) -> int:
+        """Add an experience to stage ``i``'s memory (``h_stage`` full length; its own components kept)."""
+        return self.memories[i].add(u, np.asarray(h_stage, float)[self.h_idx[i]], **meta)
 
     def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
-        """Stage ``i``'s prediction for desired conditions; zero correction while its memory is empty."""
+        """Stage ``i``'s prediction (full length) for desired conditions; zero while its memory is empty."""
         mem, plan = self.memories[i], self.plans[i]
+        out = np.zeros(self.h_dim)
         if len(mem) == 0:
             if i == 0:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
-            return np.zeros(self.h_dim), {"k": 0, "fallback": "empty memory"}
+            return out, {"k": 0, "fallback": "empty memory"}
         L = plan.learner
-        return mem.predict(plan.input_of(x0, xf_target), kernel=L.kernel, degree=L.degree,
-                           neighbors=L.neighbors, min_neighbors=L.min_neighbors,
-                           max_neighbors=L.max_neighbors, ridge=L.ridge)
+        y, info = mem.predict(plan.input_of(x0, xf_target), kernel=L.kernel, degree=L.degree,
+                              neighbors=L.neighbors, min_neighbors=L.min_neighbors,
+                              max_neighbors=L.max_neighbors, ridge=L.ridge)
+        out[self.h_idx[i]] = y
+        return out, info
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
         """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones)."""

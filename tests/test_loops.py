@@ -1,0 +1,106 @@
+"""The learning loops on worlds with known truth and on the analytic backend."""
+
+import numpy as np
+import pytest
+
+from kickctl.backends.analytic import AnalyticBackend
+from kickctl.learning.episode import train_episode
+from kickctl.regimen import Regimen
+from kickctl.tasks import STAND
+from worlds import LinearWorld
+
+
+def _stand_regimen(strategy, conditions, *, tolerance=0.01, prowess=1, goal_budget=60, stage_budget=400,
+                   demonstrations=None, eta=0.02, mu=0.02, ridge=0.0, walk_step=0.0):
+    return Regimen.model_validate({
+        "task": "stand", "backend": "analytic", "budget": 2000,
+        "learner": {"ridge": ridge},
+        "demonstrations": demonstrations or {"source": "backend"},
+        "stages": [{"name": "goal", "xf": ["y", "z"], "conditions": conditions, "tolerance": tolerance,
+                    "prowess": prowess, "strategy": strategy, "goal_budget": goal_budget,
+                    "stage_budget": stage_budget, "eta": eta, "mu": mu,
+                    "walk_step": walk_step}],
+    })
+
+
+@pytest.mark.parametrize("strategy", ["zero-beat", "stochastic", "directed-random"])
+def test_on_an_affine_world_every_goal_is_hit_at_the_first_attempt(strategy):
+    # Least squares of h on xf inverts xf = M h + c exactly (see tests/worlds.py), so
+    # after the 6 demonstrations every fresh goal must succeed at once: 6 + prowess trials.
+    world = LinearWorld()
+    reg = _stand_regimen(strategy, {"y": [-0.8, 0.8], "z": [0.2, 0.9]}, tolerance=1e-9, prowess=10)
+    recs = []
+    res = train_episode(reg, world, np.random.SeedSequence(5), on_trial=recs.append)
+    assert res.converged and res.trials_total == 6 + 10
+    goals = [r for r in recs if r["kind"] == "goal"]
+    assert len(goals) == 10 and all(r["success"] and r["error"] < 1e-9 for r in goals)
+
+
+def test_zero_beat_reports_a_limit_cycle_instead_of_repeating_for_ever():
+    # The goal needs |h| > fence: every attempt misses, misses are not stored, so the
+    # prediction cannot change; the loop must stop after seeing the same trajectory twice.
+    world = LinearWorld(fence=0.5)
+    reg = _stand_regimen("zero-beat", {"y": 1.5, "z": 1.5}, goal_budget=50, stage_budget=120)
+    recs = []
+    res = train_episode(reg, world, np.random.SeedSequence(0), on_trial=recs.append)
+    assert not res.converged
+    stage = res.stages[0]
+    assert stage["limit_cycles"] >= 1 and stage["reason"].startswith("stage budget")
+    per_goal = {}
+    for r in recs:
+        if r["kind"] != "demo":
+            per_goal.setdefault(r["goal"], []).append(r)
+    # each goal: one attempt, then the identical prediction is caught before it runs again
+    assert all(len(v) == 1 and not v[0]["feasible"] for v in per_goal.values())
+
+
+@pytest.mark.parametrize("strategy", ["zero-beat", "stochastic", "directed-random"])
+def test_each_loop_reaches_a_reachable_goal_on_the_analytic_backend(strategy):
+    b = AnalyticBackend(STAND)
+    reg = _stand_regimen(strategy, {"y": 0.5, "z": 0.7}, tolerance=0.02)
+    for seed in range(3):
+        recs = []
+        res = train_episode(reg, b, np.random.SeedSequence(seed), on_trial=recs.append)
+        assert res.converged, (strategy, seed, res.stages)
+        last = recs[-1]
+        assert last["success"] and last["error"] < 0.02
+        assert last["xf_target"][3:] == [0.5, 0.7]
+
+
+@pytest.mark.parametrize("walk_step", [0.0, 0.05])
+def test_directed_random_reaches_far_goals_where_zero_beat_fails(walk_step):
+    # Demonstrations: small seeded perturbations of the nominal kick at the goal centre.
+    # The goals are near the left corners, far outside what they span, where the kick is
+    # strongly nonlinear (low: the ball skims the ground; high: loft saturates): zero-beat's
+    # one long extrapolation lands where it cannot recover, the directed walk gets there
+    # in steps. Measured over 8 seeded (deterministic) runs per goal; walk_step 0 is the
+    # paper's walk, 0.05 the walk that steps toward the goal.
+    b = AnalyticBackend(STAND)
+    out = {}
+    for strategy in ("zero-beat", "directed-random"):
+        wins, trials = 0, []
+        for far in ({"y": -0.9, "z": 0.15}, {"y": -0.9, "z": 0.9}):
+            for seed in range(8):
+                reg = _stand_regimen(strategy, far, tolerance=0.01, goal_budget=150, stage_budget=150,
+                                     demonstrations={"perturb": 4, "scale": 0.01}, walk_step=walk_step)
+                res = train_episode(reg, b, np.random.SeedSequence(seed))
+                wins += res.converged
+                trials.append(res.trials_total)
+        out[strategy] = (wins, float(np.mean(trials)))
+    zb, dr = out["zero-beat"], out["directed-random"]
+    assert dr[0] >= zb[0] + 4, out
+    assert dr[1] < zb[1] - 20, out
+
+
+def test_the_paper_walk_without_randomness_stays_where_it_started():
+    # walk_step = 0 is the paper's walk: draws centred on the walk point. With eta = mu = 0
+    # every draw is the walk point itself, so it only creeps (by what re-fitting the same
+    # point changes) and never gets near a far goal: randomness is what moves it.
+    b = AnalyticBackend(STAND)
+    reg = _stand_regimen("directed-random", {"y": -0.9, "z": 0.1}, tolerance=0.01, eta=0.0, mu=0.0,
+                         demonstrations={"perturb": 4, "scale": 0.01}, goal_budget=30, stage_budget=30)
+    recs = []
+    res = train_episode(reg, b, np.random.SeedSequence(0), on_trial=recs.append)
+    assert not res.converged
+    d = [r["walk"]["distance"] for r in recs if r["kind"] == "practice"]
+    assert len(d) > 10 and d[-1] > 0.95 * d[0] > 0.3
