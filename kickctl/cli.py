@@ -448,6 +448,14 @@ def train(
             status = "interrupted" if interrupted else _run_status([summaries[i] for i in range(n_episodes)])
             run.finish(status)
             summary = run.write_summary()
+        except (typer.Exit, CliError, RegimenError, RunError):
+            raise
+        except Exception as e:
+            # our own bug or an unexpected failure: say so in run.json rather than leave "running"
+            if "run" in locals() and run.info().get("status") == "running" and run.lock_owner() \
+                    and run.lock_owner()[0] == os.getpid():
+                run.finish("failed", error=f"{type(e).__name__}: {e}")
+            raise
         finally:
             be.close()
         figs: list[Path] = []

@@ -336,3 +336,24 @@ def test_pybullet_train_evaluate_compare_and_replay(tmp_path):
 
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames > 5
+
+
+# -- progress display ------------------------------------------------------------------------------
+
+def test_plain_progress_lines_at_stage_changes_and_every_n_trials(capsys):
+    from kickctl.cli import Reporter
+
+    rep = Reporter([0, 1], budget=100, tty=False, every=10)
+    for t in range(1, 26):
+        rep.update(0, "speed" if t <= 12 else "angle", t, 0.5 / t)
+    rep.finished(0, {"status": "completed", "trials_total": 25, "demonstrations": 5})
+    rep.close()
+    out, err = capsys.readouterr()
+    assert out == ""  # progress never goes to stdout
+    assert err.splitlines() == [
+        "episode 000: stage speed, 1 trials, error 0.5",
+        "episode 000: stage speed, 10 trials, error 0.05",
+        "episode 000: stage angle, 13 trials, error 0.0385",
+        "episode 000: stage angle, 20 trials, error 0.025",
+        "episode 000: completed, 25 trials (5 demonstrations)",
+    ]
