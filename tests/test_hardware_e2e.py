@@ -91,7 +91,7 @@ def _start_bridge(tmp_path, *extra):
 
 
 def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
-    proc, address = _start_bridge(tmp_path)
+    proc, address = _start_bridge(tmp_path, "--fault", "slow-reset=0.1", "--fault", "drop-after=3")
     try:
         sets = ["--set", "budget=25"]
         for o in _demo_overrides():
@@ -105,6 +105,9 @@ def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
         run = subprocess.run(base + ["--out", str(tmp_path / "runs"), "--no-figures", "--json"],
                              capture_output=True, text=True, cwd=ROOT, timeout=300)
         assert run.returncode == 0, run.stderr
+        # the status lines a user sees on stderr: the ball reset, the lost connection, the resume
+        assert "waiting for the ball to be put back" in run.stderr
+        assert "run paused" in run.stderr and "is back" in run.stderr
     finally:
         proc.terminate()
         proc.wait(timeout=20)

@@ -105,6 +105,7 @@ class HardwareBackend(Backend):
         self._session = uuid.uuid4().hex[:12]
         self._counter = 0
         self._envelope: SafetyEnvelope | None = None
+        self._envelope_cell: dict[str, Any] | None = None
         self._dry_note: str | None = None
         self.refused = 0
 
@@ -139,11 +140,12 @@ class HardwareBackend(Backend):
     # -- the envelope --------------------------------------------------------
     def envelope(self, *, connect: bool = True) -> SafetyEnvelope:
         """The safety envelope of the connected cell (connects if needed)."""
-        if self._envelope is not None and (self.client.cell is not None or not connect):
-            return self._envelope
         if connect and self.client.cell is None:
             self.client.request("status")       # connects (waiting for the bridge if needed)
-        self._envelope = self._envelope_for(self.client.cell)
+        if self._envelope is None or self._envelope_cell is not self.client.cell:
+            # (re)built whenever the cell description changes, e.g. on reconnection
+            self._envelope = self._envelope_for(self.client.cell)
+            self._envelope_cell = self.client.cell
         return self._envelope
 
     def _envelope_for(self, cell: dict[str, Any] | None) -> SafetyEnvelope:
@@ -175,9 +177,12 @@ class HardwareBackend(Backend):
                                   "continuity with the robot's pose not checked")
                 log.warning("%s", self._dry_note)
         if self.client.cell is not None:
-            env = self.envelope(connect=False) if self._envelope is not None else self._envelope_for(self.client.cell)
-            self._envelope = env
-            current = self.client._call("status", {}).get("q")
+            env = self.envelope(connect=False)
+            try:
+                current = self.client._call("status", {}).get("q")
+            except (ConnectionError, TimeoutError) as exc:
+                current = None
+                notes.append(f"bridge lost during the dry run ({exc}); continuity not checked")
         else:
             env = self._envelope_for(None)
             current = None
