@@ -357,3 +357,24 @@ def test_plain_progress_lines_at_stage_changes_and_every_n_trials(capsys):
         "episode 000: stage angle, 20 trials, error 0.025",
         "episode 000: completed, 25 trials (5 demonstrations)",
     ]
+
+
+def test_validate_show_prints_the_resolved_regimen():
+    res = cli("validate", REGIMENS / "zero-beat.yaml", "--show", "--set", "budget=123")
+    assert res.exit_code == 0, res.stderr
+    import yaml
+
+    data = yaml.safe_load(res.stdout)
+    assert data["budget"] == 123 and "extends" not in data
+    assert [s["strategy"] for s in data["stages"]] == ["zero-beat"] * 4
+    assert data["stages"][0]["name"] == "speed"  # inherited from paper-4stage.yaml
+
+
+def test_evaluate_a_crashed_run_warns_and_uses_its_trials(tmp_path):
+    res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "c", "--no-figures")
+    assert res.exit_code == 0
+    Run.open(tmp_path / "c").update_info(status="running")  # as if the process had died
+    res = cli("evaluate", tmp_path / "c", "--conditions", 3, "--json")
+    assert res.exit_code == 0, res.stderr
+    assert "warning: run" in res.stderr and "is crashed" in res.stderr
+    assert json.loads(res.stdout)["episodes"][0]["n"] == 3
