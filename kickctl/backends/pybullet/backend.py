@@ -10,17 +10,20 @@ A trial
    leaves the joint position, velocity or torque limits (torques from inverse
    dynamics of the planned motion) is refused as ``limits`` before anything runs.
 2. The scene is restored from its saved initial state; robot and ball are put
-   where the trial starts. The rolling task's ball is placed on its closed-form
-   roll-in path at the start of the stroke (``fast=True``) or rolled in from its
-   start two seconds out (``fast=False``, the fully stepped reference).
+   where the trial starts. With ``fast=True`` stepping starts ``PRE_IMPACT``
+   before the planned impact, the arm on its plan and the rolling task's ball
+   on its closed-form roll-in; with ``fast=False`` (the fully stepped
+   reference) it starts at 0, the ball two seconds out.
 3. PyBullet steps the arm (torque control: inverse dynamics of the planned
    acceleration plus PD feedback, clipped to the torque limits) and the ball at
    ``APPROACH_STEP``, and at ``time_step`` once the foot is within 4 cm of the
-   ball; the strike itself is an impulsive impact (:mod:`.impact`).
-4. Once the ball has left the foot (no contact for three steps) its flight to
-   the goal plane is integrated with RK4 (gravity + quadratic drag), or, if it
-   comes down first, PyBullet takes over again for the bounce and roll. With
-   ``fast=False`` PyBullet steps the whole way (drag applied as a force).
+   ball; the strike itself is an impulsive impact (:mod:`.impact`) at the
+   instant the surfaces meet.
+4. The ball's velocity after the impact is the launch velocity. Its flight to
+   the goal plane is integrated with RK4 (gravity + quadratic drag), with
+   impulsive bounces and a closed-form roll if it comes down first
+   (:func:`.flight.fly_bounce_roll`). With ``fast=False`` PyBullet steps the
+   whole way (drag applied as a force).
 """
 
 from __future__ import annotations
@@ -215,11 +218,6 @@ class PyBulletBackend(Backend):
         return plan_kick(self.kin, self._ball_target(), yaw=yaw, loft=loft, speed=speed,
                          duration=duration, t_impact=t_impact, ball_radius=self.ball.radius,
                          velocity_limits=self._vlim)
-
-    def _trial_span(self, plan: KickPlan) -> tuple[float, float]:
-        """Start time of the commanded trajectory and the end of its stroke."""
-        start = 0.0
-        return start, max(plan.t_end, start)
 
     def check_limits(self, plan: KickPlan, n: int = 41) -> dict[str, Any]:
         """Planned peaks of |q| margin, |qd| and inverse-dynamics torque over the stroke."""

@@ -7,7 +7,6 @@ it, the ball as sampled) and takes a picture with ``getCameraImage``.
 
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np

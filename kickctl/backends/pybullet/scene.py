@@ -16,7 +16,6 @@ import math
 import os
 import sys
 
-import numpy as np
 import pybullet as p
 
 from kickctl.backends.pybullet.flight import Ball

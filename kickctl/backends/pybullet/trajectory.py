@@ -13,7 +13,7 @@ the foot then moves horizontally along ``e_yaw`` at ``speed``.
   squares of the joints' velocity limits, of ``e_yaw . J qdot = speed`` (hip,
   knee and ankle share the work): the foot meets the ball travelling along
   ``e_yaw`` at ``speed`` and, as the leg extends, a little downward (about a
-  quarter of ``speed``, reported in the plan).
+  quarter of ``speed``).
 * Each joint follows a minimum-jerk stroke centred on the impact, of duration
   ``duration``, whose peak velocity (reached at the impact, the stroke's
   midpoint) is that impact velocity: ``q(t) = q_imp + qdot_imp T / 1.875 *
