@@ -832,12 +832,23 @@ def regimen_from_text(text: str, name: str = "<regimen>") -> ResolvedRegimen:
 
 
 def check_against_backend(resolved: ResolvedRegimen, backend) -> None:
-    """Checks that need the backend: lengths of explicit demonstrations' ``h``, names in a
-    per-component perturbation ``scale``. Raises :class:`RegimenError`."""
+    """Checks that need the backend: the h components a stage names, lengths of explicit
+    demonstrations' ``h``, names in a per-component perturbation ``scale``.
+    Raises :class:`RegimenError`."""
     reg = resolved.regimen
     hs = backend.h_space
     issues = []
     for si, st in enumerate(reg.stages):
+        for j, n in enumerate(getattr(st, "h", ()) or ()):
+            path = ("stages", si, "h", j)
+            if n not in hs.names:
+                close = difflib.get_close_matches(n, hs.names, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+                issues.append(RegimenIssue(resolved.source_of(path), path,
+                                           f"the {backend.name} backend has no h component {n!r} "
+                                           f"(it has {', '.join(hs.names)}){hint}"))
+            elif n in st.h[:j]:
+                issues.append(RegimenIssue(resolved.source_of(path), path, f"h component {n!r} is listed twice"))
         demos = st.demonstrations if st.demonstrations is not None else (reg.demonstrations if si == 0 else None)
         dpath = ("stages", si, "demonstrations") if st.demonstrations is not None else ("demonstrations",)
         if isinstance(demos, list):

@@ -234,6 +234,8 @@ def test_resume_of_a_log_that_does_not_match_fails_with_exit_1(tmp_path):
 
 @pytest.mark.parametrize("args, message", [
     (["train", DATA / "bad-demo-h-length.yaml"], "demonstrations[0].h: h must have"),
+    (["train", DATA / "bad-stage-h-name.yaml"], "bad-stage-h-name.yaml:6:14 stages[0].h[1]: the analytic backend has "
+                                                "no h component 'lofty'"),
     (["train", DATA / "bad-negative-tolerance.yaml"], "stages[0].tolerance: must be > 0 (got -0.1)"),
     (["train", STAND, "--backend", "analytic", "--name", "../x"], "invalid run name '../x'"),
     (["train", STAND, "--backend", "analytic", "--dry-run"], "--dry-run needs a backend with a safety envelope"),
