@@ -75,7 +75,8 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
 def _start_bridge(tmp_path, *extra):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     err = open(tmp_path / "bridge.err", "w+")
-    proc = subprocess.Popen([sys.executable, "-m", "kickctl.cli", "bridge", "--emulate", "--port", "0",
+    port = [] if "--port" in extra else ["--port", "0"]
+    proc = subprocess.Popen([sys.executable, "-m", "kickctl.cli", "bridge", "--emulate", *port,
                              "--record", str(tmp_path / "cell.jsonl"), *extra],
                             stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=ROOT)
     deadline = time.monotonic() + 60
@@ -118,3 +119,48 @@ def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
     sent = [t for t in trials if t["reason"] != "refused"]
     assert len(executed) == len(sent)
     assert {r["trial_id"] for r in executed} == {t["outcome"]["info"]["trial_id"] for t in sent}
+
+
+def test_bridge_process_crash_and_restart_mid_run(tmp_path):
+    """A real bridge process dies after the 3rd trial without replying (crash-after=3) and is
+    restarted on the same port with the same journal while the run is paused: no trial lost,
+    none executed twice."""
+    import socket
+    import threading
+
+    from kickctl.learning.episode import train_episode
+    from kickctl.regimen import load_regimen
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc, address = _start_bridge(tmp_path, "--port", str(port), "--fault", "crash-after=3")
+    procs = [proc]
+
+    def restart():
+        procs[0].wait(timeout=120)
+        (tmp_path / "bridge.err").rename(tmp_path / "bridge1.err")
+        procs.append(_start_bridge(tmp_path, "--port", str(port))[0])
+
+    th = threading.Thread(target=restart)
+    th.start()
+    records = []
+    try:
+        reg = load_regimen(REGIMEN, ["budget=12", *_demo_overrides()])
+        with HardwareBackend(STAND, bridge=address, timeout=5.0, give_up_after=60.0) as be:
+            res = train_episode(reg, be, np.random.SeedSequence(3), on_trial=records.append)
+    finally:
+        th.join(timeout=120)
+        for p in procs:
+            if p.poll() is None:
+                p.terminate()
+                p.wait(timeout=20)
+    assert procs[0].returncode == 3 and len(procs) == 2
+    journal = _journal(tmp_path / "cell.jsonl")
+    results = [r["trial_id"] for r in journal if r["event"] == "result"]
+    sent = [r["outcome"]["info"]["trial_id"] for r in records if r["reason"] != "refused"]
+    assert res.trials_total == len(records) >= 4
+    assert results == sent                                  # each executed once, in order
+    replayed = [r["trial_id"] for r in journal if r.get("action") == "replayed"]
+    assert replayed == [sent[2]]                            # the restarted bridge answered the retry
+    assert records[2]["outcome"]["info"]["duplicate"]
