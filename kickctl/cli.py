@@ -159,7 +159,8 @@ class Reporter:
 
     def finished(self, ep: int, summary: dict) -> None:
         if self.progress is not None:
-            self.progress.update(self.tasks[ep], stage=summary.get("status", ""))
+            n = summary.get("trials_total") or self.state[ep]["trials"]
+            self.progress.update(self.tasks[ep], stage=summary.get("status", ""), total=max(n, 1), completed=n)
         _line = (f"episode {ep:03d}: {summary.get('status')}, {summary.get('trials_total', '?')} trials"
                  + (f" ({summary.get('demonstrations')} demonstrations)" if "demonstrations" in summary else "")
                  + (f": {summary['error']}" if summary.get("error") else ""))
