@@ -1,0 +1,160 @@
+"""Whole episodes: the staged 4-stage task, reproducibility, replay and evaluation."""
+
+import json
+
+import numpy as np
+import pytest
+
+from kickctl.backends.analytic import AnalyticBackend
+from kickctl.backends.base import Backend, TrialOutcome
+from kickctl.learning.episode import (ResumeMismatch, TrainedModel, evaluate_model, evaluation_conditions,
+                                      plan_demonstrations, train_episode)
+from kickctl.regimen import load_regimen
+from kickctl.tasks import ROLLING, STAND
+
+
+# The paper's four stages with the two choices docs/algorithm.md explains: the goal-plane
+# stages correct only loft (height) or yaw (width), and also see the incoming ball.
+STAGED = ["backend=analytic", "stages.2.h=[loft]", "stages.3.h=[yaw]",
+          "stages.2.x0=[speed,angle]", "stages.3.x0=[speed,angle]"]
+
+
+def _paper():
+    return load_regimen("regimens/paper-4stage.yaml", STAGED)
+
+
+def _run(reg, backend, seed, **kw):
+    recs = []
+    res = train_episode(reg, backend, np.random.SeedSequence(seed), on_trial=recs.append, **kw)
+    return res, recs
+
+
+def _dump(recs):
+    return [json.dumps(r, sort_keys=True, allow_nan=False) for r in recs]
+
+
+@pytest.fixture(scope="module")
+def rolling():
+    return AnalyticBackend(ROLLING)
+
+
+def test_the_staged_stack_learns_the_four_stage_rolling_task(rolling):
+    reg = _paper()
+    results = [train_episode(reg, rolling, ss) for ss in np.random.SeedSequence(1).spawn(4)]
+    converged = [r for r in results if r.converged]
+    assert len(converged) >= 3, [r.stages for r in results]
+    for r in converged:
+        assert list(r.trials_by_stage) == ["speed", "angle", "height", "width"]
+        assert sum(r.trials_by_stage.values()) == r.trials_total <= reg.budget
+        ev = evaluate_model(r.model, rolling, conditions=40)
+        # far better than the untrained nominal kick (which is ~2 m off on average) ...
+        assert ev["mean_error"] < 0.8 and ev["median_error"] < 0.6, ev["mean_error"]
+        assert ev["n"] == 40
+
+
+def test_evaluation_of_the_nominal_kick_is_the_baseline_the_learner_must_beat(rolling):
+    # Independent check of the evaluation's arithmetic: a model that always kicks the
+    # nominal h; its error is recomputed here from the backend directly.
+    reg = _paper()
+
+    class Nominal(TrainedModel):
+        def predict(self, x0, target):
+            return np.array(rolling.h_space.nominal)
+
+    model = Nominal(reg, ROLLING, rolling.h_space)
+    ev = evaluate_model(model, rolling, conditions=25, seed=3)
+    errs = []
+    for x0, goal in evaluation_conditions(ROLLING, 25, "random", 3):
+        out = rolling.trial(x0, np.array(rolling.h_space.nominal))
+        errs.append(np.hypot(*(out.crossing - goal)))
+    assert ev["n_infeasible"] == 0
+    np.testing.assert_allclose(ev["mean_error"], np.mean(errs), rtol=1e-12)
+    np.testing.assert_allclose(ev["worst_error"], np.max(errs), rtol=1e-12)
+    assert ev["mean_error"] > 1.0
+
+
+def test_same_seed_same_trials_bit_for_bit_and_another_seed_differs(rolling):
+    reg = _paper()
+    _, a = _run(reg, rolling, 7)
+    _, b = _run(reg, rolling, 7)
+    _, c = _run(reg, rolling, 8)
+    assert _dump(a) == _dump(b)
+    assert _dump(a) != _dump(c)
+    assert [r["trial"] for r in a] == list(range(len(a)))
+
+
+def test_a_replayed_prefix_continues_into_the_identical_log(rolling):
+    reg = _paper()
+    _, full = _run(reg, rolling, 11)
+    prefix = json.loads(json.dumps(full[:57]))  # as read back from trials.jsonl
+
+    class Counting(AnalyticBackend):
+        calls = 0
+
+        def trial(self, *a, **k):
+            Counting.calls += 1
+            return super().trial(*a, **k)
+
+    _, rest = _run(reg, Counting(ROLLING), 11, replay=prefix)
+    assert _dump(full[:57] + rest) == _dump(full)
+    assert Counting.calls == len(full) - 57  # replayed trials are not executed again
+
+
+def test_a_log_from_another_seed_is_refused(rolling):
+    reg = _paper()
+    _, other = _run(reg, rolling, 12)
+    tampered = json.loads(json.dumps(other[:30]))
+    tampered[20]["h"][0] += 1e-3
+    with pytest.raises(ResumeMismatch, match="trial 20"):
+        _run(reg, rolling, 12, replay=tampered)
+
+
+def test_should_stop_interrupts_between_trials(rolling):
+    reg = _paper()
+    n = {"seen": 0}
+
+    def on_trial(rec):
+        n["seen"] += 1
+
+    res = train_episode(reg, rolling, np.random.SeedSequence(3), on_trial=on_trial,
+                        should_stop=lambda: n["seen"] >= 25)
+    assert res.status == "interrupted" and not res.converged
+    assert res.trials_total == 25 == n["seen"]
+
+
+def test_the_model_rebuilt_from_the_log_predicts_what_the_live_model_does(rolling):
+    reg = _paper()
+    res, recs = _run(reg, rolling, 5)
+    rebuilt = TrainedModel.from_records(reg, ROLLING, rolling.h_space, json.loads(json.dumps(recs)))
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        x0 = np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)])
+        target = {"y": rng.uniform(-3, 3), "z": rng.uniform(0.2, 2.2)}
+        np.testing.assert_array_equal(rebuilt.predict(x0, target), res.model.predict(x0, target))
+
+
+def test_infeasible_kicks_count_as_failures_in_evaluation():
+    class Misses(AnalyticBackend):
+        def trial(self, x0, h, rng=None, *, record=False):
+            return TrialOutcome(feasible=False, reason="missed")
+
+    reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic"])
+    b = AnalyticBackend(STAND)
+    res = train_episode(reg, b, np.random.SeedSequence(0))
+    ev = evaluate_model(res.model, Misses(STAND), conditions=10)
+    assert ev["n"] == 10 and ev["n_infeasible"] == 10 and ev["success_rate"] == 0.0
+    # a miss scores at least the distance to the farthest corner of the mouth
+    assert ev["mean_error"] >= np.hypot(1.0, 0.5)
+
+
+def test_demonstration_plan_lists_what_the_episode_sends_first(rolling):
+    reg = _paper()
+    seed = np.random.SeedSequence(4)
+    plan = plan_demonstrations(reg, rolling, seed)
+    _, recs = _run(reg, rolling, 4)
+    first_stage = [p for p in plan if p[0] == 0]
+    demos = [r for r in recs if r["kind"] == "demo" and r["stage"] == 0]
+    assert len(first_stage) == len(demos) == len(rolling.demonstrations())
+    for (stage, x0, h), r in zip(first_stage, demos):
+        assert x0.tolist() == r["x0"] and h.tolist() == r["h"]
+    assert {p[0] for p in plan} == {0, 1, 2, 3}
