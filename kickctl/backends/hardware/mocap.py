@@ -456,7 +456,7 @@ def fit_flight(t, pos, *, plane_x: float, ball_radius: float = 0.11, inlier_thre
     last = arcs[-1]
     out.model, out.drag = last.model, float(last.params[6]) if len(last.params) > 6 else 0.0
     sq = sum(a.rms**2 * len(a.idx) for a in arcs)
-    out.residual_rms = float(math.sqrt(sq / max(len(used), 1)))
+    out.residual_rms = float(math.sqrt(sq / sum(len(a.idx) for a in arcs)))   # of the free arcs
     first = arcs[0]
     t0 = float(tv[first.idx[0]])
     t_launch = first.time_at_x(rest[0], t0 - 0.2, t0) if first.pos(t0)[0, 0] >= rest[0] else t0
