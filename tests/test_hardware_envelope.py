@@ -148,3 +148,25 @@ def test_lbr4_defaults_are_the_datasheet_figures():
     # full speed in 0.2 s, full acceleration in 0.05 s
     assert np.allclose(LBR4_LIMITS.acceleration * 0.2, LBR4_LIMITS.velocity)
     assert np.allclose(LBR4_LIMITS.jerk * 0.05, LBR4_LIMITS.acceleration)
+
+
+def test_approach_move_is_within_half_the_limits_and_ends_exactly():
+    from kickctl.backends.hardware.envelope import approach
+
+    start = np.zeros(7)
+    goal = np.array([0.4, -0.2, 0.0, 0.9, 0.0, -0.1, 0.0])
+    t, q = approach(start, goal, LBR4_LIMITS, RATE)
+    assert np.array_equal(q[0], start) and np.array_equal(q[-1], goal)
+    assert np.allclose(np.diff(t), 1 / RATE)
+    assert np.all(q[-int(0.05 * RATE):] == goal)                 # the 50 ms hold
+    dt = 1 / RATE
+    qp = np.vstack([q[:1]] * 3 + [q] + [q[-1:]] * 3)
+    for k, lim in ((1, LBR4_LIMITS.velocity), (2, LBR4_LIMITS.acceleration), (3, LBR4_LIMITS.jerk)):
+        peak = np.max(np.abs(np.diff(qp, k, axis=0)), axis=0) / dt**k
+        assert np.all(peak <= 0.5 * lim * 1.02), (k, peak / lim)
+    # and it passes the envelope from the pose it starts at
+    assert SafetyEnvelope(workspace=None).check(t, q, start).ok
+    # no slower than needed: one of the three limits is reached at the half mark
+    ratios = [np.max(np.max(np.abs(np.diff(qp, k, axis=0)), axis=0) / dt**k / (0.5 * lim))
+              for k, lim in ((1, LBR4_LIMITS.velocity), (2, LBR4_LIMITS.acceleration), (3, LBR4_LIMITS.jerk))]
+    assert max(ratios) > 0.95
