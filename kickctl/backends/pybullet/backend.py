@@ -90,7 +90,7 @@ _H_SPACES = {
                       "direction of the foot's swing at impact, from +x toward +y (left)"),
             Component("loft", "rad", 0.25, 0.68,
                       "elevation of the planned contact normal (strike below the ball's centre)"),
-            Component("speed", "m/s", 9.0, 13.5, "foot speed at impact, along the swing direction"),
+            Component("speed", "m/s", 9.0, 16.0, "foot speed at impact, along the swing direction"),
             Component("duration", "s", 0.58, 0.68, "duration of the minimum-jerk stroke"),
         ),
         nominal=(0.0, -0.13355, 0.45, 12.05547, 0.62),   # calibrate.py

@@ -78,7 +78,14 @@ _URDF = JointLimits(
         "ball about a metre out: it cannot loft it into a goal 3 m away, let alone 9 m")
 LIMITS: dict[str, JointLimits] = {
     "stand": _URDF,
-    "rolling": _URDF,
+    "rolling": JointLimits(
+        "purpose-built leg", _POS_LOW, _POS_HIGH,
+        velocity=(14.0,) * 7,
+        torque=(450.0, 450.0, 300.0, 450.0, 300.0, 300.0, 300.0),
+        doc="a purpose-built kicking leg with the iiwa's kinematics and masses and faster, "
+            "stronger drives (14 rad/s; 450 N m at hip and knee): a ball rolled in from "
+            "behind at 4 m/s must be struck at 15 m/s to leave along the shared stage-1 "
+            "launch vector, which takes the hip past the URDF's 10 rad/s"),
 }
 
 
