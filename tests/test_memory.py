@@ -59,3 +59,10 @@ def test_bad_experiences_and_empty_memory_are_rejected():
         mem.add([np.nan, 0.0], [0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="positive"):
         Memory([1.0, 0.0], h_dim=1)
+
+
+def test_an_experience_keeps_the_full_tuple_it_came_from():
+    mem = Memory([1.0], h_dim=2)
+    row = mem.add([0.3], [1.0, 2.0], trial=7, kind="goal", stage=2, x0=[2.5, 0.1], xf=[14.0, 0, 5, 0.2, 0.3])
+    e = mem.meta(row)
+    assert (e.trial, e.kind, e.stage, e.x0, e.xf) == (7, "goal", 2, (2.5, 0.1), (14.0, 0.0, 5.0, 0.2, 0.3))

@@ -157,7 +157,7 @@ class TrainedModel:
             plan = model.stack.plans[i]
             u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
             model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
-                                        kind=rec["kind"], stage=i)
+                              kind=rec["kind"], stage=i, x0=_array(rec["x0"]), xf=_array(rec["xf"]))
         return model
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
@@ -286,7 +286,7 @@ class _Episode:
         success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index)
+            self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
         record = {

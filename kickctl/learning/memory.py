@@ -27,11 +27,15 @@ __all__ = ["Memory", "Experience"]
 
 @dataclass(frozen=True)
 class Experience:
-    """Bookkeeping that travels with an experience (not used by the regression)."""
+    """Bookkeeping that travels with an experience (not used by the regression):
+    the trial it came from and, where given, the full ``x0`` and achieved ``xf``
+    (the paper's tuple; ``u`` is their projection for the stage)."""
 
     trial: int
     kind: str
     stage: int
+    x0: tuple[float, ...] | None = None
+    xf: tuple[float, ...] | None = None
 
 
 class Memory:
@@ -69,7 +73,7 @@ class Memory:
     def normalise(self, u) -> np.ndarray:
         return np.asarray(u, dtype=float).reshape(-1) / self.scale
 
-    def add(self, u, h, *, trial: int = -1, kind: str = "", stage: int = 0) -> int:
+    def add(self, u, h, *, trial: int = -1, kind: str = "", stage: int = 0, x0=None, xf=None) -> int:
         """Store one experience; returns its row.
 
         An exact repeat of a stored experience (same ``u``, same ``h``) is not
@@ -93,7 +97,9 @@ class Memory:
                 return int(rows[0])
         self._u.append(u)
         self._h.append(h)
-        self._meta.append(Experience(trial, kind, stage))
+        self._meta.append(Experience(trial, kind, stage,
+                                     None if x0 is None else tuple(map(float, x0)),
+                                     None if xf is None else tuple(map(float, xf))))
         self.index.add(u / self.scale)
         self._stale = True
         return len(self._u) - 1
