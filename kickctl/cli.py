@@ -65,8 +65,8 @@ def _errors():
     try:
         yield
     except RegimenError as e:
-        for issue in e.issues:
-            _say(f"error: {issue}")
+        for issue in e.issues:  # file:line:col field.path: message, as compilers print, for editors to jump to
+            _say(str(issue))
         raise typer.Exit(EXIT_USAGE) from None
     except RunError as e:
         _say(f"error: {e}")

@@ -130,7 +130,7 @@ def test_broken_regimen_gives_its_message_and_exit_2(name):
     assert res.exit_code == 2
     assert "Traceback" not in res.output
     assert res.exception is None or isinstance(res.exception, SystemExit)
-    want = "error: " + str(DATA) + "/" + BROKEN[name].replace("{DATA}", str(DATA))
+    want = str(DATA) + "/" + BROKEN[name].replace("{DATA}", str(DATA))
     lines = res.stderr.splitlines()
     assert any(line.startswith(want) for line in lines), f"{want!r} not in {lines!r}"
     assert res.stdout == ""
@@ -158,7 +158,7 @@ def test_error_positions_point_at_the_offending_text():
 def test_missing_file_is_named():
     res = _validate(DATA / "no-such-regimen.yaml")
     assert res.exit_code == 2
-    assert res.stderr.strip() == f"error: {DATA}/no-such-regimen.yaml: regimen file not found: {DATA}/no-such-regimen.yaml"
+    assert res.stderr.strip() == f"{DATA}/no-such-regimen.yaml: regimen file not found: {DATA}/no-such-regimen.yaml"
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root reads any file")
@@ -168,7 +168,7 @@ def test_unreadable_file_is_named(tmp_path):
     p.chmod(0)
     res = _validate(p)
     assert res.exit_code == 2
-    assert res.stderr.strip().startswith(f"error: {p}: cannot read regimen file {p}: Permission denied")
+    assert res.stderr.strip().startswith(f"{p}: cannot read regimen file {p}: Permission denied")
 
 
 # -- extends and --set --------------------------------------------------------------
@@ -197,7 +197,7 @@ def test_set_overrides_by_dotted_path_and_flow_yaml():
 def test_bad_set_names_the_override(item, message):
     res = _validate(REGIMENS / "paper-4stage.yaml", "--set", item)
     assert res.exit_code == 2
-    assert res.stderr.splitlines()[0].startswith("error: " + message), res.stderr
+    assert res.stderr.splitlines()[0].startswith(message), res.stderr
 
 
 def test_parse_set_reads_yaml_values():
