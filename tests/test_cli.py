@@ -380,3 +380,14 @@ def test_evaluate_a_crashed_run_warns_and_uses_its_trials(tmp_path):
     assert res.exit_code == 0, res.stderr
     assert "warning: run" in res.stderr and "is crashed" in res.stderr
     assert json.loads(res.stdout)["episodes"][0]["n"] == 3
+
+
+@pybullet_only
+def test_pybullet_logs_do_not_depend_on_jobs(tmp_path):
+    for j in (1, 2):
+        res = cli("train", STAND, "--out", tmp_path, "--name", f"j{j}", "--episodes", 2, "--jobs", j,
+                  "--set", "budget=30", "--no-figures")
+        assert res.exit_code == 0, res.stderr
+    for ep in (0, 1):
+        assert trials_bytes(tmp_path / "j1", ep) == trials_bytes(tmp_path / "j2", ep)
+        assert len(read_trials(tmp_path / "j1" / "episodes" / f"{ep:03d}" / "trials.jsonl")) > 5
