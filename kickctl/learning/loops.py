@@ -92,8 +92,63 @@ class LimitCycleDetector:
         return False
 
 
-def _target_key(plan: StagePlan, x0, xf) -> np.ndarray:
-    return plan.input_of(x0, xf)
+class _Attempts:
+    """Bookkeeping shared by the loops at one goal: the result so far, the
+    limit-cycle detector, and the stop checks."""
+
+    def __init__(self, ctx: Practice, x0: np.ndarray, xf: np.ndarray, first: TrialResult | None):
+        self.ctx = ctx
+        self.goal = ctx.plan.input_of(x0, xf)
+        self.res = GoalResult("goal_budget")
+        self.cycles = LimitCycleDetector()
+        self.best = math.inf
+        if first is not None:
+            self._count(first)
+            self.cycles.repeats(self.goal, first.h)
+
+    def _count(self, r: TrialResult) -> None:
+        self.res.trials += 1
+        self.res.errors.append(r.error)
+        self.best = min(self.best, r.error)
+        if r.success:
+            self.res.status = "success"
+
+    @property
+    def done(self) -> bool:
+        return self.res.status != "goal_budget"
+
+    def may_continue(self, budget: int) -> bool:
+        """False when the goal is reached, its budget spent, or the stage/episode must stop."""
+        if self.done or self.res.trials >= budget:
+            return False
+        if (why := self.ctx.stop_reason()) is not None:
+            self.res.status, self.res.reason = "stopped", why
+            return False
+        return True
+
+    def repeats(self, h: np.ndarray) -> bool:
+        """Whether ``h`` was already tried at the goal itself (checked before an attempt)."""
+        return self.cycles.repeats(self.goal, h)
+
+    def trial(self, kind: str, x0, xf, h, walk=None, *, at_goal: bool = False) -> TrialResult:
+        r = self.ctx.trial(kind, x0, xf, h, walk)
+        self.res.trials += 1
+        self.res.errors.append(r.error)
+        if at_goal:
+            self.best = min(self.best, r.error)
+            if r.success:
+                self.res.status = "success"
+        return r
+
+    def finish(self, budget: int, reason: str = "") -> GoalResult:
+        if self.res.status == "goal_budget":
+            self.res.reason = reason or f"{budget} trials at this goal without success"
+        return self.res
+
+    def limit_cycle(self) -> GoalResult:
+        self.res.status = "limit_cycle"
+        self.res.reason = "the same trajectory was predicted again for the same goal"
+        return self.res
 
 
 def zero_beat(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
@@ -103,31 +158,13 @@ def zero_beat(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
     ``first`` is the goal's already executed first attempt, counted as the
     loop's first iteration.
     """
-    res = GoalResult("goal_budget")
-    cycles = LimitCycleDetector()
-    key = _target_key(ctx.plan, x0, xf)
-    if first is not None:
-        res.trials, res.errors = 1, [first.error]
-        if first.success:
-            res.status = "success"
-            return res
-        cycles.repeats(key, first.h)
-    while res.trials < budget:
-        if (why := ctx.stop_reason()) is not None:
-            res.status, res.reason = "stopped", why
-            return res
+    a = _Attempts(ctx, x0, xf, first)
+    while a.may_continue(budget):
         h = ctx.predict(x0, xf)
-        if cycles.repeats(key, h):
-            res.status, res.reason = "limit_cycle", "the same trajectory was predicted again for the same goal"
-            return res
-        r = ctx.trial("practice", x0, xf, h)
-        res.trials += 1
-        res.errors.append(r.error)
-        if r.success:
-            res.status = "success"
-            return res
-    res.reason = f"{budget} trials at this goal without success"
-    return res
+        if a.repeats(h):
+            return a.limit_cycle()
+        a.trial("practice", x0, xf, h, at_goal=True)
+    return a.finish(budget)
 
 
 def _draw(ctx: Practice, centre_u: np.ndarray) -> np.ndarray:
@@ -148,46 +185,23 @@ def stochastic(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
     failure starts another round.
     """
     plan = ctx.plan
-    res = GoalResult("goal_budget")
-    g = plan.input_of(x0, xf)
-    cycles = LimitCycleDetector()
-    if first is not None:
-        res.trials, res.errors = 1, [first.error]
-        if first.success:
-            res.status = "success"
-            return res
-        cycles.repeats(g, first.h)
+    a = _Attempts(ctx, x0, xf, first)
     counted = 0
-    while res.trials < budget:
-        if (why := ctx.stop_reason()) is not None:
-            res.status, res.reason = "stopped", why
-            return res
+    while a.may_continue(budget):
         if counted >= plan.spec.repeats:
             h = ctx.predict(x0, xf)
-            if cycles.repeats(g, h):
-                res.status, res.reason = "limit_cycle", "the same trajectory was predicted again for the goal"
-                return res
-            r = ctx.trial("goal", x0, xf, h, walk={"phase": "demonstrate", "counted": counted})
-            res.trials += 1
-            res.errors.append(r.error)
-            if r.success:
-                res.status = "success"
-                return res
+            if a.repeats(h):
+                return a.limit_cycle()
+            a.trial("goal", x0, xf, h, walk={"phase": "demonstrate", "counted": counted}, at_goal=True)
             counted = 0
             continue
-        u = _draw(ctx, g)
-        tx0, txf = plan.with_input(x0, xf, u)
-        u = plan.input_of(tx0, txf)  # after clipping to the task ranges
-        near = plan.distance(u, g) < plan.delta
-        h = ctx.predict(tx0, txf)
-        r = ctx.trial("practice", tx0, txf, h, walk={"phase": "practice", "counted": counted,
-                                                     "near_goal": near})
-        res.trials += 1
-        res.errors.append(r.error)
+        tx0, txf = plan.with_input(x0, xf, _draw(ctx, a.goal))
+        near = plan.distance(plan.input_of(tx0, txf), a.goal) < plan.delta  # after clipping to the ranges
+        r = a.trial("practice", tx0, txf, ctx.predict(tx0, txf),
+                    walk={"phase": "practice", "counted": counted, "near_goal": near})
         if near and r.success:
             counted += 1
-    res.reason = f"{budget} trials at this goal without success"
-    return res
+    return a.finish(budget)
 
 
 def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
@@ -208,41 +222,23 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
     information) and attempts resume after the next advance.
     """
     plan = ctx.plan
-    res = GoalResult("goal_budget")
-    g = plan.input_of(x0, xf)
-    cycles = LimitCycleDetector()
-    best = math.inf
-    if first is not None:
-        res.trials, res.errors = 1, [first.error]
-        if first.success:
-            res.status = "success"
-            return res
-        cycles.repeats(g, first.h)
-        best = first.error
-    # the failed first attempt is itself an experience: the walk starts from the nearest one
+    a = _Attempts(ctx, x0, xf, first)
+    g = a.goal
+    # a failed first attempt is itself an experience: the walk starts from the nearest one
     w = ctx.nearest(g)
     d_w = plan.distance(w, g)
     steps = 0
     attempt = True
-    while res.trials < budget:
-        if (why := ctx.stop_reason()) is not None:
-            res.status, res.reason = "stopped", why
-            return res
+    while a.may_continue(budget):
         walk = {"point": w.tolist(), "distance": d_w, "steps": steps}
         if d_w < plan.delta and attempt:
             h = ctx.predict(x0, xf)
-            if cycles.repeats(g, h):
+            if a.repeats(h):
                 attempt = False  # the memory no longer informs the prediction: explore first
                 continue
-            r = ctx.trial("goal", x0, xf, h, walk={**walk, "phase": "attempt"})
-            res.trials += 1
-            res.errors.append(r.error)
-            if r.success:
-                res.status = "success"
-                return res
-            if r.error < best:
-                best = r.error
-            else:
+            best = a.best
+            r = a.trial("goal", x0, xf, h, walk={**walk, "phase": "attempt"}, at_goal=True)
+            if not r.error < best:
                 attempt = False  # not improving: walk around the goal before the next attempt
             if r.feasible and plan.distance(r.u, g) < d_w:
                 w, d_w = r.u, plan.distance(r.u, g)
@@ -250,20 +246,13 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
         centre = w
         if plan.spec.walk_step > 0:
             centre = w + (g - w) * min(1.0, plan.spec.walk_step / max(d_w, 1e-12))
-        u = _draw(ctx, centre)
-        tx0, txf = plan.with_input(x0, xf, u)
-        h = ctx.predict(tx0, txf)
-        r = ctx.trial("practice", tx0, txf, h, walk={**walk, "phase": "walk"})
-        res.trials += 1
-        res.errors.append(r.error)
-        if r.success:
-            d = plan.distance(r.u, g)
-            if d < d_w:
-                w, d_w = r.u, d
-                steps += 1
-                attempt = True
-    res.reason = f"{budget} trials at this goal; the walk got within {d_w:.3f} (normalised) of it"
-    return res
+        tx0, txf = plan.with_input(x0, xf, _draw(ctx, centre))
+        r = a.trial("practice", tx0, txf, ctx.predict(tx0, txf), walk={**walk, "phase": "walk"})
+        if r.success and plan.distance(r.u, g) < d_w:
+            w, d_w = r.u, plan.distance(r.u, g)
+            steps += 1
+            attempt = True
+    return a.finish(budget, f"{budget} trials at this goal; the walk got within {d_w:.3f} (normalised) of it")
 
 
 STRATEGIES = {"zero-beat": zero_beat, "stochastic": stochastic, "directed-random": directed_random}
