@@ -86,7 +86,7 @@ _H_SPACES = {
         components=(
             Component("timing", "s", -0.03, 0.03,
                       "planned impact time minus the ball's predicted arrival at the kick spot"),
-            Component("yaw", "rad", -0.50, 0.50,
+            Component("yaw", "rad", -0.75, 0.45,
                       "direction of the foot's swing at impact, from +x toward +y (left)"),
             Component("loft", "rad", 0.25, 0.68,
                       "elevation of the planned contact normal (strike below the ball's centre)"),
