@@ -6,8 +6,6 @@ The analytic backend keeps these fast; the PyBullet tests use tiny budgets.
 from __future__ import annotations
 
 import json
-import math
-import os
 import signal
 import subprocess
 import sys
