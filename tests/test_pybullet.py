@@ -397,3 +397,15 @@ def test_inverse_dynamics_holds_the_hanging_arm_still(stand):
     q = np.array([j[0] for j in p.getJointStates(sc.robot, list(range(7)), physicsClientId=c)])
     assert np.abs(q - q0).max() < 1e-4
     assert abs(tau[1]) > 5.0          # and gravity does pull on the hip
+
+
+def test_outcomes_and_description_are_json_ready(stand, monkeypatch):
+    import json
+
+    out = stand.trial((), stand.h_space.nominal, record=True)
+    rec = json.loads(json.dumps(out.to_record()))
+    assert rec["feasible"] and len(rec["info"]["ball_pos"]) == len(rec["info"]["ball_t"])
+    json.dumps(stand.describe())
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="display"):
+        PyBulletBackend(STAND, gui=True)
