@@ -120,10 +120,12 @@ class Task:
         return float(math.hypot(xf[iy] - xf_target[iy], xf[iz] - xf_target[iz]))
 
 
+# Launch-velocity ranges cover what the backends' parameter boxes produce (measured
+# over them: PyBullet rolling vy -7.9..10.1, vz -0.4..10.0 m/s); they scale distances.
 _LAUNCH = (
     Component("vx", "m/s", 0.0, 25.0, "launch velocity toward the goal"),
-    Component("vy", "m/s", -10.0, 10.0, "launch velocity to the left"),
-    Component("vz", "m/s", 0.0, 12.0, "launch velocity upward"),
+    Component("vy", "m/s", -12.0, 12.0, "launch velocity to the left"),
+    Component("vz", "m/s", -1.0, 12.0, "launch velocity upward"),
 )
 
 ROLLING = Task(
@@ -150,8 +152,8 @@ STAND = Task(
         "goal whose plane is 3 m from the kick spot (the paper's hardware trial).",
     x0=(),
     xf=(
-        Component("vx", "m/s", 0.0, 10.0, "launch velocity toward the goal"),
-        Component("vy", "m/s", -4.0, 4.0, "launch velocity to the left"),
+        Component("vx", "m/s", 0.0, 12.0, "launch velocity toward the goal"),
+        Component("vy", "m/s", -5.0, 5.0, "launch velocity to the left"),
         Component("vz", "m/s", 0.0, 6.0, "launch velocity upward"),
         Component("y", "m", -1.0, 1.0, "goal-plane crossing, lateral"),
         Component("z", "m", 0.0, 1.0, "goal-plane crossing, height"),
