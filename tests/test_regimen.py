@@ -19,7 +19,9 @@ from kickctl.tasks import get_task
 ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 DATA = Path(__file__).resolve().parent / "data"
-SHIPPED = ["paper-4stage.yaml", "stand-kick.yaml", "no-decomposition.yaml", "zero-beat.yaml", "no-randomness.yaml"]
+# the regimens issue 4 asks for; improved variants (docs/results.md) ship beside them
+REQUIRED = ["paper-4stage.yaml", "stand-kick.yaml", "no-decomposition.yaml", "zero-beat.yaml", "no-randomness.yaml"]
+SHIPPED = sorted(p.name for p in REGIMENS.glob("*.yaml"))
 
 
 def _validate(*args):
@@ -35,8 +37,8 @@ def test_shipped_regimen_validates(name):
     assert res.stdout.startswith(f"ok {REGIMENS / name}")
 
 
-def test_every_yaml_in_regimens_is_shipped_and_valid():
-    assert sorted(p.name for p in REGIMENS.glob("*.yaml")) == sorted(SHIPPED)
+def test_the_required_regimens_are_shipped():
+    assert set(REQUIRED) <= set(SHIPPED)
 
 
 def test_paper_regimen_follows_the_paper():
