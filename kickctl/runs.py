@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
-import math
 import os
 import re
 import secrets
@@ -39,7 +38,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable, Iterator
 
-import numpy as np
+
+from kickctl.backends.base import jsonable  # re-exported: the CLI uses it
 
 __all__ = [
     "FINAL_STATUSES", "Run", "RunError", "TrialLog", "jsonable", "read_json", "read_trials",
@@ -57,28 +57,6 @@ class RunError(RuntimeError):
 
 
 # -- JSON helpers ------------------------------------------------------------------
-
-def jsonable(obj: Any) -> Any:
-    """Plain JSON types from numpy scalars/arrays, tuples and NaN (-> None)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, Path):
-        return str(obj)
-    if hasattr(obj, "to_record"):
-        return jsonable(obj.to_record())
-    return obj
-
 
 def dumps_line(record: dict) -> str:
     """One trial record as a canonical JSON line (sorted keys, no NaN)."""

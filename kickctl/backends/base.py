@@ -12,13 +12,14 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, field
+from pathlib import PurePath
 from typing import Any
 
 import numpy as np
 
 from kickctl.tasks import Component, Task
 
-__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "INFEASIBLE_REASONS"]
+__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "INFEASIBLE_REASONS", "jsonable"]
 
 #: Reasons a trial is infeasible (never scored as if it were a kick).
 INFEASIBLE_REASONS = {
@@ -112,7 +113,7 @@ class TrialOutcome:
         d = asdict(self)
         d["launch_velocity"] = _finite_list(self.launch_velocity)
         d["crossing"] = _finite_list(self.crossing)
-        d["info"] = _jsonable(self.info)
+        d["info"] = jsonable(self.info)
         return d
 
     @classmethod
@@ -127,20 +128,25 @@ def _finite_list(a) -> list[float | None]:
     return [None if (v is None or not math.isfinite(v)) else float(v) for v in np.asarray(a, float).ravel()]
 
 
-def _jsonable(obj):
+def jsonable(obj):
+    """Plain JSON types from numpy scalars/arrays, tuples, paths and NaN (-> None)."""
     if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
+        return [jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
-    if isinstance(obj, (np.floating, float)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
+        return jsonable(obj.tolist())
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, PurePath):
+        return str(obj)
+    if hasattr(obj, "to_record"):
+        return jsonable(obj.to_record())
     return obj
 
 
