@@ -62,4 +62,7 @@ stages:
 evaluation:
   conditions: 50
   mode: random
+  # goal points a ball can reach: its centre crosses at least one radius (0.11 m)
+  # above the ground and inside the posts
+  margin: 0.11
   tolerance: 0.4

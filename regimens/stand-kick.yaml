@@ -24,4 +24,6 @@ stages:
 evaluation:
   conditions: 30
   mode: random
+  # the ball's centre cannot cross lower than its radius: points at least 0.1 m inside the mouth
+  margin: 0.1
   tolerance: 0.1

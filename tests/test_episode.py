@@ -64,7 +64,7 @@ def test_evaluation_of_the_nominal_kick_is_the_baseline_the_learner_must_beat(ro
     model = Nominal(reg, ROLLING, rolling.h_space)
     ev = evaluate_model(model, rolling, conditions=25, seed=3)
     errs = []
-    for x0, goal in evaluation_conditions(ROLLING, 25, "random", 3):
+    for x0, goal in evaluation_conditions(ROLLING, 25, "random", 3, reg.evaluation.margin):
         out = rolling.trial(x0, np.array(rolling.h_space.nominal))
         errs.append(np.hypot(*(out.crossing - goal)))
     assert ev["n_infeasible"] == 0
