@@ -63,7 +63,7 @@ class Variant:
 
 
 VARIANTS = (
-    Variant("paper-4stage", "regimens/paper-4stage.yaml", "rolling", "as specified", "ablation",
+    Variant("paper-4stage", "regimens/paper-4stage.yaml", "rolling", "as specified", "rolling",
             "the paper's four stages as specified"),
     Variant("ladder-h", "regimens/paper-4stage.yaml", "rolling", "ladder", "ablation",
             "paper-4stage, stages 2-4 correct only h [yaw, loft, speed] / [loft, speed] / [yaw]",
@@ -79,6 +79,8 @@ VARIANTS = (
             analytic_sets=("stages.1.h=[yaw,loft,swing_speed]", "stages.2.h=[loft,swing_speed]")),
     Variant("no-decomposition", "regimens/no-decomposition.yaml", "rolling", "ablation", "ablation",
             "one 4-D stage"),
+    Variant("one-stage-improved", "regimens/one-stage-improved.yaml", "rolling", "improved", "rolling",
+            "no-decomposition with a walk step and more prowess (the stretch row)"),
     Variant("zero-beat", "regimens/zero-beat.yaml", "rolling", "ablation", "ablation",
             "zero-beat learning in every stage"),
     Variant("no-randomness", "regimens/no-randomness.yaml", "rolling", "ablation", "ablation",
@@ -89,8 +91,11 @@ VARIANTS = (
             "emulated motion tracker (jitter, marker swaps)"),
     Variant("ladder-stand-walk", "regimens/stand-kick-noisy.yaml", "stand", "ladder", "stand",
             "stand-kick-noisy with walk step 0.05 only", sets=("stages.0.walk_step=0.05",)),
+    Variant("ladder-stand-demos", "regimens/stand-kick-noisy-improved.yaml", "stand", "ladder", "stand",
+            "ladder-stand-walk and loft-spanning demonstrations (stand-kick-noisy-improved at prowess 5)",
+            sets=("stages.0.prowess=5",), analytic_sets=("demonstrations={source: backend}",)),
     Variant("stand-kick-noisy-improved", "regimens/stand-kick-noisy-improved.yaml", "stand", "improved", "stand",
-            "loft-spanning demonstrations, walk step 0.05",
+            "loft-spanning demonstrations, walk step 0.05, prowess 8",
             analytic_sets=("demonstrations={source: backend}",)),
 )
 
@@ -361,6 +366,14 @@ def _ms(d: dict | None, digits: int = 3, scale: float = 1.0) -> str:
     return f"{d['mean'] * scale:.{digits}g}{se}"
 
 
+def _ms_fixed(d: dict | None, decimals: int = 1) -> str:
+    """mean ± s.e. with a fixed number of decimals (trial counts)."""
+    if not d or not d.get("n"):
+        return "-"
+    se = f" ± {d['se']:.{decimals}f}" if d.get("se") is not None else ""
+    return f"{d['mean']:.{decimals}f}{se}"
+
+
 def _med_iqr(d: dict | None, digits: int = 3) -> str:
     if not d or not d.get("n"):
         return "-"
@@ -383,8 +396,8 @@ def main_table(results: list[dict]) -> list[str]:
                               if d["n"])
         lines.append(
             f"| `{r['variant'].key}` | {r['variant'].role} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-            f"{_ms(m['trials_total'], 3)} | {_med_iqr(m['trials_total'], 3)} | {per_stage} | "
-            f"{_ms(m['demonstrations'], 2)} | {_ms(m['mean_error'], 2)} | {_ms(m['worst_error'], 2)} | "
+            f"{_ms_fixed(m['trials_total'])} | {_med_iqr(m['trials_total'], 3)} | {per_stage} | "
+            f"{_ms(m['demonstrations'], 2)} | {_ms(m['mean_error'], 3)} | {_ms(m['worst_error'], 3)} | "
             f"{_ms(m['success_rate'], 2)} | {r['train_wall']:.0f} + {r['eval_wall']:.0f} |")
     return lines
 
@@ -406,7 +419,7 @@ def target_lines(results: list[dict]) -> list[str]:
         return f"| {label} | {op} {bound:g}{unit} | {v:.3g}{unit} | {'met' if ok else '**not met**'} |"
 
     lines = ["| target | bound | measured (mean over episodes) | |", "|---|---|---|---|"]
-    for key in ("paper-4stage", "paper-4stage-improved"):
+    for key in ("paper-4stage", "paper-4stage-improved", "one-stage-improved"):
         r = _get(results, key)
         lines += [row(f"`{key}` trials", r, "trials_total", "<=", 346),
                   row(f"`{key}` mean error", r, "mean_error", "<=", 0.35, " m"),
@@ -425,9 +438,10 @@ def target_lines(results: list[dict]) -> list[str]:
                   row(f"`{key}` mean worst case (30 random targets)", r, "worst_error", "<", 0.18, " m"),
                   prow(f"`{key}` mean error (paper's 5 points)", r, "mean_error", 0.10),
                   prow(f"`{key}` mean worst case (paper's 5 points)", r, "worst_error", 0.18)]
-    r = _get(results, "paper-4stage-improved")
-    lines += [row("stretch: `paper-4stage-improved` trials", r, "trials_total", "<=", 200),
-              row("stretch: `paper-4stage-improved` mean error", r, "mean_error", "<=", 0.25, " m")]
+    for key in ("paper-4stage-improved", "one-stage-improved"):
+        r = _get(results, key)
+        lines += [row(f"stretch: `{key}` trials", r, "trials_total", "<=", 200),
+                  row(f"stretch: `{key}` mean error", r, "mean_error", "<=", 0.25, " m")]
     r = _get(results, "stand-kick-noisy-improved")
     lines += [row("stretch: `stand-kick-noisy-improved` trials", r, "trials_total", "<=", 50),
               row("stretch: `stand-kick-noisy-improved` mean error (30 random targets)", r, "mean_error", "<",
@@ -463,7 +477,15 @@ def tests_lines(results: list[dict]) -> list[str]:
              ("paper-4stage", "no-randomness", "randomness (eta, mu) vs none"),
              ("paper-4stage", "zero-beat", "directed random vs zero-beat"),
              ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
+             ("paper-4stage", "ladder-h", "all h vs each stage's own h"),
+             ("ladder-h", "ladder-h-x0", "stages 3-4 blind to x0 vs seeing it"),
+             ("ladder-h-x0", "paper-4stage-improved", "ladder-h-x0 vs improved (walk step, mu, tolerances)"),
+             ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
+             ("no-decomposition", "one-stage-improved", "one stage: as shipped vs improved"),
              ("stand-kick", "stand-kick-noisy", "stand: tracker noise off vs on"),
+             ("stand-kick-noisy", "ladder-stand-walk", "stand, noisy: walk step"),
+             ("ladder-stand-walk", "ladder-stand-demos", "stand, noisy: loft-spanning demonstrations"),
+             ("ladder-stand-demos", "stand-kick-noisy-improved", "stand, noisy: prowess 5 vs 8"),
              ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved")]
     lines = ["| comparison | a | b | trials a / b (mean) | converged a / b | p (trials) | "
              "mean error a / b (m) | p (mean error) |", "|---|---|---|---|---|---|---|---|"]
@@ -478,6 +500,57 @@ def tests_lines(results: list[dict]) -> list[str]:
                      f"{ra['stats']['converged']}/{ra['stats']['episodes']} / "
                      f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {_p(t)} | "
                      f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} |")
+    return lines
+
+
+def claims_lines(results: list[dict]) -> list[str]:
+    """The paper's two claims the ablations test, judged from this run's numbers."""
+    def conv(r):
+        return f"{r['stats']['converged']}/{r['stats']['episodes']} converged"
+
+    from kickctl.compare import rank_test
+
+    def p(a, b, metric="trials_total"):
+        return _p(rank_test([x[metric] for x in a["stats"]["per_episode"]],
+                            [x[metric] for x in b["stats"]["per_episode"]]))
+
+    lines = []
+    spec, nd = _get(results, "paper-4stage"), _get(results, "no-decomposition")
+    imp, one = _get(results, "paper-4stage-improved"), _get(results, "one-stage-improved")
+    if spec and nd:
+        holds = _val(spec, "trials_total") < _val(nd, "trials_total")
+        lines.append(
+            f"* *Decomposition needs fewer trials than one 4-D stage*: **{'holds' if holds else 'does not hold'} "
+            f"on our scene**. As specified, four stages took {_val(spec, 'trials_total'):.0f} trials on average "
+            f"({conv(spec)}, mean error {_val(spec, 'mean_error'):.2f} m) against {_val(nd, 'trials_total'):.0f} "
+            f"for one 4-D stage ({conv(nd)}, mean error {_val(nd, 'mean_error'):.2f} m; Mann-Whitney p = "
+            f"{p(spec, nd)} on trials).")
+        if imp and one:
+            holds2 = _val(imp, "trials_total") < _val(one, "trials_total")
+            lines.append(
+                f"  Improved, the two compare the same way ({'four stages fewer' if holds2 else 'one stage fewer'}): "
+                f"{_val(imp, 'trials_total'):.0f} trials and {_val(imp, 'mean_error'):.2f} m for four stages, "
+                f"{_val(one, 'trials_total'):.0f} trials and {_val(one, 'mean_error'):.2f} m for one "
+                f"(p = {p(imp, one)} on trials, {p(imp, one, 'mean_error')} on mean error). "
+                "Why, as far as this run shows: one stage starts from the backend's five demonstrations, "
+                "which already span speed at angle 0, and learns the whole map at the tolerance it is judged "
+                "on; the four stages each stop at prowess 1-5 on a projection and pass on what they did not "
+                "learn (the per-stage table below: the height and width stages spend most trials, and give up "
+                "goals the projections make unreachable).")
+    nr, zb = _get(results, "no-randomness"), _get(results, "zero-beat")
+    if spec and nr:
+        better = (spec["stats"]["converged"] / spec["stats"]["episodes"] > nr["stats"]["converged"] / nr["stats"]["episodes"]
+                  or _val(spec, "trials_total") < _val(nr, "trials_total"))
+        lines.append(
+            f"* *Randomness helps convergence*: **{'holds' if better else 'does not hold'} on our scene**. "
+            f"With eta = mu = 0.02: {conv(spec)}, {_val(spec, 'trials_total'):.0f} trials; with eta = mu = 0: "
+            f"{conv(nr)}, {_val(nr, 'trials_total'):.0f} trials (p = {p(spec, nr)})."
+            + (f" Zero-beat learning (no practice points at all): {conv(zb)}, {_val(zb, 'trials_total'):.0f} "
+               f"trials, mean error {_val(zb, 'mean_error'):.2f} m (p = {p(spec, zb)} against directed random)."
+               if zb else "")
+            + " As specified, every rolling variant spends most of its budget in the height and width stages, so "
+              "these comparisons are between regimens that mostly do not converge; read them with the "
+              "converged counts.")
     return lines
 
 
@@ -572,6 +645,18 @@ def sensitivity(backend_name: str | None, task_name: str = "rolling") -> list[st
         be.close()
 
 
+def _evaluation_text() -> str:
+    from kickctl.regimen import load_regimen
+
+    parts = []
+    for name, path in (("rolling", "regimens/paper-4stage.yaml"), ("stand", "regimens/stand-kick.yaml")):
+        ev = load_regimen(ROOT / path).evaluation
+        parts.append(f"{name}: {ev.conditions} {ev.mode} conditions over the x0 range and the goal mouth "
+                     f"kept {ev.margin:g} m inside its edges, success within {ev.tolerance:g} m, "
+                     f"seed {ev.seed}")
+    return "; ".join(parts)
+
+
 def write_report(results: list[dict], args, figures: dict[str, str], started: str, total: float,
                  report: Path, sens: list[str]) -> None:
     rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
@@ -587,18 +672,17 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
              "Every number below comes from that run; nothing is typed in by hand.")
     L.append("")
     L.append("Episodes: " + ", ".join(f"`{r['variant'].key}` {r['stats']['episodes']}" for r in results) + ". "
-             "The as-specified rolling regimen, its ablations and the ladder rows run with fewer episodes "
-             f"(`--episodes-ablation {args.episodes_ablation}`) than the improved one "
-             f"(`--episodes-rolling {args.episodes_rolling}`): an episode that does not converge spends its "
-             "whole 2000-trial budget (the converged column says how many did), and 100 such episodes would "
-             "not fit the sweep's time. The paper's rows are 100 episodes (rolling) and 7 runs (stand).")
+             f"`paper-4stage` as specified and the improved rolling regimens run `--episodes-rolling "
+             f"{args.episodes_rolling}` episodes, the rolling ablations and ladder rows `--episodes-ablation "
+             f"{args.episodes_ablation}` (an episode that does not converge spends its whole 2000-trial "
+             "budget; the converged column says how many did), the stand regimens `--episodes-stand "
+             f"{args.episodes_stand}`. The paper's rows are 100 episodes (rolling) and 7 runs (stand).")
     L.append("")
     L.append("## The table")
     L.append("")
     L.append("Trials to learn count every executed trial of the episode, demonstrations included "
-             "(an episode that does not converge counts its whole budget). Evaluation: the regimen's "
-             "`evaluation` block (rolling: 50 random conditions over the whole goal mouth and x0 range, "
-             "tolerance 0.4 m; stand: 30 conditions, tolerance 0.1 m), memory frozen; an infeasible kick "
+             "(an episode that does not converge counts its whole budget). Evaluation: each regimen's "
+             f"`evaluation` block ({_evaluation_text()}), memory frozen; an infeasible kick "
              "(miss, never reaching the plane) scores the distance to the farthest goal corner. "
              "Mean ± standard error over episodes.")
     L.append("")
@@ -638,6 +722,10 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
     L += DIFFERENCES
     L.append("")
     L.append("## Why: measured evidence")
+    L.append("")
+    L.append("### The paper's claims, tested by the ablations")
+    L.append("")
+    L += claims_lines(results)
     L.append("")
     L.append("### Which stage spends the trials")
     L.append("")
@@ -679,8 +767,8 @@ DIFFERENCES = [
     "from an A-frame with a cylindrical kicking foot, on the URDF's joint limits (10 rad/s), driven by "
     "computed torque. Its reach sets which goal points can be hit at all: the top corners of the FIFA "
     "goal for balls arriving fast from behind, and the top edge and the very bottom of the stand "
-    "task's goal (a ball whose centre crosses at z < 0.11 m would be under the ground), are at or "
-    "beyond the edge of the parameter box, so the worst-case errors are floored by reach, not by "
+    "task's goal, are at or "
+    "beyond the edge of the parameter box, so some worst-case errors are floored by reach, not by "
     "learning.",
     "* **Parameterisation.** The paper does not give its trajectory parameters in full; ours are "
     "the backend's h: rolling (timing, yaw, loft, speed, duration), stand (yaw, loft, speed, "
@@ -690,40 +778,77 @@ DIFFERENCES = [
     "* **Measurement.** Our stand task's tracker noise is an emulation (jitter and marker swaps); the "
     "paper's was a real motion-capture system. The rolling task is measured noise-free, as the "
     "paper's simulation was.",
-    "* **Evaluation.** The paper does not say how its evaluation conditions were drawn; ours are "
-    "random over the whole goal mouth (margin 0) and the whole x0 range, and a miss scores the "
-    "distance to the farthest goal corner (about 7.6 m for the FIFA goal), so one infeasible kick "
-    "in 50 moves an episode's worst case by metres. The paper's figures would move the same way "
-    "under this metric; with a margin or a reachable-set filter ours would fall.",
+    "* **Evaluation.** The paper does not say how its rolling-task evaluation conditions were drawn; "
+    "ours are random over the whole x0 range and the goal mouth less one ball radius, and a miss "
+    "scores the distance to the farthest goal corner (about 7.6 m for the FIFA goal), so one "
+    "infeasible kick in 50 moves an episode's worst case by metres and its mean by 0.15 m. For the "
+    "stand task the paper kicked at the middle and the four corners of the goal; we report both our "
+    "30 random targets and that 5-point evaluation.",
 ]
 
 IMPROVEMENTS = [
-    "`regimens/paper-4stage-improved.yaml` (rolling):",
+    "Each change was found by a short experiment (4-16 episodes, traces read trial by trial) and is "
+    "shown in this run by a *ladder* row that adds it alone; the rank tests above compare neighbouring "
+    "rows.",
     "",
-    "* the height stage corrects only `loft` and `speed`, the width stage only `yaw`: with all five h "
-    "components free, a 1-D stage regresses five outputs on one coordinate from a handful of "
-    "perturbation demonstrations and learns their accidental correlations (drift in timing and "
-    "duration that ruins the contact); loft and speed together are needed because loft alone "
-    "saturates for high targets;",
-    "* stages 3 and 4 also see x0 (speed, angle): the coupling error of the earlier stages at extreme "
-    "incoming conditions becomes something they learn instead of noise they average over;",
-    "* directed random walk draws are centred `walk_step` = 0.05 (normalised) ahead toward the goal.",
+    "`regimens/paper-4stage-improved.yaml` (rolling, four stages kept):",
     "",
-    "`regimens/stand-kick-noisy-improved.yaml` (stand, tracker noise): demonstrations that vary loft "
-    "with height (the shipped ones all strike at loft 0.55, so the learner can only raise the ball by "
-    "foot speed, which saturates at 8 m/s near z = 0.8 m), and a walk step of 0.05.",
+    "* **each stage corrects only the h components that move its outcome** (`ladder-h`): angle "
+    "[yaw, loft, speed], height [loft, speed], width [yaw]. The sensitivity table above shows why: "
+    "duration moves the crossing by nothing measurable, and a ±1% step of timing moves the height the "
+    "same way in both directions (the nominal timing sits at an extremum), so a local linear fit in "
+    "them is flat and a stage that regresses them on its one goal coordinate learns only the "
+    "accidental correlations of its perturbation demonstrations, and drifts (traces: timing and "
+    "duration wander until the foot no longer meets the ball squarely). Loft alone saturates for "
+    "high targets, hence loft and speed for the height stage;",
+    "* **stages 3 and 4 also see x0 (speed, angle)** (`ladder-h-x0`): the angle stage is learned at "
+    "prowess 1 from a handful of points, so at extreme incoming conditions the 'same outbound velocity' "
+    "is off by metres per second and the paper's stages 3-4, blind to x0, can only average over it "
+    "(the coupling error the paper names, section 4.1). Seen, it is learned;",
+    "* with the coupling learned the paper's reason for loose tolerances is gone: **height 0.2 m, width "
+    "0.3 m** instead of 0.3 and 0.4; stages 1-2 aim at one fixed outbound velocity, so their practice "
+    "targets stay near it (**mu 0.005** instead of 0.02 of the velocity ranges: about 0.1 m/s instead "
+    "of 0.5 m/s, against tolerances of 0.05 and 0.2 m/s); and directed random walk draws are centred "
+    "**0.05 (normalised) ahead toward the goal** (`walk_step`).",
+    "",
+    "`regimens/one-stage-improved.yaml` (rolling, the stretch row): the shipped one-stage ablation "
+    "(`no-decomposition`) already beats four stages on our scene (see the claims above), so the "
+    "stretch row improves it instead: the walk step, a tighter tolerance and more prowess. More "
+    "prowess costs little here (most goals succeed at the first attempt) and spreads the memory "
+    "over more of the 4-D condition space, which is what the worst case needs: the worst kicks "
+    "are extrapolations into corners of (speed, angle, y, z) that no goal visited.",
+    "",
+    "`regimens/stand-kick-noisy-improved.yaml` (stand, tracker noise): **demonstrations that vary loft "
+    "with height** (`ladder-stand-demos`; the shipped ones all strike at loft 0.55, so the learner sees "
+    "no loft variation and can raise the ball only by foot speed, which saturates at 8 m/s near "
+    "z = 0.8 m: the top of the goal was out of reach), **a walk step of 0.05** (`ladder-stand-walk`) "
+    "and **prowess 8** instead of 5.",
+    "",
+    "What was tried and not kept (short experiments, not in this run): prowess 3 for the angle stage "
+    "(its goals then fail at 0.21-0.3 m/s, just over the 0.2 m/s tolerance, because with x0 = [angle] "
+    "the speed it cannot see moves the velocity too; trials doubled); the angle stage seeing (speed, "
+    "angle) with all five h (more failed goals); prowess 7-10 for the height and width stages (trials "
+    "up 50-300%, error down under 0.05 m); goal budget 30 (no gain); wider x0 practice spread in "
+    "stages 3-4 (no gain); for the stand task, restricting h to [yaw, speed] fails outright (see "
+    "*Limitations*) and perturbation demonstrations in loft (random loft-speed combinations) "
+    "mislead the fit.",
 ]
 
 LIMITATIONS = [
-    "* The as-specified rolling regimen and the ablations ran with fewer episodes than the paper's "
-    "100 (see the table's episodes column); their means carry the standard errors shown.",
-    "* The improved regimens were found by short experiments (4-10 episodes each, same seeds as the "
-    "report's first episodes) before this run; they were not tuned on the report's evaluation "
-    "conditions, which use their own seed (`evaluation.seed`).",
-    "* Speed: the physics steps of a trial go almost all to the contact phase; the PyBullet backend "
-    "already rolls the ball in in closed form and integrates the flight after it leaves the foot by RK4 "
-    "(`fast=True`, the default), and tests/test_pybullet.py checks the fast path against the fully "
-    "stepped reference. The wall times above are with that fast path.",
+    "* The rolling ablations and the ladder rows ran with fewer episodes than the paper's 100 (the "
+    "table's episodes column); their means carry the standard errors shown.",
+    "* The improved regimens were chosen by short experiments on the first episodes' seeds (root seed "
+    "0, as in this run) before this run; they were not tuned on the evaluation conditions, which have "
+    "their own seed (`evaluation.seed`), but the first 4-16 episodes of each improved row are the "
+    "same episodes those experiments saw.",
+    "* A stage whose `h:` leaves out components outputs zero for them; for the *first* stage, which "
+    "outputs absolute h, that means loft = 0 and duration = 0, so the stand task's single stage cannot "
+    "be restricted to [yaw, speed] (tried: every episode failed). The first stage should hold the "
+    "components it does not correct at the backend's nominal (reported to the learning layer's owner).",
+    "* Speed: almost all physics steps of a trial are the contact phase; the PyBullet backend already "
+    "rolls the ball in in closed form and integrates the flight after the ball leaves the foot by RK4 "
+    "(`fast=True`, the default; tests/test_pybullet.py checks it against the fully stepped reference). "
+    "The wall times above are with that fast path.",
 ]
 
 
@@ -737,9 +862,10 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--quick", action="store_true",
                     help="smoke run: analytic backend, 2 episodes per regimen, small budgets")
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
-    ap.add_argument("--episodes-rolling", type=int, default=100, help="episodes of the improved rolling regimen")
-    ap.add_argument("--episodes-ablation", type=int, default=10,
-                    help="episodes of the as-specified rolling regimen and its ablations")
+    ap.add_argument("--episodes-rolling", type=int, default=100,
+                    help="episodes of paper-4stage as specified and of the improved rolling regimens")
+    ap.add_argument("--episodes-ablation", type=int, default=20,
+                    help="episodes of the rolling ablations and ladder rows")
     ap.add_argument("--episodes-stand", type=int, default=20, help="episodes of each stand regimen")
     ap.add_argument("--backend", default=None, help="override every regimen's backend (default: their own)")
     ap.add_argument("--only", nargs="*", default=None, help="run only these variants (keys)")

@@ -11,6 +11,7 @@ import importlib.util
 import json
 import math
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _load_paper():
     spec = importlib.util.spec_from_file_location("paper_report", ROOT / "benchmarks" / "paper.py")
     mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod   # dataclasses look their module up while the class is made
     spec.loader.exec_module(mod)
     return mod
 
@@ -66,8 +68,12 @@ def test_table_matches_the_raw_run_files(quick):
     rows = _rows(report)
     for key, cells in rows.items():
         trials, errors, worst, converged = [], [], [], 0
+        by_stage: dict[str, list[int]] = {}
         for ep in sorted((out / key / "episodes").iterdir()):
-            n_lines = sum(1 for line in (ep / "trials.jsonl").read_text().splitlines() if line.strip())
+            records = [json.loads(line) for line in (ep / "trials.jsonl").read_text().splitlines() if line.strip()]
+            n_lines = len(records)
+            for name in dict.fromkeys(r["stage_name"] for r in records):
+                by_stage.setdefault(name, []).append(sum(r["stage_name"] == name for r in records))
             summary = json.loads((ep / "summary.json").read_text())
             assert summary["trials_total"] == n_lines     # every executed trial is logged once
             trials.append(n_lines)
@@ -77,12 +83,14 @@ def test_table_matches_the_raw_run_files(quick):
             errors.append(np.mean(e))
             worst.append(np.max(e))
         assert cells[3] == f"{converged}/2"
-        assert _mean(cells[4]) == pytest.approx(np.mean(trials), rel=2e-3)
-        assert _mean(cells[8]) == pytest.approx(np.mean(errors), rel=1e-2, abs=1e-3)
-        assert _mean(cells[9]) == pytest.approx(np.mean(worst), rel=1e-2, abs=1e-3)
-        # per-stage trials add up to the total
-        per_stage = [float(x) for x in re.findall(r"\w+ (\d+) \(", cells[6])]
-        assert sum(per_stage) == pytest.approx(np.mean(trials), abs=len(per_stage))
+        assert _mean(cells[4]) == pytest.approx(np.mean(trials), abs=0.051)   # one decimal
+        assert _mean(cells[8]) == pytest.approx(np.mean(errors), rel=6e-3)   # 3 significant digits
+        assert _mean(cells[9]) == pytest.approx(np.mean(worst), rel=6e-3)
+        # per-stage trials: the mean over the episodes that reached the stage, from the raw log
+        per_stage = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w+) (\d+) \(", cells[6])}
+        assert set(per_stage) == set(by_stage)
+        for name, counts in by_stage.items():
+            assert per_stage[name] == pytest.approx(np.mean(counts), abs=0.5)
 
 
 def test_results_do_not_depend_on_jobs(quick, tmp_path):
