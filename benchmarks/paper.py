@@ -118,21 +118,29 @@ def train_variant(v: Variant, episodes: int, jobs: int, out: Path, backend: str 
                   extra_sets: tuple[str, ...] = ()) -> tuple[Path, float]:
     """``kickctl train`` one variant into ``out/<key>``; returns the run directory and wall time (s)."""
     run_dir = out / v.key
-    if (run_dir / "summary.json").exists():
-        info = json.loads((run_dir / "run.json").read_text())
-        if info.get("status") == "completed" and int(info.get("episodes", -1)) == episodes:
-            return run_dir, float(info.get("paper_wall_time", math.nan))
-        raise SystemExit(f"{run_dir} exists and is not a finished run of {episodes} episodes; "
-                         f"give another --out")
-    cmd = _kickctl() + ["train", str(ROOT / v.regimen), "--episodes", str(episodes), "--jobs", str(jobs),
-                        "--out", str(out), "--name", v.key, "--no-figures", "--json"]
     sets = list(v.sets) + list(extra_sets)
     if backend is not None:
-        cmd += ["--backend", backend]
         if backend != "pybullet":
             sets.append("backend_options={}")   # tracker_noise is a PyBullet option
         if backend == "analytic":
             sets += list(v.analytic_sets)
+    if run_dir.exists():
+        # reuse a finished run only if it is this very regimen (a report regenerated after a prose edit)
+        from kickctl.regimen import dump_regimen, resolve_regimen
+
+        resolved = resolve_regimen(ROOT / v.regimen, sets + ([f"backend={backend}"] if backend else []))
+        body = lambda t: [x for x in t.splitlines() if not x.startswith("#")]  # noqa: E731
+        info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
+        same = (run_dir / "regimen.yaml").exists() and \
+            body((run_dir / "regimen.yaml").read_text()) == body(dump_regimen(resolved))
+        if info.get("status") == "completed" and int(info.get("episodes", -1)) == episodes and same:
+            return run_dir, float(info.get("paper_train_wall", math.nan))
+        raise SystemExit(f"{run_dir} exists and is not a finished run of this regimen with {episodes} "
+                         f"episodes; remove it or give another --out")
+    cmd = _kickctl() + ["train", str(ROOT / v.regimen), "--episodes", str(episodes), "--jobs", str(jobs),
+                        "--out", str(out), "--name", v.key, "--no-figures", "--json"]
+    if backend is not None:
+        cmd += ["--backend", backend]
     for s in sets:
         cmd += ["--set", s]
     t0 = time.time()
@@ -142,6 +150,9 @@ def train_variant(v: Variant, episodes: int, jobs: int, out: Path, backend: str 
     if proc.returncode not in (0, 1):   # 1: an episode failed; the report shows it
         sys.stderr.write(proc.stderr[-4000:])
         raise SystemExit(f"kickctl train {v.regimen} exited {proc.returncode}")
+    from kickctl.runs import Run
+
+    Run.open(run_dir).update_info(paper_train_wall=wall)   # kept for a regenerated report
     return run_dir, wall
 
 
@@ -204,7 +215,11 @@ def evaluate_variant(run_dir: Path, jobs: int) -> float:
             with ProcessPoolExecutor(len(chunks), mp_context=mp.get_context("spawn")) as pool:
                 list(pool.map(_evaluate_chunk, [(str(run_dir), c) for c in chunks]))
     run.write_summary()
-    return time.time() - t0
+    if not todo:
+        return float(run.info().get("paper_eval_wall", math.nan))
+    wall = time.time() - t0
+    run.update_info(paper_eval_wall=wall)
+    return wall
 
 
 # ---------------------------------------------------------------------------
@@ -269,7 +284,7 @@ def _plt():
 def box_figure(results: list[dict], path: Path, title: str) -> Path:
     """Box plots of trials to learn, evaluation mean error and worst-case error, one box per variant."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
     names = [r["variant"].key for r in results]
     per = [r["stats"]["per_episode"] for r in results]
     for ax, metric, label in ((axes[0], "trials_total", "trials to learn (the budget if not converged)"),
@@ -278,7 +293,10 @@ def box_figure(results: list[dict], path: Path, title: str) -> Path:
         data = [[x[metric] for x in rows if x[metric] is not None] or [math.nan] for rows in per]
         ax.boxplot(data, tick_labels=names)
         ax.set_title(label, fontsize=9)
-        ax.tick_params(axis="x", labelrotation=20, labelsize=7)
+        ax.tick_params(axis="x", labelsize=7)
+        for t in ax.get_xticklabels():
+            t.set_rotation(35)
+            t.set_ha("right")
         task = results[0]["variant"].task
         ref = {"trials_total": PAPER[task]["trials"], "mean_error": PAPER[task]["mean_error"],
                "worst_error": PAPER[task]["worst_error"]}[metric]
@@ -709,6 +727,9 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
                      ("roll_fig1", "Rolling task, improved regimen: Figure-1-style view of the last stage "
                                    "(evaluation targets and where the ball crossed the goal plane)."),
                      ("roll_fig1_spec", "The same for the as-specified regimen."),
+                     ("roll_fig1_one", "The same for the one-stage improved regimen."),
+                     ("roll_fig1_train", "The paper's Figure 1 proper: the last stage's training goals (x) and "
+                                         "the kicks at them (o), episode 0 of the improved four-stage regimen."),
                      ("stand_box", "Stand task: trials and errors per episode."),
                      ("stand_curves", "Stand task: learning curves."),
                      ("stand_fig1", "Stand task with tracker noise, improved regimen: targets and crossings.")):
@@ -915,10 +936,19 @@ def main(argv: list[str] | None = None) -> int:
     if roll:
         figures["roll_box"] = str(box_figure(roll, args.img / "rolling-box.png", "rolling task"))
         figures["roll_curves"] = str(curves_figure(roll, args.img / "rolling-curves.png", "rolling task"))
-        for key, name in (("paper-4stage-improved", "roll_fig1"), ("paper-4stage", "roll_fig1_spec")):
+        for key, name in (("paper-4stage-improved", "roll_fig1"), ("paper-4stage", "roll_fig1_spec"),
+                          ("one-stage-improved", "roll_fig1_one")):
             r = _get(roll, key)
             if r is not None and (p := figure1(r, args.img / f"{key}-goal.png")) is not None:
                 figures[name] = str(p)
+        r = _get(roll, "paper-4stage-improved")
+        if r is not None:
+            # the paper's Figure 1 proper: the last stage's training goals (x) and results (o), episode 0
+            from kickctl.plots import goals_figure
+            from kickctl.runs import Run
+
+            if (p := goals_figure(Run.open(r["run"]), 0, args.img / "paper-4stage-improved-training.png")):
+                figures["roll_fig1_train"] = str(p)
     if stand:
         figures["stand_box"] = str(box_figure(stand, args.img / "stand-box.png", "stand task"))
         figures["stand_curves"] = str(curves_figure(stand, args.img / "stand-curves.png", "stand task"))
