@@ -392,10 +392,20 @@ def _ms_fixed(d: dict | None, decimals: int = 1) -> str:
     return f"{d['mean']:.{decimals}f}{se}"
 
 
+def _med_iqr_int(d: dict | None) -> str:
+    if not d or not d.get("n"):
+        return "-"
+    return f"{d['median']:.0f} [{d['q25']:.0f}, {d['q75']:.0f}]"
+
+
 def _med_iqr(d: dict | None, digits: int = 3) -> str:
     if not d or not d.get("n"):
         return "-"
     return f"{d['median']:.{digits}g} [{d['q25']:.{digits}g}, {d['q75']:.{digits}g}]"
+
+
+def _sig(x: dict) -> str:
+    return "-" if x.get("p") is None else ("yes" if x["p"] < 0.05 else "no")
 
 
 def _p(x: dict) -> str:
@@ -414,7 +424,7 @@ def main_table(results: list[dict]) -> list[str]:
                               if d["n"])
         lines.append(
             f"| `{r['variant'].key}` | {r['variant'].role} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-            f"{_ms_fixed(m['trials_total'])} | {_med_iqr(m['trials_total'], 3)} | {per_stage} | "
+            f"{_ms_fixed(m['trials_total'])} | {_med_iqr_int(m['trials_total'])} | {per_stage} | "
             f"{_ms(m['demonstrations'], 2)} | {_ms(m['mean_error'], 3)} | {_ms(m['worst_error'], 3)} | "
             f"{_ms(m['success_rate'], 2)} | {r['train_wall']:.0f} + {r['eval_wall']:.0f} |")
     return lines
@@ -506,7 +516,8 @@ def tests_lines(results: list[dict]) -> list[str]:
              ("ladder-stand-demos", "stand-kick-noisy-improved", "stand, noisy: prowess 5 vs 8"),
              ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved")]
     lines = ["| comparison | a | b | trials a / b (mean) | converged a / b | p (trials) | "
-             "mean error a / b (m) | p (mean error) |", "|---|---|---|---|---|---|---|---|"]
+             "mean error a / b (m) | p (mean error) | significant at 0.05: trials, error |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for a, b, what in pairs:
         ra, rb = _get(results, a), _get(results, b)
         if ra is None or rb is None:
@@ -517,7 +528,8 @@ def tests_lines(results: list[dict]) -> list[str]:
         lines.append(f"| {what} | `{a}` | `{b}` | {_val(ra, 'trials_total'):.0f} / {_val(rb, 'trials_total'):.0f} | "
                      f"{ra['stats']['converged']}/{ra['stats']['episodes']} / "
                      f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {_p(t)} | "
-                     f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} |")
+                     f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} | "
+                     f"{_sig(t)}, {_sig(e)} |")
     return lines
 
 
@@ -559,8 +571,12 @@ def claims_lines(results: list[dict]) -> list[str]:
     if spec and nr:
         better = (spec["stats"]["converged"] / spec["stats"]["episodes"] > nr["stats"]["converged"] / nr["stats"]["episodes"]
                   or _val(spec, "trials_total") < _val(nr, "trials_total"))
+        zb_better = zb is not None and _val(zb, "trials_total") < _val(spec, "trials_total")
+        verdict = ("does not hold" if not better else
+                   "holds against eta = mu = 0, but zero-beat learning converges in fewer trials than both" if zb_better
+                   else "holds")
         lines.append(
-            f"* *Randomness helps convergence*: **{'holds' if better else 'does not hold'} on our scene**. "
+            f"* *Randomness helps convergence*: **{verdict} on our scene**. "
             f"With eta = mu = 0.02: {conv(spec)}, {_val(spec, 'trials_total'):.0f} trials; with eta = mu = 0: "
             f"{conv(nr)}, {_val(nr, 'trials_total'):.0f} trials (p = {p(spec, nr)})."
             + (f" Zero-beat learning (no practice points at all): {conv(zb)}, {_val(zb, 'trials_total'):.0f} "
@@ -583,7 +599,7 @@ def stage_evidence(results: list[dict]) -> list[str]:
             fg = r["failed_goals"].get(name)
             lc = r["limit_cycles"].get(name)
             lines.append(f"| `{r['variant'].key}` | {name} | {d['mean']:.0f} ({d['median']:.0f}) | "
-                         f"{d['mean'] / tot:.0%} | {_ms(fg, 2)} | {_ms(lc, 2)} |")
+                         f"{d['mean'] / tot:.0%} | {_ms(fg, 3)} | {_ms(lc, 3)} |")
     return lines
 
 
@@ -603,13 +619,13 @@ def kick_bins(results: list[dict]) -> list[str]:
         if task == "rolling":
             ang = np.array([c["x0"][1] for c in kicks])
             spd = np.array([c["x0"][0] for c in kicks])
-            groups = [("angle < -0.26 (from behind)", ang < -0.26), ("|angle| <= 0.26", np.abs(ang) <= 0.26),
+            groups = [("angle < -0.26 (from behind)", ang < -0.26), ("abs(angle) <= 0.26", np.abs(ang) <= 0.26),
                       ("angle > 0.26 (from the goal side)", ang > 0.26), ("speed < 2", spd < 2),
                       ("speed > 3", spd > 3), ("z < 0.5", z < 0.5), ("z > 1.9", z > 1.9),
-                      ("|y| > 3", np.abs(y) > 3)]
+                      ("abs(y) > 3", np.abs(y) > 3)]
         else:
             groups = [("z < 0.15", z < 0.15), ("0.15 <= z <= 0.85", (z >= 0.15) & (z <= 0.85)),
-                      ("z > 0.85", z > 0.85), ("|y| > 0.8", np.abs(y) > 0.8)]
+                      ("z > 0.85", z > 0.85), ("abs(y) > 0.8", np.abs(y) > 0.8)]
         groups = [("all", np.ones(len(kicks), bool))] + groups
         for label, m in groups:
             if m.sum() == 0:
@@ -684,8 +700,12 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
     L = []
     L.append("# Results: the paper's experiments on our simulator")
     L.append("")
-    L.append(f"Generated by `{cmd.strip()}` (started {started}, {total / 60:.1f} min on "
-             f"{os.cpu_count()} cores; backend: {args.backend or 'each regimen’s own (pybullet)'}). "
+    sweep = sum(r["train_wall"] + r["eval_wall"] for r in results)
+    roll_sweep = sum(r["train_wall"] + r["eval_wall"] for r in roll)
+    L.append(f"Generated by `{cmd.strip()}` (report written {started}; backend: "
+             f"{args.backend or 'each regimen’s own, pybullet'}; {os.cpu_count()} cores shared with other "
+             f"work). The sweep's wall time, training and evaluation of every row: {sweep / 60:.1f} min, "
+             f"of which the rolling task {roll_sweep / 60:.1f} min. "
              f"Run directories: `{args.out}` (inspect with `kickctl compare-runs {args.out}/*`). "
              "Every number below comes from that run; nothing is typed in by hand.")
     L.append("")
@@ -720,6 +740,13 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
     L.append("")
     L += tests_lines(results)
     L.append("")
+    n_trials = sum(sum(x["trials_total"] or 0 for x in r["stats"]["per_episode"]) for r in roll)
+    t_train = sum(r["train_wall"] for r in roll)
+    if n_trials and t_train > 0:
+        L.append(f"Speed: the rolling rows executed {n_trials} training trials in {t_train:.0f} s of training "
+                 f"wall time with `--jobs {args.jobs}`, {n_trials / t_train:.0f} trials/s "
+                 f"({1000 * t_train * args.jobs / n_trials:.1f} ms per trial per worker, learning included).")
+        L.append("")
     L.append("## Figures")
     L.append("")
     for key, cap in (("roll_box", "Rolling task: trials to learn and evaluation errors per episode (red: the paper's mean)."),
@@ -772,6 +799,16 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
     L.append("## Limitations of this report")
     L.append("")
     L += LIMITATIONS
+    imp = _get(results, "paper-4stage-improved")
+    if imp and imp["stats"]["episodes"] > 8:
+        rows = imp["stats"]["per_episode"]
+        first = rows[:8]
+        L.append(f"* Small samples mislead: the first 8 episodes of `paper-4stage-improved` (the ones the "
+                 f"experiments saw) took {np.mean([x['trials_total'] for x in first]):.0f} trials on average "
+                 f"with mean error {np.mean([x['mean_error'] for x in first if x['mean_error'] is not None]):.2f} m; "
+                 f"all {len(rows)} took {_val(imp, 'trials_total'):.0f} and {_val(imp, 'mean_error'):.2f} m. "
+                 "The four-stage regimen's trial counts have a long tail (the IQR column), from goals the "
+                 "height and width stages give up at their goal budget.")
     L.append("")
     report.write_text("\n".join(L) + "\n")
 
@@ -809,8 +846,8 @@ DIFFERENCES = [
 
 IMPROVEMENTS = [
     "Each change was found by a short experiment (4-16 episodes, traces read trial by trial) and is "
-    "shown in this run by a *ladder* row that adds it alone; the rank tests above compare neighbouring "
-    "rows.",
+    "shown in this run by a *ladder* row that adds it; the rank-test table above compares neighbouring "
+    "rows and says which changes made a significant difference in this run.",
     "",
     "`regimens/paper-4stage-improved.yaml` (rolling, four stages kept):",
     "",
@@ -819,9 +856,9 @@ IMPROVEMENTS = [
     "duration moves the crossing by nothing measurable, and a ±1% step of timing moves the height the "
     "same way in both directions (the nominal timing sits at an extremum), so a local linear fit in "
     "them is flat and a stage that regresses them on its one goal coordinate learns only the "
-    "accidental correlations of its perturbation demonstrations, and drifts (traces: timing and "
-    "duration wander until the foot no longer meets the ball squarely). Loft alone saturates for "
-    "high targets, hence loft and speed for the height stage;",
+    "accidental correlations of its perturbation demonstrations: unexplained variance in every local "
+    "fit, and predictions that wander. Loft alone saturates for high targets, hence loft and speed "
+    "for the height stage;",
     "* **stages 3 and 4 also see x0 (speed, angle)** (`ladder-h-x0`): the angle stage is learned at "
     "prowess 1 from a handful of points, so at extreme incoming conditions the 'same outbound velocity' "
     "is off by metres per second and the paper's stages 3-4, blind to x0, can only average over it "
