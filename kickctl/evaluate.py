@@ -50,6 +50,10 @@ def evaluate_run(run: Run, regimen, backend, *, conditions: int | None = None, m
                 log(f"episode {i:03d}: no trials logged, not evaluated")
             continue
         model = TrainedModel.from_records(regimen, task, backend.h_space, records)
+        if not model.usable:
+            if log:
+                log(f"episode {i:03d}: no feasible demonstration of the first stage, nothing to kick with; not evaluated")
+            continue
         result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed)
         summary = run.episode_summary(i) or {}
         result = {"episode": i, "evaluated_at": now_iso(), "trials_learned_from": len(records),

@@ -147,14 +147,24 @@ def test_infeasible_kicks_count_as_failures_in_evaluation():
     assert ev["mean_error"] >= np.hypot(1.0, 0.5)
 
 
-def test_demonstration_plan_lists_what_the_episode_sends_first(rolling):
+def test_demonstration_plan_lists_exactly_what_the_episode_sends_first(rolling):
     reg = _paper()
-    seed = np.random.SeedSequence(4)
-    plan = plan_demonstrations(reg, rolling, seed)
+    plan = plan_demonstrations(reg, rolling, np.random.SeedSequence(4))
     _, recs = _run(reg, rolling, 4)
-    first_stage = [p for p in plan if p[0] == 0]
     demos = [r for r in recs if r["kind"] == "demo" and r["stage"] == 0]
-    assert len(first_stage) == len(demos) == len(rolling.demonstrations())
-    for (stage, x0, h), r in zip(first_stage, demos):
-        assert x0.tolist() == r["x0"] and h.tolist() == r["h"]
-    assert {p[0] for p in plan} == {0, 1, 2, 3}
+    assert [p[0] for p in plan] == [0] * len(demos) and len(demos) == len(rolling.demonstrations())
+    assert [(x0.tolist(), h.tolist()) for _, x0, h in plan] == [(r["x0"], r["h"]) for r in demos]
+    assert recs[: len(demos)] == demos  # and they are the first trials
+
+
+def test_an_episode_without_a_feasible_first_demonstration_ends_cleanly():
+    class Misses(AnalyticBackend):
+        def trial(self, x0, h, rng=None, *, record=False):
+            return TrialOutcome(feasible=False, reason="missed")
+
+    reg = _paper()
+    res, recs = _run(reg, Misses(ROLLING), 0)
+    assert res.status == "not_converged" and not res.converged
+    assert [s["name"] for s in res.stages] == ["speed"]
+    assert "no feasible demonstration" in res.stages[0]["reason"]
+    assert all(r["kind"] == "demo" for r in recs) and not res.model.usable

@@ -54,17 +54,45 @@ def test_zero_beat_reports_a_limit_cycle_instead_of_repeating_for_ever():
     assert all(len(v) == 1 and not v[0]["feasible"] for v in per_goal.values())
 
 
-@pytest.mark.parametrize("strategy", ["zero-beat", "stochastic", "directed-random"])
-def test_each_loop_reaches_a_reachable_goal_on_the_analytic_backend(strategy):
+PHASES = {"zero-beat": {None}, "stochastic": {"practice", "demonstrate"}, "directed-random": {"walk", "attempt"}}
+
+
+GOAL = {"y": -0.4, "z": 0.3}  # low and to the right: outside what either set of demonstrations spans
+BACKEND_DEMOS = {"source": "backend"}  # four kicks around the goal centre
+PERTURBED = {"perturb": 5, "scale": 0.01}  # the nominal kick and four small perturbations
+
+
+@pytest.mark.parametrize("strategy,demos", [("zero-beat", PERTURBED), ("stochastic", BACKEND_DEMOS),
+                                            ("directed-random", BACKEND_DEMOS)])
+def test_each_loop_reaches_a_reachable_goal_on_the_analytic_backend(strategy, demos):
+    # The first attempt misses the 1 cm tolerance, so the loop must practise to get there.
     b = AnalyticBackend(STAND)
-    reg = _stand_regimen(strategy, {"y": 0.5, "z": 0.7}, tolerance=0.02)
+    reg = _stand_regimen(strategy, GOAL, tolerance=0.01, demonstrations=demos)
     for seed in range(3):
         recs = []
         res = train_episode(reg, b, np.random.SeedSequence(seed), on_trial=recs.append)
         assert res.converged, (strategy, seed, res.stages)
+        assert any(r["kind"] == "practice" for r in recs), "the loop never ran"
+        phases = {(r["walk"] or {}).get("phase") for r in recs if r["kind"] != "demo"}
+        assert phases <= PHASES[strategy] | {None}, phases
         last = recs[-1]
-        assert last["success"] and last["error"] < 0.02
-        assert last["xf_target"][3:] == [0.5, 0.7]
+        assert last["success"] and last["error"] < 0.01 and last["xf_target"][3:] == [GOAL["y"], GOAL["z"]]
+
+
+def test_randomness_reaches_a_goal_that_zero_beat_stalls_at():
+    # Same goal and demonstrations for the three loops: zero-beat practises at the goal and
+    # stops with a reported reason (budget or limit cycle); drawing around the goal
+    # (stochastic) or walking toward it (directed random) gets there, every seed.
+    b = AnalyticBackend(STAND)
+    for seed in range(3):
+        zb = train_episode(_stand_regimen("zero-beat", GOAL, tolerance=0.01, demonstrations=BACKEND_DEMOS,
+                                          stage_budget=200), b, np.random.SeedSequence(seed))
+        assert not zb.converged and zb.stages[0]["reason"].startswith("stage budget")
+        assert zb.stages[0]["goals_failed"] + zb.stages[0]["limit_cycles"] >= 1
+        for strategy in ("stochastic", "directed-random"):
+            res = train_episode(_stand_regimen(strategy, GOAL, tolerance=0.01, demonstrations=BACKEND_DEMOS),
+                                b, np.random.SeedSequence(seed))
+            assert res.converged and res.trials_total < zb.trials_total
 
 
 @pytest.mark.parametrize("walk_step", [0.0, 0.05])

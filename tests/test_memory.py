@@ -46,7 +46,8 @@ def test_exact_repeats_are_not_stored_twice():
     assert mem.add([0.5], [1.0]) == 0
     assert mem.add([0.5], [1.0]) == 0  # same u, same h: no information
     assert mem.add([0.5], [2.0]) == 1  # same u, another h: a real experience
-    assert len(mem) == 2 and mem.duplicates == 1
+    assert mem.add([0.5], [2.0]) == 1  # ... and its repeat, though another row shares u
+    assert len(mem) == 2 and mem.duplicates == 2
 
 
 def test_bad_experiences_and_empty_memory_are_rejected():

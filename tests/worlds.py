@@ -8,8 +8,8 @@ attempt once the memory spans the outcome space (the tricube kernel gives the
 k-th neighbour almost no weight, so 6 demonstrations make 5 usable points: more
 than the 3 terms of an affine fit, as leave-one-out needs).
 
-``FencedWorld``: the same map, but the foot misses the ball when h leaves a
-box, so a goal that needs h outside it cannot be reached, and since misses are
+``LinearWorld(fence=f)``: the same map, but the foot misses the ball when h
+leaves the box ``|h_i| <= f``, so a goal that needs h outside it cannot be reached, and since misses are
 not stored, zero-beat predicts the same h again (a limit cycle).
 """
 

@@ -105,23 +105,19 @@ def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: P
 
 
 def plan_demonstrations(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence):
-    """Every (stage index, x0, absolute h) the episode's demonstrations would send.
+    """Every (stage index, x0, absolute h) of the first stage's demonstrations, exactly as the
+    episode will send them first.
 
-    Absolute h of a later stage's demonstration is its correction on top of the
-    nominal kick (the earlier stages are not learned yet when planning), so this
-    is what a dry run can check against a safety envelope.
+    A later stage's demonstrations are corrections on top of the stages learned
+    before it, and their conditions are drawn after those stages' practice, so
+    they cannot be known before the episode runs; a backend with a safety
+    envelope checks them when they are sent, like every other trial.
     """
     task = get_task(regimen.task)
-    h_space = backend.h_space
     plans = make_plans(regimen, task)
     learn_ss, _ = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
     rng = np.random.default_rng(learn_ss)
-    out = []
-    nominal = np.array(h_space.nominal, float)
-    for plan in plans:
-        for x0, _xf, h, _note in _stage_demos(regimen, plan, backend, h_space, rng):
-            out.append((plan.index, x0, h if plan.index == 0 else nominal + h))
-    return out
+    return [(0, x0, h) for x0, _xf, h, _note in _stage_demos(regimen, plans[0], backend, backend.h_space, rng)]
 
 
 # ---------------------------------------------------------------------------
@@ -159,6 +155,11 @@ class TrainedModel:
             model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
                               kind=rec["kind"], stage=i, x0=_array(rec["x0"]), xf=_array(rec["xf"]))
         return model
+
+    @property
+    def usable(self) -> bool:
+        """Whether the model can kick: its first stage (absolute trajectories) has experiences."""
+        return len(self.stack.memories[0]) > 0
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
         """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
@@ -387,7 +388,9 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
             stages.append(info)
             if info["status"] != "learned":
                 status = "not_converged"
-                if ep.n >= regimen.budget:
+                # Out of budget, or the first stage has nothing to give the later ones their
+                # absolute base (no feasible demonstration): the episode ends here.
+                if ep.n >= regimen.budget or len(ep.stack.memories[0]) == 0:
                     break
     except _Interrupted:
         status = "interrupted"

@@ -61,6 +61,7 @@ class Memory:
         self._H = np.empty((0, self.h_dim))
         self._stale = False
         self.duplicates = 0
+        self._rows: dict[tuple[bytes, bytes], int] = {}
         self.index = GrowingIndex(self.dim)
 
     @property
@@ -86,15 +87,15 @@ class Memory:
                              f"the memory holds u of length {self.dim} and h of length {self.h_dim}")
         if not (np.all(np.isfinite(u)) and np.all(np.isfinite(h))):
             raise ValueError("experiences must be finite (infeasible trials are not stored)")
-        if len(self._u):
-            dist, rows = self.index.query(u / self.scale, 1)
-            if dist[0] == 0.0 and np.array_equal(self._h[rows[0]], h):
-                # An exact repeat (a deterministic world gives the same outcome for the
-                # same h) carries no information; stored twice it would give
-                # leave-one-out residuals of zero and pull PRESS toward a
-                # neighbourhood of copies, freezing the prediction.
-                self.duplicates += 1
-                return int(rows[0])
+        key = (u.tobytes(), h.tobytes())
+        if key in self._rows:
+            # An exact repeat (a deterministic world gives the same outcome for the
+            # same h) carries no information; stored twice it would give
+            # leave-one-out residuals of zero and pull PRESS toward a
+            # neighbourhood of copies, freezing the prediction.
+            self.duplicates += 1
+            return self._rows[key]
+        self._rows[key] = len(self._u)
         self._u.append(u)
         self._h.append(h)
         self._meta.append(Experience(trial, kind, stage,
