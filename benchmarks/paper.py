@@ -691,6 +691,55 @@ def _evaluation_text() -> str:
     return "; ".join(parts)
 
 
+def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
+    """Where one training episode's time goes: cProfile of paper-4stage (as specified) for ``trials``
+    trials, split into physics steps, the rest of the contact phase, the flight and the learner."""
+    import cProfile
+    import pstats
+
+    from kickctl.backends import make_backend
+    from kickctl.learning.episode import train_episode
+    from kickctl.regimen import load_regimen
+
+    reg = load_regimen(ROOT / "regimens/paper-4stage.yaml", [f"budget={trials}"])
+    be = make_backend(backend_name or reg.backend, reg.task)
+    try:
+        prof = cProfile.Profile()
+        prof.enable()
+        res = train_episode(reg, be, np.random.SeedSequence(reg.seed).spawn(1)[0])
+        prof.disable()
+    finally:
+        be.close()
+    st = pstats.Stats(prof).stats   # {(file, line, name): (cc, nc, tottime, cumtime, callers)}
+
+    def cum(name: str, file_part: str = "") -> tuple[float, int]:
+        hits = [(v[3], v[1]) for k, v in st.items() if k[2] == name and file_part in k[0]]
+        return (sum(h[0] for h in hits), sum(h[1] for h in hits)) if hits else (0.0, 0)
+
+    total = cum("train_episode", "episode.py")[0]
+    trial = cum("trial", "backend.py")[0] or cum("trial", "analytic.py")[0]
+    step, n_steps = cum("<built-in method pybullet.stepSimulation>")
+    flight = cum("fly_bounce_roll", "flight.py")[0]
+    execute = cum("_execute", "backend.py")[0]
+    learner = cum("predict", "memory.py")[0]
+    n = res.trials_total
+    if total <= 0 or n == 0:
+        return []
+    rows = [("the whole episode", total), ("backend trials", trial),
+            ("  physics steps (stepSimulation)", step),
+            ("  contact phase, Python around the steps (torque control, state reads)", max(execute - step - flight, 0.0)
+             if execute else 0.0),
+            ("  flight after the ball leaves the foot (RK4, flight.fly_bounce_roll)", flight),
+            ("learner (memory.predict: neighbours, PRESS, local fits)", learner)]
+    lines = [f"cProfile of one as-specified `paper-4stage` episode of {n} trials on the {be.name} backend "
+             f"(profiling slows Python code more than C code, so read shares, not absolute times); "
+             f"{n_steps / n:.0f} physics steps per trial:", "",
+             "| where | ms per trial | share of the episode |", "|---|---|---|"]
+    for label, t in rows:
+        lines.append(f"| {label} | {1000 * t / n:.2f} | {t / total:.0%} |")
+    return lines
+
+
 def write_report(results: list[dict], args, figures: dict[str, str], started: str, total: float,
                  report: Path, sens: list[str]) -> None:
     rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
@@ -906,7 +955,11 @@ LIMITATIONS = [
     "* Speed: almost all physics steps of a trial are the contact phase; the PyBullet backend already "
     "rolls the ball in in closed form and integrates the flight after the ball leaves the foot by RK4 "
     "(`fast=True`, the default; tests/test_pybullet.py checks it against the fully stepped reference). "
-    "The wall times above are with that fast path.",
+    "The wall times above are with that fast path. The profile table (*Where a trial's time goes*) "
+    "shows what is left: Bullet's own stepping is a small share; the Python around each contact step "
+    "(computed-torque control: joint-state reads and inverse dynamics every step), the Python RK4 "
+    "flight and the learner's local fits are the rest. The rolling sweep's wall time is dominated by "
+    "`paper-4stage` as specified, whose non-converging episodes each spend the full 2000-trial budget.",
 ]
 
 
@@ -993,6 +1046,11 @@ def main(argv: list[str] | None = None) -> int:
         if r is not None and (p := figure1(r, args.img / "stand-kick-noisy-improved-goal.png")) is not None:
             figures["stand_fig1"] = str(p)
     sens = sensitivity(args.backend) if roll else []
+    try:
+        prof = profile_lines(args.backend, 120 if args.quick else 400) if roll else []
+    except Exception as e:  # a profile is never worth losing the report over
+        prof = [f"(profile failed: {type(e).__name__}: {e})"]
+    sens = sens + ([""] + ["### Where a trial's time goes", ""] + prof if prof else [])
     write_report(results, args, figures, started, time.time() - t0, args.report, sens)
     print(f"[{time.time() - t0:6.0f}s] wrote {args.report}", file=sys.stderr)
     return 0
