@@ -372,7 +372,9 @@ def train(
             if regimen is not None:
                 raise CliError("give a REGIMEN or --resume RUN, not both")
             # --bridge is only where to reach the cell (it may have moved); it changes no result
-            clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name), ("--set", set_)) if v]
+            clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name)) if v is not None]
+            if set_:
+                clash.append("--set")
             if episodes != 1:
                 clash.append("--episodes")
             if clash:
@@ -381,6 +383,9 @@ def train(
             status = run.status()
             if status == "running":
                 raise CliError(f"run {run.path} is still running (process {run.lock_owner()[0]})")
+            if status == "completed" and not dry_run:
+                _out(f"run {run.path} is already completed; nothing to resume")
+                raise typer.Exit(EXIT_OK)
             resolved = resolve_regimen(run.regimen_yaml)
             info = run.info()
             entropy = int(info["seed_entropy"])
@@ -408,9 +413,6 @@ def train(
                 code = _dry_run(reg, be, seeds, json_out)
                 raise typer.Exit(code)
             if resume is not None:
-                if status == "completed":
-                    _out(f"run {run.path} is already completed; nothing to resume")
-                    raise typer.Exit(EXIT_OK)
                 run.acquire()
                 prev = info.get("resumed", [])
                 run.update_info(status="running", end=None, pid=os.getpid(),

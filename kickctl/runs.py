@@ -99,30 +99,31 @@ def read_json(path: Path | str) -> Any:
 
 # -- trial logs --------------------------------------------------------------------
 
-def _scan(path: Path) -> tuple[list[dict], int]:
-    """Records of a trials.jsonl and the byte length of its complete, valid prefix."""
+def _scan(path: Path) -> tuple[list[dict], int, bool]:
+    """Records of a trials.jsonl, the byte length of its complete, valid prefix, and
+    whether what follows the prefix is damage (an invalid complete line) rather than
+    the torn last line a writer killed mid-line leaves."""
     records: list[dict] = []
     good = 0
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        return records, 0
+        return records, 0, False
     pos = 0
     while pos < len(data):
         nl = data.find(b"\n", pos)
         if nl < 0:
             break  # a last line without its newline: the writer died mid-line
-        line = data[pos:nl]
         try:
-            rec = json.loads(line)
+            rec = json.loads(data[pos:nl])
         except json.JSONDecodeError:
-            break
+            return records, good, True
         if not isinstance(rec, dict):
-            break
+            return records, good, True
         records.append(rec)
         pos = nl + 1
         good = pos
-    return records, good
+    return records, good, False
 
 
 def read_trials(path: Path | str) -> list[dict]:
@@ -133,14 +134,20 @@ def read_trials(path: Path | str) -> list[dict]:
 class TrialLog:
     """An append-only ``trials.jsonl``: each record is written, flushed and fsynced.
 
-    Opening an existing log cuts away a truncated last line, so appending
-    continues on a clean line boundary.
+    Opening an existing log cuts away a truncated last line (what a writer killed
+    mid-line leaves), so appending continues on a clean line boundary; a log with an
+    invalid complete line is damage, and opening it raises :class:`RunError`
+    without touching it.
     """
 
     def __init__(self, path: Path | str, *, fsync: bool = True):
         self.path = Path(path)
         self.fsync = fsync
-        records, good = _scan(self.path)
+        records, good, damaged = _scan(self.path)
+        if damaged:
+            line = len(records) + 1
+            raise RunError(f"{self.path}:{line}: not a JSON trial record; the log is damaged, not just cut "
+                           "short, so it is left as it is (repair or move it by hand)")
         self.existing = records
         if self.path.exists() and self.path.stat().st_size != good:
             with open(self.path, "r+b") as f:

@@ -260,6 +260,10 @@ def test_resume_refuses_changes(tmp_path):
     assert res.exit_code == 0
     res = cli("train", "--resume", tmp_path / "r", "--set", "budget=5")
     assert res.exit_code == 2 and "--set cannot change a run being resumed" in res.stderr
+    res = cli("train", "--resume", tmp_path / "r", "--seed", "0")  # 0 is a seed too
+    assert res.exit_code == 2 and "--seed cannot change a run being resumed" in res.stderr
+    res = cli("train", "--resume", tmp_path / "r")
+    assert res.exit_code == 0 and "already completed" in res.stdout
 
 
 # -- replay --------------------------------------------------------------------------------------

@@ -159,3 +159,17 @@ def test_rank_test_exact_small_samples():
     # interleaved 1,4 | 2,3: U = 2 of 4, the middle of the distribution, p = 1
     assert rank_test([1, 4], [2, 3])["p"] == pytest.approx(1.0)
     assert rank_test([], [1, 2])["p"] is None
+
+
+def test_a_damaged_log_is_refused_and_left_as_it_is(tmp_path):
+    p = tmp_path / "trials.jsonl"
+    text = '{"trial": 0}\nnot json\n{"trial": 2}\n'
+    p.write_text(text)
+    with pytest.raises(RunError, match="trials.jsonl:2: not a JSON trial record"):
+        TrialLog(p)
+    assert p.read_text() == text  # the valid record after the damage is still there
+    p.write_text('{"trial": 0}\n{"tri')  # a torn last line: cut away, appending goes on
+    with TrialLog(p) as log:
+        assert log.existing == [{"trial": 0}]
+        log.append({"trial": 1})
+    assert p.read_text() == '{"trial": 0}\n{"trial":1}\n'
