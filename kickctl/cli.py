@@ -633,9 +633,10 @@ def validate(
 
 
 def _compact(outcome) -> dict:
-    rec = jsonable(outcome.to_record())
-    rec["info"] = {k: v for k, v in rec.get("info", {}).items() if not isinstance(v, list) or len(v) <= 16}
-    return json.loads(json.dumps(rec))
+    """The outcome exactly as the trial log records it (after a JSON round trip)."""
+    from kickctl.learning.episode import compact_outcome
+
+    return json.loads(json.dumps(jsonable(compact_outcome(outcome))))
 
 
 def _differences(a, b, path: str = "") -> list[str]:

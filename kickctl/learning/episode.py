@@ -32,7 +32,7 @@ from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, ma
 from kickctl.regimen import BackendDemos, ExplicitDemo, PerturbDemos, Regimen
 from kickctl.tasks import Task, get_task
 
-__all__ = ["train_episode", "EpisodeResult", "TrainedModel", "evaluate_model",
+__all__ = ["compact_outcome", "train_episode", "EpisodeResult", "TrainedModel", "evaluate_model",
            "plan_demonstrations", "ResumeMismatch", "evaluation_conditions"]
 
 
@@ -48,7 +48,7 @@ def _array(values) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in values], dtype=float)
 
 
-def _compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
+def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
     """The outcome as a record, without large arrays (trajectories stay out of the log)."""
     rec = outcome.to_record()
     rec["info"] = {k: v for k, v in rec["info"].items()
@@ -295,7 +295,7 @@ class _Episode:
             "x0": _floats(x0), "xf_target": _floats(xf), "h": _floats(h), "h_stage": _floats(h_stage),
             "xf": _floats(xf_got), "error": error if scored else None, "success": bool(success),
             "feasible": feasible, "reason": outcome.reason if not feasible else None,
-            "walk": walk, "noise_seed": noise_seed, "outcome": _compact_outcome(outcome),
+            "walk": walk, "noise_seed": noise_seed, "outcome": compact_outcome(outcome),
         }
         replayed = self.n < len(self.replay)
         self.n += 1
@@ -419,8 +419,8 @@ def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: floa
     component). ``points``: the given (y, z), each with drawn x0.
     """
     rng = np.random.default_rng(seed)
-    ylo, yhi = -task.goal.width / 2 + margin, task.goal.width / 2 - margin
-    zlo, zhi = margin, task.goal.height - margin
+    (ylo, yhi), (zlo, zhi) = task.goal.y_range, task.goal.z_range
+    ylo, yhi, zlo, zhi = ylo + margin, yhi - margin, zlo + margin, zhi - margin
     x0lo = np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])
     if mode == "points":
         goals = np.asarray(points, float).reshape(-1, 2)
@@ -461,18 +461,19 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     kicks = []
     for i, (x0, goal) in enumerate(evaluation_conditions(task, n, mode, seed, ev.margin, ev.points)):
         target = {"y": float(goal[0]), "z": float(goal[1])}
+        xf_target = model.full_target(target)
         h = model.predict(x0, target)
         noise_seed = [int(seed), i]
         out = backend.trial(x0, h, np.random.default_rng(noise_seed))
         crossing = out.xf[[iy, iz]]
         feasible = bool(out.feasible) and bool(np.all(np.isfinite(crossing)))
         if feasible:
-            err = float(np.hypot(*(crossing - goal)))
+            err = task.goal_error(out.xf, xf_target)
         else:
             corners = np.array([(sy * task.goal.width / 2, z) for sy in (-1, 1) for z in (0, task.goal.height)])
             err = float(np.max(np.hypot(corners[:, 0] - goal[0], corners[:, 1] - goal[1])))
         rec = {"condition": i, "kind": "eval", "x0": _floats(x0), "target": _floats(goal),
-               "xf_target": _floats(model.full_target(target)), "h": _floats(h),
+               "xf_target": _floats(xf_target), "h": _floats(h),
                "xf": _floats(out.xf), "crossing": _floats(crossing), "error": err, "feasible": feasible,
                "reason": out.reason if not feasible else None, "in_goal": bool(out.in_goal),
                "success": bool(feasible and err < tol), "noise_seed": noise_seed}
