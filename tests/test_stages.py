@@ -103,3 +103,19 @@ def test_a_stage_corrects_only_the_h_components_it_names():
     bad = reg.model_copy(update={"stages": (spec.model_copy(update={"h": ("lofty",)}),)})
     with pytest.raises(ValueError, match="lofty"):
         StageStack(make_plans(bad, ROLLING), H4)
+
+
+def test_a_first_stage_that_learns_some_components_keeps_the_others_nominal():
+    reg = _paper()
+    spec = reg.stages[0].model_copy(update={"h": ("speed", "yaw")})
+    reg = reg.model_copy(update={"stages": (spec,)})
+    space = ParameterSpace(H4.components, (0.1, 0.2, 0.3, 0.4))
+    stack = StageStack(make_plans(reg, ROLLING), space)
+    plan = stack.plans[0]
+    bind_demonstrated(stack.plans, np.array([[16.0, 0.0, 5.0, 0.0, 1.2]]))
+    rng = np.random.default_rng(2)
+    for _ in range(8):
+        x0, xf = plan.draw_goal(rng)
+        stack.store(0, plan.input_of(x0, xf + rng.normal(0, 0.1, 5)), rng.normal(size=4))
+    out, _ = stack.stage_output(0, x0, xf)
+    assert out[0] == 0.1 and out[3] == 0.4 and out[1] != 0.2 and out[2] != 0.3

@@ -189,7 +189,8 @@ class StageStack:
 
     A stage corrects only the h components its spec names (``StageSpec.h``, all
     by default): its memory stores, and its learner predicts, just those; the
-    others of its correction are zero. This is the output-side counterpart of
+    others of its correction are zero (for the first stage, whose output is
+    absolute, the others are the backend's nominal kick). This is the output-side counterpart of
     the input projection.
     """
 
@@ -214,7 +215,8 @@ class StageStack:
     def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
         """Stage ``i``'s prediction (full length) for desired conditions; zero while its memory is empty."""
         mem, plan = self.memories[i], self.plans[i]
-        out = np.zeros(self.h_dim)
+        # the first stage gives absolute h: the components it does not learn stay at the nominal kick
+        out = np.array(self.h_space.nominal, float) if i == 0 else np.zeros(self.h_dim)
         if len(mem) == 0:
             if i == 0:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
