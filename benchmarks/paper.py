@@ -74,13 +74,25 @@ VARIANTS = (
             sets=("stages.1.h=[yaw,loft,speed]", "stages.2.h=[loft,speed]", "stages.3.h=[yaw]",
                   "stages.2.x0=[speed,angle]", "stages.3.x0=[speed,angle]"),
             analytic_sets=("stages.1.h=[yaw,loft,swing_speed]", "stages.2.h=[loft,swing_speed]")),
+    Variant("ladder-4-walk", "regimens/paper-4stage-improved.yaml", "rolling", "ladder", "ablation",
+            "ladder-h-x0 with walk step, mu 0.005 and tolerances 0.2 / 0.3 m (improved without spread goals "
+            "and min_neighbors)",
+            sets=tuple(f"stages.{i}.goal_sampling=uniform" for i in range(4)) + ("learner.min_neighbors=null",),
+            analytic_sets=("stages.1.h=[yaw,loft,swing_speed]", "stages.2.h=[loft,swing_speed]")),
     Variant("paper-4stage-improved", "regimens/paper-4stage-improved.yaml", "rolling", "improved", "rolling",
-            "stages correct the h components that move their outcome; later stages see x0; walk step",
+            "stages correct the h components that move their outcome; later stages see x0; walk step; "
+            "spread goals; fits of >= 10 neighbours",
             analytic_sets=("stages.1.h=[yaw,loft,swing_speed]", "stages.2.h=[loft,swing_speed]")),
     Variant("no-decomposition", "regimens/no-decomposition.yaml", "rolling", "ablation", "ablation",
             "one 4-D stage"),
+    Variant("ladder-one-walk", "regimens/one-stage-improved.yaml", "rolling", "ladder", "ablation",
+            "no-decomposition with walk step, tolerance 0.3 m and prowess 10 only",
+            sets=("stages.0.goal_sampling=uniform", "learner.min_neighbors=null")),
+    Variant("ladder-one-spread", "regimens/one-stage-improved.yaml", "rolling", "ladder", "ablation",
+            "ladder-one-walk with spread goals", sets=("learner.min_neighbors=null",)),
     Variant("one-stage-improved", "regimens/one-stage-improved.yaml", "rolling", "improved", "rolling",
-            "no-decomposition with a walk step and more prowess (the stretch row)"),
+            "no-decomposition with a walk step, more prowess, spread goals and fits of >= 10 neighbours "
+            "(the stretch row)"),
     Variant("zero-beat", "regimens/zero-beat.yaml", "rolling", "ablation", "ablation",
             "zero-beat learning in every stage"),
     Variant("no-randomness", "regimens/no-randomness.yaml", "rolling", "ablation", "ablation",
@@ -507,7 +519,11 @@ def tests_lines(results: list[dict]) -> list[str]:
              ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
              ("paper-4stage", "ladder-h", "all h vs each stage's own h"),
              ("ladder-h", "ladder-h-x0", "stages 3-4 blind to x0 vs seeing it"),
-             ("ladder-h-x0", "paper-4stage-improved", "ladder-h-x0 vs improved (walk step, mu, tolerances)"),
+             ("ladder-h-x0", "ladder-4-walk", "ladder-h-x0 vs walk step, mu, tolerances"),
+             ("ladder-4-walk", "paper-4stage-improved", "four stages: uniform vs spread goals + >= 10 neighbours"),
+             ("no-decomposition", "ladder-one-walk", "one stage: walk step, tolerance, prowess 10"),
+             ("ladder-one-walk", "ladder-one-spread", "one stage: spread goals"),
+             ("ladder-one-spread", "one-stage-improved", "one stage: fits of >= 10 neighbours"),
              ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
              ("no-decomposition", "one-stage-improved", "one stage: as shipped vs improved"),
              ("stand-kick", "stand-kick-noisy", "stand: tracker noise off vs on"),
@@ -916,14 +932,24 @@ IMPROVEMENTS = [
     "0.3 m** instead of 0.3 and 0.4; stages 1-2 aim at one fixed outbound velocity, so their practice "
     "targets stay near it (**mu 0.005** instead of 0.02 of the velocity ranges: about 0.1 m/s instead "
     "of 0.5 m/s, against tolerances of 0.05 and 0.2 m/s); and directed random walk draws are centred "
-    "**0.05 (normalised) ahead toward the goal** (`walk_step`).",
+    "**0.05 (normalised) ahead toward the goal** (`walk_step`) — together `ladder-4-walk`;",
+    "* **goals drawn `spread`** (of 8 uniform candidates, the one farthest from every stored "
+    "experience) **and local fits of at least 10 neighbours** (`learner.min_neighbors: 10`): the "
+    "largest evaluation errors were single wild kicks, and tracing them showed a stage's PRESS choosing "
+    "a 6-point neighbourhood in a 3-D or 4-D input (the smallest it may) whose slope extrapolates far "
+    "outside the data; prowess shown at uniform goals leaves corners of the condition space unvisited. "
+    "Spread goals put the prowess trials where the memory is thinnest, and the neighbour floor keeps a "
+    "fit from trusting a slope that a few points happen to agree on. Found by the lead after the first "
+    "full run of this report, from 12-24-episode experiments (not the seeds' first 8 alone).",
     "",
     "`regimens/one-stage-improved.yaml` (rolling, the stretch row): the shipped one-stage ablation "
     "(`no-decomposition`) already beats four stages on our scene (see the claims above), so the "
     "stretch row improves it instead: the walk step, a tighter tolerance and more prowess. More "
     "prowess costs little here (most goals succeed at the first attempt) and spreads the memory "
     "over more of the 4-D condition space, which is what the worst case needs: the worst kicks "
-    "are extrapolations into corners of (speed, angle, y, z) that no goal visited.",
+    "are extrapolations into corners of (speed, angle, y, z) that no goal visited. Spread goals and "
+    "fits of at least 10 neighbours, as for the four stages, do the rest (`ladder-one-walk`, "
+    "`ladder-one-spread`, then `one-stage-improved`).",
     "",
     "`regimens/stand-kick-noisy-improved.yaml` (stand, tracker noise): **demonstrations that vary loft "
     "with height** (`ladder-stand-demos`; the shipped ones all strike at loft 0.55, so the learner sees "

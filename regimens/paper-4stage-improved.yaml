@@ -15,11 +15,15 @@
 # * stages 1-2 aim at one fixed outbound velocity, so their practice targets
 #   stay near it (mu 0.005 instead of 0.02 of the velocity ranges, i.e. about
 #   0.1 m/s instead of 0.5 m/s, against tolerances of 0.05 and 0.2 m/s);
-# * directed random walk draws centred 0.05 (normalised) ahead toward the goal.
+# * directed random walk draws centred 0.05 (normalised) ahead toward the goal;
+# * goals drawn 'spread' (of 8 uniform candidates, the one farthest from every
+#   stored experience) and local fits of at least 10 neighbours (PRESS alone
+#   picks 6-point neighbourhoods in 3-D inputs by chance and extrapolates wildly).
 extends: paper-4stage.yaml
-description: paper-4stage with stages that correct only the h components that move their outcome, see x0 in stages 3-4, practise near the fixed velocity in stages 1-2, and walk ahead.
+description: paper-4stage with stages that correct only the h components that move their outcome, see x0 in stages 3-4, practise near the fixed velocity in stages 1-2, walk ahead, spread their goals and fit at least 10 neighbours.
+learner: {min_neighbors: 10}
 stages:
-  0: {walk_step: 0.05, mu: 0.005}
-  1: {h: [yaw, loft, speed], walk_step: 0.05, mu: 0.005}
-  2: {x0: [speed, angle], h: [loft, speed], tolerance: 0.2, walk_step: 0.05}
-  3: {x0: [speed, angle], h: [yaw], tolerance: 0.3, walk_step: 0.05}
+  0: {walk_step: 0.05, mu: 0.005, goal_sampling: spread}
+  1: {h: [yaw, loft, speed], walk_step: 0.05, mu: 0.005, goal_sampling: spread}
+  2: {x0: [speed, angle], h: [loft, speed], tolerance: 0.2, walk_step: 0.05, goal_sampling: spread}
+  3: {x0: [speed, angle], h: [yaw], tolerance: 0.3, walk_step: 0.05, goal_sampling: spread}

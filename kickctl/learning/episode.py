@@ -36,6 +36,10 @@ __all__ = ["compact_outcome", "train_episode", "EpisodeResult", "TrainedModel", 
            "plan_demonstrations", "ResumeMismatch", "evaluation_conditions"]
 
 
+#: candidates drawn per goal by ``goal_sampling: spread``
+SPREAD_CANDIDATES = 8
+
+
 class ResumeMismatch(RuntimeError):
     """A logged trial is not the one the re-derived episode would run."""
 
@@ -309,6 +313,15 @@ class _Episode:
                            "success": success, "replayed": replayed})
         return TrialResult(feasible, error, success, u, h_stage)
 
+    def draw_goal(self, plan: StagePlan) -> tuple[np.ndarray, np.ndarray]:
+        """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
+        if plan.spec.goal_sampling == "uniform":
+            return plan.draw_goal(self.rng)
+        mem = self.stack.memories[plan.index]
+        candidates = [plan.draw_goal(self.rng) for _ in range(SPREAD_CANDIDATES)]
+        gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]
+        return candidates[int(np.argmax(gaps))]
+
     # -- stages ------------------------------------------------------------
     def run_stage(self, plan: StagePlan) -> dict:
         self.plan, self.stage_trials, self.goal = plan, 0, 0
@@ -336,7 +349,7 @@ class _Episode:
                 break
             self.goal += 1
             info["goals"] += 1
-            x0, xf = plan.draw_goal(self.rng)
+            x0, xf = self.draw_goal(plan)
             first = self.trial("goal", x0, xf, self.predict(x0, xf), walk=None)
             if first.success:
                 streak += 1
