@@ -132,3 +132,30 @@ def test_the_paper_walk_without_randomness_stays_where_it_started():
     assert not res.converged
     d = [r["walk"]["distance"] for r in recs if r["kind"] == "practice"]
     assert len(d) > 10 and d[-1] > 0.95 * d[0] > 0.3
+
+
+def test_spread_goals_land_where_the_memory_is_thinnest():
+    # 'spread' picks, of 8 uniform candidates, the one farthest from every stored experience.
+    # Measured from the log: the distance from each fresh goal to the nearest experience
+    # before it must be larger, on average, than for uniform goals (same seeds and world).
+    from kickctl.learning.memory import Memory
+
+    b = AnalyticBackend(STAND)
+    gaps = {}
+    for sampling in ("uniform", "spread"):
+        g = []
+        for seed in range(3):
+            d = _stand_regimen("directed-random", {"y": [-0.9, 0.9], "z": [0.15, 0.9]}, tolerance=0.03,
+                               prowess=8).model_dump()
+            d["stages"][0]["goal_sampling"] = sampling
+            recs = []
+            train_episode(Regimen.model_validate(d), b, np.random.SeedSequence(seed), on_trial=recs.append)
+            mem, seen = Memory([2.0, 1.0], 4), set()
+            for r in recs:
+                if r["kind"] == "goal" and r["goal"] not in seen and len(mem):
+                    seen.add(r["goal"])
+                    g.append(mem.nearest(r["xf_target"][3:], 1)[0][0])
+                if r["feasible"]:
+                    mem.add(r["xf"][3:], r["h"])
+        gaps[sampling] = float(np.mean(g))
+    assert gaps["spread"] > 1.2 * gaps["uniform"], gaps  # measured: 0.240 against 0.183
