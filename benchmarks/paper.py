@@ -138,13 +138,13 @@ def train_variant(v: Variant, episodes: int, jobs: int, out: Path, backend: str 
             sets += list(v.analytic_sets)
     if run_dir.exists():
         # reuse a finished run only if it is this very regimen (a report regenerated after a prose edit)
-        from kickctl.regimen import dump_regimen, resolve_regimen
+        # (the same validated regimen: a field added since, at its default, changes nothing)
+        from kickctl.regimen import load_regimen, resolve_regimen
 
         resolved = resolve_regimen(ROOT / v.regimen, sets + ([f"backend={backend}"] if backend else []))
-        body = lambda t: [x for x in t.splitlines() if not x.startswith("#")]  # noqa: E731
         info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
         same = (run_dir / "regimen.yaml").exists() and \
-            body((run_dir / "regimen.yaml").read_text()) == body(dump_regimen(resolved))
+            load_regimen(run_dir / "regimen.yaml").model_dump() == resolved.regimen.model_dump()
         if info.get("status") == "completed" and int(info.get("episodes", -1)) == episodes and same:
             return run_dir, float(info.get("paper_train_wall", math.nan))
         raise SystemExit(f"{run_dir} exists and is not a finished run of this regimen with {episodes} "
