@@ -478,6 +478,16 @@ def target_lines(results: list[dict]) -> list[str]:
                   row(f"`{key}` mean worst case (30 random targets)", r, "worst_error", "<", 0.18, " m"),
                   prow(f"`{key}` mean error (paper's 5 points)", r, "mean_error", 0.10),
                   prow(f"`{key}` mean worst case (paper's 5 points)", r, "worst_error", 0.18)]
+    # issue 6: "the whole 100-episode rolling-task sweep runs in under 20 minutes" on this machine,
+    # read as one rolling regimen's 100 episodes, trained and evaluated with --jobs 2
+    for key in ("paper-4stage", "paper-4stage-improved", "one-stage-improved"):
+        r = _get(results, key)
+        if r is None:
+            continue
+        minutes = (r["train_wall"] + r["eval_wall"]) / 60
+        n = r["stats"]["metrics"]["trials_total"]["n"]
+        lines.append(f"| `{key}` sweep of {n} episodes, train + evaluate (wall) | < 20 min | {minutes:.1f} min | "
+                     f"{'met' if minutes < 20 else '**not met**'} |")
     for key in ("paper-4stage-improved", "one-stage-improved"):
         r = _get(results, key)
         lines += [row(f"stretch: `{key}` trials", r, "trials_total", "<=", 200),
@@ -964,7 +974,12 @@ IMPROVEMENTS = [
     "up 50-300%, error down under 0.05 m); goal budget 30 (no gain); wider x0 practice spread in "
     "stages 3-4 (no gain); for the stand task, restricting h to [yaw, speed] fails outright (see "
     "*Limitations*) and perturbation demonstrations in loft (random loft-speed combinations) "
-    "mislead the fit.",
+    "mislead the fit. After the first full run (lead, 6-24 episodes each): a neighbour floor of 14 "
+    "instead of 10 (four stages: trials doubled, error up); the height stage also correcting yaw "
+    "(1/16 converged); a looser height tolerance of 0.25 m (no gain); clipping each stage's output "
+    "to the range of the corrections in its memory (the worst case down by a quarter, the mean error "
+    "up); prowess 3 for the speed and 5 for the angle stage (1450 trials: its goals fail just over "
+    "0.2 m/s).",
 ]
 
 LIMITATIONS = [
@@ -974,10 +989,10 @@ LIMITATIONS = [
     "0, as in this run) before this run; they were not tuned on the evaluation conditions, which have "
     "their own seed (`evaluation.seed`), but the first 4-16 episodes of each improved row are the "
     "same episodes those experiments saw.",
-    "* A stage whose `h:` leaves out components outputs zero for them; for the *first* stage, which "
-    "outputs absolute h, that means loft = 0 and duration = 0, so the stand task's single stage cannot "
-    "be restricted to [yaw, speed] (tried: every episode failed). The first stage should hold the "
-    "components it does not correct at the backend's nominal (reported to the learning layer's owner).",
+    "* When these regimens were chosen, a first stage restricted with `h:` output zero for the other "
+    "components (for the stand task's single stage: loft = 0 and duration = 0, so restricting it to "
+    "[yaw, speed] failed every episode). The first stage now holds them at the backend's nominal "
+    "kick; that restriction was not tried again.",
     "* Speed: almost all physics steps of a trial are the contact phase; the PyBullet backend already "
     "rolls the ball in in closed form and integrates the flight after the ball leaves the foot by RK4 "
     "(`fast=True`, the default; tests/test_pybullet.py checks it against the fully stepped reference). "
