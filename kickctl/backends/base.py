@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, field
+from functools import cached_property
 from pathlib import PurePath
 from typing import Any
 
@@ -47,13 +48,17 @@ class ParameterSpace:
     def dim(self) -> int:
         return len(self.components)
 
-    @property
+    @cached_property
     def low(self) -> np.ndarray:
-        return np.array([c.low for c in self.components], dtype=float)
+        a = np.array([c.low for c in self.components], dtype=float)
+        a.flags.writeable = False
+        return a
 
-    @property
+    @cached_property
     def high(self) -> np.ndarray:
-        return np.array([c.high for c in self.components], dtype=float)
+        a = np.array([c.high for c in self.components], dtype=float)
+        a.flags.writeable = False
+        return a
 
     def contains(self, h: np.ndarray) -> bool:
         h = np.asarray(h, dtype=float)

@@ -71,24 +71,24 @@ class Practice(Protocol):
 
 
 class LimitCycleDetector:
-    """Flags a trajectory that is executed again at the same target (the paper's limit cycles).
+    """Flags a trajectory tried again at one goal (the paper's limit cycles).
 
     With an unchanged neighbourhood LWR returns the same h for the same query,
     so a repeat means the memory stopped informing the prediction (for
     instance, the last outcome fell outside the neighbourhood, or the kicks are
-    infeasible and are not stored).
+    infeasible and are not stored). One detector serves one goal.
     """
 
     def __init__(self, rtol: float = 1e-9):
         self.rtol = rtol
-        self.seen: list[tuple[np.ndarray, np.ndarray]] = []
+        self.seen: list[np.ndarray] = []
 
-    def repeats(self, target: np.ndarray, h: np.ndarray) -> bool:
-        for t, g in self.seen:
-            if np.allclose(t, target, rtol=0, atol=1e-12) and \
-                    np.linalg.norm(g - h) <= self.rtol * max(1.0, np.linalg.norm(h)):
+    def repeats(self, h: np.ndarray) -> bool:
+        """Whether ``h`` was seen before at this goal (and remember it if not)."""
+        for g in self.seen:
+            if np.linalg.norm(g - h) <= self.rtol * max(1.0, np.linalg.norm(h)):
                 return True
-        self.seen.append((np.array(target, float), np.array(h, float)))
+        self.seen.append(np.array(h, float))
         return False
 
 
@@ -103,15 +103,16 @@ class _Attempts:
         self.cycles = LimitCycleDetector()
         self.best = math.inf
         if first is not None:
-            self._count(first)
-            self.cycles.repeats(self.goal, first.h)
+            self._count(first, at_goal=True)
+            self.cycles.repeats(first.h)
 
-    def _count(self, r: TrialResult) -> None:
+    def _count(self, r: TrialResult, *, at_goal: bool) -> None:
         self.res.trials += 1
         self.res.errors.append(r.error)
-        self.best = min(self.best, r.error)
-        if r.success:
-            self.res.status = "success"
+        if at_goal:
+            self.best = min(self.best, r.error)
+            if r.success:
+                self.res.status = "success"
 
     @property
     def done(self) -> bool:
@@ -128,16 +129,11 @@ class _Attempts:
 
     def repeats(self, h: np.ndarray) -> bool:
         """Whether ``h`` was already tried at the goal itself (checked before an attempt)."""
-        return self.cycles.repeats(self.goal, h)
+        return self.cycles.repeats(h)
 
     def trial(self, kind: str, x0, xf, h, walk=None, *, at_goal: bool = False) -> TrialResult:
         r = self.ctx.trial(kind, x0, xf, h, walk)
-        self.res.trials += 1
-        self.res.errors.append(r.error)
-        if at_goal:
-            self.best = min(self.best, r.error)
-            if r.success:
-                self.res.status = "success"
+        self._count(r, at_goal=at_goal)
         return r
 
     def finish(self, budget: int, reason: str = "") -> GoalResult:
