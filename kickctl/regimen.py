@@ -163,6 +163,11 @@ class Regimen(_Model):
     stages: tuple[StageSpec, ...] = Field(min_length=1)
     evaluation: EvaluationSpec = EvaluationSpec()
 
+    def demonstrations_for(self, i: int) -> DemonstrationSpec | None:
+        """Stage ``i``'s own demonstrations, else (first stage only) the regimen's; None if neither."""
+        own = self.stages[i].demonstrations
+        return own if own is not None else (self.demonstrations if i == 0 else None)
+
     def learner_for(self, stage: StageSpec) -> LearnerSpec:
         if stage.learner is None:
             return self.learner
@@ -731,7 +736,7 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
             elif st.tolerance >= diag:
                 add(base + ("tolerance",), f"must be smaller than the extent of the stage's xf space "
                                            f"({diag:.3g} {units[0]}), else every kick succeeds (got {st.tolerance:g})")
-        demos = st.demonstrations if st.demonstrations is not None else (reg.demonstrations if si == 0 else None)
+        demos = reg.demonstrations_for(si)
         dpath = base + ("demonstrations",) if st.demonstrations is not None else ("demonstrations",)
         if si > 0 and isinstance(demos, BackendDemos):
             add(dpath + ("source",), "the backend's demonstrations are absolute kicks; a later stage learns "
@@ -851,7 +856,7 @@ def check_against_backend(resolved: ResolvedRegimen, backend) -> None:
                                            f"(it has {', '.join(hs.names)}){hint}"))
             elif n in st.h[:j]:
                 issues.append(RegimenIssue(resolved.source_of(path), path, f"h component {n!r} is listed twice"))
-        demos = st.demonstrations if st.demonstrations is not None else (reg.demonstrations if si == 0 else None)
+        demos = reg.demonstrations_for(si)
         dpath = ("stages", si, "demonstrations") if st.demonstrations is not None else ("demonstrations",)
         if isinstance(demos, list):
             for j, d in enumerate(demos):

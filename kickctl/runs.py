@@ -65,12 +65,17 @@ def dumps_line(record: dict) -> str:
 
 def write_json_atomic(path: Path | str, obj: Any) -> None:
     """Write JSON to a temporary file in the same folder, fsync it, and move it into place."""
+    write_text_atomic(path, json.dumps(jsonable(obj), indent=2, sort_keys=False, allow_nan=False) + "\n")
+
+
+def write_text_atomic(path: Path | str, text: str) -> None:
+    """Write text to a temporary file in the same folder, fsync it, and move it into place
+    (the temporary file is removed if anything fails)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(jsonable(obj), f, indent=2, sort_keys=False, allow_nan=False)
-            f.write("\n")
+            f.write(text)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
@@ -80,16 +85,6 @@ def write_json_atomic(path: Path | str, obj: Any) -> None:
         except FileNotFoundError:
             pass
         raise
-
-
-def write_text_atomic(path: Path | str, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def read_json(path: Path | str) -> Any:

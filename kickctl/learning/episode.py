@@ -65,9 +65,7 @@ def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
 # ---------------------------------------------------------------------------
 
 def _demo_spec(regimen: Regimen, i: int, h_dim: int):
-    spec = regimen.stages[i].demonstrations
-    if spec is None and i == 0:
-        spec = regimen.demonstrations
+    spec = regimen.demonstrations_for(i)
     if spec is None:
         n_own = len(regimen.stages[i].h) or h_dim
         spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=n_own + 2, scale=0.03)
