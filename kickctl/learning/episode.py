@@ -249,7 +249,7 @@ class _Episode:
     def nearest(self, u) -> np.ndarray:
         mem = self.stack.memories[self.plan.index]
         _, rows = mem.nearest(u, 1)
-        return mem.inputs[rows[0]].copy()
+        return mem.input(rows[0])
 
     def stop_reason(self) -> str | None:
         if self.n >= self.regimen.budget:

@@ -122,6 +122,10 @@ class Memory:
         """All outputs, shape (n, h_dim)."""
         return self._arrays()[1]
 
+    def input(self, row: int) -> np.ndarray:
+        """The input of one stored experience (physical units)."""
+        return self._u[row].copy()
+
     def meta(self, row: int) -> Experience:
         return self._meta[row]
 
@@ -144,10 +148,10 @@ class Memory:
         if neighbors != "press":
             m = min(len(self), max(m, int(neighbors)))
         dist, rows = self.index.query(uq, m)
-        U, H = self._arrays()
-        y, info = local_fit(U[rows] / self.scale, H[rows], dist, uq, kernel=kernel, degree=degree,
+        # the index holds the normalised inputs already; gather only the k rows (no O(n) rebuild per trial)
+        y, info = local_fit(self.index.points[rows], np.array([self._h[r] for r in rows]), dist, uq,
+                            kernel=kernel, degree=degree,
                             neighbors=neighbors, min_neighbors=min_neighbors,
                             max_neighbors=max_neighbors, ridge=ridge)
-        info = dict(info)
         info["rows"] = rows[np.asarray(info["indices"], dtype=int)]
         return y, info

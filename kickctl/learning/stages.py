@@ -207,9 +207,14 @@ class StageStack:
                                  f"which the backend does not have (its h: {', '.join(h_space.names)})")
             self.h_idx.append(np.array([h_space.names.index(n) for n in names], dtype=int))
         self.memories = [Memory(p.scale, idx.size) for p, idx in zip(plans, self.h_idx)]
+        # base(upto, x0, xf) is a pure function of its arguments while stages < upto are
+        # unchanged; a goal attempted again asks for the same base, so it is kept
+        self._base_cache: dict[tuple[int, bytes, bytes], np.ndarray] = {}
 
     def store(self, i: int, u, h_stage, **meta) -> int:
         """Add an experience to stage ``i``'s memory (``h_stage`` full length; its own components kept)."""
+        if any(upto > i for upto, _, _ in self._base_cache):
+            self._base_cache.clear()  # a stage below some cached base changed
         return self.memories[i].add(u, np.asarray(h_stage, float)[self.h_idx[i]], **meta)
 
     def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
@@ -230,7 +235,13 @@ class StageStack:
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
         """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones)."""
-        h = np.zeros(self.h_dim)
-        for i in range(upto):
-            h += self.stage_output(i, x0, xf_target)[0]
-        return h
+        key = (upto, np.asarray(x0, float).tobytes(), np.asarray(xf_target, float).tobytes())
+        cached = self._base_cache.get(key)
+        if cached is None:
+            cached = np.zeros(self.h_dim)
+            for i in range(upto):
+                cached += self.stage_output(i, x0, xf_target)[0]
+            if len(self._base_cache) > 1024:
+                self._base_cache.clear()
+            self._base_cache[key] = cached
+        return cached.copy()
