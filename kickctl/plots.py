@@ -32,9 +32,11 @@ def _plt():
 
 
 def _task(run: Run):
-    from kickctl.tasks import get_task
+    """The run's task as its regimen has it (a moved goal drawn where it was)."""
+    from kickctl.regimen import load_regimen
+    from kickctl.tasks import task_of
 
-    return get_task(run.info()["task"])
+    return task_of(load_regimen(run.regimen_yaml))
 
 
 def _yz(values, task) -> tuple[float, float] | None:

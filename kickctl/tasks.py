@@ -1,7 +1,20 @@
-"""Condition spaces, goal geometry and error metrics of the two kicking tasks.
+"""Condition spaces, goal geometry and error metrics of the kicking tasks.
 
 A *task* fixes what a trial's initial conditions ``x0`` and final conditions
-``xf`` mean, independent of the backend that executes it.
+``xf`` mean, independent of the backend that executes it. Each task is played
+in one of two *scenes* (:attr:`Task.scene`): ``rolling`` (a ball rolled at the
+robot, a FIFA goal) and ``stand`` (a ball on a stand, a small goal). The
+registry :data:`TASKS` holds the 4-D rolling task, the stand task and two
+harder rolling tasks:
+
+* ``rolling-5d``: the rolling task with the goal distance drawn per goal, as a
+  third x0 component ``distance`` (6-12 m);
+* ``rolling-6d``: ``rolling-5d`` and the kick spot along the ball's path, a
+  fourth x0 component ``spot`` (-0.5..0.5 m; see below).
+
+A regimen may move or resize its task's goal and narrow its x0 ranges
+(:meth:`Task.with_goal`, :meth:`Task.with_ranges`); :func:`task_of` is the one
+place that applies them.
 
 Frames and conventions (shared by every backend)
 -------------------------------------------------
@@ -18,6 +31,16 @@ Frames and conventions (shared by every backend)
   direction of travel, measured from ``+y`` toward ``-x``: at ``angle = 0`` the
   ball rolls across in front of the robot from its right to its left, at
   ``+pi/4`` it comes partly from the goal side, at ``-pi/4`` partly from behind.
+* Goal distance (rolling-5d, rolling-6d): the goal plane is ``x = distance``
+  for that trial; ``goal.distance`` is then the reference distance (9 m) that
+  the demonstrations aim at.
+* Kick spot (rolling-6d): the robot takes the ball ``spot`` metres along its
+  path from the reference kick spot, i.e. at world ``spot * (-sin angle,
+  cos angle)`` (it stands there). In the kicker's frame, whose origin is the
+  spot, the ball arrives exactly as at the reference spot and the goal has
+  moved: its plane is at ``distance + spot * sin(angle)`` and its centre line
+  at ``y = -spot * cos(angle)`` (:meth:`Task.goal_plane`). Crossings are
+  reported in the world frame.
 * Final conditions, in this order: the launch velocity ``vx, vy, vz`` (m/s,
   the ball's velocity just after it leaves the foot) and the goal-plane
   crossing ``y, z`` (m). Stages 1 and 2 of the paper are judged on the launch
@@ -27,11 +50,13 @@ Frames and conventions (shared by every backend)
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Mapping
 
 import numpy as np
 
-__all__ = ["Component", "Goal", "Task", "TASKS", "get_task", "task_of", "ROLLING", "STAND"]
+__all__ = ["Component", "Goal", "Task", "TASKS", "get_task", "task_of", "ROLLING", "STAND", "ROLLING_5D",
+           "ROLLING_6D"]
 
 
 @dataclass(frozen=True)
@@ -72,9 +97,13 @@ class Goal:
         return (0.0, self.height)
 
 
+#: x0 components that move the goal plane (see the module docstring)
+GOAL_COMPONENTS = ("distance", "spot")
+
+
 @dataclass(frozen=True)
 class Task:
-    """A kicking task: its condition spaces and its goal."""
+    """A kicking task: its condition spaces, its goal and the scene it is played in."""
 
     name: str
     doc: str
@@ -83,6 +112,8 @@ class Task:
     goal: Goal
     ball_radius: float
     ball_mass: float
+    scene: str
+    """The world the backends build for it: ``"rolling"`` or ``"stand"``."""
 
     # -- names and indices ------------------------------------------------
     @property
@@ -112,6 +143,128 @@ class Task:
 
     def xf_scale(self) -> np.ndarray:
         return np.array([c.span for c in self.xf], dtype=float)
+
+    # -- the goal -----------------------------------------------------------
+    @property
+    def draws_goal(self) -> bool:
+        """Whether the goal plane depends on ``x0`` (a ``distance`` or ``spot`` component)."""
+        return any(n in GOAL_COMPONENTS for n in self.x0_names)
+
+    def goal_plane(self, x0) -> tuple[float, float]:
+        """The goal plane for initial conditions ``x0``, in the kicker's frame.
+
+        Returns
+        -------
+        distance : float
+            The plane's ``x`` (m) from the kick spot: ``goal.distance``, or the
+            ``distance`` component, plus ``spot * sin(angle)`` for a kick spot
+            moved along the ball's path.
+        offset : float
+            What to add to a crossing's ``y`` in the kicker's frame to get it
+            in the world frame: ``spot * cos(angle)`` (0 without a spot).
+        """
+        names = self.x0_names
+        distance = float(x0[names.index("distance")]) if "distance" in names else self.goal.distance
+        if "spot" not in names:
+            return distance, 0.0
+        px, py = self.kick_spot(x0)
+        return distance - px, py
+
+    def kick_spot(self, x0) -> tuple[float, float]:
+        """World ``(x, y)`` (m) where the ball is struck: the origin, or ``spot`` metres along
+        the ball's path ``(-sin angle, cos angle)``."""
+        names = self.x0_names
+        if "spot" not in names:
+            return 0.0, 0.0
+        spot, angle = float(x0[names.index("spot")]), float(x0[names.index("angle")])
+        return -spot * math.sin(angle), spot * math.cos(angle)
+
+    def plane_range(self) -> tuple[float, float]:
+        """The nearest and farthest goal plane (m) over the x0 ranges (see :meth:`goal_plane`)."""
+        if "distance" not in self.x0_names:
+            lo = hi = self.goal.distance
+        else:
+            c = self.component("distance")
+            lo, hi = c.low, c.high
+        if "spot" in self.x0_names:
+            s, a = self.component("spot"), self.component("angle")
+            reach = max(abs(s.low), abs(s.high)) * max(abs(math.sin(a.low)), abs(math.sin(a.high)))
+            lo, hi = lo - reach, hi + reach
+        return lo, hi
+
+    def x0_at(self, **values: float) -> tuple[float, ...]:
+        """An ``x0`` from its components by name; ``distance`` defaults to the goal's
+        distance and ``spot`` to 0 (the reference kick spot), the others must be given."""
+        defaults = {"distance": self.goal.distance, "spot": 0.0}
+        unknown = set(values) - set(self.x0_names)
+        if unknown:
+            raise KeyError(f"task {self.name!r} has no x0 component {', '.join(sorted(unknown))}")
+        return tuple(float(values[n] if n in values else defaults[n]) for n in self.x0_names)
+
+    def goal_demonstration_x0(self) -> list[tuple[float, ...]]:
+        """Where a task whose goal moves adds demonstrations (aimed at the goal's centre):
+        a 2.5 m/s ball at angle 0 at each end of the ``distance`` range, then at each end of
+        the ``spot`` range (at the reference distance). Empty for a task whose goal stands still."""
+        out = []
+        for name in GOAL_COMPONENTS:
+            if name in self.x0_names:
+                c = self.component(name)
+                out += [self.x0_at(speed=2.5, angle=0.0, **{name: v}) for v in (c.low, c.high)]
+        return out
+
+    # -- what a regimen may change ---------------------------------------------
+    def with_goal(self, distance: float | None = None, width: float | None = None,
+                  height: float | None = None) -> "Task":
+        """This task with its goal moved or resized; the ``y`` and ``z`` ranges follow the
+        goal mouth (``|y| <= width / 2``, ``0 <= z <= height``).
+
+        Components not given keep their value; the launch-velocity ranges stay as
+        they are (they cover what the robot can launch, wherever the goal is).
+
+        Raises
+        ------
+        ValueError
+            For a size that is not a positive, finite number, or a distance for a
+            task that draws its goal distance per goal (its ``distance`` component).
+        """
+        g = self.goal
+        for label, v in (("distance", distance), ("width", width), ("height", height)):
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"goal {label} must be a finite number > 0 (got {v})")
+        if distance is not None and "distance" in self.x0_names:
+            raise ValueError(f"task {self.name!r} draws its goal distance per goal (x0 component 'distance'); "
+                             "narrow that range instead")
+        new = Goal(g.distance if distance is None else float(distance), g.width if width is None else float(width),
+                   g.height if height is None else float(height))
+        if new == g:
+            return self
+        xf = tuple(replace(c, low=-new.width / 2, high=new.width / 2) if c.name == "y" and new.width != g.width
+                   else replace(c, low=0.0, high=new.height) if c.name == "z" and new.height != g.height
+                   else c for c in self.xf)
+        return replace(self, goal=new, xf=xf)
+
+    def with_ranges(self, ranges: Mapping[str, tuple[float, float]]) -> "Task":
+        """This task with x0 ranges narrowed to ``{name: (low, high)}``.
+
+        Raises
+        ------
+        ValueError
+            For a name that is not an x0 component, or an interval that is empty or
+            not inside the component's range.
+        """
+        if not ranges:
+            return self
+        for name, (lo, hi) in ranges.items():
+            if name not in self.x0_names:
+                raise ValueError(f"task {self.name!r} has no x0 component {name!r} to narrow "
+                                 f"(its x0 components: {', '.join(self.x0_names) or 'none'})")
+            c = self.component(name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi and c.contains(lo) and c.contains(hi)):
+                raise ValueError(f"{name}: a narrowed range must be an interval inside [{c.low:g}, {c.high:g}] "
+                                 f"{c.unit} (got [{lo:g}, {hi:g}])")
+        x0 = tuple(replace(c, low=float(ranges[c.name][0]), high=float(ranges[c.name][1])) if c.name in ranges
+                   else c for c in self.x0)
+        return replace(self, x0=x0)
 
     # -- error metric -----------------------------------------------------
     def goal_error(self, xf: np.ndarray, xf_target: np.ndarray) -> float:
@@ -144,6 +297,7 @@ ROLLING = Task(
     goal=Goal(distance=9.0, width=7.32, height=2.44),
     ball_radius=0.11,
     ball_mass=0.43,
+    scene="rolling",
 )
 
 STAND = Task(
@@ -161,9 +315,28 @@ STAND = Task(
     goal=Goal(distance=3.0, width=2.0, height=1.0),
     ball_radius=0.11,
     ball_mass=0.30,
+    scene="stand",
 )
 
-TASKS: dict[str, Task] = {t.name: t for t in (ROLLING, STAND)}
+ROLLING_5D = replace(
+    ROLLING,
+    name="rolling-5d",
+    doc="The rolling task with the goal's distance drawn per goal: its plane 6-12 m from the kick spot "
+        "(the reference, which the demonstrations aim at, 9 m).",
+    x0=ROLLING.x0 + (Component("distance", "m", 6.0, 12.0, "distance of the goal plane from the kick spot"),),
+)
+
+ROLLING_6D = replace(
+    ROLLING_5D,
+    name="rolling-6d",
+    doc="rolling-5d with the kick spot drawn per goal: the robot takes the ball up to 0.5 m either side "
+        "of the reference spot along its path, which moves the goal in the kicker's frame by up to "
+        "0.5 m sideways and 0.35 m in depth.",
+    x0=ROLLING_5D.x0 + (Component("spot", "m", -0.5, 0.5,
+                                  "where the ball is struck, along its path from the reference kick spot"),),
+)
+
+TASKS: dict[str, Task] = {t.name: t for t in (ROLLING, STAND, ROLLING_5D, ROLLING_6D)}
 
 
 def get_task(name: str) -> Task:
@@ -178,7 +351,19 @@ def task_of(regimen) -> Task:
 
     Every module that needs a regimen's condition spaces or goal asks this
     function, never the registry directly, so that what a regimen may change about
-    its task is applied in one place.
+    its task is applied in one place: its ``ranges`` narrow the x0 ranges
+    (:meth:`Task.with_ranges`) and its ``goal`` moves or resizes the goal
+    (:meth:`Task.with_goal`; unset fields keep the task's values).
+
+    Raises
+    ------
+    ValueError
+        If the regimen's goal or ranges do not fit the task (the regimen loader
+        reports these at their line first).
     """
-    return get_task(regimen.task)
+    task = get_task(regimen.task).with_ranges(dict(regimen.ranges))
+    goal = regimen.goal
+    if goal is None:
+        return task
+    return task.with_goal(goal.distance, goal.width, goal.height)
 

@@ -38,6 +38,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from kickctl.runs import Run, RunError, TrialLog, jsonable, now_iso
+from kickctl.tasks import Task, get_task, task_of
 
 __all__ = [
     "BackendSpec", "BackendError", "EpisodeJob", "EvaluationJob", "Progress", "Resumption", "StopFlag",
@@ -66,17 +67,27 @@ class BackendError(RuntimeError):
 
 @dataclass(frozen=True)
 class BackendSpec:
-    """What builds a backend: its name, the task, and its options (hashable, picklable)."""
+    """What builds a backend: its name, the task, and its options (hashable, picklable).
+
+    ``task`` is the :class:`~kickctl.tasks.Task` itself, as the regimen changes it
+    (:func:`kickctl.tasks.task_of`: a moved goal, narrowed ranges), so that a worker
+    process or a Ray task builds exactly that world; a task's name is taken as the
+    registry's task.
+    """
 
     name: str
-    task: str
+    task: Task
     options: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self):
+        if isinstance(self.task, str):
+            object.__setattr__(self, "task", get_task(self.task))
 
     @classmethod
     def of(cls, regimen, **extra) -> "BackendSpec":
         opts = dict(regimen.backend_options)
         opts.update(extra)
-        return cls(regimen.backend, regimen.task, tuple(sorted(opts.items())))
+        return cls(regimen.backend, task_of(regimen), tuple(sorted(opts.items())))
 
 
 @contextmanager
@@ -108,7 +119,8 @@ def build_backend(spec: BackendSpec):
         with stdout_to_stderr():
             return make_backend(spec.name, spec.task, **dict(spec.options))
     except (TypeError, ValueError) as e:
-        raise BackendError(f"cannot set up the {spec.name} backend for task {spec.task!r}: {e}", usage=True) from None
+        raise BackendError(f"cannot set up the {spec.name} backend for task {spec.task.name!r}: {e}",
+                           usage=True) from None
     except ImportError as e:
         raise BackendError(f"the {spec.name} backend is not available: {e}", usage=False) from None
     except OSError as e:

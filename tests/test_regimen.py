@@ -108,7 +108,7 @@ BROKEN = {
     "bad-duplicate-key.yaml": "bad-duplicate-key.yaml:7:5 stages[0].tolerance: duplicate key (first given at line 6)",
     "bad-demo-x0-length.yaml": "bad-demo-x0-length.yaml:3:9 demonstrations[0].x0: x0 must have 2 component(s) "
                                "(speed, angle) for task 'rolling' (got 1)",
-    "bad-task.yaml": "bad-task.yaml:1:7 task: expected 'rolling' or 'stand' (got 'soccer')",
+    "bad-task.yaml": "bad-task.yaml:1:7 task: expected 'rolling', 'stand', 'rolling-5d' or 'rolling-6d' (got 'soccer')",
     "bad-duplicate-stage.yaml": "bad-duplicate-stage.yaml:7:11 stages[1].name: stage name 'goal' is already used by "
                                 "stages[0]",
     "bad-tolerance-too-large.yaml": "bad-tolerance-too-large.yaml:6:16 stages[0].tolerance: must be smaller than the "
@@ -281,7 +281,8 @@ def test_a_task_or_backend_added_to_its_registry_is_all_a_regimen_needs(monkeypa
     from kickctl.tasks import TASKS
 
     text = (REGIMENS / "stand-kick.yaml").read_text()
-    with pytest.raises(RegimenError, match=r"task: expected 'rolling' or 'stand' \(got 'penalty'\)"):
+    with pytest.raises(RegimenError, match=r"task: expected 'rolling', 'stand', 'rolling-5d' or 'rolling-6d' "
+                                           r"\(got 'penalty'\)"):
         regimen_from_text(text.replace("task: stand", "task: penalty"))
     monkeypatch.setitem(TASKS, "penalty", dataclasses.replace(TASKS["stand"], name="penalty"))
     monkeypatch.setitem(BACKENDS, "replica", BACKENDS["analytic"])
@@ -292,7 +293,7 @@ def test_a_task_or_backend_added_to_its_registry_is_all_a_regimen_needs(monkeypa
     with pytest.raises(RegimenError) as exc:
         regimen_from_text(text.replace("task: stand", "task: soccer").replace("backend: pybullet", "backend: warp"))
     assert [str(i).split(" ", 1)[1] for i in exc.value.issues] == [
-        "task: expected 'rolling', 'stand' or 'penalty' (got 'soccer')",
+        "task: expected 'rolling', 'stand', 'rolling-5d', 'rolling-6d' or 'penalty' (got 'soccer')",
         "backend: expected 'pybullet', 'analytic', 'hardware' or 'replica' (got 'warp')",
     ]
 
@@ -300,5 +301,6 @@ def test_a_task_or_backend_added_to_its_registry_is_all_a_regimen_needs(monkeypa
 @pytest.mark.parametrize("value", ["5", "[stand]", "{name: stand}", "null", "true"])
 def test_a_task_that_is_not_a_name_is_refused_like_a_wrong_name(value):
     text = (REGIMENS / "stand-kick.yaml").read_text().replace("task: stand", f"task: {value}")
-    with pytest.raises(RegimenError, match=r"<regimen>:\d+:7 task: expected 'rolling' or 'stand' \(got "):
+    with pytest.raises(RegimenError, match=r"<regimen>:\d+:7 task: expected 'rolling', 'stand', 'rolling-5d' or "
+                                           r"'rolling-6d' \(got "):
         regimen_from_text(text)

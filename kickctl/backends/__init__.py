@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from importlib import import_module
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
-from kickctl.tasks import get_task
+from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
+from kickctl.tasks import Task, get_task
 
-__all__ = ["Backend", "Demonstration", "ParameterSpace", "TrialOutcome", "BACKENDS", "make_backend"]
+__all__ = ["Backend", "Demonstration", "ParameterSpace", "Reach", "TrialOutcome", "BACKENDS", "make_backend"]
 
 #: backend name -> "module:Class"; imported lazily so that, say, the analytic
 #: backend works without pybullet's import cost.
@@ -18,11 +18,13 @@ BACKENDS: dict[str, str] = {
 }
 
 
-def make_backend(name: str, task: str, **options) -> Backend:
-    """Create backend ``name`` for task ``task`` ("rolling" or "stand")."""
+def make_backend(name: str, task: Task | str, **options) -> Backend:
+    """Create backend ``name`` for ``task``: a :class:`~kickctl.tasks.Task` (a regimen's, as
+    :func:`kickctl.tasks.task_of` gives it: its goal moved, its ranges narrowed) or the name of
+    one of :data:`kickctl.tasks.TASKS`."""
     try:
         target = BACKENDS[name]
     except KeyError:
         raise ValueError(f"unknown backend {name!r}; expected one of {', '.join(BACKENDS)}") from None
     module, cls = target.split(":")
-    return getattr(import_module(module), cls)(get_task(task), **options)
+    return getattr(import_module(module), cls)(get_task(task) if isinstance(task, str) else task, **options)

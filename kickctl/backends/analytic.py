@@ -137,11 +137,11 @@ from typing import Any
 
 import numpy as np
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
+from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
 from kickctl.backends.physics import AIR_DENSITY, GRAVITY, drag_per_m, fly_in_x, rolled_speed_squared
 from kickctl.tasks import Component, Task
 
-__all__ = ["AnalyticBackend", "KickConstants", "fly_to_plane", "DEMO_LAUNCH_VELOCITY"]
+__all__ = ["AnalyticBackend", "KickConstants", "fly_to_plane", "DEMO_LAUNCH_VELOCITY", "REACH"]
 
 #: RK4 steps of the flight, from the contact point to the goal plane
 FLIGHT_STEPS = 8
@@ -243,6 +243,16 @@ def fly_to_plane(position, velocity, distance: float, k: float, radius: float, *
 # Per-task parameterisation
 # ---------------------------------------------------------------------------
 
+#: The goals the model supports, per scene (see :class:`~kickctl.backends.base.Reach`), from
+#: ``python -m kickctl.backends.pybullet.calibrate --reach --analytic`` (x0 at the corners and
+#: the centre of the x0 box, 20 points of the goal mouth one ball radius inside it).
+REACH = {
+    "rolling": Reach((5.0, 13.0), 7.32, 2.44,
+                     "share of (x0, goal point) pairs kicked to within 0.1 m: 100% at 5-9 m, 96% at 12 m, 91% "
+                     "at 13 m (fast balls from behind aimed at the top corners); at most the FIFA goal"),
+    "stand": Reach((2.0, 5.0), 2.0, 1.0, "every goal point kicked to within 0.01 m from 2 m to 5 m; at most 2 m x 1 m"),
+}
+
 _ROLLING_H = ParameterSpace(
     components=(
         Component("timing", "s", -0.02, 0.04,
@@ -293,9 +303,9 @@ class AnalyticBackend(Backend):
                  coupling: float = 1.0, drag_coefficient: float = 0.25,
                  flight_steps: int = FLIGHT_STEPS):
         super().__init__(task)
-        if task.name == "rolling":
+        if task.scene == "rolling":
             self._h = _ROLLING_H
-        elif task.name == "stand":
+        elif task.scene == "stand":
             self._h = _STAND_H
         else:
             raise ValueError(f"the analytic backend has no model of task {task.name!r}")
@@ -316,12 +326,17 @@ class AnalyticBackend(Backend):
         self.flight_steps = int(flight_steps)
         self.constants = KickConstants()
         self.k = drag_per_m(task.ball_radius, task.ball_mass, self.drag_coefficient)
-        self._rolling = task.name == "rolling"
+        self._rolling = task.scene == "rolling"
 
     # -- protocol ----------------------------------------------------------
     @property
     def h_space(self) -> ParameterSpace:
         return self._h
+
+    @property
+    def reach(self) -> Reach:
+        """:data:`REACH` of the task's scene."""
+        return REACH[self.task.scene]
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
@@ -358,7 +373,7 @@ class AnalyticBackend(Backend):
                 ey, ez = rng.normal(0.0, self.noise, 2)
                 y += float(ey)
                 zc += float(ez)
-                sv = self.noise / self.task.goal.distance * math.sqrt(vx * vx + vy * vy + vz * vz)
+                sv = self.noise / self.task.goal_plane(x0)[0] * math.sqrt(vx * vx + vy * vy + vz * vz)
                 ex, ey, ez = rng.normal(0.0, sv, 3)
                 vx, vy, vz = vx + float(ex), vy + float(ey), vz + float(ez)
             if self.outlier_rate > 0.0 and rng.random() < self.outlier_rate:
@@ -388,7 +403,7 @@ class AnalyticBackend(Backend):
         r = self.task.ball_radius
         if self._rolling:
             tau, speed, yaw, loft = h
-            s, ang = x0
+            s, ang = x0[0], x0[1]  # every rolling task's x0 starts (speed, angle)
             bvx, bvy = -s * math.sin(ang), s * math.cos(ang)
             bz = r
             zeta = 0.0
@@ -441,10 +456,11 @@ class AnalyticBackend(Backend):
         vx = bvx + j * nx - g * tx
         vy = bvy + j * ny - g * ty
         vz = max(0.0, j * nz - g * tz)
-        # flight from the ball's position at contact
+        # flight from the ball's position at contact, to the goal plane in the kicker's frame
         pos = (bvx * u, bvy * u, bz)
         samples = [] if record else None
-        fl = fly_to_plane(pos, (vx, vy, vz), self.task.goal.distance, self.k, r,
+        plane, offset = self.task.goal_plane(x0)
+        fl = fly_to_plane(pos, (vx, vy, vz), plane, self.k, r,
                           rolling_deceleration=c.rolling_deceleration,
                           landing_retention=c.landing_retention,
                           steps=self.flight_steps, samples=samples)
@@ -454,6 +470,8 @@ class AnalyticBackend(Backend):
         if fl is None:
             return "no_crossing", (vx, vy, vz), None, info
         y, z, t, landed = fl
+        if offset:
+            y += offset  # the crossing in the world frame (a kick spot along the ball's path)
         info["flight_time"] = t
         info["landed"] = landed
         return None, (vx, vy, vz), (y, z), info
@@ -492,14 +510,22 @@ class AnalyticBackend(Backend):
     def demonstrations(self) -> list[Demonstration]:
         """Working kicks: rolling, five speeds over [1, 4] m/s at angle 0, all
         launched along :meth:`demo_launch_velocity`, each struck on the sweet
-        spot; stand, four kicks near the goal centre."""
+        spot (at the reference distance and kick spot), then, for a task whose
+        goal moves, a kick into the goal's centre at each of
+        :meth:`Task.goal_demonstration_x0 <kickctl.tasks.Task.goal_demonstration_x0>`;
+        stand, four kicks near the goal centre."""
         demos = []
+        task = self.task
         if self._rolling:
             v = self.demo_launch_velocity()
             for s in (1.0, 1.75, 2.5, 3.25, 4.0):
-                h = self.solve((s, 0.0), launch=v)
-                demos.append(Demonstration(x0=(s, 0.0), h=h,
-                                           note=f"speed {s} m/s, angle 0, launch {v}"))
+                x0 = task.x0_at(speed=s, angle=0.0)
+                h = self.solve(x0, launch=v)
+                demos.append(Demonstration(x0=x0, h=h, note=f"speed {s} m/s, angle 0, launch {v}"))
+            centre = (0.0, task.goal.height / 2)
+            for x0 in task.goal_demonstration_x0():
+                h = self.solve(x0, crossing=centre, free=(1, 2, 3))
+                demos.append(Demonstration(x0=x0, h=h, note=f"x0 {x0} into the goal's centre {centre}"))
         else:
             gz = self.task.goal.height / 2
             for y, z in ((0.0, gz), (-0.3, gz), (0.3, gz), (0.0, gz + 0.2)):

@@ -26,6 +26,14 @@ what is wrong                              outcome
 Every other public entry of a backend that takes ``x0`` validates it with the
 same :meth:`Backend.check_x0`.
 
+Reach
+-----
+A backend declares the goals its world supports (:attr:`Backend.reach`, a
+:class:`Reach`): how near and how far its goal plane may stand and how large
+the goal mouth may be. A regimen that moves or resizes its goal is checked
+against it before any trial (:func:`kickctl.regimen.load.check_against_backend`).
+A backend that declares nothing supports its task's own goal only.
+
 Optional capabilities
 ---------------------
 Some backends can do more than execute trials. Each such capability is a
@@ -48,9 +56,9 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from kickctl.tasks import Component, Task
+from kickctl.tasks import Component, Task, get_task
 
-__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "INFEASIBLE_REASONS", "jsonable",
+__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "INFEASIBLE_REASONS", "jsonable",
            "Renderer", "TrajectoryChecker", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics"]
 
 #: Reasons a trial is infeasible (never scored as if it were a kick).
@@ -107,6 +115,39 @@ class ParameterSpace:
 
     def clip(self, h: np.ndarray) -> np.ndarray:
         return np.clip(np.asarray(h, dtype=float), self.low, self.high)
+
+
+@dataclass(frozen=True)
+class Reach:
+    """The goals a backend's world supports.
+
+    ``distance`` is the nearest and the farthest goal plane (m from the kick
+    spot) it can place and kick to; ``width`` and ``height`` bound the goal
+    mouth (m). ``note`` says what was measured to set them.
+    """
+
+    distance: tuple[float, float]
+    width: float
+    height: float
+    note: str = ""
+
+    def problems(self, task: Task) -> dict[str, str]:
+        """What of ``task``'s goal lies out of reach: ``{"distance" | "width" | "height": message}``.
+
+        The distances checked are every goal plane ``task`` can ask for
+        (:meth:`~kickctl.tasks.Task.plane_range`).
+        """
+        out = {}
+        lo, hi = task.plane_range()
+        if lo < self.distance[0] or hi > self.distance[1]:
+            got = f"{lo:g} m" if lo == hi else f"{lo:g}-{hi:g} m"
+            out["distance"] = f"goal planes {self.distance[0]:g}-{self.distance[1]:g} m from the kick spot (got {got})"
+        g = task.goal
+        if g.width > self.width:
+            out["width"] = f"goal mouths at most {self.width:g} m wide (got {g.width:g} m)"
+        if g.height > self.height:
+            out["height"] = f"goal mouths at most {self.height:g} m high (got {g.height:g} m)"
+        return out
 
 
 @dataclass(frozen=True)
@@ -219,6 +260,12 @@ class Backend(ABC):
     @abstractmethod
     def h_space(self) -> ParameterSpace:
         """Meaning, unit and range of each trajectory parameter."""
+
+    @property
+    def reach(self) -> Reach:
+        """The goals this backend's world supports; by default its task's own goal only."""
+        g = get_task(self.task.name).goal
+        return Reach((g.distance, g.distance), g.width, g.height, "the task's own goal only")
 
     def check_x0(self, x0) -> np.ndarray:
         """``x0`` as a float array of the task's components, or ``ValueError``.

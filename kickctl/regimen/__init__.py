@@ -14,13 +14,13 @@ so that importing the schema, or this package, stays light.
 from __future__ import annotations
 
 from kickctl.regimen.schema import (
-    BackendDemos, ConditionValue, DemonstrationSpec, EvaluationSpec, ExplicitDemo, LearnerSpec, PerturbDemos,
-    Regimen, StageSpec,
+    BackendDemos, ConditionValue, DemonstrationSpec, EvaluationSpec, ExplicitDemo, GoalSpec, LearnerSpec,
+    PerturbDemos, Regimen, StageSpec,
 )
 
 __all__ = [
     "LearnerSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
-    "EvaluationSpec", "Regimen", "ConditionValue",
+    "EvaluationSpec", "Regimen", "ConditionValue", "GoalSpec",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)
     "Source", "RegimenError", "RegimenIssue", "ResolvedRegimen", "format_path", "load_regimen",
     "resolve_regimen", "regimen_from_text", "check_against_backend", "parse_set", "dump_regimen",

@@ -30,7 +30,8 @@ import yaml
 from pydantic import ValidationError
 
 from kickctl.regimen.schema import (
-    BackendDemos, ConditionValue, EvaluationSpec, ExplicitDemo, LearnerSpec, PerturbDemos, Regimen, StageSpec,
+    BackendDemos, ConditionValue, EvaluationSpec, ExplicitDemo, GoalSpec, LearnerSpec, PerturbDemos, Regimen,
+    StageSpec,
 )
 
 #: Largest regimen file read, in bytes (a regimen has a few kB).
@@ -562,16 +563,47 @@ def _find(tree: _Node, path: tuple) -> _Node:
     return node
 
 
-def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
-    from kickctl.tasks import task_of
+def _task_issues(reg: Regimen, add) -> bool:
+    """Check the regimen's ``ranges`` and ``goal`` against its task; True if they fit it."""
+    from kickctl.tasks import get_task
 
-    task = task_of(reg)
+    task = get_task(reg.task)
+    ok = True
+    for n, (lo, hi) in reg.ranges.items():
+        path = ("ranges", n)
+        if n not in task.x0_names:
+            close = difflib.get_close_matches(n, task.x0_names, n=1)
+            hint = (f"; did you mean {close[0]!r}?" if close else
+                    "; y and z follow the goal's width and height (goal: {width, height})" if n in ("y", "z") else "")
+            add(path, f"task {task.name!r} has no x0 component {n!r} to narrow "
+                      f"(its x0 components: {', '.join(task.x0_names) or 'none'}){hint}", key=True)
+            ok = False
+            continue
+        try:
+            task.with_ranges({n: (lo, hi)})
+        except ValueError as e:
+            add(path, str(e).partition(": ")[2])
+            ok = False
+    if reg.goal is not None and reg.goal.distance is not None and "distance" in task.x0_names:
+        c = task.component("distance")
+        add(("goal", "distance"), f"task {task.name!r} draws its goal distance per goal (x0 component 'distance', "
+                                  f"{c.low:g}-{c.high:g} m); narrow it with ranges: {{distance: [low, high]}}")
+        ok = False
+    return ok
+
+
+def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
+    from kickctl.tasks import get_task, task_of
+
     issues: list[RegimenIssue] = []
 
     def add(path: tuple, msg: str, key: bool = False):
         node = _find(tree, path)
         src = (node.key_source if key and node.key_source else node.source)
         issues.append(RegimenIssue(src, path, msg))
+
+    # the checks below are against the task as the regimen changes it (or as it is, if those changes are wrong)
+    task = task_of(reg) if _task_issues(reg, add) else get_task(reg.task)
 
     x0_names, xf_names = task.x0_names, task.xf_names
     all_names = x0_names + xf_names
@@ -701,7 +733,18 @@ def _validate_tree(tree: _Node, display: str, overrides: tuple[str, ...]) -> Res
     issues = _semantic_issues(reg, tree)
     if issues:
         raise RegimenError(_sorted(issues))
-    return ResolvedRegimen(reg, display, overrides, tree)
+    return ResolvedRegimen(_with_goal_recorded(reg), display, overrides, tree)
+
+
+def _with_goal_recorded(reg: Regimen) -> Regimen:
+    """``reg`` with its ``goal`` filled in from its task, so that the resolved regimen records the
+    geometry (no distance for a task that draws it per goal)."""
+    from kickctl.tasks import task_of
+
+    task = task_of(reg)
+    g = task.goal
+    goal = GoalSpec(distance=None if "distance" in task.x0_names else g.distance, width=g.width, height=g.height)
+    return reg if reg.goal == goal else reg.model_copy(update={"goal": goal})
 
 
 def resolve_regimen(path: str | Path, overrides: Sequence[str] = ()) -> ResolvedRegimen:
@@ -747,13 +790,31 @@ def regimen_from_text(text: str, name: str = "<regimen>") -> ResolvedRegimen:
     return _validate_tree(tree, name, ())
 
 
+def _reach_issues(resolved: ResolvedRegimen, backend) -> list[RegimenIssue]:
+    """The regimen's goal against what the backend can reach, each at the line that asks for it."""
+    from kickctl.tasks import task_of
+
+    reg = resolved.regimen
+    task = task_of(reg)
+    where = f"the {backend.name} backend's {task.scene} scene supports"
+    issues = []
+    for name, msg in backend.reach.problems(task).items():
+        if name == "distance" and task.draws_goal:
+            path = ("ranges", "distance") if "distance" in reg.ranges else ("task",)
+        else:
+            path = ("goal", name)
+        issues.append(RegimenIssue(resolved.source_of(path), path, f"{where} {msg}"))
+    return issues
+
+
 def check_against_backend(resolved: ResolvedRegimen, backend) -> None:
-    """Checks that need the backend: the h components a stage names, lengths of explicit
-    demonstrations' ``h``, names in a per-component perturbation ``scale``.
-    Raises :class:`RegimenError`."""
+    """Checks that need the backend: the goal against what the backend can reach
+    (:attr:`Backend.reach <kickctl.backends.base.Backend.reach>`), the h components a
+    stage names, lengths of explicit demonstrations' ``h``, names in a per-component
+    perturbation ``scale``. Raises :class:`RegimenError`."""
     reg = resolved.regimen
     hs = backend.h_space
-    issues = []
+    issues = _reach_issues(resolved, backend)
     for si, st in enumerate(reg.stages):
         for j, n in enumerate(getattr(st, "h", ()) or ()):
             path = ("stages", si, "h", j)

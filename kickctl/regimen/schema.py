@@ -38,7 +38,7 @@ from kickctl.tasks import TASKS
 
 __all__ = [
     "LearnerSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
-    "EvaluationSpec", "Regimen", "ConditionValue",
+    "EvaluationSpec", "Regimen", "ConditionValue", "GoalSpec",
 ]
 
 
@@ -181,6 +181,22 @@ class EvaluationSpec(_Model):
     """A kick within this goal-plane error (m) counts as a success; default: the last stage's tolerance."""
 
 
+class GoalSpec(_Model):
+    """The task's goal, moved or resized: any field not given keeps the task's value.
+
+    The loader fills in every field it can (a task that draws its goal distance
+    per goal has none), so a run's resolved regimen records the geometry it was
+    trained on. ``y`` and ``z`` ranges follow the goal mouth.
+    """
+
+    distance: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """Distance (m) of the goal plane from the kick spot."""
+    width: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """Width (m) of the goal mouth, centred on the line ``y = 0``."""
+    height: Annotated[float, Field(gt=0, allow_inf_nan=False)] | None = None
+    """Height (m) of the goal mouth above the ground."""
+
+
 class Regimen(_Model):
     """A training programme for one task."""
 
@@ -198,6 +214,10 @@ class Regimen(_Model):
     """Demonstrations of the first stage (a stage's own ``demonstrations`` wins)."""
     stages: tuple[StageSpec, ...] = Field(min_length=1)
     evaluation: EvaluationSpec = EvaluationSpec()
+    goal: GoalSpec | None = None
+    """The task's goal, moved or resized (default: the task's own); checked against what the backend can reach."""
+    ranges: dict[str, tuple[float, float]] = Field(default_factory=dict)
+    """x0 ranges narrowed, ``{component: [low, high]}`` inside the task's: ``range`` draws and the evaluation use them."""
 
     def demonstrations_for(self, i: int) -> DemonstrationSpec | None:
         """Stage ``i``'s own demonstrations, else (first stage only) the regimen's; None if neither."""

@@ -86,7 +86,7 @@ class HardwareBackend(Backend):
                  drag: str = "auto", inlier_threshold: float = 0.03,
                  generator: TrajectoryGenerator | None = None,
                  on_status: Callable[[str, str], None] | None = None, **unused):
-        if task.name != "stand":
+        if task.scene != "stand":
             raise ValueError(f"the hardware backend supports only the stand task, not {task.name!r}: "
                              "the rolling task needs a rig that rolls balls at the robot, which the "
                              "paper's cell does not have")

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
+from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
 from kickctl.backends.pybullet.demonstrations import DEMONSTRATIONS
 from kickctl.backends.pybullet.flight import fly_bounce_roll, roll_state
 from kickctl.backends.pybullet.impact import cylinder_sphere, cylinder_sphere_gap, impact_impulse
@@ -46,7 +46,7 @@ from kickctl.backends.pybullet.trajectory import KickPlan, plan_kick
 from kickctl.backends.tracking import TrackerModel, plain_fit, simulate_frames
 from kickctl.tasks import Component, Task
 
-__all__ = ["PyBulletBackend", "DEFAULT_TIME_STEP", "DEFAULT_APPROACH_STEP", "ROLL_TIME", "TRACKER_RATE"]
+__all__ = ["PyBulletBackend", "DEFAULT_TIME_STEP", "DEFAULT_APPROACH_STEP", "ROLL_TIME", "TRACKER_RATE", "REACH"]
 
 #: physics step (s) of the contact phase, chosen by the convergence check in docs/scene.md
 DEFAULT_TIME_STEP = 1.0 / 2000.0
@@ -65,6 +65,20 @@ _LIMIT_MARGIN = 1.0
 CONTROL_KP = 2500.0
 CONTROL_KD = 100.0
 _MAX_TIME = 6.0          # s of simulated time after which a trial gives up
+
+#: The goals each scene supports (see :class:`~kickctl.backends.base.Reach`), from
+#: ``python -m kickctl.backends.pybullet.calibrate --reach``: (x0 at the corners and the
+#: centre of the x0 box) x (20 points of the goal mouth, one ball radius inside it).
+REACH = {
+    "rolling": Reach((5.5, 12.5), 7.32, 2.44,
+                     "share of (x0, goal point) pairs kicked to within 0.1 m: 69% at 5.5 m, 80% at 6 m, "
+                     "89% at 9 m, 90% at 12 m, 86% at 12.5 m (the misses: fast balls at the box's corners "
+                     "aimed at the goal's top or bottom corners, up to 0.8 m short at 6-9 m, 1.5 m at 12.5 m); "
+                     "at most the FIFA goal's 7.32 m x 2.44 m"),
+    "stand": Reach((2.5, 4.0), 2.0, 1.0,
+                   "every goal point kicked to within 0.1 m from 2.5 m to 4.0 m (worst 0.07 m at 4 m; at 2 m "
+                   "85%, at 4.2 m 90%); at most the 2 m x 1 m goal"),
+}
 
 _H_SPACES = {
     "stand": ParameterSpace(
@@ -102,7 +116,8 @@ class PyBulletBackend(Backend):
     Parameters
     ----------
     task : Task
-        ``kickctl.tasks.ROLLING`` or ``kickctl.tasks.STAND``.
+        A task of the rolling or the stand scene (:attr:`Task.scene <kickctl.tasks.Task.scene>`),
+        its goal where the task puts it (:attr:`reach` says how far it may go).
     time_step : float
         Physics step (s) of the contact phase.
     approach_step : float
@@ -125,7 +140,7 @@ class PyBulletBackend(Backend):
                  approach_step: float = DEFAULT_APPROACH_STEP, tracker_noise: bool = False,
                  gui: bool = False, fast: bool = True):
         super().__init__(task)
-        if task.name not in _H_SPACES:
+        if task.scene not in _H_SPACES or task.name not in DEMONSTRATIONS:
             raise ValueError(f"PyBulletBackend has no scene for task {task.name!r}")
         if not (math.isfinite(float(approach_step)) and float(approach_step) > 0.0):
             raise ValueError(f"approach_step must be a finite number of seconds > 0 (got {approach_step})")
@@ -136,7 +151,7 @@ class PyBulletBackend(Backend):
         self.tracker_noise = bool(tracker_noise)
         self.gui = bool(gui)
         self.fast = bool(fast)
-        self.limits = LIMITS[task.name]
+        self.limits = LIMITS[task.scene]
         self.scene = Scene(task, time_step=self.time_step, gui=self.gui)
         self.kin = Kinematics()
         self.ball = self.scene.ball_spec
@@ -161,7 +176,12 @@ class PyBulletBackend(Backend):
     # -- the Backend interface ------------------------------------------------
     @property
     def h_space(self) -> ParameterSpace:
-        return _H_SPACES[self.task.name]
+        return _H_SPACES[self.task.scene]
+
+    @property
+    def reach(self) -> Reach:
+        """:data:`REACH` of the task's scene."""
+        return REACH[self.task.scene]
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
@@ -173,7 +193,7 @@ class PyBulletBackend(Backend):
             "robot": "kuka_iiwa (pybullet_data) hung from an A-frame, with a cylindrical kicking foot",
             "limits": self.limits.to_dict(),
             "ball": asdict(self.ball),
-            "roll_time": ROLL_TIME if self.task.name == "rolling" else None,
+            "roll_time": ROLL_TIME if self.task.scene == "rolling" else None,
             "tracker_rate": TRACKER_RATE,
             "tracker": self.tracker.to_dict() if self.tracker_noise else None,
         })
@@ -200,7 +220,7 @@ class PyBulletBackend(Backend):
     # -- conditions -------------------------------------------------------------
     def _ball_target(self) -> np.ndarray:
         r = self.ball.radius
-        if self.task.name == "stand":
+        if self.task.scene == "stand":
             return np.array([0.0, 0.0, STAND_HEIGHT + r])
         return np.array([0.0, 0.0, r])
 
@@ -212,7 +232,7 @@ class PyBulletBackend(Backend):
     def plan(self, x0, h) -> KickPlan | None:
         """The kick that ``h`` asks for (``None``: impact pose out of reach)."""
         h = np.asarray(h, dtype=float)
-        if self.task.name == "stand":
+        if self.task.scene == "stand":
             yaw, loft, speed, duration = h
             t_impact = 0.5 * duration
         else:
@@ -339,9 +359,9 @@ class PyBulletBackend(Backend):
         at the kick spot at ``ROLL_TIME``), the stand task's ball at rest on the stand.
         ``x0`` is validated as by :meth:`trial`."""
         x0 = self.check_x0(x0)
-        if self.task.name == "stand":
+        if self.task.scene == "stand":
             return self._ball_target(), np.zeros(3), np.zeros(3)
-        speed, angle = x0
+        speed, angle = x0[0], x0[1]  # every rolling task's x0 starts (speed, angle)
         return roll_state(self.ball, self._direction(angle), speed, ROLL_TIME, t)
 
     # -- execution ----------------------------------------------------------------------
@@ -361,7 +381,7 @@ class PyBulletBackend(Backend):
         sc = self.scene
         c, robot, ballid = sc.client, sc.robot, sc.ball
         dt_c, dt_f = self.approach_step, self.time_step
-        goal = self.task.goal
+        plane, offset = self.task.goal_plane(x0)  # the goal plane in the kicker's (the scene's) frame
         # where the stepped simulation begins: the fast path starts shortly before the
         # planned impact, with the arm on its plan (it tracks it to within 0.01 rad/s)
         # and the ball on its closed-form roll-in; the reference steps from t = 0
@@ -370,6 +390,8 @@ class PyBulletBackend(Backend):
             t0 = max(0.0, math.floor(t_begin / dt_c) * dt_c)
         bpos, bvel, bomega = self.ball_state(x0, t0)
         sc.reset(q_of(t0), qd_of(t0), bpos, bvel, bomega)
+        if self.task.draws_goal:
+            sc.place_goal(plane, -offset)
         sc.set_step(dt_c)
         joints = list(range(N_JOINTS))
         tlim = self._tlim.tolist()
@@ -457,8 +479,8 @@ class PyBulletBackend(Backend):
                     break
             elif phase == "flight":
                 # fully stepped flight: detect the plane crossing between steps
-                if pos[0] >= goal.distance:
-                    a = (goal.distance - prev[0]) / (pos[0] - prev[0])
+                if pos[0] >= plane:
+                    a = (plane - prev[0]) / (pos[0] - prev[0])
                     crossing = np.array([prev[1] + a * (pos[1] - prev[1]), prev[2] + a * (pos[2] - prev[2])])
                     t_cross = t - dt + a * dt
                     event = "plane"
@@ -478,11 +500,11 @@ class PyBulletBackend(Backend):
             info.update(self._last_impact)
         if launch is None:
             return self._outcome(False, None, None, None, "missed", peak_qd, peak_tau, info,
-                                 bt, bp, jt, jq, record, rng, t_launch)
+                                 bt, bp, jt, jq, record, rng, t_launch, plane, offset)
         if self.fast:
             pos, _ = p.getBasePositionAndOrientation(ballid, physicsClientId=c)
             vel, omega = p.getBaseVelocity(ballid, physicsClientId=c)
-            fl = fly_bounce_roll(self.ball, pos, vel, omega, goal.distance,
+            fl = fly_bounce_roll(self.ball, pos, vel, omega, plane,
                                  restitution=self._ground_restitution, friction=self._ground_friction,
                                  t_max=_MAX_TIME)
             event = fl["event"]
@@ -497,7 +519,7 @@ class PyBulletBackend(Backend):
         info["flight"] = event
         info["t_cross"] = t_cross
         return self._outcome(True, launch, crossing, t_cross, None, peak_qd, peak_tau, info,
-                             bt, bp, jt, jq, record, rng, t_launch)
+                             bt, bp, jt, jq, record, rng, t_launch, plane, offset)
 
     def _foot(self):
         st = p.getLinkState(self.scene.robot, FOOT_LINK, computeLinkVelocity=1,
@@ -564,7 +586,9 @@ class PyBulletBackend(Backend):
 
     # -- outcome, tracker ------------------------------------------------------------------
     def _outcome(self, contact, launch, crossing, t_cross, reason, peak_qd, peak_tau, info,
-                 bt, bp, jt, jq, record, rng, t_launch) -> TrialOutcome:
+                 bt, bp, jt, jq, record, rng, t_launch, plane, offset) -> TrialOutcome:
+        """The outcome; the ball's path (``record``) is in the scene's frame, the crossing in the
+        world frame (``offset`` added to its ``y``: a kick spot along the ball's path)."""
         goal = self.task.goal
         lv = np.full(3, np.nan) if launch is None else np.asarray(launch, float)
         cr = np.full(2, np.nan) if crossing is None else np.asarray(crossing, float)
@@ -578,7 +602,7 @@ class PyBulletBackend(Backend):
             info["true_crossing"] = cr.tolist()
             ft, fp, _ = simulate_frames(ball_t, ball_pos, self.tracker, rng,
                                         window=(t_launch, t_cross + 0.5 / self.tracker.rate_hz))
-            fit = plain_fit(ft, fp, plane_x=goal.distance, launch_time=t_launch, model="quadratic")
+            fit = plain_fit(ft, fp, plane_x=plane, launch_time=t_launch, model="quadratic")
             lv, cr = fit.launch_velocity, fit.crossing
             if not fit.feasible:
                 reason, reached = "tracking", False
@@ -587,6 +611,8 @@ class PyBulletBackend(Backend):
             if jt is not None:
                 info["joint_t"] = np.asarray(jt)
                 info["joint_q"] = np.asarray(jq)
+        if offset and reached:
+            cr = cr + np.array([offset, 0.0])
         feasible = reason is None
         return TrialOutcome(
             feasible=feasible, launch_velocity=lv, crossing=cr, contact=bool(contact),

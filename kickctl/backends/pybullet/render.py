@@ -22,7 +22,7 @@ __all__ = ["render_kick", "render_setup", "camera"]
 def camera(task, width: int, height: int):
     """View and projection matrices framing robot, ball and goal."""
     d = task.goal.distance
-    if task.name == "stand":
+    if task.scene == "stand":
         target, dist, yaw, pitch = [1.3, 0.0, 0.45], 4.2, -58.0, -16.0
     else:
         target, dist, yaw, pitch = [3.8, 0.0, 0.8], 9.5, -60.0, -16.0

@@ -30,6 +30,7 @@ __all__ = ["BALLS", "STAND_HEIGHT", "STAND_RADIUS", "GROUND", "FOOT_FRICTION", "
 #: 10-25 m/s, past the drag crisis), rolling resistance 0.4 m/s^2 (cut grass).
 #: The stand task's red rubber ball (hardware trial): same size, 0.30 kg, Cd 0.47
 #: (smooth ball below the drag crisis), livelier bounce.
+#: Keyed by scene (:attr:`Task.scene <kickctl.tasks.Task.scene>`).
 BALLS: dict[str, Ball] = {
     "rolling": Ball("FIFA size 5", radius=0.11, mass=0.43, inertia_ratio=2.0 / 3.0,
                     drag_coefficient=0.25, rolling_friction=0.0075, restitution=0.8,
@@ -57,7 +58,7 @@ class Scene:
 
     def __init__(self, task: Task, *, time_step: float, gui: bool = False):
         self.task = task
-        self.ball_spec = BALLS[task.name]
+        self.ball_spec = BALLS[task.scene]
         self.time_step = float(time_step)     # the step the scene is built with
         if gui:
             if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
@@ -79,10 +80,11 @@ class Scene:
                                     contactBreakingThreshold=CONTACT_BREAKING_THRESHOLD,
                                     physicsClientId=c)
         p.setGravity(0, 0, -GRAVITY, physicsClientId=c)
-        # ground
+        # ground (the collision plane is infinite; the turf drawn reaches past the farthest goal)
+        turf = max(12.0, task.plane_range()[1] + 1.5)
         self.ground = p.createMultiBody(
             0, p.createCollisionShape(p.GEOM_PLANE, physicsClientId=c),
-            p.createVisualShape(p.GEOM_BOX, halfExtents=[12, 8, 0.001], rgbaColor=[0.25, 0.55, 0.25, 1],
+            p.createVisualShape(p.GEOM_BOX, halfExtents=[turf, 8, 0.001], rgbaColor=[0.25, 0.55, 0.25, 1],
                                 physicsClientId=c),
             basePosition=[0, 0, 0], physicsClientId=c)
         p.changeDynamics(self.ground, -1, lateralFriction=GROUND["lateral_friction"],
@@ -107,7 +109,7 @@ class Scene:
         self.ball = p.createMultiBody(
             b.mass, p.createCollisionShape(p.GEOM_SPHERE, radius=b.radius, physicsClientId=c),
             p.createVisualShape(p.GEOM_SPHERE, radius=b.radius,
-                                rgbaColor=[0.95, 0.95, 0.95, 1] if task.name == "rolling" else [0.85, 0.1, 0.1, 1],
+                                rgbaColor=[0.95, 0.95, 0.95, 1] if task.scene == "rolling" else [0.85, 0.1, 0.1, 1],
                                 physicsClientId=c),
             basePosition=[0, 0, b.radius + 2.0], physicsClientId=c)
         p.changeDynamics(self.ball, -1, linearDamping=0.0, angularDamping=0.0,
@@ -120,7 +122,7 @@ class Scene:
             p.setCollisionFilterPair(self.robot, self.ball, j, -1, 0, physicsClientId=c)
         # stand
         self.stand = None
-        if task.name == "stand":
+        if task.scene == "stand":
             self.stand = p.createMultiBody(
                 0, p.createCollisionShape(p.GEOM_CYLINDER, radius=STAND_RADIUS, height=STAND_HEIGHT,
                                           physicsClientId=c),
@@ -133,24 +135,32 @@ class Scene:
         self.initial_state = p.saveState(physicsClientId=c)
 
     # -- static geometry ---------------------------------------------------
-    def _visual(self, shape, pos, orn=(0, 0, 0, 1), **kw) -> int:
-        vis = p.createVisualShape(shape, physicsClientId=self.client, **kw)
+    def _visual(self, shapeType, pos, orn=(0, 0, 0, 1), **kw) -> int:
+        vis = p.createVisualShape(shapeType, physicsClientId=self.client, **kw)
         return p.createMultiBody(0, -1, vis, basePosition=pos, baseOrientation=orn,
                                  physicsClientId=self.client)
 
+    def _goal_parts(self, distance: float, centre: float) -> list[tuple[list[float], tuple]]:
+        """Position and orientation of each part of the goal frame (posts, crossbar, goal line)
+        for a goal plane at ``x = distance`` centred on ``y = centre``."""
+        g = self.task.goal
+        post = self._post
+        bar = p.getQuaternionFromEuler([math.pi / 2, 0, 0])
+        return [([distance + post, centre + y, g.height / 2], (0, 0, 0, 1))
+                for y in (-g.width / 2 - post, g.width / 2 + post)] + [
+            ([distance + post, centre, g.height + post], bar),
+            ([distance, centre, 0.002], (0, 0, 0, 1))]
+
     def _build_goal(self) -> None:
         g = self.task.goal
-        post = 0.06 if self.task.name == "rolling" else 0.03
+        self._post = post = 0.06 if self.task.scene == "rolling" else 0.03
         white = [1, 1, 1, 1]
-        for y in (-g.width / 2 - post, g.width / 2 + post):
-            self._visual(p.GEOM_CYLINDER, [g.distance + post, y, g.height / 2], radius=post,
-                         length=g.height, rgbaColor=white)
-        self._visual(p.GEOM_CYLINDER, [g.distance + post, 0, g.height + post],
-                     p.getQuaternionFromEuler([math.pi / 2, 0, 0]), radius=post,
-                     length=g.width + 4 * post, rgbaColor=white)
-        # a goal line on the ground
-        self._visual(p.GEOM_BOX, [g.distance, 0, 0.002], halfExtents=[0.03, g.width / 2 + 1.0, 0.001],
-                     rgbaColor=white)
+        shapes = [dict(shapeType=p.GEOM_CYLINDER, radius=post, length=g.height)] * 2 + [
+            dict(shapeType=p.GEOM_CYLINDER, radius=post, length=g.width + 4 * post),
+            # a goal line on the ground
+            dict(shapeType=p.GEOM_BOX, halfExtents=[0.03, g.width / 2 + 1.0, 0.001])]
+        self.goal_parts = [self._visual(pos=pos, orn=orn, rgbaColor=white, **shape)
+                           for shape, (pos, orn) in zip(shapes, self._goal_parts(g.distance, 0.0))]
 
     def _build_frame(self) -> None:
         grey = [0.55, 0.57, 0.6, 1]
@@ -173,6 +183,12 @@ class Scene:
             k = -drag_kg_per_m * s
             p.applyExternalForce(self.ball, -1, [k * v[0], k * v[1], k * v[2]], pos, p.WORLD_FRAME,
                                  physicsClientId=c)
+
+    def place_goal(self, distance: float, centre: float) -> None:
+        """Move the goal frame (visual only) to the plane ``x = distance``, centred on ``y = centre``:
+        the goal of a trial whose goal moves (:meth:`Task.goal_plane <kickctl.tasks.Task.goal_plane>`)."""
+        for body, (pos, orn) in zip(self.goal_parts, self._goal_parts(distance, centre)):
+            p.resetBasePositionAndOrientation(body, pos, orn, physicsClientId=self.client)
 
     def set_step(self, dt: float) -> None:
         """Change the physics step (deterministic: part of the command sequence)."""
