@@ -205,6 +205,7 @@ def train(
     name: Annotated[Optional[str], typer.Option(help="Run name (default: timestamp + random suffix).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override: dotted.key=YAML value (repeatable).")] = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
+    init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: its kicks become the base this run corrects.")] = None,
     bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
@@ -226,6 +227,8 @@ def train(
                 clash.append("--set")
             if episodes != 1:
                 clash.append("--episodes")
+            if init_from is not None:
+                clash.append("--init-from")
             if clash:
                 raise CliError(f"{', '.join(clash)} cannot change a run being resumed (it keeps its own settings)")
             res = training.prepare_resume(resume)
@@ -251,6 +254,10 @@ def train(
         be = _backend(spec)
         try:
             check_against_backend(resolved, be)
+            if init_from is not None and dry_run:
+                raise CliError("--dry-run checks the demonstrations of a run from scratch; with --init-from they "
+                               "are corrections of the other run's kicks, checked as they are sent")
+            init = training.prepare_init(init_from, resolved, be, episodes=n_episodes) if init_from else None
             if dry_run:
                 raise typer.Exit(_dry_run(reg, be, training.seeds_for(entropy, n_episodes), json_out))
             if resume is not None:
@@ -259,8 +266,9 @@ def train(
             else:
                 run = training.create_run(resolved, out=out, name=name, episodes=n_episodes,
                                           regimen_file=str(regimen), overrides=overrides,
-                                          backend_description=be.describe(), jobs=jobs)
-            _say(f"run {run.path}: {reg.task} task on the {reg.backend} backend, {n_episodes} episode(s), seed {entropy}")
+                                          backend_description=be.describe(), jobs=jobs, init=init)
+            _say(f"run {run.path}: {reg.task} task on the {reg.backend} backend, {n_episodes} episode(s), seed {entropy}"
+                 + (f", initialised from {init.source}" if init_from else ""))
             if isinstance(ex, InProcess):
                 ex = InProcess({spec: be})  # the backend built for the checks trains too
             else:

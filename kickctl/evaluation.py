@@ -8,6 +8,9 @@
   all of it or from its first ``trials`` trials (the model as it stood then).
 * :func:`evaluate_run`: every episode of a run, each written to
   ``episodes/NNN/evaluation.json`` (never appended to the training log).
+* :class:`Carried` and :func:`carried_of`: what an episode of a run made with
+  ``kickctl train --init-from`` was trained on (the other run's model, rebuilt
+  from the log it carried over), so that its model is rebuilt as it was trained.
 
 Evaluation builds on the learning layer (:mod:`kickctl.learning`) and on the
 run directories (:mod:`kickctl.runs`); neither imports this module.
@@ -16,6 +19,7 @@ run directories (:mod:`kickctl.runs`); neither imports this module.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
@@ -23,11 +27,11 @@ import numpy as np
 from kickctl.backends.base import Backend, ParameterSpace
 from kickctl.learning.episode import TrainedModel, record_floats
 from kickctl.regimen.schema import Regimen
-from kickctl.runs import Run, now_iso
+from kickctl.runs import Run, RunError, now_iso
 from kickctl.tasks import Task, task_of
 
 __all__ = ["evaluation_conditions", "evaluate_model", "rebuild_model", "evaluate_run", "evaluate_episode",
-           "evaluation_line"]
+           "evaluation_line", "Carried", "carried_of"]
 
 
 def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: float = 0.0,
@@ -136,8 +140,58 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     }
 
 
+@dataclass(frozen=True)
+class Carried:
+    """The model an initialised episode was trained on: another run's regimen and the trial log
+    of its episode, carried over (picklable, so a worker rebuilds it without files)."""
+
+    regimen: Regimen
+    records: tuple
+    source: str = ""     #: which run and episode, for messages
+
+    def model(self, h_space: ParameterSpace) -> TrainedModel:
+        """The carried episode's model (the prior of the episode that carries it)."""
+        return TrainedModel.from_records(self.regimen, task_of(self.regimen), h_space, self.records)
+
+
+def carried_of(run: Run, episode: int) -> Carried | None:
+    """What episode ``episode`` of ``run`` was initialised from (None for a run trained from scratch).
+
+    Raises
+    ------
+    RunError
+        If the carried log or regimen is missing or damaged, or its digest is not the one
+        ``run.json`` recorded.
+    """
+    import hashlib
+
+    from kickctl.regimen import RegimenError, regimen_from_text
+
+    init = run.info().get("init_from")
+    if not init:
+        return None
+    entry = next((e for e in init.get("episodes", []) if e.get("episode") == episode), None)
+    if entry is None:
+        raise RunError(f"{run.run_json}: init_from names no carried log for episode {episode}; the run's "
+                       "record is damaged")
+    path = run.carried_trials_path(episode)
+    try:
+        data = path.read_bytes()
+        text = run.carried_regimen_yaml.read_text(encoding="utf-8")
+    except OSError as e:
+        raise RunError(f"cannot read what run {run.path} was initialised from: {e}") from None
+    if hashlib.sha256(data).hexdigest() != entry.get("sha256"):
+        raise RunError(f"{path} is not the log run.json recorded (sha256 differs); the run is left as it is")
+    try:
+        regimen = regimen_from_text(text, str(run.carried_regimen_yaml)).regimen
+    except RegimenError as e:
+        raise RunError(f"the carried regimen is not valid: {e}") from None
+    return Carried(regimen, tuple(run.carried_trials(episode)),
+                   f"{init.get('run')} episode {int(entry.get('from_episode', 0)):03d}")
+
+
 def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Iterable[dict],
-                  trials: int | None = None) -> TrainedModel:
+                  trials: int | None = None, prior: TrainedModel | None = None) -> TrainedModel:
     """The model of an episode rebuilt from its trial log.
 
     Parameters
@@ -152,10 +206,12 @@ def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records
     trials : int, optional
         Rebuild from the records of the first ``trials`` trials only (trial
         indices below it): the model as it stood after them. Default: every record.
+    prior : TrainedModel, optional
+        The model the episode was trained on (:meth:`Carried.model`), if it was initialised.
     """
     if trials is not None:
         records = [r for r in records if int(r["trial"]) < trials]
-    return TrainedModel.from_records(regimen, task, h_space, records)
+    return TrainedModel.from_records(regimen, task, h_space, records, prior=prior)
 
 
 def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: int | None = None,
@@ -192,10 +248,11 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
     # (RunError) leaves the run as it was
     logs = {i: run.trials(i) for i in todo}
     summaries = {i: run.episode_summary(i) or {} for i in todo}
+    carried = {i: carried_of(run, i) for i in todo}
     out: dict[int, dict] = {}
     for i in todo:
         result = evaluate_episode(regimen, backend, logs[i], episode=i, training_status=summaries[i].get("status"),
-                                  conditions=conditions, mode=mode, seed=seed, task=task)
+                                  conditions=conditions, mode=mode, seed=seed, task=task, carried=carried[i])
         if isinstance(result, str):
             if log:
                 log(f"episode {i:03d}: {result}; not evaluated")
@@ -209,26 +266,30 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
 
 def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[dict], *, episode: int,
                      training_status: str | None = None, conditions: int | None = None, mode: str | None = None,
-                     seed: int | None = None, task: Task | None = None) -> dict | str:
-    """Evaluate one episode from its trial log: the evaluation to write, or why there is none.
+                     seed: int | None = None, task: Task | None = None, carried: Carried | None = None) -> dict | str:
+    """Evaluate one episode from its trial log (and, for an initialised episode, what it
+    carried over): the evaluation to write, or why there is none.
 
     Returns
     -------
     dict or str
         :func:`evaluate_model`'s result with ``episode``, ``evaluated_at``,
-        ``trials_learned_from`` and ``training_status``; or, for an episode with no
+        ``trials_learned_from`` (this episode's trials), ``training_status`` and, for an
+        initialised episode, ``carried_trials`` and ``carried_from``; or, for an episode with no
         logged trials or no feasible first-stage demonstration (nothing to kick
         with), a short reason.
     """
     if not records:
         return "no trials logged"
     task = task or task_of(regimen)
-    model = rebuild_model(regimen, task, backend.h_space, records)
+    prior = None if carried is None else carried.model(backend.h_space)
+    model = rebuild_model(regimen, task, backend.h_space, records, prior=prior)
     if not model.usable:
         return "no feasible demonstration of the first stage, nothing to kick with"
     result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed)
+    init = {} if carried is None else {"carried_trials": len(carried.records), "carried_from": carried.source}
     return {"episode": episode, "evaluated_at": now_iso(), "trials_learned_from": len(records),
-            "training_status": training_status, **result}
+            **init, "training_status": training_status, **result}
 
 
 def evaluation_line(result: dict) -> str:

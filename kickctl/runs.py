@@ -12,6 +12,9 @@ Layout::
         summary.json      the episode's status, trial counts, demonstrations, wall time
         evaluation.json   after ``kickctl evaluate``
       figures/            plots
+      init/               a run made with ``--init-from``: what it carried over
+        regimen.yaml      the other run's resolved regimen
+        episodes/NNN.jsonl  the trial log of the other run's episode that episode NNN starts from
 
 Every JSON file except ``trials.jsonl`` is written atomically (a temporary file
 in the same folder, then :func:`os.replace`). ``trials.jsonl`` is append-only;
@@ -74,17 +77,17 @@ def write_json_atomic(path: Path | str, obj: Any) -> None:
     write_text_atomic(path, json.dumps(jsonable(obj), indent=2, sort_keys=False, allow_nan=False) + "\n")
 
 
-def _write_fd(fd: int, text: str) -> None:
-    """Write ``text`` to an open file descriptor, flush and fsync it, and close it."""
-    with os.fdopen(fd, "w", encoding="utf-8") as f:
-        f.write(text)
+def _write_fd(fd: int, text: str | bytes) -> None:
+    """Write ``text`` (UTF-8) or bytes to an open file descriptor, flush and fsync it, and close it."""
+    with os.fdopen(fd, "wb") as f:
+        f.write(text.encode("utf-8") if isinstance(text, str) else text)
         f.flush()
         os.fsync(f.fileno())
 
 
-def write_text_atomic(path: Path | str, text: str) -> None:
-    """Write text to a temporary file in the same folder, fsync it, and move it into place
-    (the temporary file is removed if anything fails)."""
+def write_text_atomic(path: Path | str, text: str | bytes) -> None:
+    """Write text (or bytes, as they are) to a temporary file in the same folder, fsync it, and
+    move it into place (the temporary file is removed if anything fails)."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
@@ -390,6 +393,22 @@ class Run:
 
     def trials_path(self, i: int) -> Path:
         return self.episode_dir(i) / "trials.jsonl"
+
+    @property
+    def init_dir(self) -> Path:
+        return self.path / "init"
+
+    @property
+    def carried_regimen_yaml(self) -> Path:
+        return self.init_dir / "regimen.yaml"
+
+    def carried_trials_path(self, i: int) -> Path:
+        return self.init_dir / "episodes" / f"{i:03d}.jsonl"
+
+    def carried_trials(self, i: int) -> list[dict]:
+        """The trial log episode ``i`` carried over from the run it was initialised from;
+        :class:`RunError` if it is damaged."""
+        return _scan_undamaged(self.carried_trials_path(i))[0]
 
     # creation / opening
     @classmethod

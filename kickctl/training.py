@@ -13,8 +13,23 @@ so the trial logs are the same bit for bit.
 
 A run's lifecycle::
 
-    run = create_run(resolved, out=..., episodes=n, ...)      # or: prepared = prepare_resume(path)
+    init = prepare_init(other_run, resolved, backend, episodes=n)   # only for --init-from
+    run = create_run(resolved, out=..., episodes=n, init=init, ...)  # or: prepared = prepare_resume(path)
     result = train_run(run, resolved.regimen, executor=..., progress=..., should_stop=...)
+
+A run made with :func:`prepare_init` (``kickctl train --init-from RUN``) starts
+every episode from the model of the other run's matching episode (or of its
+episode 0): that model becomes the frozen base of the episode's stack, and the
+episode's first stage learns a correction on it
+(:func:`kickctl.learning.episode.train_episode`'s ``prior``). Why a correction
+and not the other run's experiences themselves: an experience is ``(x0, xf) ->
+h``, and once the goal has moved the same ``(x0, h)`` lands elsewhere, so the
+carried experiences would contradict the new ones at the same input, for
+good. Frozen as a prior they say instead "this is how to kick for that point at
+the old goal", and what is learned is how to change that kick, a smooth and
+small map that needs few trials. The carried log is copied into the run
+(``init/``, its sha256 in ``run.json``), so resuming and evaluating the run
+rebuild the model exactly as it was trained, without the other run.
 
 :func:`train_run` takes the episodes that are not done (every one for a new
 run; the unfinished ones of a resumed run, which continue from their logs),
@@ -37,12 +52,13 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from kickctl.runs import Run, RunError, TrialLog, jsonable, now_iso
+from kickctl.runs import Run, RunError, TrialLog, jsonable, now_iso, write_text_atomic
 from kickctl.tasks import Task, get_task, task_of
 
 __all__ = [
-    "BackendSpec", "BackendError", "EpisodeJob", "EvaluationJob", "Progress", "Resumption", "StopFlag",
-    "TrainResult", "build_backend", "create_run", "prepare_resume", "take_over", "episode_jobs", "run_jobs",
+    "BackendSpec", "BackendError", "EpisodeJob", "EvaluationJob", "InitFrom", "Progress", "Resumption", "StopFlag",
+    "TrainResult", "build_backend", "create_run", "prepare_init", "prepare_resume", "take_over", "episode_jobs",
+    "run_jobs",
     "train_run", "train_runs", "run_episode", "stream_episode", "finish_episode", "run_status", "evaluation_jobs",
     "evaluate_job", "evaluate_jobs", "dry_run", "stdout_to_stderr", "seeds_for",
 ]
@@ -136,27 +152,110 @@ def seeds_for(entropy: int, episodes: int) -> list[np.random.SeedSequence]:
 # runs: create, resume
 # ---------------------------------------------------------------------------
 
+@dataclass(frozen=True)
+class InitFrom:
+    """What a run made with ``--init-from`` carries over (:func:`prepare_init`): the other run's
+    resolved regimen and, per episode of the new run, the log of the other run's episode it starts from."""
+
+    source: Path
+    regimen_text: str
+    logs: tuple[tuple[int, bytes, int], ...]    # per new episode: (the other run's episode, its log, its trials)
+    record: dict                                # what run.json records under "init_from"
+
+
+def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> InitFrom:
+    """Check that the run at ``source`` can initialise ``episodes`` episodes of ``resolved`` on ``backend``.
+
+    Episode ``i`` starts from the other run's episode ``i`` if it has one, else from its
+    episode 0. Every log is read here, before anything is made.
+
+    Raises
+    ------
+    RunError
+        If ``source`` is not a finished run, was itself initialised, or was trained for
+        another task or another h space (a different backend or parameterisation), or
+        an episode it would start from has nothing to kick with.
+    """
+    import hashlib
+
+    from kickctl.evaluation import Carried
+    from kickctl.regimen import RegimenError, regimen_from_text
+
+    src = Run.open(source)
+    status = src.status()
+    if status in ("running", "crashed"):
+        raise RunError(f"--init-from {src.path}: the run is {status}; initialise from a finished run")
+    src.check()
+    info = src.info()
+    if info.get("init_from"):
+        raise RunError(f"--init-from {src.path}: that run was itself initialised (from {info['init_from'].get('run')}); "
+                       "initialise from a run trained from scratch")
+    task = task_of(resolved.regimen)
+    if info.get("task") != task.name:
+        raise RunError(f"--init-from {src.path}: that run learned task {info.get('task')!r}, this regimen's is "
+                       f"{task.name!r}; a memory carries over only to the same task")
+    desc = info.get("backend_description") or {}
+    theirs = [(c.get("name"), c.get("low"), c.get("high")) for c in desc.get("h", [])]
+    ours = [(c.name, c.low, c.high) for c in backend.h_space.components]
+    if theirs != ours or list(desc.get("h_nominal", [])) != list(backend.h_space.nominal):
+        names = ", ".join(str(n) for n, _, _ in theirs) or "unknown"
+        raise RunError(f"--init-from {src.path}: that run's h space ({info.get('backend')} backend: {names}) is not "
+                       f"this run's ({backend.name} backend: {', '.join(backend.h_space.names)}); a memory "
+                       "carries over only to the same h space")
+    text = src.regimen_yaml.read_text(encoding="utf-8")
+    try:
+        regimen = regimen_from_text(text, str(src.regimen_yaml)).regimen
+    except RegimenError as e:
+        raise RunError(f"--init-from {src.path}: its regimen.yaml is not valid: {e}") from None
+    logs, entries = [], []
+    for i in range(episodes):
+        j = i if i < src.episodes() else 0
+        data = src.trials_path(j).read_bytes() if src.trials_path(j).exists() else b""
+        records = src.trials(j)
+        if not Carried(regimen, tuple(records)).model(backend.h_space).usable:
+            raise RunError(f"--init-from {src.path}: its episode {j:03d} has no feasible first-stage demonstration, "
+                           "nothing to start from")
+        data = data[: sum(len(line) + 1 for line in data.split(b"\n")[: len(records)])]  # complete lines only
+        logs.append((j, data, len(records)))
+        entries.append({"episode": i, "from_episode": j, "trials": len(records),
+                        "sha256": hashlib.sha256(data).hexdigest()})
+    g = task_of(regimen).goal
+    record = {"run": str(src.path), "task": info.get("task"), "backend": info.get("backend"),
+              "goal": {"distance": g.distance, "width": g.width, "height": g.height}, "episodes": entries}
+    return InitFrom(src.path, text, tuple(logs), record)
+
+
 def create_run(resolved, *, out: Path | str, name: str | None, episodes: int, regimen_file: str,
                overrides: Sequence[str], backend_description: dict, argv: Sequence[str] | None = None,
-               jobs: int = 1, extra_info: dict | None = None) -> Run:
+               jobs: int = 1, extra_info: dict | None = None, init: InitFrom | None = None) -> Run:
     """Create a fresh run directory for ``resolved`` (a :class:`~kickctl.regimen.ResolvedRegimen`).
 
     The run records what reproduces it: the resolved regimen (``regimen.yaml``),
     the file and overrides it came from, the seed's entropy (the regimen's
     ``seed``), the backend's description, the command line and, from
-    :meth:`Run.create`, versions, git state and host.
+    :meth:`Run.create`, versions, git state and host. With ``init`` (from
+    :func:`prepare_init`) it also holds what it carries over (``init/``), and
+    ``run.json``'s ``init_from`` says from which run and episodes, how many trials
+    (not this run's: they are not counted in its trials) and their logs' sha256.
     """
     from kickctl.regimen import dump_regimen
 
     reg = resolved.regimen
     header = (f"Resolved regimen: {regimen_file}" + (f" with --set {' --set '.join(overrides)}" if overrides else "")
               + "\n(extends and overrides applied, every default filled in)")
-    return Run.create(out, name, regimen_text=dump_regimen(resolved, header), episodes=episodes, info={
+    run = Run.create(out, name, regimen_text=dump_regimen(resolved, header), episodes=episodes, info={
         "regimen": str(regimen_file), "task": reg.task, "backend": reg.backend,
         "backend_description": jsonable(backend_description),
         "seed_entropy": reg.seed, "overrides": list(overrides), "argv": list(sys.argv if argv is None else argv),
         "jobs": jobs, "cwd": os.getcwd(), **(extra_info or {}),
+        **({"init_from": init.record} if init is not None else {}),
     })
+    if init is not None:
+        run.carried_trials_path(0).parent.mkdir(parents=True)
+        write_text_atomic(run.carried_regimen_yaml, init.regimen_text)
+        for i, (_, data, _) in enumerate(init.logs):
+            write_text_atomic(run.carried_trials_path(i), data)
+    return run
 
 
 @dataclass
@@ -223,6 +322,7 @@ class EpisodeJob:
     seed: np.random.SeedSequence
     backend: BackendSpec
     fsync: bool = True
+    carried: Any = None             # kickctl.evaluation.Carried: what an initialised episode starts from
 
     @property
     def key(self) -> tuple[str, int]:
@@ -232,11 +332,13 @@ class EpisodeJob:
 def episode_jobs(run: Run, regimen, *, episodes: Sequence[int] | None = None, fsync: bool = True,
                  backend: BackendSpec | None = None) -> list[EpisodeJob]:
     """Jobs for the episodes of ``run`` that are not done (or for ``episodes``)."""
+    from kickctl.evaluation import carried_of
+
     info = run.info()
     seeds = seeds_for(int(info["seed_entropy"]), int(info["episodes"]))
     spec = backend or BackendSpec.of(regimen)
     todo = [i for i in range(len(seeds)) if not run.episode_done(i)] if episodes is None else list(episodes)
-    return [EpisodeJob(str(run.path), i, regimen, seeds[i], spec, fsync) for i in todo]
+    return [EpisodeJob(str(run.path), i, regimen, seeds[i], spec, fsync, carried_of(run, i)) for i in todo]
 
 
 def _summary_base(job: EpisodeJob, resumed_after: int) -> dict:
@@ -252,8 +354,9 @@ def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) ->
     base = _summary_base(job, len(replay))
     t0 = time.time()
     try:
+        prior = None if job.carried is None else job.carried.model(backend.h_space)
         result = train_episode(job.regimen, backend, job.seed, on_trial=on_trial, replay=replay,
-                               should_stop=should_stop)
+                               should_stop=should_stop, prior=prior)
         summary = {**base, **result.summary()}
     except ResumeMismatch as e:
         summary = {**base, "status": "failed", "error": f"the logged trials do not match the regimen: {e}"}
@@ -344,6 +447,7 @@ class EvaluationJob:
     conditions: int | None = None
     mode: str | None = None
     seed: int | None = None
+    carried: Any = None             # kickctl.evaluation.Carried of an initialised episode
 
     @property
     def key(self) -> tuple[str, int]:
@@ -355,11 +459,14 @@ def evaluation_jobs(run: Run, regimen, *, conditions: int | None = None, mode: s
                     backend: BackendSpec | None = None) -> list[EvaluationJob]:
     """One job per episode of ``run`` (or of ``episodes``); every log and summary is read here,
     before anything is written, so a damaged one (RunError) leaves the run as it is."""
+    from kickctl.evaluation import carried_of
+
     todo = list(episodes if episodes is not None else range(run.episodes()))
     spec = backend or BackendSpec.of(regimen)
     logs = {i: tuple(run.trials(i)) for i in todo}
     status = {i: (run.episode_summary(i) or {}).get("status") for i in todo}
-    return [EvaluationJob(str(run.path), i, regimen, spec, logs[i], status[i], conditions, mode, seed)
+    carried = {i: carried_of(run, i) for i in todo}
+    return [EvaluationJob(str(run.path), i, regimen, spec, logs[i], status[i], conditions, mode, seed, carried[i])
             for i in todo]
 
 
@@ -369,7 +476,7 @@ def evaluate_job(job: EvaluationJob, backend) -> dict | str:
 
     return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
                             training_status=job.training_status, conditions=job.conditions, mode=job.mode,
-                            seed=job.seed)
+                            seed=job.seed, carried=job.carried)
 
 
 def evaluate_jobs(executor, jobs: Sequence[EvaluationJob], *,

@@ -65,8 +65,13 @@ def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
 # demonstrations
 # ---------------------------------------------------------------------------
 
-def _demo_spec(regimen: Regimen, i: int, h_dim: int):
+def _demo_spec(regimen: Regimen, i: int, h_dim: int, on_prior: bool = False):
+    """Stage ``i``'s demonstrations (None: none). On a prior the first stage corrects the prior's
+    kicks, which are its demonstrations: it has only its own ``perturb`` ones, if any (backend and
+    explicit demonstrations are absolute kicks)."""
     spec = regimen.demonstrations_for(i)
+    if i == 0 and on_prior:
+        return spec if isinstance(spec, PerturbDemos) else None
     if spec is None:
         n_own = len(regimen.stages[i].h) or h_dim
         spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=n_own + 2, scale=0.03)
@@ -74,10 +79,14 @@ def _demo_spec(regimen: Regimen, i: int, h_dim: int):
 
 
 def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: ParameterSpace,
-                 rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
-    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0."""
-    spec = _demo_spec(regimen, plan.index, h_space.dim)
+                 rng: np.random.Generator, prior: bool = False) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
+    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0
+    (unless it corrects a ``prior``)."""
+    corrects = plan.index > 0 or prior
+    spec = _demo_spec(regimen, plan.index, h_space.dim, prior)
     out = []
+    if spec is None:
+        return out
     if isinstance(spec, BackendDemos):
         demos = backend.demonstrations()
         if spec.count is not None:
@@ -96,7 +105,7 @@ def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: P
         own = np.zeros(h_space.dim, bool)
         own[[h_space.names.index(n) for n in (plan.spec.h or h_space.names) if n in h_space.names]] = True
         std = np.where(own, std, 0.0)
-        centre = np.array(h_space.nominal, float) if plan.index == 0 else np.zeros(h_space.dim)
+        centre = np.zeros(h_space.dim) if corrects else np.array(h_space.nominal, float)
         for j in range(spec.perturb):
             x0, xf = plan.draw_goal(rng)
             h = centre if j == 0 else centre + std * rng.standard_normal(h_space.dim)
@@ -123,6 +132,13 @@ def plan_demonstrations(regimen: Regimen, backend: Backend, seed: np.random.Seed
     return [(0, x0, h) for x0, _xf, h, _note in _stage_demos(regimen, plans[0], backend, backend.h_space, rng)]
 
 
+def demonstrated_outcomes(model: "TrainedModel") -> list[np.ndarray]:
+    """The full xf of the feasible first-stage demonstrations ``model`` learned from."""
+    mem = model.stack.memories[0]
+    return [np.array(mem.meta(r).xf, float) for r in range(len(mem))
+            if mem.meta(r).kind == "demo" and mem.meta(r).xf is not None]
+
+
 # ---------------------------------------------------------------------------
 # the trained model
 # ---------------------------------------------------------------------------
@@ -131,9 +147,9 @@ class TrainedModel:
     """The frozen stack of stage learners: maps (x0, wanted xf) to h."""
 
     def __init__(self, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                 stack: StageStack | None = None):
+                 stack: StageStack | None = None, prior: "TrainedModel | None" = None):
         self.regimen, self.task, self.h_space = regimen, task, h_space
-        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space)
+        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space, prior)
 
     @property
     def plans(self) -> list[StagePlan]:
@@ -141,12 +157,15 @@ class TrainedModel:
 
     @classmethod
     def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                     records: Iterable[dict]) -> "TrainedModel":
-        """Rebuild the memories from a trial log (``eval`` records are ignored)."""
-        model = cls(regimen, task, h_space)
+                     records: Iterable[dict], prior: "TrainedModel | None" = None) -> "TrainedModel":
+        """Rebuild the memories from a trial log (``eval`` records are ignored); ``prior``: the
+        model the episode was trained on (``train_episode``'s)."""
+        model = cls(regimen, task, h_space, prior=prior)
         records = list(records)
         demo_xf = [_array(r["xf"]) for r in records
                    if r.get("kind") == "demo" and r.get("stage") == 0 and r.get("feasible")]
+        if not demo_xf and prior is not None:
+            demo_xf = demonstrated_outcomes(prior)
         if demo_xf:
             bind_demonstrated(model.stack.plans, np.array(demo_xf))
         for rec in records:
@@ -154,15 +173,18 @@ class TrainedModel:
                 continue
             i = int(rec["stage"])
             plan = model.stack.plans[i]
-            u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
-            model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
-                              kind=rec["kind"], stage=i, x0=_array(rec["x0"]), xf=_array(rec["xf"]))
+            x0, xf = _array(rec["x0"]), _array(rec["xf"])
+            u = plan.input_of(x0, xf)
+            stored = model.stack.correction(i, x0, _array(rec["xf_target"]), xf, _array(rec["h"]),
+                                            _array(rec["h_stage"]))
+            model.stack.store(i, u, stored, trial=int(rec["trial"]), kind=rec["kind"], stage=i, x0=x0, xf=xf)
         return model
 
     @property
     def usable(self) -> bool:
-        """Whether the model can kick: its first stage (absolute trajectories) has experiences."""
-        return len(self.stack.memories[0]) > 0
+        """Whether the model can kick: it corrects a prior, or its first stage (absolute
+        trajectories) has experiences."""
+        return self.stack.prior is not None or len(self.stack.memories[0]) > 0
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
         """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
@@ -223,13 +245,13 @@ class _Interrupted(Exception):
 class _Episode:
     """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
 
-    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop):
+    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop, prior):
         self.regimen, self.backend = regimen, backend
         self.task = task_of(regimen)
         if backend.task.name != self.task.name:
             raise ValueError(f"backend is set up for task {backend.task.name!r}, regimen wants {self.task.name!r}")
         self.h_space = backend.h_space
-        self.stack = StageStack(make_plans(regimen, self.task), self.h_space)
+        self.stack = StageStack(make_plans(regimen, self.task), self.h_space, prior)
         learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
@@ -290,7 +312,8 @@ class _Episode:
         success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
+            self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage),
+                             trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
         record = {
@@ -328,17 +351,21 @@ class _Episode:
         spec = plan.spec
         info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
                 "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
-        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng):
+        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng,
+                                            self.stack.prior is not None):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
             self.trial("demo", x0, xf, h, walk={"note": note})
             info["demonstrations"] += 1
-        if len(self.stack.memories[plan.index]) == 0:
+        on_prior = plan.index == 0 and self.stack.prior is not None
+        if len(self.stack.memories[plan.index]) == 0 and not on_prior:
             info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
         elif plan.index == 0:
+            # on a prior without demonstrations of its own, 'demonstrated' is what the prior's were
+            demo_xf = self.demo_xf or (demonstrated_outcomes(self.stack.prior) if on_prior else [])
             try:
-                self.demonstrated = bind_demonstrated(self.stack.plans, np.array(self.demo_xf))
+                self.demonstrated = bind_demonstrated(self.stack.plans, np.array(demo_xf))
             except ValueError as exc:
                 info.update(status="not_converged", reason=str(exc))
         loop = STRATEGIES[spec.strategy]
@@ -371,8 +398,9 @@ class _Episode:
 def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,
                   on_trial: Callable[[dict], None] | None = None, replay: Sequence[dict] = (),
                   progress: Callable[[dict], None] | None = None,
-                  should_stop: Callable[[], bool] | None = None) -> EpisodeResult:
-    """Train one episode of ``regimen`` on ``backend`` from an empty memory.
+                  should_stop: Callable[[], bool] | None = None,
+                  prior: TrainedModel | None = None) -> EpisodeResult:
+    """Train one episode of ``regimen`` on ``backend`` from an empty memory, or on a prior model.
 
     Parameters
     ----------
@@ -390,9 +418,18 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Called after every trial with a small dict for display.
     should_stop : callable, optional
         Polled before every new trial; True interrupts the episode.
+    prior : TrainedModel, optional
+        A model learned before (another run's episode, its task and h space this
+        one's): its kick is the base of every stage, and the first stage learns a
+        correction on it (:meth:`StageStack.correction
+        <kickctl.learning.stages.StageStack.correction>`). The prior's kicks are that
+        stage's demonstrations: it runs only its own ``perturb`` demonstrations, if
+        it has any (backend and explicit ones are absolute kicks, not corrections),
+        and a ``demonstrated`` condition without them is bound to the prior's
+        demonstrations' outcomes.
     """
     t0 = time.perf_counter()
-    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop)
+    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop, prior)
     stages: list[dict] = []
     status = "completed"
     try:

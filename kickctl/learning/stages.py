@@ -194,11 +194,17 @@ class StageStack:
     others of its correction are zero (for the first stage, whose output is
     absolute, the others are the backend's nominal kick). This is the output-side counterpart of
     the input projection.
+
+    With a ``prior`` (a frozen model learned before, anything with ``predict(x0,
+    xf) -> h``: a :class:`~kickctl.learning.episode.TrainedModel`) the stack is
+    built on it: the prior's kick is the base of every stage, and the first stage
+    too learns a correction (zero while its memory is empty).
     """
 
-    def __init__(self, plans: list[StagePlan], h_space):
+    def __init__(self, plans: list[StagePlan], h_space, prior=None):
         self.plans = plans
         self.h_space = h_space
+        self.prior = prior
         self.h_dim = h_space.dim
         self.h_idx = []
         for plan in plans:
@@ -219,13 +225,32 @@ class StageStack:
             self._base_cache.clear()  # a stage below some cached base changed
         return self.memories[i].add(u, np.asarray(h_stage, float)[self.h_idx[i]], **meta)
 
+    def correction(self, i: int, x0, xf_target, xf_achieved, h, h_stage) -> np.ndarray:
+        """What stage ``i`` stores for a trial that executed ``h`` (``h_stage`` on its base at
+        ``xf_target``) and achieved ``xf_achieved``.
+
+        Without a prior: ``h_stage``. On a prior, the correction relative to the base at the
+        achieved outcome (the stage's xf components as achieved): the prior is a model of the
+        very outcome the stage learns, so the same ``h`` is a different correction at another
+        target, and a correction stored against the achieved input must be the one that,
+        added to the base there, gives ``h``.
+        """
+        if self.prior is None:
+            return np.asarray(h_stage, float)
+        idx = self.plans[i].xf_idx
+        xf_at = np.array(xf_target, float)
+        xf_at[idx] = np.asarray(xf_achieved, float)[idx]
+        return np.asarray(h, float) - self.base(i, x0, xf_at)
+
     def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
         """Stage ``i``'s prediction (full length) for desired conditions; zero while its memory is empty."""
         mem, plan = self.memories[i], self.plans[i]
-        # the first stage gives absolute h: the components it does not learn stay at the nominal kick
-        out = np.array(self.h_space.nominal, float) if i == 0 else np.zeros(self.h_dim)
+        # the first stage gives absolute h (unless it corrects a prior): the components it does
+        # not learn stay at the nominal kick
+        absolute = i == 0 and self.prior is None
+        out = np.array(self.h_space.nominal, float) if absolute else np.zeros(self.h_dim)
         if len(mem) == 0:
-            if i == 0:
+            if absolute:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
             return out, {"k": 0, "fallback": "empty memory"}
         y, info = mem.predict(plan.input_of(x0, xf_target), plan.lwr)
@@ -233,11 +258,12 @@ class StageStack:
         return out, info
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
-        """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones)."""
+        """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones), on the prior's kick."""
         key = (upto, np.asarray(x0, float).tobytes(), np.asarray(xf_target, float).tobytes())
         cached = self._base_cache.get(key)
         if cached is None:
-            cached = np.zeros(self.h_dim)
+            cached = np.zeros(self.h_dim) if self.prior is None else \
+                np.array(self.prior.predict(np.asarray(x0, float), np.asarray(xf_target, float)), float)
             for i in range(upto):
                 cached += self.stage_output(i, x0, xf_target)[0]
             if len(self._base_cache) > 1024:
