@@ -119,3 +119,39 @@ def test_a_first_stage_that_learns_some_components_keeps_the_others_nominal():
         stack.store(0, plan.input_of(x0, xf + rng.normal(0, 0.1, 5)), rng.normal(size=4))
     out, _ = stack.stage_output(0, x0, xf)
     assert out[0] == 0.1 and out[3] == 0.4 and out[1] != 0.2 and out[2] != 0.3
+
+
+def test_a_stage_stores_its_correction_relative_to_the_base_where_it_says():
+    # a second stage that sees z, which the first stage sees too: its base moves with the outcome
+    from kickctl.backends import make_backend
+    from kickctl.learning.episode import train_episode
+    from kickctl.regimen import regimen_from_text
+
+    text = """task: stand
+backend: analytic
+budget: 300
+stages:
+  - {name: z, xf: [z], conditions: {y: 0.0, z: [0.2, 0.8]}, tolerance: 0.05, prowess: 2}
+  - {name: yz, xf: [y, z], conditions: {y: [-0.8, 0.8]}, tolerance: 0.01, prowess: 5, base_at: %s}
+"""
+    gaps = {}
+    for base_at in ("target", "achieved"):
+        reg = regimen_from_text(text % base_at).regimen
+        records = []
+        with make_backend("analytic", "stand") as be:
+            res = train_episode(reg, be, np.random.SeedSequence(3), on_trial=records.append)
+        stack, plan = res.model.stack, res.model.plans[1]
+        mine = [r for r in records if r["stage"] == 1 and r["feasible"]]
+        mem = stack.memories[1]
+        assert len(mem) == len(mine) > 5
+        gap = 0.0
+        for row, r in enumerate(mine):
+            xf_at = np.array(r["xf_target"], float)
+            xf_at[plan.xf_idx] = np.array(r["xf"], float)[plan.xf_idx]
+            kick = stack.base(1, np.array(r["x0"], float), xf_at) + mem._h[row]
+            gap = max(gap, float(np.abs(kick - np.array(r["h"])).max()))
+            if base_at == "target":  # the paper's: what was executed on the base at the target
+                assert np.array_equal(mem._h[row], np.array(r["h_stage"]))
+        gaps[base_at] = gap
+    # stored against the achieved input, only 'achieved' gives back the executed kick there
+    assert gaps["achieved"] < 1e-12 < 1e-4 < gaps["target"]

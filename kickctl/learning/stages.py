@@ -229,13 +229,15 @@ class StageStack:
         """What stage ``i`` stores for a trial that executed ``h`` (``h_stage`` on its base at
         ``xf_target``) and achieved ``xf_achieved``.
 
-        Without a prior: ``h_stage``. On a prior, the correction relative to the base at the
-        achieved outcome (the stage's xf components as achieved): the prior is a model of the
-        very outcome the stage learns, so the same ``h`` is a different correction at another
+        ``h_stage`` (the paper), unless the stage's ``base_at`` is ``"achieved"`` or the stack
+        is on a prior: then the correction relative to the base at the achieved outcome (the
+        stage's xf components as achieved). Where the base depends on the very outcome the
+        stage learns (a prior, a model of the task's outcome; an earlier stage that sees one
+        of this stage's xf components), the same ``h`` is a different correction at another
         target, and a correction stored against the achieved input must be the one that,
         added to the base there, gives ``h``.
         """
-        if self.prior is None:
+        if self.prior is None and self.plans[i].spec.base_at == "target":
             return np.asarray(h_stage, float)
         idx = self.plans[i].xf_idx
         xf_at = np.array(xf_target, float)

@@ -157,6 +157,8 @@ class StageSpec(_Model):
     demonstrations: DemonstrationSpec | None = None
     learner: LearnerSpec | None = None
     """Overrides of the regimen's learner defaults for this stage (fields given replace)."""
+    base_at: Literal["target", "achieved"] = "target"
+    """What a trial's stored correction is relative to: the frozen stages' kick for the trial's target (the paper), or for the outcome it achieved, so that base plus correction is the executed kick at the input it is stored under. A stage needs 'achieved' when it sees an xf component an earlier stage sees: its base then moves with what it learns."""
 
     @field_validator("conditions")
     @classmethod
