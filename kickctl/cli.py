@@ -205,7 +205,7 @@ def train(
     name: Annotated[Optional[str], typer.Option(help="Run name (default: timestamp + random suffix).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override: dotted.key=YAML value (repeatable).")] = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
-    init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: its kicks become the base this run corrects.")] = None,
+    init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: this run learns where to aim it.")] = None,
     bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
@@ -255,8 +255,8 @@ def train(
         try:
             check_against_backend(resolved, be)
             if init_from is not None and dry_run:
-                raise CliError("--dry-run checks the demonstrations of a run from scratch; with --init-from they "
-                               "are corrections of the other run's kicks, checked as they are sent")
+                raise CliError("--dry-run checks the demonstrations of a run from scratch; with --init-from the "
+                               "first kicks are the other run's model's, checked as they are sent")
             init = training.prepare_init(init_from, resolved, be, episodes=n_episodes) if init_from else None
             if dry_run:
                 raise typer.Exit(_dry_run(reg, be, training.seeds_for(entropy, n_episodes), json_out))

@@ -7,6 +7,8 @@
 * :func:`evaluation_figure`: the evaluation kicks of one episode, goal x / result o.
 * :func:`comparison_figure`: box plots of trials to learn and evaluation error, and
   learning curves (fraction of episodes that have learned every stage by trial t), for several runs.
+* :func:`scaling_figure`: metrics (mean ± standard error) against a number, such as the
+  dimension of a task, one line per series.
 """
 
 from __future__ import annotations
@@ -19,7 +21,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure"]
+__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure",
+           "scaling_figure"]
 
 
 def _plt():
@@ -268,6 +271,37 @@ def sweep_heatmap(table: dict, path: Path | str) -> Path:
         ax.set_ylabel(keys[0], fontsize=8)
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, metrics: dict[str, str]) -> Path:
+    """One panel per metric: its mean ± standard error against a number, one line per series.
+
+    ``points`` are ``{"series": label, "x": number, metric: describe-dict, ...}`` with, for each
+    key of ``metrics`` (metric -> panel title), a :func:`kickctl.compare.describe` result.
+    """
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(4.3 * len(metrics), 3.6), squeeze=False)
+    labels = list(dict.fromkeys(p["series"] for p in points))
+    for ax, (metric, title) in zip(axes[0], metrics.items()):
+        for k, label in enumerate(labels):
+            mine = sorted((p for p in points if p["series"] == label and p[metric]["n"]), key=lambda p: p["x"])
+            if not mine:
+                continue
+            xs = [p["x"] + 0.04 * (k - (len(labels) - 1) / 2) for p in mine]
+            ys = [p[metric]["mean"] for p in mine]
+            es = [p[metric]["se"] or 0.0 for p in mine]
+            ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=label)
+        ax.set_xticks(sorted({p["x"] for p in points}))
+        ax.set_xlabel(x_label, fontsize=8)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

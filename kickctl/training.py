@@ -19,22 +19,17 @@ A run's lifecycle::
 
 A run made with :func:`prepare_init` (``kickctl train --init-from RUN``) starts
 every episode from the model of the other run's matching episode (or of its
-episode 0): that model becomes the frozen base of the episode's stack, and the
-episode's first stage learns a correction on it
-(:func:`kickctl.learning.episode.train_episode`'s ``prior``). Why a correction
-and not the other run's experiences themselves: an experience is ``(x0, xf) ->
-h``, and once the goal has moved the same ``(x0, h)`` lands elsewhere, so the
-carried experiences would contradict the new ones at the same input, for
-good. Frozen as a prior they say instead "this is how to kick for that point at
-the old goal", and what is learned is how to change that kick, a smooth and
-small map that needs few trials. The carried log is copied into the run
-(``init/``, its sha256 in ``run.json``), so resuming and evaluating the run
-rebuild the model exactly as it was trained, without the other run.
-
-:func:`train_run` takes the episodes that are not done (every one for a new
-run; the unfinished ones of a resumed run, which continue from their logs),
-hands them to the executor, writes each episode's summary, the run's final
-status and its ``summary.json``.
+episode 0): that model becomes the frozen prior of the episode's stack, and the
+episode's first stage learns where to aim it
+(:func:`kickctl.learning.episode.train_episode`'s ``prior``). Why not the other
+run's experiences themselves: an experience is ``(x0, xf) -> h``, and once the
+goal has moved the same ``(x0, h)`` lands elsewhere, so the carried experiences
+would contradict the new ones at the same input, for good. Frozen as a prior
+they say instead "this is how to kick for that point of the old goal", and what
+is learned is which point to ask it for, a smooth map between goal points that
+needs few trials. The carried log is copied into the run (``init/``, its sha256
+in ``run.json``), so resuming and evaluating the run rebuild the model exactly
+as it was trained, without the other run.
 """
 
 from __future__ import annotations

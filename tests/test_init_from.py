@@ -78,23 +78,27 @@ def test_an_initialised_episode_starts_from_the_other_runs_kick(runs):
             first = read_trials(moved / "episodes" / f"{i:03d}" / "trials.jsonl")[0]
             target = np.array([np.nan if v is None else v for v in first["xf_target"]])
             assert first["h"] == pytest.approx(other.predict(first["x0"], target).tolist(), abs=0)
-            assert first["h_stage"] == [0.0] * be.h_space.dim
+            assert first["h_stage"] == [0.0] * be.h_space.dim and first["aim"] == first["xf_target"]
 
 
-def test_each_stored_correction_gives_the_executed_kick_on_the_base_at_the_achieved_outcome(runs):
+def test_each_trial_is_the_prior_aimed_where_it_says_and_stores_that_aim_against_the_point_reached(runs):
     _, moved = runs
     run = Run(moved)
     reg = load_regimen(moved / "regimen.yaml")
     with make_backend("analytic", task_of(reg)) as be:
-        carried = carried_of(run, 1)
-        model = rebuild_model(reg, task_of(reg), be.h_space, run.trials(1), prior=carried.model(be.h_space))
-        mem, stack = model.stack.memories[0], model.stack
+        prior = carried_of(run, 1).model(be.h_space)
+        model = rebuild_model(reg, task_of(reg), be.h_space, run.trials(1), prior=prior)
+        idx = model.plans[0].xf_idx
+        mem = model.stack.memories[0]
         feasible = [r for r in run.trials(1) if r["feasible"]]
         assert len(mem) == len(feasible) > 5
         for row, rec in enumerate(feasible):
-            xf = np.array(rec["xf"], float)
-            base = stack.base(0, np.array(rec["x0"], float), xf)
-            assert np.allclose(base + mem._h[row], rec["h"], rtol=0, atol=1e-12)
+            aim = np.array(rec["aim"], float)
+            # the kick is the other run's model aimed there, exactly
+            assert rec["h"] == be.h_space.clip(prior.predict(rec["x0"], aim)).tolist()
+            # and the memory maps the point reached to the offset of where it was aimed
+            assert np.array_equal(mem._h[row], aim[idx] - np.array(rec["xf"], float)[idx])
+            assert np.array_equal(mem.input(row), np.array(rec["xf"], float)[idx])
 
 
 def test_evaluation_and_resume_rebuild_the_model_with_what_was_carried(runs, tmp_path):
@@ -149,3 +153,19 @@ def test_a_run_of_another_task_or_h_space_or_not_finished_is_refused(runs, tmp_p
     refused(STAND, "--backend", "analytic", "--init-from", running, message="the run is crashed")
     res = cli("train", "--resume", moved, "--init-from", src)
     assert res.exit_code == 2 and "--init-from cannot change a run being resumed" in res.stderr
+
+
+def test_a_spread_goal_regimen_re_learns_on_its_prior_from_an_empty_correction_memory(tmp_path):
+    # spread goals and the directed walk ask the stage's memory, which is empty until the first
+    # feasible trial on the prior
+    rolling = ROOT / "regimens" / "one-stage-improved.yaml"
+    res = cli("train", rolling, "--backend", "analytic", "--seed", 2, "--set", "budget=150", "--out", tmp_path,
+              "--name", "nine", "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    res = cli("train", rolling, "--backend", "analytic", "--seed", 2, "--set", "budget=60", "--set",
+              "goal.distance=11", "--init-from", tmp_path / "nine", "--out", tmp_path, "--name", "eleven",
+              "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    summary = json.loads((tmp_path / "eleven" / "episodes" / "000" / "summary.json").read_text())
+    assert summary["status"] in ("completed", "not_converged") and summary["trials_total"] > 0
+    assert read_trials(tmp_path / "eleven" / "episodes" / "000" / "trials.jsonl")[0]["kind"] == "goal"

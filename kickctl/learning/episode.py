@@ -65,13 +65,8 @@ def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
 # demonstrations
 # ---------------------------------------------------------------------------
 
-def _demo_spec(regimen: Regimen, i: int, h_dim: int, on_prior: bool = False):
-    """Stage ``i``'s demonstrations (None: none). On a prior the first stage corrects the prior's
-    kicks, which are its demonstrations: it has only its own ``perturb`` ones, if any (backend and
-    explicit demonstrations are absolute kicks)."""
+def _demo_spec(regimen: Regimen, i: int, h_dim: int):
     spec = regimen.demonstrations_for(i)
-    if i == 0 and on_prior:
-        return spec if isinstance(spec, PerturbDemos) else None
     if spec is None:
         n_own = len(regimen.stages[i].h) or h_dim
         spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=n_own + 2, scale=0.03)
@@ -80,13 +75,12 @@ def _demo_spec(regimen: Regimen, i: int, h_dim: int, on_prior: bool = False):
 
 def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: ParameterSpace,
                  rng: np.random.Generator, prior: bool = False) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
-    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0
-    (unless it corrects a ``prior``)."""
-    corrects = plan.index > 0 or prior
-    spec = _demo_spec(regimen, plan.index, h_space.dim, prior)
+    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0.
+    On a ``prior`` the first stage has none: it aims the prior's kicks, which are its demonstrations."""
     out = []
-    if spec is None:
+    if prior and plan.index == 0:
         return out
+    spec = _demo_spec(regimen, plan.index, h_space.dim)
     if isinstance(spec, BackendDemos):
         demos = backend.demonstrations()
         if spec.count is not None:
@@ -105,7 +99,7 @@ def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: P
         own = np.zeros(h_space.dim, bool)
         own[[h_space.names.index(n) for n in (plan.spec.h or h_space.names) if n in h_space.names]] = True
         std = np.where(own, std, 0.0)
-        centre = np.zeros(h_space.dim) if corrects else np.array(h_space.nominal, float)
+        centre = np.array(h_space.nominal, float) if plan.index == 0 else np.zeros(h_space.dim)
         for j in range(spec.perturb):
             x0, xf = plan.draw_goal(rng)
             h = centre if j == 0 else centre + std * rng.standard_normal(h_space.dim)
@@ -176,13 +170,13 @@ class TrainedModel:
             x0, xf = _array(rec["x0"]), _array(rec["xf"])
             u = plan.input_of(x0, xf)
             stored = model.stack.correction(i, x0, _array(rec["xf_target"]), xf, _array(rec["h"]),
-                                            _array(rec["h_stage"]))
+                                            _array(rec["h_stage"]), _array(rec["aim"]) if "aim" in rec else None)
             model.stack.store(i, u, stored, trial=int(rec["trial"]), kind=rec["kind"], stage=i, x0=x0, xf=xf)
         return model
 
     @property
     def usable(self) -> bool:
-        """Whether the model can kick: it corrects a prior, or its first stage (absolute
+        """Whether the model can kick: it aims a prior, or its first stage (absolute
         trajectories) has experiences."""
         return self.stack.prior is not None or len(self.stack.memories[0]) > 0
 
@@ -271,6 +265,8 @@ class _Episode:
 
     def nearest(self, u) -> np.ndarray:
         mem = self.stack.memories[self.plan.index]
+        if len(mem) == 0:  # a stage on a prior, before its first feasible trial: the prior covers u
+            return np.asarray(u, float)
         _, rows = mem.nearest(u, 1)
         return mem.input(rows[0])
 
@@ -288,8 +284,10 @@ class _Episode:
         x0 = np.asarray(x0, float)
         xf = np.asarray(xf, float)
         base = self.stack.base(plan.index, x0, xf)
-        h = self.h_space.clip(base + np.asarray(h_stage, float))
-        h_stage = h - base  # what was actually executed on top of the frozen stages
+        h, aim = self.stack.kick(plan.index, x0, xf, h_stage)
+        # the stage's output as executed: its aim offset, or what it added to the frozen stages' kick
+        executed = np.asarray(h_stage, float) if aim is not None else h - base
+        h_stage = h - base
         noise_seed = self.noise_words + [self.n]
         if self.n < len(self.replay):
             rec = self.replay[self.n]
@@ -312,7 +310,7 @@ class _Episode:
         success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage),
+            self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim),
                              trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
@@ -324,6 +322,8 @@ class _Episode:
             "feasible": feasible, "reason": outcome.reason if not feasible else None,
             "walk": walk, "noise_seed": noise_seed, "outcome": compact_outcome(outcome),
         }
+        if aim is not None:  # the stage aims the prior: where it aimed it
+            record["aim"] = record_floats(aim)
         replayed = self.n < len(self.replay)
         self.n += 1
         self.stage_trials += 1
@@ -334,7 +334,7 @@ class _Episode:
             self.progress({"stage": plan.index, "stage_name": plan.name, "trials": self.n,
                            "stage_trials": self.stage_trials, "error": record["error"], "kind": kind,
                            "success": success, "replayed": replayed})
-        return TrialResult(feasible, error, success, u, h_stage)
+        return TrialResult(feasible, error, success, u, executed)
 
     def draw_goal(self, plan: StagePlan) -> tuple[np.ndarray, np.ndarray]:
         """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
@@ -342,6 +342,8 @@ class _Episode:
             return plan.draw_goal(self.rng)
         mem = self.stack.memories[plan.index]
         candidates = [plan.draw_goal(self.rng) for _ in range(SPREAD_CANDIDATES)]
+        if len(mem) == 0:  # a stage on a prior, before its first feasible trial: every one is as far
+            return candidates[0]
         gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]
         return candidates[int(np.argmax(gaps))]
 
@@ -420,12 +422,10 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Polled before every new trial; True interrupts the episode.
     prior : TrainedModel, optional
         A model learned before (another run's episode, its task and h space this
-        one's): its kick is the base of every stage, and the first stage learns a
-        correction on it (:meth:`StageStack.correction
-        <kickctl.learning.stages.StageStack.correction>`). The prior's kicks are that
-        stage's demonstrations: it runs only its own ``perturb`` demonstrations, if
-        it has any (backend and explicit ones are absolute kicks, not corrections),
-        and a ``demonstrated`` condition without them is bound to the prior's
+        one's): the first stage learns where to aim it (:class:`StageStack
+        <kickctl.learning.stages.StageStack>`), later stages correct its kick as
+        usual. The prior's kicks are the first stage's demonstrations: it runs none
+        of its own, and a ``demonstrated`` condition is bound to the prior's
         demonstrations' outcomes.
     """
     t0 = time.perf_counter()

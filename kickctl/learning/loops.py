@@ -33,7 +33,7 @@ class TrialResult:
     error: float  # stage metric, physical units; inf when infeasible
     success: bool  # feasible and error < tolerance
     u: np.ndarray | None  # achieved stage input (x0 projection, achieved xf projection); None if infeasible
-    h: np.ndarray  # the stage's part of h that was executed
+    h: np.ndarray  # the stage's output as executed: its part of h, or (a stage aiming a prior) its aim offset
 
 
 @dataclass

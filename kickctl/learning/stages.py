@@ -197,8 +197,15 @@ class StageStack:
 
     With a ``prior`` (a frozen model learned before, anything with ``predict(x0,
     xf) -> h``: a :class:`~kickctl.learning.episode.TrainedModel`) the stack is
-    built on it: the prior's kick is the base of every stage, and the first stage
-    too learns a correction (zero while its memory is empty).
+    built on it, and its first stage learns *where to aim the prior*: its memory
+    maps the stage's input ``(x0, xf)`` to an offset of the xf components it sees,
+    and its kick is the prior's kick for the target plus that offset
+    (:meth:`aim`, :meth:`kick`); with an empty memory it aims at the target
+    itself. Later stages correct ``h`` on top, as usual. (Why an aim and not a
+    correction of ``h``: several kicks reach one point, and a correction between
+    the prior's choice at one input and a new experience's at another would jump
+    wherever the two choose differently; the aim is a map between goal points,
+    as smooth as the flight.)
     """
 
     def __init__(self, plans: list[StagePlan], h_space, prior=None):
@@ -214,59 +221,99 @@ class StageStack:
                 raise ValueError(f"stage {plan.name!r} corrects h component(s) {', '.join(unknown)}, "
                                  f"which the backend does not have (its h: {', '.join(h_space.names)})")
             self.h_idx.append(np.array([h_space.names.index(n) for n in names], dtype=int))
-        self.memories = [Memory(p.scale, idx.size) for p, idx in zip(plans, self.h_idx)]
+        self.memories = [Memory(p.scale, p.xf_idx.size if self._aims(i) else idx.size)
+                         for i, (p, idx) in enumerate(zip(plans, self.h_idx))]
         # base(upto, x0, xf) is a pure function of its arguments while stages < upto are
         # unchanged; a goal attempted again asks for the same base, so it is kept
         self._base_cache: dict[tuple[int, bytes, bytes], np.ndarray] = {}
 
+    def _aims(self, i: int) -> bool:
+        """Whether stage ``i`` aims the prior (the first stage of a stack on a prior)."""
+        return i == 0 and self.prior is not None
+
     def store(self, i: int, u, h_stage, **meta) -> int:
-        """Add an experience to stage ``i``'s memory (``h_stage`` full length; its own components kept)."""
+        """Add an experience to stage ``i``'s memory (``h_stage`` full length, its own components
+        kept; for the stage that aims the prior, the aim offset itself: :meth:`correction`)."""
         if any(upto > i for upto, _, _ in self._base_cache):
             self._base_cache.clear()  # a stage below some cached base changed
-        return self.memories[i].add(u, np.asarray(h_stage, float)[self.h_idx[i]], **meta)
+        own = np.asarray(h_stage, float)
+        return self.memories[i].add(u, own if self._aims(i) else own[self.h_idx[i]], **meta)
 
-    def correction(self, i: int, x0, xf_target, xf_achieved, h, h_stage) -> np.ndarray:
+    def correction(self, i: int, x0, xf_target, xf_achieved, h, h_stage, aim=None) -> np.ndarray:
         """What stage ``i`` stores for a trial that executed ``h`` (``h_stage`` on its base at
-        ``xf_target``) and achieved ``xf_achieved``.
+        ``xf_target``; for the stage that aims the prior, at the full xf ``aim``) and achieved
+        ``xf_achieved``.
 
-        ``h_stage`` (the paper), unless the stage's ``base_at`` is ``"achieved"`` or the stack
-        is on a prior: then the correction relative to the base at the achieved outcome (the
-        stage's xf components as achieved). Where the base depends on the very outcome the
-        stage learns (a prior, a model of the task's outcome; an earlier stage that sees one
-        of this stage's xf components), the same ``h`` is a different correction at another
-        target, and a correction stored against the achieved input must be the one that,
-        added to the base there, gives ``h``.
+        The stage that aims the prior stores ``aim - achieved`` over its xf components: the
+        offset that, added to the achieved point, gives where the prior was aimed to reach
+        it. Another stage stores ``h_stage`` (the paper), unless its ``base_at`` is
+        ``"achieved"`` or the stack is on a prior: then the correction relative to the base
+        at the achieved outcome (the stage's xf components as achieved). Where the base
+        depends on the very outcome the stage learns (an earlier stage that sees one of
+        this stage's xf components, or the prior), the same ``h`` is a different correction
+        at another target, and a correction stored against the achieved input must be the
+        one that, added to the base there, gives ``h``.
         """
+        idx = self.plans[i].xf_idx
+        if self._aims(i):
+            return np.asarray(aim, float)[idx] - np.asarray(xf_achieved, float)[idx]
         if self.prior is None and self.plans[i].spec.base_at == "target":
             return np.asarray(h_stage, float)
-        idx = self.plans[i].xf_idx
         xf_at = np.array(xf_target, float)
         xf_at[idx] = np.asarray(xf_achieved, float)[idx]
         return np.asarray(h, float) - self.base(i, x0, xf_at)
 
+    def aim(self, x0, xf_target, offset=None) -> np.ndarray:
+        """Where the first stage aims the prior for ``xf_target``: the target plus ``offset``
+        (default: the stage's prediction) over the stage's xf components."""
+        plan = self.plans[0]
+        out = np.array(xf_target, float)
+        off = self.stage_output(0, x0, xf_target)[0] if offset is None else np.asarray(offset, float)
+        out[plan.xf_idx] += off
+        return out
+
+    def kick(self, i: int, x0, xf_target, out) -> tuple[np.ndarray, np.ndarray | None]:
+        """The kick stage ``i`` executes for its output ``out`` (:meth:`stage_output`'s), clipped
+        to the parameter space, and the aim (None but for the stage that aims the prior)."""
+        if self._aims(i):
+            aim = self.aim(x0, xf_target, out)
+            return self.h_space.clip(self.prior.predict(np.asarray(x0, float), aim)), aim
+        return self.h_space.clip(self.base(i, x0, xf_target) + np.asarray(out, float)), None
+
     def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
-        """Stage ``i``'s prediction (full length) for desired conditions; zero while its memory is empty."""
+        """Stage ``i``'s prediction for desired conditions: its part of ``h`` (full length), or,
+        for the stage that aims the prior, the aim offset of its xf components; zero while its
+        memory is empty."""
         mem, plan = self.memories[i], self.plans[i]
-        # the first stage gives absolute h (unless it corrects a prior): the components it does
+        # the first stage gives absolute h (unless it aims a prior): the components it does
         # not learn stay at the nominal kick
         absolute = i == 0 and self.prior is None
-        out = np.array(self.h_space.nominal, float) if absolute else np.zeros(self.h_dim)
+        out = np.array(self.h_space.nominal, float) if absolute else np.zeros(mem.h_dim if self._aims(i)
+                                                                               else self.h_dim)
         if len(mem) == 0:
             if absolute:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
             return out, {"k": 0, "fallback": "empty memory"}
         y, info = mem.predict(plan.input_of(x0, xf_target), plan.lwr)
+        if self._aims(i):
+            return y, info
         out[self.h_idx[i]] = y
         return out, info
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
-        """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones), on the prior's kick."""
+        """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones); on a prior, the prior's
+        kick for the target (``upto`` 0) or for the first stage's aim, plus the later stages'."""
         key = (upto, np.asarray(x0, float).tobytes(), np.asarray(xf_target, float).tobytes())
         cached = self._base_cache.get(key)
         if cached is None:
-            cached = np.zeros(self.h_dim) if self.prior is None else \
-                np.array(self.prior.predict(np.asarray(x0, float), np.asarray(xf_target, float)), float)
-            for i in range(upto):
+            first = 0
+            if self.prior is None:
+                cached = np.zeros(self.h_dim)
+            else:
+                aim = self.aim(x0, xf_target) if upto > 0 else np.asarray(xf_target, float)
+                cached = np.array(self.prior.predict(np.asarray(x0, float), aim), float)
+                first = 1
+            for i in range(first, upto):
                 cached += self.stage_output(i, x0, xf_target)[0]
             if len(self._base_cache) > 1024:
                 self._base_cache.clear()

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "tests" / "data" / "golden.json"
 R = ROOT / "regimens"
 
-#: name -> (backend, train args, evaluate?)
+#: name -> train args, evaluate?, the emulated cell ("bridge"), the case whose run it starts from ("init_from")
 CASES: dict[str, dict] = {
     "pybullet-stand-kick": {"args": [R / "stand-kick.yaml", "--episodes", 1], "evaluate": True},
     "pybullet-stand-noisy-improved": {"args": [R / "stand-kick-noisy-improved.yaml", "--episodes", 2, "--seed", 3],
@@ -82,7 +82,11 @@ def run_case(name: str, out: Path) -> dict:
     from kickctl.cli import app
 
     case = CASES[name]
+    if case.get("init_from"):  # a case that starts from another case's run: that one first
+        run_case(case["init_from"], out)
     with _bridge(case.get("bridge")) as extra:
+        if case.get("init_from"):
+            extra = [*extra, "--init-from", str(out / case["init_from"])]
         args = ["train", *map(str, case["args"]), *extra, "--out", str(out), "--name", name, "--no-figures"]
         res = CliRunner().invoke(app, args)
         if res.exit_code != 0:
