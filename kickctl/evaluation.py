@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
@@ -147,7 +148,7 @@ class Carried:
 
     regimen: Regimen
     records: tuple
-    source: str = ""     #: which run and episode, for messages
+    source: str = ""     #: which run (its name: run.json has its path) and episode
 
     def model(self, h_space: ParameterSpace) -> TrainedModel:
         """The carried episode's model (the prior of the episode that carries it)."""
@@ -187,7 +188,7 @@ def carried_of(run: Run, episode: int) -> Carried | None:
     except RegimenError as e:
         raise RunError(f"the carried regimen is not valid: {e}") from None
     return Carried(regimen, tuple(run.carried_trials(episode)),
-                   f"{init.get('run')} episode {int(entry.get('from_episode', 0)):03d}")
+                   f"{Path(str(init.get('run'))).name} episode {int(entry.get('from_episode', 0)):03d}")
 
 
 def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Iterable[dict],

@@ -107,7 +107,7 @@ def test_evaluation_and_resume_rebuild_the_model_with_what_was_carried(runs, tmp
     assert res.exit_code == 0, res.stderr
     ev = json.loads((moved / "episodes" / "002" / "evaluation.json").read_text())
     assert ev["carried_trials"] == Run.open(moved).info()["init_from"]["episodes"][2]["trials"]
-    assert ev["carried_from"] == f"{src} episode 000" and ev["mean_error"] < 0.1
+    assert ev["carried_from"] == f"{src.name} episode 000" and ev["mean_error"] < 0.1
     # cut episode 1 short and resume: the log ends up byte for byte as before
     copy = tmp_path / "copy"
     shutil.copytree(moved, copy)

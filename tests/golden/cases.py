@@ -46,6 +46,18 @@ CASES: dict[str, dict] = {
                                 "bridge": "noisy"},
     "hardware-emulated-quiet": {"args": [R / "stand-kick.yaml", "--backend", "hardware", "--set", "budget=40"],
                                 "bridge": "quiet"},
+    # issue 13: moved goals, tasks that draw the goal per trial, --init-from
+    "pybullet-stand-moved-goal": {"args": [R / "stand-kick.yaml", "--set", "goal.distance=3.6", "--seed", 6],
+                                  "evaluate": True},
+    "pybullet-rolling-6d": {"args": [R / "rolling-6d.yaml", "--set", "budget=80", "--seed", 1], "evaluate": True},
+    "analytic-rolling-6d": {"args": [R / "rolling-6d.yaml", "--backend", "analytic", "--set", "budget=200",
+                                     "--seed", 3], "evaluate": True},
+    "pybullet-rolling-5d-staged": {"args": [R / "rolling-5d-staged.yaml", "--set", "budget=250", "--seed", 2]},
+    "analytic-stand-init-from": {"args": [R / "stand-kick.yaml", "--backend", "analytic", "--set", "goal.distance=3.6",
+                                          "--set", "budget=100", "--seed", 2, "--episodes", 2],
+                                 "init_from": "analytic-stand-stochastic-noise", "evaluate": True},
+    "pybullet-rolling-relearn": {"args": [R / "one-stage-relearn.yaml", "--set", "goal.distance=11", "--set",
+                                          "budget=60"], "init_from": "pybullet-one-stage-improved", "evaluate": True},
 }
 
 
