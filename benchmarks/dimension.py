@@ -89,11 +89,21 @@ def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
     resolved = sw.resolve_cells(cells, [], seed, None)
     built = sw.backends_for(resolved)
     ex = make_executor("local", jobs=jobs)
+    existing = out / "dimension"
+    resumed = (existing / sw.SWEEP_JSON).exists()
     t0 = time.perf_counter()
     try:
         sw.check_cells(cells, resolved, built)
-        sweep, runs = sw.create_sweep(out, "dimension", cells, resolved, sets=[], seed=seed, episodes=episodes,
-                                      backend=None, grid=[], executor="local", jobs=jobs, backends=built)
+        if resumed:  # a stopped study continues: its finished cells are kept, the rest resumed
+            sweep = sw.open_sweep(existing)
+            if (sweep.record["seed"], sweep.record["episodes"]) != (seed, episodes) or \
+                    [c["name"] for c in sweep.record["cells"]] != [c.name for c in cells]:
+                raise SystemExit(f"{existing} is another study (seed, episodes or rows differ); "
+                                 "give another --out")
+            runs = sw.resume_sweep(sweep) if sweep.status() != "completed" else []
+        else:
+            sweep, runs = sw.create_sweep(out, "dimension", cells, resolved, sets=[], seed=seed, episodes=episodes,
+                                          backend=None, grid=[], executor="local", jobs=jobs, backends=built)
         if isinstance(ex, InProcess):
             ex = InProcess(built)
         with ex:
@@ -106,17 +116,26 @@ def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
             spec = training.BackendSpec.of(res.regimen)
             be = built.get(spec) or training.build_backend(spec)
             check_against_backend(res, be)
-            init = training.prepare_init(sweep.path / source, res, be, episodes=episodes)
-            run = training.create_run(res, out=sweep.path, name=name, episodes=episodes, regimen_file=regimen,
-                                      overrides=overrides, backend_description=be.describe(), jobs=jobs, init=init)
             t1 = time.perf_counter()
-            training.train_run(run, res.regimen, executor=ex, backend=spec)
+            if (sweep.path / name / "run.json").exists():
+                prep = training.prepare_resume(sweep.path / name)
+                run = prep.run
+                if not prep.completed:
+                    training.take_over(prep)
+                    training.train_run(run, prep.resolved.regimen, executor=ex, backend=spec)
+            else:
+                init = training.prepare_init(sweep.path / source, res, be, episodes=episodes)
+                run = training.create_run(res, out=sweep.path, name=name, episodes=episodes, regimen_file=regimen,
+                                          overrides=overrides, backend_description=be.describe(), jobs=jobs,
+                                          init=init)
+                training.train_run(run, res.regimen, executor=ex, backend=spec)
             training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen), log=log)
             init_time = time.perf_counter() - t1
     finally:
         for b in built.values():
             b.close()
-    info = {"sweep": str(sweep.path), "status": result.status, "sweep_time": sweep_time, "init_time": init_time}
+    info = {"sweep": str(sweep.path), "status": result.status, "sweep_time": sweep_time, "init_time": init_time,
+            "resumed": resumed}
     (sweep.path / STUDY_JSON).write_text(json.dumps(info, indent=2) + "\n")
     return info
 
@@ -408,9 +427,14 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
           "theirs. The staged regimens are paper-4stage-improved unchanged, with one stage per added component "
           "that sees it and the goal point; that stage stores its corrections relative to the earlier stages' "
           "kick for the point the ball reached (`base_at: achieved`: stages 3 and 4 see z and y too), without "
-          "which the distance stage converged in no episode of the tuning seed. They were not tuned further.", "",
-          f"Wall time (noisy, shared machine): the sweep {info['sweep_time'] / 60:.1f} min, the re-learning run "
-          f"{info['init_time'] / 60:.1f} min.", ""]
+          "which the distance stage converged in no episode of the tuning seed. They were not tuned further. "
+          "`one-stage-relearn.yaml`: from a 9 m run on the tuning seed, correcting the 9 m model's kicks instead "
+          "of aiming it needed more trials than learning from scratch; aiming it by (speed, angle, y, z), or with "
+          "spread goals, needed more than aiming it by (y, z) with uniform goals.", "",
+          ("The study was resumed after an interruption, so its wall time is not told (the sweep's cells ran in "
+           "more than one call)." if info.get("resumed") else
+           f"Wall time (noisy, shared machine): the sweep {info['sweep_time'] / 60:.1f} min, the re-learning run "
+           f"{info['init_time'] / 60:.1f} min."), ""]
     path.write_text("\n".join(L) + "\n")
 
 
