@@ -75,10 +75,13 @@ def _demo_spec(regimen: Regimen, i: int, h_dim: int):
 
 
 def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: ParameterSpace,
-                 rng: np.random.Generator) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
-    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0."""
-    spec = _demo_spec(regimen, plan.index, h_space.dim)
+                 rng: np.random.Generator, prior: bool = False) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
+    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0.
+    On a ``prior`` the first stage has none: it aims the prior's kicks, which are its demonstrations."""
     out = []
+    if prior and plan.index == 0:
+        return out
+    spec = _demo_spec(regimen, plan.index, h_space.dim)
     if isinstance(spec, BackendDemos):
         demos = backend.demonstrations()
         if spec.count is not None:
@@ -124,6 +127,13 @@ def plan_demonstrations(regimen: Regimen, backend: Backend, seed: np.random.Seed
     return [(0, x0, h) for x0, _xf, h, _note in _stage_demos(regimen, plans[0], backend, backend.h_space, rng)]
 
 
+def demonstrated_outcomes(model: "TrainedModel") -> list[np.ndarray]:
+    """The full xf of the feasible first-stage demonstrations ``model`` learned from."""
+    mem = model.stack.memories[0]
+    return [np.array(mem.meta(r).xf, float) for r in range(len(mem))
+            if mem.meta(r).kind == "demo" and mem.meta(r).xf is not None]
+
+
 # ---------------------------------------------------------------------------
 # the trained model
 # ---------------------------------------------------------------------------
@@ -132,9 +142,9 @@ class TrainedModel:
     """The frozen stack of stage learners: maps (x0, wanted xf) to h."""
 
     def __init__(self, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                 stack: StageStack | None = None):
+                 stack: StageStack | None = None, prior: "TrainedModel | None" = None):
         self.regimen, self.task, self.h_space = regimen, task, h_space
-        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space)
+        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space, prior)
 
     @property
     def plans(self) -> list[StagePlan]:
@@ -142,12 +152,15 @@ class TrainedModel:
 
     @classmethod
     def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                     records: Iterable[dict]) -> "TrainedModel":
-        """Rebuild the memories from a trial log (``eval`` records are ignored)."""
-        model = cls(regimen, task, h_space)
+                     records: Iterable[dict], prior: "TrainedModel | None" = None) -> "TrainedModel":
+        """Rebuild the memories from a trial log (``eval`` records are ignored); ``prior``: the
+        model the episode was trained on (``train_episode``'s)."""
+        model = cls(regimen, task, h_space, prior=prior)
         records = list(records)
         demo_xf = [_array(r["xf"]) for r in records
                    if r.get("kind") == "demo" and r.get("stage") == 0 and r.get("feasible")]
+        if not demo_xf and prior is not None:
+            demo_xf = demonstrated_outcomes(prior)
         if demo_xf:
             bind_demonstrated(model.stack.plans, np.array(demo_xf))
         for rec in records:
@@ -155,15 +168,18 @@ class TrainedModel:
                 continue
             i = int(rec["stage"])
             plan = model.stack.plans[i]
-            u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
-            model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
-                              kind=rec["kind"], stage=i, x0=_array(rec["x0"]), xf=_array(rec["xf"]))
+            x0, xf = _array(rec["x0"]), _array(rec["xf"])
+            u = plan.input_of(x0, xf)
+            stored = model.stack.correction(i, x0, _array(rec["xf_target"]), xf, _array(rec["h"]),
+                                            _array(rec["h_stage"]), _array(rec["aim"]) if "aim" in rec else None)
+            model.stack.store(i, u, stored, trial=int(rec["trial"]), kind=rec["kind"], stage=i, x0=x0, xf=xf)
         return model
 
     @property
     def usable(self) -> bool:
-        """Whether the model can kick: its first stage (absolute trajectories) has experiences."""
-        return len(self.stack.memories[0]) > 0
+        """Whether the model can kick: it aims a prior, or its first stage (absolute
+        trajectories) has experiences."""
+        return self.stack.prior is not None or len(self.stack.memories[0]) > 0
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
         """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
@@ -224,13 +240,13 @@ class _Interrupted(Exception):
 class _Episode:
     """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
 
-    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop):
+    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop, prior):
         self.regimen, self.backend = regimen, backend
         self.task = task_of(regimen)
         if backend.task.name != self.task.name:
             raise ValueError(f"backend is set up for task {backend.task.name!r}, regimen wants {self.task.name!r}")
         self.h_space = backend.h_space
-        self.stack = StageStack(make_plans(regimen, self.task), self.h_space)
+        self.stack = StageStack(make_plans(regimen, self.task), self.h_space, prior)
         learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
@@ -250,6 +266,8 @@ class _Episode:
 
     def nearest(self, u) -> np.ndarray:
         mem = self.stack.memories[self.plan.index]
+        if len(mem) == 0:  # a stage on a prior, before its first feasible trial: the prior covers u
+            return np.asarray(u, float)
         _, rows = mem.nearest(u, 1)
         return mem.input(rows[0])
 
@@ -267,8 +285,10 @@ class _Episode:
         x0 = np.asarray(x0, float)
         xf = np.asarray(xf, float)
         base = self.stack.base(plan.index, x0, xf)
-        h = self.h_space.clip(base + np.asarray(h_stage, float))
-        h_stage = h - base  # what was actually executed on top of the frozen stages
+        h, aim = self.stack.kick(plan.index, x0, xf, h_stage)
+        # the stage's output as executed: its aim offset, or what it added to the frozen stages' kick
+        executed = np.asarray(h_stage, float) if aim is not None else h - base
+        h_stage = h - base
         noise_seed = self.noise_words + [self.n]
         if self.n < len(self.replay):
             rec = self.replay[self.n]
@@ -291,7 +311,8 @@ class _Episode:
         success = scored and error < plan.spec.tolerance
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
+            self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim),
+                             trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
         record = {
@@ -302,6 +323,8 @@ class _Episode:
             "feasible": feasible, "reason": outcome.reason if not feasible else None,
             "walk": walk, "noise_seed": noise_seed, "outcome": compact_outcome(outcome),
         }
+        if aim is not None:  # the stage aims the prior: where it aimed it
+            record["aim"] = record_floats(aim)
         replayed = self.n < len(self.replay)
         self.n += 1
         self.stage_trials += 1
@@ -312,7 +335,7 @@ class _Episode:
             self.progress({"stage": plan.index, "stage_name": plan.name, "trials": self.n,
                            "stage_trials": self.stage_trials, "error": record["error"], "kind": kind,
                            "success": success, "replayed": replayed})
-        return TrialResult(feasible, error, success, u, h_stage)
+        return TrialResult(feasible, error, success, u, executed)
 
     def draw_goal(self, plan: StagePlan) -> tuple[np.ndarray, np.ndarray]:
         """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
@@ -329,6 +352,8 @@ class _Episode:
             return candidates[most_informative(errors, inside)]
         mem = self.stack.memories[plan.index]
         candidates = [plan.draw_goal(self.rng) for _ in range(SPREAD_CANDIDATES)]
+        if len(mem) == 0:  # a stage on a prior, before its first feasible trial: every one is as far
+            return candidates[0]
         gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]
         return candidates[int(np.argmax(gaps))]
 
@@ -338,17 +363,21 @@ class _Episode:
         spec = plan.spec
         info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
                 "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
-        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng):
+        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng,
+                                            self.stack.prior is not None):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
             self.trial("demo", x0, xf, h, walk={"note": note})
             info["demonstrations"] += 1
-        if len(self.stack.memories[plan.index]) == 0:
+        on_prior = plan.index == 0 and self.stack.prior is not None
+        if len(self.stack.memories[plan.index]) == 0 and not on_prior:
             info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
         elif plan.index == 0:
+            # on a prior without demonstrations of its own, 'demonstrated' is what the prior's were
+            demo_xf = self.demo_xf or (demonstrated_outcomes(self.stack.prior) if on_prior else [])
             try:
-                self.demonstrated = bind_demonstrated(self.stack.plans, np.array(self.demo_xf))
+                self.demonstrated = bind_demonstrated(self.stack.plans, np.array(demo_xf))
             except ValueError as exc:
                 info.update(status="not_converged", reason=str(exc))
         loop = STRATEGIES[spec.strategy]
@@ -381,8 +410,9 @@ class _Episode:
 def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,
                   on_trial: Callable[[dict], None] | None = None, replay: Sequence[dict] = (),
                   progress: Callable[[dict], None] | None = None,
-                  should_stop: Callable[[], bool] | None = None) -> EpisodeResult:
-    """Train one episode of ``regimen`` on ``backend`` from an empty memory.
+                  should_stop: Callable[[], bool] | None = None,
+                  prior: TrainedModel | None = None) -> EpisodeResult:
+    """Train one episode of ``regimen`` on ``backend`` from an empty memory, or on a prior model.
 
     Parameters
     ----------
@@ -400,9 +430,16 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Called after every trial with a small dict for display.
     should_stop : callable, optional
         Polled before every new trial; True interrupts the episode.
+    prior : TrainedModel, optional
+        A model learned before (another run's episode, its task and h space this
+        one's): the first stage learns where to aim it (:class:`StageStack
+        <kickctl.learning.stages.StageStack>`), later stages correct its kick as
+        usual. The prior's kicks are the first stage's demonstrations: it runs none
+        of its own, and a ``demonstrated`` condition is bound to the prior's
+        demonstrations' outcomes.
     """
     t0 = time.perf_counter()
-    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop)
+    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop, prior)
     stages: list[dict] = []
     status = "completed"
     try:

@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 GOLDEN = ROOT / "tests" / "data" / "golden.json"
 R = ROOT / "regimens"
 
-#: name -> (backend, train args, evaluate?)
+#: name -> train args, evaluate?, the emulated cell ("bridge"), the case whose run it starts from ("init_from")
 CASES: dict[str, dict] = {
     "pybullet-stand-kick": {"args": [R / "stand-kick.yaml", "--episodes", 1], "evaluate": True},
     "pybullet-stand-noisy-improved": {"args": [R / "stand-kick-noisy-improved.yaml", "--episodes", 2, "--seed", 3],
@@ -49,6 +49,18 @@ CASES: dict[str, dict] = {
                                 "bridge": "noisy"},
     "hardware-emulated-quiet": {"args": [R / "stand-kick.yaml", "--backend", "hardware", "--set", "budget=40"],
                                 "bridge": "quiet"},
+    # issue 13: moved goals, tasks that draw the goal per trial, --init-from
+    "pybullet-stand-moved-goal": {"args": [R / "stand-kick.yaml", "--set", "goal.distance=3.6", "--seed", 6],
+                                  "evaluate": True},
+    "pybullet-rolling-6d": {"args": [R / "rolling-6d.yaml", "--set", "budget=80", "--seed", 1], "evaluate": True},
+    "analytic-rolling-6d": {"args": [R / "rolling-6d.yaml", "--backend", "analytic", "--set", "budget=200",
+                                     "--seed", 3], "evaluate": True},
+    "pybullet-rolling-5d-staged": {"args": [R / "rolling-5d-staged.yaml", "--set", "budget=250", "--seed", 2]},
+    "analytic-stand-init-from": {"args": [R / "stand-kick.yaml", "--backend", "analytic", "--set", "goal.distance=3.6",
+                                          "--set", "budget=100", "--seed", 2, "--episodes", 2],
+                                 "init_from": "analytic-stand-stochastic-noise", "evaluate": True},
+    "pybullet-rolling-relearn": {"args": [R / "one-stage-relearn.yaml", "--set", "goal.distance=11", "--set",
+                                          "budget=60"], "init_from": "pybullet-one-stage-improved", "evaluate": True},
 }
 
 
@@ -85,7 +97,11 @@ def run_case(name: str, out: Path) -> dict:
     from kickctl.cli import app
 
     case = CASES[name]
+    if case.get("init_from"):  # a case that starts from another case's run: that one first
+        run_case(case["init_from"], out)
     with _bridge(case.get("bridge")) as extra:
+        if case.get("init_from"):
+            extra = [*extra, "--init-from", str(out / case["init_from"])]
         args = ["train", *map(str, case["args"]), *extra, "--out", str(out), "--name", name, "--no-figures"]
         res = CliRunner().invoke(app, args)
         if res.exit_code != 0:
