@@ -70,11 +70,11 @@ import numpy as np
 from scipy.optimize import minimize
 
 from kickctl.learning.lwr import design_matrix, n_terms
+from kickctl.learning.params import VALUE_FEATURES, CREPSParams
 
 __all__ = ["ContextualREPS", "reps_weights", "VALUE_FEATURES"]
 
-#: Value-baseline feature sets.
-VALUE_FEATURES = ("linear", "quadratic")
+_CREPS = CREPSParams()
 #: Smallest temperature of the dual (standardised reward units).
 ETA_MIN = 1e-6
 #: Options of the dual's L-BFGS-B run.
@@ -199,8 +199,9 @@ class ContextualREPS:
     [1.0, -0.5]
     """
 
-    def __init__(self, mean, std, context_dim: int, *, gain=None, epsilon: float = 0.5,
-                 value_features: str = "quadratic", ridge: float = 1e-6, min_std: float = 1e-3):
+    def __init__(self, mean, std, context_dim: int, *, gain=None, epsilon: float = _CREPS.epsilon,
+                 value_features: str = _CREPS.value_features, ridge: float = _CREPS.ridge,
+                 min_std: float = _CREPS.min_std):
         self._a = np.asarray(mean, dtype=float).reshape(-1).copy()
         p = self._a.size
         self._std0 = np.asarray(std, dtype=float).reshape(-1).copy()

@@ -88,6 +88,8 @@ import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
 from scipy.optimize import minimize
 
+from kickctl.learning.params import GP_OUTPUTS, GPParams, GPSolveParams
+
 __all__ = ["GPInverse", "GPForward", "refit_sizes", "last_refit_size",
            "LENGTH_SCALE_BOUNDS", "CONSTANT_BOUNDS", "NOISE_BOUNDS"]
 
@@ -103,7 +105,7 @@ NOISE_LEVEL = 1e-2
 NOISE_BOUNDS = (1e-6, 1.0)
 #: Options of the L-BFGS-B runs of :meth:`GPForward.solve`.
 SOLVE_OPTIONS = {"maxiter": 200, "ftol": 1e-15, "gtol": 1e-12}
-OUTPUTS = ("separate", "shared")
+_GP, _SOLVE = GPParams(), GPSolveParams()
 
 
 def refit_sizes(n: int, *, start: int = 8, growth: float = 1.25) -> list[int]:
@@ -238,8 +240,8 @@ class _ScheduledGP:
                 or n_restarts_optimizer < 0:
             raise ValueError(f"n_restarts_optimizer must be a whole number >= 0 (got {n_restarts_optimizer!r})")
         _check_schedule(refit_start, refit_growth)
-        if outputs not in OUTPUTS:
-            raise ValueError(f"outputs must be one of {OUTPUTS} (got {outputs!r})")
+        if outputs not in GP_OUTPUTS:
+            raise ValueError(f"outputs must be one of {GP_OUTPUTS} (got {outputs!r})")
         try:  # fail here, not at the first fit
             import sklearn.gaussian_process  # noqa: F401
         except ImportError as exc:
@@ -328,8 +330,8 @@ def _vector(name: str, value, size: int) -> np.ndarray:
 class _Model:
     """What both models share: the scheduled GP core, its options and its diagnostics."""
 
-    def __init__(self, *, n_restarts_optimizer: int = 1, refit_start: int = 8, refit_growth: float = 1.25,
-                 outputs: str = "separate", seed=0):
+    def __init__(self, *, n_restarts_optimizer: int = _GP.n_restarts_optimizer, refit_start: int = _GP.refit_start,
+                 refit_growth: float = _GP.refit_growth, outputs: str = _GP.outputs, seed=0):
         self._gp = _ScheduledGP(n_restarts_optimizer, refit_start, refit_growth, outputs, seed)
         self._dims: tuple[int, ...] | None = None
 
@@ -496,8 +498,9 @@ class GPForward(_Model):
         std = np.sqrt(var[0])
         return mean[0], {"std": std, "predicted_error": float(np.linalg.norm(std))}
 
-    def solve(self, x0_u, target, h_low, h_high, *, starts: int = 8, rng: np.random.Generator,
-              data_starts: int | None = None, variance_weight: float = 0.0) -> tuple[np.ndarray, dict]:
+    def solve(self, x0_u, target, h_low, h_high, *, starts: int = _SOLVE.starts, rng: np.random.Generator,
+              data_starts: int | None = _SOLVE.data_starts,
+              variance_weight: float = _SOLVE.variance_weight) -> tuple[np.ndarray, dict]:
         """The h in the box whose predicted outcome at ``x0_u`` is nearest ``target``.
 
         Minimises ``J(h) = ||mean(x0_u, h) - target||^2 + variance_weight *

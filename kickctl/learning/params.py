@@ -1,9 +1,12 @@
-"""The learners' settings, each a frozen dataclass checked once when it is made.
+"""The learners' settings and their defaults, each a frozen dataclass.
 
 :class:`LWRParams` is the one definition of locally weighted regression's
-settings and of their defaults (see :mod:`kickctl.learning.lwr`). This module
-imports nothing heavy, so that the regimen schema can build on it without
-loading the numerics.
+settings and of their defaults (see :mod:`kickctl.learning.lwr`), checked when
+it is made. :class:`GPParams`, :class:`GPSolveParams` and :class:`CREPSParams`
+hold the defaults of the peer learners (:mod:`kickctl.learning.gp`,
+:mod:`kickctl.learning.creps`), which check their values themselves; the
+regimen schema takes its defaults from all four. This module imports nothing
+heavy, so that the regimen schema can build on it without loading the numerics.
 """
 
 from __future__ import annotations
@@ -12,12 +15,17 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
-__all__ = ["KERNELS", "DEGREES", "LWRParams"]
+__all__ = ["KERNELS", "DEGREES", "GP_OUTPUTS", "VALUE_FEATURES", "LWRParams", "GPParams", "GPSolveParams",
+           "CREPSParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
 KERNELS = ("tricube", "gaussian", "uniform")
 #: Degrees of the local polynomial: weighted mean, affine, full quadratic.
 DEGREES = (0, 1, 2)
+#: How the Gaussian-process learners treat several outputs (:mod:`kickctl.learning.gp`).
+GP_OUTPUTS = ("separate", "shared")
+#: Value-baseline features of contextual REPS (:mod:`kickctl.learning.creps`).
+VALUE_FEATURES = ("linear", "quadratic")
 
 
 def _check_count(name, value, allow_none=True):
@@ -87,3 +95,76 @@ class LWRParams:
     def __post_init__(self):
         _check_options(self.kernel, self.degree, self.neighbors, self.min_neighbors, self.max_neighbors,
                        self.ridge)
+
+
+@dataclass(frozen=True)
+class GPParams:
+    """Defaults of a Gaussian-process model (:class:`~kickctl.learning.gp.GPInverse`,
+    :class:`~kickctl.learning.gp.GPForward`); the models check the values they are given.
+
+    Parameters
+    ----------
+    n_restarts_optimizer : int, default 1
+        Random restarts of each hyper-parameter optimisation.
+    refit_start, refit_growth : int, float, default 8, 1.25
+        The refit schedule (:func:`~kickctl.learning.gp.refit_sizes`).
+    outputs : {"separate", "shared"}, default "separate"
+        One GP per output component, or one GP with a shared kernel.
+    """
+
+    n_restarts_optimizer: int = 1
+    refit_start: int = 8
+    refit_growth: float = 1.25
+    outputs: str = "separate"
+
+
+@dataclass(frozen=True)
+class GPSolveParams:
+    """Defaults of the forward model's box solve (:meth:`~kickctl.learning.gp.GPForward.solve`).
+
+    Parameters
+    ----------
+    starts : int, default 8
+        Starts of the local optimiser.
+    data_starts : int, optional
+        How many of them are stored h (default: half, rounded up).
+    variance_weight : float, default 0.0
+        Weight of the posterior variance in the objective.
+    """
+
+    starts: int = 8
+    data_starts: int | None = None
+    variance_weight: float = 0.0
+
+
+@dataclass(frozen=True)
+class CREPSParams:
+    """Defaults of contextual REPS (:class:`~kickctl.learning.creps.ContextualREPS`) and of a
+    ``strategy: creps`` stage.
+
+    Parameters
+    ----------
+    epsilon : float, default 0.5
+        The KL bound of each update.
+    value_features : {"quadratic", "linear"}, default "quadratic"
+        Features of the value baseline.
+    ridge : float, default 1e-6
+        Ridge penalty on the policy's gain in the weighted regression.
+    min_std : float, default 1e-3
+        Floor of the policy's standard deviation, as a fraction of the initial one.
+    batch : int, default 100
+        Rollouts per update (a stage's option).
+    batches : int, default 20
+        Updates a stage runs before it is done (a stage's option).
+    std : float, default 0.1
+        Initial exploration standard deviation of each h component, as a fraction of its
+        range (a stage's option).
+    """
+
+    epsilon: float = 0.5
+    value_features: str = "quadratic"
+    ridge: float = 1e-6
+    min_std: float = 1e-3
+    batch: int = 100
+    batches: int = 20
+    std: float = 0.1
