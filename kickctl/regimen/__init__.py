@@ -14,12 +14,12 @@ so that importing the schema, or this package, stays light.
 from __future__ import annotations
 
 from kickctl.regimen.schema import (
-    BackendDemos, ConditionValue, DemonstrationSpec, EvaluationSpec, ExplicitDemo, LearnerSpec, PerturbDemos,
-    Regimen, StageSpec,
+    LEARNERS, BackendDemos, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec, ExplicitDemo, GPForwardSpec,
+    GPInverseSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen, StageSpec,
 )
 
 __all__ = [
-    "LearnerSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
     "EvaluationSpec", "Regimen", "ConditionValue",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)
     "Source", "RegimenError", "RegimenIssue", "ResolvedRegimen", "format_path", "load_regimen",

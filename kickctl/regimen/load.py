@@ -30,7 +30,8 @@ import yaml
 from pydantic import ValidationError
 
 from kickctl.regimen.schema import (
-    BackendDemos, ConditionValue, EvaluationSpec, ExplicitDemo, LearnerSpec, PerturbDemos, Regimen, StageSpec,
+    LEARNERS, BackendDemos, ConditionValue, CREPSSpec, EvaluationSpec, ExplicitDemo, LearnerSpec, PerturbDemos, Regimen,
+    StageSpec,
 )
 
 #: Largest regimen file read, in bytes (a regimen has a few kB).
@@ -272,10 +273,17 @@ def _read_tree(path: Path, display: str, seen: tuple[Path, ...], from_src: Sourc
     return _merge(parent, tree)
 
 
-def _merge(base: _Node, over: _Node) -> _Node:
+def _learner_kind(node: _Node):
+    kind = node.value.get("kind")
+    return LearnerSpec.model_fields["kind"].default if kind is None else kind.value
+
+
+def _merge(base: _Node, over: _Node, key: str | None = None) -> _Node:
     """Mappings merge recursively; anything else (lists included) is replaced whole,
     except that a mapping keyed by list indices (``stages: {2: {tolerance: 0.2}}``)
-    merges into those items of the parent's list."""
+    merges into those items of the parent's list, and that a ``learner`` of another
+    ``kind`` than the parent's replaces it whole (the options of one kind do not
+    apply to another)."""
     if isinstance(base.value, list) and isinstance(over.value, dict) and over.value \
             and all(re.fullmatch(r"-?\d+", k) for k in over.value):
         items = list(base.value)
@@ -288,9 +296,11 @@ def _merge(base: _Node, over: _Node) -> _Node:
             items[i] = _merge(items[i], v)
         return _Node(items, over.source, over.key_source or base.key_source)
     if isinstance(base.value, dict) and isinstance(over.value, dict):
+        if key == "learner" and _learner_kind(base) != _learner_kind(over):
+            return over
         out = dict(base.value)
         for k, v in over.value.items():
-            out[k] = _merge(out[k], v) if k in out else v
+            out[k] = _merge(out[k], v, k) if k in out else v
         return _Node(out, over.source, over.key_source or base.key_source)
     return over
 
@@ -363,6 +373,7 @@ _UNION_EXPECT = {
                   "'demonstrated' (fixed at the mean outcome of the first stage's demonstrations)",
     "demonstrations": "expected a list of {x0, h}, {perturb: N, scale: S} or {source: backend}",
     "neighbors": "expected 'press' or a whole number >= 1",
+    "learner": "expected a mapping: {kind: " + " | ".join(LEARNERS) + ", and that kind's options}",
     "scale": "expected a number > 0 or a mapping from h component to a std >= 0",
 }
 
@@ -442,6 +453,10 @@ def _message(err: dict, consumed: bool, tail) -> str:
         return str(err.get("msg", "")).removeprefix("Value error, ")
     if t == "finite_number":
         return f"must be a finite number{got}"
+    if t == "learner_kind":
+        kinds = [repr(k) for k in LEARNERS]
+        kind = inp.get("kind") if isinstance(inp, dict) else inp
+        return f"expected {', '.join(kinds[:-1])} or {kinds[-1]} (got {_short(kind)})"
     return f"{err.get('msg')}{got}"
 
 
@@ -450,7 +465,7 @@ def _known_fields(data_path: tuple) -> list[str]:
     for p in data_path:
         if isinstance(p, int):
             continue
-        sub = {"learner": LearnerSpec, "evaluation": EvaluationSpec, "stages": StageSpec}.get(p)
+        sub = {"learner": LearnerSpec, "evaluation": EvaluationSpec, "stages": StageSpec, "creps": CREPSSpec}.get(p)
         if p == "demonstrations":
             return sorted(set(ExplicitDemo.model_fields) | set(PerturbDemos.model_fields) | set(BackendDemos.model_fields))
         if sub is None:
@@ -482,7 +497,7 @@ def _issues_from_validation(tree: _Node, exc: ValidationError) -> list[RegimenIs
         scored = sorted(branches.values(), key=lambda b: (len(b), -max(len(x[0]) for x in b)))
         best = scored[0]
         deepest = max(len(x[0]) for x in best)
-        if deepest == len(root) and all(x[5]["type"] != "missing" and x[5]["type"] != "extra_forbidden" for x in best):
+        if deepest == len(root) and all(x[5]["type"] not in ("missing", "extra_forbidden", "value_error") for x in best):
             # every branch failed on the value itself: say what the union accepts
             name = next((p for p in reversed(root) if isinstance(p, str) and p in _UNION_EXPECT), None)
             if name is None and len(root) >= 2 and root[-2] == "conditions":
@@ -507,10 +522,13 @@ def _issues_from_validation(tree: _Node, exc: ValidationError) -> list[RegimenIs
         elif err["type"] == "extra_forbidden":
             key = tail
             src = node.key_source or node.source
-            known = _known_fields(path[:-1])
+            kind = next((k for k, cls in LEARNERS.items() if cls.__name__ in tags), None)
+            known = list(LEARNERS[kind].model_fields) if kind else _known_fields(path[:-1])
             close = difflib.get_close_matches(str(key), known, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else (f"; expected one of: {', '.join(known)}" if known else "")
             msg = f"unknown field{hint}"
+            if kind and any(key in cls.model_fields for cls in LEARNERS.values()):
+                msg = f"does not apply to learner kind {kind!r} (its options: {', '.join(known)})"
             full = path
         elif err["type"] == "missing":
             src = node.source
@@ -520,6 +538,9 @@ def _issues_from_validation(tree: _Node, exc: ValidationError) -> list[RegimenIs
             src = node.source
             msg = _message(err, consumed, tail)
             full = path
+            if err["type"] == "learner_kind" and isinstance(node.value, dict) and "kind" in node.value:
+                node = node.value["kind"]  # the kind named, not the mapping
+                src, full = node.source, path + ("kind",)
             # a whole-mapping validator naming one entry ("speed: ...") points at that entry
             m = re.match(r"(\w+): (.*)", msg)
             if err["type"] == "value_error" and m and isinstance(node.value, dict) and m.group(1) in node.value:
@@ -642,9 +663,20 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                                            f"({diag:.3g} {units[0]}), else every kick succeeds (got {st.tolerance:g})")
         if st.learner is not None:
             try:
-                reg.learner_for(st).params()
+                reg.learner_for(st).check()
             except ValueError as e:  # each is valid alone, not merged with the regimen's learner
                 add(base + ("learner",), f"{e} (with the regimen's learner settings)")
+        if st.strategy == "creps":
+            from kickctl.learning.lwr import n_terms  # (loads the numerics: only for a creps stage)
+
+            creps = st.creps or CREPSSpec()
+            d = len(st.x0) + len(st.xf)
+            need = n_terms(d, 2 if creps.value_features == "quadratic" else 1)
+            if creps.batch <= need:
+                add(base + (("creps", "batch") if st.creps is not None and "batch" in st.creps.model_fields_set
+                            else ("strategy",)),
+                    f"a batch of {creps.batch} rollouts is too small for a {creps.value_features} value baseline "
+                    f"over the stage's {d}-D input: it needs more than {need} rollouts")
         demos = reg.demonstrations_for(si)
         dpath = base + ("demonstrations",) if st.demonstrations is not None else ("demonstrations",)
         if si > 0 and isinstance(demos, BackendDemos):

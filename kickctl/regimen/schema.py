@@ -23,21 +23,33 @@ stage's goal points; the others are the unseen components the stage must learn
 to average over. A component a stage does not mention inherits the previous
 stage's setting; the first stage must set every x0 component it uses.
 An xf component nobody sets and no stage sees is free (not targeted).
+
+Learners and strategies
+-----------------------
+``learner`` picks a stage's learner by its ``kind`` (:data:`LEARNERS`): ``lwr``
+(locally weighted regression, the default), ``gp-inverse`` or ``gp-forward``
+(Gaussian-process peers); each kind has its own options and a field of another
+kind is an error. A stage's own ``learner`` overrides the regimen's: fields
+given replace the regimen's when it names the same kind (or none), and the
+whole learner when it names another. ``strategy: creps`` makes a stage a
+model-free policy search (contextual REPS) instead of goal-by-goal learning,
+with its options under ``creps``; the fields of the goal loops are then errors.
 """
 
 from __future__ import annotations
 
 from typing import Annotated, Literal, Mapping, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
-from kickctl.learning.params import DEGREES, KERNELS, LWRParams
+from kickctl.learning.params import (DEGREES, GP_OUTPUTS, KERNELS, VALUE_FEATURES, CREPSParams, GPParams, GPSolveParams,
+                                     LWRParams)
 from kickctl.tasks import TASKS
 
 __all__ = [
-    "LearnerSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec",
     "EvaluationSpec", "Regimen", "ConditionValue",
 ]
 
@@ -70,13 +82,14 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 
 
 #: the learner settings' defaults
-_LWR = LWRParams()
+_LWR, _GP, _SOLVE, _CREPS = LWRParams(), GPParams(), GPSolveParams(), CREPSParams()
 
 
 class LearnerSpec(_Model):
-    """Locally weighted regression settings: the fields of :class:`~kickctl.learning.params.LWRParams`,
-    with its defaults, checked by it."""
+    """``kind: lwr``, locally weighted regression (the default learner): the fields of
+    :class:`~kickctl.learning.params.LWRParams`, with its defaults, checked by it."""
 
+    kind: Literal["lwr"] = "lwr"
     kernel: Literal[KERNELS] = _LWR.kernel
     degree: Literal[DEGREES] = _LWR.degree
     neighbors: Union[Literal["press"], Annotated[int, Field(ge=1)]] = _LWR.neighbors
@@ -86,12 +99,106 @@ class LearnerSpec(_Model):
 
     @model_validator(mode="after")
     def _consistent(self):
-        self.params()  # raises ValueError, e.g. for min_neighbors > max_neighbors
+        self.check()
         return self
+
+    def check(self) -> None:
+        """Raise ValueError if the settings do not go together (e.g. min_neighbors > max_neighbors)."""
+        self.params()
 
     def params(self) -> LWRParams:
         """The settings as the regression takes them."""
-        return LWRParams(**self.model_dump())
+        return LWRParams(**self.model_dump(exclude={"kind"}))
+
+
+class GPInverseSpec(_Model):
+    """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
+    (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
+
+    kind: Literal["gp-inverse"]
+    n_restarts_optimizer: Annotated[int, Field(ge=0)] = _GP.n_restarts_optimizer
+    """Random restarts of each hyper-parameter optimisation."""
+    refit_start: Annotated[int, Field(ge=1)] = _GP.refit_start
+    """Memory size of the first hyper-parameter optimisation."""
+    refit_growth: Annotated[float, Field(gt=1)] = _GP.refit_growth
+    """Factor the memory must grow by before the next optimisation."""
+    outputs: Literal[GP_OUTPUTS] = _GP.outputs
+    """One GP per h component (separate) or one kernel for all (shared)."""
+
+    def check(self) -> None:
+        """Nothing to check across fields (each is checked alone)."""
+
+    def gp_options(self) -> dict:
+        """The keyword options of the GP model."""
+        return self.model_dump(include={"n_restarts_optimizer", "refit_start", "refit_growth", "outputs"})
+
+
+class GPForwardSpec(GPInverseSpec):
+    """``kind: gp-forward``: a Gaussian-process forward model (x0, h) -> xf, and h for a goal by a
+    multi-start solve in the h box (:class:`~kickctl.learning.gp.GPForward`, defaults
+    :class:`~kickctl.learning.params.GPParams` and :class:`~kickctl.learning.params.GPSolveParams`)."""
+
+    kind: Literal["gp-forward"]
+    starts: Annotated[int, Field(ge=1)] = _SOLVE.starts
+    """Starts of the local optimiser for each goal."""
+    data_starts: Annotated[int, Field(ge=0)] | None = _SOLVE.data_starts
+    """How many starts are stored h (default: half the starts, rounded up)."""
+    variance_weight: Annotated[float, Field(ge=0)] = _SOLVE.variance_weight
+    """Weight of the posterior variance in the solve's objective (0: trust the mean)."""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        self.check()
+        return self
+
+    def check(self) -> None:
+        """Raise ValueError if ``data_starts`` exceeds ``starts``."""
+        if self.data_starts is not None and self.data_starts > self.starts:
+            raise ValueError(f"data_starts ({self.data_starts}) must be <= starts ({self.starts})")
+
+
+#: Learner kinds: the value of ``learner.kind`` -> its settings.
+LEARNERS: dict[str, type[_Model]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
+
+
+def _learner_tag(value) -> str | None:
+    """The union member a learner mapping names (its class name; ``kind`` absent: lwr)."""
+    kind = value.get("kind", "lwr") if isinstance(value, dict) else getattr(value, "kind", "lwr")
+    cls = LEARNERS.get(kind) if isinstance(kind, str) else None
+    return cls.__name__ if cls is not None else None
+
+
+#: A learner's settings, chosen by ``kind`` (default ``lwr``).
+LearnerChoice = Annotated[
+    Union[tuple(Annotated[cls, Tag(cls.__name__)] for cls in LEARNERS.values())],
+    Discriminator(_learner_tag, custom_error_type="learner_kind", custom_error_message="unknown learner kind"),
+]
+
+
+class CREPSSpec(_Model):
+    """Options of a ``strategy: creps`` stage: contextual REPS with a linear-Gaussian policy over the
+    stage's input (:class:`~kickctl.learning.creps.ContextualREPS`, defaults
+    :class:`~kickctl.learning.params.CREPSParams`).
+
+    The stage runs its demonstrations, then ``batches`` batches of ``batch``
+    rollouts, each at a fresh goal drawn from the stage's conditions with h drawn
+    from the policy, and updates the policy after each batch; then it is done
+    (there is no prowess test, and no ``stage_budget``: its length is its
+    batches). The episode's budget stops it earlier (not converged).
+    """
+
+    epsilon: Annotated[float, Field(gt=0)] = _CREPS.epsilon
+    """The KL bound of each update."""
+    batch: Annotated[int, Field(ge=2)] = _CREPS.batch
+    """Rollouts per update (more than the value baseline has features)."""
+    batches: Annotated[int, Field(ge=1)] = _CREPS.batches
+    """Updates the stage runs."""
+    std: Annotated[float, Field(gt=0)] = _CREPS.std
+    """Initial exploration std of each h component, as a fraction of its range."""
+    value_features: Literal[VALUE_FEATURES] = _CREPS.value_features
+    """Features of the value baseline over the normalised stage input."""
+    min_std: Annotated[float, Field(gt=0)] = _CREPS.min_std
+    """Floor of the policy's std, as a fraction of the initial std."""
 
 
 class ExplicitDemo(_Model):
@@ -146,7 +253,8 @@ class StageSpec(_Model):
     """Std of practice x0 draws around the goal, as a fraction of each component's range."""
     mu: Annotated[float, Field(ge=0)] = 0.02
     """Std of practice xf draws around the goal, as a fraction of each component's range."""
-    strategy: Literal["zero-beat", "stochastic", "directed-random"] = "directed-random"
+    strategy: Literal["zero-beat", "stochastic", "directed-random", "creps"] = "directed-random"
+    """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search (creps)."""
     goal_sampling: Literal["uniform", "spread"] = "uniform"
     """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest."""
     walk_step: Annotated[float, Field(ge=0)] = 0.0
@@ -155,8 +263,22 @@ class StageSpec(_Model):
     """Trials at most per goal (practice included) before the goal is given up as non-converged."""
     stage_budget: Annotated[int, Field(ge=1)] = 1000
     demonstrations: DemonstrationSpec | None = None
-    learner: LearnerSpec | None = None
-    """Overrides of the regimen's learner defaults for this stage (fields given replace)."""
+    learner: LearnerChoice | None = None
+    """Overrides of the regimen's learner for this stage (fields given replace; another kind replaces it whole)."""
+    creps: CREPSSpec | None = None
+    """Options of ``strategy: creps``."""
+
+    @model_validator(mode="after")
+    def _strategy_options(self):
+        if self.creps is not None and self.strategy != "creps":
+            raise ValueError(f"creps: its options are for strategy 'creps' (this stage's strategy is "
+                             f"{self.strategy!r})")
+        if self.strategy == "creps":
+            for name in _GOAL_LOOP_FIELDS:  # (at its default it says nothing: a resolved regimen lists every field)
+                if getattr(self, name) != type(self).model_fields[name].default:
+                    raise ValueError(f"{name}: does not apply to strategy 'creps' (a policy search over batches of "
+                                     "rollouts; its options go under creps)")
+        return self
 
     @field_validator("conditions")
     @classmethod
@@ -165,6 +287,12 @@ class StageSpec(_Model):
             if isinstance(value, tuple) and not value[0] <= value[1]:
                 raise ValueError(f"{name}: interval must have low <= high (got [{value[0]}, {value[1]}])")
         return v
+
+
+#: Stage fields of the goal-by-goal loops, which a ``strategy: creps`` stage does not have (its
+#: length is its batches; the episode's budget still caps it).
+_GOAL_LOOP_FIELDS = ("delta", "prowess", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget",
+                     "stage_budget", "learner")
 
 
 class EvaluationSpec(_Model):
@@ -193,20 +321,37 @@ class Regimen(_Model):
     seed: int = 0
     budget: Annotated[int, Field(ge=1)] = 2000
     """Trials at most per episode, demonstrations included."""
-    learner: LearnerSpec = LearnerSpec()
+    learner: LearnerChoice = LearnerSpec()
+    """The stages' learner (``kind`` and its options; default LWR)."""
     demonstrations: DemonstrationSpec | None = None
     """Demonstrations of the first stage (a stage's own ``demonstrations`` wins)."""
     stages: tuple[StageSpec, ...] = Field(min_length=1)
     evaluation: EvaluationSpec = EvaluationSpec()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _stage_learners_inherit_kind(cls, data):
+        # a stage's learner that names no kind overrides fields of the regimen's learner, of its kind
+        if not (isinstance(data, dict) and isinstance(data.get("stages"), (list, tuple))):
+            return data
+        top = data.get("learner")
+        kind = top.get("kind", "lwr") if isinstance(top, dict) else getattr(top, "kind", "lwr")
+        stages = [{**st, "learner": {**st["learner"], "kind": kind}}
+                  if isinstance(st, dict) and isinstance(st.get("learner"), dict) and "kind" not in st["learner"]
+                  else st for st in data["stages"]]
+        return {**data, "stages": stages}
 
     def demonstrations_for(self, i: int) -> DemonstrationSpec | None:
         """Stage ``i``'s own demonstrations, else (first stage only) the regimen's; None if neither."""
         own = self.stages[i].demonstrations
         return own if own is not None else (self.demonstrations if i == 0 else None)
 
-    def learner_for(self, stage: StageSpec) -> LearnerSpec:
-        """The regimen's learner settings with the fields ``stage`` gives replaced (not re-checked
-        here: the loader checks each stage's merged settings)."""
+    def learner_for(self, stage: StageSpec):
+        """The regimen's learner settings with the fields ``stage`` gives replaced, or the stage's own
+        learner when it is of another kind (not re-checked here: the loader checks each stage's
+        merged settings with their ``check()``)."""
         if stage.learner is None:
             return self.learner
+        if stage.learner.kind != self.learner.kind:
+            return stage.learner
         return self.learner.model_copy(update=stage.learner.model_dump(exclude_unset=True))
