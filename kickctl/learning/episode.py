@@ -14,7 +14,10 @@ model (a "goal" trial). A success extends the streak of first-attempt
 successes; ``prowess`` of them in a row and the stage is learned and frozen.
 A failure resets the streak and the stage practises at that goal with its
 strategy (zero-beat, stochastic or directed-random) until it succeeds or a
-budget runs out, then draws the next goal.
+budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
+runs batches of rollouts ("rollout" trials), each at a fresh goal with h drawn
+from its policy, which is updated after each batch
+(:class:`~kickctl.learning.learners.CREPSLearner`), until its batches are done.
 """
 
 from __future__ import annotations
@@ -142,22 +145,34 @@ class TrainedModel:
     @classmethod
     def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
                      records: Iterable[dict]) -> "TrainedModel":
-        """Rebuild the memories from a trial log (``eval`` records are ignored)."""
+        """Rebuild the memories and learners from a trial log (``eval`` records are ignored).
+
+        The conditions ``demonstrated`` are bound to the mean outcome of the
+        first stage's feasible demonstrations among ``records``.
+        """
         model = cls(regimen, task, h_space)
         records = list(records)
         demo_xf = [_array(r["xf"]) for r in records
                    if r.get("kind") == "demo" and r.get("stage") == 0 and r.get("feasible")]
         if demo_xf:
             bind_demonstrated(model.stack.plans, np.array(demo_xf))
+        model.extend(records)
+        return model
+
+    def extend(self, records: Iterable[dict]) -> None:
+        """Learn from further trial records, in log order, as the episode did: each feasible one
+        stored in its stage's memory, every one shown to its stage's learner."""
         for rec in records:
-            if rec.get("kind") == "eval" or not rec.get("feasible"):
+            if rec.get("kind") == "eval":
                 continue
             i = int(rec["stage"])
-            plan = model.stack.plans[i]
-            u = plan.input_of(_array(rec["x0"]), _array(rec["xf"]))
-            model.stack.store(i, u, _array(rec["h_stage"]), trial=int(rec["trial"]),
-                              kind=rec["kind"], stage=i, x0=_array(rec["x0"]), xf=_array(rec["xf"]))
-        return model
+            plan = self.stack.plans[i]
+            x0, xf, h_stage = _array(rec["x0"]), _array(rec["xf"]), _array(rec["h_stage"])
+            u = plan.input_of(x0, xf) if rec.get("feasible") else None
+            if u is not None:
+                self.stack.store(i, u, h_stage, trial=int(rec["trial"]), kind=rec["kind"], stage=i, x0=x0, xf=xf)
+            self.stack.observe(i, rec["kind"], plan.input_of(x0, _array(rec["xf_target"])), u, h_stage,
+                               rec.get("error"))
 
     @property
     def usable(self) -> bool:
@@ -255,7 +270,7 @@ class _Episode:
     def stop_reason(self) -> str | None:
         if self.n >= self.regimen.budget:
             return f"episode budget of {self.regimen.budget} trials spent"
-        if self.stage_trials >= self.plan.spec.stage_budget:
+        if self.plan.spec.strategy != "creps" and self.stage_trials >= self.plan.spec.stage_budget:
             return f"stage budget of {self.plan.spec.stage_budget} trials spent"
         if self.should_stop is not None and self.n >= len(self.replay) and self.should_stop():
             raise _Interrupted()
@@ -293,6 +308,7 @@ class _Episode:
             self.stack.store(plan.index, u, h_stage, trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
+        self.stack.observe(plan.index, kind, plan.input_of(x0, xf), u, h_stage, error if scored else None)
         record = {
             "trial": self.n, "stage": plan.index, "stage_name": plan.name, "kind": kind, "goal": self.goal,
             "x0": record_floats(x0), "xf_target": record_floats(xf), "h": record_floats(h),
@@ -341,6 +357,11 @@ class _Episode:
                 self.demonstrated = bind_demonstrated(self.stack.plans, np.array(self.demo_xf))
             except ValueError as exc:
                 info.update(status="not_converged", reason=str(exc))
+        if spec.strategy == "creps":
+            if info["status"] == "learned":
+                self.policy_search(plan, info)
+            info["trials"] = self.stage_trials
+            return info
         loop = STRATEGIES[spec.strategy]
         streak = 0
         while info["status"] == "learned" and streak < spec.prowess:
@@ -366,6 +387,30 @@ class _Episode:
                 info["goals_failed"] += 1
         info["trials"] = self.stage_trials
         return info
+
+
+    def policy_search(self, plan: StagePlan, info: dict) -> None:
+        """A ``strategy: creps`` stage after its demonstrations: ``batches`` batches of ``batch`` rollouts.
+
+        Each rollout draws a goal from the stage's conditions, then h from the
+        policy at it (in that order, from the episode's generator), and runs it;
+        the learner updates the policy as each batch fills. The stage is done
+        when every batch has run.
+        """
+        learner = self.stack.learners[plan.index]
+        spec = learner.spec
+        for j in range(spec.batch * spec.batches):
+            if (why := self.stop_reason()) is not None:
+                info.update(status="not_converged", reason=why)
+                break
+            self.goal += 1
+            info["goals"] += 1
+            x0, xf = plan.draw_goal(self.rng)
+            y = learner.sample(plan.input_of(x0, xf), self.rng)
+            r = self.trial("rollout", x0, xf, self.stack.stage_vector(plan.index, y),
+                           walk={"phase": "creps", "batch": j // spec.batch, "rollout": j % spec.batch})
+            info["first_try_successes"] += int(r.success)
+        info["updates"] = learner.updates
 
 
 def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,

@@ -103,6 +103,12 @@ class Memory:
         self.index.add(u / self.scale)
         return len(self._u) - 1
 
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """Every stored experience in the order stored: inputs (n, d), physical units, and outputs (n, h_dim)."""
+        if not self._u:
+            return np.empty((0, self.dim)), np.empty((0, self.h_dim))
+        return np.array(self._u), np.array(self._h)
+
     def input(self, row: int) -> np.ndarray:
         """The input of one stored experience (physical units)."""
         return self._u[row].copy()

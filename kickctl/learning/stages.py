@@ -16,8 +16,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
+from kickctl.learning.learners import Observation, make_learner
 from kickctl.learning.memory import Memory
-from kickctl.regimen.schema import LearnerSpec, Regimen, StageSpec
+from kickctl.regimen.schema import LearnerChoice, Regimen, StageSpec
 from kickctl.tasks import Task
 
 __all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans", "bind_demonstrated"]
@@ -84,14 +85,14 @@ class StagePlan:
 
     ``x0_idx`` / ``xf_idx`` index the stage's projection into the task's full
     x0 / xf vectors. Inputs of the stage's learner are ``(x0[x0_idx], xf[xf_idx])``;
-    ``lwr`` is its regression settings (from ``learner``).
+    ``learner`` is its settings (the regimen's, with the stage's overrides).
     """
 
     index: int
     spec: StageSpec
     task: Task
     conditions: dict[str, Condition]
-    learner: LearnerSpec
+    learner: LearnerChoice
 
     def __post_init__(self):
         self.x0_idx = np.array(self.task.x0_index(self.spec.x0), dtype=int)
@@ -101,7 +102,6 @@ class StagePlan:
         lo = [self.task.component(n).low for n in self.spec.x0 + self.spec.xf]
         hi = [self.task.component(n).high for n in self.spec.x0 + self.spec.xf]
         self.input_low, self.input_high = np.array(lo, float), np.array(hi, float)
-        self.lwr = self.learner.params()
 
     @property
     def name(self) -> str:
@@ -181,19 +181,22 @@ def bind_demonstrated(plans: list[StagePlan], demo_xf: np.ndarray) -> list[str]:
 
 
 def make_plans(regimen: Regimen, task: Task) -> list[StagePlan]:
+    """One plan per stage of ``regimen``, in order."""
     conds = resolve_conditions(regimen, task)
     return [StagePlan(i, spec, task, conds[i], regimen.learner_for(spec))
             for i, spec in enumerate(regimen.stages)]
 
 
 class StageStack:
-    """The additive stack: one memory per stage; the trajectory is the sum of stage outputs.
+    """The additive stack: one memory and one learner per stage; the trajectory is the sum of stage outputs.
 
     A stage corrects only the h components its spec names (``StageSpec.h``, all
     by default): its memory stores, and its learner predicts, just those; the
     others of its correction are zero (for the first stage, whose output is
     absolute, the others are the backend's nominal kick). This is the output-side counterpart of
-    the input projection.
+    the input projection. Each stage's learner
+    (:func:`~kickctl.learning.learners.make_learner`) answers from the stage's
+    memory and sees every trial of the stage (:meth:`observe`).
     """
 
     def __init__(self, plans: list[StagePlan], h_space):
@@ -209,28 +212,61 @@ class StageStack:
                                  f"which the backend does not have (its h: {', '.join(h_space.names)})")
             self.h_idx.append(np.array([h_space.names.index(n) for n in names], dtype=int))
         self.memories = [Memory(p.scale, idx.size) for p, idx in zip(plans, self.h_idx)]
+        self.learners = [make_learner(p, h_space, idx) for p, idx in zip(plans, self.h_idx)]
         # base(upto, x0, xf) is a pure function of its arguments while stages < upto are
         # unchanged; a goal attempted again asks for the same base, so it is kept
         self._base_cache: dict[tuple[int, bytes, bytes], np.ndarray] = {}
 
-    def store(self, i: int, u, h_stage, **meta) -> int:
-        """Add an experience to stage ``i``'s memory (``h_stage`` full length; its own components kept)."""
+    def _changed(self, i: int) -> None:
         if any(upto > i for upto, _, _ in self._base_cache):
             self._base_cache.clear()  # a stage below some cached base changed
+
+    def store(self, i: int, u, h_stage, **meta) -> int:
+        """Add an experience to stage ``i``'s memory (``h_stage`` full length; its own components kept)."""
+        self._changed(i)
         return self.memories[i].add(u, np.asarray(h_stage, float)[self.h_idx[i]], **meta)
 
-    def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
-        """Stage ``i``'s prediction (full length) for desired conditions; zero while its memory is empty."""
-        mem, plan = self.memories[i], self.plans[i]
-        # the first stage gives absolute h: the components it does not learn stay at the nominal kick
+    def observe(self, i: int, kind: str, target, achieved, h_stage, error: float | None) -> None:
+        """Tell stage ``i``'s learner of one of its trials (every trial, in log order, feasible or not).
+
+        ``target`` and ``achieved`` are stage inputs (``achieved`` None if
+        infeasible), ``h_stage`` the executed output (full length), ``error`` the
+        stage's error (None if infeasible or not aimed).
+        """
+        self._changed(i)
+        self.learners[i].observe(Observation(kind, np.asarray(target, float),
+                                             None if achieved is None else np.asarray(achieved, float),
+                                             np.asarray(h_stage, float)[self.h_idx[i]], error))
+
+    def stage_vector(self, i: int, y) -> np.ndarray:
+        """Stage ``i``'s full-length output for its own components ``y``: the first stage gives
+        absolute h, the components it does not learn staying at the nominal kick; a later one
+        a correction, zero in the components it does not learn."""
         out = np.array(self.h_space.nominal, float) if i == 0 else np.zeros(self.h_dim)
-        if len(mem) == 0:
+        out[self.h_idx[i]] = y
+        return out
+
+    def box(self, i: int, x0, xf_target) -> tuple[np.ndarray, np.ndarray]:
+        """What stage ``i``'s own components may take: the h box, less the frozen stages' sum for a later stage."""
+        idx = self.h_idx[i]
+        low, high = np.asarray(self.h_space.low, float), np.asarray(self.h_space.high, float)
+        if i == 0:
+            return low[idx], high[idx]
+        base = self.base(i, x0, xf_target)
+        return (low - base)[idx], (high - base)[idx]
+
+    def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
+        """Stage ``i``'s prediction (full length) for desired conditions; zero while the memory its
+        learner learns from is empty."""
+        mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
+        if len(mem) == 0 and learner.uses_memory:
             if i == 0:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
-            return out, {"k": 0, "fallback": "empty memory"}
-        y, info = mem.predict(plan.input_of(x0, xf_target), plan.lwr)
-        out[self.h_idx[i]] = y
-        return out, info
+            return self.stage_vector(i, np.zeros(self.h_idx[i].size)), {"k": 0, "fallback": "empty memory",
+                                                                        "predicted_error": math.inf}
+        box = self.box(i, x0, xf_target) if learner.uses_box else None
+        y, info = learner.predict(mem, plan.input_of(x0, xf_target), box)
+        return self.stage_vector(i, y), info
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
         """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones)."""

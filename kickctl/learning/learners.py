@@ -1,0 +1,342 @@
+"""A stage's learner: one interface for locally weighted regression and its peers.
+
+A stage's learner maps the stage's input ``u`` (its x0 projection and its
+wanted xf projection, physical units) to the stage's own h components
+(:class:`~kickctl.learning.stages.StageStack` puts them into the full h
+vector). :func:`make_learner` builds the one a stage's regimen asks for:
+
+* :class:`LWRLearner` (``learner: {kind: lwr}``, the default): the
+  associative memory's locally weighted regression
+  (:meth:`~kickctl.learning.memory.Memory.predict`), unchanged.
+* :class:`GPInverseLearner` (``kind: gp-inverse``): a Gaussian-process
+  inverse model u -> h (:class:`~kickctl.learning.gp.GPInverse`).
+* :class:`GPForwardLearner` (``kind: gp-forward``): a Gaussian-process
+  forward model (x0 projection, h) -> xf projection, and for a goal the h its
+  multi-start solve finds in the box h may take
+  (:class:`~kickctl.learning.gp.GPForward`).
+* :class:`CREPSLearner` (``strategy: creps``): the mean of a contextual REPS
+  policy (:class:`~kickctl.learning.creps.ContextualREPS`), improved from
+  batches of rollouts instead of from the memory.
+
+Every learner answers ``predict(memory, u, box) -> (h, info)``, with
+``info["predicted_error"]`` always present: how wrong the learner expects its
+answer to be, for choosing where to practise (larger is less certain). Its
+unit is the learner's own, so compare it only between queries of one learner:
+
+* LWR: the square root of the PRESS criterion of the chosen neighbourhood
+  (the weighted root-mean-square leave-one-out residual, summed over the
+  stage's h components, in h units); infinite for the weighted-mean fallback,
+  which has no criterion.
+* GP inverse: the posterior standard deviations over the outputs' prior ones
+  (dimensionless, 0 certain, sqrt(p) knowing nothing).
+* GP forward: the solve's expected outcome error at the h returned, in the
+  stage's xf units.
+* C-REPS: ``sqrt(-V(s))``, the value baseline of the last update at the
+  context (the sampling policy's expected outcome error, xf units); infinite
+  before the first update.
+
+``box`` is ``(low, high)`` of what the stage's output may take (absolute h for
+the first stage, the correction on top of the frozen stages for a later one),
+computed only for learners whose ``uses_box`` is true (the forward model).
+
+Every learner sees the stage's trials in log order through ``observe`` (the
+memory-based ones learn from the memory and ignore it), so that the episode
+and a model rebuilt from the trial log are the same function of the same
+records. Nothing here draws from the episode's generator except
+:meth:`CREPSLearner.sample`; the Gaussian-process models' seeds are pure
+functions of the stage index and of the memory size (module functions below),
+so a rebuilt model predicts bit for bit what the live one did.
+
+scikit-learn (the ``peers`` extra) is imported only when a Gaussian-process
+learner is built; :func:`check_available` tells beforehand.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from kickctl.learning.lwr import design_matrix
+from kickctl.learning.memory import Memory
+from kickctl.learning.params import LWRParams
+from kickctl.regimen.schema import CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen
+
+__all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "CREPSLearner",
+           "make_learner", "check_available", "PEERS_EXTRA"]
+
+#: The optional extra that holds scikit-learn.
+PEERS_EXTRA = "kickctl[peers]"
+
+
+@dataclass(frozen=True)
+class Observation:
+    """One trial of a stage, as its learner sees it.
+
+    ``target`` is the stage input of the wanted outcome, ``achieved`` that of
+    the outcome (None if infeasible), ``h`` the stage's own h components as
+    executed (after clipping to the box), ``error`` the stage's outcome error
+    (None when the trial is infeasible or was not aimed).
+    """
+
+    kind: str
+    target: np.ndarray
+    achieved: np.ndarray | None
+    h: np.ndarray
+    error: float | None
+
+
+class Learner(Protocol):
+    """What a stage asks of its learner."""
+
+    #: whether :meth:`predict` needs the box its output may take
+    uses_box: bool
+    #: whether the learner learns from the stage's memory (and so cannot answer while it is empty)
+    uses_memory: bool
+
+    def predict(self, memory: Memory, u: np.ndarray, box: tuple[np.ndarray, np.ndarray] | None
+                ) -> tuple[np.ndarray, dict]:
+        """The stage's h components for input ``u``, and ``info`` with ``predicted_error``."""
+
+    def observe(self, obs: Observation) -> None:
+        """One more trial of the stage, in log order."""
+
+
+class _MemoryLearner:
+    """A learner that learns from the memory alone."""
+
+    uses_box = False
+    uses_memory = True
+
+    def observe(self, obs: Observation) -> None:
+        """Nothing to do: the stage's memory holds what this learner needs."""
+
+
+class LWRLearner(_MemoryLearner):
+    """Locally weighted regression over the stage's memory (the paper's learner)."""
+
+    def __init__(self, params: LWRParams):
+        self.params = params
+
+    def predict(self, memory, u, box=None):
+        """:meth:`Memory.predict <kickctl.learning.memory.Memory.predict>`, with ``predicted_error``."""
+        h, info = memory.predict(u, self.params)
+        info["predicted_error"] = math.sqrt(info["press"])
+        return h, info
+
+
+class _GPLearner(_MemoryLearner):
+    """The part both Gaussian-process learners share: the model refitted when the memory grew."""
+
+    def __init__(self, model):
+        self.model = model
+        self._fitted = 0  # memory size the model was fitted to
+
+    def _fit_if_grown(self, memory: Memory) -> None:
+        if len(memory) != self._fitted:
+            U, H = memory.arrays()
+            self._fit(U, H, memory.scale)
+            self._fitted = len(memory)
+
+
+class GPInverseLearner(_GPLearner):
+    """A Gaussian-process inverse model from the normalised stage input to the stage's h components.
+
+    Parameters
+    ----------
+    spec : GPInverseSpec
+        The regimen's options.
+    stage : int
+        The stage's index: the seed of the hyper-parameter optimiser's restarts.
+    """
+
+    def __init__(self, spec: GPInverseSpec, stage: int):
+        from kickctl.learning.gp import GPInverse
+
+        super().__init__(GPInverse(**spec.gp_options(), seed=stage))
+
+    def _fit(self, U, H, scale):
+        self.model.fit(U / scale, H)
+
+    def predict(self, memory, u, box=None):
+        """The posterior mean (refitted if the memory grew); ``info`` as :meth:`GPInverse.predict
+        <kickctl.learning.gp.GPInverse.predict>`."""
+        self._fit_if_grown(memory)
+        return self.model.predict(memory.normalise(u))
+
+
+class GPForwardLearner(_GPLearner):
+    """A Gaussian-process forward model (x0 projection, h) -> xf projection, solved for each goal.
+
+    The model's inputs are the stage input's x0 part divided by its ranges and
+    the h components as ``(h - offset) / span`` (``offset`` the box's low end
+    for the first stage, whose h is absolute, 0 for a later stage's
+    corrections); its outputs are the achieved xf projection in physical units.
+    The random starts of each solve are drawn from
+    ``default_rng([stage, len(memory)])``.
+
+    Parameters
+    ----------
+    spec : GPForwardSpec
+        The regimen's options (model and solve).
+    stage : int
+        The stage's index (seeds).
+    n_x0 : int
+        Length of the stage input's x0 part.
+    offset, span : ndarray
+        Of the stage's h components (see above).
+    """
+
+    uses_box = True
+
+    def __init__(self, spec: GPForwardSpec, stage: int, n_x0: int, offset: np.ndarray, span: np.ndarray):
+        from kickctl.learning.gp import GPForward
+
+        super().__init__(GPForward(**spec.gp_options(), seed=stage))
+        self.stage, self.n_x0 = stage, n_x0
+        self.offset, self.span = np.asarray(offset, float), np.asarray(span, float)
+        self.solve_options = spec.model_dump(include={"starts", "data_starts", "variance_weight"})
+
+    def _fit(self, U, H, scale):
+        n = self.n_x0
+        self.model.fit(U[:, :n] / scale[:n], (H - self.offset) / self.span, U[:, n:])
+
+    def predict(self, memory, u, box):
+        """The solve's h for the goal ``u`` inside ``box``; ``info`` as :meth:`GPForward.solve
+        <kickctl.learning.gp.GPForward.solve>`."""
+        self._fit_if_grown(memory)
+        u = np.asarray(u, float)
+        n = self.n_x0
+        low, high = ((np.asarray(b, float) - self.offset) / self.span for b in box)
+        rng = np.random.default_rng([self.stage, len(memory)])
+        h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **self.solve_options)
+        return self.offset + h * self.span, info
+
+
+class CREPSLearner:
+    """The policy of a ``strategy: creps`` stage: contextual REPS over the normalised stage input.
+
+    The context of a trial is its wanted stage input, centred on the middle of
+    the stage's condition ranges and divided by their extent. The initial policy
+    is fitted to the stage's feasible demonstrations (their achieved inputs as
+    contexts) when there are more of them than a linear policy has terms, else
+    it is their mean h with no gain (the ``initial`` h when there is none), and
+    its exploration std is ``spec.std`` times each h component's range. After
+    every ``spec.batch`` rollouts the policy is updated with rewards
+    ``R = -error^2``; an infeasible rollout scores the miss error ``miss`` (the
+    diagonal of the stage's xf ranges), as the evaluation scores a miss by the
+    farthest point of the goal.
+
+    Parameters
+    ----------
+    spec : CREPSSpec
+    centre, extent : ndarray
+        Middle and extent of the stage input's ranges (physical units).
+    span : ndarray
+        Range of each of the stage's h components.
+    initial : ndarray
+        The stage's h components when it has no demonstration.
+    miss : float
+        Error of an infeasible rollout (the stage's xf units).
+    """
+
+    uses_box = False
+    uses_memory = False
+
+    def __init__(self, spec: CREPSSpec, centre, extent, span, initial, miss: float):
+        self.spec = spec
+        self.centre, self.extent = np.asarray(centre, float), np.asarray(extent, float)
+        self.std = spec.std * np.asarray(span, float)
+        self.initial = np.asarray(initial, float)
+        self.miss = float(miss)
+        self._demos: list[tuple[np.ndarray, np.ndarray]] = []
+        self._batch: list[tuple[np.ndarray, np.ndarray, float]] = []
+        self._policy = None
+        self._theta: np.ndarray | None = None  # value baseline of the last update
+        self.updates = 0
+
+    def context(self, u) -> np.ndarray:
+        """The normalised context of a stage input."""
+        return (np.asarray(u, float) - self.centre) / self.extent
+
+    @property
+    def policy(self):
+        """The current :class:`~kickctl.learning.creps.ContextualREPS` (made from the demonstrations on first use)."""
+        from kickctl.learning.creps import ContextualREPS
+
+        if self._policy is None:
+            options = self.spec.model_dump(include={"epsilon", "value_features", "min_std"})
+            d = self.centre.size
+            if len(self._demos) > d + 1:
+                S, H = (np.array(x) for x in zip(*self._demos))
+                self._policy = ContextualREPS.from_demonstrations(S, H, self.std, **options)
+            else:
+                mean = np.mean([h for _, h in self._demos], axis=0) if self._demos else self.initial
+                self._policy = ContextualREPS(mean, self.std, d, **options)
+        return self._policy
+
+    def predict(self, memory, u, box=None):
+        """The policy mean at ``u``; ``info``: ``predicted_error``, ``updates`` and the policy's ``std``."""
+        s = self.context(u)
+        policy = self.policy
+        expected = math.inf
+        if self._theta is not None:
+            degree = 2 if self.spec.value_features == "quadratic" else 1
+            value = float(design_matrix(s[None, :], np.zeros(s.size), degree)[0] @ self._theta)
+            expected = math.sqrt(max(-value, 0.0))
+        return policy.policy_mean(s), {"predicted_error": expected, "updates": self.updates,
+                                       "std": np.sqrt(np.diag(policy.covariance))}
+
+    def sample(self, u, rng: np.random.Generator) -> np.ndarray:
+        """A draw of the policy at ``u`` (one ``standard_normal(p)`` from ``rng``)."""
+        return self.policy.sample(self.context(u), rng)
+
+    def observe(self, obs: Observation) -> None:
+        """A demonstration shapes the initial policy; every ``batch`` rollouts update it."""
+        if obs.kind == "demo":
+            if obs.achieved is not None and self.updates == 0:
+                self._demos.append((self.context(obs.achieved), np.asarray(obs.h, float)))
+                self._policy = None  # made again from every demonstration so far
+            return
+        if obs.kind != "rollout":
+            return
+        error = self.miss if obs.error is None or not math.isfinite(obs.error) else obs.error
+        self._batch.append((self.context(obs.target), np.asarray(obs.h, float), -error * error))
+        if len(self._batch) == self.spec.batch:
+            S, H, R = (np.array(x) for x in zip(*self._batch))
+            self._theta = self.policy.update(S, H, R)["theta"]
+            self._batch.clear()
+            self.updates += 1
+
+
+def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
+    """The learner of one stage (a :class:`~kickctl.learning.stages.StagePlan`), for its h components ``h_idx``."""
+    idx = np.asarray(h_idx, dtype=int)
+    low, high = np.asarray(h_space.low, float)[idx], np.asarray(h_space.high, float)[idx]
+    first = plan.index == 0
+    if plan.spec.strategy == "creps":
+        spec = plan.spec.creps or CREPSSpec()
+        initial = np.asarray(h_space.nominal, float)[idx] if first else np.zeros(idx.size)
+        centre = 0.5 * (plan.input_low + plan.input_high)
+        miss = float(np.linalg.norm(plan.scale[plan.n_x0:]))
+        return CREPSLearner(spec, centre, plan.input_high - plan.input_low, high - low, initial, miss)
+    spec = plan.learner
+    if isinstance(spec, GPForwardSpec):
+        return GPForwardLearner(spec, plan.index, plan.n_x0, low if first else np.zeros(idx.size), high - low)
+    if isinstance(spec, GPInverseSpec):
+        return GPInverseLearner(spec, plan.index)
+    return LWRLearner(spec.params())
+
+
+def check_available(regimen: Regimen) -> None:
+    """Raise ImportError, naming the extra, if a learner ``regimen`` asks for needs a package not installed."""
+    kinds = {regimen.learner_for(st).kind for st in regimen.stages if st.strategy != "creps"}
+    gp = sorted(k for k in kinds if k.startswith("gp-"))
+    if gp:
+        try:
+            import sklearn.gaussian_process  # noqa: F401
+        except ImportError:
+            raise ImportError(f"learner {gp[0]!r} needs scikit-learn, which is not installed: "
+                              f"pip install '{PEERS_EXTRA}'") from None
