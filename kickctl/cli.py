@@ -99,6 +99,17 @@ def _executor(name: str, jobs: int, address: str | None, backend_names):
         raise CliError(str(e), EXIT_FAILED) from None
 
 
+def _learners_available(reg) -> None:
+    """Exit 1 with one line if a learner the regimen asks for needs a package this machine lacks
+    (the regimen is right; the environment lacks an optional extra, as for a backend not installed)."""
+    from kickctl.learning.learners import check_available
+
+    try:
+        check_available(reg)
+    except ImportError as e:
+        raise CliError(str(e), EXIT_FAILED) from None
+
+
 # ---------------------------------------------------------------------------
 # progress display
 # ---------------------------------------------------------------------------
@@ -246,6 +257,7 @@ def train(
             resolved = resolve_regimen(regimen, overrides)
             entropy, n_episodes = resolved.regimen.seed, episodes
         reg = resolved.regimen
+        _learners_available(reg)
         ex = _executor(executor, jobs, address, {reg.backend})
         spec = BackendSpec.of(reg, **({"bridge": bridge} if resume is not None and bridge else {}))
         be = _backend(spec)
@@ -420,6 +432,8 @@ def sweep(
                 raise CliError(str(e)) from None
             cells = sw.plan_cells([str(r) for r in regimens], grid_items)
             resolved = sw.resolve_cells(cells, set_ or [], seed, backend)
+            for r in resolved:
+                _learners_available(r.regimen)
             seeds = {r.regimen.seed for r in resolved}
             if len(seeds) > 1:
                 raise CliError(f"the cells' regimens have different seeds ({', '.join(map(str, sorted(seeds)))}): "
@@ -497,14 +511,30 @@ def evaluate(
     conditions: Annotated[Optional[int], typer.Option(min=1, help="Number of test conditions (default: the regimen's).")] = None,
     grid: Annotated[bool, typer.Option("--grid", help="Goal points on a grid instead of random.")] = False,
     seed: Annotated[Optional[int], typer.Option(help="Seed of the test conditions (default: the regimen's).")] = None,
+    at: Annotated[Optional[str], typer.Option(help="Anytime evaluation: the model after its first T1,T2,... trials "
+                                                   "(e.g. 10,25,50,100,200,400), written to each episode's curve.json.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
 ) -> None:
-    """Kick with each episode's learned model, memory frozen, over the full range of conditions."""
-    from kickctl.evaluation import evaluate_run
+    """Kick with each episode's learned model, memory frozen, over the full range of conditions.
+
+    With --at, the model as it stood after its first t trials (demonstrations
+    included) for each t, under the same conditions: each episode's learning curve.
+    """
+    from kickctl.evaluation import evaluate_run, parse_checkpoints
 
     with _errors():
+        checkpoints = None
+        if at is not None:
+            try:
+                checkpoints = parse_checkpoints(at)
+            except ValueError as e:
+                raise CliError(f"--at: {e}") from None
         run, resolved = _open_finished_run(run_dir)
         reg = resolved.regimen
+        _learners_available(reg)
+        if checkpoints is not None:
+            _evaluate_curves(run, reg, checkpoints, conditions, "grid" if grid else None, seed, json_out)
+            return
         be = _backend(BackendSpec.of(reg))
         try:
             results = evaluate_run(run, reg, be, conditions=conditions, mode="grid" if grid else None, seed=seed,
@@ -538,6 +568,34 @@ def evaluate(
                 _out(f"figure {f}")
 
 
+def _evaluate_curves(run: Run, reg, at: list[int], conditions, mode, seed, json_out: bool) -> None:
+    from kickctl.evaluation import curve_run
+
+    be = _backend(BackendSpec.of(reg))
+    try:
+        curves = curve_run(run, reg, be, at, conditions=conditions, mode=mode, seed=seed, log=_say)
+    finally:
+        be.close()
+    if not curves:
+        raise CliError(f"run {run.path} has no logged trials to learn from", EXIT_FAILED)
+    if json_out:
+        _out(json.dumps({"run": str(run.path), "at": at, "episodes": [
+            {"episode": i, "points": c["points"], "curve": str(run.episode_dir(i) / "curve.json")}
+            for i, c in sorted(curves.items())]}, indent=2))
+        return
+    first = next(iter(curves.values()))
+    _out(f"run {run.path}: learning curves of {len(curves)} episode(s) ({first['mode']}, tolerance "
+         f"{first['tolerance']:g} m); * the final model")
+    _out(f"{'episode':>7} {'trials':>7} {'n':>4} {'mean':>8} {'median':>8} {'worst':>8} {'success':>8}")
+    for i, c in sorted(curves.items()):
+        for p in c["points"]:
+            if p["n"] == 0:
+                _out(f"{i:>7} {p['trials']:>7} {0:>4} {'(no model yet: no feasible demonstration)':>35}")
+                continue
+            _out(f"{i:>7} {str(p['trials']) + ('*' if p['final'] else ' '):>7} {p['n']:>4} {p['mean_error']:>8.4f} "
+                 f"{p['median_error']:>8.4f} {p['worst_error']:>8.4f} {p['success_rate']:>8.1%}")
+
+
 # ---------------------------------------------------------------------------
 # compare-runs
 # ---------------------------------------------------------------------------
@@ -547,10 +605,13 @@ def compare_runs(
     runs: Annotated[list[Path], typer.Argument(metavar="RUN...", help="Run directories to compare, or one sweep folder (its cells).")],
     json_out: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON on stdout.")] = False,
     plot: Annotated[Optional[Path], typer.Option(help="Write box plots and learning curves (a sweep over two keys: heat maps) to this image file.")] = None,
+    curves: Annotated[Optional[Path], typer.Option(help="Write the runs' evaluation mean error against trials (from kickctl evaluate --at) to this image file.")] = None,
 ) -> None:
     """Trials to learn and evaluation errors across episodes, per run, with rank tests between runs.
 
     Given one sweep folder, every cell in a table keyed by its grid values.
+    With --curves, the median and interquartile band over episodes of each run's
+    learning curve (evaluation mean error after t trials), all runs on one figure.
     """
     from kickctl.compare import compare, format_comparison, format_sweep, sweep_table
     from kickctl.sweep import SWEEP_JSON
@@ -570,6 +631,15 @@ def compare_runs(
             else:
                 comparison_figure(opened, plot)
             result["plot"] = str(plot)
+        if curves is not None:
+            from kickctl.compare import run_curves
+            from kickctl.plots import curves_figure
+
+            result["curves"] = {r.path.name: run_curves(r) for r in opened}
+            if not any(result["curves"].values()):
+                raise CliError("no run has learning curves: run kickctl evaluate RUN --at T1,T2,... first")
+            curves_figure(opened, curves)
+            result["curves_plot"] = str(curves)
         if json_out:
             _out(json.dumps(jsonable({"sweep": table, **result} if table else result), indent=2))
         elif table is not None:
@@ -579,6 +649,12 @@ def compare_runs(
                 _out(f"plot {result['plot']}")
         else:
             _out(format_comparison(result))
+        if "curves" in result and not json_out:
+            _out("evaluation mean error (m) after t trials: median [IQR] over episodes")
+            for name, rows in result["curves"].items():
+                _out(f"  {name}: " + ("; ".join(f"{r['trials']}: {r['median']:.3g} [{r['q25']:.3g}, {r['q75']:.3g}]"
+                                                for r in rows if r["n"]) or "no curves"))
+            _out(f"curves {result['curves_plot']}")
 
 
 # ---------------------------------------------------------------------------

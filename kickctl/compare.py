@@ -17,7 +17,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test"]
+__all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
+           "trials_to_level", "censored_rank_test"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -224,3 +225,34 @@ def format_sweep(table: dict[str, Any]) -> str:
     widths = [max(len(c), *(len(r[i]) for r in lines)) if lines else len(c) for i, c in enumerate(cols)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
     return "\n".join([fmt.format(*cols)] + [fmt.format(*r) for r in lines])
+
+
+# -- learning curves (anytime evaluation) -------------------------------------------------
+
+def run_curves(run: Run, metric: str = "mean_error") -> list[dict[str, Any]]:
+    """Across-episode statistics of a run's learning curves (``curve.json``), one row per checkpoint.
+
+    Each row is ``{"trials": t, **describe(metric of every episode at t)}``, in
+    ascending t over the checkpoints any episode has; an episode counts at t
+    only if its curve has that checkpoint with a value. Empty if no episode has a curve.
+    """
+    values: dict[int, list[float]] = {}
+    for i in range(run.episodes()):
+        for p in (run.curve(i) or {}).get("points", []):
+            values.setdefault(int(p["trials"]), []).append(p.get(metric))
+    return [{"trials": t, **describe(values[t])} for t in sorted(values)]
+
+
+def trials_to_level(points: Sequence[dict], level: float, metric: str = "mean_error") -> int | None:
+    """The first checkpoint of one episode's curve at which ``metric`` is at or below ``level``, else None."""
+    for p in sorted(points, key=lambda p: p["trials"]):
+        v = p.get(metric)
+        if v is not None and v <= level:
+            return int(p["trials"])
+    return None
+
+
+def censored_rank_test(a: Sequence[int | None], b: Sequence[int | None], above: float) -> dict[str, Any]:
+    """:func:`rank_test` of two samples of trials to a level where None means "not reached by
+    ``above`` trials": those tie, ranked above every reached value."""
+    return rank_test([above if x is None else x for x in a], [above if x is None else x for x in b])

@@ -8,6 +8,10 @@
   all of it or from its first ``trials`` trials (the model as it stood then).
 * :func:`evaluate_run`: every episode of a run, each written to
   ``episodes/NNN/evaluation.json`` (never appended to the training log).
+* Anytime evaluation: :func:`anytime_models` (the model after the first t
+  trials for several t, in one pass over the log), :func:`evaluate_curve`
+  (one episode's learning curve) and :func:`curve_run` (every episode's,
+  written to ``episodes/NNN/curve.json``).
 
 Evaluation builds on the learning layer (:mod:`kickctl.learning`) and on the
 run directories (:mod:`kickctl.runs`); neither imports this module.
@@ -16,7 +20,7 @@ run directories (:mod:`kickctl.runs`); neither imports this module.
 from __future__ import annotations
 
 import math
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
@@ -27,7 +31,8 @@ from kickctl.runs import Run, now_iso
 from kickctl.tasks import Task, task_of
 
 __all__ = ["evaluation_conditions", "evaluate_model", "rebuild_model", "evaluate_run", "evaluate_episode",
-           "evaluation_line"]
+           "evaluation_line", "anytime_models", "evaluate_curve", "curve_run", "curve_line", "parse_checkpoints",
+           "CURVE_KEYS"]
 
 
 def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: float = 0.0,
@@ -235,3 +240,132 @@ def evaluation_line(result: dict) -> str:
     """One progress line for an episode's evaluation."""
     return (f"episode {result['episode']:03d}: mean error {result['mean_error']:.4g} m, success "
             f"{result['success_rate']:.0%} over {result['n']} kicks ({result['n_infeasible']} infeasible)")
+
+
+# ---------------------------------------------------------------------------
+# anytime evaluation: the model after its first t trials
+# ---------------------------------------------------------------------------
+
+#: The evaluation results a learning curve keeps at each point (besides ``trials`` and ``final``).
+CURVE_KEYS = ("mean_error", "median_error", "worst_error", "success_rate", "n")
+
+
+def parse_checkpoints(text: str) -> list[int]:
+    """``"10,25,50"`` -> ``[10, 25, 50]``: whole numbers >= 1, ascending, each once; ValueError otherwise."""
+    items = [t.strip() for t in text.split(",")]
+    try:
+        at = [int(t) for t in items]
+    except ValueError:
+        raise ValueError(f"expected whole numbers of trials separated by commas, such as 10,25,50 (got {text!r})") \
+            from None
+    if not at or any(t < 1 for t in at) or any(b <= a for a, b in zip(at, at[1:])):
+        raise ValueError(f"expected ascending whole numbers of trials >= 1, each once, such as 10,25,50 (got {text!r})")
+    return at
+
+
+def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Sequence[dict],
+                   at: Sequence[int]) -> Iterator[tuple[int, TrainedModel | None, bool]]:
+    """The model after the first ``t`` trials, for each ``t`` of ``at`` (ascending), from one pass over the log.
+
+    Yields ``(t, model, final)``: ``model`` is what :func:`rebuild_model` gives
+    for ``trials=t`` (the same records in the same order, so the same model),
+    or None when it cannot kick yet (no feasible first-stage demonstration);
+    ``final`` is True once ``t`` reaches the episode's logged trials, and every
+    such ``t`` gets the final model. The model yielded is extended afterwards:
+    use it before asking for the next one.
+
+    Demonstrations count as trials. A checkpoint inside the first stage's
+    demonstrations gets a model of its own (the ``demonstrated`` conditions are
+    bound to the demonstrations it has); past them, one model grows from
+    checkpoint to checkpoint, so a Gaussian-process learner optimises its
+    hyper-parameters once per checkpoint (at its refit size then), not once per
+    refit size of the schedule.
+    """
+    records = sorted((r for r in records if r.get("kind") != "eval"), key=lambda r: int(r["trial"]))
+    total = len(records)
+    demos = next((j for j, r in enumerate(records) if not (r.get("kind") == "demo" and int(r["stage"]) == 0)),
+                 total)
+    model, upto, final_model = None, 0, None
+    for t in at:
+        n = min(int(t), total)
+        final = n == total
+        if final and final_model is not None:
+            yield int(t), final_model, True
+            continue
+        if n <= demos:
+            current = TrainedModel.from_records(regimen, task, h_space, records[:n])
+        else:
+            if model is None:
+                model, upto = TrainedModel.from_records(regimen, task, h_space, records[:n]), n
+            model.extend(records[upto:n])
+            upto = n
+            current = model
+        current = current if current.usable else None
+        if final:
+            final_model = current
+        yield int(t), current, final
+
+
+def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[dict], at: Sequence[int], *,
+                   episode: int, conditions: int | None = None, mode: str | None = None, seed: int | None = None,
+                   task: Task | None = None) -> dict:
+    """One episode's learning curve: its model after the first t trials, for each t of ``at``, evaluated.
+
+    Every point is evaluated by :func:`evaluate_model` under the same
+    conditions (the regimen's ``evaluation``, or ``conditions``, ``mode`` and
+    ``seed``), memory frozen, so the final point is the episode's evaluation.
+
+    Returns
+    -------
+    dict
+        ``episode``, ``evaluated_at``, ``trials_logged``, ``mode``, ``seed``,
+        ``tolerance`` and ``points``: one per t, in order, ``{"trials": t,
+        "mean_error", "median_error", "worst_error", "success_rate", "n",
+        "final"}``; a point whose model cannot kick yet has ``n`` 0 and the
+        errors and success rate None.
+    """
+    task = task or task_of(regimen)
+    points, result, final_result = [], None, None
+    for t, model, final in anytime_models(regimen, task, backend.h_space, records, at):
+        if model is None:
+            points.append({"trials": t, **{k: None for k in CURVE_KEYS}, "n": 0, "final": final})
+            continue
+        if final and final_result is not None:
+            result = final_result  # every t past the log: the final model, evaluated once
+        else:
+            result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed)
+            final_result = result if final else None
+        points.append({"trials": t, **{k: result[k] for k in CURVE_KEYS}, "final": final})
+    ev = regimen.evaluation
+    return {"episode": episode, "evaluated_at": now_iso(), "trials_logged": sum(r.get("kind") != "eval" for r in records),
+            "mode": mode or ev.mode, "seed": ev.seed if seed is None else seed,
+            "tolerance": result["tolerance"] if result else None, "points": points}
+
+
+def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *, conditions: int | None = None,
+              mode: str | None = None, seed: int | None = None, episodes: list[int] | None = None,
+              log: Callable[[str], None] | None = None) -> dict[int, dict]:
+    """The learning curve of every episode of ``run`` that logged trials, each written to
+    ``episodes/NNN/curve.json`` (see :func:`evaluate_curve`); ``{episode: curve}``."""
+    task = task_of(regimen)
+    todo = list(episodes if episodes is not None else range(run.episodes()))
+    logs = {i: run.trials(i) for i in todo}  # every log read before the first curve is written
+    out: dict[int, dict] = {}
+    for i in todo:
+        if not logs[i]:
+            if log:
+                log(f"episode {i:03d}: no trials logged; no curve")
+            continue
+        out[i] = curve = evaluate_curve(regimen, backend, logs[i], at, episode=i, conditions=conditions, mode=mode,
+                                        seed=seed, task=task)
+        run.write_curve(i, curve)
+        if log:
+            log(curve_line(curve))
+    return out
+
+
+def curve_line(curve: dict) -> str:
+    """One progress line for an episode's learning curve."""
+    pts = ", ".join(f"{p['trials']}{'*' if p['final'] else ''}: "
+                    + ("-" if p["mean_error"] is None else f"{p['mean_error']:.3g}") for p in curve["points"])
+    return f"episode {curve['episode']:03d}: mean error after t trials (* final) {pts}"

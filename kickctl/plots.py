@@ -7,6 +7,9 @@
 * :func:`evaluation_figure`: the evaluation kicks of one episode, goal x / result o.
 * :func:`comparison_figure`: box plots of trials to learn and evaluation error, and
   learning curves (fraction of episodes that have learned every stage by trial t), for several runs.
+* :func:`sweep_heatmap`: a two-key sweep's cells as heat maps.
+* :func:`curves_figure`: evaluation error against trials (anytime evaluation), median and
+  interquartile band over episodes, for several runs.
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure"]
+__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure", "sweep_heatmap",
+           "curves_figure"]
 
 
 def _plt():
@@ -266,6 +270,43 @@ def sweep_heatmap(table: dict, path: Path | str) -> Path:
         ax.set_ylabel(keys[0], fontsize=8)
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str] | None = None,
+                  metric: str = "mean_error", title: str | None = None,
+                  levels: Sequence[float] = ()) -> Path:
+    """Learning curves of several runs on one figure: the median over episodes of the evaluation
+    ``metric`` against trials, with the interquartile band (from each episode's ``curve.json``,
+    :func:`kickctl.compare.run_curves`); log axes, ``levels`` drawn as dashed lines."""
+    from kickctl.compare import run_curves
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.4))
+    labels = list(labels) if labels is not None else [r.path.name for r in runs]
+    for run, label in zip(runs, labels):
+        rows = [r for r in run_curves(run, metric) if r["n"]]
+        if not rows:
+            continue
+        t = np.array([r["trials"] for r in rows], float)
+        med = np.array([r["median"] for r in rows], float)
+        (line,) = ax.plot(t, med, marker="o", ms=3, lw=1.4, label=f"{label} (n={max(r['n'] for r in rows)})")
+        ax.fill_between(t, [r["q25"] for r in rows], [r["q75"] for r in rows], color=line.get_color(), alpha=0.18,
+                        lw=0)
+    for level in levels:
+        ax.axhline(level, color="0.4", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("trials (demonstrations included)")
+    ax.set_ylabel(f"evaluation {metric.replace('_', ' ')} (m): median, IQR band")
+    ax.grid(True, which="both", color="0.9", lw=0.5)
+    ax.legend(fontsize=7)
+    ax.set_title(title or "learning curves: evaluation error against trials", fontsize=9)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

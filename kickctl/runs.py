@@ -11,6 +11,7 @@ Layout::
         trials.jsonl      one JSON object per executed trial, appended, flushed, fsynced
         summary.json      the episode's status, trial counts, demonstrations, wall time
         evaluation.json   after ``kickctl evaluate``
+        curve.json        after ``kickctl evaluate --at T1,T2,...``: the model after its first t trials, evaluated
       figures/            plots
 
 Every JSON file except ``trials.jsonl`` is written atomically (a temporary file
@@ -565,6 +566,13 @@ class Run:
 
     def write_evaluation(self, i: int, evaluation: dict) -> None:
         write_json_atomic(self.episode_dir(i) / "evaluation.json", evaluation)
+
+    def curve(self, i: int) -> dict | None:
+        """Episode ``i``'s learning curve (``curve.json``, from ``kickctl evaluate --at``), or None."""
+        return _read_record(self.episode_dir(i) / "curve.json")
+
+    def write_curve(self, i: int, curve: dict) -> None:
+        write_json_atomic(self.episode_dir(i) / "curve.json", curve)
 
     def episode_done(self, i: int) -> bool:
         s = self.episode_summary(i)

@@ -321,7 +321,12 @@ def stream_episode(job: EpisodeJob, backend, replay: Sequence[dict], *,
 
 @dataclass(frozen=True)
 class EvaluationJob:
-    """Evaluate one episode from its trial log (read by the driver, so a worker needs no files)."""
+    """Evaluate one episode from its trial log (read by the driver, so a worker needs no files).
+
+    With ``at`` (ascending trial counts) the job is the episode's learning curve
+    (:func:`kickctl.evaluation.evaluate_curve`), written to ``curve.json``;
+    without, its final model's evaluation, written to ``evaluation.json``.
+    """
 
     run: str
     episode: int
@@ -332,6 +337,7 @@ class EvaluationJob:
     conditions: int | None = None
     mode: str | None = None
     seed: int | None = None
+    at: tuple[int, ...] | None = None
 
     @property
     def key(self) -> tuple[str, int]:
@@ -340,21 +346,28 @@ class EvaluationJob:
 
 def evaluation_jobs(run: Run, regimen, *, conditions: int | None = None, mode: str | None = None,
                     seed: int | None = None, episodes: Sequence[int] | None = None,
-                    backend: BackendSpec | None = None) -> list[EvaluationJob]:
+                    backend: BackendSpec | None = None, at: Sequence[int] | None = None) -> list[EvaluationJob]:
     """One job per episode of ``run`` (or of ``episodes``); every log and summary is read here,
-    before anything is written, so a damaged one (RunError) leaves the run as it is."""
+    before anything is written, so a damaged one (RunError) leaves the run as it is. With ``at``,
+    learning-curve jobs."""
     todo = list(episodes if episodes is not None else range(run.episodes()))
     spec = backend or BackendSpec.of(regimen)
     logs = {i: tuple(run.trials(i)) for i in todo}
     status = {i: (run.episode_summary(i) or {}).get("status") for i in todo}
-    return [EvaluationJob(str(run.path), i, regimen, spec, logs[i], status[i], conditions, mode, seed)
+    at = None if at is None else tuple(int(t) for t in at)
+    return [EvaluationJob(str(run.path), i, regimen, spec, logs[i], status[i], conditions, mode, seed, at)
             for i in todo]
 
 
 def evaluate_job(job: EvaluationJob, backend) -> dict | str:
-    """The evaluation of one episode (or why there is none); writes nothing."""
-    from kickctl.evaluation import evaluate_episode
+    """The evaluation (or learning curve) of one episode, or why there is none; writes nothing."""
+    from kickctl.evaluation import evaluate_curve, evaluate_episode
 
+    if job.at is not None:
+        if not job.records:
+            return "no trials logged"
+        return evaluate_curve(job.regimen, backend, job.records, job.at, episode=job.episode,
+                              conditions=job.conditions, mode=job.mode, seed=job.seed)
     return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
                             training_status=job.training_status, conditions=job.conditions, mode=job.mode,
                             seed=job.seed)
@@ -362,12 +375,13 @@ def evaluate_job(job: EvaluationJob, backend) -> dict | str:
 
 def evaluate_jobs(executor, jobs: Sequence[EvaluationJob], *,
                   log: Callable[[str], None] | None = None) -> dict[tuple[str, int], dict]:
-    """Evaluate ``jobs`` with ``executor``; write each ``evaluation.json`` and each run's summary.
+    """Evaluate ``jobs`` with ``executor``; write each ``evaluation.json`` (``curve.json`` for a
+    learning-curve job) and each run's summary.
 
     Returns ``{key: evaluation}`` of the episodes evaluated (an episode with nothing to
     kick with is reported to ``log`` and left out).
     """
-    from kickctl.evaluation import evaluation_line
+    from kickctl.evaluation import curve_line, evaluation_line
 
     results = executor.evaluate(list(jobs)) if jobs else {}
     several = len({job.run for job in jobs}) > 1  # a sweep: say which run
@@ -383,10 +397,13 @@ def evaluate_jobs(executor, jobs: Sequence[EvaluationJob], *,
                 log(f"{where}episode {job.episode:03d}: {res}; not evaluated")
             continue
         run = runs.setdefault(job.run, Run(Path(job.run)))
-        run.write_evaluation(job.episode, res)
+        if job.at is not None:
+            run.write_curve(job.episode, res)
+        else:
+            run.write_evaluation(job.episode, res)
         out[job.key] = res
         if log:
-            log(where + evaluation_line(res))
+            log(where + (curve_line(res) if job.at is not None else evaluation_line(res)))
     for run in runs.values():
         run.write_summary()
     return out
