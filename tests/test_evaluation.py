@@ -1,4 +1,4 @@
-"""Frozen-memory evaluation: the arithmetic, models rebuilt from a log or its prefix, whole runs."""
+"""Frozen-memory evaluation: the arithmetic, models rebuilt from a log or its prefix, whole runs, curves."""
 
 import json
 import subprocess
@@ -9,7 +9,8 @@ import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
 from kickctl.backends.base import TrialOutcome
-from kickctl.evaluation import evaluate_model, evaluate_run, evaluation_conditions, rebuild_model
+from kickctl.evaluation import (anytime_models, evaluate_curve, evaluate_model, evaluate_run,
+                                evaluation_conditions, rebuild_model)
 from kickctl.learning.episode import TrainedModel, train_episode
 from kickctl.regimen import load_regimen
 from kickctl.runs import Run
@@ -119,3 +120,78 @@ def test_the_learning_layer_imports_neither_evaluation_nor_runs():
             "print(sorted(m for m in sys.modules if m in ('kickctl.evaluation', 'kickctl.runs')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+# -- anytime evaluation ----------------------------------------------------------------------
+
+def test_anytime_models_are_the_models_rebuilt_from_each_prefix(rolling):
+    reg = _paper()
+    full = []
+    train_episode(reg, rolling, np.random.SeedSequence(6), on_trial=full.append)
+    records = json.loads(json.dumps(full))
+    stages = [r["stage"] for r in records]
+    # inside the first stage's demonstrations, at their end, inside stages 0 and 1, past the log
+    at = [1, stages.index(0) + 4, 30, stages.index(1) + 5, len(records), len(records) + 100]
+    at = sorted(set(at))
+    rng = np.random.default_rng(1)
+    queries = [(np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)]),
+                {"y": rng.uniform(-3, 3), "z": rng.uniform(0.2, 2.2)}) for _ in range(6)]
+    seen = []
+    for t, model, final in anytime_models(reg, ROLLING, rolling.h_space, records, at):
+        want = rebuild_model(reg, ROLLING, rolling.h_space, records, trials=t)
+        assert [len(m) for m in model.stack.memories] == [len(m) for m in want.stack.memories], t
+        for x0, target in queries:
+            assert model.predict(x0, target).tobytes() == want.predict(x0, target).tobytes(), t
+        seen.append((t, final))
+    assert seen == [(t, t >= len(records)) for t in at]
+
+
+def test_a_curve_point_without_a_usable_model_has_no_errors():
+    reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "evaluation.conditions=4"])
+    records = []
+    train_episode(reg, Misses(STAND), np.random.SeedSequence(1), on_trial=records.append)
+    curve = evaluate_curve(reg, AnalyticBackend(STAND), records, [1, 10], episode=0)
+    assert [(p["trials"], p["n"], p["mean_error"], p["final"]) for p in curve["points"]] == \
+        [(1, 0, None, False), (10, 0, None, True)]
+
+
+def _cli(*args):
+    from typer.testing import CliRunner
+
+    from kickctl.cli import app
+
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp_path):
+    res = _cli("train", "regimens/stand-kick.yaml", "--backend", "analytic", "--episodes", 2, "--seed", 4,
+               "--set", "evaluation.conditions=8", "--out", tmp_path, "--name", "r", "--no-figures")
+    assert res.exit_code == 0, res.output
+    run = Run.open(tmp_path / "r")
+    assert _cli("evaluate", run.path).exit_code == 0
+    res = _cli("evaluate", run.path, "--at", "3,10,25,400", "--json")
+    assert res.exit_code == 0, res.output
+    printed = json.loads(res.stdout)
+    for i in range(2):
+        curve, ev, total = run.curve(i), run.evaluation(i), len(run.trials(i))
+        assert printed["episodes"][i]["points"] == curve["points"]
+        assert [p["trials"] for p in curve["points"]] == [3, 10, 25, 400]
+        assert [p["final"] for p in curve["points"]] == [t >= total for t in (3, 10, 25, 400)]
+        assert set(curve["points"][0]) == {"trials", "mean_error", "median_error", "worst_error", "success_rate",
+                                           "n", "final"}
+        last = curve["points"][-1]
+        assert {k: last[k] for k in ("mean_error", "median_error", "worst_error", "success_rate", "n")} == \
+            {k: ev[k] for k in ("mean_error", "median_error", "worst_error", "success_rate", "n")}
+        assert curve["points"][0]["mean_error"] > last["mean_error"]  # three demonstrations know little
+    res = _cli("compare-runs", run.path, "--curves", tmp_path / "curves.png", "--json")
+    assert res.exit_code == 0, res.output
+    curves = json.loads(res.stdout)["curves"]["r"]
+    assert [row["trials"] for row in curves] == [3, 10, 25, 400] and all(row["n"] == 2 for row in curves)
+    assert curves[-1]["median"] == float(np.median([run.evaluation(i)["mean_error"] for i in range(2)]))
+    assert (tmp_path / "curves.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("at", ["10,5", "0,5", "10,10", "ten", ""])
+def test_evaluate_at_refuses_what_is_not_ascending_trial_counts(at, tmp_path):
+    res = _cli("evaluate", tmp_path, "--at", at)
+    assert res.exit_code == 2 and res.stderr.startswith("error: --at: expected") and "Traceback" not in res.output

@@ -12,7 +12,8 @@ from typer.testing import CliRunner
 
 from kickctl.cli import app
 from kickctl.regimen import (
-    RegimenError, check_against_backend, dump_regimen, load_regimen, parse_set, regimen_from_text, resolve_regimen,
+    LearnerSpec, RegimenError, check_against_backend, dump_regimen, load_regimen, parse_set, regimen_from_text,
+    resolve_regimen,
 )
 from kickctl.tasks import get_task
 
@@ -126,6 +127,16 @@ BROKEN = {
     "bad-stage-learner.yaml": "bad-stage-learner.yaml:9:14 stages[0].learner: min_neighbors (30) must be <= "
                               "max_neighbors (20) (with the regimen's learner settings)",
     "bad-not-mapping.yaml": "bad-not-mapping.yaml:1:1: a regimen must be a mapping (got [{task: stand}])",
+    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse' or 'gp-forward' "
+                             "(got 'gaussian-process')",
+    "bad-learner-option.yaml": "bad-learner-option.yaml:5:3 learner.max_neighbors: does not apply to learner kind "
+                               "'gp-inverse' (its options: kind, n_restarts_optimizer,",
+    "bad-creps-options.yaml": "bad-creps-options.yaml:9:12 stages[0].creps: its options are for strategy 'creps' "
+                              "(this stage's strategy is 'directed-random')",
+    "bad-creps-loop-field.yaml": "bad-creps-loop-field.yaml:9:14 stages[0].prowess: does not apply to strategy "
+                                 "'creps'",
+    "bad-creps-batch.yaml": "bad-creps-batch.yaml:9:20 stages[0].creps.batch: a batch of 6 rollouts is too small for "
+                            "a quadratic value baseline over the stage's 2-D input: it needs more than 6 rollouts",
 }
 
 
@@ -238,6 +249,39 @@ def test_extends_merges_mappings_and_replaces_lists(tmp_path):
     bad.write_text("extends: ../p.yaml\nstages:\n  5: {tolerance: 0.02}\n")
     with pytest.raises(RegimenError, match=r"bad.yaml:3:3: no item 5 to override in the parent's list"):
         load_regimen(bad)
+
+
+def test_a_learner_of_another_kind_replaces_the_parents_and_a_stage_learner_inherits_the_kind(tmp_path):
+    parent = tmp_path / "p.yaml"
+    parent.write_text(yaml.safe_dump({
+        "task": "stand", "learner": {"kernel": "gaussian", "max_neighbors": 30},
+        "stages": [{"name": "a", "xf": ["y", "z"], "conditions": {"y": [-0.5, 0.5], "z": [0.2, 0.8]},
+                    "tolerance": 0.1, "learner": {"min_neighbors": 12}}]}))
+    child = tmp_path / "c.yaml"
+    child.write_text("extends: p.yaml\nlearner: {kind: gp-inverse, refit_start: 5}\n"
+                     "stages: {0: {learner: {kind: gp-inverse, n_restarts_optimizer: 0}}}\n")
+    reg = load_regimen(child)  # the parent's LWR fields would not apply: the learner is replaced whole
+    assert reg.learner.model_dump() == {"kind": "gp-inverse", "n_restarts_optimizer": 1, "refit_start": 5,
+                                        "refit_growth": 1.25, "outputs": "separate"}
+    assert reg.learner_for(reg.stages[0]).model_dump() == {**reg.learner.model_dump(), "n_restarts_optimizer": 0}
+    # a stage's learner that names no kind changes fields of the regimen's, of the regimen's kind
+    reg = load_regimen(parent, ["learner={kind: gp-forward, starts: 4}", "stages.0.learner={refit_growth: 2.0}"])
+    assert reg.learner_for(reg.stages[0]).model_dump()["starts"] == 4
+    assert reg.learner_for(reg.stages[0]).refit_growth == 2.0
+    # so the parent's stage learner (LWR fields, no kind) no longer fits a regimen learner of another kind
+    with pytest.raises(RegimenError, match=r"p.yaml:\d+:\d+ stages\[0\].learner.min_neighbors: does not apply to "
+                                           r"learner kind 'gp-forward'"):
+        load_regimen(parent, ["learner={kind: gp-forward}"])
+    # one that names another kind replaces it for that stage only
+    reg = load_regimen(parent, ["learner={kind: gp-forward}", "stages.0.learner={kind: lwr}"])
+    assert reg.learner_for(reg.stages[0]).params() == LearnerSpec().params() and reg.learner.kind == "gp-forward"
+    # a regimen of every kind and a creps stage round-trips through its resolved text
+    for sets in (["learner={kind: gp-inverse}", "stages.0.learner=null"],
+                 ["learner={kind: gp-forward, data_starts: 2}", "stages.0.learner={kind: gp-forward, starts: 3}"],
+                 ["stages.0={name: a, xf: [y, z], conditions: {y: range, z: range}, tolerance: 0.1, "
+                  "strategy: creps, creps: {batch: 20}}"]):
+        resolved = resolve_regimen(parent, sets)
+        assert regimen_from_text(dump_regimen(resolved)).regimen == resolved.regimen
 
 
 def test_resolved_regimen_round_trips():

@@ -1,0 +1,9 @@
+task: stand
+backend: analytic
+learner:
+  kind: gaussian-process
+stages:
+  - name: goal
+    xf: [y, z]
+    conditions: {y: [-0.9, 0.9], z: [0.1, 0.9]}
+    tolerance: 0.05
