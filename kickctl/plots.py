@@ -35,6 +35,16 @@ def _plt():
     return plt
 
 
+def _save(plt, fig, path: Path | str) -> Path:
+    """Lay out, write (making the folder) and close a figure; its path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 def _task(run: Run):
     from kickctl.tasks import get_task
 
@@ -225,13 +235,7 @@ def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=7)
     ax.set_title("learning curves", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def sweep_heatmap(table: dict, path: Path | str) -> Path:
@@ -270,12 +274,7 @@ def sweep_heatmap(table: dict, path: Path | str) -> Path:
         ax.set_ylabel(keys[0], fontsize=8)
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str] | None = None,
@@ -307,9 +306,4 @@ def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str
     ax.grid(True, which="both", color="0.9", lw=0.5)
     ax.legend(fontsize=7)
     ax.set_title(title or "learning curves: evaluation error against trials", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)

@@ -219,7 +219,7 @@ class CREPSLearner:
     """The policy of a ``strategy: creps`` stage: contextual REPS over the normalised stage input.
 
     The context of a trial is its wanted stage input, centred on the middle of
-    the stage's condition ranges and divided by their extent. The initial policy
+    its components' declared ranges (the task's) and divided by their extent. The initial policy
     is fitted to the stage's feasible demonstrations (their achieved inputs as
     contexts) when there are more of them than a linear policy has terms, else
     it is their mean h with no gain (the ``initial`` h when there is none), and
@@ -233,7 +233,7 @@ class CREPSLearner:
     ----------
     spec : CREPSSpec
     centre, extent : ndarray
-        Middle and extent of the stage input's ranges (physical units).
+        Middle and extent of the declared ranges of the stage input's components (physical units).
     span : ndarray
         Range of each of the stage's h components.
     initial : ndarray

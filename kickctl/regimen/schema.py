@@ -85,7 +85,19 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 _LWR, _GP, _SOLVE, _CREPS = LWRParams(), GPParams(), GPSolveParams(), CREPSParams()
 
 
-class LearnerSpec(_Model):
+class _Learner(_Model):
+    """A learner's settings: its fields checked alone by pydantic, together by :meth:`check`."""
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        self.check()
+        return self
+
+    def check(self) -> None:
+        """Raise ValueError if the settings do not go together (nothing to check by default)."""
+
+
+class LearnerSpec(_Learner):
     """``kind: lwr``, locally weighted regression (the default learner): the fields of
     :class:`~kickctl.learning.params.LWRParams`, with its defaults, checked by it."""
 
@@ -97,11 +109,6 @@ class LearnerSpec(_Model):
     max_neighbors: Annotated[int, Field(ge=1)] = _LWR.max_neighbors
     ridge: Annotated[float, Field(ge=0)] = _LWR.ridge
 
-    @model_validator(mode="after")
-    def _consistent(self):
-        self.check()
-        return self
-
     def check(self) -> None:
         """Raise ValueError if the settings do not go together (e.g. min_neighbors > max_neighbors)."""
         self.params()
@@ -111,7 +118,7 @@ class LearnerSpec(_Model):
         return LWRParams(**self.model_dump(exclude={"kind"}))
 
 
-class GPInverseSpec(_Model):
+class GPInverseSpec(_Learner):
     """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
     (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
 
@@ -124,9 +131,6 @@ class GPInverseSpec(_Model):
     """Factor the memory must grow by before the next optimisation."""
     outputs: Literal[GP_OUTPUTS] = _GP.outputs
     """One GP per h component (separate) or one kernel for all (shared)."""
-
-    def check(self) -> None:
-        """Nothing to check across fields (each is checked alone)."""
 
     def gp_options(self) -> dict:
         """The keyword options of the GP model."""
@@ -146,11 +150,6 @@ class GPForwardSpec(GPInverseSpec):
     variance_weight: Annotated[float, Field(ge=0)] = _SOLVE.variance_weight
     """Weight of the posterior variance in the solve's objective (0: trust the mean)."""
 
-    @model_validator(mode="after")
-    def _consistent(self):
-        self.check()
-        return self
-
     def check(self) -> None:
         """Raise ValueError if ``data_starts`` exceeds ``starts``."""
         if self.data_starts is not None and self.data_starts > self.starts:
@@ -158,7 +157,7 @@ class GPForwardSpec(GPInverseSpec):
 
 
 #: Learner kinds: the value of ``learner.kind`` -> its settings.
-LEARNERS: dict[str, type[_Model]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
+LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
 
 
 def _learner_tag(value) -> str | None:
