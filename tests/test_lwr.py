@@ -124,6 +124,47 @@ def test_press_equals_brute_force_leave_one_out(kernel, d):
 
 
 @pytest.mark.parametrize("kernel", KERNELS)
+@pytest.mark.parametrize("degree", [1, 2])
+def test_selection_at_the_query_minimises_press_times_one_plus_the_query_leverage(kernel, degree):
+    # independent truth: brute-force leave-one-out refits for PRESS, and the query's leverage
+    # a_q^T (F^T W F)^-1 a_q from uncentred features (the same for any centring of the design)
+    rng = np.random.default_rng(11 + degree + 3 * KERNELS.index(kernel))
+    chose_other = 0
+    for trial in range(6):
+        X = rng.random((40, 2))
+        Y = smooth(X, 2, rng) + 0.2 * rng.standard_normal((40, 2))  # noisy outcomes
+        xq = rng.uniform(-0.2, 1.2, 2)  # inside and outside the data
+        Xc, dist, rows = sorted_candidates(X, xq, 25)
+        Yc = Y[rows]
+        params = LWRParams(kernel=kernel, degree=degree, ridge=0.0, selection="query")
+        y, info = local_fit(Xc, Yc, dist, xq, params)
+        if info["fallback"] is not None:
+            continue
+        score = {}
+        for k, value in info["press_curve"].items():
+            if math.isinf(value):
+                continue
+            w = ref_weights(dist, k, kernel)[:k]
+            F = ref_features(Xc[:k], degree)
+            aq = ref_features(xq, degree)[0]
+            lev = aq @ np.linalg.solve(F.T @ (F * w[:, None]), aq)
+            score[k] = ref_loo(Xc, Yc, dist, k, kernel, degree) * (1 + lev)
+        k_best = min(score, key=score.get)
+        assert info["k"] == k_best, trial
+        assert info["criterion"] == pytest.approx(score[k_best], rel=1e-7)
+        assert info["press"] == pytest.approx(info["press_curve"][k_best], rel=1e-12)
+        w = ref_weights(dist, k_best, kernel)[:k_best]
+        beta = ref_wls(ref_features(Xc[:k_best], degree), Yc[:k_best], w)
+        np.testing.assert_allclose(y, ref_features(xq, degree)[0] @ beta, rtol=1e-8, atol=1e-10)
+        press_k = min((k for k, v in info["press_curve"].items() if math.isfinite(v)), key=info["press_curve"].get)
+        chose_other += press_k != k_best
+    assert chose_other >= 1  # the rule is not PRESS's under noise
+    # the default minimises PRESS itself, and says so
+    y0, info0 = local_fit(Xc, Yc, dist, xq, LWRParams(kernel=kernel, degree=degree, ridge=0.0))
+    assert info0["criterion"] == info0["press"]
+
+
+@pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("d", [1, 2, 3])
 def test_press_equals_brute_force_for_quadratic_fits(kernel, d):
     rng = np.random.default_rng(7 * d + KERNELS.index(kernel))
@@ -441,7 +482,7 @@ def test_one_dimensional_outputs_and_inputs():
 def test_params_and_validation():
     model = LocallyWeightedRegression(kernel="gaussian", max_neighbors=12)
     assert model.get_params() == {"kernel": "gaussian", "degree": 1, "neighbors": "press",
-                                  "min_neighbors": None, "max_neighbors": 12, "ridge": 1e-8}
+                                  "min_neighbors": None, "max_neighbors": 12, "ridge": 1e-8, "selection": "press"}
     assert model.set_params(ridge=0.1) is model and model.ridge == 0.1
     with pytest.raises(ValueError):
         model.set_params(bandwidth=1.0)
@@ -471,7 +512,8 @@ def test_one_set_of_defaults_the_regimens():
     from kickctl.regimen.schema import LearnerSpec
 
     assert dataclasses.asdict(LWRParams()) == {"kernel": "tricube", "degree": 1, "neighbors": "press",
-                                               "min_neighbors": None, "max_neighbors": 40, "ridge": 1e-8}
+                                               "min_neighbors": None, "max_neighbors": 40, "ridge": 1e-8,
+                                               "selection": "press"}
     assert LocallyWeightedRegression().get_params() == dataclasses.asdict(LWRParams())
     assert LearnerSpec().params() == LWRParams()
 
@@ -479,7 +521,8 @@ def test_one_set_of_defaults_the_regimens():
 @pytest.mark.parametrize("bad, field", [(dict(kernel="box"), "kernel"), (dict(degree=True), "degree"),
                                         (dict(neighbors=2.5), "neighbors"), (dict(min_neighbors=0), "min_neighbors"),
                                         (dict(max_neighbors=None), "max_neighbors"),
-                                        (dict(min_neighbors=41), "min_neighbors"), (dict(ridge=math.nan), "ridge")])
+                                        (dict(min_neighbors=41), "min_neighbors"), (dict(ridge=math.nan), "ridge"),
+                                        (dict(selection="loo"), "selection")])
 def test_params_name_the_bad_setting(bad, field):
     with pytest.raises(ValueError, match=rf"^{field} "):
         LWRParams(**bad)

@@ -23,10 +23,10 @@ Every learner answers ``predict(memory, u, box) -> (h, info)``, with
 answer to be, for choosing where to practise (larger is less certain). Its
 unit is the learner's own, so compare it only between queries of one learner:
 
-* LWR: the square root of the PRESS criterion of the chosen neighbourhood
-  (the weighted root-mean-square leave-one-out residual, summed over the
-  stage's h components, in h units); infinite for the weighted-mean fallback,
-  which has no criterion.
+* LWR: the square root of the criterion its neighbourhood was chosen by:
+  PRESS (the weighted root-mean-square leave-one-out residual, summed over the
+  stage's h components, in h units), times ``1 + h_q`` with ``selection:
+  query``; infinite for the weighted-mean fallback, which has no criterion.
 * GP inverse: the posterior standard deviations over the outputs' prior ones
   (dimensionless, 0 certain, sqrt(p) knowing nothing).
 * GP forward: the solve's expected outcome error at the h returned, in the
@@ -123,7 +123,7 @@ class LWRLearner(_MemoryLearner):
     def predict(self, memory, u, box=None):
         """:meth:`Memory.predict <kickctl.learning.memory.Memory.predict>`, with ``predicted_error``."""
         h, info = memory.predict(u, self.params)
-        info["predicted_error"] = math.sqrt(info["press"])
+        info["predicted_error"] = math.sqrt(info["criterion"])
         return h, info
 
 

@@ -54,6 +54,18 @@ without a fixed ridge penalty), and the criterion of a neighbourhood is
 
     ``PRESS(k) = sum_i w_i (r_i / (1 - H_ii))^2 / sum_i w_i``, summed over outputs.
 
+*Selection at the query* (``selection: "query"``; the default ``"press"``
+minimises PRESS itself). PRESS estimates the error at the neighbourhood's own
+points; the estimate is wanted at the query, where a fit's variance is the
+noise's times ``h_q = a_q^T G^-1 a_q`` (``a_q`` the query's design row; the
+weights read as precisions). A small neighbourhood whose few points happen to
+agree has a small PRESS, but a query at its edge, or outside it, has a large
+``h_q``: with noisy outcomes such fits are the wild ones. This selection
+minimises ``PRESS(k) (1 + h_q(k))``, PRESS taken as the noise's estimate and
+inflated by what the query adds: the expected squared error of the estimate
+at the query for a fit that knows its own noise. The fallbacks below use the
+same rule.
+
 All candidate ``k`` are evaluated at once, as a batch of small normal
 equations over a (K, m) weight matrix (one matrix product gives every
 ``A^T W_k A`` and ``A^T W_k Y``; one batched inverse). A candidate is
@@ -196,7 +208,7 @@ def _gradient(coef: np.ndarray, dq: np.ndarray, degree: int) -> np.ndarray:
     return grad
 
 
-def _press_batch(A, Y, W, ridge, auto_ridge, d):
+def _press_batch(A, Y, W, ridge, auto_ridge, d, query=None):
     """Closed-form PRESS of the weighted polynomial fits of a batch of neighbourhoods.
 
     Parameters
@@ -205,6 +217,7 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
     ridge : absolute penalty on the non-constant terms.
     auto_ridge : add the fallback's relative penalty (module docstring).
     d : number of input dimensions (to tell linear from quadratic terms).
+    query : (q,) the query's design row, optional: also return its leverages.
 
     Returns
     -------
@@ -212,6 +225,7 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
     beta : (K, q, p) coefficients.
     penalty : (K, q) the diagonal penalty used.
     max_leverage : (K,) the largest H_ii over points of positive weight.
+    query_leverage : (K,) ``a_q^T G^-1 a_q`` of each fit (``selection: query``), or None without ``query``.
     """
     K, m = W.shape
     q, p = A.shape[1], Y.shape[1]
@@ -272,7 +286,8 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
         valid[precise] = max_lev[precise] < LEVERAGE_LIMIT
     valid &= np.isfinite(crit) & np.isfinite(beta[:, 0, :]).all(axis=1)
     crit = np.where(valid, crit, np.inf)
-    return crit, beta, penalty, max_lev
+    query_lev = None if query is None else np.einsum("i,kij,j->k", query, Ginv, query)
+    return crit, beta, penalty, max_lev, query_lev
 
 
 def _press_qr(A, Y, W, penalty):
@@ -339,7 +354,9 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         among the candidates, i.e. ``0..k-1``), ``weights`` (their kernel
         weights), ``press`` (criterion at k; ``inf`` if undefined),
         ``press_curve`` ({k: criterion} of every candidate k of the step
-        used, ``inf`` for excluded ones), ``fallback`` (None or the step's
+        used, ``inf`` for excluded ones), ``criterion`` (the value the
+        selection minimised at k: PRESS, or PRESS (1 + h_q) with ``selection:
+        "query"``), ``fallback`` (None or the step's
         name, see the module docstring), ``reason`` (None, ``"too few
         points"`` or ``"degenerate neighbourhood"``), ``degree`` (degree
         used), ``penalty`` (diagonal ridge penalty per term at k),
@@ -416,9 +433,11 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
             A_by_degree[g] = design_matrix(X, centre, g)
         A = A_by_degree[g]
         W = kernel_weights(dist, ks, kernel)
-        crit, beta, penalty, max_lev = _press_batch(A, Y, W, float(params.ridge), auto, d)
-        best = int(np.argmin(crit))
-        if np.isfinite(crit[best]):
+        aq = design_matrix(xq[None, :], centre, g)[0] if params.selection == "query" else None
+        crit, beta, penalty, max_lev, query_lev = _press_batch(A, Y, W, float(params.ridge), auto, d, aq)
+        score = crit if query_lev is None else crit * (1.0 + query_lev)
+        best = int(np.argmin(score))
+        if np.isfinite(score[best]):
             k = int(ks[best])
             if name is not None and reason is None:
                 reason = "degenerate neighbourhood"
@@ -431,6 +450,7 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
                 "weights": W[best, :k].copy(),
                 "press": float(crit[best]),
                 "press_curve": dict(zip(ks.tolist(), crit.tolist())),
+                "criterion": float(score[best]),
                 "fallback": name,
                 "reason": reason,
                 "degree": g,
@@ -454,6 +474,7 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         "weights": w,
         "press": math.inf,
         "press_curve": {k: math.inf},
+        "criterion": math.inf,
         "fallback": "weighted mean",
         "reason": reason or ("too few points" if k == 1 else "degenerate neighbourhood"),
         "degree": 0,
@@ -476,7 +497,7 @@ class LocallyWeightedRegression:
 
     Parameters
     ----------
-    kernel, degree, neighbors, min_neighbors, max_neighbors, ridge
+    kernel, degree, neighbors, min_neighbors, max_neighbors, ridge, selection
         As :class:`~kickctl.learning.params.LWRParams`, with its defaults
         (the regimens'). These defaults changed: ``max_neighbors`` used to grow
         with the number of polynomial terms and ``ridge`` was 0; pass
@@ -514,13 +535,15 @@ class LocallyWeightedRegression:
     _param_names = tuple(f.name for f in fields(LWRParams))
 
     def __init__(self, kernel=_DEFAULT.kernel, degree=_DEFAULT.degree, neighbors=_DEFAULT.neighbors,
-                 min_neighbors=_DEFAULT.min_neighbors, max_neighbors=_DEFAULT.max_neighbors, ridge=_DEFAULT.ridge):
+                 min_neighbors=_DEFAULT.min_neighbors, max_neighbors=_DEFAULT.max_neighbors, ridge=_DEFAULT.ridge,
+                 selection=_DEFAULT.selection):
         self.kernel = kernel
         self.degree = degree
         self.neighbors = neighbors
         self.min_neighbors = min_neighbors
         self.max_neighbors = max_neighbors
         self.ridge = ridge
+        self.selection = selection
 
     def get_params(self, deep: bool = True) -> dict:
         """The constructor parameters, as a dict."""

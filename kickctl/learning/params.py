@@ -15,13 +15,15 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
-__all__ = ["KERNELS", "DEGREES", "GP_OUTPUTS", "VALUE_FEATURES", "LWRParams", "GPParams", "GPSolveParams",
+__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "LWRParams", "GPParams", "GPSolveParams",
            "CREPSParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
 KERNELS = ("tricube", "gaussian", "uniform")
 #: Degrees of the local polynomial: weighted mean, affine, full quadratic.
 DEGREES = (0, 1, 2)
+#: How PRESS chooses the neighbourhood among its candidates (:class:`LWRParams`).
+SELECTIONS = ("press", "query")
 #: How the Gaussian-process learners treat several outputs (:mod:`kickctl.learning.gp`).
 GP_OUTPUTS = ("separate", "shared")
 #: Value-baseline features of contextual REPS (:mod:`kickctl.learning.creps`).
@@ -36,7 +38,7 @@ def _check_count(name, value, allow_none=True):
     return int(value)
 
 
-def _check_options(kernel, degree, neighbors, min_neighbors, max_neighbors, ridge):
+def _check_options(kernel, degree, neighbors, min_neighbors, max_neighbors, ridge, selection):
     if kernel not in KERNELS:
         raise ValueError(f"kernel must be one of {KERNELS} (got {kernel!r})")
     if isinstance(degree, bool) or degree not in DEGREES:
@@ -51,6 +53,8 @@ def _check_options(kernel, degree, neighbors, min_neighbors, max_neighbors, ridg
         raise ValueError(f"min_neighbors ({mn}) must be <= max_neighbors ({mx})")
     if not (isinstance(ridge, Real) and math.isfinite(ridge) and ridge >= 0):
         raise ValueError(f"ridge must be a finite number >= 0 (got {ridge!r})")
+    if selection not in SELECTIONS:
+        raise ValueError(f"selection must be one of {SELECTIONS} (got {selection!r})")
 
 
 @dataclass(frozen=True)
@@ -78,6 +82,12 @@ class LWRParams:
         Largest k tried (at most the number of candidates).
     ridge : float, default 1e-8
         Absolute ridge penalty on the non-constant terms.
+    selection : {"press", "query"}, default "press"
+        What ``"press"`` minimises over k: the PRESS criterion, or (``"query"``)
+        PRESS times ``1 + h_q``, the query's leverage in the fit: the expected
+        error at the query rather than at the neighbourhood's points (see
+        :mod:`kickctl.learning.lwr`). With noisy outcomes it keeps the small
+        neighbourhoods PRESS picks by chance from extrapolating to the query.
 
     Raises
     ------
@@ -91,10 +101,11 @@ class LWRParams:
     min_neighbors: int | None = None
     max_neighbors: int = 40
     ridge: float = 1e-8
+    selection: str = "press"
 
     def __post_init__(self):
         _check_options(self.kernel, self.degree, self.neighbors, self.min_neighbors, self.max_neighbors,
-                       self.ridge)
+                       self.ridge, self.selection)
 
 
 @dataclass(frozen=True)

@@ -44,8 +44,8 @@ from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Fiel
 from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
-from kickctl.learning.params import (DEGREES, GP_OUTPUTS, KERNELS, VALUE_FEATURES, CREPSParams, GPParams, GPSolveParams,
-                                     LWRParams)
+from kickctl.learning.params import (DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES, CREPSParams, GPParams,
+                                     GPSolveParams, LWRParams)
 from kickctl.tasks import TASKS
 
 __all__ = [
@@ -108,6 +108,7 @@ class LearnerSpec(_Learner):
     min_neighbors: Annotated[int, Field(ge=1)] | None = _LWR.min_neighbors
     max_neighbors: Annotated[int, Field(ge=1)] = _LWR.max_neighbors
     ridge: Annotated[float, Field(ge=0)] = _LWR.ridge
+    selection: Literal[SELECTIONS] = _LWR.selection
 
     def check(self) -> None:
         """Raise ValueError if the settings do not go together (e.g. min_neighbors > max_neighbors)."""
