@@ -9,6 +9,9 @@
   learning curves (fraction of episodes that have learned every stage by trial t), for several runs.
 * :func:`scaling_figure`: metrics (mean ± standard error) against a number, such as the
   dimension of a task, one line per series.
+* :func:`sweep_heatmap`: a two-key sweep's cells as heat maps.
+* :func:`curves_figure`: evaluation error against trials (anytime evaluation), median and
+  interquartile band over episodes, for several runs.
 """
 
 from __future__ import annotations
@@ -21,8 +24,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure",
-           "scaling_figure"]
+__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure", "sweep_heatmap",
+           "curves_figure", "scaling_figure"]
 
 
 def _plt():
@@ -32,6 +35,16 @@ def _plt():
     import matplotlib.pyplot as plt
 
     return plt
+
+
+def _save(plt, fig, path: Path | str) -> Path:
+    """Lay out, write (making the folder) and close a figure; its path."""
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def _task(run: Run):
@@ -226,13 +239,7 @@ def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     ax.set_ylim(-0.02, 1.02)
     ax.legend(fontsize=7)
     ax.set_title("learning curves", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
 
 
 def sweep_heatmap(table: dict, path: Path | str) -> Path:
@@ -271,12 +278,39 @@ def sweep_heatmap(table: dict, path: Path | str) -> Path:
         ax.set_ylabel(keys[0], fontsize=8)
         ax.set_title(title, fontsize=9)
         fig.colorbar(im, ax=ax, shrink=0.8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
+
+
+def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str] | None = None,
+                  metric: str = "mean_error", title: str | None = None,
+                  levels: Sequence[float] = ()) -> Path:
+    """Learning curves of several runs on one figure: the median over episodes of the evaluation
+    ``metric`` against trials, with the interquartile band (from each episode's ``curve.json``,
+    :func:`kickctl.compare.run_curves`); log axes, ``levels`` drawn as dashed lines."""
+    from kickctl.compare import run_curves
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7.5, 4.4))
+    labels = list(labels) if labels is not None else [r.path.name for r in runs]
+    for run, label in zip(runs, labels):
+        rows = [r for r in run_curves(run, metric) if r["n"]]
+        if not rows:
+            continue
+        t = np.array([r["trials"] for r in rows], float)
+        med = np.array([r["median"] for r in rows], float)
+        (line,) = ax.plot(t, med, marker="o", ms=3, lw=1.4, label=f"{label} (n={max(r['n'] for r in rows)})")
+        ax.fill_between(t, [r["q25"] for r in rows], [r["q75"] for r in rows], color=line.get_color(), alpha=0.18,
+                        lw=0)
+    for level in levels:
+        ax.axhline(level, color="0.4", lw=0.8, ls="--")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("trials (demonstrations included)")
+    ax.set_ylabel(f"evaluation {metric.replace('_', ' ')} (m): median, IQR band")
+    ax.grid(True, which="both", color="0.9", lw=0.5)
+    ax.legend(fontsize=7)
+    ax.set_title(title or "learning curves: evaluation error against trials", fontsize=9)
+    return _save(plt, fig, path)
 
 
 def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, metrics: dict[str, str]) -> Path:
@@ -302,9 +336,4 @@ def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, me
         ax.set_title(title, fontsize=9)
         ax.grid(alpha=0.3)
     axes[0][0].legend(fontsize=8)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(plt, fig, path)
