@@ -17,7 +17,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test"]
+__all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "learning_curve",
+           "stage_stats", "evaluation_stats"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -224,3 +225,82 @@ def format_sweep(table: dict[str, Any]) -> str:
     widths = [max(len(c), *(len(r[i]) for r in lines)) if lines else len(c) for i, c in enumerate(cols)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
     return "\n".join([fmt.format(*cols)] + [fmt.format(*r) for r in lines])
+
+
+# -- the evidence behind a run's numbers -----------------------------------------------
+
+#: The per-episode metrics of an evaluation file, in display order.
+EVALUATION_METRICS = ("mean_error", "median_error", "worst_error", "success_rate", "n_infeasible")
+
+
+def learning_curve(rows: Sequence[dict[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+    """The fraction of a run's episodes that have learned every stage by trial t, as step points.
+
+    Parameters
+    ----------
+    rows : sequence of dict
+        :func:`episode_metrics` of one run (``converged`` and ``trials_total`` are read).
+
+    Returns
+    -------
+    t, fraction : ndarray
+        Read as a step function continuing to the right (``where="post"``): the
+        fraction is ``fraction[k]`` from ``t[k]`` on. It starts at (0, 0), rises by
+        1/n at each converged episode's trial count and ends, flat, at the largest
+        trial count of any episode (the budget of one that did not converge).
+    """
+    n = len(rows)
+    if n == 0:
+        return np.zeros(1), np.zeros(1)
+    done = np.sort([r["trials_total"] for r in rows if r["converged"] and r["trials_total"] is not None])
+    end = max([r["trials_total"] or 0 for r in rows] + [1])
+    t = np.concatenate([[0], done, [end]]).astype(float)
+    f = np.concatenate([[0], np.arange(1, len(done) + 1) / n, [len(done) / n]])
+    return t, f
+
+
+def stage_stats(run: Run) -> dict[str, dict[str, Any]]:
+    """Per stage, over the episodes that reached it: trials, goals given up and limit cycles.
+
+    Returns ``{stage name: {"trials", "goals_failed", "limit_cycles"}}``, each a
+    :func:`describe`, stages in the order the episodes met them. Read from each
+    episode's ``summary.json`` (``trials_by_stage`` and ``stages``).
+    """
+    trials: dict[str, list[float]] = {}
+    failed: dict[str, list[float]] = {}
+    cycles: dict[str, list[float]] = {}
+    for i in range(run.episodes()):
+        s = run.episode_summary(i) or {}
+        for name, n in (s.get("trials_by_stage") or {}).items():
+            trials.setdefault(name, []).append(n)
+        for stage in s.get("stages") or []:
+            failed.setdefault(stage["name"], []).append(stage.get("goals_failed", 0))
+            cycles.setdefault(stage["name"], []).append(stage.get("limit_cycles", 0))
+    names = list(dict.fromkeys([*trials, *failed]))
+    return {name: {"trials": describe(trials.get(name, [])), "goals_failed": describe(failed.get(name, [])),
+                   "limit_cycles": describe(cycles.get(name, []))} for name in names}
+
+
+def evaluation_stats(run: Run, file: str = "evaluation.json") -> dict[str, Any]:
+    """Across-episode statistics of the evaluations a run's episodes hold in ``episodes/NNN/<file>``.
+
+    ``file`` is ``evaluation.json`` (written by ``kickctl evaluate`` and sweeps) or
+    another evaluation of the same form (for instance at fixed goal points).
+
+    Returns
+    -------
+    dict
+        ``file``, ``episodes`` (how many hold one), ``metrics`` (:func:`describe`
+        of each of :data:`EVALUATION_METRICS` over those episodes) and ``kicks``
+        (every episode's per-kick records, in episode order).
+    """
+    from kickctl.runs import read_json
+
+    evals = []
+    for i in range(run.episodes()):
+        path = run.episode_dir(i) / file
+        if path.is_file():
+            evals.append(read_json(path))
+    return {"file": file, "episodes": len(evals),
+            "metrics": {m: describe([e.get(m) for e in evals]) for m in EVALUATION_METRICS},
+            "kicks": [k for e in evals for k in e.get("conditions", [])]}

@@ -7,6 +7,9 @@
 * :func:`evaluation_figure`: the evaluation kicks of one episode, goal x / result o.
 * :func:`comparison_figure`: box plots of trials to learn and evaluation error, and
   learning curves (fraction of episodes that have learned every stage by trial t), for several runs.
+* :func:`box_figure`, :func:`curves_figure`: those box plots (with worst-case error, and
+  reference lines) and learning curves alone, as the results report draws them.
+* :func:`kicks_figure`: every episode's evaluation kicks pooled (the paper's Figure-1 view).
 """
 
 from __future__ import annotations
@@ -19,7 +22,8 @@ import numpy as np
 
 from kickctl.runs import Run
 
-__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure"]
+__all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure", "box_figure",
+           "curves_figure", "kicks_figure"]
 
 
 def _plt():
@@ -56,20 +60,39 @@ def _goal_mouth(ax, task) -> None:
     ax.set_aspect("equal", adjustable="datalim")
 
 
-def _pairs(ax, pairs, *, order: bool, label_targets: str, label_results: str) -> None:
+def _mouth_figsize(task) -> tuple[float, float]:
+    """A figure size for the goal mouth: wide for a wide goal (the FIFA goal), else nearly square."""
+    return (7, 3.6) if task.goal.width > 2 * task.goal.height else (6, 4)
+
+
+def _pairs(ax, pairs, *, order: bool, label_targets: str, label_results: str, size: float | None = None) -> None:
+    """Goal x / result o, each pair linked; a goal without a result (infeasible) is marked red."""
     for k, (t, r) in enumerate(pairs):
         if r is not None:
-            ax.plot([t[0], r[0]], [t[1], r[1]], color="0.55", lw=0.8, zorder=1)
+            ax.plot([t[0], r[0]], [t[1], r[1]], color="0.55", lw=0.8 if size is None else 0.5, zorder=1)
         if order:
             ax.annotate(str(k + 1), t, textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:blue")
     if pairs:
         ts = np.array([p[0] for p in pairs])
-        ax.scatter(ts[:, 0], ts[:, 1], marker="x", color="tab:blue", label=label_targets, zorder=2)
+        ax.scatter(ts[:, 0], ts[:, 1], marker="x", color="tab:blue", s=size, label=label_targets, zorder=2)
         rs = np.array([p[1] for p in pairs if p[1] is not None])
         if len(rs):
-            ax.scatter(rs[:, 0], rs[:, 1], marker="o", facecolors="none", edgecolors="tab:red",
+            ax.scatter(rs[:, 0], rs[:, 1], marker="o", facecolors="none", edgecolors="tab:red", s=size,
                        label=label_results, zorder=3)
+        missed = np.array([p[0] for p in pairs if p[1] is None])
+        if len(missed):
+            ax.scatter(missed[:, 0], missed[:, 1], marker="x", color="tab:red", s=4 * (size or 9),
+                       label="no crossing (infeasible)", zorder=4)
         ax.legend(loc="upper right", fontsize=8)
+
+
+def _evaluation_pairs(kicks) -> list:
+    """(target, crossing or None) of evaluation kick records (None: infeasible)."""
+    pairs = []
+    for k in kicks:
+        c = k.get("crossing")
+        pairs.append((tuple(k["target"]), tuple(c) if k.get("feasible") and c and None not in c else None))
+    return pairs
 
 
 def goals_figure(run: Run, episode: int, path: Path) -> Path | None:
@@ -89,7 +112,7 @@ def goals_figure(run: Run, episode: int, path: Path) -> Path | None:
             continue
         pairs.append((t, _yz(r.get("xf"), task) if r.get("feasible") else None))
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.6) if task.goal.width > 2 * task.goal.height else (6, 4))
+    fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
     name = records[-1].get("stage_name", str(last))
     _pairs(ax, pairs, order=one_stage, label_targets="goal", label_results="result")
@@ -162,14 +185,9 @@ def evaluation_figure(run: Run, episode: int, path: Path | None = None) -> Path 
     task = _task(run)
     run.figures.mkdir(exist_ok=True)
     path = Path(path) if path is not None else run.figures / f"evaluation-{episode:03d}.png"
-    pairs = []
-    for k in ev["conditions"]:
-        t = tuple(k["target"])
-        c = k.get("crossing")
-        r = tuple(c) if k.get("feasible") and c and None not in c else None
-        pairs.append((t, r))
+    pairs = _evaluation_pairs(ev["conditions"])
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.6) if task.goal.width > 2 * task.goal.height else (6, 4))
+    fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
     _pairs(ax, pairs, order=False, label_targets="goal", label_results="result")
     ax.set_title(f"{run.path.name} episode {episode}: evaluation, mean error {ev['mean_error']:.3g} m, "
@@ -198,36 +216,11 @@ def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
     names = [r.path.name for r in runs]
     rows = [episode_metrics(r) for r in runs]
-    trials = [[x["trials_total"] for x in rr if x["trials_total"] is not None] for rr in rows]
-    errors = [[x["mean_error"] for x in rr if x["mean_error"] is not None] for rr in rows]
-    for ax, data, title in ((axes[0], trials, "trials to learn (all spent if not converged)"), (axes[1], errors, "evaluation mean error (m)")):
-        if any(data):
-            ax.boxplot([d if d else [math.nan] for d in data], tick_labels=names)
-        ax.set_title(title, fontsize=9)
-        ax.tick_params(axis="x", labelrotation=20, labelsize=7)
-    ax = axes[2]
-    for name, rr in zip(names, rows):
-        # learning curve: the fraction of the run's episodes that have learned every stage by trial t
-        done = sorted(x["trials_total"] for x in rr if x["converged"] and x["trials_total"] is not None)
-        n = len(rr)
-        if n == 0:
-            continue
-        t = [0] + [v for v in done for _ in (0, 1)]
-        f = [0.0] + [k / n for k in range(len(done)) for k in (k, k + 1)]
-        end = max([x["trials_total"] or 0 for x in rr] + [1])
-        ax.plot(t + [end], f + [f[-1]], drawstyle="default", label=f"{name} (n={n})")
-    ax.set_xlabel("trials (demonstrations included)")
-    ax.set_ylabel("fraction of episodes that have learned")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=7)
-    ax.set_title("learning curves", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    if path.parent and not path.parent.exists():
-        path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    for ax, metric in zip(axes[:2], ("trials_total", "mean_error")):
+        _boxes(ax, names, _per_episode(rows, metric), BOX_METRICS[metric])
+    _curves(axes[2], names, rows)
+    axes[2].set_title("learning curves", fontsize=9)
+    return _save(fig, path, 110)
 
 
 def sweep_heatmap(table: dict, path: Path | str) -> Path:
@@ -272,3 +265,133 @@ def sweep_heatmap(table: dict, path: Path | str) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+# -- figures over the episodes of several runs (the results report's) ------------------------
+
+#: The per-episode metrics :func:`box_figure` can show, with their panel titles.
+BOX_METRICS = {"trials_total": "trials to learn (the budget if not converged)",
+               "mean_error": "evaluation mean error (m)",
+               "worst_error": "evaluation worst-case error (m)"}
+
+
+def _per_episode(rows, metric: str) -> list[list[float]]:
+    return [[x[metric] for x in rr if x[metric] is not None] for rr in rows]
+
+
+def _save(fig, path: Path | str, dpi: int) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    _plt().close(fig)
+    return path
+
+
+def _boxes(ax, names, data, title: str, *, reference: float | None = None, reference_label: str = "reference",
+           log: bool = False) -> None:
+    """One box per run on ``ax`` (a run without values keeps its place); a dashed line at ``reference``."""
+    ax.boxplot([d if d else [math.nan] for d in data], tick_labels=names)
+    if log and any(v > 0 for d in data for v in d):
+        ax.set_yscale("log")
+    if reference is not None:
+        ax.axhline(reference, color="tab:red", lw=0.8, ls="--", label=reference_label)
+        ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    ax.tick_params(axis="x", labelsize=7)
+    for t in ax.get_xticklabels():
+        t.set_rotation(35)
+        t.set_ha("right")
+
+
+def _curves(ax, names, rows, *, reference: float | None = None, reference_label: str = "reference") -> None:
+    """Learning curves (:func:`kickctl.compare.learning_curve`) of several runs on ``ax``."""
+    from kickctl.compare import learning_curve
+
+    for name, rr in zip(names, rows):
+        if rr:
+            t, f = learning_curve(rr)
+            ax.step(t, f, where="post", label=f"{name} (n={len(rr)})")
+    if reference is not None:
+        ax.axvline(reference, color="tab:red", lw=0.8, ls="--", label=reference_label)
+    ax.set_xlabel("trials (demonstrations included)")
+    ax.set_ylabel("fraction of episodes that have learned")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=7)
+
+
+def box_figure(runs: Sequence[Run], path: Path | str, *, metrics: Sequence[str] = tuple(BOX_METRICS),
+               names: Sequence[str] | None = None, references: dict[str, float] | None = None,
+               reference_label: str = "reference", title: str | None = None, dpi: int = 90) -> Path:
+    """Box plots over each run's episodes, one panel per metric.
+
+    Parameters
+    ----------
+    runs : sequence of Run
+    path : path
+        The PNG to write (its folder is made).
+    metrics : sequence of str
+        Keys of :data:`BOX_METRICS`; the error metrics are drawn on a log scale.
+    names : sequence of str, optional
+        A label per run (default: the run directories' names).
+    references : dict, optional
+        metric -> a value drawn as a dashed line labelled ``reference_label``.
+    title : str, optional
+    """
+    from kickctl.compare import episode_metrics
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4.6), squeeze=False)
+    names = list(names) if names is not None else [r.path.name for r in runs]
+    rows = [episode_metrics(r) for r in runs]
+    for ax, metric in zip(axes[0], metrics):
+        _boxes(ax, names, _per_episode(rows, metric), BOX_METRICS[metric],
+               reference=(references or {}).get(metric), reference_label=reference_label,
+               log=metric != "trials_total")
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return _save(fig, path, dpi)
+
+
+def curves_figure(runs: Sequence[Run], path: Path | str, *, names: Sequence[str] | None = None,
+                  reference: float | None = None, reference_label: str = "reference", title: str | None = None,
+                  dpi: int = 90) -> Path:
+    """Learning curves of several runs: the fraction of episodes that have learned every stage by trial t.
+
+    ``reference`` (trials) is drawn as a dashed vertical line labelled ``reference_label``.
+    """
+    from kickctl.compare import episode_metrics
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    names = list(names) if names is not None else [r.path.name for r in runs]
+    _curves(ax, names, [episode_metrics(r) for r in runs], reference=reference, reference_label=reference_label)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return _save(fig, path, dpi)
+
+
+def kicks_figure(run: Run, path: Path | str, *, file: str = "evaluation.json", limit: int = 600,
+                 name: str | None = None, dpi: int = 90) -> Path | None:
+    """The paper's Figure-1 view of every episode's evaluation kicks, pooled.
+
+    Goal points as x and where the ball crossed the goal plane as o, each pair
+    linked, infeasible kicks marked; the first ``limit`` kicks of the episodes'
+    ``file`` evaluations in episode order (the title says how many of how many,
+    and the median error over all of them). None if no episode holds one.
+    """
+    from kickctl.compare import evaluation_stats
+
+    kicks = evaluation_stats(run, file)["kicks"]
+    if not kicks:
+        return None
+    task = _task(run)
+    shown = kicks[:limit]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=_mouth_figsize(task))
+    _goal_mouth(ax, task)
+    _pairs(ax, _evaluation_pairs(shown), order=False, label_targets="goal", label_results="crossing", size=6)
+    median = float(np.median([k["error"] for k in kicks]))
+    ax.set_title(f"{name or run.path.name}: evaluation goals (x) and crossings (o), {len(shown)} of {len(kicks)} "
+                 f"kicks; median error {median:.2f} m", fontsize=8)
+    return _save(fig, path, dpi)
