@@ -1,22 +1,32 @@
 """Reproduce the paper's results on our simulator: one command, one report.
 
-Runs every regimen of the comparison through the run layer (``kickctl train``,
-one run directory per regimen, episodes seeded by
-``SeedSequence(regimen.seed).spawn(n)`` so results do not depend on
-``--jobs``), evaluates every episode with its memory frozen
-(:func:`kickctl.evaluation.evaluate_run`, written to each episode's
-``evaluation.json``), gathers the statistics with :mod:`kickctl.compare`
-(mean ± standard error with n, median, IQR, Mann-Whitney U) and writes
-``docs/results.md`` with its figures in ``docs/img/results/``.
+The report's runs are a few sweeps of :mod:`kickctl.sweep` (one cell per row of
+the report: a regimen file and the row's overrides as grid values), trained and
+evaluated through one executor (``--jobs``):
+
+* root seed 0, the seed the improved regimens were tuned on: ``rolling`` (the
+  as-specified four stages and the two improved rolling regimens,
+  ``--episodes-rolling``), ``ablation`` (the ablations and the ladder rows that add
+  one change at a time, ``--episodes-ablation``), ``stand`` (``--episodes-stand``);
+* a held-out root seed (``--heldout-seed``), never used to choose a setting:
+  ``heldout-rolling`` and ``heldout-stand``, the improved regimens and the
+  as-specified ones they are compared with, at the same episode counts. The
+  targets and the claims about the improved regimens are judged on these.
+
+Each sweep is an ordinary sweep folder under ``--out`` (``kickctl compare-runs
+OUT/NAME``, ``kickctl sweep --resume OUT/NAME``). A finished sweep of the same
+cells is reused (a report regenerated after a prose edit), a crashed or
+interrupted one is resumed, anything else is refused. The stand rows are also
+evaluated at the paper's five points (``evaluation-paper.json`` beside each
+episode's ``evaluation.json``). The statistics come from :mod:`kickctl.compare`,
+the figures from :mod:`kickctl.plots`; this script assembles ``docs/results.md``
+(figures in ``docs/img/results/``) and prints, in the report, the ``kickctl sweep``
+command lines that re-run any row by hand.
 
 Usage::
 
-    python benchmarks/paper.py --jobs 2                   # the full report (PyBullet)
-    python benchmarks/paper.py --quick --out /tmp/paper   # smoke run on the analytic backend
-
-The run directories stay in ``--out`` (default ``runs/paper-<UTC time>``), so
-every number of the report can be inspected and compared again with
-``kickctl compare-runs``.
+    python benchmarks/paper.py --jobs 2 --out runs/paper-final   # the full report (PyBullet)
+    python benchmarks/paper.py --quick --out /tmp/paper          # smoke run on the analytic backend
 """
 
 from __future__ import annotations
@@ -26,11 +36,9 @@ import datetime as _dt
 import json
 import math
 import os
-import shutil
-import subprocess
+import shlex
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -46,6 +54,13 @@ PAPER = {
 #: The issue's stretch targets.
 STRETCH = {"rolling": {"trials": 200, "mean_error": 0.25}, "stand": {"trials": 50, "mean_error": 0.07}}
 
+#: The root seed the improved regimens were tuned on (the regimens' own ``seed``).
+TUNING_SEED = 0
+#: The held-out root seed (chosen before any run on it; nothing was tuned on it).
+HELDOUT_SEED = 20261216
+#: --quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
+QUICK_SETS = ("budget=150", "stages.0.goal_budget=20")
+
 
 @dataclass(frozen=True)
 class Variant:
@@ -55,7 +70,7 @@ class Variant:
     regimen: str
     task: str
     role: str                  # "as specified" | "improved" | "ablation" | "ladder" (one change at a time)
-    count: str                 # which --episodes-* option sets its episodes
+    count: str                 # which --episodes-* option sets its episodes (and so its seed-0 sweep)
     note: str = ""
     sets: tuple[str, ...] = field(default_factory=tuple)
     #: overrides for the analytic backend (--quick), whose h components have other names
@@ -112,66 +127,189 @@ VARIANTS = (
 )
 
 
+#: The rows run again on the held-out seed: the improved regimens and the as-specified ones beside them.
+HELDOUT = ("paper-4stage", "paper-4stage-improved", "one-stage-improved", "stand-kick-noisy",
+           "stand-kick-noisy-improved")
+
+
 # ---------------------------------------------------------------------------
-# running
+# the sweeps
 # ---------------------------------------------------------------------------
 
-def _kickctl() -> list[str]:
-    exe = Path(sys.executable).parent / "kickctl"
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which("kickctl")
-    if found:
-        return [found]
-    return [sys.executable, "-c", "from kickctl.cli import main; main()"]
+@dataclass(frozen=True)
+class SweepPlan:
+    """One sweep of the report: its folder name under --out, root seed, episodes and rows."""
+
+    name: str
+    seed: int
+    episodes: int
+    rows: tuple[Variant, ...]
+    heldout: bool
 
 
-def train_variant(v: Variant, episodes: int, jobs: int, out: Path, backend: str | None,
-                  extra_sets: tuple[str, ...] = ()) -> tuple[Path, float]:
-    """``kickctl train`` one variant into ``out/<key>``; returns the run directory and wall time (s)."""
-    run_dir = out / v.key
-    sets = list(v.sets) + list(extra_sets)
-    if backend is not None:
-        if backend != "pybullet":
-            sets.append("backend_options={}")   # tracker_noise is a PyBullet option
-        if backend == "analytic":
-            sets += list(v.analytic_sets)
-    if run_dir.exists():
-        # reuse a finished run only if it is this very regimen (a report regenerated after a prose edit)
-        # (the same validated regimen: a field added since, at its default, changes nothing)
-        from kickctl.regimen import load_regimen, resolve_regimen
+def sweep_plans(args) -> list[SweepPlan]:
+    """The report's sweeps (those with a row left after ``--only``), seed 0 first, then the held-out seed."""
+    counts = {"rolling": args.episodes_rolling, "ablation": args.episodes_ablation, "stand": args.episodes_stand}
+    chosen = [v for v in VARIANTS if not args.only or v.key in args.only]
+    plans = [SweepPlan(count, TUNING_SEED, counts[count], tuple(v for v in chosen if v.count == count), False)
+             for count in ("rolling", "ablation", "stand")]
+    plans += [SweepPlan(f"heldout-{count}", args.heldout_seed, counts[count],
+                        tuple(v for v in chosen if v.count == count and v.key in HELDOUT), True)
+              for count in ("rolling", "stand")]
+    return [p for p in plans if p.rows]
 
-        resolved = resolve_regimen(ROOT / v.regimen, sets + ([f"backend={backend}"] if backend else []))
-        info = json.loads((run_dir / "run.json").read_text()) if (run_dir / "run.json").exists() else {}
-        same = (run_dir / "regimen.yaml").exists() and \
-            load_regimen(run_dir / "regimen.yaml").model_dump() == resolved.regimen.model_dump()
-        if info.get("status") == "completed" and int(info.get("episodes", -1)) == episodes and same:
-            return run_dir, float(info.get("paper_train_wall", math.nan))
-        raise SystemExit(f"{run_dir} exists and is not a finished run of this regimen with {episodes} "
-                         f"episodes; remove it or give another --out")
-    cmd = _kickctl() + ["train", str(ROOT / v.regimen), "--episodes", str(episodes), "--jobs", str(jobs),
-                        "--out", str(out), "--name", v.key, "--no-figures", "--json"]
-    if backend is not None:
-        cmd += ["--backend", backend]
-    for s in sets:
-        cmd += ["--set", s]
-    t0 = time.time()
-    proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                          env={**os.environ, "NO_COLOR": "1"})
-    wall = time.time() - t0
-    if proc.returncode not in (0, 1):   # 1: an episode failed; the report shows it
-        sys.stderr.write(proc.stderr[-4000:])
-        raise SystemExit(f"kickctl train {v.regimen} exited {proc.returncode}")
+
+def _pairs_of(items) -> dict[str, str]:
+    """``["k=v", ...]`` -> ``{k: v}`` (YAML text; a later item wins)."""
+    out: dict[str, str] = {}
+    for item in items:
+        key, _, text = item.partition("=")
+        out[key.strip()] = text
+    return out
+
+
+def sweep_sets(args) -> list[str]:
+    """The overrides every cell of every sweep gets (only --quick and --backend have any)."""
+    sets = list(QUICK_SETS) if args.quick else []
+    if args.backend is not None and args.backend != "pybullet":
+        sets.append("backend_options={}")   # tracker_noise is a PyBullet option
+    return sets
+
+
+def plan_cells(plan: SweepPlan, args):
+    """One :class:`kickctl.sweep.Cell` per row: its regimen file and its overrides as grid values."""
+    from kickctl.sweep import Cell
+
+    cells = []
+    for v in plan.rows:
+        grid = _pairs_of(v.sets + (v.analytic_sets if args.backend == "analytic" else ()))
+        cells.append(Cell(v.key, str(ROOT / v.regimen), tuple(grid.items())))
+    return cells
+
+
+def _grid_of(cells) -> list[tuple[str, list[str]]]:
+    """Every key the cells set, with the values they give it (what ``sweep.json`` lists as its grid)."""
+    grid: dict[str, list[str]] = {}
+    for c in cells:
+        for k, v in c.grid:
+            values = grid.setdefault(k, [])
+            if v not in values:
+                values.append(v)
+    return list(grid.items())
+
+
+def _mismatch(sweep, plan: SweepPlan, cells, resolved, sets, backend) -> str | None:
+    """Why the sweep folder on disk is not the planned sweep (None if it is)."""
+    from kickctl.regimen import load_regimen
+    from kickctl.regimen import parse_set
+    from kickctl.runs import jsonable
+
+    rec = sweep.record
+    for what, have, want in (("root seed", rec.get("seed"), plan.seed),
+                             ("episodes", rec.get("episodes"), plan.episodes),
+                             ("--set", rec.get("sets"), list(sets)), ("backend", rec.get("backend"), backend),
+                             ("cells", [c["name"] for c in rec["cells"]], [c.name for c in cells])):
+        if have != want:
+            return f"its {what} {have!r} is not this report's {want!r}"
+    for stored, cell, res in zip(rec["cells"], cells, resolved):
+        want = json.loads(json.dumps(jsonable({k: parse_set(f"{k}={v}")[1] for k, v in cell.grid})))
+        if stored.get("overrides") != want:
+            return f"cell {cell.name}'s overrides {stored.get('overrides')!r} are not {want!r}"
+        yaml_path = sweep.path / stored["run"] / "regimen.yaml"
+        if not yaml_path.is_file() or load_regimen(yaml_path).model_dump() != res.regimen.model_dump():
+            return f"cell {cell.name}'s regimen is not the one {Path(cell.regimen).name} resolves to now"
+    return None
+
+
+def _evaluated(sweep) -> bool:
+    """Whether every trained cell of the sweep is evaluated (stand cells at the paper's five points too)."""
     from kickctl.runs import Run
 
-    Run.open(run_dir).update_info(paper_train_wall=wall)   # kept for a regenerated report
-    return run_dir, wall
+    for c in sweep.record["cells"]:
+        if c.get("status") != "completed":
+            continue
+        run = Run(sweep.path / c["run"])
+        if not c.get("evaluated") or (run.info().get("task") == "stand" and not all(
+                (run.episode_dir(i) / POINTS_FILE).is_file() for i in range(run.episodes()))):
+            return False
+    return True
+
+
+def run_plan(plan: SweepPlan, args, log=None) -> dict:
+    """Make sure the sweep of ``plan`` is finished under ``args.out``: run it, resume it, or reuse it.
+
+    Returns ``{"sweep": Sweep, "how": "ran" | "resumed" | "evaluated" | "reused", "paper": timings}``; the
+    timings (training and evaluation wall time of the call that finished it, and when each
+    cell's last episode ended) are kept in ``sweep.json`` under ``"paper"`` for a regenerated report.
+    """
+    from kickctl import sweep as sw
+    from kickctl.executors import make_executor
+    from kickctl.training import StopFlag
+
+    log = log or (lambda msg: None)
+    cells = plan_cells(plan, args)
+    sets = sweep_sets(args)
+    resolved = sw.resolve_cells(cells, sets, plan.seed, args.backend)
+    path = args.out / plan.name
+    if (path / sw.SWEEP_JSON).is_file():
+        sweep = sw.open_sweep(path)
+        why = _mismatch(sweep, plan, cells, resolved, sets, args.backend)
+        status = sweep.status()
+        if why is not None:
+            raise SystemExit(f"{path} is another sweep ({why}); remove it or give another --out")
+        if status in ("completed", "failed"):   # trained: reuse it, evaluating what is not yet
+            if _evaluated(sweep):
+                return {"sweep": sweep, "how": "reused", "paper": sweep.record.get("paper", {})}
+            runs, how = [], "evaluated"
+        elif status in ("crashed", "interrupted"):
+            runs, how = sw.resume_sweep(sweep, argv=sys.argv), "resumed"
+        else:
+            raise SystemExit(f"{path} is a sweep that is {status}; wait for it to end")
+    elif path.exists():
+        raise SystemExit(f"{path} exists and is not a sweep; remove it or give another --out")
+    else:
+        built = sw.backends_for(resolved)   # for the checks and the runs' descriptions (the executor has its own)
+        try:
+            sw.check_cells(cells, resolved, built)
+            sweep, runs = sw.create_sweep(args.out, plan.name, cells, resolved, sets=sets, seed=plan.seed,
+                                          episodes=plan.episodes, backend=args.backend, grid=_grid_of(cells),
+                                          executor="local", jobs=args.jobs, backends=built, argv=sys.argv)
+        finally:
+            for b in built.values():
+                b.close()
+        how = "ran"
+    name_of = {str(path / c["run"]): c["name"] for c in sweep.record["cells"]}
+    t0 = time.perf_counter()
+    trained_by: dict[str, float] = {}
+
+    def progress(kind, key, payload) -> None:
+        if kind == "finished":
+            trained_by[name_of[key[0]]] = time.perf_counter() - t0
+            log(f"{plan.name}: {name_of[key[0]]} episode {key[1]:03d} {payload.get('status')} "
+                f"({payload.get('trials_total')} trials)")
+
+    with StopFlag() as stop, make_executor("local", jobs=args.jobs) as ex:
+        result = sw.run_sweep(sweep, runs, executor=ex, progress=progress, should_stop=stop, log=None)
+        if stop():
+            raise SystemExit(f"stopped; resume with the same command (or kickctl sweep --resume {path})")
+        t_train = max(trained_by.values(), default=0.0)
+        points = points_evaluation(sweep, ex)
+    wall = time.perf_counter() - t0
+    timing = {"how": how, "train_wall": t_train, "eval_wall": wall - t_train, "points_evaluated": points,
+              "trained_by": trained_by, "jobs": args.jobs}
+    sweep.record["paper"] = timing
+    sweep.save()
+    if result.status not in ("completed", "failed"):
+        raise SystemExit(f"{path}: the sweep ended {result.status}")
+    return {"sweep": sweep, "how": how, "paper": timing}
 
 
 #: The paper's hardware evaluation (section 4.2): "kick the ball to the middle and each corner of
 #: the goal". Our corners are taken STAND_CORNER_MARGIN inside the mouth: a ball whose centre
 #: crossed at the mouth's very edge would be half outside it (radius 0.11 m), or under the ground.
 STAND_CORNER_MARGIN = 0.2
+#: Where the stand cells keep their 5-point evaluation, beside ``evaluation.json``.
+POINTS_FILE = "evaluation-paper.json"
 
 
 def stand_paper_points(task) -> list[tuple[float, float]]:
@@ -180,219 +318,84 @@ def stand_paper_points(task) -> list[tuple[float, float]]:
     return [(0.0, g.height / 2)] + [(sy * (g.width / 2 - m), z) for z in (g.height - m, m) for sy in (1, -1)]
 
 
-def _evaluate_chunk(args) -> dict[int, dict]:
-    run_dir, episodes = args
-    from kickctl.backends import make_backend
-    from kickctl.evaluation import evaluate_model, evaluate_run, rebuild_model
+def points_evaluation(sweep, executor) -> int:
+    """Evaluate every stand cell's episodes at the paper's five points (one kick each), through
+    ``executor``; each written to the episode's :data:`POINTS_FILE`. Returns how many were evaluated."""
     from kickctl.regimen import EvaluationSpec, load_regimen
-    from kickctl.runs import Run, jsonable, write_json_atomic
-    from kickctl.tasks import get_task
+    from kickctl.runs import jsonable, write_json_atomic
+    from kickctl.tasks import task_of
+    from kickctl.training import evaluation_jobs
 
-    run = Run.open(run_dir)
-    reg = load_regimen(run.regimen_yaml)
-    be = make_backend(reg.backend, reg.task, **reg.backend_options)
-    try:
-        out = evaluate_run(run, reg, be, episodes=episodes)
-        if reg.task == "stand":
-            task = get_task(reg.task)
-            spec = EvaluationSpec(mode="points", points=tuple(stand_paper_points(task)),
-                                  conditions=5, seed=reg.evaluation.seed, tolerance=reg.evaluation.tolerance)
-            preg = reg.model_copy(update={"evaluation": spec})
-            for i in episodes:
-                records = run.trials(i)
-                if records:
-                    model = rebuild_model(preg, task, be.h_space, records)
-                    write_json_atomic(run.episode_dir(i) / "evaluation-paper.json",
-                                      jsonable(evaluate_model(model, be)))
-        return out
-    finally:
-        be.close()
+    jobs = []
+    for c in sweep.record["cells"]:
+        run = sweep.cell_run(c)
+        reg = load_regimen(run.regimen_yaml)
+        if reg.task != "stand":
+            continue
+        spec = EvaluationSpec(mode="points", points=tuple(stand_paper_points(task_of(reg))), conditions=5,
+                              seed=reg.evaluation.seed, tolerance=reg.evaluation.tolerance)
+        todo = [i for i in range(run.episodes()) if not (run.episode_dir(i) / POINTS_FILE).is_file()]
+        jobs += evaluation_jobs(run, reg.model_copy(update={"evaluation": spec}), episodes=todo)
+    results = executor.evaluate(jobs) if jobs else {}
+    done = 0
+    for job in jobs:
+        res = results.get(job.key)
+        if isinstance(res, dict):
+            write_json_atomic(Path(job.run) / "episodes" / f"{job.episode:03d}" / POINTS_FILE, jsonable(res))
+            done += 1
+    return done
 
 
-def evaluate_variant(run_dir: Path, jobs: int) -> float:
-    """Evaluate every episode of a run in ``jobs`` worker processes; returns the wall time (s)."""
-    import multiprocessing as mp
+def sweep_commands(plan: SweepPlan, args) -> list[str]:
+    """``kickctl sweep`` command lines that re-run the plan's rows by hand (same trials, cell for cell).
 
-    from kickctl.runs import Run
-
-    run = Run.open(run_dir)
-    todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
-    t0 = time.time()
-    if todo:
-        chunks = [todo[k::jobs] for k in range(jobs) if todo[k::jobs]]
-        if len(chunks) == 1:
-            _evaluate_chunk((str(run_dir), chunks[0]))
-        else:
-            with ProcessPoolExecutor(len(chunks), mp_context=mp.get_context("spawn")) as pool:
-                list(pool.map(_evaluate_chunk, [(str(run_dir), c) for c in chunks]))
-    run.write_summary()
-    if not todo:
-        return float(run.info().get("paper_eval_wall", math.nan))
-    wall = time.time() - t0
-    run.update_info(paper_eval_wall=wall)
-    return wall
+    The rows without overrides share one command; a row with overrides has its own, its
+    overrides as single-valued ``--grid`` items.
+    """
+    cells = plan_cells(plan, args)
+    tail = [f"--set {shlex.quote(s)}" for s in sweep_sets(args)] + [f"--episodes {plan.episodes}",
+                                                                     f"--seed {plan.seed}"]
+    if args.backend is not None:
+        tail.append(f"--backend {args.backend}")
+    tail += [f"--jobs {args.jobs}", "--out runs/by-hand"]
+    plain = [c for c in cells if not c.grid]
+    groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.grid]
+    lines = []
+    for name, group in groups:
+        regs = [os.path.relpath(c.regimen, ROOT) for c in group]
+        grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.grid]
+        lines.append(" ".join(["kickctl sweep", *regs, *grid, *tail, f"--name {name}"]))
+    return lines
 
 
 # ---------------------------------------------------------------------------
 # gathering
 # ---------------------------------------------------------------------------
 
-def gather(v: Variant, run_dir: Path, train_wall: float, eval_wall: float) -> dict:
-    """Statistics of one run (kickctl.compare.run_stats) plus what the report's evidence needs."""
-    from kickctl.compare import describe, run_stats
+def gather(v: Variant, plan: SweepPlan, sweep) -> dict:
+    """Statistics of one row's run (kickctl.compare) plus what the report's evidence needs."""
+    from kickctl.compare import evaluation_stats, run_stats, stage_stats
     from kickctl.runs import Run
 
-    run = Run.open(run_dir)
-    st = run_stats(run)
-    failed: dict[str, list[float]] = {}
-    cycles: dict[str, list[float]] = {}
-    evals = []
-    for i in range(run.episodes()):
-        s = run.episode_summary(i) or {}
-        for stage in s.get("stages") or []:
-            failed.setdefault(stage["name"], []).append(stage.get("goals_failed", 0))
-            cycles.setdefault(stage["name"], []).append(stage.get("limit_cycles", 0))
-        ev = run.evaluation(i)
-        if ev is not None:
-            evals.append(ev)
-    kicks = [c for ev in evals for c in ev.get("conditions", [])]
-    paper_evals = []
-    for i in range(run.episodes()):
-        f = run.episode_dir(i) / "evaluation-paper.json"
-        if f.exists():
-            paper_evals.append(json.loads(f.read_text()))
-    paper_eval = None
-    if paper_evals:
-        paper_eval = {m: describe([e[m] for e in paper_evals]) for m in
-                      ("mean_error", "worst_error", "success_rate", "n_infeasible")}
-        paper_eval["kicks"] = [c for e in paper_evals for c in e["conditions"]]
-    walls = [r.get("wall_time") for r in
-             [run.episode_summary(i) or {} for i in range(run.episodes())]]
-    return {
-        "variant": v, "run": str(run_dir), "stats": st,
-        "failed_goals": {k: describe(x) for k, x in failed.items()},
-        "limit_cycles": {k: describe(x) for k, x in cycles.items()},
-        "kicks": kicks, "paper_eval": paper_eval, "train_wall": train_wall, "eval_wall": eval_wall,
-        "episode_wall": describe([w for w in walls if w is not None]),
-        "n_infeasible": describe([ev.get("n_infeasible") for ev in evals]),
-        "tolerance": evals[0].get("tolerance") if evals else None,
-    }
-
-
-# ---------------------------------------------------------------------------
-# figures
-# ---------------------------------------------------------------------------
-
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
-def box_figure(results: list[dict], path: Path, title: str) -> Path:
-    """Box plots of trials to learn, evaluation mean error and worst-case error, one box per variant."""
-    plt = _plt()
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.6))
-    names = [r["variant"].key for r in results]
-    per = [r["stats"]["per_episode"] for r in results]
-    for ax, metric, label in ((axes[0], "trials_total", "trials to learn (the budget if not converged)"),
-                              (axes[1], "mean_error", "evaluation mean error (m)"),
-                              (axes[2], "worst_error", "evaluation worst-case error (m)")):
-        data = [[x[metric] for x in rows if x[metric] is not None] or [math.nan] for rows in per]
-        ax.boxplot(data, tick_labels=names)
-        ax.set_title(label, fontsize=9)
-        ax.tick_params(axis="x", labelsize=7)
-        for t in ax.get_xticklabels():
-            t.set_rotation(35)
-            t.set_ha("right")
-        task = results[0]["variant"].task
-        ref = {"trials_total": PAPER[task]["trials"], "mean_error": PAPER[task]["mean_error"],
-               "worst_error": PAPER[task]["worst_error"]}[metric]
-        ax.axhline(ref, color="tab:red", lw=0.8, ls="--", label="paper")
-        if metric != "trials_total":
-            ax.set_yscale("log")
-        ax.legend(fontsize=7)
-    fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def curves_figure(results: list[dict], path: Path, title: str) -> Path:
-    """Learning curves: the fraction of episodes that have learned every stage by trial t."""
-    plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.8))
-    for r in results:
-        rows = r["stats"]["per_episode"]
-        n = len(rows)
-        done = np.sort([x["trials_total"] for x in rows if x["converged"] and x["trials_total"] is not None])
-        end = max([x["trials_total"] or 0 for x in rows] + [1])
-        t = np.concatenate([[0], done, [end]])
-        f = np.concatenate([[0], np.arange(1, len(done) + 1) / n, [len(done) / n]])
-        ax.step(t, f, where="post", label=f"{r['variant'].key} (n={n})")
-    task = results[0]["variant"].task
-    ax.axvline(PAPER[task]["trials"], color="tab:red", lw=0.8, ls="--", label="paper's mean")
-    ax.set_xlabel("trials (demonstrations included)")
-    ax.set_ylabel("fraction of episodes learned")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=7)
-    ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
-
-
-def figure1(result: dict, path: Path) -> Path | None:
-    """Figure-1 style: the last stage's targets and where the kicks went, over the evaluation of
-    every episode (x: target, o: result, lines join them; red x: infeasible)."""
-    from kickctl.tasks import get_task
-
-    task = get_task(result["variant"].task)
-    kicks = result["kicks"]
-    if not kicks:
-        return None
-    plt = _plt()
-    g = task.goal
-    fig, ax = plt.subplots(figsize=(8, 3.6) if g.width > 2 * g.height else (6, 3.8))
-    ax.add_patch(plt.Rectangle((-g.width / 2, 0), g.width, g.height, fill=False, lw=1.5))
-    show = kicks[:600]
-    for c in show:
-        ty, tz = c["target"]
-        if c.get("feasible") and c.get("crossing") and None not in c["crossing"]:
-            y, z = c["crossing"]
-            ax.plot([ty, y], [tz, z], color="0.6", lw=0.5)
-            ax.plot(y, z, "o", ms=2.5, color="tab:blue")
-        else:
-            ax.plot(ty, tz, "x", ms=5, color="tab:red")
-        ax.plot(ty, tz, "+", ms=3, color="k")
-    e = np.array([c["error"] for c in kicks if c.get("error") is not None], float)
-    ax.set_aspect("equal")
-    ax.set_xlim(-g.width / 2 - 0.6, g.width / 2 + 0.6)
-    ax.set_ylim(-0.3, g.height + 0.6)
-    ax.set_xlabel("y (m)")
-    ax.set_ylabel("z (m)")
-    ax.set_title(f"{result['variant'].key}: evaluation targets (+) and crossings (o), "
-                 f"{len(show)} of {len(kicks)} kicks; median error {np.median(e):.2f} m", fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return path
+    cell = next(c for c in sweep.record["cells"] if c["name"] == v.key)
+    run = Run.open(sweep.path / cell["run"])
+    ev = evaluation_stats(run)
+    pe = evaluation_stats(run, POINTS_FILE) if v.task == "stand" else None
+    walls = [(run.episode_summary(i) or {}).get("wall_time") for i in range(run.episodes())]
+    return {"variant": v, "plan": plan, "run": run, "stats": run_stats(run),
+            "stages": stage_stats(run), "kicks": ev["kicks"], "paper_eval": pe if pe and pe["episodes"] else None,
+            "worker_time": float(sum(w for w in walls if w is not None))}
 
 
 # ---------------------------------------------------------------------------
 # report
 # ---------------------------------------------------------------------------
 
-def _ms(d: dict | None, digits: int = 3, scale: float = 1.0) -> str:
+def _ms(d: dict | None, digits: int = 3) -> str:
     if not d or not d.get("n"):
         return "-"
-    se = f" ± {d['se'] * scale:.{digits}g}" if d.get("se") is not None else ""
-    return f"{d['mean'] * scale:.{digits}g}{se}"
+    se = f" ± {d['se']:.{digits}g}" if d.get("se") is not None else ""
+    return f"{d['mean']:.{digits}g}{se}"
 
 
 def _ms_fixed(d: dict | None, decimals: int = 1) -> str:
@@ -409,12 +412,6 @@ def _med_iqr_int(d: dict | None) -> str:
     return f"{d['median']:.0f} [{d['q25']:.0f}, {d['q75']:.0f}]"
 
 
-def _med_iqr(d: dict | None, digits: int = 3) -> str:
-    if not d or not d.get("n"):
-        return "-"
-    return f"{d['median']:.{digits}g} [{d['q25']:.{digits}g}, {d['q75']:.{digits}g}]"
-
-
 def _sig(x: dict) -> str:
     return "-" if x.get("p") is None else ("yes" if x["p"] < 0.05 else "no")
 
@@ -423,10 +420,14 @@ def _p(x: dict) -> str:
     return "-" if x.get("p") is None else f"{x['p']:.2g}"
 
 
+def _minutes(seconds) -> str:
+    return "-" if seconds is None or not math.isfinite(seconds) else f"{seconds / 60:.1f} min"
+
+
 def main_table(results: list[dict]) -> list[str]:
     lines = ["| regimen | role | episodes | converged | trials to learn: mean ± s.e. | median [IQR] | "
              "per stage: mean (median) | demonstrations | eval mean error (m) | eval worst-case error (m) | "
-             "eval success rate | wall time: train + eval (s) |",
+             "eval success rate | training: worker time (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         s = r["stats"]
@@ -437,7 +438,7 @@ def main_table(results: list[dict]) -> list[str]:
             f"| `{r['variant'].key}` | {r['variant'].role} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
             f"{_ms_fixed(m['trials_total'])} | {_med_iqr_int(m['trials_total'])} | {per_stage} | "
             f"{_ms(m['demonstrations'], 2)} | {_ms(m['mean_error'], 3)} | {_ms(m['worst_error'], 3)} | "
-            f"{_ms(m['success_rate'], 2)} | {r['train_wall']:.0f} + {r['eval_wall']:.0f} |")
+            f"{_ms(m['success_rate'], 2)} | {r['worker_time']:.0f} |")
     return lines
 
 
@@ -449,53 +450,51 @@ def _val(r, metric):
     return r["stats"]["metrics"][metric]["mean"] if r else None
 
 
-def target_lines(results: list[dict]) -> list[str]:
-    def row(label, r, metric, op, bound, unit=""):
-        v = _val(r, metric)
-        if v is None:
-            return f"| {label} | {bound}{unit} | - | not run |"
-        ok = v <= bound if op == "<=" else v < bound
-        return f"| {label} | {op} {bound:g}{unit} | {v:.3g}{unit} | {'met' if ok else '**not met**'} |"
+def target_lines(heldout: list[dict], sweeps: dict[str, dict]) -> list[str]:
+    """The issue's targets (:data:`PAPER`, :data:`STRETCH`), judged on the held-out rows; the sweep-time
+    target on each rolling sweep."""
+    def row(label, value, op, bound, unit=""):
+        if value is None or not math.isfinite(value):
+            return f"| {label} | {op} {bound:g}{unit} | - | not run |"
+        ok = value <= bound if op == "<=" else value < bound
+        return f"| {label} | {op} {bound:g}{unit} | {value:.3g}{unit} | {'met' if ok else '**not met**'} |"
 
-    lines = ["| target | bound | measured (mean over episodes) | |", "|---|---|---|---|"]
-    for key in ("paper-4stage", "paper-4stage-improved", "one-stage-improved"):
-        r = _get(results, key)
-        lines += [row(f"`{key}` trials", r, "trials_total", "<=", 346),
-                  row(f"`{key}` mean error", r, "mean_error", "<=", 0.35, " m"),
-                  row(f"`{key}` mean worst case", r, "worst_error", "<=", 0.98, " m")]
-    def prow(label, r, metric, bound):
-        pe = r and r.get("paper_eval")
-        if not pe or not pe[metric]["n"]:
-            return f"| {label} | < {bound:g} m | - | not run |"
-        v = pe[metric]["mean"]
-        return f"| {label} | < {bound:g} m | {v:.3g} m | {'met' if v < bound else '**not met**'} |"
+    def judged(prefix, key, bounds, task):
+        r = _get(heldout, key)
+        pe = (r or {}).get("paper_eval")
+        stand = task == "stand"
+        op_error = "<" if stand else "<="   # the paper: "under 10 cm" (stand), "0.35 m" (rolling)
+        names = {"trials_total": "trials", "mean_error": "mean error", "worst_error": "mean worst case"}
+        out, points = [], []
+        for metric, bound in bounds:
+            op, unit, where = ("<=", "", "") if metric == "trials_total" else (
+                op_error, " m", " (30 random targets)" if stand else "")
+            out.append(row(f"{prefix}`{key}` {names[metric]}{where}", _val(r, metric), op, bound, unit))
+            if stand and metric != "trials_total":
+                points.append(row(f"{prefix}`{key}` {names[metric]} (paper's 5 points)",
+                                  pe["metrics"][metric]["mean"] if pe else None, op, bound, unit))
+        return out + points
 
-    for key in ("stand-kick-noisy", "stand-kick-noisy-improved"):
-        r = _get(results, key)
-        lines += [row(f"`{key}` trials", r, "trials_total", "<=", 83),
-                  row(f"`{key}` mean error (30 random targets)", r, "mean_error", "<", 0.10, " m"),
-                  row(f"`{key}` mean worst case (30 random targets)", r, "worst_error", "<", 0.18, " m"),
-                  prow(f"`{key}` mean error (paper's 5 points)", r, "mean_error", 0.10),
-                  prow(f"`{key}` mean worst case (paper's 5 points)", r, "worst_error", 0.18)]
-    # issue 6: "the whole 100-episode rolling-task sweep runs in under 20 minutes" on this machine,
-    # read as one rolling regimen's 100 episodes, trained and evaluated with --jobs 2
-    for key in ("paper-4stage", "paper-4stage-improved", "one-stage-improved"):
-        r = _get(results, key)
-        if r is None:
-            continue
-        minutes = (r["train_wall"] + r["eval_wall"]) / 60
-        n = r["stats"]["metrics"]["trials_total"]["n"]
-        lines.append(f"| `{key}` sweep of {n} episodes, train + evaluate (wall) | < 20 min | {minutes:.1f} min | "
-                     f"{'met' if minutes < 20 else '**not met**'} |")
-    for key in ("paper-4stage-improved", "one-stage-improved"):
-        r = _get(results, key)
-        lines += [row(f"stretch: `{key}` trials", r, "trials_total", "<=", 200),
-                  row(f"stretch: `{key}` mean error", r, "mean_error", "<=", 0.25, " m")]
-    r = _get(results, "stand-kick-noisy-improved")
-    lines += [row("stretch: `stand-kick-noisy-improved` trials", r, "trials_total", "<=", 50),
-              row("stretch: `stand-kick-noisy-improved` mean error (30 random targets)", r, "mean_error", "<",
-                  0.07, " m"),
-              prow("stretch: `stand-kick-noisy-improved` mean error (paper's 5 points)", r, "mean_error", 0.07)]
+    lines = ["| target | bound | measured (mean over held-out episodes) | |", "|---|---|---|---|"]
+    for task, keys in (("rolling", ("paper-4stage", "paper-4stage-improved", "one-stage-improved")),
+                       ("stand", ("stand-kick-noisy", "stand-kick-noisy-improved"))):
+        bounds = [(m, PAPER[task]["trials" if m == "trials_total" else m])
+                  for m in ("trials_total", "mean_error", "worst_error")]
+        for key in keys:
+            lines += judged("", key, bounds, task)
+    # issue 6: "the whole 100-episode rolling-task sweep runs in under 20 minutes" on this machine:
+    # each rolling sweep (the as-specified and both improved regimens), trained and evaluated
+    for name in ("rolling", "heldout-rolling"):
+        if (s := sweeps.get(name)) is not None:
+            rec = s["sweep"].record
+            t = s["paper"].get("train_wall", math.nan) + s["paper"].get("eval_wall", math.nan)
+            lines.append(row(f"sweep `{name}` ({len(rec['cells'])} regimen(s) x {rec['episodes']} episodes), "
+                             "train + evaluate (wall)", t / 60, "<", 20, " min"))
+    for task, keys in (("rolling", ("paper-4stage-improved", "one-stage-improved")),
+                       ("stand", ("stand-kick-noisy-improved",))):
+        for key in keys:
+            lines += judged("stretch: ", key, [("trials_total", STRETCH[task]["trials"]),
+                                               ("mean_error", STRETCH[task]["mean_error"])], task)
     return lines
 
 
@@ -504,95 +503,114 @@ def stand_paper_lines(results: list[dict]) -> list[str]:
     rows = [r for r in results if r.get("paper_eval")]
     if not rows:
         return []
-    from kickctl.tasks import get_task
-
-    pts = ", ".join(f"({y:g}, {z:g})" for y, z in stand_paper_points(get_task("stand")))
-    lines = [f"Stand task, evaluated as the paper did (section 4.2: the middle and each corner of the goal; our "
-             f"corners {STAND_CORNER_MARGIN} m inside the mouth, targets (y, z) = {pts} m), one kick each "
-             "(with tracker noise, the measurement is noisy too):", "",
-             "| regimen | episodes | mean error (m) | worst-case error (m) | success rate | infeasible per episode |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| regimen | seed | episodes | mean error (m) | worst-case error (m) | success rate | "
+             "infeasible per episode |", "|---|---|---|---|---|---|---|"]
     for r in rows:
-        pe = r["paper_eval"]
-        lines.append(f"| `{r['variant'].key}` | {pe['mean_error']['n']} | {_ms(pe['mean_error'], 2)} | "
-                     f"{_ms(pe['worst_error'], 2)} | {_ms(pe['success_rate'], 2)} | {_ms(pe['n_infeasible'], 2)} |")
+        pe = r["paper_eval"]["metrics"]
+        lines.append(f"| `{r['variant'].key}` | {r['plan'].seed} | {pe['mean_error']['n']} | "
+                     f"{_ms(pe['mean_error'], 2)} | {_ms(pe['worst_error'], 2)} | {_ms(pe['success_rate'], 2)} | "
+                     f"{_ms(pe['n_infeasible'], 2)} |")
     return lines
 
 
-def tests_lines(results: list[dict]) -> list[str]:
-    from kickctl.compare import rank_test
-
-    pairs = [("paper-4stage", "no-decomposition", "decomposition vs one 4-D stage"),
-             ("paper-4stage", "no-randomness", "randomness (eta, mu) vs none"),
-             ("paper-4stage", "zero-beat", "directed random vs zero-beat"),
-             ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
-             ("paper-4stage", "ladder-h", "all h vs each stage's own h"),
-             ("ladder-h", "ladder-h-x0", "stages 3-4 blind to x0 vs seeing it"),
-             ("ladder-h-x0", "ladder-4-walk", "ladder-h-x0 vs walk step, mu, tolerances"),
-             ("ladder-4-walk", "paper-4stage-improved", "four stages: uniform vs spread goals + >= 10 neighbours"),
-             ("no-decomposition", "ladder-one-walk", "one stage: walk step, tolerance, prowess 10"),
-             ("ladder-one-walk", "ladder-one-spread", "one stage: spread goals"),
-             ("ladder-one-spread", "one-stage-improved", "one stage: fits of >= 10 neighbours"),
-             ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
-             ("no-decomposition", "one-stage-improved", "one stage: as shipped vs improved"),
-             ("stand-kick", "stand-kick-noisy", "stand: tracker noise off vs on"),
-             ("stand-kick-noisy", "ladder-stand-walk", "stand, noisy: walk step"),
-             ("ladder-stand-walk", "ladder-stand-demos", "stand, noisy: loft-spanning demonstrations"),
-             ("ladder-stand-demos", "stand-kick-noisy-improved", "stand, noisy: prowess 5 vs 8"),
-             ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved")]
-    lines = ["| comparison | a | b | trials a / b (mean) | converged a / b | p (trials) | "
-             "mean error a / b (m) | p (mean error) | significant at 0.05: trials, error |",
-             "|---|---|---|---|---|---|---|---|---|"]
-    for a, b, what in pairs:
-        ra, rb = _get(results, a), _get(results, b)
-        if ra is None or rb is None:
-            continue
-        pa, pb = ra["stats"]["per_episode"], rb["stats"]["per_episode"]
-        t = rank_test([x["trials_total"] for x in pa], [x["trials_total"] for x in pb])
-        e = rank_test([x["mean_error"] for x in pa], [x["mean_error"] for x in pb])
-        lines.append(f"| {what} | `{a}` | `{b}` | {_val(ra, 'trials_total'):.0f} / {_val(rb, 'trials_total'):.0f} | "
-                     f"{ra['stats']['converged']}/{ra['stats']['episodes']} / "
-                     f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {_p(t)} | "
-                     f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} | "
-                     f"{_sig(t)}, {_sig(e)} |")
-    return lines
+#: Neighbouring rows of the seed-0 table (the ladder: one change at a time) and the ablations.
+TUNED_PAIRS = [
+    ("paper-4stage", "no-decomposition", "decomposition vs one 4-D stage"),
+    ("paper-4stage", "no-randomness", "randomness (eta, mu) vs none"),
+    ("paper-4stage", "zero-beat", "directed random vs zero-beat"),
+    ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
+    ("paper-4stage", "ladder-h", "all h vs each stage's own h"),
+    ("ladder-h", "ladder-h-x0", "stages 3-4 blind to x0 vs seeing it"),
+    ("ladder-h-x0", "ladder-4-walk", "ladder-h-x0 vs walk step, mu, tolerances"),
+    ("ladder-4-walk", "paper-4stage-improved", "four stages: uniform vs spread goals + >= 10 neighbours"),
+    ("no-decomposition", "ladder-one-walk", "one stage: walk step, tolerance, prowess 10"),
+    ("ladder-one-walk", "ladder-one-spread", "one stage: spread goals"),
+    ("ladder-one-spread", "one-stage-improved", "one stage: fits of >= 10 neighbours"),
+    ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
+    ("no-decomposition", "one-stage-improved", "one stage: as shipped vs improved"),
+    ("stand-kick", "stand-kick-noisy", "stand: tracker noise off vs on"),
+    ("stand-kick-noisy", "ladder-stand-walk", "stand, noisy: walk step"),
+    ("ladder-stand-walk", "ladder-stand-demos", "stand, noisy: loft-spanning demonstrations"),
+    ("ladder-stand-demos", "stand-kick-noisy-improved", "stand, noisy: prowess 5 vs 8"),
+    ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved"),
+]
+#: The same comparisons of the improved regimens on the held-out seed.
+HELDOUT_PAIRS = [
+    ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
+    ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
+    ("paper-4stage", "one-stage-improved", "as specified vs one stage improved"),
+    ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved"),
+]
 
 
-def claims_lines(results: list[dict]) -> list[str]:
-    """The paper's two claims the ablations test, judged from this run's numbers."""
+def _test_row(ra: dict, rb: dict, what: str, a: str, b: str) -> str:
+    from kickctl.compare import pair_test
+
+    tests = pair_test(ra["stats"]["per_episode"], rb["stats"]["per_episode"])
+    t, e = tests["trials_total"], tests["mean_error"]
+    return (f"| {what} | `{a}` | `{b}` | {_val(ra, 'trials_total'):.0f} / {_val(rb, 'trials_total'):.0f} | "
+            f"{ra['stats']['converged']}/{ra['stats']['episodes']} / "
+            f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {_p(t)} | "
+            f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} | {_sig(t)}, {_sig(e)} |")
+
+
+_TEST_HEAD = ["| comparison | a | b | trials a / b (mean) | converged a / b | p (trials) | "
+              "mean error a / b (m) | p (mean error) | significant at 0.05: trials, error |",
+              "|---|---|---|---|---|---|---|---|---|"]
+
+
+def tests_lines(results: list[dict], pairs) -> list[str]:
+    """Rank tests of the ``(a, b, what)`` pairs whose rows both ran (nothing when none did)."""
+    rows = [_test_row(_get(results, a), _get(results, b), what, a, b) for a, b, what in pairs
+            if _get(results, a) is not None and _get(results, b) is not None]
+    return _TEST_HEAD + rows if rows else ["(no pair of these rows ran)"]
+
+
+def seed_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
+    """Each held-out row against the same regimen on the tuning seed: does the tuning carry over?"""
+    rows = [_test_row(rt, rh, f"`{rh['variant'].key}`: seed {rt['plan'].seed} vs held-out seed "
+                                f"{rh['plan'].seed}", rh["variant"].key, rh["variant"].key)
+            for rh in heldout if (rt := _get(tuned, rh["variant"].key)) is not None]
+    return _TEST_HEAD + rows if rows else ["(no row ran on both seeds)"]
+
+
+def claims_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
+    """The paper's two claims the ablations test (seed 0, where the ablations ran), and the comparison
+    of the improved regimens judged on the held-out seed."""
     def conv(r):
         return f"{r['stats']['converged']}/{r['stats']['episodes']} converged"
 
-    from kickctl.compare import rank_test
+    from kickctl.compare import pair_test
 
     def p(a, b, metric="trials_total"):
-        return _p(rank_test([x[metric] for x in a["stats"]["per_episode"]],
-                            [x[metric] for x in b["stats"]["per_episode"]]))
+        return _p(pair_test(a["stats"]["per_episode"], b["stats"]["per_episode"])[metric])
 
     lines = []
-    spec, nd = _get(results, "paper-4stage"), _get(results, "no-decomposition")
-    imp, one = _get(results, "paper-4stage-improved"), _get(results, "one-stage-improved")
+    spec, nd = _get(tuned, "paper-4stage"), _get(tuned, "no-decomposition")
+    imp, one = _get(heldout, "paper-4stage-improved"), _get(heldout, "one-stage-improved")
     if spec and nd:
         holds = _val(spec, "trials_total") < _val(nd, "trials_total")
         lines.append(
             f"* *Decomposition needs fewer trials than one 4-D stage*: **{'holds' if holds else 'does not hold'} "
-            f"on our scene**. As specified, four stages took {_val(spec, 'trials_total'):.0f} trials on average "
-            f"({conv(spec)}, mean error {_val(spec, 'mean_error'):.2f} m) against {_val(nd, 'trials_total'):.0f} "
-            f"for one 4-D stage ({conv(nd)}, mean error {_val(nd, 'mean_error'):.2f} m; Mann-Whitney p = "
-            f"{p(spec, nd)} on trials).")
+            f"on our scene**. As specified (seed {spec['plan'].seed}), four stages took "
+            f"{_val(spec, 'trials_total'):.0f} trials on average ({conv(spec)}, mean error "
+            f"{_val(spec, 'mean_error'):.2f} m) against {_val(nd, 'trials_total'):.0f} for one 4-D stage "
+            f"({conv(nd)}, mean error {_val(nd, 'mean_error'):.2f} m; Mann-Whitney p = {p(spec, nd)} on trials).")
         if imp and one:
             holds2 = _val(imp, "trials_total") < _val(one, "trials_total")
             lines.append(
-                f"  Improved, the two compare the same way ({'four stages fewer' if holds2 else 'one stage fewer'}): "
+                f"  Improved, on the held-out seed {imp['plan'].seed}, the two compare "
+                f"{'the same way' if holds2 == holds else 'the other way'} "
+                f"({'four stages fewer' if holds2 else 'one stage fewer'}): "
                 f"{_val(imp, 'trials_total'):.0f} trials and {_val(imp, 'mean_error'):.2f} m for four stages, "
                 f"{_val(one, 'trials_total'):.0f} trials and {_val(one, 'mean_error'):.2f} m for one "
                 f"(p = {p(imp, one)} on trials, {p(imp, one, 'mean_error')} on mean error). "
-                "Why, as far as this run shows: one stage starts from the backend's five demonstrations, "
+                "Why, as far as these runs show: one stage starts from the backend's five demonstrations, "
                 "which already span speed at angle 0, and learns the whole map at the tolerance it is judged "
                 "on; the four stages each stop at prowess 1-5 on a projection and pass on what they did not "
                 "learn (the per-stage table below: the height and width stages spend most trials, and give up "
                 "goals the projections make unreachable).")
-    nr, zb = _get(results, "no-randomness"), _get(results, "zero-beat")
+    nr, zb = _get(tuned, "no-randomness"), _get(tuned, "zero-beat")
     if spec and nr:
         better = (spec["stats"]["converged"] / spec["stats"]["episodes"] > nr["stats"]["converged"] / nr["stats"]["episodes"]
                   or _val(spec, "trials_total") < _val(nr, "trials_total"))
@@ -614,17 +632,41 @@ def claims_lines(results: list[dict]) -> list[str]:
 
 
 def stage_evidence(results: list[dict]) -> list[str]:
-    lines = ["| regimen | stage | trials: mean (median) | share of the episode's trials | goals given up per episode | "
-             "limit cycles per episode |", "|---|---|---|---|---|---|"]
+    lines = ["| regimen | seed | stage | trials: mean (median) | share of the episode's trials | "
+             "goals given up per episode | limit cycles per episode |", "|---|---|---|---|---|---|---|"]
     for r in results:
         tot = r["stats"]["metrics"]["trials_total"]["mean"] or 1
-        for name, d in r["stats"]["trials_by_stage"].items():
-            if not d["n"]:
+        for name, d in r["stages"].items():
+            t = d["trials"]
+            if not t["n"]:
                 continue
-            fg = r["failed_goals"].get(name)
-            lc = r["limit_cycles"].get(name)
-            lines.append(f"| `{r['variant'].key}` | {name} | {d['mean']:.0f} ({d['median']:.0f}) | "
-                         f"{d['mean'] / tot:.0%} | {_ms(fg, 3)} | {_ms(lc, 3)} |")
+            lines.append(f"| `{r['variant'].key}` | {r['plan'].seed} | {name} | {t['mean']:.0f} ({t['median']:.0f}) | "
+                         f"{t['mean'] / tot:.0%} | {_ms(d['goals_failed'], 3)} | {_ms(d['limit_cycles'], 3)} |")
+    return lines
+
+
+def sweep_lines(plans: list[SweepPlan], sweeps: dict[str, dict], results: list[dict], args) -> list[str]:
+    """What ran: one line per sweep (seed, cells, wall times, trials per second) and the commands."""
+    lines = ["| sweep | root seed | cells x episodes | status | this report | training wall | evaluation wall | "
+             "training trials | trials/s | cells trained by (min after the start) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for plan in plans:
+        s = sweeps[plan.name]
+        rec, pp = s["sweep"].record, s["paper"]
+        n = sum(sum(x["trials_total"] or 0 for x in r["stats"]["per_episode"]) for r in results if r["plan"] is plan)
+        tw = pp.get("train_wall", math.nan)
+        rate = (f"{n / tw:.0f} ({1000 * tw * pp.get('jobs', 1) / n:.1f} ms per trial per worker)"
+                if n and tw and math.isfinite(tw) and tw > 0 else "-")
+        by = ", ".join(f"{k} {v / 60:.1f}" for k, v in sorted(pp.get("trained_by", {}).items(), key=lambda kv: kv[1]))
+        how = s["how"] + (f" (timings: the call that {pp.get('how', '?')} it)" if s["how"] == "reused" else "")
+        lines.append(f"| `{plan.name}` | {plan.seed} | {len(rec['cells'])} x {rec['episodes']} | {s['sweep'].status()} | "
+                     f"{how} | "
+                     f"{_minutes(tw)} | {_minutes(pp.get('eval_wall'))} | {n} | {rate} | {by or '-'} |")
+    lines += ["", "Each row re-runs by hand with the same trials (from the repository's root; compare with "
+              "`kickctl compare-runs runs/by-hand/NAME`):", "", "```"]
+    for plan in plans:
+        lines += sweep_commands(plan, args)
+    lines += ["```"]
     return lines
 
 
@@ -765,29 +807,86 @@ def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
     return lines
 
 
-def write_report(results: list[dict], args, figures: dict[str, str], started: str, total: float,
-                 report: Path, sens: list[str]) -> None:
+def figures_of(tuned: list[dict], heldout: list[dict], img: Path) -> dict[str, str]:
+    """The report's figures (kickctl.plots), by caption key."""
+    from kickctl.plots import box_figure, curves_figure, goals_figure, kicks_figure
+
+    figures: dict[str, str] = {}
+
+    def boxes(rows, task, name, title):
+        refs = {"trials_total": PAPER[task]["trials"], "mean_error": PAPER[task]["mean_error"],
+                "worst_error": PAPER[task]["worst_error"]}
+        figures[name] = str(box_figure([r["run"] for r in rows], img / f"{name}.png",
+                                       names=[r["variant"].key for r in rows], references=refs,
+                                       reference_label="paper", title=title))
+
+    for task, prefix in (("rolling", "rolling"), ("stand", "stand")):
+        rows = [r for r in tuned if r["variant"].task == task]
+        if rows:
+            boxes(rows, task, f"{prefix}-box", f"{task} task, seed {rows[0]['plan'].seed}")
+            figures[f"{prefix}-curves"] = str(curves_figure(
+                [r["run"] for r in rows], img / f"{prefix}-curves.png", names=[r["variant"].key for r in rows],
+                reference=PAPER[task]["trials"], reference_label="paper's mean", title=f"{task} task"))
+        rows = [r for r in heldout if r["variant"].task == task]
+        if rows:
+            boxes(rows, task, f"heldout-{prefix}-box", f"{task} task, held-out seed {rows[0]['plan'].seed}")
+    for key in ("paper-4stage-improved", "paper-4stage", "one-stage-improved", "stand-kick-noisy-improved"):
+        r = _get(tuned, key)
+        if r is not None and (p := kicks_figure(r["run"], img / f"{key}-goal.png", name=key)) is not None:
+            figures[f"{key}-goal"] = str(p)
+    r = _get(tuned, "paper-4stage-improved")
+    if r is not None and (p := goals_figure(r["run"], 0, img / "paper-4stage-improved-training.png")):
+        figures["paper-4stage-improved-training"] = str(p)
+    return figures
+
+
+CAPTIONS = (
+    ("rolling-box", "Rolling task, seed 0: trials to learn and evaluation errors per episode (red: the paper's mean)."),
+    ("heldout-rolling-box", "The same for the held-out seed's rolling rows."),
+    ("rolling-curves", "Rolling task, seed 0: fraction of episodes that have learned every stage by trial t."),
+    ("paper-4stage-improved-goal", "Rolling task, improved regimen (seed 0): Figure-1-style view of the last stage "
+                                   "(evaluation goals and where the ball crossed the goal plane, every episode)."),
+    ("paper-4stage-goal", "The same for the as-specified regimen."),
+    ("one-stage-improved-goal", "The same for the one-stage improved regimen."),
+    ("paper-4stage-improved-training", "The paper's Figure 1 proper: the last stage's training goals (x) and "
+                                       "the kicks at them (o), episode 0 of the improved four-stage regimen."),
+    ("stand-box", "Stand task, seed 0: trials and errors per episode."),
+    ("heldout-stand-box", "The same for the held-out seed's stand rows."),
+    ("stand-curves", "Stand task, seed 0: learning curves."),
+    ("stand-kick-noisy-improved-goal", "Stand task with tracker noise, improved regimen (seed 0): goals and crossings."),
+)
+
+
+def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan], sweeps: dict[str, dict], args,
+                 figures: dict[str, str], started: str, report: Path, sens: list[str]) -> None:
     rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
     cmd = "python benchmarks/paper.py " + " ".join(args.argv)
-    roll = [r for r in results if r["variant"].task == "rolling"]
-    L = []
-    L.append("# Results: the paper's experiments on our simulator")
-    L.append("")
-    sweep = sum(r["train_wall"] + r["eval_wall"] for r in results)
-    roll_sweep = sum(r["train_wall"] + r["eval_wall"] for r in roll)
+    results = tuned + heldout
+    L = ["# Results: the paper's experiments on our simulator", ""]
+    walls = [s["paper"].get("train_wall", math.nan) + s["paper"].get("eval_wall", math.nan) for s in sweeps.values()]
     L.append(f"Generated by `{cmd.strip()}` (report written {started}; backend: "
              f"{args.backend or 'each regimen’s own, pybullet'}; {os.cpu_count()} cores shared with other "
-             f"work). The sweep's wall time, training and evaluation of every row: {sweep / 60:.1f} min, "
-             f"of which the rolling task {roll_sweep / 60:.1f} min. "
-             f"Run directories: `{args.out}` (inspect with `kickctl compare-runs {args.out}/*`). "
-             "Every number below comes from that run; nothing is typed in by hand.")
+             f"work, so wall times are noisy). The runs are {len(plans)} sweeps of `kickctl.sweep` under "
+             f"`{args.out}`, {sum(len(p.rows) for p in plans)} cells, trained and evaluated with `--jobs {args.jobs}` "
+             f"in {_minutes(sum(walls))} of wall time (*What ran*, below; inspect any with "
+             f"`kickctl compare-runs {args.out}/NAME`). Every number below comes from those runs; nothing is "
+             "typed in by hand.")
     L.append("")
-    L.append("Episodes: " + ", ".join(f"`{r['variant'].key}` {r['stats']['episodes']}" for r in results) + ". "
+    L.append(f"**Seeds.** The improved regimens (`paper-4stage-improved`, `one-stage-improved`, "
+             f"`stand-kick-noisy-improved`) were tuned by short experiments on root seed {TUNING_SEED}, the "
+             f"regimens' own seed, which the seed-{TUNING_SEED} sweeps run again: their rows, the ablations and "
+             "the ladder (one change at a time) are the tuning evidence. The held-out sweeps run the improved "
+             f"regimens and the as-specified ones beside them on root seed {args.heldout_seed}, which nothing was "
+             "tuned on; the *Targets* table and the claims about the improved regimens are judged on those rows. "
+             "The evaluation conditions have their own seed (each regimen's `evaluation.seed`), the same for both.")
+    L.append("")
+    L.append("Episodes: " + ", ".join(f"`{r['variant'].key}` {r['stats']['episodes']}" for r in tuned) + ". "
              f"`paper-4stage` as specified and the improved rolling regimens run `--episodes-rolling "
              f"{args.episodes_rolling}` episodes, the rolling ablations and ladder rows `--episodes-ablation "
              f"{args.episodes_ablation}` (an episode that does not converge spends its whole 2000-trial "
              "budget; the converged column says how many did), the stand regimens `--episodes-stand "
-             f"{args.episodes_stand}`. The paper's rows are 100 episodes (rolling) and 7 runs (stand).")
+             f"{args.episodes_stand}`; the held-out rows the same as their seed-{TUNING_SEED} rows. The paper's "
+             "rows are 100 episodes (rolling) and 7 runs (stand).")
     L.append("")
     L.append("## The table")
     L.append("")
@@ -795,84 +894,86 @@ def write_report(results: list[dict], args, figures: dict[str, str], started: st
              "(an episode that does not converge counts its whole budget). Evaluation: each regimen's "
              f"`evaluation` block ({_evaluation_text()}), memory frozen; an infeasible kick "
              "(miss, never reaching the plane) scores the distance to the farthest goal corner. "
-             "Mean ± standard error over episodes.")
+             "Mean ± standard error over episodes. Training worker time: the episodes' wall times added up "
+             "(the cells of a sweep share its workers, so a row has no wall time of its own).")
     L.append("")
-    L += main_table(results)
+    L.append(f"### Root seed {TUNING_SEED} (the seed the improved regimens were tuned on)")
+    L.append("")
+    L += main_table(tuned)
+    L.append("")
+    if heldout:
+        L.append(f"### Held-out root seed {args.heldout_seed}")
+        L.append("")
+        L += main_table(heldout)
+        L.append("")
+    L.append("Rows: " + "; ".join(f"`{r['variant'].key}` ({Path(r['variant'].regimen).name}) {r['variant'].note}"
+                                  for r in tuned) + ".")
     L.append("")
     L.append(f"Paper (section 4): rolling task {PAPER['rolling']['trials']} trials on average over 100 episodes, "
              "mean error 0.35 m, mean worst case 0.98 m; stand task 83 trials over 7 runs, mean error under "
              "0.10 m, worst case 0.18 m.")
     L.append("")
-    L += stand_paper_lines(results)
-    L.append("")
+    stand_pts = stand_paper_lines(results)
+    if stand_pts:
+        from kickctl.tasks import get_task
+
+        pts = ", ".join(f"({y:g}, {z:g})" for y, z in stand_paper_points(get_task("stand")))
+        L.append(f"Stand task, evaluated as the paper did (section 4.2: the middle and each corner of the goal; our "
+                 f"corners {STAND_CORNER_MARGIN} m inside the mouth, targets (y, z) = {pts} m), one kick each "
+                 "(with tracker noise, the measurement is noisy too):")
+        L.append("")
+        L += stand_pts
+        L.append("")
     L.append("### Targets")
     L.append("")
-    L += target_lines(results)
+    L.append(f"Judged on the held-out rows (root seed {args.heldout_seed}); the sweep-time rows on each rolling "
+             "sweep's measured wall time.")
+    L.append("")
+    L += target_lines(heldout, sweeps)
     L.append("")
     L.append("### Rank tests (Mann-Whitney U, two-sided; kickctl.compare.rank_test)")
     L.append("")
-    L += tests_lines(results)
+    L.append(f"Root seed {TUNING_SEED}: the ablations and the ladder (the tuning evidence).")
     L.append("")
-    n_trials = sum(sum(x["trials_total"] or 0 for x in r["stats"]["per_episode"]) for r in roll)
-    t_train = sum(r["train_wall"] for r in roll)
-    if n_trials and t_train > 0:
-        L.append(f"Speed: the rolling rows executed {n_trials} training trials in {t_train:.0f} s of training "
-                 f"wall time with `--jobs {args.jobs}`, {n_trials / t_train:.0f} trials/s "
-                 f"({1000 * t_train * args.jobs / n_trials:.1f} ms per trial per worker, learning included).")
+    L += tests_lines(tuned, TUNED_PAIRS)
+    L.append("")
+    if heldout:
+        L.append(f"Held-out root seed {args.heldout_seed}: the improved regimens against the as-specified ones.")
         L.append("")
+        L += tests_lines(heldout, HELDOUT_PAIRS)
+        L.append("")
+        L.append(f"The same regimen on the two seeds (a difference here is what tuning on seed {TUNING_SEED} "
+                 "bought that does not carry over, or chance):")
+        L.append("")
+        L += seed_lines(tuned, heldout)
+        L.append("")
+    L.append("### What ran")
+    L.append("")
+    L += sweep_lines(plans, sweeps, results, args)
+    L.append("")
     L.append("## Figures")
     L.append("")
-    for key, cap in (("roll_box", "Rolling task: trials to learn and evaluation errors per episode (red: the paper's mean)."),
-                     ("roll_curves", "Rolling task: fraction of episodes that have learned every stage by trial t."),
-                     ("roll_fig1", "Rolling task, improved regimen: Figure-1-style view of the last stage "
-                                   "(evaluation targets and where the ball crossed the goal plane)."),
-                     ("roll_fig1_spec", "The same for the as-specified regimen."),
-                     ("roll_fig1_one", "The same for the one-stage improved regimen."),
-                     ("roll_fig1_train", "The paper's Figure 1 proper: the last stage's training goals (x) and "
-                                         "the kicks at them (o), episode 0 of the improved four-stage regimen."),
-                     ("stand_box", "Stand task: trials and errors per episode."),
-                     ("stand_curves", "Stand task: learning curves."),
-                     ("stand_fig1", "Stand task with tracker noise, improved regimen: targets and crossings.")):
+    for key, cap in CAPTIONS:
         if key in figures:
-            L.append(f"![{cap}]({rel(figures[key])})")
-            L.append("")
-            L.append(f"*{cap}*")
-            L.append("")
-    L.append("## Where our simulator differs from the paper's")
-    L.append("")
-    L += DIFFERENCES
-    L.append("")
-    L.append("## Why: measured evidence")
-    L.append("")
-    L.append("### The paper's claims, tested by the ablations")
-    L.append("")
-    L += claims_lines(results)
-    L.append("")
-    L.append("### Which stage spends the trials")
-    L.append("")
+            L += [f"![{cap}]({rel(figures[key])})", "", f"*{cap}*", ""]
+    L += ["## Where our simulator differs from the paper's", ""] + DIFFERENCES + [""]
+    L += ["## Why: measured evidence", "", "### The paper's claims, tested by the ablations", ""]
+    L += claims_lines(tuned, heldout)
+    L += ["", "### Which stage spends the trials", ""]
     L += stage_evidence(results)
-    L.append("")
-    L.append("### Which h components move the ball")
-    L.append("")
+    L += ["", "### Which h components move the ball", ""]
     L += sens
-    L.append("")
-    L.append("### Which kicks fail")
-    L.append("")
-    L.append("Evaluation kicks of every episode pooled, binned by initial conditions and target. "
-             "A bin whose error grows with |angle| or speed while the angle stage reports learned is "
+    L += ["", "### Which kicks fail", ""]
+    L.append(f"Evaluation kicks of every episode pooled (seed {TUNING_SEED} rows), binned by initial conditions "
+             "and target. A bin whose error grows with |angle| or speed while the angle stage reports learned is "
              "the decomposition's coupling error: stages 3-4 of the paper see only the goal point, so "
              "whatever stages 1-2 left uncorrected at extreme incoming angles and speeds is averaged "
              "over, never learned.")
     L.append("")
-    L += kick_bins(results)
-    L.append("## What the improved regimens change, and why")
-    L.append("")
-    L += IMPROVEMENTS
-    L.append("")
-    L.append("## Limitations of this report")
-    L.append("")
-    L += LIMITATIONS
-    imp = _get(results, "paper-4stage-improved")
+    L += kick_bins(tuned)
+    L += ["## What the improved regimens change, and why", ""] + IMPROVEMENTS + [""]
+    L += ["## Limitations of this report", ""] + LIMITATIONS
+    imp = _get(tuned, "paper-4stage-improved")
     if imp and imp["stats"]["episodes"] > 8:
         rows = imp["stats"]["per_episode"]
         first = rows[:8]
@@ -983,10 +1084,13 @@ IMPROVEMENTS = [
 LIMITATIONS = [
     "* The rolling ablations and the ladder rows ran with fewer episodes than the paper's 100 (the "
     "table's episodes column); their means carry the standard errors shown.",
-    "* The improved regimens were chosen by short experiments on the first episodes' seeds (root seed "
-    "0, as in this run) before this run; they were not tuned on the evaluation conditions, which have "
-    "their own seed (`evaluation.seed`), but the first 4-16 episodes of each improved row are the "
-    "same episodes those experiments saw.",
+    "* The improved regimens were chosen by short experiments on the first episodes' seeds of root seed "
+    "0, before the seed-0 sweeps ran; the first 4-24 episodes of each improved seed-0 row are the same "
+    "episodes those experiments saw, so those rows flatter the regimens they chose. The held-out rows "
+    "(another root seed, fixed before any run on it and used to choose nothing) are the unbiased "
+    "measurement; the seed-0 rows stay as the evidence of each change (the ladder), and the rank tests "
+    "between the two seeds show how much of the tuning carried over. Neither seed's rows were tuned on "
+    "the evaluation conditions, which have their own seed (`evaluation.seed`), the same on both.",
     "* When these regimens were chosen, a first stage restricted with `h:` output zero for the other "
     "components (for the stand task's single stage: loft = 0 and duration = 0, so restricting it to "
     "[yaw, speed] failed every episode). The first stage now holds them at the backend's nominal "
@@ -1017,14 +1121,21 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--episodes-ablation", type=int, default=20,
                     help="episodes of the rolling ablations and ladder rows")
     ap.add_argument("--episodes-stand", type=int, default=20, help="episodes of each stand regimen")
+    ap.add_argument("--heldout-seed", type=int, default=HELDOUT_SEED,
+                    help="root seed of the held-out sweeps (nothing may have been tuned on it)")
     ap.add_argument("--backend", default=None, help="override every regimen's backend (default: their own)")
     ap.add_argument("--only", nargs="*", default=None, help="run only these variants (keys)")
-    ap.add_argument("--out", type=Path, default=None, help="folder of the run directories "
-                    "(default runs/paper-<UTC time>; an existing finished run of the same size is reused)")
+    ap.add_argument("--out", type=Path, default=None, help="folder of the sweeps (default runs/paper-<UTC time>; "
+                    "a finished sweep of the same cells is reused, a crashed one resumed)")
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "results.md", help="the report to write")
     ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/results next to the report)")
     args = ap.parse_args(argv)
     args.argv = argv
+    if args.jobs < 1:
+        ap.error(f"--jobs must be at least 1 (got {args.jobs})")
+    unknown = sorted(set(args.only or ()) - {v.key for v in VARIANTS})
+    if unknown:
+        ap.error(f"--only: no such variant {', '.join(unknown)} (expected some of {', '.join(v.key for v in VARIANTS)})")
     if args.quick:
         args.backend = args.backend or "analytic"
         args.episodes_rolling = min(args.episodes_rolling, 2)
@@ -1044,54 +1155,38 @@ def main(argv: list[str] | None = None) -> int:
     args.img.mkdir(parents=True, exist_ok=True)
     started = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     t0 = time.time()
-    counts = {"rolling": args.episodes_rolling, "ablation": args.episodes_ablation, "stand": args.episodes_stand}
-    # quick: small budgets so the analytic smoke run stays short whatever converges
-    extra = ("budget=150", "stages.0.goal_budget=20") if args.quick else ()
-    results = []
-    for v in VARIANTS:
-        if args.only and v.key not in args.only:
-            continue
-        n = counts[v.count]
-        print(f"[{time.time() - t0:6.0f}s] train {v.key}: {n} episode(s)", file=sys.stderr, flush=True)
-        run_dir, tw = train_variant(v, n, args.jobs, args.out, args.backend, extra)
-        print(f"[{time.time() - t0:6.0f}s] evaluate {v.key}", file=sys.stderr, flush=True)
-        ew = evaluate_variant(run_dir, args.jobs)
-        results.append(gather(v, run_dir, tw, ew))
-        (args.out / "paper-progress.json").write_text(json.dumps(
-            {"done": [r["variant"].key for r in results], "elapsed": time.time() - t0}))
-    figures: dict[str, str] = {}
-    roll = [r for r in results if r["variant"].task == "rolling"]
-    stand = [r for r in results if r["variant"].task == "stand"]
-    if roll:
-        figures["roll_box"] = str(box_figure(roll, args.img / "rolling-box.png", "rolling task"))
-        figures["roll_curves"] = str(curves_figure(roll, args.img / "rolling-curves.png", "rolling task"))
-        for key, name in (("paper-4stage-improved", "roll_fig1"), ("paper-4stage", "roll_fig1_spec"),
-                          ("one-stage-improved", "roll_fig1_one")):
-            r = _get(roll, key)
-            if r is not None and (p := figure1(r, args.img / f"{key}-goal.png")) is not None:
-                figures[name] = str(p)
-        r = _get(roll, "paper-4stage-improved")
-        if r is not None:
-            # the paper's Figure 1 proper: the last stage's training goals (x) and results (o), episode 0
-            from kickctl.plots import goals_figure
-            from kickctl.runs import Run
 
-            if (p := goals_figure(Run.open(r["run"]), 0, args.img / "paper-4stage-improved-training.png")):
-                figures["roll_fig1_train"] = str(p)
-    if stand:
-        figures["stand_box"] = str(box_figure(stand, args.img / "stand-box.png", "stand task"))
-        figures["stand_curves"] = str(curves_figure(stand, args.img / "stand-curves.png", "stand task"))
-        r = _get(stand, "stand-kick-noisy-improved")
-        if r is not None and (p := figure1(r, args.img / "stand-kick-noisy-improved-goal.png")) is not None:
-            figures["stand_fig1"] = str(p)
+    def log(msg: str) -> None:
+        print(f"[{time.time() - t0:6.0f}s] {msg}", file=sys.stderr, flush=True)
+
+    from kickctl.regimen import RegimenError
+    from kickctl.runs import RunError
+    from kickctl.training import BackendError
+
+    plans = sweep_plans(args)
+    sweeps, tuned, heldout = {}, [], []
+    for plan in plans:
+        log(f"sweep {plan.name}: {len(plan.rows)} cell(s) x {plan.episodes} episode(s), seed {plan.seed}")
+        try:
+            sweeps[plan.name] = s = run_plan(plan, args, log)
+        except (RegimenError, RunError, BackendError) as e:
+            print(f"error: sweep {plan.name}: {e}", file=sys.stderr)
+            return 2
+        log(f"sweep {plan.name}: {s['how']}")
+        (heldout if plan.heldout else tuned).extend(gather(v, plan, s["sweep"]) for v in plan.rows)
+    order = {v.key: i for i, v in enumerate(VARIANTS)}
+    tuned.sort(key=lambda r: order[r["variant"].key])
+    heldout.sort(key=lambda r: order[r["variant"].key])
+    figures = figures_of(tuned, heldout, args.img)
+    roll = any(r["variant"].task == "rolling" for r in tuned + heldout)
     sens = sensitivity(args.backend) if roll else []
     try:
-        prof = profile_lines(args.backend, 120 if args.quick else 400) if roll else []
+        prof = profile_lines(args.backend, 60 if args.quick else 400) if roll else []
     except Exception as e:  # a profile is never worth losing the report over
         prof = [f"(profile failed: {type(e).__name__}: {e})"]
     sens = sens + ([""] + ["### Where a trial's time goes", ""] + prof if prof else [])
-    write_report(results, args, figures, started, time.time() - t0, args.report, sens)
-    print(f"[{time.time() - t0:6.0f}s] wrote {args.report}", file=sys.stderr)
+    write_report(tuned, heldout, plans, sweeps, args, figures, started, args.report, sens)
+    log(f"wrote {args.report}")
     return 0
 
 

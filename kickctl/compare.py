@@ -18,7 +18,7 @@ import numpy as np
 from kickctl.runs import Run
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "learning_curve",
-           "stage_stats", "evaluation_stats"]
+           "stage_stats", "evaluation_stats", "pair_test"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -103,13 +103,7 @@ def compare(runs: Sequence[Run]) -> dict[str, Any]:
     stats = [run_stats(r) for r in runs]
     tests = []
     for (i, a), (j, b) in combinations(enumerate(stats), 2):
-        tests.append({
-            "a": a["name"], "b": b["name"],
-            "trials_total": rank_test([r["trials_total"] for r in a["per_episode"]],
-                                      [r["trials_total"] for r in b["per_episode"]]),
-            "mean_error": rank_test([r["mean_error"] for r in a["per_episode"]],
-                                    [r["mean_error"] for r in b["per_episode"]]),
-        })
+        tests.append({"a": a["name"], "b": b["name"], **pair_test(a["per_episode"], b["per_episode"])})
     return {"runs": stats, "tests": tests}
 
 
@@ -304,3 +298,12 @@ def evaluation_stats(run: Run, file: str = "evaluation.json") -> dict[str, Any]:
     return {"file": file, "episodes": len(evals),
             "metrics": {m: describe([e.get(m) for e in evals]) for m in EVALUATION_METRICS},
             "kicks": [k for e in evals for k in e.get("conditions", [])]}
+
+
+def pair_test(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """:func:`rank_test` of two runs' episodes on trials to learn and on mean evaluation error.
+
+    ``a`` and ``b`` are :func:`episode_metrics` rows (a run's ``per_episode``);
+    returns ``{"trials_total": test, "mean_error": test}``.
+    """
+    return {m: rank_test([r[m] for r in a], [r[m] for r in b]) for m in ("trials_total", "mean_error")}

@@ -1,12 +1,13 @@
 """benchmarks/paper.py --quick: a smoke run of the results report on the analytic backend.
 
-The report's table is checked against the run directories it names, recomputed
+The report's tables are checked against the sweep folders it names, recomputed
 here from the raw files (trials.jsonl line counts, evaluation.json per-kick
 errors), not from the statistics module the report uses.
 
 It runs the smallest configuration that exercises every table and claim checked
 here: two variants (``QUICK``), two episodes each (``--quick``; two are needed for
-the ``--jobs`` check and for a standard error).
+the ``--jobs`` check and for a standard error), on the tuning seed and, for
+paper-4stage (a held-out row), on the held-out seed.
 """
 
 from __future__ import annotations
@@ -15,17 +16,19 @@ import importlib.util
 import json
 import math
 import re
+import shlex
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: paper-4stage: the rolling task, a four-stage row (per-stage trial counts), the row the targets
-#: table is checked on, and the rolling figures (box plot, curves, Figure 1); stand-kick: the stand
-#: task, a one-stage row, the --jobs check, the stand figures and the paper's 5-point evaluation.
+#: paper-4stage: the rolling task, a four-stage row (per-stage trial counts), a held-out row (the
+#: targets table is judged on it), and the rolling figures (box plot, curves, Figure 1); stand-kick:
+#: the stand task, a one-stage row, the --jobs check, the stand figures and the paper's 5-point evaluation.
 QUICK = ("paper-4stage", "stand-kick")
 
 
@@ -37,94 +40,182 @@ def _load_paper():
     return mod
 
 
+def _argv(out: Path, tmp: Path, jobs: int = 1) -> list[str]:
+    return ["--quick", "--jobs", str(jobs), "--only", *QUICK, "--out", str(out), "--report", str(tmp / "results.md"),
+            "--img", str(tmp / "img")]
+
+
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
     paper = _load_paper()
     tmp = tmp_path_factory.mktemp("paper")
-    report = tmp / "results.md"
     out = tmp / "runs"
-    code = paper.main(["--quick", "--jobs", "1", "--only", *QUICK, "--out", str(out), "--report", str(report),
-                       "--img", str(tmp / "img")])
-    assert code == 0
-    return paper, out, report, tmp / "img"
+    assert paper.main(_argv(out, tmp)) == 0
+    return paper, out, tmp / "results.md", tmp / "img"
 
 
-def _rows(report: Path) -> dict[str, list[str]]:
-    rows = {}
+def _tables(report: Path) -> dict[str, dict[str, list[str]]]:
+    """The report's main tables: ``{"tuned" | "heldout": {key: cells}}``."""
+    tables: dict[str, dict[str, list[str]]] = {}
+    section = None
     for line in report.read_text().splitlines():
+        if line.startswith("### Root seed"):
+            section = "tuned"
+        elif line.startswith("### Held-out root seed"):
+            section = "heldout"
+        elif line.startswith("#"):
+            section = None
         m = re.match(r"\| `([\w-]+)` \| (as specified|improved|ablation|ladder) \|", line)
-        if m:
-            rows[m.group(1)] = [c.strip() for c in line.strip().strip("|").split("|")]
-    return rows
+        if m and section:
+            tables.setdefault(section, {})[m.group(1)] = [c.strip() for c in line.strip().strip("|").split("|")]
+    return tables
 
 
 def _mean(cell: str) -> float:
     return float(cell.split("±")[0])
 
 
-def test_every_variant_run_has_a_row_and_run_directory(quick):
-    paper, out, report, _ = quick
-    rows = _rows(report)
-    assert set(rows) == set(QUICK) <= {v.key for v in paper.VARIANTS}
-    for v in (v for v in paper.VARIANTS if v.key in QUICK):
-        info = json.loads((out / v.key / "run.json").read_text())
-        assert info["backend"] == "analytic" and info["episodes"] == 2
-        assert rows[v.key][2] == "2"                     # episodes column
+def _plans(paper, out: Path, tmp: Path):
+    return {p.name: p for p in paper.sweep_plans(paper.parse(_argv(out, tmp)))}
 
 
-def test_table_matches_the_raw_run_files(quick):
+def test_every_row_has_a_cell_of_a_sweep(quick):
     paper, out, report, _ = quick
-    rows = _rows(report)
-    for key, cells in rows.items():
-        trials, errors, worst, converged = [], [], [], 0
-        by_stage: dict[str, list[int]] = {}
-        for ep in sorted((out / key / "episodes").iterdir()):
-            records = [json.loads(line) for line in (ep / "trials.jsonl").read_text().splitlines() if line.strip()]
-            n_lines = len(records)
-            for name in dict.fromkeys(r["stage_name"] for r in records):
-                by_stage.setdefault(name, []).append(sum(r["stage_name"] == name for r in records))
-            summary = json.loads((ep / "summary.json").read_text())
-            assert summary["trials_total"] == n_lines     # every executed trial is logged once
-            trials.append(n_lines)
-            converged += bool(summary["converged"])
-            ev = json.loads((ep / "evaluation.json").read_text())
-            e = [c["error"] for c in ev["conditions"]]
-            errors.append(np.mean(e))
-            worst.append(np.max(e))
-        assert cells[3] == f"{converged}/2"
-        assert _mean(cells[4]) == pytest.approx(np.mean(trials), abs=0.051)   # one decimal
-        assert _mean(cells[8]) == pytest.approx(np.mean(errors), rel=6e-3)   # 3 significant digits
-        assert _mean(cells[9]) == pytest.approx(np.mean(worst), rel=6e-3)
-        # per-stage trials: the mean over the episodes that reached the stage, from the raw log
-        per_stage = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w+) (\d+) \(", cells[6])}
-        assert set(per_stage) == set(by_stage)
-        for name, counts in by_stage.items():
-            assert per_stage[name] == pytest.approx(np.mean(counts), abs=0.5)
+    from kickctl.compare import sweep_table
+
+    tables = _tables(report)
+    assert set(tables["tuned"]) == set(QUICK) and set(tables["heldout"]) == {"paper-4stage"}
+    plans = _plans(paper, out, report.parent)
+    assert set(plans) == {"rolling", "stand", "heldout-rolling"}
+    for plan in plans.values():
+        table = sweep_table(out / plan.name)            # what kickctl compare-runs OUT/NAME reads
+        assert table["status"] == "completed" and [c["name"] for c in table["cells"]] == [v.key for v in plan.rows]
+        for v in plan.rows:
+            info = json.loads((out / plan.name / v.key / "run.json").read_text())
+            assert info["backend"] == "analytic" and info["episodes"] == 2 and info["seed_entropy"] == plan.seed
+            rows = tables["heldout" if plan.heldout else "tuned"]
+            assert rows[v.key][2] == "2"                  # episodes column
+
+
+def test_tables_match_the_raw_run_files(quick):
+    paper, out, report, _ = quick
+    tables = _tables(report)
+    for plan in _plans(paper, out, report.parent).values():
+        for v in plan.rows:
+            cells = tables["heldout" if plan.heldout else "tuned"][v.key]
+            trials, errors, worst, converged = [], [], [], 0
+            by_stage: dict[str, list[int]] = {}
+            for ep in sorted((out / plan.name / v.key / "episodes").iterdir()):
+                records = [json.loads(line) for line in (ep / "trials.jsonl").read_text().splitlines() if line.strip()]
+                for name in dict.fromkeys(r["stage_name"] for r in records):
+                    by_stage.setdefault(name, []).append(sum(r["stage_name"] == name for r in records))
+                summary = json.loads((ep / "summary.json").read_text())
+                assert summary["trials_total"] == len(records)    # every executed trial is logged once
+                trials.append(len(records))
+                converged += bool(summary["converged"])
+                e = [c["error"] for c in json.loads((ep / "evaluation.json").read_text())["conditions"]]
+                errors.append(np.mean(e))
+                worst.append(np.max(e))
+            assert cells[3] == f"{converged}/2"
+            assert _mean(cells[4]) == pytest.approx(np.mean(trials), abs=0.051)   # one decimal
+            assert _mean(cells[8]) == pytest.approx(np.mean(errors), rel=6e-3)   # 3 significant digits
+            assert _mean(cells[9]) == pytest.approx(np.mean(worst), rel=6e-3)
+            # per-stage trials: the mean over the episodes that reached the stage, from the raw log
+            per_stage = {m.group(1): float(m.group(2)) for m in re.finditer(r"(\w+) (\d+) \(", cells[6])}
+            assert set(per_stage) == set(by_stage)
+            for name, counts in by_stage.items():
+                assert per_stage[name] == pytest.approx(np.mean(counts), abs=0.5)
+
+
+def test_stand_five_points_match_their_files(quick):
+    _, out, report, _ = quick
+    line = next(x for x in report.read_text().splitlines() if x.startswith("| `stand-kick` | 0 |"))
+    cells = [c.strip() for c in line.strip().strip("|").split("|")]
+    files = sorted((out / "stand" / "stand-kick" / "episodes").glob("*/evaluation-paper.json"))
+    evs = [json.loads(f.read_text()) for f in files]
+    assert len(evs) == 2 and all(len(e["conditions"]) == 5 and e["mode"] == "points" for e in evs)
+    assert cells[2] == "2"
+    assert _mean(cells[3]) == pytest.approx(np.mean([np.mean([k["error"] for k in e["conditions"]]) for e in evs]),
+                                            rel=0.05)   # 2 significant digits
+    assert _mean(cells[4]) == pytest.approx(np.mean([max(k["error"] for k in e["conditions"]) for e in evs]),
+                                            rel=0.05)
+
+
+def _logs(run: Path) -> list[bytes]:
+    return [p.read_bytes() for p in sorted(run.glob("episodes/*/trials.jsonl"))]
 
 
 def test_results_do_not_depend_on_jobs(quick, tmp_path):
+    """The report's stand cell, trained by a pool of two workers (no evaluation: one pool), logs the same trials."""
+    from kickctl import sweep as sw
+    from kickctl.executors import make_executor
+
     paper, out, _, _ = quick
-    v = next(v for v in paper.VARIANTS if v.key == "stand-kick")
-    run_dir, _ = paper.train_variant(v, 2, 2, tmp_path, "analytic", ("budget=150", "stages.0.goal_budget=20"))
-    for ep in ("000", "001"):
-        a = (out / v.key / "episodes" / ep / "trials.jsonl").read_text().splitlines()
-        b = (run_dir / "episodes" / ep / "trials.jsonl").read_text().splitlines()
-        strip = lambda lines: [{k: r[k] for k in ("x0", "h", "xf", "error")} for r in map(json.loads, lines)]  # noqa: E731
-        assert strip(a) == strip(b)
+    args = paper.parse(_argv(tmp_path, tmp_path, jobs=2))
+    plan = next(p for p in paper.sweep_plans(args) if p.name == "stand")
+    cells, sets = paper.plan_cells(plan, args), paper.sweep_sets(args)
+    resolved = sw.resolve_cells(cells, sets, plan.seed, args.backend)
+    built = sw.backends_for(resolved)
+    try:
+        sweep, runs = sw.create_sweep(tmp_path, "jobs-2", cells, resolved, sets=sets, seed=plan.seed,
+                                      episodes=plan.episodes, backend=args.backend, grid=[], executor="local", jobs=2,
+                                      backends=built)
+    finally:
+        for b in built.values():
+            b.close()
+    with make_executor("local", jobs=2) as ex:
+        assert sw.run_sweep(sweep, runs, executor=ex, evaluate=False).status == "completed"
+    assert _logs(tmp_path / "jobs-2" / "stand-kick") == _logs(out / "stand" / "stand-kick")
+
+
+def test_a_finished_sweep_is_reused_a_stopped_one_resumed_another_refused(quick):
+    paper, out, report, _ = quick
+    args = paper.parse(_argv(out, report.parent))
+    plan = next(p for p in paper.sweep_plans(args) if p.name == "stand")
+    before = _logs(out / "stand" / "stand-kick")
+    assert paper.run_plan(plan, args)["how"] == "reused"
+    sweep = json.loads((out / "stand" / "sweep.json").read_text())
+    (out / "stand" / "sweep.json").write_text(json.dumps({**sweep, "status": "interrupted"}))
+    assert paper.run_plan(plan, args)["how"] == "resumed"
+    assert json.loads((out / "stand" / "sweep.json").read_text())["status"] == "completed"
+    assert _logs(out / "stand" / "stand-kick") == before
+    points = out / "stand" / "stand-kick" / "episodes" / "001" / "evaluation-paper.json"
+    kicks = json.loads(points.read_text())["conditions"]
+    points.unlink()
+    assert paper.run_plan(plan, args)["how"] == "evaluated"     # trained, not yet fully evaluated
+    assert json.loads(points.read_text())["conditions"] == kicks
+    other = paper.parse(_argv(out, report.parent) + ["--episodes-stand", "1"])
+    with pytest.raises(SystemExit, match="is another sweep .*episodes 2 is not this report's 1"):
+        paper.run_plan(next(p for p in paper.sweep_plans(other) if p.name == "stand"), other)
+
+
+def test_the_printed_command_reruns_a_row(quick, tmp_path):
+    _, out, report, _ = quick
+    from kickctl.cli import app
+
+    line = next(x for x in report.read_text().splitlines() if x.startswith("kickctl sweep regimens/stand-kick.yaml"))
+    argv = shlex.split(line)[1:]
+    argv[argv.index("--out") + 1] = str(tmp_path)
+    res = CliRunner().invoke(app, argv, catch_exceptions=False)
+    assert res.exit_code == 0, res.output
+    name = argv[argv.index("--name") + 1]
+    cell = json.loads((tmp_path / name / "sweep.json").read_text())["cells"][0]["run"]
+    assert _logs(tmp_path / name / cell) == _logs(out / "stand" / "stand-kick")
 
 
 def test_figures_are_small_pngs_the_report_links(quick):
     _, _, report, img = quick
     text = report.read_text()
     pngs = sorted(img.glob("*.png"))
-    assert len(pngs) >= 5  # box plot and learning curves of each task, Figure 1 of paper-4stage
+    assert len(pngs) >= 6  # box plots and learning curves of each task, held-out boxes, Figure 1 of paper-4stage
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.stat().st_size < 300_000
         assert f"img/{p.name}" in text
     assert "Where our simulator differs" in text and "Why: measured evidence" in text
-    # the targets table states met / not met from the measured means, never blank
-    for line in text.splitlines():
-        if line.startswith("| `paper-4stage` trials"):
-            assert line.rstrip().endswith(("met |", "**not met** |"))
-            assert not math.isnan(float(line.split("|")[3].strip()))
+    # the targets table states met / not met from the measured (held-out) means, never blank
+    target = next(x for x in text.splitlines() if x.startswith("| `paper-4stage` trials"))
+    assert target.rstrip().endswith(("met |", "**not met** |"))
+    held = _tables(report)["heldout"]["paper-4stage"]
+    assert float(target.split("|")[3].strip()) == pytest.approx(_mean(held[4]), rel=6e-3)
+    assert not math.isnan(float(target.split("|")[3].strip()))
