@@ -148,14 +148,16 @@ class SweepPlan:
 
 
 def sweep_plans(args) -> list[SweepPlan]:
-    """The report's sweeps (those with a row left after ``--only``), seed 0 first, then the held-out seed."""
+    """The report's sweeps (those with a row left after ``--only``), in the order they run: each task's
+    seed-0 sweep and then its held-out one (what the targets are judged on), the ablations last."""
     counts = {"rolling": args.episodes_rolling, "ablation": args.episodes_ablation, "stand": args.episodes_stand}
     chosen = [v for v in VARIANTS if not args.only or v.key in args.only]
-    plans = [SweepPlan(count, TUNING_SEED, counts[count], tuple(v for v in chosen if v.count == count), False)
-             for count in ("rolling", "ablation", "stand")]
-    plans += [SweepPlan(f"heldout-{count}", args.heldout_seed, counts[count],
-                        tuple(v for v in chosen if v.count == count and v.key in HELDOUT), True)
-              for count in ("rolling", "stand")]
+    plans = []
+    for count in ("rolling", "stand", "ablation"):
+        plans.append(SweepPlan(count, TUNING_SEED, counts[count], tuple(v for v in chosen if v.count == count), False))
+        if count != "ablation":
+            plans.append(SweepPlan(f"heldout-{count}", args.heldout_seed, counts[count],
+                                   tuple(v for v in chosen if v.count == count and v.key in HELDOUT), True))
     return [p for p in plans if p.rows]
 
 
@@ -872,6 +874,13 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
              f"`kickctl compare-runs {args.out}/NAME`). Every number below comes from those runs; nothing is "
              "typed in by hand.")
     L.append("")
+    if args.only:
+        left = [v.key for v in VARIANTS if v.key not in args.only]
+        L.append(f"**Only some rows.** `--only` ran {', '.join(f'`{k}`' for k in args.only)}; the other rows "
+                 f"({', '.join(f'`{k}`' for k in left) or 'none'}) are not in this report, nor are the comparisons "
+                 "and claims that need them. The full report is the same command without `--only` (it reuses "
+                 "the finished sweeps).")
+        L.append("")
     L.append(f"**Seeds.** The improved regimens (`paper-4stage-improved`, `one-stage-improved`, "
              f"`stand-kick-noisy-improved`) were tuned by short experiments on root seed {TUNING_SEED}, the "
              f"regimens' own seed, which the seed-{TUNING_SEED} sweeps run again: their rows, the ablations and "
@@ -1066,19 +1075,18 @@ IMPROVEMENTS = [
     "z = 0.8 m: the top of the goal was out of reach), **a walk step of 0.05** (`ladder-stand-walk`) "
     "and **prowess 8** instead of 5.",
     "",
-    "What was tried and not kept (short experiments, not in this run): prowess 3 for the angle stage "
-    "(its goals then fail at 0.21-0.3 m/s, just over the 0.2 m/s tolerance, because with x0 = [angle] "
-    "the speed it cannot see moves the velocity too; trials doubled); the angle stage seeing (speed, "
-    "angle) with all five h (more failed goals); prowess 7-10 for the height and width stages (trials "
-    "up 50-300%, error down under 0.05 m); goal budget 30 (no gain); wider x0 practice spread in "
-    "stages 3-4 (no gain); for the stand task, restricting h to [yaw, speed] fails outright (see "
-    "*Limitations*) and perturbation demonstrations in loft (random loft-speed combinations) "
-    "mislead the fit. After the first full run (lead, 6-24 episodes each): a neighbour floor of 14 "
-    "instead of 10 (four stages: trials doubled, error up); the height stage also correcting yaw "
-    "(1/16 converged); a looser height tolerance of 0.25 m (no gain); clipping each stage's output "
-    "to the range of the corrections in its memory (the worst case down by a quarter, the mean error "
-    "up); prowess 3 for the speed and 5 for the angle stage (1450 trials: its goals fail just over "
-    "0.2 m/s).",
+    "What was tried and not kept (short experiments on seed 0, not in this run, so only their "
+    "direction is told here): prowess 3 for the angle stage (its goals then fail just over the 0.2 m/s "
+    "tolerance, because with x0 = [angle] the speed it cannot see moves the velocity too; more trials); "
+    "the angle stage seeing (speed, angle) with all five h (more failed goals); more prowess for the "
+    "height and width stages (many more trials for a small gain in error); a larger goal budget (no "
+    "gain); wider x0 practice spread in stages 3-4 (no gain); for the stand task, restricting h to "
+    "[yaw, speed] fails outright (see *Limitations*) and perturbation demonstrations in loft (random "
+    "loft-speed combinations) mislead the fit. After the first full run of this report (by the lead): a "
+    "higher neighbour floor (four stages: more trials, larger error); the height stage also correcting "
+    "yaw (few episodes converged); a looser height tolerance (no gain); clipping each stage's output "
+    "to the range of the corrections in its memory (a smaller worst case, a larger mean error); less "
+    "prowess for the speed and more for the angle stage (more trials: its goals fail just over 0.2 m/s).",
 ]
 
 LIMITATIONS = [
