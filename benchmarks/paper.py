@@ -156,7 +156,8 @@ def sweep_plans(args) -> list[SweepPlan]:
     for count in ("rolling", "stand", "ablation"):
         plans.append(SweepPlan(count, TUNING_SEED, counts[count], tuple(v for v in chosen if v.count == count), False))
         if count != "ablation":
-            plans.append(SweepPlan(f"heldout-{count}", args.heldout_seed, counts[count],
+            plans.append(SweepPlan(f"heldout-{count}", args.heldout_seed,
+                                   args.episodes_heldout if count == "rolling" else counts[count],
                                    tuple(v for v in chosen if v.count == count and v.key in HELDOUT), True))
     return [p for p in plans if p.rows]
 
@@ -894,7 +895,8 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
              f"{args.episodes_rolling}` episodes, the rolling ablations and ladder rows `--episodes-ablation "
              f"{args.episodes_ablation}` (an episode that does not converge spends its whole 2000-trial "
              "budget; the converged column says how many did), the stand regimens `--episodes-stand "
-             f"{args.episodes_stand}`; the held-out rows the same as their seed-{TUNING_SEED} rows. The paper's "
+             f"{args.episodes_stand}`; the held-out rolling rows `--episodes-heldout {args.episodes_heldout}` (fewer "
+             "than on the tuning seed, to fit the report on 2 cores; its stand rows as on the tuning seed). The paper's "
              "rows are 100 episodes (rolling) and 7 runs (stand).")
     L.append("")
     L.append("## The table")
@@ -1128,6 +1130,8 @@ def parse(argv: list[str]) -> argparse.Namespace:
                     help="episodes of paper-4stage as specified and of the improved rolling regimens")
     ap.add_argument("--episodes-ablation", type=int, default=20,
                     help="episodes of the rolling ablations and ladder rows")
+    ap.add_argument("--episodes-heldout", type=int, default=20,
+                    help="episodes of each rolling regimen on the held-out seed")
     ap.add_argument("--episodes-stand", type=int, default=20, help="episodes of each stand regimen")
     ap.add_argument("--heldout-seed", type=int, default=HELDOUT_SEED,
                     help="root seed of the held-out sweeps (nothing may have been tuned on it)")
@@ -1149,6 +1153,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
         args.episodes_rolling = min(args.episodes_rolling, 2)
         args.episodes_ablation = min(args.episodes_ablation, 2)
         args.episodes_stand = min(args.episodes_stand, 2)
+        args.episodes_heldout = min(args.episodes_heldout, 2)
     if args.out is None:
         stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         args.out = ROOT / "runs" / f"paper-{stamp}"
