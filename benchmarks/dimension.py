@@ -70,6 +70,12 @@ ROWS = (
 #: from scratch) and the row whose runs it starts from
 RELEARN = ("rolling-11m-init", R + "one-stage-relearn.yaml", (("goal.distance", "11"),), "rolling-11m", "4d-one")
 
+#: the cells whose learning curves (anytime evaluation) the report draws, and where: the 6-D pair the
+#: target is about (each point one evaluation of the model after t trials; a t past an episode's last
+#: trial is its final model, evaluated once)
+CURVE_CELLS = ("6d-one", "6d-staged")
+CURVE_AT = (25, 50, 100, 200, 400, 800, 1200, 1600, 2000)
+
 TARGETS = {"5d_trials_ratio": 2.0, "5d_error": 0.20, "relearn_ratio": 0.5, "stand_moved": 0.06,
            "rolling_moved": 0.30}
 
@@ -138,6 +144,25 @@ def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
             "resumed": resumed}
     (sweep.path / STUDY_JSON).write_text(json.dumps(info, indent=2) + "\n")
     return info
+
+
+def run_curves(sweep_dir: Path, jobs: int, log) -> None:
+    """Write the learning curves (``curve.json`` at CURVE_AT) of CURVE_CELLS' episodes that lack them."""
+    from kickctl.executors import make_executor
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+    from kickctl.training import evaluate_jobs, evaluation_jobs
+
+    todo = []
+    for key in CURVE_CELLS:
+        run = Run.open(sweep_dir / key)
+        missing = [i for i in range(run.episodes()) if run.curve(i) is None
+                   or [p["trials"] for p in run.curve(i)["points"]] != list(CURVE_AT)]
+        if missing:
+            todo += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=missing, at=CURVE_AT)
+    if todo:
+        with make_executor("local", jobs=jobs) as ex:
+            evaluate_jobs(ex, todo, log=log)
 
 
 # ---------------------------------------------------------------------------
@@ -223,6 +248,51 @@ def stage_rows(stats: dict) -> list[str]:
             lines.append(f"| `{key}` | {st} | {_ms(d)} | {d['median']:.4g} | "
                          f"{(d['mean'] or 0) / total:.0%} |" if d["n"] else f"| `{key}` | {st} | - | - | - |")
     return lines
+
+
+def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> list[str]:
+    """The 6-D pair's learning curves: a figure, the error at given trials, and the trials each needs
+    to reach one stage's final mean error (the target's "same mean error")."""
+    import numpy as np
+
+    from kickctl.compare import censored_rank_test, describe, trials_to_level
+    from kickctl.plots import curves_figure
+    from kickctl.runs import Run
+
+    runs = {k: Run.open(sweep_dir / k) for k in CURVE_CELLS}
+    curves = {k: [c["points"] for i in range(r.episodes()) if (c := r.curve(i))] for k, r in runs.items()}
+    level = m["6d-one"]["mean_error"]["mean"]
+    curves_figure(list(runs.values()), figure_dir / "curves-6d.png", labels=list(CURVE_CELLS),
+                  levels=(level,), title="6-D rolling task: evaluation mean error after t trials")
+    L = ["### The 6-D pair along the way: learning curves", "",
+         "Every episode's model after its first t trials (demonstrations count), rebuilt from its log and evaluated "
+         "under the regimen's evaluation conditions (`kickctl evaluate RUN --at "
+         + ",".join(str(t) for t in CURVE_AT) + "`: `curve.json`); a t past an episode's last trial is its final "
+         "model.", "",
+         "![6-D learning curves](img/dimension/curves-6d.png)", "",
+         "*Median and interquartile band over episodes of the evaluation mean error after t trials; dashed: one "
+         f"stage's final mean error, {level:.3g} m.*", "",
+         "| cell | " + " | ".join(f"t = {t}" for t in CURVE_AT) + " |", "|---|" + "---|" * len(CURVE_AT)]
+    for k in CURVE_CELLS:
+        cells = []
+        for t in CURVE_AT:
+            vals = [p["mean_error"] for pts in curves[k] for p in pts if p["trials"] == t and p["mean_error"] is not None]
+            d = describe(vals)
+            cells.append("-" if not d["n"] else f"{d['median']:.3g}")
+        L.append(f"| `{k}` | " + " | ".join(cells) + " |")
+    L += ["", "*Median over episodes of the evaluation mean error (m) after t trials.*", ""]
+    above = max(CURVE_AT) + 1
+    reach = {k: [trials_to_level(pts, level) for pts in curves[k]] for k in CURVE_CELLS}
+    L += [f"Trials to reach a mean evaluation error of {level:.3g} m (one stage's final mean): the first checkpoint "
+          "at or below it, per episode.", "", "| cell | reached | median trials of those that did |", "|---|---|---|"]
+    for k in CURVE_CELLS:
+        got = [t for t in reach[k] if t is not None]
+        L.append(f"| `{k}` | {len(got)}/{len(reach[k])} | {np.median(got):.4g} |" if got else
+                 f"| `{k}` | 0/{len(reach[k])} | - |")
+    test = censored_rank_test(reach["6d-staged"], reach["6d-one"], above)
+    L += ["", f"Staged against one stage (an episode that never reached it ranked above every one that did): "
+          f"p = {_p(test)} (Mann-Whitney U, two-sided).", ""]
+    return L
 
 
 def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes: int, seed: int, jobs: int,
@@ -340,9 +410,7 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
           "of stages instead of exponentially in the dimension. Where it matters is the highest dimension: "
           f"the claim {verdict} From 4-D to 6-D one stage's trials grew {one_growth:.2f}-fold, the stages' "
           f"{st_growth:.2f}-fold (two stages more: linear growth would be 6/4 = 1.5-fold).", "",
-          "Error-vs-trials curves (the error each model would have had after t trials) need anytime evaluation "
-          "(`kickctl evaluate --at`), which had not landed on main when this report was written; they are left for "
-          "later, so 'the same mean error' is compared here at the end of learning.", ""]
+          ] + curve_lines(info["sweep"], m, figure_dir)
 
     # -- re-learning ------------------------------------------------------------------------------
     name, regimen, grid, like, source = RELEARN
@@ -446,7 +514,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "dimension.md")
     ap.add_argument("--from", dest="done", type=Path, default=None,
-                    help="write the report from a study already run (OUT/dimension), running nothing")
+                    help="write the report from a study already run (OUT/dimension), running nothing but the "
+                         "learning curves it lacks")
     args = ap.parse_args(argv)
     out = args.out or ROOT / "runs" / f"dimension-{_dt.datetime.now(_dt.timezone.utc):%Y%m%d-%H%M%S}"
     figures = args.report.parent / "img" / "dimension"
@@ -460,6 +529,7 @@ def main(argv=None) -> int:
     else:
         info = run_study(out, args.episodes, args.seed, args.jobs, log)
     info["sweep"] = Path(info["sweep"])
+    run_curves(info["sweep"], args.jobs, log)
     stats = gather(info["sweep"])
     cmd = "python benchmarks/dimension.py" + "".join(
         f" --{k} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("jobs", args.jobs))

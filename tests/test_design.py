@@ -146,3 +146,34 @@ def test_an_informative_episode_asks_the_rule_once_per_fresh_goal_with_every_can
         assert len(errors) == INFORMATIVE_CANDIDATES and all(e >= 0 for e in errors)
         assert inside[pick] or not any(inside)
         assert errors[pick] == max(e for e, i in zip(errors, inside) if i == inside[pick])
+
+
+@pytest.mark.parametrize("seed", [2, 11, 23])
+def test_informative_goals_with_a_gp_learner_rank_candidates_by_its_posterior_uncertainty(monkeypatch, seed):
+    # the peers' GP inverse model says how wrong it expects to be (its posterior std over the prior's,
+    # root-sum-square over the h components): the rule ranks the candidates by that number
+    pytest.importorskip("sklearn")
+    import kickctl.learning.episode as episode
+    from kickctl.backends.analytic import AnalyticBackend
+    from kickctl.regimen import load_regimen
+    from kickctl.tasks import STAND
+
+    seen = []
+    real = episode.most_informative
+    monkeypatch.setattr(episode, "most_informative", lambda e, i: seen.append(list(e)) or real(e, i))
+    reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "stages.0.goal_sampling=informative",
+                                                    "learner={kind: gp-inverse, n_restarts_optimizer: 0}",
+                                                    "budget=60"])
+    recs = []
+    res = episode.train_episode(reg, AnalyticBackend(STAND), np.random.SeedSequence(seed), on_trial=recs.append)
+    assert len(seen) > 3 and all(len(e) == INFORMATIVE_CANDIDATES for e in seen)
+    n_h = len(res.model.stack.h_idx[0])
+    assert all(0 <= x <= math.sqrt(n_h) + 1e-9 for e in seen for x in e)  # knowing nothing: sqrt(n_h)
+    assert len({round(x, 12) for x in seen[-1]}) > 1  # it tells candidates apart
+    # the same numbers come out of the finished model's learner at fresh points: far from every trial
+    # it is less certain than at a trained goal
+    stack = res.model.stack
+    trained = next(r for r in reversed(recs) if r["kind"] == "goal" and r["feasible"])
+    at_trial = stack.stage_output(0, (), np.array(trained["xf"]))[1]["predicted_error"]
+    far = stack.stage_output(0, (), res.model.full_target({"y": 3.0, "z": 2.5}))[1]["predicted_error"]
+    assert far > at_trial

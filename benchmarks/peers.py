@@ -1,0 +1,602 @@
+"""Peers on the same scene: our best regimen per task against a GP inverse model, a GP forward model
+and contextual REPS, by evaluation error against trials. One command, one report (docs/peers.md).
+
+Usage::
+
+    python benchmarks/peers.py --jobs 2 --out runs/peers          # the report (PyBullet), about an hour
+    python benchmarks/peers.py --tune --jobs 2 --out runs/peers    # the peers' tuning runs (docs/peers-tuning.md)
+    python benchmarks/peers.py --quick --out /tmp/peers            # smoke run: analytic backend, tiny sizes
+
+Every method runs in the same loops, on the same backend, from the same regimen
+with only the learner (``learner: {kind: ...}``) or the strategy (each stage
+``strategy: creps``, its demonstrations, conditions and tolerance kept) changed,
+with the same root seed and the same evaluation (each regimen's ``evaluation``
+block, memory frozen). Everything runs through :mod:`kickctl.sweep`: one sweep
+of the 20-episode cells of every task, one of the C-REPS cells (10 episodes of
+up to 5,000 trials), each cell a run directory; then every episode's model is
+rebuilt after its first t trials and evaluated (``curve.json``, the anytime
+evaluation of ``kickctl evaluate --at``). Statistics come from
+:mod:`kickctl.compare`, figures from :mod:`kickctl.plots`.
+
+Each episode of a non-C-REPS cell is capped at the largest checkpoint (400
+trials): a budget only stops an episode, so its first 400 trials, and the
+curve up to 400, are those of the uncapped regimen. A sweep folder that exists
+is resumed (a finished one reused), so an interrupted report continues.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: Trial counts of the learning curves (demonstrations included), and those C-REPS adds.
+CHECKPOINTS = (10, 15, 20, 25, 35, 50, 75, 100, 150, 200, 300, 400)
+CREPS_CHECKPOINTS = CHECKPOINTS + (600, 1000, 1500, 2000, 3000, 4000, 5000)
+#: The checkpoints of the tables.
+TABLE_AT = (25, 50, 100, 200, 400)
+#: Episodes of a 20-episode cell and of a C-REPS cell; a C-REPS episode's budget.
+EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
+#: The report's root seed (used to choose no setting) and the tuning runs' root seed.
+REPORT_SEED, TUNING_SEED = 2027, 1000
+
+
+@dataclass(frozen=True)
+class TaskDef:
+    """One task of the report: our best regimen for it and the error levels to reach."""
+
+    key: str
+    label: str
+    regimen: str
+    levels: tuple[float, float]  # m
+    #: overrides for the analytic backend (--quick), which has no tracker noise and other h names
+    analytic_sets: tuple[tuple[str, str], ...] = ()
+
+
+TASKS = (
+    TaskDef("stand", "stand task, tracker noise", "regimens/stand-kick-noisy-improved.yaml", (0.05, 0.03),
+            (("backend_options", "{}"), ("demonstrations", "{source: backend}"))),
+    TaskDef("rolling-1", "rolling task, one stage", "regimens/one-stage-improved.yaml", (0.30, 0.15)),
+    TaskDef("rolling-4", "rolling task, four stages", "regimens/paper-4stage-improved.yaml", (0.30, 0.15),
+            (("stages.1.h", "[yaw, loft, swing_speed]"), ("stages.2.h", "[loft, swing_speed]"))),
+)
+#: Trials kept for the demonstrations when a C-REPS episode's batches are shared out.
+DEMO_ALLOWANCE = 100
+
+#: The peers' options, chosen by ``--tune`` on root seed TUNING_SEED (docs/peers-tuning.md).
+GP_INVERSE = {"kind": "gp-inverse"}
+GP_FORWARD = {"kind": "gp-forward", "starts": 4}
+CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
+
+
+@dataclass(frozen=True)
+class Method:
+    """One method: how a task's regimen is changed for it (``kickctl.sweep`` grid items)."""
+
+    key: str
+    label: str
+    learner: dict | None = None     # the regimen's learner replaced by this one
+    creps: dict | None = None       # every stage's strategy made creps with these options
+    note: str = ""
+
+
+METHODS = (
+    Method("lwr", "LWR (our best regimen)", note="the regimen as it is"),
+    Method("gp-inverse", "GP inverse", learner=GP_INVERSE),
+    Method("gp-forward", "GP forward", learner=GP_FORWARD),
+    Method("creps", "C-REPS", creps=CREPS),
+)
+
+
+def _flow(value) -> str:
+    """A value as one line of flow YAML (a --set / --grid value)."""
+    import yaml
+
+    return yaml.safe_dump(value, default_flow_style=True, width=1_000_000).strip().removesuffix("...").strip()
+
+
+def creps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = False) -> list[dict]:
+    """The task regimen's stages with ``strategy: creps``: each keeps its name, projections, h
+    components, conditions, tolerance and demonstrations (the goal loops' fields go: they do not
+    apply), and the stages share the budget's batches equally, DEMO_ALLOWANCE trials kept for the
+    demonstrations."""
+    from kickctl.regimen import load_regimen
+
+    reg = load_regimen(ROOT / task.regimen, [f"{k}={v}" for k, v in task.analytic_sets] if analytic else [])
+    batches = (budget - DEMO_ALLOWANCE) // (options["batch"] * len(reg.stages))
+    out = []
+    for st in reg.stages:
+        d = st.model_dump(mode="json", include={"name", "x0", "xf", "h", "conditions", "tolerance", "demonstrations"})
+        d = {k: v for k, v in d.items() if v not in (None, [], ())}
+        out.append({**d, "strategy": "creps", "creps": {**options, "batches": batches}})
+    return out
+
+
+def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> tuple[tuple[str, str], ...]:
+    """The grid items that make ``task``'s regimen into method ``m``'s, with the episode budget
+    (and, for the analytic backend, the task's ``analytic_sets``)."""
+    grid = list(task.analytic_sets) if analytic else []
+    if m.learner is not None:
+        grid.append(("learner", _flow(m.learner)))
+    if m.creps is not None:
+        grid.append(("stages", _flow(creps_stages(task, m.creps, budget, analytic))))
+    grid.append(("budget", str(budget)))
+    return tuple(grid)
+
+
+# ---------------------------------------------------------------------------
+# running: sweeps, then the learning curves
+# ---------------------------------------------------------------------------
+
+def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: str, at, backend: str | None,
+              log) -> Path:
+    """Train ``cells`` as one sweep (or finish it), evaluate every episode, and write every curve.json."""
+    from kickctl import sweep as sw
+    from kickctl.executors import InProcess, make_executor
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+    from kickctl.training import evaluate_jobs, evaluation_jobs
+
+    path = out / name
+    ex = make_executor("local", jobs=jobs)
+    built = {}
+    if (path / sw.SWEEP_JSON).exists():
+        sweep = sw.open_sweep(path)
+        runs = [] if sweep.status() == "completed" else sw.resume_sweep(sweep)
+    else:
+        resolved = sw.resolve_cells(cells, [], seed, backend)
+        built = sw.backends_for(resolved)
+        sw.check_cells(cells, resolved, built)
+        sweep, runs = sw.create_sweep(out, name, cells, resolved, sets=[], seed=seed, episodes=episodes,
+                                      backend=backend, grid=[], executor="local", jobs=jobs, backends=built)
+    if isinstance(ex, InProcess):
+        ex = InProcess(built)
+    try:
+        with ex:
+            if runs or sweep.status() != "completed":
+                sw.run_sweep(sweep, runs, executor=ex, log=log)
+            jobs_ = []
+            for c in sweep.record["cells"]:
+                run = sweep.cell_run(c)
+                todo = [i for i in range(run.episodes()) if run.curve(i) is None
+                        or [p["trials"] for p in run.curve(i)["points"]] != list(at(c["name"]))]
+                if todo:
+                    jobs_ += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=todo, at=at(c["name"]))
+            evaluate_jobs(ex, jobs_, log=log)
+    finally:
+        for b in built.values():
+            b.close()
+    for c in sweep.record["cells"]:
+        Run.open(sweep.path / c["run"]).write_summary()
+    return sweep.path
+
+
+def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False):
+    """The report's cells: (those of 20 episodes, the C-REPS ones)."""
+    from kickctl.sweep import Cell
+
+    main, creps = [], []
+    for task in tasks:
+        for m in methods:
+            grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
+            (creps if m.creps is not None else main).append(Cell(f"{task.key}-{m.key}", str(ROOT / task.regimen), grid))
+    return main, creps
+
+
+# ---------------------------------------------------------------------------
+# gathering
+# ---------------------------------------------------------------------------
+
+def gather(sweep_path: Path) -> dict[str, dict]:
+    """Per cell: its run, per-episode curves and summaries."""
+    from kickctl.runs import Run
+    from kickctl.sweep import open_sweep
+
+    sweep = open_sweep(sweep_path)
+    out = {}
+    for c in sweep.record["cells"]:
+        run = Run.open(sweep.path / c["run"])
+        curves = [run.curve(i) for i in range(run.episodes())]
+        summaries = [run.episode_summary(i) or {} for i in range(run.episodes())]
+        out[c["name"]] = {"run": run, "curves": curves, "summaries": summaries, "wall": sweep.record}
+    return out
+
+
+def at_checkpoint(cell: dict, t: int, metric: str = "mean_error") -> list[float]:
+    """Every episode's ``metric`` at checkpoint ``t``."""
+    vals = []
+    for curve in cell["curves"]:
+        p = next((p for p in (curve or {}).get("points", []) if p["trials"] == t), None)
+        if p is not None and p.get(metric) is not None:
+            vals.append(p[metric])
+    return vals
+
+
+def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
+    from kickctl.compare import trials_to_level
+
+    return {lv: [trials_to_level((c or {}).get("points", []), lv) for c in cell["curves"]] for lv in levels}
+
+
+# ---------------------------------------------------------------------------
+# compute per trial as the memory grows
+# ---------------------------------------------------------------------------
+
+def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
+                      sizes=(25, 50, 100, 200, 400)) -> dict[str, dict[int, float]]:
+    """Milliseconds a trial costs each learner at memory sizes ``sizes``, on one data stream.
+
+    The records of one logged episode (first stage only) are fed one at a time to
+    a model of each method (:meth:`TrainedModel.extend
+    <kickctl.learning.episode.TrainedModel.extend>`: the memory store, and the
+    learner's observation, which updates a C-REPS policy when a batch fills),
+    followed by the next trial's prediction (which refits a GP whose memory grew;
+    a C-REPS policy draw instead). Each figure is the mean process time over the
+    trials whose memory size is within 20 % of the size (amortised: the GP
+    hyper-parameter optimisations in that window included).
+    """
+    from kickctl.backends import make_backend
+    from kickctl.evaluation import rebuild_model
+    from kickctl.regimen import load_regimen
+    from kickctl.tasks import task_of
+
+    stream = [r for r in records if r.get("stage") == 0][: int(max(sizes) * 1.25) + 2]
+    out: dict[str, dict[int, float]] = {}
+    rng = np.random.default_rng(0)
+    for m in METHODS:
+        sets = [f"{k}={v}" for k, v in cell_grid(task, m, CREPS_BUDGET, backend == "analytic")]
+        reg = load_regimen(ROOT / task.regimen, sets + ([f"backend={backend}"] if backend else []))
+        be = make_backend(reg.backend, reg.task, **reg.backend_options)
+        h_space = be.h_space
+        be.close()
+        model = rebuild_model(reg, task_of(reg), h_space, [])
+        plan, learner = model.stack.plans[0], model.stack.learners[0]
+        times: dict[int, list[float]] = {}
+        for rec, nxt in zip(stream, stream[1:]):
+            x0 = np.array(nxt["x0"], float)
+            xf = np.array([np.nan if v is None else v for v in nxt["xf_target"]], float)
+            t0 = time.process_time()
+            model.extend([rec])
+            if m.creps is not None:
+                learner.sample(plan.input_of(x0, xf), rng)
+            elif len(model.stack.memories[0]):
+                model.stack.stage_output(0, x0, xf)
+            times.setdefault(len(model.stack.memories[0]), []).append((time.process_time() - t0) * 1e3)
+        out[m.key] = {s: float(np.mean([v for n, vs in times.items() if abs(n - s) <= max(2, 0.2 * s) for v in vs]))
+                      for s in sizes if any(abs(n - s) <= max(2, 0.2 * s) for n in times)}
+    return out
+
+
+# ---------------------------------------------------------------------------
+# the report
+# ---------------------------------------------------------------------------
+
+def _fmt(d: dict, digits: int = 3, scale: float = 1.0) -> str:
+    if not d or not d.get("n"):
+        return "-"
+    se = f" ± {d['se'] * scale:.2g}" if d.get("se") is not None else ""
+    return f"{d['mean'] * scale:.{digits}g}{se} ({d['median'] * scale:.{digits}g})"
+
+
+def _p(x: dict) -> str:
+    return "-" if x.get("p") is None else f"{x['p']:.2g}"
+
+
+def _level_text(vals: list[int | None], above: int) -> str:
+    reached = [v for v in vals if v is not None]
+    if not vals:
+        return "-"
+    med = float(np.median([above if v is None else v for v in vals]))
+    q25, q75 = np.percentile([above if v is None else v for v in vals], [25, 75])
+    fmt = (lambda x: f">{above - 1}" if x >= above else f"{x:.0f}")
+    return f"{fmt(med)} [{fmt(q25)}, {fmt(q75)}], {len(reached)}/{len(vals)} reached"
+
+
+def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path, lines: list[str]) -> dict:
+    """The learning curves, tables and tests of one task; returns what the targets need."""
+    from kickctl.compare import censored_rank_test, describe, rank_test
+    from kickctl.plots import curves_figure
+
+    names = [f"{task.key}-{m.key}" for m in METHODS if f"{task.key}-{m.key}" in cells]
+    labels = {f"{task.key}-{m.key}": m.label for m in METHODS}
+    runs = [cells[n]["run"] for n in names]
+    fig = curves_figure(runs, img / f"{task.key}-curves.png", labels=[labels[n] for n in names],
+                        levels=task.levels, title=f"{task.label}: evaluation mean error against trials")
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+    lines += [f"## {task.label} (`{task.regimen}`)", "",
+              f"![{task.label}: median and IQR over episodes of the evaluation mean error after t trials]"
+              f"({os.path.relpath(fig, report.parent)})", ""]
+    # episodes and trials
+    lines += ["| method | episodes | converged (its own stopping rule) | trials run: mean ± s.e. (median) | "
+              "wall time of training: mean per episode (s) |", "|---|---|---|---|---|"]
+    for n in names:
+        s = cells[n]["summaries"]
+        lines.append(f"| {labels[n]} | {len(s)} | {sum(bool(x.get('converged')) for x in s)}/{len(s)} | "
+                     f"{_fmt(describe([x.get('trials_total') for x in s]), 4)} | "
+                     f"{np.mean([x.get('wall_time') or 0 for x in s]):.1f} |")
+    lines.append("")
+    for metric, what in (("mean_error", "evaluation mean error"), ("worst_error", "evaluation worst-case error")):
+        lines += [f"{what.capitalize()} ({unit}) after t trials: mean ± s.e. (median) over episodes; "
+                  f"p: Mann-Whitney U against LWR, two-sided.", "",
+                  "| method | " + " | ".join(f"t = {t}" for t in TABLE_AT) + " |",
+                  "|---|" + "---|" * len(TABLE_AT)]
+        lwr = cells.get(f"{task.key}-lwr")
+        for n in names:
+            row = []
+            for t in TABLE_AT:
+                v = at_checkpoint(cells[n], t, metric)
+                txt = _fmt(describe(v), 3, scale)
+                if lwr is not None and n != f"{task.key}-lwr" and v:
+                    txt += f", p {_p(rank_test(v, at_checkpoint(lwr, t, metric)))}"
+                row.append(txt)
+            lines.append(f"| {labels[n]} | " + " | ".join(row) + " |")
+        lines.append("")
+    # trials to the levels
+    lv = {n: to_levels(cells[n], task.levels) for n in names}
+    tops = {n: max(p["trials"] for c in cells[n]["curves"] if c for p in c["points"]) + 1 for n in names}
+    lines += [f"Trials to reach a mean evaluation error of {' and '.join(f'{l * scale:g} {unit}' for l in task.levels)}: "
+              "the first checkpoint at or below the level, median [IQR] over episodes and how many reached it "
+              "(an episode that never did counts as more than its last checkpoint); p: Mann-Whitney U against LWR "
+              "with those episodes tied above every reached value.", "",
+              "| method | " + " | ".join(f"to {l * scale:g} {unit}" for l in task.levels) + " |", "|---|---|---|"]
+    for n in names:
+        row = []
+        for level in task.levels:
+            txt = _level_text(lv[n][level], tops[n])
+            if n != f"{task.key}-lwr" and f"{task.key}-lwr" in lv:
+                above = max(tops[n], tops[f"{task.key}-lwr"])
+                txt += f", p {_p(censored_rank_test(lv[n][level], lv[f'{task.key}-lwr'][level], above))}"
+            row.append(txt)
+        lines.append(f"| {labels[n]} | " + " | ".join(row) + " |")
+    lines.append("")
+    return {"names": names, "labels": labels, "levels": lv, "tops": tops}
+
+
+def wins_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
+    """Every checkpoint 25..400 at which a peer's median mean error is below LWR's, with the gap and p."""
+    from kickctl.compare import rank_test
+
+    lwr = cells.get(f"{task.key}-lwr")
+    if lwr is None:
+        return []
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+    out = []
+    for n in info["names"]:
+        if n == f"{task.key}-lwr":
+            continue
+        wins = []
+        for t in [t for t in CHECKPOINTS if 25 <= t <= 400]:
+            a, b = at_checkpoint(cells[n], t), at_checkpoint(lwr, t)
+            if a and b and np.median(a) < np.median(b):
+                wins.append(f"t = {t}: {np.median(a) * scale:.3g} vs {np.median(b) * scale:.3g} {unit}, "
+                            f"{1 - np.median(a) / np.median(b):.0%} lower, p {_p(rank_test(a, b))}")
+        if wins:
+            out.append(f"{info['labels'][n]} has the lower median evaluation mean error at " + "; ".join(wins))
+    return out
+
+
+def targets_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+    lwr = f"{task.key}-lwr"
+    if lwr not in info["levels"]:
+        return []
+    level = task.levels[1]
+    rows = []
+
+    def med(n):
+        vals = info["levels"][n][level]
+        return float(np.median([info["tops"][n] if v is None else v for v in vals])), sum(v is None for v in vals)
+
+    m_lwr, missed = med(lwr)
+    peers = [n for n in info["names"] if n != lwr]
+    for n in peers:
+        m, miss = med(n)
+        factor = 20 if n.endswith("-creps") else 2
+        ratio = m / m_lwr
+        censored = " (a lower bound: the median episode never reached it)" if miss * 2 >= len(info["levels"][n][level]) else ""
+        rows.append(f"| {task.label}: LWR reaches {level * scale:g} {unit} in >= {factor}x fewer trials than "
+                    f"{info['labels'][n]} | {factor}x | {ratio:.2g}x{censored} "
+                    f"(median {m_lwr:.0f}{' (not reached)' if missed * 2 >= len(info['levels'][lwr][level]) else ''} "
+                    f"vs {m:.0f}) | {'met' if ratio >= factor else '**not met**'} |")
+    bad = []
+    for n in peers:
+        for t in [t for t in CHECKPOINTS if 25 <= t <= 400]:
+            a, b = at_checkpoint(cells[n], t), at_checkpoint(cells[lwr], t)
+            if a and b and np.median(b) > np.median(a):
+                bad.append(f"{info['labels'][n]} at {t}")
+    rows.append(f"| {task.label}: LWR's median error no worse than any peer's at every checkpoint 25-400 | all | "
+                f"{'every one' if not bad else 'worse at ' + ', '.join(bad)} | {'met' if not bad else '**not met**'} |")
+    return rows
+
+
+def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, walls: dict, report: Path,
+                 img: Path) -> None:
+    lines = ["# Peers on the same scene: evaluation error against trials", "",
+             f"Generated by `python benchmarks/peers.py {' '.join(args.argv)}` "
+             f"({_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, {platform.node()}; "
+             f"run directories under `{args.out}`, inspect with `kickctl compare-runs DIR --curves FILE.png`). "
+             "Every number below is computed by that command from those runs; nothing is typed in.", ""]
+    lines += [f"* **Methods.** Our best regimen per task (LWR, as in docs/results.md), and the same regimen with "
+              f"only the learner changed (`learner: {_flow(GP_INVERSE)}`, `learner: {_flow(GP_FORWARD)}`) or only "
+              f"the strategy (every stage `strategy: creps` with `creps: {_flow(CREPS)}` and as many batches as fit "
+              f"the budget, its conditions, tolerance and demonstrations kept). Same loops, same backend "
+              f"({args.backend or 'each regimen’s own, pybullet'}), same trial logs, same evaluation.",
+              f"* **Episodes.** {args.episodes} per method, root seed {args.seed} (`SeedSequence({args.seed}).spawn(n)`: "
+              f"episode i has the same seed in every cell), which chose no setting: the LWR regimens were chosen on "
+              f"root seed 0 (docs/results.md), the peers' options on root seed {TUNING_SEED} (docs/peers-tuning.md). "
+              f"C-REPS runs {args.creps_episodes} episodes of up to {args.creps_budget} trials each: it needs "
+              "thousands of rollouts, each one trial, so it gets fewer, longer episodes.",
+              f"* **Budgets.** Every other episode stops at its own stopping rule (prowess) or at {args.budget} trials, "
+              "the largest checkpoint; a budget only stops an episode, so the curves up to it are those of the "
+              "uncapped regimens.",
+              "* **Curves.** The model after its first t trials (demonstrations count) is rebuilt from the trial log "
+              f"and evaluated, for t = {', '.join(map(str, CHECKPOINTS))} (C-REPS also "
+              f"{', '.join(map(str, CREPS_CHECKPOINTS[len(CHECKPOINTS):]))}); a t past an episode's last trial "
+              "evaluates its final model. Evaluation: each regimen's `evaluation` block (rolling: 50 random "
+              "conditions, stand: 30, fixed seed), memory frozen; a miss scores the distance to the farthest goal "
+              "corner. Figures: median and interquartile band over episodes, log axes.", ""]
+    lines += ["Wall times (machine shared with other work, so noisy): " + "; ".join(
+        f"{k} {v / 60:.1f} min" for k, v in walls.items()) + ".", ""]
+    all_targets, all_wins = [], []
+    for task in tasks:
+        info = task_section(task, cells, img, report, lines)
+        all_targets += targets_lines(task, cells, info)
+        all_wins += [(task, w) for w in wins_lines(task, cells, info)]
+    lines += ["## Targets", "", "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
+    lines += ["## Where a peer wins", ""]
+    if all_wins:
+        lines += [f"* {task.label}: {w}" for task, w in all_wins]
+    else:
+        lines.append("At no checkpoint from 25 to 400 trials has a peer a lower median evaluation mean error than LWR.")
+    lines += [""]
+    lines += ["## Compute per trial as the memory grows", "",
+              compute.pop("_note"), "",
+              "| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",
+              "|---|" + "---|" * len(compute["lwr"])]
+    for key, row in compute.items():
+        ratio = " | ".join(f"{v:.3g} ms ({v / compute['lwr'][s]:.2g}x)" if key != "lwr" else f"{v:.3g} ms"
+                           for s, v in row.items())
+        lines.append(f"| {key} | {ratio} |")
+    lines += [""] + tune_note
+    report.write_text("\n".join(lines) + "\n")
+
+
+# ---------------------------------------------------------------------------
+# tuning
+# ---------------------------------------------------------------------------
+
+TUNE = {
+    "gp-inverse": [GP_INVERSE, {"kind": "gp-inverse", "outputs": "shared"}, {"kind": "gp-inverse", "n_restarts_optimizer": 0,
+                                                                            "refit_growth": 1.1}],
+    "gp-forward": [{"kind": "gp-forward"}, {"kind": "gp-forward", "starts": 4}, {"kind": "gp-forward", "starts": 4,
+                                                                                "variance_weight": 1.0}],
+    "creps": [{"epsilon": e, "batch": 100, "std": s} for e in (0.5, 1.0) for s in (0.05, 0.15)],
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse(sys.argv[1:] if argv is None else argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    t0 = time.time()
+
+    def log(msg: str) -> None:
+        print(f"[{time.time() - t0:6.0f}s] {msg}", file=sys.stderr, flush=True)
+
+    tasks = [t for t in TASKS if not args.tasks or t.key in args.tasks]
+    if args.tune:
+        return tune(args, tasks, log)
+    main_cells, creps_cells = cells_for(tasks, METHODS, budget=args.budget, creps_budget=args.creps_budget,
+                                        analytic=args.backend == "analytic")
+    walls = {}
+    t1 = time.time()
+    main_path = run_cells(main_cells, episodes=args.episodes, seed=args.seed, jobs=args.jobs, out=args.out,
+                          name="peers", at=lambda name: CHECKPOINTS, backend=args.backend, log=log)
+    walls["LWR and GP cells, training and curves"] = time.time() - t1
+    t1 = time.time()
+    creps_path = run_cells(creps_cells, episodes=args.creps_episodes, seed=args.seed, jobs=args.jobs, out=args.out,
+                           name="peers-creps", at=lambda name: CREPS_CHECKPOINTS, backend=args.backend, log=log)
+    walls["C-REPS cells, training and curves"] = time.time() - t1
+    cells = {**gather(main_path), **gather(creps_path)}
+    log("compute per trial")
+    stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
+    records = cells[f"{stream_task.key}-creps"]["run"].trials(0)
+    compute = compute_per_trial(records, stream_task, args.backend)
+    compute["_note"] = (f"Process time (ms) of one trial's learning at memory size N, {stream_task.label}: a model of "
+                        "each method fed, one trial at a time, the trials of episode 0 of its C-REPS cell (one data "
+                        "stream for all), each followed by the next trial's prediction: the memory store and LWR's "
+                        "local fit; a GP's posterior refit whenever the memory grew and its hyper-parameter "
+                        "optimisation at the refit sizes; C-REPS's policy draw and, once per batch, its update. "
+                        "The mean over the trials whose memory is within 20 % of N (amortised). In brackets: the "
+                        "ratio to LWR in this run. Measured once, on a machine shared with other work.")
+    tune_note = [f"## How the peers were tuned", "",
+                 f"`python benchmarks/peers.py --tune` (root seed {TUNING_SEED}, a few episodes per setting) tried, on "
+                 "each task: " + "; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items())
+                 + ". The options above are the best by the mean over tasks of the log median error at the "
+                 "checkpoints 25-400 (C-REPS: at 1000-2000); docs/peers-tuning.md has the table."]
+    args.img.mkdir(parents=True, exist_ok=True)
+    write_report(args, tasks, cells, tune_note, compute, walls, args.report, args.img)
+    log(f"wrote {args.report}")
+    return 0
+
+
+def tune(args, tasks, log) -> int:
+    """Small runs of each peer's candidate options on the tuning seed; a table in docs/peers-tuning.md."""
+    from kickctl.sweep import Cell
+
+    cells, labels = [], {}
+    for task in tasks:
+        for kind, options in TUNE.items():
+            for j, opt in enumerate(options):
+                m = Method(kind, kind, learner=None if kind == "creps" else opt, creps=opt if kind == "creps" else None)
+                budget = args.tune_creps_budget if kind == "creps" else args.budget
+                name = f"{task.key}-{kind}-{j}"
+                cells.append(Cell(name, str(ROOT / task.regimen), cell_grid(task, m, budget, args.backend == "analytic")))
+                labels[name] = (task, kind, opt)
+        cells.append(Cell(f"{task.key}-lwr", str(ROOT / task.regimen),
+                          cell_grid(task, METHODS[0], args.budget, args.backend == "analytic")))
+        labels[f"{task.key}-lwr"] = (task, "lwr", {})
+    at = (lambda name: CREPS_CHECKPOINTS[: CREPS_CHECKPOINTS.index(2000) + 1] if "-creps-" in name else CHECKPOINTS)
+    path = run_cells(cells, episodes=args.tune_episodes, seed=TUNING_SEED, jobs=args.jobs, out=args.out,
+                     name="peers-tune", at=at, backend=args.backend, log=log)
+    got = gather(path)
+    lines = ["# Tuning the peers", "", f"Generated by `python benchmarks/peers.py {' '.join(args.argv)}`: root seed "
+             f"{TUNING_SEED}, {args.tune_episodes} episodes per setting, the same cells as the report's otherwise "
+             f"(C-REPS up to {args.tune_creps_budget} trials). Median over episodes of the evaluation mean error (m) "
+             "after t trials; score: the mean of log10 of those medians at t = 25-400 (C-REPS: 1000-2000), lower is "
+             "better.", "", "| task | method | options | " + " | ".join(f"t = {t}" for t in TABLE_AT)
+             + " | t = 1000 | t = 2000 | score |", "|---|---|---|" + "---|" * (len(TABLE_AT) + 3)]
+    for name, (task, kind, opt) in labels.items():
+        meds = {t: (float(np.median(v)) if (v := at_checkpoint(got[name], t)) else math.nan)
+                for t in TABLE_AT + (1000, 2000)}
+        keys = (1000, 2000) if kind == "creps" else TABLE_AT
+        score = float(np.mean([math.log10(meds[t]) for t in keys if math.isfinite(meds[t])]))
+        lines.append(f"| {task.key} | {kind} | `{_flow(opt) if opt else 'the regimen as it is'}` | "
+                     + " | ".join("-" if not math.isfinite(meds[t]) else f"{meds[t]:.3g}" for t in meds)
+                     + f" | {score:.3f} |")
+    (ROOT / "docs" / "peers-tuning.md").write_text("\n".join(lines) + "\n")
+    log("wrote docs/peers-tuning.md")
+    return 0
+
+
+def parse(argv: list[str]) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
+    ap.add_argument("--seed", type=int, default=REPORT_SEED, help="root seed of every cell")
+    ap.add_argument("--episodes", type=int, default=EPISODES, help="episodes of each LWR and GP cell")
+    ap.add_argument("--creps-episodes", type=int, default=CREPS_EPISODES, help="episodes of each C-REPS cell")
+    ap.add_argument("--budget", type=int, default=max(CHECKPOINTS), help="episode budget of the LWR and GP cells")
+    ap.add_argument("--creps-budget", type=int, default=CREPS_BUDGET, help="episode budget of the C-REPS cells")
+    ap.add_argument("--tasks", nargs="*", default=None, help="only these tasks (keys: stand, rolling-1, rolling-4)")
+    ap.add_argument("--backend", default=None, help="override every regimen's backend")
+    ap.add_argument("--tune", action="store_true", help="run the peers' tuning grid instead of the report")
+    ap.add_argument("--tune-episodes", type=int, default=3, help="episodes per tuning setting")
+    ap.add_argument("--tune-creps-budget", type=int, default=2000, help="episode budget of the C-REPS tuning cells")
+    ap.add_argument("--quick", action="store_true", help="smoke run: analytic backend, 2 episodes, small budgets")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "peers", help="folder of the sweeps")
+    ap.add_argument("--report", type=Path, default=ROOT / "docs" / "peers.md", help="the report to write")
+    ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/peers)")
+    args = ap.parse_args(argv)
+    args.argv = argv
+    if args.quick:
+        args.backend = args.backend or "analytic"
+        args.episodes = args.creps_episodes = args.tune_episodes = 2
+        args.budget, args.creps_budget, args.tune_creps_budget = 60, 600, 600
+    if args.img is None:
+        args.img = args.report.parent / "img" / "peers"
+    return args
+
+
+if __name__ == "__main__":
+    sys.exit(main())
