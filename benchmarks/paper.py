@@ -1128,7 +1128,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
     ap.add_argument("--episodes-rolling", type=int, default=100,
                     help="episodes of paper-4stage as specified and of the improved rolling regimens")
-    ap.add_argument("--episodes-ablation", type=int, default=20,
+    ap.add_argument("--episodes-ablation", type=int, default=10,
                     help="episodes of the rolling ablations and ladder rows")
     ap.add_argument("--episodes-heldout", type=int, default=20,
                     help="episodes of each rolling regimen on the held-out seed")

@@ -546,7 +546,8 @@ def tune(args, tasks, log) -> int:
         cells.append(Cell(f"{task.key}-lwr", str(ROOT / task.regimen),
                           cell_grid(task, METHODS[0], args.budget, args.backend == "analytic")))
         labels[f"{task.key}-lwr"] = (task, "lwr", {})
-    at = (lambda name: CREPS_CHECKPOINTS[: CREPS_CHECKPOINTS.index(2000) + 1] if "-creps-" in name else CHECKPOINTS)
+    # the tuning table's checkpoints only (the score reads no other)
+    at = (lambda name: TABLE_AT + (1000, 2000) if "-creps-" in name else TABLE_AT)
     path = run_cells(cells, episodes=args.tune_episodes, seed=TUNING_SEED, jobs=args.jobs, out=args.out,
                      name="peers-tune", at=at, backend=args.backend, log=log)
     got = gather(path)
