@@ -42,7 +42,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 
 #: Trial counts of the learning curves (demonstrations included), and those C-REPS adds.
-CHECKPOINTS = (10, 15, 20, 25, 35, 50, 75, 100, 150, 200, 300, 400)
+CHECKPOINTS = (10, 15, 25, 35, 50, 75, 100, 150, 200, 300, 400)
 CREPS_CHECKPOINTS = CHECKPOINTS + (600, 1000, 1500, 2000, 3000, 4000, 5000)
 #: The checkpoints of the tables.
 TABLE_AT = (25, 50, 100, 200, 400)
@@ -78,6 +78,19 @@ DEMO_ALLOWANCE = 100
 GP_INVERSE = {"kind": "gp-inverse"}
 GP_FORWARD = {"kind": "gp-forward", "starts": 4}
 CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
+#: Per task, each peer's candidate (of TUNE) with the best score in docs/peers-tuning.md (root seed
+#: TUNING_SEED, 3 episodes per candidate): the report runs every peer at its best.
+TUNED = {
+    "stand": {"gp-inverse": {"kind": "gp-inverse"},
+              "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
+              "creps": {"epsilon": 1.0, "batch": 100, "std": 0.15}},
+    "rolling-1": {"gp-inverse": {"kind": "gp-inverse", "outputs": "shared"},
+                  "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
+                  "creps": {"epsilon": 0.5, "batch": 100, "std": 0.15}},
+    "rolling-4": {"gp-inverse": {"kind": "gp-inverse"},
+                  "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
+                  "creps": {"epsilon": 0.5, "batch": 100, "std": 0.15}},
+}
 
 
 @dataclass(frozen=True)
@@ -121,6 +134,15 @@ def creps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = Fal
         d = {k: v for k, v in d.items() if v not in (None, [], ())}
         out.append({**d, "strategy": "creps", "creps": {**options, "batches": batches}})
     return out
+
+
+def tuned(task: TaskDef, m: Method) -> Method:
+    """``m`` with the task's tuned options (TUNED), if it has any."""
+    opts = TUNED.get(task.key, {}).get(m.key)
+    if opts is None:
+        return m
+    return Method(m.key, m.label, learner=None if m.creps is not None else opts,
+                  creps=opts if m.creps is not None else None, note=m.note)
 
 
 def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> tuple[tuple[str, str], ...]:
@@ -189,6 +211,7 @@ def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool 
     main, creps = [], []
     for task in tasks:
         for m in methods:
+            m = tuned(task, m)
             grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
             (creps if m.creps is not None else main).append(Cell(f"{task.key}-{m.key}", str(ROOT / task.regimen), grid))
     return main, creps
@@ -255,7 +278,7 @@ def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
     out: dict[str, dict[int, float]] = {}
     rng = np.random.default_rng(0)
     for m in METHODS:
-        sets = [f"{k}={v}" for k, v in cell_grid(task, m, CREPS_BUDGET, backend == "analytic")]
+        sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET, backend == "analytic")]
         reg = load_regimen(ROOT / task.regimen, sets + ([f"backend={backend}"] if backend else []))
         be = make_backend(reg.backend, reg.task, **reg.backend_options)
         h_space = be.h_space
@@ -427,11 +450,14 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
              f"({_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, {platform.node()}; "
              f"run directories under `{args.out}`, inspect with `kickctl compare-runs DIR --curves FILE.png`). "
              "Every number below is computed by that command from those runs; nothing is typed in.", ""]
+    tuned_txt = "; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
+                          for t in tasks if t.key in TUNED)
     lines += [f"* **Methods.** Our best regimen per task (LWR, as in docs/results.md), and the same regimen with "
-              f"only the learner changed (`learner: {_flow(GP_INVERSE)}`, `learner: {_flow(GP_FORWARD)}`) or only "
-              f"the strategy (every stage `strategy: creps` with `creps: {_flow(CREPS)}` and as many batches as fit "
-              f"the budget, its conditions, tolerance and demonstrations kept). Same loops, same backend "
-              f"({args.backend or 'each regimen’s own, pybullet'}), same trial logs, same evaluation.",
+              f"only the learner changed (`learner: {{kind: gp-inverse, ...}}`, `learner: {{kind: gp-forward, ...}}`) "
+              f"or only the strategy (every stage `strategy: creps` with as many batches of its `creps` options as "
+              f"fit the budget, its conditions, tolerance and demonstrations kept). Every peer runs with the options "
+              f"that scored best for its task in the tuning runs (docs/peers-tuning.md): {tuned_txt}. Same loops, "
+              f"same backend ({args.backend or 'each regimen’s own, pybullet'}), same trial logs, same evaluation.",
               f"* **Episodes.** {args.episodes} per method, root seed {args.seed} (`SeedSequence({args.seed}).spawn(n)`: "
               f"episode i has the same seed in every cell), which chose no setting: the LWR regimens were chosen on "
               f"root seed 0 (docs/results.md), the peers' options on root seed {TUNING_SEED} (docs/peers-tuning.md). "
