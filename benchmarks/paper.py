@@ -339,14 +339,18 @@ def points_evaluation(sweep, executor) -> int:
                               seed=reg.evaluation.seed, tolerance=reg.evaluation.tolerance)
         todo = [i for i in range(run.episodes()) if not (run.episode_dir(i) / POINTS_FILE).is_file()]
         jobs += evaluation_jobs(run, reg.model_copy(update={"evaluation": spec}), episodes=todo)
-    results = executor.evaluate(jobs) if jobs else {}
-    done = 0
-    for job in jobs:
-        res = results.get(job.key)
+    by_key = {job.key: job for job in jobs}
+    done = []
+
+    def write(key, res) -> None:  # as each ends: an interrupted report keeps those done
         if isinstance(res, dict):
+            job = by_key[key]
             write_json_atomic(Path(job.run) / "episodes" / f"{job.episode:03d}" / POINTS_FILE, jsonable(res))
-            done += 1
-    return done
+            done.append(key)
+
+    if jobs:
+        executor.evaluate(jobs, on_result=write)
+    return len(done)
 
 
 def sweep_commands(plan: SweepPlan, args) -> list[str]:

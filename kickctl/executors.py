@@ -42,6 +42,15 @@ __all__ = ["Executor", "InProcess", "LocalPool", "RayExecutor", "make_executor",
 
 EXECUTORS = ("local", "ray")
 
+#: ``on_result(job.key, evaluation or reason)``, told of each evaluation as it ends
+OnResult = Callable[[Any, Any], None]
+
+
+def _told(out: dict, on_result: OnResult | None, key, res) -> None:
+    out[key] = res
+    if on_result is not None:
+        on_result(key, res)
+
 
 class Executor:
     """Runs episode jobs; see the module docstring."""
@@ -54,8 +63,13 @@ class Executor:
         """Train ``jobs``; returns ``{job.key: summary}`` for every job that ended (it wrote them)."""
         raise NotImplementedError
 
-    def evaluate(self, jobs: Sequence[EvaluationJob]) -> dict:
-        """Evaluate ``jobs``; returns ``{job.key: evaluation or reason}`` (writes nothing)."""
+    def evaluate(self, jobs: Sequence[EvaluationJob], on_result: OnResult | None = None) -> dict:
+        """Evaluate ``jobs``; returns ``{job.key: evaluation or reason}`` (writes nothing).
+
+        ``on_result(key, result)`` hears of each one as soon as it is done (in the order they end),
+        so a caller can write it before the next is done: an evaluation killed half way keeps
+        what it had.
+        """
         raise NotImplementedError
 
     def close(self) -> None:
@@ -110,8 +124,11 @@ class InProcess(Executor):
             progress("finished", job.key, s)
         return out
 
-    def evaluate(self, jobs):
-        return {job.key: evaluate_job(job, self.backend(job.backend)) for job in jobs}
+    def evaluate(self, jobs, on_result=None):
+        out: dict = {}
+        for job in jobs:
+            _told(out, on_result, job.key, evaluate_job(job, self.backend(job.backend)))
+        return out
 
     def close(self) -> None:
         for b in self._built.values():
@@ -232,14 +249,20 @@ class LocalPool(Executor):
             relay_done.set()
         return out
 
-    def evaluate(self, jobs):
+    def evaluate(self, jobs, on_result=None):
         import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
 
+        if not jobs:
+            return {}
         ctx = mp.get_context("spawn")
+        out: dict = {}
         with ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)), mp_context=ctx, initializer=_pool_init,
                                  initargs=(ctx.Event(), ctx.Queue())) as pool:
-            return dict(zip((job.key for job in jobs), pool.map(_pool_evaluate, jobs)))
+            futures = {pool.submit(_pool_evaluate, job): job for job in jobs}
+            for f in as_completed(futures):
+                _told(out, on_result, futures[f].key, f.result())
+        return {job.key: out[job.key] for job in jobs}
 
 
 def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None) -> Executor:
@@ -423,13 +446,20 @@ class RayExecutor(Executor):
             ray.kill(sink.actor)
         return out
 
-    def evaluate(self, jobs):
+    def evaluate(self, jobs, on_result=None):
         import ray
 
+        if not jobs:
+            return {}
         self._connect()
         task = ray.remote(num_cpus=1, max_retries=self.max_retries)(_ray_evaluate)
-        refs = [task.remote(job) for job in jobs]
-        return dict(zip((job.key for job in jobs), ray.get(refs)))
+        running = {task.remote(job): job for job in jobs}
+        out: dict = {}
+        while running:
+            ready, _ = ray.wait(list(running), num_returns=1)
+            for ref in ready:
+                _told(out, on_result, running.pop(ref).key, ray.get(ref))
+        return {job.key: out[job.key] for job in jobs}
 
     def close(self) -> None:
         if self._started:

@@ -499,35 +499,38 @@ def evaluate_jobs(executor, jobs: Sequence[EvaluationJob], *,
     """Evaluate ``jobs`` with ``executor``; write each ``evaluation.json`` (``curve.json`` for a
     learning-curve job) and each run's summary.
 
-    Returns ``{key: evaluation}`` of the episodes evaluated (an episode with nothing to
-    kick with is reported to ``log`` and left out).
+    Each file is written as its evaluation ends, so an interrupted call keeps those done. Returns
+    ``{key: evaluation}`` of the episodes evaluated, in the order of ``jobs`` (an episode with
+    nothing to kick with is reported to ``log`` and left out).
     """
     from kickctl.evaluation import curve_line, evaluation_line
 
-    results = executor.evaluate(list(jobs)) if jobs else {}
     several = len({job.run for job in jobs}) > 1  # a sweep: say which run
-    out = {}
-    runs = {}
-    for job in jobs:
-        res = results.get(job.key)
-        if res is None:
-            continue
+    by_key = {job.key: job for job in jobs}
+    out: dict = {}
+    runs: dict[str, Run] = {}
+
+    def write(key, res) -> None:  # as each one ends: a killed evaluation keeps those done
+        job = by_key[key]
         where = f"{Path(job.run).name} " if several else ""
         if isinstance(res, str):
             if log:
                 log(f"{where}episode {job.episode:03d}: {res}; not evaluated")
-            continue
+            return
         run = runs.setdefault(job.run, Run(Path(job.run)))
         if job.at is not None:
             run.write_curve(job.episode, res)
         else:
             run.write_evaluation(job.episode, res)
-        out[job.key] = res
+        out[key] = res
         if log:
             log(where + (curve_line(res) if job.at is not None else evaluation_line(res)))
+
+    if jobs:
+        executor.evaluate(list(jobs), on_result=write)
     for run in runs.values():
         run.write_summary()
-    return out
+    return {job.key: out[job.key] for job in jobs if job.key in out}
 
 
 # ---------------------------------------------------------------------------

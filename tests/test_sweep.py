@@ -209,3 +209,47 @@ def test_hardware_is_refused_on_ray(tmp_path):
               "--executor", "ray", "--out", tmp_path)
     assert res.exit_code == 2 and "one robot" in res.stderr
     assert not any(tmp_path.iterdir())
+
+
+# -- evaluations written as they end ----------------------------------------------------------
+
+class _Interrupted(Exception):
+    pass
+
+
+@pytest.mark.parametrize("executor", ["in-process", "pool", "ray"])
+def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path, executor, request):
+    """evaluate_jobs writes each evaluation.json as its evaluation ends, not all at the end: a call
+    interrupted after the first result leaves that episode's file, equal to an uninterrupted one's."""
+    from kickctl.executors import InProcess, LocalPool, RayExecutor
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+    from kickctl.training import evaluate_jobs, evaluation_jobs
+
+    res = cli("train", ROLLING, "--seed", 5, "--episodes", 3, "--out", tmp_path, "--name", "e", "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    run = Run.open(tmp_path / "e")
+    jobs = evaluation_jobs(run, load_regimen(run.regimen_yaml))
+    reference = evaluate_jobs(InProcess(), jobs)
+    assert len(reference) == 3
+    files = [run.episode_dir(i) / "evaluation.json" for i in range(3)]
+    for f in files:
+        f.unlink()
+
+    inner = {"in-process": lambda: InProcess(), "pool": lambda: LocalPool(2),
+             "ray": lambda: RayExecutor(address=request.getfixturevalue("ray_cluster"))}[executor]()
+
+    class StopsAfterOne:
+        def evaluate(self, jobs, on_result=None):
+            def told(key, result):
+                on_result(key, result)
+                raise _Interrupted
+            return inner.evaluate(jobs, on_result=told)
+
+    with pytest.raises(_Interrupted):
+        evaluate_jobs(StopsAfterOne(), jobs)
+    written = [i for i, f in enumerate(files) if f.is_file()]
+    assert len(written) == 1
+    def timeless(e):
+        return {k: v for k, v in json.loads(json.dumps(e)).items() if k != "evaluated_at"}
+    assert timeless(run.evaluation(written[0])) == timeless(reference[(str(run.path), written[0])])
