@@ -62,14 +62,20 @@ class TaskDef:
     levels: tuple[float, float]  # m
     #: overrides for the analytic backend (--quick), which has no tracker noise and other h names
     analytic_sets: tuple[tuple[str, str], ...] = ()
+    #: the regimen kickctl ships as this task's default: ``regimen`` with the learner the report's
+    #: evidence picked (section "The default learner per task" checks that it is that cell's regimen)
+    default: str = ""
 
 
 TASKS = (
     TaskDef("stand", "stand task, tracker noise", "regimens/stand-kick-noisy-improved.yaml", (0.05, 0.03),
-            (("backend_options", "{}"), ("demonstrations", "{source: backend}"))),
-    TaskDef("rolling-1", "rolling task, one stage", "regimens/one-stage-improved.yaml", (0.30, 0.15)),
+            (("backend_options", "{}"), ("demonstrations", "{source: backend}")),
+            default="regimens/stand-kick-noisy-gp.yaml"),
+    TaskDef("rolling-1", "rolling task, one stage", "regimens/one-stage-improved.yaml", (0.30, 0.15),
+            default="regimens/one-stage-gp.yaml"),
     TaskDef("rolling-4", "rolling task, four stages", "regimens/paper-4stage-improved.yaml", (0.30, 0.15),
-            (("stages.1.h", "[yaw, loft, swing_speed]"), ("stages.2.h", "[loft, swing_speed]"))),
+            (("stages.1.h", "[yaw, loft, swing_speed]"), ("stages.2.h", "[loft, swing_speed]")),
+            default="regimens/paper-4stage-improved.yaml"),
 )
 #: Trials kept for the demonstrations when a C-REPS episode's batches are shared out.
 DEMO_ALLOWANCE = 100
@@ -105,7 +111,7 @@ class Method:
 
 
 METHODS = (
-    Method("lwr", "LWR (our best regimen)", note="the regimen as it is"),
+    Method("lwr", "LWR", note="the regimen as it is"),
     Method("gp-inverse", "GP inverse", learner=GP_INVERSE),
     Method("gp-forward", "GP forward", learner=GP_FORWARD),
     Method("creps", "C-REPS", creps=CREPS),
@@ -175,6 +181,7 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
     built = {}
     if (path / sw.SWEEP_JSON).exists():
         sweep = sw.open_sweep(path)
+        check_reused(sweep, cells, episodes=episodes, seed=seed)
         runs = [] if sweep.status() == "completed" else sw.resume_sweep(sweep)
     else:
         resolved = sw.resolve_cells(cells, [], seed, backend)
@@ -202,6 +209,22 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
     for c in sweep.record["cells"]:
         Run.open(sweep.path / c["run"]).write_summary()
     return sweep.path
+
+
+def check_reused(sweep, cells, *, episodes: int, seed: int) -> None:
+    """Refuse to reuse a sweep folder made for other cells, episodes or seed (a report would
+    otherwise silently show old runs): SystemExit with what differs."""
+    import yaml
+
+    rec = sweep.record
+    have = {c["name"]: c.get("overrides", {}) for c in rec["cells"]}
+    want = {c.name: {k: yaml.safe_load(v) for k, v in c.grid} for c in cells}
+    diff = [n for n in sorted(set(have) | set(want)) if have.get(n) != want.get(n)]
+    if diff or rec.get("episodes") != episodes or rec.get("seed") != seed:
+        what = (f"cells {', '.join(diff)} differ" if diff else
+                f"episodes {rec.get('episodes')} / seed {rec.get('seed')}, not {episodes} / {seed}")
+        raise SystemExit(f"{sweep.path}: this sweep folder was made for other settings ({what}); "
+                         "give a new --out, or delete the folder")
 
 
 def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False):
@@ -409,37 +432,85 @@ def wins_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
     return out
 
 
-def targets_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
+#: The checkpoints the default learner is picked on (and the targets' "every checkpoint" runs over).
+PICK_AT = tuple(t for t in CHECKPOINTS if 25 <= t <= 400)
+
+
+def pick_score(cell: dict) -> float:
+    """The mean over PICK_AT of log10 of the median (over episodes) evaluation mean error: lower is
+    better. The tuning table's score (docs/peers-tuning.md), on the report's episodes."""
+    meds = [float(np.median(v)) for t in PICK_AT if (v := at_checkpoint(cell, t))]
+    return float(np.mean(np.log10(meds))) if meds else math.inf
+
+
+def cell_regimen(task: TaskDef, m: Method):
+    """The regimen of ``m``'s cell for ``task`` without the report's budget cap (what it changes)."""
+    from kickctl.regimen import load_regimen
+
+    sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET) if k != "budget"]
+    return load_regimen(ROOT / task.regimen, sets)
+
+
+def same_regimen(a, b) -> list[str]:
+    """The top-level fields in which regimens ``a`` and ``b`` differ (their descriptions aside)."""
+    da, db = a.model_dump(mode="json"), b.model_dump(mode="json")
+    return [k for k in sorted(set(da) | set(db)) if k != "description" and da.get(k) != db.get(k)]
+
+
+def pick_lines(task: TaskDef, cells: dict, info: dict) -> tuple[str, list[str]]:
+    """The method the evidence picks for ``task`` (lowest pick_score), and the report's lines on it:
+    every method's score, and whether the regimen shipped as the task's default is that cell's."""
+    from kickctl.regimen import load_regimen
+
     unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
-    lwr = f"{task.key}-lwr"
-    if lwr not in info["levels"]:
-        return []
+    scores = {n: pick_score(cells[n]) for n in info["names"]}
+    ours = min(scores, key=scores.get)
+    method = tuned(task, next(m for m in METHODS if f"{task.key}-{m.key}" == ours))
+    med = {n: float(np.median(at_checkpoint(cells[n], 100) or [math.nan])) for n in info["names"]}
+    lines = [f"* **{task.label}**: " + "; ".join(
+        f"{info['labels'][n]} {scores[n]:.3f} (median at t = 100: {med[n] * scale:.3g} {unit})"
+        for n in sorted(scores, key=scores.get)) + f". Picked: **{info['labels'][ours]}**."]
+    if task.default:
+        diff = same_regimen(load_regimen(ROOT / task.default), cell_regimen(task, method))
+        lines.append(f"  `{task.default}`, the task's default regimen, is "
+                     + ("that cell's regimen (`" + task.regimen + "` with "
+                        + (f"`learner: {_flow(method.learner)}`" if method.learner else "its learner") + "), "
+                        "so its trials are the cell's, episode for episode." if not diff else
+                        f"**not** that cell's regimen: it differs in {', '.join(diff)}."))
+    return ours, lines
+
+
+def targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
+    """The issue's targets for ``ours`` (the task's default learner's cell) against every other method."""
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
     level = task.levels[1]
     rows = []
+    name = info["labels"][ours]
 
     def med(n):
         vals = info["levels"][n][level]
         return float(np.median([info["tops"][n] if v is None else v for v in vals])), sum(v is None for v in vals)
 
-    m_lwr, missed = med(lwr)
-    peers = [n for n in info["names"] if n != lwr]
+    m_ours, missed = med(ours)
+    peers = [n for n in info["names"] if n != ours]
     for n in peers:
         m, miss = med(n)
         factor = 20 if n.endswith("-creps") else 2
-        ratio = m / m_lwr
+        ratio = m / m_ours
         censored = " (a lower bound: the median episode never reached it)" if miss * 2 >= len(info["levels"][n][level]) else ""
-        rows.append(f"| {task.label}: LWR reaches {level * scale:g} {unit} in >= {factor}x fewer trials than "
+        rows.append(f"| {task.label}: {name} reaches {level * scale:g} {unit} in >= {factor}x fewer trials than "
                     f"{info['labels'][n]} | {factor}x | {ratio:.2g}x{censored} "
-                    f"(median {m_lwr:.0f}{' (not reached)' if missed * 2 >= len(info['levels'][lwr][level]) else ''} "
+                    f"(median {m_ours:.0f}{' (not reached)' if missed * 2 >= len(info['levels'][ours][level]) else ''} "
                     f"vs {m:.0f}) | {'met' if ratio >= factor else '**not met**'} |")
     bad = []
     for n in peers:
-        for t in [t for t in CHECKPOINTS if 25 <= t <= 400]:
-            a, b = at_checkpoint(cells[n], t), at_checkpoint(cells[lwr], t)
+        for t in PICK_AT:
+            a, b = at_checkpoint(cells[n], t), at_checkpoint(cells[ours], t)
             if a and b and np.median(b) > np.median(a):
-                bad.append(f"{info['labels'][n]} at {t}")
-    rows.append(f"| {task.label}: LWR's median error no worse than any peer's at every checkpoint 25-400 | all | "
-                f"{'every one' if not bad else 'worse at ' + ', '.join(bad)} | {'met' if not bad else '**not met**'} |")
+                bad.append(f"{info['labels'][n]} at {t} ({np.median(b) * scale:.3g} vs {np.median(a) * scale:.3g} {unit})")
+    rows.append(f"| {task.label}: {name}'s median error no worse than any other method's at every checkpoint "
+                f"25-400 | all | {'every one' if not bad else 'worse than ' + ', '.join(bad)} | "
+                f"{'met' if not bad else '**not met**'} |")
     return rows
 
 
@@ -452,7 +523,8 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
              "Every number below is computed by that command from those runs; nothing is typed in.", ""]
     tuned_txt = "; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
                           for t in tasks if t.key in TUNED)
-    lines += [f"* **Methods.** Our best regimen per task (LWR, as in docs/results.md), and the same regimen with "
+    lines += [f"* **Methods.** The best LWR regimen per task (LWR is the paper's learner; the regimens of "
+              f"docs/results.md), and the same regimen with "
               f"only the learner changed (`learner: {{kind: gp-inverse, ...}}`, `learner: {{kind: gp-forward, ...}}`) "
               f"or only the strategy (every stage `strategy: creps` with as many batches of its `creps` options as "
               f"fit the budget, its conditions, tolerance and demonstrations kept). Every peer runs with the options "
@@ -474,18 +546,29 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
               "corner. Figures: median and interquartile band over episodes, log axes.", ""]
     lines += ["Wall times (machine shared with other work, so noisy): " + "; ".join(
         f"{k} {v / 60:.1f} min" for k, v in walls.items()) + ".", ""]
-    all_targets, all_wins = [], []
+    all_targets, all_wins, all_picks = [], [], []
     for task in tasks:
         info = task_section(task, cells, img, report, lines)
-        all_targets += targets_lines(task, cells, info)
+        ours, picked = pick_lines(task, cells, info)
+        all_picks += picked
+        all_targets += targets_lines(task, cells, info, ours)
         all_wins += [(task, w) for w in wins_lines(task, cells, info)]
-    lines += ["## Targets", "", "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
-    lines += ["## Where a peer wins", ""]
+    lines += ["## Where a peer wins", "",
+              "Every checkpoint from 25 to 400 trials at which a peer's median evaluation mean error is below "
+              "LWR's (the paper's learner, in the regimens of docs/results.md), by how much, and the rank test "
+              "(Mann-Whitney U, two-sided) of the two cells' episodes there.", ""]
     if all_wins:
         lines += [f"* {task.label}: {w}" for task, w in all_wins]
     else:
         lines.append("At no checkpoint from 25 to 400 trials has a peer a lower median evaluation mean error than LWR.")
-    lines += [""]
+    lines += ["", "## The default learner per task", "",
+              "The evidence picks, per task, the method with the lowest score: the mean over the checkpoints "
+              f"t = {', '.join(map(str, PICK_AT))} of log10 of the median (over episodes) evaluation mean error "
+              "(the tuning table's score, on these episodes; every budget from 25 to 400 trials counts the same). "
+              "Scores, lowest first:", ""] + all_picks + [""]
+    lines += ["## Targets", "",
+              "For each task, its default learner (the pick above) against every other method.", "",
+              "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
     lines += ["## Compute per trial as the memory grows", "",
               compute.pop("_note"), "",
               "| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",

@@ -1,0 +1,18 @@
+# The rolling task's default regimen: one-stage-improved.yaml (one 4-D stage,
+# the best LWR regimen of docs/results.md) with a Gaussian-process forward model
+# (x0, h) -> xf in place of LWR. docs/peers.md ran both on the same 20 seeds
+# (root seed 2027, which chose nothing) and picked this learner by its evaluation
+# error at every budget from 25 to 400 trials; its options are the best of the
+# tuning runs on root seed 1000 (docs/peers-tuning.md):
+# * starts: 4 -- the kick for a goal is found by L-BFGS-B in the h box from
+#   four starts: the two stored kicks the model predicts nearest the goal for
+#   this x0, and two uniform draws (8 by default; 4 scored better);
+# * variance_weight: 1.0 -- what is minimised is the posterior expectation of
+#   the squared miss (predicted miss plus predictive variance), so the kick
+#   stays where the model has data.
+# Everything else (walk step, tolerance 0.3 m, prowess 10, spread goals, budget,
+# evaluation) is one-stage-improved's. Needs the peers extra:
+# pip install -e ".[peers]" (scikit-learn fits the GP's hyper-parameters).
+extends: one-stage-improved.yaml
+description: The rolling task in one 4-D stage (one-stage-improved) with a Gaussian-process forward model instead of LWR.
+learner: {kind: gp-forward, starts: 4, variance_weight: 1.0}

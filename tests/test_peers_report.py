@@ -1,0 +1,100 @@
+"""benchmarks/peers.py: the default regimens are the report's cells, and the report picks and judges by
+what its curves say (checked against curves built by hand, with known medians).
+
+The full report (PyBullet, an hour) is run by hand; these check the parts that decide its conclusions.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from kickctl.regimen import load_regimen
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def peers():
+    spec = importlib.util.spec_from_file_location("peers_report", ROOT / "benchmarks" / "peers.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod   # dataclasses look their module up while the class is made
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(peers):
+    """The default regimen of a task is the report's regimen with only the learner the tuning chose
+    for that kind (so its trials are the report's cell's, seed for seed): checked field by field
+    against the YAML of the two files, not through the report's own comparison."""
+    for task in peers.TASKS:
+        default = load_regimen(ROOT / task.default)
+        base = load_regimen(ROOT / task.regimen)
+        if task.default == task.regimen:
+            continue
+        kind = default.learner.kind
+        options = peers.TUNED[task.key][kind]
+        assert {k: v for k, v in default.learner.model_dump().items() if k in options} == options
+        a, b = default.model_dump(mode="json"), base.model_dump(mode="json")
+        assert sorted(k for k in a if a[k] != b[k]) == ["description", "learner"], task.key
+        # the file says so itself: it extends the task regimen and sets the learner, nothing else
+        tree = yaml.safe_load((ROOT / task.default).read_text())
+        assert tree["extends"] == Path(task.regimen).name
+        assert set(tree) == {"extends", "description", "learner"}
+        assert tree["learner"] == options
+        method = next(m for m in peers.METHODS if m.key == kind)
+        assert peers.same_regimen(default, peers.cell_regimen(task, peers.tuned(task, method))) == []
+
+
+def _cell(curves: list[list[tuple[int, float]]]) -> dict:
+    return {"curves": [{"points": [{"trials": t, "mean_error": e} for t, e in c]} for c in curves]}
+
+
+def _info(peers, task, cells):
+    names = list(cells)
+    return {"names": names, "labels": {n: n.split("-", 1)[1] for n in names},
+            "levels": {n: peers.to_levels(cells[n], task.levels) for n in names},
+            "tops": {n: max(p["trials"] for c in cells[n]["curves"] for p in c["points"]) + 1 for n in names}}
+
+
+def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curves(peers):
+    task = next(t for t in peers.TASKS if t.key == "rolling-1")
+    at = peers.PICK_AT
+    rng = np.random.default_rng(3)
+    # three episodes per method; method "b" is 2x better than "a" everywhere, "c" 4x worse than "a"
+    base = {t: 1.0 / math.sqrt(t) for t in at}
+    scale = {"a": 1.0, "b": 0.5, "c": 4.0}
+    jitter = rng.uniform(0.9, 1.1, size=(3, len(at)))
+    cells = {f"rolling-1-{k}": _cell([[(t, base[t] * s * jitter[i, j]) for j, t in enumerate(at)] for i in range(3)])
+             for k, s in scale.items()}
+    # brute force: the mean of log10 of the per-checkpoint medians
+    for n, cell in cells.items():
+        meds = [np.median([c["points"][j]["mean_error"] for c in cell["curves"]]) for j in range(len(at))]
+        assert peers.pick_score(cell) == pytest.approx(np.mean(np.log10(meds)), rel=1e-12)
+    scores = {n: peers.pick_score(c) for n, c in cells.items()}
+    assert scores["rolling-1-b"] < scores["rolling-1-a"] < scores["rolling-1-c"]
+    assert scores["rolling-1-a"] - scores["rolling-1-b"] == pytest.approx(math.log10(2), abs=0.05)
+
+    info = _info(peers, task, cells)
+    rows = peers.targets_lines(task, cells, info, "rolling-1-b")
+    # b is never worse than a or c at any checkpoint: the "every checkpoint" row is met
+    assert rows[-1].endswith("| met |")
+    # judged for a, it is worse than b at every checkpoint, and the row names each of them
+    rows_a = peers.targets_lines(task, cells, info, "rolling-1-a")
+    assert "**not met**" in rows_a[-1] and all(f"b at {t} " in rows_a[-1] for t in at)
+    # trials to 0.15 m, by brute force: each episode's first checkpoint at or below it, the
+    # median over episodes (never reached: past the last checkpoint), and the ratio the row states
+    def med_trials(cell):
+        firsts = [next((p["trials"] for p in c["points"] if p["mean_error"] <= 0.15), max(at) + 1)
+                  for c in cell["curves"]]
+        return float(np.median(firsts))
+    for row, peer in zip(rows, [n for n in cells if n != "rolling-1-b"]):
+        ratio = med_trials(cells[peer]) / med_trials(cells["rolling-1-b"])
+        assert f"| {ratio:.2g}x" in row, row
+        assert row.endswith("| met |") == (ratio >= (20 if peer.endswith("creps") else 2))
