@@ -8,7 +8,8 @@ Run by hand (not part of the test suite)::
 Setting: one episode of ``regimens/one-stage-improved.yaml`` on PyBullet (the
 rolling task in one 4-D stage, 50 evaluation kicks per checkpoint) with
 ``prowess`` raised so that it runs its whole budget of 400 trials, trained once
-per learner (not timed). Timed, wall clock, median of ``--repeats`` runs:
+per learner (not timed); each GP learner with the options of the peers report
+(gp-forward's make it ``regimens/one-stage-gp.yaml``, the task's default). Timed, wall clock, median of ``--repeats`` runs:
 
 * ``curve``: :func:`kickctl.evaluation.evaluate_curve` at t = 10, 25, 50, 100,
   200, 400 (the model rebuilt after each t in one pass over the log, each
@@ -37,7 +38,10 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 AT = (10, 25, 50, 100, 200, 400)
-LEARNERS = {"lwr": None, "gp-inverse": "{kind: gp-inverse}", "gp-forward": "{kind: gp-forward}"}
+#: Each learner with the options the peers report runs on this task (benchmarks/peers.py TUNED,
+#: "rolling-1"); gp-forward's are those of regimens/one-stage-gp.yaml, the task's default.
+LEARNERS = {"lwr": None, "gp-inverse": "{kind: gp-inverse, outputs: shared}",
+            "gp-forward": "{kind: gp-forward, starts: 4, variance_weight: 1.0}"}
 TARGET_S = 10.0
 
 

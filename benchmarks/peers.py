@@ -269,6 +269,20 @@ def at_checkpoint(cell: dict, t: int, metric: str = "mean_error") -> list[float]
     return vals
 
 
+def creps_at(budget: int) -> tuple[int, ...]:
+    """The C-REPS cells' checkpoints: CREPS_CHECKPOINTS up to the episodes' budget (none past it: a
+    point there would only repeat the final model)."""
+    return tuple(t for t in CREPS_CHECKPOINTS if t <= max(budget, max(CHECKPOINTS)))
+
+
+def last_trial(curve: dict) -> int:
+    """The last trial a curve speaks for: its episode's logged trials, or its last checkpoint if fewer.
+    An episode that never reached a level has not reached it by then (the tables count it above)."""
+    last = max(p["trials"] for p in curve["points"])
+    logged = curve.get("trials_logged")
+    return min(last, int(logged)) if logged else last
+
+
 def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
     from kickctl.compare import trials_to_level
 
@@ -390,7 +404,7 @@ def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path,
         lines.append("")
     # trials to the levels
     lv = {n: to_levels(cells[n], task.levels) for n in names}
-    tops = {n: max(p["trials"] for c in cells[n]["curves"] if c for p in c["points"]) + 1 for n in names}
+    tops = {n: max(last_trial(c) for c in cells[n]["curves"] if c) + 1 for n in names}
     lines += [f"Trials to reach a mean evaluation error of {' and '.join(f'{l * scale:g} {unit}' for l in task.levels)}: "
               "the first checkpoint at or below the level, median [IQR] over episodes and how many reached it "
               "(an episode that never did counts as more than its last checkpoint); p: Mann-Whitney U against LWR "
@@ -475,7 +489,7 @@ def pick_lines(task: TaskDef, cells: dict, info: dict) -> tuple[str, list[str]]:
         lines.append(f"  `{task.default}`, the task's default regimen, is "
                      + ("that cell's regimen (`" + task.regimen + "` with "
                         + (f"`learner: {_flow(method.learner)}`" if method.learner else "its learner") + "), "
-                        "so its trials are the cell's, episode for episode." if not diff else
+                        "so its trials are the cell's, episode for episode (up to the smaller of the two budgets)." if not diff else
                         f"**not** that cell's regimen: it differs in {', '.join(diff)}."))
     return ours, lines
 
@@ -540,7 +554,7 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
               "uncapped regimens.",
               "* **Curves.** The model after its first t trials (demonstrations count) is rebuilt from the trial log "
               f"and evaluated, for t = {', '.join(map(str, CHECKPOINTS))} (C-REPS also "
-              f"{', '.join(map(str, CREPS_CHECKPOINTS[len(CHECKPOINTS):]))}); a t past an episode's last trial "
+              f"{', '.join(map(str, creps_at(args.creps_budget)[len(CHECKPOINTS):]))}); a t past an episode's last trial "
               "evaluates its final model. Evaluation: each regimen's `evaluation` block (rolling: 50 random "
               "conditions, stand: 30, fixed seed), memory frozen; a miss scores the distance to the farthest goal "
               "corner. Figures: median and interquartile band over episodes, log axes.", ""]
@@ -614,7 +628,8 @@ def main(argv: list[str] | None = None) -> int:
     walls["LWR and GP cells, training and curves"] = time.time() - t1
     t1 = time.time()
     creps_path = run_cells(creps_cells, episodes=args.creps_episodes, seed=args.seed, jobs=args.jobs, out=args.out,
-                           name="peers-creps", at=lambda name: CREPS_CHECKPOINTS, backend=args.backend, log=log)
+                           name="peers-creps", at=lambda name: creps_at(args.creps_budget), backend=args.backend,
+                           log=log)
     walls["C-REPS cells, training and curves"] = time.time() - t1
     cells = {**gather(main_path), **gather(creps_path)}
     log("compute per trial")
