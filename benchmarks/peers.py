@@ -528,6 +528,42 @@ def targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str
     return rows
 
 
+def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
+    """For each trials target not met, what bounds it, measured: how many episodes of each method reach
+    the level already at the first checkpoint (the demonstrations and a few trials, where no method can
+    be faster), and the two medians."""
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+    level, first = task.levels[1], CHECKPOINTS[0]
+    out = []
+
+    def med(n):
+        return float(np.median([info["tops"][n] if v is None else v for v in info["levels"][n][level]]))
+
+    def at_first(n):
+        vals = info["levels"][n][level]
+        return sum(v == first for v in vals), len(vals)
+
+    demos = [sum(r.get("kind") == "demo" for r in sorted(cells[ours]["run"].trials(i), key=lambda r: r["trial"])[:first])
+             for i in range(len(cells[ours]["curves"]))] if "run" in cells[ours] else []
+    demo_txt = f" ({int(np.median(demos))} of them demonstrations)" if demos else ""
+    for n in info["names"]:
+        if n == ours:
+            continue
+        factor = 20 if n.endswith("-creps") else 2
+        m, mo = med(n), med(ours)
+        if m / mo >= factor:
+            continue
+        k, total = at_first(n)
+        ko, _ = at_first(ours)
+        out.append(f"{task.label}, {info['labels'][ours]} against {info['labels'][n]} ({factor}x not met): "
+                   f"{info['labels'][ours]} reaches {level * scale:g} {unit} at a median of {mo:.0f} trials, "
+                   f"{info['labels'][n]} at {m:.0f}; at the first checkpoint, t = {first}{demo_txt}, "
+                   f"{ko}/{total} of {info['labels'][ours]}'s episodes and {k}/{total} of {info['labels'][n]}'s "
+                   "have reached it already"
+                   + (", so the grid cannot show a larger gap" if 2 * k >= total else "") + ".")
+    return out
+
+
 def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, walls: dict, report: Path,
                  img: Path) -> None:
     lines = ["# Peers on the same scene: evaluation error against trials", "",
@@ -560,12 +596,13 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
               "corner. Figures: median and interquartile band over episodes, log axes.", ""]
     lines += ["Wall times (machine shared with other work, so noisy): " + "; ".join(
         f"{k} {v / 60:.1f} min" for k, v in walls.items()) + ".", ""]
-    all_targets, all_wins, all_picks = [], [], []
+    all_targets, all_wins, all_picks, all_why = [], [], [], []
     for task in tasks:
         info = task_section(task, cells, img, report, lines)
         ours, picked = pick_lines(task, cells, info)
         all_picks += picked
         all_targets += targets_lines(task, cells, info, ours)
+        all_why += why_lines(task, cells, info, ours)
         all_wins += [(task, w) for w in wins_lines(task, cells, info)]
     lines += ["## Where a peer wins", "",
               "Every checkpoint from 25 to 400 trials at which a peer's median evaluation mean error is below "
@@ -583,6 +620,8 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
     lines += ["## Targets", "",
               "For each task, its default learner (the pick above) against every other method.", "",
               "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
+    if all_why:
+        lines += ["Where a trials target is not met, measured:", ""] + [f"* {w}" for w in all_why] + [""]
     lines += ["## Compute per trial as the memory grows", "",
               compute.pop("_note"), "",
               "| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",

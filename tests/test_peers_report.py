@@ -67,9 +67,10 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
     task = next(t for t in peers.TASKS if t.key == "rolling-1")
     at = peers.PICK_AT
     rng = np.random.default_rng(3)
-    # three episodes per method; method "b" is 2x better than "a" everywhere, "c" 4x worse than "a"
+    # three episodes per method; "b" is 2x better than "a" everywhere, "c" 4x worse than "a", and "d"
+    # a little worse than "b" (it reaches 0.15 m about as soon: a trials target b does not meet)
     base = {t: 1.0 / math.sqrt(t) for t in at}
-    scale = {"a": 1.0, "b": 0.5, "c": 4.0}
+    scale = {"a": 1.0, "b": 0.5, "c": 4.0, "d": 0.7}
     jitter = rng.uniform(0.9, 1.1, size=(3, len(at)))
     cells = {f"rolling-1-{k}": _cell([[(t, base[t] * s * jitter[i, j]) for j, t in enumerate(at)] for i in range(3)])
              for k, s in scale.items()}
@@ -98,3 +99,11 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
         ratio = med_trials(cells[peer]) / med_trials(cells["rolling-1-b"])
         assert f"| {ratio:.2g}x" in row, row
         assert row.endswith("| met |") == (ratio >= (20 if peer.endswith("creps") else 2))
+    # the "why" lines: one per trials target not met, with both medians as brute force finds them
+    why = peers.why_lines(task, cells, info, "rolling-1-b")
+    unmet = [p for p in cells if p != "rolling-1-b"
+             and med_trials(cells[p]) / med_trials(cells["rolling-1-b"]) < (20 if p.endswith("creps") else 2)]
+    assert len(why) == len(unmet) >= 1
+    for line, peer in zip(why, unmet):
+        assert f"at a median of {med_trials(cells['rolling-1-b']):.0f} trials" in line
+        assert f"{peer.split('-', 2)[2]} at {med_trials(cells[peer]):.0f};" in line
