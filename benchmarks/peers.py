@@ -50,6 +50,11 @@ TABLE_AT = (25, 50, 100, 200, 400)
 EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
+#: The held-out root seed of the default regimens' check: docs/results.md's (it chose no setting,
+#: and neither the learner nor its options were picked on it), so its LWR rows are comparable.
+HELDOUT_SEED = 20261216
+#: The tasks whose default is checked on HELDOUT_SEED (those whose default regimen is not their LWR one).
+HELDOUT_TASKS = ("rolling-1", "stand")
 
 
 @dataclass(frozen=True)
@@ -169,7 +174,8 @@ def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> 
 
 def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: str, at, backend: str | None,
               log) -> Path:
-    """Train ``cells`` as one sweep (or finish it), evaluate every episode, and write every curve.json."""
+    """Train ``cells`` as one sweep (or finish it), evaluate every episode, and (``at`` not None:
+    ``at(cell name)`` gives the checkpoints) write every curve.json."""
     from kickctl import sweep as sw
     from kickctl.executors import InProcess, make_executor
     from kickctl.regimen import load_regimen
@@ -196,7 +202,7 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
             if runs or sweep.status() != "completed":
                 sw.run_sweep(sweep, runs, executor=ex, log=log)
             jobs_ = []
-            for c in sweep.record["cells"]:
+            for c in (sweep.record["cells"] if at is not None else []):
                 run = sweep.cell_run(c)
                 todo = [i for i in range(run.episodes()) if run.curve(i) is None
                         or [p["trials"] for p in run.curve(i)["points"]] != list(at(c["name"]))]
@@ -336,6 +342,59 @@ def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
         out[m.key] = {s: float(np.mean([v for n, vs in times.items() if abs(n - s) <= max(2, 0.2 * s) for v in vs]))
                       for s in sizes if any(abs(n - s) <= max(2, 0.2 * s) for n in times)}
     return out
+
+
+# ---------------------------------------------------------------------------
+# the default regimens on the held-out seed
+# ---------------------------------------------------------------------------
+
+def heldout_cells(tasks, analytic: bool = False):
+    """Each default regimen and its task's LWR regimen as they are (no cap), in HELDOUT_TASKS order,
+    named as ``kickctl sweep`` names them (``NN-<file stem>``)."""
+    from kickctl.sweep import Cell
+
+    files = [(t, f) for key in HELDOUT_TASKS for t in tasks if t.key == key and t.default != t.regimen
+             for f in (t.default, t.regimen)]
+    return [Cell(f"{i:02d}-{Path(f).stem}", str(ROOT / f), tuple(t.analytic_sets) if analytic else ())
+            for i, (t, f) in enumerate(files)], [t for t, _ in files[::2]]
+
+
+def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
+    """The default regimens against their LWR regimens on HELDOUT_SEED: final evaluations."""
+    from kickctl.compare import describe, rank_test
+    from kickctl.runs import Run
+    from kickctl.sweep import open_sweep
+
+    sweep = open_sweep(sweep_path)
+    runs = {c["name"]: Run.open(sweep.path / c["run"]) for c in sweep.record["cells"]}
+    names = list(runs)
+    lines = ["## The default regimens on a held-out seed", "",
+             f"The pick above is made on root seed {args.seed}. Each default regimen, and the LWR regimen it "
+             f"replaces, as they are (their own budgets, no cap), {args.episodes} episodes on root seed "
+             f"{HELDOUT_SEED}, which chose nothing here (docs/results.md's held-out seed, so the LWR rows are "
+             f"its held-out rows); sweep `{sweep.path}`. Final evaluations; p: Mann-Whitney U, default against "
+             "LWR, two-sided.", "",
+             "| regimen | converged | trials: mean ± s.e. (median) | evaluation mean error | mean worst-case error "
+             "| success | p (trials, mean error, worst) |", "|---|---|---|---|---|---|---|"]
+    for k, (task, i) in enumerate(zip(tasks, range(0, len(names), 2))):
+        unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+        vals = {}
+        for n in names[i:i + 2]:
+            run = runs[n]
+            s = [run.episode_summary(e) or {} for e in range(run.episodes())]
+            ev = [run.evaluation(e) or {} for e in range(run.episodes())]
+            vals[n] = {"trials": [x.get("trials_total") for x in s], "mean": [x.get("mean_error") for x in ev],
+                       "worst": [x.get("worst_error") for x in ev], "success": [x.get("success_rate") for x in ev],
+                       "converged": sum(bool(x.get("converged")) for x in s), "n": len(s)}
+        d, b = names[i], names[i + 1]
+        for n in (d, b):
+            v = vals[n]
+            p = ("" if n == b else ", ".join(_p(rank_test(vals[d][m], vals[b][m])) for m in ("trials", "mean", "worst")))
+            lines.append(f"| `{Path(sweep.record['cells'][names.index(n)]['regimen']).name}` ({task.label}) | "
+                         f"{v['converged']}/{v['n']} | {_fmt(describe(v['trials']), 4)} | "
+                         f"{_fmt(describe(v['mean']), 3, scale)} {unit} | {_fmt(describe(v['worst']), 3, scale)} {unit} | "
+                         f"{np.mean(v['success']):.0%} | {p} |")
+    return lines + [""]
 
 
 # ---------------------------------------------------------------------------
@@ -565,7 +624,7 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
 
 
 def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, walls: dict, report: Path,
-                 img: Path) -> None:
+                 img: Path, heldout: list[str] = ()) -> None:
     lines = ["# Peers on the same scene: evaluation error against trials", "",
              f"Generated by `python benchmarks/peers.py {' '.join(args.argv)}` "
              f"({_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, {platform.node()}; "
@@ -622,6 +681,7 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
               "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
     if all_why:
         lines += ["Where a trials target is not met, measured:", ""] + [f"* {w}" for w in all_why] + [""]
+    lines += list(heldout)
     lines += ["## Compute per trial as the memory grows", "",
               compute.pop("_note"), "",
               "| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",
@@ -670,6 +730,14 @@ def main(argv: list[str] | None = None) -> int:
                            name="peers-creps", at=lambda name: creps_at(args.creps_budget), backend=args.backend,
                            log=log)
     walls["C-REPS cells, training and curves"] = time.time() - t1
+    t1 = time.time()
+    hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
+    heldout = []
+    if hcells:
+        hpath = run_cells(hcells, episodes=args.episodes, seed=HELDOUT_SEED, jobs=args.jobs, out=args.out,
+                          name="defaults", at=None, backend=args.backend, log=log)
+        heldout = heldout_lines(htasks, hpath, args)
+        walls["default regimens on the held-out seed"] = time.time() - t1
     cells = {**gather(main_path), **gather(creps_path)}
     log("compute per trial")
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
@@ -688,7 +756,7 @@ def main(argv: list[str] | None = None) -> int:
                  + ". The options above are the best by the mean over tasks of the log median error at the "
                  "checkpoints 25-400 (C-REPS: at 1000-2000); docs/peers-tuning.md has the table."]
     args.img.mkdir(parents=True, exist_ok=True)
-    write_report(args, tasks, cells, tune_note, compute, walls, args.report, args.img)
+    write_report(args, tasks, cells, tune_note, compute, walls, args.report, args.img, heldout)
     log(f"wrote {args.report}")
     return 0
 
