@@ -540,9 +540,13 @@ def pick_lines(task: TaskDef, cells: dict, info: dict) -> tuple[str, list[str]]:
     ours = min(scores, key=scores.get)
     method = tuned(task, next(m for m in METHODS if f"{task.key}-{m.key}" == ours))
     med = {n: float(np.median(at_checkpoint(cells[n], 100) or [math.nan])) for n in info["names"]}
+    ranked = sorted(scores, key=scores.get)
+    margin = scores[ranked[1]] - scores[ranked[0]] if len(ranked) > 1 else math.inf
     lines = [f"* **{task.label}**: " + "; ".join(
         f"{info['labels'][n]} {scores[n]:.3f} (median at t = 100: {med[n] * scale:.3g} {unit})"
-        for n in sorted(scores, key=scores.get)) + f". Picked: **{info['labels'][ours]}**."]
+        for n in ranked) + f". Picked: **{info['labels'][ours]}**"
+        + (f", ahead of {info['labels'][ranked[1]]} by {margin:.3f}: a factor of {10 ** margin:.3f} in median "
+           "error, averaged over the checkpoints" if len(ranked) > 1 else "") + "."]
     if task.default:
         diff = same_regimen(load_regimen(ROOT / task.default), cell_regimen(task, method))
         lines.append(f"  `{task.default}`, the task's default regimen, is "
@@ -600,7 +604,7 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
 
     def at_first(n):
         vals = info["levels"][n][level]
-        return sum(v == first for v in vals), len(vals)
+        return sum(v == first for v in vals), sum(v is not None for v in vals), len(vals)
 
     demos = [sum(r.get("kind") == "demo" for r in sorted(cells[ours]["run"].trials(i), key=lambda r: r["trial"])[:first])
              for i in range(len(cells[ours]["curves"]))] if "run" in cells[ours] else []
@@ -612,14 +616,21 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
         m, mo = med(n), med(ours)
         if m / mo >= factor:
             continue
-        k, total = at_first(n)
-        ko, _ = at_first(ours)
-        out.append(f"{task.label}, {info['labels'][ours]} against {info['labels'][n]} ({factor}x not met): "
-                   f"{info['labels'][ours]} reaches {level * scale:g} {unit} at a median of {mo:.0f} trials, "
-                   f"{info['labels'][n]} at {m:.0f}; at the first checkpoint, t = {first}{demo_txt}, "
-                   f"{ko}/{total} of {info['labels'][ours]}'s episodes and {k}/{total} of {info['labels'][n]}'s "
-                   "have reached it already"
-                   + (", so the grid cannot show a larger gap" if 2 * k >= total else "") + ".")
+        k, reached, total = at_first(n)
+        ko, reached_o, total_o = at_first(ours)
+        lo, lp = info["labels"][ours], info["labels"][n]
+        if 2 * reached_o < total_o:
+            out.append(f"{task.label}, {lo} against {lp} ({factor}x not met): fewer than half the episodes of "
+                       f"{lo} reach {level * scale:g} {unit} at all ({reached_o}/{total_o}; {lp}: "
+                       f"{reached}/{total}) within their trials (at most {info['tops'][ours] - 1} and "
+                       f"{info['tops'][n] - 1}), so its median is no number of trials and no ratio can be "
+                       "measured; the error tables above show where each stands instead.")
+            continue
+        out.append(f"{task.label}, {lo} against {lp} ({factor}x not met): {lo} reaches {level * scale:g} {unit} "
+                   f"at a median of {mo:.0f} trials, {lp} at {m:.0f}; at the first checkpoint, t = {first}"
+                   f"{demo_txt}, {ko}/{total_o} of {lo}'s episodes and {k}/{total} of {lp}'s have reached it "
+                   "already" + (", so the grid cannot show a larger gap" if 2 * k >= total else "")
+                   + f"; {reached_o}/{total_o} of {lo}'s and {reached}/{total} of {lp}'s reach it at all.")
     return out
 
 
@@ -653,8 +664,12 @@ def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, 
               "evaluates its final model. Evaluation: each regimen's `evaluation` block (rolling: 50 random "
               "conditions, stand: 30, fixed seed), memory frozen; a miss scores the distance to the farthest goal "
               "corner. Figures: median and interquartile band over episodes, log axes.", ""]
-    lines += ["Wall times (machine shared with other work, so noisy): " + "; ".join(
-        f"{k} {v / 60:.1f} min" for k, v in walls.items()) + ".", ""]
+    spent = {k: v for k, v in walls.items() if v >= 30}
+    lines += [("Wall time of the invocation that wrote this file (the machine is shared, so noisy): " + "; ".join(
+                  f"{k} {v / 60:.1f} min" for k, v in spent.items()) + ". " if spent else "")
+              + "A sweep folder that exists is reused, so work an earlier, interrupted invocation of the same "
+              "command finished costs nothing in a later one; each episode's own training time is in the tables.",
+              ""]
     all_targets, all_wins, all_picks, all_why = [], [], [], []
     for task in tasks:
         info = task_section(task, cells, img, report, lines)
