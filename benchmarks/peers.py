@@ -3,7 +3,7 @@ and contextual REPS, by evaluation error against trials. One command, one report
 
 Usage::
 
-    python benchmarks/peers.py --jobs 2 --out runs/peers          # the report (PyBullet), about an hour
+    python benchmarks/peers.py --jobs 2 --creps-budget 2000 --out runs/peers   # docs/peers.md (PyBullet), 1.5-2 h on 2 cores
     python benchmarks/peers.py --tune --jobs 2 --out runs/peers    # the peers' tuning runs (docs/peers-tuning.md)
     python benchmarks/peers.py --quick --out /tmp/peers            # smoke run: analytic backend, tiny sizes
 
@@ -13,9 +13,12 @@ with only the learner (``learner: {kind: ...}``) or the strategy (each stage
 with the same root seed and the same evaluation (each regimen's ``evaluation``
 block, memory frozen). Everything runs through :mod:`kickctl.sweep`: one sweep
 of the 20-episode cells of every task, one of the C-REPS cells (10 episodes of
-up to 5,000 trials), each cell a run directory; then every episode's model is
-rebuilt after its first t trials and evaluated (``curve.json``, the anytime
-evaluation of ``kickctl evaluate --at``). Statistics come from
+up to ``--creps-budget`` trials, 5,000 by default; docs/peers.md ran 2,000),
+each cell a run directory; then every episode's model is rebuilt after its
+first t trials and evaluated (``curve.json``, the anytime evaluation of
+``kickctl evaluate --at``). Each task's default learner is then picked from the
+curves, and the default regimens are run as they are, with the LWR regimens
+they replace, on a held-out seed (a third sweep, ``defaults``). Statistics come from
 :mod:`kickctl.compare`, figures from :mod:`kickctl.plots`.
 
 Each episode of a non-C-REPS cell is capped at the largest checkpoint (400

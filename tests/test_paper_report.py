@@ -12,17 +12,17 @@ paper-4stage (a held-out row), on the held-out seed.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import re
 import shlex
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 from typer.testing import CliRunner
+
+from benchmark_module import load_benchmark
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -33,11 +33,7 @@ QUICK = ("paper-4stage", "stand-kick")
 
 
 def _load_paper():
-    spec = importlib.util.spec_from_file_location("paper_report", ROOT / "benchmarks" / "paper.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod   # dataclasses look their module up while the class is made
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("paper")
 
 
 def _argv(out: Path, tmp: Path, jobs: int = 1) -> list[str]:

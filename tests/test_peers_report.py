@@ -6,15 +6,14 @@ The full report (PyBullet, an hour) is run by hand; these check the parts that d
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 
+from benchmark_module import load_benchmark
 from kickctl.regimen import load_regimen
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,11 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.fixture(scope="module")
 def peers():
-    spec = importlib.util.spec_from_file_location("peers_report", ROOT / "benchmarks" / "peers.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod   # dataclasses look their module up while the class is made
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("peers")
 
 
 def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(peers):
