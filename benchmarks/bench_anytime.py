@@ -2,7 +2,7 @@
 
 Run by hand (not part of the test suite)::
 
-    .venv/bin/python benchmarks/bench_anytime.py              # LWR, GP inverse, GP forward; about 5 minutes
+    .venv/bin/python benchmarks/bench_anytime.py              # LWR, GP inverse, GP forward; about 12 minutes
     .venv/bin/python benchmarks/bench_anytime.py --only lwr   # the default learner alone
 
 Setting: one episode of ``regimens/one-stage-improved.yaml`` on PyBullet (the
