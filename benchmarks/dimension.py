@@ -156,8 +156,7 @@ def run_curves(sweep_dir: Path, jobs: int, log) -> None:
     todo = []
     for key in CURVE_CELLS:
         run = Run.open(sweep_dir / key)
-        missing = [i for i in range(run.episodes()) if run.curve(i) is None
-                   or [p["trials"] for p in run.curve(i)["points"]] != list(CURVE_AT)]
+        missing = run.lacking_curve(CURVE_AT)
         if missing:
             todo += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=missing, at=CURVE_AT)
     if todo:

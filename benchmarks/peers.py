@@ -207,8 +207,7 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
             jobs_ = []
             for c in (sweep.record["cells"] if at is not None else []):
                 run = sweep.cell_run(c)
-                todo = [i for i in range(run.episodes()) if run.curve(i) is None
-                        or [p["trials"] for p in run.curve(i)["points"]] != list(at(c["name"]))]
+                todo = run.lacking_curve(at(c["name"]))
                 if todo:
                     jobs_ += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=todo, at=at(c["name"]))
             evaluate_jobs(ex, jobs_, log=log)
@@ -264,7 +263,7 @@ def gather(sweep_path: Path) -> dict[str, dict]:
         run = Run.open(sweep.path / c["run"])
         curves = [run.curve(i) for i in range(run.episodes())]
         summaries = [run.episode_summary(i) or {} for i in range(run.episodes())]
-        out[c["name"]] = {"run": run, "curves": curves, "summaries": summaries, "wall": sweep.record}
+        out[c["name"]] = {"run": run, "curves": curves, "summaries": summaries}
     return out
 
 
@@ -290,6 +289,11 @@ def last_trial(curve: dict) -> int:
     last = max(p["trials"] for p in curve["points"])
     logged = curve.get("trials_logged")
     return min(last, int(logged)) if logged else last
+
+
+def censored_median(vals: list[int | None], above: int) -> float:
+    """The median of trials to a level, an episode that never reached it (None) counted as ``above``."""
+    return float(np.median([above if v is None else v for v in vals]))
 
 
 def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
@@ -369,8 +373,16 @@ def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
     from kickctl.sweep import open_sweep
 
     sweep = open_sweep(sweep_path)
-    runs = {c["name"]: Run.open(sweep.path / c["run"]) for c in sweep.record["cells"]}
-    names = list(runs)
+    cells = sweep.record["cells"]  # (default, LWR) pairs, one per task, in HELDOUT_TASKS order
+
+    def values(c: dict) -> dict:
+        run = Run.open(sweep.path / c["run"])
+        s = [run.episode_summary(e) or {} for e in range(run.episodes())]
+        ev = [run.evaluation(e) or {} for e in range(run.episodes())]
+        return {"trials": [x.get("trials_total") for x in s], "mean": [x.get("mean_error") for x in ev],
+                "worst": [x.get("worst_error") for x in ev], "success": [x.get("success_rate") for x in ev],
+                "converged": sum(bool(x.get("converged")) for x in s), "n": len(s)}
+
     lines = ["## The default regimens on a held-out seed", "",
              f"The pick above is made on root seed {args.seed}. Each default regimen, and the LWR regimen it "
              f"replaces, as they are (their own budgets, no cap), {args.episodes} episodes on root seed "
@@ -379,21 +391,12 @@ def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
              "LWR, two-sided.", "",
              "| regimen | converged | trials: mean ± s.e. (median) | evaluation mean error | mean worst-case error "
              "| success | p (trials, mean error, worst) |", "|---|---|---|---|---|---|---|"]
-    for k, (task, i) in enumerate(zip(tasks, range(0, len(names), 2))):
+    for task, pair in zip(tasks, zip(cells[::2], cells[1::2])):
         unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
-        vals = {}
-        for n in names[i:i + 2]:
-            run = runs[n]
-            s = [run.episode_summary(e) or {} for e in range(run.episodes())]
-            ev = [run.evaluation(e) or {} for e in range(run.episodes())]
-            vals[n] = {"trials": [x.get("trials_total") for x in s], "mean": [x.get("mean_error") for x in ev],
-                       "worst": [x.get("worst_error") for x in ev], "success": [x.get("success_rate") for x in ev],
-                       "converged": sum(bool(x.get("converged")) for x in s), "n": len(s)}
-        d, b = names[i], names[i + 1]
-        for n in (d, b):
-            v = vals[n]
-            p = ("" if n == b else ", ".join(_p(rank_test(vals[d][m], vals[b][m])) for m in ("trials", "mean", "worst")))
-            lines.append(f"| `{Path(sweep.record['cells'][names.index(n)]['regimen']).name}` ({task.label}) | "
+        d, b = (values(c) for c in pair)
+        for c, v in zip(pair, (d, b)):
+            p = "" if v is b else ", ".join(_p(rank_test(d[m], b[m])) for m in ("trials", "mean", "worst"))
+            lines.append(f"| `{Path(c['regimen']).name}` ({task.label}) | "
                          f"{v['converged']}/{v['n']} | {_fmt(describe(v['trials']), 4)} | "
                          f"{_fmt(describe(v['mean']), 3, scale)} {unit} | {_fmt(describe(v['worst']), 3, scale)} {unit} | "
                          f"{np.mean(v['success']):.0%} | {p} |")
@@ -419,7 +422,7 @@ def _level_text(vals: list[int | None], above: int) -> str:
     reached = [v for v in vals if v is not None]
     if not vals:
         return "-"
-    med = float(np.median([above if v is None else v for v in vals]))
+    med = censored_median(vals, above)
     q25, q75 = np.percentile([above if v is None else v for v in vals], [25, 75])
     fmt = (lambda x: f">{above - 1}" if x >= above else f"{x:.0f}")
     return f"{fmt(med)} [{fmt(q25)}, {fmt(q75)}], {len(reached)}/{len(vals)} reached"
@@ -569,7 +572,7 @@ def targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str
 
     def med(n):
         vals = info["levels"][n][level]
-        return float(np.median([info["tops"][n] if v is None else v for v in vals])), sum(v is None for v in vals)
+        return censored_median(vals, info["tops"][n]), sum(v is None for v in vals)
 
     m_ours, missed = med(ours)
     peers = [n for n in info["names"] if n != ours]
@@ -603,7 +606,7 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
     out = []
 
     def med(n):
-        return float(np.median([info["tops"][n] if v is None else v for v in info["levels"][n][level]]))
+        return censored_median(info["levels"][n][level], info["tops"][n])
 
     def at_first(n):
         vals = info["levels"][n][level]

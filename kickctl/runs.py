@@ -593,6 +593,16 @@ class Run:
     def write_curve(self, i: int, curve: dict) -> None:
         write_json_atomic(self.episode_dir(i) / "curve.json", curve)
 
+    def lacking_curve(self, at) -> list[int]:
+        """The episodes whose learning curve is missing or was evaluated at other checkpoints than ``at``."""
+        at = [int(t) for t in at]
+        out = []
+        for i in range(self.episodes()):
+            curve = self.curve(i)  # read once
+            if curve is None or [p["trials"] for p in curve["points"]] != at:
+                out.append(i)
+        return out
+
     def episode_done(self, i: int) -> bool:
         s = self.episode_summary(i)
         return bool(s) and s.get("status") in EPISODE_DONE

@@ -169,8 +169,10 @@ def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp
     assert res.exit_code == 0, res.output
     run = Run.open(tmp_path / "r")
     assert _cli("evaluate", run.path).exit_code == 0
+    assert run.lacking_curve((3, 10, 25, 400)) == [0, 1]  # no curve.json yet
     res = _cli("evaluate", run.path, "--at", "3,10,25,400", "--json")
     assert res.exit_code == 0, res.output
+    assert run.lacking_curve((3, 10, 25, 400)) == [] and run.lacking_curve((3, 10)) == [0, 1]
     printed = json.loads(res.stdout)
     for i in range(2):
         curve, ev, total = run.curve(i), run.evaluation(i), len(run.trials(i))
