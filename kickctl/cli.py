@@ -779,7 +779,7 @@ def replay(
         if not 0 <= episode < run.episodes():
             raise CliError(f"run {run.path} has episodes 0..{run.episodes() - 1} (got --episode {episode})")
         records = run.trials(episode)
-        rec = next((r for r in records if r.get("trial") == trial), None)
+        rec = next((r for r in records if r.trial == trial), None)
         if rec is None:
             raise CliError(f"episode {episode} of {run.path} has trials 0..{len(records) - 1} (got --trial {trial})")
         reg = resolve_regimen(run.regimen_yaml).regimen
@@ -787,9 +787,8 @@ def replay(
         try:
             if render is not None and not isinstance(be, Renderer):
                 raise CliError(f"the {reg.backend} backend cannot render (no render method); drop --render")
-            x0 = np.array([np.nan if v is None else v for v in rec["x0"]], float)
-            h = np.array(rec["h"], float)
-            outcome = be.trial(x0, h, np.random.default_rng(rec["noise_seed"]))
+            x0, h = rec.x0, rec.h
+            outcome = be.trial(x0, h, np.random.default_rng(list(rec.noise_seed)))
             replayed = _compact(outcome)
             gif = None
             if render is not None:
@@ -798,16 +797,16 @@ def replay(
                 gif = str(render)
         finally:
             be.close()
-        logged = rec["outcome"]
+        logged = rec.outcome
         diffs = _differences(logged, replayed)
         identical = not diffs
         if json_out:
-            _out(json.dumps({"run": str(run.path), "episode": episode, "trial": trial, "kind": rec.get("kind"),
-                             "stage": rec.get("stage_name"), "x0": rec["x0"], "h": rec["h"],
+            _out(json.dumps({"run": str(run.path), "episode": episode, "trial": trial, "kind": rec.kind,
+                             "stage": rec.stage_name, "x0": rec.to_json()["x0"], "h": rec.to_json()["h"],
                              "logged": logged, "replayed": replayed, "identical": identical,
                              "differences": diffs, "render": gif}, indent=2))
         else:
-            _out(f"trial {trial} of episode {episode} ({rec.get('kind')}, stage {rec.get('stage_name')}) "
+            _out(f"trial {trial} of episode {episode} ({rec.kind}, stage {rec.stage_name}) "
                  f"on the {reg.backend} backend")
 
             def fmt(v):

@@ -30,7 +30,8 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace
-from kickctl.learning.episode import TrainedModel, record_floats
+from kickctl.learning.episode import TrainedModel
+from kickctl.record import TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import Regimen
 from kickctl.runs import Run, RunError, now_iso
 from kickctl.tasks import Task, task_of
@@ -196,7 +197,7 @@ def carried_of(run: Run, episode: int) -> Carried | None:
                    f"{Path(str(init.get('run'))).name} episode {int(entry.get('from_episode', 0)):03d}")
 
 
-def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Iterable[dict],
+def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Iterable[TrialRecord],
                   trials: int | None = None, prior: TrainedModel | None = None) -> TrainedModel:
     """The model of an episode rebuilt from its trial log.
 
@@ -216,7 +217,7 @@ def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records
         The model the episode was trained on (:meth:`Carried.model`), if it was initialised.
     """
     if trials is not None:
-        records = [r for r in records if int(r["trial"]) < trials]
+        records = [r for r in as_records(records) if r.trial < trials]
     return TrainedModel.from_records(regimen, task, h_space, records, prior=prior)
 
 
@@ -270,7 +271,7 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
     return out
 
 
-def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[dict], *, episode: int,
+def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], *, episode: int,
                      training_status: str | None = None, conditions: int | None = None, mode: str | None = None,
                      seed: int | None = None, task: Task | None = None, carried: Carried | None = None) -> dict | str:
     """Evaluate one episode from its trial log (and, for an initialised episode, what it
@@ -325,7 +326,7 @@ def parse_checkpoints(text: str) -> list[int]:
     return at
 
 
-def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Sequence[dict],
+def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, records: Sequence[TrialRecord],
                    at: Sequence[int], prior: TrainedModel | None = None
                    ) -> Iterator[tuple[int, TrainedModel | None, bool]]:
     """The model after the first ``t`` trials, for each ``t`` of ``at`` (ascending), from one pass over the log.
@@ -347,10 +348,9 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
     ``prior``: the model an ``--init-from`` episode was trained on
     (:meth:`Carried.model`); its carried trials are not counted in ``t``.
     """
-    records = sorted((r for r in records if r.get("kind") != "eval"), key=lambda r: int(r["trial"]))
+    records = sorted(as_records(records), key=lambda r: r.trial)
     total = len(records)
-    demos = next((j for j, r in enumerate(records) if not (r.get("kind") == "demo" and int(r["stage"]) == 0)),
-                 total)
+    demos = next((j for j, r in enumerate(records) if not (r.kind == "demo" and r.stage == 0)), total)
     model, upto, final_model = None, 0, None
     for t in at:
         n = min(int(t), total)
@@ -372,7 +372,7 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
         yield int(t), current, final
 
 
-def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[dict], at: Sequence[int], *,
+def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], at: Sequence[int], *,
                    episode: int, conditions: int | None = None, mode: str | None = None, seed: int | None = None,
                    task: Task | None = None, carried: Carried | None = None) -> dict:
     """One episode's learning curve: its model after the first t trials, for each t of ``at``, evaluated.
@@ -405,7 +405,7 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[dict], 
             final_result = result if final else None
         points.append({"trials": t, **{k: result[k] for k in CURVE_KEYS}, "final": final})
     ev = regimen.evaluation
-    return {"episode": episode, "evaluated_at": now_iso(), "trials_logged": sum(r.get("kind") != "eval" for r in records),
+    return {"episode": episode, "evaluated_at": now_iso(), "trials_logged": len(records),
             "mode": mode or ev.mode, "seed": ev.seed if seed is None else seed,
             "tolerance": result["tolerance"] if result else None, "points": points}
 

@@ -12,12 +12,15 @@ how many workers it had (every decision of an episode comes from its own seed).
 * :class:`RayExecutor` -- tasks on a Ray cluster (``pip install -e ".[ray]"``),
   one task an episode. With an address (or ``RAY_ADDRESS``) it attaches to a
   running cluster, otherwise it starts a local instance and stops it at the end.
-  Workers need no shared filesystem: they send their trial records to this
-  process (the driver) in batches, and the driver writes every log and summary.
-  A task whose worker dies is retried by Ray (``max_retries``); a retried
-  episode starts again from the log the driver gave it, and the trials it sends
-  again must be the ones already written, bit for bit (a simulated episode run
-  again gives the same trials), or the episode is marked failed.
+  Workers need no shared filesystem: they append their trial records, in
+  batches, to a trial store (a Ray actor on the driver's node), from which this
+  process (the driver) writes every log and summary. A task whose worker dies
+  is retried by Ray (``max_retries``); the retry replays everything the store
+  holds of its episode (what the driver had logged, and what the dead attempt
+  appended) as a resume does: each trial re-derived from the logged prefix and
+  checked by the replay comparator (:mod:`kickctl.record`), then the logged
+  values used. So a retry on a node with another CPU is accepted, and the log
+  continues exactly what was logged.
 
 :func:`kickctl.training.run_jobs` is the entry point; ``progress(kind, key,
 payload)`` hears of every trial and every finished episode (see
@@ -34,7 +37,8 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from kickctl.runs import Run, TrialLog, dumps_line
+from kickctl.record import TrialRecord
+from kickctl.runs import Run
 from kickctl.training import (BackendSpec, EpisodeJob, EvaluationJob, Progress, build_backend, evaluate_job,
                               finish_episode, run_episode, stream_episode)
 
@@ -280,11 +284,20 @@ def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = N
 # Ray
 # ---------------------------------------------------------------------------
 
-def _ray_episode(job: EpisodeJob, replay: list[dict], sink) -> dict:
-    """A Ray task: one episode, its new trials sent to the driver's ``sink`` (a Ray queue) in batches."""
-    def send(batch: list[dict]) -> None:
-        sink.put((job.key, batch))
+def _ray_episode(job: EpisodeJob, store) -> dict:
+    """A Ray task: one episode, continued from what the trial store holds of it (the driver's log,
+    and on a retry what the dead attempt had appended); its new trials appended to the store."""
+    import json
 
+    import ray
+
+    replay = [TrialRecord.from_json(json.loads(line)) for line in ray.get(store.prefix.remote(job.key))]
+
+    def send(batch: list[TrialRecord]) -> None:  # waited for: the trials are in the store before the result is
+        ray.get(store.append.remote(job.key, replay_len[0], [r.line() for r in batch]))
+        replay_len[0] += len(batch)
+
+    replay_len = [len(replay)]
     return stream_episode(job, _worker_backend(job.backend), replay, on_trials=send)
 
 
@@ -292,33 +305,51 @@ def _ray_evaluate(job: EvaluationJob) -> dict | str:
     return evaluate_job(job, _worker_backend(job.backend))
 
 
+class _TrialStore:
+    """The trial lines of the episodes under way, per job key: what the driver logged before, and every
+    line a task appended since (a Ray actor; the driver writes from it, a retried task replays it)."""
+
+    def __init__(self):
+        self.lines: dict[Any, list[str]] = {}
+        self.mismatch: dict[Any, str] = {}
+
+    def open(self, key, lines: list[str]) -> None:
+        self.lines[key] = list(lines)
+
+    def prefix(self, key) -> list[str]:
+        return self.lines[key]
+
+    def append(self, key, start: int, lines: list[str]) -> None:
+        have = self.lines[key]
+        if start != len(have):  # a task that did not replay what the store held: never appended
+            self.mismatch.setdefault(key, f"trials from {start} arrived after trial {len(have) - 1}")
+            return
+        have.extend(lines)
+
+    def since(self, counts: dict) -> tuple[dict, dict]:
+        """The lines past ``counts[key]`` for each key, and the mismatches seen."""
+        return ({k: v[counts.get(k, 0):] for k, v in self.lines.items() if len(v) > counts.get(k, 0)},
+                dict(self.mismatch))
+
+    def close(self, key) -> None:
+        self.lines.pop(key, None)
+
+
 class _DriverLog:
-    """The driver's side of one remotely trained episode: appends what arrives, checks what comes twice."""
+    """The driver's side of one remotely trained episode: appends the lines the store has received."""
 
     def __init__(self, job: EpisodeJob):
         self.run = Run(Path(job.run))
-        self.log = TrialLog(self.run.trials_path(job.episode), fsync=job.fsync)
-        self.replay = self.log.existing
-        self.lines = [dumps_line(r) for r in self.replay]
+        self.log = self.run.trial_log(job.episode, fsync=job.fsync)
+        self.lines = [r.line() for r in self.log.existing]
         self.mismatch: str | None = None
 
-    def add(self, records: list[dict]) -> int:
-        """Write the records not yet logged; verify those that are. Returns how many were new."""
-        new = 0
-        for rec in records:
-            t = int(rec["trial"])
-            line = dumps_line(rec)
-            if t < len(self.lines):
-                if line != self.lines[t] and self.mismatch is None:
-                    self.mismatch = f"trial {t} came back different when its episode was run again"
-                continue
-            if t != len(self.lines):
-                self.mismatch = self.mismatch or f"trial {t} arrived after trial {len(self.lines) - 1}"
-                continue
-            self.log.append(rec)
+    def add(self, lines: list[str]) -> int:
+        """Write ``lines`` (those past what is logged). Returns how many were new."""
+        for line in lines:
+            self.log.append_line(line)
             self.lines.append(line)
-            new += 1
-        return new
+        return len(lines)
 
     def close(self) -> None:
         self.log.close()
@@ -373,40 +404,39 @@ class RayExecutor(Executor):
             self._started = ray_init(self.address, self.workers or None)
 
     def run(self, jobs, progress, should_stop):
+        import json
+
         import ray
-        from ray.util.queue import Empty, Queue
+        from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
 
         self._connect()
-        sink = Queue(actor_options={"num_cpus": 0})
+        here = NodeAffinitySchedulingStrategy(node_id=ray.get_runtime_context().get_node_id(), soft=False)
+        store = ray.remote(num_cpus=0, scheduling_strategy=here)(_TrialStore).remote()
         task = ray.remote(num_cpus=1, max_retries=self.max_retries)(_ray_episode)
         logs = {job.key: _DriverLog(job) for job in jobs}
+        ray.get([store.open.remote(job.key, logs[job.key].lines) for job in jobs])
         waiting = list(jobs)
         running: dict[Any, EpisodeJob] = {}
         limit = self.workers or len(jobs)
         out: dict = {}
-        trials = {job.key: len(logs[job.key].lines) for job in jobs}
 
         def drain() -> None:
-            while True:
-                try:
-                    items = sink.get_nowait_batch(max(1, sink.qsize()))
-                except Empty:
-                    return
-                if not items:
-                    return
-                for key, batch in items:
-                    lg = logs[key]
-                    if lg.add(batch):
-                        trials[key] = len(lg.lines)
-                        last = batch[-1]
-                        progress("trial", key, {"stage": last.get("stage_name"), "trials": trials[key],
-                                                "error": last.get("error")})
+            new, mismatch = ray.get(store.since.remote({k: len(lg.lines) for k, lg in logs.items()}))
+            for key, lines in new.items():
+                lg = logs[key]
+                if lg.add(lines):
+                    last = json.loads(lines[-1])
+                    progress("trial", key, {"stage": last.get("stage_name"), "trials": len(lg.lines),
+                                            "error": last.get("error")})
+            for key, why in mismatch.items():
+                logs[key].mismatch = logs[key].mismatch or why
 
         def finish(job: EpisodeJob, summary: dict) -> None:
             lg = logs[job.key]
             if lg.mismatch is not None:
                 summary = {**summary, "status": "failed", "error": f"retried episode disagrees: {lg.mismatch}"}
             lg.close()
+            store.close.remote(job.key)
             s = finish_episode(lg.run, job.episode, summary)
             out[job.key] = s
             progress("finished", job.key, s)
@@ -417,9 +447,9 @@ class RayExecutor(Executor):
                     break
                 while waiting and len(running) < limit:
                     job = waiting.pop(0)
-                    running[task.remote(job, logs[job.key].replay, sink)] = job
+                    running[task.remote(job, store)] = job
                 ready, _ = ray.wait(list(running), num_returns=1, timeout=0.1)
-                drain()  # a task's puts are done before its result is ready
+                drain()  # a task's appends are done before its result is ready
                 for ref in ready:
                     job = running.pop(ref)
                     try:
@@ -443,7 +473,7 @@ class RayExecutor(Executor):
         finally:
             for lg in logs.values():
                 lg.close()
-            ray.kill(sink.actor)
+            ray.kill(store)
         return out
 
     def evaluate(self, jobs, on_result=None):

@@ -63,7 +63,7 @@ def _yz(values, task) -> tuple[float, float] | None:
         return None
     iy, iz = task.xf_index(("y", "z"))
     y, z = values[iy], values[iz]
-    if y is None or z is None:
+    if y is None or z is None or not (math.isfinite(y) and math.isfinite(z)):
         return None
     return float(y), float(z)
 
@@ -118,20 +118,20 @@ def goals_figure(run: Run, episode: int, path: Path) -> Path | None:
     if not records:
         return None
     task = _task(run)
-    last = max(int(r["stage"]) for r in records)
-    one_stage = all(int(r["stage"]) == 0 for r in records)
+    last = max(r.stage for r in records)
+    one_stage = all(r.stage == 0 for r in records)
     pairs = []
     for r in records:
-        if int(r["stage"]) != last or r.get("kind") != "goal":
+        if r.stage != last or r.kind != "goal":
             continue
-        t = _yz(r.get("xf_target"), task)
+        t = _yz(r.xf_target, task)
         if t is None:
             continue
-        pairs.append((t, _yz(r.get("xf"), task) if r.get("feasible") else None))
+        pairs.append((t, _yz(r.xf, task) if r.feasible else None))
     plt = _plt()
     fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
-    name = records[-1].get("stage_name", str(last))
+    name = records[-1].stage_name
     _pairs(ax, pairs, order=one_stage, label_targets="goal", label_results="result")
     ax.set_title(f"{run.path.name} episode {episode}: goals of stage {name!r}"
                  + (" (numbers: training order)" if one_stage else ""), fontsize=9)
@@ -155,10 +155,10 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
     fig, ax = plt.subplots(figsize=(8, 3.8))
     first = min(logs)
     for i, recs in logs.items():
-        t = np.array([r["trial"] for r in recs])
-        e = np.array([np.nan if r.get("error") is None else r["error"] for r in recs], float)
+        t = np.array([r.trial for r in recs])
+        e = np.array([np.nan if r.error is None else r.error for r in recs], float)
         e = np.maximum(e, min(s.tolerance for s in reg.stages) * 1e-3)
-        ok = np.array([bool(r.get("success")) for r in recs])
+        ok = np.array([r.success for r in recs])
         alpha = 1.0 if i == first else 0.35
         ax.plot(t, e, lw=0.7, color="tab:blue" if i == first else "0.5", alpha=alpha,
                 label=f"episode {i}" if i == first else None)
@@ -169,7 +169,7 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
                 ax.scatter(t[bad], np.full(bad.sum(), np.nanmax(e) if np.isfinite(e).any() else 1.0), marker="v",
                            s=10, color="tab:red", label="infeasible")
     recs = logs[first]
-    stages = [int(r["stage"]) for r in recs]
+    stages = [r.stage for r in recs]
     starts = [0] + [k for k in range(1, len(stages)) if stages[k] != stages[k - 1]]
     for k, (a, b) in enumerate(zip(starts, starts[1:] + [len(stages)])):
         s = stages[a]
@@ -182,7 +182,7 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
     ax.set_yscale("log")
     # a demonstration aimed exactly at its own outcome has error ~1e-13: keep the axis on the tolerances
     floor = min(s.tolerance for s in reg.stages) * 1e-3
-    top = max((r["error"] for rs in logs.values() for r in rs if r.get("error") is not None), default=1.0)
+    top = max((r.error for rs in logs.values() for r in rs if r.error is not None), default=1.0)
     ax.set_ylim(floor, max(top * 2, floor * 10))
     ax.set_xlabel("trial")
     ax.set_ylabel("error (stage units: m/s or m)")

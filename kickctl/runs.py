@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from kickctl.backends.base import jsonable  # re-exported: the CLI uses it
+from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord, dumps_line
 
 __all__ = [
     "FINAL_STATUSES", "Run", "RunError", "TrialLog", "jsonable", "read_json", "read_trials",
@@ -67,11 +68,6 @@ class RunError(RuntimeError):
 
 
 # -- JSON helpers ------------------------------------------------------------------
-
-def dumps_line(record: dict) -> str:
-    """One trial record as a canonical JSON line (sorted keys, no NaN)."""
-    return json.dumps(jsonable(record), sort_keys=True, allow_nan=False, separators=(",", ":"))
-
 
 def write_json_atomic(path: Path | str, obj: Any) -> None:
     """Write JSON to a temporary file in the same folder, fsync it, and move it into place."""
@@ -123,43 +119,46 @@ def _read_record(path: Path) -> dict | None:
 
 # -- trial logs --------------------------------------------------------------------
 
-def _scan(path: Path) -> tuple[list[dict], int, bool]:
+def _scan(path: Path, version: int = TRIAL_RECORD_VERSION) -> tuple[list[TrialRecord], int, str | None]:
     """Records of a trials.jsonl, the byte length of its complete, valid prefix, and
-    whether what follows the prefix is damage (an invalid complete line) rather than
-    the torn last line a writer killed mid-line leaves."""
-    records: list[dict] = []
+    what is wrong with what follows the prefix if it is damage (an invalid complete
+    line) rather than the torn last line a writer killed mid-line leaves (None)."""
+    records: list[TrialRecord] = []
     good = 0
     try:
         data = path.read_bytes()
     except FileNotFoundError:
-        return records, 0, False
+        return records, 0, None
     pos = 0
     while pos < len(data):
         nl = data.find(b"\n", pos)
         if nl < 0:
             break  # a last line without its newline: the writer died mid-line
         try:
-            rec = json.loads(data[pos:nl])
+            obj = json.loads(data[pos:nl])
         except json.JSONDecodeError:
-            return records, good, True
-        if not isinstance(rec, dict):
-            return records, good, True
-        records.append(rec)
+            return records, good, "not a JSON trial record"
+        if not isinstance(obj, dict):
+            return records, good, "not a JSON trial record"
+        try:
+            records.append(TrialRecord.from_json(obj, version=version))
+        except ValueError as e:
+            return records, good, str(e)
         pos = nl + 1
         good = pos
-    return records, good, False
+    return records, good, None
 
 
-def read_trials(path: Path | str) -> list[dict]:
-    """Every complete record of a ``trials.jsonl`` (a truncated last line is ignored)."""
-    return _scan(Path(path))[0]
+def read_trials(path: Path | str, version: int = TRIAL_RECORD_VERSION) -> list[TrialRecord]:
+    """Every complete record of a ``trials.jsonl`` of format ``version`` (a truncated last line is ignored)."""
+    return _scan(Path(path), version)[0]
 
 
-def _scan_undamaged(path: Path) -> tuple[list[dict], int]:
+def _scan_undamaged(path: Path, version: int = TRIAL_RECORD_VERSION) -> tuple[list[TrialRecord], int]:
     """:func:`_scan`, raising :class:`RunError` (file and line) if the log is damaged mid-file."""
-    records, good, damaged = _scan(path)
-    if damaged:
-        raise RunError(f"{path}:{len(records) + 1}: not a JSON trial record; the log is damaged, not just cut "
+    records, good, damage = _scan(path, version)
+    if damage is not None:
+        raise RunError(f"{path}:{len(records) + 1}: {damage}; the log is damaged, not just cut "
                        "short, so it is left as it is (repair or move it by hand)")
     return records, good
 
@@ -173,18 +172,22 @@ class TrialLog:
     without touching it.
     """
 
-    def __init__(self, path: Path | str, *, fsync: bool = True):
+    def __init__(self, path: Path | str, *, fsync: bool = True, version: int = TRIAL_RECORD_VERSION):
         self.path = Path(path)
         self.fsync = fsync
-        records, good = _scan_undamaged(self.path)
+        records, good = _scan_undamaged(self.path, version)
         self.existing = records
         if self.path.exists() and self.path.stat().st_size != good:
             with open(self.path, "r+b") as f:
                 f.truncate(good)
         self._f = open(self.path, "a", encoding="utf-8")
 
-    def append(self, record: dict) -> None:
-        self._f.write(dumps_line(record) + "\n")
+    def append(self, record: TrialRecord) -> None:
+        self.append_line(record.line())
+
+    def append_line(self, line: str) -> None:
+        """Append one record's line as it is (the Ray driver writes what its workers sent)."""
+        self._f.write(line + "\n")
         self._f.flush()
         if self.fsync:
             os.fsync(self._f.fileno())
@@ -406,10 +409,11 @@ class Run:
     def carried_trials_path(self, i: int) -> Path:
         return self.init_dir / "episodes" / f"{i:03d}.jsonl"
 
-    def carried_trials(self, i: int) -> list[dict]:
+    def carried_trials(self, i: int) -> list[TrialRecord]:
         """The trial log episode ``i`` carried over from the run it was initialised from;
         :class:`RunError` if it is damaged."""
-        return _scan_undamaged(self.carried_trials_path(i))[0]
+        version = int((self.info().get("init_from") or {}).get("trial_record_version", 1))
+        return _scan_undamaged(self.carried_trials_path(i), version)[0]
 
     # creation / opening
     @classmethod
@@ -432,6 +436,7 @@ class Run:
             "name": path.name,
             "status": "running",
             "episodes": episodes,
+            "trial_record_version": TRIAL_RECORD_VERSION,
             **info,
             "versions": versions(),
             "git": git_state(),
@@ -569,10 +574,18 @@ class Run:
         self.release()
 
     # episodes
-    def trials(self, i: int) -> list[dict]:
+    def record_version(self) -> int:
+        """The format of this run's trial records (``run.json``; runs from before it was recorded: 1)."""
+        return int(self.info().get("trial_record_version", 1))
+
+    def trial_log(self, i: int, *, fsync: bool = True) -> "TrialLog":
+        """Episode ``i``'s log, opened for appending (see :class:`TrialLog`)."""
+        return TrialLog(self.trials_path(i), fsync=fsync, version=self.record_version())
+
+    def trials(self, i: int) -> list[TrialRecord]:
         """Episode ``i``'s trial records (a torn last line is left out); :class:`RunError` if the
         log is damaged mid-file."""
-        return _scan_undamaged(self.trials_path(i))[0]
+        return _scan_undamaged(self.trials_path(i), self.record_version())[0]
 
     def episode_summary(self, i: int) -> dict | None:
         return _read_record(self.episode_dir(i) / "summary.json")

@@ -47,7 +47,8 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from kickctl.runs import Run, RunError, TrialLog, jsonable, now_iso, write_text_atomic
+from kickctl.record import TrialRecord
+from kickctl.runs import Run, RunError, jsonable, now_iso, write_text_atomic
 from kickctl.tasks import Task, get_task, task_of
 
 __all__ = [
@@ -222,6 +223,7 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
                         "sha256": hashlib.sha256(data).hexdigest()})
     g = task_of(regimen).goal
     record = {"run": str(src.path), "task": info.get("task"), "backend": info.get("backend"),
+              "trial_record_version": src.record_version(),
               "goal": {"distance": g.distance, "width": g.width, "height": g.height}, "episodes": entries}
     return InitFrom(src.path, text, tuple(logs), record)
 
@@ -389,12 +391,12 @@ def run_episode(job: EpisodeJob, backend, *, report: Callable[[str, int, Any], N
     after every new trial.
     """
     run = Run(Path(job.run))
-    log = TrialLog(run.trials_path(job.episode), fsync=job.fsync)
+    log = run.trial_log(job.episode, fsync=job.fsync)
 
-    def on_trial(rec: dict) -> None:
+    def on_trial(rec: TrialRecord) -> None:
         log.append(rec)
         if report is not None:
-            report(rec.get("stage_name", str(rec.get("stage"))), int(rec["trial"]) + 1, rec.get("error"))
+            report(rec.stage_name, rec.trial + 1, rec.error)
 
     try:
         summary = _episode_summary(job, backend, log.existing, on_trial, should_stop)
@@ -404,7 +406,7 @@ def run_episode(job: EpisodeJob, backend, *, report: Callable[[str, int, Any], N
 
 
 def stream_episode(job: EpisodeJob, backend, replay: Sequence[dict], *,
-                   on_trials: Callable[[list[dict]], None], batch_seconds: float = 0.2,
+                   on_trials: Callable[[list[TrialRecord]], None], batch_seconds: float = 0.2,
                    should_stop: Callable[[], bool] | None = None) -> dict:
     """Train (or resume) one episode without touching the run directory (a remote worker).
 
@@ -415,7 +417,7 @@ def stream_episode(job: EpisodeJob, backend, replay: Sequence[dict], *,
     pending: list[dict] = []
     last = [time.monotonic()]
 
-    def on_trial(rec: dict) -> None:
+    def on_trial(rec: TrialRecord) -> None:
         pending.append(rec)
         now = time.monotonic()
         if now - last[0] >= batch_seconds:

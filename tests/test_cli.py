@@ -85,18 +85,18 @@ def test_train_evaluate_compare_end_to_end_stand(tmp_path):
     for ep in range(2):
         recs = read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl")
         summary = json.loads((run / "episodes" / f"{ep:03d}" / "summary.json").read_text())
-        assert [r["trial"] for r in recs] == list(range(len(recs)))
-        assert all(RECORD_FIELDS <= set(r) for r in recs)
-        assert {r["kind"] for r in recs} <= {"demo", "practice", "goal"}
+        assert [r.trial for r in recs] == list(range(len(recs)))
+        assert all(RECORD_FIELDS <= set(r.to_json()) for r in recs)
+        assert {r.kind for r in recs} <= {"demo", "practice", "goal"}
         # every executed trial is counted, demonstrations included, and reported separately too
         assert summary["trials_total"] == len(recs) == sum(summary["trials_by_stage"].values())
-        assert summary["demonstrations"] == sum(r["kind"] == "demo" for r in recs) > 0
+        assert summary["demonstrations"] == sum(r.kind == "demo" for r in recs) > 0
         assert summary["status"] in ("completed", "not_converged")
         # converged means the last `prowess` goals succeeded at the first attempt
         if summary["converged"]:
-            goals = [r for r in recs if r["kind"] == "goal"]
-            assert all(g["success"] for g in goals[-5:])
-            assert all(r["error"] < 0.05 for r in goals[-5:])
+            goals = [r for r in recs if r.kind == "goal"]
+            assert all(g.success for g in goals[-5:])
+            assert all(r.error < 0.05 for r in goals[-5:])
 
     res = cli("evaluate", run, "--conditions", 12, "--json")
     assert res.exit_code == 0, res.stderr
@@ -113,7 +113,7 @@ def test_train_evaluate_compare_end_to_end_stand(tmp_path):
         assert ev["n_infeasible"] == sum(not k["feasible"] for k in ev["conditions"])
         assert all({"x0", "h", "xf", "target", "error", "success", "feasible"} <= set(k) for k in ev["conditions"])
         # memory frozen: evaluation kicks are not in the training log
-        assert all(r["kind"] != "eval" for r in read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl"))
+        assert all(r.kind != "eval" for r in read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl"))
     summary = json.loads((run / "summary.json").read_text())
     assert summary["episodes"][0]["evaluation"]["n"] == 12
 
@@ -138,7 +138,7 @@ def test_train_evaluate_compare_end_to_end_rolling(tmp_path, rolling_reference):
     zb = tmp_path / "zb"
     recs = read_trials(zb / "episodes" / "000" / "trials.jsonl")
     assert len(recs) <= 300
-    assert [r["stage"] for r in recs] == sorted(r["stage"] for r in recs)  # stages in order
+    assert [r.stage for r in recs] == sorted(r.stage for r in recs)  # stages in order
     for run in (zb, rolling_reference):
         res = cli("evaluate", run, "--conditions", 8, "--grid")
         assert res.exit_code == 0, res.stderr
@@ -180,7 +180,7 @@ def test_sigkill_mid_stage_then_resume_gives_the_uninterrupted_log(tmp_path, rol
     ref = read_trials(rolling_reference / "episodes" / "000" / "trials.jsonl")
     assert 120 <= killed_at < len(ref)
     # killed mid-stage: the reference run goes on in the same stage after the last logged trial
-    assert ref[killed_at]["stage"] == ref[killed_at - 1]["stage"]
+    assert ref[killed_at].stage == ref[killed_at - 1].stage
     # a crashed run lists as crashed in compare-runs as well
     assert json.loads(cli("compare-runs", tmp_path / "k", "--json").stdout)["runs"][0]["status"] == "crashed"
 
@@ -221,8 +221,8 @@ def test_resume_of_a_log_that_does_not_match_fails_with_exit_1(tmp_path):
     assert res.exit_code == 0
     log = tmp_path / "m" / "episodes" / "000" / "trials.jsonl"
     recs = read_trials(log)[:6]
-    recs[5]["h"][0] += 1e-3  # not the trial the seed re-derives
-    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    recs[5].h[0] += 1e-3  # not the trial the seed re-derives
+    log.write_text("".join(r.line() + "\n" for r in recs))
     (tmp_path / "m" / "episodes" / "000" / "summary.json").unlink()
     Run.open(tmp_path / "m").update_info(status="interrupted")
     res = cli("train", "--resume", tmp_path / "m", "--no-figures")
@@ -416,7 +416,7 @@ def test_replay_of_logged_analytic_trials_is_identical(tmp_path):
         res = cli("replay", tmp_path / "p", "--trial", t, "--json")
         assert res.exit_code == 0, res.stderr
         out = json.loads(res.stdout)
-        assert out["identical"] is True and out["logged"] == recs[t]["outcome"] == out["replayed"]
+        assert out["identical"] is True and out["logged"] == recs[t].outcome == out["replayed"]
     res = cli("replay", tmp_path / "p", "--trial", 0)
     assert res.exit_code == 0 and "identical: yes" in res.stdout
     res = cli("replay", tmp_path / "p", "--trial", 10_000)
@@ -430,8 +430,8 @@ def test_replay_detects_a_changed_log(tmp_path):
     assert res.exit_code == 0
     log = tmp_path / "q" / "episodes" / "000" / "trials.jsonl"
     recs = read_trials(log)
-    recs[2]["outcome"]["crossing"][0] += 1e-9
-    log.write_text("".join(json.dumps(r) + "\n" for r in recs))
+    recs[2].outcome["crossing"][0] += 1e-9
+    log.write_text("".join(r.line() + "\n" for r in recs))
     res = cli("replay", tmp_path / "q", "--trial", 2, "--json")
     assert res.exit_code == 1
     out = json.loads(res.stdout)
@@ -471,7 +471,7 @@ def test_pybullet_train_evaluate_compare_and_replay(tmp_path):
         res = cli("replay", run, "--trial", t, "--json")
         assert res.exit_code == 0, res.stdout
         out = json.loads(res.stdout)
-        assert out["identical"] is True and out["replayed"] == recs[t]["outcome"]
+        assert out["identical"] is True and out["replayed"] == recs[t].outcome
     gif = tmp_path / "kick.gif"
     res = cli("replay", run, "--trial", len(recs) - 1, "--render", gif)
     assert res.exit_code == 0, res.stderr

@@ -140,7 +140,7 @@ def test_an_informative_episode_asks_the_rule_once_per_fresh_goal_with_every_can
                                                     "budget=60"])
     recs = []
     episode.train_episode(reg, AnalyticBackend(STAND), np.random.SeedSequence(4), on_trial=recs.append)
-    goals = [r for r in recs if r["kind"] == "goal"]
+    goals = [r for r in recs if r.kind == "goal"]
     assert len(calls) == len(goals) > 3
     for errors, inside, pick in calls:
         assert len(errors) == INFORMATIVE_CANDIDATES and all(e >= 0 for e in errors)
@@ -173,7 +173,7 @@ def test_informative_goals_with_a_gp_learner_rank_candidates_by_its_posterior_un
     # the same numbers come out of the finished model's learner at fresh points: far from every trial
     # it is less certain than at a trained goal
     stack = res.model.stack
-    trained = next(r for r in reversed(recs) if r["kind"] == "goal" and r["feasible"])
-    at_trial = stack.stage_output(0, (), np.array(trained["xf"]))[1]["predicted_error"]
+    trained = next(r for r in reversed(recs) if r.kind == "goal" and r.feasible)
+    at_trial = stack.stage_output(0, (), trained.xf)[1]["predicted_error"]
     far = stack.stage_output(0, (), res.model.full_target({"y": 3.0, "z": 2.5}))[1]["predicted_error"]
     assert far > at_trial

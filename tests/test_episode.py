@@ -3,6 +3,8 @@
 import json
 
 import numpy as np
+
+from kickctl.record import read_back
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
@@ -30,7 +32,7 @@ def _run(reg, backend, seed, **kw):
 
 
 def _dump(recs):
-    return [json.dumps(r, sort_keys=True, allow_nan=False) for r in recs]
+    return [r.line() for r in recs]
 
 
 @pytest.fixture(scope="module")
@@ -63,13 +65,13 @@ def test_same_seed_same_trials_bit_for_bit_and_another_seed_differs(rolling):
     _, c = _run(reg, rolling, 8)
     assert _dump(a) == _dump(b)
     assert _dump(a) != _dump(c)
-    assert [r["trial"] for r in a] == list(range(len(a)))
+    assert [r.trial for r in a] == list(range(len(a)))
 
 
 def test_a_replayed_prefix_continues_into_the_identical_log(rolling):
     reg = _paper()
     _, full = _run(reg, rolling, 11)
-    prefix = json.loads(json.dumps(full[:57]))  # as read back from trials.jsonl
+    prefix = read_back(full[:57])  # as read back from trials.jsonl
 
     class Counting(AnalyticBackend):
         calls = 0
@@ -86,8 +88,8 @@ def test_a_replayed_prefix_continues_into_the_identical_log(rolling):
 def test_a_log_from_another_seed_is_refused(rolling):
     reg = _paper()
     _, other = _run(reg, rolling, 12)
-    tampered = json.loads(json.dumps(other[:30]))
-    tampered[20]["h"][0] += 1e-3
+    tampered = read_back(other[:30])
+    tampered[20].h[0] += 1e-3
     with pytest.raises(ResumeMismatch, match="trial 20"):
         _run(reg, rolling, 12, replay=tampered)
 
@@ -108,7 +110,7 @@ def test_should_stop_interrupts_between_trials(rolling):
 def test_the_model_rebuilt_from_the_log_predicts_what_the_live_model_does(rolling):
     reg = _paper()
     res, recs = _run(reg, rolling, 5)
-    rebuilt = TrainedModel.from_records(reg, ROLLING, rolling.h_space, json.loads(json.dumps(recs)))
+    rebuilt = TrainedModel.from_records(reg, ROLLING, rolling.h_space, read_back(recs))
     rng = np.random.default_rng(0)
     for _ in range(20):
         x0 = np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)])
@@ -120,9 +122,9 @@ def test_demonstration_plan_lists_exactly_what_the_episode_sends_first(rolling):
     reg = _paper()
     plan = plan_demonstrations(reg, rolling, np.random.SeedSequence(4))
     _, recs = _run(reg, rolling, 4)
-    demos = [r for r in recs if r["kind"] == "demo" and r["stage"] == 0]
+    demos = [r for r in recs if r.kind == "demo" and r.stage == 0]
     assert [p[0] for p in plan] == [0] * len(demos) and len(demos) == len(rolling.demonstrations())
-    assert [(x0.tolist(), h.tolist()) for _, x0, h in plan] == [(r["x0"], r["h"]) for r in demos]
+    assert [(x0.tolist(), h.tolist()) for _, x0, h in plan] == [(r.x0.tolist(), r.h.tolist()) for r in demos]
     assert recs[: len(demos)] == demos  # and they are the first trials
 
 
@@ -136,4 +138,4 @@ def test_an_episode_without_a_feasible_first_demonstration_ends_cleanly():
     assert res.status == "not_converged" and not res.converged
     assert [s["name"] for s in res.stages] == ["speed"]
     assert "no feasible demonstration" in res.stages[0]["reason"]
-    assert all(r["kind"] == "demo" for r in recs) and not res.model.usable
+    assert all(r.kind == "demo" for r in recs) and not res.model.usable

@@ -5,6 +5,8 @@ import subprocess
 import sys
 
 import numpy as np
+
+from kickctl.record import read_back
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
@@ -74,8 +76,8 @@ def test_a_model_rebuilt_from_a_log_prefix_is_the_model_after_those_trials(rolli
     reg = _paper()
     full = []
     train_episode(reg, rolling, np.random.SeedSequence(5), on_trial=full.append)
-    records = json.loads(json.dumps(full))  # as read back from trials.jsonl
-    stages = [r["stage"] for r in records]
+    records = read_back(full)  # as read back from trials.jsonl
+    stages = [r.stage for r in records]
     cuts = [2, stages.index(1) - 3, stages.index(1) + 4, len(records) - 2]
     rng = np.random.default_rng(0)
     queries = [(np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)]),
@@ -100,7 +102,7 @@ def test_evaluate_run_writes_each_usable_episode_and_skips_the_rest(tmp_path):
     misses = []
     train_episode(reg, Misses(STAND), np.random.SeedSequence(1), on_trial=misses.append)
     for i, recs in ((0, good), (2, misses)):
-        run.trials_path(i).write_text("".join(json.dumps(r) + "\n" for r in recs))
+        run.trials_path(i).write_text("".join(r.line() + "\n" for r in recs))
     run.write_episode_summary(0, {"status": "completed"})
     lines = []
     out = evaluate_run(run, reg, b, log=lines.append)
@@ -110,7 +112,7 @@ def test_evaluate_run_writes_each_usable_episode_and_skips_the_rest(tmp_path):
     ev = run.evaluation(0)
     assert ev["trials_learned_from"] == len(good) and ev["training_status"] == "completed"
     # the written evaluation is evaluate_model's on the model rebuilt from the log
-    want = evaluate_model(rebuild_model(reg, STAND, b.h_space, json.loads(json.dumps(good))), b)
+    want = evaluate_model(rebuild_model(reg, STAND, b.h_space, read_back(good)), b)
     assert {k: ev[k] for k in want} == json.loads(json.dumps(want))
 
 
@@ -128,8 +130,8 @@ def test_anytime_models_are_the_models_rebuilt_from_each_prefix(rolling):
     reg = _paper()
     full = []
     train_episode(reg, rolling, np.random.SeedSequence(6), on_trial=full.append)
-    records = json.loads(json.dumps(full))
-    stages = [r["stage"] for r in records]
+    records = read_back(full)
+    stages = [r.stage for r in records]
     # inside the first stage's demonstrations, at their end, inside stages 0 and 1, past the log
     at = [1, stages.index(0) + 4, 30, stages.index(1) + 5, len(records), len(records) + 100]
     at = sorted(set(at))

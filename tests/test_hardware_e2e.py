@@ -55,8 +55,8 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
             res = train_episode(reg, be, np.random.SeedSequence(0), on_trial=records.append)
     assert res.status in ("completed", "not_converged")
     assert res.trials_total == len(records) > 5
-    sent = [r for r in records if r["reason"] != "refused"]
-    ids = [r["outcome"]["info"]["trial_id"] for r in sent]
+    sent = [r for r in records if r.reason != "refused"]
+    ids = [r.outcome["info"]["trial_id"] for r in sent]
     results = {r["trial_id"]: r for r in _journal(journal) if r["event"] == "result"}
     # every trial sent was executed exactly once, and nothing else was
     assert len(set(ids)) == len(ids) and set(ids) == set(results)
@@ -65,9 +65,9 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
     # what the tracker fit measured agrees with the scene's true crossing
     errs = []
     for r in sent:
-        truth = results[r["outcome"]["info"]["trial_id"]]["truth"]
-        if r["feasible"] and truth["feasible"]:
-            errs.append(np.hypot(*(np.array(r["xf"][3:]) - np.array(truth["crossing"]))))
+        truth = results[r.outcome["info"]["trial_id"]]["truth"]
+        if r.feasible and truth["feasible"]:
+            errs.append(np.hypot(*(r.xf[3:] - np.array(truth["crossing"]))))
     assert len(errs) >= 0.8 * len(sent)
     assert max(errs) < 0.02 and np.median(errs) < 0.005
 
@@ -158,9 +158,9 @@ def test_bridge_process_crash_and_restart_mid_run(tmp_path):
     assert procs[0].returncode == 1 and len(procs) == 2         # a crashed cell is a failure
     journal = _journal(tmp_path / "cell.jsonl")
     results = [r["trial_id"] for r in journal if r["event"] == "result"]
-    sent = [r["outcome"]["info"]["trial_id"] for r in records if r["reason"] != "refused"]
+    sent = [r.outcome["info"]["trial_id"] for r in records if r.reason != "refused"]
     assert res.trials_total == len(records) >= 4
     assert results == sent                                  # each executed once, in order
     replayed = [r["trial_id"] for r in journal if r.get("action") == "replayed"]
     assert replayed == [sent[2]]                            # the restarted bridge answered the retry
-    assert records[2]["outcome"]["info"]["duplicate"]
+    assert records[2].outcome["info"]["duplicate"]

@@ -62,9 +62,9 @@ def test_carried_trials_are_recorded_in_run_json_and_not_counted(runs):
     for i in range(3):
         own = read_trials(moved / "episodes" / f"{i:03d}" / "trials.jsonl")
         summary = json.loads((moved / "episodes" / f"{i:03d}" / "summary.json").read_text())
-        assert summary["trials_total"] == len(own) and own[0]["trial"] == 0
+        assert summary["trials_total"] == len(own) and own[0].trial == 0
         # no demonstrations of its own: the other run's kicks are where it starts
-        assert summary["demonstrations"] == 0 and own[0]["kind"] == "goal"
+        assert summary["demonstrations"] == 0 and own[0].kind == "goal"
 
 
 def test_an_initialised_episode_starts_from_the_other_runs_kick(runs):
@@ -76,9 +76,9 @@ def test_an_initialised_episode_starts_from_the_other_runs_kick(runs):
             other = rebuild_model(reg_src, task_of(reg_src), be.h_space,
                                   read_trials(src / "episodes" / f"{j:03d}" / "trials.jsonl"))
             first = read_trials(moved / "episodes" / f"{i:03d}" / "trials.jsonl")[0]
-            target = np.array([np.nan if v is None else v for v in first["xf_target"]])
-            assert first["h"] == pytest.approx(other.predict(first["x0"], target).tolist(), abs=0)
-            assert first["h_stage"] == [0.0] * be.h_space.dim and first["aim"] == first["xf_target"]
+            target = np.array([np.nan if v is None else v for v in first.xf_target])
+            assert first.h == pytest.approx(other.predict(first.x0, target).tolist(), abs=0)
+            assert first.h_stage.tolist() == [0.0] * be.h_space.dim and np.array_equal(first.aim, first.xf_target, equal_nan=True)
 
 
 def test_each_trial_is_the_prior_aimed_where_it_says_and_stores_that_aim_against_the_point_reached(runs):
@@ -90,15 +90,15 @@ def test_each_trial_is_the_prior_aimed_where_it_says_and_stores_that_aim_against
         model = rebuild_model(reg, task_of(reg), be.h_space, run.trials(1), prior=prior)
         idx = model.plans[0].xf_idx
         mem = model.stack.memories[0]
-        feasible = [r for r in run.trials(1) if r["feasible"]]
+        feasible = [r for r in run.trials(1) if r.feasible]
         assert len(mem) == len(feasible) > 5
         for row, rec in enumerate(feasible):
-            aim = np.array(rec["aim"], float)
+            aim = np.array(rec.aim, float)
             # the kick is the other run's model aimed there, exactly
-            assert rec["h"] == be.h_space.clip(prior.predict(rec["x0"], aim)).tolist()
+            assert rec.h.tolist() == be.h_space.clip(prior.predict(rec.x0, aim)).tolist()
             # and the memory maps the point reached to the offset of where it was aimed
-            assert np.array_equal(mem._h[row], aim[idx] - np.array(rec["xf"], float)[idx])
-            assert np.array_equal(mem.input(row), np.array(rec["xf"], float)[idx])
+            assert np.array_equal(mem._h[row], aim[idx] - np.array(rec.xf, float)[idx])
+            assert np.array_equal(mem.input(row), np.array(rec.xf, float)[idx])
 
 
 def test_evaluation_and_resume_rebuild_the_model_with_what_was_carried(runs, tmp_path):
@@ -168,4 +168,4 @@ def test_a_spread_goal_regimen_re_learns_on_its_prior_from_an_empty_correction_m
     assert res.exit_code == 0, res.stderr
     summary = json.loads((tmp_path / "eleven" / "episodes" / "000" / "summary.json").read_text())
     assert summary["status"] in ("completed", "not_converged") and summary["trials_total"] > 0
-    assert read_trials(tmp_path / "eleven" / "episodes" / "000" / "trials.jsonl")[0]["kind"] == "goal"
+    assert read_trials(tmp_path / "eleven" / "episodes" / "000" / "trials.jsonl")[0].kind == "goal"

@@ -4,6 +4,8 @@ import json
 import sys
 
 import numpy as np
+
+from kickctl.record import read_back
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
@@ -37,7 +39,7 @@ def _stand(*sets):
 def _train(reg, backend, seed, **kw):
     recs = []
     res = train_episode(reg, backend, np.random.SeedSequence(seed), on_trial=recs.append, **kw)
-    return res, json.loads(json.dumps(recs))  # as read back from trials.jsonl
+    return res, read_back(recs)  # as read back from trials.jsonl
 
 
 def _targets(n=8, seed=0):
@@ -109,10 +111,10 @@ def test_a_creps_stage_is_its_batches_and_its_policy_the_hand_made_one(stand):
     # context normalisation, initial policy and rewards R = -error^2 ends in the learner's state
     reg = _stand(CREPS_STAGE)
     res, records = _train(reg, stand, 2)
-    demos = [r for r in records if r["kind"] == "demo"]
-    rollouts = [r for r in records if r["kind"] == "rollout"]
+    demos = [r for r in records if r.kind == "demo"]
+    rollouts = [r for r in records if r.kind == "rollout"]
     assert len(rollouts) == 30 and records[len(demos):] == rollouts
-    assert [r["walk"]["batch"] for r in rollouts] == [j // 10 for j in range(30)]
+    assert [r.walk["batch"] for r in rollouts] == [j // 10 for j in range(30)]
     assert res.converged and res.stages[0]["updates"] == 3
     low, high = (np.array([getattr(STAND.component(n), end) for n in ("y", "z")]) for end in ("low", "high"))
     span = stand.h_space.high - stand.h_space.low
@@ -120,14 +122,14 @@ def test_a_creps_stage_is_its_batches_and_its_policy_the_hand_made_one(stand):
     def context(xf):
         return (np.array(xf, float)[[3, 4]] - 0.5 * (low + high)) / (high - low)
 
-    S0 = np.array([context(r["xf"]) for r in demos if r["feasible"]])
-    H0 = np.array([r["h_stage"] for r in demos if r["feasible"]])
+    S0 = np.array([context(r.xf) for r in demos if r.feasible])
+    H0 = np.array([r.h_stage for r in demos if r.feasible])
     policy = ContextualREPS.from_demonstrations(S0, H0, 0.05 * span)  # 4 demonstrations > 2 + 1 terms
     miss = np.hypot(*[STAND.component(n).span for n in ("y", "z")])
     for b in range(3):
         batch = rollouts[10 * b: 10 * b + 10]
-        errors = [r["error"] if r["feasible"] else miss for r in batch]
-        policy.update([context(r["xf_target"]) for r in batch], [r["h_stage"] for r in batch],
+        errors = [r.error if r.feasible else miss for r in batch]
+        policy.update([context(r.xf_target) for r in batch], [r.h_stage for r in batch],
                       [-e * e for e in errors])
     learner = res.model.stack.learners[0]
     np.testing.assert_array_equal(learner.policy.mean, policy.mean)
@@ -161,7 +163,7 @@ def test_the_forward_model_solves_inside_the_box_each_stage_may_take():
         "backend=analytic", "budget=90", "learner={kind: gp-forward, n_restarts_optimizer: 0, starts: 3}",
         "stages.1.stage_budget=20", "stages.2.stage_budget=30", "stages.2.h=[loft]"])
     res, records = _train(reg, backend, 4)
-    assert {r["stage"] for r in records} >= {0, 1, 2}
+    assert {r.stage for r in records} >= {0, 1, 2}
     stack = res.model.stack
     low, high = backend.h_space.low, backend.h_space.high
     rng = np.random.default_rng(2)

@@ -34,8 +34,8 @@ def test_on_an_affine_world_every_goal_is_hit_at_the_first_attempt(strategy):
     recs = []
     res = train_episode(reg, world, np.random.SeedSequence(5), on_trial=recs.append)
     assert res.converged and res.trials_total == 6 + 10
-    goals = [r for r in recs if r["kind"] == "goal"]
-    assert len(goals) == 10 and all(r["success"] and r["error"] < 1e-9 for r in goals)
+    goals = [r for r in recs if r.kind == "goal"]
+    assert len(goals) == 10 and all(r.success and r.error < 1e-9 for r in goals)
 
 
 def test_zero_beat_reports_a_limit_cycle_instead_of_repeating_for_ever():
@@ -50,10 +50,10 @@ def test_zero_beat_reports_a_limit_cycle_instead_of_repeating_for_ever():
     assert stage["limit_cycles"] >= 1 and stage["reason"].startswith("stage budget")
     per_goal = {}
     for r in recs:
-        if r["kind"] != "demo":
-            per_goal.setdefault(r["goal"], []).append(r)
+        if r.kind != "demo":
+            per_goal.setdefault(r.goal, []).append(r)
     # each goal: one attempt, then the identical prediction is caught before it runs again
-    assert all(len(v) == 1 and not v[0]["feasible"] for v in per_goal.values())
+    assert all(len(v) == 1 and not v[0].feasible for v in per_goal.values())
 
 
 PHASES = {"zero-beat": {None}, "stochastic": {"practice", "demonstrate"}, "directed-random": {"walk", "attempt"}}
@@ -82,12 +82,12 @@ def test_each_loop_reaches_a_reachable_goal_on_the_analytic_backend(strategy, de
         recs = []
         res = train_episode(reg, b, np.random.SeedSequence(seed), on_trial=recs.append)
         # whatever the seed: only the loop's own phases, and a converged run ends on the goal, hit
-        phases = {(r["walk"] or {}).get("phase") for r in recs if r["kind"] != "demo"}
+        phases = {(r.walk or {}).get("phase") for r in recs if r.kind != "demo"}
         assert phases <= PHASES[strategy] | {None}, phases
         if res.converged:
             last = recs[-1]
-            assert last["success"] and last["error"] < 0.01 and last["xf_target"][3:] == [GOAL["y"], GOAL["z"]]
-            practised += any(r["kind"] == "practice" for r in recs)
+            assert last.success and last.error < 0.01 and last.xf_target[3:].tolist() == [GOAL["y"], GOAL["z"]]
+            practised += any(r.kind == "practice" for r in recs)
     assert practised >= REACHED[strategy], (strategy, practised)
 
 
@@ -168,7 +168,7 @@ def test_the_paper_walk_without_randomness_stays_where_it_started():
         recs = []
         res = train_episode(reg, b, np.random.SeedSequence(seed), on_trial=recs.append)
         assert not res.converged
-        walks.add(tuple(r["walk"]["distance"] for r in recs if r["kind"] == "practice"))
+        walks.add(tuple(r.walk["distance"] for r in recs if r.kind == "practice"))
     assert len(walks) == 1
     d = walks.pop()
     assert len(d) > 10 and d[-1] > 0.95 * d[0] > 0.3
@@ -194,10 +194,10 @@ def test_spread_goals_land_where_the_memory_is_thinnest():
             train_episode(Regimen.model_validate(d), b, np.random.SeedSequence(seed), on_trial=recs.append)
             mem, seen = Memory([2.0, 1.0], 4), set()
             for r in recs:
-                if r["kind"] == "goal" and r["goal"] not in seen and len(mem):
-                    seen.add(r["goal"])
-                    g.append(mem.nearest(r["xf_target"][3:], 1)[0][0])
-                if r["feasible"]:
-                    mem.add(r["xf"][3:], r["h"])
+                if r.kind == "goal" and r.goal not in seen and len(mem):
+                    seen.add(r.goal)
+                    g.append(mem.nearest(r.xf_target[3:], 1)[0][0])
+                if r.feasible:
+                    mem.add(r.xf[3:], r.h)
         gaps[sampling] = float(np.mean(g))
     assert gaps["spread"] > 1.2 * gaps["uniform"], gaps

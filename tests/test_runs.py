@@ -13,7 +13,18 @@ import pytest
 
 from kickctl.compare import describe, rank_test
 from kickctl import runs
-from kickctl.runs import Run, RunError, TrialLog, jsonable, read_trials, validate_name, write_json_atomic
+from kickctl.record import TrialRecord
+from kickctl.runs import Run, RunError, TrialLog, read_trials, validate_name, write_json_atomic
+
+
+def _rec(i: int, **kw) -> TrialRecord:
+    """A small, valid trial record (stand task shapes: no x0, 5 xf components, 3 h components)."""
+    f = dict(trial=i, stage=0, stage_name="all", kind="goal", goal=i, x0=np.zeros(0), xf_target=np.array([np.nan] * 3 + [0.1 * i, 0.5]),
+             h=np.array([0.5, i, 0.25]), h_stage=np.array([0.5, i, 0.25]), xf=np.array([1.0, 0.0, 2.0, 0.1 * i, math.nan]),
+             error=np.float64(0.1 * i), success=np.bool_(i % 2), feasible=True, reason=None, walk=None,
+             noise_seed=(1, 2, i), outcome={"feasible": True, "info": {}})
+    f.update(kw)
+    return TrialRecord(**f)
 
 
 def _run(tmp_path, name="r", episodes=2) -> Run:
@@ -23,16 +34,17 @@ def _run(tmp_path, name="r", episodes=2) -> Run:
 
 def test_trial_log_appends_one_line_per_record(tmp_path):
     p = tmp_path / "trials.jsonl"
-    recs = [{"trial": i, "x0": np.array([0.5, i]), "error": np.float64(0.1 * i), "nan": math.nan,
-             "ok": np.bool_(i % 2)} for i in range(5)]
+    recs = [_rec(i) for i in range(5)]
     with TrialLog(p) as log:
         for r in recs:
             log.append(r)
             # flushed as it happens: a separate reader sees it at once
-            assert len(read_trials(p)) == r["trial"] + 1
+            assert len(read_trials(p)) == r.trial + 1
     back = read_trials(p)
-    assert back == [jsonable(r) for r in recs]
-    assert back[3] == {"trial": 3, "x0": [0.5, 3.0], "error": 0.1 * 3, "nan": None, "ok": True}
+    assert back == recs
+    line = json.loads(p.read_text().splitlines()[3])
+    assert line["h"] == [0.5, 3.0, 0.25] and line["error"] == 0.1 * 3 and line["success"] is True
+    assert line["xf"][4] is None and math.isnan(back[3].xf[4])  # NaN is null in the log, NaN again read back
     assert p.read_text().count("\n") == 5
 
 
@@ -40,22 +52,22 @@ def test_truncated_last_line_is_tolerated_and_cut_on_reopen(tmp_path):
     p = tmp_path / "trials.jsonl"
     with TrialLog(p) as log:
         for i in range(3):
-            log.append({"trial": i})
+            log.append(_rec(i))
     whole = p.read_bytes()
     with open(p, "ab") as f:
         f.write(b'{"trial": 3, "x0": [1.0, ')  # the writer died here
-    assert read_trials(p) == [{"trial": 0}, {"trial": 1}, {"trial": 2}]
+    assert read_trials(p) == [_rec(0), _rec(1), _rec(2)]
     with TrialLog(p) as log:
-        assert log.existing == [{"trial": 0}, {"trial": 1}, {"trial": 2}]
+        assert log.existing == [_rec(0), _rec(1), _rec(2)]
         assert p.read_bytes() == whole  # the partial line is gone before anything is appended
-        log.append({"trial": 3})
-    assert [r["trial"] for r in read_trials(p)] == [0, 1, 2, 3]
+        log.append(_rec(3))
+    assert [r.trial for r in read_trials(p)] == [0, 1, 2, 3]
 
 
 def test_garbage_line_ends_the_readable_prefix(tmp_path):
     p = tmp_path / "trials.jsonl"
-    p.write_text('{"trial": 0}\nnot json\n{"trial": 2}\n')
-    assert read_trials(p) == [{"trial": 0}]
+    p.write_text(f'{_rec(0).line()}\nnot json\n{_rec(2).line()}\n')
+    assert read_trials(p) == [_rec(0)]
 
 
 def test_atomic_json_leaves_no_temporary_files(tmp_path):
@@ -164,16 +176,19 @@ def test_rank_test_exact_small_samples():
 
 def test_a_damaged_log_is_refused_and_left_as_it_is(tmp_path):
     p = tmp_path / "trials.jsonl"
-    text = '{"trial": 0}\nnot json\n{"trial": 2}\n'
+    text = f'{_rec(0).line()}\nnot json\n{_rec(2).line()}\n'
     p.write_text(text)
     with pytest.raises(RunError, match="trials.jsonl:2: not a JSON trial record"):
         TrialLog(p)
     assert p.read_text() == text  # the valid record after the damage is still there
-    p.write_text('{"trial": 0}\n{"tri')  # a torn last line: cut away, appending goes on
+    p.write_text('{"trial": 0, "kind": "goal"}\n')  # JSON, but not a trial record: damage too, named
+    with pytest.raises(RunError, match=r"trials.jsonl:1: not a trial record \(KeyError: 'stage'\)"):
+        TrialLog(p)
+    p.write_text(f'{_rec(0).line()}\n{{"tri')  # a torn last line: cut away, appending goes on
     with TrialLog(p) as log:
-        assert log.existing == [{"trial": 0}]
-        log.append({"trial": 1})
-    assert p.read_text() == '{"trial": 0}\n{"trial":1}\n'
+        assert log.existing == [_rec(0)]
+        log.append(_rec(1))
+    assert p.read_text() == f'{_rec(0).line()}\n{_rec(1).line()}\n'
 
 
 # -- taking over a stale lock ----------------------------------------------------------------
@@ -294,7 +309,7 @@ def test_check_names_the_first_damaged_episode_file(tmp_path):
     with pytest.raises(RunError, match="cannot read .*episodes/001/summary.json"):
         run.check()
     (run.episode_dir(1) / "summary.json").unlink()
-    run.trials_path(0).write_text('{"trial": 0}\n[]\n{"trial": 2}\n')
+    run.trials_path(0).write_text(f'{_rec(0).line()}\n[]\n{_rec(2).line()}\n')
     with pytest.raises(RunError, match="episodes/000/trials.jsonl:2: not a JSON trial record"):
         run.check()
     with pytest.raises(RunError, match="trials.jsonl:2"):

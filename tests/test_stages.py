@@ -141,17 +141,17 @@ stages:
         with make_backend("analytic", "stand") as be:
             res = train_episode(reg, be, np.random.SeedSequence(3), on_trial=records.append)
         stack, plan = res.model.stack, res.model.plans[1]
-        mine = [r for r in records if r["stage"] == 1 and r["feasible"]]
+        mine = [r for r in records if r.stage == 1 and r.feasible]
         mem = stack.memories[1]
         assert len(mem) == len(mine) > 5
         gap = 0.0
         for row, r in enumerate(mine):
-            xf_at = np.array(r["xf_target"], float)
-            xf_at[plan.xf_idx] = np.array(r["xf"], float)[plan.xf_idx]
-            kick = stack.base(1, np.array(r["x0"], float), xf_at) + mem._h[row]
-            gap = max(gap, float(np.abs(kick - np.array(r["h"])).max()))
+            xf_at = np.array(r.xf_target, float)
+            xf_at[plan.xf_idx] = np.array(r.xf, float)[plan.xf_idx]
+            kick = stack.base(1, np.array(r.x0, float), xf_at) + mem._h[row]
+            gap = max(gap, float(np.abs(kick - np.array(r.h)).max()))
             if base_at == "target":  # the paper's: what was executed on the base at the target
-                assert np.array_equal(mem._h[row], np.array(r["h_stage"]))
+                assert np.array_equal(mem._h[row], np.array(r.h_stage))
         gaps[base_at] = gap
     # stored against the achieved input, only 'achieved' gives back the executed kick there
     assert gaps["achieved"] < 1e-12 < 1e-4 < gaps["target"]

@@ -2,11 +2,14 @@
 
 :func:`train_episode` is the whole learning programme of a regimen on one
 backend, from an empty memory, driven by one seed. It calls ``on_trial`` with
-a JSON-ready record after every executed trial (the run layer appends it to
-``trials.jsonl``), and can *replay* a log: records passed as ``replay`` are
-served instead of running the backend, after checking that the episode, re-derived
-from the same seed, asks for exactly the logged trial. A resumed run is
-therefore identical to an uninterrupted one.
+a :class:`~kickctl.record.TrialRecord` after every executed trial (the run
+layer appends it to ``trials.jsonl``), and can *replay* a log: each trial of
+``replay`` is re-derived from the logged prefix and checked against the logged
+one by a :class:`~kickctl.record.ReplayComparator` (decisions equal, values
+within a tolerance of their ranges), and then the logged trial is used, its
+outcome served instead of running the backend (or, with ``rerun``, run again
+and checked too). A resumed run therefore continues exactly what was logged,
+on the machine that logged it or on any other.
 
 Per stage (see docs/algorithm.md): run the stage's demonstrations; then draw a
 fresh goal from the stage's conditions and attempt it once with the current
@@ -22,6 +25,7 @@ from its policy, which is updated after each batch
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -33,28 +37,25 @@ from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
+from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import BackendDemos, PerturbDemos, Regimen
 from kickctl.tasks import Task, task_of
 
 __all__ = ["compact_outcome", "record_floats", "train_episode", "EpisodeResult", "TrainedModel",
-           "plan_demonstrations", "ResumeMismatch"]
+           "plan_demonstrations", "ResumeMismatch", "ReplayMismatch"]
 
 
 #: candidates drawn per goal by ``goal_sampling: spread``
 SPREAD_CANDIDATES = 8
 
 
-class ResumeMismatch(RuntimeError):
-    """A logged trial is not the one the re-derived episode would run."""
+#: the name resume has always caught (a replayed trial that is not the logged one)
+ResumeMismatch = ReplayMismatch
 
 
-def record_floats(a) -> list[float | None]:
-    """A vector as a record's list of floats, ``None`` where a value is not finite."""
-    return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float).ravel()]
-
-
-def _array(values) -> np.ndarray:
-    return np.array([np.nan if v is None else v for v in values], dtype=float)
+def _json_round_trip(record: TrialRecord) -> TrialRecord:
+    """``record`` as it reads back from the log (non-finite values as the log holds them)."""
+    return TrialRecord.from_json(json.loads(record.line()))
 
 
 def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
@@ -155,17 +156,16 @@ class TrainedModel:
 
     @classmethod
     def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                     records: Iterable[dict], prior: "TrainedModel | None" = None) -> "TrainedModel":
-        """Rebuild the memories and learners from a trial log (``eval`` records are ignored);
+                     records: Iterable[TrialRecord], prior: "TrainedModel | None" = None) -> "TrainedModel":
+        """Rebuild the memories and learners from a trial log's records;
         ``prior``: the model the episode was trained on (``train_episode``'s).
 
         The conditions ``demonstrated`` are bound to the mean outcome of the
         first stage's feasible demonstrations among ``records`` (else the prior's).
         """
         model = cls(regimen, task, h_space, prior=prior)
-        records = list(records)
-        demo_xf = [_array(r["xf"]) for r in records
-                   if r.get("kind") == "demo" and r.get("stage") == 0 and r.get("feasible")]
+        records = as_records(records)
+        demo_xf = [r.xf for r in records if r.kind == "demo" and r.stage == 0 and r.feasible]
         if not demo_xf and prior is not None:
             demo_xf = demonstrated_outcomes(prior)
         if demo_xf:
@@ -173,22 +173,17 @@ class TrainedModel:
         model.extend(records)
         return model
 
-    def extend(self, records: Iterable[dict]) -> None:
+    def extend(self, records: Iterable[TrialRecord]) -> None:
         """Learn from further trial records, in log order, as the episode did: each feasible one
         stored in its stage's memory, every one shown to its stage's learner."""
-        for rec in records:
-            if rec.get("kind") == "eval":
-                continue
-            i = int(rec["stage"])
+        for rec in as_records(records):
+            i = rec.stage
             plan = self.stack.plans[i]
-            x0, xf, h_stage = _array(rec["x0"]), _array(rec["xf"]), _array(rec["h_stage"])
-            u = plan.input_of(x0, xf) if rec.get("feasible") else None
+            u = plan.input_of(rec.x0, rec.xf) if rec.feasible else None
             if u is not None:
-                stored = self.stack.correction(i, x0, _array(rec["xf_target"]), xf, _array(rec["h"]), h_stage,
-                                               _array(rec["aim"]) if "aim" in rec else None)
-                self.stack.store(i, u, stored, trial=int(rec["trial"]), kind=rec["kind"], stage=i, x0=x0, xf=xf)
-            self.stack.observe(i, rec["kind"], plan.input_of(x0, _array(rec["xf_target"])), u, h_stage,
-                               rec.get("error"))
+                stored = self.stack.correction(i, rec.x0, rec.xf_target, rec.xf, rec.h, rec.h_stage, rec.aim)
+                self.stack.store(i, u, stored, trial=rec.trial, kind=rec.kind, stage=i, x0=rec.x0, xf=rec.xf)
+            self.stack.observe(i, rec.kind, plan.input_of(rec.x0, rec.xf_target), u, rec.h_stage, rec.error)
 
     @property
     def usable(self) -> bool:
@@ -255,7 +250,8 @@ class _Interrupted(Exception):
 class _Episode:
     """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
 
-    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop, prior):
+    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop, prior,
+                 replay_check=None, rerun=False):
         self.regimen, self.backend = regimen, backend
         self.task = task_of(regimen)
         if backend.task.name != self.task.name:
@@ -266,7 +262,9 @@ class _Episode:
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
         self.on_trial, self.progress, self.should_stop = on_trial, progress, should_stop
-        self.replay = list(replay)
+        self.replay = as_records(replay)
+        self.replay_check = replay_check or ReplayComparator.of(self.task, self.h_space)
+        self.rerun = rerun
         self.n = 0  # trials executed in the episode
         self.stage_trials = 0
         self.plan: StagePlan | None = None
@@ -305,15 +303,13 @@ class _Episode:
         executed = np.asarray(h_stage, float) if aim is not None else h - base
         h_stage = h - base
         noise_seed = self.noise_words + [self.n]
-        if self.n < len(self.replay):
-            rec = self.replay[self.n]
-            if (rec.get("trial") != self.n or rec.get("stage") != plan.index
-                    or _array(rec["x0"]).tolist() != x0.tolist() or _array(rec["h"]).tolist() != h.tolist()):
-                raise ResumeMismatch(
-                    f"logged trial {self.n} (stage {rec.get('stage')}, h={rec.get('h')}) is not the trial "
-                    f"the episode re-derives from its seed (stage {plan.index}, h={h.tolist()}); "
-                    "the log belongs to another regimen, seed or version")
-            outcome = TrialOutcome.from_record(rec["outcome"])
+        replayed = self.n < len(self.replay)
+        if replayed:
+            logged = self.replay[self.n]
+            if self.rerun:  # the outcome too is checked: the logged trial run again
+                outcome = self.backend.trial(logged.x0, logged.h, np.random.default_rng(list(logged.noise_seed)))
+            else:
+                outcome = logged.trial_outcome()
         else:
             if self.should_stop is not None and self.should_stop():
                 raise _Interrupted()
@@ -324,24 +320,31 @@ class _Episode:
         # a demonstration's target may be undefined ('demonstrated' before it is bound)
         scored = math.isfinite(error)
         success = scored and error < plan.spec.tolerance
+        record = TrialRecord(
+            trial=self.n, stage=plan.index, stage_name=plan.name, kind=kind, goal=self.goal,
+            x0=x0, xf_target=xf, h=h, h_stage=h_stage, xf=xf_got, error=error if scored else None,
+            success=bool(success), feasible=feasible, reason=outcome.reason if not feasible else None,
+            walk=walk, noise_seed=tuple(noise_seed), outcome=compact_outcome(outcome), aim=aim)
+        if replayed:
+            # decisions equal, values within the tolerance: then the log is the truth and the
+            # episode goes on from exactly what was logged, on whatever machine replays it
+            if record.line() != logged.line():
+                self.replay_check.check(logged, _json_round_trip(record))
+            record = logged
+            x0, xf, h, h_stage, xf_got = record.x0, record.xf_target, record.h, record.h_stage, record.xf
+            aim = record.aim
+            feasible, success = record.feasible, record.success
+            error = record.error if record.error is not None else error
+            if aim is None:
+                executed = h_stage
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
             self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim),
                              trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
-        self.stack.observe(plan.index, kind, plan.input_of(x0, xf), u, h_stage, error if scored else None)
-        record = {
-            "trial": self.n, "stage": plan.index, "stage_name": plan.name, "kind": kind, "goal": self.goal,
-            "x0": record_floats(x0), "xf_target": record_floats(xf), "h": record_floats(h),
-            "h_stage": record_floats(h_stage), "xf": record_floats(xf_got), "error": error if scored else None,
-            "success": bool(success),
-            "feasible": feasible, "reason": outcome.reason if not feasible else None,
-            "walk": walk, "noise_seed": noise_seed, "outcome": compact_outcome(outcome),
-        }
-        if aim is not None:  # the stage aims the prior: where it aimed it
-            record["aim"] = record_floats(aim)
-        replayed = self.n < len(self.replay)
+        self.stack.observe(plan.index, kind, plan.input_of(x0, xf), u, h_stage,
+                           error if math.isfinite(error) else None)
         self.n += 1
         self.stage_trials += 1
         self.last_error = error
@@ -349,7 +352,7 @@ class _Episode:
             self.on_trial(record)
         if self.progress is not None:
             self.progress({"stage": plan.index, "stage_name": plan.name, "trials": self.n,
-                           "stage_trials": self.stage_trials, "error": record["error"], "kind": kind,
+                           "stage_trials": self.stage_trials, "error": record.error, "kind": kind,
                            "success": success, "replayed": replayed})
         return TrialResult(feasible, error, success, u, executed)
 
@@ -453,10 +456,11 @@ class _Episode:
 
 
 def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,
-                  on_trial: Callable[[dict], None] | None = None, replay: Sequence[dict] = (),
+                  on_trial: Callable[[TrialRecord], None] | None = None, replay: Sequence[TrialRecord] = (),
                   progress: Callable[[dict], None] | None = None,
                   should_stop: Callable[[], bool] | None = None,
-                  prior: TrainedModel | None = None) -> EpisodeResult:
+                  prior: TrainedModel | None = None, replay_check: ReplayComparator | None = None,
+                  rerun: bool = False) -> EpisodeResult:
     """Train one episode of ``regimen`` on ``backend`` from an empty memory, or on a prior model.
 
     Parameters
@@ -468,9 +472,11 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Drives every decision of the episode (goals, practice draws, perturbations)
         and the per-trial measurement-noise generators.
     on_trial : callable, optional
-        Called with each new trial's record (not for replayed ones).
-    replay : sequence of dict
-        Records of a previous, interrupted execution of the same episode.
+        Called with each new trial's :class:`~kickctl.record.TrialRecord` (not for replayed ones).
+    replay : sequence of TrialRecord (or parsed log lines)
+        Records of a previous, interrupted execution of the same episode: each is
+        re-derived, checked by ``replay_check`` and then used as logged; a mismatch
+        raises :class:`~kickctl.record.ReplayMismatch` naming the trial and field.
     progress : callable, optional
         Called after every trial with a small dict for display.
     should_stop : callable, optional
@@ -482,9 +488,15 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         usual. The prior's kicks are the first stage's demonstrations: it runs none
         of its own, and a ``demonstrated`` condition is bound to the prior's
         demonstrations' outcomes.
+    replay_check : ReplayComparator, optional
+        How a replayed trial is checked (default: the task's and parameter space's
+        ranges at :data:`~kickctl.record.REPLAY_TOLERANCE`).
+    rerun : bool
+        Run each replayed trial on the backend again and check its outcome against the
+        logged one too (the golden tests); by default the logged outcome is served.
     """
     t0 = time.perf_counter()
-    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop, prior)
+    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop, prior, replay_check, rerun)
     stages: list[dict] = []
     status = "completed"
     try:

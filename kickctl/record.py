@@ -1,0 +1,350 @@
+"""Trial records: the one format of a run's trial log, and the replay comparator.
+
+A :class:`TrialRecord` is one executed trial as ``episodes/NNN/trials.jsonl``
+holds it, one JSON object a line. This module is the only place that turns a
+line into a record and a record into a line (:meth:`TrialRecord.from_json`,
+:meth:`TrialRecord.line`); resume, evaluation, anytime curves, Ray retries,
+plots, compare and the benchmarks all read records through it (via
+:func:`kickctl.runs.read_trials`).
+
+Versions
+--------
+:data:`TRIAL_RECORD_VERSION` is recorded in ``run.json`` as
+``trial_record_version``. Version 1 is the format every run has written so far
+(runs without the key are version 1); a later version adds a reader here and
+keeps this one.
+
+Replaying a log
+---------------
+A log is replayed when a run resumes, when a Ray task is retried, and by the
+golden tests. The episode re-derives every trial from the logged prefix and
+:class:`ReplayComparator` checks it against the logged one:
+
+* discrete decisions must be equal: the trial number, stage, kind, goal,
+  success, feasibility, reason, noise seed and the loop's discrete bookkeeping
+  (``walk``'s phases and counters);
+* continuous values must agree within :data:`REPLAY_TOLERANCE` of each
+  component's declared range: ``x0`` against the task's x0 ranges, targets,
+  outcomes and aims against the task's xf ranges, ``h`` and ``h_stage`` against
+  the parameter space's; the walk's normalised points and distances against 1;
+  the error against the widest xf range;
+
+and once they agree **the logged values are used**: the episode goes on from
+exactly what was logged, so a resumed episode continues the log, on whatever
+machine resumes it. A real mismatch raises :class:`ReplayMismatch` naming the
+trial, the field and both values.
+
+Why that tolerance
+------------------
+Another CPU (other BLAS kernels, other SIMD code in numpy, another libm) gives
+results that differ in the last bits. Free-running, such a difference grows
+through the learning loop to 1e-4 .. 0.25 relative in ``h`` within tens of
+trials, so a free-running episode is only ever compared on one machine. Replayed
+from the log, each trial is re-derived from identical inputs and the
+difference stays at what one trial's computation adds: measured under other
+BLAS cores and numpy dispatch settings over the golden cases (every backend and
+learner), at most about 1e-9 of a component's range (an optimiser that stops one
+iteration earlier on another machine gives the largest), against 1e-16 for
+plain rounding. :data:`REPLAY_TOLERANCE` = 1e-6 of the range is three orders
+above that and three below anything that matters physically: the finest joint
+resolution of the KUKA LBR4+ is about 1e-4 rad over a range of about 4 rad
+(2.5e-5 of it), and the smallest stage tolerance is 2 % of its goal's width.
+A different regimen, seed or version changes trials by 1e-3 .. 1 of a range.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, fields
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from kickctl.backends.base import TrialOutcome, jsonable
+
+__all__ = ["TRIAL_RECORD_VERSION", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator", "ReplayMismatch",
+           "record_floats", "dumps_line"]
+
+#: the format of the trial records this version writes (``run.json``: ``trial_record_version``)
+TRIAL_RECORD_VERSION = 1
+
+#: how far a re-derived continuous value may be from the logged one, as a fraction of its
+#: component's declared range (see the module docstring for why)
+REPLAY_TOLERANCE = 1e-6
+
+#: keys of an outcome's ``info`` that belong to one session, not to the trial (the hardware
+#: client's trial id): left out when outcomes are compared
+SESSION_KEYS = ("trial_id",)
+
+
+class ReplayMismatch(RuntimeError):
+    """A logged trial is not the one the episode, re-derived from the logged prefix, would run."""
+
+    def __init__(self, trial: int, field_: str, logged: Any, derived: Any, why: str = ""):
+        self.trial, self.field, self.logged, self.derived = trial, field_, logged, derived
+        super().__init__(f"logged trial {trial}: {field_} is {_short(logged)} in the log but {_short(derived)} "
+                         f"when re-derived{f' ({why})' if why else ''}; the log belongs to another regimen, "
+                         "seed or version")
+
+
+def _short(v: Any) -> str:
+    text = json.dumps(v, allow_nan=True) if not isinstance(v, str) else repr(v)
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def record_floats(a) -> list[float | None]:
+    """A vector as a record's list of floats, ``None`` where a value is not finite."""
+    return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float).ravel()]
+
+
+def _array(values) -> np.ndarray:
+    return np.array([np.nan if v is None else v for v in values], dtype=float)
+
+
+def dumps_line(obj: Mapping) -> str:
+    """A JSON object as a canonical log line (sorted keys, compact, no NaN)."""
+    return json.dumps(jsonable(obj), sort_keys=True, allow_nan=False, separators=(",", ":"))
+
+
+_VECTORS = ("x0", "xf_target", "h", "h_stage", "xf")
+
+
+@dataclass(frozen=True, eq=False)
+class TrialRecord:
+    """One executed trial, as logged.
+
+    Vectors are float arrays with NaN where the log has ``null``; ``error`` is
+    None when the trial was not scored (infeasible, or a demonstration whose
+    target was not yet defined). ``outcome`` is the backend's outcome record
+    (:meth:`kickctl.backends.base.TrialOutcome.to_record`, large arrays left
+    out); :meth:`trial_outcome` gives it typed.
+    """
+
+    trial: int
+    stage: int
+    stage_name: str
+    kind: str                       #: "demo" | "goal" | "practice" | "rollout"
+    goal: int
+    x0: np.ndarray
+    xf_target: np.ndarray
+    h: np.ndarray
+    h_stage: np.ndarray
+    xf: np.ndarray
+    error: float | None
+    success: bool
+    feasible: bool
+    reason: str | None
+    walk: dict | None
+    noise_seed: tuple[int, ...]
+    outcome: dict = field(repr=False)
+    aim: np.ndarray | None = None   #: where a stage aiming a prior aimed it
+
+    # -- reading and writing ------------------------------------------------
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any], *, version: int = TRIAL_RECORD_VERSION) -> "TrialRecord":
+        """A record from one parsed log line of format ``version``; ValueError if it is not one."""
+        if version != 1:
+            raise ValueError(f"trial record version {version} is not known to this kickctl "
+                             f"(it reads version 1); upgrade kickctl")
+        try:
+            return cls(
+                trial=int(d["trial"]), stage=int(d["stage"]), stage_name=str(d.get("stage_name", d["stage"])),
+                kind=str(d["kind"]), goal=int(d.get("goal", 0)),
+                **{k: _array(d[k]) for k in _VECTORS},
+                error=None if d.get("error") is None else float(d["error"]),
+                success=bool(d.get("success", False)), feasible=bool(d["feasible"]), reason=d.get("reason"),
+                walk=d.get("walk"), noise_seed=tuple(int(w) for w in d.get("noise_seed") or ()),
+                outcome=dict(d.get("outcome") or {}),
+                aim=_array(d["aim"]) if d.get("aim") is not None else None)
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"not a trial record ({type(e).__name__}: {e})") from None
+
+    def to_json(self) -> dict[str, Any]:
+        """The record as the log's JSON object."""
+        d: dict[str, Any] = {
+            "trial": self.trial, "stage": self.stage, "stage_name": self.stage_name, "kind": self.kind,
+            "goal": self.goal, **{k: record_floats(getattr(self, k)) for k in _VECTORS},
+            "error": self.error, "success": bool(self.success), "feasible": bool(self.feasible),
+            "reason": self.reason, "walk": self.walk, "noise_seed": list(self.noise_seed), "outcome": self.outcome,
+        }
+        if self.aim is not None:
+            d["aim"] = record_floats(self.aim)
+        return d
+
+    def line(self) -> str:
+        """The record as one log line (without its newline)."""
+        return dumps_line(self.to_json())
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, TrialRecord) and self.line() == other.line()
+
+    __hash__ = None  # mutable arrays inside
+
+    def trial_outcome(self):
+        """The outcome as a :class:`~kickctl.backends.base.TrialOutcome`."""
+        return TrialOutcome.from_record(self.outcome)
+
+    @property
+    def score(self) -> float:
+        """The error as a number: ``inf`` when infeasible, NaN when unscored but feasible."""
+        if self.error is not None:
+            return self.error
+        return math.nan if self.feasible else math.inf
+
+
+def as_records(items: Iterable[TrialRecord | Mapping]) -> list[TrialRecord]:
+    """Records from records or parsed log lines (version 1)."""
+    return [r if isinstance(r, TrialRecord) else TrialRecord.from_json(r) for r in items]
+
+
+# ---------------------------------------------------------------------------
+# the comparator
+# ---------------------------------------------------------------------------
+
+#: walk entries that are normalised quantities (compared within the tolerance of 1), all others exactly
+_WALK_FLOATS = ("point", "distance")
+
+
+@dataclass(frozen=True)
+class ReplayComparator:
+    """Checks a re-derived trial against the logged one (see the module docstring).
+
+    Parameters
+    ----------
+    x0_span, xf_span, h_span : array
+        The declared ranges of the task's x0 and xf components and of the parameter space.
+    tolerance : float
+        The fraction of a range two values may differ by (default :data:`REPLAY_TOLERANCE`).
+    exact : bool
+        Require equal values (one machine: the same bits), as a byte check does.
+    """
+
+    x0_span: np.ndarray
+    xf_span: np.ndarray
+    h_span: np.ndarray
+    tolerance: float = REPLAY_TOLERANCE
+    exact: bool = False
+
+    @classmethod
+    def of(cls, task, h_space, **kw) -> "ReplayComparator":
+        return cls(np.array([c.span for c in task.x0], float), np.array([c.span for c in task.xf], float),
+                   np.asarray(h_space.high, float) - np.asarray(h_space.low, float), **kw)
+
+    # -- one value ---------------------------------------------------------
+    def _vector(self, trial: int, name: str, logged, derived, span) -> None:
+        a, b = np.asarray(logged, float), np.asarray(derived, float)
+        if a.shape != b.shape:
+            raise ReplayMismatch(trial, name, record_floats(a), record_floats(b), "lengths differ")
+        fa, fb = np.isfinite(a), np.isfinite(b)
+        if not np.array_equal(fa, fb):
+            j = int(np.argmax(fa != fb))
+            raise ReplayMismatch(trial, f"{name}[{j}]", _num(a[j]), _num(b[j]), "one is not finite")
+        if self.exact:
+            bad = fa & (a != b)
+        else:
+            bad = fa & (np.abs(a - b) > self.tolerance * np.broadcast_to(span, a.shape))
+        if bad.any():
+            j = int(np.argmax(bad))
+            raise ReplayMismatch(trial, f"{name}[{j}]", _num(a[j]), _num(b[j]),
+                                 self._why(a[j], b[j], float(np.broadcast_to(span, a.shape)[j])))
+
+    def _why(self, a, b, span: float) -> str:
+        if self.exact:
+            return "an exact replay on the recording machine wants equal values"
+        return f"they differ by {abs(a - b) / span:.3g} of the component's range, tolerance {self.tolerance:g}"
+
+    def _equal(self, trial: int, name: str, logged, derived) -> None:
+        if logged != derived:
+            raise ReplayMismatch(trial, name, logged, derived)
+
+    # -- a whole record ----------------------------------------------------
+    def check(self, logged: TrialRecord, derived: TrialRecord) -> None:
+        """Raise :class:`ReplayMismatch` unless ``derived`` is ``logged`` (decisions equal, values close)."""
+        t = logged.trial
+        for name in ("trial", "stage", "stage_name", "kind", "goal", "success", "feasible", "reason", "noise_seed"):
+            self._equal(t, name, getattr(logged, name), getattr(derived, name))
+        self._vector(t, "x0", logged.x0, derived.x0, self.x0_span)
+        self._vector(t, "xf_target", logged.xf_target, derived.xf_target, self.xf_span)
+        self._vector(t, "h", logged.h, derived.h, self.h_span)
+        self._vector(t, "h_stage", logged.h_stage, derived.h_stage, self.h_span)
+        self._vector(t, "xf", logged.xf, derived.xf, self.xf_span)
+        if (logged.aim is None) != (derived.aim is None):
+            raise ReplayMismatch(t, "aim", logged.aim is not None and record_floats(logged.aim),
+                                 derived.aim is not None and record_floats(derived.aim))
+        if logged.aim is not None:
+            self._vector(t, "aim", logged.aim, derived.aim, self.xf_span)
+        if (logged.error is None) != (derived.error is None):
+            raise ReplayMismatch(t, "error", logged.error, derived.error, "one trial is scored, the other not")
+        if logged.error is not None:
+            self._vector(t, "error", [logged.error], [derived.error], float(np.max(self.xf_span)))
+        self._walk(t, logged.walk, derived.walk)
+        self.outcomes(t, logged.outcome, derived.outcome)
+
+    def _walk(self, t: int, logged: dict | None, derived: dict | None) -> None:
+        if logged is None or derived is None:
+            self._equal(t, "walk", logged, derived)
+            return
+        self._equal(t, "walk keys", sorted(logged), sorted(derived))
+        for k in logged:
+            if k in _WALK_FLOATS and logged[k] is not None and derived[k] is not None:
+                self._vector(t, f"walk.{k}", np.atleast_1d(np.asarray(logged[k], float)),
+                             np.atleast_1d(np.asarray(derived[k], float)), 1.0)
+            else:
+                self._equal(t, f"walk.{k}", logged[k], derived[k])
+
+    def outcomes(self, t: int, logged: Mapping, derived: Mapping, *, rtol: float | None = None,
+                 atol: float | None = None) -> None:
+        """Compare two outcome records: flags and reasons exactly, numbers within ``atol + rtol * |logged|``
+        (default: the tolerance, relative and absolute; exact on the recording machine). ``info``'s session
+        keys are left out."""
+        if self.exact:
+            rtol = atol = 0.0
+        rtol = self.tolerance if rtol is None else rtol
+        atol = self.tolerance if atol is None else atol
+        _tree(t, "outcome", _without_session(logged), _without_session(derived), rtol, atol)
+
+
+def _without_session(outcome: Mapping) -> dict:
+    out = dict(outcome)
+    if isinstance(out.get("info"), dict):
+        out["info"] = {k: v for k, v in out["info"].items() if k not in SESSION_KEYS}
+    return out
+
+
+def _num(v) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def _tree(t: int, path: str, a, b, rtol: float, atol: float) -> None:
+    """Compare two JSON trees: numbers (not bools) within tolerance, everything else exactly."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        if sorted(a) != sorted(b):
+            raise ReplayMismatch(t, f"{path} keys", sorted(a), sorted(b))
+        for k in a:
+            _tree(t, f"{path}.{k}", a[k], b[k], rtol, atol)
+    elif isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            raise ReplayMismatch(t, f"{path} length", len(a), len(b))
+        for j, (x, y) in enumerate(zip(a, b)):
+            _tree(t, f"{path}[{j}]", x, y, rtol, atol)
+    elif _is_number(a) and _is_number(b):
+        if not abs(a - b) <= atol + rtol * abs(a):
+            raise ReplayMismatch(t, path, a, b, f"beyond atol {atol:g} + rtol {rtol:g}")
+    elif a != b or type(a) is not type(b):
+        raise ReplayMismatch(t, path, a, b)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def replay_fields() -> Sequence[str]:
+    """The fields of a record, in order (for documentation and tests)."""
+    return [f.name for f in fields(TrialRecord)]
+
+
+def read_back(records: Iterable[TrialRecord]) -> list[TrialRecord]:
+    """``records`` as they read back from a log (through their JSON lines)."""
+    return [TrialRecord.from_json(json.loads(r.line())) for r in records]
