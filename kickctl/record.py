@@ -217,7 +217,10 @@ class ReplayComparator:
     tolerance : float
         The fraction of a range two values may differ by (default :data:`REPLAY_TOLERANCE`).
     exact : bool
-        Require equal values (one machine: the same bits), as a byte check does.
+        Require the same record, value for value (one machine: the same bits), as a byte check does.
+    worst : dict, optional
+        Filled with the largest deviation seen per field, as a fraction of the field's range
+        (outcomes: relative to ``max(1, |logged|)``); for measuring what another machine changes.
     """
 
     x0_span: np.ndarray
@@ -225,6 +228,7 @@ class ReplayComparator:
     h_span: np.ndarray
     tolerance: float = REPLAY_TOLERANCE
     exact: bool = False
+    worst: dict | None = None
 
     @classmethod
     def of(cls, task, h_space, **kw) -> "ReplayComparator":
@@ -240,10 +244,12 @@ class ReplayComparator:
         if not np.array_equal(fa, fb):
             j = int(np.argmax(fa != fb))
             raise ReplayMismatch(trial, f"{name}[{j}]", _num(a[j]), _num(b[j]), "one is not finite")
+        dev = np.where(fa, np.abs(np.where(fa, a, 0.0) - np.where(fb, b, 0.0)), 0.0) / np.broadcast_to(span, a.shape)
+        self._note(name, float(dev.max()) if dev.size else 0.0)
         if self.exact:
             bad = fa & (a != b)
         else:
-            bad = fa & (np.abs(a - b) > self.tolerance * np.broadcast_to(span, a.shape))
+            bad = dev > self.tolerance
         if bad.any():
             j = int(np.argmax(bad))
             raise ReplayMismatch(trial, f"{name}[{j}]", _num(a[j]), _num(b[j]),
@@ -253,6 +259,10 @@ class ReplayComparator:
         if self.exact:
             return "an exact replay on the recording machine wants equal values"
         return f"they differ by {abs(a - b) / span:.3g} of the component's range, tolerance {self.tolerance:g}"
+
+    def _note(self, name: str, deviation: float) -> None:
+        if self.worst is not None:
+            self.worst[name] = max(self.worst.get(name, 0.0), deviation)
 
     def _equal(self, trial: int, name: str, logged, derived) -> None:
         if logged != derived:
@@ -280,6 +290,12 @@ class ReplayComparator:
             self._vector(t, "error", [logged.error], [derived.error], float(np.max(self.xf_span)))
         self._walk(t, logged.walk, derived.walk)
         self.outcomes(t, logged.outcome, derived.outcome)
+        if self.exact:  # and nothing else differs either: the line the episode would write is the logged one
+            a, b = logged.to_json(), derived.to_json()
+            a["outcome"], b["outcome"] = _without_session(a["outcome"]), _without_session(b["outcome"])
+            if dumps_line(a) != dumps_line(b):
+                key = next(k for k in sorted(set(a) | set(b)) if dumps_line({k: a.get(k)}) != dumps_line({k: b.get(k)}))
+                raise ReplayMismatch(t, key, a.get(key), b.get(key), "an exact replay wants the logged record")
 
     def _walk(self, t: int, logged: dict | None, derived: dict | None) -> None:
         if logged is None or derived is None:
@@ -302,7 +318,7 @@ class ReplayComparator:
             rtol = atol = 0.0
         rtol = self.tolerance if rtol is None else rtol
         atol = self.tolerance if atol is None else atol
-        _tree(t, "outcome", _without_session(logged), _without_session(derived), rtol, atol)
+        _tree(t, "outcome", _without_session(logged), _without_session(derived), rtol, atol, self.worst)
 
 
 def _without_session(outcome: Mapping) -> dict:
@@ -317,20 +333,24 @@ def _num(v) -> float | None:
     return v if math.isfinite(v) else None
 
 
-def _tree(t: int, path: str, a, b, rtol: float, atol: float) -> None:
+def _tree(t: int, path: str, a, b, rtol: float, atol: float, worst: dict | None = None) -> None:
     """Compare two JSON trees: numbers (not bools) within tolerance, everything else exactly."""
     if isinstance(a, dict) and isinstance(b, dict):
         if sorted(a) != sorted(b):
             raise ReplayMismatch(t, f"{path} keys", sorted(a), sorted(b))
         for k in a:
-            _tree(t, f"{path}.{k}", a[k], b[k], rtol, atol)
+            _tree(t, f"{path}.{k}", a[k], b[k], rtol, atol, worst)
     elif isinstance(a, list) and isinstance(b, list):
         if len(a) != len(b):
             raise ReplayMismatch(t, f"{path} length", len(a), len(b))
         for j, (x, y) in enumerate(zip(a, b)):
-            _tree(t, f"{path}[{j}]", x, y, rtol, atol)
+            _tree(t, f"{path}[{j}]", x, y, rtol, atol, worst)
     elif _is_number(a) and _is_number(b):
-        if not abs(a - b) <= atol + rtol * abs(a):
+        if worst is not None:
+            key = path.split("[")[0]
+            worst[key] = max(worst.get(key, 0.0), abs(a - b) / max(1.0, abs(a)))
+        d = abs(a - b)
+        if not (d <= atol or d <= atol + rtol * abs(a)):
             raise ReplayMismatch(t, path, a, b, f"beyond atol {atol:g} + rtol {rtol:g}")
     elif a != b or type(a) is not type(b):
         raise ReplayMismatch(t, path, a, b)

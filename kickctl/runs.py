@@ -54,7 +54,7 @@ from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord, dumps_line
 
 __all__ = [
     "FINAL_STATUSES", "Run", "RunError", "TrialLog", "jsonable", "read_json", "read_trials",
-    "write_json_atomic", "validate_name", "make_dir", "pid_alive", "versions", "git_state",
+    "write_json_atomic", "validate_name", "make_dir", "pid_alive", "versions", "git_state", "machine_fingerprint",
 ]
 
 #: Statuses a run (or an episode) can end with.
@@ -211,12 +211,46 @@ def versions() -> dict[str, str | None]:
     from importlib import metadata
 
     out: dict[str, str | None] = {"python": sys.version.split()[0]}
-    for pkg in ("kickctl", "numpy", "scipy", "pybullet"):
+    for pkg in ("kickctl", "numpy", "scipy", "scikit-learn", "pybullet"):
         try:
             out[pkg] = metadata.version(pkg)
         except metadata.PackageNotFoundError:
             out[pkg] = None
     return out
+
+
+def machine_fingerprint() -> dict[str, Any]:
+    """What decides the last bits of this process's floating-point results: the CPU, the SIMD code
+    numpy dispatches to, the BLAS kernels, libm (glibc) and the numeric libraries' versions.
+
+    Two processes with the same fingerprint compute the same bits (a free-running episode repeats
+    byte for byte); with different ones, only the same decisions (see :mod:`kickctl.record`).
+    """
+    import platform
+
+    from numpy._core import _multiarray_umath as _mu
+
+    features = getattr(_mu, "__cpu_features__", {})
+    cpu = "unknown"
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as f:
+            cpu = next((line.split(":", 1)[1].strip() for line in f if line.startswith("model name")), cpu)
+    except OSError:
+        pass
+    blas: list[dict] = []
+    try:
+        from threadpoolctl import threadpool_info
+
+        blas = [{k: d.get(k) for k in ("internal_api", "version", "architecture")}
+                for d in threadpool_info() if d.get("user_api") == "blas"]
+    except ImportError:  # without threadpoolctl the BLAS kernel is unknown: never the same machine
+        blas = [{"internal_api": "unknown"}]
+    return {
+        "machine": platform.machine(), "cpu": cpu,
+        "numpy_simd": sorted(f for f in getattr(_mu, "__cpu_dispatch__", ()) if features.get(f)),
+        "numpy_baseline": list(getattr(_mu, "__cpu_baseline__", ())),
+        "blas": blas, "libc": "-".join(platform.libc_ver()), "versions": versions(),
+    }
 
 
 def git_state(cwd: Path | None = None) -> dict[str, Any]:
@@ -441,6 +475,7 @@ class Run:
             "versions": versions(),
             "git": git_state(),
             "host": socket.gethostname(),
+            "machine": machine_fingerprint(),
             "pid": os.getpid(),
             "start": now_iso(),
             "end": None,

@@ -1,31 +1,89 @@
-"""Recorded episodes repeat bit for bit (tests/golden/cases.py says what each case is).
+"""Recorded episodes replay, trial by trial, on any machine (tests/golden/cases.py says what each case is).
 
-A restructuring must not change one logged trial. When this fails, the message names the
-case, the episode and the first trial whose log line differs; re-record only for a
-deliberate, explained change of behaviour (``python -m tests.golden.cases --record``).
+Each case's recording (``tests/data/golden/NAME.json.gz``: the trial logs themselves,
+summaries, evaluations and the recording machine's fingerprint) is replayed through the
+episode: every decision re-derived from the logged prefix, every outcome run again on its
+backend, the rebuilt model evaluated. On the recording machine every value must be the
+recorded one exactly (the byte-for-byte check); on another CPU, decisions must be equal and
+values within the replay tolerance. A failure names the case, episode, trial, field and both
+values. Re-record only for a deliberate, explained change of behaviour
+(``python -m tests.golden.cases --record NAME``).
 """
 
 from __future__ import annotations
 
+import gzip
 import json
 
+import numpy as np
 import pytest
 
-from tests.golden.cases import CASES, GOLDEN, run_case
-
-RECORDED = json.loads(GOLDEN.read_text())
+from kickctl.record import TrialRecord
+from kickctl.runs import machine_fingerprint
+from tests.golden.cases import CASES, load, path_of, replay_case
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_recorded_episodes_repeat_bit_for_bit(name, tmp_path):
+def test_recorded_episodes_replay_trial_by_trial(name):
     if name.startswith(("pybullet", "hardware")):
         pytest.importorskip("pybullet")
-    want = RECORDED[name]
-    got = run_case(name, tmp_path)
-    assert len(got["episodes"]) == len(want["episodes"])
-    for ep, (g, w) in enumerate(zip(got["episodes"], want["episodes"])):
-        first = next((i for i, (a, b) in enumerate(zip(g, w)) if a != b), None)
-        assert first is None and len(g) == len(w), (
-            f"{name}, episode {ep}: " + (f"trial {first} differs from the recording" if first is not None
-                                         else f"{len(g)} trials logged, {len(w)} recorded"))
-    assert got.get("evaluations") == want.get("evaluations"), f"{name}: the evaluation differs from the recording"
+    report = replay_case(name)
+    assert report["trials"] == sum(len(e["lines"]) for e in load(name)["episodes"]) > 0
+
+
+def test_every_case_is_recorded_with_its_machine_and_is_small():
+    for name in CASES:
+        rec = load(name)
+        assert rec["case"] == name and set(rec["fingerprint"]) >= {"cpu", "numpy_simd", "blas", "libc", "versions"}
+        assert path_of(name).stat().st_size < 400_000  # compressed logs, not a data dump
+
+
+def _tampered(name, tmp_path, monkeypatch, change, at=7):
+    """Replay case ``name`` with trial ``at`` of episode 0 changed by ``change(record)``."""
+    import tests.golden.cases as cases
+
+    rec = load(name)
+    lines = rec["episodes"][0]["lines"]
+    at = at % len(lines)
+    r = TrialRecord.from_json(json.loads(lines[at]))
+    change(r)
+    lines[at] = r.line()
+    path = tmp_path / f"{name}.json.gz"
+    with gzip.open(path, "wt", encoding="utf-8") as f:
+        json.dump(rec, f)
+    monkeypatch.setattr(cases, "path_of", lambda n: path if n == name else path_of(n))
+    return lambda **kw: cases.replay_case(name, **kw)
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_a_changed_kick_is_named_by_case_trial_field_and_both_values(tmp_path, monkeypatch, exact):
+    replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, lambda r: r.h.__setitem__(1, r.h[1] + 1e-4))
+    with pytest.raises(AssertionError, match=r"analytic-one-stage-improved, episode 0: logged trial 7: h\[1\] is "):
+        replay(exact=exact)
+
+
+def test_a_value_within_the_tolerance_passes_across_machines_but_not_on_the_recording_one(tmp_path, monkeypatch):
+    # the last kick, moved by 1e-9 of h's range: rounding on another CPU, not a different kick
+    # (the last one, because a kick moved earlier moves the model that later kicks come from)
+    def nudge(r):
+        r.h[0] += 1e-9 * 0.06
+        r.h_stage[0] += 1e-9 * 0.06
+    replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, nudge, at=-1)
+    replay(exact=False)
+    with pytest.raises(AssertionError, match=r"trial \d+: h\[0\]"):
+        replay(exact=True)
+
+
+def test_a_changed_outcome_is_caught_when_the_trial_is_run_again(tmp_path, monkeypatch):
+    def move(r):
+        r.outcome["crossing"][0] += 1e-3
+        r.xf[3] += 1e-3
+    replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, move)
+    with pytest.raises(AssertionError, match=r"logged trial 7: (xf\[3\]|outcome.crossing\[0\])"):
+        replay(exact=False)
+
+
+def test_the_fingerprint_says_which_blas_kernel_and_simd_code_run():
+    fp = machine_fingerprint()
+    assert fp["blas"] and all("architecture" in b for b in fp["blas"])
+    assert fp["versions"]["numpy"] == np.__version__
