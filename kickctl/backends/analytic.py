@@ -433,7 +433,9 @@ class AnalyticBackend(Backend):
         u = (-pw - math.sqrt(disc)) / ww
         nx, ny, nz = (px + wx * u) / rho, (py + wy * u) / rho, (pz + wz * u) / rho
         cos_phi = nx * dx + ny * dy + nz * dz
-        sin_phi = math.sqrt(max(0.0, 1.0 - cos_phi * cos_phi))
+        # |n x d|, not sqrt(1 - cos^2): a central hit (phi = 0) gives 0 to rounding instead of
+        # the 2^-27 that sqrt of 1 - cos^2's last-bit error makes of it
+        sin_phi = math.sqrt((ny * dz - nz * dy) ** 2 + (nz * dx - nx * dz) ** 2 + (nx * dy - ny * dx) ** 2)
         delta = rf * sin_phi  # contact point's distance from the sweet spot
         # signed offsets on the face (left, up): the normal's components along
         # the face's lateral axis (-sin yaw, cos yaw, 0) and its upward axis
