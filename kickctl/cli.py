@@ -79,7 +79,17 @@ def _errors():
 
 
 def _backend(spec: BackendSpec):
-    return build_backend(spec)
+    """The backend ``spec`` names; a bridge that wants a token we lack (or refuses ours) fails
+    here, within seconds and before anything is written, instead of being retried for ever."""
+    be = build_backend(spec)
+    preflight = getattr(be, "preflight", None)
+    if preflight is not None:
+        try:
+            preflight()  # unreachable is fine: the run waits for the bridge (a signal stops it)
+        except ValueError as e:  # BridgeAuthError: a missing or wrong token
+            be.close()
+            raise CliError(str(e)) from None
+    return be
 
 
 def _executor(name: str, jobs: int | None, address: str | None, backend_names):
@@ -220,7 +230,7 @@ def train(
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override: dotted.key=YAML value (repeatable).")] = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
     init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: this run learns where to aim it.")] = None,
-    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT.")] = None,
+    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT (default: the regimen's backend_options.bridge, else tcp://127.0.0.1:47300). A bridge with a token needs --set backend_options.token_file=FILE or $KICKCTL_BRIDGE_TOKEN.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
     figures: Annotated[bool, typer.Option(help="Draw the run's figures at the end.")] = True,
@@ -768,8 +778,14 @@ def replay(
     episode: Annotated[int, typer.Option(min=0, help="Episode index.")] = 0,
     render: Annotated[Optional[Path], typer.Option(help="Also render the kick to this GIF file.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print logged, replayed and identical as JSON.")] = False,
+    on_cell: Annotated[bool, typer.Option("--on-cell", help="A hardware run: really kick again on the robot cell (without it, replay refuses: it would move the robot).")] = False,
 ) -> None:
-    """Re-execute one logged trial on its backend and show the replayed outcome beside the logged one."""
+    """Re-execute one logged trial on its backend and show the replayed outcome beside the logged one.
+
+    On a hardware run this MOVES THE ROBOT (the kick is executed on the cell again), so it
+    needs --on-cell; a cell's outcome carries its own tracker noise, so it is not expected to
+    be identical (exit 0 either way). On a simulator it must be identical (exit 1 if not).
+    """
     import numpy as np
 
     from kickctl.backends.base import Renderer
@@ -783,6 +799,12 @@ def replay(
         if rec is None:
             raise CliError(f"episode {episode} of {run.path} has trials 0..{len(records) - 1} (got --trial {trial})")
         reg = resolve_regimen(run.regimen_yaml).regimen
+        on_hardware = reg.backend == "hardware"
+        if on_hardware and not on_cell:
+            raise CliError(f"run {run.path} is a hardware run: replaying trial {trial} executes the kick on the "
+                           "robot cell again (the robot moves); give --on-cell to do that")
+        if on_cell and not on_hardware:
+            raise CliError(f"--on-cell is for hardware runs; run {run.path} is on the {reg.backend} backend")
         be = _backend(BackendSpec.of(reg))
         try:
             if render is not None and not isinstance(be, Renderer):
@@ -819,10 +841,11 @@ def replay(
             for k in ("feasible", "reason", "contact", "reached_plane", "in_goal", "launch_velocity", "crossing"):
                 mark = "" if logged.get(k) == replayed.get(k) else "  <- differs"
                 _out(f"{k:<16} {fmt(logged.get(k)):<40} {fmt(replayed.get(k)):<40}{mark}")
-            _out(f"identical: {'yes' if identical else 'no (' + ', '.join(diffs) + ')'}")
+            _out(f"identical: {'yes' if identical else 'no (' + ', '.join(diffs) + ')'}"
+                 + (" -- expected on a cell: its tracker noise and its kicks are its own" if on_hardware and diffs else ""))
             if gif:
                 _out(f"render {gif}")
-        if not identical:
+        if not identical and not on_hardware:
             raise typer.Exit(EXIT_FAILED)
 
 

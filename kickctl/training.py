@@ -47,6 +47,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
+from kickctl import stopping
 from kickctl.runs import Run, RunError, TrialLog, jsonable, now_iso, write_text_atomic
 from kickctl.tasks import Task, get_task, task_of
 
@@ -541,7 +542,10 @@ class StopFlag:
     """A flag the episodes poll between trials; as a context manager it is set by SIGINT and SIGTERM.
 
     A second Ctrl-C raises KeyboardInterrupt. ``on_signal(name)`` is told when a
-    signal sets the flag (the CLI prints a line).
+    signal sets the flag (the CLI prints a line). Setting the flag also makes the
+    process-wide stop request of :mod:`kickctl.stopping`, which code that waits (the
+    hardware client's reconnection and ready loops) polls, so one signal stops a run
+    that is waiting too.
     """
 
     def __init__(self, on_signal: Callable[[str], None] | None = None):
@@ -555,10 +559,12 @@ class StopFlag:
             raise KeyboardInterrupt
         self.signal = signum
         self.event.set()
+        stopping.request()
         if self.on_signal is not None:
             self.on_signal(signal.Signals(signum).name)
 
     def __enter__(self):
+        stopping.clear()
         if threading.current_thread() is threading.main_thread():
             for s in (signal.SIGINT, signal.SIGTERM):
                 self._old[s] = signal.signal(s, self._handler)
@@ -568,10 +574,12 @@ class StopFlag:
         for s, h in self._old.items():
             signal.signal(s, h)
         self._old.clear()
+        stopping.clear()
         return False
 
     def set(self) -> None:
         self.event.set()
+        stopping.request()
 
     def __call__(self) -> bool:
         return self.event.is_set()

@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 
 from kickctl.backends.hardware import BridgeClient, BridgeError, EmergencyStop, HardwareBackend
-from kickctl.backends.hardware.client import BridgeUnavailable
+from kickctl.backends.hardware.client import BridgeAuthError, BridgeUnavailable
 from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell, Faults, serve_cli
 from kickctl.backends.hardware.protocol import (
-    PROTOCOL_VERSION, LineReader, encode, is_loopback, parse_address, read_token,
+    PROTOCOL_VERSION, LineReader, auth_mac, encode, is_loopback, parse_address, read_token,
 )
 from kickctl.tasks import ROLLING, STAND
 from toy_cell import HOME, ToyGenerator, ToyWorld, toy_crossing
@@ -271,7 +271,7 @@ def test_non_loopback_bind_without_token_is_refused(tmp_path, capsys, monkeypatc
     assert serve_cli(True, "0.0.0.0", 0, [], None, None, False) == 2
     assert "without a token" in capsys.readouterr().err
     # and the client will not talk to a non-loopback bridge without one
-    with pytest.raises(PermissionError, match="token is required"):
+    with pytest.raises(BridgeAuthError, match="token is required"):
         BridgeClient("tcp://192.0.2.7:47300")
     # a token makes both possible (the bind itself is allowed)
     c = EmulatedCell(ToyWorld, host="0.0.0.0", token=TOKEN)
@@ -300,11 +300,11 @@ def test_token_authentication():
         assert good.status()["state"] == "ready"
         good.close()
         wrong = BridgeClient(c.address, token="x" * 20, timeout=2.0)
-        with pytest.raises(BridgeError) as exc:
+        with pytest.raises(BridgeAuthError, match="refused the token") as exc:
             wrong.connect()
         assert exc.value.code == "unauthorized"
         none = BridgeClient(c.address, timeout=2.0)
-        with pytest.raises(PermissionError, match="requires a token"):
+        with pytest.raises(BridgeAuthError, match="requires a token and none was given.*KICKCTL_BRIDGE_TOKEN"):
             none.connect()
         # raw: nothing but hello works before authenticating; the token never crosses the wire
         with socket.create_connection(("127.0.0.1", c.port), timeout=2) as s:
@@ -404,3 +404,139 @@ def test_emulated_tracker_noise_is_reproducible_across_cells_and_sessions():
     assert not same(frames[0][0], frames[0][1])       # a repeated kick gets fresh noise
     assert not same(frames[0][0], frames[2][0])       # another seed, other noise
     assert np.isnan(frames[0][0]).any()               # noisy indeed: some frames dropped
+
+
+# -- fuzzing the bridge: every bad input gets a reply or a closed connection, never a crash --------
+
+def _raw(cell, timeout=3.0):
+    s = socket.create_connection(("127.0.0.1", cell.port), timeout=timeout)
+    return s, LineReader(s)
+
+
+def _hello(s, r, seq=1):
+    s.sendall(encode({"type": "hello", "seq": seq, "protocol": PROTOCOL_VERSION}))
+    return r.read()
+
+
+def _still_serves(cell):
+    s, r = _raw(cell)
+    with s:
+        assert _hello(s, r)["ok"]
+        s.sendall(encode({"type": "status", "seq": 2}))
+        assert r.read()["state"] == "ready"
+
+
+def test_fuzz_garbage_bytes_get_bad_request_and_the_connection_goes_on(cell):
+    s, r = _raw(cell)
+    with s:
+        s.sendall(b"\x00\xff\xfe garbage {{{ not json\n")
+        err = r.read()
+        assert not err["ok"] and err["error"]["code"] == "bad_request" and err["seq"] is None
+        s.sendall(b"[1, 2, 3]\n")                              # JSON, but not an object
+        assert r.read()["error"]["code"] == "bad_request"
+        assert _hello(s, r, seq=7)["seq"] == 7                   # the same connection still works
+    _still_serves(cell)
+
+
+def test_fuzz_line_over_the_size_limit_is_refused_and_closed():
+    c = EmulatedCell(ToyWorld, tracker=QUIET_TRACKER, max_message=4096).start()
+    try:
+        s, r = _raw(c)
+        with s:
+            s.sendall(b'{"type": "hello", "seq": 1, "pad": "' + b"x" * 20000)   # no newline yet
+            err = r.read()
+            assert err["error"]["code"] == "bad_request" and "longer than 4096" in err["error"]["message"]
+            with pytest.raises(ConnectionError):
+                r.read()                                          # then the bridge closes it
+        _still_serves(c)
+    finally:
+        c.stop()
+    from kickctl.backends.hardware.protocol import MAX_MESSAGE
+
+    assert EmulatedCell.__init__.__kwdefaults__["max_message"] == MAX_MESSAGE == 64 * 1024 * 1024
+
+
+def test_fuzz_deep_nesting_gets_bad_request_not_a_traceback(cell, caplog):
+    s, r = _raw(cell)
+    with s:
+        assert _hello(s, r)["ok"]
+        s.sendall(b'{"type": "status", "seq": 2, "x": ' + b"[" * 100_000 + b"]" * 100_000 + b"}\n")
+        err = r.read()
+        assert err["error"]["code"] == "bad_request" and "nested too deeply" in err["error"]["message"]
+        s.sendall(encode({"type": "status", "seq": 3}))
+        assert r.read()["seq"] == 3                               # the connection survives
+    assert "Traceback" not in caplog.text and "RecursionError" not in caplog.text
+
+
+@pytest.mark.parametrize("seq", ["1", 1.5, True, None, [1]])
+def test_fuzz_a_seq_that_is_not_an_integer_gets_bad_request(cell, seq):
+    s, r = _raw(cell)
+    with s:
+        msg = {"type": "hello", "protocol": PROTOCOL_VERSION}
+        if seq is not None:
+            msg["seq"] = seq
+        s.sendall(encode(msg))
+        err = r.read()
+        assert not err["ok"] and err["error"]["code"] == "bad_request" and "seq" in err["error"]["message"]
+        s.sendall(encode({"type": 5, "seq": 1}))
+        assert r.read()["error"]["code"] == "bad_request"          # a type that is not a string too
+
+
+def test_fuzz_requests_before_hello_are_refused(cell):
+    s, r = _raw(cell)
+    with s:
+        for i, kind in enumerate(("status", "describe", "auth", "estop", "execute"), start=1):
+            s.sendall(encode({"type": kind, "seq": i, "trial_id": "t", "t": [0, 1], "q": [[0] * 7] * 2}))
+            err = r.read()
+            assert err["seq"] == i and err["error"]["code"] == "bad_request" and "hello" in err["error"]["message"]
+    assert cell.world.executed == [] and cell.state == "ready"
+
+
+def test_fuzz_wrong_mac_is_unauthorized_and_moves_nothing():
+    c = EmulatedCell(ToyWorld, tracker=QUIET_TRACKER, token=TOKEN).start()
+    try:
+        s, r = _raw(c)
+        with s:
+            hello = _hello(s, r)
+            for i, mac in enumerate(["", "00" * 32, "x" * 1000, auth_mac("another-token-of-16+", hello["nonce"])]):
+                s.sendall(encode({"type": "auth", "seq": 10 + i, "mac": mac}))
+                assert r.read()["error"]["code"] == "unauthorized"
+            s.sendall(encode({"type": "execute", "seq": 20, "trial_id": "x", "t": [0, 1], "q": [[0] * 7] * 2}))
+            assert r.read()["error"]["code"] == "unauthorized"
+        assert c.world.executed == []
+    finally:
+        c.stop()
+
+
+def test_fuzz_200_idle_connections_do_not_stop_a_new_hello(cell):
+    held = [socket.create_connection(("127.0.0.1", cell.port), timeout=3) for _ in range(200)]
+    try:
+        for s in held[:50]:
+            s.sendall(b'{"type": "hel')                           # half a message, then silence
+        t0 = time.monotonic()
+        _still_serves(cell)
+        assert time.monotonic() - t0 < 10
+    finally:
+        for s in held:
+            s.close()
+
+
+def test_journal_holds_every_request_received(tmp_path):
+    journal = tmp_path / "cell.jsonl"
+    c = EmulatedCell(ToyWorld, tracker=QUIET_TRACKER, token=TOKEN, record=journal).start()
+    try:
+        cl = BridgeClient(c.address, token=TOKEN, timeout=2.0)
+        cl.status()
+        cl.estop()
+        cl._call("bye", {})
+        s, r = _raw(c)
+        with s:
+            s.sendall(b"garbage\n")
+            r.read()
+    finally:
+        c.stop()
+    got = [json.loads(line) for line in journal.read_text().splitlines()]
+    kinds = [g["type"] for g in got if g["event"] == "received"]
+    assert kinds == ["hello", "auth", "describe", "status", "estop", "bye", None]
+    assert got[-1]["action"] == "bad_request"
+    assert "mac" not in journal.read_text()                       # the proof of the token is not kept

@@ -29,6 +29,7 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
+from kickctl.stopping import StopRequested
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
 from kickctl.learning.loops import STRATEGIES, TrialResult
@@ -317,7 +318,10 @@ class _Episode:
         else:
             if self.should_stop is not None and self.should_stop():
                 raise _Interrupted()
-            outcome = self.backend.trial(x0, h, np.random.default_rng(noise_seed))
+            try:
+                outcome = self.backend.trial(x0, h, np.random.default_rng(noise_seed))
+            except StopRequested:       # a signal while the backend waited (a hardware cell)
+                raise _Interrupted() from None
         xf_got = outcome.xf
         feasible = bool(outcome.feasible) and bool(np.all(np.isfinite(xf_got[plan.xf_idx])))
         error = plan.error(xf_got, xf) if feasible else math.inf
@@ -379,6 +383,7 @@ class _Episode:
         spec = plan.spec
         info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
                 "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
+        self.stage_info = info      # what an interruption reports of this stage (its counts so far)
         for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng,
                                             self.stack.prior is not None):
             if (why := self.stop_reason()) is not None:
@@ -500,7 +505,10 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
     except _Interrupted:
         status = "interrupted"
         if ep.plan is not None and (not stages or stages[-1]["name"] != ep.plan.name):
-            stages.append({"name": ep.plan.name, "status": "interrupted", "trials": ep.stage_trials})
+            info = getattr(ep, "stage_info", None)
+            info = dict(info) if info is not None and info.get("name") == ep.plan.name else {"name": ep.plan.name}
+            info.update(status="interrupted", trials=ep.stage_trials)   # the demonstrations it ran are counted
+            stages.append(info)
     converged = status == "completed" and all(s["status"] == "learned" for s in stages)
     return EpisodeResult(
         status=status, converged=converged, trials_total=ep.n,

@@ -135,11 +135,28 @@ class HardwareBackend(Backend):
     def close(self) -> None:
         if self.client.connected:
             try:
-                self.client._call("bye", {}, timeout=1.0)
+                self.client._call("bye", {}, timeout=1.0, stoppable=False)
             except Exception:
                 pass
         self.client.close()
         self.generator.close()
+
+    def preflight(self, timeout: float = 3.0) -> str | None:
+        """One connection attempt (handshake, token, cell description) within about ``timeout`` s.
+
+        Raises :class:`~kickctl.backends.hardware.client.BridgeAuthError` when the bridge
+        wants a token that is missing or refuses the one given (waiting would not help);
+        returns None when connected, else why no bridge answered (a run then waits for it).
+        """
+        saved = self.client.timeout, self.client.connect_timeout
+        self.client.timeout = self.client.connect_timeout = min(float(timeout), saved[0])
+        try:
+            self.client.connect()
+        except (OSError, ConnectionError, TimeoutError) as exc:
+            return str(exc)
+        finally:
+            self.client.timeout, self.client.connect_timeout = saved
+        return None
 
     # -- the envelope --------------------------------------------------------
     def envelope(self, *, connect: bool = True) -> SafetyEnvelope:

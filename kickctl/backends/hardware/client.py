@@ -5,6 +5,14 @@ trial: the client reconnects with exponential backoff (status lines on the
 ``kickctl.hardware`` logger and the ``on_status`` callback) and re-sends the
 *same* ``execute`` request with the same trial id; the bridge returns its stored
 result for an id it already executed.
+
+Every wait (reconnection backoff, polling for the ball, a reply other than an
+``execute`` result) looks at the process-wide stop request of
+:mod:`kickctl.stopping` every 0.1-0.2 s and raises
+:class:`~kickctl.stopping.StopRequested` when SIGINT or SIGTERM asked for one; a
+new ``execute`` is never sent once a stop is requested, while the reply to one
+already sent is awaited (its timeout bounds it) so the kick is recorded. A
+missing or wrong token is not retried: :class:`BridgeAuthError` at once.
 """
 
 from __future__ import annotations
@@ -16,11 +24,12 @@ from typing import Any, Callable
 
 import numpy as np
 
+from kickctl import stopping
 from kickctl.backends.hardware.protocol import (
     PROTOCOL_VERSION, Address, BridgeError, LineReader, auth_mac, encode, is_loopback, parse_address,
 )
 
-__all__ = ["BridgeClient", "EmergencyStop", "BridgeUnavailable"]
+__all__ = ["BridgeClient", "EmergencyStop", "BridgeUnavailable", "BridgeAuthError"]
 
 log = logging.getLogger("kickctl.hardware")
 
@@ -31,6 +40,24 @@ class EmergencyStop(RuntimeError):
 
 class BridgeUnavailable(ConnectionError):
     """The bridge could not be reached within ``give_up_after`` seconds."""
+
+
+#: how to give the client a token, for messages
+TOKEN_HOW = ("put it in a file only you can read (chmod 600) and pass --set backend_options.token_file=FILE, "
+             "or set KICKCTL_BRIDGE_TOKEN")
+
+
+class BridgeAuthError(BridgeError, ValueError):
+    """The bridge wants a token the client lacks, or refused the one it gave (code ``unauthorized``).
+
+    Never retried: waiting does not make a token appear. A ``ValueError`` too (bad input: exit 2).
+    """
+
+    def __init__(self, message: str):
+        super().__init__("unauthorized", message)
+
+    def __str__(self) -> str:
+        return self.message
 
 
 class BridgeClient:
@@ -66,8 +93,8 @@ class BridgeClient:
                  on_status: Callable[[str, str], None] | None = None, poll_interval: float = 0.2):
         self.address: Address = parse_address(address)
         if not is_loopback(self.address.host) and not token:
-            raise PermissionError(f"bridge {self.address} is not on loopback: a token is required "
-                                  f"(token_file=... or $KICKCTL_BRIDGE_TOKEN)")
+            raise BridgeAuthError(f"bridge {self.address} is not on loopback: a token is required and none "
+                                  f"was given; {TOKEN_HOW}")
         self.token = token
         self.timeout = float(timeout)
         self.connect_timeout = float(connect_timeout)
@@ -103,8 +130,15 @@ class BridgeClient:
             hello = self._call("hello", {"protocol": PROTOCOL_VERSION, "client": "kickctl"})
             if hello.get("auth_required"):
                 if not self.token:
-                    raise PermissionError(f"bridge {self.address} requires a token")
-                self._call("auth", {"mac": auth_mac(self.token, hello["nonce"])})
+                    raise BridgeAuthError(f"bridge {self.address} requires a token and none was given; {TOKEN_HOW}")
+                try:
+                    self._call("auth", {"mac": auth_mac(self.token, hello["nonce"])})
+                except BridgeError as exc:
+                    if exc.code != "unauthorized":
+                        raise
+                    raise BridgeAuthError(f"bridge {self.address} refused the token ({exc.message}): give the "
+                                          "token the bridge was started with (backend_options.token_file=FILE "
+                                          "or KICKCTL_BRIDGE_TOKEN)") from None
             cell = self._call("describe", {})["cell"]
         except BaseException:
             self.close()
@@ -122,18 +156,32 @@ class BridgeClient:
                 pass
         self._sock = self._reader = None
 
-    def _call(self, kind: str, fields: dict[str, Any], timeout: float | None = None) -> dict[str, Any]:
+    def _call(self, kind: str, fields: dict[str, Any], timeout: float | None = None, *,
+              stoppable: bool = True) -> dict[str, Any]:
         """One request on the open connection. Raises BridgeError for an error reply,
-        ConnectionError / TimeoutError when the connection fails."""
+        ConnectionError / TimeoutError when the connection fails, and (``stoppable``)
+        StopRequested if a stop is requested while waiting for the reply."""
         if self._sock is None:
             raise ConnectionError("not connected")
         self._seq += 1
         seq = self._seq
-        self._sock.settimeout(self.timeout if timeout is None else timeout)
+        limit = self.timeout if timeout is None else timeout
+        deadline = time.monotonic() + limit
+        self._sock.settimeout(limit)
         try:
             self._sock.sendall(encode({"type": kind, "seq": seq, **fields}))
             while True:
-                reply = self._reader.read()
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise socket.timeout
+                self._sock.settimeout(min(left, 2 * stopping.POLL) if stoppable else left)
+                try:
+                    reply = self._reader.read()     # a partial line stays buffered across timeouts
+                except socket.timeout:
+                    if stoppable and stopping.requested():
+                        self.close()
+                        raise stopping.StopRequested(f"stop requested while waiting for {kind!r}") from None
+                    continue
                 if reply.get("seq") == seq:
                     break
                 # a late reply to an earlier, timed-out request: skip it
@@ -155,6 +203,7 @@ class BridgeClient:
         was_connected = self.cell is not None
         while True:
             attempt += 1
+            stopping.check(f"reconnecting to bridge {self.address}")
             try:
                 self.connect()
             except (ConnectionError, TimeoutError, OSError) as exc:
@@ -164,7 +213,7 @@ class BridgeClient:
                                             f"({context}): {exc}") from None
                 self._say("lost", f"bridge {self.address} unreachable ({exc}); run paused, "
                                   f"{context}; retrying in {wait:.1f} s (attempt {attempt})")
-                time.sleep(wait)
+                stopping.sleep(wait, f"reconnecting to bridge {self.address}")
                 wait = min(wait * 2, self.backoff[1])
                 continue
             if not was_connected and attempt == 1:
@@ -182,8 +231,10 @@ class BridgeClient:
         while True:
             if self._sock is None:
                 self._reconnect(f"{kind} pending")
+            if kind == "execute":       # never start a kick once a stop is requested
+                stopping.check("about to send a trial")
             try:
-                return self._call(kind, fields, timeout)
+                return self._call(kind, fields, timeout, stoppable=kind != "execute")
             except (ConnectionError, TimeoutError) as exc:
                 self._say("lost", f"bridge {self.address}: {exc}; run paused, reconnecting "
                                   f"({kind} will be re-sent)")
@@ -214,7 +265,7 @@ class BridgeClient:
             if not said:
                 self._say("waiting", f"bridge {self.address}: {st.get('message', state)} ...")
                 said = True
-            time.sleep(self.poll_interval)
+            stopping.sleep(self.poll_interval, f"waiting for bridge {self.address} to be ready")
 
     def execute(self, trial_id: str, t, q, *, duration: float = 0.0) -> dict[str, Any]:
         """Execute a trajectory once (retrying the same id across reconnections).

@@ -25,6 +25,7 @@ import logging
 import math
 import os
 import queue
+import signal
 import socket
 import sys
 import threading
@@ -38,8 +39,8 @@ import numpy as np
 
 from kickctl.backends.hardware.envelope import DEFAULT_WORKSPACE, LBR4_LIMITS, Workspace
 from kickctl.backends.hardware.protocol import (
-    DEFAULT_PORT, PROTOCOL_VERSION, BridgeError, LineReader, auth_mac, encode, is_loopback,
-    read_token, trajectory_digest,
+    DEFAULT_PORT, MAX_MESSAGE, PROTOCOL_VERSION, BridgeError, LineReader, ProtocolError, auth_mac, encode,
+    is_loopback, read_token, trajectory_digest,
 )
 from kickctl.backends.limits import JointLimits
 from kickctl.backends.physics import GRAVITY
@@ -291,16 +292,20 @@ class EmulatedCell:
         trajectory and how many times that trajectory ran before on this cell.
     reset_time : float
         Seconds to put the ball back after a trial (``slow-reset`` fault overrides).
+    max_message : int
+        Longest request line (bytes) accepted; a longer one gets ``bad_request`` and the
+        connection is closed (default the protocol's 64 MiB).
     """
 
     def __init__(self, world_factory: Callable[[], World], *, host: str = "127.0.0.1", port: int = 0,
                  token: str | None = None, tracker: TrackerModel = NOISY_TRACKER,
                  faults: Faults | None = None, record: str | os.PathLike | None = None,
-                 seed: int = 0, reset_time: float = 0.0):
+                 seed: int = 0, reset_time: float = 0.0, max_message: int = MAX_MESSAGE):
         if not is_loopback(host) and not token:
             raise PermissionError(f"refusing to listen on non-loopback address {host!r} without a token "
                                   f"(give a token file or set KICKCTL_BRIDGE_TOKEN)")
         self.host, self.token, self.tracker = host, token, tracker
+        self.max_message = int(max_message)
         self.faults = faults or Faults()
         self.seed = int(seed)
         self.reset_time = self.faults.slow_reset if self.faults.slow_reset else float(reset_time)
@@ -450,7 +455,7 @@ class EmulatedCell:
 
     def _serve_conn(self, conn: socket.socket):
         conn.settimeout(0.2)
-        reader = LineReader(conn)
+        reader = LineReader(conn, self.max_message)
         authed = self.token is None
         greeted = False
         nonce = uuid.uuid4().hex
@@ -460,9 +465,21 @@ class EmulatedCell:
                     msg = reader.read()
                 except socket.timeout:
                     continue
+                except ProtocolError as exc:    # garbage, too deep, too long: say so, never a traceback
+                    self._note({"type": None, "action": "bad_request", "reason": str(exc)})
+                    conn.sendall(encode({"seq": None, "ok": False,
+                                         "error": {"code": "bad_request", "message": str(exc)}}))
+                    if exc.resync:
+                        continue
+                    break                       # the rest of an over-long line cannot be trusted
                 seq = msg.get("seq")
+                kind = msg.get("type")
                 try:
-                    kind = msg.get("type")
+                    if isinstance(seq, bool) or not isinstance(seq, int):
+                        seq = None
+                        raise BridgeError("bad_request", "seq must be an integer")
+                    if not isinstance(kind, str):
+                        raise BridgeError("bad_request", "type must be a string")
                     if kind == "hello":
                         reply = self._hello(msg, nonce)
                         greeted = True
@@ -482,6 +499,10 @@ class EmulatedCell:
                     out = {"seq": seq, "ok": True, **reply}
                 except BridgeError as exc:
                     out = {"seq": seq, "ok": False, "error": {"code": exc.code, "message": exc.message}}
+                if kind not in _SELF_NOTED or not out["ok"] and out["error"]["code"] in ("bad_request", "unauthorized"):
+                    # every request received goes to the journal (execute and the stops note their own)
+                    self._note({"type": kind if isinstance(kind, str) else None, "seq": seq,
+                                "action": "ok" if out["ok"] else out["error"]["code"]})
                 if self.faults.delay:
                     time.sleep(self.faults.delay)
                 conn.sendall(encode(out))
@@ -696,6 +717,10 @@ class EmulatedCell:
         }
 
 
+#: request types that write their own, richer journal entry when handled
+_SELF_NOTED = ("execute", "abort", "estop", "clear_estop")
+
+
 def _close(s):
     try:
         s.close()
@@ -715,7 +740,7 @@ def serve_cli(emulate: bool, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
     crashed (a ``crash-after`` fault), 2 for bad usage or input (no
     ``--emulate``, a port outside 0-65535, a non-loopback address without a
     token, a bad token file, fault string or journal path, an address in use;
-    one line on stderr), 130 after Ctrl-C.
+    one line on stderr), 130 after Ctrl-C or SIGTERM.
     """
     if not emulate:
         print("kickctl bridge: only the emulated cell ships with kickctl (use --emulate); a real cell "
@@ -736,9 +761,15 @@ def serve_cli(emulate: bool, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
     print(f"kickctl bridge: emulated stand cell listening on {cell.address} "
           f"(tracker noise {'on' if tracker_noise else 'off'}; faults {fl.to_dict()}"
           f"{'; token required' if token else ''})", file=sys.stderr, flush=True)
+    def on_term(signum, frame):
+        raise KeyboardInterrupt     # SIGTERM (systemd, schedulers) stops the bridge as Ctrl-C does
+
+    old = signal.signal(signal.SIGTERM, on_term) if threading.current_thread() is threading.main_thread() else None
     try:
         return cell.serve_forever()
     except KeyboardInterrupt:
         return 130
     finally:
         cell.stop()
+        if old is not None:
+            signal.signal(signal.SIGTERM, old)

@@ -59,7 +59,16 @@ class BridgeError(RuntimeError):
 
 
 class ProtocolError(ConnectionError):
-    """The peer broke the framing (over-long line, invalid JSON) or closed mid-message."""
+    """The peer broke the framing (over-long line, invalid JSON) or closed mid-message.
+
+    ``resync`` is True when the bad line was consumed whole, so the next message can
+    still be read (invalid JSON, too deeply nested, not an object); False when the
+    stream cannot be trusted any more (a line over the size limit).
+    """
+
+    def __init__(self, message: str, *, resync: bool = False):
+        super().__init__(message)
+        self.resync = resync
 
 
 # ---------------------------------------------------------------------------
@@ -191,9 +200,10 @@ def send_message(sock: socket.socket, msg: dict[str, Any]) -> None:
 class LineReader:
     """Reads newline-delimited JSON messages from a socket, honouring its timeout."""
 
-    def __init__(self, sock: socket.socket):
+    def __init__(self, sock: socket.socket, max_message: int = MAX_MESSAGE):
         self.sock = sock
         self.buf = bytearray()
+        self.max_message = int(max_message)
 
     def read(self) -> dict[str, Any]:
         """The next message. Raises ``ConnectionError`` on EOF, ``socket.timeout`` on timeout."""
@@ -202,15 +212,19 @@ class LineReader:
             if i >= 0:
                 line = bytes(self.buf[:i])
                 del self.buf[:i + 1]
+                if len(line) > self.max_message:
+                    raise ProtocolError(f"message longer than {self.max_message} bytes")
                 try:
                     msg = json.loads(line.decode("utf-8"))
                 except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-                    raise ProtocolError(f"invalid JSON message: {exc}") from None
+                    raise ProtocolError(f"invalid JSON message: {exc}", resync=True) from None
+                except RecursionError:
+                    raise ProtocolError("invalid JSON message: nested too deeply", resync=True) from None
                 if not isinstance(msg, dict):
-                    raise ProtocolError("a message must be a JSON object")
+                    raise ProtocolError("a message must be a JSON object", resync=True)
                 return msg
-            if len(self.buf) > MAX_MESSAGE:
-                raise ProtocolError(f"message longer than {MAX_MESSAGE} bytes")
+            if len(self.buf) > self.max_message:
+                raise ProtocolError(f"message longer than {self.max_message} bytes")
             chunk = self.sock.recv(1 << 16)
             if not chunk:
                 raise ConnectionError("connection closed by peer")
