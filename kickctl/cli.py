@@ -106,10 +106,29 @@ def _executor(name: str, jobs: int | None, address: str | None, backend_names):
     if "hardware" in backend_names and (name == "ray" or (jobs or 1) > 1):
         raise CliError("the hardware backend drives one robot, which kicks one ball at a time: "
                        "use --executor local --jobs 1")
+    if name == "ray":
+        import os
+
+        from kickctl.executors import probe_ray_address
+
+        where = address or os.environ.get("RAY_ADDRESS") or None
+        if where is not None:  # a dead cluster fails here, in seconds, before any run or sweep is made
+            try:
+                probe_ray_address(where)
+            except ValueError as e:
+                raise CliError(str(e) + ("" if address else " (from $RAY_ADDRESS)")) from None
     try:
         return make_executor(name, jobs=jobs or (1 if name == "local" else 0), address=address)
     except ImportError as e:
         raise CliError(str(e), EXIT_FAILED) from None
+
+
+def _check_backend_flag(backend: str | None) -> None:
+    """``--backend NAME`` named in its own words (not as the ``--set backend`` it becomes)."""
+    from kickctl.backends import BACKENDS
+
+    if backend is not None and backend not in BACKENDS:
+        raise CliError(f"--backend must be one of {', '.join(BACKENDS)} (got {backend!r})")
 
 
 def _learners_available(reg) -> None:
@@ -264,6 +283,7 @@ def train(
         else:
             if regimen is None:
                 raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
+            _check_backend_flag(backend)
             if seed is not None:
                 overrides.append(f"seed={seed}")
             if backend is not None:
@@ -273,6 +293,9 @@ def train(
             resolved = resolve_regimen(regimen, overrides)
             entropy, n_episodes = resolved.regimen.seed, episodes
         reg = resolved.regimen
+        if bridge is not None and reg.backend != "hardware":
+            raise CliError(f"--bridge is the hardware backend's; this run is on the {reg.backend} backend "
+                           "(add --backend hardware, or drop --bridge)")
         _learners_available(reg)
         ex = _executor(executor, jobs, address, {reg.backend})
         spec = BackendSpec.of(reg, **({"bridge": bridge} if resume is not None and bridge else {}))
@@ -413,7 +436,7 @@ def sweep(
     regimens: Annotated[Optional[list[Path]], typer.Argument(metavar="REGIMEN...", help="Regimen YAML files (not with --resume).")] = None,
     grid: Annotated[Optional[list[str]], typer.Option("--grid", help="KEY=V1,V2,...: one cell per value, crossed with the other --grid keys and the regimens (repeatable).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override for every cell: dotted.key=YAML value (repeatable).")] = None,
-    episodes: Annotated[Optional[int], typer.Option(min=1, help="Episodes of every cell.")] = None,
+    episodes: Annotated[Optional[int], typer.Option(min=1, help="Episodes of every cell (required, but with --resume).")] = None,
     seed: Annotated[Optional[int], typer.Option(help="Root seed of every cell (default: the regimens' own, which must agree).")] = None,
     backend: Annotated[Optional[str], typer.Option(help="pybullet | analytic | hardware (default: each regimen's).")] = None,
     executor: Annotated[str, typer.Option(help="local (this machine) | ray (a Ray cluster, see --address).")] = "local",
@@ -423,6 +446,7 @@ def sweep(
     name: Annotated[Optional[str], typer.Option(help="Sweep name (default: timestamp + random suffix).")] = None,
     no_evaluate: Annotated[bool, typer.Option("--no-evaluate", help="Do not evaluate the cells after training.")] = False,
     resume: Annotated[Optional[Path], typer.Option(help="Finish a killed or interrupted sweep.")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="List the cells, their overrides, the episodes and the planned trial budget (every cell checked); write nothing, train nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
     fsync: Annotated[bool, typer.Option(hidden=True, help="fsync trials.jsonl after every trial.")] = True,
 ) -> None:
@@ -436,6 +460,8 @@ def sweep(
                                     ("--seed", seed), ("--backend", backend), ("--name", name)) if v]
             if clash:
                 raise CliError(f"{', '.join(clash)} cannot change a sweep being resumed (it keeps its own settings)")
+            if dry_run:
+                raise CliError("--dry-run plans a new sweep; it does not go with --resume")
             sweep_ = sw.open_sweep(resume)
             backends_used = {json.loads((sweep_.path / c["run"] / "run.json").read_text()).get("backend")
                              for c in sweep_.record["cells"] if (sweep_.path / c["run"] / "run.json").is_file()}
@@ -447,6 +473,7 @@ def sweep(
                 raise CliError("missing REGIMEN... (regimen YAML files), or --resume SWEEPDIR")
             if episodes is None:
                 raise CliError("missing --episodes N (episodes of every cell)")
+            _check_backend_flag(backend)
             try:
                 grid_items = sw.parse_grid(grid or [])
             except sw.GridError as e:
@@ -460,6 +487,9 @@ def sweep(
                 raise CliError(f"the cells' regimens have different seeds ({', '.join(map(str, sorted(seeds)))}): "
                                "give --seed S for all of them")
             root_seed = seeds.pop()
+            if dry_run:
+                raise typer.Exit(_sweep_dry_run(cells, resolved, set_ or [], seed, backend, episodes, root_seed,
+                                                json_out))
             ex = _executor(executor, jobs, address, {r.regimen.backend for r in resolved})
             built = sw.backends_for(resolved)
             try:
@@ -493,6 +523,35 @@ def sweep(
         raise typer.Exit(EXIT_OF_STATUS[result.status])
 
 
+def _sweep_dry_run(cells, resolved, sets, seed, backend, episodes: int, root_seed: int, json_out: bool) -> int:
+    """``sweep --dry-run``: every cell checked as the sweep would, then the plan printed; nothing written."""
+    from kickctl import sweep as sw
+
+    built = sw.backends_for(resolved)
+    try:
+        sw.check_cells(cells, resolved, built)
+    finally:
+        for b in built.values():
+            b.close()
+    rows = [{"cell": c.name, "regimen": c.regimen, "grid": {k: v for k, v in c.grid},
+             "overrides": c.overrides(sets, seed, backend), "backend": r.regimen.backend,
+             "budget": r.regimen.budget, "planned_trials": r.regimen.budget * episodes}
+            for c, r in zip(cells, resolved)]
+    total = sum(r["planned_trials"] for r in rows)
+    if json_out:
+        _out(json.dumps({"dry_run": True, "seed": root_seed, "episodes": episodes, "cells": rows,
+                         "planned_trials": total}, indent=2))
+        return EXIT_OK
+    width = max(len(r["cell"]) for r in rows)
+    _out(f"{len(rows)} cell(s) x {episodes} episode(s), seed {root_seed}; nothing was written or trained")
+    _out(f"{'cell':<{width}} {'backend':<9} {'budget':>7} {'trials':>9}  overrides")
+    for r in rows:
+        _out(f"{r['cell']:<{width}} {r['backend']:<9} {r['budget']:>7} {r['planned_trials']:>9}  "
+             + (" ".join(r["overrides"]) or "-"))
+    _out(f"planned: at most {total} trials ({episodes} episode(s) per cell, each within its regimen's budget)")
+    return EXIT_OK
+
+
 def _print_sweep(result, json_out: bool) -> None:
     from kickctl.compare import sweep_table
 
@@ -502,7 +561,11 @@ def _print_sweep(result, json_out: bool) -> None:
                                   "record": result.sweep.record, "cells": table["cells"]}), indent=2))
         return
     _out(f"sweep    {result.sweep.path}")
-    _out(f"status   {result.status}: {len(table['cells'])} cell(s), {result.evaluated} episode(s) evaluated")
+    # episodes evaluated in all, as on disk (a resumed sweep evaluates only what was left: maybe nothing)
+    on_disk = sum(1 for c in result.sweep.record["cells"]
+                  for _ in (result.sweep.path / c["run"] / "episodes").glob("*/evaluation.json"))
+    _out(f"status   {result.status}: {len(table['cells'])} cell(s), {on_disk} episode(s) evaluated"
+         + (f" ({result.evaluated} by this call)" if result.evaluated != on_disk else ""))
     from kickctl.compare import format_sweep
 
     _out(format_sweep(table))
@@ -529,7 +592,7 @@ def _open_finished_run(path: Path) -> tuple[Run, ResolvedRegimen]:
 @app.command()
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(metavar="RUN", help="A run directory.")],
-    conditions: Annotated[Optional[int], typer.Option(min=1, help="Number of test conditions (default: the regimen's).")] = None,
+    conditions: Annotated[Optional[int], typer.Option(min=1, max=100_000, help="Number of test conditions (default: the regimen's).")] = None,
     grid: Annotated[bool, typer.Option("--grid", help="Goal points on a grid instead of random.")] = False,
     seed: Annotated[Optional[int], typer.Option(help="Seed of the test conditions (default: the regimen's).")] = None,
     at: Annotated[Optional[str], typer.Option(help="Anytime evaluation: the model after its first T1,T2,... trials "
@@ -720,6 +783,7 @@ def decompose(
             raise CliError(f"--probes must be >= 0 (got {probes})")
         if out.exists() and out.is_dir():
             raise CliError(f"-o {out}: is a folder; expected a file to write the regimen to")
+        _check_backend_flag(backend)
         overrides = list(set_ or []) + ([f"backend={backend}"] if backend else [])
         resolved = resolve_regimen(regimen, overrides)
         reg = resolved.regimen

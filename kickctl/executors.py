@@ -324,6 +324,53 @@ class _DriverLog:
         self.log.close()
 
 
+#: seconds a Ray address gets to accept a TCP connection before it is called dead
+RAY_PROBE_TIMEOUT = 3.0
+
+
+def probe_ray_address(address: str, timeout: float = RAY_PROBE_TIMEOUT) -> None:
+    """Check that something listens at a Ray cluster address before ``ray.init`` is asked to attach.
+
+    ``ray.init`` on a dead address waits for its GCS for a minute or more, printing its own
+    log lines about an address it has rewritten; this fails in ``timeout`` seconds with one
+    line naming the address as given. ``HOST:PORT`` is a head node's GCS, ``ray://HOST[:PORT]``
+    a Ray Client server (port 10001 by default); ``auto`` and ``local`` are Ray's to resolve.
+    Raises ``ValueError``.
+    """
+    text = address.strip()
+    if text in ("auto", "local"):
+        return
+    rest = text[len("ray://"):] if text.startswith("ray://") else text
+    if "://" in rest:
+        raise ValueError(f"Ray address {address!r}: expected HOST:PORT or ray://HOST[:PORT]")
+    if rest.startswith("["):
+        host, _, port = rest[1:].partition("]")
+        port = port.lstrip(":")
+    else:
+        host, sep, port = rest.rpartition(":")
+        if not sep:
+            host, port = rest, ""
+    if not port and text.startswith("ray://"):
+        port = "10001"
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise ValueError(f"Ray address {address!r}: expected HOST:PORT (a port number)") from None
+    if not host or not 0 < port_n < 65536:
+        raise ValueError(f"Ray address {address!r}: expected HOST:PORT")
+    import socket
+
+    try:
+        with socket.create_connection((host, port_n), timeout=timeout):
+            pass
+    except socket.timeout:
+        raise ValueError(f"no Ray cluster at {address}: nothing answered at {host}:{port_n} within "
+                         f"{timeout:g} s") from None
+    except OSError as e:
+        raise ValueError(f"no Ray cluster at {address}: cannot connect to {host}:{port_n} "
+                         f"({e.strerror or e})") from None
+
+
 def ray_init(address: str | None, workers: int | None):
     """Attach to the cluster at ``address`` (or ``RAY_ADDRESS``), else start a local instance.
 
@@ -338,6 +385,7 @@ def ray_init(address: str | None, workers: int | None):
     address = address or os.environ.get("RAY_ADDRESS") or None
     quiet = {"include_dashboard": False, "log_to_driver": False, "configure_logging": False}
     if address is not None:
+        probe_ray_address(address)
         ray.init(address=address, **quiet)
         return False
     ray.init(num_cpus=workers or os.cpu_count(), **quiet)

@@ -27,4 +27,24 @@ def make_backend(name: str, task: Task | str, **options) -> Backend:
     except KeyError:
         raise ValueError(f"unknown backend {name!r}; expected one of {', '.join(BACKENDS)}") from None
     module, cls = target.split(":")
-    return getattr(import_module(module), cls)(get_task(task) if isinstance(task, str) else task, **options)
+    klass = getattr(import_module(module), cls)
+    known = options_of(klass)
+    for key in options:
+        if known is not None and key not in known:
+            raise ValueError(f"backend_options.{key}: the {name} backend has no option {key!r} "
+                             f"(its options: {', '.join(sorted(known))})")
+    return klass(get_task(task) if isinstance(task, str) else task, **options)
+
+
+def options_of(klass) -> set[str] | None:
+    """The keyword options a backend class takes (``ACCEPTED_OPTIONS`` adds those it tolerates
+    through ``**kwargs``); None if it takes any."""
+    import inspect
+
+    params = inspect.signature(klass.__init__).parameters
+    names = {n for n, p in params.items() if n not in ("self", "task")
+             and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD)}
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        extra = getattr(klass, "ACCEPTED_OPTIONS", None)
+        return None if extra is None else names | set(extra)
+    return names

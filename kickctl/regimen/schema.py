@@ -40,7 +40,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal, Mapping, Union
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
+from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Discriminator, Field, Tag, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
@@ -86,6 +86,25 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 _LWR, _GP, _SOLVE, _CREPS = LWRParams(), GPParams(), GPSolveParams(), CREPSParams()
 
 
+def _at_most(limit: int, why: str):
+    """A validator bounding a setting whose larger values make a run impractical, saying why."""
+    def check(v):
+        if v is not None and v > limit:
+            raise ValueError(f"must be <= {limit} (got {v}): {why}")
+        return v
+
+    return AfterValidator(check)
+
+
+#: bounds on settings whose large values would make a run never end (each with its reason)
+_MAX_STARTS = _at_most(1000, "each start is a local optimisation of the GP for every goal, so more than "
+                             "1000 would take minutes per trial (the default is 8)")
+_MAX_RESTARTS = _at_most(50, "each restart repeats the hyper-parameter optimisation, 1-7 times the cost of the "
+                             "first, at every refit (the default is 1)")
+_MAX_CONDITIONS = _at_most(100_000, "each condition is a kick of every episode's model; more than 100000 would take "
+                                    "hours per evaluation")
+
+
 class _Learner(_Model):
     """A learner's settings: its fields checked alone by pydantic, together by :meth:`check`."""
 
@@ -125,7 +144,7 @@ class GPInverseSpec(_Learner):
     (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
 
     kind: Literal["gp-inverse"]
-    n_restarts_optimizer: Annotated[int, Field(ge=0)] = _GP.n_restarts_optimizer
+    n_restarts_optimizer: Annotated[int, Field(ge=0), _MAX_RESTARTS] = _GP.n_restarts_optimizer
     """Random restarts of each hyper-parameter optimisation."""
     refit_start: Annotated[int, Field(ge=1)] = _GP.refit_start
     """Memory size of the first hyper-parameter optimisation."""
@@ -145,7 +164,7 @@ class GPForwardSpec(GPInverseSpec):
     :class:`~kickctl.learning.params.GPParams` and :class:`~kickctl.learning.params.GPSolveParams`)."""
 
     kind: Literal["gp-forward"]
-    starts: Annotated[int, Field(ge=1)] = _SOLVE.starts
+    starts: Annotated[int, Field(ge=1), _MAX_STARTS] = _SOLVE.starts
     """Starts of the local optimiser for each goal."""
     data_starts: Annotated[int, Field(ge=0)] | None = _SOLVE.data_starts
     """How many starts are stored h (default: half the starts, rounded up)."""
@@ -301,7 +320,7 @@ _GOAL_LOOP_FIELDS = ("delta", "prowess", "repeats", "eta", "mu", "goal_sampling"
 class EvaluationSpec(_Model):
     """How a trained model is judged: kicks with the memory frozen."""
 
-    conditions: Annotated[int, Field(ge=1)] = 50
+    conditions: Annotated[int, Field(ge=1), _MAX_CONDITIONS] = 50
     mode: Literal["random", "grid", "points"] = "random"
     points: tuple[tuple[float, float], ...] = ()
     """Goal-plane points (y, z) for ``mode: points`` (x0 drawn over the task's ranges)."""

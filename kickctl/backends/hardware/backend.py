@@ -80,6 +80,8 @@ class HardwareBackend(Backend):
     """
 
     name = "hardware"
+    #: options of the other backends a hardware run tolerates (a regimen written for the simulator)
+    ACCEPTED_OPTIONS = ("tracker_noise", "gui", "time_step", "dry_run")
 
     def __init__(self, task: Task, *, bridge: str = "tcp://127.0.0.1:47300", token_file: str | None = None,
                  timeout: float = 10.0, give_up_after: float | None = None, backoff_max: float = 5.0,
@@ -92,7 +94,7 @@ class HardwareBackend(Backend):
                              "paper's cell does not have")
         super().__init__(task)
         for key in unused:
-            if key not in ("tracker_noise", "gui", "time_step", "dry_run"):
+            if key not in self.ACCEPTED_OPTIONS:
                 raise TypeError(f"HardwareBackend got an unexpected option {key!r}")
         if generator is not None and not isinstance(generator, TrajectoryGenerator):
             raise TypeError(f"generator {generator!r} is not a TrajectoryGenerator (h_space, "
