@@ -128,7 +128,8 @@ def _check_backend_flag(backend: str | None) -> None:
     from kickctl.backends import BACKENDS
 
     if backend is not None and backend not in BACKENDS:
-        raise CliError(f"--backend must be one of {', '.join(BACKENDS)} (got {backend!r})")
+        names = ["pybullet"] + [b for b in BACKENDS if b != "pybullet"]  # the default first, as --help has it
+        raise CliError(f"--backend must be one of {', '.join(names)} (got {backend!r})")
 
 
 def _learners_available(reg) -> None:

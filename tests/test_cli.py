@@ -392,7 +392,7 @@ def test_two_resumes_of_one_crashed_run_at_once_let_exactly_one_through(tmp_path
 def test_bad_backend_option_is_usage_error(tmp_path):
     res = cli("train", STAND, "--backend", "warp", "--out", tmp_path)
     assert res.exit_code == 2
-    assert "backend: expected 'pybullet', 'analytic' or 'hardware' (got 'warp')" in res.stderr
+    assert "--backend must be one of pybullet, analytic, hardware (got 'warp')" in res.stderr
 
 
 def test_resume_refuses_changes(tmp_path):

@@ -139,7 +139,7 @@ def test_an_unknown_backend_is_reported_as_the_backend_flag(tmp_path, cmd):
     res = cli(*cmd, "--backend", "nosuch", "--out" if cmd[0] != "decompose" else "--seed",
               tmp_path if cmd[0] != "decompose" else 0)
     assert res.exit_code == 2
-    assert err_lines(res) == ["error: --backend must be one of analytic, pybullet, hardware (got 'nosuch')"]
+    assert err_lines(res) == ["error: --backend must be one of pybullet, analytic, hardware (got 'nosuch')"]
 
 
 def test_an_unknown_backend_option_names_the_options(tmp_path):
