@@ -108,10 +108,13 @@ def fit_table(n: int = 200) -> None:
 
 
 def learn(backend, reg, paper_reg, episodes: int, label: str):
+    from kickctl.training import seeds_for
+
     rows = []
-    for ep in range(episodes):
+    # the CLI's seeding (SeedSequence(regimen seed).spawn(n)), so `kickctl train ... --episodes N` reproduces a row
+    for ep, seed in enumerate(seeds_for(reg.seed, episodes)):
         t0 = time.perf_counter()
-        res = train_episode(reg, backend, np.random.SeedSequence(ep))
+        res = train_episode(reg, backend, seed)
         t_train = time.perf_counter() - t0
         ev = evaluate_model(res.model, backend)
         ev5 = evaluate_model(_with_regimen(res.model, paper_reg), backend, conditions=5, mode="points")

@@ -1,0 +1,164 @@
+"""The docs cannot drift from the CLI: every command of README.md's ```sh blocks runs, at CI size, and
+every option docs/regimens.md's command synopsis names exists in that command's --help.
+
+A README line runs as written but for these CI-size substitutions (:func:`ci_size`): ``--episodes N``
+becomes 1, ``--jobs N`` 1, ``--conditions N`` 5, a new run or sweep gets ``--set budget=15``,
+``decompose`` ``--probes 4``, ``[optional parts]`` are given without their brackets, placeholders
+(``runs/<run>``, ``runs/<a>``, ...) name runs made by earlier lines, and the emulated bridge's port is
+a free one. Lines that cannot run here are skipped for the reason :data:`SKIPS` gives; each entry must
+still match a line (a stale entry fails), so new commands are run by default.
+"""
+
+from __future__ import annotations
+
+import re
+import shlex
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: lines not run here: pattern (searched in the line) -> why
+SKIPS = {
+    r"python3 -m venv .* pip install -e \. && kickctl train":
+        "a fresh install (what .ci/run does); its kickctl command is run on its own below",
+    r"pip install -e \"\.\[test\]\" && python -m pytest": "the test suite itself",
+    r"--executor ray --address HEAD:6379": "needs a Ray cluster at HEAD:6379",
+    r"^kickctl bridge --emulate &$": "a long-lived server: the test serves the emulated cell in-process on a free port",
+}
+
+#: a README command that is part of a skipped install line, run on its own
+EXTRA = ["kickctl train regimens/stand-kick.yaml"]
+
+
+def sh_lines(path: Path) -> list[str]:
+    """The commands of a Markdown file's ```sh blocks: continuations joined, comments dropped."""
+    text = path.read_text()
+    lines = []
+    for block in re.findall(r"```sh\n(.*?)```", text, re.S):
+        block = re.sub(r"\\\n\s*", " ", block)
+        for line in block.splitlines():
+            line = re.sub(r"\s+#\s.*$", "", line).strip()
+            if line and not line.startswith("#"):
+                lines.append(line)
+    return lines
+
+
+def ci_size(line: str, names: dict[str, str]) -> list[str]:
+    """The line as argv for kickctl (without 'kickctl'), CI-sized; see the module docstring."""
+    line = re.sub(r"\[([^\[\]]*)\]", r"\1", line)                 # [--json] -> --json
+    for ph, value in names.items():
+        line = line.replace(ph, value)
+    assert "<" not in line, f"an unknown placeholder in {line!r}: add it to the test's names"
+    argv = shlex.split(line)
+    assert argv[0] == "kickctl", line
+    argv = argv[1:]
+    out = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        if a in ("--episodes", "--jobs") and i + 1 < len(argv):
+            out += [a, "1"]
+            i += 2
+            continue
+        if a == "--conditions" and i + 1 < len(argv):
+            out += [a, "5"]
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    cmd = out[0]
+    if cmd in ("train", "sweep") and "--resume" not in out:
+        out += ["--set", "budget=15"]
+    if cmd == "train" and "--resume" not in out:
+        out.append("--no-figures")
+    if cmd == "decompose" and "--probes" not in out:
+        out += ["--probes", "4"]
+    return out
+
+
+def _run(argv):
+    res = CliRunner().invoke(__import__("kickctl.cli", fromlist=["app"]).app, argv)
+    assert "Traceback" not in res.output, res.output
+    return res
+
+
+def _new_run(out_dir: Path, before: set) -> str | None:
+    made = sorted(p for p in out_dir.iterdir() if p.is_dir() and p.name not in before) if out_dir.exists() else []
+    return f"runs/{made[-1].name}" if made else None
+
+
+def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
+    pytest.importorskip("pybullet")
+    pytest.importorskip("sklearn")
+    from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell, PyBulletWorld
+
+    (tmp_path / "regimens").symlink_to(ROOT / "regimens")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("RAY_ADDRESS", raising=False)
+    lines = sh_lines(ROOT / "README.md")
+    skipped = {pat: [line for line in lines if re.search(pat, line)] for pat in SKIPS}
+    assert all(skipped.values()), f"stale SKIPS entries (no README line matches): {[p for p, v in skipped.items() if not v]}"
+    todo = EXTRA + [line for line in lines if not any(re.search(p, line) for p in SKIPS)]
+    names: dict[str, str] = {}
+    runs_dir = tmp_path / "runs"
+    ran = []
+    with EmulatedCell(PyBulletWorld, tracker=QUIET_TRACKER) as cell:
+        names["tcp://127.0.0.1:47300"] = cell.address
+        for line in todo:
+            argv = ci_size(line, names)
+            before = {p.name for p in runs_dir.iterdir()} if runs_dir.exists() else set()
+            res = _run(argv)
+            # a run that does not converge in a CI-sized budget is still a completed run (0); a replay
+            # of a trial is identical (0); nothing here is bad input (2) or a failure (1)
+            assert res.exit_code == 0, f"{line!r} -> kickctl {shlex.join(argv)}: exit {res.exit_code}\n{res.output}"
+            ran.append(line)
+            made = _new_run(runs_dir, before)
+            if made and argv[0] == "train":
+                if "hardware" in argv:
+                    names.setdefault("runs/<hardware run>", made)
+                elif "paper-4stage" in line:             # the rolling task, its goal at 9 m
+                    names.setdefault("runs/<run>", made)
+                    names.setdefault("runs/<run at 9 m>", made)
+                names.setdefault("runs/<b>" if "runs/<a>" in names else "runs/<a>", made)
+    assert len(ran) == len(todo) and len(ran) >= 20
+
+
+def _help_options(cmd: str) -> set[str]:
+    res = CliRunner().invoke(__import__("kickctl.cli", fromlist=["app"]).app, [cmd, "--help"],
+                             env={"COLUMNS": "250", "NO_COLOR": "1", "TERM": "dumb"})
+    assert res.exit_code == 0, res.output
+    return set(re.findall(r"--[a-z][a-z-]*", res.output)) | set(re.findall(r"(?<![-\w])-[a-z]\b", res.output))
+
+
+def test_regimens_md_synopsis_names_only_options_that_exist():
+    text = (ROOT / "docs" / "regimens.md").read_text()
+    block = text.split("## Commands", 1)[1].split("```", 2)[1]
+    entries = re.split(r"\n(?=kickctl )", block.strip())
+    commands = set()
+    for entry in entries:
+        entry = re.sub(r"#.*", "", entry)
+        cmd = entry.split()[1]
+        commands.add(cmd)
+        opts = _help_options(cmd)
+        for opt in re.findall(r"(?<![\w-])(--[a-z][a-z-]*(?:/--[a-z-]+)?|-o)\b", entry):
+            for o in opt.split("/"):
+                assert o in opts, f"docs/regimens.md names {o} for kickctl {cmd}, which --help does not have"
+    from kickctl.cli import app
+
+    listed = {c.name or c.callback.__name__.replace("_", "-") for c in app.registered_commands}
+    assert listed <= commands, f"commands missing from docs/regimens.md's list: {sorted(listed - commands)}"
+
+
+def test_regimens_md_example_regimen_validates(tmp_path):
+    text = (ROOT / "docs" / "regimens.md").read_text()
+    example = re.search(r"```yaml\n(task: .*?)```", text, re.S).group(1)
+    (tmp_path / "example.yaml").write_text(example)
+    res = _run(["validate", str(tmp_path / "example.yaml")])
+    assert res.exit_code == 0, res.output
+    for snippet in re.findall(r"^(learner: \{kind: .*?\})\s*(?:#.*)?$", text.replace(",\n          ", ", "), re.M):
+        (tmp_path / "l.yaml").write_text(f"extends: {ROOT / 'regimens' / 'stand-kick.yaml'}\n{snippet}\n")
+        res = _run(["validate", str(tmp_path / "l.yaml")])
+        assert res.exit_code == 0, f"{snippet}: {res.output}"
