@@ -229,7 +229,7 @@ def _stop_flag():
     from kickctl.training import StopFlag
 
     return StopFlag(on_signal=lambda name: _say(
-        f"{name}: stopping after the current trial (the run is kept; --resume continues it)"))
+        f"{name}: stopping (a trial under way is finished and logged first; the run is kept; --resume continues it)"))
 
 
 # ---------------------------------------------------------------------------

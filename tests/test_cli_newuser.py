@@ -4,7 +4,6 @@ learner options, ``sweep --dry-run``, internal text reaching the user, miscounts
 from __future__ import annotations
 
 import json
-import os
 import socket
 import subprocess
 import sys

@@ -18,6 +18,8 @@ from pathlib import Path
 import pytest
 from typer.testing import CliRunner
 
+from kickctl.cli import app
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: lines not run here: pattern (searched in the line) -> why
@@ -80,7 +82,7 @@ def ci_size(line: str, names: dict[str, str]) -> list[str]:
 
 
 def _run(argv):
-    res = CliRunner().invoke(__import__("kickctl.cli", fromlist=["app"]).app, argv)
+    res = CliRunner().invoke(app, argv)
     assert "Traceback" not in res.output, res.output
     return res
 
@@ -127,7 +129,7 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
 
 
 def _help_options(cmd: str) -> set[str]:
-    res = CliRunner().invoke(__import__("kickctl.cli", fromlist=["app"]).app, [cmd, "--help"],
+    res = CliRunner().invoke(app, [cmd, "--help"],
                              env={"COLUMNS": "250", "NO_COLOR": "1", "TERM": "dumb"})
     assert res.exit_code == 0, res.output
     return set(re.findall(r"--[a-z][a-z-]*", res.output)) | set(re.findall(r"(?<![-\w])-[a-z]\b", res.output))
@@ -146,8 +148,6 @@ def test_regimens_md_synopsis_names_only_options_that_exist():
         for opt in re.findall(r"(?<![\w-])(--[a-z][a-z-]*(?:/--[a-z-]+)?|-o)\b", entry):
             for o in opt.split("/"):
                 assert o in opts, f"docs/regimens.md names {o} for kickctl {cmd}, which --help does not have"
-    from kickctl.cli import app
-
     listed = {c.name or c.callback.__name__.replace("_", "-") for c in app.registered_commands}
     assert listed <= commands, f"commands missing from docs/regimens.md's list: {sorted(listed - commands)}"
 
