@@ -79,7 +79,17 @@ def _errors():
 
 
 def _backend(spec: BackendSpec):
-    return build_backend(spec)
+    """The backend ``spec`` names; a bridge that wants a token we lack (or refuses ours) fails
+    here, within seconds and before anything is written, instead of being retried for ever."""
+    be = build_backend(spec)
+    preflight = getattr(be, "preflight", None)
+    if preflight is not None:
+        try:
+            preflight()  # unreachable is fine: the run waits for the bridge (a signal stops it)
+        except ValueError as e:  # BridgeAuthError: a missing or wrong token
+            be.close()
+            raise CliError(str(e)) from None
+    return be
 
 
 def _executor(name: str, jobs: int | None, address: str | None, backend_names):
@@ -96,10 +106,30 @@ def _executor(name: str, jobs: int | None, address: str | None, backend_names):
     if "hardware" in backend_names and (name == "ray" or (jobs or 1) > 1):
         raise CliError("the hardware backend drives one robot, which kicks one ball at a time: "
                        "use --executor local --jobs 1")
+    if name == "ray":
+        import os
+
+        from kickctl.executors import probe_ray_address
+
+        where = address or os.environ.get("RAY_ADDRESS") or None
+        if where is not None:  # a dead cluster fails here, in seconds, before any run or sweep is made
+            try:
+                probe_ray_address(where)
+            except ValueError as e:
+                raise CliError(str(e) + ("" if address else " (from $RAY_ADDRESS)")) from None
     try:
         return make_executor(name, jobs=jobs or (1 if name == "local" else 0), address=address)
     except ImportError as e:
         raise CliError(str(e), EXIT_FAILED) from None
+
+
+def _check_backend_flag(backend: str | None) -> None:
+    """``--backend NAME`` named in its own words (not as the ``--set backend`` it becomes)."""
+    from kickctl.backends import BACKENDS
+
+    if backend is not None and backend not in BACKENDS:
+        names = ["pybullet"] + [b for b in BACKENDS if b != "pybullet"]  # the default first, as --help has it
+        raise CliError(f"--backend must be one of {', '.join(names)} (got {backend!r})")
 
 
 def _learners_available(reg) -> None:
@@ -199,7 +229,7 @@ def _stop_flag():
     from kickctl.training import StopFlag
 
     return StopFlag(on_signal=lambda name: _say(
-        f"{name}: stopping after the current trial (the run is kept; --resume continues it)"))
+        f"{name}: stopping (a trial under way is finished and logged first; the run is kept; --resume continues it)"))
 
 
 # ---------------------------------------------------------------------------
@@ -220,7 +250,7 @@ def train(
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override: dotted.key=YAML value (repeatable).")] = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
     init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: this run learns where to aim it.")] = None,
-    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT.")] = None,
+    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT (default: the regimen's backend_options.bridge, else tcp://127.0.0.1:47300). A bridge with a token needs --set backend_options.token_file=FILE or $KICKCTL_BRIDGE_TOKEN.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
     figures: Annotated[bool, typer.Option(help="Draw the run's figures at the end.")] = True,
@@ -254,6 +284,7 @@ def train(
         else:
             if regimen is None:
                 raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
+            _check_backend_flag(backend)
             if seed is not None:
                 overrides.append(f"seed={seed}")
             if backend is not None:
@@ -263,6 +294,9 @@ def train(
             resolved = resolve_regimen(regimen, overrides)
             entropy, n_episodes = resolved.regimen.seed, episodes
         reg = resolved.regimen
+        if bridge is not None and reg.backend != "hardware":
+            raise CliError(f"--bridge is the hardware backend's; this run is on the {reg.backend} backend "
+                           "(add --backend hardware, or drop --bridge)")
         _learners_available(reg)
         ex = _executor(executor, jobs, address, {reg.backend})
         spec = BackendSpec.of(reg, **({"bridge": bridge} if resume is not None and bridge else {}))
@@ -403,7 +437,7 @@ def sweep(
     regimens: Annotated[Optional[list[Path]], typer.Argument(metavar="REGIMEN...", help="Regimen YAML files (not with --resume).")] = None,
     grid: Annotated[Optional[list[str]], typer.Option("--grid", help="KEY=V1,V2,...: one cell per value, crossed with the other --grid keys and the regimens (repeatable).")] = None,
     set_: Annotated[Optional[list[str]], typer.Option("--set", help="Override for every cell: dotted.key=YAML value (repeatable).")] = None,
-    episodes: Annotated[Optional[int], typer.Option(min=1, help="Episodes of every cell.")] = None,
+    episodes: Annotated[Optional[int], typer.Option(min=1, help="Episodes of every cell (required, but with --resume).")] = None,
     seed: Annotated[Optional[int], typer.Option(help="Root seed of every cell (default: the regimens' own, which must agree).")] = None,
     backend: Annotated[Optional[str], typer.Option(help="pybullet | analytic | hardware (default: each regimen's).")] = None,
     executor: Annotated[str, typer.Option(help="local (this machine) | ray (a Ray cluster, see --address).")] = "local",
@@ -413,6 +447,7 @@ def sweep(
     name: Annotated[Optional[str], typer.Option(help="Sweep name (default: timestamp + random suffix).")] = None,
     no_evaluate: Annotated[bool, typer.Option("--no-evaluate", help="Do not evaluate the cells after training.")] = False,
     resume: Annotated[Optional[Path], typer.Option(help="Finish a killed or interrupted sweep.")] = None,
+    dry_run: Annotated[bool, typer.Option("--dry-run", help="List the cells, their overrides, the episodes and the planned trial budget (every cell checked); write nothing, train nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
     fsync: Annotated[bool, typer.Option(hidden=True, help="fsync trials.jsonl after every trial.")] = True,
 ) -> None:
@@ -426,6 +461,8 @@ def sweep(
                                     ("--seed", seed), ("--backend", backend), ("--name", name)) if v]
             if clash:
                 raise CliError(f"{', '.join(clash)} cannot change a sweep being resumed (it keeps its own settings)")
+            if dry_run:
+                raise CliError("--dry-run plans a new sweep; it does not go with --resume")
             sweep_ = sw.open_sweep(resume)
             backends_used = {json.loads((sweep_.path / c["run"] / "run.json").read_text()).get("backend")
                              for c in sweep_.record["cells"] if (sweep_.path / c["run"] / "run.json").is_file()}
@@ -437,6 +474,7 @@ def sweep(
                 raise CliError("missing REGIMEN... (regimen YAML files), or --resume SWEEPDIR")
             if episodes is None:
                 raise CliError("missing --episodes N (episodes of every cell)")
+            _check_backend_flag(backend)
             try:
                 grid_items = sw.parse_grid(grid or [])
             except sw.GridError as e:
@@ -450,6 +488,9 @@ def sweep(
                 raise CliError(f"the cells' regimens have different seeds ({', '.join(map(str, sorted(seeds)))}): "
                                "give --seed S for all of them")
             root_seed = seeds.pop()
+            if dry_run:
+                raise typer.Exit(_sweep_dry_run(cells, resolved, set_ or [], seed, backend, episodes, root_seed,
+                                                json_out))
             ex = _executor(executor, jobs, address, {r.regimen.backend for r in resolved})
             built = sw.backends_for(resolved)
             try:
@@ -483,6 +524,35 @@ def sweep(
         raise typer.Exit(EXIT_OF_STATUS[result.status])
 
 
+def _sweep_dry_run(cells, resolved, sets, seed, backend, episodes: int, root_seed: int, json_out: bool) -> int:
+    """``sweep --dry-run``: every cell checked as the sweep would, then the plan printed; nothing written."""
+    from kickctl import sweep as sw
+
+    built = sw.backends_for(resolved)
+    try:
+        sw.check_cells(cells, resolved, built)
+    finally:
+        for b in built.values():
+            b.close()
+    rows = [{"cell": c.name, "regimen": c.regimen, "grid": {k: v for k, v in c.grid},
+             "overrides": c.overrides(sets, seed, backend), "backend": r.regimen.backend,
+             "budget": r.regimen.budget, "planned_trials": r.regimen.budget * episodes}
+            for c, r in zip(cells, resolved)]
+    total = sum(r["planned_trials"] for r in rows)
+    if json_out:
+        _out(json.dumps({"dry_run": True, "seed": root_seed, "episodes": episodes, "cells": rows,
+                         "planned_trials": total}, indent=2))
+        return EXIT_OK
+    width = max(len(r["cell"]) for r in rows)
+    _out(f"{len(rows)} cell(s) x {episodes} episode(s), seed {root_seed}; nothing was written or trained")
+    _out(f"{'cell':<{width}} {'backend':<9} {'budget':>7} {'trials':>9}  overrides")
+    for r in rows:
+        _out(f"{r['cell']:<{width}} {r['backend']:<9} {r['budget']:>7} {r['planned_trials']:>9}  "
+             + (" ".join(r["overrides"]) or "-"))
+    _out(f"planned: at most {total} trials ({episodes} episode(s) per cell, each within its regimen's budget)")
+    return EXIT_OK
+
+
 def _print_sweep(result, json_out: bool) -> None:
     from kickctl.compare import sweep_table
 
@@ -492,7 +562,11 @@ def _print_sweep(result, json_out: bool) -> None:
                                   "record": result.sweep.record, "cells": table["cells"]}), indent=2))
         return
     _out(f"sweep    {result.sweep.path}")
-    _out(f"status   {result.status}: {len(table['cells'])} cell(s), {result.evaluated} episode(s) evaluated")
+    # episodes evaluated in all, as on disk (a resumed sweep evaluates only what was left: maybe nothing)
+    on_disk = sum(1 for c in result.sweep.record["cells"]
+                  for _ in (result.sweep.path / c["run"] / "episodes").glob("*/evaluation.json"))
+    _out(f"status   {result.status}: {len(table['cells'])} cell(s), {on_disk} episode(s) evaluated"
+         + (f" ({result.evaluated} by this call)" if result.evaluated != on_disk else ""))
     from kickctl.compare import format_sweep
 
     _out(format_sweep(table))
@@ -519,7 +593,7 @@ def _open_finished_run(path: Path) -> tuple[Run, ResolvedRegimen]:
 @app.command()
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(metavar="RUN", help="A run directory.")],
-    conditions: Annotated[Optional[int], typer.Option(min=1, help="Number of test conditions (default: the regimen's).")] = None,
+    conditions: Annotated[Optional[int], typer.Option(min=1, max=100_000, help="Number of test conditions (default: the regimen's).")] = None,
     grid: Annotated[bool, typer.Option("--grid", help="Goal points on a grid instead of random.")] = False,
     seed: Annotated[Optional[int], typer.Option(help="Seed of the test conditions (default: the regimen's).")] = None,
     at: Annotated[Optional[str], typer.Option(help="Anytime evaluation: the model after its first T1,T2,... trials "
@@ -710,6 +784,7 @@ def decompose(
             raise CliError(f"--probes must be >= 0 (got {probes})")
         if out.exists() and out.is_dir():
             raise CliError(f"-o {out}: is a folder; expected a file to write the regimen to")
+        _check_backend_flag(backend)
         overrides = list(set_ or []) + ([f"backend={backend}"] if backend else [])
         resolved = resolve_regimen(regimen, overrides)
         reg = resolved.regimen
@@ -768,8 +843,14 @@ def replay(
     episode: Annotated[int, typer.Option(min=0, help="Episode index.")] = 0,
     render: Annotated[Optional[Path], typer.Option(help="Also render the kick to this GIF file.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print logged, replayed and identical as JSON.")] = False,
+    on_cell: Annotated[bool, typer.Option("--on-cell", help="A hardware run: really kick again on the robot cell (without it, replay refuses: it would move the robot).")] = False,
 ) -> None:
-    """Re-execute one logged trial on its backend and show the replayed outcome beside the logged one."""
+    """Re-execute one logged trial on its backend and show the replayed outcome beside the logged one.
+
+    On a hardware run this MOVES THE ROBOT (the kick is executed on the cell again), so it
+    needs --on-cell; a cell's outcome carries its own tracker noise, so it is not expected to
+    be identical (exit 0 either way). On a simulator it must be identical (exit 1 if not).
+    """
     import numpy as np
 
     from kickctl.backends.base import Renderer
@@ -783,6 +864,12 @@ def replay(
         if rec is None:
             raise CliError(f"episode {episode} of {run.path} has trials 0..{len(records) - 1} (got --trial {trial})")
         reg = resolve_regimen(run.regimen_yaml).regimen
+        on_hardware = reg.backend == "hardware"
+        if on_hardware and not on_cell:
+            raise CliError(f"run {run.path} is a hardware run: replaying trial {trial} executes the kick on the "
+                           "robot cell again (the robot moves); give --on-cell to do that")
+        if on_cell and not on_hardware:
+            raise CliError(f"--on-cell is for hardware runs; run {run.path} is on the {reg.backend} backend")
         be = _backend(BackendSpec.of(reg))
         try:
             if render is not None and not isinstance(be, Renderer):
@@ -818,10 +905,11 @@ def replay(
             for k in ("feasible", "reason", "contact", "reached_plane", "in_goal", "launch_velocity", "crossing"):
                 mark = "" if logged.get(k) == replayed.get(k) else "  <- differs"
                 _out(f"{k:<16} {fmt(logged.get(k)):<40} {fmt(replayed.get(k)):<40}{mark}")
-            _out(f"identical: {'yes' if identical else 'no (' + ', '.join(diffs) + ')'}")
+            _out(f"identical: {'yes' if identical else 'no (' + ', '.join(diffs) + ')'}"
+                 + (" -- expected on a cell: its tracker noise and its kicks are its own" if on_hardware and diffs else ""))
             if gif:
                 _out(f"render {gif}")
-        if not identical:
+        if not identical and not on_hardware:
             raise typer.Exit(EXIT_FAILED)
 
 
