@@ -161,7 +161,7 @@ def test_an_interrupted_episode_counts_the_demonstrations_it_ran():
         res = train_episode(reg, be, np.random.SeedSequence(0), on_trial=records.append,
                             should_stop=lambda: len(records) >= 3)
     assert res.status == "interrupted" and res.trials_total == 3
-    assert [r["kind"] for r in records] == ["demo"] * 3
+    assert [r.kind for r in records] == ["demo"] * 3
     assert res.summary()["demonstrations"] == 3
 
 
