@@ -239,10 +239,11 @@ def machine_fingerprint() -> dict[str, Any]:
         pass
     blas: list[dict] = []
     try:
+        import scipy.linalg  # noqa: F401  (loads scipy's own BLAS, so that the list does not depend on what ran)
         from threadpoolctl import threadpool_info
 
-        blas = [{k: d.get(k) for k in ("internal_api", "version", "architecture")}
-                for d in threadpool_info() if d.get("user_api") == "blas"]
+        blas = sorted(({k: d.get(k) for k in ("internal_api", "version", "architecture")}
+                       for d in threadpool_info() if d.get("user_api") == "blas"), key=lambda d: json.dumps(d))
     except ImportError:  # without threadpoolctl the BLAS kernel is unknown: never the same machine
         blas = [{"internal_api": "unknown"}]
     return {

@@ -49,7 +49,7 @@ import numpy as np
 
 from kickctl import stopping
 from kickctl.record import TrialRecord
-from kickctl.runs import Run, RunError, jsonable, now_iso, write_text_atomic
+from kickctl.runs import Run, RunError, jsonable, machine_fingerprint, now_iso, write_text_atomic
 from kickctl.tasks import Task, get_task, task_of
 
 __all__ = [
@@ -347,8 +347,9 @@ def episode_jobs(run: Run, regimen, *, episodes: Sequence[int] | None = None, fs
 
 def _summary_base(job: EpisodeJob, resumed_after: int) -> dict:
     seed = job.seed
+    # which machine trained it (a Ray worker, a resume elsewhere): the last bits of its values are that machine's
     return {"episode": job.episode, "seed": {"entropy": seed.entropy, "spawn_key": list(seed.spawn_key)},
-            "resumed_after": resumed_after}
+            "resumed_after": resumed_after, "machine": machine_fingerprint()}
 
 
 def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) -> dict:
