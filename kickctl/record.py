@@ -40,16 +40,19 @@ Another CPU (other BLAS kernels, other SIMD code in numpy, another libm) gives
 results that differ in the last bits. Free-running, such a difference grows
 through the learning loop to 1e-4 .. 0.25 relative in ``h`` within tens of
 trials, so a free-running episode is only ever compared on one machine. Replayed
-from the log, each trial is re-derived from identical inputs and the
-difference stays at what one trial's computation adds: measured under other
-BLAS cores and numpy dispatch settings over the golden cases (every backend and
-learner), at most about 1e-9 of a component's range (an optimiser that stops one
-iteration earlier on another machine gives the largest), against 1e-16 for
-plain rounding. :data:`REPLAY_TOLERANCE` = 1e-6 of the range is three orders
-above that and three below anything that matters physically: the finest joint
-resolution of the KUKA LBR4+ is about 1e-4 rad over a range of about 4 rad
-(2.5e-5 of it), and the smallest stage tolerance is 2 % of its goal's width.
-A different regimen, seed or version changes trials by 1e-3 .. 1 of a range.
+from the log, each trial is re-derived from identical inputs and the difference
+stays at what one trial's computation adds. ``python benchmarks/bench_replay.py``
+measures it over every golden case (all backends, the LWR learner, every loop,
+staged and one-stage, priors) under three other BLAS/SIMD settings: at most
+1.7e-11 of the range in ``h`` (an ill-conditioned local fit amplifies the last
+bit), 1e-14 in the aims, 6e-15 in outcomes run again. :data:`REPLAY_TOLERANCE`
+= 1e-6 of the range is five orders above that and leaves room for solvers whose
+stopping point moves with rounding (an optimiser's last iteration). It is far
+below anything that matters physically or that a real change produces: the
+finest joint resolution of the KUKA LBR4+ is about 1e-4 rad over a range of
+about 4 rad (2.5e-5 of it); a kick moved by 1e-4 of its range, as the tests
+move one, is refused; a different regimen, seed or version changes trials by
+1e-3 .. 1 of a range.
 """
 
 from __future__ import annotations

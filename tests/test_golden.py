@@ -55,8 +55,14 @@ def _tampered(name, tmp_path, monkeypatch, change, at=7):
     return lambda **kw: cases.replay_case(name, **kw)
 
 
+def _recorded_here(name: str) -> bool:
+    return load(name)["fingerprint"] == machine_fingerprint()
+
+
 @pytest.mark.parametrize("exact", [True, False])
 def test_a_changed_kick_is_named_by_case_trial_field_and_both_values(tmp_path, monkeypatch, exact):
+    if exact and not _recorded_here("analytic-one-stage-improved"):
+        pytest.skip("an exact replay is for the recording machine (another one fails at its first trial)")
     replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, lambda r: r.h.__setitem__(1, r.h[1] + 1e-4))
     with pytest.raises(AssertionError, match=r"analytic-one-stage-improved, episode 0: logged trial 7: h\[1\] is "):
         replay(exact=exact)
@@ -70,8 +76,9 @@ def test_a_value_within_the_tolerance_passes_across_machines_but_not_on_the_reco
         r.h_stage[0] += 1e-9 * 0.06
     replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, nudge, at=-1)
     replay(exact=False)
-    with pytest.raises(AssertionError, match=r"trial \d+: h\[0\]"):
-        replay(exact=True)
+    if _recorded_here("analytic-one-stage-improved"):
+        with pytest.raises(AssertionError, match=r"trial \d+: h\[0\]"):
+            replay(exact=True)
 
 
 def test_a_changed_outcome_is_caught_when_the_trial_is_run_again(tmp_path, monkeypatch):

@@ -159,9 +159,11 @@ def test_an_infeasible_rollout_scores_the_miss_error():
 def test_the_forward_model_solves_inside_the_box_each_stage_may_take():
     # a later stage's output is a correction: its box is the h box less the frozen stages' sum
     backend = AnalyticBackend(ROLLING)
+    # stage budgets, not the luck of one machine's rounding, take the episode into stage 2: each
+    # stage ends at its budget (learned or not) and the next one starts
     reg = load_regimen("regimens/paper-4stage.yaml", [
         "backend=analytic", "budget=90", "learner={kind: gp-forward, n_restarts_optimizer: 0, starts: 3}",
-        "stages.1.stage_budget=20", "stages.2.stage_budget=30", "stages.2.h=[loft]"])
+        "stages.0.stage_budget=30", "stages.1.stage_budget=20", "stages.2.stage_budget=30", "stages.2.h=[loft]"])
     res, records = _train(reg, backend, 4)
     assert {r.stage for r in records} >= {0, 1, 2}
     stack = res.model.stack

@@ -295,9 +295,12 @@ def test_fewer_points_than_the_fit_needs(kernel, n):
         if info["fallback"] == "ridge":
             # the penalised affine fit on all n points, evaluated at xq (the
             # fallback's ridge leaves a condition number ~1e6, and xq may lie
-            # well outside the points: 1e-7 relative)
+            # well outside the points: 1e-7 of the size of the terms summed, per
+            # output; relative to the output itself is no bound where the terms
+            # cancel, and how much they cancel moves with the CPU's rounding)
             beta = ref_wls(ref_features(X[rows], 1), Y[rows], w, info["penalty"])
-            np.testing.assert_allclose(y, ref_features(xq, 1)[0] @ beta, rtol=1e-7, atol=0)
+            a = ref_features(xq, 1)[0]
+            assert np.all(np.abs(y - a @ beta) <= 1e-7 * (np.abs(a) @ np.abs(beta))), (y, a @ beta)
         else:
             # tricube, n = 2: the nearest point carries all but ~1e-17 of the weight
             assert info["fallback"] == "weighted mean" and kernel == "tricube" and n == 2
