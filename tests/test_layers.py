@@ -1,4 +1,5 @@
-"""What each layer loads: the learner knows no YAML and no CLI, checked in fresh interpreters."""
+"""The layers: what each imports (kickctl.layers, read from the source) and what each loads (in fresh
+interpreters: the learner knows no YAML and no CLI)."""
 
 from __future__ import annotations
 
@@ -6,9 +7,13 @@ import json
 import pkgutil
 import subprocess
 import sys
+import textwrap
+from pathlib import Path
 
+import kickctl
 import kickctl.learning
 import kickctl.regimen
+from kickctl import layers
 from kickctl.regimen import load, schema
 
 LEARNING = sorted(f"kickctl.learning.{m.name}" for m in pkgutil.iter_modules(kickctl.learning.__path__))
@@ -57,3 +62,88 @@ def test_the_regimen_package_serves_every_public_name_of_schema_and_load():
     assert set(kickctl.regimen.__all__) == set(schema.__all__) | set(load.__all__)
     for name in kickctl.regimen.__all__:
         assert getattr(kickctl.regimen, name) is getattr(schema if name in schema.__all__ else load, name)
+
+
+# -- the layer order, enforced on the source (kickctl.layers) ---------------------------------------------------
+
+ROOT = Path(kickctl.__file__).parent
+
+
+def test_no_module_imports_against_the_layers():
+    assert [str(v) for v in layers.violations()] == []
+
+
+def test_every_module_is_in_a_layer_and_the_named_ones_are_where_the_docs_say():
+    for path in ROOT.rglob("*.py"):
+        module = ".".join(path.relative_to(ROOT.parent).with_suffix("").parts).removesuffix(".__init__")
+        assert module == "kickctl" or layers.component_of(module) is not None, module
+    order = [c for layer in layers.LAYERS for c in layer]
+    assert {"decompose", "record", "stopping", "learning/features", "regimen/load"} <= set(order)
+    at = {c: layers.layer_of(c) for c in order}
+    assert at["stopping"] < at["backends"] < at["record"] < at["regimen/schema"] < at["learning"] < at["evaluation"]
+    assert at["learning"] == at["regimen/load"] < at["decompose"] < at["cli"]
+
+
+def test_the_architecture_page_states_the_layers_of_the_module():
+    text = (ROOT.parent / "docs" / "architecture.md").read_text(encoding="utf-8")
+    assert layers.layers_line() in text.split("\n")
+
+
+def test_the_regimen_checks_count_terms_without_the_regression():
+    loaded = _loaded_after("import kickctl.learning.features")
+    assert not loaded["scipy"], loaded
+
+
+def _tree(root: Path, files: dict[str, str]) -> Path:
+    for name, text in files.items():
+        path = root / "kickctl" / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(textwrap.dedent(text), encoding="utf-8")
+    return root / "kickctl"
+
+
+def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
+    package = _tree(tmp_path, {
+        "__init__.py": "",
+        "tasks.py": """
+            from typing import TYPE_CHECKING
+            if TYPE_CHECKING:
+                from kickctl.cli import main      # exempt: never runs
+            def late():
+                from kickctl import cli           # a function-local import of the top layer
+            """,
+        "cli.py": "import kickctl.tasks\nfrom kickctl.backends import make_backend\n",
+        "runs.py": "from .training import x\n",            # a relative import of a higher layer
+        "training.py": "from kickctl.runs import y\n",     # fine: runs is below training
+        "regimen/__init__.py": "",
+        "regimen/load.py": "from kickctl.learning.lwr import n_terms\n",   # a layer's neighbour
+        "learning/__init__.py": "",
+        "learning/lwr.py": "from kickctl.learning.params import P\n",   # fine: below
+        "learning/params.py": "",
+        "backends/__init__.py": "",
+        "backends/base.py": "from kickctl.backends.analytic import A\n",   # shared code importing a backend
+        "backends/analytic.py": "import kickctl.backends.base\nimport kickctl.tasks\n",   # fine
+        "backends/pybullet/__init__.py": "from kickctl.backends.pybullet.scene import S\n",   # fine: its own
+        "backends/pybullet/scene.py": "from kickctl.backends import analytic\n",   # a sibling backend
+        "backends/hardware/__init__.py": "from kickctl.backends import make_backend\n",   # fine: the registry
+        "stray.py": "",                                    # in no layer
+    })
+    found = {(Path(v.file).relative_to(package).as_posix(), v.line, v.target): v.why for v in layers.violations(package)}
+    assert set(found) == {
+        ("tasks.py", 6, "kickctl.cli"),
+        ("runs.py", 1, "kickctl.training"),
+        ("regimen/load.py", 1, "kickctl.learning.lwr"),
+        ("backends/base.py", 1, "kickctl.backends.analytic"),
+        ("backends/pybullet/scene.py", 1, "kickctl.backends.analytic"),
+        ("stray.py", 1, "-"),
+    }, found
+    assert found[("tasks.py", 6, "kickctl.cli")] == "cli is above tasks"
+    assert found[("regimen/load.py", 1, "kickctl.learning.lwr")] == "learning and regimen/load share a layer and are independent"
+    assert found[("backends/pybullet/scene.py", 1, "kickctl.backends.analytic")].startswith(
+        "a backend imports only its own modules and kickctl.backends, kickctl.backends.base")
+    assert found[("backends/base.py", 1, "kickctl.backends.analytic")] == "the shared backend modules import no backend"
+
+
+def test_the_check_exempts_only_what_is_under_if_type_checking():
+    source = "import typing\nif typing.TYPE_CHECKING:\n    import kickctl.cli\nelse:\n    import kickctl.sweep\n"
+    assert layers.imports_of(source, "kickctl.tasks", False, set()) == [(5, "kickctl.sweep")]

@@ -69,7 +69,7 @@ import math
 import numpy as np
 from scipy.optimize import minimize
 
-from kickctl.learning.lwr import design_matrix, n_terms
+from kickctl.learning.features import design_matrix, n_terms
 from kickctl.learning.params import VALUE_FEATURES, CREPSParams
 
 __all__ = ["ContextualREPS", "reps_weights", "VALUE_FEATURES"]

@@ -117,6 +117,7 @@ from dataclasses import fields, replace
 
 import numpy as np
 
+from kickctl.learning.features import design_matrix, n_terms  # (served here too)
 from kickctl.learning.index import GrowingIndex
 from kickctl.learning.params import KERNELS, LWRParams
 
@@ -133,30 +134,6 @@ CONDITION_LIMIT = 1e12
 PRECISE_LEVERAGE = 1.0 - 1e-3
 #: Relative ridge of the "ridge" fallback (times the mean diagonal of each group of terms).
 FALLBACK_RIDGE = 1e-6
-
-
-def n_terms(d: int, degree: int) -> int:
-    """Number of terms of a full polynomial of ``degree`` (0, 1 or 2) in ``d`` variables."""
-    if degree == 0:
-        return 1
-    if degree == 1:
-        return 1 + d
-    if degree == 2:
-        return 1 + d + d * (d + 1) // 2
-    raise ValueError(f"degree must be 0, 1 or 2 (got {degree!r})")
-
-
-def design_matrix(X: np.ndarray, centre: np.ndarray, degree: int) -> np.ndarray:
-    """Polynomial terms of ``X - centre``: shape (m, n_terms(d, degree)), first column ones."""
-    dx = X - centre
-    m, d = dx.shape
-    cols = [np.ones((m, 1))]
-    if degree >= 1:
-        cols.append(dx)
-    if degree >= 2:
-        j, l = np.triu_indices(d)
-        cols.append(dx[:, j] * dx[:, l])
-    return np.concatenate(cols, axis=1) if len(cols) > 1 else cols[0]
 
 
 def kernel_weights(dist: np.ndarray, ks, kernel: str = "tricube") -> np.ndarray:

@@ -699,7 +699,7 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
             except ValueError as e:  # each is valid alone, not merged with the regimen's learner
                 add(base + ("learner",), f"{e} (with the regimen's learner settings)")
         if st.strategy == "creps":
-            from kickctl.learning.lwr import n_terms  # (loads the numerics: only for a creps stage)
+            from kickctl.learning.features import n_terms
 
             creps = st.creps or CREPSSpec()
             d = len(st.x0) + len(st.xf)

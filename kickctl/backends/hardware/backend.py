@@ -32,6 +32,7 @@ from typing import Any, Callable
 
 import numpy as np
 
+from kickctl.backends import make_backend
 from kickctl.backends.base import (Backend, Demonstration, ForwardKinematics, ParameterSpace, TrajectoryGenerator,
                                    TrialOutcome)
 from kickctl.backends.hardware.client import BridgeClient
@@ -73,7 +74,8 @@ class HardwareBackend(Backend):
     generator : TrajectoryGenerator, optional
         Maps ``h`` to joint trajectories (:class:`~kickctl.backends.base.TrajectoryGenerator`);
         if it is also :class:`~kickctl.backends.base.ForwardKinematics`, the envelope
-        checks the foot's workspace. Default a PyBullet stand backend (no GUI).
+        checks the foot's workspace. Default the registry's :attr:`DEFAULT_GENERATOR`
+        backend for the task (the PyBullet stand scene, no GUI).
     on_status : callable, optional
         ``on_status(kind, message)`` for connection and ready-state lines (they
         also go to the ``kickctl.hardware`` logger).
@@ -82,6 +84,9 @@ class HardwareBackend(Backend):
     name = "hardware"
     #: options of the other backends a hardware run tolerates (a regimen written for the simulator)
     ACCEPTED_OPTIONS = ("tracker_noise", "gui", "time_step", "dry_run")
+    #: the backend (a name of :data:`kickctl.backends.BACKENDS`) that generates the trajectories
+    #: when no ``generator`` is given
+    DEFAULT_GENERATOR = "pybullet"
 
     def __init__(self, task: Task, *, bridge: str = "tcp://127.0.0.1:47300", token_file: str | None = None,
                  timeout: float = 10.0, give_up_after: float | None = None, backoff_max: float = 5.0,
@@ -105,10 +110,8 @@ class HardwareBackend(Backend):
                                    backoff=(0.1, backoff_max), on_status=on_status)
         self.drag = drag
         self.inlier_threshold = float(inlier_threshold)
-        if generator is None:
-            from kickctl.backends.pybullet import PyBulletBackend
-
-            generator = PyBulletBackend(task)
+        if generator is None:   # asked of the registry by name: this backend knows no sibling's code
+            generator = make_backend(self.DEFAULT_GENERATOR, task)
         self.generator = generator
         self._session = uuid.uuid4().hex[:12]
         self._counter = 0

@@ -197,10 +197,10 @@ class PyBulletWorld(World):
 
     def __init__(self, *, acceleration: float | np.ndarray = 80.0, jerk: float | np.ndarray = 3000.0,
                  tracker_window: float = 1.5, after_plane: float = 0.15):
-        from kickctl.backends.pybullet import PyBulletBackend
+        from kickctl.backends import make_backend
         from kickctl.tasks import STAND
 
-        self.backend = PyBulletBackend(STAND)
+        self.backend = make_backend("pybullet", STAND)   # by name: the hardware package imports no sibling
         scene = self.backend.limits
         self.limits = replace(scene, acceleration=np.broadcast_to(np.asarray(acceleration, float), (scene.n,)),
                               jerk=np.broadcast_to(np.asarray(jerk, float), (scene.n,)),

@@ -245,7 +245,11 @@ def reach_table(backend_of, scene: str, distances=None, *, within: float = 0.1) 
 def main() -> None:
     if "--reach" in sys.argv:
         if "--analytic" in sys.argv:
-            from kickctl.backends.analytic import AnalyticBackend as backend_of
+            from functools import partial
+
+            from kickctl.backends import make_backend
+
+            backend_of = partial(make_backend, "analytic")   # by name: a backend imports no sibling
         else:
             backend_of = PyBulletBackend
         for scene in ("stand", "rolling"):
