@@ -10,12 +10,20 @@ import math
 
 import numpy as np
 import pytest
+import scipy.sparse
+from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from kickctl import LocallyWeightedRegression
 from kickctl.learning.lwr import local_fit
 from kickctl.learning.params import LWRParams
 
 KERNELS = ("tricube", "gaussian", "uniform")
+
+
+def predict_one(model, xq):
+    """The estimate and the diagnostics at one query point (the estimator takes a batch of rows)."""
+    y, infos = model.predict(np.atleast_2d(xq), return_info=True)
+    return y[0], infos[0]
 
 
 # ----------------------------------------------------------------- references
@@ -232,7 +240,7 @@ def test_a_globally_linear_function_is_recovered_exactly(kernel, degree):
     far = np.array([[3.0, -2.0, 1.5], [-1.0, -1.0, -1.0]])
     np.testing.assert_allclose(model.predict(far), far @ B + c, rtol=0, atol=1e-12 if degree == 1 else 1e-6)
     Q = np.vstack([inside, far])
-    y, info = model.predict(Q[-1], return_info=True)
+    y, info = predict_one(model, Q[-1])
     assert info["fallback"] is None
     np.testing.assert_allclose(info["gradient"], B, atol=1e-8)
 
@@ -249,7 +257,7 @@ def test_a_quadratic_is_recovered_exactly_by_degree_two_with_its_gradient():
     X = rng.random((150, d))
     model = LocallyWeightedRegression(kernel="gaussian", degree=2, ridge=0.0).fit(X, f(X))
     for xq in (np.array([0.4, 0.6]), np.array([1.3, -0.2])):
-        y, info = model.predict(xq, return_info=True)
+        y, info = predict_one(model, xq)
         assert info["fallback"] is None and info["degree"] == 2
         assert y == pytest.approx(f(xq[None])[0], abs=1e-9)
         np.testing.assert_allclose(info["gradient"][:, 0], 2 * S @ xq + g, atol=1e-8)
@@ -263,14 +271,14 @@ def test_extrapolation_follows_the_local_slope():
     # uniform fit of the 5 points 0.96..1.0: slope 2 * 0.98, value at 0.98 is 0.98^2 + 0.0002
     slope, mid = 2 * 0.98, 0.98**2 + 0.0002
     for x in (1.1, 1.5, 2.0):
-        assert model.predict([x]) == pytest.approx(mid + slope * (x - 0.98), rel=1e-9)
+        assert model.predict([[x]])[0] == pytest.approx(mid + slope * (x - 0.98), rel=1e-9)
 
 
 # --------------------------------------------------------------- degeneracies
 def test_a_single_sample_predicts_its_output_everywhere():
     model = LocallyWeightedRegression().fit([[0.2, 0.3]], [[1.0, -2.0, 3.0]])
     for xq in ([0.2, 0.3], [5.0, -4.0]):
-        y, info = model.predict(xq, return_info=True)
+        y, info = predict_one(model, xq)
         np.testing.assert_array_equal(y, [1.0, -2.0, 3.0])
         assert info["fallback"] == "weighted mean" and info["reason"] == "too few points"
         assert info["k"] == 1 and list(info["indices"]) == [0]
@@ -284,7 +292,7 @@ def test_fewer_points_than_the_fit_needs(kernel, n):
     Y = rng.normal(size=(n, 5))
     model = LocallyWeightedRegression(kernel=kernel, ridge=0.0).fit(X, Y)  # the fallback's own penalty only
     for xq in rng.random((4, 4)) * 3 - 1:
-        y, info = model.predict(xq, return_info=True)
+        y, info = predict_one(model, xq)
         assert np.isfinite(y).all() and y.shape == (5,)
         assert info["reason"] == "too few points"
         assert info["k"] == n
@@ -315,7 +323,7 @@ def test_ridge_fallback_on_too_few_points_interpolates_nearly():
     Y = rng.normal(size=(3, 2))
     model = LocallyWeightedRegression(kernel="uniform").fit(X, Y)
     for i in range(3):
-        y, info = model.predict(X[i], return_info=True)
+        y, info = predict_one(model, X[i])
         assert info["fallback"] == "ridge"
         np.testing.assert_allclose(y, Y[i], atol=1e-4 * np.abs(Y).max())
 
@@ -328,7 +336,7 @@ def test_duplicate_points_give_their_mean():
         # (a ridge alone, the default 1e-8, makes the fit defined: the fallback is tested without one)
         model = LocallyWeightedRegression(kernel=kernel, ridge=0.0).fit(X, Y)
         for xq in ([0.5, 0.5], [0.1, 0.9]):
-            y, info = model.predict(xq, return_info=True)
+            y, info = predict_one(model, xq)
             assert info["fallback"] == "ridge" and info["reason"] == "degenerate neighbourhood"
             k = info["k"]
             # all k duplicates are at one distance, so their weights are equal
@@ -349,7 +357,7 @@ def test_collinear_points_fall_back_to_ridge_along_the_line():
     model = LocallyWeightedRegression(kernel="gaussian", ridge=0.0).fit(X, Y)
     for s, off in ((0.3, 0.0), (0.5, 0.2), (0.7, -0.1)):
         xq = [0.1, 0.2] + s * direction + off * np.array([-0.8, 0.6])
-        y, info = model.predict(xq, return_info=True)
+        y, info = predict_one(model, xq)
         assert info["fallback"] == "ridge" and info["reason"] == "degenerate neighbourhood"
         assert y[0] == pytest.approx(2.0 + 3.0 * s, abs=1e-4)
         # the criterion is the leave-one-out of the penalised fit that was used
@@ -365,7 +373,7 @@ def test_degree_two_with_too_few_points_lowers_the_degree_or_uses_ridge():
     X = rng.random((8, 3))  # a full quadratic in 3-d has 10 terms
     Y = smooth(X, 2, rng)
     model = LocallyWeightedRegression(degree=2, kernel="uniform").fit(X, Y)
-    y, info = model.predict(rng.random(3), return_info=True)
+    y, info = predict_one(model, rng.random(3))
     assert np.isfinite(y).all()
     assert info["reason"] == "too few points"
     assert info["fallback"] == "ridge"
@@ -450,7 +458,7 @@ def test_batch_and_single_predictions_agree():
     assert batch.shape == (15, 5)
     np.testing.assert_array_equal(model.predict(Q), batch)
     for row, xq in enumerate(Q):
-        y, info = model.predict(xq, return_info=True)
+        y, info = predict_one(model, xq)
         np.testing.assert_array_equal(y, batch[row])
         assert info["k"] == infos[row]["k"]
         np.testing.assert_array_equal(info["indices"], infos[row]["indices"])
@@ -462,7 +470,7 @@ def test_info_indices_are_the_k_nearest_training_rows():
     Y = smooth(X, 2, rng)
     model = LocallyWeightedRegression(kernel="uniform", ridge=0.0).fit(X, Y)
     xq = rng.random(3)
-    y, info = model.predict(xq, return_info=True)
+    y, info = predict_one(model, xq)
     k = info["k"]
     nearest = np.argsort(np.linalg.norm(X - xq, axis=1))[:k]
     np.testing.assert_array_equal(info["indices"], nearest)
@@ -476,9 +484,9 @@ def test_info_indices_are_the_k_nearest_training_rows():
 def test_one_dimensional_outputs_and_inputs():
     X = np.linspace(0, 1, 50)[:, None]
     model = LocallyWeightedRegression().fit(X, 3 * X[:, 0] - 1)
-    assert model.predict([0.5]).shape == ()
+    assert model.predict([[0.5]]).shape == (1,)
     assert model.predict([[0.2], [0.4]]).shape == (2,)
-    assert model.predict([0.5]) == pytest.approx(0.5)
+    assert model.predict([[0.5]])[0] == pytest.approx(0.5)
     assert model.n_outputs_ == 1 and model.n_features_in_ == 1
 
 
@@ -487,26 +495,80 @@ def test_params_and_validation():
     assert model.get_params() == {"kernel": "gaussian", "degree": 1, "neighbors": "press",
                                   "min_neighbors": None, "max_neighbors": 12, "ridge": 1e-8, "selection": "press"}
     assert model.set_params(ridge=0.1) is model and model.ridge == 0.1
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="Invalid parameter 'bandwidth'"):
         model.set_params(bandwidth=1.0)
-    with pytest.raises(RuntimeError, match="not fitted"):
-        model.predict([0.0, 0.0])
-    with pytest.raises(ValueError, match="0 samples"):
-        LocallyWeightedRegression().fit(np.empty((0, 2)), np.empty((0, 1)))
     for bad in (dict(kernel="box"), dict(degree=3), dict(neighbors="loo"), dict(neighbors=0),
                 dict(min_neighbors=10, max_neighbors=5), dict(max_neighbors=None), dict(ridge=-1.0),
                 dict(ridge=math.inf)):
         with pytest.raises(ValueError):
             LocallyWeightedRegression(**bad).fit(np.zeros((3, 1)), np.zeros((3, 1)))
-    with pytest.raises(ValueError, match="finite"):
-        LocallyWeightedRegression().fit([[0.0], [np.nan]], [[1.0], [2.0]])
-    fitted = LocallyWeightedRegression().fit(np.zeros((3, 2)), np.zeros((3, 1)))
-    with pytest.raises(ValueError, match="features"):
-        fitted.predict([0.0, 0.0, 0.0])
     with pytest.raises(ValueError, match="ascending"):
         local_fit(np.zeros((2, 1)), np.zeros((2, 1)), np.array([1.0, 0.5]), np.zeros(1))
     with pytest.raises(ValueError, match="at least one"):
         local_fit(np.zeros((0, 1)), np.zeros((0, 1)), np.zeros(0), np.zeros(1))
+
+
+X3, Y3 = np.linspace(0, 1, 12).reshape(6, 2), np.arange(6.0)
+
+
+@pytest.mark.parametrize("X, y, error, match", [
+    ([[0.0], [np.nan]], [1.0, 2.0], ValueError, "Input X contains NaN"),
+    ([[0.0], [np.inf]], [1.0, 2.0], ValueError, "Input X contains infinity"),
+    ([[0.0], [1.0]], [1.0, np.nan], ValueError, "Input y contains NaN"),
+    (np.empty((0, 2)), np.empty(0), ValueError, "0 sample"),
+    (X3 + 1j, Y3, ValueError, "Complex data not supported"),
+    (scipy.sparse.csr_matrix(X3), Y3, TypeError, "Sparse data was passed"),
+    (X3, Y3[:5], ValueError, "inconsistent numbers of samples"),
+], ids=["nan", "inf", "nan-y", "empty", "complex", "sparse", "lengths"])
+def test_fit_refuses_bad_data_with_a_clear_error(X, y, error, match):
+    with pytest.raises(error, match=match):
+        LocallyWeightedRegression().fit(X, y)
+
+
+@pytest.mark.parametrize("Xq, error, match", [
+    ([0.0, 0.0], ValueError, "Expected 2D array, got 1D array"),
+    ([[0.0, 0.0, 0.0]], ValueError, "has 3 features, but LocallyWeightedRegression is expecting 2"),
+    ([[0.0, np.nan]], ValueError, "Input X contains NaN"),
+    (np.empty((0, 2)), ValueError, "0 sample"),
+    (scipy.sparse.csr_matrix([[0.0, 1.0]]), TypeError, "Sparse data was passed"),
+], ids=["1-d", "features", "nan", "empty", "sparse"])
+def test_predict_refuses_bad_queries_with_a_clear_error(Xq, error, match):
+    with pytest.raises(error, match=match):
+        LocallyWeightedRegression().fit(X3, Y3).predict(Xq)
+
+
+def test_predict_before_fit_says_so():
+    from sklearn.exceptions import NotFittedError
+
+    with pytest.raises(NotFittedError, match="not fitted yet"):
+        LocallyWeightedRegression().predict([[0.0, 0.0]])
+
+
+@parametrize_with_checks([LocallyWeightedRegression(), LocallyWeightedRegression(degree=0, kernel="gaussian")])
+def test_scikit_learn_estimator_checks(estimator, check):
+    check(estimator)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_works_in_a_pipeline_cross_validation_and_a_grid_search(seed):
+    from sklearn.model_selection import GridSearchCV, KFold, cross_val_score
+    from sklearn.pipeline import make_pipeline
+    from sklearn.preprocessing import StandardScaler
+
+    rng = np.random.default_rng(seed)
+    X = rng.random((240, 2)) * [10.0, 0.1]   # mixed units: the scaler makes the distances meaningful
+    y = np.sin(X[:, 0] / 2) + np.sin(60 * X[:, 1])
+    folds = KFold(4, shuffle=True, random_state=0)
+    pipe = make_pipeline(StandardScaler(), LocallyWeightedRegression())
+    scores = cross_val_score(pipe, X, y, cv=folds)
+    assert scores.shape == (4,) and scores.min() > 0.8
+    search = GridSearchCV(pipe, {"locallyweightedregression__degree": [0, 1],
+                                 "locallyweightedregression__kernel": ["uniform", "tricube"]}, cv=folds).fit(X, y)
+    assert search.best_params_["locallyweightedregression__degree"] == 1   # a local line beats a local mean
+    assert search.best_estimator_.score(X, y) > 0.95
+    # without the scaler the neighbourhoods span the whole of the small-unit axis and miss its wave
+    raw = cross_val_score(LocallyWeightedRegression(), X, y, cv=folds)
+    assert raw.mean() < 0.6 < scores.mean()
 
 
 def test_one_set_of_defaults_the_regimens():
@@ -543,7 +605,7 @@ def test_predict_uses_the_settings_resolved_at_fit():
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(lwr, "FALLBACK_RIDGE", 0.0)
-        y, info = model.predict([0.3], return_info=True)
+        y, info = predict_one(model, [0.3])
     assert info["fallback"] == "degree 1" and list(info["press_curve"]) == [4]
     # parameters set after fit take effect at the next fit, not in predict
     before = model.predict(np.array([[0.3], [0.8]]))

@@ -36,7 +36,8 @@ def test_prediction_equals_the_estimator_on_normalised_data():
     est = LocallyWeightedRegression(kernel="tricube", degree=1, neighbors="press", max_neighbors=30).fit(U / scale, H)
     for q in rng.uniform(0, 1, size=(20, 2)) * scale:
         h_mem, info = mem.predict(q, LWRParams(kernel="tricube", degree=1, neighbors="press", max_neighbors=30))
-        h_est, info_est = est.predict(q / scale, return_info=True)
+        h_est, info_est = est.predict([q / scale], return_info=True)
+        h_est, info_est = h_est[0], info_est[0]
         np.testing.assert_allclose(h_mem, h_est, rtol=1e-10, atol=1e-12)
         assert info["k"] == info_est["k"]
         assert len(info["rows"]) == info["k"]

@@ -113,9 +113,11 @@ extrapolation (no clipping), as the paper relies on it.
 from __future__ import annotations
 
 import math
-from dataclasses import fields, replace
+from dataclasses import replace
 
 import numpy as np
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from kickctl.learning.features import design_matrix, n_terms  # (served here too)
 from kickctl.learning.index import GrowingIndex
@@ -472,26 +474,30 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
     return (y[0] if y_1d else y), info
 
 
-class LocallyWeightedRegression:
+class LocallyWeightedRegression(RegressorMixin, BaseEstimator):
     """Locally weighted polynomial regression with PRESS-chosen neighbourhoods.
 
-    A scikit-learn style estimator over :func:`local_fit`: ``fit`` stores the
-    data in a :class:`~kickctl.learning.index.GrowingIndex`; ``predict`` finds
-    the ``max_neighbors`` nearest points of each query and fits there.
-    X is used as given (no scaling): normalise it before calling.
+    A scikit-learn regressor over :func:`local_fit` (it works in a ``Pipeline``,
+    ``cross_val_score`` and ``GridSearchCV``, and passes scikit-learn's
+    ``check_estimator``): ``fit`` stores the data in a
+    :class:`~kickctl.learning.index.GrowingIndex`; ``predict`` finds the
+    ``max_neighbors`` nearest points of each query and fits there. X is used as
+    given (no scaling): normalise it before calling, or put a scaler before it
+    in a ``Pipeline``. The learning loop does not go through this class: the
+    memory calls :func:`local_fit` itself.
 
     Parameters
     ----------
     kernel, degree, neighbors, min_neighbors, max_neighbors, ridge, selection
         As :class:`~kickctl.learning.params.LWRParams`, with its defaults
-        (the regimens'). These defaults changed: ``max_neighbors`` used to grow
-        with the number of polynomial terms and ``ridge`` was 0; pass
-        ``ridge=0.0`` for the unpenalised fit.
+        (the regimens'), checked there at ``fit``. These defaults changed:
+        ``max_neighbors`` used to grow with the number of polynomial terms and
+        ``ridge`` was 0; pass ``ridge=0.0`` for the unpenalised fit.
 
     Attributes
     ----------
     X_ : ndarray, shape (n, d)
-    Y_ : ndarray, shape (n, p) (or (n,) if fitted with 1-D Y)
+    Y_ : ndarray, shape (n, p) (or (n,) if fitted with 1-D y)
     index_ : GrowingIndex
     n_features_in_ : int
     n_outputs_ : int
@@ -509,15 +515,13 @@ class LocallyWeightedRegression:
     >>> X = rng.random((200, 2))
     >>> Y = np.c_[X @ [2.0, -1.0] + 0.5, np.sin(3 * X[:, 0])]
     >>> model = LocallyWeightedRegression().fit(X, Y)
-    >>> y, info = model.predict([0.4, 0.6], return_info=True)
-    >>> bool(abs(y[0] - 0.7) < 1e-6), info["fallback"]  # (the ridge shrinks the slopes a little)
+    >>> y, info = model.predict([[0.4, 0.6]], return_info=True)
+    >>> bool(abs(y[0, 0] - 0.7) < 1e-6), info[0]["fallback"]  # (the ridge shrinks the slopes a little)
     (True, None)
-    >>> y = LocallyWeightedRegression(ridge=0.0).fit(X, Y).predict([0.4, 0.6])
-    >>> bool(abs(y[0] - 0.7) < 1e-12)
+    >>> y = LocallyWeightedRegression(ridge=0.0).fit(X, Y).predict([[0.4, 0.6]])
+    >>> bool(abs(y[0, 0] - 0.7) < 1e-12)
     True
     """
-
-    _param_names = tuple(f.name for f in fields(LWRParams))
 
     def __init__(self, kernel=_DEFAULT.kernel, degree=_DEFAULT.degree, neighbors=_DEFAULT.neighbors,
                  min_neighbors=_DEFAULT.min_neighbors, max_neighbors=_DEFAULT.max_neighbors, ridge=_DEFAULT.ridge,
@@ -530,29 +534,19 @@ class LocallyWeightedRegression:
         self.ridge = ridge
         self.selection = selection
 
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor parameters, as a dict."""
-        return {name: getattr(self, name) for name in self._param_names}
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True   # Y of shape (n, p): every output from one neighbourhood
+        tags.target_tags.single_output = True
+        return tags
 
-    def set_params(self, **params) -> LocallyWeightedRegression:
-        """Set constructor parameters (takes effect at the next ``fit``)."""
-        for name, value in params.items():
-            if name not in self._param_names:
-                raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(self._param_names)}")
-            setattr(self, name, value)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"LocallyWeightedRegression({args})"
-
-    def fit(self, X, Y) -> LocallyWeightedRegression:
+    def fit(self, X, y) -> LocallyWeightedRegression:
         """Store the training data.
 
         Parameters
         ----------
         X : array_like, shape (n, d)
-        Y : array_like, shape (n, p) or (n,)
+        y : array_like, shape (n, p) or (n,)
 
         Returns
         -------
@@ -561,21 +555,15 @@ class LocallyWeightedRegression:
         Raises
         ------
         ValueError
-            If there are no samples, shapes disagree, a value is not finite, a
-            parameter is invalid, or ``max_neighbors`` is below the default
-            ``min_neighbors`` of a PRESS-chosen fit of this degree in d dimensions.
+            If there are no samples, shapes disagree, a value is not finite or
+            complex, a parameter is invalid, or ``max_neighbors`` is below the
+            default ``min_neighbors`` of a PRESS-chosen fit of this degree in d
+            dimensions.
+        TypeError
+            If X is sparse (the k-d tree needs dense points).
         """
         params = LWRParams(**self.get_params())
-        X = np.asarray(X, dtype=float)
-        Y = np.asarray(Y, dtype=float)
-        if X.ndim != 2:
-            raise ValueError(f"X must have shape (n, d) (got shape {X.shape})")
-        if Y.ndim not in (1, 2) or len(Y) != len(X):
-            raise ValueError(f"Y must have shape (n, p) or (n,) with n = {len(X)} (got shape {Y.shape})")
-        if len(X) == 0:
-            raise ValueError("cannot fit LocallyWeightedRegression on 0 samples")
-        if not (np.isfinite(X).all() and np.isfinite(Y).all()):
-            raise ValueError("X and Y must be finite")
+        X, Y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
         d = X.shape[1]
         min_neighbors = default_min_neighbors(d, params.degree) if params.min_neighbors is None \
             else params.min_neighbors
@@ -587,10 +575,9 @@ class LocallyWeightedRegression:
             params = replace(params, min_neighbors=min_neighbors)
         self.params_ = params
         self.min_neighbors_, self.max_neighbors_ = min_neighbors, params.max_neighbors
-        self.X_ = X.copy()
-        self.Y_ = Y.copy()
-        self.n_features_in_ = d
-        self.n_outputs_ = 1 if Y.ndim == 1 else Y.shape[1]
+        self.X_ = np.array(X, dtype=float, order="C")
+        self.Y_ = np.array(Y, dtype=float, order="C")
+        self.n_outputs_ = 1 if self.Y_.ndim == 1 else self.Y_.shape[1]
         self.index_ = GrowingIndex(d, points=self.X_)
         return self
 
@@ -599,25 +586,27 @@ class LocallyWeightedRegression:
 
         Parameters
         ----------
-        X : array_like, shape (m, d) or (d,)
-            Query points, or one query point.
+        X : array_like, shape (m, d)
+            Query points, as many features as at ``fit`` (one point is ``[x]``).
         return_info : bool, default False
-            Also return the :func:`local_fit` diagnostics, with ``indices``
-            mapped to rows of the training data (a list of dicts for a batch).
+            Also return the :func:`local_fit` diagnostics of each query, with
+            ``indices`` mapped to rows of the training data.
 
         Returns
         -------
-        Y : ndarray, shape (m, p) or (p,) for one point (``p`` dropped if
-            fitted with 1-D Y)
-        info : dict or list of dict, only if ``return_info``
+        Y : ndarray, shape (m, p), or (m,) if fitted with 1-D y
+        info : list of dict, only if ``return_info``
+
+        Raises
+        ------
+        sklearn.exceptions.NotFittedError
+            Before ``fit``.
+        ValueError
+            If X is not 2-D, is empty, holds a NaN, an inf or a complex value,
+            or has another number of features than at ``fit``.
         """
-        if not hasattr(self, "index_"):
-            raise RuntimeError("this LocallyWeightedRegression is not fitted yet: call fit(X, Y) first")
-        Xq = np.asarray(X, dtype=float)
-        single = Xq.ndim <= 1
-        Xq = Xq.reshape(1, -1) if single else Xq
-        if Xq.ndim != 2 or Xq.shape[1] != self.n_features_in_:
-            raise ValueError(f"queries must have {self.n_features_in_} features (got shape {np.shape(X)})")
+        check_is_fitted(self, "index_")
+        Xq = validate_data(self, X, reset=False, dtype=np.float64)
         params = self.params_
         kc = self.max_neighbors_ if params.neighbors == "press" else int(params.neighbors)
         dist, idx = self.index_.query(Xq, kc)
@@ -629,6 +618,4 @@ class LocallyWeightedRegression:
             if return_info:
                 info["indices"] = rows[info["indices"]]
                 infos.append(info)
-        if single:
-            return (out[0], infos[0]) if return_info else out[0]
         return (out, infos) if return_info else out
