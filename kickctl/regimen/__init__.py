@@ -2,9 +2,10 @@
 
 * :mod:`kickctl.regimen.schema` -- the pydantic models (:class:`Regimen`,
   :class:`StageSpec`, ...); what the learning layer imports. No YAML.
-* :mod:`kickctl.regimen.load` -- reading regimen files (YAML with source
-  marks, ``extends:``, ``--set``), errors as ``file:line:col``, checks against
-  the task and the backend, :func:`dump_regimen`.
+* :mod:`kickctl.regimen.load` -- reading regimen files, a package of four
+  parts: YAML with source marks and input limits (``source``), ``extends:`` and
+  ``--set`` (``compose``), errors as ``file:line:col`` (``messages``), checks
+  against the task and the backend (``checks``); :func:`dump_regimen`.
 
 Every public name of both is available here. The models are imported at once;
 the loader (and with it PyYAML) only when one of its names is first asked for,
