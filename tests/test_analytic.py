@@ -21,16 +21,6 @@ from kickctl.tasks import ROLLING, STAND
 G = 9.81
 
 
-@pytest.fixture(scope="module")
-def rolling():
-    return AnalyticBackend(ROLLING)
-
-
-@pytest.fixture(scope="module")
-def stand():
-    return AnalyticBackend(STAND)
-
-
 def _x0s(rng, n):
     """Random rolling conditions over the task's declared ranges."""
     lo = np.array([c.low for c in ROLLING.x0])
@@ -124,9 +114,9 @@ def test_drag_makes_the_ball_fall_short_but_not_drift_sideways():
             assert o.info["flight_time"] > f.info["flight_time"]
 
 
-def test_landed_ball_rolls_in_along_the_ground(rolling):
+def test_landed_ball_rolls_in_along_the_ground(analytic_rolling):
     # a flat, fast kick (negative loft: the ground absorbs the downward part)
-    o = rolling.trial((2.0, 0.0), (0.011, 14.0, -0.12, -0.05))
+    o = analytic_rolling.trial((2.0, 0.0), (0.011, 14.0, -0.12, -0.05))
     assert o.feasible and o.info["landed"]
     assert o.launch_velocity[2] == 0.0
     assert o.crossing[1] == ROLLING.ball_radius
@@ -181,10 +171,10 @@ def test_off_centre_hit_on_a_resting_ball_is_the_oblique_impact_closed_form(zeta
     assert o.info["contact_offset"] == pytest.approx(delta, rel=1e-12)
 
 
-def test_impact_never_creates_energy_in_the_foot_frame(rolling):
+def test_impact_never_creates_energy_in_the_foot_frame(analytic_rolling):
     # relative speed of ball and foot after <= before (restitution < 1, grip dissipates)
     rng = np.random.default_rng(3)
-    for x0, h, o in _feasible_samples(rolling, _x0s(rng, 20), 80, rng, scale=0.25):
+    for x0, h, o in _feasible_samples(analytic_rolling, _x0s(rng, 20), 80, rng, scale=0.25):
         s, a = x0
         _, speed, yaw, loft = h
         u = speed * np.array([math.cos(loft) * math.cos(yaw), math.cos(loft) * math.sin(yaw), math.sin(loft)])
@@ -195,28 +185,28 @@ def test_impact_never_creates_energy_in_the_foot_frame(rolling):
         assert np.linalg.norm(v - u) <= np.linalg.norm(vb - u) + 1e-12
 
 
-def test_off_centre_hits_lose_energy(stand):
+def test_off_centre_hits_lose_energy(analytic_stand):
     # impact height away from the ball's centre: monotonically less launch speed
     zs = np.linspace(0.0, 0.08, 9)
     for sign in (1, -1):
-        speeds = [np.linalg.norm(stand.trial((), (sign * z, 5.5, 0.0, 0.3)).launch_velocity) for z in zs]
+        speeds = [np.linalg.norm(analytic_stand.trial((), (sign * z, 5.5, 0.0, 0.3)).launch_velocity) for z in zs]
         assert all(np.diff(speeds) < 0), speeds
 
 
-def test_hitting_below_centre_lofts_the_ball(stand):
+def test_hitting_below_centre_lofts_the_ball(analytic_stand):
     zs = np.linspace(-0.08, 0.08, 9)
     elev = [math.atan2(o.launch_velocity[2], o.launch_velocity[0])
-            for o in (stand.trial((), (z, 5.5, 0.0, 0.3)) for z in zs)]
+            for o in (analytic_stand.trial((), (z, 5.5, 0.0, 0.3)) for z in zs)]
     assert all(np.diff(elev) < 0)
 
 
-def test_incoming_ball_changes_the_launch(rolling):
+def test_incoming_ball_changes_the_launch(analytic_rolling):
     # same h, different incoming speed/angle: different launch (what stages 1-2 compensate)
-    h = rolling.h_space.nominal
-    v1 = rolling.trial((1.0, 0.0), h).launch_velocity
-    v4 = rolling.trial((4.0, 0.0), h).launch_velocity
-    va = rolling.trial((2.5, 0.7), h).launch_velocity
-    vb = rolling.trial((2.5, -0.7), h).launch_velocity
+    h = analytic_rolling.h_space.nominal
+    v1 = analytic_rolling.trial((1.0, 0.0), h).launch_velocity
+    v4 = analytic_rolling.trial((4.0, 0.0), h).launch_velocity
+    va = analytic_rolling.trial((2.5, 0.7), h).launch_velocity
+    vb = analytic_rolling.trial((2.5, -0.7), h).launch_velocity
     assert v4[1] - v1[1] > 1.0        # a faster ball across the face carries more of its sideways speed
     assert np.linalg.norm(va - vb) > 0.5
 
@@ -226,13 +216,13 @@ def test_incoming_ball_changes_the_launch(rolling):
 # ---------------------------------------------------------------------------
 
 @pytest.mark.parametrize("x0", [(1.0, 0.0), (2.5, -0.7), (4.0, 0.7), (4.0, 0.0)])
-def test_yaw_sweep_moves_the_crossing_monotonically_left(rolling, x0):
-    hs = rolling.h_space
+def test_yaw_sweep_moves_the_crossing_monotonically_left(analytic_rolling, x0):
+    hs = analytic_rolling.h_space
     tau, speed, _, loft = hs.nominal
     yaws = np.linspace(hs.components[2].low, hs.components[2].high, 25)
     ys = []
     for yaw in yaws:
-        o = rolling.trial(x0, (tau, speed, yaw, loft))
+        o = analytic_rolling.trial(x0, (tau, speed, yaw, loft))
         if o.feasible:
             ys.append(o.crossing[0])
     assert len(ys) >= 20
@@ -277,63 +267,63 @@ def test_loft_sweep_moves_the_crossing_monotonically_up(task, x0):
 # The infeasible region
 # ---------------------------------------------------------------------------
 
-def test_kick_timed_too_far_off_misses(rolling):
-    hs = rolling.h_space
+def test_kick_timed_too_far_off_misses(analytic_rolling):
+    hs = analytic_rolling.h_space
     tau, speed, yaw, loft = hs.nominal
     for t in (hs.components[0].low, hs.components[0].high):
-        o = rolling.trial((4.0, 0.0), (t, speed, yaw, loft))
+        o = analytic_rolling.trial((4.0, 0.0), (t, speed, yaw, loft))
         assert not o.feasible and o.reason == "missed" and not o.contact
         assert np.all(np.isnan(o.xf))
-    assert rolling.trial((4.0, 0.0), hs.nominal).feasible
+    assert analytic_rolling.trial((4.0, 0.0), hs.nominal).feasible
     # a slow ball is hit over the whole timing range
     for t in np.linspace(hs.components[0].low, hs.components[0].high, 7):
-        assert rolling.trial((1.0, 0.0), (t, speed, yaw, loft)).feasible
+        assert analytic_rolling.trial((1.0, 0.0), (t, speed, yaw, loft)).feasible
 
 
-def test_miss_boundary_is_the_foot_half_width(rolling):
+def test_miss_boundary_is_the_foot_half_width(analytic_rolling):
     # bisect the timing at which the ball leaves the face: the last contact sits at the edge
-    hs = rolling.h_space
+    hs = analytic_rolling.h_space
     _, speed, yaw, loft = hs.nominal
     lo, hi = hs.nominal[0], hs.components[0].high
     for _ in range(60):
         mid = 0.5 * (lo + hi)
-        if rolling.trial((4.0, 0.0), (mid, speed, yaw, loft)).feasible:
+        if analytic_rolling.trial((4.0, 0.0), (mid, speed, yaw, loft)).feasible:
             lo = mid
         else:
             hi = mid
-    o = rolling.trial((4.0, 0.0), (lo, speed, yaw, loft))
-    assert o.info["contact_offset"] == pytest.approx(rolling.constants.foot_half_width, abs=1e-9)
+    o = analytic_rolling.trial((4.0, 0.0), (lo, speed, yaw, loft))
+    assert o.info["contact_offset"] == pytest.approx(analytic_rolling.constants.foot_half_width, abs=1e-9)
 
 
-def test_stand_impact_height_beyond_the_face_misses(stand):
-    assert stand.trial((), (0.1, 5.5, 0.0, 0.33)).reason == "missed"
-    assert stand.trial((), (-0.1, 5.5, 0.0, 0.33)).reason == "missed"
+def test_stand_impact_height_beyond_the_face_misses(analytic_stand):
+    assert analytic_stand.trial((), (0.1, 5.5, 0.0, 0.33)).reason == "missed"
+    assert analytic_stand.trial((), (-0.1, 5.5, 0.0, 0.33)).reason == "missed"
 
 
-def test_h_outside_the_space_is_infeasible_not_an_error(rolling):
-    hs = rolling.h_space
+def test_h_outside_the_space_is_infeasible_not_an_error(analytic_rolling):
+    hs = analytic_rolling.h_space
     for i in range(hs.dim):
         h = np.array(hs.nominal)
         h[i] = hs.high[i] + 1e-9
-        o = rolling.trial((2.0, 0.0), h)
+        o = analytic_rolling.trial((2.0, 0.0), h)
         assert not o.feasible and o.reason == "out_of_range"
     h = np.array(hs.nominal)
     h[1] = np.nan
-    assert rolling.trial((2.0, 0.0), h).reason == "out_of_range"
+    assert analytic_rolling.trial((2.0, 0.0), h).reason == "out_of_range"
 
 
-def test_wrong_lengths_raise(rolling, stand):
+def test_wrong_lengths_raise(analytic_rolling, analytic_stand):
     with pytest.raises(ValueError):
-        rolling.trial((2.0,), rolling.h_space.nominal)
+        analytic_rolling.trial((2.0,), analytic_rolling.h_space.nominal)
     with pytest.raises(ValueError):
-        stand.trial((2.0, 0.0), stand.h_space.nominal)
+        analytic_stand.trial((2.0, 0.0), analytic_stand.h_space.nominal)
     with pytest.raises(ValueError):
-        rolling.trial((2.0, 0.0), rolling.h_space.nominal[:3])
+        analytic_rolling.trial((2.0, 0.0), analytic_rolling.h_space.nominal[:3])
 
 
-def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(rolling, stand):
+def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic_rolling, analytic_stand):
     rng = np.random.default_rng(4)
-    for b, x0s in ((rolling, _x0s(rng, 50)), (stand, [()])):
+    for b, x0s in ((analytic_rolling, _x0s(rng, 50)), (analytic_stand, [()])):
         hs = b.h_space
         h = rng.uniform(hs.low, hs.high, (1000, hs.dim))
         feas = np.mean([b.trial(x0s[i % len(x0s)], hh).feasible for i, hh in enumerate(h)])
@@ -344,9 +334,9 @@ def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(rolling,
             assert np.mean(ok) >= 0.9
 
 
-def test_reasonable_kicks_land_inside_the_declared_xf_ranges(rolling, stand):
+def test_reasonable_kicks_land_inside_the_declared_xf_ranges(analytic_rolling, analytic_stand):
     rng = np.random.default_rng(5)
-    for b, x0s in ((rolling, _x0s(rng, 20)), (stand, [()])):
+    for b, x0s in ((analytic_rolling, _x0s(rng, 20)), (analytic_stand, [()])):
         lo = np.array([c.low for c in b.task.xf])
         hi = np.array([c.high for c in b.task.xf])
         for x0, h, o in _feasible_samples(b, x0s, 100, rng, scale=0.1):
@@ -367,7 +357,7 @@ def test_same_inputs_give_identical_floats():
             assert again.crossing.tobytes() == o.crossing.tobytes()
 
 
-def test_a_fresh_process_gives_the_same_floats(rolling):
+def test_a_fresh_process_gives_the_same_floats(analytic_rolling):
     code = ("import numpy as np; from kickctl.backends.analytic import AnalyticBackend; "
             "from kickctl.tasks import ROLLING; b = AnalyticBackend(ROLLING, noise=0.05); "
             "o = b.trial((3.1, -0.4), (0.012, 12.5, 0.1, 0.2), np.random.default_rng(42)); "
@@ -431,7 +421,7 @@ def test_coupling_option_scales_only_the_yaw_timing_term():
     tau, speed, yaw, loft = plain.h_space.nominal
     x0 = (3.0, 0.2)
     # yaw 0: nothing to couple
-    assert plain.trial(x0, (tau, speed, 0.0, loft)).crossing.tobytes() == \
+    assert plain.trial(x0, (tau, speed, 0.0, loft)).crossing.tobytes() ==\
         coupled.trial(x0, (tau, speed, 0.0, loft)).crossing.tobytes()
     # yaw != 0: the coupled kick is the uncoupled kick with the timing shifted
     shift = coupled.constants.yaw_timing * 0.3
@@ -445,20 +435,20 @@ def test_coupling_option_scales_only_the_yaw_timing_term():
 # Demonstrations, nominal, reachability
 # ---------------------------------------------------------------------------
 
-def test_rolling_demonstrations_share_one_launch_velocity(rolling):
-    demos = rolling.demonstrations()
+def test_rolling_demonstrations_share_one_launch_velocity(analytic_rolling):
+    demos = analytic_rolling.demonstrations()
     assert 4 <= len(demos) <= 6
     speeds = sorted(d.x0[0] for d in demos)
     assert speeds[0] == 1.0 and speeds[-1] == 4.0
     assert all(d.x0[1] == 0.0 for d in demos)
-    outs = [rolling.trial(d.x0, d.h) for d in demos]
+    outs = [analytic_rolling.trial(d.x0, d.h) for d in demos]
     assert all(o.feasible and o.in_goal for o in outs)
     v = np.array([o.launch_velocity for o in outs])
     spread = np.linalg.norm(v - v.mean(axis=0), axis=1).max()
     assert spread < 0.02 * np.linalg.norm(v.mean(axis=0))
     # ... and it is the documented one, which a regimen's stage 1 can target exactly
     np.testing.assert_allclose(v, np.tile(DEMO_LAUNCH_VELOCITY, (len(demos), 1)), atol=1e-6)
-    assert rolling.describe()["demo_launch_velocity"] == list(DEMO_LAUNCH_VELOCITY)
+    assert analytic_rolling.describe()["demo_launch_velocity"] == list(DEMO_LAUNCH_VELOCITY)
     # toward the goal centre
     centre = np.array([0.0, ROLLING.goal.height / 2])
     assert all(np.linalg.norm(o.crossing - centre) < 0.3 for o in outs)
@@ -467,54 +457,54 @@ def test_rolling_demonstrations_share_one_launch_velocity(rolling):
     assert np.ptp(hs[:, 2]) > 0.05
 
 
-def test_stand_demonstrations_land_near_the_goal_centre(stand):
-    demos = stand.demonstrations()
+def test_stand_demonstrations_land_near_the_goal_centre(analytic_stand):
+    demos = analytic_stand.demonstrations()
     assert 3 <= len(demos) <= 5
     centre = np.array([0.0, STAND.goal.height / 2])
     for d in demos:
-        o = stand.trial(d.x0, d.h)
+        o = analytic_stand.trial(d.x0, d.h)
         assert o.feasible and o.in_goal
         assert np.linalg.norm(o.crossing - centre) < 0.45
 
 
-def test_solve_inverts_the_model(rolling, stand):
+def test_solve_inverts_the_model(analytic_rolling, analytic_stand):
     rng = np.random.default_rng(11)
     for x0 in _x0s(rng, 4):
         target = rng.uniform([-3.0, 0.4], [3.0, 2.2])
-        h = rolling.solve(x0, crossing=target)
-        assert rolling.h_space.contains(h)
-        np.testing.assert_allclose(rolling.trial(x0, h).crossing, target, atol=1e-8)
-    h = stand.solve((), launch=(7.0, 1.0, 3.0), free=(1, 2, 3))
-    np.testing.assert_allclose(stand.trial((), h).launch_velocity, (7.0, 1.0, 3.0), atol=1e-8)
+        h = analytic_rolling.solve(x0, crossing=target)
+        assert analytic_rolling.h_space.contains(h)
+        np.testing.assert_allclose(analytic_rolling.trial(x0, h).crossing, target, atol=1e-8)
+    h = analytic_stand.solve((), launch=(7.0, 1.0, 3.0), free=(1, 2, 3))
+    np.testing.assert_allclose(analytic_stand.trial((), h).launch_velocity, (7.0, 1.0, 3.0), atol=1e-8)
     with pytest.raises(ValueError):
-        stand.solve(())
+        analytic_stand.solve(())
     with pytest.raises(ValueError):
-        stand.solve((), launch=(7.0, 0, 3), crossing=(0, 0.5))
+        analytic_stand.solve((), launch=(7.0, 0, 3), crossing=(0, 0.5))
     with pytest.raises(RuntimeError):
-        stand.solve((), crossing=(0.0, 5.0))  # out of reach inside the h box
+        analytic_stand.solve((), crossing=(0.0, 5.0))  # out of reach inside the h box
 
 
-def test_nominal_kicks_near_the_middle_of_the_goal(rolling, stand):
-    for b, x0 in ((rolling, (2.5, 0.0)), (stand, ())):
+def test_nominal_kicks_near_the_middle_of_the_goal(analytic_rolling, analytic_stand):
+    for b, x0 in ((analytic_rolling, (2.5, 0.0)), (analytic_stand, ())):
         o = b.trial(x0, b.h_space.nominal)
         centre = np.array([0.0, b.task.goal.height / 2])
         assert o.in_goal and np.linalg.norm(o.crossing - centre) < 0.1 * b.task.goal.width
 
 
-def test_staged_decomposition_leaves_a_small_residual(rolling):
+def test_staged_decomposition_leaves_a_small_residual(analytic_rolling):
     # Perfect stages 1-2 (every ball launched along the demonstrations' velocity, solved
     # per condition), then one yaw correction for a wide target, the same for every
     # condition (the width stage sees no x0): the best such correction cannot serve
     # every incoming ball (weak coupling), but it misses by well under a metre.
-    lo, hi = rolling.h_space.low, rolling.h_space.high
+    lo, hi = analytic_rolling.h_space.low, analytic_rolling.h_space.high
     conds = [(s, a) for s in (1.0, 2.5, 4.0) for a in (-math.pi / 4, 0.0, math.pi / 4)]
-    base = {x0: np.array(rolling.solve(x0, launch=DEMO_LAUNCH_VELOCITY)) for x0 in conds}
+    base = {x0: np.array(analytic_rolling.solve(x0, launch=DEMO_LAUNCH_VELOCITY)) for x0 in conds}
     for x0, h in base.items():
-        np.testing.assert_allclose(rolling.trial(x0, h).launch_velocity, DEMO_LAUNCH_VELOCITY, atol=1e-6)
+        np.testing.assert_allclose(analytic_rolling.trial(x0, h).launch_velocity, DEMO_LAUNCH_VELOCITY, atol=1e-6)
     target = 3.0
 
     def errors(dyaw):
-        return np.array([rolling.trial(x0, np.clip(h + [0, 0, dyaw, 0], lo, hi)).crossing[0] - target
+        return np.array([analytic_rolling.trial(x0, np.clip(h + [0, 0, dyaw, 0], lo, hi)).crossing[0] - target
                          for x0, h in base.items()])
 
     best = min(np.linspace(0.2, 0.45, 51), key=lambda d: np.sum(errors(d) ** 2))
@@ -538,11 +528,11 @@ def _reach(b, x0, target):
     return min(dist(h0), res.fun)
 
 
-def test_every_goal_corner_is_reachable_for_random_conditions(rolling, stand):
+def test_every_goal_corner_is_reachable_for_random_conditions(analytic_rolling, analytic_stand):
     rng = np.random.default_rng(10)
     corners = [(s, a) for s in (1.0, 4.0) for a in (-math.pi / 4, math.pi / 4)]
-    cases = [(rolling, x0) for x0 in _x0s(rng, 2) + corners]
-    cases.append((stand, ()))
+    cases = [(analytic_rolling, x0) for x0 in _x0s(rng, 2) + corners]
+    cases.append((analytic_stand, ()))
     for b, x0 in cases:
         g = b.task.goal
         for y, z in itertools.product(g.y_range, g.z_range):
@@ -585,9 +575,9 @@ def test_record_holds_the_ball_trajectory_to_the_crossing(task, x0, h):
     assert back.crossing.tobytes() == o.crossing.tobytes() and back.in_goal == o.in_goal
 
 
-def test_infeasible_outcomes_serialise_without_nan(rolling):
+def test_infeasible_outcomes_serialise_without_nan(analytic_rolling):
     for h in ((0.04, 11.0, -0.12, 0.3), (1.0, 11.0, -0.12, 0.3)):
-        o = rolling.trial((4.0, 0.0), h)
+        o = analytic_rolling.trial((4.0, 0.0), h)
         assert not o.feasible
         rec = json.loads(json.dumps(o.to_record(), allow_nan=False))
         assert rec["crossing"] == [None, None] and rec["reason"] in ("missed", "out_of_range")

@@ -16,9 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from kickctl.cli import app
+from clirun import cli
 from kickctl.runs import Run, read_trials
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,12 +27,6 @@ ROLLING = DATA / "rolling-analytic.yaml"  # the paper's four stages on the analy
 STAND = REGIMENS / "stand-kick.yaml"
 RECORD_FIELDS = {"trial", "stage", "stage_name", "kind", "goal", "x0", "xf_target", "h", "h_stage", "xf", "error",
                  "success", "feasible", "reason", "walk", "noise_seed", "outcome"}
-
-
-def cli(*args):
-    res = CliRunner().invoke(app, [str(a) for a in args])
-    assert "Traceback" not in res.output, res.output
-    return res
 
 
 def kickctl_proc(*args, **kw):

@@ -12,19 +12,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from kickctl.cli import app
+from clirun import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 STAND = REGIMENS / "stand-kick.yaml"
-
-
-def cli(*args, env=None):
-    res = CliRunner().invoke(app, [str(a) for a in args], env=env)
-    assert "Traceback" not in res.output, res.output
-    return res
 
 
 def err_lines(res) -> list[str]:

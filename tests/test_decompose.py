@@ -17,15 +17,16 @@ from tests.golden.cases import R
 
 
 @pytest.fixture(scope="module")
-def rolling():
+def paper_rolling():
+    """The paper's four-stage rolling regimen on the analytic backend, with that backend."""
     reg = load_regimen(R / "paper-4stage.yaml", ["backend=analytic"])
     be = make_backend("analytic", "rolling")
     yield reg, be
     be.close()
 
 
-def test_probes_follow_the_demonstrations_and_are_seeded(rolling):
-    reg, be = rolling
+def test_probes_follow_the_demonstrations_and_are_seeded(paper_rolling):
+    reg, be = paper_rolling
     a = run_probes(reg, be, 12, seed=3)
     b = run_probes(reg, be, 12, seed=3)
     demos = be.demonstrations()
@@ -40,8 +41,8 @@ def test_probes_follow_the_demonstrations_and_are_seeded(rolling):
     assert default_probes(reg) == 40
 
 
-def test_forward_slopes_match_the_backends_own_finite_differences(rolling):
-    reg, be = rolling
+def test_forward_slopes_match_the_backends_own_finite_differences(paper_rolling):
+    reg, be = paper_rolling
     trials = run_probes(reg, be, 60, seed=1)
     sens = measure(reg, be.h_space, trials, seed=1)
     task, hs = get_task("rolling"), be.h_space
@@ -122,8 +123,8 @@ def test_uncertain_numbers_err_on_the_safe_side():
     assert an.dropped_h == ("c", "d")
 
 
-def test_written_regimen_validates_lists_the_probes_and_carries_its_numbers(rolling, tmp_path):
-    reg, be = rolling
+def test_written_regimen_validates_lists_the_probes_and_carries_its_numbers(paper_rolling, tmp_path):
+    reg, be = paper_rolling
     dec = decompose(reg, be, 20, seed=2)
     text = write_regimen(dec, source="regimens/paper-4stage.yaml")
     resolved = regimen_from_text(text, "auto.yaml")

@@ -32,25 +32,20 @@ class Misses(AnalyticBackend):
         return TrialOutcome(feasible=False, reason="missed")
 
 
-@pytest.fixture(scope="module")
-def rolling():
-    return AnalyticBackend(ROLLING)
-
-
-def test_evaluation_of_the_nominal_kick_is_the_baseline_the_learner_must_beat(rolling):
+def test_evaluation_of_the_nominal_kick_is_the_baseline_the_learner_must_beat(analytic_rolling):
     # Independent check of the evaluation's arithmetic: a model that always kicks the
     # nominal h; its error is recomputed here from the backend directly.
     reg = _paper()
 
     class Nominal(TrainedModel):
         def predict(self, x0, target):
-            return np.array(rolling.h_space.nominal)
+            return np.array(analytic_rolling.h_space.nominal)
 
-    model = Nominal(reg, ROLLING, rolling.h_space)
-    ev = evaluate_model(model, rolling, conditions=25, seed=3)
+    model = Nominal(reg, ROLLING, analytic_rolling.h_space)
+    ev = evaluate_model(model, analytic_rolling, conditions=25, seed=3)
     errs = []
     for x0, goal in evaluation_conditions(ROLLING, 25, "random", 3, reg.evaluation.margin):
-        out = rolling.trial(x0, np.array(rolling.h_space.nominal))
+        out = analytic_rolling.trial(x0, np.array(analytic_rolling.h_space.nominal))
         errs.append(np.hypot(*(out.crossing - goal)))
     assert ev["n_infeasible"] == 0
     np.testing.assert_allclose(ev["mean_error"], np.mean(errs), rtol=1e-12)
@@ -68,14 +63,14 @@ def test_infeasible_kicks_count_as_failures_in_evaluation():
     assert ev["mean_error"] >= np.hypot(1.0, 0.5)
 
 
-def test_a_model_rebuilt_from_a_log_prefix_is_the_model_after_those_trials(rolling):
+def test_a_model_rebuilt_from_a_log_prefix_is_the_model_after_those_trials(analytic_rolling):
     # The truth: an episode whose budget is t executes exactly the first t trials of the
     # unlimited episode (the budget only stops it), so its final model is the model as it
     # stood after t trials. Prefixes cut inside the first stage's demonstrations, inside a
     # stage's practice and inside a later stage.
     reg = _paper()
     full = []
-    train_episode(reg, rolling, np.random.SeedSequence(5), on_trial=full.append)
+    train_episode(reg, analytic_rolling, np.random.SeedSequence(5), on_trial=full.append)
     records = read_back(full)  # as read back from trials.jsonl
     stages = [r.stage for r in records]
     cuts = [2, stages.index(1) - 3, stages.index(1) + 4, len(records) - 2]
@@ -83,14 +78,14 @@ def test_a_model_rebuilt_from_a_log_prefix_is_the_model_after_those_trials(rolli
     queries = [(np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)]),
                 {"y": rng.uniform(-3, 3), "z": rng.uniform(0.2, 2.2)}) for _ in range(10)]
     for t in cuts:
-        live = train_episode(_paper(f"budget={t}"), rolling, np.random.SeedSequence(5)).model
-        rebuilt = rebuild_model(reg, ROLLING, rolling.h_space, records, trials=t)
+        live = train_episode(_paper(f"budget={t}"), analytic_rolling, np.random.SeedSequence(5)).model
+        rebuilt = rebuild_model(reg, ROLLING, analytic_rolling.h_space, records, trials=t)
         assert [len(m) for m in rebuilt.stack.memories] == [len(m) for m in live.stack.memories], t
         for x0, target in queries:
             np.testing.assert_array_equal(rebuilt.predict(x0, target), live.predict(x0, target))
-    whole = rebuild_model(reg, ROLLING, rolling.h_space, records)
-    assert [len(m) for m in whole.stack.memories] == \
-        [len(m) for m in rebuild_model(reg, ROLLING, rolling.h_space, records, trials=len(records)).stack.memories]
+    whole = rebuild_model(reg, ROLLING, analytic_rolling.h_space, records)
+    upto_all = rebuild_model(reg, ROLLING, analytic_rolling.h_space, records, trials=len(records))
+    assert [len(m) for m in whole.stack.memories] == [len(m) for m in upto_all.stack.memories]
 
 
 def test_evaluate_run_writes_each_usable_episode_and_skips_the_rest(tmp_path):
@@ -126,10 +121,10 @@ def test_the_learning_layer_imports_neither_evaluation_nor_runs():
 
 # -- anytime evaluation ----------------------------------------------------------------------
 
-def test_anytime_models_are_the_models_rebuilt_from_each_prefix(rolling):
+def test_anytime_models_are_the_models_rebuilt_from_each_prefix(analytic_rolling):
     reg = _paper()
     full = []
-    train_episode(reg, rolling, np.random.SeedSequence(6), on_trial=full.append)
+    train_episode(reg, analytic_rolling, np.random.SeedSequence(6), on_trial=full.append)
     records = read_back(full)
     stages = [r.stage for r in records]
     # inside the first stage's demonstrations, at their end, inside stages 0 and 1, past the log
@@ -139,8 +134,8 @@ def test_anytime_models_are_the_models_rebuilt_from_each_prefix(rolling):
     queries = [(np.array([rng.uniform(1, 4), rng.uniform(-0.7, 0.7)]),
                 {"y": rng.uniform(-3, 3), "z": rng.uniform(0.2, 2.2)}) for _ in range(6)]
     seen = []
-    for t, model, final in anytime_models(reg, ROLLING, rolling.h_space, records, at):
-        want = rebuild_model(reg, ROLLING, rolling.h_space, records, trials=t)
+    for t, model, final in anytime_models(reg, ROLLING, analytic_rolling.h_space, records, at):
+        want = rebuild_model(reg, ROLLING, analytic_rolling.h_space, records, trials=t)
         assert [len(m) for m in model.stack.memories] == [len(m) for m in want.stack.memories], t
         for x0, target in queries:
             assert model.predict(x0, target).tobytes() == want.predict(x0, target).tobytes(), t
@@ -153,7 +148,7 @@ def test_a_curve_point_without_a_usable_model_has_no_errors():
     records = []
     train_episode(reg, Misses(STAND), np.random.SeedSequence(1), on_trial=records.append)
     curve = evaluate_curve(reg, AnalyticBackend(STAND), records, [1, 10], episode=0)
-    assert [(p["trials"], p["n"], p["mean_error"], p["final"]) for p in curve["points"]] == \
+    assert [(p["trials"], p["n"], p["mean_error"], p["final"]) for p in curve["points"]] ==\
         [(1, 0, None, False), (10, 0, None, True)]
 
 
@@ -184,7 +179,7 @@ def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp
         assert set(curve["points"][0]) == {"trials", "mean_error", "median_error", "worst_error", "success_rate",
                                            "n", "final"}
         last = curve["points"][-1]
-        assert {k: last[k] for k in ("mean_error", "median_error", "worst_error", "success_rate", "n")} == \
+        assert {k: last[k] for k in ("mean_error", "median_error", "worst_error", "success_rate", "n")} ==\
             {k: ev[k] for k in ("mean_error", "median_error", "worst_error", "success_rate", "n")}
         assert curve["points"][0]["mean_error"] > last["mean_error"]  # three demonstrations know little
     res = _cli("compare-runs", run.path, "--curves", tmp_path / "curves.png", "--json")

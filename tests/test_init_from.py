@@ -14,10 +14,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
 from kickctl.backends import make_backend
-from kickctl.cli import app
+from clirun import cli
 from kickctl.evaluation import carried_of, rebuild_model
 from kickctl.regimen import load_regimen
 from kickctl.runs import Run, read_trials
@@ -25,12 +24,6 @@ from kickctl.tasks import task_of
 
 ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
-
-
-def cli(*args):
-    res = CliRunner().invoke(app, [str(a) for a in args])
-    assert "Traceback" not in res.output, res.output
-    return res
 
 
 @pytest.fixture(scope="module")

@@ -47,11 +47,6 @@ def _targets(n=8, seed=0):
     return [{"y": rng.uniform(-0.9, 0.9), "z": rng.uniform(0.1, 0.9)} for _ in range(n)]
 
 
-@pytest.fixture(scope="module")
-def stand():
-    return AnalyticBackend(STAND)
-
-
 def test_the_lwr_learner_is_the_memory_regression_and_predicts_the_variance_of_its_estimate():
     rng = np.random.default_rng(1)
     mem = Memory([2.0, 1.0], 3)
@@ -72,52 +67,52 @@ def test_the_lwr_learner_is_the_memory_regression_and_predicts_the_variance_of_i
 
 
 @pytest.mark.parametrize("kind", sorted(PEERS))
-def test_a_peer_episode_is_rebuilt_from_its_log_and_resumed_bit_for_bit(kind, stand):
+def test_a_peer_episode_is_rebuilt_from_its_log_and_resumed_bit_for_bit(kind, analytic_stand):
     reg = _stand(*PEERS[kind])
-    res, records = _train(reg, stand, 3)
+    res, records = _train(reg, analytic_stand, 3)
     assert res.trials_total == len(records) > 20
-    rebuilt = rebuild_model(reg, STAND, stand.h_space, records)
+    rebuilt = rebuild_model(reg, STAND, analytic_stand.h_space, records)
     for target in _targets():
         assert rebuilt.predict((), target).tobytes() == res.model.predict((), target).tobytes()
     # a resumed episode re-derives every trial from the same records: the same log
     k = len(records) // 2
-    _, rest = _train(reg, stand, 3, replay=records[:k])
+    _, rest = _train(reg, analytic_stand, 3, replay=records[:k])
     assert rest == records[k:]
     # the models of anytime evaluation are those rebuilt from each prefix
     at = [2, 7, k, len(records) + 5]
-    for t, model, final in anytime_models(reg, STAND, stand.h_space, records, at):
-        want = rebuild_model(reg, STAND, stand.h_space, records, trials=t)
+    for t, model, final in anytime_models(reg, STAND, analytic_stand.h_space, records, at):
+        want = rebuild_model(reg, STAND, analytic_stand.h_space, records, trials=t)
         assert final == (t >= len(records))
         for target in _targets(3, seed=t):
             assert model.predict((), target).tobytes() == want.predict((), target).tobytes(), (kind, t)
 
 
-def test_every_learner_says_how_wrong_it_expects_to_be(stand):
+def test_every_learner_says_how_wrong_it_expects_to_be(analytic_stand):
     for kind in ("gp-inverse", "gp-forward"):
         reg = _stand(*PEERS[kind])
-        res, _ = _train(reg, stand, 1)
+        res, _ = _train(reg, analytic_stand, 1)
         stack = res.model.stack
         for target in _targets(3):
             xf = res.model.full_target(target)
             _, info = stack.stage_output(0, (), xf)
             assert np.isfinite(info["predicted_error"]) and info["predicted_error"] >= 0, kind
-    res, _ = _train(_stand(*PEERS["creps"]), stand, 1)
+    res, _ = _train(_stand(*PEERS["creps"]), analytic_stand, 1)
     _, info = res.model.stack.stage_output(0, (), res.model.full_target({"y": 0.0, "z": 0.5}))
     assert np.isfinite(info["predicted_error"]) and info["updates"] == 3
 
 
-def test_a_creps_stage_is_its_batches_and_its_policy_the_hand_made_one(stand):
+def test_a_creps_stage_is_its_batches_and_its_policy_the_hand_made_one(analytic_stand):
     # independent truth: a ContextualREPS fed, by hand, the logged batches with the documented
     # context normalisation, initial policy and rewards R = -error^2 ends in the learner's state
     reg = _stand(CREPS_STAGE)
-    res, records = _train(reg, stand, 2)
+    res, records = _train(reg, analytic_stand, 2)
     demos = [r for r in records if r.kind == "demo"]
     rollouts = [r for r in records if r.kind == "rollout"]
     assert len(rollouts) == 30 and records[len(demos):] == rollouts
     assert [r.walk["batch"] for r in rollouts] == [j // 10 for j in range(30)]
     assert res.converged and res.stages[0]["updates"] == 3
     low, high = (np.array([getattr(STAND.component(n), end) for n in ("y", "z")]) for end in ("low", "high"))
-    span = stand.h_space.high - stand.h_space.low
+    span = analytic_stand.h_space.high - analytic_stand.h_space.low
 
     def context(xf):
         return (np.array(xf, float)[[3, 4]] - 0.5 * (low + high)) / (high - low)
@@ -137,8 +132,8 @@ def test_a_creps_stage_is_its_batches_and_its_policy_the_hand_made_one(stand):
     np.testing.assert_array_equal(learner.policy.covariance, policy.covariance)
     # its model kicks with the policy mean
     target = {"y": 0.3, "z": 0.4}
-    np.testing.assert_array_equal(res.model.predict((), target),
-                                  stand.h_space.clip(policy.policy_mean(context(res.model.full_target(target)))))
+    mean = policy.policy_mean(context(res.model.full_target(target)))
+    np.testing.assert_array_equal(res.model.predict((), target), analytic_stand.h_space.clip(mean))
 
 
 def test_an_infeasible_rollout_scores_the_miss_error():

@@ -30,20 +30,6 @@ TIGHTEST_V = 0.05     # m/s, the paper's stage-1 tolerance
 TIGHTEST_C = 0.3      # m, the paper's stage-3 tolerance
 
 
-@pytest.fixture(scope="module")
-def stand():
-    b = PyBulletBackend(STAND)
-    yield b
-    b.close()
-
-
-@pytest.fixture(scope="module")
-def rolling():
-    b = PyBulletBackend(ROLLING)
-    yield b
-    b.close()
-
-
 def _h(b, **kw):
     h = np.array(b.h_space.nominal, float)
     for k, v in kw.items():
@@ -53,16 +39,16 @@ def _h(b, **kw):
 
 # -- the ball ---------------------------------------------------------------------
 
-def test_rolled_ball_keeps_direction_and_slows_as_modelled(rolling):
+def test_rolled_ball_keeps_direction_and_slows_as_modelled(pybullet_rolling):
     """PyBullet's roll (stepped, drag as a force) against the closed form the fast path uses."""
-    sc, ball = rolling.scene, rolling.ball
+    sc, ball = pybullet_rolling.scene, pybullet_rolling.ball
     c = sc.client
     for speed, angle in ((4.0, 0.6), (1.0, -0.7)):
-        d = rolling._direction(angle)
+        d = pybullet_rolling._direction(angle)
         pos, vel, om = roll_state(ball, d, speed, ROLL_TIME, 0.0)
         sc.reset(np.zeros(7), np.zeros(7), pos, vel, om)
-        sc.set_step(rolling.approach_step)
-        n = int(round(ROLL_TIME / rolling.approach_step))
+        sc.set_step(pybullet_rolling.approach_step)
+        n = int(round(ROLL_TIME / pybullet_rolling.approach_step))
         cd = ball.drag_kg_per_m
         for _ in range(n):
             v = p.getBaseVelocity(sc.ball, physicsClientId=c)[0]
@@ -136,7 +122,7 @@ def test_impact_conserves_momentum_and_energy():
 
 # -- the robot --------------------------------------------------------------------
 
-def test_foot_forward_kinematics_matches_the_planar_leg(stand):
+def test_foot_forward_kinematics_matches_the_planar_leg(pybullet_stand):
     rng = np.random.default_rng(0)
     for _ in range(5):
         q = np.zeros(7)
@@ -145,27 +131,28 @@ def test_foot_forward_kinematics_matches_the_planar_leg(stand):
         u = THIGH * math.sin(q2) + SHIN * math.sin(q2 - q4)
         depth = THIGH * math.cos(q2) + SHIN * math.cos(q2 - q4)
         want = np.array([u * math.cos(yaw), u * math.sin(yaw), HIP_HEIGHT - depth])
-        assert np.allclose(stand.foot_position(q), want, atol=1e-6)
+        assert np.allclose(pybullet_stand.foot_position(q), want, atol=1e-6)
 
 
-def test_interface_and_limits(stand):
-    assert isinstance(stand, Backend)
-    jl = stand.joint_limits()
+def test_interface_and_limits(pybullet_stand):
+    assert isinstance(pybullet_stand, Backend)
+    jl = pybullet_stand.joint_limits()
     assert len(jl["names"]) == 7 and len(jl["velocity"]) == 7 and len(jl["torque"]) == 7
-    d = stand.describe()
+    d = pybullet_stand.describe()
     assert d["time_step"] > 0 and d["limits"]["velocity"] == jl["velocity"]
-    assert stand.trial((), stand.h_space.high + 0.1).reason == "out_of_range"
-    assert stand.trial((), [np.nan, 0.5, 7.0, 0.56]).reason == "out_of_range"
+    assert pybullet_stand.trial((), pybullet_stand.h_space.high + 0.1).reason == "out_of_range"
+    assert pybullet_stand.trial((), [np.nan, 0.5, 7.0, 0.56]).reason == "out_of_range"
     with pytest.raises(ValueError):
-        stand.trial((1.0,), stand.h_space.nominal)
+        pybullet_stand.trial((1.0,), pybullet_stand.h_space.nominal)
 
 
-def test_joint_limits_hold_during_kicks(stand, rolling):
+def test_joint_limits_hold_during_kicks(pybullet_stand, pybullet_rolling):
     """Measured joint speeds, torques and positions stay inside the limits."""
     for b, x0, hs in (
-        (stand, (), [stand.h_space.nominal, _h(stand, speed=8.0, duration=0.55),
-                     _h(stand, yaw=0.4, loft=0.65, speed=8.0, duration=0.52)]),
-        (rolling, (4.0, -0.7), [rolling.h_space.nominal, _h(rolling, speed=13.5, duration=0.6)]),
+        (pybullet_stand, (), [pybullet_stand.h_space.nominal, _h(pybullet_stand, speed=8.0, duration=0.55),
+                              _h(pybullet_stand, yaw=0.4, loft=0.65, speed=8.0, duration=0.52)]),
+        (pybullet_rolling, (4.0, -0.7), [pybullet_rolling.h_space.nominal,
+                                         _h(pybullet_rolling, speed=13.5, duration=0.6)]),
     ):
         jl = b.joint_limits()
         for h in hs:
@@ -179,28 +166,28 @@ def test_joint_limits_hold_during_kicks(stand, rolling):
             assert out.peak_joint_speed[1] > 0.9 * out.info["planned_peak_speed"][1]
 
 
-def test_plans_beyond_the_limits_are_refused(stand, monkeypatch):
-    monkeypatch.setattr(stand, "_vlim", np.full(7, 2.0))
-    out = stand.trial((), stand.h_space.nominal)
+def test_plans_beyond_the_limits_are_refused(pybullet_stand, monkeypatch):
+    monkeypatch.setattr(pybullet_stand, "_vlim", np.full(7, 2.0))
+    out = pybullet_stand.trial((), pybullet_stand.h_space.nominal)
     assert not out.feasible and out.reason == "limits" and not out.contact
 
 
-def test_most_of_the_box_is_feasible(stand, rolling):
+def test_most_of_the_box_is_feasible(pybullet_stand, pybullet_rolling):
     rng = np.random.default_rng(7)
-    for b in (stand, rolling):
+    for b in (pybullet_stand, pybullet_rolling):
         hs = b.h_space
         ok = 0
         for _ in range(15):
             h = hs.low + rng.random(hs.dim) * (hs.high - hs.low)
-            x0 = () if b is stand else (rng.uniform(1, 4), rng.uniform(-math.pi / 4, math.pi / 4))
+            x0 = () if b is pybullet_stand else (rng.uniform(1, 4), rng.uniform(-math.pi / 4, math.pi / 4))
             ok += b.trial(x0, h).feasible
         assert ok >= 12
 
 
 # -- the kick -----------------------------------------------------------------------
 
-def test_nominal_stand_kick_crosses_near_the_centre(stand):
-    out = stand.trial((), stand.h_space.nominal)
+def test_nominal_stand_kick_crosses_near_the_centre(pybullet_stand):
+    out = pybullet_stand.trial((), pybullet_stand.h_space.nominal)
     assert out.feasible and out.contact and out.reached_plane and out.in_goal
     assert np.hypot(out.crossing[0], out.crossing[1] - 0.5) < 0.03
     assert out.launch_velocity[0] > 0 and out.launch_velocity[2] > 0
@@ -215,8 +202,8 @@ def _sweep(b, x0, name, n=6):
 
 
 @pytest.mark.parametrize("task", ["stand", "rolling"])
-def test_yaw_moves_the_crossing_sideways_and_loft_moves_it_up(task, stand, rolling):
-    b, x0 = (stand, ()) if task == "stand" else (rolling, (2.5, 0.0))
+def test_yaw_moves_the_crossing_sideways_and_loft_moves_it_up(task, pybullet_stand, pybullet_rolling):
+    b, x0 = (pybullet_stand, ()) if task == "stand" else (pybullet_rolling, (2.5, 0.0))
     cy = _sweep(b, x0, "yaw")
     assert np.all(np.diff(cy[:, 0]) > 0.05)
     cz = _sweep(b, x0, "loft")
@@ -226,19 +213,19 @@ def test_yaw_moves_the_crossing_sideways_and_loft_moves_it_up(task, stand, rolli
     assert np.all(np.diff(cs[:, 1]) > 0.0)
 
 
-def test_a_trial_that_misses_the_ball_is_flagged(stand):
-    t, q = stand.joint_trajectory((), stand.h_space.nominal)
+def test_a_trial_that_misses_the_ball_is_flagged(pybullet_stand):
+    t, q = pybullet_stand.joint_trajectory((), pybullet_stand.h_space.nominal)
     q = q.copy()
     q[:, 1] -= 1.2                   # the hip swings 1.2 rad short: the foot stops behind the ball
-    out = stand.execute_joint_trajectory((), t, q)
+    out = pybullet_stand.execute_joint_trajectory((), t, q)
     assert not out.feasible and out.reason == "missed" and not out.contact
     assert np.all(np.isnan(out.crossing)) and np.all(np.isnan(out.launch_velocity))
 
 
-def test_execute_joint_trajectory_reproduces_the_trial(stand):
-    h = stand.h_space.nominal
-    ref = stand.trial((), h)
-    out = stand.execute_joint_trajectory((), *stand.joint_trajectory((), h))
+def test_execute_joint_trajectory_reproduces_the_trial(pybullet_stand):
+    h = pybullet_stand.h_space.nominal
+    ref = pybullet_stand.trial((), h)
+    out = pybullet_stand.execute_joint_trajectory((), *pybullet_stand.joint_trajectory((), h))
     assert out.feasible
     assert np.abs(out.crossing - ref.crossing).max() < 0.01
     for key in ("ball_t", "ball_pos", "joint_t", "joint_q"):
@@ -263,13 +250,13 @@ def _hex(o):
     return " ".join(float(v).hex() for v in o.xf)
 
 
-def test_trials_repeat_bit_for_bit_in_process_and_in_a_fresh_one(stand, rolling):
-    a = stand.trial((), stand.h_space.nominal)
-    stand.trial((), _h(stand, yaw=0.3, speed=7.9))      # something else in between
-    rolling.trial((1.0, -0.5), rolling.h_space.nominal)
-    b = stand.trial((), stand.h_space.nominal)
+def test_trials_repeat_bit_for_bit_in_process_and_in_a_fresh_one(pybullet_stand, pybullet_rolling):
+    a = pybullet_stand.trial((), pybullet_stand.h_space.nominal)
+    pybullet_stand.trial((), _h(pybullet_stand, yaw=0.3, speed=7.9))      # something else in between
+    pybullet_rolling.trial((1.0, -0.5), pybullet_rolling.h_space.nominal)
+    b = pybullet_stand.trial((), pybullet_stand.h_space.nominal)
     assert _hex(a) == _hex(b)
-    r = rolling.trial((3.0, 0.4), rolling.h_space.nominal)
+    r = pybullet_rolling.trial((3.0, 0.4), pybullet_rolling.h_space.nominal)
     lines = subprocess.run([sys.executable, "-c", _SNIPPET], capture_output=True, text=True,
                            check=True).stdout.strip().splitlines()
     assert lines == [_hex(a), _hex(r)]
@@ -335,19 +322,19 @@ def test_halving_the_contact_step_changes_outcomes_well_under_the_tolerances():
 
 # -- demonstrations, noise, pictures ---------------------------------------------------------
 
-def test_demonstrations_work(stand, rolling):
-    sd = stand.demonstrations()
-    assert 3 <= len(sd) <= 5 and tuple(sd[0].h) == tuple(stand.h_space.nominal)
+def test_demonstrations_work(pybullet_stand, pybullet_rolling):
+    sd = pybullet_stand.demonstrations()
+    assert 3 <= len(sd) <= 5 and tuple(sd[0].h) == tuple(pybullet_stand.h_space.nominal)
     for d in sd:
-        o = stand.trial(d.x0, d.h)
+        o = pybullet_stand.trial(d.x0, d.h)
         assert o.feasible and o.in_goal
-    rd = rolling.demonstrations()
-    assert 4 <= len(rd) <= 6 and tuple(rd[0].h) == tuple(rolling.h_space.nominal)
+    rd = pybullet_rolling.demonstrations()
+    assert 4 <= len(rd) <= 6 and tuple(rd[0].h) == tuple(pybullet_rolling.h_space.nominal)
     speeds = sorted(d.x0[0] for d in rd)
     assert speeds[0] <= 1.0 and speeds[-1] >= 4.0 and all(d.x0[1] == 0.0 for d in rd)
-    lv = np.array([rolling.trial(d.x0, d.h).launch_velocity for d in rd])
+    lv = np.array([pybullet_rolling.trial(d.x0, d.h).launch_velocity for d in rd])
     assert np.abs(lv - lv[0]).max() < TIGHTEST_V        # one outbound velocity vector
-    o = rolling.trial(rd[0].x0, rd[0].h)
+    o = pybullet_rolling.trial(rd[0].x0, rd[0].h)
     assert o.in_goal and abs(o.crossing[0]) < 0.05 and abs(o.crossing[1] - 1.22) < 0.05
 
 
@@ -378,10 +365,10 @@ def test_tracker_noise_uses_the_shared_tracker_model():
     b.close()
 
 
-def test_render_writes_gif_and_frames(stand, tmp_path):
+def test_render_writes_gif_and_frames(pybullet_stand, tmp_path):
     from PIL import Image
 
-    paths = stand.render((), stand.h_space.nominal, str(tmp_path / "k.gif"),
+    paths = pybullet_stand.render((), pybullet_stand.h_space.nominal, str(tmp_path / "k.gif"),
                          frames_dir=str(tmp_path / "f"), width=64, height=48, fps=8)
     gif = Image.open(paths[0])
     assert len(paths) - 1 >= 5 and gif.n_frames >= 5   # (identical frames may be merged)
@@ -389,12 +376,12 @@ def test_render_writes_gif_and_frames(stand, tmp_path):
     assert frame.shape == (48, 64, 3) and frame.std() > 5      # not a blank picture
 
 
-def test_render_setup_draws_the_scene(stand, rolling, tmp_path):
+def test_render_setup_draws_the_scene(pybullet_stand, pybullet_rolling, tmp_path):
     from PIL import Image
 
     from kickctl.backends.pybullet.render import render_setup
 
-    for b in (stand, rolling):
+    for b in (pybullet_stand, pybullet_rolling):
         img = np.asarray(Image.open(render_setup(b, str(tmp_path / f"{b.task.name}.png"), width=64, height=48)))
         assert img.shape == (48, 64, 3) and img.std() > 5
 
@@ -408,17 +395,17 @@ def test_approach_step_is_an_argument_recorded_in_the_description():
         PyBulletBackend(STAND, time_step=1 / 1000, approach_step=1 / 2000)
 
 
-def test_inverse_dynamics_holds_the_hanging_arm_still(stand):
+def test_inverse_dynamics_holds_the_hanging_arm_still(pybullet_stand):
     """The scene's gravity torques come out right for the upside-down base (PyBullet applies
     gravity in the base frame): torque = ID(q, 0, 0) keeps a bent leg where it is."""
-    sc = stand.scene
+    sc = pybullet_stand.scene
     c = sc.client
     q0 = np.array([0.2, 0.6, 0.1, 1.0, -0.2, 0.3, 0.1])
     sc.reset(q0, np.zeros(7), [3.0, 3.0, 0.11], np.zeros(3), np.zeros(3))
-    sc.set_step(stand.approach_step)
+    sc.set_step(pybullet_stand.approach_step)
     for _ in range(300):
         q = [j[0] for j in p.getJointStates(sc.robot, list(range(7)), physicsClientId=c)]
-        tau = stand.kin.inverse_dynamics(q, [0.0] * 7, [0.0] * 7)
+        tau = pybullet_stand.kin.inverse_dynamics(q, [0.0] * 7, [0.0] * 7)
         p.setJointMotorControlArray(sc.robot, list(range(7)), p.TORQUE_CONTROL, forces=tau,
                                     physicsClientId=c)
         p.stepSimulation(physicsClientId=c)
@@ -427,13 +414,13 @@ def test_inverse_dynamics_holds_the_hanging_arm_still(stand):
     assert abs(tau[1]) > 5.0          # and gravity does pull on the hip
 
 
-def test_outcomes_and_description_are_json_ready(stand, monkeypatch):
+def test_outcomes_and_description_are_json_ready(pybullet_stand, monkeypatch):
     import json
 
-    out = stand.trial((), stand.h_space.nominal, record=True)
+    out = pybullet_stand.trial((), pybullet_stand.h_space.nominal, record=True)
     rec = json.loads(json.dumps(out.to_record()))
     assert rec["feasible"] and len(rec["info"]["ball_pos"]) == len(rec["info"]["ball_t"])
-    json.dumps(stand.describe())
+    json.dumps(pybullet_stand.describe())
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="display"):
         PyBulletBackend(STAND, gui=True)

@@ -12,20 +12,13 @@ import time
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
 
-from kickctl.cli import app
+from clirun import cli
 from kickctl.sweep import parse_grid, plan_cells, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
 GRID = ["--grid", "stages.3.tolerance=0.4,0.6"]
-
-
-def cli(*args):
-    res = CliRunner().invoke(app, [str(a) for a in args])
-    assert "Traceback" not in res.output, res.output
-    return res
 
 
 def logs(run: Path) -> dict[str, bytes]:
