@@ -690,6 +690,28 @@ def validate(
 
 
 @app.command()
+def schema(
+    out: Annotated[Optional[Path], typer.Option("-o", "--out", help="Write the schema to this file (default: stdout).")] = None,
+) -> None:
+    """Write the JSON Schema of a regimen file, for editors (first line of a regimen:
+    ``# yaml-language-server: $schema=regimen.schema.json``; see docs/regimens.md)."""
+    from kickctl.regimen.editor_schema import schema_text
+
+    with _errors():
+        text = schema_text()
+        if out is None:
+            sys.stdout.write(text)
+            return
+        if out.is_dir():
+            raise CliError(f"-o {out}: is a folder; expected a file to write the schema to")
+        try:
+            out.write_text(text)
+        except OSError as e:
+            raise CliError(f"cannot write {out}: {e.strerror or e}") from None
+        _say(f"wrote {out}")
+
+
+@app.command()
 def decompose(
     regimen: Annotated[Path, typer.Argument(help="Regimen YAML file: task, backend, demonstrations, learner, "
                                                   "the goal and the practice settings to keep.")],

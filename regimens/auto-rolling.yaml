@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # Written by kickctl decompose from regimens/paper-4stage-improved.yaml.
 # Command: kickctl decompose regimens/paper-4stage-improved.yaml --probes 40 --seed 7000 -o regimens/auto-rolling.yaml
 # Probes: the first stage's 5 demonstration(s) and 40 probe trial(s) (45 feasible), listed below as the first stage's demonstrations.

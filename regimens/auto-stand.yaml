@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # Written by kickctl decompose from regimens/stand-kick-noisy-improved.yaml.
 # Command: kickctl decompose regimens/stand-kick-noisy-improved.yaml --probes 20 --seed 7000 -o regimens/auto-stand.yaml
 # Probes: the first stage's 5 demonstration(s) and 20 probe trial(s) (25 feasible), listed below as the first stage's demonstrations.

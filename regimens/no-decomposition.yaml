@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # Ablation: no staged transfer. The whole rolling task (speed and angle in,
 # goal-plane point out) is learned in one 4-D stage.
 # `extends:` merges mappings recursively; `stages` is a list, so it is replaced whole.

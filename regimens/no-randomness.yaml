@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # Ablation: no randomness in the practice points (eta = mu = 0 in every stage).
 # `stages` is a list: a mapping keyed by stage index merges into those stages of
 # the parent, so only eta and mu change.

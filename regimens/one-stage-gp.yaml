@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The rolling task's default regimen: one-stage-improved.yaml (one 4-D stage,
 # the best LWR regimen of docs/results.md) with a Gaussian-process forward model
 # (x0, h) -> xf in place of LWR. docs/peers.md ran both on the same 20 seeds

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The rolling task in one 4-D stage (no-decomposition.yaml), improved: the
 # stretch row of docs/results.md. On our PyBullet scene one stage learned from
 # the backend's five demonstrations already beats the paper's four stages

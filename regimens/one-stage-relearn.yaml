@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # one-stage-improved.yaml for re-learning on another run's model after the goal moved:
 #   kickctl train regimens/one-stage-relearn.yaml --set goal.distance=11 --init-from RUN-AT-9M
 # On a prior (--init-from) the first stage learns where to aim the old model (docs/algorithm.md).

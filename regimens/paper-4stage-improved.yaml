@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # paper-4stage, improved for our PyBullet scene (docs/results.md gives the
 # measurements behind every change; its "ladder" rows add them one at a time).
 # Demonstrations, budgets, prowess and the evaluation are paper-4stage's.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The paper's rolling-ball task learned in four stages (section 5):
 # speed, incoming angle, height, width; tolerances 0.05 m/s, 0.2 m/s, 0.3 m, 0.4 m;
 # prowess 1, 1, 5, 5.

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The rolling-5d task (goal distance 6-12 m drawn per goal) in stages: paper-4stage-improved.yaml,
 # learned at the reference distance of 9 m, extended by one projection for the added dimension.
 # Stage 5 sees the distance and the goal point, (distance, y, z), and corrects yaw, loft and speed

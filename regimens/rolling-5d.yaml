@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The rolling task with the goal distance drawn per goal (task rolling-5d: x0 = speed, angle and
 # distance, 6-12 m), learned in one 5-D stage: one-stage-improved.yaml with the distance added.
 # The backend's demonstrations add a kick into the goal's centre at 6 m and at 12 m to the five

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The rolling-6d task (goal distance 6-12 m and kick spot within 0.5 m along the ball's path, both
 # drawn per goal) in stages: rolling-5d-staged.yaml, learned at the reference kick spot, extended
 # by one projection for the added dimension. Stage 6 sees the spot and the goal point,

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # rolling-5d.yaml with the kick spot along the ball's path drawn per goal too (task rolling-6d:
 # the robot takes the ball up to 0.5 m either side of the reference spot, which moves the goal
 # in its frame by up to 0.5 m sideways), learned in one 6-D stage; its local fits take at least

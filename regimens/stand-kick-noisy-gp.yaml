@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The stand task's default regimen (tracker noise): stand-kick-noisy-improved.yaml
 # (the best LWR regimen of docs/results.md) with a Gaussian-process forward model
 # (x0, h) -> xf in place of LWR. docs/peers.md ran both on the same 20 seeds

@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # stand-kick with tracker noise, improved (docs/results.md says why, with figures):
 # * demonstrations that span the goal the way the physics does: the shipped ones
 #   all strike at loft 0.55, so the learner sees no loft variation and can only

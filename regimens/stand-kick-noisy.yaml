@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # stand-kick as shipped, with the PyBullet backend's emulated motion tracker:
 # the flight is reported with tracker jitter and occasional marker
 # misidentification (kickctl/backends/pybullet/), as the paper's hardware saw it.

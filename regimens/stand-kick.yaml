@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # The paper's hardware trial (section 6) on the simulated arm: a ball on a stand
 # is kicked, in one 2-D stage, to any point of a 2 m x 1 m goal 3 m away.
 # The README's main job: trains on PyBullet in under a minute.

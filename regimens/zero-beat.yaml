@@ -1,3 +1,4 @@
+# yaml-language-server: $schema=regimen.schema.json
 # Ablation: every stage learns by zero-beat (aim at the goal, no practice points).
 # `stages` is a list: a mapping keyed by stage index merges into those stages of
 # the parent, so only `strategy` changes.

@@ -56,7 +56,8 @@ __all__ = [
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # a field's docstring is its description, in the JSON Schema editors read (kickctl schema)
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
 
 
 def _registered(registry: Mapping[str, object], first: str | None = None) -> BeforeValidator:
@@ -103,13 +104,21 @@ class LearnerSpec(_Learner):
     :class:`~kickctl.learning.params.LWRParams`, with its defaults, checked by it."""
 
     kind: Literal["lwr"] = "lwr"
+    """The learner: ``lwr`` (locally weighted regression, the default), ``gp-inverse`` or ``gp-forward``."""
     kernel: Literal[KERNELS] = _LWR.kernel
+    """Weighting kernel of the neighbours by normalised distance to the query."""
     degree: Literal[DEGREES] = _LWR.degree
+    """Degree of the local polynomial: 0 weighted mean, 1 affine, 2 full quadratic."""
     neighbors: Union[Literal["press"], Annotated[int, Field(ge=1)]] = _LWR.neighbors
+    """Neighbourhood size: a fixed number, or ``press`` to choose it per query by leave-one-out error (PRESS)."""
     min_neighbors: Annotated[int, Field(ge=1)] | None = _LWR.min_neighbors
+    """Smallest neighbourhood PRESS may choose (default: enough points for the local polynomial)."""
     max_neighbors: Annotated[int, Field(ge=1)] = _LWR.max_neighbors
+    """Largest neighbourhood PRESS may choose."""
     ridge: Annotated[float, Field(ge=0)] = _LWR.ridge
+    """Ridge regularisation of the local least-squares fit."""
     selection: Literal[SELECTIONS] = _LWR.selection
+    """How PRESS picks the neighbourhood among its candidates: lowest PRESS (``press``) or at the query (``query``)."""
 
     def check(self) -> None:
         """Raise ValueError if the settings do not go together (e.g. min_neighbors > max_neighbors)."""
@@ -125,6 +134,7 @@ class GPInverseSpec(_Learner):
     (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
 
     kind: Literal["gp-inverse"]
+    """``gp-inverse``: a Gaussian-process inverse model."""
     n_restarts_optimizer: Annotated[int, Field(ge=0)] = _GP.n_restarts_optimizer
     """Random restarts of each hyper-parameter optimisation."""
     refit_start: Annotated[int, Field(ge=1)] = _GP.refit_start
@@ -145,6 +155,7 @@ class GPForwardSpec(GPInverseSpec):
     :class:`~kickctl.learning.params.GPParams` and :class:`~kickctl.learning.params.GPSolveParams`)."""
 
     kind: Literal["gp-forward"]
+    """``gp-forward``: a Gaussian-process forward model with a multi-start solve for h."""
     starts: Annotated[int, Field(ge=1)] = _SOLVE.starts
     """Starts of the local optimiser for each goal."""
     data_starts: Annotated[int, Field(ge=0)] | None = _SOLVE.data_starts
@@ -206,7 +217,9 @@ class ExplicitDemo(_Model):
     """One demonstration: full initial conditions and absolute trajectory parameters."""
 
     x0: tuple[float, ...] = ()
+    """Full initial conditions of the demonstration (empty for a task without x0, such as the stand)."""
     h: tuple[float, ...]
+    """Absolute trajectory parameters, in the backend's h order."""
 
 
 class PerturbDemos(_Model):
@@ -220,14 +233,18 @@ class PerturbDemos(_Model):
     """
 
     perturb: Annotated[int, Field(ge=1, le=1000)]
+    """How many perturbed demonstrations."""
     scale: Union[Annotated[float, Field(gt=0)], dict[str, Annotated[float, Field(ge=0)]]] = 0.05
+    """Std of the perturbation: a fraction of each h component's range, or ``{h component: absolute std}``."""
 
 
 class BackendDemos(_Model):
     """Use the backend's own working kicks (``Backend.demonstrations()``)."""
 
     source: Literal["backend"]
+    """``backend``: the backend's own working kicks."""
     count: Annotated[int, Field(ge=1)] | None = None
+    """How many of them (default: all)."""
 
 
 DemonstrationSpec = Union[list[ExplicitDemo], PerturbDemos, BackendDemos]
@@ -237,11 +254,15 @@ class StageSpec(_Model):
     """One stage of the additive stack of learners."""
 
     name: Annotated[str, Field(min_length=1)]
+    """The stage's name (in logs, summaries and figures)."""
     x0: tuple[str, ...] = ()
+    """The x0 components the stage sees (part of its input)."""
     xf: tuple[str, ...] = Field(min_length=1)
+    """The xf components the stage sees and is judged on (its goal point and error metric)."""
     h: tuple[str, ...] = ()
     """The trajectory parameters this stage corrects (names of the backend's h components); empty: all. Its correction of the others is zero."""
     conditions: dict[str, ConditionValue] = Field(default_factory=dict)
+    """How each condition component is set per trial: a number (fixed), [low, high] (drawn uniformly), ``range`` (the task's declared range) or ``demonstrated`` (xf only: the demonstrations' mean outcome); unmentioned components inherit the previous stage's setting."""
     tolerance: Annotated[float, Field(gt=0)]
     """Outcome tolerance, in the physical units of the stage's xf components (the paper's epsilon for zero-beat, delta for the stochastic loop)."""
     delta: Annotated[float, Field(gt=0)] | None = None
@@ -263,7 +284,9 @@ class StageSpec(_Model):
     goal_budget: Annotated[int, Field(ge=1)] = 60
     """Trials at most per goal (practice included) before the goal is given up as non-converged."""
     stage_budget: Annotated[int, Field(ge=1)] = 1000
+    """Trials at most in this stage before it is given up (the episode then ends, not converged)."""
     demonstrations: DemonstrationSpec | None = None
+    """This stage's own demonstrations: a list of {x0, h}, {perturb, scale} or {source: backend}."""
     learner: LearnerChoice | None = None
     """Overrides of the regimen's learner for this stage (fields given replace; another kind replaces it whole)."""
     base_at: Literal["target", "achieved"] = "target"
@@ -302,12 +325,15 @@ class EvaluationSpec(_Model):
     """How a trained model is judged: kicks with the memory frozen."""
 
     conditions: Annotated[int, Field(ge=1)] = 50
+    """Number of evaluation kicks per episode."""
     mode: Literal["random", "grid", "points"] = "random"
+    """How the evaluation goals are placed: drawn at random, on a grid, or at the given ``points``."""
     points: tuple[tuple[float, float], ...] = ()
     """Goal-plane points (y, z) for ``mode: points`` (x0 drawn over the task's ranges)."""
     margin: Annotated[float, Field(ge=0)] = 0.0
     """Goal points are kept this far (m) inside the goal mouth."""
     seed: int = 12345
+    """Seed of the evaluation conditions (the same for every episode and run, so runs are compared on the same kicks)."""
     tolerance: Annotated[float, Field(gt=0)] | None = None
     """A kick within this goal-plane error (m) counts as a success; default: the last stage's tolerance."""
 
@@ -336,8 +362,11 @@ class Regimen(_Model):
     backend: Annotated[str, _registered(BACKENDS, first=_DEFAULT_BACKEND)] = _DEFAULT_BACKEND
     """A backend of :data:`kickctl.backends.BACKENDS`."""
     backend_options: dict[str, Union[float, int, str, bool]] = Field(default_factory=dict)
+    """Options handed to the backend (for instance the hardware ``bridge`` address)."""
     description: str = ""
+    """One line saying what the regimen is for."""
     seed: int = 0
+    """Root seed: the episodes' seeds are ``SeedSequence(seed).spawn(episodes)``."""
     budget: Annotated[int, Field(ge=1)] = 2000
     """Trials at most per episode, demonstrations included."""
     learner: LearnerChoice = LearnerSpec()
@@ -345,7 +374,9 @@ class Regimen(_Model):
     demonstrations: DemonstrationSpec | None = None
     """Demonstrations of the first stage (a stage's own ``demonstrations`` wins)."""
     stages: tuple[StageSpec, ...] = Field(min_length=1)
+    """The stages, learned in order, each correcting the stack of those before it."""
     evaluation: EvaluationSpec = EvaluationSpec()
+    """How a trained model is judged (memory frozen)."""
     goal: GoalSpec | None = None
     """The task's goal, moved or resized (default: the task's own); checked against what the backend can reach."""
     ranges: dict[str, tuple[float, float]] = Field(default_factory=dict)
