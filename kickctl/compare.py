@@ -5,6 +5,11 @@ range over the run's episodes. Between every pair of runs: a two-sided
 Mann-Whitney U test on trials to learn and on mean evaluation error (episodes
 are independent trainings, so the samples are independent; the test makes no
 normality assumption, which trial counts do not meet).
+
+Beside them, the robust statistics of :mod:`kickctl.stats` (rliable's practice): per run
+and metric the interquartile mean with a stratified bootstrap 95% interval (``robust``),
+and per pair the probability that an episode of one run does better than one of the other,
+with its interval (``improvement``); seeded, so the same runs give the same numbers.
 """
 
 from __future__ import annotations
@@ -18,7 +23,8 @@ import numpy as np
 from kickctl.runs import Run
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
-           "trials_to_level", "censored_rank_test", "learning_curve", "stage_stats", "evaluation_stats", "pair_test"]
+           "trials_to_level", "censored_rank_test", "learning_curve", "stage_stats", "evaluation_stats", "pair_test",
+           "robust_stats", "improvement_stats"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -64,6 +70,29 @@ def episode_metrics(run: Run) -> list[dict[str, Any]]:
     return rows
 
 
+#: Metrics with an IQM interval per run (``robust``), and whether lower is better
+ROBUST_METRICS = {"trials_total": True, "mean_error": True, "worst_error": True, "success_rate": False}
+#: Metrics with a probability of improvement per pair of runs (as the rank tests)
+IMPROVEMENT_METRICS = ("trials_total", "mean_error")
+
+
+def robust_stats(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """IQM and its stratified bootstrap interval of each of :data:`ROBUST_METRICS` over
+    :func:`episode_metrics` rows (one run: one task, so one stratum)."""
+    from kickctl.stats import iqm_interval
+
+    return {m: iqm_interval([[r[m] for r in rows]]) for m in ROBUST_METRICS}
+
+
+def improvement_stats(a: Sequence[dict[str, Any]], b: Sequence[dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """Probability that an episode of ``a`` does better than one of ``b`` (fewer trials, lower
+    error; ties half), with its interval, on each of :data:`IMPROVEMENT_METRICS`."""
+    from kickctl.stats import improvement_interval
+
+    return {m: improvement_interval([r[m] for r in a], [r[m] for r in b], lower_is_better=ROBUST_METRICS[m])
+            for m in IMPROVEMENT_METRICS}
+
+
 def run_stats(run: Run) -> dict[str, Any]:
     """Across-episode statistics of one run."""
     rows = episode_metrics(run)
@@ -79,6 +108,7 @@ def run_stats(run: Run) -> dict[str, Any]:
         "episodes": len(rows), "finished": sum(r["status"] in ("completed", "not_converged") for r in rows),
         "converged": sum(r["converged"] for r in rows), "evaluated": sum(r["evaluated"] for r in rows),
         "metrics": {m: describe([r[m] for r in rows]) for m in METRICS},
+        "robust": robust_stats(rows),
         "trials_by_stage": {st: describe([r["trials_by_stage"].get(st) for r in rows]) for st in stages},
         "per_episode": rows,
     }
@@ -103,7 +133,8 @@ def compare(runs: Sequence[Run]) -> dict[str, Any]:
     stats = [run_stats(r) for r in runs]
     tests = []
     for (i, a), (j, b) in combinations(enumerate(stats), 2):
-        tests.append({"a": a["name"], "b": b["name"], **pair_test(a["per_episode"], b["per_episode"])})
+        tests.append({"a": a["name"], "b": b["name"], **pair_test(a["per_episode"], b["per_episode"]),
+                      "improvement": improvement_stats(a["per_episode"], b["per_episode"])})
     return {"runs": stats, "tests": tests}
 
 
@@ -113,6 +144,22 @@ def _fmt(d: dict, digits: int = 3) -> str:
     se = f" ± {d['se']:.{digits}g}" if d["se"] is not None else ""
     return (f"{d['mean']:.{digits}g}{se} (n={d['n']}), median {d['median']:.{digits}g}, "
             f"IQR {d['iqr']:.{digits}g}")
+
+
+CONFIDENCE_TEXT = "95%"
+
+
+def _fmt_iqm(d: dict, digits: int = 3) -> str:
+    if not d or d.get("iqm") is None:
+        return "-"
+    ci = f" [{d['ci'][0]:.{digits}g}, {d['ci'][1]:.{digits}g}]" if d.get("ci") else " (no interval: n < 2)"
+    return f"{d['iqm']:.{digits}g}{ci} (n={d['n']}, {d['confidence']:.0%} stratified bootstrap)"
+
+
+def _fmt_poi(d: dict | None) -> str:
+    if not d or d.get("p") is None:
+        return "-"
+    return f"{d['p']:.2f}" + (f" [{d['ci'][0]:.2f}, {d['ci'][1]:.2f}]" if d.get("ci") else "")
 
 
 def format_comparison(result: dict[str, Any]) -> str:
@@ -129,6 +176,8 @@ def format_comparison(result: dict[str, Any]) -> str:
             lines.append(f"  {labels[m]:<22} {_fmt(s['metrics'][m])}")
         for st, d in s["trials_by_stage"].items():
             lines.append(f"  {'trials, stage ' + st:<22} {_fmt(d)}")
+        for m, d in s.get("robust", {}).items():
+            lines.append(f"  {'IQM ' + labels[m].replace('eval ', ''):<22} {_fmt_iqm(d)}")
     if result["tests"]:
         lines.append("Mann-Whitney U, two-sided (p):")
         for t in result["tests"]:
@@ -136,6 +185,12 @@ def format_comparison(result: dict[str, Any]) -> str:
                 return "-" if x["p"] is None else f"{x['p']:.3g}"
             lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={p(t['trials_total'])}, "
                          f"mean error p={p(t['mean_error'])}")
+        lines.append(f"probability of improvement, P(an episode of a does better than one of b), "
+                     f"{CONFIDENCE_TEXT} stratified bootstrap interval:")
+        for t in result["tests"]:
+            imp = t.get("improvement", {})
+            lines.append(f"  {t['a']} over {t['b']}: fewer trials {_fmt_poi(imp.get('trials_total'))}, "
+                         f"lower mean error {_fmt_poi(imp.get('mean_error'))}")
     if "plot" in result:
         lines.append(f"plot {result['plot']}")
     return "\n".join(lines)
@@ -180,7 +235,7 @@ def sweep_table(path) -> dict[str, Any]:
         if (run_dir / "run.json").is_file():
             st = run_stats(Run.open(run_dir))
             row.update(episodes=st["episodes"], converged=st["converged"], evaluated=st["evaluated"],
-                       metrics={m: st["metrics"][m] for m in SWEEP_METRICS})
+                       metrics={m: st["metrics"][m] for m in SWEEP_METRICS}, robust=st["robust"])
         else:
             row.update(episodes=0, converged=0, evaluated=0, metrics={m: describe([]) for m in SWEEP_METRICS})
         rows.append(row)
