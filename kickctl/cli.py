@@ -668,6 +668,19 @@ def compare_runs(
             _out(f"curves {result['curves_plot']}")
 
 
+@app.command()
+def report(
+    target: Annotated[Path, typer.Argument(metavar="RUN|SWEEP", help="A run directory or a sweep folder.")],
+    out: Annotated[Optional[Path], typer.Option("-o", "--out", help="HTML file to write (default: report.html inside RUN|SWEEP).")] = None,
+) -> None:
+    """One self-contained HTML report of a run or a sweep (figures and kicks inlined; opens from disk)."""
+    from kickctl.report import write_report
+
+    with _errors():
+        path = write_report(target, out, log=_say)
+        _out(f"report {path} ({path.stat().st_size / 1e6:.2f} MB)")
+
+
 # ---------------------------------------------------------------------------
 # validate, replay, bridge
 # ---------------------------------------------------------------------------

@@ -84,10 +84,13 @@ def _mouth_figsize(task) -> tuple[float, float]:
 
 def _pairs(ax, pairs, *, order: bool, label_targets: str, label_results: str, size: float | None = None) -> None:
     """Goal x / result o, each pair linked; a goal without a result (infeasible) is marked red."""
-    for k, (t, r) in enumerate(pairs):
-        if r is not None:
-            ax.plot([t[0], r[0]], [t[1], r[1]], color="0.55", lw=0.8 if size is None else 0.5, zorder=1)
-        if order:
+    from matplotlib.collections import LineCollection
+
+    links = [[t, r] for t, r in pairs if r is not None]
+    if links:  # one collection, not a line per pair: the same picture, drawn in a fraction of the time
+        ax.add_collection(LineCollection(links, colors="0.55", linewidths=0.8 if size is None else 0.5, zorder=1))
+    if order:
+        for k, (t, _) in enumerate(pairs):
             ax.annotate(str(k + 1), t, textcoords="offset points", xytext=(4, 4), fontsize=7, color="tab:blue")
     if pairs:
         ts = np.array([p[0] for p in pairs])
