@@ -224,6 +224,7 @@ def train(
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
     figures: Annotated[bool, typer.Option(help="Draw the run's figures at the end.")] = True,
+    mlflow: Annotated[Optional[str], typer.Option("--mlflow", metavar="URI", help="Also log to this MLflow tracking server as it goes (as kickctl export mlflow; experiment: MLFLOW_EXPERIMENT_NAME, else kickctl).")] = None,
     fsync: Annotated[bool, typer.Option(hidden=True, help="fsync trials.jsonl after every trial.")] = True,
 ) -> None:
     """Train a regimen: episodes of learning from scratch, written to a run directory."""
@@ -231,6 +232,7 @@ def train(
     from kickctl.executors import InProcess
 
     with _errors():
+        live = _live_mlflow(mlflow)
         overrides = list(set_ or [])
         if resume is not None:
             if regimen is not None:
@@ -289,10 +291,11 @@ def train(
             else:
                 be.close()  # the workers build their own
             reporter = Reporter(list(range(n_episodes)), reg.budget)
+            progress = lambda kind, key, p: reporter.event(kind, key[1], p)  # noqa: E731
             try:
                 with _stop_flag() as stop, ex:
                     result = training.train_run(run, reg, executor=ex,
-                                                progress=lambda kind, key, p: reporter.event(kind, key[1], p),
+                                                progress=live.progress(progress) if live else progress,
                                                 should_stop=stop, fsync=fsync, backend=spec)
             finally:
                 reporter.close()
@@ -306,6 +309,8 @@ def train(
                 figs = run_figures(run)
             except Exception as e:  # a figure is never worth losing a run over
                 _say(f"warning: could not draw figures: {type(e).__name__}: {e}")
+        if live is not None:
+            live.finish(run)
         if json_out:
             _out(json.dumps({"run": str(run.path), "status": result.status, "figures": [str(f) for f in figs],
                              "episodes": result.summary["episodes"]}, indent=2))
@@ -414,6 +419,7 @@ def sweep(
     no_evaluate: Annotated[bool, typer.Option("--no-evaluate", help="Do not evaluate the cells after training.")] = False,
     resume: Annotated[Optional[Path], typer.Option(help="Finish a killed or interrupted sweep.")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="Print the result as JSON on stdout.")] = False,
+    mlflow: Annotated[Optional[str], typer.Option("--mlflow", metavar="URI", help="Also log to this MLflow tracking server as it goes (as kickctl export mlflow; experiment: MLFLOW_EXPERIMENT_NAME, else kickctl).")] = None,
     fsync: Annotated[bool, typer.Option(hidden=True, help="fsync trials.jsonl after every trial.")] = True,
 ) -> None:
     """Train a grid of regimen variants with the same seeds, one run per cell, then evaluate every cell."""
@@ -421,6 +427,7 @@ def sweep(
     from kickctl.executors import InProcess
 
     with _errors():
+        live = _live_mlflow(mlflow)
         if resume is not None:
             clash = [o for o, v in (("REGIMEN", regimens), ("--grid", grid), ("--set", set_), ("--episodes", episodes),
                                     ("--seed", seed), ("--backend", backend), ("--name", name)) if v]
@@ -474,11 +481,13 @@ def sweep(
         try:
             with _stop_flag() as stop, ex:
                 result = sw.run_sweep(sweep_, runs, executor=ex, evaluate=not no_evaluate,
-                                      progress=reporter.event, should_stop=stop, fsync=fsync, log=_say)
+                                      progress=live.progress(reporter.event) if live else reporter.event, should_stop=stop, fsync=fsync, log=_say)
         finally:
             reporter.close()
             for b in built.values():
                 b.close()
+        for run, _ in runs if live is not None else ():
+            live.finish(run)
         _print_sweep(result, json_out)
         raise typer.Exit(EXIT_OF_STATUS[result.status])
 
@@ -679,6 +688,45 @@ def report(
     with _errors():
         path = write_report(target, out, log=_say)
         _out(f"report {path} ({path.stat().st_size / 1e6:.2f} MB)")
+
+
+export_app = typer.Typer(no_args_is_help=True, help="Send runs and sweeps to other tools (MLflow).")
+app.add_typer(export_app, name="export")
+
+
+@export_app.command("mlflow")
+def export_mlflow(
+    target: Annotated[Path, typer.Argument(metavar="RUN|SWEEP", help="A run directory or a sweep folder.")],
+    tracking_uri: Annotated[str, typer.Option("--tracking-uri", help="MLflow tracking server, e.g. http://127.0.0.1:5000.")],
+    experiment: Annotated[str, typer.Option(help="MLflow experiment (made if absent).")] = "kickctl",
+    json_out: Annotated[bool, typer.Option("--json", help="Print what was exported as JSON on stdout.")] = False,
+) -> None:
+    """Export to MLflow: a parent run per kickctl run, a nested run per episode (idempotent: again changes nothing)."""
+    from kickctl.export_mlflow import MlflowUnavailable, export
+
+    with _errors():
+        try:
+            done = export(target, tracking_uri, experiment)
+        except MlflowUnavailable as e:
+            raise CliError(str(e), EXIT_FAILED) from None
+        if json_out:
+            _out(json.dumps(done, indent=2))
+        else:
+            _out(f"exported {done['runs']} run(s) to {tracking_uri}, experiment {experiment!r}: "
+                 f"{done['runs_created']} MLflow run(s) created, {done['metric_points']} metric point(s), "
+                 f"{done['artifacts']} artifact(s) ({done['seconds']:.1f} s)")
+
+
+def _live_mlflow(uri: str | None):
+    """``--mlflow URI``: a :class:`~kickctl.export_mlflow.LiveExport`, checked before any trial (exit 1)."""
+    if uri is None:
+        return None
+    from kickctl.export_mlflow import LiveExport, MlflowUnavailable
+
+    try:
+        return LiveExport(uri, warn=_say)
+    except MlflowUnavailable as e:
+        raise CliError(str(e), EXIT_FAILED) from None
 
 
 # ---------------------------------------------------------------------------
