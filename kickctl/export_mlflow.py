@@ -123,8 +123,6 @@ class Exporter:
         run_id = mlrun.info.run_id
         have_params = mlrun.data.params
         new_params = [Param(k, v) for k, v in params.items() if k not in have_params]
-        for i in range(0, len(new_params), _PARAMS_PER_BATCH):
-            self.client.log_batch(run_id, params=new_params[i:i + _PARAMS_PER_BATCH])
         points = list(metrics)
         have: dict[str, set[int]] = {}
         stepped = {k for k, _, step in points if step != 0}
@@ -136,17 +134,25 @@ class Exporter:
             else:  # a figure, only ever logged at step 0
                 have[key] = {0}
         new = [Metric(k, v, t0_ms + step, step) for k, v, step in points if step not in have[k]]
-        for i in range(0, len(new), _METRICS_PER_BATCH):
-            self.client.log_batch(run_id, metrics=new[i:i + _METRICS_PER_BATCH])
+        # as few requests as MLflow's limits allow: up to 100 params and 1000 entities in all per batch
+        ps, ms = list(new_params), list(new)
+        while ps or ms:
+            p_part = ps[:_PARAMS_PER_BATCH]
+            m_part = ms[:_METRICS_PER_BATCH - len(p_part)]
+            self.client.log_batch(run_id, params=p_part, metrics=m_part)
+            ps, ms = ps[len(p_part):], ms[len(m_part):]
         return len(new)
 
-    def _artifacts(self, run_id: str, files: Iterable[tuple[Path, str | None]]) -> int:
-        """Upload each (file, folder) absent from the run or of another size; how many were uploaded."""
+    def _artifacts(self, run_id: str, files: Iterable[tuple[Path, str | None]], *, fresh: bool = False) -> int:
+        """Upload each (file, folder) absent from the run or of another size (``fresh``: a run just
+        made, which has none); how many were uploaded."""
         listed: dict[str | None, dict[str, int | None]] = {}
         n = 0
         for path, folder in files:
             if not path.is_file():
                 continue
+            if fresh:
+                listed.setdefault(folder, {})
             if folder not in listed:
                 listed[folder] = {Path(a.path).name: a.file_size for a in self.client.list_artifacts(run_id, folder)}
             if listed[folder].get(path.name) == path.stat().st_size:
@@ -189,7 +195,8 @@ class Exporter:
         counts = {"runs_created": 0, "metric_points": 0, "artifacts": 0}
         found = self._find(key)
         parent = found["parent"]
-        if parent is None:
+        parent_fresh = parent is None
+        if parent_fresh:
             parent = self._create({**tags, KIND_TAG: "run", "mlflow.runName": run.path.name})
             counts["runs_created"] += 1
         parent_id = parent.info.run_id
@@ -198,7 +205,8 @@ class Exporter:
         def episode(i: int) -> dict[str, int]:
             n = {"runs_created": 0, "metric_points": 0, "artifacts": 0}
             child = found["episodes"].get(i)
-            if child is None:
+            fresh = child is None
+            if fresh:
                 child = self._create({**tags, KIND_TAG: "episode", EPISODE_TAG: str(i), "mlflow.parentRunId": parent_id,
                                       "mlflow.runName": f"{run.path.name}/episode-{i:03d}", "episode": str(i)})
                 n["runs_created"] += 1
@@ -206,7 +214,7 @@ class Exporter:
             d = run.episode_dir(i)
             n["artifacts"] += self._artifacts(child.info.run_id, [
                 (run.trials_path(i), None), (d / "summary.json", None), (d / "evaluation.json", None),
-                (d / "curve.json", None)])
+                (d / "curve.json", None)], fresh=fresh)
             if rows[i]["status"] in ("completed", "not_converged", "failed"):
                 self._terminate(child, "FAILED" if rows[i]["status"] == "failed" else "FINISHED")
             return n
@@ -233,7 +241,7 @@ class Exporter:
             figs = sorted(run.figures.glob("*.png")) if run.figures.is_dir() else []
             counts["artifacts"] += self._artifacts(parent_id, [(run.regimen_yaml, None), (run.run_json, None),
                                                                (run.summary_json, None)]
-                                                   + [(f, "figures") for f in figs])
+                                                   + [(f, "figures") for f in figs], fresh=parent_fresh)
             status = run.status()
             if status in ("completed", "failed", "interrupted"):
                 self._terminate(parent, {"completed": "FINISHED", "failed": "FAILED"}.get(status, "KILLED"))

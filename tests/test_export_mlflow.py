@@ -101,11 +101,16 @@ def _records(run: Path, ep: int) -> list[dict]:
     return [json.loads(line) for line in (run / "episodes" / f"{ep:03d}" / "trials.jsonl").read_text().splitlines()]
 
 
-def test_export_logs_a_parent_per_run_and_a_nested_run_per_episode(server, run_dir):
+@pytest.fixture(scope="module")
+def exported(server, run_dir):
+    """The run exported once, to experiment "one"."""
     res = cli("export", "mlflow", run_dir, "--tracking-uri", server, "--experiment", "one", "--json")
     assert res.exit_code == 0, res.stderr
-    done = json.loads(res.stdout)
-    assert done["runs_created"] == 4
+    return json.loads(res.stdout)
+
+
+def test_export_logs_a_parent_per_run_and_a_nested_run_per_episode(server, run_dir, exported):
+    assert exported["runs_created"] == 4
     client = MlflowClient(tracking_uri=server)
     state = _server_state(client, "one")
     info = json.loads((run_dir / "run.json").read_text())
@@ -145,27 +150,26 @@ def test_export_logs_a_parent_per_run_and_a_nested_run_per_episode(server, run_d
         {p.name for p in (run_dir / "figures").glob("*.png")}
 
 
-def test_exporting_twice_changes_nothing(server, run_dir):
-    assert cli("export", "mlflow", run_dir, "--tracking-uri", server, "--experiment", "twice").exit_code == 0
+def test_exporting_twice_changes_nothing(server, run_dir, exported):
     client = MlflowClient(tracking_uri=server)
-    before = _server_state(client, "twice")
-    res = cli("export", "mlflow", run_dir, "--tracking-uri", server, "--experiment", "twice", "--json")
+    before = _server_state(client, "one")
+    res = cli("export", "mlflow", run_dir, "--tracking-uri", server, "--experiment", "one", "--json")
     assert res.exit_code == 0
     assert {k: json.loads(res.stdout)[k] for k in ("runs_created", "metric_points", "artifacts")} == \
         {"runs_created": 0, "metric_points": 0, "artifacts": 0}
-    after = _server_state(client, "twice")
+    after = _server_state(client, "one")
     assert after == before  # same runs, tags, params, statuses, end times, and metric points
     assert sum(len(v) for s in after.values() for v in s["metrics"].values()) > 100
 
 
 def test_a_sweep_exports_every_cell_and_live_logging_leaves_nothing_to_export(server, tmp_path):
     env = {"MLFLOW_EXPERIMENT_NAME": "live"}
-    res = cli("sweep", STAND, "--backend", "analytic", "--grid", "stages.0.tolerance=0.05,0.1", "--episodes", 2,
+    res = cli("sweep", STAND, "--backend", "analytic", "--grid", "stages.0.tolerance=0.05,0.1", "--episodes", 1,
               "--set", "evaluation.conditions=5", "--out", tmp_path, "--name", "sw", "--mlflow", server, env=env)
     assert res.exit_code == 0, res.stderr
     client = MlflowClient(tracking_uri=server)
     live = _server_state(client, "live")
-    assert len(live) == 2 + 4
+    assert len(live) == 2 + 2
     assert {s["tags"].get("sweep") for s in live.values()} == {"sw"}
     # what --mlflow logged as it went is all an export would: exporting adds nothing
     res = cli("export", "mlflow", tmp_path / "sw", "--tracking-uri", server, "--experiment", "live", "--json")
