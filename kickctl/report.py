@@ -349,7 +349,7 @@ def build_report(path: Path | str, *, log=None) -> str:
 
         page = _environment().get_template("report.html.j2").render(
             title=f"kickctl report: {path.name}", sweep=sweep, runs=runs,
-            generated={"kickctl": metadata.version("kickctl"), "seconds": None})
+            generated={"kickctl": metadata.version("kickctl")})
     if log is not None:
         log(f"report of {path} rendered in {time.perf_counter() - started:.1f} s")
     return page

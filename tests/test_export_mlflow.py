@@ -45,12 +45,14 @@ def server(tmp_path_factory):
     exe = Path(sys.executable).with_name("mlflow")
     cmd = [str(exe) if exe.exists() else "mlflow", "server", "--backend-store-uri", f"sqlite:///{root / 'db.sqlite'}",
            "--artifacts-destination", str(root / "artifacts"), "--host", "127.0.0.1", "--port", str(port),
-           "--workers", "2"]
+           # one worker: uvicorn then runs the app in its own process, with no supervisor to kill a worker
+           # whose start is slow on a loaded machine (with two, both "died" under the full suite)
+           "--workers", "1"]
     log = open(root / "server.log", "w")
     proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
     uri = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 120
+        deadline = time.monotonic() + 300  # a fresh SQLite store is migrated first: slow on a loaded machine
         while True:
             try:
                 with urllib.request.urlopen(f"{uri}/health", timeout=2) as r:

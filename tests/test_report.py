@@ -163,10 +163,16 @@ def test_chromium_opens_the_report_without_errors_and_every_image_loads(which, r
     ("missing", "no run or sweep at"),
     ("file", "is not a run or sweep directory"),
     ("empty", "is neither a run (no run.json) nor a sweep"),
+    ("damaged", "run.json"),
+    ("badsweep", "sweep.json"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, target, message):
     (tmp_path / "file").write_text("x")
     (tmp_path / "empty").mkdir()
+    (tmp_path / "damaged").mkdir()
+    (tmp_path / "damaged" / "run.json").write_text("{not json")
+    (tmp_path / "badsweep").mkdir()
+    (tmp_path / "badsweep" / "sweep.json").write_text('{"cells": 3}')
     res = cli("report", tmp_path / target)
     assert res.exit_code == 2 and message in res.stderr and res.stderr.count("\n") == 1, res.stderr
 
