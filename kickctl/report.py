@@ -334,7 +334,10 @@ def build_report(path: Path | str, *, log=None) -> str:
         try:
             figures = [j.draw() for j in jobs]
             sweep = _sweep_context(path, jobs, tmp) if is_sweep else None
-            errors = future.result() if future is not None else []
+            try:
+                errors = future.result() if future is not None else []
+            except Exception as e:  # noqa: BLE001 - the worker died (e.g. killed): the page says so, without GIFs
+                errors = [f"the renderer stopped: {type(e).__name__}: {e}"] * len(requests)
         finally:
             if pool is not None:
                 pool.shutdown(wait=True, cancel_futures=True)
