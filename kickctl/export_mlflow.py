@@ -251,9 +251,9 @@ class Exporter:
     def _episode_points(run: Run, i: int) -> list[tuple[str, float, int]]:
         points = []
         for r in run.trials(i):
-            step = int(r["trial"])
-            points.append(("stage", float(r["stage"]), step))
-            e = _number(r.get("error"))
+            step = r.trial
+            points.append(("stage", float(r.stage), step))
+            e = _number(r.error)
             if e is not None:
                 points.append(("error", e, step))
         sources = {"summary": run.episode_summary(i) or {}, "evaluation": run.evaluation(i) or {}}
