@@ -34,17 +34,18 @@ __all__ = ["LAYERS", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Violation", "comp
 #: The components, bottom layer first; a component is a module or a package, named by its path
 #: under kickctl/ without ``.py`` (``regimen/schema`` is kickctl.regimen.schema).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("layers", "stopping", "tasks", "learning/params", "learning/features"),
+    ("layers", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
     ("backends",),
     ("record",),
     ("runs", "regimen/schema"),
-    ("learning", "regimen/load"),
+    ("learning", "regimen/load", "regimen/editor_schema"),
     ("evaluation", "decompose"),
     ("training",),
     ("executors",),
     ("sweep",),
     ("compare",),
     ("plots",),
+    ("report", "export_mlflow"),
     ("cli",),
 )
 
@@ -118,7 +119,7 @@ def imports_of(source: str, module: str, is_package: bool, known: set[str]) -> l
         if isinstance(node, ast.If) and _is_type_checking(node.test):
             exempt.update(id(n) for stmt in node.body for n in ast.walk(stmt))
     package = module if is_package else module.rpartition(".")[0]
-    found = []
+    found: list[tuple[int, str]] = []
     for node in ast.walk(tree):
         if id(node) in exempt:
             continue
@@ -133,7 +134,7 @@ def imports_of(source: str, module: str, is_package: bool, known: set[str]) -> l
             for a in node.names:
                 full = f"{base}.{a.name}"
                 found.append((node.lineno, full if full in known else base))
-    return [(line, name) for line, name in found if _within(name, PACKAGE)]
+    return sorted({(line, name) for line, name in found if _within(name, PACKAGE)})
 
 
 def _modules(root: Path) -> dict[str, tuple[Path, bool]]:
