@@ -49,14 +49,15 @@ def episode(learner: str | None, seed: int):
     """Train one 400-trial episode; its regimen, backend and records."""
     from kickctl.backends import make_backend
     from kickctl.learning.episode import train_episode
+    from kickctl.record import read_back
     from kickctl.regimen import load_regimen
 
     sets = ["budget=400", "stages.0.prowess=1000"] + ([f"learner={learner}"] if learner else [])
     reg = load_regimen(ROOT / "regimens/one-stage-improved.yaml", sets)
     be = make_backend(reg.backend, reg.task, **reg.backend_options)
-    records: list[dict] = []
+    records = []
     train_episode(reg, be, np.random.SeedSequence(seed), on_trial=records.append)
-    return reg, be, json.loads(json.dumps(records))  # as read back from trials.jsonl
+    return reg, be, read_back(records)  # as read back from trials.jsonl
 
 
 def timed(fn) -> float:

@@ -306,7 +306,7 @@ def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
 # compute per trial as the memory grows
 # ---------------------------------------------------------------------------
 
-def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
+def compute_per_trial(records: list, task: TaskDef, backend: str | None,
                       sizes=(25, 50, 100, 200, 400)) -> dict[str, dict[int, float]]:
     """Milliseconds a trial costs each learner at memory sizes ``sizes``, on one data stream.
 
@@ -324,7 +324,7 @@ def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
     from kickctl.regimen import load_regimen
     from kickctl.tasks import task_of
 
-    stream = [r for r in records if r.get("stage") == 0][: int(max(sizes) * 1.25) + 2]
+    stream = [r for r in records if r.stage == 0][: int(max(sizes) * 1.25) + 2]
     out: dict[str, dict[int, float]] = {}
     rng = np.random.default_rng(0)
     for m in METHODS:
@@ -337,8 +337,7 @@ def compute_per_trial(records: list[dict], task: TaskDef, backend: str | None,
         plan, learner = model.stack.plans[0], model.stack.learners[0]
         times: dict[int, list[float]] = {}
         for rec, nxt in zip(stream, stream[1:]):
-            x0 = np.array(nxt["x0"], float)
-            xf = np.array([np.nan if v is None else v for v in nxt["xf_target"]], float)
+            x0, xf = nxt.x0, nxt.xf_target
             t0 = time.process_time()
             model.extend([rec])
             if m.creps is not None:
@@ -612,7 +611,7 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
         vals = info["levels"][n][level]
         return sum(v == first for v in vals), sum(v is not None for v in vals), len(vals)
 
-    demos = [sum(r.get("kind") == "demo" for r in sorted(cells[ours]["run"].trials(i), key=lambda r: r["trial"])[:first])
+    demos = [sum(r.kind == "demo" for r in sorted(cells[ours]["run"].trials(i), key=lambda r: r.trial)[:first])
              for i in range(len(cells[ours]["curves"]))] if "run" in cells[ours] else []
     demo_txt = f" ({int(np.median(demos))} of them demonstrations)" if demos else ""
     for n in info["names"]:
