@@ -29,6 +29,8 @@ SKIPS = {
     r"pip install -e \"\.\[test\]\" && python -m pytest": "the test suite itself",
     r"--executor ray --address HEAD:6379": "needs a Ray cluster at HEAD:6379",
     r"^kickctl bridge --emulate &$": "a long-lived server: the test serves the emulated cell in-process on a free port",
+    r"--tracking-uri http://127\.0\.0\.1:5000|--mlflow http://127\.0\.0\.1:5000":
+        "needs an MLflow tracking server; tests/test_export_mlflow.py starts one and runs these commands against it",
 }
 
 #: a README command that is part of a skipped install line, run on its own
@@ -128,8 +130,12 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
     assert len(ran) == len(todo) and len(ran) >= 20
 
 
-def _help_options(cmd: str) -> set[str]:
-    res = CliRunner().invoke(app, [cmd, "--help"],
+#: commands that are groups of subcommands (``kickctl export mlflow``): their options are the subcommand's
+GROUPS = ("export",)
+
+
+def _help_options(*cmd: str) -> set[str]:
+    res = CliRunner().invoke(app, [*cmd, "--help"],
                              env={"COLUMNS": "250", "NO_COLOR": "1", "TERM": "dumb"})
     assert res.exit_code == 0, res.output
     return set(re.findall(r"--[a-z][a-z-]*", res.output)) | set(re.findall(r"(?<![-\w])-[a-z]\b", res.output))
@@ -144,7 +150,7 @@ def test_regimens_md_synopsis_names_only_options_that_exist():
         entry = re.sub(r"#.*", "", entry)
         cmd = entry.split()[1]
         commands.add(cmd)
-        opts = _help_options(cmd)
+        opts = _help_options(*entry.split()[1:3]) if cmd in GROUPS else _help_options(cmd)
         for opt in re.findall(r"(?<![\w-])(--[a-z][a-z-]*(?:/--[a-z-]+)?|-o)\b", entry):
             for o in opt.split("/"):
                 assert o in opts, f"docs/regimens.md names {o} for kickctl {cmd}, which --help does not have"
