@@ -16,33 +16,21 @@ import pytest
 from kickctl.tasks import ROLLING, STAND
 
 
-def _backend(name: str, task):
-    from kickctl.backends import make_backend
+def _backend_fixture(backend: str, task, doc: str):
+    """A module-scoped fixture named ``<backend>_<task>``: the backend built for the task, closed after."""
 
-    backend = make_backend(name, task)
-    yield backend
-    backend.close()
+    def fixture():
+        from kickctl.backends import make_backend
 
+        built = make_backend(backend, task)
+        yield built
+        built.close()
 
-@pytest.fixture(scope="module")
-def analytic_rolling():
-    """The analytic backend for the rolling task (closed form, fast)."""
-    yield from _backend("analytic", ROLLING)
-
-
-@pytest.fixture(scope="module")
-def analytic_stand():
-    """The analytic backend for the stand task."""
-    yield from _backend("analytic", STAND)
+    fixture.__doc__ = doc
+    return pytest.fixture(fixture, scope="module", name=f"{backend}_{task.name}")
 
 
-@pytest.fixture(scope="module")
-def pybullet_rolling():
-    """The PyBullet backend for the rolling task (one client per module)."""
-    yield from _backend("pybullet", ROLLING)
-
-
-@pytest.fixture(scope="module")
-def pybullet_stand():
-    """The PyBullet backend for the stand task."""
-    yield from _backend("pybullet", STAND)
+analytic_rolling = _backend_fixture("analytic", ROLLING, "The analytic backend for the rolling task (closed form, fast).")
+analytic_stand = _backend_fixture("analytic", STAND, "The analytic backend for the stand task.")
+pybullet_rolling = _backend_fixture("pybullet", ROLLING, "The PyBullet backend for the rolling task (one client per module).")
+pybullet_stand = _backend_fixture("pybullet", STAND, "The PyBullet backend for the stand task.")
