@@ -10,8 +10,8 @@ fits (so every query tries k = 6..40), no ridge (the naive baseline has none, so
 the two must agree to rounding). For each memory size it times single-point
 queries (what the learning loops do: one query per trial) and reports medians:
 
-* ``lwr`` -- ``LocallyWeightedRegression.predict(x)``: k-d tree query + batched
-  closed-form PRESS over all k (``index`` and ``fit`` split it in two);
+* ``lwr`` -- ``LocallyWeightedRegression.predict([x])`` (with scikit-learn's input checks): k-d tree
+  query + batched closed-form PRESS over all k (``index`` and ``fit`` split it in two);
 * ``naive`` -- the baseline, measured in the same run on the same queries: a
   full scan of all distances with a sort, then for each k a separate weighted
   least-squares fit and its hat matrix (one ``np.linalg.lstsq`` and one
@@ -83,7 +83,7 @@ def bench_queries(sizes, n_queries, repeats, n_naive):
         X, Y = make_data(n, rng)
         model = LocallyWeightedRegression(kernel="tricube", max_neighbors=MAX_NEIGHBORS, ridge=0.0).fit(X, Y)
         Q = rng.random((n_queries, D))
-        t_lwr = median_us(model.predict, [(q,) for q in Q], repeats)
+        t_lwr = median_us(model.predict, [(q[None],) for q in Q], repeats)   # one row: a batch of one
         t_index = median_us(model.index_.query, [(q, MAX_NEIGHBORS) for q in Q], repeats)
         cands = []
         for q in Q:
@@ -93,7 +93,7 @@ def bench_queries(sizes, n_queries, repeats, n_naive):
         naive_q = Q[:n_naive]
         t_naive = median_us(lambda q: naive_predict(X, Y, q), [(q,) for q in naive_q], 1)
         # same answers (same weights, same criterion, same choice of k)
-        agree = max(float(np.abs(naive_predict(X, Y, q) - model.predict(q)).max()) for q in naive_q[:20])
+        agree = max(float(np.abs(naive_predict(X, Y, q) - model.predict(q[None])[0]).max()) for q in naive_q[:20])
         rows.append((n, t_lwr, t_index, t_fit, t_naive, agree))
     return rows
 

@@ -30,7 +30,7 @@ def _backend_fixture(backend: str, task, doc: str):
     return pytest.fixture(fixture, scope="module", name=f"{backend}_{task.name}")
 
 
-analytic_rolling = _backend_fixture("analytic", ROLLING, "The analytic backend for the rolling task (closed form, fast).")
+analytic_rolling = _backend_fixture("analytic", ROLLING, "The analytic backend for the rolling task (closed form).")
 analytic_stand = _backend_fixture("analytic", STAND, "The analytic backend for the stand task.")
-pybullet_rolling = _backend_fixture("pybullet", ROLLING, "The PyBullet backend for the rolling task (one client per module).")
+pybullet_rolling = _backend_fixture("pybullet", ROLLING, "The PyBullet backend for the rolling task.")
 pybullet_stand = _backend_fixture("pybullet", STAND, "The PyBullet backend for the stand task.")

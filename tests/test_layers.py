@@ -128,7 +128,8 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
         "backends/hardware/__init__.py": "from kickctl.backends import make_backend\n",   # fine: the registry
         "stray.py": "",                                    # in no layer
     })
-    found = {(Path(v.file).relative_to(package).as_posix(), v.line, v.target): v.why for v in layers.violations(package)}
+    found = {(Path(v.file).relative_to(package).as_posix(), v.line, v.target): v.why
+             for v in layers.violations(package)}
     assert set(found) == {
         ("tasks.py", 6, "kickctl.cli"),
         ("runs.py", 1, "kickctl.training"),
@@ -138,7 +139,8 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
         ("stray.py", 1, "-"),
     }, found
     assert found[("tasks.py", 6, "kickctl.cli")] == "cli is above tasks"
-    assert found[("regimen/load.py", 1, "kickctl.learning.lwr")] == "learning and regimen/load share a layer and are independent"
+    assert found[("regimen/load.py", 1, "kickctl.learning.lwr")] == \
+        "learning and regimen/load share a layer and are independent"
     assert found[("backends/pybullet/scene.py", 1, "kickctl.backends.analytic")].startswith(
         "a backend imports only its own modules and kickctl.backends, kickctl.backends.base")
     assert found[("backends/base.py", 1, "kickctl.backends.analytic")] == "the shared backend modules import no backend"

@@ -16,7 +16,8 @@ from typing import Any
 import yaml
 
 from kickctl.regimen.load import source
-from kickctl.regimen.load.source import RegimenError, RegimenIssue, Source, _check_extent, _Loader, _Node, _parse_yaml, _short
+from kickctl.regimen.load.source import (RegimenError, RegimenIssue, Source, _check_extent, _Loader, _Node, _parse_yaml,
+                                         _short)
 from kickctl.regimen.schema import LearnerSpec
 
 def _read_tree(path: Path, display: str, seen: tuple[Path, ...], from_src: Source | None) -> _Node:
