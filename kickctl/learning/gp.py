@@ -183,9 +183,71 @@ def _initial_kernel(d: int):
             + WhiteKernel(NOISE_LEVEL, NOISE_BOUNDS))
 
 
+#: Added to the kernel's diagonal besides the white noise (scikit-learn's GaussianProcessRegressor ``alpha``).
+JITTER = 1e-10
+
+
+def _kernel_values(kernel, d: int) -> tuple[float, np.ndarray, float]:
+    """(signal variance, length scales (d,), noise variance) of a ``C * RBF + White`` kernel."""
+    return (float(kernel.k1.k1.constant_value),
+            np.array(np.broadcast_to(np.asarray(kernel.k1.k2.length_scale, float), (d,))),
+            float(kernel.k2.noise_level))
+
+
+class _Factor:
+    """The lower Cholesky factor of ``K(X, X) = c RBF(X, X) + (noise + JITTER) I``, grown one row at a time.
+
+    Canonical construction (what makes a rebuilt model the live one, bit for
+    bit): the first ``block`` rows are factored at once (LAPACK), every later
+    row is appended by one triangular solve, ``l = L^-1 k``, ``d = sqrt(kappa -
+    l.l)`` (O(N^2) instead of O(N^3)). The live learner and a model rebuilt
+    from a log's first t records both take ``block`` = the refit size of the
+    kernel in use and append the same rows in the same order.
+    """
+
+    def __init__(self, constant: float, length: np.ndarray, noise: float):
+        self.constant, self.length, self.noise = float(constant), np.asarray(length, float), float(noise)
+        self.X = np.empty((0, self.length.size))
+        self.L = np.empty((0, 0))
+
+    def _row(self, x: np.ndarray) -> np.ndarray:
+        diff = (self.X - x) / self.length
+        return self.constant * np.exp(-0.5 * np.einsum("nd,nd->n", diff, diff))
+
+    def start(self, X: np.ndarray) -> None:
+        """Factor the block ``X`` at once (replacing what there was)."""
+        from scipy.linalg import cholesky
+
+        self.X = np.array(X, float)
+        if len(X) == 0:
+            self.L = np.empty((0, 0))
+            return
+        diff = (self.X[:, None, :] - self.X[None, :, :]) / self.length
+        K = self.constant * np.exp(-0.5 * np.einsum("ijd,ijd->ij", diff, diff))
+        K[np.diag_indices_from(K)] = self.constant + self.noise + JITTER
+        self.L = np.ascontiguousarray(cholesky(K, lower=True, check_finite=False))
+
+    def append(self, x: np.ndarray) -> None:
+        """One more point: one triangular solve and a copy, O(N^2)."""
+        n = len(self.X)
+        L = np.zeros((n + 1, n + 1))
+        if n:
+            k = self._row(x)
+            l = solve_triangular(self.L, k, lower=True, check_finite=False)
+            L[:n, :n] = self.L
+            L[n, :n] = l
+            schur = self.constant + self.noise + JITTER - float(l @ l)
+        else:
+            schur = self.constant + self.noise + JITTER
+        # noise >= NOISE_BOUNDS[0] keeps the Schur complement well above rounding; guard anyway
+        L[n, n] = math.sqrt(max(schur, JITTER))
+        self.L = L
+        self.X = np.concatenate([self.X, np.asarray(x, float)[None, :]])
+
+
 @dataclass(frozen=True)
 class _Posterior:
-    """The posterior of one fitted scikit-learn GP, in closed form (means, latent variances, gradients).
+    """The posterior of one GP in closed form: means, latent variances, their gradients and Hessians.
 
     With ``k(z) = c exp(-|(z - X) / l|^2 / 2)`` (the kernel without its white
     noise, which is zero between distinct points), ``alpha = K^-1 y`` and
@@ -204,32 +266,62 @@ class _Posterior:
 
     @classmethod
     def of(cls, gpr) -> _Posterior:
+        """The posterior of a fitted scikit-learn ``GaussianProcessRegressor`` (``C * RBF + White`` kernel)."""
         k = gpr.kernel_
         return cls(gpr.X_train_, gpr.L_, gpr.alpha_.reshape(len(gpr.X_train_), -1),
                    np.reshape(gpr._y_train_mean, -1), np.reshape(gpr._y_train_std, -1),
                    float(k.k1.k1.constant_value), np.broadcast_to(k.k1.k2.length_scale, gpr.X_train_.shape[1:]),
                    float(k.k2.noise_level))
 
-    def evaluate(self, Z: np.ndarray, *, var: bool = True, grad: bool = False):
-        """Mean (m, q), latent variance (m, q) or None, and with ``grad`` their gradients (m, q, d)."""
+    @classmethod
+    def grown(cls, factor: _Factor, Y: np.ndarray) -> _Posterior:
+        """The posterior of the data ``(factor.X, Y)``, outputs standardised as scikit-learn's
+        ``normalize_y=True`` does (an output with no spread is divided by 1)."""
+        y_mean = Y.mean(axis=0)
+        y_std = Y.std(axis=0)
+        y_std = np.where(y_std < 10 * np.finfo(float).eps, 1.0, y_std)
+        alpha = cho_solve((factor.L, True), (Y - y_mean) / y_std, check_finite=False)
+        return cls(factor.X, factor.L, alpha, y_mean, y_std, factor.constant, factor.length, factor.noise)
+
+    def evaluate(self, Z: np.ndarray, *, var: bool = True, grad: bool = False, hess: bool = False, lo: int = 0):
+        """Mean (m, q), latent variance (m, q) or None; with ``grad`` their gradients (m, q, e) and with
+        ``hess`` their Hessians (m, q, e, e), with respect to the components ``lo:`` of z (e of them)."""
         diff = (self.X[None, :, :] - Z[:, None, :]) / self.length  # (m, n, d)
         Kz = self.constant * np.exp(-0.5 * np.einsum("mnd,mnd->mn", diff, diff))  # (m, n)
         mean = self.y_mean + self.y_std * (Kz @ self.alpha)
-        variance = None
+        variance = V = None
         if var:
             V = solve_triangular(self.L, Kz.T, lower=True, check_finite=False)  # (n, m)
             latent = np.maximum(self.constant - np.einsum("nm,nm->m", V, V), 0.0)
             variance = latent[:, None] * self.y_std**2
-        if not grad:
+        if not (grad or hess):
             return mean, variance
-        dK = Kz[:, :, None] * diff / self.length  # d k(z)_i / d z, (m, n, d)
-        dmean = self.y_std[None, :, None] * np.einsum("mnd,nq->mqd", dK, self.alpha)
-        dvar = None
+        G = diff[:, :, lo:] / self.length[lo:]  # d k_i / d z = k_i G_i, (m, n, e)
+        dK = Kz[:, :, None] * G
+        dmean = self.y_std[None, :, None] * np.einsum("mne,nq->mqe", dK, self.alpha)
+        s2 = (self.y_std**2)[None, :, None]
+        dvar = W = None
         if var:
-            Kinv_k = cho_solve((self.L, True), Kz.T, check_finite=False)  # (n, m)
-            dlatent = -2.0 * np.einsum("nm,mnd->md", Kinv_k, dK)
-            dvar = dlatent[:, None, :] * (self.y_std**2)[None, :, None]
-        return mean, variance, dmean, dvar
+            W = solve_triangular(self.L, V, lower=True, trans="T", check_finite=False)  # K^-1 k, (n, m)
+            dvar = -2.0 * np.einsum("nm,mne->me", W, dK)[:, None, :] * s2
+        if not hess:
+            return mean, variance, dmean, dvar
+        # d2 k_i / dz dz^T = k_i (G_i G_i^T - diag(1 / l^2))
+        inv_l2 = 1.0 / self.length[lo:] ** 2
+        KA = Kz[:, :, None] * self.alpha[None, :, :]  # (m, n, q)
+        d2mean = np.einsum("mnq,mne,mnf->mqef", KA, G, G)
+        d2mean -= (Kz @ self.alpha)[:, :, None, None] * np.diag(inv_l2)
+        d2mean *= self.y_std[None, :, None, None]
+        d2var = None
+        if var:
+            m, n, e = dK.shape
+            B = solve_triangular(self.L, dK.transpose(1, 0, 2).reshape(n, m * e), lower=True,
+                                 check_finite=False).reshape(n, m, e)  # L^-1 dk
+            WK = W.T * Kz  # (m, n)
+            T = np.einsum("mn,mne,mnf->mef", WK, G, G) - WK.sum(axis=1)[:, None, None] * np.diag(inv_l2)
+            d2latent = -2.0 * (np.einsum("nme,nmf->mef", B, B) + T)
+            d2var = d2latent[:, None, :, :] * (self.y_std**2)[None, :, None, None]
+        return mean, variance, dmean, dvar, d2mean, d2var
 
 
 class _ScheduledGP:
@@ -253,47 +345,67 @@ class _ScheduledGP:
         self.outputs = outputs
         self.entropy = _entropy(seed)
         self.optimisations = 0  # hyper-parameter optimisations run so far (for diagnostics and tests)
+        self.appended = 0  # rows appended to a factor (not refactored) so far (for diagnostics and tests)
         self._kernels = None  # the kernels optimised at self._optimised_at
         self._optimised_at: int | None = None
         self._prefix: tuple[bytes, bytes] | None = None  # the data the kernels were optimised on
         self.kernels: tuple = ()  # the kernels of the posteriors
         self.fitted_at: int | None = None  # refit size of the kernels in use (None: initial kernel)
         self.posteriors: list[_Posterior] = []
+        self._factors: list[_Factor] = []
+        self._Z = np.empty((0, 0))  # the inputs the factors hold
         self.n = 0
 
     def fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
         with _one_blas_thread():
             self._fit(Z, Y)
 
-    def _fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
+    def _optimise(self, Z, groups, s, d):
         from sklearn.exceptions import ConvergenceWarning
         from sklearn.gaussian_process import GaussianProcessRegressor
 
+        kernels = []
+        for j, y in enumerate(groups):
+            state = np.random.SeedSequence(self.entropy, spawn_key=(s, j)).generate_state(1)[0]
+            gpr = GaussianProcessRegressor(_initial_kernel(d), normalize_y=True,
+                                           n_restarts_optimizer=self.n_restarts, random_state=int(state))
+            with warnings.catch_warnings():
+                # length scales of irrelevant inputs run to their upper bound, by design
+                warnings.simplefilter("ignore", ConvergenceWarning)
+                gpr.fit(Z[:s], y[:s])
+            kernels.append(gpr.kernel_)
+        return kernels
+
+    def _fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
         n, d = Z.shape
         groups = [Y] if self.outputs == "shared" else [Y[:, [j]] for j in range(Y.shape[1])]
         s = last_refit_size(n, start=self.start, growth=self.growth)
-        if s is None:
-            kernels = [_initial_kernel(d)] * len(groups)
-        elif s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes()):
-            kernels = self._kernels
-        else:
-            kernels = []
-            for j, y in enumerate(groups):
-                state = np.random.SeedSequence(self.entropy, spawn_key=(s, j)).generate_state(1)[0]
-                gpr = GaussianProcessRegressor(_initial_kernel(d), normalize_y=True,
-                                               n_restarts_optimizer=self.n_restarts, random_state=int(state))
-                with warnings.catch_warnings():
-                    # length scales of irrelevant inputs run to their upper bound, by design
-                    warnings.simplefilter("ignore", ConvergenceWarning)
-                    gpr.fit(Z[:s], y[:s])
-                kernels.append(gpr.kernel_)
-            self.optimisations += 1
-            self._kernels, self._optimised_at = kernels, s
-            self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
-        self.posteriors = [
-            _Posterior.of(GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None).fit(Z, y))
-            for kernel, y in zip(kernels, groups)]
-        self.kernels, self.fitted_at, self.n = tuple(kernels), s, n
+        same_kernels = s == self.fitted_at and (s is None or (
+            s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())))
+        m = len(self._Z)
+        grow = (same_kernels and self._factors and self._Z.shape[1] == d and m <= n
+                and Z[:m].tobytes() == self._Z.tobytes())
+        if not grow:
+            if s is None:
+                kernels = [_initial_kernel(d)] * len(groups)
+            else:
+                if not (s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())):
+                    self._kernels, self._optimised_at = self._optimise(Z, groups, s, d), s
+                    self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
+                    self.optimisations += 1
+                kernels = self._kernels
+            self._factors = [_Factor(*_kernel_values(k, d)) for k in kernels]
+            for f in self._factors:
+                f.start(Z[:s or 0])
+            m = s or 0
+            self.kernels, self.fitted_at = tuple(kernels), s
+        for f in self._factors:
+            for i in range(m, n):
+                f.append(Z[i])
+        self.appended += (n - m) * len(self._factors)
+        self._Z = np.array(Z, float)
+        self.posteriors = [_Posterior.grown(f, y) for f, y in zip(self._factors, groups)]
+        self.n = n
 
     def evaluate(self, Z: np.ndarray, *, var: bool = True, grad: bool = False):
         """Every output's mean and latent variance at Z (and gradients), concatenated over the GPs."""
