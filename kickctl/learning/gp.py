@@ -83,10 +83,10 @@ import math
 import warnings
 from dataclasses import dataclass
 from numbers import Integral
+from typing import Sequence
 
 import numpy as np
 from scipy.linalg import cho_solve, solve_triangular
-from scipy.optimize import minimize
 
 from kickctl.learning.params import GP_OUTPUTS, GPParams, GPSolveParams
 
@@ -103,8 +103,6 @@ CONSTANT_BOUNDS = (1e-3, 1e3)
 NOISE_LEVEL = 1e-2
 #: Bounds of the white-noise variance (standardised output units).
 NOISE_BOUNDS = (1e-6, 1.0)
-#: Options of the L-BFGS-B runs of :meth:`GPForward.solve`.
-SOLVE_OPTIONS = {"maxiter": 200, "ftol": 1e-15, "gtol": 1e-12}
 _GP, _SOLVE = GPParams(), GPSolveParams()
 
 
@@ -610,15 +608,84 @@ class GPForward(_Model):
         std = np.sqrt(var[0])
         return mean[0], {"std": std, "predicted_error": float(np.linalg.norm(std))}
 
+    def _check_solve(self, starts, data_starts, variance_weight) -> int:
+        if isinstance(starts, bool) or not isinstance(starts, Integral) or starts < 1:
+            raise ValueError(f"starts must be a whole number >= 1 (got {starts!r})")
+        n_data = math.ceil(starts / 2) if data_starts is None else data_starts
+        if isinstance(n_data, bool) or not isinstance(n_data, Integral) or not 0 <= n_data <= starts:
+            raise ValueError(f"data_starts must be a whole number in 0..starts (got {data_starts!r})")
+        if not (math.isfinite(variance_weight) and variance_weight >= 0):
+            raise ValueError(f"variance_weight must be a finite number >= 0 (got {variance_weight!r})")
+        return int(n_data)
+
+    def _objective(self, Z: np.ndarray, T: np.ndarray, w: float, order: int):
+        """``J`` at the inputs Z (m, d) for the targets T (m, p), and with ``order`` 1 and 2 its gradient
+        (m, dh) and Hessian (m, dh, dh) with respect to h, all divided by the outputs' total variance."""
+        d0 = self._dims[0]
+        J = np.zeros(len(Z))
+        g = H = 0.0
+        j = 0
+        for post in self._gp.posteriors:
+            q = post.alpha.shape[1]
+            out = post.evaluate(Z, var=w > 0, grad=order >= 1, hess=order >= 2, lo=d0)
+            r = out[0] - T[:, j:j + q]
+            J += np.einsum("mq,mq->m", r, r)
+            if w > 0:
+                J += w * out[1].sum(axis=1)
+            if order >= 1:
+                g = g + 2.0 * np.einsum("mq,mqe->me", r, out[2])
+                if w > 0:
+                    g = g + w * out[3].sum(axis=1)
+            if order >= 2:
+                H = H + 2.0 * (np.einsum("mqe,mqf->mef", out[2], out[2]) + np.einsum("mq,mqef->mef", r, out[4]))
+                if w > 0:
+                    H = H + w * out[5].sum(axis=1)
+            j += q
+        unit = self._unit
+        return J / unit, (g / unit if order >= 1 else None), (H / unit if order >= 2 else None)
+
+    def _data_starts(self, x0_u, target, n_data: int, w: float, low, high) -> np.ndarray:
+        """The ``n_data`` distinct stored h with the least J at ``x0_u`` (first among equals), clipped.
+
+        The squared miss of the mean is a lower bound of J (the variance term is
+        >= 0), so J's variance term is computed only for the candidates in
+        increasing order of that bound until the next bound exceeds the
+        ``n_data``-th least J found: the same choice as scoring every stored h,
+        at a fraction of the O(N^3) cost once the memory is large.
+        """
+        if n_data == 0:
+            return np.empty((0, len(low)))
+        stored = self._distinct_h
+        Z = self._inputs(x0_u, stored)
+        T = np.broadcast_to(target, (len(Z), len(target)))
+        bound = self._objective(Z, T, 0.0, 0)[0]
+        if w > 0:
+            J = np.full(len(Z), np.inf)
+            order = np.argsort(bound, kind="stable")
+            done, chunk = 0, max(16, 2 * n_data)
+            while done < len(order):
+                sel = order[done:done + chunk]
+                J[sel] = self._objective(Z[sel], T[sel], w, 0)[0]
+                done += len(sel)
+                if done >= n_data:
+                    kth = np.sort(J[order[:done]])[n_data - 1]
+                    if done == len(order) or bound[order[done]] > kth:
+                        break
+        else:
+            J = bound
+        return np.clip(stored[np.argsort(J, kind="stable")[:n_data]], low, high)
+
     def solve(self, x0_u, target, h_low, h_high, *, starts: int = _SOLVE.starts, rng: np.random.Generator,
               data_starts: int | None = _SOLVE.data_starts,
               variance_weight: float = _SOLVE.variance_weight) -> tuple[np.ndarray, dict]:
         """The h in the box whose predicted outcome at ``x0_u`` is nearest ``target``.
 
         Minimises ``J(h) = ||mean(x0_u, h) - target||^2 + variance_weight *
-        sum(var(x0_u, h))`` over ``h_low <= h <= h_high`` by L-BFGS-B with the
-        analytic gradient of the posterior, from several starts; the best end
-        point wins (the first among equals). ``variance_weight = 1`` makes J the
+        sum(var(x0_u, h))`` over ``h_low <= h <= h_high`` from several starts by
+        a projected Newton method (:func:`_box_newton`) with the analytic
+        gradient and Hessian of the posterior, all starts advanced together in
+        one vectorised computation but each on its own path; the best end point
+        wins (the first among equals). ``variance_weight = 1`` makes J the
         posterior expectation of the squared outcome error, which keeps the
         solution where the model has data; 0 (default) trusts the mean alone.
 
@@ -652,55 +719,132 @@ class GPForward(_Model):
             deviation), ``residual`` (``||predicted - target||``),
             ``predicted_error`` (``sqrt(residual^2 + ||std||^2)``, the expected
             outcome error), ``objective`` (``J(h)``), ``starts`` and
-            ``data_starts`` (numbers used).
+            ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts).
         """
+        return self.solve_many([x0_u], [target], [h_low], [h_high], starts=starts, rngs=[rng],
+                               data_starts=data_starts, variance_weight=variance_weight)[0]
+
+    def solve_many(self, x0_u, targets, h_low, h_high, *, starts: int = _SOLVE.starts,
+                   rngs: Sequence[np.random.Generator], data_starts: int | None = _SOLVE.data_starts,
+                   variance_weight: float = _SOLVE.variance_weight) -> list[tuple[np.ndarray, dict]]:
+        """:meth:`solve` for several conditions at once: row ``i`` of ``x0_u``, ``targets``, ``h_low``,
+        ``h_high`` with ``rngs[i]``; the same answers as one :meth:`solve` per condition (each start
+        follows its own path; only the vectorised arithmetic is shared)."""
         d0, dh, p = self._check_fitted()
-        x0_u = _vector("x0_u", x0_u, d0)
-        target = _vector("target", target, p)
-        low, high = _vector("h_low", h_low, dh), _vector("h_high", h_high, dh)
-        if (low > high).any():
-            raise ValueError(f"h_low must not exceed h_high (got {low.tolist()} and {high.tolist()})")
-        if isinstance(starts, bool) or not isinstance(starts, Integral) or starts < 1:
-            raise ValueError(f"starts must be a whole number >= 1 (got {starts!r})")
-        n_data = math.ceil(starts / 2) if data_starts is None else data_starts
-        if isinstance(n_data, bool) or not isinstance(n_data, Integral) or not 0 <= n_data <= starts:
-            raise ValueError(f"data_starts must be a whole number in 0..starts (got {data_starts!r})")
-        if not (math.isfinite(variance_weight) and variance_weight >= 0):
-            raise ValueError(f"variance_weight must be a finite number >= 0 (got {variance_weight!r})")
-        random_starts = rng.uniform(low, high, size=(starts - n_data, dh))
-        n_data = min(int(n_data), len(self._distinct_h))
+        k = len(rngs)
+        rows = [(_vector("x0_u", x, d0), _vector("target", t, p), _vector("h_low", lo, dh), _vector("h_high", hi, dh))
+                for x, t, lo, hi in zip(_rows(x0_u, k), _rows(targets, k), _rows(h_low, k), _rows(h_high, k))]
+        if len(rows) != k:
+            raise ValueError(f"need one x0_u, target, h_low and h_high per generator (got {len(rows)} for {k})")
+        for _, _, low, high in rows:
+            if (low > high).any():
+                raise ValueError(f"h_low must not exceed h_high (got {low.tolist()} and {high.tolist()})")
+        n_req = self._check_solve(starts, data_starts, variance_weight)
         w = float(variance_weight)
         # J is divided by the outputs' total variance over the data: the same minimiser,
-        # and L-BFGS-B's tolerances then mean the same whatever the output units
-        unit = float(sum((post.y_std**2).sum() for post in self._gp.posteriors))
-
-        def objective(h):
-            mean, var, dmean, dvar = self._gp.evaluate(self._inputs(x0_u, h[None, :]), var=w > 0, grad=True)
-            r = mean[0] - target
-            J = r @ r
-            grad = 2.0 * r @ dmean[0, :, d0:]
-            if w > 0:
-                J += w * var[0].sum()
-                grad += w * dvar[0, :, d0:].sum(axis=0)
-            return J / unit, grad / unit
-
-        if n_data:  # (few BLAS calls: not worth a thread limit)
-            stored = self._distinct_h
-            mean, var = self._gp.evaluate(self._inputs(x0_u, stored), var=w > 0)
-            J = ((mean - target) ** 2).sum(axis=1) + (w * var.sum(axis=1) if w > 0 else 0.0)
-            data = np.clip(stored[np.argsort(J, kind="stable")[:n_data]], low, high)
-        else:
-            data = np.empty((0, dh))
-        best = None
+        # and the tolerances then mean the same whatever the output units
+        self._unit = float(sum((post.y_std**2).sum() for post in self._gp.posteriors))
+        n_data = min(n_req, len(self._distinct_h))
+        H0, cond, counts = [], [], []
         with _one_blas_thread():
-            for h_start in np.concatenate([data, random_starts]):
-                res = minimize(objective, h_start, jac=True, method="L-BFGS-B", bounds=list(zip(low, high)),
-                               options=SOLVE_OPTIONS)
-                if best is None or res.fun < best.fun:
-                    best = res
-            h = np.clip(best.x, low, high)
-            xf, info = self.predict(x0_u, h)
-        residual = float(np.linalg.norm(xf - target))
-        return h, {"predicted": xf, "std": info["std"], "residual": residual,
-                   "predicted_error": math.hypot(residual, info["predicted_error"]),
-                   "objective": float(best.fun * unit), "starts": n_data + len(random_starts), "data_starts": n_data}
+            for i, ((x0, target, low, high), rng) in enumerate(zip(rows, rngs)):
+                random_starts = rng.uniform(low, high, size=(starts - n_req, dh))
+                H0 += [self._data_starts(x0, target, n_data, w, low, high), random_starts]
+                cond += [i] * (n_data + len(random_starts))
+                counts.append(n_data + len(random_starts))
+            cond = np.asarray(cond, int)
+            X0 = np.array([rows[i][0] for i in cond]).reshape(len(cond), d0)
+            T = np.array([rows[i][1] for i in cond]).reshape(len(cond), p)
+            low = np.array([rows[i][2] for i in cond]).reshape(len(cond), dh)
+            high = np.array([rows[i][3] for i in cond]).reshape(len(cond), dh)
+
+            def fun(idx, H, order):
+                return self._objective(np.concatenate([X0[idx], H], axis=1), T[idx], w, order)
+
+            H, J, iterations = _box_newton(fun, np.concatenate(H0), low, high, **NEWTON_OPTIONS)
+            out, first = [], 0
+            for i, (x0, target, _, _) in enumerate(rows):
+                j = first + int(np.argmin(J[first:first + counts[i]]))  # the first among equals
+                first += counts[i]
+                h = H[j].copy()
+                xf, info = self.predict(x0, h)
+                residual = float(np.linalg.norm(xf - target))
+                out.append((h, {"predicted": xf, "std": info["std"], "residual": residual,
+                                "predicted_error": math.hypot(residual, info["predicted_error"]),
+                                "objective": float(J[j] * self._unit), "starts": counts[i], "data_starts": n_data,
+                                "iterations": int(iterations[cond == i].sum())}))
+        return out
+
+
+def _rows(value, k: int) -> list:
+    """The k rows of a (k, d) array-like (d may be 0)."""
+    a = np.asarray(value, dtype=float)
+    return list(a.reshape(k, -1)) if a.size or k == 0 else [np.empty(0)] * k
+
+
+#: Options of the projected Newton method of :meth:`GPForward.solve` (:func:`_box_newton`).
+NEWTON_OPTIONS = {"maxiter": 100, "gtol": 1e-10, "ftol": 1e-12, "halvings": 20, "max_step": 0.25, "floor": 1e-6}
+
+
+def _box_newton(fun, X, low, high, *, maxiter: int, gtol: float, ftol: float, halvings: int, max_step: float,
+                floor: float):
+    """Minimise m independent smooth functions over boxes by projected Newton (Bertsekas 1982), together.
+
+    ``fun(idx, X, order)`` gives, for the rows ``idx`` at the points X (k, e),
+    the values (k,), and with ``order`` 2 the gradients (k, e) and Hessians
+    (k, e, e). Each row: the components at a bound with the gradient pushing
+    out are held; on the others the step is ``-H^-1 g`` with H's eigenvalues
+    replaced by their absolute values (floored at ``floor`` times the largest,
+    so the step descends where J is not convex or is flat, as it is along a
+    redundant h), shortened to at most ``max_step`` in every component (the box
+    is the unit cube in normalised h), projected into the box and halved until
+    Armijo's condition holds. A row stops when its projected
+    gradient is below ``gtol`` (max norm), its value falls by no more than
+    ``ftol * max(|J|, 1)``, it does not move, or the step search fails.
+
+    Returns the points (m, e), their values (m,) and the iterations of each row (m,).
+    """
+    m, e = X.shape
+    X = np.clip(X, low, high)
+    f, g, H = fun(np.arange(m), X, 2)
+    running = np.ones(m, bool)
+    iterations = np.zeros(m, int)
+    diag = np.arange(e)
+    for _ in range(maxiter):
+        idx = np.flatnonzero(running)
+        if idx.size == 0:
+            break
+        x, fi, gi, Hi, lo, hi = X[idx], f[idx], g[idx], H[idx], low[idx], high[idx]
+        converged = np.abs(x - np.clip(x - gi, lo, hi)).max(axis=1) <= gtol
+        held = ((x <= lo) & (gi > 0)) | ((x >= hi) & (gi < 0))
+        free = ~held
+        Hm = np.where(free[:, :, None] & free[:, None, :], Hi, 0.0)
+        Hm[:, diag, diag] += held
+        lam, Q = np.linalg.eigh(Hm)
+        lam = np.abs(lam)
+        lam = np.maximum(lam, floor * np.maximum(lam.max(axis=1, keepdims=True), 1e-300))
+        step = -np.einsum("mij,mj->mi", Q, np.einsum("mji,mj->mi", Q, np.where(free, gi, 0.0)) / lam)
+        step[held] = 0.0
+        longest = np.abs(step).max(axis=1)
+        step *= np.where(longest > max_step, max_step / np.maximum(longest, 1e-300), 1.0)[:, None]
+        # what the quadratic model promises is below what rounding lets J show: converged
+        converged |= -np.einsum("me,me->m", gi, step) <= ftol * np.abs(fi) + 1e-18
+        t_len = np.ones(len(idx))
+        accepted = np.zeros(len(idx), bool)
+        nx, nf, ng, nH = x.copy(), fi.copy(), gi.copy(), Hi.copy()
+        for _ in range(halvings):
+            t = np.flatnonzero(~converged & ~accepted)
+            if t.size == 0:
+                break
+            xt = np.clip(x[t] + t_len[t, None] * step[t], lo[t], hi[t])
+            ft, gt, Ht = fun(idx[t], xt, 2)
+            ok = ft <= fi[t] + 1e-4 * np.einsum("me,me->m", gi[t], xt - x[t])
+            a = t[ok]
+            nx[a], nf[a], ng[a], nH[a] = xt[ok], ft[ok], gt[ok], Ht[ok]
+            accepted[a] = True
+            t_len[t[~ok]] *= 0.5
+        iterations[idx[accepted]] += 1
+        X[idx], f[idx], g[idx], H[idx] = nx, nf, ng, nH
+        moved = np.abs(nx - x).max(axis=1) > 0
+        running[idx[converged | ~accepted | ~moved]] = False
+    return X, f, iterations
