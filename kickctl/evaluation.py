@@ -112,10 +112,12 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     task = model.task
     iy, iz = task.xf_index(("y", "z"))
     kicks = []
-    for i, (x0, goal) in enumerate(evaluation_conditions(task, n, mode, seed, ev.margin, ev.points)):
+    conds = evaluation_conditions(task, n, mode, seed, ev.margin, ev.points)
+    planned = _predict_all(model, conds)
+    for i, (x0, goal) in enumerate(conds):
         target = {"y": float(goal[0]), "z": float(goal[1])}
         xf_target = model.full_target(target)
-        h = model.predict(x0, target)
+        h = planned[i] if planned is not None else model.predict(x0, target)
         noise_seed = [int(seed), i]
         out = backend.trial(x0, h, np.random.default_rng(noise_seed))
         crossing = out.xf[[iy, iz]]
@@ -144,6 +146,22 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
         "n_infeasible": int(sum(not k["feasible"] for k in kicks)),
         "conditions": kicks,
     }
+
+
+def _predict_all(model: TrainedModel, conds) -> list[np.ndarray] | None:
+    """``model.predict`` for every condition in one batched call of the learner, when the model is one
+    stage on no prior whose learner batches (``predict_many``: the forward model's vectorised solve,
+    the same answers as one condition at a time); None otherwise (the caller predicts one by one)."""
+    stack = model.stack
+    if len(model.plans) != 1 or stack.prior is not None or not hasattr(stack.learners[0], "predict_many") \
+            or len(stack.memories[0]) == 0 or not conds:
+        return None
+    plan, learner, memory = model.plans[0], stack.learners[0], stack.memories[0]
+    xfs = [model.full_target({"y": float(goal[0]), "z": float(goal[1])}) for _, goal in conds]
+    U = [plan.input_of(np.asarray(x0, float), xf) for (x0, _), xf in zip(conds, xfs)]
+    boxes = [stack.box(0, np.asarray(x0, float), xf) for (x0, _), xf in zip(conds, xfs)]
+    out = learner.predict_many(memory, np.array(U), boxes)
+    return [model.h_space.clip(stack.stage_vector(0, y)) for y, _ in out]
 
 
 @dataclass(frozen=True)

@@ -216,6 +216,19 @@ class GPForwardLearner(_GPLearner):
         h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **self.solve_options)
         return self.offset + h * self.span, info
 
+    def predict_many(self, memory, U, boxes):
+        """:meth:`predict` for several goals at once (one vectorised solve, the same answers):
+        ``U`` (k, d) stage inputs, ``boxes`` a sequence of k ``(low, high)``; a list of ``(h, info)``."""
+        self._fit_if_grown(memory)
+        U = np.asarray(U, float).reshape(len(boxes), -1)
+        n = self.n_x0
+        lows = [(np.asarray(b[0], float) - self.offset) / self.span for b in boxes]
+        highs = [(np.asarray(b[1], float) - self.offset) / self.span for b in boxes]
+        rngs = [np.random.default_rng([self.stage, len(memory)]) for _ in boxes]
+        out = self.model.solve_many(U[:, :n] / memory.scale[:n], U[:, n:], lows, highs, rngs=rngs,
+                                    **self.solve_options)
+        return [(self.offset + h * self.span, info) for h, info in out]
+
 
 class CREPSLearner:
     """The policy of a ``strategy: creps`` stage: contextual REPS over the normalised stage input.
