@@ -642,6 +642,8 @@ class GPForward(_Model):
                     H = H + w * out[5].sum(axis=1)
             j += q
         unit = self._unit
+        if order >= 2:
+            H = 0.5 * (H + np.swapaxes(H, 1, 2))  # symmetric to the last bit (eigh reads one triangle)
         return J / unit, (g / unit if order >= 1 else None), (H / unit if order >= 2 else None)
 
     def _data_starts(self, x0_u, target, n_data: int, w: float, low, high) -> np.ndarray:

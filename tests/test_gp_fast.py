@@ -1,0 +1,151 @@
+"""The fast forward model's numerics against independent truth: finite differences, a fresh Cholesky
+factorisation, brute-force screening, one condition at a time, and its own rebuild from a prefix."""
+
+import numpy as np
+import pytest
+
+pytest.importorskip("sklearn")
+
+from kickctl.learning.gp import GPForward, GPInverse, _box_newton, _Factor, _Posterior  # noqa: E402
+
+
+def _data(n, seed=0):
+    rng = np.random.default_rng(seed)
+    X0, H = rng.random((n, 2)), rng.random((n, 4))
+    XF = np.column_stack([np.sin(3 * H[:, 0]) + X0[:, 0] + H[:, 1] ** 2,
+                          np.cos(2 * H[:, 2]) * (1 + X0[:, 1]) + 0.3 * H[:, 3]])
+    return X0, H, XF
+
+
+def test_hessians_of_mean_and_variance_agree_with_finite_differences_of_the_gradients():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    rng = np.random.default_rng(1)
+    X = rng.random((30, 4))
+    Y = np.column_stack([np.sin(3 * X[:, 0]) + X[:, 1] * X[:, 3], X[:, 2] ** 2])
+    gpr = GaussianProcessRegressor(ConstantKernel(1.3) * RBF([0.5, 0.8, 0.6, 0.9]) + WhiteKernel(1e-3),
+                                   normalize_y=True, optimizer=None).fit(X, Y)
+    post = _Posterior.of(gpr)
+    Z = rng.random((5, 4))
+    lo = 1  # derivatives with respect to z[1:] only, as the solve takes them with respect to h
+    mean, var, dmean, dvar, d2mean, d2var = post.evaluate(Z, grad=True, hess=True, lo=lo)
+    step = 1e-6
+    for j in range(3):
+        e = np.zeros(4)
+        e[lo + j] = step
+        p, m = post.evaluate(Z + e, grad=True, lo=lo), post.evaluate(Z - e, grad=True, lo=lo)
+        np.testing.assert_allclose(dmean[:, :, j], (p[0] - m[0]) / (2 * step), rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(dvar[:, :, j], (p[1] - m[1]) / (2 * step), rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(d2mean[:, :, :, j], (p[2] - m[2]) / (2 * step), rtol=1e-5, atol=1e-7)
+        np.testing.assert_allclose(d2var[:, :, :, j], (p[3] - m[3]) / (2 * step), rtol=1e-5, atol=1e-8)
+    # symmetric, and the mean and variance are those of the plain evaluation
+    np.testing.assert_allclose(d2var, np.swapaxes(d2var, 2, 3), rtol=1e-12, atol=1e-15)
+    np.testing.assert_array_equal(mean, post.evaluate(Z)[0])
+
+
+def test_the_grown_factor_is_the_fresh_factor_of_the_kernel_matrix():
+    rng = np.random.default_rng(2)
+    X = rng.random((60, 3))
+    length, constant, noise = np.array([0.3, 0.7, 1.1]), 1.7, 1e-4
+    f = _Factor(constant, length, noise)
+    f.start(X[:20])
+    for x in X[20:]:
+        f.append(x)
+    diff = (X[:, None, :] - X[None, :, :]) / length
+    K = constant * np.exp(-0.5 * (diff**2).sum(axis=2)) + (noise + 1e-10) * np.eye(60)
+    np.testing.assert_allclose(f.L, np.linalg.cholesky(K), rtol=1e-9, atol=1e-11)
+    np.testing.assert_array_equal(np.triu(f.L, 1), 0.0)
+    np.testing.assert_array_equal(f.X, X)
+
+
+def test_a_growing_model_appends_rows_between_refits_and_matches_scikit_learn():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    X0, H, XF = _data(40, seed=3)
+    model = GPForward(n_restarts_optimizer=0, seed=2)
+    for n in range(5, 41):
+        model.fit(X0[:n], H[:n], XF[:n])
+    assert model._gp.appended > 0 and model._gp.fitted_at == 35
+    Z = np.concatenate([X0, H], axis=1)
+    for kernel, post, j in zip(model.kernels, model._gp.posteriors, range(2)):
+        ref = GaussianProcessRegressor(kernel, normalize_y=True, optimizer=None).fit(Z, XF[:, j])
+        q = np.random.default_rng(4).random((7, 6))
+        np.testing.assert_allclose(post.evaluate(q)[0][:, 0], ref.predict(q), rtol=1e-9, atol=1e-10)
+
+
+@pytest.mark.parametrize("outputs", ["separate", "shared"])
+def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_bit(outputs):
+    X0, H, XF = _data(60, seed=5)
+    options = dict(n_restarts_optimizer=1, outputs=outputs, seed=np.random.SeedSequence(9))
+    live = GPForward(**options)
+    for n in range(1, 61):
+        live.fit(X0[:n], H[:n], XF[:n])
+        if n in (6, 12, 30, 60):
+            rebuilt = GPForward(**options).fit(X0[:n], H[:n], XF[:n])
+            for post_a, post_b in zip(live._gp.posteriors, rebuilt._gp.posteriors):
+                assert post_a.L.tobytes() == post_b.L.tobytes() and post_a.alpha.tobytes() == post_b.alpha.tobytes()
+            a, b = (m.solve(X0[1], XF[2], np.zeros(4), np.ones(4), starts=4, variance_weight=1.0,
+                            rng=np.random.default_rng(n)) for m in (live, rebuilt))
+            assert a[0].tobytes() == b[0].tobytes() and a[1]["objective"] == b[1]["objective"]
+    inverse = [GPInverse(seed=1), GPInverse(seed=1)]
+    U = np.concatenate([X0, H], axis=1)
+    for n in range(1, 31):
+        inverse[0].fit(U[:n], XF[:n])
+    inverse[1].fit(U[:30], XF[:30])
+    assert inverse[0].predict(U[3])[0].tobytes() == inverse[1].predict(U[3])[0].tobytes()
+
+
+@pytest.mark.parametrize("weight", [0.0, 1.0])
+def test_screened_data_starts_are_the_brute_force_choice(weight):
+    X0, H, XF = _data(120, seed=6)
+    model = GPForward(n_restarts_optimizer=0, seed=3).fit(X0, H, XF)
+    model._unit = float(sum((p.y_std**2).sum() for p in model._gp.posteriors))
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        x0, target = rng.random(2), XF[rng.integers(120)] + 0.05 * rng.normal(size=2)
+        for n_data in (1, 2, 5):
+            chosen = model._data_starts(x0, target, n_data, weight, np.zeros(4), np.ones(4))
+            mean, var = model._gp.evaluate(model._inputs(x0, model._distinct_h))
+            J = ((mean - target) ** 2).sum(axis=1) + weight * var.sum(axis=1)
+            brute = model._distinct_h[np.argsort(J, kind="stable")[:n_data]]
+            np.testing.assert_array_equal(chosen, brute)
+
+
+def test_a_batch_of_conditions_solves_as_one_condition_at_a_time_and_inside_the_box():
+    X0, H, XF = _data(80, seed=8)
+    model = GPForward(n_restarts_optimizer=0, seed=4).fit(X0, H, XF)
+    rng = np.random.default_rng(9)
+    k = 12
+    x0s, targets = rng.random((k, 2)), XF[rng.integers(80, size=k)] + 0.1 * rng.normal(size=(k, 2))
+    lows = rng.uniform(0.0, 0.3, size=(k, 4))
+    highs = lows + rng.uniform(0.2, 0.7, size=(k, 4))
+    targets[0] = [50.0, 50.0]  # unreachable: the solution sits on the box
+    batch = model.solve_many(x0s, targets, lows, highs, starts=4, variance_weight=1.0,
+                             rngs=[np.random.default_rng([1, i]) for i in range(k)])
+    for i, (h, info) in enumerate(batch):
+        one, one_info = model.solve(x0s[i], targets[i], lows[i], highs[i], starts=4, variance_weight=1.0,
+                                    rng=np.random.default_rng([1, i]))
+        # equal to rounding, not bit for bit: BLAS on k rows instead of one may differ in the last bits,
+        # and with 4 h for 2 outcomes the minimum is a valley, along which a start's end point then moves
+        # (measured up to 5e-6 in normalised h) while J and the predicted outcome stay put
+        np.testing.assert_allclose(h, one, rtol=0, atol=1e-4)
+        assert info["objective"] == pytest.approx(one_info["objective"], rel=1e-8, abs=1e-14)
+        np.testing.assert_allclose(info["predicted"], one_info["predicted"], rtol=0, atol=1e-6)
+        assert ((h >= lows[i]) & (h <= highs[i])).all()
+    assert np.isclose(batch[0][0], highs[0]).any() or np.isclose(batch[0][0], lows[0]).any()
+
+
+def test_box_newton_finds_the_minimum_of_quadratics_inside_and_on_the_box():
+    A = np.array([[[2.0, 0.5], [0.5, 1.0]], [[1.0, 0.0], [0.0, 3.0]]])
+    c = np.array([[0.3, 0.6], [1.5, 0.2]])  # the second minimum lies outside the box in x[0]
+
+    def fun(idx, X, order):
+        r = X - c[idx]
+        g = 2 * np.einsum("mij,mj->mi", A[idx], r)
+        return np.einsum("mi,mi->m", r, g) / 2, g, 2 * A[idx]
+
+    X, f, it = _box_newton(fun, np.full((2, 2), 0.5), np.zeros((2, 2)), np.ones((2, 2)), maxiter=50,
+                           gtol=1e-12, ftol=1e-15, halvings=20, max_step=0.25, floor=1e-6)
+    np.testing.assert_allclose(X[0], c[0], atol=1e-10)
+    assert X[1, 0] == 1.0 and X[1, 1] == pytest.approx(0.2, abs=1e-10)
