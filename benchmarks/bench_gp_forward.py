@@ -1,0 +1,191 @@
+"""Benchmark: the fast GP forward model (issue 19) against today's implementation, measured in the same run.
+
+Run by hand (not part of the test suite)::
+
+    python benchmarks/bench_gp_forward.py                      # everything, 20-episode PyBullet sweeps
+    python benchmarks/bench_gp_forward.py --episodes 2         # a quick run: 2-episode sweeps
+    python benchmarks/bench_gp_forward.py --no-sweep           # learning, evaluation and anytime only
+
+The baseline ("old") is the module as it was before issue 19, kept verbatim in
+``benchmarks/gp_baseline.py``: the posterior refactored by scikit-learn at every
+trial (O(N^3)), the solve by scipy L-BFGS-B from each start in turn, one
+condition at a time in evaluation. The fast path ("new") is
+:mod:`kickctl.learning.gp`: the Cholesky factor grown by one row per trial, all
+starts advanced together by a vectorised projected Newton method with analytic
+gradients and Hessians, all evaluation conditions in one batched solve.
+Hyper-parameters are optimised by scikit-learn (the library path) in both, at
+the same refit sizes: their cost is shown apart, amortised over the refit
+interval at N (``N * (growth - 1)``), and in the total.
+
+Rows:
+
+* ``learn N`` -- per trial at memory size N, on rolling-task data from the
+  analytic backend (x0 and h drawn in their ranges, kicked): ``post`` adding
+  the N-th experience to the posterior, ``solve`` the h for a goal (starts 4,
+  variance weight 1, as ``one-stage-gp.yaml``), ``refit`` one hyper-parameter
+  optimisation at N amortised, ``total`` their sum. Medians over repeats.
+* ``evaluate`` -- one evaluation of a rolling model (50 conditions, analytic
+  backend): rebuild from the log plus 50 kicks; the log is an analytic episode
+  of ``one-stage-gp.yaml`` (extended to a long budget so that N is large).
+* ``anytime`` -- the model after its first t trials at 6 checkpoints, each evaluated.
+* ``sweep`` -- wall time of ``kickctl sweep`` of the rolling default on
+  PyBullet (``--episodes``, evaluated), new GP vs the same regimen with LWR
+  (``one-stage-improved.yaml``); ``--baseline-sweep`` adds the old GP (slow).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import gp_baseline  # noqa: E402  (today's implementation, verbatim)
+
+import kickctl.evaluation as evaluation  # noqa: E402
+import kickctl.learning.gp as gp  # noqa: E402
+from kickctl.backends import make_backend  # noqa: E402
+from kickctl.learning.episode import train_episode  # noqa: E402
+from kickctl.regimen import load_regimen  # noqa: E402
+from kickctl.tasks import task_of  # noqa: E402
+
+STARTS, WEIGHT = 4, 1.0
+
+
+class Old:
+    """Context: the baseline forward model in the learners, evaluation one condition at a time."""
+
+    def __enter__(self):
+        self.saved = gp.GPForward, evaluation._predict_all
+        gp.GPForward, evaluation._predict_all = gp_baseline.GPForward, (lambda *a: None)
+
+    def __exit__(self, *exc):
+        gp.GPForward, evaluation._predict_all = self.saved
+
+
+def rolling_data(n: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n feasible analytic kicks of the rolling task, normalised as the learner does."""
+    regimen = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml")
+    task = task_of(regimen)
+    backend = make_backend("analytic", task)
+    hs = backend.h_space
+    low, high = np.asarray(hs.low, float), np.asarray(hs.high, float)
+    x0lo, x0hi = np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])
+    iy, iz = task.xf_index(("y", "z"))
+    X0, H, XF = [], [], []
+    while len(H) < n:
+        x0, h = rng.uniform(x0lo, x0hi), rng.uniform(low, high)
+        out = backend.trial(x0, h, np.random.default_rng(len(H)))
+        if out.feasible and np.all(np.isfinite(out.xf[[iy, iz]])):
+            X0.append((x0 - x0lo) / (x0hi - x0lo))
+            H.append((h - low) / (high - low))
+            XF.append(out.xf[[iy, iz]])
+    return np.array(X0), np.array(H), np.array(XF)
+
+
+def ms(fn) -> float:
+    t0 = time.perf_counter()
+    fn()
+    return (time.perf_counter() - t0) * 1e3
+
+
+def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
+    X0, H, XF = data
+    posts, solves, refits = [], [], []
+    for r in range(repeats):
+        model = cls(seed=r)
+        for m in range(max(1, n - 3), n):  # the live state at n - 1: fitted step by step near n
+            model.fit(X0[:m], H[:m], XF[:m])
+        posts.append(ms(lambda: model.fit(X0[:n], H[:n], XF[:n])))
+        goal_rng = np.random.default_rng([rng_seed, r])
+        j = goal_rng.integers(n)
+        solves.append(ms(lambda: model.solve(X0[j], XF[j] + 0.1 * goal_rng.normal(size=2), np.zeros(4), np.ones(4),
+                                             starts=STARTS, variance_weight=WEIGHT, rng=goal_rng)))
+        fresh = cls(seed=r)
+        refits.append(ms(lambda: fresh.fit(X0[:n], H[:n], XF[:n])))  # an optimisation at its refit size <= n
+    interval = max(1.0, n * (gp._GP.refit_growth - 1))
+    row = {"post": np.median(posts), "solve": np.median(solves), "refit": np.median(refits) / interval}
+    row["total"] = row["post"] + row["solve"] + row["refit"]
+    return row
+
+
+def episode_records(budget: int, seed: int) -> tuple:
+    # a tight tolerance keeps it learning to the budget
+    regimen = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml", [f"budget={budget}", "stages.0.tolerance=0.02"])
+    backend = make_backend("analytic", task_of(regimen))
+    records = []
+    train_episode(regimen, backend, np.random.SeedSequence(seed), on_trial=records.append)
+    return regimen, backend, records
+
+
+def sweep_seconds(regimen: str, episodes: int, out: Path, old: bool = False) -> float:
+    code = ("import sys; sys.path.insert(0, %r); " % str(ROOT / "benchmarks")
+            + ("import gp_baseline, kickctl.learning.gp as g, kickctl.evaluation as e; g.GPForward = "
+               "gp_baseline.GPForward; e._predict_all = lambda *a: None; " if old else "")
+            + "from kickctl.cli import main; sys.argv[0] = 'kickctl'; main()")
+    args = [sys.executable, "-c", code, "sweep", str(ROOT / "regimens" / regimen), "--episodes", str(episodes),
+            "--jobs", "1", "--out", str(out), "--seed", "4242"]
+    t0 = time.perf_counter()
+    subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return time.perf_counter() - t0
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--sizes", default="25,100,400")
+    ap.add_argument("--eval-repeats", type=int, default=3)
+    ap.add_argument("--budget", type=int, default=250, help="trials of the analytic episode evaluated")
+    ap.add_argument("--episodes", type=int, default=20, help="episodes of each sweep")
+    ap.add_argument("--no-sweep", action="store_true")
+    ap.add_argument("--baseline-sweep", action="store_true", help="also sweep with the old GP (slow)")
+    ap.add_argument("--out", type=Path, default=Path("/tmp/bench_gp_forward"))
+    a = ap.parse_args()
+    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+    sizes = [int(s) for s in a.sizes.split(",")]
+    data = rolling_data(max(sizes), np.random.default_rng(0))
+    print(f"{'row':<14}{'old ms':>12}{'new ms':>12}{'old/new':>10}   new: post / solve / refit amortised (ms)")
+    for n in sizes:
+        old = learn_row(gp_baseline.GPForward, n, data, a.repeats, n)
+        new = learn_row(gp.GPForward, n, data, a.repeats, n)
+        print(f"{'learn ' + str(n):<14}{old['total']:>12.2f}{new['total']:>12.2f}{old['total'] / new['total']:>10.1f}"
+              f"   {new['post']:.2f} / {new['solve']:.2f} / {new['refit']:.2f}"
+              f"   (old {old['post']:.2f} / {old['solve']:.2f} / {old['refit']:.2f})", flush=True)
+
+    regimen, backend, records = episode_records(a.budget, 7)
+    n_rec = len(records)
+
+    def evaluate():
+        evaluation.evaluate_episode(regimen, backend, records, episode=0)
+
+    at = sorted({max(1, round(n_rec * f)) for f in (0.1, 0.2, 0.35, 0.5, 0.75, 1.0)})
+
+    def anytime():
+        evaluation.evaluate_curve(regimen, backend, records, at, episode=0)
+
+    for name, fn in ((f"evaluate ({n_rec} tr)", evaluate), (f"anytime x{len(at)}", anytime)):
+        new = np.median([ms(fn) for _ in range(a.eval_repeats)])
+        with Old():
+            old = np.median([ms(fn) for _ in range(a.eval_repeats)])
+        print(f"{name:<14}{old:>12.0f}{new:>12.0f}{old / new:>10.1f}", flush=True)
+
+    if not a.no_sweep:
+        a.out.mkdir(parents=True, exist_ok=True)
+        lwr = sweep_seconds("one-stage-improved.yaml", a.episodes, a.out)
+        fast = sweep_seconds("one-stage-gp.yaml", a.episodes, a.out)
+        line = f"sweep x{a.episodes} (s): LWR {lwr:.1f}, new GP {fast:.1f} ({fast / lwr:.2f}x LWR)"
+        if a.baseline_sweep:
+            old = sweep_seconds("one-stage-gp.yaml", a.episodes, a.out, old=True)
+            line += f", old GP {old:.1f} ({old / lwr:.2f}x LWR)"
+        print(line)
+
+
+if __name__ == "__main__":
+    main()
