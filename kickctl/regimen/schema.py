@@ -162,9 +162,21 @@ class GPForwardSpec(GPInverseSpec):
 LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
 
 
+#: The learner kind of a regimen that names none, and of a learner mapping without ``kind``. Issue 19
+#: prepares flipping it to ``gp-forward``; flipping also needs every regimen that relies on LWR by
+#: default to say ``kind: lwr`` (a kind-less ``learner: {min_neighbors: 10}`` would stop validating).
+DEFAULT_LEARNER_KIND = "lwr"
+
+
+def default_learner() -> "_Learner":
+    """The settings of :data:`DEFAULT_LEARNER_KIND` with their defaults."""
+    return LEARNERS[DEFAULT_LEARNER_KIND](kind=DEFAULT_LEARNER_KIND)
+
+
 def _learner_tag(value) -> str | None:
-    """The union member a learner mapping names (its class name; ``kind`` absent: lwr)."""
-    kind = value.get("kind", "lwr") if isinstance(value, dict) else getattr(value, "kind", "lwr")
+    """The union member a learner mapping names (its class name; ``kind`` absent: :data:`DEFAULT_LEARNER_KIND`)."""
+    kind = value.get("kind", DEFAULT_LEARNER_KIND) if isinstance(value, dict) \
+        else getattr(value, "kind", DEFAULT_LEARNER_KIND)
     cls = LEARNERS.get(kind) if isinstance(kind, str) else None
     return cls.__name__ if cls is not None else None
 
@@ -340,7 +352,7 @@ class Regimen(_Model):
     seed: int = 0
     budget: Annotated[int, Field(ge=1)] = 2000
     """Trials at most per episode, demonstrations included."""
-    learner: LearnerChoice = LearnerSpec()
+    learner: LearnerChoice = Field(default_factory=default_learner)
     """The stages' learner (``kind`` and its options; default LWR)."""
     demonstrations: DemonstrationSpec | None = None
     """Demonstrations of the first stage (a stage's own ``demonstrations`` wins)."""
@@ -358,7 +370,8 @@ class Regimen(_Model):
         if not (isinstance(data, dict) and isinstance(data.get("stages"), (list, tuple))):
             return data
         top = data.get("learner")
-        kind = top.get("kind", "lwr") if isinstance(top, dict) else getattr(top, "kind", "lwr")
+        kind = top.get("kind", DEFAULT_LEARNER_KIND) if isinstance(top, dict) \
+            else getattr(top, "kind", DEFAULT_LEARNER_KIND)
         stages = [{**st, "learner": {**st["learner"], "kind": kind}}
                   if isinstance(st, dict) and isinstance(st.get("learner"), dict) and "kind" not in st["learner"]
                   else st for st in data["stages"]]
