@@ -37,9 +37,10 @@ def test_hyper_parameters_are_optimised_exactly_at_the_refit_sizes():
     assert optimised_at == refit_sizes(50, start=5, growth=1.5) == [5, 8, 12, 18, 27, 41]
     assert fitted_at == [last_refit_size(n, start=5, growth=1.5) for n in range(1, 51)]
     assert fitted_at[:4] == [None] * 4  # the initial kernel, unoptimised
-    # data that is not an extension of the optimised prefix is optimised afresh
+    # data that is not an extension of the optimised prefix is optimised afresh: the whole warm-started
+    # chain, one optimisation per refit size
     model.fit(U[::-1], H[::-1])
-    assert model.optimisations == len(optimised_at) + 1
+    assert model.optimisations == 2 * len(optimised_at)
 
 
 def test_a_model_rebuilt_from_a_prefix_predicts_bit_identically():

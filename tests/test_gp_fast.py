@@ -126,12 +126,12 @@ def test_a_batch_of_conditions_solves_as_one_condition_at_a_time_and_inside_the_
     for i, (h, info) in enumerate(batch):
         one, one_info = model.solve(x0s[i], targets[i], lows[i], highs[i], starts=4, variance_weight=1.0,
                                     rng=np.random.default_rng([1, i]))
-        # equal to rounding, not bit for bit: BLAS on k rows instead of one may differ in the last bits,
-        # and with 4 h for 2 outcomes the minimum is a valley, along which a start's end point then moves
-        # (measured up to 5e-6 in normalised h) while J and the predicted outcome stay put
-        np.testing.assert_allclose(h, one, rtol=0, atol=1e-4)
-        assert info["objective"] == pytest.approx(one_info["objective"], rel=1e-8, abs=1e-14)
-        np.testing.assert_allclose(info["predicted"], one_info["predicted"], rtol=0, atol=1e-6)
+        # equal to rounding, not bit for bit: BLAS on k rows instead of one may differ in the last bits; the
+        # solve's regulariser makes each start's minimiser unique, so where the minimum of J is a valley (4 h
+        # for 2 outcomes) rounding no longer moves the end point along it (it moved up to 5e-6 without)
+        np.testing.assert_allclose(h, one, rtol=0, atol=1e-9)
+        assert info["objective"] == pytest.approx(one_info["objective"], rel=1e-8, abs=1e-12)
+        np.testing.assert_allclose(info["predicted"], one_info["predicted"], rtol=0, atol=1e-9)
         assert ((h >= lows[i]) & (h <= highs[i])).all()
     assert np.isclose(batch[0][0], highs[0]).any() or np.isclose(batch[0][0], lows[0]).any()
 
@@ -146,6 +146,23 @@ def test_box_newton_finds_the_minimum_of_quadratics_inside_and_on_the_box():
         return np.einsum("mi,mi->m", r, g) / 2, g, 2 * A[idx]
 
     X, f, it = _box_newton(fun, np.full((2, 2), 0.5), np.zeros((2, 2)), np.ones((2, 2)), maxiter=50,
-                           gtol=1e-12, ftol=1e-15, halvings=20, max_step=0.25, floor=1e-6)
+                           xtol=1e-12, halvings=20, max_step=0.25, floor=1e-6, near=1e-4)
     np.testing.assert_allclose(X[0], c[0], atol=1e-10)
     assert X[1, 0] == 1.0 and X[1, 1] == pytest.approx(0.2, abs=1e-10)
+
+
+def test_the_hand_written_likelihood_and_its_gradient_are_scikit_learns():
+    from sklearn.gaussian_process import GaussianProcessRegressor
+
+    from kickctl.learning.gp import _initial_kernel, _neg_lml
+
+    X0, H, XF = _data(50, seed=11)
+    Z = np.concatenate([X0, H], axis=1)
+    gpr = GaussianProcessRegressor(_initial_kernel(6), normalize_y=True, optimizer=None).fit(Z, XF[:, 0])
+    y = (XF[:, :1] - XF[:, :1].mean()) / XF[:, :1].std()
+    D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
+    for theta in (np.log([2.0] + [0.3] * 6 + [0.05]), np.log([0.5, 0.1, 1.0, 3.0, 0.2, 0.7, 10.0, 1e-5])):
+        value, grad = gpr.log_marginal_likelihood(theta, eval_gradient=True)
+        mine, mine_grad = _neg_lml(theta, D, y)
+        assert -mine == pytest.approx(value, rel=1e-10)
+        np.testing.assert_allclose(-mine_grad, grad, rtol=1e-8, atol=1e-8)

@@ -29,8 +29,14 @@ bounds :data:`LENGTH_SCALE_BOUNDS`), a signal variance (bounds
 :data:`NOISE_BOUNDS`, the lower one a jitter that keeps the Cholesky factor of
 a noise-free scene well conditioned); variances are in units of the
 standardised outputs. The hyper-parameters maximise the log marginal likelihood
-(scikit-learn's L-BFGS-B, from the initial values above plus
-``n_restarts_optimizer`` log-uniform draws within the bounds).
+(:func:`_neg_lml`: the same value and analytic gradient as scikit-learn's
+``log_marginal_likelihood``, all output columns of a GP in one pass, checked
+against it in the tests) by scipy's L-BFGS-B. The first optimisation of a
+model starts from the initial values above plus ``n_restarts_optimizer``
+log-uniform draws within the bounds; every later one is warm-started from the
+previous optimum alone (see *Refit schedule*). A refit at size s uses at most
+:data:`REFIT_POINTS` of the first s experiences in the likelihood, evenly
+spaced over them; the posterior uses all.
 
 By default each output component has its own GP (``outputs="separate"``), so
 each finds its own relevant inputs and length scales; ``outputs="shared"`` fits
@@ -49,10 +55,11 @@ takes tens to hundreds of them, so it runs only at the *refit sizes*
 The model for N experiences uses the kernel optimised on the first
 ``s = last_refit_size(N)`` of them and the posterior of all N under that
 kernel (scikit-learn ``optimizer=None``: one Cholesky factorisation). Below
-``refit_start`` the initial kernel is used unoptimised. Each optimisation
-starts afresh from the initial kernel (not from the previous optimum), and its
-restarts are drawn from a seed derived from the model's seed, the refit size
-and the output, so:
+``refit_start`` the initial kernel is used unoptimised. The optimisation at
+``s_j`` starts from the optimum at ``s_{j-1}`` (the chain of all refit sizes up
+to s is run when a model is built from scratch, each step cached per data
+prefix for the process); the first one's restarts are drawn from a seed
+derived from the model's seed, the refit size and the output, so:
 
     the model for N experiences is a pure function of (seed, first
     ``last_refit_size(N)`` experiences, all N experiences).
@@ -79,6 +86,7 @@ outcome error of that h.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import warnings
 from dataclasses import dataclass
@@ -207,6 +215,7 @@ class _Factor:
         self.constant, self.length, self.noise = float(constant), np.asarray(length, float), float(noise)
         self.X = np.empty((0, self.length.size))
         self.L = np.empty((0, 0))
+        self.Linv = np.empty((0, 0))  # L^-1, grown with L (the solve's variances are products with it)
 
     def _row(self, x: np.ndarray) -> np.ndarray:
         diff = (self.X - x) / self.length
@@ -218,17 +227,20 @@ class _Factor:
 
         self.X = np.array(X, float)
         if len(X) == 0:
-            self.L = np.empty((0, 0))
+            self.L = self.Linv = np.empty((0, 0))
             return
         diff = (self.X[:, None, :] - self.X[None, :, :]) / self.length
         K = self.constant * np.exp(-0.5 * np.einsum("ijd,ijd->ij", diff, diff))
         K[np.diag_indices_from(K)] = self.constant + self.noise + JITTER
         self.L = np.ascontiguousarray(cholesky(K, lower=True, check_finite=False))
+        self.Linv = np.ascontiguousarray(solve_triangular(self.L, np.eye(len(X)), lower=True, check_finite=False))
 
     def append(self, x: np.ndarray) -> None:
         """One more point: one triangular solve and a copy, O(N^2)."""
         n = len(self.X)
         L = np.zeros((n + 1, n + 1))
+        Linv = np.zeros((n + 1, n + 1))
+        l = np.empty(0)
         if n:
             k = self._row(x)
             l = solve_triangular(self.L, k, lower=True, check_finite=False)
@@ -239,7 +251,11 @@ class _Factor:
             schur = self.constant + self.noise + JITTER
         # noise >= NOISE_BOUNDS[0] keeps the Schur complement well above rounding; guard anyway
         L[n, n] = math.sqrt(max(schur, JITTER))
-        self.L = L
+        # [[A, 0], [l, d]]^-1 = [[A^-1, 0], [-l A^-1 / d, 1 / d]]
+        Linv[:n, :n] = self.Linv
+        Linv[n, :n] = -(l @ self.Linv) / L[n, n]
+        Linv[n, n] = 1.0 / L[n, n]
+        self.L, self.Linv = L, Linv
         self.X = np.concatenate([self.X, np.asarray(x, float)[None, :]])
 
 
@@ -261,6 +277,7 @@ class _Posterior:
     constant: float
     length: np.ndarray  # (d,)
     noise: float
+    Linv: np.ndarray | None = None  # (n, n) L^-1 when known (the solve's stacked evaluation needs it)
 
     @classmethod
     def of(cls, gpr) -> _Posterior:
@@ -279,7 +296,8 @@ class _Posterior:
         y_std = Y.std(axis=0)
         y_std = np.where(y_std < 10 * np.finfo(float).eps, 1.0, y_std)
         alpha = cho_solve((factor.L, True), (Y - y_mean) / y_std, check_finite=False)
-        return cls(factor.X, factor.L, alpha, y_mean, y_std, factor.constant, factor.length, factor.noise)
+        return cls(factor.X, factor.L, alpha, y_mean, y_std, factor.constant, factor.length, factor.noise,
+                   factor.Linv)
 
     def evaluate(self, Z: np.ndarray, *, var: bool = True, grad: bool = False, hess: bool = False, lo: int = 0):
         """Mean (m, q), latent variance (m, q) or None; with ``grad`` their gradients (m, q, e) and with
@@ -322,6 +340,144 @@ class _Posterior:
         return mean, variance, dmean, dvar, d2mean, d2var
 
 
+class _Stack:
+    """Several posteriors on the same inputs (one per output group), evaluated together.
+
+    The solve's objective over all GPs in one vectorised computation (an axis
+    ``P`` over the posteriors instead of a Python loop; every posterior holds
+    ``q`` outputs: 1 each when they are separate, all of them in the one shared
+    GP). Variances use ``L^-1`` (grown with the factor), so each is a batched
+    matrix product instead of a triangular solve.
+    """
+
+    def __init__(self, posteriors: Sequence[_Posterior]):
+        P = len(posteriors)
+        self.X = posteriors[0].X
+        self.Linv = np.stack([p.Linv if p.Linv is not None else
+                              solve_triangular(p.L, np.eye(len(p.X)), lower=True, check_finite=False)
+                              for p in posteriors])  # (P, n, n)
+        self.LinvT = np.ascontiguousarray(self.Linv.transpose(0, 2, 1))
+        self.alpha = np.stack([p.alpha for p in posteriors])  # (P, n, q)
+        self.y_mean = np.stack([p.y_mean for p in posteriors])  # (P, q)
+        self.y_std = np.stack([p.y_std for p in posteriors])  # (P, q)
+        self.s2 = (self.y_std**2).sum(axis=1)  # (P,)
+        self.constant = np.array([p.constant for p in posteriors])  # (P,)
+        self.length = np.stack([np.broadcast_to(p.length, self.X.shape[1:]) for p in posteriors])  # (P, d)
+        self.P, self.q = P, self.alpha.shape[2]
+
+    def objective(self, Z: np.ndarray, T: np.ndarray, w: float, order: int, lo: int):
+        """``sum ||mean - T||^2 + w sum var`` at Z (m, d) for targets T (m, P q), with ``order`` >= 1 its
+        gradient (m, e) and with 2 its Hessian (m, e, e) with respect to the components ``lo:`` of z."""
+        P, q = self.P, self.q
+        m = len(Z)
+        diff = (self.X[None, None, :, :] - Z[None, :, None, :]) / self.length[:, None, None, :]  # (P, m, n, d)
+        Kz = self.constant[:, None, None] * np.exp(-0.5 * np.einsum("pmnd,pmnd->pmn", diff, diff))
+        mu = Kz @ self.alpha  # (P, m, q)
+        r = self.y_mean[:, None, :] + self.y_std[:, None, :] * mu - T.reshape(m, P, q).transpose(1, 0, 2)
+        J = np.einsum("pmq,pmq->m", r, r)
+        if w > 0:
+            V = self.Linv @ Kz.transpose(0, 2, 1)  # (P, n, m)
+            latent = np.maximum(self.constant[:, None] - np.einsum("pnm,pnm->pm", V, V), 0.0)  # (P, m)
+            J = J + w * (self.s2 @ latent)
+        if order < 1:
+            return J, None, None
+        G = diff[..., lo:] / self.length[:, None, None, lo:]  # d k / dz = k G, (P, m, n, e)
+        dK = Kz[..., None] * G
+        dmean = self.y_std[:, None, :, None] * np.einsum("pmne,pnq->pmqe", dK, self.alpha)  # (P, m, q, e)
+        g = 2.0 * np.einsum("pmq,pmqe->me", r, dmean)
+        if w > 0:
+            W = self.LinvT @ V  # K^-1 k, (P, n, m)
+            g = g - 2.0 * w * np.einsum("p,pnm,pmne->me", self.s2, W, dK)
+        if order < 2:
+            return J, g, None
+        e = G.shape[3]
+        inv_l2 = 1.0 / self.length[:, lo:] ** 2  # (P, e)
+        # d2 k / dz dz^T = k (G G^T - diag(1 / l^2))
+        KA = Kz[..., None] * self.alpha[:, None, :, :]  # (P, m, n, q)
+        d2mu = np.einsum("pmnq,pmne,pmnf->pmqef", KA, G, G)
+        d2mu -= mu[..., None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None, None, :, :]
+        Hm = 2.0 * (np.einsum("pmqe,pmqf->mef", dmean, dmean)
+                    + np.einsum("pmq,pmqef->mef", r * self.y_std[:, None, :], d2mu))
+        if w > 0:
+            n = self.X.shape[0]
+            B = (self.Linv @ dK.transpose(0, 2, 1, 3).reshape(P, n, m * e)).reshape(P, n, m, e)  # L^-1 dk
+            WK = W.transpose(0, 2, 1) * Kz  # (P, m, n)
+            Tt = np.einsum("pmn,pmne,pmnf->pmef", WK, G, G) \
+                - WK.sum(axis=2)[:, :, None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None, :, :]
+            Hm = Hm - 2.0 * w * (np.einsum("p,pnme,pnmf->mef", self.s2, B, B) + np.einsum("p,pmef->mef", self.s2, Tt))
+        return J, g, 0.5 * (Hm + np.swapaxes(Hm, 1, 2))  # symmetric to the last bit (eigh reads one triangle)
+
+
+#: At most this many of the first s experiences enter the likelihood of a refit at size s: the ones at
+#: ``round(linspace(0, s - 1, REFIT_POINTS))`` (all of them up to this size). The posterior uses all.
+REFIT_POINTS = 200
+#: Optimised hyper-parameters kept for the process, per data prefix (:meth:`_ScheduledGP._optimise`).
+_THETAS: dict = {}
+_THETAS_KEPT = 4096
+
+
+def _LOG_BOUNDS(d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the log hyper-parameters (log c, log l_1..d, log noise), scikit-learn's theta order."""
+    lo = np.log([CONSTANT_BOUNDS[0]] + [LENGTH_SCALE_BOUNDS[0]] * d + [NOISE_BOUNDS[0]])
+    hi = np.log([CONSTANT_BOUNDS[1]] + [LENGTH_SCALE_BOUNDS[1]] * d + [NOISE_BOUNDS[1]])
+    return lo, hi
+
+
+def _neg_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
+    """Minus the log marginal likelihood of ``C * RBF + White`` (plus JITTER) at the log hyper-parameters
+    theta, and its gradient (Rasmussen & Williams eq. 5.9), for standardised outputs y (n, q) summed over
+    the q columns; D (d, n, n) the squared differences of the inputs per component. What scikit-learn's
+    ``log_marginal_likelihood(theta, eval_gradient=True)`` computes, in one pass for all columns."""
+    from scipy.linalg import cho_solve as _cho_solve, cholesky
+
+    d, n, _ = D.shape
+    q = y.shape[1]
+    c, inv_l2, noise = math.exp(theta[0]), np.exp(-2.0 * theta[1:d + 1]), math.exp(theta[-1])
+    cE = c * np.exp(-0.5 * np.tensordot(inv_l2, D, axes=1))
+    K = cE.copy()
+    K[np.diag_indices(n)] += noise + JITTER
+    try:
+        L = cholesky(K, lower=True, check_finite=False)
+    except np.linalg.LinAlgError:
+        return math.inf, np.zeros_like(theta)
+    alpha = _cho_solve((L, True), y, check_finite=False)
+    lml = -0.5 * float(np.einsum("nq,nq->", y, alpha)) - q * float(np.log(np.diag(L)).sum()) \
+        - 0.5 * q * n * math.log(2 * math.pi)
+    inner = alpha @ alpha.T - q * _cho_solve((L, True), np.eye(n), check_finite=False)
+    W = inner * cE
+    grad = np.empty_like(theta)
+    grad[0] = 0.5 * W.sum()
+    grad[1:d + 1] = 0.5 * inv_l2 * np.tensordot(D, W, axes=([1, 2], [0, 1]))
+    grad[-1] = 0.5 * noise * np.trace(inner)
+    return -lml, -grad
+
+
+def _optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray | None) -> np.ndarray:
+    """The log hyper-parameters maximising the likelihood of (Z, y) (y standardised here as
+    ``normalize_y=True`` does) by L-BFGS-B with the analytic gradient, from ``warm`` if given, else from
+    the initial kernel and each of ``restarts``; the best end point (the first among equals)."""
+    from scipy.optimize import minimize
+
+    s, d = Z.shape
+    if s > REFIT_POINTS:
+        keep = np.unique(np.round(np.linspace(0, s - 1, REFIT_POINTS)).astype(int))
+        Z, y = Z[keep], y[keep]
+    y = np.asarray(y, float).reshape(len(y), -1)
+    std = y.std(axis=0)
+    y = (y - y.mean(axis=0)) / np.where(std < 10 * np.finfo(float).eps, 1.0, std)
+    D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
+    lo, hi = _LOG_BOUNDS(d)
+    starts = [np.asarray(warm, float)] if warm is not None else \
+        [np.log([1.0] + [LENGTH_SCALE] * d + [NOISE_LEVEL])] + list(restarts)
+    best, best_f = None, math.inf
+    for theta0 in starts:
+        res = minimize(_neg_lml, np.clip(theta0, lo, hi), args=(D, y), jac=True, method="L-BFGS-B",
+                       bounds=list(zip(lo, hi)))
+        if best is None or res.fun < best_f:
+            best, best_f = np.clip(res.x, lo, hi), float(res.fun)
+    return best
+
+
 class _ScheduledGP:
     """GP regression Z -> Y (p outputs) with the refit schedule; the shared core of both models."""
 
@@ -359,20 +515,34 @@ class _ScheduledGP:
             self._fit(Z, Y)
 
     def _optimise(self, Z, groups, s, d):
-        from sklearn.exceptions import ConvergenceWarning
-        from sklearn.gaussian_process import GaussianProcessRegressor
+        """The kernels optimised at refit size ``s``: the chain of optimisations at every refit size up to
+        ``s``, each warm-started from the one before (cached per data prefix, in this instance and for the
+        process: a pure function of the seed, the options and the data)."""
+        sizes = refit_sizes(s, start=self.start, growth=self.growth)
+        Y = np.concatenate(groups, axis=1)
+        thetas = None
+        for r in sizes:
+            key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, r,
+                   hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode())
+                   .hexdigest())
+            cached = _THETAS.get(key)
+            if cached is None:
+                cached = tuple(_optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
+                                             None if thetas is None else thetas[j])
+                               for j, y in enumerate(groups))
+                self.optimisations += 1
+                _THETAS[key] = cached
+                while len(_THETAS) > _THETAS_KEPT:
+                    _THETAS.pop(next(iter(_THETAS)))
+            thetas = cached
+        return [_initial_kernel(d).clone_with_theta(t) for t in thetas]
 
-        kernels = []
-        for j, y in enumerate(groups):
-            state = np.random.SeedSequence(self.entropy, spawn_key=(s, j)).generate_state(1)[0]
-            gpr = GaussianProcessRegressor(_initial_kernel(d), normalize_y=True,
-                                           n_restarts_optimizer=self.n_restarts, random_state=int(state))
-            with warnings.catch_warnings():
-                # length scales of irrelevant inputs run to their upper bound, by design
-                warnings.simplefilter("ignore", ConvergenceWarning)
-                gpr.fit(Z[:s], y[:s])
-            kernels.append(gpr.kernel_)
-        return kernels
+    def _restart_draws(self, r: int, j: int, d: int) -> list[np.ndarray]:
+        """The random starts of the chain's first optimisation (output group j), log-uniform in the bounds."""
+        state = np.random.SeedSequence(self.entropy, spawn_key=(r, j))
+        lo, hi = _LOG_BOUNDS(d)
+        rng = np.random.default_rng(state)
+        return [rng.uniform(lo, hi) for _ in range(self.n_restarts)]
 
     def _fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
         n, d = Z.shape
@@ -390,7 +560,6 @@ class _ScheduledGP:
                 if not (s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())):
                     self._kernels, self._optimised_at = self._optimise(Z, groups, s, d), s
                     self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
-                    self.optimisations += 1
                 kernels = self._kernels
             self._factors = [_Factor(*_kernel_values(k, d)) for k in kernels]
             for f in self._factors:
@@ -403,6 +572,7 @@ class _ScheduledGP:
         self.appended += (n - m) * len(self._factors)
         self._Z = np.array(Z, float)
         self.posteriors = [_Posterior.grown(f, y) for f, y in zip(self._factors, groups)]
+        self.stack = _Stack(self.posteriors)
         self.n = n
 
     def evaluate(self, Z: np.ndarray, *, var: bool = True, grad: bool = False):
@@ -621,29 +791,8 @@ class GPForward(_Model):
     def _objective(self, Z: np.ndarray, T: np.ndarray, w: float, order: int):
         """``J`` at the inputs Z (m, d) for the targets T (m, p), and with ``order`` 1 and 2 its gradient
         (m, dh) and Hessian (m, dh, dh) with respect to h, all divided by the outputs' total variance."""
-        d0 = self._dims[0]
-        J = np.zeros(len(Z))
-        g = H = 0.0
-        j = 0
-        for post in self._gp.posteriors:
-            q = post.alpha.shape[1]
-            out = post.evaluate(Z, var=w > 0, grad=order >= 1, hess=order >= 2, lo=d0)
-            r = out[0] - T[:, j:j + q]
-            J += np.einsum("mq,mq->m", r, r)
-            if w > 0:
-                J += w * out[1].sum(axis=1)
-            if order >= 1:
-                g = g + 2.0 * np.einsum("mq,mqe->me", r, out[2])
-                if w > 0:
-                    g = g + w * out[3].sum(axis=1)
-            if order >= 2:
-                H = H + 2.0 * (np.einsum("mqe,mqf->mef", out[2], out[2]) + np.einsum("mq,mqef->mef", r, out[4]))
-                if w > 0:
-                    H = H + w * out[5].sum(axis=1)
-            j += q
+        J, g, H = self._gp.stack.objective(Z, T, w, order, self._dims[0])
         unit = self._unit
-        if order >= 2:
-            H = 0.5 * (H + np.swapaxes(H, 1, 2))  # symmetric to the last bit (eigh reads one triangle)
         return J / unit, (g / unit if order >= 1 else None), (H / unit if order >= 2 else None)
 
     def _data_starts(self, x0_u, target, n_data: int, w: float, low, high) -> np.ndarray:
@@ -760,13 +909,34 @@ class GPForward(_Model):
             low = np.array([rows[i][2] for i in cond]).reshape(len(cond), dh)
             high = np.array([rows[i][3] for i in cond]).reshape(len(cond), dh)
 
-            def fun(idx, H, order):
-                return self._objective(np.concatenate([X0[idx], H], axis=1), T[idx], w, order)
+            anchor = np.clip(np.concatenate(H0), low, high)
+            rho = REGULARISER
 
-            H, J, iterations = _box_newton(fun, np.concatenate(H0), low, high, **NEWTON_OPTIONS)
+            def fun(idx, H, order):
+                J, g, Hs = self._objective(np.concatenate([X0[idx], H], axis=1), T[idx], w, order)
+                dev = H - anchor[idx]
+                J = J + rho * np.einsum("me,me->m", dev, dev)
+                if order >= 1:
+                    g = g + 2.0 * rho * dev
+                if order >= 2:
+                    Hs = Hs + 2.0 * rho * np.eye(dh)
+                return J, g, Hs
+
+            # proximal-point rounds: each re-anchors the regulariser where the last ended, so its pull off
+            # the valley shrinks by rho / (rho + curvature) per round while nothing moves along it
+            H, iterations = anchor.copy(), 0
+            for _ in range(PROXIMAL_ROUNDS):
+                H, J, its = _box_newton(fun, H, low, high, **NEWTON_OPTIONS)
+                iterations = iterations + its
+                if _ < PROXIMAL_ROUNDS - 1:
+                    anchor = H.copy()
+            dev = H - anchor
+            J = J - rho * np.einsum("me,me->m", dev, dev)  # J itself: what the starts compete on
             out, first = [], 0
             for i, (x0, target, _, _) in enumerate(rows):
-                j = first + int(np.argmin(J[first:first + counts[i]]))  # the first among equals
+                Ji = J[first:first + counts[i]]
+                best = Ji.min()
+                j = first + int(np.flatnonzero(Ji <= best + TIE[0] + TIE[1] * abs(best))[0])  # first of the tied
                 first += counts[i]
                 h = H[j].copy()
                 xf, info = self.predict(x0, h)
@@ -785,24 +955,44 @@ def _rows(value, k: int) -> list:
 
 
 #: Options of the projected Newton method of :meth:`GPForward.solve` (:func:`_box_newton`).
-NEWTON_OPTIONS = {"maxiter": 100, "gtol": 1e-10, "ftol": 1e-12, "halvings": 20, "max_step": 0.25, "floor": 1e-6}
+NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-9, "halvings": 20, "max_step": 0.25, "floor": 1e-6, "near": 1e-4}
+
+#: Weight ``rho`` of the solve's regulariser ``rho * ||h - h_start||^2`` (normalised h; J is divided by the
+#: outputs' total variance, so it is dimensionless). With more h components than outcomes the minimum of J
+#: is a valley along which J is flat to rounding; the regulariser makes each start's minimiser unique (the
+#: point of the valley nearest where the start began), so rounding (another BLAS, a batch of conditions
+#: instead of one) no longer moves where a start stops. Along the valley J's curvature is then at least
+#: 2 rho; the variance's gradient carries rounding errors of up to ~1e-13 (K^-1 k is large where the noise
+#: is small), so the end point moves by < 1e-10 (measured: batch vs one condition at a time, 2e-10 at 1e-3,
+#: 4e-9 at 1e-4, 1e-8 at 1e-5). Off the valley the pull moves h by about rho |h - h_start| / (J's curvature
+#: there), and :data:`PROXIMAL_ROUNDS` re-anchor it where the last round ended, which shrinks that pull by
+#: rho / (rho + curvature) per round.
+REGULARISER = 1e-3
+#: Starts whose J (without the regulariser) are within ``TIE[0] + TIE[1] * |J_min|`` of the least are tied:
+#: the first of them (data starts before random ones, in their order) wins, so rounding cannot flip the choice.
+TIE = (1e-12, 1e-9)
+#: Proximal-point rounds of the solve (Rockafellar 1976): the regulariser re-anchored at the last end point.
+PROXIMAL_ROUNDS = 2
 
 
-def _box_newton(fun, X, low, high, *, maxiter: int, gtol: float, ftol: float, halvings: int, max_step: float,
-                floor: float):
+def _box_newton(fun, X, low, high, *, maxiter: int, xtol: float, halvings: int, max_step: float, floor: float,
+                near: float):
     """Minimise m independent smooth functions over boxes by projected Newton (Bertsekas 1982), together.
 
     ``fun(idx, X, order)`` gives, for the rows ``idx`` at the points X (k, e),
     the values (k,), and with ``order`` 2 the gradients (k, e) and Hessians
     (k, e, e). Each row: the components at a bound with the gradient pushing
     out are held; on the others the step is ``-H^-1 g`` with H's eigenvalues
-    replaced by their absolute values (floored at ``floor`` times the largest,
-    so the step descends where J is not convex or is flat, as it is along a
-    redundant h), shortened to at most ``max_step`` in every component (the box
-    is the unit cube in normalised h), projected into the box and halved until
-    Armijo's condition holds. A row stops when its projected
-    gradient is below ``gtol`` (max norm), its value falls by no more than
-    ``ftol * max(|J|, 1)``, it does not move, or the step search fails.
+    replaced by their absolute values, floored at ``floor`` (so the step
+    descends where the function is not convex), shortened to at most
+    ``max_step`` in every component (the box is the unit cube in normalised h),
+    projected into the box and halved until Armijo's condition holds -- or,
+    for a step shorter than ``near`` (where the function's decrease is below
+    what rounding lets it show), if the projected gradient's squared norm
+    falls by 4 (one try: it fails only at the minimiser, to rounding).
+    A row stops when its step is below ``xtol`` (max norm), it does not move or
+    the step search fails: a Newton iteration then ends at its minimiser to
+    rounding, not at a tolerance's distance from it.
 
     Returns the points (m, e), their values (m,) and the iterations of each row (m,).
     """
@@ -812,38 +1002,45 @@ def _box_newton(fun, X, low, high, *, maxiter: int, gtol: float, ftol: float, ha
     running = np.ones(m, bool)
     iterations = np.zeros(m, int)
     diag = np.arange(e)
+
+    def pgrad(x, gr, lo, hi):
+        return np.einsum("me,me->m", *(2 * [x - np.clip(x - gr, lo, hi)]))
+
     for _ in range(maxiter):
         idx = np.flatnonzero(running)
         if idx.size == 0:
             break
         x, fi, gi, Hi, lo, hi = X[idx], f[idx], g[idx], H[idx], low[idx], high[idx]
-        converged = np.abs(x - np.clip(x - gi, lo, hi)).max(axis=1) <= gtol
         held = ((x <= lo) & (gi > 0)) | ((x >= hi) & (gi < 0))
         free = ~held
         Hm = np.where(free[:, :, None] & free[:, None, :], Hi, 0.0)
         Hm[:, diag, diag] += held
         lam, Q = np.linalg.eigh(Hm)
-        lam = np.abs(lam)
-        lam = np.maximum(lam, floor * np.maximum(lam.max(axis=1, keepdims=True), 1e-300))
+        lam = np.maximum(np.abs(lam), floor)
         step = -np.einsum("mij,mj->mi", Q, np.einsum("mji,mj->mi", Q, np.where(free, gi, 0.0)) / lam)
         step[held] = 0.0
         longest = np.abs(step).max(axis=1)
         step *= np.where(longest > max_step, max_step / np.maximum(longest, 1e-300), 1.0)[:, None]
-        # what the quadratic model promises is below what rounding lets J show: converged
-        converged |= -np.einsum("me,me->m", gi, step) <= ftol * np.abs(fi) + 1e-18
+        converged = np.abs(np.clip(x + step, lo, hi) - x).max(axis=1) <= xtol
+        pg = pgrad(x, gi, lo, hi)
         t_len = np.ones(len(idx))
         accepted = np.zeros(len(idx), bool)
         nx, nf, ng, nH = x.copy(), fi.copy(), gi.copy(), Hi.copy()
+        failed = np.zeros(len(idx), bool)
         for _ in range(halvings):
-            t = np.flatnonzero(~converged & ~accepted)
+            t = np.flatnonzero(~converged & ~accepted & ~failed)
             if t.size == 0:
                 break
             xt = np.clip(x[t] + t_len[t, None] * step[t], lo[t], hi[t])
             ft, gt, Ht = fun(idx[t], xt, 2)
-            ok = ft <= fi[t] + 1e-4 * np.einsum("me,me->m", gi[t], xt - x[t])
+            dx = xt - x[t]
+            ok = ft <= fi[t] + 1e-4 * np.einsum("me,me->m", gi[t], dx)
+            short = np.abs(dx).max(axis=1) <= near
+            ok |= short & (pgrad(xt, gt, lo[t], hi[t]) <= 0.25 * pg[t])
             a = t[ok]
             nx[a], nf[a], ng[a], nH[a] = xt[ok], ft[ok], gt[ok], Ht[ok]
             accepted[a] = True
+            failed[t[~ok & short]] = True  # at the minimiser to rounding: halving would not help
             t_len[t[~ok]] *= 0.5
         iterations[idx[accepted]] += 1
         X[idx], f[idx], g[idx], H[idx] = nx, nf, ng, nH
