@@ -750,8 +750,59 @@ class GPForward(_Model):
         self._gp.fit(np.concatenate([X0, H], axis=1), XF)
         self._dims = (X0.shape[1], H.shape[1], XF.shape[1])
         # the stored h, each once, in order of first occurrence: candidate starts of solve
-        self._distinct_h = H[np.sort(np.unique(H, axis=0, return_index=True)[1])]
+        first = np.sort(np.unique(H, axis=0, return_index=True)[1])
+        self._distinct_h = H[first]
+        self._grow_screen(first)
         return self
+
+    def _grow_screen(self, first: np.ndarray) -> None:
+        """Keep, per posterior, ``E[i, n] = exp(-|(h_i - h_n) / l_h|^2 / 2)`` between the distinct stored h
+        (rows ``first``) and every experience: the kernel is a product of an x0 part and an h part, so the
+        mean at every stored h for a new x0 is one matrix-vector product with E. Grown by the new rows and
+        columns while the kernels stay (O(N) per trial), rebuilt after a refit; each element is computed
+        by the same element-wise arithmetic either way, so a rebuilt model holds the same E bit for bit."""
+        gp, d0 = self._gp, self._dims[0]
+        Z = gp._Z
+        n = len(Z)
+        old = getattr(self, "_screen", None)
+        same = (old is not None and len(old["factors"]) == len(gp._factors)
+                and all(a is b for a, b in zip(old["factors"], gp._factors)) and old["n"] <= n
+                and len(old["first"]) <= len(first) and np.array_equal(old["first"], first[:len(old["first"])]))
+        E = []
+        for j, f in enumerate(gp._factors):
+            lh = f.length[d0:]
+            if same:
+                m, k = old["n"], len(old["first"])
+                top = np.concatenate([old["E"][j], _h_kernel(Z[first[:k], d0:], Z[m:, d0:], lh)], axis=1)
+                E.append(np.concatenate([top, _h_kernel(Z[first[k:], d0:], Z[:, d0:], lh)], axis=0))
+            else:
+                E.append(_h_kernel(Z[first, d0:], Z[:, d0:], lh))
+        self._screen = {"factors": list(gp._factors), "n": n, "first": first, "E": E}
+
+    def _stored_means(self, x0_u: np.ndarray) -> np.ndarray:
+        """The posterior mean at ``[x0_u, h]`` for every distinct stored h (k, p), by the cached E."""
+        d0 = self._dims[0]
+        out = []
+        for post, E in zip(self._gp.posteriors, self._screen["E"]):
+            acc = np.zeros(len(post.X))
+            for c in range(d0):
+                dc = (post.X[:, c] - x0_u[c]) / post.length[c]
+                acc += dc * dc
+            ex0 = post.constant * np.exp(-0.5 * acc)
+            out.append(post.y_mean + post.y_std * (E @ (ex0[:, None] * post.alpha)))
+            self._screen_x0 = getattr(self, "_screen_x0", {})
+            self._screen_x0[id(E)] = ex0
+        return np.concatenate(out, axis=1)
+
+    def _stored_variances(self, sel: np.ndarray) -> np.ndarray:
+        """``sum`` over outputs of the latent variance at the stored h ``sel`` for the x0 of the last
+        :meth:`_stored_means` (its kernel rows from the cached E: no exponential)."""
+        total = np.zeros(len(sel))
+        for post, E, Linv in zip(self._gp.posteriors, self._screen["E"], self._gp.stack.Linv):
+            Kz = E[sel] * self._screen_x0[id(E)]  # (k, n)
+            V = Linv @ Kz.T
+            total += np.maximum(post.constant - np.einsum("nk,nk->k", V, V), 0.0) * float((post.y_std**2).sum())
+        return total
 
     def _inputs(self, x0_u: np.ndarray, H: np.ndarray) -> np.ndarray:
         """Model inputs ``[x0_u, h]`` for each row of H (both already checked)."""
@@ -807,16 +858,15 @@ class GPForward(_Model):
         if n_data == 0:
             return np.empty((0, len(low)))
         stored = self._distinct_h
-        Z = self._inputs(x0_u, stored)
-        T = np.broadcast_to(target, (len(Z), len(target)))
-        bound = self._objective(Z, T, 0.0, 0)[0]
+        r = self._stored_means(x0_u) - target
+        bound = np.einsum("mp,mp->m", r, r) / self._unit
         if w > 0:
-            J = np.full(len(Z), np.inf)
+            J = np.full(len(stored), np.inf)
             order = np.argsort(bound, kind="stable")
-            done, chunk = 0, max(16, 2 * n_data)
+            done, chunk = 0, max(32, 2 * n_data)
             while done < len(order):
                 sel = order[done:done + chunk]
-                J[sel] = self._objective(Z[sel], T[sel], w, 0)[0]
+                J[sel] = bound[sel] + w * self._stored_variances(sel) / self._unit
                 done += len(sel)
                 if done >= n_data:
                     kth = np.sort(J[order[:done]])[n_data - 1]
@@ -946,6 +996,16 @@ class GPForward(_Model):
                                 "objective": float(J[j] * self._unit), "starts": counts[i], "data_starts": n_data,
                                 "iterations": int(iterations[cond == i].sum())}))
         return out
+
+
+def _h_kernel(A: np.ndarray, B: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """``exp(-|(a - b) / length|^2 / 2)`` for every row a of A and b of B, component by component (the same
+    arithmetic for every element, whatever the shapes)."""
+    acc = np.zeros((len(A), len(B)))
+    for c in range(A.shape[1]):
+        dc = (A[:, None, c] - B[None, :, c]) / length[c]
+        acc += dc * dc
+    return np.exp(-0.5 * acc)
 
 
 def _rows(value, k: int) -> list:
