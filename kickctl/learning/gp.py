@@ -33,8 +33,13 @@ standardised outputs. The hyper-parameters maximise the log marginal likelihood
 ``log_marginal_likelihood``, all output columns of a GP in one pass, checked
 against it in the tests) by scipy's L-BFGS-B. The first optimisation of a
 model starts from the initial values above plus ``n_restarts_optimizer``
-log-uniform draws within the bounds; every later one is warm-started from the
-previous optimum alone (see *Refit schedule*). A refit at size s uses at most
+log-uniform draws within the bounds; every later one from the previous optimum
+and the initial values (no random restarts; see *Refit schedule*). Measured on
+8 analytic rolling episodes (root seed 777, ``one-stage-gp.yaml``): trials
+59 +- 11 against 61 +- 4 with scikit-learn's initial values plus one restart at
+every refit, 54 +- 7 for that with this likelihood, and 78 +- 8 when warm-started
+from the previous optimum alone (stuck near an earlier, smaller data set's
+optimum), so the initial values stay a start. A refit at size s uses at most
 :data:`REFIT_POINTS` of the first s experiences in the likelihood, evenly
 spaced over them; the posterior uses all.
 
@@ -56,7 +61,7 @@ The model for N experiences uses the kernel optimised on the first
 ``s = last_refit_size(N)`` of them and the posterior of all N under that
 kernel (scikit-learn ``optimizer=None``: one Cholesky factorisation). Below
 ``refit_start`` the initial kernel is used unoptimised. The optimisation at
-``s_j`` starts from the optimum at ``s_{j-1}`` (the chain of all refit sizes up
+``s_j`` starts from the optimum at ``s_{j-1}`` and from the initial kernel (the chain of all refit sizes up
 to s is run when a model is built from scratch, each step cached per data
 prefix for the process); the first one's restarts are drawn from a seed
 derived from the model's seed, the refit size and the output, so:
@@ -454,8 +459,8 @@ def _neg_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[float, np
 
 def _optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray | None) -> np.ndarray:
     """The log hyper-parameters maximising the likelihood of (Z, y) (y standardised here as
-    ``normalize_y=True`` does) by L-BFGS-B with the analytic gradient, from ``warm`` if given, else from
-    the initial kernel and each of ``restarts``; the best end point (the first among equals)."""
+    ``normalize_y=True`` does) by L-BFGS-B with the analytic gradient, from ``warm`` (if given), the
+    initial kernel and each of ``restarts``, in this order; the best end point (the first among equals)."""
     from scipy.optimize import minimize
 
     s, d = Z.shape
@@ -467,8 +472,8 @@ def _optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray
     y = (y - y.mean(axis=0)) / np.where(std < 10 * np.finfo(float).eps, 1.0, std)
     D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
     lo, hi = _LOG_BOUNDS(d)
-    starts = [np.asarray(warm, float)] if warm is not None else \
-        [np.log([1.0] + [LENGTH_SCALE] * d + [NOISE_LEVEL])] + list(restarts)
+    starts = ([] if warm is None else [np.asarray(warm, float)]) \
+        + [np.log([1.0] + [LENGTH_SCALE] * d + [NOISE_LEVEL])] + list(restarts)
     best, best_f = None, math.inf
     for theta0 in starts:
         res = minimize(_neg_lml, np.clip(theta0, lo, hi), args=(D, y), jac=True, method="L-BFGS-B",
