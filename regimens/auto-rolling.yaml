@@ -29,7 +29,7 @@ description: 'Stages found by kickctl decompose from regimens/paper-4stage-impro
   loft, speed.'
 seed: 0
 budget: 2000
-learner: {kernel: tricube, degree: 1, neighbors: press, min_neighbors: 10, max_neighbors: 40, ridge: 1.0e-08}
+learner: {kind: lwr, kernel: tricube, degree: 1, neighbors: press, min_neighbors: 10, max_neighbors: 40, ridge: 1.0e-08}
 stages:
   # stage 1: outcomes y, z; leading singular value 21.57; the other stages' h (none) move them by 0 (tolerance 0.3 = max(0.3, 2 x that)); sees x0 speed, angle (x0 coupling not shown below 0.5)
   - name: y-z

@@ -26,7 +26,7 @@ description: 'Stages found by kickctl decompose from regimens/stand-kick-noisy-i
   loft, speed.'
 seed: 0
 budget: 300
-learner: {kernel: tricube, degree: 1, neighbors: press, min_neighbors: null, max_neighbors: 40, ridge: 1.0e-08}
+learner: {kind: lwr, kernel: tricube, degree: 1, neighbors: press, min_neighbors: null, max_neighbors: 40, ridge: 1.0e-08}
 stages:
   # stage 1: outcomes y, z; leading singular value 32.21; the other stages' h (none) move them by 0 (tolerance 0.05 = max(0.05, 2 x that)); sees x0 none
   - name: y-z

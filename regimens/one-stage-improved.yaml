@@ -15,6 +15,6 @@
 #   case (docs/results.md, ladder rows); together they halve it.
 extends: no-decomposition.yaml
 description: The rolling task in one 4-D stage, with a walk step, tolerance 0.3 m, prowess 10, spread goals and fits of at least 10 neighbours.
-learner: {min_neighbors: 10}
+learner: {kind: lwr, min_neighbors: 10}
 stages:
   0: {tolerance: 0.3, prowess: 10, walk_step: 0.05, goal_sampling: spread}

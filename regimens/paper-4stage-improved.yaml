@@ -21,7 +21,7 @@
 #   picks 6-point neighbourhoods in 3-D inputs by chance and extrapolates wildly).
 extends: paper-4stage.yaml
 description: paper-4stage with stages that correct only the h components that move their outcome, see x0 in stages 3-4, practise near the fixed velocity in stages 1-2, walk ahead, spread their goals and fit at least 10 neighbours.
-learner: {min_neighbors: 10}
+learner: {kind: lwr, min_neighbors: 10}
 stages:
   0: {walk_step: 0.05, mu: 0.005, goal_sampling: spread}
   1: {h: [yaw, loft, speed], walk_step: 0.05, mu: 0.005, goal_sampling: spread}

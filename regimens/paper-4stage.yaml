@@ -11,6 +11,7 @@ description: Rolling ball into a FIFA goal at 9 m, four stages of staged transfe
 seed: 0
 budget: 2000
 learner:
+  kind: lwr
   kernel: tricube
   degree: 1
   neighbors: press

@@ -13,7 +13,7 @@
 extends: one-stage-improved.yaml
 task: rolling-5d
 description: The rolling task with the goal 6-12 m away, drawn per goal, in one 5-D stage (one-stage-improved with the distance added, fits of >= 12 neighbours, 25 trials per goal, 2000 trials per stage).
-learner: {min_neighbors: 12}
+learner: {kind: lwr, min_neighbors: 12}
 stages:
   0:
     x0: [speed, angle, distance]

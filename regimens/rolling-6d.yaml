@@ -5,7 +5,7 @@
 extends: rolling-5d.yaml
 task: rolling-6d
 description: The rolling task with the goal 6-12 m away and the kick spot within 0.5 m along the ball's path, both drawn per goal, in one 6-D stage (fits of >= 14 neighbours, 25 trials per goal).
-learner: {min_neighbors: 14}
+learner: {kind: lwr, min_neighbors: 14}
 stages:
   0:
     x0: [speed, angle, distance, spot]

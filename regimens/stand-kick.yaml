@@ -7,6 +7,7 @@ description: Ball on a stand kicked to any point of a 2 m x 1 m goal at 3 m, one
 seed: 0
 budget: 300
 learner:
+  kind: lwr
   kernel: tricube
   degree: 1
   neighbors: press

@@ -16,7 +16,7 @@ def _stand_regimen(strategy, conditions, *, tolerance=0.01, prowess=1, goal_budg
                    demonstrations=None, eta=0.02, mu=0.02, ridge=0.0, walk_step=0.0):
     return Regimen.model_validate({
         "task": "stand", "backend": "analytic", "budget": 2000,
-        "learner": {"ridge": ridge},
+        "learner": {"kind": "lwr", "ridge": ridge},
         "demonstrations": demonstrations or {"source": "backend"},
         "stages": [{"name": "goal", "xf": ["y", "z"], "conditions": conditions, "tolerance": tolerance,
                     "prowess": prowess, "strategy": strategy, "goal_budget": goal_budget,

@@ -227,7 +227,7 @@ def test_parse_set_reads_yaml_values():
 def test_extends_merges_mappings_and_replaces_lists(tmp_path):
     parent = tmp_path / "p.yaml"
     parent.write_text(yaml.safe_dump({
-        "task": "stand", "budget": 300, "learner": {"kernel": "gaussian", "max_neighbors": 30},
+        "task": "stand", "budget": 300, "learner": {"kind": "lwr", "kernel": "gaussian", "max_neighbors": 30},
         "stages": [{"name": "a", "xf": ["y", "z"], "conditions": {"y": [-0.5, 0.5], "z": [0.2, 0.8]},
                     "tolerance": 0.1},
                    {"name": "b", "xf": ["y", "z"], "tolerance": 0.05,
@@ -254,7 +254,7 @@ def test_extends_merges_mappings_and_replaces_lists(tmp_path):
 def test_a_learner_of_another_kind_replaces_the_parents_and_a_stage_learner_inherits_the_kind(tmp_path):
     parent = tmp_path / "p.yaml"
     parent.write_text(yaml.safe_dump({
-        "task": "stand", "learner": {"kernel": "gaussian", "max_neighbors": 30},
+        "task": "stand", "learner": {"kind": "lwr", "kernel": "gaussian", "max_neighbors": 30},
         "stages": [{"name": "a", "xf": ["y", "z"], "conditions": {"y": [-0.5, 0.5], "z": [0.2, 0.8]},
                     "tolerance": 0.1, "learner": {"min_neighbors": 12}}]}))
     child = tmp_path / "c.yaml"

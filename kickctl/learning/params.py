@@ -135,17 +135,21 @@ class GPSolveParams:
 
     Parameters
     ----------
-    starts : int, default 8
+    starts : int, default 4
         Starts of the local optimiser.
     data_starts : int, optional
         How many of them are stored h (default: half, rounded up).
-    variance_weight : float, default 0.0
-        Weight of the posterior variance in the objective.
+    variance_weight : float, default 1.0
+        Weight of the posterior variance in the objective (1: the posterior expectation of the
+        squared miss; 0: trust the mean).
+
+    The defaults are the best of the tuning runs on root seed 1000 (docs/peers-tuning.md), the
+    options of the default regimens since issue 19 (they were 8 and 0.0 before).
     """
 
-    starts: int = 8
+    starts: int = 4
     data_starts: int | None = None
-    variance_weight: float = 0.0
+    variance_weight: float = 1.0
 
 
 @dataclass(frozen=True)

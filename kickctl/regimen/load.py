@@ -30,7 +30,7 @@ import yaml
 from pydantic import ValidationError
 
 from kickctl.regimen.schema import (
-    LEARNERS, BackendDemos, ConditionValue, CREPSSpec, EvaluationSpec, ExplicitDemo, GoalSpec, LearnerSpec,
+    DEFAULT_LEARNER_KIND, LEARNERS, BackendDemos, ConditionValue, CREPSSpec, EvaluationSpec, ExplicitDemo, GoalSpec, LearnerSpec,
     PerturbDemos, Regimen,
     StageSpec,
 )
@@ -276,15 +276,15 @@ def _read_tree(path: Path, display: str, seen: tuple[Path, ...], from_src: Sourc
 
 def _learner_kind(node: _Node):
     kind = node.value.get("kind")
-    return LearnerSpec.model_fields["kind"].default if kind is None else kind.value
+    return DEFAULT_LEARNER_KIND if kind is None else kind.value
 
 
 def _merge(base: _Node, over: _Node, key: str | None = None) -> _Node:
     """Mappings merge recursively; anything else (lists included) is replaced whole,
     except that a mapping keyed by list indices (``stages: {2: {tolerance: 0.2}}``)
-    merges into those items of the parent's list, and that a ``learner`` of another
-    ``kind`` than the parent's replaces it whole (the options of one kind do not
-    apply to another)."""
+    merges into those items of the parent's list, and that a ``learner`` that names
+    another ``kind`` than the parent's replaces it whole (the options of one kind do
+    not apply to another; one that names none changes fields of the parent's)."""
     if isinstance(base.value, list) and isinstance(over.value, dict) and over.value \
             and all(re.fullmatch(r"-?\d+", k) for k in over.value):
         items = list(base.value)
@@ -297,7 +297,7 @@ def _merge(base: _Node, over: _Node, key: str | None = None) -> _Node:
             items[i] = _merge(items[i], v)
         return _Node(items, over.source, over.key_source or base.key_source)
     if isinstance(base.value, dict) and isinstance(over.value, dict):
-        if key == "learner" and _learner_kind(base) != _learner_kind(over):
+        if key == "learner" and "kind" in over.value and _learner_kind(base) != _learner_kind(over):
             return over
         out = dict(base.value)
         for k, v in over.value.items():

@@ -27,8 +27,8 @@ An xf component nobody sets and no stage sees is free (not targeted).
 Learners and strategies
 -----------------------
 ``learner`` picks a stage's learner by its ``kind`` (:data:`LEARNERS`): ``lwr``
-(locally weighted regression, the default), ``gp-inverse`` or ``gp-forward``
-(Gaussian-process peers); each kind has its own options and a field of another
+(locally weighted regression, the paper's), ``gp-inverse`` or ``gp-forward``
+(Gaussian-process models; ``gp-forward`` is the default, :data:`DEFAULT_LEARNER_KIND`); each kind has its own options and a field of another
 kind is an error. A stage's own ``learner`` overrides the regimen's: fields
 given replace the regimen's when it names the same kind (or none), and the
 whole learner when it names another. ``strategy: creps`` makes a stage a
@@ -99,7 +99,7 @@ class _Learner(_Model):
 
 
 class LearnerSpec(_Learner):
-    """``kind: lwr``, locally weighted regression (the default learner): the fields of
+    """``kind: lwr``, locally weighted regression (the paper's learner): the fields of
     :class:`~kickctl.learning.params.LWRParams`, with its defaults, checked by it."""
 
     kind: Literal["lwr"] = "lwr"
@@ -144,7 +144,7 @@ class GPForwardSpec(GPInverseSpec):
     multi-start solve in the h box (:class:`~kickctl.learning.gp.GPForward`, defaults
     :class:`~kickctl.learning.params.GPParams` and :class:`~kickctl.learning.params.GPSolveParams`)."""
 
-    kind: Literal["gp-forward"]
+    kind: Literal["gp-forward"] = "gp-forward"
     starts: Annotated[int, Field(ge=1)] = _SOLVE.starts
     """Starts of the local optimiser for each goal."""
     data_starts: Annotated[int, Field(ge=0)] | None = _SOLVE.data_starts
@@ -162,10 +162,10 @@ class GPForwardSpec(GPInverseSpec):
 LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
 
 
-#: The learner kind of a regimen that names none, and of a learner mapping without ``kind``. Issue 19
-#: prepares flipping it to ``gp-forward``; flipping also needs every regimen that relies on LWR by
-#: default to say ``kind: lwr`` (a kind-less ``learner: {min_neighbors: 10}`` would stop validating).
-DEFAULT_LEARNER_KIND = "lwr"
+#: The learner kind of a regimen that names none, and of a learner mapping without ``kind``: the
+#: Gaussian-process forward model, the learner docs/peers.md picks for both tasks (issue 19; it was
+#: ``lwr`` before). Every regimen that is the paper's or relies on LWR says ``kind: lwr``.
+DEFAULT_LEARNER_KIND = "gp-forward"
 
 
 def default_learner() -> "_Learner":
@@ -181,7 +181,7 @@ def _learner_tag(value) -> str | None:
     return cls.__name__ if cls is not None else None
 
 
-#: A learner's settings, chosen by ``kind`` (default ``lwr``).
+#: A learner's settings, chosen by ``kind`` (default :data:`DEFAULT_LEARNER_KIND`, ``gp-forward``).
 LearnerChoice = Annotated[
     Union[tuple(Annotated[cls, Tag(cls.__name__)] for cls in LEARNERS.values())],
     Discriminator(_learner_tag, custom_error_type="learner_kind", custom_error_message="unknown learner kind"),
@@ -353,7 +353,7 @@ class Regimen(_Model):
     budget: Annotated[int, Field(ge=1)] = 2000
     """Trials at most per episode, demonstrations included."""
     learner: LearnerChoice = Field(default_factory=default_learner)
-    """The stages' learner (``kind`` and its options; default LWR)."""
+    """The stages' learner (``kind`` and its options; default the GP forward model, :data:`DEFAULT_LEARNER_KIND`)."""
     demonstrations: DemonstrationSpec | None = None
     """Demonstrations of the first stage (a stage's own ``demonstrations`` wins)."""
     stages: tuple[StageSpec, ...] = Field(min_length=1)

@@ -1,6 +1,6 @@
 task: stand
 backend: analytic
-learner: {max_neighbors: 20}
+learner: {kind: lwr, max_neighbors: 20}
 stages:
   - name: goal
     xf: [y, z]
