@@ -416,6 +416,9 @@ class _Stack:
 #: At most this many of the first s experiences enter the likelihood of a refit at size s: the ones at
 #: ``round(linspace(0, s - 1, REFIT_POINTS))`` (all of them up to this size). The posterior uses all.
 REFIT_POINTS = 200
+#: Options of the likelihood's L-BFGS-B (scipy's defaults stop on a relative decrease of 2e-9, where the
+#: end point still depends on rounding: another BLAS moved a refit's kernel, and h, by up to 1e-3)
+LBFGS_OPTIONS = {"ftol": 1e-15, "gtol": 1e-9, "maxiter": 15000}
 #: Optimised hyper-parameters kept for the process, per data prefix (:meth:`_ScheduledGP._optimise`).
 _THETAS: dict = {}
 _THETAS_KEPT = 4096
@@ -474,13 +477,51 @@ def _optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray
     lo, hi = _LOG_BOUNDS(d)
     starts = ([] if warm is None else [np.asarray(warm, float)]) \
         + [np.log([1.0] + [LENGTH_SCALE] * d + [NOISE_LEVEL])] + list(restarts)
-    best, best_f = None, math.inf
+    ends, values = [], []
     for theta0 in starts:
         res = minimize(_neg_lml, np.clip(theta0, lo, hi), args=(D, y), jac=True, method="L-BFGS-B",
-                       bounds=list(zip(lo, hi)))
-        if best is None or res.fun < best_f:
-            best, best_f = np.clip(res.x, lo, hi), float(res.fun)
-    return best
+                       bounds=list(zip(lo, hi)), options=LBFGS_OPTIONS)
+        theta, f = _polish_lml(np.clip(res.x, lo, hi), D, y, lo, hi)
+        ends.append(theta)
+        values.append(f)
+    values = np.array(values)
+    best = values.min()
+    return ends[int(np.flatnonzero(values <= best + TIE[0] + TIE[1] * abs(best))[0])]  # the first of the tied
+
+
+def _polish_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """L-BFGS-B's end point taken to the likelihood's optimum to rounding by projected Newton
+    (:func:`_box_newton`, the Hessian by forward differences of the analytic gradient).
+
+    L-BFGS-B stops where its line search can no longer show a decrease, which on a flat likelihood is
+    up to 1e-4 from the optimum and moves with rounding (another BLAS moved a refit's log length scale by
+    3e-5, and the solve's h by 1e-3). Newton's fixed point is where the gradient vanishes, so the end point
+    moves only by the gradient's rounding over the curvature. Returns (theta, minus the log likelihood)."""
+    e = len(theta)
+
+    def fun(idx, X, order):
+        f, g = _neg_lml(X[0], D, y)
+        if order < 2:
+            return np.array([f]), g[None, :], None
+        H = np.empty((e, e))
+        for j in range(e):
+            step = LML_FD_STEP if X[0, j] + LML_FD_STEP <= hi[j] else -LML_FD_STEP
+            t = X[0].copy()
+            t[j] += step
+            H[:, j] = (_neg_lml(t, D, y)[1] - g) / step
+        H = 0.5 * (H + H.T)
+        return np.array([f]), g[None, :], H[None, :, :]
+
+    if not math.isfinite(_neg_lml(theta, D, y)[0]):
+        return theta, math.inf
+    X, f, _ = _box_newton(fun, theta[None, :], lo[None, :], hi[None, :], **LML_NEWTON_OPTIONS)
+    return X[0], float(f[0])
+
+
+#: Forward-difference step of the likelihood's Hessian (log hyper-parameters).
+LML_FD_STEP = 1e-6
+#: Options of the projected Newton polish of the likelihood's optimum (:func:`_polish_lml`).
+LML_NEWTON_OPTIONS = {"maxiter": 20, "xtol": 1e-12, "halvings": 30, "max_step": 0.5, "floor": 1e-8, "near": 1e-3}
 
 
 class _ScheduledGP:
@@ -1035,7 +1076,11 @@ NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-9, "halvings": 20, "max_step": 0.25
 REGULARISER = 1e-3
 #: Starts whose J (without the regulariser) are within ``TIE[0] + TIE[1] * |J_min|`` of the least are tied:
 #: the first of them (data starts before random ones, in their order) wins, so rounding cannot flip the choice.
-TIE = (1e-12, 1e-9)
+#: Starts that end in one valley stop at different points of it (each nearest its own start), whose J differ
+#: by ~1e-8 relative; rounding moves J by ~1e-12 relative, so with 1e-9 another BLAS flipped a condition's
+#: winner (h 1e-5 apart). 1e-6 calls them tied; a flip then needs J differences within 1e-12 of 1e-6.
+#: The hyper-parameter optimisation's starts compete the same way.
+TIE = (1e-12, 1e-6)
 #: Proximal-point rounds of the solve (Rockafellar 1976): the regulariser re-anchored at the last end point.
 PROXIMAL_ROUNDS = 2
 

@@ -86,6 +86,11 @@ CASES: dict[str, dict] = {
                                  "init_from": "analytic-stand-stochastic-noise", "evaluate": True},
     "pybullet-rolling-relearn": {"args": [R / "one-stage-relearn.yaml", "--set", "goal.distance=11", "--set",
                                           "budget=60"], "init_from": "pybullet-one-stage-improved", "evaluate": True},
+    # issue 19: the default learner, the GP forward model (each task's default regimen, short budgets)
+    "analytic-one-stage-gp": {"args": [R / "one-stage-gp.yaml", "--backend", "analytic", "--set", "budget=60",
+                                       "--seed", 2], "evaluate": True},
+    "pybullet-stand-noisy-gp": {"args": [R / "stand-kick-noisy-gp.yaml", "--set", "budget=30", "--seed", 4],
+                                "evaluate": True},
 }
 
 
