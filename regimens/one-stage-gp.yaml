@@ -11,8 +11,9 @@
 #   the squared miss (predicted miss plus predictive variance), so the kick
 #   stays where the model has data.
 # Everything else (walk step, tolerance 0.3 m, prowess 10, spread goals, budget,
-# evaluation) is one-stage-improved's. Needs the peers extra:
-# pip install -e ".[peers]" (scikit-learn fits the GP's hyper-parameters).
+# evaluation) is one-stage-improved's. The GP forward
+# model with these options is the schema's default learner since issue 19; the
+# regimen names it anyway, so that it stays this regimen whatever the default.
 extends: one-stage-improved.yaml
 description: The rolling task in one 4-D stage (one-stage-improved) with a Gaussian-process forward model instead of LWR.
 learner: {kind: gp-forward, starts: 4, variance_weight: 1.0}

@@ -11,8 +11,9 @@
 #   the squared miss (predicted miss plus predictive variance), so the kick
 #   stays where the model has data.
 # Everything else (demonstrations, walk step, prowess 8, tolerance, budget,
-# evaluation) is stand-kick-noisy-improved's. Needs the peers extra:
-# pip install -e ".[peers]" (scikit-learn fits the GP's hyper-parameters).
+# evaluation) is stand-kick-noisy-improved's. The GP forward
+# model with these options is the schema's default learner since issue 19; the
+# regimen names it anyway, so that it stays this regimen whatever the default.
 extends: stand-kick-noisy-improved.yaml
 description: stand-kick with tracker noise (stand-kick-noisy-improved) with a Gaussian-process forward model instead of LWR.
 learner: {kind: gp-forward, starts: 4, variance_weight: 1.0}
