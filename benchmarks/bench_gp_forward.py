@@ -13,9 +13,14 @@ condition at a time in evaluation. The fast path ("new") is
 :mod:`kickctl.learning.gp`: the Cholesky factor grown by one row per trial, all
 starts advanced together by a vectorised projected Newton method with analytic
 gradients and Hessians, all evaluation conditions in one batched solve.
-Hyper-parameters are optimised by scikit-learn (the library path) in both, at
-the same refit sizes: their cost is shown apart, amortised over the refit
-interval at N (``N * (growth - 1)``), and in the total.
+Hyper-parameters are optimised at the same refit sizes in both: by scikit-learn
+(the library path: its likelihood, L-BFGS-B from the initial kernel plus one random
+restart) in the old, by the hand-written likelihood with its analytic gradient
+for all outputs of a GP in one pass, warm-started from the previous optimum plus
+the initial kernel, at most 200 points, each end point polished by Newton, in the
+new. Their cost is shown apart (``refit``: one optimisation as the live learner
+runs it, amortised over the refit interval at N, ``N * (growth - 1)``), and in
+the total; the old column's refit is the scikit-learn path's cost.
 
 Rows:
 
@@ -96,6 +101,23 @@ def ms(fn) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
+def refit_ms(cls, seed: int, n: int, data) -> float:
+    """One hyper-parameter optimisation at the refit size s <= n, as the live learner runs it: the old
+    model optimises afresh (scikit-learn, its restarts); the new one is warm-started from the optimum at
+    the refit size before s, so that one is computed first (untimed, the process cache cleared)."""
+    X0, H, XF = data
+    s = gp.last_refit_size(n)
+    if cls is gp.GPForward:
+        gp._THETAS.clear()
+        model = cls(seed=seed)
+        sizes = gp.refit_sizes(s)
+        if len(sizes) > 1:
+            model.fit(X0[:sizes[-2]], H[:sizes[-2]], XF[:sizes[-2]])
+        return ms(lambda: model.fit(X0[:s], H[:s], XF[:s]))
+    fresh = cls(seed=seed)
+    return ms(lambda: fresh.fit(X0[:s], H[:s], XF[:s]))
+
+
 def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
     X0, H, XF = data
     posts, solves, refits = [], [], []
@@ -108,8 +130,7 @@ def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
         j = goal_rng.integers(n)
         solves.append(ms(lambda: model.solve(X0[j], XF[j] + 0.1 * goal_rng.normal(size=2), np.zeros(4), np.ones(4),
                                              starts=STARTS, variance_weight=WEIGHT, rng=goal_rng)))
-        fresh = cls(seed=r)
-        refits.append(ms(lambda: fresh.fit(X0[:n], H[:n], XF[:n])))  # an optimisation at its refit size <= n
+        refits.append(refit_ms(cls, r, n, data))
     interval = max(1.0, n * (gp._GP.refit_growth - 1))
     row = {"post": np.median(posts), "solve": np.median(solves), "refit": np.median(refits) / interval}
     row["total"] = row["post"] + row["solve"] + row["refit"]
