@@ -6,7 +6,8 @@ import pytest
 
 pytest.importorskip("sklearn")
 
-from kickctl.learning.gp import GPForward, GPInverse, _box_newton, _Factor, _Posterior  # noqa: E402
+from kickctl.learning.gp import (GPForward, GPInverse, _box_newton, _Factor, _Posterior, _THETAS,  # noqa: E402
+                                 refit_sizes)
 
 
 def _data(n, seed=0):
@@ -82,7 +83,9 @@ def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_
     for n in range(1, 61):
         live.fit(X0[:n], H[:n], XF[:n])
         if n in (6, 12, 30, 60):
+            _THETAS.clear()  # the rebuilt model runs its own chain of warm-started refits, not the live one's cache
             rebuilt = GPForward(**options).fit(X0[:n], H[:n], XF[:n])
+            assert n < 8 or rebuilt.optimisations == len(refit_sizes(n))
             for post_a, post_b in zip(live._gp.posteriors, rebuilt._gp.posteriors):
                 assert post_a.L.tobytes() == post_b.L.tobytes() and post_a.alpha.tobytes() == post_b.alpha.tobytes()
             a, b = (m.solve(X0[1], XF[2], np.zeros(4), np.ones(4), starts=4, variance_weight=1.0,
@@ -166,3 +169,39 @@ def test_the_hand_written_likelihood_and_its_gradient_are_scikit_learns():
         mine, mine_grad = _neg_lml(theta, D, y)
         assert -mine == pytest.approx(value, rel=1e-10)
         np.testing.assert_allclose(-mine_grad, grad, rtol=1e-8, atol=1e-8)
+
+
+@pytest.mark.parametrize("case", ["one point", "one h repeated", "constant outcomes", "two points"])
+def test_degenerate_memories_give_finite_predictions_and_h_in_the_box(case):
+    X0, H, XF = _data(12, seed=12)
+    if case == "one point":
+        X0, H, XF = X0[:1], H[:1], XF[:1]
+    elif case == "one h repeated":
+        H = np.tile(H[:1], (12, 1))
+    elif case == "constant outcomes":
+        XF = np.tile(XF[:1], (12, 1))
+    else:
+        X0, H, XF = X0[:2], H[:2], XF[:2]
+    model = GPForward(seed=1).fit(X0, H, XF)
+    low, high = np.full(4, 0.1), np.full(4, 0.8)
+    for k, target in enumerate((XF[0], XF[0] + 1.0, np.array([1e3, -1e3]))):
+        h, info = model.solve(X0[0], target, low, high, rng=np.random.default_rng(k))
+        assert np.isfinite(h).all() and ((h >= low) & (h <= high)).all()
+        assert np.isfinite(info["predicted"]).all() and np.isfinite(info["predicted_error"])
+        xf, pinfo = model.predict(X0[0], h)
+        assert np.isfinite(xf).all() and np.isfinite(pinfo["std"]).all()
+
+
+def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
+    # 4 h for 2 outcomes: the minimum of J is a valley; the same solve by two arithmetic orders (one
+    # condition, and the same condition inside a batch of others) ends at the same h to 1e-9
+    X0, H, XF = _data(150, seed=13)
+    model = GPForward(seed=5).fit(X0, H, XF)
+    rng = np.random.default_rng(14)
+    k = 8
+    x0s, targets = rng.random((k, 2)), XF[rng.integers(150, size=k)] + 0.02 * rng.normal(size=(k, 2))
+    batch = model.solve_many(x0s, targets, np.zeros((k, 4)), np.ones((k, 4)),
+                             rngs=[np.random.default_rng([2, i]) for i in range(k)])
+    for i, (h, info) in enumerate(batch):
+        one, _ = model.solve(x0s[i], targets[i], np.zeros(4), np.ones(4), rng=np.random.default_rng([2, i]))
+        np.testing.assert_allclose(h, one, rtol=0, atol=1e-9)

@@ -1061,7 +1061,7 @@ def _rows(value, k: int) -> list:
 
 
 #: Options of the projected Newton method of :meth:`GPForward.solve` (:func:`_box_newton`).
-NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-9, "halvings": 20, "max_step": 0.25, "floor": 1e-6, "near": 1e-4}
+NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-10, "halvings": 20, "max_step": 0.25, "floor": 1e-6, "near": 1e-4}
 
 #: Weight ``rho`` of the solve's regulariser ``rho * ||h - h_start||^2`` (normalised h; J is divided by the
 #: outputs' total variance, so it is dimensionless). With more h components than outcomes the minimum of J
