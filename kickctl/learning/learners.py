@@ -5,12 +5,12 @@ wanted xf projection, physical units) to the stage's own h components
 (:class:`~kickctl.learning.stages.StageStack` puts them into the full h
 vector). :func:`make_learner` builds the one a stage's regimen asks for:
 
-* :class:`LWRLearner` (``learner: {kind: lwr}``, the default): the
+* :class:`LWRLearner` (``learner: {kind: lwr}``, the paper's): the
   associative memory's locally weighted regression
   (:meth:`~kickctl.learning.memory.Memory.predict`), unchanged.
 * :class:`GPInverseLearner` (``kind: gp-inverse``): a Gaussian-process
   inverse model u -> h (:class:`~kickctl.learning.gp.GPInverse`).
-* :class:`GPForwardLearner` (``kind: gp-forward``): a Gaussian-process
+* :class:`GPForwardLearner` (``kind: gp-forward``, the default): a Gaussian-process
   forward model (x0 projection, h) -> xf projection, and for a goal the h its
   multi-start solve finds in the box h may take
   (:class:`~kickctl.learning.gp.GPForward`).
