@@ -80,6 +80,8 @@ class HardwareBackend(Backend):
     """
 
     name = "hardware"
+    #: options of the other backends a hardware run tolerates (a regimen written for the simulator)
+    ACCEPTED_OPTIONS = ("tracker_noise", "gui", "time_step", "dry_run")
 
     def __init__(self, task: Task, *, bridge: str = "tcp://127.0.0.1:47300", token_file: str | None = None,
                  timeout: float = 10.0, give_up_after: float | None = None, backoff_max: float = 5.0,
@@ -92,7 +94,7 @@ class HardwareBackend(Backend):
                              "paper's cell does not have")
         super().__init__(task)
         for key in unused:
-            if key not in ("tracker_noise", "gui", "time_step", "dry_run"):
+            if key not in self.ACCEPTED_OPTIONS:
                 raise TypeError(f"HardwareBackend got an unexpected option {key!r}")
         if generator is not None and not isinstance(generator, TrajectoryGenerator):
             raise TypeError(f"generator {generator!r} is not a TrajectoryGenerator (h_space, "
@@ -135,11 +137,28 @@ class HardwareBackend(Backend):
     def close(self) -> None:
         if self.client.connected:
             try:
-                self.client._call("bye", {}, timeout=1.0)
+                self.client._call("bye", {}, timeout=1.0, stoppable=False)
             except Exception:
                 pass
         self.client.close()
         self.generator.close()
+
+    def preflight(self, timeout: float = 3.0) -> str | None:
+        """One connection attempt (handshake, token, cell description) within about ``timeout`` s.
+
+        Raises :class:`~kickctl.backends.hardware.client.BridgeAuthError` when the bridge
+        wants a token that is missing or refuses the one given (waiting would not help);
+        returns None when connected, else why no bridge answered (a run then waits for it).
+        """
+        saved = self.client.timeout, self.client.connect_timeout
+        self.client.timeout = self.client.connect_timeout = min(float(timeout), saved[0])
+        try:
+            self.client.connect()
+        except (OSError, ConnectionError, TimeoutError) as exc:
+            return str(exc)
+        finally:
+            self.client.timeout, self.client.connect_timeout = saved
+        return None
 
     # -- the envelope --------------------------------------------------------
     def envelope(self, *, connect: bool = True) -> SafetyEnvelope:
