@@ -5,12 +5,12 @@ wanted xf projection, physical units) to the stage's own h components
 (:class:`~kickctl.learning.stages.StageStack` puts them into the full h
 vector). :func:`make_learner` builds the one a stage's regimen asks for:
 
-* :class:`LWRLearner` (``learner: {kind: lwr}``, the default): the
+* :class:`LWRLearner` (``learner: {kind: lwr}``, the paper's): the
   associative memory's locally weighted regression
   (:meth:`~kickctl.learning.memory.Memory.predict`), unchanged.
 * :class:`GPInverseLearner` (``kind: gp-inverse``): a Gaussian-process
   inverse model u -> h (:class:`~kickctl.learning.gp.GPInverse`).
-* :class:`GPForwardLearner` (``kind: gp-forward``): a Gaussian-process
+* :class:`GPForwardLearner` (``kind: gp-forward``, the default): a Gaussian-process
   forward model (x0 projection, h) -> xf projection, and for a goal the h its
   multi-start solve finds in the box h may take
   (:class:`~kickctl.learning.gp.GPForward`).
@@ -215,6 +215,19 @@ class GPForwardLearner(_GPLearner):
         rng = np.random.default_rng([self.stage, len(memory)])
         h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **self.solve_options)
         return self.offset + h * self.span, info
+
+    def predict_many(self, memory, U, boxes):
+        """:meth:`predict` for several goals at once (one vectorised solve, the same answers):
+        ``U`` (k, d) stage inputs, ``boxes`` a sequence of k ``(low, high)``; a list of ``(h, info)``."""
+        self._fit_if_grown(memory)
+        U = np.asarray(U, float).reshape(len(boxes), -1)
+        n = self.n_x0
+        lows = [(np.asarray(b[0], float) - self.offset) / self.span for b in boxes]
+        highs = [(np.asarray(b[1], float) - self.offset) / self.span for b in boxes]
+        rngs = [np.random.default_rng([self.stage, len(memory)]) for _ in boxes]
+        out = self.model.solve_many(U[:, :n] / memory.scale[:n], U[:, n:], lows, highs, rngs=rngs,
+                                    **self.solve_options)
+        return [(self.offset + h * self.span, info) for h, info in out]
 
 
 class CREPSLearner:
