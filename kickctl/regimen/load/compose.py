@@ -18,7 +18,7 @@ import yaml
 from kickctl.regimen.load import source
 from kickctl.regimen.load.source import (RegimenError, RegimenIssue, Source, _check_extent, _Loader, _Node, _parse_yaml,
                                          _short)
-from kickctl.regimen.schema import LearnerSpec
+from kickctl.regimen.schema import DEFAULT_LEARNER_KIND
 
 def _read_tree(path: Path, display: str, seen: tuple[Path, ...], from_src: Source | None) -> _Node:
     """Read ``path`` and, recursively, its ``extends:`` parents; return the merged tree."""
@@ -56,15 +56,15 @@ def _read_tree(path: Path, display: str, seen: tuple[Path, ...], from_src: Sourc
 
 def _learner_kind(node: _Node):
     kind = node.value.get("kind")
-    return LearnerSpec.model_fields["kind"].default if kind is None else kind.value
+    return DEFAULT_LEARNER_KIND if kind is None else kind.value
 
 
 def _merge(base: _Node, over: _Node, key: str | None = None) -> _Node:
     """Mappings merge recursively; anything else (lists included) is replaced whole,
     except that a mapping keyed by list indices (``stages: {2: {tolerance: 0.2}}``)
-    merges into those items of the parent's list, and that a ``learner`` of another
-    ``kind`` than the parent's replaces it whole (the options of one kind do not
-    apply to another)."""
+    merges into those items of the parent's list, and that a ``learner`` that names
+    another ``kind`` than the parent's replaces it whole (the options of one kind do
+    not apply to another; one that names none changes fields of the parent's)."""
     if isinstance(base.value, list) and isinstance(over.value, dict) and over.value \
             and all(re.fullmatch(r"-?\d+", k) for k in over.value):
         items = list(base.value)
@@ -77,7 +77,7 @@ def _merge(base: _Node, over: _Node, key: str | None = None) -> _Node:
             items[i] = _merge(items[i], v)
         return _Node(items, over.source, over.key_source or base.key_source)
     if isinstance(base.value, dict) and isinstance(over.value, dict):
-        if key == "learner" and _learner_kind(base) != _learner_kind(over):
+        if key == "learner" and "kind" in over.value and _learner_kind(base) != _learner_kind(over):
             return over
         out = dict(base.value)
         for k, v in over.value.items():
