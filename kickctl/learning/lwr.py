@@ -15,8 +15,9 @@ Two entry points share one core:
   query, already sorted by distance (the caller found them with a
   :class:`~kickctl.learning.index.GrowingIndex`), and returns the estimate and
   a diagnostic ``info`` dict. The associative memory calls it directly.
-* :class:`LocallyWeightedRegression` -- a scikit-learn style estimator
-  (``fit`` / ``predict``) over the same core.
+* :class:`LocallyWeightedRegression` -- a scikit-learn regressor (``fit`` /
+  ``predict``) over the same core, in :mod:`kickctl.learning.estimator` (served
+  here, loaded on first use, so that the memory loads no scikit-learn).
 
 The fit, for a neighbourhood of the k nearest candidates
 ----------------------------------------------------------
@@ -113,11 +114,10 @@ extrapolation (no clipping), as the paper relies on it.
 from __future__ import annotations
 
 import math
-from dataclasses import fields, replace
 
 import numpy as np
 
-from kickctl.learning.index import GrowingIndex
+from kickctl.learning.features import design_matrix, n_terms  # (served here too)
 from kickctl.learning.params import KERNELS, LWRParams
 
 __all__ = ["KERNELS", "LocallyWeightedRegression", "local_fit", "kernel_weights", "n_terms", "design_matrix"]
@@ -133,30 +133,6 @@ CONDITION_LIMIT = 1e12
 PRECISE_LEVERAGE = 1.0 - 1e-3
 #: Relative ridge of the "ridge" fallback (times the mean diagonal of each group of terms).
 FALLBACK_RIDGE = 1e-6
-
-
-def n_terms(d: int, degree: int) -> int:
-    """Number of terms of a full polynomial of ``degree`` (0, 1 or 2) in ``d`` variables."""
-    if degree == 0:
-        return 1
-    if degree == 1:
-        return 1 + d
-    if degree == 2:
-        return 1 + d + d * (d + 1) // 2
-    raise ValueError(f"degree must be 0, 1 or 2 (got {degree!r})")
-
-
-def design_matrix(X: np.ndarray, centre: np.ndarray, degree: int) -> np.ndarray:
-    """Polynomial terms of ``X - centre``: shape (m, n_terms(d, degree)), first column ones."""
-    dx = X - centre
-    m, d = dx.shape
-    cols = [np.ones((m, 1))]
-    if degree >= 1:
-        cols.append(dx)
-    if degree >= 2:
-        j, l = np.triu_indices(d)
-        cols.append(dx[:, j] * dx[:, l])
-    return np.concatenate(cols, axis=1) if len(cols) > 1 else cols[0]
 
 
 def kernel_weights(dist: np.ndarray, ks, kernel: str = "tricube") -> np.ndarray:
@@ -495,163 +471,11 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
     return (y[0] if y_1d else y), info
 
 
-class LocallyWeightedRegression:
-    """Locally weighted polynomial regression with PRESS-chosen neighbourhoods.
+def __getattr__(name):
+    # the scikit-learn estimator lives in kickctl.learning.estimator, loaded on first use: the memory
+    # imports this module for local_fit, and the learning loop does not load scikit-learn
+    if name == "LocallyWeightedRegression":
+        from kickctl.learning.estimator import LocallyWeightedRegression
 
-    A scikit-learn style estimator over :func:`local_fit`: ``fit`` stores the
-    data in a :class:`~kickctl.learning.index.GrowingIndex`; ``predict`` finds
-    the ``max_neighbors`` nearest points of each query and fits there.
-    X is used as given (no scaling): normalise it before calling.
-
-    Parameters
-    ----------
-    kernel, degree, neighbors, min_neighbors, max_neighbors, ridge, selection
-        As :class:`~kickctl.learning.params.LWRParams`, with its defaults
-        (the regimens'). These defaults changed: ``max_neighbors`` used to grow
-        with the number of polynomial terms and ``ridge`` was 0; pass
-        ``ridge=0.0`` for the unpenalised fit.
-
-    Attributes
-    ----------
-    X_ : ndarray, shape (n, d)
-    Y_ : ndarray, shape (n, p) (or (n,) if fitted with 1-D Y)
-    index_ : GrowingIndex
-    n_features_in_ : int
-    n_outputs_ : int
-    min_neighbors_, max_neighbors_ : int
-        The resolved neighbourhood bounds (``min_neighbors_`` for the fit's
-        degree, kept by its lower-degree fallbacks too).
-    params_ : kickctl.learning.params.LWRParams
-        The settings ``predict`` uses: the parameters at ``fit``, with
-        ``min_neighbors_`` when ``neighbors`` is ``"press"``.
-
-    Examples
-    --------
-    >>> import numpy as np
-    >>> rng = np.random.default_rng(0)
-    >>> X = rng.random((200, 2))
-    >>> Y = np.c_[X @ [2.0, -1.0] + 0.5, np.sin(3 * X[:, 0])]
-    >>> model = LocallyWeightedRegression().fit(X, Y)
-    >>> y, info = model.predict([0.4, 0.6], return_info=True)
-    >>> bool(abs(y[0] - 0.7) < 1e-6), info["fallback"]  # (the ridge shrinks the slopes a little)
-    (True, None)
-    >>> y = LocallyWeightedRegression(ridge=0.0).fit(X, Y).predict([0.4, 0.6])
-    >>> bool(abs(y[0] - 0.7) < 1e-12)
-    True
-    """
-
-    _param_names = tuple(f.name for f in fields(LWRParams))
-
-    def __init__(self, kernel=_DEFAULT.kernel, degree=_DEFAULT.degree, neighbors=_DEFAULT.neighbors,
-                 min_neighbors=_DEFAULT.min_neighbors, max_neighbors=_DEFAULT.max_neighbors, ridge=_DEFAULT.ridge,
-                 selection=_DEFAULT.selection):
-        self.kernel = kernel
-        self.degree = degree
-        self.neighbors = neighbors
-        self.min_neighbors = min_neighbors
-        self.max_neighbors = max_neighbors
-        self.ridge = ridge
-        self.selection = selection
-
-    def get_params(self, deep: bool = True) -> dict:
-        """The constructor parameters, as a dict."""
-        return {name: getattr(self, name) for name in self._param_names}
-
-    def set_params(self, **params) -> LocallyWeightedRegression:
-        """Set constructor parameters (takes effect at the next ``fit``)."""
-        for name, value in params.items():
-            if name not in self._param_names:
-                raise ValueError(f"unknown parameter {name!r}; valid: {', '.join(self._param_names)}")
-            setattr(self, name, value)
-        return self
-
-    def __repr__(self) -> str:
-        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
-        return f"LocallyWeightedRegression({args})"
-
-    def fit(self, X, Y) -> LocallyWeightedRegression:
-        """Store the training data.
-
-        Parameters
-        ----------
-        X : array_like, shape (n, d)
-        Y : array_like, shape (n, p) or (n,)
-
-        Returns
-        -------
-        self
-
-        Raises
-        ------
-        ValueError
-            If there are no samples, shapes disagree, a value is not finite, a
-            parameter is invalid, or ``max_neighbors`` is below the default
-            ``min_neighbors`` of a PRESS-chosen fit of this degree in d dimensions.
-        """
-        params = LWRParams(**self.get_params())
-        X = np.asarray(X, dtype=float)
-        Y = np.asarray(Y, dtype=float)
-        if X.ndim != 2:
-            raise ValueError(f"X must have shape (n, d) (got shape {X.shape})")
-        if Y.ndim not in (1, 2) or len(Y) != len(X):
-            raise ValueError(f"Y must have shape (n, p) or (n,) with n = {len(X)} (got shape {Y.shape})")
-        if len(X) == 0:
-            raise ValueError("cannot fit LocallyWeightedRegression on 0 samples")
-        if not (np.isfinite(X).all() and np.isfinite(Y).all()):
-            raise ValueError("X and Y must be finite")
-        d = X.shape[1]
-        min_neighbors = default_min_neighbors(d, params.degree) if params.min_neighbors is None \
-            else params.min_neighbors
-        if params.neighbors == "press":
-            if min_neighbors > params.max_neighbors:
-                raise ValueError(f"max_neighbors ({params.max_neighbors}) is below the {min_neighbors} neighbours "
-                                 f"a degree-{params.degree} fit in {d} dimension(s) needs; raise max_neighbors "
-                                 "or lower the degree")
-            params = replace(params, min_neighbors=min_neighbors)
-        self.params_ = params
-        self.min_neighbors_, self.max_neighbors_ = min_neighbors, params.max_neighbors
-        self.X_ = X.copy()
-        self.Y_ = Y.copy()
-        self.n_features_in_ = d
-        self.n_outputs_ = 1 if Y.ndim == 1 else Y.shape[1]
-        self.index_ = GrowingIndex(d, points=self.X_)
-        return self
-
-    def predict(self, X, return_info: bool = False):
-        """Estimate outputs at query points.
-
-        Parameters
-        ----------
-        X : array_like, shape (m, d) or (d,)
-            Query points, or one query point.
-        return_info : bool, default False
-            Also return the :func:`local_fit` diagnostics, with ``indices``
-            mapped to rows of the training data (a list of dicts for a batch).
-
-        Returns
-        -------
-        Y : ndarray, shape (m, p) or (p,) for one point (``p`` dropped if
-            fitted with 1-D Y)
-        info : dict or list of dict, only if ``return_info``
-        """
-        if not hasattr(self, "index_"):
-            raise RuntimeError("this LocallyWeightedRegression is not fitted yet: call fit(X, Y) first")
-        Xq = np.asarray(X, dtype=float)
-        single = Xq.ndim <= 1
-        Xq = Xq.reshape(1, -1) if single else Xq
-        if Xq.ndim != 2 or Xq.shape[1] != self.n_features_in_:
-            raise ValueError(f"queries must have {self.n_features_in_} features (got shape {np.shape(X)})")
-        params = self.params_
-        kc = self.max_neighbors_ if params.neighbors == "press" else int(params.neighbors)
-        dist, idx = self.index_.query(Xq, kc)
-        out = np.empty((len(Xq),) + self.Y_.shape[1:])
-        infos = []
-        for row in range(len(Xq)):
-            rows = idx[row]
-            out[row], info = local_fit(self.X_[rows], self.Y_[rows], dist[row], Xq[row], params)
-            if return_info:
-                info["indices"] = rows[info["indices"]]
-                infos.append(info)
-        if single:
-            return (out[0], infos[0]) if return_info else out[0]
-        return (out, infos) if return_info else out
+        return LocallyWeightedRegression
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
