@@ -178,17 +178,18 @@ def test_the_forward_model_solves_inside_the_box_each_stage_may_take():
             assert np.all(total >= low - 1e-12) and np.all(total <= high + 1e-12)
 
 
-def test_a_gp_learner_without_scikit_learn_is_refused_naming_the_extra(monkeypatch, tmp_path):
+def test_a_gp_learner_without_scikit_learn_is_refused_naming_the_package(monkeypatch, tmp_path):
     from typer.testing import CliRunner
 
     from kickctl.cli import app
 
     monkeypatch.setitem(sys.modules, "sklearn.gaussian_process", None)  # import fails as if not installed
-    with pytest.raises(ImportError, match=r"kickctl\[peers\]"):
+    with pytest.raises(ImportError, match=r"pip install scikit-learn"):
         check_available(_stand("learner={kind: gp-inverse}"))
     check_available(_stand())  # LWR needs nothing more
     res = CliRunner().invoke(app, ["train", "regimens/stand-kick.yaml", "--backend", "analytic", "--set",
                                    "learner={kind: gp-forward}", "--out", str(tmp_path), "--no-figures"])
     assert res.exit_code == 1 and not list(tmp_path.iterdir())
-    assert res.stderr.strip().splitlines()[-1] == ("error: learner 'gp-forward' needs scikit-learn, which is not "
-                                                   "installed: pip install 'kickctl[peers]'")
+    assert res.stderr.strip().splitlines()[-1] == ("error: learner 'gp-forward' needs scikit-learn, a dependency of "
+                                                   "kickctl that is not installed here: pip install scikit-learn "
+                                                   "(or reinstall kickctl)")

@@ -67,10 +67,9 @@ from kickctl.learning.params import LWRParams
 from kickctl.regimen.schema import CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen
 
 __all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "CREPSLearner",
-           "make_learner", "check_available", "PEERS_EXTRA"]
+           "make_learner", "check_available"]
 
 #: The optional extra that holds scikit-learn.
-PEERS_EXTRA = "kickctl[peers]"
 
 
 @dataclass(frozen=True)
@@ -353,5 +352,5 @@ def check_available(regimen: Regimen) -> None:
         try:
             import sklearn.gaussian_process  # noqa: F401
         except ImportError:
-            raise ImportError(f"learner {gp[0]!r} needs scikit-learn, which is not installed: "
-                              f"pip install '{PEERS_EXTRA}'") from None
+            raise ImportError(f"learner {gp[0]!r} needs scikit-learn, a dependency of kickctl that is not "
+                              "installed here: pip install scikit-learn (or reinstall kickctl)") from None
