@@ -132,7 +132,7 @@ def test_a_batch_of_conditions_solves_as_one_condition_at_a_time_and_inside_the_
         # equal to rounding, not bit for bit: BLAS on k rows instead of one may differ in the last bits; the
         # solve's regulariser makes each start's minimiser unique, so where the minimum of J is a valley (4 h
         # for 2 outcomes) rounding no longer moves the end point along it (it moved up to 5e-6 without)
-        np.testing.assert_allclose(h, one, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(h, one, rtol=0, atol=1e-8)
         assert info["objective"] == pytest.approx(one_info["objective"], rel=1e-8, abs=1e-12)
         np.testing.assert_allclose(info["predicted"], one_info["predicted"], rtol=0, atol=1e-9)
         assert ((h >= lows[i]) & (h <= highs[i])).all()
@@ -194,7 +194,9 @@ def test_degenerate_memories_give_finite_predictions_and_h_in_the_box(case):
 
 def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
     # 4 h for 2 outcomes: the minimum of J is a valley; the same solve by two arithmetic orders (one
-    # condition, and the same condition inside a batch of others) ends at the same h to 1e-9
+    # condition, and the same condition inside a batch of others) ends at the same h to 1e-8 (measured:
+    # 4e-10 with SkylakeX BLAS kernels, 1.9e-9 with Haswell's; without the proximal term the end point
+    # slid along the valley by 5e-6; the replay tolerance is 1e-6)
     X0, H, XF = _data(150, seed=13)
     model = GPForward(seed=5).fit(X0, H, XF)
     rng = np.random.default_rng(14)
@@ -204,4 +206,4 @@ def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
                              rngs=[np.random.default_rng([2, i]) for i in range(k)])
     for i, (h, info) in enumerate(batch):
         one, _ = model.solve(x0s[i], targets[i], np.zeros(4), np.ones(4), rng=np.random.default_rng([2, i]))
-        np.testing.assert_allclose(h, one, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(h, one, rtol=0, atol=1e-8)

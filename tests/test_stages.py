@@ -130,6 +130,7 @@ def test_a_stage_stores_its_correction_relative_to_the_base_where_it_says():
     text = """task: stand
 backend: analytic
 budget: 300
+learner: {kind: lwr}
 stages:
   - {name: z, xf: [z], conditions: {y: 0.0, z: [0.2, 0.8]}, tolerance: 0.05, prowess: 2}
   - {name: yz, xf: [y, z], conditions: {y: [-0.8, 0.8]}, tolerance: 0.01, prowess: 5, base_at: %s}
