@@ -3,9 +3,8 @@
 The estimator over :func:`kickctl.learning.lwr.local_fit`, for users and for
 scikit-learn's tools (``Pipeline``, ``cross_val_score``, ``GridSearchCV``). It is
 apart from :mod:`kickctl.learning.lwr` so that the learning loop, whose memory
-calls ``local_fit`` directly, does not load scikit-learn;
-``kickctl.learning.lwr.LocallyWeightedRegression`` and
-``kickctl.LocallyWeightedRegression`` serve this class.
+calls ``local_fit`` directly, does not load scikit-learn (and ``lwr`` does not
+import this module back); ``kickctl.LocallyWeightedRegression`` serves this class.
 """
 
 from __future__ import annotations

@@ -16,8 +16,8 @@ Two entry points share one core:
   :class:`~kickctl.learning.index.GrowingIndex`), and returns the estimate and
   a diagnostic ``info`` dict. The associative memory calls it directly.
 * :class:`LocallyWeightedRegression` -- a scikit-learn regressor (``fit`` /
-  ``predict``) over the same core, in :mod:`kickctl.learning.estimator` (served
-  here, loaded on first use, so that the memory loads no scikit-learn).
+  ``predict``) over the same core, in :mod:`kickctl.learning.estimator` (apart, so
+  that the memory loads no scikit-learn; ``kickctl.LocallyWeightedRegression``).
 
 The fit, for a neighbourhood of the k nearest candidates
 ----------------------------------------------------------
@@ -469,13 +469,3 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         "gradient": np.zeros((d, Y.shape[1])),
     }
     return (y[0] if y_1d else y), info
-
-
-def __getattr__(name):
-    # the scikit-learn estimator lives in kickctl.learning.estimator, loaded on first use: the memory
-    # imports this module for local_fit, and the learning loop does not load scikit-learn
-    if name == "LocallyWeightedRegression":
-        from kickctl.learning.estimator import LocallyWeightedRegression
-
-        return LocallyWeightedRegression
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -62,7 +62,7 @@ class LWRParams:
     """Settings of a locally weighted regression: the one definition and the one set of defaults.
 
     :func:`~kickctl.learning.lwr.local_fit` and the associative memory take
-    one; the defaults of :class:`~kickctl.learning.lwr.LocallyWeightedRegression`
+    one; the defaults of :class:`~kickctl.learning.estimator.LocallyWeightedRegression`
     and of a regimen's ``learner`` are this class's.
 
     Parameters
