@@ -22,9 +22,12 @@ from kickctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: the install line whose last command (after the last ``&&``), the main job, is run on its own
+INSTALL_THEN_RUN = r"python3 -m venv .* pip install -e \. && kickctl train"
+
 #: lines not run here: pattern (searched in the line) -> why
 SKIPS = {
-    r"python3 -m venv .* pip install -e \. && kickctl train":
+    INSTALL_THEN_RUN:
         "a fresh install (what .ci/run does); its kickctl command is run on its own below",
     r"pip install -e \"\.\[test\]\" && python -m pytest": "the test suite itself",
     r"--executor ray --address HEAD:6379": "needs a Ray cluster at HEAD:6379",
@@ -32,10 +35,6 @@ SKIPS = {
     r"--tracking-uri http://127\.0\.0\.1:5000|--mlflow http://127\.0\.0\.1:5000":
         "needs an MLflow tracking server; tests/test_export_mlflow.py starts one and runs these commands against it",
 }
-
-#: a README command that is part of a skipped install line, run on its own
-EXTRA = ["kickctl train regimens/stand-kick.yaml"]
-
 
 def sh_lines(path: Path) -> list[str]:
     """The commands of a Markdown file's ```sh blocks: continuations joined, comments dropped."""
@@ -105,7 +104,9 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
     lines = sh_lines(ROOT / "README.md")
     skipped = {pat: [line for line in lines if re.search(pat, line)] for pat in SKIPS}
     assert all(skipped.values()), f"stale SKIPS entries (no README line matches): {[p for p, v in skipped.items() if not v]}"
-    todo = EXTRA + [line for line in lines if not any(re.search(p, line) for p in SKIPS)]
+    main_job = [line.rsplit("&&", 1)[1].strip() for line in skipped[INSTALL_THEN_RUN]]
+    assert main_job and all(m.startswith("kickctl train regimens/") for m in main_job), main_job
+    todo = main_job + [line for line in lines if not any(re.search(p, line) for p in SKIPS)]
     names: dict[str, str] = {}
     runs_dir = tmp_path / "runs"
     ran = []
