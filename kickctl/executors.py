@@ -292,12 +292,12 @@ def _ray_episode(job: EpisodeJob, store) -> dict:
     import ray
 
     replay = [TrialRecord.from_json(json.loads(line)) for line in ray.get(store.prefix.remote(job.key))]
+    appended = [len(replay)]  # lines the store holds of this episode
 
     def send(batch: list[TrialRecord]) -> None:  # waited for: the trials are in the store before the result is
-        ray.get(store.append.remote(job.key, replay_len[0], [r.line() for r in batch]))
-        replay_len[0] += len(batch)
+        ray.get(store.append.remote(job.key, appended[0], [r.line() for r in batch]))
+        appended[0] += len(batch)
 
-    replay_len = [len(replay)]
     return stream_episode(job, _worker_backend(job.backend), replay, on_trials=send)
 
 

@@ -59,15 +59,15 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field, fields
-from typing import Any, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
 from kickctl.backends.base import TrialOutcome, jsonable
 
 __all__ = ["TRIAL_RECORD_VERSION", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator", "ReplayMismatch",
-           "record_floats", "dumps_line"]
+           "record_floats", "dumps_line", "as_records", "as_logged", "read_back"]
 
 #: the format of the trial records this version writes (``run.json``: ``trial_record_version``)
 TRIAL_RECORD_VERSION = 1
@@ -187,13 +187,6 @@ class TrialRecord:
     def trial_outcome(self):
         """The outcome as a :class:`~kickctl.backends.base.TrialOutcome`."""
         return TrialOutcome.from_record(self.outcome)
-
-    @property
-    def score(self) -> float:
-        """The error as a number: ``inf`` when infeasible, NaN when unscored but feasible."""
-        if self.error is not None:
-            return self.error
-        return math.nan if self.feasible else math.inf
 
 
 def as_records(items: Iterable[TrialRecord | Mapping]) -> list[TrialRecord]:
@@ -363,11 +356,11 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def replay_fields() -> Sequence[str]:
-    """The fields of a record, in order (for documentation and tests)."""
-    return [f.name for f in fields(TrialRecord)]
+def as_logged(record: TrialRecord) -> TrialRecord:
+    """``record`` as it reads back from a log (through its JSON line: non-finite values as the log holds them)."""
+    return TrialRecord.from_json(json.loads(record.line()))
 
 
 def read_back(records: Iterable[TrialRecord]) -> list[TrialRecord]:
-    """``records`` as they read back from a log (through their JSON lines)."""
-    return [TrialRecord.from_json(json.loads(r.line())) for r in records]
+    """``records`` as they read back from a log."""
+    return [as_logged(r) for r in records]

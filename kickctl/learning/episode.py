@@ -25,7 +25,6 @@ from its policy, which is updated after each batch
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -37,7 +36,7 @@ from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
-from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_records, record_floats
+from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
 from kickctl.regimen.schema import BackendDemos, PerturbDemos, Regimen
 from kickctl.stopping import StopRequested
 from kickctl.tasks import Task, task_of
@@ -52,11 +51,6 @@ SPREAD_CANDIDATES = 8
 
 #: the name resume has always caught (a replayed trial that is not the logged one)
 ResumeMismatch = ReplayMismatch
-
-
-def _json_round_trip(record: TrialRecord) -> TrialRecord:
-    """``record`` as it reads back from the log (non-finite values as the log holds them)."""
-    return TrialRecord.from_json(json.loads(record.line()))
 
 
 def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
@@ -333,7 +327,7 @@ class _Episode:
             # decisions equal, values within the tolerance: then the log is the truth and the
             # episode goes on from exactly what was logged, on whatever machine replays it
             if record.line() != logged.line():
-                self.replay_check.check(logged, _json_round_trip(record))
+                self.replay_check.check(logged, as_logged(record))
             record = logged
             x0, xf, h, h_stage, xf_got = record.x0, record.xf_target, record.h, record.h_stage, record.xf
             aim = record.aim
