@@ -14,7 +14,11 @@ on the machine that logged it or on any other.
 Per stage (see docs/algorithm.md): run the stage's demonstrations; then draw a
 fresh goal from the stage's conditions and attempt it once with the current
 model (a "goal" trial). A success extends the streak of first-attempt
-successes; ``prowess`` of them in a row and the stage is learned and frozen.
+successes; ``prowess`` of them in a row and the stage is learned and frozen
+(``stop: {kind: prowess}``, the default; with ``stop: {kind: predicted-error}``
+the stage is learned instead when, before a fresh goal, its forward model
+predicts an outcome error below the bound at enough of its probe conditions:
+:meth:`_Episode.model_sure`).
 A failure resets the streak and the stage practises at that goal with its
 strategy (zero-beat, stochastic or directed-random) until it succeeds or a
 budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
@@ -48,6 +52,10 @@ __all__ = ["compact_outcome", "record_floats", "train_episode", "EpisodeResult",
 #: candidates drawn per goal by ``goal_sampling: spread``
 SPREAD_CANDIDATES = 8
 
+
+#: seed of the probe conditions of ``stop: predicted-error`` (with the stage's index): the same probes in
+#: every episode, and none drawn from the episode's generator
+PROBE_SEED = 20260
 
 #: the name resume has always caught (a replayed trial that is not the logged one)
 ResumeMismatch = ReplayMismatch
@@ -267,6 +275,7 @@ class _Episode:
         self.last_error = math.nan
         self.demo_xf: list[np.ndarray] = []
         self.demonstrated: list[str] = []
+        self.probes: dict[int, list] = {}  # stage -> its probe goals (stop: predicted-error)
 
     # -- Practice protocol -------------------------------------------------
     def predict(self, x0, xf) -> np.ndarray:
@@ -405,7 +414,7 @@ class _Episode:
             return info
         loop = STRATEGIES[spec.strategy]
         streak = 0
-        while info["status"] == "learned" and streak < spec.prowess:
+        while info["status"] == "learned" and not self.stage_learned(plan, streak, info):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
@@ -429,6 +438,41 @@ class _Episode:
         info["trials"] = self.stage_trials
         return info
 
+
+    def stage_learned(self, plan: StagePlan, streak: int, info: dict) -> bool:
+        """Whether the stage is learned before its next fresh goal, by its ``stop`` rule: ``prowess``
+        first-attempt successes in a row, or (``predicted-error``) the model's own predicted outcome
+        error at the stage's probe conditions (:meth:`model_sure`)."""
+        rule = plan.spec.stop
+        if rule.kind == "prowess":
+            return streak >= plan.spec.prowess
+        goals = info["goals"]
+        if goals < rule.min_goals or (goals - rule.min_goals) % rule.every:
+            return False
+        return self.model_sure(plan, rule, info)
+
+    def model_sure(self, plan: StagePlan, rule, info: dict) -> bool:
+        """``stop: predicted-error``: at least a share ``rule.quantile`` of the stage's probe conditions
+        have a predicted outcome error below ``rule.at`` (the stage's tolerance by default).
+
+        The probes are ``rule.probes`` goals drawn from the stage's conditions
+        by a generator of their own (:data:`PROBE_SEED`, the stage's index), so
+        they are the same in every episode and draw nothing from the
+        episode's generator; the errors are one batched solve of the current
+        model, a pure function of the memory, so a replay re-derives the same
+        decision. ``info["stop"]`` keeps the checks made and the last share."""
+        probes = self.probes.get(plan.index)
+        if probes is None:
+            rng = np.random.default_rng([PROBE_SEED, plan.index])
+            probes = self.probes[plan.index] = [plan.draw_goal(rng) for _ in range(rule.probes)]
+        errors = np.asarray(self.stack.predicted_errors(plan.index, probes), float)
+        at = plan.spec.tolerance if rule.at == "tolerance" else float(rule.at)
+        below = int(np.count_nonzero(errors < at))
+        need = math.ceil(rule.quantile * len(probes) - 1e-9)
+        stop = info.setdefault("stop", {"kind": rule.kind, "checks": 0})
+        stop.update(checks=stop["checks"] + 1, share_below=below / len(probes), at=at,
+                    median_predicted_error=float(np.median(errors)))
+        return below >= need
 
     def policy_search(self, plan: StagePlan, info: dict) -> None:
         """A ``strategy: creps`` stage after its demonstrations: ``batches`` batches of ``batch`` rollouts.

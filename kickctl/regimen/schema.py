@@ -281,6 +281,56 @@ class BackendDemos(_Model):
 DemonstrationSpec = Union[list[ExplicitDemo], PerturbDemos, BackendDemos]
 
 
+class ProwessStop(_Model):
+    """``stop: {kind: prowess}`` (the default, the paper's rule): the stage is learned after ``prowess``
+    fresh goals in a row succeed at their first attempt."""
+
+    kind: Literal["prowess"] = "prowess"
+    """``prowess``: consecutive first-attempt successes (the stage's ``prowess`` field says how many)."""
+
+
+class PredictedErrorStop(_Model):
+    """``stop: {kind: predicted-error, ...}``: the stage is learned when the model says so, with no kicks.
+
+    Before each fresh goal (every ``every`` goals), the stage's learner predicts
+    its own outcome error at ``probes`` fixed probe conditions drawn from the
+    stage's conditions (the same probes in every episode: a generator of their
+    own, not the episode's); the stage is learned when at least a share
+    ``quantile`` of them have a predicted error below ``at``. The predicted
+    error is the forward model's expected outcome error of the kick it would
+    send, ``sqrt(E ||f(x0, h) - target||^2)`` under its posterior (the miss of
+    its mean plus its latent variance; observation noise not included), in the
+    stage's xf units: a learner that predicts outcomes, ``kind: gp-forward``.
+    """
+
+    kind: Literal["predicted-error"] = "predicted-error"
+    """``predicted-error``: the model's own predicted outcome error over probe conditions."""
+    quantile: Annotated[float, Field(gt=0, le=1)] = 0.95
+    """Share of the probe conditions whose predicted error must be below ``at``."""
+    at: Union[Literal["tolerance"], Annotated[float, Field(gt=0)]] = "tolerance"
+    """The error bound, in the stage's xf units: ``tolerance`` (the stage's) or a number."""
+    probes: Annotated[int, Field(ge=8, le=1024)] = 64
+    """Probe conditions, drawn once from the stage's conditions."""
+    every: Annotated[int, Field(ge=1)] = 1
+    """Fresh goals between checks (a check solves for every probe: one batched solve)."""
+    min_goals: Annotated[int, Field(ge=0)] = 1
+    """Fresh goals the stage attempts before the first check."""
+
+
+def _stop_tag(value) -> str | None:
+    kind = value.get("kind", "prowess") if isinstance(value, dict) else getattr(value, "kind", "prowess")
+    return {"prowess": "ProwessStop", "predicted-error": "PredictedErrorStop"}.get(kind) if isinstance(kind, str) \
+        else None
+
+
+#: A stage's stopping rule, chosen by ``kind`` (default ``prowess``).
+StopChoice = Annotated[
+    Union[Annotated[ProwessStop, Tag("ProwessStop")], Annotated[PredictedErrorStop, Tag("PredictedErrorStop")]],
+    Discriminator(_stop_tag, custom_error_type="stop_kind",
+                  custom_error_message="unknown stop kind (prowess or predicted-error)"),
+]
+
+
 class StageSpec(_Model):
     """One stage of the additive stack of learners."""
 
@@ -300,6 +350,8 @@ class StageSpec(_Model):
     """How near (normalised condition units) a practice target must be to the goal, or the walk to the goal, to count (the paper's epsilon in the stochastic and directed-random loops). Default: 3 * max(eta, mu), at least 0.1."""
     prowess: Annotated[int, Field(ge=1)] = 1
     """Consecutive fresh goals that must succeed at the first attempt before the stage is learned."""
+    stop: StopChoice = ProwessStop()
+    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, quantile, at, probes, every, min_goals}`` (the model's predicted outcome error over probe conditions; a gp-forward learner)."""
     repeats: Annotated[int, Field(ge=1)] = 1
     """Successful practice trials a stochastic or directed-random loop needs at a goal (the paper's n)."""
     eta: Annotated[float, Field(ge=0)] = 0.02
@@ -348,7 +400,7 @@ class StageSpec(_Model):
 
 #: Stage fields of the goal-by-goal loops, which a ``strategy: creps`` stage does not have (its
 #: length is its batches; the episode's budget still caps it).
-_GOAL_LOOP_FIELDS = ("delta", "prowess", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget", "base_at",
+_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget", "base_at",
                      "stage_budget", "learner")
 
 

@@ -134,6 +134,13 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                 reg.learner_for(st).check()
             except ValueError as e:  # each is valid alone, not merged with the regimen's learner
                 add(base + ("learner",), f"{e} (with the regimen's learner settings)")
+        if st.stop.kind == "predicted-error" and st.strategy != "creps":
+            kind = reg.learner_for(st).kind
+            if kind != "gp-forward":
+                add(base + ("stop", "kind"),
+                    f"stop 'predicted-error' needs a learner that predicts outcomes, kind 'gp-forward' (this "
+                    f"stage's learner is {kind!r}, whose predicted error is not in outcome units); use "
+                    f"stop: {{kind: prowess}} or learner: {{kind: gp-forward}}")
         if st.strategy == "creps":
             from kickctl.learning.features import n_terms
 
