@@ -1,0 +1,59 @@
+"""The run engine: start, resume and run the episodes of runs.
+
+``kickctl train`` and ``kickctl sweep`` are argument checks and printing on top
+of this module; ``benchmarks/paper.py`` calls it directly. Nothing here parses a
+command line or prints.
+
+The unit of work is one *episode* of one run (:class:`EpisodeJob`): learning
+inside an episode is sequential, episodes are independent trainings from
+scratch. An executor (:mod:`kickctl.executors`) runs a list of jobs, in this
+process, in a pool of local worker processes or on a Ray cluster; whichever it
+is, an episode's trials depend only on its regimen, its seed and its backend,
+so the trial logs are the same bit for bit.
+
+A run's lifecycle::
+
+    init = prepare_init(other_run, resolved, backend, episodes=n)   # only for --init-from
+    run = create_run(resolved, out=..., episodes=n, init=init, ...)  # or: prepared = prepare_resume(path)
+    result = train_run(run, resolved.regimen, executor=..., progress=..., should_stop=...)
+
+A run made with :func:`prepare_init` (``kickctl train --init-from RUN``) starts
+every episode from the model of the other run's matching episode (or of its
+episode 0): that model becomes the frozen prior of the episode's stack, and the
+episode's first stage learns where to aim it
+(:func:`kickctl.learning.episode.train_episode`'s ``prior``). Why not the other
+run's experiences themselves: an experience is ``(x0, xf) -> h``, and once the
+goal has moved the same ``(x0, h)`` lands elsewhere, so the carried experiences
+would contradict the new ones at the same input, for good. Frozen as a prior
+they say instead "this is how to kick for that point of the old goal", and what
+is learned is which point to ask it for, a smooth map between goal points that
+needs few trials. The carried log is copied into the run (``init/``, its sha256
+in ``run.json``), so resuming and evaluating the run rebuild the model exactly
+as it was trained, without the other run.
+
+The package in three parts, every name served here too:
+
+* :mod:`~kickctl.training.lifecycle`: a run directory created, resumed (planned and taken over),
+  its episodes' and its own end written;
+* :mod:`~kickctl.training.jobs`: the units of work (an episode, an evaluation) and what a worker
+  builds its backend from;
+* :mod:`~kickctl.training.engine`: the orchestration (train runs, evaluate episodes) and the stop flag.
+"""
+
+from kickctl.training.engine import (Progress, StopFlag, dry_run, evaluate_jobs, run_jobs, train_run,
+                                     train_runs)
+from kickctl.training.jobs import (BackendError, BackendSpec, EpisodeJob, EvaluationJob, build_backend,
+                                   episode_jobs, evaluate_job, evaluation_jobs, run_episode, seeds_for,
+                                   stdout_to_stderr, stream_episode)
+from kickctl.training.lifecycle import (InitFrom, Resumption, TrainResult, create_run, finish_episode,
+                                        finish_run, prepare_init, prepare_resume, run_status,
+                                        take_over)
+
+__all__ = [
+    "BackendSpec", "BackendError", "EpisodeJob", "EvaluationJob", "InitFrom", "Progress", "Resumption", "StopFlag",
+    "TrainResult", "build_backend", "create_run", "prepare_init", "prepare_resume", "take_over", "episode_jobs",
+    "run_jobs",
+    "train_run", "train_runs", "run_episode", "stream_episode", "finish_episode", "run_status", "evaluation_jobs",
+    "evaluate_job", "evaluate_jobs", "dry_run", "stdout_to_stderr", "seeds_for",
+    "finish_run",
+]
