@@ -45,9 +45,9 @@ from kickctl.training.engine import (Progress, StopFlag, dry_run, evaluate_jobs,
 from kickctl.training.jobs import (BackendError, BackendSpec, EpisodeJob, EvaluationJob, build_backend,
                                    episode_jobs, evaluate_job, evaluation_jobs, run_episode, seeds_for,
                                    stdout_to_stderr, stream_episode)
-from kickctl.training.lifecycle import (InitFrom, Resumption, TrainResult, create_run, finish_episode,
-                                        finish_run, prepare_init, prepare_resume, run_status,
-                                        take_over)
+from kickctl.training.lifecycle import (InitFrom, Resumption, TrainPlan, TrainResult, create_run, finish_episode,
+                                        finish_run, plan_new, plan_resume, prepare_init, prepare_resume,
+                                        run_status, take_over)
 
 __all__ = [
     "BackendSpec", "BackendError", "EpisodeJob", "EvaluationJob", "InitFrom", "Progress", "Resumption", "StopFlag",
@@ -55,5 +55,5 @@ __all__ = [
     "run_jobs",
     "train_run", "train_runs", "run_episode", "stream_episode", "finish_episode", "run_status", "evaluation_jobs",
     "evaluate_job", "evaluate_jobs", "dry_run", "stdout_to_stderr", "seeds_for",
-    "finish_run",
+    "finish_run", "TrainPlan", "plan_new", "plan_resume",
 ]

@@ -284,4 +284,3 @@ def evaluate_job(job: EvaluationJob, backend) -> dict | str:
     return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
                             training_status=job.training_status, conditions=job.conditions, mode=job.mode,
                             seed=job.seed, carried=job.carried)
-

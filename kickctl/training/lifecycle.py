@@ -1,10 +1,11 @@
-"""A run's lifecycle on disk: create it, take over a resume, write what its episodes and the run end with.
+"""A run's lifecycle on disk: create it, plan and take over a resume, write how its episodes and it end.
 
 :func:`prepare_init` reads what a ``--init-from`` run carries over; :func:`create_run` makes a
-fresh run directory; :func:`prepare_resume` opens a run to resume and :func:`take_over` takes its
-lock; :func:`finish_episode` writes an episode's summary and :func:`finish_run` the run's final
-status and ``summary.json``. The engine (:mod:`kickctl.training.engine`) calls these; nothing here
-runs an episode.
+fresh run directory; :func:`plan_new` and :func:`plan_resume` say what a training call trains
+(a resumed run: its own regimen, seed and episodes); :func:`prepare_resume` opens a run to resume
+and :func:`take_over` takes its lock; :func:`finish_episode` writes an episode's summary and
+:func:`finish_run` the run's final status and ``summary.json``. The engine
+(:mod:`kickctl.training.engine`) calls these; nothing here runs an episode.
 """
 
 from __future__ import annotations
@@ -19,7 +20,8 @@ from typing import Any, Sequence
 from kickctl.runs import Run, RunError, jsonable, now_iso, write_text_atomic
 from kickctl.tasks import task_of
 
-__all__ = ["InitFrom", "prepare_init", "create_run", "Resumption", "prepare_resume", "take_over", "finish_episode", "run_status", "TrainResult", "finish_run"]
+__all__ = ["InitFrom", "prepare_init", "create_run", "Resumption", "prepare_resume", "TrainPlan", "plan_new",
+           "plan_resume", "take_over", "finish_episode", "run_status", "TrainResult", "finish_run"]
 
 # ---------------------------------------------------------------------------
 # runs: create, resume
@@ -188,6 +190,71 @@ def take_over(res: Resumption, *, argv: Sequence[str] | None = None) -> None:
                                          "was": res.status}])
 
 
+@dataclass(frozen=True)
+class TrainPlan:
+    """What a training call trains: a fresh run (:func:`plan_new`) or the rest of a run (:func:`plan_resume`).
+
+    Episode ``i`` is trained from ``seeds_for(entropy, episodes)[i]``.
+    """
+
+    resolved: Any                           # ResolvedRegimen; None: a completed run, nothing to resume
+    entropy: int | None                     # the root seed's entropy
+    episodes: int | None                    # episodes of the run
+    overrides: tuple[str, ...] = ()         # a fresh run's overrides, as run.json records them
+    resumption: Resumption | None = None    # the run being resumed (None: a fresh run)
+
+    @property
+    def regimen(self):
+        return self.resolved.regimen
+
+
+def plan_new(regimen_file: Path | str, sets: Sequence[str] = (), *, episodes: int, seed: int | None = None,
+             backend: str | None = None, bridge: str | None = None) -> TrainPlan:
+    """A fresh run of the regimen file with ``--set`` overrides ``sets``; ``seed``, ``backend`` and
+    ``bridge`` (a hardware bridge's address) are the overrides they name (``seed=S``, ``backend=B``,
+    ``backend_options.bridge=...``), recorded after ``sets``.
+
+    Raises
+    ------
+    RegimenError
+        The file, an override or the regimen they make is not valid.
+    """
+    import json
+
+    from kickctl.regimen import resolve_regimen
+
+    overrides = list(sets)
+    if seed is not None:
+        overrides.append(f"seed={seed}")
+    if backend is not None:
+        overrides.append(f"backend={backend}")
+    if bridge is not None:
+        overrides.append(f"backend_options.bridge={json.dumps(bridge)}")
+    resolved = resolve_regimen(regimen_file, overrides)
+    return TrainPlan(resolved, resolved.regimen.seed, episodes, tuple(overrides))
+
+
+def plan_resume(path: Path | str, *, completed_too: bool = False) -> TrainPlan:
+    """What resuming the run at ``path`` trains: the run's own resolved regimen, seed and episodes
+    (a resumed run keeps its settings; only where its backend is reached may change).
+
+    A completed run has nothing to resume: its plan's ``resolved`` is None, unless
+    ``completed_too`` (a dry run still checks its demonstrations), which reads its regimen back.
+
+    Raises
+    ------
+    RunError
+        Not a run, damaged, or in use (:func:`prepare_resume`).
+    """
+    from kickctl.regimen import resolve_regimen
+
+    res = prepare_resume(path)
+    if res.completed and not completed_too:
+        return TrainPlan(None, None, None, resumption=res)
+    resolved = res.resolved or resolve_regimen(res.run.regimen_yaml)
+    return TrainPlan(resolved, int(res.info["seed_entropy"]), int(res.info["episodes"]), resumption=res)
+
+
 def finish_episode(run: Run, episode: int, summary: dict) -> dict:
     """Write an episode's summary (filling in ``trials_total`` from the log where the episode did not)."""
     if "trials_total" not in summary:
@@ -232,5 +299,3 @@ def finish_run(run: Run, summaries: dict[int, dict], interrupted: bool, t0: floa
     status = "interrupted" if interrupted else run_status([summaries[i] for i in range(n)])
     run.finish(status)
     return TrainResult(run, status, summaries, run.write_summary(), interrupted, time.perf_counter() - t0)
-
-
