@@ -1,0 +1,51 @@
+"""The kickctl command line: train, sweep, evaluate, compare-runs, report, export, validate, schema,
+decompose, replay, bridge.
+
+Results (and ``--json``) go to stdout; progress, warnings and errors to stderr.
+Exit codes: 0 success, 1 a run failed, 2 bad usage or bad input, 130 interrupted.
+The CLI only checks arguments, calls the library and prints: runs are trained by
+:mod:`kickctl.training` (with the executors of :mod:`kickctl.executors`), grids of
+runs by :mod:`kickctl.sweep`, the learning is in :mod:`kickctl.learning`, the
+evaluation in :mod:`kickctl.evaluation`, the run directories in :mod:`kickctl.runs`.
+
+One module per command or command group, each registering its commands on :data:`app`
+(:mod:`~kickctl.cli.common`); the options several commands share are declared once in
+:mod:`~kickctl.cli.options`, the progress display is :mod:`~kickctl.cli.progress` and what the
+commands print :mod:`~kickctl.cli.tables`:
+
+=================  ==========================================
+``train``          :mod:`kickctl.cli.train`
+``sweep``          :mod:`kickctl.cli.sweep`
+``evaluate``       :mod:`kickctl.cli.evaluate`
+``compare-runs``   :mod:`kickctl.cli.compare`
+``report``,        :mod:`kickctl.cli.report`
+``export mlflow``
+``validate``,      :mod:`kickctl.cli.regimen`
+``schema``
+``decompose``      :mod:`kickctl.cli.decompose`
+``replay``         :mod:`kickctl.cli.replay`
+``bridge``         :mod:`kickctl.cli.bridge`
+=================  ==========================================
+"""
+
+from __future__ import annotations
+
+import sys
+
+# the command modules register their commands on app as they are imported, in the order --help lists them
+from kickctl.cli import train, sweep, evaluate, compare, report, regimen, decompose, replay, bridge  # noqa: F401,E401
+from kickctl.cli.common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OF_STATUS, EXIT_OK, EXIT_USAGE, CliError, _say,
+                                app)
+from kickctl.cli.progress import Reporter, SweepReporter
+
+__all__ = ["app", "main", "CliError", "Reporter", "SweepReporter", "EXIT_OK", "EXIT_FAILED", "EXIT_USAGE",
+           "EXIT_INTERRUPTED", "EXIT_OF_STATUS"]
+
+
+def main() -> None:
+    """Entry point of the ``kickctl`` script."""
+    try:
+        app()
+    except KeyboardInterrupt:
+        _say("interrupted")
+        sys.exit(EXIT_INTERRUPTED)
