@@ -8,7 +8,13 @@ mocap      robust goal-plane crossing from raw tracker frames (the tracker model
            plain fit are kickctl.backends.tracking's)
 client     BridgeClient: timeouts, reconnection with backoff, idempotent trials
 backend    HardwareBackend (``--backend hardware``), stand task only
-emulator   EmulatedCell and ``kickctl bridge --emulate`` (serve_cli)
+emulator   the emulated cell's names, served from its parts:
+  server   EmulatedCell: the socket, hello and auth, a thread per connection
+  cell     the cell's state machine, trials and tracker (Cell)
+  world    what stands behind the cell (World, PyBulletWorld)
+  journal  the JSONL journal of requests and results (Journal)
+  faults   the faults it injects (Faults)
+  serve    ``kickctl bridge --emulate`` (serve_cli)
 """
 
 from kickctl.backends.hardware.backend import HardwareBackend
