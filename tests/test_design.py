@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
-from kickctl.learning.lwr import design_matrix
+from kickctl.learning.features import design_matrix
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
 

@@ -61,7 +61,7 @@ from typing import Protocol
 import numpy as np
 
 from kickctl.learning.design import predicted_error as lwr_predicted_error
-from kickctl.learning.lwr import design_matrix
+from kickctl.learning.features import design_matrix
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
 from kickctl.regimen.schema import CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen

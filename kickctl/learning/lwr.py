@@ -120,7 +120,7 @@ import numpy as np
 from kickctl.learning.features import design_matrix, n_terms  # (served here too)
 from kickctl.learning.params import KERNELS, LWRParams
 
-__all__ = ["KERNELS", "LocallyWeightedRegression", "local_fit", "kernel_weights", "n_terms", "design_matrix"]
+__all__ = ["KERNELS", "local_fit", "kernel_weights", "n_terms", "design_matrix"]
 
 #: Bandwidth of a k-neighbourhood: ``d_k * BANDWIDTH_FACTOR + BANDWIDTH_EPS``.
 BANDWIDTH_FACTOR = 1.0 + 1e-6
