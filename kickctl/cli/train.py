@@ -53,29 +53,8 @@ def train(
 
     with _errors():
         live = _live_mlflow(mlflow)
-        if resume is not None:
-            if regimen is not None:
-                raise CliError("give a REGIMEN or --resume RUN, not both")
-            # --bridge is only where to reach the cell (it may have moved); it changes no result
-            clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name)) if v is not None]
-            if set_:
-                clash.append("--set")
-            if episodes != 1:
-                clash.append("--episodes")
-            if init_from is not None:
-                clash.append("--init-from")
-            if clash:
-                raise CliError(f"{', '.join(clash)} cannot change a run being resumed (it keeps its own settings)")
-            plan = training.plan_resume(resume, completed_too=dry_run)
-            if plan.resolved is None:
-                _out(f"run {plan.resumption.run.path} is already completed; nothing to resume")
-                raise typer.Exit(EXIT_OK)
-        else:
-            if regimen is None:
-                raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
-            _check_backend_flag(backend)
-            plan = training.plan_new(regimen, set_ or [], episodes=episodes, seed=seed, backend=backend,
-                                     bridge=bridge)
+        plan = _plan(regimen, resume, seed=seed, backend=backend, name=name, sets=set_, episodes=episodes,
+                     init_from=init_from, bridge=bridge, dry_run=dry_run)
         resolved, entropy, n_episodes = plan.resolved, plan.entropy, plan.episodes
         reg = resolved.regimen
         if bridge is not None and reg.backend != "hardware":
@@ -133,6 +112,37 @@ def train(
         else:
             _print_train_result(run, result.status, result.summaries, figs)
         raise typer.Exit(EXIT_OF_STATUS[result.status])
+
+
+def _plan(regimen, resume, *, seed, backend, name, sets, episodes, init_from, bridge, dry_run):
+    """What this call trains (:func:`kickctl.training.plan_new` / :func:`~kickctl.training.plan_resume`),
+    once the flags are checked against it: a resumed run keeps its own settings."""
+    from kickctl import training
+
+    if resume is not None:
+        if regimen is not None:
+            raise CliError("give a REGIMEN or --resume RUN, not both")
+        # --bridge is only where to reach the cell (it may have moved); it changes no result
+        clash = [o for o, v in (("--seed", seed), ("--backend", backend), ("--name", name)) if v is not None]
+        if sets:
+            clash.append("--set")
+        if episodes != 1:
+            clash.append("--episodes")
+        if init_from is not None:
+            clash.append("--init-from")
+        if clash:
+            raise CliError(f"{', '.join(clash)} cannot change a run being resumed (it keeps its own settings)")
+        plan = training.plan_resume(resume, completed_too=dry_run)
+        if plan.resolved is None:
+            _out(f"run {plan.resumption.run.path} is already completed; nothing to resume")
+            raise typer.Exit(EXIT_OK)
+    else:
+        if regimen is None:
+            raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
+        _check_backend_flag(backend)
+        plan = training.plan_new(regimen, sets or [], episodes=episodes, seed=seed, backend=backend,
+                                 bridge=bridge)
+    return plan
 
 
 def _dry_run(reg, be, seeds, json_out: bool) -> int:

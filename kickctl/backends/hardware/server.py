@@ -92,22 +92,11 @@ class EmulatedCell:
         self.cell.state = "ready"
         self._acceptor: threading.Thread | None = None
 
-    # -- the cell's, as the tests and the journal see them ------------------
-    @property
-    def world(self) -> World:
-        return self.cell.world
-
-    @property
-    def state(self) -> str:
-        return self.cell.state
-
-    @property
-    def received(self) -> list[dict[str, Any]]:
-        return self.cell.received
-
-    @property
-    def executions(self) -> int:
-        return self.cell.executions
+    # -- the cell's own (what it received, its world, state and executions), read through the server
+    world = property(lambda self: self.cell.world)
+    state = property(lambda self: self.cell.state)
+    received = property(lambda self: self.cell.received)
+    executions = property(lambda self: self.cell.executions)
 
     def describe(self) -> dict[str, Any]:
         return self.cell.describe()
