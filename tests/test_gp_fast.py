@@ -207,3 +207,31 @@ def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
     for i, (h, info) in enumerate(batch):
         one, _ = model.solve(x0s[i], targets[i], np.zeros(4), np.ones(4), rng=np.random.default_rng([2, i]))
         np.testing.assert_allclose(h, one, rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("outputs", ["separate", "shared"])
+@pytest.mark.parametrize("w", [0.0, 1.0])
+def test_the_stacked_objective_is_the_sum_over_posteriors_of_their_own_evaluation(outputs, w):
+    """The solve's vectorised objective (all GPs, all rows, matrix products) against J, its gradient and
+    Hessian composed from each posterior's own evaluation (triangular solves, one GP at a time)."""
+    X0, H, XF = _data(40, seed=4)
+    model = GPForward(outputs=outputs, seed=3).fit(X0, H, XF)
+    rng = np.random.default_rng(5)
+    Z = np.concatenate([rng.random((7, 2)), rng.random((7, 4))], axis=1)
+    T = rng.normal(size=(7, 2))
+    J, g, Hs = model._gp.stack.objective(Z, T, w, 2, 2)
+    J0, g0, H0 = np.zeros(7), np.zeros((7, 4)), np.zeros((7, 4, 4))
+    col = 0
+    for post in model._gp.posteriors:
+        mean, var, dmean, dvar, d2mean, d2var = post.evaluate(Z, grad=True, hess=True, lo=2)
+        q = mean.shape[1]
+        r = mean - T[:, col:col + q]
+        col += q
+        J0 += (r**2).sum(axis=1) + w * var.sum(axis=1)
+        g0 += 2 * np.einsum("mq,mqe->me", r, dmean) + w * dvar.sum(axis=1)
+        H0 += 2 * (np.einsum("mqe,mqf->mef", dmean, dmean) + np.einsum("mq,mqef->mef", r, d2mean)) \
+            + w * d2var.sum(axis=1)
+    np.testing.assert_allclose(J, J0, rtol=1e-11, atol=1e-13)
+    np.testing.assert_allclose(g, g0, rtol=1e-9, atol=1e-11)
+    np.testing.assert_allclose(Hs, H0, rtol=1e-8, atol=1e-10)
+    np.testing.assert_array_equal(Hs, np.swapaxes(Hs, 1, 2))

@@ -99,7 +99,7 @@ from numbers import Integral
 from typing import Sequence
 
 import numpy as np
-from scipy.linalg import cho_solve, solve_triangular
+from scipy.linalg import solve_triangular
 
 from kickctl.learning.params import GP_OUTPUTS, GPParams, GPSolveParams
 
@@ -182,9 +182,17 @@ def _one_blas_thread():
     every size measured on this 2-core machine, and results then do not depend
     on the machine's thread count.
     """
-    from threadpoolctl import threadpool_limits
+    global _BLAS
+    if _BLAS is None:
+        from threadpoolctl import ThreadpoolController
 
-    return threadpool_limits(limits=1, user_api="blas")
+        # found once per process: threadpool_limits() re-scans the loaded libraries (reads /proc/self/maps)
+        # at every call, which cost 2-3 ms per trial, more than the posterior update at N = 400
+        _BLAS = ThreadpoolController().select(user_api="blas")
+    return _BLAS.limit(limits=1)
+
+
+_BLAS = None  # the process's BLAS libraries (threadpoolctl), found at the first _one_blas_thread()
 
 
 def _initial_kernel(d: int):
@@ -300,7 +308,10 @@ class _Posterior:
         y_mean = Y.mean(axis=0)
         y_std = Y.std(axis=0)
         y_std = np.where(y_std < 10 * np.finfo(float).eps, 1.0, y_std)
-        alpha = cho_solve((factor.L, True), (Y - y_mean) / y_std, check_finite=False)
+        # the two triangular solves of cho_solve, which would copy the C-ordered factor to Fortran order
+        # first (0.8 ms of a 1 ms update at N = 400); solve_triangular reads it transposed in place
+        v = solve_triangular(factor.L, (Y - y_mean) / y_std, lower=True, check_finite=False)
+        alpha = solve_triangular(factor.L, v, lower=True, trans="T", check_finite=False)
         return cls(factor.X, factor.L, alpha, y_mean, y_std, factor.constant, factor.length, factor.noise,
                    factor.Linv)
 
@@ -372,7 +383,11 @@ class _Stack:
 
     def objective(self, Z: np.ndarray, T: np.ndarray, w: float, order: int, lo: int):
         """``sum ||mean - T||^2 + w sum var`` at Z (m, d) for targets T (m, P q), with ``order`` >= 1 its
-        gradient (m, e) and with 2 its Hessian (m, e, e) with respect to the components ``lo:`` of z."""
+        gradient (m, e) and with 2 its Hessian (m, e, e) with respect to the components ``lo:`` of z.
+
+        Every sum over the n experiences is a (batched) matrix product, so BLAS does the O(n) and
+        O(n^2) work: a three-operand ``einsum`` over (P, m, n, e, e) took most of an evaluation's
+        batched solve (2 of 3 ms per call at m = 200, n = 250)."""
         P, q = self.P, self.q
         m = len(Z)
         diff = (self.X[None, None, :, :] - Z[None, :, None, :]) / self.length[:, None, None, :]  # (P, m, n, d)
@@ -388,28 +403,33 @@ class _Stack:
             return J, None, None
         G = diff[..., lo:] / self.length[:, None, None, lo:]  # d k / dz = k G, (P, m, n, e)
         dK = Kz[..., None] * G
-        dmean = self.y_std[:, None, :, None] * np.einsum("pmne,pnq->pmqe", dK, self.alpha)  # (P, m, q, e)
-        g = 2.0 * np.einsum("pmq,pmqe->me", r, dmean)
+        dKt = dK.transpose(0, 1, 3, 2)  # (P, m, e, n)
+        dmean = (dKt @ self.alpha[:, None, :, :]) * self.y_std[:, None, None, :]  # (P, m, e, q)
+        ry = r * self.y_std[:, None, :]  # (P, m, q)
+        g = 2.0 * np.einsum("pmeq,pmq->me", dmean, r)
         if w > 0:
             W = self.LinvT @ V  # K^-1 k, (P, n, m)
-            g = g - 2.0 * w * np.einsum("p,pnm,pmne->me", self.s2, W, dK)
+            Wm = W.transpose(0, 2, 1)  # (P, m, n)
+            dvar = (dKt @ Wm[..., None])[..., 0]  # (P, m, e): (K^-1 k) . dk
+            g = g - 2.0 * w * np.einsum("p,pme->me", self.s2, dvar)
         if order < 2:
             return J, g, None
         e = G.shape[3]
         inv_l2 = 1.0 / self.length[:, lo:] ** 2  # (P, e)
-        # d2 k / dz dz^T = k (G G^T - diag(1 / l^2))
-        KA = Kz[..., None] * self.alpha[:, None, :, :]  # (P, m, n, q)
-        d2mu = np.einsum("pmnq,pmne,pmnf->pmqef", KA, G, G)
-        d2mu -= mu[..., None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None, None, :, :]
-        Hm = 2.0 * (np.einsum("pmqe,pmqf->mef", dmean, dmean)
-                    + np.einsum("pmq,pmqef->mef", r * self.y_std[:, None, :], d2mu))
+        # d2 k / dz dz^T = k (G G^T - diag(1 / l^2)); the mean's part, summed over the outputs first:
+        # sum_q ry_q d2mu_q = sum_n c_n G_n G_n^T - (sum_q ry_q mu_q) diag(1 / l^2), c = Kz (alpha ry^T)
+        c = Kz * (ry @ self.alpha.transpose(0, 2, 1))  # (P, m, n)
+        Hm = (G.transpose(0, 1, 3, 2) * c[:, :, None, :]) @ G  # (P, m, e, e)
+        Hm -= np.einsum("pmq,pmq->pm", ry, mu)[:, :, None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None]
+        Hm = 2.0 * ((dmean @ dmean.transpose(0, 1, 3, 2)).sum(axis=0) + Hm.sum(axis=0))  # (m, e, e)
         if w > 0:
             n = self.X.shape[0]
             B = (self.Linv @ dK.transpose(0, 2, 1, 3).reshape(P, n, m * e)).reshape(P, n, m, e)  # L^-1 dk
-            WK = W.transpose(0, 2, 1) * Kz  # (P, m, n)
-            Tt = np.einsum("pmn,pmne,pmnf->pmef", WK, G, G) \
-                - WK.sum(axis=2)[:, :, None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None, :, :]
-            Hm = Hm - 2.0 * w * (np.einsum("p,pnme,pnmf->mef", self.s2, B, B) + np.einsum("p,pmef->mef", self.s2, Tt))
+            Bm = B.transpose(0, 2, 3, 1)  # (P, m, e, n)
+            WK = Wm * Kz  # (P, m, n)
+            Tt = (G.transpose(0, 1, 3, 2) * WK[:, :, None, :]) @ G \
+                - WK.sum(axis=2)[:, :, None, None] * (np.eye(e) * inv_l2[:, None, :])[:, None]  # (P, m, e, e)
+            Hm = Hm - 2.0 * w * np.tensordot(self.s2, Bm @ Bm.transpose(0, 1, 3, 2) + Tt, axes=1)
         return J, g, 0.5 * (Hm + np.swapaxes(Hm, 1, 2))  # symmetric to the last bit (eigh reads one triangle)
 
 
