@@ -1,10 +1,11 @@
 # yaml-language-server: $schema=regimen.schema.json
 # The rolling task's default (one-stage-gp.yaml) with the model-based stopping rule in place of
-# prowess: the stage is learned when the forward model predicts, at 64 fixed probe conditions, an
-# expected outcome error below the stage's tolerance (0.3 m) for at least 95% of them -- no kicks spent
-# on showing it. Settings are the rule's defaults, chosen before any run (nothing tuned).
+# prowess: the stage is learned when the forward model predicts a success rate of at least 95% over 64
+# fixed probe conditions (the probability, under its predictive distribution, that a kick lands within the
+# stage's tolerance, 0.3 m), averaged over the probes -- no kicks spent on showing it. Settings are the
+# rule's defaults, chosen before any run (nothing tuned).
 # docs/stopping.md compares it with prowess (python benchmarks/stopping.py).
 extends: one-stage-gp.yaml
 description: The rolling task in one stage, GP forward model, stopped when the model predicts it is within tolerance.
 stages:
-  0: {stop: {kind: predicted-error, quantile: 0.95, at: tolerance}}
+  0: {stop: {kind: predicted-error, confidence: 0.95, at: tolerance}}

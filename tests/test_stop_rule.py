@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from kickctl.learning.design import predicted_error
+from kickctl.learning.design import SUCCESS_DRAWS, predicted_success
 from kickctl.learning.episode import PROBE_SEED, TrainedModel, train_episode
 from kickctl.record import read_back
 from kickctl.regimen import load_regimen
@@ -23,7 +23,7 @@ from kickctl.tasks import STAND
 pytest.importorskip("sklearn")
 
 SURE = ["learner={kind: gp-forward, starts: 4, variance_weight: 1.0}",
-        "stages.0.stop={kind: predicted-error, quantile: 0.9, probes: 16}", "budget=60"]
+        "stages.0.stop={kind: predicted-error, confidence: 0.9, probes: 16}", "budget=60"]
 
 
 def _episode(backend, overrides, seed):
@@ -33,15 +33,15 @@ def _episode(backend, overrides, seed):
     return reg, res, read_back(records)
 
 
-def _share_below(reg, backend, records, rule, tolerance) -> float:
-    """The share of the stage's probes under the bound, by the model rebuilt from ``records``, one probe at
-    a time."""
+def _predicted_rate(reg, backend, records, rule, at) -> float:
+    """The predicted success rate over the stage's probes by the model rebuilt from ``records``, solved one
+    probe at a time."""
     model = TrainedModel.from_records(reg, STAND, backend.h_space, records)
     plan = model.plans[0]
     rng = np.random.default_rng([PROBE_SEED, 0])
     probes = [plan.draw_goal(rng) for _ in range(rule.probes)]
-    errors = [predicted_error(model.stack.stage_output(0, x0, xf)[1]) for x0, xf in probes]
-    return float(np.mean(np.asarray(errors) < tolerance))
+    return float(np.mean([predicted_success(model.stack.stage_output(0, x0, xf)[1], xf[plan.xf_idx], at)
+                          for x0, xf in probes]))
 
 
 @pytest.mark.parametrize("seed", [3, 8])
@@ -54,11 +54,10 @@ def test_the_stage_stops_at_the_first_goal_boundary_where_the_rebuilt_model_is_s
     assert stage["stop"]["checks"] == stage["goals"] - rule.min_goals + 1
     # before every goal after the first, the model of the trials so far was not sure; at the end it is
     starts = [r.trial for prev, r in zip(records, records[1:]) if r.goal != prev.goal]  # each fresh goal's first
-    need = math.ceil(rule.quantile * rule.probes - 1e-9) / rule.probes
     for t in starts[1:]:
-        assert _share_below(reg, analytic_stand, records[:t], rule, tol) < need, f"sure before trial {t}"
-    final = _share_below(reg, analytic_stand, records, rule, tol)
-    assert final >= need and stage["stop"]["share_below"] == pytest.approx(final, abs=1e-12)
+        assert _predicted_rate(reg, analytic_stand, records[:t], rule, tol) < rule.confidence, f"sure before trial {t}"
+    final = _predicted_rate(reg, analytic_stand, records, rule, tol)
+    assert final >= rule.confidence and stage["stop"]["predicted_success"] == pytest.approx(final, abs=1e-12)
 
 
 def test_the_rule_replays_and_draws_nothing_from_the_episode(analytic_stand):
@@ -86,7 +85,7 @@ GP = "learner={kind: gp-forward}"
     (["stages.0.stop={kind: predicted-error}"],  # stand-kick.yaml is the paper's: kind lwr
      r"stages\[0\]\.stop\.kind: stop 'predicted-error' needs a learner that predicts outcomes, kind 'gp-forward' "
      r"\(this stage's learner is 'lwr'"),
-    ([GP, "stages.0.stop={kind: predicted-error, quantile: 1.5}"], r"stages\[0\]\.stop\.quantile: must be <= 1 \(got 1\.5\)"),
+    ([GP, "stages.0.stop={kind: predicted-error, confidence: 1.0}"], r"stages\[0\]\.stop\.confidence: must be < 1 \(got 1\.0\)"),
     ([GP, "stages.0.stop={kind: predicted-error, probes: 2}"], r"stages\[0\]\.stop\.probes: must be >= 8 \(got 2\)"),
     ([GP, "stages.0.stop={kind: sure}"], r"stages\.0\.stop: unknown stop kind \(prowess or predicted-error\)"),
     ([GP, "stages.0.strategy=creps", "stages.0.prowess=1", "stages.0.stop={kind: predicted-error}"],
@@ -95,3 +94,23 @@ GP = "learner={kind: gp-forward}"
 def test_a_wrong_stop_rule_is_named_by_its_field(override, message):
     with pytest.raises(RegimenError, match=message):
         load_regimen("regimens/stand-kick.yaml", override)
+
+
+@pytest.mark.parametrize("r, s, at", [(0.0, 0.02, 0.05), (0.03, 0.02, 0.05), (-0.06, 0.04, 0.05), (0.2, 0.01, 0.05)])
+def test_predicted_success_is_the_normal_probability_of_landing_within_the_bound_in_1d(r, s, at):
+    from scipy.stats import norm
+
+    # the outcome's variance is the latent's plus the fitted noise's: split s between the two
+    info = {"predicted": [1.0 + r], "std": [s * 0.6], "noise_std": [s * 0.8]}
+    exact = norm.cdf((at - r) / s) - norm.cdf((-at - r) / s)
+    # Monte Carlo with fixed draws: within four binomial standard errors
+    assert predicted_success(info, [1.0], at) == pytest.approx(exact, abs=4 * math.sqrt(0.25 / SUCCESS_DRAWS))
+
+
+@pytest.mark.parametrize("s", [0.01, 0.03, 0.1])
+def test_predicted_success_in_2d_is_rayleigh_for_an_unbiased_isotropic_prediction(s):
+    at = 0.05
+    info = {"predicted": [0.3, 0.4], "std": [s, s]}  # no noise_std: latent uncertainty only
+    exact = 1 - math.exp(-at * at / (2 * s * s))
+    assert predicted_success(info, [0.3, 0.4], at) == pytest.approx(exact, abs=4 * math.sqrt(0.25 / SUCCESS_DRAWS))
+    assert predicted_success({**info, "std": [math.inf, 0.1]}, [0.3, 0.4], at) == 0.0

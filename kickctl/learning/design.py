@@ -47,7 +47,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["INFORMATIVE_CANDIDATES", "predicted_error", "most_informative"]
+__all__ = ["INFORMATIVE_CANDIDATES", "predicted_error", "predicted_success", "SUCCESS_DRAWS", "most_informative"]
 
 #: candidates drawn per goal by ``goal_sampling: informative`` (as many as ``spread`` draws)
 INFORMATIVE_CANDIDATES = 8
@@ -85,6 +85,51 @@ def predicted_error(info: dict) -> float:
     if not math.isfinite(press):
         return math.inf
     return math.sqrt(max(press, 0.0) * max(leverage, 0.0))
+
+
+#: standard normal draws of :func:`predicted_success` (fixed: the same for every call, so the probability is
+#: a deterministic function of the prediction; 4096 draws put its Monte Carlo error at about 0.008 or less)
+SUCCESS_DRAWS = 4096
+
+
+def predicted_success(info: dict, target, at: float) -> float:
+    """The probability, under a forward model's predictive distribution, that the kick it would send lands
+    within ``at`` of ``target``.
+
+    The outcome is taken as Gaussian, independent per component, with mean
+    ``info["predicted"]`` and variance ``std^2 + noise_std^2`` (the latent
+    uncertainty plus the fitted observation noise: what a kick's achieved
+    outcome scatters by); the probability of ``||outcome - target|| < at`` is
+    estimated with :data:`SUCCESS_DRAWS` fixed standard normal draws.
+
+    Parameters
+    ----------
+    info : dict
+        A forward model's prediction info: ``predicted``, ``std`` and (optional) ``noise_std``, per
+        outcome component (:meth:`kickctl.learning.gp.GPForward.solve`).
+    target : array_like
+        The wanted outcome, the same components.
+    at : float
+        The error bound, the outcome's units.
+    """
+    mean = np.asarray(info["predicted"], float)
+    std = np.asarray(info["std"], float)
+    noise = np.asarray(info.get("noise_std", np.zeros_like(std)), float)
+    r = mean - np.asarray(target, float)
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(std))):
+        return 0.0
+    z = _standard_normal(len(r))
+    miss = r + z * np.sqrt(std**2 + noise**2)
+    return float(np.mean(np.einsum("kp,kp->k", miss, miss) < at * at))
+
+
+_NORMAL: dict[int, np.ndarray] = {}
+
+
+def _standard_normal(p: int) -> np.ndarray:
+    if p not in _NORMAL:
+        _NORMAL[p] = np.random.default_rng(20261).standard_normal((SUCCESS_DRAWS, p))
+    return _NORMAL[p]
 
 
 def most_informative(errors: Sequence[float], inside: Sequence[bool]) -> int:

@@ -17,8 +17,8 @@ model (a "goal" trial). A success extends the streak of first-attempt
 successes; ``prowess`` of them in a row and the stage is learned and frozen
 (``stop: {kind: prowess}``, the default; with ``stop: {kind: predicted-error}``
 the stage is learned instead when, before a fresh goal, its forward model
-predicts an outcome error below the bound at enough of its probe conditions:
-:meth:`_Episode.model_sure`).
+predicts a success rate over its probe conditions of at least the rule's
+confidence: :meth:`_Episode.model_sure`).
 A failure resets the streak and the stage practises at that goal with its
 strategy (zero-beat, stochastic or directed-random) until it succeeds or a
 budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
-from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
+from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error, predicted_success
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
@@ -452,27 +452,33 @@ class _Episode:
         return self.model_sure(plan, rule, info)
 
     def model_sure(self, plan: StagePlan, rule, info: dict) -> bool:
-        """``stop: predicted-error``: at least a share ``rule.quantile`` of the stage's probe conditions
-        have a predicted outcome error below ``rule.at`` (the stage's tolerance by default).
+        """``stop: predicted-error``: the model's predicted success rate over the stage's probe conditions
+        is at least ``rule.confidence``.
 
-        The probes are ``rule.probes`` goals drawn from the stage's conditions
-        by a generator of their own (:data:`PROBE_SEED`, the stage's index), so
-        they are the same in every episode and draw nothing from the
-        episode's generator; the errors are one batched solve of the current
-        model, a pure function of the memory, so a replay re-derives the same
-        decision. ``info["stop"]`` keeps the checks made and the last share."""
+        At each probe goal the model predicts the probability that the kick it
+        would send lands within ``rule.at`` (the stage's tolerance by default):
+        :func:`~kickctl.learning.design.predicted_success`, its predictive
+        distribution of the outcome (latent uncertainty plus fitted noise). The
+        mean over the probes is its predicted success rate over the stage's
+        conditions, what the evaluation's success rate measures. The probes are
+        ``rule.probes`` goals drawn from the stage's conditions by a generator
+        of their own (:data:`PROBE_SEED`, the stage's index), so they are the
+        same in every episode and draw nothing from the episode's generator;
+        the predictions are one batched solve of the current model, a pure
+        function of the memory, so a replay re-derives the same decision.
+        ``info["stop"]`` keeps the checks made and the last predicted rate."""
         probes = self.probes.get(plan.index)
         if probes is None:
             rng = np.random.default_rng([PROBE_SEED, plan.index])
             probes = self.probes[plan.index] = [plan.draw_goal(rng) for _ in range(rule.probes)]
-        errors = np.asarray(self.stack.predicted_errors(plan.index, probes), float)
         at = plan.spec.tolerance if rule.at == "tolerance" else float(rule.at)
-        below = int(np.count_nonzero(errors < at))
-        need = math.ceil(rule.quantile * len(probes) - 1e-9)
+        infos = self.stack.stage_predictions(plan.index, probes)
+        rates = [predicted_success(i, xf[plan.xf_idx], at) if i else 0.0 for i, (_, xf) in zip(infos, probes)]
+        rate = float(np.mean(rates))
         stop = info.setdefault("stop", {"kind": rule.kind, "checks": 0})
-        stop.update(checks=stop["checks"] + 1, share_below=below / len(probes), at=at,
-                    median_predicted_error=float(np.median(errors)))
-        return below >= need
+        stop.update(checks=stop["checks"] + 1, predicted_success=rate, at=at,
+                    median_predicted_error=float(np.median([predicted_error(i) if i else math.inf for i in infos])))
+        return rate >= rule.confidence
 
     def policy_search(self, plan: StagePlan, info: dict) -> None:
         """A ``strategy: creps`` stage after its demonstrations: ``batches`` batches of ``batch`` rollouts.

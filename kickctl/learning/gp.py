@@ -983,7 +983,8 @@ class GPForward(_Model):
         h : ndarray, shape (dh,)
         info : dict
             ``predicted`` (mean outcome at h), ``std`` (its latent standard
-            deviation), ``residual`` (``||predicted - target||``),
+            deviation), ``noise_std`` (the fitted observation noise's standard
+            deviation per output, which an outcome adds), ``residual`` (``||predicted - target||``),
             ``predicted_error`` (``sqrt(residual^2 + ||std||^2)``, the expected
             outcome error), ``objective`` (``J(h)``), ``starts`` and
             ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts).
@@ -1048,6 +1049,9 @@ class GPForward(_Model):
                     anchor = H.copy()
             dev = H - anchor
             J = J - rho * np.einsum("me,me->m", dev, dev)  # J itself: what the starts compete on
+            # the fitted observation noise per output, output units (the white kernel's level is in
+            # standardised units): what an outcome adds to the latent uncertainty
+            noise_std = np.concatenate([math.sqrt(p.noise) * p.y_std for p in self._gp.posteriors])
             out, first = [], 0
             for i, (x0, target, _, _) in enumerate(rows):
                 Ji = J[first:first + counts[i]]
@@ -1057,7 +1061,7 @@ class GPForward(_Model):
                 h = H[j].copy()
                 xf, info = self.predict(x0, h)
                 residual = float(np.linalg.norm(xf - target))
-                out.append((h, {"predicted": xf, "std": info["std"], "residual": residual,
+                out.append((h, {"predicted": xf, "std": info["std"], "noise_std": noise_std, "residual": residual,
                                 "predicted_error": math.hypot(residual, info["predicted_error"]),
                                 "objective": float(J[j] * self._unit), "starts": counts[i], "data_starts": n_data,
                                 "iterations": int(iterations[cond == i].sum())}))

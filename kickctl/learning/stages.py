@@ -16,7 +16,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from kickctl.learning.design import predicted_error
 from kickctl.learning.learners import Observation, make_learner
 from kickctl.learning.memory import Memory
 from kickctl.regimen.schema import LearnerChoice, Regimen, StageSpec
@@ -343,19 +342,19 @@ class StageStack:
             return y, info
         return self.stage_vector(i, y), info
 
-    def predicted_errors(self, i: int, goals) -> list[float]:
-        """Stage ``i``'s own predicted error (:func:`~kickctl.learning.design.predicted_error`) at each goal
+    def stage_predictions(self, i: int, goals) -> list[dict]:
+        """Stage ``i``'s prediction info (what its learner returns beside the estimate) at each goal
         ``(x0, xf_target)``: one batched solve where the learner has ``predict_many`` (the same answers as
-        one :meth:`stage_output` per goal), else one prediction per goal; ``inf`` for an empty memory."""
+        one :meth:`stage_output` per goal), else one prediction per goal; ``{}`` for an empty memory."""
         mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
         goals = list(goals)
         if len(mem) == 0 and learner.uses_memory:
-            return [math.inf] * len(goals)
+            return [{} for _ in goals]
         if hasattr(learner, "predict_many") and not self._aims(i) and goals:
             boxes = [self.box(i, x0, xf) for x0, xf in goals]
             out = learner.predict_many(mem, np.array([plan.input_of(x0, xf) for x0, xf in goals]), boxes)
-            return [predicted_error(info) for _, info in out]
-        return [predicted_error(self.stage_output(i, x0, xf)[1]) for x0, xf in goals]
+            return [info for _, info in out]
+        return [self.stage_output(i, x0, xf)[1] for x0, xf in goals]
 
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
         """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones); on a prior, the prior's

@@ -292,21 +292,22 @@ class ProwessStop(_Model):
 class PredictedErrorStop(_Model):
     """``stop: {kind: predicted-error, ...}``: the stage is learned when the model says so, with no kicks.
 
-    Before each fresh goal (every ``every`` goals), the stage's learner predicts
-    its own outcome error at ``probes`` fixed probe conditions drawn from the
-    stage's conditions (the same probes in every episode: a generator of their
-    own, not the episode's); the stage is learned when at least a share
-    ``quantile`` of them have a predicted error below ``at``. The predicted
-    error is the forward model's expected outcome error of the kick it would
-    send, ``sqrt(E ||f(x0, h) - target||^2)`` under its posterior (the miss of
-    its mean plus its latent variance; observation noise not included), in the
-    stage's xf units: a learner that predicts outcomes, ``kind: gp-forward``.
+    Before each fresh goal (every ``every`` goals, once ``min_goals`` were
+    attempted), the stage's forward model predicts, at ``probes`` fixed probe
+    conditions drawn from the stage's conditions (the same probes in every
+    episode: a generator of their own, not the episode's), the probability
+    that the kick it would send lands within ``at``: its predictive
+    distribution of the outcome, the latent uncertainty plus the fitted
+    observation noise. The stage is learned when the mean of those
+    probabilities, the model's predicted success rate over the stage's
+    conditions, is at least ``confidence``. It needs a learner that predicts
+    outcomes, ``kind: gp-forward``.
     """
 
     kind: Literal["predicted-error"] = "predicted-error"
     """``predicted-error``: the model's own predicted outcome error over probe conditions."""
-    quantile: Annotated[float, Field(gt=0, le=1)] = 0.95
-    """Share of the probe conditions whose predicted error must be below ``at``."""
+    confidence: Annotated[float, Field(gt=0, lt=1)] = 0.95
+    """The predicted success rate (probability of an error below ``at``, averaged over the probes) that ends the stage."""
     at: Union[Literal["tolerance"], Annotated[float, Field(gt=0)]] = "tolerance"
     """The error bound, in the stage's xf units: ``tolerance`` (the stage's) or a number."""
     probes: Annotated[int, Field(ge=8, le=1024)] = 64
@@ -351,7 +352,7 @@ class StageSpec(_Model):
     prowess: Annotated[int, Field(ge=1)] = 1
     """Consecutive fresh goals that must succeed at the first attempt before the stage is learned."""
     stop: StopChoice = ProwessStop()
-    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, quantile, at, probes, every, min_goals}`` (the model's predicted outcome error over probe conditions; a gp-forward learner)."""
+    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, confidence, at, probes, every, min_goals}`` (the model's predicted success rate over probe conditions; a gp-forward learner)."""
     repeats: Annotated[int, Field(ge=1)] = 1
     """Successful practice trials a stochastic or directed-random loop needs at a goal (the paper's n)."""
     eta: Annotated[float, Field(ge=0)] = 0.02
