@@ -700,6 +700,7 @@ def compare_runs(
     json_out: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON on stdout.")] = False,
     plot: Annotated[Optional[Path], typer.Option(help="Write box plots and learning curves (a sweep over two keys: heat maps) to this image file.")] = None,
     curves: Annotated[Optional[Path], typer.Option(help="Write the runs' evaluation mean error against trials (from kickctl evaluate --at) to this image file.")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="text | markdown (the per-cell table and rank tests the reports use, kickctl.study).")] = "text",
 ) -> None:
     """Trials to learn and evaluation errors across episodes, per run, with rank tests between runs.
 
@@ -736,6 +737,10 @@ def compare_runs(
             result["curves_plot"] = str(curves)
         if json_out:
             _out(json.dumps(jsonable({"sweep": table, **result} if table else result), indent=2))
+        elif fmt != "text":
+            from kickctl.study import compare_markdown
+
+            _out(compare_markdown(runs, fmt).rstrip("\n"))
         elif table is not None:
             _out(f"sweep {table['sweep']} ({table['status']}): {len(table['cells'])} cell(s)")
             _out(format_sweep(table))

@@ -45,6 +45,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sweep",),
     ("compare",),
     ("plots",),
+    ("study",),
     ("report", "export_mlflow"),
     ("cli",),
 )

@@ -23,7 +23,9 @@ continue from their logs, so the logs end up identical to an uninterrupted sweep
 
 from __future__ import annotations
 
+import hashlib
 import itertools
+import json
 import os
 import re
 import socket
@@ -32,13 +34,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from kickctl.flatten import flatten
+from kickctl.record import TRIAL_RECORD_VERSION
 from kickctl.regimen import RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
 from kickctl.runs import Run, RunError, make_dir, now_iso, pid_alive, read_json, write_json_atomic
 from kickctl.training import (BackendSpec, TrainResult, build_backend, create_run, evaluate_jobs, evaluation_jobs,
                               prepare_resume, take_over, train_runs)
 
 __all__ = ["Cell", "GridError", "Sweep", "SweepResult", "parse_grid", "plan_cells", "resolve_cells", "check_cells",
-           "backends_for", "create_sweep", "open_sweep", "resume_sweep", "run_sweep", "split_values", "SWEEP_JSON"]
+           "backends_for", "create_sweep", "open_sweep", "resume_sweep", "run_sweep", "split_values", "SWEEP_JSON",
+           "FingerprintMismatch", "fingerprint_of", "fingerprint_diff", "recorded_fingerprint", "current_fingerprint",
+           "check_fingerprint"]
 
 SWEEP_JSON = "sweep.json"
 
@@ -93,7 +99,7 @@ def parse_grid(items: Sequence[str]) -> list[tuple[str, list[str]]]:
 _UNSAFE = re.compile(r"[^A-Za-z0-9._+=-]+")
 
 
-def _cell_name(index: int, regimen: str, values: Sequence[tuple[str, str]]) -> str:
+def cell_name(index: int, regimen: str, values: Sequence[tuple[str, str]]) -> str:
     """``03-paper-4stage-tolerance=0.2``: index, regimen stem, then each grid key's last part and value."""
     parts = [f"{index:02d}", Path(regimen).stem]
     for key, text in values:
@@ -128,7 +134,7 @@ def plan_cells(regimens: Sequence[str], grid: Sequence[tuple[str, list[str]]]) -
     for reg in regimens:
         for combo in combos:
             values = tuple(zip(keys, combo))
-            cells.append(Cell(_cell_name(len(cells), reg, values), str(reg), values))
+            cells.append(Cell(cell_name(len(cells), reg, values), str(reg), values))
     return cells
 
 
@@ -154,6 +160,102 @@ def resolve_cells(cells: Sequence[Cell], sets: Sequence[str], seed: int | None, 
     if issues:
         raise RegimenError(issues)
     return out
+
+
+# ---------------------------------------------------------------------------
+# the fingerprint of the resolved cells: what decides whether a sweep folder may be reused
+# ---------------------------------------------------------------------------
+
+class FingerprintMismatch(RunError):
+    """A sweep folder made for other cells than those asked for; ``differences`` names each one."""
+
+    def __init__(self, path, differences: Sequence[str]):
+        self.path, self.differences = Path(path), list(differences)
+        super().__init__(f"{path} was made for other cells than these; it is left as it is:\n  "
+                         + "\n  ".join(self.differences))
+
+
+def fingerprint_of(names: Sequence[str], resolved: Sequence, *, seed: int, episodes: int,
+                   backend: str | None) -> dict:
+    """The fingerprint of a sweep's resolved cells, and the summary that explains a difference.
+
+    Every cell's regimen as resolved (after ``extends:`` and every ``--set``/grid value, every
+    default filled in, the seed among them), flattened to ``dotted.key -> text``; with the root
+    seed, the episodes, the backend asked for and :data:`kickctl.record.TRIAL_RECORD_VERSION`.
+    ``hash`` is a SHA-256 of all of it, so two sweeps reuse each other's runs exactly when the
+    trials they would log are the same.
+    """
+    body = {"trial_record_version": TRIAL_RECORD_VERSION, "seed": seed, "episodes": episodes, "backend": backend,
+            "cells": [{"name": n, "regimen": flatten(r.data() if hasattr(r, "data") else r)}
+                      for n, r in zip(names, resolved)]}
+    digest = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+    return {"hash": digest, **body}
+
+
+def _short(text: str | None, limit: int = 80) -> str:
+    if text is None:
+        return "(absent)"
+    return text if len(text) <= limit else text[:limit - 3] + "..."
+
+
+def fingerprint_diff(old: dict, new: dict) -> list[str]:
+    """What differs between two fingerprints, one line each (``cell X: stages.0.tolerance: 0.3 -> 0.2``)."""
+    if old.get("hash") == new.get("hash"):
+        return []
+    out = [f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
+           for key in ("trial_record_version", "seed", "episodes", "backend") if old.get(key) != new.get(key)]
+    was = {c["name"]: c["regimen"] for c in old.get("cells", [])}
+    now = {c["name"]: c["regimen"] for c in new.get("cells", [])}
+    for name in [c["name"] for c in old.get("cells", [])]:
+        if name not in now:
+            out.append(f"cell {name}: in the sweep folder, not asked for")
+    for name, flat in now.items():
+        if name not in was:
+            out.append(f"cell {name}: asked for, not in the sweep folder")
+            continue
+        for key in dict.fromkeys([*was[name], *flat]):
+            if was[name].get(key) != flat.get(key):
+                out.append(f"cell {name}: {key}: {_short(was[name].get(key))} -> {_short(flat.get(key))}")
+    if [c["name"] for c in old.get("cells", [])] != list(now) and set(was) == set(now):
+        out.append("the cells are in another order")
+    return out or ["the fingerprint differs (hash only)"]
+
+
+def recorded_fingerprint(sweep: "Sweep") -> dict:
+    """The fingerprint stored in ``sweep.json``; for a sweep made before it was stored, the one of
+    what its runs were trained on (each run's ``regimen.yaml``, the resolved regimen it logged)."""
+    if isinstance(sweep.record.get("fingerprint"), dict):
+        return sweep.record["fingerprint"]
+    cells = sweep.record["cells"]
+    resolved = [load_regimen(sweep.cell_run(c).regimen_yaml).model_dump(mode="json") for c in cells]
+    fp = fingerprint_of([c["name"] for c in cells], resolved, seed=sweep.record["seed"],
+                        episodes=sweep.record["episodes"], backend=sweep.record.get("backend"))
+    versions = {sweep.cell_run(c).record_version() for c in cells}
+    if versions != {TRIAL_RECORD_VERSION}:
+        fp["trial_record_version"] = sorted(versions)[0] if len(versions) == 1 else sorted(versions)
+        fp["hash"] = "legacy"
+    return fp
+
+
+def current_fingerprint(sweep: "Sweep") -> dict:
+    """The fingerprint of the sweep's cells resolved again today: each cell's regimen file with the
+    overrides its run was made with (so an edited regimen file shows)."""
+    cells = sweep.record["cells"]
+    missing = [c["regimen"] for c in cells if not Path(c["regimen"]).is_file()]
+    if missing:
+        raise RunError(f"{sweep.path}: cannot check the cells against their regimen files: "
+                       f"{', '.join(dict.fromkeys(missing))} not found (run from the folder the sweep was made in)")
+    resolved = [resolve_regimen(c["regimen"], sweep.cell_run(c).info().get("overrides", [])) for c in cells]
+    return fingerprint_of([c["name"] for c in cells], resolved, seed=sweep.record["seed"],
+                          episodes=sweep.record["episodes"], backend=sweep.record.get("backend"))
+
+
+def check_fingerprint(sweep: "Sweep", wanted: dict | None = None) -> None:
+    """Refuse (:class:`FingerprintMismatch`) a sweep folder whose recorded fingerprint is not
+    ``wanted`` (default: :func:`current_fingerprint`, its own cells resolved again)."""
+    diff = fingerprint_diff(recorded_fingerprint(sweep), current_fingerprint(sweep) if wanted is None else wanted)
+    if diff:
+        raise FingerprintMismatch(sweep.path, diff)
 
 
 # ---------------------------------------------------------------------------
@@ -239,6 +341,8 @@ def create_sweep(out: Path | str, name: str | None, cells: Sequence[Cell], resol
         "executor": executor, "jobs": jobs, "argv": list(sys.argv if argv is None else argv),
         "start": now_iso(), "end": None, "pid": os.getpid(), "host": socket.gethostname(), "resumed": [],
         "cells": [],
+        "fingerprint": fingerprint_of([c.name for c in cells], resolved, seed=seed, episodes=episodes,
+                                      backend=backend),
     }
     sweep = Sweep(path, record)
     runs = []
@@ -256,12 +360,19 @@ def create_sweep(out: Path | str, name: str | None, cells: Sequence[Cell], resol
     return sweep, runs
 
 
-def resume_sweep(sweep: Sweep, *, argv: Sequence[str] | None = None) -> list[tuple[Run, Any]]:
-    """Take over a sweep whose driver stopped or died: the runs of its unfinished cells, locked."""
+def resume_sweep(sweep: Sweep, *, argv: Sequence[str] | None = None,
+                 fingerprint: dict | None = None) -> list[tuple[Run, Any]]:
+    """Take over a sweep whose driver stopped or died: the runs of its unfinished cells, locked.
+
+    Refused (:class:`FingerprintMismatch`, naming each difference) when the cells resolved again
+    (``fingerprint``, default :func:`current_fingerprint`: each regimen file as it is now) are not
+    those the sweep was made for: a regimen edited since would otherwise continue other trials.
+    """
     st = sweep.status()
     if st == "running":
         raise RunError(f"sweep {sweep.path} is still running (process {sweep.record.get('pid')} on "
                        f"{sweep.record.get('host')})")
+    check_fingerprint(sweep, fingerprint)
     runs = []
     preps = []
     for cell in sweep.record["cells"]:

@@ -1,0 +1,183 @@
+"""kickctl.study: a study's sweep is reused only when the fingerprint of its resolved cells matches
+(else refused, naming cell, field, old -> new), a stopped one resumed; the results table answers as the
+trial logs and evaluation files do; one Markdown formatter."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from clirun import cli
+from kickctl.study import Cell, FingerprintMismatch, ResultTable, Study, fmt_iqm, fmt_mean, fmt_median_iqr, fmt_p, \
+    markdown_table, run_study
+from kickctl.stats import iqm, iqm_interval
+
+ROOT = Path(__file__).resolve().parents[1]
+ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages, analytic backend
+TINY = (("budget", "40"), ("evaluation.conditions", "4"))
+
+
+def _regimen(tmp: Path, tolerance: float = 0.4) -> Path:
+    """A regimen file of its own (extending the test regimen), so that a test may edit it."""
+    path = tmp / "tiny.yaml"
+    path.write_text(f"extends: {ROLLING}\nevaluation:\n  tolerance: {tolerance}\n")
+    return path
+
+
+def _study(reg: Path, **kw) -> Study:
+    cells = (Cell(reg, TINY, name="a"), Cell(reg, TINY + (("stages.3.tolerance", "0.6"),), name="b"))
+    return Study(cells, **{"seed": 5, "episodes": 2, **kw})
+
+
+def _trial_lines(sweep: Path) -> int:
+    return sum(len(p.read_text().splitlines()) for p in sweep.glob("*/episodes/*/trials.jsonl"))
+
+
+@pytest.fixture(scope="module")
+def done(tmp_path_factory):
+    """One finished study of two cells (2 episodes each), with curves at 10 and 20 trials."""
+    tmp = tmp_path_factory.mktemp("study")
+    reg = _regimen(tmp)
+    study = _study(reg, checkpoints=(10, 20))
+    res = run_study(study, tmp / "out", "s")
+    assert res.how == "ran" and res.status == "completed" and res.curves == 4
+    return tmp, reg, study, res.path
+
+
+def test_identical_cells_have_equal_fingerprints_and_any_change_another(tmp_path):
+    reg = _regimen(tmp_path)
+    a, b = _study(reg).fingerprint(), _study(reg).fingerprint()
+    assert a == b and len(a["hash"]) == 64
+    assert a["trial_record_version"] >= 1 and a["seed"] == 5 and a["episodes"] == 2
+    assert _study(reg, episodes=3).fingerprint()["hash"] != a["hash"]
+    assert _study(reg, seed=6).fingerprint()["hash"] != a["hash"]
+    # the same resolved regimen reached another way (the value set, not inherited) is the same cell
+    same = Study((Cell(reg, TINY + (("evaluation.tolerance", "0.4"),), name="a"),
+                  Cell(reg, TINY + (("stages.3.tolerance", "0.6"),), name="b")), seed=5, episodes=2)
+    assert same.fingerprint()["hash"] == a["hash"]
+
+
+def test_a_finished_study_is_reused_without_a_trial_and_recorded_in_sweep_json(done):
+    tmp, reg, study, path = done
+    record = json.loads((path / "sweep.json").read_text())
+    assert record["fingerprint"]["hash"] == study.fingerprint()["hash"]
+    assert [c["name"] for c in record["fingerprint"]["cells"]] == ["a", "b"]
+    before = _trial_lines(path)
+    stamp = {p: p.stat().st_mtime_ns for p in path.glob("*/episodes/*/*.json*")}
+    res = run_study(study, tmp / "out", "s")
+    assert res.how == "reused" and res.curves == 0
+    assert _trial_lines(path) == before > 0
+    assert {p: p.stat().st_mtime_ns for p in path.glob("*/episodes/*/*.json*")} == stamp
+
+
+def test_an_edited_regimen_is_refused_naming_the_cell_field_and_values(done, tmp_path):
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    reg.write_text(reg.read_text().replace("tolerance: 0.4", "tolerance: 0.5"))
+    try:
+        with pytest.raises(FingerprintMismatch) as e:
+            run_study(study, tmp_path, "s")
+        msg = str(e.value)
+        assert "cell a: evaluation.tolerance: 0.4 -> 0.5" in msg and "cell b: evaluation.tolerance" in msg
+        # kickctl sweep --resume refuses it too (the sweep marked stopped, so that it would resume)
+        rec = json.loads((copy / "sweep.json").read_text())
+        rec["status"] = "interrupted"
+        (copy / "sweep.json").write_text(json.dumps(rec))
+        before = _trial_lines(copy)
+        res = cli("sweep", "--resume", copy)
+        assert res.exit_code == 2 and "evaluation.tolerance: 0.4 -> 0.5" in res.stderr, res.stderr
+        assert _trial_lines(copy) == before
+    finally:
+        reg.write_text(reg.read_text().replace("tolerance: 0.5", "tolerance: 0.4"))
+    with pytest.raises(FingerprintMismatch, match=r"episodes: 2 -> 3"):
+        run_study(_study(reg, episodes=3), tmp_path, "s")
+
+
+def test_a_stopped_study_resumes_to_the_logs_of_an_uninterrupted_one(done, tmp_path):
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    logs = {p.relative_to(copy): p.read_bytes() for p in copy.glob("*/episodes/*/trials.jsonl")}
+    # stop it mid-way: cell b's second episode loses its end and its summaries
+    ep = copy / "b" / "episodes" / "001"
+    lines = (ep / "trials.jsonl").read_text().splitlines(keepends=True)
+    (ep / "trials.jsonl").write_text("".join(lines[:len(lines) // 2]))
+    for name in ("summary.json", "evaluation.json", "curve.json"):
+        (ep / name).unlink(missing_ok=True)
+    for f in ("run.json", "summary.json"):
+        if f == "run.json":
+            info = json.loads((copy / "b" / f).read_text())
+            info["status"] = "interrupted"
+            (copy / "b" / f).write_text(json.dumps(info))
+        else:
+            (copy / "b" / f).unlink(missing_ok=True)
+    rec = json.loads((copy / "sweep.json").read_text())
+    rec["status"] = "interrupted"
+    rec["cells"][1].update(status="interrupted", evaluated=False)
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    res = run_study(study, tmp_path, "s")
+    assert res.how == "resumed" and res.status == "completed"
+    assert {p.relative_to(copy): p.read_bytes() for p in copy.glob("*/episodes/*/trials.jsonl")} == logs
+    assert (ep / "evaluation.json").is_file() and (ep / "curve.json").is_file()
+
+
+def test_the_results_table_answers_as_the_trial_logs_and_evaluation_files(done):
+    tmp, reg, study, path = done
+    table = ResultTable.from_sweep(path)
+    assert table.cells == ["a", "b"] and len(table) == 4
+    # brute force: every row against the raw files
+    for row in table:
+        ep = Path(row["run"]) / "episodes" / f"{row['episode']:03d}"
+        trials = [json.loads(x) for x in (ep / "trials.jsonl").read_text().splitlines()]
+        ev = json.loads((ep / "evaluation.json").read_text())
+        curve = json.loads((ep / "curve.json").read_text())
+        assert row["trials_total"] == len(trials)
+        assert row["demonstrations"] == sum(t["kind"] == "demo" for t in trials)
+        assert row["mean_error"] == ev["mean_error"] and row["worst_error"] == ev["worst_error"]
+        assert row["curve"] == {p["trials"]: {k: v for k, v in p.items() if k != "trials"}
+                                for p in curve["points"]}
+    assert table.filter(config__stages__3__tolerance=0.6).cells == ["b"]
+    assert table.filter(lambda r: r["episode"] == 1).column("cell") == ["a", "b"]
+    groups = table.by_cell()
+    assert list(groups) == ["a", "b"] and all(len(g) == 2 for g in groups.values())
+    b_runs = [Path(path / "b" / "episodes" / f"{i:03d}" / "evaluation.json") for i in range(2)]
+    want = [json.loads(p.read_text())["mean_error"] for p in b_runs]
+    d = groups["b"].describe("mean_error")
+    assert d["n"] == 2 and d["mean"] == pytest.approx(sum(want) / 2)
+    assert groups["a"].at(10) == [json.loads((path / "a" / "episodes" / f"{i:03d}" / "curve.json").read_text())
+                                  ["points"][0]["mean_error"] for i in range(2)]
+    assert [p["trials"] for p in table.curve()] == [10, 20]
+    assert all(isinstance(r, dict) for r in table.rows())
+
+
+def test_markdown_formatters_and_compare_runs_format_markdown(done):
+    d = {"n": 20, "mean": 0.23149, "se": 0.01834, "median": 0.2211, "q25": 10.4, "q75": 31.6}
+    assert fmt_mean(d) == "0.231 ± 0.0183"
+    assert fmt_mean(d, n=True) == "0.231 ± 0.0183 (n=20)"
+    assert fmt_mean(d, se_digits=2, median=True) == "0.231 ± 0.018 (0.221)"
+    assert fmt_mean(d, 1, fixed=True) == "0.2 ± 0.0"
+    assert fmt_mean({"n": 1, "mean": 2.0, "se": None}) == "2"
+    assert fmt_mean({"n": 0, "mean": None, "se": None}) == fmt_mean(None) == "-"
+    assert fmt_median_iqr(d) == "0 [10, 32]"
+    assert fmt_p({"p": 0.012345}) == "0.012" and fmt_p({"p": None}) == "-"
+    v = [1, 2, 3, 4, 100, 200, 300, 400]
+    assert fmt_iqm(v, interval=False) == f"{iqm(v):.3g}"
+    ci = iqm_interval([v])
+    assert fmt_iqm(v, 2) == f"{ci['iqm']:.2g} [{ci['ci'][0]:.2g}, {ci['ci'][1]:.2g}]"
+    assert markdown_table(["a", "b"], [[1, "x|y"]], ["l", "r"]) == ["| a | b |", "|:---|---:|", "| 1 | x\\|y |"]
+    with pytest.raises(ValueError):
+        markdown_table(["a"], [[1, 2]])
+    tmp, reg, study, path = done
+    res = cli("compare-runs", path, "--format", "markdown")
+    assert res.exit_code == 0, res.stderr
+    lines = res.stdout.splitlines()
+    assert lines[0].startswith("| cell | converged | trials: mean ± s.e. (n) |")
+    assert lines[1].startswith("|:---|---:|")
+    table = ResultTable.from_sweep(path)
+    a = table.cell("a").describe("trials_total")
+    assert lines[2].startswith(f"| `a` | ") and f"| {fmt_mean(a, 4, n=True)} |" in lines[2]
+    assert any(x.startswith("| `a` | `b` |") for x in lines)  # the rank test between the two cells
