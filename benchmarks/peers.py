@@ -4,14 +4,14 @@ and contextual REPS, by evaluation error against trials. One command, one report
 Usage::
 
     python benchmarks/peers.py --jobs 2 --creps-budget 2000 --out runs/peers   # docs/peers.md (PyBullet), 1.5-2 h on 2 cores
-    python benchmarks/peers.py --tune --jobs 2 --out runs/peers    # the peers' tuning runs (docs/peers-tuning.md)
+    python benchmarks/peers_tuning.py --jobs 2 --out runs/peers    # the peers' tuning runs (docs/peers-tuning.md)
     python benchmarks/peers.py --quick --out /tmp/peers            # smoke run: analytic backend, tiny sizes
 
 Every method runs in the same loops, on the same backend, from the same regimen
 with only the learner (``learner: {kind: ...}``) or the strategy (each stage
 ``strategy: creps``, its demonstrations, conditions and tolerance kept) changed,
 with the same root seed and the same evaluation (each regimen's ``evaluation``
-block, memory frozen). Everything runs through :mod:`kickctl.sweep`: one sweep
+block, memory frozen). Everything runs as studies (:mod:`kickctl.study`): one sweep
 of the 20-episode cells of every task, one of the C-REPS cells (10 episodes of
 up to ``--creps-budget`` trials, 5,000 by default; docs/peers.md ran 2,000),
 each cell a run directory; then every episode's model is rebuilt after its
@@ -19,12 +19,16 @@ first t trials and evaluated (``curve.json``, the anytime evaluation of
 ``kickctl evaluate --at``). Each task's default learner is then picked from the
 curves, and the default regimens are run as they are, with the LWR regimens
 they replace, on a held-out seed (a third sweep, ``defaults``). Statistics come from
-:mod:`kickctl.compare`, figures from :mod:`kickctl.plots`.
+:mod:`kickctl.compare` and the study's results table, numbers are written by
+:mod:`kickctl.study.markdown`, figures drawn by :mod:`kickctl.plots`; the prose is
+``benchmarks/reports/peers.md.j2``.
 
 Each episode of a non-C-REPS cell is capped at the largest checkpoint (400
 trials): a budget only stops an episode, so its first 400 trials, and the
 curve up to 400, are those of the uncapped regimen. A sweep folder that exists
-is resumed (a finished one reused), so an interrupted report continues.
+is resumed (a finished one reused) when the fingerprint of its resolved cells is
+this command's, so an interrupted report continues; one made for other cells (a
+regimen edited since, other options) is refused, naming what differs.
 """
 
 from __future__ import annotations
@@ -43,6 +47,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from report_common import HELDOUT_SEED, flow as _flow, render, stderr_log  # noqa: E402
 
 #: Trial counts of the learning curves (demonstrations included), and those C-REPS adds.
 CHECKPOINTS = (10, 15, 25, 35, 50, 75, 100, 150, 200, 300, 400)
@@ -53,9 +60,8 @@ TABLE_AT = (25, 50, 100, 200, 400)
 EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
-#: The held-out root seed of the default regimens' check: docs/results.md's (it chose no setting,
-#: and neither the learner nor its options were picked on it), so its LWR rows are comparable.
-HELDOUT_SEED = 20261216
+#: The default regimens are checked on report_common.HELDOUT_SEED, docs/results.md's held-out root seed
+#: (it chose no setting, and neither the learner nor its options were picked on it), so its LWR rows are comparable.
 #: The tasks whose default is checked on HELDOUT_SEED (those whose default regimen is not their LWR one).
 HELDOUT_TASKS = ("rolling-1", "stand")
 
@@ -88,7 +94,7 @@ TASKS = (
 #: Trials kept for the demonstrations when a C-REPS episode's batches are shared out.
 DEMO_ALLOWANCE = 100
 
-#: The peers' options, chosen by ``--tune`` on root seed TUNING_SEED (docs/peers-tuning.md).
+#: The peers' options, chosen by benchmarks/peers_tuning.py on root seed TUNING_SEED (docs/peers-tuning.md).
 GP_INVERSE = {"kind": "gp-inverse"}
 GP_FORWARD = {"kind": "gp-forward", "starts": 4}
 CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
@@ -124,13 +130,6 @@ METHODS = (
     Method("gp-forward", "GP forward", learner=GP_FORWARD),
     Method("creps", "C-REPS", creps=CREPS),
 )
-
-
-def _flow(value) -> str:
-    """A value as one line of flow YAML (a --set / --grid value)."""
-    import yaml
-
-    return yaml.safe_dump(value, default_flow_style=True, width=1_000_000).strip().removesuffix("...").strip()
 
 
 def creps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = False) -> list[dict]:
@@ -177,74 +176,28 @@ def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> 
 
 def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: str, at, backend: str | None,
               log) -> Path:
-    """Train ``cells`` as one sweep (or finish it), evaluate every episode, and (``at`` not None:
-    ``at(cell name)`` gives the checkpoints) write every curve.json."""
-    from kickctl import sweep as sw
-    from kickctl.executors import InProcess, make_executor
-    from kickctl.regimen import load_regimen
-    from kickctl.runs import Run
-    from kickctl.training import evaluate_jobs, evaluation_jobs
+    """Train ``cells`` as one study (or finish it, or reuse it if its fingerprint matches), evaluate every
+    episode, and (``at`` not None: ``at(cell name)`` gives the checkpoints) write every curve.json."""
+    from kickctl.study import FingerprintMismatch, Study, run_study
 
-    path = out / name
-    ex = make_executor("local", jobs=jobs)
-    built = {}
-    if (path / sw.SWEEP_JSON).exists():
-        sweep = sw.open_sweep(path)
-        check_reused(sweep, cells, episodes=episodes, seed=seed)
-        runs = [] if sweep.status() == "completed" else sw.resume_sweep(sweep)
-    else:
-        resolved = sw.resolve_cells(cells, [], seed, backend)
-        built = sw.backends_for(resolved)
-        sw.check_cells(cells, resolved, built)
-        sweep, runs = sw.create_sweep(out, name, cells, resolved, sets=[], seed=seed, episodes=episodes,
-                                      backend=backend, grid=[], executor="local", jobs=jobs, backends=built)
-    if isinstance(ex, InProcess):
-        ex = InProcess(built)
+    study = Study(tuple(cells), seed=seed, episodes=episodes, backend=backend,
+                  checkpoints={c.name: at(c.name) for c in cells} if at is not None else ())
     try:
-        with ex:
-            if runs or sweep.status() != "completed":
-                sw.run_sweep(sweep, runs, executor=ex, log=log)
-            jobs_ = []
-            for c in (sweep.record["cells"] if at is not None else []):
-                run = sweep.cell_run(c)
-                todo = run.lacking_curve(at(c["name"]))
-                if todo:
-                    jobs_ += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=todo, at=at(c["name"]))
-            evaluate_jobs(ex, jobs_, log=log)
-    finally:
-        for b in built.values():
-            b.close()
-    for c in sweep.record["cells"]:
-        Run.open(sweep.path / c["run"]).write_summary()
-    return sweep.path
-
-
-def check_reused(sweep, cells, *, episodes: int, seed: int) -> None:
-    """Refuse to reuse a sweep folder made for other cells, episodes or seed (a report would
-    otherwise silently show old runs): SystemExit with what differs."""
-    import yaml
-
-    rec = sweep.record
-    have = {c["name"]: c.get("overrides", {}) for c in rec["cells"]}
-    want = {c.name: {k: yaml.safe_load(v) for k, v in c.grid} for c in cells}
-    diff = [n for n in sorted(set(have) | set(want)) if have.get(n) != want.get(n)]
-    if diff or rec.get("episodes") != episodes or rec.get("seed") != seed:
-        what = (f"cells {', '.join(diff)} differ" if diff else
-                f"episodes {rec.get('episodes')} / seed {rec.get('seed')}, not {episodes} / {seed}")
-        raise SystemExit(f"{sweep.path}: this sweep folder was made for other settings ({what}); "
-                         "give a new --out, or delete the folder")
+        return run_study(study, out, name, jobs=jobs, log=log).path
+    except FingerprintMismatch as e:
+        raise SystemExit(f"{e}\ngive a new --out, or delete the folder") from None
 
 
 def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False):
     """The report's cells: (those of 20 episodes, the C-REPS ones)."""
-    from kickctl.sweep import Cell
+    from kickctl.study import Cell
 
     main, creps = [], []
     for task in tasks:
         for m in methods:
             m = tuned(task, m)
             grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
-            (creps if m.creps is not None else main).append(Cell(f"{task.key}-{m.key}", str(ROOT / task.regimen), grid))
+            (creps if m.creps is not None else main).append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
     return main, creps
 
 
@@ -253,17 +206,16 @@ def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool 
 # ---------------------------------------------------------------------------
 
 def gather(sweep_path: Path) -> dict[str, dict]:
-    """Per cell: its run, per-episode curves and summaries."""
+    """Per cell: its run, per-episode curves and summaries, and its rows of the study's results table."""
     from kickctl.runs import Run
-    from kickctl.sweep import open_sweep
+    from kickctl.study import ResultTable
 
-    sweep = open_sweep(sweep_path)
     out = {}
-    for c in sweep.record["cells"]:
-        run = Run.open(sweep.path / c["run"])
+    for name, rows in ResultTable.from_sweep(sweep_path).by_cell().items():
+        run = Run.open(rows.column("run")[0])
         curves = [run.curve(i) for i in range(run.episodes())]
         summaries = [run.episode_summary(i) or {} for i in range(run.episodes())]
-        out[c["name"]] = {"run": run, "curves": curves, "summaries": summaries}
+        out[name] = {"run": run, "curves": curves, "summaries": summaries, "rows": rows}
     return out
 
 
@@ -357,16 +309,17 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
 def heldout_cells(tasks, analytic: bool = False):
     """Each default regimen and its task's LWR regimen as they are (no cap), in HELDOUT_TASKS order,
     named as ``kickctl sweep`` names them (``NN-<file stem>``)."""
-    from kickctl.sweep import Cell
+    from kickctl.study import Cell
 
     files = [(t, f) for key in HELDOUT_TASKS for t in tasks if t.key == key and t.default != t.regimen
              for f in (t.default, t.regimen)]
-    return [Cell(f"{i:02d}-{Path(f).stem}", str(ROOT / f), tuple(t.analytic_sets) if analytic else ())
+    return [Cell(ROOT / f, tuple(t.analytic_sets) if analytic else (), f"{i:02d}-{Path(f).stem}")
             for i, (t, f) in enumerate(files)], [t for t, _ in files[::2]]
 
 
-def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
-    """The default regimens against their LWR regimens on HELDOUT_SEED: final evaluations."""
+def heldout_lines(tasks, sweep_path: Path, args) -> dict:
+    """The default regimens against their LWR regimens on HELDOUT_SEED: final evaluations (the
+    template's ``heldout``: seed, sweep, table rows)."""
     from kickctl.compare import describe, rank_test
     from kickctl.runs import Run
     from kickctl.sweep import open_sweep
@@ -382,14 +335,7 @@ def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
                 "worst": [x.get("worst_error") for x in ev], "success": [x.get("success_rate") for x in ev],
                 "converged": sum(bool(x.get("converged")) for x in s), "n": len(s)}
 
-    lines = ["## The default regimens on a held-out seed", "",
-             f"The pick above is made on root seed {args.seed}. Each default regimen, and the LWR regimen it "
-             f"replaces, as they are (their own budgets, no cap), {args.episodes} episodes on root seed "
-             f"{HELDOUT_SEED}, which chose nothing here (docs/results.md's held-out seed, so the LWR rows are "
-             f"its held-out rows); sweep `{sweep.path}`. Final evaluations; p: Mann-Whitney U, default against "
-             "LWR, two-sided.", "",
-             "| regimen | converged | trials: mean ± s.e. (median) | evaluation mean error | mean worst-case error "
-             "| success | p (trials, mean error, worst) |", "|---|---|---|---|---|---|---|"]
+    lines = []
     for task, pair in zip(tasks, zip(cells[::2], cells[1::2])):
         unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
         d, b = (values(c) for c in pair)
@@ -399,7 +345,7 @@ def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
                          f"{v['converged']}/{v['n']} | {_fmt(describe(v['trials']), 4)} | "
                          f"{_fmt(describe(v['mean']), 3, scale)} {unit} | {_fmt(describe(v['worst']), 3, scale)} {unit} | "
                          f"{np.mean(v['success']):.0%} | {p} |")
-    return lines + [""]
+    return {"seed": HELDOUT_SEED, "sweep": sweep.path, "rows": lines}
 
 
 # ---------------------------------------------------------------------------
@@ -407,14 +353,16 @@ def heldout_lines(tasks, sweep_path: Path, args) -> list[str]:
 # ---------------------------------------------------------------------------
 
 def _fmt(d: dict, digits: int = 3, scale: float = 1.0) -> str:
-    if not d or not d.get("n"):
-        return "-"
-    se = f" ± {d['se'] * scale:.2g}" if d.get("se") is not None else ""
-    return f"{d['mean'] * scale:.{digits}g}{se} ({d['median'] * scale:.{digits}g})"
+    """mean ± s.e. (median), the report's way (kickctl.study.markdown.fmt_mean)."""
+    from kickctl.study.markdown import fmt_mean
+
+    return fmt_mean(d, digits, se_digits=2, median=True, scale=scale)
 
 
 def _p(x: dict) -> str:
-    return "-" if x.get("p") is None else f"{x['p']:.2g}"
+    from kickctl.study.markdown import fmt_p
+
+    return fmt_p(x)
 
 
 def _level_text(vals: list[int | None], above: int) -> str:
@@ -639,83 +587,42 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
     return out
 
 
-def write_report(args, tasks, cells: dict, tune_note: list[str], compute: dict, walls: dict, report: Path,
-                 img: Path, heldout: list[str] = ()) -> None:
-    lines = ["# Peers on the same scene: evaluation error against trials", "",
-             f"Generated by `python benchmarks/peers.py {' '.join(args.argv)}` "
-             f"({_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')}, {platform.node()}; "
-             f"run directories under `{args.out}`, inspect with `kickctl compare-runs DIR --curves FILE.png`). "
-             "Every number below is computed by that command from those runs; nothing is typed in.", ""]
-    tuned_txt = "; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
-                          for t in tasks if t.key in TUNED)
-    lines += [f"* **Methods.** The best LWR regimen per task (LWR is the paper's learner; the regimens of "
-              f"docs/results.md), and the same regimen with "
-              f"only the learner changed (`learner: {{kind: gp-inverse, ...}}`, `learner: {{kind: gp-forward, ...}}`) "
-              f"or only the strategy (every stage `strategy: creps` with as many batches of its `creps` options as "
-              f"fit the budget, its conditions, tolerance and demonstrations kept). Every peer runs with the options "
-              f"that scored best for its task in the tuning runs (docs/peers-tuning.md): {tuned_txt}. Same loops, "
-              f"same backend ({args.backend or 'each regimen’s own, pybullet'}), same trial logs, same evaluation.",
-              f"* **Episodes.** {args.episodes} per method, root seed {args.seed} (`SeedSequence({args.seed}).spawn(n)`: "
-              f"episode i has the same seed in every cell), which chose no setting: the LWR regimens were chosen on "
-              f"root seed 0 (docs/results.md), the peers' options on root seed {TUNING_SEED} (docs/peers-tuning.md). "
-              f"C-REPS runs {args.creps_episodes} episodes of up to {args.creps_budget} trials each: it needs "
-              "thousands of rollouts, each one trial, so it gets fewer, longer episodes.",
-              f"* **Budgets.** Every other episode stops at its own stopping rule (prowess) or at {args.budget} trials, "
-              "the largest checkpoint; a budget only stops an episode, so the curves up to it are those of the "
-              "uncapped regimens.",
-              "* **Curves.** The model after its first t trials (demonstrations count) is rebuilt from the trial log "
-              f"and evaluated, for t = {', '.join(map(str, CHECKPOINTS))} (C-REPS also "
-              f"{', '.join(map(str, creps_at(args.creps_budget)[len(CHECKPOINTS):]))}); a t past an episode's last trial "
-              "evaluates its final model. Evaluation: each regimen's `evaluation` block (rolling: 50 random "
-              "conditions, stand: 30, fixed seed), memory frozen; a miss scores the distance to the farthest goal "
-              "corner. Figures: median and interquartile band over episodes, log axes.", ""]
-    spent = {k: v for k, v in walls.items() if v >= 30}
-    lines += [("Wall time of the invocation that wrote this file (the machine is shared, so noisy): " + "; ".join(
-                  f"{k} {v / 60:.1f} min" for k, v in spent.items()) + ". " if spent else "")
-              + "A sweep folder that exists is reused, so work an earlier, interrupted invocation of the same "
-              "command finished costs nothing in a later one; each episode's own training time is in the tables.",
-              ""]
-    all_targets, all_wins, all_picks, all_why = [], [], [], []
+def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: Path, img: Path,
+                 heldout: dict | None = None) -> None:
+    """docs/peers.md: benchmarks/reports/peers.md.j2 filled in."""
+    sections, all_targets, all_wins, all_picks, all_why = [], [], [], [], []
     for task in tasks:
-        info = task_section(task, cells, img, report, lines)
+        info = task_section(task, cells, img, report, sections)
         ours, picked = pick_lines(task, cells, info)
         all_picks += picked
         all_targets += targets_lines(task, cells, info, ours)
         all_why += why_lines(task, cells, info, ours)
-        all_wins += [(task, w) for w in wins_lines(task, cells, info)]
-    lines += ["## Where a peer wins", "",
-              "Every checkpoint from 25 to 400 trials at which a peer's median evaluation mean error is below "
-              "LWR's (the paper's learner, in the regimens of docs/results.md), by how much, and the rank test "
-              "(Mann-Whitney U, two-sided) of the two cells' episodes there.", ""]
-    if all_wins:
-        lines += [f"* {task.label}: {w}" for task, w in all_wins]
-    else:
-        lines.append("At no checkpoint from 25 to 400 trials has a peer a lower median evaluation mean error than LWR.")
-    lines += ["", "## The default learner per task", "",
-              "The evidence picks, per task, the method with the lowest score: the mean over the checkpoints "
-              f"t = {', '.join(map(str, PICK_AT))} of log10 of the median (over episodes) evaluation mean error "
-              "(the tuning table's score, on these episodes; every budget from 25 to 400 trials counts the same). "
-              "Scores, lowest first:", ""] + all_picks + [""]
-    lines += ["## Targets", "",
-              "For each task, its default learner (the pick above) against every other method.", "",
-              "| target | bound | measured | |", "|---|---|---|---|"] + all_targets + [""]
-    if all_why:
-        lines += ["Where a trials target is not met, measured:", ""] + [f"* {w}" for w in all_why] + [""]
-    lines += list(heldout)
-    lines += ["## Compute per trial as the memory grows", "",
-              compute.pop("_note"), "",
-              "| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",
-              "|---|" + "---|" * len(compute["lwr"])]
+        all_wins += [(task.label, w) for w in wins_lines(task, cells, info)]
+    spent = {k: v for k, v in walls.items() if v >= 30}
+    stream = compute.pop("_task")
+    rows = ["| learner | " + " | ".join(f"N = {s}" for s in compute["lwr"]) + " |",
+            "|---|" + "---|" * len(compute["lwr"])]
     for key, row in compute.items():
-        ratio = " | ".join(f"{v:.3g} ms ({v / compute['lwr'][s]:.2g}x)" if key != "lwr" else f"{v:.3g} ms"
-                           for s, v in row.items())
-        lines.append(f"| {key} | {ratio} |")
-    lines += [""] + tune_note
-    report.write_text("\n".join(lines) + "\n")
+        rows.append(f"| {key} | " + " | ".join(f"{v:.3g} ms ({v / compute['lwr'][s]:.2g}x)" if key != "lwr"
+                                               else f"{v:.3g} ms" for s, v in row.items()) + " |")
+    text = render(
+        "peers.md.j2", argv=" ".join(args.argv), stamp=_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'),
+        node=platform.node(), out=args.out,
+        tuned="; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
+                        for t in tasks if t.key in TUNED),
+        backend=args.backend or "each regimen’s own, pybullet", episodes=args.episodes, seed=args.seed,
+        tuning_seed=TUNING_SEED, creps_episodes=args.creps_episodes, creps_budget=args.creps_budget,
+        budget=args.budget, checkpoints=", ".join(map(str, CHECKPOINTS)),
+        creps_checkpoints=", ".join(map(str, creps_at(args.creps_budget)[len(CHECKPOINTS):])),
+        walls="; ".join(f"{k} {v / 60:.1f} min" for k, v in spent.items()),
+        sections="\n".join(sections), wins=all_wins, pick_at=", ".join(map(str, PICK_AT)), picks=all_picks,
+        targets=all_targets, why=all_why, heldout=heldout, compute={"task": stream, "rows": rows},
+        candidates="; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items()))
+    report.write_text(text)
 
 
 # ---------------------------------------------------------------------------
-# tuning
+# the peers' candidate options (run by benchmarks/peers_tuning.py)
 # ---------------------------------------------------------------------------
 
 TUNE = {
@@ -730,14 +637,9 @@ TUNE = {
 def main(argv: list[str] | None = None) -> int:
     args = parse(sys.argv[1:] if argv is None else argv)
     args.out.mkdir(parents=True, exist_ok=True)
-    t0 = time.time()
-
-    def log(msg: str) -> None:
-        print(f"[{time.time() - t0:6.0f}s] {msg}", file=sys.stderr, flush=True)
+    log = stderr_log()
 
     tasks = [t for t in TASKS if not args.tasks or t.key in args.tasks]
-    if args.tune:
-        return tune(args, tasks, log)
     main_cells, creps_cells = cells_for(tasks, METHODS, budget=args.budget, creps_budget=args.creps_budget,
                                         analytic=args.backend == "analytic")
     walls = {}
@@ -752,7 +654,7 @@ def main(argv: list[str] | None = None) -> int:
     walls["C-REPS cells, training and curves"] = time.time() - t1
     t1 = time.time()
     hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
-    heldout = []
+    heldout = None
     if hcells:
         hpath = run_cells(hcells, episodes=args.episodes, seed=HELDOUT_SEED, jobs=args.jobs, out=args.out,
                           name="defaults", at=None, backend=args.backend, log=log)
@@ -763,88 +665,37 @@ def main(argv: list[str] | None = None) -> int:
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
     records = cells[f"{stream_task.key}-creps"]["run"].trials(0)
     compute = compute_per_trial(records, stream_task, args.backend)
-    compute["_note"] = (f"Process time (ms) of one trial's learning at memory size N, {stream_task.label}: a model of "
-                        "each method fed, one trial at a time, the trials of episode 0 of its C-REPS cell (one data "
-                        "stream for all), each followed by the next trial's prediction: the memory store and LWR's "
-                        "local fit; a GP's posterior refit whenever the memory grew and its hyper-parameter "
-                        "optimisation at the refit sizes; C-REPS's policy draw and, once per batch, its update. "
-                        "The mean over the trials whose memory is within 20 % of N (amortised). In brackets: the "
-                        "ratio to LWR in this run. Measured once, on a machine shared with other work.")
-    tune_note = [f"## How the peers were tuned", "",
-                 f"`python benchmarks/peers.py --tune` (root seed {TUNING_SEED}, a few episodes per setting) tried, on "
-                 "each task: " + "; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items())
-                 + ". The options above are the best by the mean over tasks of the log median error at the "
-                 "checkpoints 25-400 (C-REPS: at 1000-2000); docs/peers-tuning.md has the table."]
+    compute["_task"] = stream_task.label
     args.img.mkdir(parents=True, exist_ok=True)
-    write_report(args, tasks, cells, tune_note, compute, walls, args.report, args.img, heldout)
+    write_report(args, tasks, cells, compute, walls, args.report, args.img, heldout)
     log(f"wrote {args.report}")
     return 0
 
 
-def tune(args, tasks, log) -> int:
-    """Small runs of each peer's candidate options on the tuning seed; a table in docs/peers-tuning.md."""
-    from kickctl.sweep import Cell
-
-    cells, labels = [], {}
-    for task in tasks:
-        for kind, options in TUNE.items():
-            for j, opt in enumerate(options):
-                m = Method(kind, kind, learner=None if kind == "creps" else opt, creps=opt if kind == "creps" else None)
-                budget = args.tune_creps_budget if kind == "creps" else args.budget
-                name = f"{task.key}-{kind}-{j}"
-                cells.append(Cell(name, str(ROOT / task.regimen), cell_grid(task, m, budget, args.backend == "analytic")))
-                labels[name] = (task, kind, opt)
-        cells.append(Cell(f"{task.key}-lwr", str(ROOT / task.regimen),
-                          cell_grid(task, METHODS[0], args.budget, args.backend == "analytic")))
-        labels[f"{task.key}-lwr"] = (task, "lwr", {})
-    # the tuning table's checkpoints only (the score reads no other)
-    at = (lambda name: TABLE_AT + (1000, 2000) if "-creps-" in name else TABLE_AT)
-    path = run_cells(cells, episodes=args.tune_episodes, seed=TUNING_SEED, jobs=args.jobs, out=args.out,
-                     name="peers-tune", at=at, backend=args.backend, log=log)
-    got = gather(path)
-    lines = ["# Tuning the peers", "", f"Generated by `python benchmarks/peers.py {' '.join(args.argv)}`: root seed "
-             f"{TUNING_SEED}, {args.tune_episodes} episodes per setting, the same cells as the report's otherwise "
-             f"(C-REPS up to {args.tune_creps_budget} trials). Median over episodes of the evaluation mean error (m) "
-             "after t trials; score: the mean of log10 of those medians at t = 25-400 (C-REPS: 1000-2000), lower is "
-             "better.", "", "| task | method | options | " + " | ".join(f"t = {t}" for t in TABLE_AT)
-             + " | t = 1000 | t = 2000 | score |", "|---|---|---|" + "---|" * (len(TABLE_AT) + 3)]
-    for name, (task, kind, opt) in labels.items():
-        meds = {t: (float(np.median(v)) if (v := at_checkpoint(got[name], t)) else math.nan)
-                for t in TABLE_AT + (1000, 2000)}
-        keys = (1000, 2000) if kind == "creps" else TABLE_AT
-        score = float(np.mean([math.log10(meds[t]) for t in keys if math.isfinite(meds[t])]))
-        lines.append(f"| {task.key} | {kind} | `{_flow(opt) if opt else 'the regimen as it is'}` | "
-                     + " | ".join("-" if not math.isfinite(meds[t]) else f"{meds[t]:.3g}" for t in meds)
-                     + f" | {score:.3f} |")
-    (ROOT / "docs" / "peers-tuning.md").write_text("\n".join(lines) + "\n")
-    log("wrote docs/peers-tuning.md")
-    return 0
+def base_parser(doc: str) -> argparse.ArgumentParser:
+    """The options the report and its tuning runs (benchmarks/peers_tuning.py) share."""
+    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
+    ap.add_argument("--budget", type=int, default=max(CHECKPOINTS), help="episode budget of the LWR and GP cells")
+    ap.add_argument("--tasks", nargs="*", default=None, help="only these tasks (keys: stand, rolling-1, rolling-4)")
+    ap.add_argument("--backend", default=None, help="override every regimen's backend")
+    ap.add_argument("--quick", action="store_true", help="smoke run: analytic backend, 2 episodes, small budgets")
+    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "peers", help="folder of the sweeps")
+    return ap
 
 
 def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
+    ap = base_parser(__doc__)
     ap.add_argument("--seed", type=int, default=REPORT_SEED, help="root seed of every cell")
     ap.add_argument("--episodes", type=int, default=EPISODES, help="episodes of each LWR and GP cell")
     ap.add_argument("--creps-episodes", type=int, default=CREPS_EPISODES, help="episodes of each C-REPS cell")
-    ap.add_argument("--budget", type=int, default=max(CHECKPOINTS), help="episode budget of the LWR and GP cells")
     ap.add_argument("--creps-budget", type=int, default=CREPS_BUDGET, help="episode budget of the C-REPS cells")
-    ap.add_argument("--tasks", nargs="*", default=None, help="only these tasks (keys: stand, rolling-1, rolling-4)")
-    ap.add_argument("--backend", default=None, help="override every regimen's backend")
-    ap.add_argument("--tune", action="store_true", help="run the peers' tuning grid instead of the report")
-    ap.add_argument("--tune-episodes", type=int, default=3, help="episodes per tuning setting")
-    ap.add_argument("--tune-creps-budget", type=int, default=2000, help="episode budget of the C-REPS tuning cells")
-    ap.add_argument("--quick", action="store_true", help="smoke run: analytic backend, 2 episodes, small budgets")
-    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "peers", help="folder of the sweeps")
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "peers.md", help="the report to write")
     ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/peers)")
+    if ap.parse_known_args(argv)[0].quick:   # small defaults; options given explicitly still win
+        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, budget=60, creps_budget=600)
     args = ap.parse_args(argv)
     args.argv = argv
-    if args.quick:
-        args.backend = args.backend or "analytic"
-        args.episodes = args.creps_episodes = args.tune_episodes = 2
-        args.budget, args.creps_budget, args.tune_creps_budget = 60, 600, 600
     if args.img is None:
         args.img = args.report.parent / "img" / "peers"
     return args

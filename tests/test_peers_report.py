@@ -6,6 +6,7 @@ The full report (PyBullet, an hour) is run by hand; these check the parts that d
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
@@ -102,3 +103,60 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
     for line, peer in zip(why, unmet):
         assert f"at a median of {med_trials(cells['rolling-1-b']):.0f} trials" in line
         assert f"{peer.split('-', 2)[2]} at {med_trials(cells[peer]):.0f};" in line
+
+
+# -- the report end to end on a tiny spec (kickctl.study underneath) ------------------------------
+
+@pytest.fixture(scope="module")
+def tiny(peers, tmp_path_factory):
+    """The report's main on the stand task, analytic backend, --quick sizes; the compute-per-trial
+    timing (a minute of GP fits, and a measurement, not the report's structure) replaced by fixed numbers."""
+    out = tmp_path_factory.mktemp("peers")
+    fake = {m.key: {25: 1.0 + i, 50: 2.0 + i} for i, m in enumerate(peers.METHODS)}
+    real, peers.compute_per_trial = peers.compute_per_trial, lambda *a, **k: {k: dict(v) for k, v in fake.items()}
+    try:
+        argv = ["--quick", "--tasks", "stand", "--episodes", "1", "--creps-episodes", "1", "--budget", "30",
+                "--creps-budget", "200", "--jobs", "1", "--out", str(out), "--report", str(out / "peers.md")]
+        assert peers.main(argv) == 0
+        lines = sum(len(p.read_text().splitlines()) for p in out.glob("*/*/episodes/*/trials.jsonl"))
+        text = (out / "peers.md").read_text()
+        assert peers.main(argv) == 0   # again: every study reused, no trial run
+        assert sum(len(p.read_text().splitlines()) for p in out.glob("*/*/episodes/*/trials.jsonl")) == lines
+    finally:
+        peers.compute_per_trial = real
+    return out, text
+
+
+def test_the_tiny_report_has_its_sections_and_well_formed_tables(tiny):
+    out, text = tiny
+    heads = [x for x in text.splitlines() if x.startswith("#")]
+    assert heads == ["# Peers on the same scene: evaluation error against trials",
+                     "## stand task, tracker noise (`regimens/stand-kick-noisy-improved.yaml`)",
+                     "## Where a peer wins", "## The default learner per task", "## Targets",
+                     "## The default regimens on a held-out seed", "## Compute per trial as the memory grows",
+                     "## How the peers were tuned"]
+    assert "{{" not in text and "{%" not in text and text.endswith("has the table.\n")
+    block = []
+    for line in text.splitlines() + [""]:   # every table: one column count, a rule second
+        if line.startswith("|"):
+            block.append(line)
+            continue
+        if block:
+            n = block[0].count(" | ")
+            assert set(block[1].replace("|", "")) <= set("-:") and all(b.count("|") >= n + 2 for b in block), block
+        block = []
+    assert "| GP inverse | 1 |" in text and "| gp-inverse | 2 ms (2x) | 3 ms (1.5x) |" in text
+    assert "`python benchmarks/peers_tuning.py`" in text
+
+
+def test_an_edited_cell_refuses_the_reused_sweep(peers, tiny):
+    out, _ = tiny
+    sweep = out / "defaults"
+    rec = json.loads((sweep / "sweep.json").read_text())
+    rec["fingerprint"]["cells"][0]["regimen"]["budget"] = "1"
+    rec["fingerprint"]["hash"] = "edited"
+    (sweep / "sweep.json").write_text(json.dumps(rec))
+    cells, _ = peers.heldout_cells([t for t in peers.TASKS if t.key == "stand"], True)
+    with pytest.raises(SystemExit, match=r"cell 00-stand-kick-noisy-gp: budget: 1 -> "):
+        peers.run_cells(cells, episodes=1, seed=peers.HELDOUT_SEED, jobs=1, out=out, name="defaults", at=None,
+                        backend="analytic", log=print)
