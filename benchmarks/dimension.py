@@ -1,11 +1,15 @@
 """The dimension study: one stage against stages on the 4-, 5- and 6-D rolling tasks, re-learning
 after the goal moves, and moved goals. One command, one report (docs/dimension.md).
 
-Every cell is a run of one sweep (:mod:`kickctl.sweep`: the same root seed and episode count for
-every cell), trained and then evaluated with its memory frozen; the re-learning run is made with
-``--init-from`` (:func:`kickctl.training.prepare_init`) on the 9 m one-stage cell's episodes once
-that cell has finished. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n,
-median, Mann-Whitney U), figures from :mod:`kickctl.plots`.
+Every cell is a run of one study (:mod:`kickctl.study`: one sweep, the same root seed and episode
+count for every cell), trained and then evaluated with its memory frozen, the 6-D pair's learning
+curves at CURVE_AT; a study folder that exists is reused (finished) or resumed (stopped) only when the
+fingerprint of its resolved cells is this command's, and refused, naming what differs, otherwise. The
+re-learning run is made with ``--init-from`` (:func:`kickctl.training.prepare_init`) on the 9 m
+one-stage cell's episodes once that cell has finished, and reused only if its resolved regimen is
+today's. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n, median,
+Mann-Whitney U) and the results table, numbers are written by :mod:`kickctl.study.markdown`,
+figures drawn by :mod:`kickctl.plots`.
 
 Usage::
 
@@ -28,7 +32,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
 R = "regimens/"
+
 
 #: what the study's run records beside the sweep (wall times), so that --from can write the report again
 STUDY_JSON = "study.json"
@@ -84,84 +90,77 @@ TARGETS = {"5d_trials_ratio": 2.0, "5d_error": 0.20, "relearn_ratio": 0.5, "stan
 # running
 # ---------------------------------------------------------------------------
 
-def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
-    """Train and evaluate every row (one sweep), then the re-learning run; returns what was run."""
+def study_spec(episodes: int, seed: int):
+    """The study: every row a cell (named by its key), the 6-D pair's curves at CURVE_AT."""
+    from kickctl.study import Cell, Study
+
+    return Study(tuple(Cell(ROOT / row.regimen, row.grid, row.key) for row in ROWS), seed=seed, episodes=episodes,
+                 checkpoints={k: CURVE_AT for k in CURVE_CELLS})
+
+
+def _relearn(sweep_path: Path, episodes: int, seed: int, jobs: int, log) -> None:
+    """The re-learning run inside the study's folder (after its source cell finished): made, resumed, or
+    reused when its resolved regimen is today's (else SystemExit naming what differs); then evaluated."""
     from kickctl import sweep as sw
     from kickctl import training
     from kickctl.executors import InProcess, make_executor
-    from kickctl.regimen import check_against_backend, resolve_regimen
+    from kickctl.regimen import check_against_backend, load_regimen, resolve_regimen
 
-    cells = [sw.Cell(row.key, str(ROOT / row.regimen), row.grid) for row in ROWS]
-    resolved = sw.resolve_cells(cells, [], seed, None)
-    built = sw.backends_for(resolved)
-    ex = make_executor("local", jobs=jobs)
-    existing = out / "dimension"
-    resumed = (existing / sw.SWEEP_JSON).exists()
-    t0 = time.perf_counter()
+    name, regimen, grid, _, source = RELEARN
+    overrides = [f"{k}={v}" for k, v in grid] + [f"seed={seed}"]
+    res = resolve_regimen(ROOT / regimen, overrides)
+    spec = training.BackendSpec.of(res.regimen)
+    be = training.build_backend(spec)
     try:
-        sw.check_cells(cells, resolved, built)
-        if resumed:  # a stopped study continues: its finished cells are kept, the rest resumed
-            sweep = sw.open_sweep(existing)
-            if (sweep.record["seed"], sweep.record["episodes"]) != (seed, episodes) or \
-                    [c["name"] for c in sweep.record["cells"]] != [c.name for c in cells]:
-                raise SystemExit(f"{existing} is another study (seed, episodes or rows differ); "
-                                 "give another --out")
-            runs = sw.resume_sweep(sweep) if sweep.status() != "completed" else []
-        else:
-            sweep, runs = sw.create_sweep(out, "dimension", cells, resolved, sets=[], seed=seed, episodes=episodes,
-                                          backend=None, grid=[], executor="local", jobs=jobs, backends=built)
+        check_against_backend(res, be)
+        ex = make_executor("local", jobs=jobs)
         if isinstance(ex, InProcess):
-            ex = InProcess(built)
+            ex = InProcess({spec: be})
         with ex:
-            result = sw.run_sweep(sweep, runs, executor=ex, evaluate=True, log=log)
-            sweep_time = time.perf_counter() - t0
-            # re-learning at 11 m on the 9 m runs, the same seed and episodes as the 11 m run from scratch
-            name, regimen, grid, _, source = RELEARN
-            overrides = [f"{k}={v}" for k, v in grid] + [f"seed={seed}"]
-            res = resolve_regimen(ROOT / regimen, overrides)
-            spec = training.BackendSpec.of(res.regimen)
-            be = built.get(spec) or training.build_backend(spec)
-            check_against_backend(res, be)
-            t1 = time.perf_counter()
-            if (sweep.path / name / "run.json").exists():
-                prep = training.prepare_resume(sweep.path / name)
+            if (sweep_path / name / "run.json").exists():
+                prep = training.prepare_resume(sweep_path / name)
+                had = load_regimen(prep.run.regimen_yaml).model_dump(mode="json")
+                diff = sw.fingerprint_diff(
+                    sw.fingerprint_of([name], [had], seed=seed, episodes=prep.run.episodes(), backend=None),
+                    sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
+                if diff:
+                    raise SystemExit(f"{sweep_path / name} was made for another regimen:\n  " + "\n  ".join(diff)
+                                     + "\ngive another --out")
                 run = prep.run
                 if not prep.completed:
                     training.take_over(prep)
                     training.train_run(run, prep.resolved.regimen, executor=ex, backend=spec)
             else:
-                init = training.prepare_init(sweep.path / source, res, be, episodes=episodes)
-                run = training.create_run(res, out=sweep.path, name=name, episodes=episodes, regimen_file=regimen,
+                init = training.prepare_init(sweep_path / source, res, be, episodes=episodes)
+                run = training.create_run(res, out=sweep_path, name=name, episodes=episodes, regimen_file=regimen,
                                           overrides=overrides, backend_description=be.describe(), jobs=jobs,
                                           init=init)
                 training.train_run(run, res.regimen, executor=ex, backend=spec)
-            training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen), log=log)
-            init_time = time.perf_counter() - t1
+            todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
+            if todo:
+                training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen, episodes=todo), log=log)
     finally:
-        for b in built.values():
-            b.close()
-    info = {"sweep": str(sweep.path), "status": result.status, "sweep_time": sweep_time, "init_time": init_time,
-            "resumed": resumed}
-    (sweep.path / STUDY_JSON).write_text(json.dumps(info, indent=2) + "\n")
+        be.close()
+
+
+def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
+    """Train and evaluate every row (one study), with the curves, then the re-learning run; returns
+    what was run (also written to OUT/dimension/study.json)."""
+    from kickctl.study import FingerprintMismatch, run_study as run
+
+    t0 = time.perf_counter()
+    try:
+        result = run(study_spec(episodes, seed), out, "dimension", jobs=jobs, log=log)
+    except FingerprintMismatch as e:
+        raise SystemExit(f"{e}\ngive another --out") from None
+    sweep_time = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    _relearn(result.path, episodes, seed, jobs, log)
+    init_time = time.perf_counter() - t1
+    info = {"sweep": str(result.path), "status": result.status, "sweep_time": sweep_time, "init_time": init_time,
+            "resumed": result.how != "ran"}
+    (result.path / STUDY_JSON).write_text(json.dumps(info, indent=2) + "\n")
     return info
-
-
-def run_curves(sweep_dir: Path, jobs: int, log) -> None:
-    """Write the learning curves (``curve.json`` at CURVE_AT) of CURVE_CELLS' episodes that lack them."""
-    from kickctl.executors import make_executor
-    from kickctl.regimen import load_regimen
-    from kickctl.runs import Run
-    from kickctl.training import evaluate_jobs, evaluation_jobs
-
-    todo = []
-    for key in CURVE_CELLS:
-        run = Run.open(sweep_dir / key)
-        missing = run.lacking_curve(CURVE_AT)
-        if missing:
-            todo += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=missing, at=CURVE_AT)
-    if todo:
-        with make_executor("local", jobs=jobs) as ex:
-            evaluate_jobs(ex, todo, log=log)
 
 
 # ---------------------------------------------------------------------------
@@ -169,15 +168,16 @@ def run_curves(sweep_dir: Path, jobs: int, log) -> None:
 # ---------------------------------------------------------------------------
 
 def _ms(d: dict, digits: int = 3) -> str:
-    """mean ± s.e. (n) of a :func:`kickctl.compare.describe` result."""
-    if not d or not d["n"]:
-        return "-"
-    se = f" ± {d['se']:.{digits}g}" if d["se"] is not None else ""
-    return f"{d['mean']:.{digits}g}{se} (n={d['n']})"
+    """mean ± s.e. (n) of a :func:`kickctl.compare.describe` result (kickctl.study.markdown.fmt_mean)."""
+    from kickctl.study.markdown import fmt_mean
+
+    return fmt_mean(d, digits, n=True)
 
 
 def _p(test: dict) -> str:
-    return "-" if test["p"] is None else f"{test['p']:.2g}"
+    from kickctl.study.markdown import fmt_p
+
+    return fmt_p(test)
 
 
 def _values(stats: dict, metric: str) -> list:
@@ -238,8 +238,8 @@ def frozen_at_11(sweep_dir: Path) -> dict:
 
 
 def stage_rows(stats: dict) -> list[str]:
-    lines = ["| regimen | stage | trials: mean ± s.e. (n) | median | share of the episode's trials |",
-             "|---|---|---|---|---|"]
+    """The staged regimens' trials per stage: one table row each."""
+    lines = []
     for key in ("4d-staged", "5d-staged", "6d-staged"):
         s = stats[key]
         total = s["metrics"]["trials_total"]["mean"] or math.nan
@@ -249,9 +249,9 @@ def stage_rows(stats: dict) -> list[str]:
     return lines
 
 
-def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> list[str]:
+def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> dict:
     """The 6-D pair's learning curves: a figure, the error at given trials, and the trials each needs
-    to reach one stage's final mean error (the target's "same mean error")."""
+    to reach one stage's final mean error (the target's "same mean error"); the template's ``curve``."""
     import numpy as np
 
     from kickctl.compare import censored_rank_test, describe, trials_to_level
@@ -263,91 +263,46 @@ def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> list[str]:
     level = m["6d-one"]["mean_error"]["mean"]
     curves_figure(list(runs.values()), figure_dir / "curves-6d.png", labels=list(CURVE_CELLS),
                   levels=(level,), title="6-D rolling task: evaluation mean error after t trials")
-    L = ["### The 6-D pair along the way: learning curves", "",
-         "Every episode's model after its first t trials (demonstrations count), rebuilt from its log and evaluated "
-         "under the regimen's evaluation conditions (`kickctl evaluate RUN --at "
-         + ",".join(str(t) for t in CURVE_AT) + "`: `curve.json`); a t past an episode's last trial is its final "
-         "model.", "",
-         "![6-D learning curves](img/dimension/curves-6d.png)", "",
-         "*Median and interquartile band over episodes of the evaluation mean error after t trials; dashed: one "
-         f"stage's final mean error, {level:.3g} m.*", "",
-         "| cell | " + " | ".join(f"t = {t}" for t in CURVE_AT) + " |", "|---|" + "---|" * len(CURVE_AT)]
+    table = ["| cell | " + " | ".join(f"t = {t}" for t in CURVE_AT) + " |", "|---|" + "---|" * len(CURVE_AT)]
     for k in CURVE_CELLS:
         cells = []
         for t in CURVE_AT:
             vals = [p["mean_error"] for pts in curves[k] for p in pts if p["trials"] == t and p["mean_error"] is not None]
             d = describe(vals)
             cells.append("-" if not d["n"] else f"{d['median']:.3g}")
-        L.append(f"| `{k}` | " + " | ".join(cells) + " |")
-    L += ["", "*Median over episodes of the evaluation mean error (m) after t trials.*", ""]
+        table.append(f"| `{k}` | " + " | ".join(cells) + " |")
     above = max(CURVE_AT) + 1
     reach = {k: [trials_to_level(pts, level) for pts in curves[k]] for k in CURVE_CELLS}
-    L += [f"Trials to reach a mean evaluation error of {level:.3g} m (one stage's final mean): the first checkpoint "
-          "at or below it, per episode.", "", "| cell | reached | median trials of those that did |", "|---|---|---|"]
+    rows = []
     for k in CURVE_CELLS:
         got = [t for t in reach[k] if t is not None]
-        L.append(f"| `{k}` | {len(got)}/{len(reach[k])} | {np.median(got):.4g} |" if got else
-                 f"| `{k}` | 0/{len(reach[k])} | - |")
+        rows.append(f"| `{k}` | {len(got)}/{len(reach[k])} | {np.median(got):.4g} |" if got else
+                    f"| `{k}` | 0/{len(reach[k])} | - |")
     test = censored_rank_test(reach["6d-staged"], reach["6d-one"], above)
-    L += ["", f"Staged against one stage (an episode that never reached it ranked above every one that did): "
-          f"p = {_p(test)} (Mann-Whitney U, two-sided).", ""]
-    return L
+    return {"level": f"{level:.3g}", "table": table, "reach": rows, "p": _p(test)}
 
 
 def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes: int, seed: int, jobs: int,
                  figure_dir: Path, cmd: str, mass: float) -> None:
+    """docs/dimension.md: benchmarks/reports/dimension.md.j2 filled in."""
+    from report_common import render
+
     from kickctl.backends.pybullet.backend import REACH
     from kickctl.compare import rank_test
     from kickctl.plots import scaling_figure
 
     m = {k: s["metrics"] for k, s in stats.items()}
     now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    L = ["# The dimension study: one stage against stages, as the rolling task gains dimensions", "",
-         f"Generated by `{cmd}` ({now}; PyBullet backend; {jobs} worker(s) on a 2-core machine shared with "
-         f"other jobs, so wall times are noisy). Run directories: `{info['sweep']}` (`kickctl compare-runs "
-         f"{info['sweep']}`). Every cell ran {episodes} episodes on root seed {seed} "
-         f"(`SeedSequence({seed}).spawn({episodes})`, the same episode seeds in every cell); the regimens were "
-         f"tuned on seed {TUNING_SEED} (what was tuned: see the end). Every number below comes from these runs.",
-         "",
-         "Trials to learn count every executed trial of an episode, demonstrations included; an episode that does "
-         "not converge counts what it spent (its budget). Evaluation: each regimen's `evaluation` block (50 random "
-         "conditions over the x0 ranges and the goal mouth kept one ball radius inside its edges, seed 12345), "
-         "memory frozen; an infeasible kick scores the distance to the goal mouth's farthest corner. "
-         "Mean ± standard error (n), medians; p: two-sided Mann-Whitney U (`kickctl.compare.rank_test`).", ""]
-
-    # -- the tasks -------------------------------------------------------------------------
-    L += ["## The tasks", "",
-          "| task | x0 | xf | goal |", "|---|---|---|---|",
-          "| `rolling` | speed 1-4 m/s, angle ±45° | y, z (and the launch velocity, for stages 1-2) | 9 m |",
-          "| `rolling-5d` | speed, angle, **distance 6-12 m** | the same | its plane at the distance |",
-          "| `rolling-6d` | speed, angle, distance, **spot -0.5..0.5 m** | the same | its plane at distance + "
-          "spot sin(angle), moved spot cos(angle) sideways in the kicker's frame |", "",
-          "The sixth component is where along the ball's path the robot takes it (`spot`: it stands there), "
-          f"not the ball's mass: in this scene a 0.35 kg and a 0.50 kg ball kicked alike cross the 9 m goal "
-          f"within {mass * 100:.0f} cm of each other (measured now, three incoming balls: the lighter ball leaves "
-          f"faster and loses more to drag), {mass / 0.3:.0%} of the 0.3 m tolerance, so the mass would add an input the "
-          "learner must span but may ignore; the spot moves the goal in the kicker's frame by up to 0.5 m "
-          "sideways and 0.35 m in depth, and must be learned.", "",
-          f"Reach: the PyBullet rolling scene supports goal planes {REACH['rolling'].distance[0]:g}-"
-          f"{REACH['rolling'].distance[1]:g} m away (`python -m kickctl.backends.pybullet.calibrate --reach`; "
-          f"{REACH['rolling'].note}). Those misses floor the worst-case errors of every regimen alike, and the "
-          "5-D and 6-D tasks ask for far more of them than the 4-D one at 9 m.", ""]
-
-    # -- dimension table ---------------------------------------------------------------------
-    L += ["## Trials and errors against dimension", "",
-          "| cell | regimen | dimension | episodes | converged | trials to learn | median | eval mean error (m) "
-          "| median | eval worst-case error (m) |", "|---|---|---|---|---|---|---|---|---|---|"]
+    dimension_rows = []
     for row in ROWS:
         if row.dim is None:
             continue
         s = stats[row.key]
         mm = s["metrics"]
-        L.append(f"| `{row.key}` | {row.note} | {row.dim} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-                 f"{_ms(mm['trials_total'], 4)} | {mm['trials_total']['median']:.4g} | {_ms(mm['mean_error'])} | "
-                 f"{mm['mean_error']['median']:.3g} | {_ms(mm['worst_error'])} |")
-    L += ["", "![Trials to learn and evaluation errors against the task's dimension.](img/dimension/scaling.png)", "",
-          "*Trials to learn, mean and worst-case evaluation error against the task's dimension (mean ± s.e. "
-          "over episodes).*", ""]
+        dimension_rows.append(
+            f"| `{row.key}` | {row.note} | {row.dim} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+            f"{_ms(mm['trials_total'], 4)} | {mm['trials_total']['median']:.4g} | {_ms(mm['mean_error'])} | "
+            f"{mm['mean_error']['median']:.3g} | {_ms(mm['worst_error'])} |")
     series = []
     for fam in ("one stage", "staged"):
         for row in ROWS:
@@ -357,31 +312,21 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
     scaling_figure(series, figure_dir / "scaling.png", x_label="task dimension (x0 + goal point)",
                    metrics={"trials_total": "trials to learn", "mean_error": "eval mean error (m)",
                             "worst_error": "eval worst-case error (m)"})
-
-    # growth per added dimension
-    L += ["### Growth per added dimension", "",
-          "| family | trials 5-D / 4-D | trials 6-D / 5-D | trials 6-D / 4-D | mean error 4-D, 5-D, 6-D (m) |",
-          "|---|---|---|---|---|"]
+    growth_rows = []
     for fam, keys in (("one stage", ("4d-one-gb25", "5d-one", "6d-one")), ("staged", ("4d-staged", "5d-staged",
                                                                                        "6d-staged"))):
         t = [m[k]["trials_total"]["mean"] for k in keys]
         e = [m[k]["mean_error"]["mean"] for k in keys]
-        L.append(f"| {fam} | {t[1] / t[0]:.2f} | {t[2] / t[1]:.2f} | {t[2] / t[0]:.2f} | "
-                 + ", ".join(f"{x:.3g}" for x in e) + " |")
-    L.append("")
-
-    # one stage against staged, per dimension
-    L += ["### One stage against stages, the same seeds", "",
-          "| dimension | one stage | staged | trials one / staged (mean) | p (trials) | mean error one / staged (m) "
-          "| p (mean error) |", "|---|---|---|---|---|---|---|"]
-    tests = {}
+        growth_rows.append(f"| {fam} | {t[1] / t[0]:.2f} | {t[2] / t[1]:.2f} | {t[2] / t[0]:.2f} | "
+                           + ", ".join(f"{x:.3g}" for x in e) + " |")
+    pair_rows, tests = [], {}
     for d, a, b in ((4, "4d-one-gb25", "4d-staged"), (5, "5d-one", "5d-staged"), (6, "6d-one", "6d-staged")):
         tt = rank_test(_values(stats[a], "trials_total"), _values(stats[b], "trials_total"))
         te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
         tests[d] = (tt, te)
-        L.append(f"| {d} | `{a}` | `{b}` | {m[a]['trials_total']['mean']:.4g} / {m[b]['trials_total']['mean']:.4g} | "
-                 f"{_p(tt)} | {m[a]['mean_error']['mean']:.3g} / {m[b]['mean_error']['mean']:.3g} | {_p(te)} |")
-    L += [""] + stage_rows(stats) + [""]
+        pair_rows.append(f"| {d} | `{a}` | `{b}` | {m[a]['trials_total']['mean']:.4g} / "
+                         f"{m[b]['trials_total']['mean']:.4g} | {_p(tt)} | {m[a]['mean_error']['mean']:.3g} / "
+                         f"{m[b]['mean_error']['mean']:.3g} | {_p(te)} |")
 
     # the paper's claim
     a6, b6 = m["6d-one"], m["6d-staged"]
@@ -404,105 +349,69 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
                    f"(p = {_p(te6)}).")
     one_growth = m["6d-one"]["trials_total"]["mean"] / m["4d-one-gb25"]["trials_total"]["mean"]
     st_growth = m["6d-staged"]["trials_total"]["mean"] / m["4d-staged"]["trials_total"]["mean"]
-    L += ["### The paper's claim", "",
-          "Section 3.1: decomposing the task into low-dimensional stages makes the trials grow linearly in the number "
-          "of stages instead of exponentially in the dimension. Where it matters is the highest dimension: "
-          f"the claim {verdict} From 4-D to 6-D one stage's trials grew {one_growth:.2f}-fold, the stages' "
-          f"{st_growth:.2f}-fold (two stages more: linear growth would be 6/4 = 1.5-fold).", "",
-          ] + curve_lines(info["sweep"], m, figure_dir)
 
-    # -- re-learning ------------------------------------------------------------------------------
+    # re-learning
     name, regimen, grid, like, source = RELEARN
     a, b = m[name], m[like]
     tt = rank_test(_values(stats[name], "trials_total"), _values(stats[like], "trials_total"))
     te = rank_test(_values(stats[name], "mean_error"), _values(stats[like], "mean_error"))
     ratio = a["trials_total"]["mean"] / b["trials_total"]["mean"]
-    L += ["## Re-learning after the goal moves from 9 m to 11 m", "",
-          f"`{name}`: `kickctl train {regimen} --set goal.distance=11 --init-from {source}`, every episode "
-          f"starting from the model of the 9 m run's matching episode (`{source}`, one-stage-improved, "
-          f"{m[source]['trials_total']['mean']:.4g} trials on average, not counted here); its one stage aims that "
-          "model by the goal point (y, z), goals drawn uniformly, tolerance, prowess and evaluation "
-          f"one-stage-improved's. `{like}`: one-stage-improved at 11 m from scratch (the backend's five "
-          "demonstrations, made for 9 m). Same seeds.", "",
-          "| run | episodes | converged | trials to learn | median | eval mean error (m) | median | worst-case (m) |",
-          "|---|---|---|---|---|---|---|---|"]
+    relearn_rows = []
     for k in (name, like):
         s = stats[k]
-        L.append(f"| `{k}` | {s['episodes']} | {s['converged']}/{s['episodes']} | {_ms(m[k]['trials_total'], 4)} | "
-                 f"{m[k]['trials_total']['median']:.4g} | {_ms(m[k]['mean_error'])} | "
-                 f"{m[k]['mean_error']['median']:.3g} | {_ms(m[k]['worst_error'])} |")
-    L += ["", f"Re-learning took {ratio:.2f} of the trials of learning from scratch (p = {_p(tt)}), at a mean error of "
-          f"{a['mean_error']['mean']:.3g} m against {b['mean_error']['mean']:.3g} m (p = {_p(te)}). The 9 m models "
-          f"themselves, frozen and kicking at the 11 m goal without re-learning, miss by {_ms(frozen)} m on average: "
-          "what a memory learned at 9 m means at 11 m.", "",
-          "Why the carried memory is a prior and not part of the new memory: an experience says which kick reached "
-          "which point of the 9 m goal; at 11 m the same kick lands elsewhere (lower), so carried and new "
-          "experiences would contradict each other at the same input, and the old ones would stay in every "
-          "neighbourhood for good. Frozen as a prior, the 9 m model says how to kick for a point, and the first "
-          "stage learns which point to ask it for (an offset of the goal point, a map as smooth as the flight; "
-          "each trial stored as the aim that reaches the point it reached); its first trials are the prior's "
-          "kicks, so it needs no demonstrations of its own. docs/algorithm.md says why it aims the prior instead "
-          "of correcting its kicks.", ""]
-
-    # -- moved goals -------------------------------------------------------------------------------
-    L += ["## Moved goals", "",
-          "| run | goal | episodes | converged | trials to learn | eval mean error (m) | worst-case (m) |",
-          "|---|---|---|---|---|---|---|"]
+        relearn_rows.append(f"| `{k}` | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+                            f"{_ms(m[k]['trials_total'], 4)} | {m[k]['trials_total']['median']:.4g} | "
+                            f"{_ms(m[k]['mean_error'])} | {m[k]['mean_error']['median']:.3g} | "
+                            f"{_ms(m[k]['worst_error'])} |")
+    moved_rows = []
     for k, goal in (("stand-3m", "stand, 3 m (shipped)"), ("stand-3.6m", "stand, 3.6 m"),
                     ("4d-one", "rolling, 9 m (shipped)"), ("rolling-11m", "rolling, 11 m")):
         s = stats[k]
-        L.append(f"| `{k}` | {goal} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-                 f"{_ms(m[k]['trials_total'], 4)} | {_ms(m[k]['mean_error'])} | {_ms(m[k]['worst_error'])} |")
-    L.append("")
+        moved_rows.append(f"| `{k}` | {goal} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+                          f"{_ms(m[k]['trials_total'], 4)} | {_ms(m[k]['mean_error'])} | {_ms(m[k]['worst_error'])} |")
 
-    # -- targets -----------------------------------------------------------------------------------------
+    # targets
     def met(ok: bool) -> str:
         return "met" if ok else "**not met**"
 
     r5 = m["5d-one"]["trials_total"]["mean"] / m["4d-one"]["trials_total"]["mean"]
     r5b = m["5d-one"]["trials_total"]["mean"] / m["4d-one-gb25"]["trials_total"]["mean"]
     e5 = m["5d-one"]["mean_error"]["mean"]
-    L += ["## Targets", "", "| target | bound | measured | |", "|---|---|---|---|",
-          f"| 6-D: the best staged regimen needs fewer trials than one stage to reach the same mean error | "
-          f"fewer trials, error no larger | {b6['trials_total']['mean']:.4g} vs {a6['trials_total']['mean']:.4g} "
-          f"trials, {b6['mean_error']['mean']:.3g} vs {a6['mean_error']['mean']:.3g} m | {met(fewer and as_good)} |",
-          f"| one stage, 5-D trials / 4-D trials (shipped one-stage-improved) | <= {TARGETS['5d_trials_ratio']:g} | "
-          f"{r5:.2f} | {met(r5 <= TARGETS['5d_trials_ratio'])} |",
-          f"| one stage, 5-D trials / 4-D trials (the same 25 trials per goal) | <= {TARGETS['5d_trials_ratio']:g} | "
-          f"{r5b:.2f} | {met(r5b <= TARGETS['5d_trials_ratio'])} |",
-          f"| one stage, 5-D mean error | <= {TARGETS['5d_error']:g} m | {e5:.3g} m | {met(e5 <= TARGETS['5d_error'])} |",
-          f"| re-learning at 11 m: trials / from scratch | <= {TARGETS['relearn_ratio']:g} | {ratio:.2f} | "
-          f"{met(ratio <= TARGETS['relearn_ratio'])} |",
-          f"| re-learning at 11 m: the same accuracy (mean error no larger than from scratch) | <= "
-          f"{b['mean_error']['mean']:.3g} m | {a['mean_error']['mean']:.3g} m (p = {_p(te)}) | "
-          f"{met(a['mean_error']['mean'] <= b['mean_error']['mean'] or (te['p'] or 0) > 0.05)} |",
-          f"| stand at 3.6 m, mean error | <= {TARGETS['stand_moved']:g} m | "
-          f"{m['stand-3.6m']['mean_error']['mean']:.3g} m | {met(m['stand-3.6m']['mean_error']['mean'] <= TARGETS['stand_moved'])} |",
-          f"| rolling at 11 m, one stage, mean error | <= {TARGETS['rolling_moved']:g} m | "
-          f"{m['rolling-11m']['mean_error']['mean']:.3g} m | "
-          f"{met(m['rolling-11m']['mean_error']['mean'] <= TARGETS['rolling_moved'])} |", ""]
-
-    L += ["## How the regimens were chosen", "",
-          f"On seed {TUNING_SEED}, a few episodes per variant of `rolling-5d.yaml` (not reported here: the runs of "
-          "this report are on another seed). one-stage-improved with the distance added spent much of its budget "
-          "at goal points out of reach, where the learner asks for the fastest, flattest kick, the planner refuses "
-          "it at the joint limits, and nothing is stored; of the variants tried (fewer trials per goal, uniform "
-          "instead of spread goals, lower prowess, fewer low training targets, more neighbours), 25 trials per goal "
-          "instead of 60 with local fits of at least 12 neighbours (twice the terms of an affine fit in 5-D, as "
-          "one-stage-improved's 10 is in 4-D) did best. `rolling-6d.yaml` takes the same settings with 14 "
-          "neighbours; both may spend the episode's 2000 trials in their one stage, as the staged regimens may in "
-          "theirs. The staged regimens are paper-4stage-improved unchanged, with one stage per added component "
-          "that sees it and the goal point; that stage stores its corrections relative to the earlier stages' "
-          "kick for the point the ball reached (`base_at: achieved`: stages 3 and 4 see z and y too), without "
-          "which the distance stage converged in no episode of the tuning seed. They were not tuned further. "
-          "`one-stage-relearn.yaml`: from a 9 m run on the tuning seed, correcting the 9 m model's kicks instead "
-          "of aiming it needed more trials than learning from scratch; aiming it by (speed, angle, y, z), or with "
-          "spread goals, needed more than aiming it by (y, z) with uniform goals.", "",
-          ("The study was resumed after an interruption, so its wall time is not told (the sweep's cells ran in "
-           "more than one call)." if info.get("resumed") else
-           f"Wall time (noisy, shared machine): the sweep {info['sweep_time'] / 60:.1f} min, the re-learning run "
-           f"{info['init_time'] / 60:.1f} min."), ""]
-    path.write_text("\n".join(L) + "\n")
+    target_rows = [
+        f"| 6-D: the best staged regimen needs fewer trials than one stage to reach the same mean error | "
+        f"fewer trials, error no larger | {b6['trials_total']['mean']:.4g} vs {a6['trials_total']['mean']:.4g} "
+        f"trials, {b6['mean_error']['mean']:.3g} vs {a6['mean_error']['mean']:.3g} m | {met(fewer and as_good)} |",
+        f"| one stage, 5-D trials / 4-D trials (shipped one-stage-improved) | <= {TARGETS['5d_trials_ratio']:g} | "
+        f"{r5:.2f} | {met(r5 <= TARGETS['5d_trials_ratio'])} |",
+        f"| one stage, 5-D trials / 4-D trials (the same 25 trials per goal) | <= {TARGETS['5d_trials_ratio']:g} | "
+        f"{r5b:.2f} | {met(r5b <= TARGETS['5d_trials_ratio'])} |",
+        f"| one stage, 5-D mean error | <= {TARGETS['5d_error']:g} m | {e5:.3g} m | {met(e5 <= TARGETS['5d_error'])} |",
+        f"| re-learning at 11 m: trials / from scratch | <= {TARGETS['relearn_ratio']:g} | {ratio:.2f} | "
+        f"{met(ratio <= TARGETS['relearn_ratio'])} |",
+        f"| re-learning at 11 m: the same accuracy (mean error no larger than from scratch) | <= "
+        f"{b['mean_error']['mean']:.3g} m | {a['mean_error']['mean']:.3g} m (p = {_p(te)}) | "
+        f"{met(a['mean_error']['mean'] <= b['mean_error']['mean'] or (te['p'] or 0) > 0.05)} |",
+        f"| stand at 3.6 m, mean error | <= {TARGETS['stand_moved']:g} m | "
+        f"{m['stand-3.6m']['mean_error']['mean']:.3g} m | "
+        f"{met(m['stand-3.6m']['mean_error']['mean'] <= TARGETS['stand_moved'])} |",
+        f"| rolling at 11 m, one stage, mean error | <= {TARGETS['rolling_moved']:g} m | "
+        f"{m['rolling-11m']['mean_error']['mean']:.3g} m | "
+        f"{met(m['rolling-11m']['mean_error']['mean'] <= TARGETS['rolling_moved'])} |"]
+    reach = REACH["rolling"]
+    text = render(
+        "dimension.md.j2", cmd=cmd, now=now, jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,
+        tuning_seed=TUNING_SEED, mass_cm=f"{mass * 100:.0f}", mass_share=f"{mass / 0.3:.0%}",
+        reach_from=f"{reach.distance[0]:g}", reach_to=f"{reach.distance[1]:g}", reach_note=reach.note,
+        dimension_rows=dimension_rows, growth_rows=growth_rows, pair_rows=pair_rows, stage_rows=stage_rows(stats),
+        verdict=verdict, one_growth=f"{one_growth:.2f}", staged_growth=f"{st_growth:.2f}",
+        curve_at=",".join(str(t) for t in CURVE_AT), curve=curve_lines(info["sweep"], m, figure_dir),
+        relearn={"name": name, "regimen": regimen, "source": source, "like": like, "rows": relearn_rows,
+                 "source_trials": f"{m[source]['trials_total']['mean']:.4g}", "ratio": f"{ratio:.2f}",
+                 "p_trials": _p(tt), "p_error": _p(te), "error": f"{a['mean_error']['mean']:.3g}",
+                 "like_error": f"{b['mean_error']['mean']:.3g}", "frozen": _ms(frozen)},
+        moved_rows=moved_rows, target_rows=target_rows, resumed=bool(info.get("resumed")),
+        sweep_minutes=f"{info.get('sweep_time', 0) / 60:.1f}", init_minutes=f"{info.get('init_time', 0) / 60:.1f}")
+    path.write_text(text)
 
 
 def main(argv=None) -> int:
@@ -523,12 +432,19 @@ def main(argv=None) -> int:
     def log(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
 
-    if args.done is not None:
+    if args.done is not None:   # the study as it was run: reused (its curves completed) if its cells are today's
+        from kickctl.study import FingerprintMismatch, run_study as run
+        from kickctl.sweep import open_sweep
+
         info = json.loads((args.done / STUDY_JSON).read_text())
+        rec = open_sweep(args.done).record
+        try:
+            run(study_spec(rec["episodes"], rec["seed"]), args.done.parent, args.done.name, jobs=args.jobs, log=log)
+        except FingerprintMismatch as e:
+            raise SystemExit(str(e)) from None
     else:
         info = run_study(out, args.episodes, args.seed, args.jobs, log)
     info["sweep"] = Path(info["sweep"])
-    run_curves(info["sweep"], args.jobs, log)
     stats = gather(info["sweep"])
     cmd = "python benchmarks/dimension.py" + "".join(
         f" --{k} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("jobs", args.jobs))

@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from benchmark_module import load_benchmark
+from markdown_check import check_markdown
 from kickctl.regimen import load_regimen
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -135,16 +136,8 @@ def test_the_tiny_report_has_its_sections_and_well_formed_tables(tiny):
                      "## Where a peer wins", "## The default learner per task", "## Targets",
                      "## The default regimens on a held-out seed", "## Compute per trial as the memory grows",
                      "## How the peers were tuned"]
-    assert "{{" not in text and "{%" not in text and text.endswith("has the table.\n")
-    block = []
-    for line in text.splitlines() + [""]:   # every table: one column count, a rule second
-        if line.startswith("|"):
-            block.append(line)
-            continue
-        if block:
-            n = block[0].count(" | ")
-            assert set(block[1].replace("|", "")) <= set("-:") and all(b.count("|") >= n + 2 for b in block), block
-        block = []
+    assert text.endswith("has the table.\n")
+    assert len(check_markdown(text)) >= 6
     assert "| GP inverse | 1 |" in text and "| gp-inverse | 2 ms (2x) | 3 ms (1.5x) |" in text
     assert "`python benchmarks/peers_tuning.py`" in text
 

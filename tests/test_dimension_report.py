@@ -1,0 +1,83 @@
+"""benchmarks/dimension.py on kickctl.study: its cells are one study (reused only by fingerprint), and its
+text (benchmarks/reports/dimension.md.j2) renders, for given numbers, into well-formed Markdown.
+
+The study itself (PyBullet, 20 episodes a cell, hours) is run by hand."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from benchmark_module import load_benchmark
+from kickctl.compare import describe
+from markdown_check import check_markdown
+
+
+@pytest.fixture(scope="module")
+def dimension():
+    return load_benchmark("dimension")
+
+
+def test_the_study_is_every_row_with_the_curves_of_the_6d_pair(dimension):
+    study = dimension.study_spec(3, 7)
+    assert [c.name for c in study.cells] == [r.key for r in dimension.ROWS]
+    assert study.checkpoints_of("6d-one") == dimension.CURVE_AT and study.checkpoints_of("4d-one") == ()
+    fp = study.fingerprint()
+    assert fp == dimension.study_spec(3, 7).fingerprint() and fp["hash"] != dimension.study_spec(3, 8).fingerprint()["hash"]
+    by = {c["name"]: c["regimen"] for c in fp["cells"]}
+    assert by["stand-3.6m"]["goal.distance"] == "3.6" and by["4d-one-gb25"]["stages.0.goal_budget"] == "25"
+
+
+def _stats(dimension, seed: int, n: int = 4) -> dict:
+    rng = np.random.default_rng(seed)
+    out = {}
+    for k in [r.key for r in dimension.ROWS] + [dimension.RELEARN[0]]:
+        per = [{"trials_total": int(rng.integers(50, 2000)), "mean_error": float(rng.uniform(0.05, 0.6)),
+                "worst_error": float(rng.uniform(0.5, 2))} for _ in range(n)]
+        out[k] = {"metrics": {m: describe([p[m] for p in per]) for m in ("trials_total", "mean_error", "worst_error")},
+                  "episodes": n, "converged": n - 1, "per_episode": per,
+                  "trials_by_stage": {f"s{j}": describe(rng.integers(5, 300, n).tolist()) for j in range(2)}}
+    return out
+
+
+class _Run:
+    """A run with learning curves and nothing else (what curve_lines reads)."""
+
+    def __init__(self, path):
+        self.rng = np.random.default_rng(len(Path(path).name))
+
+    @classmethod
+    def open(cls, path):
+        return cls(path)
+
+    def episodes(self):
+        return 3
+
+    def curve(self, i):
+        return {"points": [{"trials": t, "mean_error": float(self.rng.uniform(0.05, 1.5))}
+                           for t in (25, 50, 100, 200, 400, 800, 1200, 1600, 2000)]}
+
+
+def test_the_report_renders_its_sections_and_well_formed_tables(dimension, tmp_path, monkeypatch):
+    import kickctl.plots
+    import kickctl.runs
+
+    monkeypatch.setattr(kickctl.runs, "Run", _Run)
+    monkeypatch.setattr(kickctl.plots, "curves_figure", lambda *a, **k: None)
+    monkeypatch.setattr(kickctl.plots, "scaling_figure", lambda *a, **k: None)
+    stats = _stats(dimension, 1)
+    info = {"sweep": tmp_path / "dimension", "resumed": False, "sweep_time": 600.0, "init_time": 60.0}
+    dimension.write_report(info, stats, describe([0.5, 0.7]), tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
+                           figure_dir=tmp_path, cmd="python benchmarks/dimension.py", mass=0.04)
+    text = (tmp_path / "d.md").read_text()
+    heads = [x for x in text.splitlines() if x.startswith("#")]
+    assert heads[:4] == ["# The dimension study: one stage against stages, as the rolling task gains dimensions",
+                         "## The tasks", "## Trials and errors against dimension", "### Growth per added dimension"]
+    assert heads[-3:] == ["## Moved goals", "## Targets", "## How the regimens were chosen"]
+    tables = check_markdown(text)
+    assert len(tables) == 10
+    m = stats["5d-one"]["metrics"]["trials_total"]
+    assert f"| {m['mean']:.4g} ± {m['se']:.4g} (n=4) |" in text    # mean ± s.e. (n=), the report's way
+    assert "Wall time (noisy, shared machine): the sweep 10.0 min, the re-learning run 1.0 min." in text
