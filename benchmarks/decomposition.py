@@ -35,6 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 #: The paper's rolling figures (section 4.1) and the issue's targets.
 PAPER_ROLLING = {"trials": 346, "mean_error": 0.35, "worst_error": 0.98}
@@ -86,53 +87,35 @@ def run_decompose(task: Task, seed: int, repeats: int) -> dict:
 
 
 def run_cells(cells, episodes: int, seed: int, out: Path, name: str, jobs: int) -> Path:
-    """Train and evaluate explicit cells as one sweep (reused if a finished one is there)."""
-    from kickctl import sweep as sw
-    from kickctl.executors import make_executor
+    """Train and evaluate explicit cells as one study: reused if a finished one of the same resolved
+    cells is there (a report regenerated after a prose edit), resumed if it stopped, refused (naming
+    what differs) if it was made for other cells."""
+    from kickctl.study import FingerprintMismatch, Study, run_study
 
-    from kickctl.regimen import load_regimen
-
-    path = out / name
-    resolved = sw.resolve_cells(cells, [], seed, None)
-    if (path / sw.SWEEP_JSON).is_file():
-        # reuse a finished sweep only if it trained these very regimens (a report regenerated after a prose edit)
-        rec = sw.open_sweep(path).record
-        same = rec.get("status") == "completed" and rec.get("episodes") == episodes and rec.get("seed") == seed \
-            and [c["name"] for c in rec["cells"]] == [c.name for c in cells] \
-            and all(load_regimen(path / c["run"] / "regimen.yaml").model_dump() == r.regimen.model_dump()
-                    for c, r in zip(rec["cells"], resolved))
-        if same:
-            return path
-        raise SystemExit(f"{path} exists and is not this finished sweep: remove it or give another --out")
-    backends = sw.backends_for(resolved)
     try:
-        sw.check_cells(cells, resolved, backends)
-        sweep, runs = sw.create_sweep(out, name, cells, resolved, sets=[], seed=seed, episodes=episodes,
-                                      backend=None, grid=[], executor="local", jobs=jobs, backends=backends)
-    finally:
-        for b in backends.values():
-            b.close()
-    with make_executor("local", jobs=jobs) as ex:
-        res = sw.run_sweep(sweep, runs, executor=ex)
+        res = run_study(Study(tuple(cells), seed=seed, episodes=episodes), out, name, jobs=jobs)
+    except FingerprintMismatch as e:
+        raise SystemExit(f"{e}\nremove it or give another --out") from None
     if res.status != "completed":
-        raise SystemExit(f"sweep {path} ended {res.status}")
-    return path
+        raise SystemExit(f"sweep {res.path} ended {res.status}")
+    return res.path
 
 
 def cells_for(long: bool):
-    from kickctl.sweep import Cell
+    """The report's cells: the long rows (automatic against hand-made stages) or the short ones."""
+    from kickctl.study import Cell
 
     if long:
-        return [Cell("rolling-hand", "regimens/paper-4stage-improved.yaml"),
-                Cell("rolling-auto", "regimens/auto-rolling.yaml")]
+        return [Cell(ROOT / "regimens/paper-4stage-improved.yaml", name="rolling-hand"),
+                Cell(ROOT / "regimens/auto-rolling.yaml", name="rolling-auto")]
     cells = []
     for t in TASKS:
         for s in SAMPLING:
-            cells.append(Cell(f"{t.name}-one-{s}", t.one, (("stages.0.goal_sampling", s),)))
+            cells.append(Cell(ROOT / t.one, (("stages.0.goal_sampling", s),), f"{t.name}-one-{s}"))
         if t.hand is not None:
-            cells.append(Cell(f"{t.name}-hand", t.hand))
+            cells.append(Cell(ROOT / t.hand, name=f"{t.name}-hand"))
         for s in SAMPLING:
-            cells.append(Cell(f"{t.name}-auto-{s}", t.auto, (("stages.0.goal_sampling", s),)))
+            cells.append(Cell(ROOT / t.auto, (("stages.0.goal_sampling", s),), f"{t.name}-auto-{s}"))
     return cells
 
 
@@ -163,10 +146,10 @@ def _stats(sweep: Path) -> dict[str, dict]:
 
 
 def _pm(d: dict, digits: int = 3) -> str:
-    if not d or not d["n"]:
-        return "-"
-    se = f" ± {d['se']:.2g}" if d["se"] is not None else ""
-    return f"{d['mean']:.{digits}g}{se}"
+    """mean ± s.e. (kickctl.study.markdown.fmt_mean, the s.e. to two digits)."""
+    from kickctl.study.markdown import fmt_mean
+
+    return fmt_mean(d, digits, se_digits=2)
 
 
 def _row(name: str, st: dict, what: str) -> str:
@@ -183,8 +166,9 @@ def _values(st: dict, metric: str) -> list[float]:
 def _test(a: dict, b: dict, metric: str) -> str:
     from kickctl.compare import rank_test
 
-    p = rank_test(_values(a, metric), _values(b, metric))["p"]
-    return "-" if p is None else f"{p:.2g}"
+    from kickctl.study.markdown import fmt_p
+
+    return fmt_p(rank_test(_values(a, metric), _values(b, metric)))
 
 
 def diagnostics(cell_dir: Path) -> dict:
@@ -223,79 +207,21 @@ def _matrix(rows: list[str], cols: list[str], values, errors) -> list[str]:
 HEAD = ("| cell | regimen | episodes | converged | trials to learn: mean ± s.e. | median | eval mean error (m) | "
         "eval worst case (m) | worst: median | success rate |\n|---|---|---|---|---|---|---|---|---|---|")
 
-METHOD = """\
-## How `kickctl decompose` finds the stages
-
-`kickctl decompose REGIMEN [--probes N] [--seed S] -o OUT.yaml` (library: `kickctl/decompose.py`) takes from
-REGIMEN the task, the backend, the first stage's demonstrations, the learner settings, the goal (its last
-stage's conditions) and the practice settings, and replaces the stages by ones it finds from data:
-
-1. **Probe.** It runs the first stage's demonstrations, then N probe trials (default {per_dim} per dimension of the
-   condition space, the usual first design of a computer experiment: {per_dim_rolling} on the rolling task, {per_dim_stand} on the stand).
-   A probe's condition (x0 and goal point) is one point of a Latin hypercube over the regimen's conditions; its
-   h is the memory's current estimate for that condition (LWR on everything run so far) plus a Gaussian step of
-   {scale:g} % of each h component's range, so that every h component varies independently of the conditions (else the
-   forward fits could not tell their effects apart). Probes go through `Backend.trial` like any trial.
-2. **Measure.** From the same experiences: a *forward* local affine fit (x0, h) -> (y, z) at every feasible
-   trial, its neighbourhood the widest the learner allows ({max_k} points: the slopes of the scene, not of its noise),
-   gives d xf / d h and d xf / d x0 (`local_fit`'s `gradient`, per full range of each input); an *inverse* fit
-   (x0, y, z) -> h at {queries} random conditions gives the span of each h component the task needs (5th to 95th
-   percentile of the estimates).
-3. **Analyse.** `M[o, j]`, the root mean square over the trials of d o / d h_j times the span of h_j, divided
-   by the tolerance, says how many tolerances h component j moves outcome o by while the task is learned;
-   `X[o, k]` the same for x0 component k over its range (h held). Both carry a standard error: the spread of the
-   same numbers on {halves} random halves of the trials (a delete-half jackknife). The singular values of M are the
-   independent directions in the outcome space that the h must control, in tolerances, and its singular vectors
-   which h combinations do it. A stage judged on outcome o cannot ignore an h component that moves o by half a
-   tolerance or more: such an entry links o and j, and the connected groups of outcomes and h components are the
-   stages (two outcomes moved by one h component learn together; a block-diagonal M splits into one stage per
-   block). Uncertain numbers err on the safe side: an h component is corrected only where its effect is shown
-   (some entry above half a tolerance by two standard errors; a stage that regresses a component that does
-   nothing learns noise, docs/results.md), and an entry links unless it is shown to be below half a tolerance (a
-   hidden coupling breaks a split). Each stage corrects its group's h components, sees the x0 components not
-   shown to move its outcomes by less than half a tolerance, and keeps the regimen's tolerance unless twice its
-   *coupling error* (what the h components the other stages correct move its outcomes by, in quadrature) is
-   larger. Stages are ordered by their block's leading singular value (the strongest first); an h component
-   with no effect shown is corrected by no stage (the first stage holds it at the backend's nominal kick, so it
-   moves nothing).
-4. **Write.** The regimen keeps REGIMEN's task, backend, budget, learner, evaluation and its last stage's
-   practice settings (strategy, prowess, eta, mu, walk step, goal sampling, budgets); its first stage lists the
-   demonstrations and the probes as explicit demonstrations (so they count in trials to learn and the probes'
-   experiences are in the memory from the start); comments give M, X, the SVD, the spans and every stage's
-   coupling error.
-
-## Informative goals (`goal_sampling: informative`)
-
-Of {candidates} goals drawn uniformly from the stage's conditions (as many as `spread` draws), the stage attempts the one
-where its learner predicts the largest error of its own estimate (`kickctl/learning/design.py`): a learner that
-reports `info["predicted_error"]` (the Gaussian-process learners: their posterior standard deviation) is taken
-at its word; for LWR it is `sqrt(PRESS x query leverage)`, where PRESS is the local fit's weighted mean squared
-leave-one-out residual (how badly an affine model explains the neighbourhood) and the query leverage
-`a_q^T G^-1 a_q` is the leverage a point at the query would have in that fit (small inside a dense
-neighbourhood, growing with the square of the distance outside it). Their product is the variance of the local
-estimate at the query, the LWR counterpart of a GP's posterior variance, so a candidate ranks high where the
-neighbourhood is badly explained, thin or far: the classical sequential-design rule (the next experiment where
-the prediction variance is largest) that the paper's section 5 points to. A candidate whose trajectory would
-leave the parameter box ranks below every one inside it: around a goal beyond the robot's reach the memory stays
-ignorant however often it is tried (what is stored is where the ball went), and without this rule the largest
-predicted error kept choosing such goals, which are given up only after their whole budget (found on the tuning
-seed; not measured in this run).
-"""
 
 
 def _method() -> str:
-    """METHOD with the settings the code uses."""
+    """The method section (benchmarks/reports/decomposition-method.md.j2) with the settings the code uses."""
+    from report_common import render
+
     from kickctl import decompose as d
     from kickctl.learning.design import INFORMATIVE_CANDIDATES
     from kickctl.learning.params import LWRParams
-
     from kickctl.regimen import load_regimen
 
     n = {t.name: d.default_probes(load_regimen(ROOT / t.source)) for t in TASKS}
-    return METHOD.format(per_dim=d.PROBES_PER_DIMENSION, per_dim_rolling=n["rolling"],
-                         per_dim_stand=n["stand"], scale=100 * d.PROBE_SCALE,
-                         max_k=LWRParams().max_neighbors, queries=d.SPAN_QUERIES, halves=d.HALVES,
-                         candidates=INFORMATIVE_CANDIDATES)
+    return render("decomposition-method.md.j2", per_dim=d.PROBES_PER_DIMENSION, per_dim_rolling=n["rolling"],
+                  per_dim_stand=n["stand"], scale=f"{100 * d.PROBE_SCALE:g}", max_k=LWRParams().max_neighbors,
+                  queries=d.SPAN_QUERIES, halves=d.HALVES, candidates=INFORMATIVE_CANDIDATES)
 
 
 def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: float) -> None:

@@ -1,0 +1,37 @@
+"""benchmarks/decomposition.py on kickctl.study: its rows are studies (reused only by fingerprint), its
+method section a template that renders with the settings the code uses. The report itself (PyBullet,
+half an hour) is run by hand."""
+
+from __future__ import annotations
+
+import pytest
+
+from benchmark_module import load_benchmark
+from markdown_check import check_markdown
+
+
+@pytest.fixture(scope="module")
+def decomposition():
+    return load_benchmark("decomposition")
+
+
+def test_the_method_section_renders_the_codes_settings(decomposition):
+    from kickctl import decompose
+    from kickctl.learning.design import INFORMATIVE_CANDIDATES
+
+    text = decomposition._method()
+    check_markdown(text)
+    assert text.startswith("## How `kickctl decompose` finds the stages\n") and text.endswith("this run).\n")
+    assert f"(default {decompose.PROBES_PER_DIMENSION} per dimension" in text
+    assert f"Of {INFORMATIVE_CANDIDATES} goals drawn uniformly" in text
+
+
+def test_the_cells_are_named_and_their_regimens_found_from_any_folder(decomposition, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    short = decomposition.cells_for(False)
+    assert [c.name for c in decomposition.cells_for(True)] == ["rolling-hand", "rolling-auto"]
+    assert len({c.name for c in short}) == len(short) == 3 + 1 + 3 + 3 + 3
+    from kickctl.study import Study
+
+    hand = [c for c in short if c.name == "rolling-hand"]
+    assert len(Study(tuple(hand), seed=1, episodes=1).fingerprint()["hash"]) == 64   # resolves outside ROOT
