@@ -14,9 +14,11 @@ evaluated through one executor (``--jobs``):
   targets and the claims about the improved regimens are judged on these.
 
 Each sweep is an ordinary sweep folder under ``--out`` (``kickctl compare-runs
-OUT/NAME``, ``kickctl sweep --resume OUT/NAME``). A finished sweep of the same
-cells is reused (a report regenerated after a prose edit), a crashed or
-interrupted one is resumed, anything else is refused. The stand rows are also
+OUT/NAME``, ``kickctl sweep --resume OUT/NAME``), run as a study
+(:mod:`kickctl.study`): a finished sweep of the same resolved cells (the
+fingerprint in its ``sweep.json``) is reused (a report regenerated after a prose
+edit), a crashed or interrupted one is resumed, anything else is refused, naming
+what differs. The stand rows are also
 evaluated at the paper's five points (``evaluation-paper.json`` beside each
 episode's ``evaluation.json``). The statistics come from :mod:`kickctl.compare`,
 the figures from :mod:`kickctl.plots`; this script assembles ``docs/results.md``
@@ -45,6 +47,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from report_common import HELDOUT_SEED  # noqa: E402  (the held-out root seed, chosen before any run on it)
 
 #: The paper's figures (section 4 and 6 of ../shared/paper.txt).
 PAPER = {
@@ -56,8 +61,6 @@ STRETCH = {"rolling": {"trials": 200, "mean_error": 0.25}, "stand": {"trials": 5
 
 #: The root seed the improved regimens were tuned on (the regimens' own ``seed``).
 TUNING_SEED = 0
-#: The held-out root seed (chosen before any run on it; nothing was tuned on it).
-HELDOUT_SEED = 20261216
 #: --quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
 QUICK_SETS = ("budget=150", "stages.0.goal_budget=20")
 
@@ -180,48 +183,22 @@ def sweep_sets(args) -> list[str]:
 
 
 def plan_cells(plan: SweepPlan, args):
-    """One :class:`kickctl.sweep.Cell` per row: its regimen file and its overrides as grid values."""
-    from kickctl.sweep import Cell
+    """One :class:`kickctl.study.Cell` per row: its regimen file and its overrides."""
+    from kickctl.study import Cell
 
     cells = []
     for v in plan.rows:
         grid = _pairs_of(v.sets + (v.analytic_sets if args.backend == "analytic" else ()))
-        cells.append(Cell(v.key, str(ROOT / v.regimen), tuple(grid.items())))
+        cells.append(Cell(ROOT / v.regimen, tuple(grid.items()), v.key))
     return cells
 
 
-def _grid_of(cells) -> list[tuple[str, list[str]]]:
-    """Every key the cells set, with the values they give it (what ``sweep.json`` lists as its grid)."""
-    grid: dict[str, list[str]] = {}
-    for c in cells:
-        for k, v in c.grid:
-            values = grid.setdefault(k, [])
-            if v not in values:
-                values.append(v)
-    return list(grid.items())
+def plan_study(plan: SweepPlan, args):
+    """The plan as a :class:`kickctl.study.Study`: its cells, root seed, episodes, the sweep-wide sets."""
+    from kickctl.study import Study
 
-
-def _mismatch(sweep, plan: SweepPlan, cells, resolved, sets, backend) -> str | None:
-    """Why the sweep folder on disk is not the planned sweep (None if it is)."""
-    from kickctl.regimen import load_regimen
-    from kickctl.regimen import parse_set
-    from kickctl.runs import jsonable
-
-    rec = sweep.record
-    for what, have, want in (("root seed", rec.get("seed"), plan.seed),
-                             ("episodes", rec.get("episodes"), plan.episodes),
-                             ("--set", rec.get("sets"), list(sets)), ("backend", rec.get("backend"), backend),
-                             ("cells", [c["name"] for c in rec["cells"]], [c.name for c in cells])):
-        if have != want:
-            return f"its {what} {have!r} is not this report's {want!r}"
-    for stored, cell, res in zip(rec["cells"], cells, resolved):
-        want = json.loads(json.dumps(jsonable({k: parse_set(f"{k}={v}")[1] for k, v in cell.grid})))
-        if stored.get("overrides") != want:
-            return f"cell {cell.name}'s overrides {stored.get('overrides')!r} are not {want!r}"
-        yaml_path = sweep.path / stored["run"] / "regimen.yaml"
-        if not yaml_path.is_file() or load_regimen(yaml_path).model_dump() != res.regimen.model_dump():
-            return f"cell {cell.name}'s regimen is not the one {Path(cell.regimen).name} resolves to now"
-    return None
+    return Study(tuple(plan_cells(plan, args)), seed=plan.seed, episodes=plan.episodes, backend=args.backend,
+                 sets=tuple(sweep_sets(args)))
 
 
 def _evaluated(sweep) -> bool:
@@ -247,41 +224,29 @@ def run_plan(plan: SweepPlan, args, log=None) -> dict:
     """
     from kickctl import sweep as sw
     from kickctl.executors import make_executor
+    from kickctl.study import FingerprintMismatch, run_study
     from kickctl.training import StopFlag
 
     log = log or (lambda msg: None)
-    cells = plan_cells(plan, args)
-    sets = sweep_sets(args)
-    resolved = sw.resolve_cells(cells, sets, plan.seed, args.backend)
+    study = plan_study(plan, args)
     path = args.out / plan.name
+    how = None
     if (path / sw.SWEEP_JSON).is_file():
         sweep = sw.open_sweep(path)
-        why = _mismatch(sweep, plan, cells, resolved, sets, args.backend)
+        try:
+            sw.check_fingerprint(sweep, study.fingerprint())
+        except FingerprintMismatch as e:
+            raise SystemExit(f"{e}\nremove it or give another --out") from None
         status = sweep.status()
-        if why is not None:
-            raise SystemExit(f"{path} is another sweep ({why}); remove it or give another --out")
         if status in ("completed", "failed"):   # trained: reuse it, evaluating what is not yet
             if _evaluated(sweep):
                 return {"sweep": sweep, "how": "reused", "paper": sweep.record.get("paper", {})}
-            runs, how = [], "evaluated"
-        elif status in ("crashed", "interrupted"):
-            runs, how = sw.resume_sweep(sweep, argv=sys.argv), "resumed"
-        else:
+            how = "evaluated"
+        elif status not in ("crashed", "interrupted"):
             raise SystemExit(f"{path} is a sweep that is {status}; wait for it to end")
     elif path.exists():
         raise SystemExit(f"{path} exists and is not a sweep; remove it or give another --out")
-    else:
-        built = sw.backends_for(resolved)   # for the checks and the runs' descriptions (the executor has its own)
-        try:
-            sw.check_cells(cells, resolved, built)
-            sweep, runs = sw.create_sweep(args.out, plan.name, cells, resolved, sets=sets, seed=plan.seed,
-                                          episodes=plan.episodes, backend=args.backend, grid=_grid_of(cells),
-                                          executor="local", jobs=args.jobs, backends=built, argv=sys.argv)
-        finally:
-            for b in built.values():
-                b.close()
-        how = "ran"
-    name_of = {str(path / c["run"]): c["name"] for c in sweep.record["cells"]}
+    name_of = {str(path / c.name): c.name for c in study.sweep_cells()}
     t0 = time.perf_counter()
     trained_by: dict[str, float] = {}
 
@@ -291,12 +256,14 @@ def run_plan(plan: SweepPlan, args, log=None) -> dict:
             log(f"{plan.name}: {name_of[key[0]]} episode {key[1]:03d} {payload.get('status')} "
                 f"({payload.get('trials_total')} trials)")
 
-    with StopFlag() as stop, make_executor("local", jobs=args.jobs) as ex:
-        result = sw.run_sweep(sweep, runs, executor=ex, progress=progress, should_stop=stop, log=None)
+    with StopFlag() as stop:
+        result = run_study(study, args.out, plan.name, jobs=args.jobs, progress=progress, should_stop=stop)
         if stop():
             raise SystemExit(f"stopped; resume with the same command (or kickctl sweep --resume {path})")
+        sweep, how = result.sweep, how or result.how
         t_train = max(trained_by.values(), default=0.0)
-        points = points_evaluation(sweep, ex)
+        with make_executor("local", jobs=args.jobs) as ex:
+            points = points_evaluation(sweep, ex)
     wall = time.perf_counter() - t0
     timing = {"how": how, "train_wall": t_train, "eval_wall": wall - t_train, "points_evaluated": points,
               "trained_by": trained_by, "jobs": args.jobs}
@@ -365,12 +332,12 @@ def sweep_commands(plan: SweepPlan, args) -> list[str]:
     if args.backend is not None:
         tail.append(f"--backend {args.backend}")
     tail += [f"--jobs {args.jobs}", "--out runs/by-hand"]
-    plain = [c for c in cells if not c.grid]
-    groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.grid]
+    plain = [c for c in cells if not c.overrides]
+    groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.overrides]
     lines = []
     for name, group in groups:
         regs = [os.path.relpath(c.regimen, ROOT) for c in group]
-        grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.grid]
+        grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.overrides]
         lines.append(" ".join(["kickctl sweep", *regs, *grid, *tail, f"--name {name}"]))
     return lines
 

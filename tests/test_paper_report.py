@@ -149,8 +149,8 @@ def test_results_do_not_depend_on_jobs(quick, tmp_path):
     paper, out, _, _ = quick
     args = paper.parse(_argv(tmp_path, tmp_path, jobs=2))
     plan = next(p for p in paper.sweep_plans(args) if p.name == "stand")
-    cells, sets = paper.plan_cells(plan, args), paper.sweep_sets(args)
-    resolved = sw.resolve_cells(cells, sets, plan.seed, args.backend)
+    study = paper.plan_study(plan, args)
+    cells, sets, resolved = study.sweep_cells(), list(study.sets), study.resolved()
     built = sw.backends_for(resolved)
     try:
         sweep, runs = sw.create_sweep(tmp_path, "jobs-2", cells, resolved, sets=sets, seed=plan.seed,
@@ -181,7 +181,7 @@ def test_a_finished_sweep_is_reused_a_stopped_one_resumed_another_refused(quick)
     assert paper.run_plan(plan, args)["how"] == "evaluated"     # trained, not yet fully evaluated
     assert json.loads(points.read_text())["conditions"] == kicks
     other = paper.parse(_argv(out, report.parent) + ["--episodes-stand", "1"])
-    with pytest.raises(SystemExit, match="is another sweep .*episodes 2 is not this report's 1"):
+    with pytest.raises(SystemExit, match=r"(?s)made for other cells than these.*episodes: 2 -> 1"):
         paper.run_plan(next(p for p in paper.sweep_plans(other) if p.name == "stand"), other)
 
 

@@ -73,6 +73,21 @@ def test_a_finished_study_is_reused_without_a_trial_and_recorded_in_sweep_json(d
     assert {p: p.stat().st_mtime_ns for p in path.glob("*/episodes/*/*.json*")} == stamp
 
 
+
+def test_a_sweep_made_before_the_fingerprint_is_judged_by_what_its_runs_logged(done, tmp_path):
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    rec = json.loads((copy / "sweep.json").read_text())
+    del rec["fingerprint"]
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    before = _trial_lines(copy)
+    assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
+    with pytest.raises(FingerprintMismatch, match="cell b: stages.3.tolerance: 0.6 -> 0.7"):
+        run_study(Study((study.cells[0], Cell(reg, TINY + (("stages.3.tolerance", "0.7"),), name="b")),
+                        seed=5, episodes=2), tmp_path, "s")
+
+
 def test_an_edited_regimen_is_refused_naming_the_cell_field_and_values(done, tmp_path):
     tmp, reg, study, path = done
     copy = tmp_path / "s"

@@ -34,7 +34,8 @@ class Study:
     """Cells x root seed x episodes (+ backend, checkpoints of the learning curves).
 
     ``checkpoints``: trial counts for every cell's curves, or a mapping cell name -> trial counts
-    (cells not in it get none); empty, no curves."""
+    (cells not in it get none); empty, no curves. ``sets``: ``--set`` items every cell gets before its
+    own overrides (``sweep.json``'s ``sets``)."""
 
     cells: tuple[Cell, ...]
     seed: int
@@ -42,9 +43,11 @@ class Study:
     backend: str | None = None
     checkpoints: tuple[int, ...] | Mapping[str, Sequence[int]] = ()
     evaluate: bool = True
+    sets: tuple[str, ...] = ()
 
     def __post_init__(self):
         object.__setattr__(self, "cells", tuple(self.cells))
+        object.__setattr__(self, "sets", tuple(self.sets))
         names = [c.name for c in self.sweep_cells()]
         if len(set(names)) != len(names):
             raise ValueError(f"two cells of the study share a name: {sorted(n for n in names if names.count(n) > 1)}")
@@ -62,7 +65,16 @@ class Study:
 
     def resolved(self):
         """Every cell's resolved regimen (RegimenError naming every problem at once)."""
-        return sw.resolve_cells(self.sweep_cells(), [], self.seed, self.backend)
+        return sw.resolve_cells(self.sweep_cells(), self.sets, self.seed, self.backend)
+
+    def grid(self) -> list[tuple[str, list[str]]]:
+        """Every key the cells override, with the values they give it (``sweep.json``'s ``grid``)."""
+        grid: dict[str, list[str]] = {}
+        for c in self.cells:
+            for k, v in c.overrides:
+                if v not in grid.setdefault(k, []):
+                    grid[k].append(v)
+        return list(grid.items())
 
     def fingerprint(self, resolved=None) -> dict:
         cells = self.sweep_cells()
@@ -94,9 +106,10 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
               should_stop: Callable[[], bool] | None = None) -> StudyResult:
     """Make sure ``out/name`` holds ``study``'s sweep, finished, evaluated, with its curves.
 
-    A folder that is not there is made and run; one that is there is reused (finished) or resumed
-    (stopped, crashed) only if its recorded fingerprint is the study's: otherwise
-    :class:`kickctl.sweep.FingerprintMismatch` names each difference and nothing is touched.
+    A folder that is not there is made and run; one that is there is reused (finished: completed,
+    or failed, its failed episodes kept as results) or resumed (stopped, crashed) only if its recorded
+    fingerprint is the study's: otherwise :class:`kickctl.sweep.FingerprintMismatch` names each
+    difference and nothing is touched. Cells not yet evaluated are evaluated, curves lacking written.
     """
     from kickctl.executors import InProcess, make_executor
     from kickctl.regimen import load_regimen
@@ -110,7 +123,7 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
     if (path / sw.SWEEP_JSON).exists():
         sweep = sw.open_sweep(path)
         sw.check_fingerprint(sweep, wanted)
-        done = sweep.status() == "completed"
+        done = sweep.status() in ("completed", "failed")
         runs = [] if done else sw.resume_sweep(sweep, fingerprint=wanted)
         how = "reused" if done else "resumed"
     else:
@@ -121,8 +134,9 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
             for b in built.values():
                 b.close()
             raise
-        sweep, runs = sw.create_sweep(out, name, cells, resolved, sets=[], seed=study.seed, episodes=study.episodes,
-                                      backend=study.backend, grid=[], executor=executor, jobs=jobs, backends=built)
+        sweep, runs = sw.create_sweep(out, name, cells, resolved, sets=study.sets, seed=study.seed,
+                                      episodes=study.episodes, backend=study.backend, grid=study.grid(),
+                                      executor=executor, jobs=jobs, backends=built)
         how = "ran"
     ex = make_executor(executor, jobs=jobs)
     if isinstance(ex, InProcess):
@@ -131,7 +145,7 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
     try:
         with ex:
             evaluated = all(c.get("evaluated") for c in sweep.record["cells"]) or not study.evaluate
-            if runs or sweep.status() != "completed" or not evaluated:
+            if runs or sweep.status() not in ("completed", "failed") or not evaluated:
                 sw.run_sweep(sweep, runs, executor=ex, evaluate=study.evaluate, log=log, progress=progress,
                              should_stop=should_stop)
             jobs_ = []
