@@ -196,3 +196,18 @@ def test_markdown_formatters_and_compare_runs_format_markdown(done):
     a = table.cell("a").describe("trials_total")
     assert lines[2].startswith(f"| `a` | ") and f"| {fmt_mean(a, 4, n=True)} |" in lines[2]
     assert any(x.startswith("| `a` | `b` |") for x in lines)  # the rank test between the two cells
+
+
+def test_the_common_curves_figure_draws_every_cell_with_its_band(done, tmp_path):
+    from PIL import Image
+
+    tmp, reg, study, path = done
+    from kickctl.study.figures import curves
+
+    table = ResultTable.from_sweep(path)
+    out = curves(table, tmp_path / "c.png", title="tiny")
+    img = Image.open(out)
+    assert img.format == "PNG" and img.size[0] > 300
+    assert len(set(img.convert("RGB").getdata())) > 20     # lines, bands, text: not a blank canvas
+    with pytest.raises(KeyError, match="no cell 'zz'"):
+        curves(table, tmp_path / "d.png", cells=["zz"])
