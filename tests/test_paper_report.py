@@ -215,3 +215,15 @@ def test_figures_are_small_pngs_the_report_links(quick):
     held = _tables(report)["heldout"]["paper-4stage"]
     assert float(target.split("|")[3].strip()) == pytest.approx(_mean(held[4]), rel=6e-3)
     assert not math.isnan(float(target.split("|")[3].strip()))
+
+
+def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
+    from markdown_check import check_markdown
+
+    _, _, report, _ = quick
+    text = report.read_text()
+    heads = [x for x in text.splitlines() if x.startswith("## ")]
+    assert heads == ["## The table", "## Figures", "## Where our simulator differs from the paper's",
+                     "## Why: measured evidence", "## What the improved regimens change, and why",
+                     "## Limitations of this report"]
+    assert len(check_markdown(text)) >= 8 and text.endswith("\n\n")
