@@ -66,13 +66,16 @@ class ResultTable:
 
     @classmethod
     def from_runs(cls, paths: Sequence[Path | str]) -> "ResultTable":
-        """Run directories (each a cell named by its folder) or sweep folders (their cells), in order."""
+        """Run directories (each a cell named by its folder, with its parent's name where two share one)
+        or sweep folders (their cells), in order."""
         from kickctl.sweep import SWEEP_JSON
 
+        paths = [Path(p) for p in paths]
+        names = [p.name for p in paths]
         rows, cells = [], []
-        for p in map(Path, paths):
-            part = cls.from_sweep(p) if (p / SWEEP_JSON).is_file() else \
-                cls(_rows_of_run(Run.open(p), p.name, {}), [p.name])
+        for p in paths:
+            name = p.name if names.count(p.name) == 1 else f"{p.parent.name}/{p.name}"   # two runs of one name
+            part = cls.from_sweep(p) if (p / SWEEP_JSON).is_file() else cls(_rows_of_run(Run.open(p), name, {}), [name])
             rows += part._rows
             cells += part._cells
         return cls(rows, cells)
