@@ -208,6 +208,9 @@ def test_the_common_curves_figure_draws_every_cell_with_its_band(done, tmp_path)
     out = curves(table, tmp_path / "c.png", title="tiny")
     img = Image.open(out)
     assert img.format == "PNG" and img.size[0] > 300
-    assert len(set(img.convert("RGB").getdata())) > 20     # lines, bands, text: not a blank canvas
+    import numpy as np
+
+    colours = np.unique(np.asarray(img.convert("RGB")).reshape(-1, 3), axis=0)
+    assert len(colours) > 20     # lines, bands, text: not a blank canvas
     with pytest.raises(KeyError, match="no cell 'zz'"):
         curves(table, tmp_path / "d.png", cells=["zz"])
