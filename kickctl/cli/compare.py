@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import CliError, _errors, app
+from kickctl.cli.common import CliError, _errors, _out, app
 from kickctl.cli.tables import _print_comparison
 from kickctl.runs import Run
 
@@ -19,6 +19,7 @@ def compare_runs(
     json_out: Annotated[bool, typer.Option("--json", help="Print the comparison as JSON on stdout.")] = False,
     plot: Annotated[Optional[Path], typer.Option(help="Write box plots and learning curves (a sweep over two keys: heat maps) to this image file.")] = None,
     curves: Annotated[Optional[Path], typer.Option(help="Write the runs' evaluation mean error against trials (from kickctl evaluate --at) to this image file.")] = None,
+    fmt: Annotated[str, typer.Option("--format", help="text | markdown (the per-cell table and rank tests the reports use, kickctl.study).")] = "text",
 ) -> None:
     """Trials to learn and evaluation errors across episodes, per run, with rank tests between runs.
 
@@ -53,4 +54,9 @@ def compare_runs(
                 raise CliError("no run has learning curves: run kickctl evaluate RUN --at T1,T2,... first")
             curves_figure(opened, curves)
             result["curves_plot"] = str(curves)
-        _print_comparison(result, table, json_out)
+        if fmt != "text" and not json_out:
+            from kickctl.study import compare_markdown
+
+            _out(compare_markdown(runs, fmt).rstrip("\n"))
+        else:
+            _print_comparison(result, table, json_out)
