@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import sys
 from pathlib import Path
 
-from report_common import ROOT, render, stderr_log
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report_common import ROOT, render, stderr_log  # noqa: E402  (a script beside it, not a package)
 
 from kickctl.compare import rank_test
 from kickctl.study import Cell, Study, run_study
