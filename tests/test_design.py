@@ -113,10 +113,49 @@ def test_a_candidate_beyond_the_parameter_box_ranks_below_every_one_inside():
         most_informative([0.1], [True, False])
 
 
-def test_the_candidate_set_is_as_large_as_spreads():
-    from kickctl.learning.episode import SPREAD_CANDIDATES
+def test_both_rules_draw_the_stages_goal_candidates_default_eight():
+    from kickctl.regimen.schema import StageSpec
 
-    assert INFORMATIVE_CANDIDATES == SPREAD_CANDIDATES == 8
+    assert INFORMATIVE_CANDIDATES == StageSpec.model_fields["goal_candidates"].default == 8
+
+
+@pytest.mark.parametrize("k", [2, 20])
+def test_a_forward_model_ranks_reachable_candidates_by_its_outcome_uncertainty(monkeypatch, k):
+    # gp-forward: each of the goal_candidates candidates is scored by the norm of the latent std of the
+    # outcome of the kick it would send, among those it predicts within the tolerance; checked against the
+    # candidates' own one-at-a-time predictions (stage_output) of the live model at that moment
+    pytest.importorskip("sklearn")
+    import kickctl.learning.episode as episode
+    from kickctl.backends.analytic import AnalyticBackend
+    from kickctl.regimen import load_regimen
+    from kickctl.tasks import STAND
+
+    seen = []
+    real_draw = episode._Episode.draw_goal
+
+    def draw(self, plan):
+        state = self.rng.bit_generator.state
+        calls = []
+        monkeypatch.setattr(episode, "most_informative", lambda e, i: calls.append((list(e), list(i))) or
+                            most_informative(e, i))
+        goal = real_draw(self, plan)
+        after = self.rng.bit_generator.state
+        self.rng.bit_generator.state = state
+        cands = [plan.draw_goal(self.rng) for _ in range(plan.spec.goal_candidates)]
+        assert self.rng.bit_generator.state == after  # the rule drew exactly the candidates
+        infos = [self.stack.stage_output(plan.index, x0, xf)[1] for x0, xf in cands]
+        (errors, inside), = calls
+        np.testing.assert_allclose(errors, [np.linalg.norm(i["std"]) for i in infos], rtol=1e-6, atol=1e-12)
+        assert inside == [i["residual"] < plan.spec.tolerance for i in infos]
+        seen.append(len(errors))
+        return goal
+
+    monkeypatch.setattr(episode._Episode, "draw_goal", draw)
+    reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "stages.0.goal_sampling=informative",
+                                                    f"stages.0.goal_candidates={k}", "budget=40",
+                                                    "learner={kind: gp-forward, starts: 2}"])
+    episode.train_episode(reg, AnalyticBackend(STAND), np.random.SeedSequence(6))
+    assert len(seen) >= 2 and set(seen) == {k}
 
 
 def test_an_informative_episode_asks_the_rule_once_per_fresh_goal_with_every_candidate(monkeypatch):

@@ -37,7 +37,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
-from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error, predicted_success
+from kickctl.learning.design import most_informative, predicted_error, predicted_success
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
@@ -48,9 +48,6 @@ from kickctl.tasks import Task, task_of
 __all__ = ["compact_outcome", "record_floats", "train_episode", "EpisodeResult", "TrainedModel",
            "plan_demonstrations", "ResumeMismatch", "ReplayMismatch"]
 
-
-#: candidates drawn per goal by ``goal_sampling: spread``
-SPREAD_CANDIDATES = 8
 
 
 #: seed of the probe conditions of ``stop: predicted-error`` (with the stage's index): the same probes in
@@ -367,8 +364,16 @@ class _Episode:
         """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
         if plan.spec.goal_sampling == "uniform":
             return plan.draw_goal(self.rng)
+        k = plan.spec.goal_candidates
         if plan.spec.goal_sampling == "informative":
-            candidates = [plan.draw_goal(self.rng) for _ in range(INFORMATIVE_CANDIDATES)]
+            candidates = [plan.draw_goal(self.rng) for _ in range(k)]
+            if self.stack.predicts_outcomes(plan.index):
+                # a forward model: its uncertainty about the outcome of the kick it would send, among the
+                # goals it predicts it can reach (within the tolerance): a predicted miss is not information
+                infos = self.stack.stage_predictions(plan.index, candidates)
+                errors = [float(np.linalg.norm(i["std"])) if i else math.inf for i in infos]
+                inside = [bool(i) and i["residual"] < plan.spec.tolerance for i in infos]
+                return candidates[most_informative(errors, inside)]
             errors, inside = [], []
             for x0, xf in candidates:
                 out, info = self.stack.stage_output(plan.index, x0, xf)
@@ -377,7 +382,7 @@ class _Episode:
                 inside.append(bool(np.all((h >= self.h_space.low) & (h <= self.h_space.high))))
             return candidates[most_informative(errors, inside)]
         mem = self.stack.memories[plan.index]
-        candidates = [plan.draw_goal(self.rng) for _ in range(SPREAD_CANDIDATES)]
+        candidates = [plan.draw_goal(self.rng) for _ in range(k)]
         if len(mem) == 0:  # a stage on a prior, before its first feasible trial: every one is as far
             return candidates[0]
         gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]

@@ -342,6 +342,11 @@ class StageStack:
             return y, info
         return self.stage_vector(i, y), info
 
+    def predicts_outcomes(self, i: int) -> bool:
+        """Whether stage ``i``'s learner is a forward model whose prediction info is about outcomes
+        (``predicted``, ``std``, ``residual`` in the stage's xf units) and batches (``predict_many``)."""
+        return hasattr(self.learners[i], "predict_many") and not self._aims(i)
+
     def stage_predictions(self, i: int, goals) -> list[dict]:
         """Stage ``i``'s prediction info (what its learner returns beside the estimate) at each goal
         ``(x0, xf_target)``: one batched solve where the learner has ``predict_many`` (the same answers as

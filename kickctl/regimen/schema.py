@@ -362,7 +362,9 @@ class StageSpec(_Model):
     strategy: Literal["zero-beat", "stochastic", "directed-random", "creps"] = "directed-random"
     """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search (creps)."""
     goal_sampling: Literal["uniform", "spread", "informative"] = "uniform"
-    """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design)."""
+    """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design; a forward model (gp-forward): the largest uncertainty of the outcome of the kick it would send, among the candidates it predicts it can reach within the tolerance). In simulation a candidate is a whole condition, x0 and goal; ``goal_candidates`` sets how many."""
+    goal_candidates: Annotated[int, Field(ge=2, le=1024)] = 8
+    """Candidates drawn per fresh goal by ``goal_sampling: spread`` and ``informative`` (one batched solve for a forward model)."""
     walk_step: Annotated[float, Field(ge=0)] = 0.0
     """Directed random learning: how far (normalised units) the centre of the practice draws is moved from the walk point toward the goal. 0 is the paper's walk (draws centred on the walk point)."""
     goal_budget: Annotated[int, Field(ge=1)] = 60
@@ -401,7 +403,7 @@ class StageSpec(_Model):
 
 #: Stage fields of the goal-by-goal loops, which a ``strategy: creps`` stage does not have (its
 #: length is its batches; the episode's budget still caps it).
-_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget", "base_at",
+_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step", "goal_budget", "base_at",
                      "stage_budget", "learner")
 
 

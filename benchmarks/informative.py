@@ -1,0 +1,117 @@
+"""Informative conditions with the forward model's posterior against the rolling default's spread goals: the
+worst case (docs/informative.md).
+
+Run by hand; it writes docs/informative.md from the runs it makes (a finished study is reused, a stopped one
+resumed, both only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
+
+    python benchmarks/informative.py --jobs 2 --out /work/runs-20
+
+Two studies of the rolling default ``one-stage-gp.yaml`` on PyBullet: the choice (``goal_sampling`` spread or
+informative x ``goal_candidates`` 8 or 32, 10 episodes each on root seed 8081, picked by the mean worst-case
+evaluation error) and the check (the default against the pick, 20 episodes each on root seed 9091, which chose
+nothing and is used by no other report). The prose is ``benchmarks/reports/informative.md.j2``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as dt
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from report_common import ROOT, render, stderr_log  # noqa: E402  (a script beside it, not a package)
+
+from kickctl.compare import rank_test
+from kickctl.study import Cell, Study, run_study
+from kickctl.study.markdown import fmt_mean, fmt_p
+
+REGIMEN = "regimens/one-stage-gp.yaml"
+TUNE_SEED, TUNE_EPISODES = 8081, 10
+HELD_SEED, HELD_EPISODES = 9091, 20
+RULES = (("spread", 8), ("spread", 32), ("informative", 8), ("informative", 32))
+
+
+def _cell(rule: str, k: int) -> Cell:
+    return Cell(REGIMEN, (("stages.0.goal_sampling", rule), ("stages.0.goal_candidates", str(k))))
+
+
+def tune_study(episodes: int = TUNE_EPISODES) -> Study:
+    return Study(cells=tuple(_cell(r, k) for r, k in RULES), seed=TUNE_SEED, episodes=episodes)
+
+
+def held_study(chosen: tuple[str, int], episodes: int = HELD_EPISODES) -> Study:
+    return Study(cells=(_cell("spread", 8), _cell(*chosen)), seed=HELD_SEED, episodes=episodes)
+
+
+def rows(spec: Study, table) -> tuple[list[str], list]:
+    """The table rows of a study (the first cell is the baseline of the p values) and its cells' tables."""
+    by = table.by_cell()
+    tables = [by[c.name] for c in spec.sweep_cells()]
+    out = []
+    for c, t in zip(spec.cells, tables):
+        o = dict(c.overrides)
+        p = "" if t is tables[0] else fmt_p(rank_test(tables[0].values("worst_error"), t.values("worst_error")))
+        out.append(f"| {o['stages.0.goal_sampling']} | {o['stages.0.goal_candidates']} | "
+                   f"{sum(bool(v) for v in t.column('converged'))}/{len(t)} | "
+                   f"{fmt_mean(t.describe('trials_total'), 3, se_digits=2, median=True)} | "
+                   f"{fmt_mean(t.describe('mean_error'), 3, se_digits=2, median=True)} | "
+                   f"{fmt_mean(t.describe('worst_error'), 3, se_digits=2, median=True)} | {p} |")
+    return out, tables
+
+
+def pick(spec: Study, tables) -> tuple[str, int]:
+    """The rule with the least mean worst-case error (the first among equals)."""
+    best = min(range(len(tables)), key=lambda i: (tables[i].describe("worst_error")["mean"], i))
+    o = dict(spec.cells[best].overrides)
+    return o["stages.0.goal_sampling"], int(o["stages.0.goal_candidates"])
+
+
+def verdict(tables) -> str:
+    a, b = tables
+    w = [t.describe("worst_error")["mean"] for t in tables]
+    m = [t.describe("mean_error")["mean"] for t in tables]
+    n = [t.describe("trials_total")["mean"] for t in tables]
+    pw = rank_test(a.values("worst_error"), b.values("worst_error"))["p"]
+    pm = rank_test(a.values("mean_error"), b.values("mean_error"))["p"]
+    pt = rank_test(a.values("trials_total"), b.values("trials_total"))["p"]
+    med = [t.describe("worst_error")["median"] for t in tables]
+    better = w[1] < w[0] and pw is not None and pw < 0.05
+    text = (f"On the seed that chose nothing, the pick's mean worst-case error is {w[1]:.3g} m against the default's "
+            f"{w[0]:.3g} m ({w[1] / w[0]:.2f} times, p {pw:.2g}; medians {med[1]:.3g} and {med[0]:.3g} m), its mean "
+            f"error {m[1]:.3g} against {m[0]:.3g} m (p {pm:.2g}), for {n[1]:.3g} against {n[0]:.3g} trials "
+            f"(p {pt:.2g}). ")
+    if better:
+        return text + "The pick lowers the worst case on a seed that chose nothing."
+    return text + ("The choice does not hold up on a seed that chose nothing: the rolling default keeps its spread "
+                   "goals, and `one-stage-gp-informative.yaml` stays a variant. What the worst case is made of, and "
+                   "what would lower it, is the next question (issue 20's diagnosis).")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=ROOT / "runs")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "informative.md")
+    a = ap.parse_args()
+    log = stderr_log()
+    tune = tune_study()
+    res = run_study(tune, a.out, f"informative-tune-{TUNE_SEED}", jobs=a.jobs, log=log)
+    log(f"choice: {res.how} {res.path}")
+    tune_rows, tune_tables = rows(tune, res.table())
+    chosen = pick(tune, tune_tables)
+    held = held_study(chosen)
+    res2 = run_study(held, a.out, f"informative-check-{HELD_SEED}", jobs=a.jobs, log=log)
+    log(f"check: {res2.how} {res2.path}")
+    held_rows, held_tables = rows(held, res2.table())
+    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    cmd = f"python benchmarks/informative.py --jobs {a.jobs} --out {a.out}"
+    a.doc.write_text(render("informative.md.j2", cmd=cmd, now=now, chosen=f"{chosen[0]}, {chosen[1]} candidates",
+                            tune={"seed": TUNE_SEED, "episodes": TUNE_EPISODES, "path": res.path, "rows": tune_rows},
+                            held={"seed": HELD_SEED, "episodes": HELD_EPISODES, "path": res2.path, "rows": held_rows},
+                            verdict=verdict(held_tables)))
+    print(f"wrote {a.doc}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,67 @@
+"""benchmarks/informative.py on kickctl.study: its two studies, its pick, the regimen it names, and its text
+(benchmarks/reports/informative.md.j2), checked against the rows the numbers come from.
+
+The studies themselves (PyBullet, 80 episodes) are run by hand."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from benchmark_module import load_benchmark
+from kickctl.regimen import load_regimen
+from kickctl.study import ResultTable
+from markdown_check import check_markdown
+
+
+@pytest.fixture(scope="module")
+def informative():
+    return load_benchmark("informative")
+
+
+def _table(spec, worst_means, rng, n=5):
+    rows = []
+    for c, w in zip(spec.sweep_cells(), worst_means):
+        for e in range(n):
+            rows.append({"cell": c.name, "episode": e, "regimen": c.regimen, "converged": True, "evaluated": True,
+                         "trials_total": int(rng.integers(40, 120)), "mean_error": float(rng.uniform(0.04, 0.09)),
+                         "worst_error": w + float(rng.uniform(-0.01, 0.01)), "success_rate": 1.0, "curve": {}})
+    return ResultTable(rows)
+
+
+def test_the_pick_is_the_least_mean_worst_case_and_the_check_is_the_default_against_it(informative):
+    tune = informative.tune_study(10)
+    assert len(tune.cells) == 4 and tune.seed != informative.HELD_SEED
+    _, tables = informative.rows(tune, _table(tune, [0.4, 0.35, 0.5, 0.2], np.random.default_rng(1)))
+    chosen = informative.pick(tune, tables)
+    assert chosen == ("informative", 32)
+    held = informative.held_study(chosen)
+    assert [dict(c.overrides) for c in held.cells] == [
+        {"stages.0.goal_sampling": "spread", "stages.0.goal_candidates": "8"},
+        {"stages.0.goal_sampling": "informative", "stages.0.goal_candidates": "32"}]
+    # the default's own rule is the first cell: its --set changes nothing
+    default = load_regimen(informative.REGIMEN)
+    assert default.stages[0].goal_sampling == "spread" and default.stages[0].goal_candidates == 8
+
+
+def test_the_named_regimen_is_the_chosen_cell():
+    a = load_regimen("regimens/one-stage-gp-informative.yaml").model_dump()
+    b = load_regimen("regimens/one-stage-gp.yaml", ["stages.0.goal_sampling=informative",
+                                                   "stages.0.goal_candidates=32"]).model_dump()
+    a.pop("description"), b.pop("description")
+    assert a == b
+
+
+def test_the_text_is_well_formed_and_the_verdict_is_the_rows(informative):
+    rng = np.random.default_rng(2)
+    tune = informative.tune_study(10)
+    tune_rows, tune_tables = informative.rows(tune, _table(tune, [0.4, 0.35, 0.5, 0.2], rng))
+    held = informative.held_study(("informative", 32))
+    held_rows, held_tables = informative.rows(held, _table(held, [0.4, 0.2], rng))
+    v = informative.verdict(held_tables)
+    w = [np.mean(t.values("worst_error")) for t in held_tables]
+    assert f"{w[1]:.3g} m against the default's {w[0]:.3g} m ({w[1] / w[0]:.2f} times" in v
+    text = informative.render("informative.md.j2", cmd="c", now="n", chosen="informative, 32 candidates",
+                              tune={"seed": 8081, "episodes": 10, "path": "p", "rows": tune_rows},
+                              held={"seed": 9091, "episodes": 20, "path": "q", "rows": held_rows}, verdict=v)
+    assert len(check_markdown(text)) == 2 and v in text
