@@ -7,13 +7,68 @@ built them before) and closed at its end.
 
 Shared plain helpers (not fixtures) live beside this file as modules: ``clirun`` (the CLI through
 Typer's runner), ``worlds``, ``toy_cell``, ``flights``.
+
+``global_random_seed`` (as scikit-learn's): the seed of a statistical test, one that asserts something
+about a random draw (a rate, a mean, a coverage, a convergence), so that its claim is checked for more
+than one trusted seed. The seeds come from the environment variable ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED``:
+
+* unset or empty: one fixed seed, :data:`DEFAULT_SEED` (42), so a plain run is quick and reproducible;
+* an integer ``N``: that seed;
+* a range ``A-B``: every seed from A to B inclusive (each test runs once per seed);
+* a list ``A,B,C`` (items may be ranges): those seeds;
+* ``all``: seeds 0-99.
+
+For example ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED=0-9 python -m pytest -q -k global_random_seed`` (or the
+test files) runs every converted test on ten seeds. A test that fails for some seed makes a claim that
+is not true of the draw, only of one seed: fix the claim (with a tolerance from the statistics of the
+draw), not the seed.
 """
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from kickctl.tasks import ROLLING, STAND
+
+#: The seed of ``global_random_seed`` when ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` is not set.
+DEFAULT_SEED = 42
+#: The seeds ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED=all`` runs.
+ALL_SEEDS = range(100)
+SEED_VARIABLE = "KICKCTL_TESTS_GLOBAL_RANDOM_SEED"
+
+
+def parse_seeds(text: str | None) -> list[int]:
+    """The seeds a value of ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` names (see the module docstring)."""
+    text = (text or "").strip()
+    if not text:
+        return [DEFAULT_SEED]
+    if text.lower() == "all":
+        return list(ALL_SEEDS)
+    seeds: list[int] = []
+    for item in text.split(","):
+        a, sep, b = item.strip().partition("-")
+        try:
+            lo = int(a)
+            hi = int(b) if sep else lo
+        except ValueError:
+            raise ValueError(f"{SEED_VARIABLE}={text!r}: expected 'all', a seed, a range 'A-B' or a list of "
+                             "them separated by commas") from None
+        if lo < 0 or hi < lo:
+            raise ValueError(f"{SEED_VARIABLE}={text!r}: a range must be 'A-B' with 0 <= A <= B")
+        seeds.extend(s for s in range(lo, hi + 1) if s not in seeds)
+    return seeds
+
+
+def pytest_generate_tests(metafunc):
+    """Parametrise ``global_random_seed`` over the seeds the environment names."""
+    if "global_random_seed" in metafunc.fixturenames:
+        metafunc.parametrize("global_random_seed", parse_seeds(os.environ.get(SEED_VARIABLE)))
+
+
+def pytest_report_header(config):
+    return f"{SEED_VARIABLE}: {parse_seeds(os.environ.get(SEED_VARIABLE))}"
 
 
 def _backend_fixture(backend: str, task, doc: str):
