@@ -321,8 +321,8 @@ def test_wrong_lengths_raise(analytic_rolling, analytic_stand):
         analytic_rolling.trial((2.0, 0.0), analytic_rolling.h_space.nominal[:3])
 
 
-def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic_rolling, analytic_stand):
-    rng = np.random.default_rng(4)
+def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic_rolling, analytic_stand, global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     for b, x0s in ((analytic_rolling, _x0s(rng, 50)), (analytic_stand, [()])):
         hs = b.h_space
         h = rng.uniform(hs.low, hs.high, (1000, hs.dim))
@@ -334,8 +334,8 @@ def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic
             assert np.mean(ok) >= 0.9
 
 
-def test_reasonable_kicks_land_inside_the_declared_xf_ranges(analytic_rolling, analytic_stand):
-    rng = np.random.default_rng(5)
+def test_reasonable_kicks_land_inside_the_declared_xf_ranges(analytic_rolling, analytic_stand, global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     for b, x0s in ((analytic_rolling, _x0s(rng, 20)), (analytic_stand, [()])):
         lo = np.array([c.low for c in b.task.xf])
         hi = np.array([c.high for c in b.task.xf])
@@ -386,12 +386,12 @@ def test_noise_only_with_an_rng_and_reproducible_with_the_same_seed():
     assert not np.array_equal(a.crossing, truth.crossing)
 
 
-def test_noise_statistics_match_the_option():
+def test_noise_statistics_match_the_option(global_random_seed):
     noise = 0.1
     b = AnalyticBackend(ROLLING, noise=noise)
     x0, h = (2.5, 0.0), b.h_space.nominal
     truth = b.trial(x0, h)
-    rng = np.random.default_rng(8)
+    rng = np.random.default_rng(global_random_seed)
     outs = [b.trial(x0, h, rng) for _ in range(4000)]
     err = np.array([o.crossing - truth.crossing for o in outs])
     np.testing.assert_allclose(err.std(axis=0), noise, rtol=0.06)
@@ -401,10 +401,10 @@ def test_noise_statistics_match_the_option():
     np.testing.assert_allclose(dv.std(axis=0), sv, rtol=0.06)
 
 
-def test_outliers_jump_one_ball_diameter():
+def test_outliers_jump_one_ball_diameter(global_random_seed):
     b = AnalyticBackend(STAND, outlier_rate=0.5)
     truth = b.trial((), b.h_space.nominal)
-    rng = np.random.default_rng(9)
+    rng = np.random.default_rng(global_random_seed)
     jumps = [np.linalg.norm(b.trial((), b.h_space.nominal, rng).crossing - truth.crossing) for _ in range(400)]
     jumps = np.array(jumps)
     assert np.all((jumps == 0) | np.isclose(jumps, 2 * STAND.ball_radius, rtol=1e-12))
@@ -528,8 +528,8 @@ def _reach(b, x0, target):
     return min(dist(h0), res.fun)
 
 
-def test_every_goal_corner_is_reachable_for_random_conditions(analytic_rolling, analytic_stand):
-    rng = np.random.default_rng(10)
+def test_every_goal_corner_is_reachable_for_random_conditions(analytic_rolling, analytic_stand, global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     corners = [(s, a) for s in (1.0, 4.0) for a in (-math.pi / 4, math.pi / 4)]
     cases = [(analytic_rolling, x0) for x0 in _x0s(rng, 2) + corners]
     cases.append((analytic_stand, ()))

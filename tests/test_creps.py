@@ -36,8 +36,8 @@ def test_the_dual_gradient_matches_finite_differences():
 
 
 @pytest.mark.parametrize("epsilon", [0.1, 0.5, 1.5])
-def test_the_weights_meet_an_active_kl_bound_and_keep_the_context_distribution(epsilon):
-    rng = np.random.default_rng(2)
+def test_the_weights_meet_an_active_kl_bound_and_keep_the_context_distribution(epsilon, global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     S, R = _batch(rng)
     Phi = _features(S, 2)
     p, info = reps_weights(R, Phi, epsilon)
@@ -59,28 +59,30 @@ def test_an_inactive_kl_bound_is_not_exceeded():
     assert info["kl"] == 0.0
 
 
-def test_the_weights_solve_the_primal_problem():
+def test_the_weights_solve_the_primal_problem(global_random_seed):
     """Against the primal, solved directly: max sum p R s.t. KL(p || uniform) <= eps, sum p phi = mean phi."""
-    rng = np.random.default_rng(4)
+    rng = np.random.default_rng(global_random_seed)
     S, R = _batch(rng, N=8, d=1)
     Phi = _features(S, 1)
     eps = 0.3
     p, _ = reps_weights(R, Phi, eps)
     N = len(R)
-    cons = [{"type": "eq", "fun": lambda q: q @ Phi - Phi.mean(axis=0)},
-            {"type": "ineq", "fun": lambda q: eps - np.sum(q * np.log(N * np.maximum(q, 1e-300)))}]
-    primal = minimize(lambda q: -q @ R, np.full(N, 1 / N), method="SLSQP", constraints=cons,
-                      bounds=[(1e-12, 1)] * N, options={"ftol": 1e-14, "maxiter": 500})
-    assert primal.success
-    np.testing.assert_allclose(p, primal.x, atol=2e-5)
+    # over z = log q (q > 0 by construction): SLSQP on q itself, with bounds at 1e-12 where log q is
+    # steep, stopped short (iteration limit, failed line search) on 3 of seeds 0-9 (0, 3, 42 among them)
+    cons = [{"type": "eq", "fun": lambda z: np.exp(z) @ Phi - Phi.mean(axis=0)},
+            {"type": "ineq", "fun": lambda z: eps - np.exp(z) @ (z + np.log(N))}]
+    primal = minimize(lambda z: -np.exp(z) @ R, np.full(N, -np.log(N)), method="SLSQP", constraints=cons,
+                      options={"ftol": 1e-15, "maxiter": 1000})
+    assert primal.success, primal.message
+    np.testing.assert_allclose(p, np.exp(primal.x), atol=2e-5)
     # rewards matter only through their order and spread
     np.testing.assert_allclose(reps_weights(3.0 * R + 7.0, Phi, eps)[0], p, rtol=1e-7, atol=1e-12)
 
 
-def test_repeated_updates_converge_to_the_optimal_linear_policy():
+def test_repeated_updates_converge_to_the_optimal_linear_policy(global_random_seed):
     A = np.array([[1.0, -0.5], [0.3, 0.8], [0.0, 1.0]])
     b = np.array([0.2, -0.1, 0.5])
-    rng = np.random.default_rng(5)
+    rng = np.random.default_rng(global_random_seed)
     policy = ContextualREPS(np.zeros(3), np.ones(3), context_dim=2, epsilon=0.5)
     for _ in range(25):
         S = rng.uniform(-1, 1, size=(100, 2))

@@ -93,16 +93,38 @@ def test_query_leverage_is_the_estimates_variance_factor_by_brute_force():
     assert info["query_leverage"] == pytest.approx(float(np.sum(np.asarray(ell)[pos] ** 2 / w[pos])), rel=1e-6)
 
 
-def test_predicted_error_grows_as_the_query_leaves_the_data():
-    rng = np.random.default_rng(3)
+def test_predicted_error_grows_as_the_query_leaves_the_data(global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     mem = _grid_memory(lambda u: 0.02, rng, n=10)
 
     def err(x):
-        return predicted_error(mem.predict(np.array([x, 0.5]), EXACT)[1])
+        return predicted_error(mem.predict(np.array([x, 0.47]), EXACT)[1])
 
-    inside = [err(x) for x in (0.5, 0.8)]
+    # (queries off the grid's cell centres: one equidistant from its neighbours is the case of
+    # test_the_predicted_error_does_not_depend_on_ties_at_the_bandwidth)
+    inside = [err(x) for x in (0.52, 0.81)]
     outside = [err(x) for x in (1.1, 1.5, 2.5)]  # the data end at 0.95
-    assert min(outside) > 10 * max(inside)
+    # Each outside query is less certain than every inside one, and 1.5 data widths out by far. Not "10x"
+    # at every outside query, as this test said for one seed: 0.15 beyond the data, where PRESS takes a
+    # large neighbourhood, the query's leverage is only 2-10 times an inside one's, and the ratio of the
+    # errors was 1.29 at least over seeds 0-99 (median 2.8); at 2.5 it was 31.5 at least.
+    assert min(outside) > max(inside)
+    assert outside[-1] > 10 * max(inside)
+
+
+@pytest.mark.xfail(strict=True, reason="LWR issue found by the seeded tests (issue 22): the tricube gives the k-th "
+                   "neighbour and every one tied with it a weight of 2.7e-17 (bandwidth d_k (1 + 1e-6)); press is a "
+                   "weighted mean (scale-free) but query_leverage a_q^T G^-1 a_q scales as 1 / weight, so a query "
+                   "equidistant from its neighbours predicts an error 1e8 times its neighbour's")
+def test_the_predicted_error_does_not_depend_on_ties_at_the_bandwidth():
+    # seed 57 of the grid memory: at (0.5, 0.5), the centre of a grid cell, PRESS picks k = 4, the cell's
+    # corners, all at the bandwidth: weights 2.7e-17, query leverage 9e15, predicted error 2.3e6; 0.02 away
+    # (no tie) it is 0.007. Fixing it changes LWR's predicted errors, which informative goal sampling ranks
+    # (the golden pybullet-one-stage-informative log), so it is reported, not fixed here.
+    mem = _grid_memory(lambda u: 0.02, np.random.default_rng(57), n=10)
+    at_tie = predicted_error(mem.predict(np.array([0.5, 0.5]), EXACT)[1])
+    beside = predicted_error(mem.predict(np.array([0.52, 0.47]), EXACT)[1])
+    assert at_tie < 10 * beside, (at_tie, beside)
 
 
 def test_a_candidate_beyond_the_parameter_box_ranks_below_every_one_inside():

@@ -70,8 +70,8 @@ def test_a_model_rebuilt_from_a_prefix_predicts_bit_identically():
     assert solved[0][1]["objective"] == solved[1][1]["objective"]
 
 
-def test_the_inverse_recovers_a_linear_map_to_the_noise_level():
-    rng = np.random.default_rng(5)
+def test_the_inverse_recovers_a_linear_map_to_the_noise_level(global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     A = np.array([[1.0, -0.5, 0.2], [0.3, 2.0, -1.0]])
     c = np.array([0.5, -1.0, 2.0])
     noise = 0.01
@@ -87,8 +87,8 @@ def test_the_inverse_recovers_a_linear_map_to_the_noise_level():
     np.testing.assert_allclose(fitted, noise, rtol=0.5)
 
 
-def test_posterior_std_shrinks_near_the_data_and_grows_away_from_it():
-    rng = np.random.default_rng(6)
+def test_posterior_std_shrinks_near_the_data_and_grows_away_from_it(global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     U = rng.uniform(0.0, 0.5, size=(30, 1))
     H = np.column_stack([np.sin(4 * U[:, 0]), U[:, 0]])
     model = GPInverse(n_restarts_optimizer=1, seed=0).fit(U, H)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -165,15 +167,22 @@ def test_fit_is_deterministic():
     assert np.array_equal(a.crossing, b.crossing) and a.n_inliers == b.n_inliers
 
 
-def test_tracker_model_statistics():
+def test_tracker_model_statistics(global_random_seed):
     t = np.arange(0, 20, 1e-3)
     p = np.zeros((len(t), 3))
     m = TrackerModel(jitter=0.002, dropout=0.05, misid=0.02, misid_jump=0.22, misid_frames=1)
-    ft, fp, mis = simulate_frames(t, p, m, np.random.default_rng(0))
+    ft, fp, mis = simulate_frames(t, p, m, np.random.default_rng(global_random_seed))
     assert abs(1 / np.median(np.diff(ft)) - 120) < 1e-6
     drop = np.isnan(fp[:, 0])
-    assert abs(drop.mean() - 0.05) < 0.01
+    # rates within four standard errors of a binomial proportion over the n frames (the bounds 0.01 and 0.006
+    # this test had were 2.2 and 2.1 standard errors: each fails for about one seed in thirty)
+    n = len(ft)
+
+    def se(p):
+        return math.sqrt(p * (1 - p) / n)
+
+    assert abs(drop.mean() - 0.05) < 4 * se(0.05)
     good = ~drop & ~mis
     assert abs(fp[good].std() - 0.002) < 2e-4
     jumps = np.linalg.norm(fp[~drop & mis], axis=1)
-    assert abs(mis.mean() - 0.02) < 0.006 and np.allclose(jumps, 0.22, atol=0.01)
+    assert abs(mis.mean() - 0.02) < 4 * se(0.02) and np.allclose(jumps, 0.22, atol=0.01)

@@ -47,8 +47,8 @@ def _targets(n=8, seed=0):
     return [{"y": rng.uniform(-0.9, 0.9), "z": rng.uniform(0.1, 0.9)} for _ in range(n)]
 
 
-def test_the_lwr_learner_is_the_memory_regression_and_predicts_the_variance_of_its_estimate():
-    rng = np.random.default_rng(1)
+def test_the_lwr_learner_is_the_memory_regression_and_predicts_the_variance_of_its_estimate(global_random_seed):
+    rng = np.random.default_rng(global_random_seed)
     mem = Memory([2.0, 1.0], 3)
     for _ in range(60):
         u = rng.uniform([0, 0], [2, 1])

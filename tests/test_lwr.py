@@ -549,26 +549,50 @@ def test_scikit_learn_estimator_checks(estimator, check):
     check(estimator)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_works_in_a_pipeline_cross_validation_and_a_grid_search(seed):
+def test_works_in_a_pipeline_cross_validation_and_a_grid_search(global_random_seed):
     from sklearn.model_selection import GridSearchCV, KFold, cross_val_score
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
-    rng = np.random.default_rng(seed)
+    rng = np.random.default_rng(global_random_seed)
     X = rng.random((240, 2)) * [10.0, 0.1]   # mixed units: the scaler makes the distances meaningful
     y = np.sin(X[:, 0] / 2) + np.sin(60 * X[:, 1])
     folds = KFold(4, shuffle=True, random_state=0)
     pipe = make_pipeline(StandardScaler(), LocallyWeightedRegression())
     scores = cross_val_score(pipe, X, y, cv=folds)
-    assert scores.shape == (4,) and scores.min() > 0.8
+    # Not every fold > 0.8, as this test said for seeds 0-2: one fold in about twenty is ruined by one wild
+    # prediction (test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight), down to
+    # R^2 = -1.3 (seed 82). Over seeds 0-99 the median fold scored 0.947 at least and the second-lowest 0.90.
+    assert scores.shape == (4,) and np.median(scores) > 0.9 and np.sort(scores)[1] > 0.8
     search = GridSearchCV(pipe, {"locallyweightedregression__degree": [0, 1],
                                  "locallyweightedregression__kernel": ["uniform", "tricube"]}, cv=folds).fit(X, y)
     assert search.best_params_["locallyweightedregression__degree"] == 1   # a local line beats a local mean
     assert search.best_estimator_.score(X, y) > 0.95
     # without the scaler the neighbourhoods span the whole of the small-unit axis and miss its wave
     raw = cross_val_score(LocallyWeightedRegression(), X, y, cv=folds)
-    assert raw.mean() < 0.6 < scores.mean()
+    # (over seeds 0-99: raw.mean() at most 0.665, and at least 0.327 below the scaled median)
+    assert raw.mean() < 0.75 and raw.mean() < np.median(scores) - 0.25
+
+
+@pytest.mark.xfail(strict=True, reason="LWR issue found by the seeded tests (issue 22): PRESS picks k = n_terms + 1 "
+                   "when its k-th neighbour sits at the bandwidth (tricube weight 2.7e-17): the affine fit is then "
+                   "pinned by n_terms points, an interpolating plane extrapolated to the query")
+def test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight():
+    # seed 82 of the pipeline test, its first fold, the worst point: an error of 11.1 on a function within
+    # [-2, 2] (k = 4, weights [2.7e-17, 0.020, 0.031, 0.575], max leverage 0.981); selection="query" there is
+    # 0.084 off. Fixing it changes the neighbourhoods LWR picks, so the golden logs' decisions: reported, not
+    # fixed here.
+    from sklearn.model_selection import KFold
+    from sklearn.preprocessing import StandardScaler
+
+    rng = np.random.default_rng(82)
+    X = rng.random((240, 2)) * [10.0, 0.1]
+    y = np.sin(X[:, 0] / 2) + np.sin(60 * X[:, 1])
+    train, test = next(KFold(4, shuffle=True, random_state=0).split(X))
+    scaler = StandardScaler().fit(X[train])
+    model = LocallyWeightedRegression().fit(scaler.transform(X[train]), y[train])
+    errors = np.abs(model.predict(scaler.transform(X[test])) - y[test])
+    assert errors.max() < 1.0, errors.max()
 
 
 def test_one_set_of_defaults_the_regimens():
