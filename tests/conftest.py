@@ -89,3 +89,71 @@ analytic_rolling = _backend_fixture("analytic", ROLLING, "The analytic backend f
 analytic_stand = _backend_fixture("analytic", STAND, "The analytic backend for the stand task.")
 pybullet_rolling = _backend_fixture("pybullet", ROLLING, "The PyBullet backend for the rolling task.")
 pybullet_stand = _backend_fixture("pybullet", STAND, "The PyBullet backend for the stand task.")
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """Every figure the test saves, by the path it was saved to (``Path -> matplotlib Figure``), kept after
+    the code under test closed it, so that a figure test reads what was drawn (axes, lines, points, labels,
+    legends), not only that a PNG was written."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    view = _Drawn()
+    save = Figure.savefig
+
+    def savefig(fig, fname, *args, **kwargs):
+        if isinstance(fname, (str, os.PathLike)):
+            view.saved[Path(fname).resolve()] = (fig, kwargs.get("dpi") or fig.dpi)
+        return save(fig, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return view
+
+
+class _Drawn:
+    """The figures saved so far: ``drawn[path]`` the Figure, ``drawn.check(path)`` its PNG checked
+    (:func:`check_png` at the figure's size and dpi)."""
+
+    def __init__(self):
+        self.saved: dict = {}
+
+    def __getitem__(self, path):
+        from pathlib import Path
+
+        return self.saved[Path(path).resolve()][0]
+
+    def __len__(self):
+        return len(self.saved)
+
+    def check(self, path, **kw):
+        """The Figure saved at ``path``, after checking the PNG there is a picture of it."""
+        from pathlib import Path
+
+        fig, dpi = self.saved[Path(path).resolve()]
+        check_png(path, size=fig.get_size_inches() * dpi, **kw)
+        return fig
+
+
+def check_png(path, *, size=None, min_ink: float = 0.01):
+    """Decode a PNG written by matplotlib and check it is a picture: RGB(A), of ``size`` (width, height) in
+    pixels when given (to a pixel), and not blank (at least ``min_ink`` of its pixels differ from the
+    background, its most common colour). No pixel is compared with a reference: fonts and anti-aliasing
+    differ between machines."""
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[2] in (3, 4), img.shape
+    if size is not None:
+        w, h = size
+        assert abs(img.shape[1] - w) <= 1 and abs(img.shape[0] - h) <= 1, (img.shape, w, h)
+    rgb = np.round(img[..., :3] * 255).astype(np.uint8).reshape(-1, 3)
+    colours, counts = np.unique(rgb, axis=0, return_counts=True)
+    ink = 1.0 - counts.max() / len(rgb)
+    assert ink >= min_ink, f"{path}: only {ink:.2%} of the pixels are not the background"
+    return img

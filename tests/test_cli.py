@@ -60,13 +60,23 @@ def rolling_reference(tmp_path_factory):
 
 # -- train -> evaluate -> compare-runs ----------------------------------------------------
 
-def test_train_evaluate_compare_end_to_end_stand(tmp_path):
+def test_train_evaluate_compare_end_to_end_stand(tmp_path, drawn):
     res = cli("train", STAND, "--backend", "analytic", "--out", tmp_path, "--name", "s", "--episodes", 2)
     assert res.exit_code == 0, res.stderr
     run = tmp_path / "s"
     assert f"run      {run}" in res.stdout
     assert f"figure   {run}/figures/goals.png" in res.stdout and f"figure   {run}/figures/errors.png" in res.stdout
-    assert (run / "figures" / "goals.png").stat().st_size > 0
+    # the figures draw the first episode's log: its goals (x) in training order, its error against trial
+    log = read_trials(run / "episodes" / "000" / "trials.jsonl")
+    (ax,) = drawn.check(run / "figures" / "goals.png").axes
+    goals = [c for c in ax.collections if c.get_label() == "goal"]
+    assert len(goals) == 1
+    np.testing.assert_array_equal(goals[0].get_offsets(), [r.xf_target[3:5] for r in log if r.kind == "goal"])
+    assert [t.get_text() for t in ax.texts] == [str(k + 1) for k in range(sum(r.kind == "goal" for r in log))]
+    (ax,) = drawn.check(run / "figures" / "errors.png").axes
+    (first,) = [ln for ln in ax.lines if ln.get_label() == "episode 0"]
+    np.testing.assert_array_equal(first.get_xdata(), [r.trial for r in log])
+    assert ax.get_xlabel() == "trial" and ax.get_yscale() == "log"
 
     info = json.loads((run / "run.json").read_text())
     assert info["status"] == "completed" and info["seed_entropy"] == 0 and info["episodes"] == 2
@@ -119,7 +129,9 @@ def test_train_evaluate_compare_end_to_end_stand(tmp_path):
     assert st["metrics"]["trials_total"]["mean"] == pytest.approx(sum(totals) / 2)
     assert st["metrics"]["trials_total"]["se"] == pytest.approx(abs(totals[0] - totals[1]) / 2)
     assert cmp["tests"][0]["trials_total"]["p"] == pytest.approx(1.0)  # a run against itself
-    assert (tmp_path / "cmp.png").stat().st_size > 0
+    fig = drawn.check(tmp_path / "cmp.png")
+    assert [ax.get_title() for ax in fig.axes][2] == "learning curves"
+    assert [t.get_text() for t in fig.axes[0].get_xticklabels()] == ["s", "s"]   # the run against itself
     text = cli("compare-runs", run).stdout
     assert "trials to learn" in text and "Mann-Whitney" not in text.split("\n")[0]
 

@@ -160,7 +160,7 @@ def _cli(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
-def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp_path):
+def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp_path, drawn):
     res = _cli("train", "regimens/stand-kick.yaml", "--backend", "analytic", "--episodes", 2, "--seed", 4,
                "--set", "evaluation.conditions=8", "--out", tmp_path, "--name", "r", "--no-figures")
     assert res.exit_code == 0, res.output
@@ -188,6 +188,13 @@ def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp
     assert [row["trials"] for row in curves] == [3, 10, 25, 400] and all(row["n"] == 2 for row in curves)
     assert curves[-1]["median"] == float(np.median([run.evaluation(i)["mean_error"] for i in range(2)]))
     assert (tmp_path / "curves.png").stat().st_size > 10_000
+    # the figure draws those medians against those trial counts, on log axes
+    (ax,) = drawn.check(tmp_path / "curves.png").axes
+    (line,) = [ln for ln in ax.lines if ln.get_label() == "r (n=2)"]
+    np.testing.assert_array_equal(line.get_xdata(), [row["trials"] for row in curves])
+    np.testing.assert_array_equal(line.get_ydata(), [row["median"] for row in curves])
+    assert ax.get_xscale() == ax.get_yscale() == "log" and ax.get_xlabel() == "trials (demonstrations included)"
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["r (n=2)"]
 
 
 @pytest.mark.parametrize("at", ["10,5", "0,5", "10,10", "ten", ""])

@@ -23,6 +23,7 @@ import pytest
 from typer.testing import CliRunner
 
 from benchmark_module import load_benchmark
+from conftest import check_png
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -207,6 +208,8 @@ def test_figures_are_small_pngs_the_report_links(quick):
     for p in pngs:
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert p.stat().st_size < 300_000
+        img = check_png(p)   # decodes to a picture that is not blank
+        assert min(img.shape[:2]) >= 200, (p.name, img.shape)
         assert f"img/{p.name}" in text
     assert "Where our simulator differs" in text and "Why: measured evidence" in text
     # the targets table states met / not met from the measured (held-out) means, never blank

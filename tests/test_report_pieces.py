@@ -1,6 +1,7 @@
 """The results report's generic pieces: kickctl.compare's per-stage, evaluation and learning-curve
 statistics, checked against a brute-force recomputation from the run files, and kickctl.plots'
-figures over several runs, checked to be written.
+figures over several runs, checked to draw the runs' own data (what the Figure holds, and a PNG that
+decodes to a picture of its size).
 
 Two small analytic runs are trained and evaluated through the CLI: the paper's four stages
 (several stages, episodes that do not converge) and the stand task (one stage, converging).
@@ -18,8 +19,9 @@ from typer.testing import CliRunner
 
 from kickctl.cli import app
 from kickctl.compare import episode_metrics, evaluation_stats, learning_curve, stage_stats
-from kickctl.plots import box_figure, comparison_figure, evaluation_figure, kicks_figure, learned_figure
+from kickctl.plots import BOX_METRICS, box_figure, comparison_figure, evaluation_figure, kicks_figure, learned_figure
 from kickctl.runs import Run
+from conftest import check_png
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLLING = Path(__file__).resolve().parent / "data" / "rolling-analytic.yaml"
@@ -132,27 +134,141 @@ def test_learning_curve_of_a_run(runs):
 
 def _png(path: Path) -> None:
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size < 300_000
+    check_png(path)   # decodes, and is not blank
 
 
-def test_figures_of_several_runs_are_written(runs, tmp_path):
+def _legend(ax) -> list[str]:
+    legend = ax.get_legend()
+    return [] if legend is None else [t.get_text() for t in legend.get_texts()]
+
+
+def _box_medians(ax, values_per_box) -> None:
+    """Each box's median line is drawn at the median of its values (a box without values: none)."""
+    flat = [ln for ln in ax.lines if len(ln.get_xdata()) == 2 and ln.get_ydata()[0] == ln.get_ydata()[1]]
+    for pos, values in enumerate(values_per_box, start=1):
+        if not values:
+            continue
+        here = [ln for ln in flat if abs(np.mean(ln.get_xdata()) - pos) < 0.3]
+        assert any(np.isclose(ln.get_ydata()[0], np.median(values), rtol=1e-12) for ln in here), (pos, values)
+
+
+def _curve_lines(ax) -> dict[str, tuple]:
+    """label -> (x, y) of the step lines (the learning curves)."""
+    return {ln.get_label(): (np.asarray(ln.get_xdata(), float), np.asarray(ln.get_ydata(), float))
+            for ln in ax.lines if ln.get_drawstyle() == "steps-post"}
+
+
+def _check_curves(ax, runs_by_name) -> None:
+    curves = _curve_lines(ax)
+    assert set(curves) == {f"{name} (n={len(episode_metrics(run))})" for name, run in runs_by_name.items()}
+    for name, run in runs_by_name.items():
+        t, f = learning_curve(episode_metrics(run))
+        x, y = curves[f"{name} (n={len(episode_metrics(run))})"]
+        np.testing.assert_array_equal(x, t)
+        np.testing.assert_array_equal(y, f)
+    assert ax.get_xlabel() == "trials (demonstrations included)"
+    assert ax.get_ylabel() == "fraction of episodes that have learned"
+
+
+def _points(ax, label) -> np.ndarray:
+    """The (y, z) points of the scatter labelled ``label``."""
+    found = [c for c in ax.collections if c.get_label() == label]
+    assert len(found) == 1, (label, [c.get_label() for c in ax.collections])
+    return np.asarray(found[0].get_offsets(), float)
+
+
+def _check_kicks(ax, kicks) -> None:
+    """Goals as x, crossings as o, the infeasible marked: the kicks' own points, in order."""
+    np.testing.assert_allclose(_points(ax, "goal"), [k["target"] for k in kicks], rtol=0, atol=0)
+    crossed = [k["crossing"] for k in kicks if k["feasible"] and k.get("crossing") and None not in k["crossing"]]
+    labels = [c.get_label() for c in ax.collections]
+    result = "crossing" if "crossing" in labels else "result"
+    if crossed:
+        np.testing.assert_allclose(_points(ax, result), crossed, rtol=0, atol=0)
+    missed = len(kicks) - len(crossed)
+    assert (missed > 0) == ("no crossing (infeasible)" in labels)
+    if missed:
+        assert len(_points(ax, "no crossing (infeasible)")) == missed
+    assert ax.get_xlabel() == "y (m), goal plane" and ax.get_ylabel() == "z (m)"
+    assert "goal" in _legend(ax)
+
+
+def test_figures_of_several_runs_are_written(runs, tmp_path, drawn):
     both = [runs["rolling"], runs["stand"]]
-    _png(box_figure(both, tmp_path / "sub" / "box.png", names=["a", "b"], references={"mean_error": 0.35},
-                    reference_label="paper", title="two runs"))
-    _png(box_figure(both, tmp_path / "box1.png", metrics=("trials_total",)))
-    _png(learned_figure(both, tmp_path / "curves.png", reference=346))
-    _png(comparison_figure(both, tmp_path / "cmp.png"))
+    rows = [episode_metrics(r) for r in both]
+
+    def per_run(metric):
+        return [[x[metric] for x in rr if x[metric] is not None] for rr in rows]
+
+    path = box_figure(both, tmp_path / "sub" / "box.png", names=["a", "b"], references={"mean_error": 0.35},
+                      reference_label="paper", title="two runs")
+    _png(path)
+    fig = drawn.check(path)
+    assert fig._suptitle.get_text() == "two runs" and len(fig.axes) == len(BOX_METRICS)
+    for ax, (metric, title) in zip(fig.axes, BOX_METRICS.items()):
+        assert ax.get_title() == title and [t.get_text() for t in ax.get_xticklabels()] == ["a", "b"]
+        _box_medians(ax, per_run(metric))
+        assert ax.get_yscale() == ("linear" if metric == "trials_total" else "log")
+        refs = [ln for ln in ax.lines if ln.get_label() == "paper"]
+        assert (metric == "mean_error") == bool(refs) and (not refs or list(refs[0].get_ydata()) == [0.35, 0.35])
+    assert _legend(fig.axes[1]) == ["paper"]
+
+    path = box_figure(both, tmp_path / "box1.png", metrics=("trials_total",))
+    _png(path)
+    (ax,) = drawn.check(path).axes
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["rolling", "stand"]
+    _box_medians(ax, per_run("trials_total"))
+
+    path = learned_figure(both, tmp_path / "curves.png", reference=346)
+    _png(path)
+    (ax,) = drawn.check(path).axes
+    _check_curves(ax, {"rolling": runs["rolling"], "stand": runs["stand"]})
+    ref = [ln for ln in ax.lines if ln.get_label() == "reference"]
+    assert len(ref) == 1 and list(ref[0].get_xdata()) == [346, 346] and "reference" in _legend(ax)
+
+    path = comparison_figure(both, tmp_path / "cmp.png")
+    _png(path)
+    fig = drawn.check(path)
+    assert [ax.get_title() for ax in fig.axes] == [BOX_METRICS["trials_total"], BOX_METRICS["mean_error"],
+                                                  "learning curves"]
+    _box_medians(fig.axes[0], per_run("trials_total"))
+    _box_medians(fig.axes[1], per_run("mean_error"))
+    _check_curves(fig.axes[2], {"rolling": runs["rolling"], "stand": runs["stand"]})
+
     for run in both:
-        _png(kicks_figure(run, tmp_path / f"{run.path.name}-kicks.png", limit=20))
-        _png(evaluation_figure(run, 1, tmp_path / f"{run.path.name}-ev.png"))
-    _png(kicks_figure(runs["stand"], tmp_path / "points.png", file="evaluation-points.json"))
+        path = kicks_figure(run, tmp_path / f"{run.path.name}-kicks.png", limit=20)
+        _png(path)
+        (ax,) = drawn.check(path).axes
+        kicks = evaluation_stats(run, "evaluation.json")["kicks"]
+        _check_kicks(ax, kicks[:20])
+        assert f"20 of {len(kicks)} kicks" in ax.get_title()
+        path = evaluation_figure(run, 1, tmp_path / f"{run.path.name}-ev.png")
+        _png(path)
+        (ax,) = drawn.check(path).axes
+        ev = run.evaluation(1)
+        _check_kicks(ax, ev["conditions"])
+        assert f"mean error {ev['mean_error']:.3g} m" in ax.get_title() and f"(n={ev['n']}," in ax.get_title()
+    path = kicks_figure(runs["stand"], tmp_path / "points.png", file="evaluation-points.json")
+    _png(path)
+    (ax,) = drawn.check(path).axes
+    _check_kicks(ax, evaluation_stats(runs["stand"], "evaluation-points.json")["kicks"])
+    assert len(_points(ax, "goal")) == 10      # 5 kicks of each of the two episodes that hold the file
     assert kicks_figure(runs["stand"], tmp_path / "none.png", file="no-such.json") is None
     assert not (tmp_path / "none.png").exists()
 
 
-def test_a_run_without_evaluations_still_gets_its_boxes(runs, tmp_path):
+def test_a_run_without_evaluations_still_gets_its_boxes(runs, tmp_path, drawn):
     bare = tmp_path / "bare"
     shutil.copytree(runs["stand"].path, bare)
     for i in range(3):
         (bare / "episodes" / f"{i:03d}" / "evaluation.json").unlink()
     (bare / "summary.json").unlink()
-    _png(box_figure([Run.open(bare), runs["rolling"]], tmp_path / "box.png"))
+    path = box_figure([Run.open(bare), runs["rolling"]], tmp_path / "box.png")
+    _png(path)
+    fig = drawn.check(path)
+    rows = [episode_metrics(Run.open(bare)), episode_metrics(runs["rolling"])]
+    for ax, metric in zip(fig.axes, BOX_METRICS):
+        values = [[x[metric] for x in rr if x[metric] is not None] for rr in rows]
+        assert [t.get_text() for t in ax.get_xticklabels()] == ["bare", "rolling"]   # the bare run keeps its place
+        _box_medians(ax, values)
+    assert not [x for x in rows[0] if x["mean_error"] is not None]  # (it has no evaluation to box)
