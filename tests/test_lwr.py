@@ -544,7 +544,11 @@ def test_predict_before_fit_says_so():
         LocallyWeightedRegression().predict([[0.0, 0.0]])
 
 
-@parametrize_with_checks([LocallyWeightedRegression(), LocallyWeightedRegression(degree=0, kernel="gaussian")])
+# (a fixed k and the query selection too: their paths through fit and predict differ from PRESS's. A degree-2
+# fit with the default max_neighbors of 40 refuses scikit-learn's 10-feature data by design, 67 neighbours
+# needed: with max_neighbors=80 it passes every check, in minutes, so it is not run here)
+@parametrize_with_checks([LocallyWeightedRegression(), LocallyWeightedRegression(degree=0, kernel="gaussian"),
+                          LocallyWeightedRegression(neighbors=5, kernel="uniform", selection="query")])
 def test_scikit_learn_estimator_checks(estimator, check):
     check(estimator)
 
