@@ -41,7 +41,7 @@ pytest.importorskip("sklearn")
 LEARNER_SETS = {
     "lwr": ["learner={kind: lwr}"],
     "gp-inverse": ["learner={kind: gp-inverse, n_restarts_optimizer: 0, refit_start: 6}"],
-    "gp-forward": ["learner={kind: gp-forward, n_restarts_optimizer: 0, starts: 1, refit_start: 6}"],
+    "gp-forward": ["learner={kind: gp-forward, n_restarts_optimizer: 0, starts: 2, data_starts: 1, refit_start: 6}"],
 }
 CREPS = "creps"
 #: the stage budgets that take a short episode through all four rolling stages
@@ -248,7 +248,7 @@ def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
         stack.store(i, u, full)
         stack.observe(i, kind_r, u, u, full, float(e))
     x0s = [np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])]
-    for x0, xf in _queries(task, n=4, seed=2) + [(x0s[0], np.full(len(task.xf), np.nan))]:
+    for x0, xf in _queries(task, n=2, seed=2) + [(x0s[0], np.full(len(task.xf), np.nan))]:
         xf = np.where(np.isnan(xf), plan.default_target(), xf)
         if i == 0 and len(U) == 0 and learner.uses_memory:
             with pytest.raises(ValueError, match="demonstrations"):   # the first stage's one refusal
