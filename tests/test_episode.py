@@ -123,6 +123,20 @@ def test_demonstration_plan_lists_exactly_what_the_episode_sends_first(analytic_
     assert recs[: len(demos)] == demos  # and they are the first trials
 
 
+def test_a_stage_the_budget_stops_before_its_first_demonstration_says_so():
+    # the budget spent exactly as the last stage begins: it runs no trial, and its reason is the budget, not
+    # "no feasible demonstration" (which its memory, empty because nothing ran, used to claim)
+    reg = load_regimen("regimens/paper-4stage.yaml", [
+        "backend=analytic", "learner={kind: lwr}", "stages.0.stage_budget=8", "stages.1.stage_budget=8",
+        "stages.2={name: height, xf: [z], conditions: {z: [0.1, 2.3], y: 0.0}, tolerance: 0.3, strategy: creps, "
+        "creps: {batch: 5, batches: 2, std: 0.05}, demonstrations: {perturb: 6, scale: 0.03}}", "budget=30"])
+    res, recs = _run(reg, AnalyticBackend(ROLLING), 3)
+    assert len(recs) == 30 and {r.stage for r in recs} == {0, 1, 2}
+    last = res.stages[-1]
+    assert last["name"] == "width" and last["trials"] == 0 and last["status"] == "not_converged"
+    assert last["reason"] == "episode budget of 30 trials spent"
+
+
 def test_an_episode_without_a_feasible_first_demonstration_ends_cleanly():
     class Misses(AnalyticBackend):
         def trial(self, x0, h, rng=None, *, record=False):

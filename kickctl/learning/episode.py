@@ -390,7 +390,8 @@ class _Episode:
             info["demonstrations"] += 1
         on_prior = plan.index == 0 and self.stack.prior is not None
         if len(self.stack.memories[plan.index]) == 0 and not on_prior:
-            info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
+            if info["status"] == "learned":  # (a budget that stopped the demonstrations says so itself)
+                info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
         elif plan.index == 0:
             # on a prior without demonstrations of its own, 'demonstrated' is what the prior's were
             demo_xf = self.demo_xf or (demonstrated_outcomes(self.stack.prior) if on_prior else [])
