@@ -63,8 +63,9 @@ def _regimen(case: str):
     if use == "one-stage":
         sets = [CREPS_STAND] if kind == CREPS else [*LEARNER_SETS[kind], "stages.0.tolerance=0.002", "budget=25"]
         return load_regimen("regimens/stand-kick.yaml", ["backend=analytic", *sets]), STAND
-    sets = ["learner={kind: lwr}", *FOUR_STAGES, CREPS_THIRD] if kind == CREPS else [*LEARNER_SETS[kind],
-                                                                                      *FOUR_STAGES]
+    # (C-REPS's stage runs all its 16 trials: a budget of 36 leaves the last stage its 6 demonstrations)
+    sets = ["learner={kind: lwr}", *FOUR_STAGES, CREPS_THIRD, "budget=36"] if kind == CREPS \
+        else [*LEARNER_SETS[kind], *FOUR_STAGES]
     return load_regimen("regimens/paper-4stage.yaml", ["backend=analytic", *sets]), ROLLING
 
 
@@ -78,11 +79,11 @@ def _train(reg, backend, stop_at=None):
 def _queries(task, n=2, seed=0):
     """(x0, full xf target) pairs: drawn inside the task's ranges, and corners well beyond them."""
     rng = np.random.default_rng(seed)
-    lo = np.array([c.low for c in task.xf]), np.array([c.high for c in task.xf])
-    x0lo, x0hi = np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])
-    out = [(rng.uniform(x0lo, x0hi), rng.uniform(*lo)) for _ in range(n)]
-    span = lo[1] - lo[0]
-    out += [(x0lo, lo[0] - span), (x0hi, lo[1] + span)]   # extrapolation: a full range beyond each end
+    xf_lo, xf_hi = np.array([c.low for c in task.xf]), np.array([c.high for c in task.xf])
+    x0_lo, x0_hi = np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])
+    out = [(rng.uniform(x0_lo, x0_hi), rng.uniform(xf_lo, xf_hi)) for _ in range(n)]
+    span = xf_hi - xf_lo
+    out += [(x0_lo, xf_lo - span), (x0_hi, xf_hi + span)]   # extrapolation: a full range beyond each end
     return out
 
 
@@ -106,6 +107,7 @@ def episode(request):
     backend = request.getfixturevalue(f"analytic_{task.name}")
     res, records = _train(reg, backend)
     assert len(records) >= 15
+    assert {r.stage for r in records} == set(range(len(reg.stages)))   # every stage learned from, in order
     return request.param, reg, task, backend, records, res
 
 
