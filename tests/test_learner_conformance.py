@@ -46,8 +46,10 @@ LEARNER_SETS = {
 CREPS = "creps"
 #: the stage budgets that take a short episode through all four rolling stages
 FOUR_STAGES = ["stages.0.stage_budget=8", "stages.1.stage_budget=8", "stages.2.stage_budget=8", "budget=30"]
+#: (a batch of 12 over the stand's 6 quadratic value features: with 8 the dual's eta runs to its floor, the KL
+#: bound inactive, and each update takes 0.5-0.9 s of L-BFGS-B instead of 10 ms)
 CREPS_STAND = ("stages=[{name: goal, xf: [y, z], conditions: {y: [-0.9, 0.9], z: [0.1, 0.9]}, tolerance: 0.05, "
-               "strategy: creps, creps: {batch: 8, batches: 2, std: 0.05}}]")
+               "strategy: creps, creps: {batch: 12, batches: 2, std: 0.05}}]")
 CREPS_THIRD = ("stages.2={name: height, xf: [z], conditions: {z: [0.1, 2.3], y: 0.0}, tolerance: 0.3, "
                "strategy: creps, creps: {batch: 5, batches: 2, std: 0.05}, demonstrations: {perturb: 6, scale: 0.03}}")
 USES = ("one-stage", "stage-wise")
@@ -178,31 +180,32 @@ def test_a_pickled_model_predicts_and_learns_as_the_original(episode):
 # ----------------------------------------------------------------- degenerate memories
 DEGENERATE = ("empty", "one record", "exact repeats", "one input, several h", "identical x0", "collinear",
               "zero spread")
-N_RECORDS = 10   # past the GP's first hyper-parameter optimisation (refit_start 6) and one C-REPS batch
+N_RECORDS = 10   # past the GP's first hyper-parameter optimisation (refit_start 6)
+N_DEMOS = 3      # the first records are demonstrations (C-REPS's initial policy); then, for C-REPS, one batch
 
 
-def _degenerate(case: str, plan, low, high):
-    """(u, h, error) records of the kind ``case`` names, in the stage's input ranges and h box."""
+def _degenerate(case: str, plan, low, high, n: int = N_RECORDS):
+    """``n`` (u, h, error) records of the kind ``case`` names, in the stage's input ranges and h box."""
     rng = np.random.default_rng(7)
     d, p = plan.input_low.size, low.size
-    U = rng.uniform(plan.input_low, plan.input_high, (N_RECORDS, d))
-    H = rng.uniform(low, high, (N_RECORDS, p))
+    U = rng.uniform(plan.input_low, plan.input_high, (n, d))
+    H = rng.uniform(low, high, (n, p))
     if case == "empty":
         U, H = U[:0], H[:0]
     elif case == "one record":
         U, H = U[:1], H[:1]
     elif case == "exact repeats":
-        U, H = np.repeat(U[:1], N_RECORDS, 0), np.repeat(H[:1], N_RECORDS, 0)
+        U, H = np.repeat(U[:1], n, 0), np.repeat(H[:1], n, 0)
     elif case == "one input, several h":
-        U = np.repeat(U[:1], N_RECORDS, 0)
+        U = np.repeat(U[:1], n, 0)
     elif case == "identical x0":
         U[:, : max(plan.n_x0, 1)] = U[0, : max(plan.n_x0, 1)]   # (the stand has no x0: its first input)
     elif case == "collinear":
-        s = np.linspace(0.0, 1.0, N_RECORDS)[:, None]
+        s = np.linspace(0.0, 1.0, n)[:, None]
         U = plan.input_low + s * (plan.input_high - plan.input_low)
         H = low + s * (high - low)
     elif case == "zero spread":
-        H = np.repeat(H[:1], N_RECORDS, 0)
+        H = np.repeat(H[:1], n, 0)
     errors = np.full(len(U), 0.1) if case in ("exact repeats", "zero spread") else rng.uniform(0.01, 0.5, len(U))
     return U, H, errors
 
@@ -241,14 +244,16 @@ def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
         for u, h in zip(U, H):
             full = stack.stage_vector(j, h) if j == 0 else stack.stage_vector(j, 0 * h)
             stack.store(j, u, full)
-    U, H, errors = _degenerate(case, plan, low, high)
+    creps = plan.spec.strategy == "creps"
+    U, H, errors = _degenerate(case, plan, low, high, N_DEMOS + plan.spec.creps.batch if creps else N_RECORDS)
     learner = stack.learners[i]
-    n_demos = 3
     for r, (u, h, e) in enumerate(zip(U, H, errors)):
-        kind_r = "demo" if r < n_demos else ("rollout" if plan.spec.strategy == "creps" else "goal")
+        kind_r = "demo" if r < N_DEMOS else ("rollout" if creps else "goal")
         full = stack.stage_vector(i, h)
         stack.store(i, u, full)
         stack.observe(i, kind_r, u, u, full, float(e))
+    if creps:   # the policy was updated from the degenerate batch (when there was one)
+        assert learner.updates == (1 if len(U) == N_DEMOS + plan.spec.creps.batch else 0), (case, learner.updates)
     x0s = [np.array([c.low for c in task.x0]), np.array([c.high for c in task.x0])]
     for x0, xf in _queries(task, n=2, seed=2) + [(x0s[0], np.full(len(task.xf), np.nan))]:
         xf = np.where(np.isnan(xf), plan.default_target(), xf)
