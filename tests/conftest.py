@@ -7,13 +7,68 @@ built them before) and closed at its end.
 
 Shared plain helpers (not fixtures) live beside this file as modules: ``clirun`` (the CLI through
 Typer's runner), ``worlds``, ``toy_cell``, ``flights``.
+
+``global_random_seed`` (as scikit-learn's): the seed of a statistical test, one that asserts something
+about a random draw (a rate, a mean, a coverage, a convergence), so that its claim is checked for more
+than one trusted seed. The seeds come from the environment variable ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED``:
+
+* unset or empty: one fixed seed, :data:`DEFAULT_SEED` (42), so a plain run is quick and reproducible;
+* an integer ``N``: that seed;
+* a range ``A-B``: every seed from A to B inclusive (each test runs once per seed);
+* a list ``A,B,C`` (items may be ranges): those seeds;
+* ``all``: seeds 0-99.
+
+For example ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED=0-9 python -m pytest -q -k global_random_seed`` (or the
+test files) runs every converted test on ten seeds. A test that fails for some seed makes a claim that
+is not true of the draw, only of one seed: fix the claim (with a tolerance from the statistics of the
+draw), not the seed.
 """
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from kickctl.tasks import ROLLING, STAND
+
+#: The seed of ``global_random_seed`` when ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` is not set.
+DEFAULT_SEED = 42
+#: The seeds ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED=all`` runs.
+ALL_SEEDS = range(100)
+SEED_VARIABLE = "KICKCTL_TESTS_GLOBAL_RANDOM_SEED"
+
+
+def parse_seeds(text: str | None) -> list[int]:
+    """The seeds a value of ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` names (see the module docstring)."""
+    text = (text or "").strip()
+    if not text:
+        return [DEFAULT_SEED]
+    if text.lower() == "all":
+        return list(ALL_SEEDS)
+    seeds: list[int] = []
+    for item in text.split(","):
+        a, sep, b = item.strip().partition("-")
+        try:
+            lo = int(a)
+            hi = int(b) if sep else lo
+        except ValueError:
+            raise ValueError(f"{SEED_VARIABLE}={text!r}: expected 'all', a seed, a range 'A-B' or a list of "
+                             "them separated by commas") from None
+        if lo < 0 or hi < lo:
+            raise ValueError(f"{SEED_VARIABLE}={text!r}: a range must be 'A-B' with 0 <= A <= B")
+        seeds.extend(s for s in range(lo, hi + 1) if s not in seeds)
+    return seeds
+
+
+def pytest_generate_tests(metafunc):
+    """Parametrise ``global_random_seed`` over the seeds the environment names."""
+    if "global_random_seed" in metafunc.fixturenames:
+        metafunc.parametrize("global_random_seed", parse_seeds(os.environ.get(SEED_VARIABLE)))
+
+
+def pytest_report_header(config):
+    return f"{SEED_VARIABLE}: {parse_seeds(os.environ.get(SEED_VARIABLE))}"
 
 
 def _backend_fixture(backend: str, task, doc: str):
@@ -34,3 +89,71 @@ analytic_rolling = _backend_fixture("analytic", ROLLING, "The analytic backend f
 analytic_stand = _backend_fixture("analytic", STAND, "The analytic backend for the stand task.")
 pybullet_rolling = _backend_fixture("pybullet", ROLLING, "The PyBullet backend for the rolling task.")
 pybullet_stand = _backend_fixture("pybullet", STAND, "The PyBullet backend for the stand task.")
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """Every figure the test saves, by the path it was saved to (``Path -> matplotlib Figure``), kept after
+    the code under test closed it, so that a figure test reads what was drawn (axes, lines, points, labels,
+    legends), not only that a PNG was written."""
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    from matplotlib.figure import Figure
+
+    view = _Drawn()
+    save = Figure.savefig
+
+    def savefig(fig, fname, *args, **kwargs):
+        if isinstance(fname, (str, os.PathLike)):
+            view.saved[Path(fname).resolve()] = (fig, kwargs.get("dpi") or fig.dpi)
+        return save(fig, fname, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    return view
+
+
+class _Drawn:
+    """The figures saved so far: ``drawn[path]`` the Figure, ``drawn.check(path)`` its PNG checked
+    (:func:`check_png` at the figure's size and dpi)."""
+
+    def __init__(self):
+        self.saved: dict = {}
+
+    def __getitem__(self, path):
+        from pathlib import Path
+
+        return self.saved[Path(path).resolve()][0]
+
+    def __len__(self):
+        return len(self.saved)
+
+    def check(self, path, **kw):
+        """The Figure saved at ``path``, after checking the PNG there is a picture of it."""
+        from pathlib import Path
+
+        fig, dpi = self.saved[Path(path).resolve()]
+        check_png(path, size=fig.get_size_inches() * dpi, **kw)
+        return fig
+
+
+def check_png(path, *, size=None, min_ink: float = 0.01):
+    """Decode a PNG written by matplotlib and check it is a picture: RGB(A), of ``size`` (width, height) in
+    pixels when given (to a pixel), and not blank (at least ``min_ink`` of its pixels differ from the
+    background, its most common colour). No pixel is compared with a reference: fonts and anti-aliasing
+    differ between machines."""
+    import matplotlib.image as mpimg
+    import numpy as np
+
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[2] in (3, 4), img.shape
+    if size is not None:
+        w, h = size
+        assert abs(img.shape[1] - w) <= 1 and abs(img.shape[0] - h) <= 1, (img.shape, w, h)
+    rgb = np.round(img[..., :3] * 255).astype(np.uint8).reshape(-1, 3)
+    colours, counts = np.unique(rgb, axis=0, return_counts=True)
+    ink = 1.0 - counts.max() / len(rgb)
+    assert ink >= min_ink, f"{path}: only {ink:.2%} of the pixels are not the background"
+    return img
