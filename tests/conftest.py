@@ -67,6 +67,25 @@ def pytest_generate_tests(metafunc):
         metafunc.parametrize("global_random_seed", parse_seeds(os.environ.get(SEED_VARIABLE)))
 
 
+def pytest_collection_finish(session):
+    """Start the MLflow tracking server of tests/test_export_mlflow.py now, if those tests are to run, so that
+    its slow start (a fresh store migrated: 10-30 s of one core) overlaps the tests before them."""
+    import importlib.util
+
+    if session.config.option.collectonly or importlib.util.find_spec("mlflow") is None:
+        return
+    if any(item.nodeid.startswith("tests/test_export_mlflow.py") for item in session.items):
+        import mlflow_server
+
+        session.config.kickctl_mlflow_server = mlflow_server.start()
+
+
+def pytest_sessionfinish(session):
+    srv = getattr(session.config, "kickctl_mlflow_server", None)
+    if srv is not None:  # started, never used (its tests deselected or skipped)
+        srv.stop()
+
+
 def pytest_report_header(config):
     return f"{SEED_VARIABLE}: {parse_seeds(os.environ.get(SEED_VARIABLE))}"
 

@@ -3,19 +3,13 @@
 from __future__ import annotations
 
 import json
-import os
-import signal
-import socket
-import subprocess
-import sys
-import time
-import urllib.request
 from pathlib import Path
 
 import pytest
 import yaml
 
 from clirun import cli
+from mlflow_server import _free_port
 
 mlflow = pytest.importorskip("mlflow", reason="MLflow is not installed (pip install -e '.[mlflow]')")
 from mlflow.tracking import MlflowClient  # noqa: E402
@@ -24,47 +18,20 @@ ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    """``mlflow server`` on a SQLite store, on loopback; stopped (its process group) at the end."""
-    root = tmp_path_factory.mktemp("mlflow")
-    port = _free_port()
-    exe = Path(sys.executable).with_name("mlflow")
-    cmd = [str(exe) if exe.exists() else "mlflow", "server", "--backend-store-uri", f"sqlite:///{root / 'db.sqlite'}",
-           "--artifacts-destination", str(root / "artifacts"), "--host", "127.0.0.1", "--port", str(port),
-           # one worker: uvicorn then runs the app in its own process, with no supervisor to kill a worker
-           # whose start is slow on a loaded machine (with two, both "died" under the full suite)
-           "--workers", "1"]
-    log = open(root / "server.log", "w")
-    proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
-    uri = f"http://127.0.0.1:{port}"
+def server(request, tmp_path_factory):
+    """``mlflow server`` on a SQLite store, on loopback (tests/mlflow_server.py): the one conftest started
+    early, else one started here; stopped (its process group) at the end."""
+    import mlflow_server
+
+    srv = getattr(request.config, "kickctl_mlflow_server", None)
+    if srv is None:
+        srv = mlflow_server.start(tmp_path_factory.mktemp("mlflow"))
+    request.config.kickctl_mlflow_server = None
     try:
-        deadline = time.monotonic() + 300  # a fresh SQLite store is migrated first: slow on a loaded machine
-        while True:
-            try:
-                with urllib.request.urlopen(f"{uri}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            if proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"mlflow server did not start: {(root / 'server.log').read_text()[-3000:]}")
-            time.sleep(0.5)
-        yield uri
+        yield srv.wait()
     finally:
-        try:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(timeout=20)
-        except (ProcessLookupError, subprocess.TimeoutExpired):
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-        log.close()
+        srv.stop()
 
 
 @pytest.fixture(scope="module")
