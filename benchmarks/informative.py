@@ -44,30 +44,39 @@ def held_study(chosen: tuple[str, int], episodes: int = HELD_EPISODES) -> Study:
     return Study(cells=(_cell("spread", 8), _cell(*chosen)), seed=HELD_SEED, episodes=episodes)
 
 
-def rows(spec: Study, table) -> tuple[list[str], list]:
-    """The table rows of a study (the first cell is the baseline of the p values) and its cells' tables."""
+RULE_KEYS = ("stages.0.goal_sampling", "stages.0.goal_candidates")
+
+
+def rows(spec: Study, table, keys: tuple[str, ...] = RULE_KEYS) -> tuple[list[str], list]:
+    """The table rows of a study, one column per override key in ``keys`` (the first cell is the baseline of
+    the p values), and its cells' tables."""
     by = table.by_cell()
     tables = [by[c.name] for c in spec.sweep_cells()]
     out = []
     for c, t in zip(spec.cells, tables):
         o = dict(c.overrides)
         p = "" if t is tables[0] else fmt_p(rank_test(tables[0].values("worst_error"), t.values("worst_error")))
-        out.append(f"| {o['stages.0.goal_sampling']} | {o['stages.0.goal_candidates']} | "
-                   f"{sum(bool(v) for v in t.column('converged'))}/{len(t)} | "
+        out.append("| " + " | ".join(o[k] for k in keys) + f" | {sum(bool(v) for v in t.column('converged'))}/{len(t)} | "
                    f"{fmt_mean(t.describe('trials_total'), 3, se_digits=2, median=True)} | "
                    f"{fmt_mean(t.describe('mean_error'), 3, se_digits=2, median=True)} | "
                    f"{fmt_mean(t.describe('worst_error'), 3, se_digits=2, median=True)} | {p} |")
     return out, tables
 
 
+def least_worst(tables) -> int:
+    """The index of the cell with the least mean worst-case error (the first among equals)."""
+    return min(range(len(tables)), key=lambda i: (tables[i].describe("worst_error")["mean"], i))
+
+
 def pick(spec: Study, tables) -> tuple[str, int]:
     """The rule with the least mean worst-case error (the first among equals)."""
-    best = min(range(len(tables)), key=lambda i: (tables[i].describe("worst_error")["mean"], i))
-    o = dict(spec.cells[best].overrides)
+    o = dict(spec.cells[least_worst(tables)].overrides)
     return o["stages.0.goal_sampling"], int(o["stages.0.goal_candidates"])
 
 
-def verdict(tables) -> str:
+def comparison(tables) -> tuple[str, bool]:
+    """The check's sentence (the pick, second cell, against the default, first) and how the pick did:
+    ``better`` (a lower mean worst-case error, p < 0.05), ``lower`` (lower, not significant) or ``not``."""
     a, b = tables
     w = [t.describe("worst_error")["mean"] for t in tables]
     m = [t.describe("mean_error")["mean"] for t in tables]
@@ -76,16 +85,20 @@ def verdict(tables) -> str:
     pm = rank_test(a.values("mean_error"), b.values("mean_error"))["p"]
     pt = rank_test(a.values("trials_total"), b.values("trials_total"))["p"]
     med = [t.describe("worst_error")["median"] for t in tables]
-    better = w[1] < w[0] and pw is not None and pw < 0.05
-    text = (f"On the seed that chose nothing, the pick's mean worst-case error is {w[1]:.3g} m against the default's "
+    status = "not" if not w[1] < w[0] else ("better" if pw is not None and pw < 0.05 else "lower")
+    return (f"On the seed that chose nothing, the pick's mean worst-case error is {w[1]:.3g} m against the default's "
             f"{w[0]:.3g} m ({w[1] / w[0]:.2f} times, p {pw:.2g}; medians {med[1]:.3g} and {med[0]:.3g} m), its mean "
             f"error {m[1]:.3g} against {m[0]:.3g} m (p {pm:.2g}), for {n[1]:.3g} against {n[0]:.3g} trials "
-            f"(p {pt:.2g}). ")
-    if better:
+            f"(p {pt:.2g}). "), status
+
+
+def verdict(tables) -> str:
+    text, status = comparison(tables)
+    if status == "better":
         return text + "The pick lowers the worst case on a seed that chose nothing."
     return text + ("The choice does not hold up on a seed that chose nothing: the rolling default keeps its spread "
                    "goals, and `one-stage-gp-informative.yaml` stays a variant. What the worst case is made of, and "
-                   "what would lower it, is the next question (issue 20's diagnosis).")
+                   "what would lower it: docs/worst-case.md.")
 
 
 def main() -> None:

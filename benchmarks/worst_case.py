@@ -37,11 +37,29 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from informative import held_study  # noqa: E402  (the study whose runs are diagnosed)
+from informative import comparison, held_study, least_worst, rows as study_rows  # noqa: E402  (its check study is diagnosed)
 from report_common import ROOT, render, stderr_log  # noqa: E402
 
 SEARCH = 256
 PERTURB = 0.05
+#: The fix tried: a larger weight of the posterior variance in the solve (kicks kept where the model is sure),
+#: against the model-error share. Chosen on root seed 8081 (the tuning seed of docs/informative.md), 10 episodes a
+#: cell, by the mean worst case; checked on 9191, 20 episodes, which chose nothing and is used by no other report.
+WEIGHTS = ("1.0", "3.0", "10.0")
+FIX_TUNE_SEED, FIX_CHECK_SEED = 8081, 9191
+REGIMEN = "regimens/one-stage-gp.yaml"
+KEY = "learner.variance_weight"
+
+
+def fix_studies(chosen: str | None = None):
+    """The fix's choice study, and (given the chosen weight) its check study: the default (1.0) against it."""
+    from kickctl.study import Cell, Study
+
+    tune = Study(cells=tuple(Cell(REGIMEN, ((KEY, w),)) for w in WEIGHTS), seed=FIX_TUNE_SEED, episodes=10)
+    if chosen is None:
+        return tune
+    return tune, Study(cells=(Cell(REGIMEN, ((KEY, "1.0"),)), Cell(REGIMEN, ((KEY, chosen),))), seed=FIX_CHECK_SEED,
+                       episodes=20)
 
 
 def diagnose_episode(reg, task, backend, records, evaluation: dict, rng: np.random.Generator, search: int) -> dict:
@@ -137,13 +155,32 @@ def main() -> None:
                      f"{f(r['floor'])} | {f(r['model_error'])} | {f(r['predicted_miss'])} | {r['gap']:.3f} "
                      f"({r['gap_rank']:.0%}) |")
     far = sum(r["gap_rank"] >= 0.9 for r in rows)
+    tune = fix_studies()
+    t_res = run_study(tune, a.out, f"vw-tune-{FIX_TUNE_SEED}", jobs=a.jobs, log=log)
+    tune_rows, tune_tables = study_rows(tune, t_res.table(), (KEY,))
+    chosen = dict(tune.cells[least_worst(tune_tables)].overrides)[KEY]
+    _, check = fix_studies(chosen)
+    c_res = run_study(check, a.out, f"vw-check-{FIX_CHECK_SEED}", jobs=a.jobs, log=log)
+    check_rows, check_tables = study_rows(check, c_res.table(), (KEY,))
+    text, status = comparison(check_tables)
+    fix = text + {
+        "better": "A larger variance weight lowers the worst case on a seed that chose nothing, for the trials shown.",
+        "lower": "It points the same way on the seed that chose nothing, but the worst case's difference is not "
+                 "significant at 20 episodes a cell.",
+        "not": "The fix does not hold up on a seed that chose nothing."}[status] + (
+        " The rolling default is not changed here: docs/peers.md, which chose its options, is to be regenerated "
+        "with this weight among the tuned ones (issue 21's report)." if status != "not" else
+        " The default keeps its weight.")
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = f"python benchmarks/worst_case.py --jobs {a.jobs} --out {a.out} --search {a.search}"
     a.doc.write_text(render("worst-case.md.j2", cmd=cmd, now=now, run=run.path, seed=study.seed,
                             episodes=len(rows), search=a.search, rows=table,
                             shares={k: f"{v / whole:.0%}" for k, v in total.items()},
                             mean_worst=f"{np.mean([r['error'] for r in rows]):.3g}",
-                            far=far, infeasible=sum(not r["feasible"] for r in rows)))
+                            far=far, infeasible=sum(not r["feasible"] for r in rows),
+                            fix={"tune_seed": FIX_TUNE_SEED, "check_seed": FIX_CHECK_SEED, "tune_path": t_res.path,
+                                 "check_path": c_res.path, "tune_rows": tune_rows, "check_rows": check_rows,
+                                 "chosen": chosen, "verdict": fix}))
     print(f"wrote {a.doc}")
 
 

@@ -37,5 +37,16 @@ def test_the_text_is_well_formed(worst):
     row = "| 2 | 0.784 | 3.93 | +0.58 | -1.99, 0.51 | yes | 0.604 | 0.466 | 0.318 | 0.542 (100%) |"
     text = worst.render("worst-case.md.j2", cmd="c", now="n", run="r", seed=9091, episodes=1, search=8, rows=[row],
                         shares={"penalty": "0%", "unreachable": "31%", "model": "62%", "predicted": "8%"},
-                        mean_worst="0.784", far=1, infeasible=0)
-    assert len(check_markdown(text)) == 1 and row in text
+                        mean_worst="0.784", far=1, infeasible=0,
+                        fix={"tune_seed": 8081, "check_seed": 9191, "tune_path": "t", "check_path": "c",
+                             "tune_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"], "check_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
+                             "chosen": "10.0", "verdict": "v"})
+    assert len(check_markdown(text)) == 3 and row in text
+
+
+def test_the_fix_is_chosen_on_one_seed_and_checked_on_another(worst):
+    tune, check = worst.fix_studies("10.0")
+    assert tune.seed != check.seed and [dict(c.overrides)[worst.KEY] for c in check.cells] == ["1.0", "10.0"]
+    from kickctl.regimen import load_regimen
+
+    assert load_regimen(worst.REGIMEN).learner.variance_weight == 1.0  # the first cell is the default
