@@ -14,6 +14,10 @@ vector). :func:`make_learner` builds the one a stage's regimen asks for:
   forward model (x0 projection, h) -> xf projection, and for a goal the h its
   multi-start solve finds in the box h may take
   (:class:`~kickctl.learning.gp.GPForward`).
+* :class:`BoTorchLearner` (``kind: botorch``, the ``bo`` extra): contextual
+  Bayesian optimisation in BoTorch over the same forward model's inputs, h for a
+  goal maximising an acquisition on ``-||f(x0, h) - target||`` in the box
+  (:class:`~kickctl.learning.bo.BoTorchForward`).
 * :class:`CREPSLearner` (``strategy: creps``): the mean of a contextual REPS
   policy (:class:`~kickctl.learning.creps.ContextualREPS`), improved from
   batches of rollouts instead of from the memory.
@@ -30,15 +34,15 @@ unit is the learner's own, so compare it only between queries of one learner:
   for the weighted-mean fallback, which has no criterion.
 * GP inverse: the posterior standard deviations over the outputs' prior ones
   (dimensionless, 0 certain, sqrt(p) knowing nothing).
-* GP forward: the solve's expected outcome error at the h returned, in the
-  stage's xf units.
+* GP forward and BoTorch: the expected outcome error at the h returned
+  (posterior), in the stage's xf units.
 * C-REPS: ``sqrt(-V(s))``, the value baseline of the last update at the
   context (the sampling policy's expected outcome error, xf units); infinite
   before the first update.
 
 ``box`` is ``(low, high)`` of what the stage's output may take (absolute h for
 the first stage, the correction on top of the frozen stages for a later one),
-computed only for learners whose ``uses_box`` is true (the forward model).
+computed only for learners whose ``uses_box`` is true (the forward models).
 
 Every learner sees the stage's trials in log order through ``observe`` (the
 memory-based ones learn from the memory and ignore it), so that the episode
@@ -48,8 +52,9 @@ records. Nothing here draws from the episode's generator except
 functions of the stage index and of the memory size (module functions below),
 so a rebuilt model predicts bit for bit what the live one did.
 
-scikit-learn (the ``peers`` extra) is imported only when a Gaussian-process
-learner is built; :func:`check_available` tells beforehand.
+scikit-learn is imported only when a Gaussian-process learner is built, BoTorch
+(the ``bo`` extra) only when the BoTorch learner is; :func:`check_available`
+tells beforehand.
 """
 
 from __future__ import annotations
@@ -64,12 +69,13 @@ from kickctl.learning.design import predicted_error as lwr_predicted_error
 from kickctl.learning.lwr import design_matrix
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
-from kickctl.regimen.schema import CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen
+from kickctl.regimen.schema import BoTorchSpec, CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen
 
-__all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "CREPSLearner",
-           "make_learner", "check_available"]
+__all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "BoTorchLearner",
+           "CREPSLearner", "make_learner", "check_available", "BO_EXTRA"]
 
-#: The optional extra that holds scikit-learn.
+#: The optional extra that holds BoTorch (and torch).
+BO_EXTRA = "bo"
 
 
 @dataclass(frozen=True)
@@ -168,7 +174,34 @@ class GPInverseLearner(_GPLearner):
         return self.model.predict(memory.normalise(u))
 
 
-class GPForwardLearner(_GPLearner):
+class _ForwardLearner(_GPLearner):
+    """A forward model (x0 projection, h) -> xf projection solved for each goal in its box: the inputs
+    normalised (x0 by its ranges, h as ``(h - offset) / span``), the outputs in physical units, and
+    each solve's random numbers from ``default_rng([stage, len(memory)])``."""
+
+    uses_box = True
+
+    def __init__(self, model, stage: int, n_x0: int, offset: np.ndarray, span: np.ndarray):
+        super().__init__(model)
+        self.stage, self.n_x0 = stage, n_x0
+        self.offset, self.span = np.asarray(offset, float), np.asarray(span, float)
+
+    def _fit(self, U, H, scale):
+        n = self.n_x0
+        self.model.fit(U[:, :n] / scale[:n], (H - self.offset) / self.span, U[:, n:])
+
+    def _solve(self, memory, u, box, **options):
+        """The model's ``solve`` for the goal ``u`` in ``box`` (refitted if the memory grew), in h units."""
+        self._fit_if_grown(memory)
+        u = np.asarray(u, float)
+        n = self.n_x0
+        low, high = ((np.asarray(b, float) - self.offset) / self.span for b in box)
+        rng = np.random.default_rng([self.stage, len(memory)])
+        h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **options)
+        return self.offset + h * self.span, info
+
+
+class GPForwardLearner(_ForwardLearner):
     """A Gaussian-process forward model (x0 projection, h) -> xf projection, solved for each goal.
 
     The model's inputs are the stage input's x0 part divided by its ranges and
@@ -190,30 +223,16 @@ class GPForwardLearner(_GPLearner):
         Of the stage's h components (see above).
     """
 
-    uses_box = True
-
     def __init__(self, spec: GPForwardSpec, stage: int, n_x0: int, offset: np.ndarray, span: np.ndarray):
         from kickctl.learning.gp import GPForward
 
-        super().__init__(GPForward(**spec.gp_options(), seed=stage))
-        self.stage, self.n_x0 = stage, n_x0
-        self.offset, self.span = np.asarray(offset, float), np.asarray(span, float)
+        super().__init__(GPForward(**spec.gp_options(), seed=stage), stage, n_x0, offset, span)
         self.solve_options = spec.model_dump(include={"starts", "data_starts", "variance_weight"})
-
-    def _fit(self, U, H, scale):
-        n = self.n_x0
-        self.model.fit(U[:, :n] / scale[:n], (H - self.offset) / self.span, U[:, n:])
 
     def predict(self, memory, u, box):
         """The solve's h for the goal ``u`` inside ``box``; ``info`` as :meth:`GPForward.solve
         <kickctl.learning.gp.GPForward.solve>`."""
-        self._fit_if_grown(memory)
-        u = np.asarray(u, float)
-        n = self.n_x0
-        low, high = ((np.asarray(b, float) - self.offset) / self.span for b in box)
-        rng = np.random.default_rng([self.stage, len(memory)])
-        h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **self.solve_options)
-        return self.offset + h * self.span, info
+        return self._solve(memory, u, box, **self.solve_options)
 
     def predict_many(self, memory, U, boxes):
         """:meth:`predict` for several goals at once (one vectorised solve, the same answers):
@@ -227,6 +246,30 @@ class GPForwardLearner(_GPLearner):
         out = self.model.solve_many(U[:, :n] / memory.scale[:n], U[:, n:], lows, highs, rngs=rngs,
                                     **self.solve_options)
         return [(self.offset + h * self.span, info) for h, info in out]
+
+
+class BoTorchLearner(_ForwardLearner):
+    """Contextual Bayesian optimisation in BoTorch: a forward model (x0 projection, h) -> xf projection,
+    and for a goal the h in the box that maximises the acquisition with the context held fixed.
+
+    The model's inputs and outputs are :class:`GPForwardLearner`'s (x0 by its ranges, h as
+    ``(h - offset) / span``, outcomes in physical units). The model's fits are seeded by the stage's
+    index and their size, each solve by ``default_rng([stage, len(memory)])`` (the torch seeds of
+    :class:`~kickctl.learning.bo.BoTorchForward` are drawn from it), so a model rebuilt from a log
+    predicts what the live one did.
+
+    Parameters are :class:`GPForwardLearner`'s, with a :class:`~kickctl.regimen.schema.BoTorchSpec`.
+    """
+
+    def __init__(self, spec: BoTorchSpec, stage: int, n_x0: int, offset: np.ndarray, span: np.ndarray):
+        from kickctl.learning.bo import BoTorchForward
+
+        super().__init__(BoTorchForward(**spec.bo_options(), seed=stage), stage, n_x0, offset, span)
+
+    def predict(self, memory, u, box):
+        """The acquisition's h for the goal ``u`` inside ``box``; ``info`` as :meth:`BoTorchForward.solve
+        <kickctl.learning.bo.BoTorchForward.solve>`."""
+        return self._solve(memory, u, box)
 
 
 class CREPSLearner:
@@ -337,6 +380,8 @@ def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
         miss = float(np.linalg.norm(plan.scale[plan.n_x0:]))
         return CREPSLearner(spec, centre, plan.input_high - plan.input_low, high - low, initial, miss)
     spec = plan.learner
+    if isinstance(spec, BoTorchSpec):
+        return BoTorchLearner(spec, plan.index, plan.n_x0, low if first else np.zeros(idx.size), high - low)
     if isinstance(spec, GPForwardSpec):
         return GPForwardLearner(spec, plan.index, plan.n_x0, low if first else np.zeros(idx.size), high - low)
     if isinstance(spec, GPInverseSpec):
@@ -347,6 +392,16 @@ def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
 def check_available(regimen: Regimen) -> None:
     """Raise ImportError, naming the extra, if a learner ``regimen`` asks for needs a package not installed."""
     kinds = {regimen.learner_for(st).kind for st in regimen.stages if st.strategy != "creps"}
+    if "botorch" in kinds:
+        try:
+            import botorch  # noqa: F401
+            import gpytorch  # noqa: F401
+            import torch  # noqa: F401
+        except ImportError as e:
+            raise ImportError(f"learner 'botorch' needs BoTorch and torch, the {BO_EXTRA!r} extra of kickctl, which "
+                              f"is not installed here ({e.name or e}: not found): pip install 'kickctl[{BO_EXTRA}]' "
+                              f"(from a checkout: pip install -e '.[{BO_EXTRA}]'; a CPU-only torch first, as the "
+                              "README says, saves several GB)") from None
     gp = sorted(k for k in kinds if k.startswith("gp-"))
     if gp:
         try:

@@ -15,8 +15,8 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
-__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "LWRParams", "GPParams", "GPSolveParams",
-           "CREPSParams"]
+__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "ACQUISITIONS", "LWRParams", "GPParams",
+           "GPSolveParams", "CREPSParams", "BoTorchParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
 KERNELS = ("tricube", "gaussian", "uniform")
@@ -28,6 +28,8 @@ SELECTIONS = ("press", "query")
 GP_OUTPUTS = ("separate", "shared")
 #: Value-baseline features of contextual REPS (:mod:`kickctl.learning.creps`).
 VALUE_FEATURES = ("linear", "quadratic")
+#: Acquisitions of the BoTorch learner (:mod:`kickctl.learning.bo`).
+ACQUISITIONS = ("qlognei", "qucb", "posterior-mean")
 
 
 def _check_count(name, value, allow_none=True):
@@ -183,3 +185,38 @@ class CREPSParams:
     batch: int = 100
     batches: int = 20
     std: float = 0.1
+
+
+@dataclass(frozen=True)
+class BoTorchParams:
+    """Defaults of the contextual Bayesian-optimisation learner (``learner: {kind: botorch}``,
+    :class:`~kickctl.learning.bo.BoTorchForward`); the schema bounds them.
+
+    Parameters
+    ----------
+    acquisition : {"qlognei", "qucb", "posterior-mean"}, default "qlognei"
+        What h maximises for a goal, on the composite objective ``-||f(x0, h) - target||``:
+        BoTorch's ``qLogNoisyExpectedImprovement`` (the stored kicks at this context its
+        baseline), ``qUpperConfidenceBound`` (``beta``) or ``qSimpleRegret`` (the posterior
+        expectation of the objective).
+    beta : float, default 0.2
+        qUCB's exploration weight (``qucb`` only).
+    num_restarts : int, default 4
+        L-BFGS-B restarts of the acquisition's optimisation.
+    raw_samples : int, default 128
+        Sobol candidates screened (with every stored h) for the restarts.
+    mc_samples : int, default 128
+        Quasi-Monte-Carlo samples of the posterior in the acquisition.
+    refit_start, refit_growth : int, float, default 8, 1.25
+        The hyper-parameter refit schedule (:func:`~kickctl.learning.gp.refit_sizes`).
+
+    The defaults are those tuned on root seed 2100 (docs/peers-tuning.md).
+    """
+
+    acquisition: str = "qlognei"
+    beta: float = 0.2
+    num_restarts: int = 4
+    raw_samples: int = 128
+    mc_samples: int = 128
+    refit_start: int = 8
+    refit_growth: float = 1.25

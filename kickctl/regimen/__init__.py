@@ -15,12 +15,12 @@ so that importing the schema, or this package, stays light.
 from __future__ import annotations
 
 from kickctl.regimen.schema import (
-    LEARNERS, BackendDemos, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec, ExplicitDemo,
+    LEARNERS, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec, ExplicitDemo,
     GoalSpec, GPForwardSpec, GPInverseSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen, StageSpec,
 )
 
 __all__ = [
-    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
     "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
     "ConditionValue", "GoalSpec",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)

@@ -28,7 +28,8 @@ Learners and strategies
 -----------------------
 ``learner`` picks a stage's learner by its ``kind`` (:data:`LEARNERS`): ``lwr``
 (locally weighted regression, the paper's), ``gp-inverse`` or ``gp-forward``
-(Gaussian-process models; ``gp-forward`` is the default, :data:`DEFAULT_LEARNER_KIND`); each kind has its own options and a field of another
+(Gaussian-process models; ``gp-forward`` is the default, :data:`DEFAULT_LEARNER_KIND`) or ``botorch``
+(contextual Bayesian optimisation in BoTorch, the ``bo`` extra); each kind has its own options and a field of another
 kind is an error. A stage's own ``learner`` overrides the regimen's: fields
 given replace the regimen's when it names the same kind (or none), and the
 whole learner when it names another. ``strategy: creps`` makes a stage a
@@ -44,12 +45,12 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Dis
 from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
-from kickctl.learning.params import (DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES, CREPSParams, GPParams,
-                                     GPSolveParams, LWRParams)
+from kickctl.learning.params import (ACQUISITIONS, DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES,
+                                     BoTorchParams, CREPSParams, GPParams, GPSolveParams, LWRParams)
 from kickctl.tasks import TASKS
 
 __all__ = [
-    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
     "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
     "ConditionValue", "GoalSpec",
 ]
@@ -84,7 +85,7 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 
 
 #: the learner settings' defaults
-_LWR, _GP, _SOLVE, _CREPS = LWRParams(), GPParams(), GPSolveParams(), CREPSParams()
+_LWR, _GP, _SOLVE, _CREPS, _BO = LWRParams(), GPParams(), GPSolveParams(), CREPSParams(), BoTorchParams()
 
 
 def _at_most(limit: int, why: str):
@@ -188,8 +189,54 @@ class GPForwardSpec(GPInverseSpec):
             raise ValueError(f"data_starts ({self.data_starts}) must be <= starts ({self.starts})")
 
 
+_MAX_RAW_SAMPLES = _at_most(4096, "every raw sample is one posterior evaluation of the acquisition for every "
+                                   "goal; more than 4096 would take seconds per trial (the default is 128)")
+_MAX_BO_RESTARTS = _at_most(64, "each restart is one L-BFGS-B run of the acquisition for every goal; more than 64 "
+                                "would take seconds per trial (the default is 4)")
+_MAX_MC_SAMPLES = _at_most(4096, "each sample is one draw of the posterior in every acquisition evaluation; more "
+                                 "than 4096 would take seconds per trial (the default is 128)")
+
+
+class BoTorchSpec(_Learner):
+    """``kind: botorch``: contextual Bayesian optimisation in BoTorch (the ``bo`` extra). One
+    ``SingleTaskGP`` per outcome component over (x0 projection, h), in a ``ModelListGP``, fitted
+    with ``fit_gpytorch_mll``; for a goal, h maximises an acquisition on the composite objective
+    ``-||f(x0, h) - target||`` with the context held fixed (``optimize_acqf(...,
+    fixed_features=...)``): :class:`~kickctl.learning.bo.BoTorchForward`, defaults
+    :class:`~kickctl.learning.params.BoTorchParams`."""
+
+    kind: Literal["botorch"]
+    """``botorch``: contextual Bayesian optimisation in BoTorch (needs the ``bo`` extra)."""
+    acquisition: Literal[ACQUISITIONS] = _BO.acquisition
+    """What h maximises on -||f(x0, h) - target||: qLogNoisyExpectedImprovement (``qlognei``, the stored kicks at this context its baseline), qUpperConfidenceBound (``qucb``, with ``beta``) or the posterior expectation of the objective (``posterior-mean``, qSimpleRegret)."""
+    beta: Annotated[float, Field(gt=0, le=100)] = _BO.beta
+    """qUCB's exploration weight (``acquisition: qucb`` only)."""
+    num_restarts: Annotated[int, Field(ge=1), _MAX_BO_RESTARTS] = _BO.num_restarts
+    """L-BFGS-B restarts of the acquisition's optimisation for each goal (the best candidates of the screening)."""
+    raw_samples: Annotated[int, Field(ge=1), _MAX_RAW_SAMPLES] = _BO.raw_samples
+    """Sobol points of the h box screened by the acquisition, with every stored h, for the restarts."""
+    mc_samples: Annotated[int, Field(ge=16), _MAX_MC_SAMPLES] = _BO.mc_samples
+    """Quasi-Monte-Carlo (Sobol) samples of the posterior in the acquisition."""
+    refit_start: Annotated[int, Field(ge=1)] = _BO.refit_start
+    """Memory size of the first hyper-parameter fit (below it, every size is fitted)."""
+    refit_growth: Annotated[float, Field(gt=1)] = _BO.refit_growth
+    """Factor the memory must grow by before the next hyper-parameter fit."""
+
+    def check(self) -> None:
+        """Raise ValueError if ``beta`` is set (off its default) for an acquisition other than ``qucb``
+        (at its default it says nothing: a resolved regimen lists every field)."""
+        if self.beta != _BO.beta and self.acquisition != "qucb":
+            raise ValueError(f"beta: is qUCB's exploration weight, for acquisition 'qucb' (this learner's "
+                             f"acquisition is {self.acquisition!r})")
+
+    def bo_options(self) -> dict:
+        """The keyword options of :class:`~kickctl.learning.bo.BoTorchForward`."""
+        return self.model_dump(exclude={"kind"})
+
+
 #: Learner kinds: the value of ``learner.kind`` -> its settings.
-LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
+LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec,
+                                       "botorch": BoTorchSpec}
 
 
 #: The learner kind of a regimen that names none, and of a learner mapping without ``kind``: the
