@@ -180,7 +180,7 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
     from kickctl.regimen import RegimenError, regimen_from_text
 
     first = resolved.regimen.stages[0]
-    kind = "creps" if first.strategy == "creps" else resolved.regimen.learner_for(first).kind
+    kind = first.strategy if first.strategy in ("creps", "gpreps") else resolved.regimen.learner_for(first).kind
     if kind != "lwr":
         raise RunError(f"--init-from: this regimen's first stage ({first.name!r}) learns by {kind}; the first stage "
                        "aims the carried model, which only the LWR learner does")

@@ -103,7 +103,7 @@ BROKEN = {
     "bad-unset-xf.yaml": "bad-unset-xf.yaml:4:13 stages[0].xf[1]: stage sees xf component 'z' but neither it nor an "
                          "earlier stage sets it in conditions",
     "bad-strategy.yaml": "bad-strategy.yaml:7:15 stages[0].strategy: expected 'zero-beat', 'stochastic', "
-                         "'directed-random' or 'creps' (got 'zero_beat')",
+                         "'directed-random', 'creps' or 'gpreps' (got 'zero_beat')",
     "bad-missing-tolerance.yaml": "bad-missing-tolerance.yaml:3:5 stages[0]: required field 'tolerance' is missing",
     "bad-yaml-syntax.yaml": "bad-yaml-syntax.yaml:5:14: not valid YAML: expected ',' or ']', but got ':'",
     "bad-duplicate-key.yaml": "bad-duplicate-key.yaml:7:5 stages[0].tolerance: duplicate key (first given at line 6)",

@@ -108,10 +108,14 @@ def test_descriptions_are_the_fields_docs(validator):
                 docs[(cls.name, a.target.id)] = inspect.cleandoc(b.value.value)
     assert ("StageSpec", "tolerance") in docs
     for (cls, field), doc in docs.items():
-        assert defs[cls]["properties"][field]["description"] == doc, (cls, field)
+        # a base class's fields (not itself in the schema) are documented in each model built on it
+        holders = [cls] if cls in defs else [sub.__name__ for sub in getattr(mod, cls).__subclasses__()]
+        assert holders and all(h in defs for h in holders), cls
+        for holder in holders:
+            assert defs[holder]["properties"][field]["description"] == doc, (holder, field)
     # every field of every model is documented
     for name in ("Regimen", "StageSpec", "LearnerSpec", "EvaluationSpec", "GoalSpec", "CREPSSpec",
-                 "GPInverseSpec", "GPForwardSpec", "PerturbDemos", "BackendDemos", "ExplicitDemo"):
+                 "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "GPREPSSpec", "PerturbDemos", "BackendDemos", "ExplicitDemo"):
         undocumented = [k for k, v in defs[name]["properties"].items() if not v.get("description")]
         assert undocumented == [], (name, undocumented)
     assert set(defs["StageSpec"]["properties"]) == set(StageSpec.model_fields)

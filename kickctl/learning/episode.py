@@ -20,7 +20,9 @@ strategy (zero-beat, stochastic or directed-random) until it succeeds or a
 budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
 runs batches of rollouts ("rollout" trials), each at a fresh goal with h drawn
 from its policy, which is updated after each batch
-(:class:`~kickctl.learning.learners.CREPSLearner`), until its batches are done.
+(:class:`~kickctl.learning.learners.CREPSLearner`), until its batches are done; a
+``strategy: gpreps`` stage likewise runs its rollouts, its policy improved on a learned
+model's artificial rollouts (:class:`~kickctl.learning.learners.GPREPSLearner`).
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, pr
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
-from kickctl.regimen.schema import BackendDemos, PerturbDemos, Regimen
+from kickctl.regimen.schema import POLICY_SEARCHES, BackendDemos, PerturbDemos, Regimen
 from kickctl.stopping import StopRequested
 from kickctl.tasks import Task, task_of
 
@@ -282,7 +284,7 @@ class _Episode:
     def stop_reason(self) -> str | None:
         if self.n >= self.regimen.budget:
             return f"episode budget of {self.regimen.budget} trials spent"
-        if self.plan.spec.strategy != "creps" and self.stage_trials >= self.plan.spec.stage_budget:
+        if self.plan.spec.strategy not in POLICY_SEARCHES and self.stage_trials >= self.plan.spec.stage_budget:
             return f"stage budget of {self.plan.spec.stage_budget} trials spent"
         if self.should_stop is not None and self.n >= len(self.replay) and self.should_stop():
             raise _Interrupted()
@@ -398,7 +400,7 @@ class _Episode:
                 self.demonstrated = bind_demonstrated(self.stack.plans, np.array(demo_xf))
             except ValueError as exc:
                 info.update(status="not_converged", reason=str(exc))
-        if spec.strategy == "creps":
+        if spec.strategy in POLICY_SEARCHES:
             if info["status"] == "learned":
                 self.policy_search(plan, info)
             info["trials"] = self.stage_trials
@@ -431,7 +433,9 @@ class _Episode:
 
 
     def policy_search(self, plan: StagePlan, info: dict) -> None:
-        """A ``strategy: creps`` stage after its demonstrations: ``batches`` batches of ``batch`` rollouts.
+        """A policy-search stage after its demonstrations: ``strategy: creps``, ``batches`` batches of
+        ``batch`` rollouts; ``strategy: gpreps``, ``rollouts`` rollouts (the learner's model refits
+        and policy updates happen as it observes them).
 
         Each rollout draws a goal from the stage's conditions, then h from the
         policy at it (in that order, from the episode's generator), and runs it;
@@ -440,7 +444,8 @@ class _Episode:
         """
         learner = self.stack.learners[plan.index]
         spec = learner.spec
-        for j in range(spec.batch * spec.batches):
+        gpreps = plan.spec.strategy == "gpreps"
+        for j in range(spec.rollouts if gpreps else spec.batch * spec.batches):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
@@ -449,7 +454,8 @@ class _Episode:
             x0, xf = plan.draw_goal(self.rng)
             y = learner.sample(plan.input_of(x0, xf), self.rng)
             r = self.trial("rollout", x0, xf, self.stack.stage_vector(plan.index, y),
-                           walk={"phase": "creps", "batch": j // spec.batch, "rollout": j % spec.batch})
+                           walk={"phase": "gpreps", "rollout": j} if gpreps else
+                           {"phase": "creps", "batch": j // spec.batch, "rollout": j % spec.batch})
             info["first_try_successes"] += int(r.success)
         info["updates"] = learner.updates
 

@@ -21,6 +21,9 @@ vector). :func:`make_learner` builds the one a stage's regimen asks for:
 * :class:`CREPSLearner` (``strategy: creps``): the mean of a contextual REPS
   policy (:class:`~kickctl.learning.creps.ContextualREPS`), improved from
   batches of rollouts instead of from the memory.
+* :class:`GPREPSLearner` (``strategy: gpreps``): the same policy, improved from
+  artificial rollouts of a GP forward model learned from the real ones
+  (GPREPS, Kupcsik et al. 2017).
 
 Every learner answers ``predict(memory, u, box) -> (h, info)``, with
 ``info["predicted_error"]`` always present: how wrong the learner expects its
@@ -36,7 +39,7 @@ unit is the learner's own, so compare it only between queries of one learner:
   (dimensionless, 0 certain, sqrt(p) knowing nothing).
 * GP forward and BoTorch: the expected outcome error at the h returned
   (posterior), in the stage's xf units.
-* C-REPS: ``sqrt(-V(s))``, the value baseline of the last update at the
+* C-REPS and GPREPS: ``sqrt(-V(s))``, the value baseline of the last update at the
   context (the sampling policy's expected outcome error, xf units); infinite
   before the first update.
 
@@ -61,6 +64,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import partial
 from typing import Protocol
 
 import numpy as np
@@ -69,10 +73,11 @@ from kickctl.learning.design import predicted_error as lwr_predicted_error
 from kickctl.learning.lwr import design_matrix
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
-from kickctl.regimen.schema import BoTorchSpec, CREPSSpec, GPForwardSpec, GPInverseSpec, Regimen
+from kickctl.regimen.schema import (POLICY_SEARCHES, BoTorchSpec, CREPSSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec,
+                                    Regimen)
 
 __all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "BoTorchLearner",
-           "CREPSLearner", "make_learner", "check_available", "BO_EXTRA"]
+           "CREPSLearner", "GPREPSLearner", "make_learner", "check_available", "BO_EXTRA"]
 
 #: The optional extra that holds BoTorch (and torch).
 BO_EXTRA = "bo"
@@ -368,17 +373,133 @@ class CREPSLearner:
             self.updates += 1
 
 
+class GPREPSLearner(CREPSLearner):
+    """The policy of a ``strategy: gpreps`` stage: contextual REPS on artificial rollouts of a learned
+    Gaussian-process forward model (GPREPS: Kupcsik, Deisenroth, Peters, Loh, Vadakkepat & Neumann,
+    "Model-based contextual policy search for data-efficient generalization of robot skills",
+    Artificial Intelligence 2017).
+
+    The policy, its context, its initial fit to the demonstrations and what :meth:`predict`
+    answers are :class:`CREPSLearner`'s. What improves it differs: every feasible trial of the
+    stage (demonstrations and real rollouts) is an experience of a
+    :class:`~kickctl.learning.gp.GPForward` model (x0 projection, h) -> xf projection, with
+    :class:`GPForwardLearner`'s inputs (x0 by its ranges, h as ``(h - offset) / span``) and the
+    regimen's hyper-parameter schedule. After every ``refit_every``-th real rollout the model is
+    refitted on all of them and the policy updated ``updates`` times, each by
+    :meth:`ContextualREPS.update <kickctl.learning.creps.ContextualREPS.update>` on ``samples``
+    artificial rollouts drawn from ``default_rng([stage, rollouts so far, update])``: a goal from
+    the stage's conditions (``draw``), h from the policy (clipped into the h box for the first
+    stage, whose h is absolute), the outcome drawn from the model's posterior (its mean plus its
+    latent std times a standard normal, per outcome component), reward ``-||outcome -
+    target||^2``. A real rollout that was infeasible is in no experience (the model knows only the
+    outcomes it saw). Everything is a function of the trial records in log order, so a policy
+    rebuilt from a log is the live one.
+
+    Parameters
+    ----------
+    spec : GPREPSSpec
+    centre, extent, span, initial, miss
+        As :class:`CREPSLearner`'s.
+    stage : int
+        The stage's index (seeds).
+    n_x0 : int
+        Length of the stage input's x0 part.
+    scale : ndarray
+        The stage input's component ranges (x0's normalise the model's inputs).
+    offset : ndarray
+        Of the stage's h components (the box's low end for the first stage, 0 for a later one's corrections).
+    box : (ndarray, ndarray) or None
+        Where artificial h are clipped to (the first stage's h box), None for no clip.
+    draw : callable
+        ``draw(rng) -> u``: a stage input drawn from the stage's conditions.
+    """
+
+    def __init__(self, spec: GPREPSSpec, centre, extent, span, initial, miss: float, *, stage: int, n_x0: int,
+                 scale, offset, box, draw):
+        super().__init__(spec, centre, extent, span, initial, miss)
+        from kickctl.learning.gp import GPForward
+
+        self.model = GPForward(**spec.gp_options(), seed=stage)
+        self.stage, self.n_x0 = stage, n_x0
+        self.scale = np.asarray(scale, float)
+        self.offset, self.span = np.asarray(offset, float), np.asarray(span, float)
+        self.box = box
+        self.draw = draw
+        self._data: list[tuple[np.ndarray, np.ndarray]] = []  # (achieved stage input, h) of feasible trials
+        self.rollouts = 0    #: real rollouts observed
+        self.refits = 0      #: model refits so far
+        self.last_update: dict | None = None  #: the artificial batch and REPS info of the last update
+
+    def observe(self, obs: Observation) -> None:
+        """Every feasible trial is an experience of the model; every ``refit_every`` real rollouts the
+        model is refitted and the policy updated on artificial rollouts."""
+        if obs.kind == "demo" and obs.achieved is not None and self.updates == 0:
+            self._demos.append((self.context(obs.achieved), np.asarray(obs.h, float)))
+            self._policy = None  # made again from every demonstration so far
+        if obs.achieved is not None and obs.kind in ("demo", "rollout"):
+            self._data.append((np.asarray(obs.achieved, float), np.asarray(obs.h, float)))
+        if obs.kind != "rollout":
+            return
+        self.rollouts += 1
+        if self.rollouts % self.spec.refit_every == 0 and self._data:
+            self._refit()
+            for k in range(self.spec.updates):
+                self._artificial_update(np.random.default_rng([self.stage, self.rollouts, k]))
+
+    def _refit(self) -> None:
+        U, H = (np.array(x) for x in zip(*self._data))
+        n = self.n_x0
+        self.model.fit(U[:, :n] / self.scale[:n], (H - self.offset) / self.span, U[:, n:])
+        self.refits += 1
+
+    def artificial_rollouts(self, rng: np.random.Generator):
+        """``samples`` artificial rollouts of the current policy on the current model: contexts ``S``
+        (normalised), h ``H``, predicted outcomes ``XF`` (drawn from the posterior), targets ``T`` and
+        rewards ``R = -||XF - T||^2``."""
+        n = self.n_x0
+        U = np.array([self.draw(rng) for _ in range(self.spec.samples)])
+        S = self.context(U)
+        H = self.policy.sample(S, rng)
+        if self.box is not None:
+            H = np.clip(H, self.box[0], self.box[1])
+        Z = rng.standard_normal((len(U), U.shape[1] - n))
+        XF = np.empty_like(Z)
+        for i in range(len(U)):
+            mean, info = self.model.predict(U[i, :n] / self.scale[:n], (H[i] - self.offset) / self.span)
+            XF[i] = mean + info["std"] * Z[i]
+        T = U[:, n:]
+        R = -np.einsum("ij,ij->i", XF - T, XF - T)
+        return S, H, XF, T, R
+
+    def _artificial_update(self, rng: np.random.Generator) -> None:
+        S, H, XF, T, R = self.artificial_rollouts(rng)
+        info = self.policy.update(S, H, R)
+        self._theta = info["theta"]
+        self.updates += 1
+        self.last_update = {"S": S, "H": H, "XF": XF, "T": T, "R": R, "info": info}
+
+
+def _draw_input(plan, rng: np.random.Generator) -> np.ndarray:
+    """A stage input drawn from ``plan``'s conditions (a goal, as the stage draws its own)."""
+    return plan.input_of(*plan.draw_goal(rng))
+
+
 def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
     """The learner of one stage (a :class:`~kickctl.learning.stages.StagePlan`), for its h components ``h_idx``."""
     idx = np.asarray(h_idx, dtype=int)
     low, high = np.asarray(h_space.low, float)[idx], np.asarray(h_space.high, float)[idx]
     first = plan.index == 0
-    if plan.spec.strategy == "creps":
-        spec = plan.spec.creps or CREPSSpec()
+    if plan.spec.strategy in POLICY_SEARCHES:
         initial = np.asarray(h_space.nominal, float)[idx] if first else np.zeros(idx.size)
         centre = 0.5 * (plan.input_low + plan.input_high)
         miss = float(np.linalg.norm(plan.scale[plan.n_x0:]))
-        return CREPSLearner(spec, centre, plan.input_high - plan.input_low, high - low, initial, miss)
+        if plan.spec.strategy == "creps":
+            return CREPSLearner(plan.spec.creps or CREPSSpec(), centre, plan.input_high - plan.input_low, high - low,
+                                initial, miss)
+        return GPREPSLearner(plan.spec.gpreps or GPREPSSpec(), centre, plan.input_high - plan.input_low, high - low,
+                             initial, miss, stage=plan.index, n_x0=plan.n_x0, scale=plan.scale,
+                             offset=low if first else np.zeros(idx.size), box=(low, high) if first else None,
+                             draw=partial(_draw_input, plan))
     spec = plan.learner
     if isinstance(spec, BoTorchSpec):
         return BoTorchLearner(spec, plan.index, plan.n_x0, low if first else np.zeros(idx.size), high - low)
@@ -391,7 +512,9 @@ def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
 
 def check_available(regimen: Regimen) -> None:
     """Raise ImportError, naming the extra, if a learner ``regimen`` asks for needs a package not installed."""
-    kinds = {regimen.learner_for(st).kind for st in regimen.stages if st.strategy != "creps"}
+    kinds = {regimen.learner_for(st).kind for st in regimen.stages if st.strategy not in POLICY_SEARCHES}
+    if any(st.strategy == "gpreps" for st in regimen.stages):
+        kinds.add("gp-forward")  # a gpreps stage's model
     if "botorch" in kinds:
         try:
             import botorch  # noqa: F401

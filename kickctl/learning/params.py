@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from numbers import Integral, Real
 
 __all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "ACQUISITIONS", "LWRParams", "GPParams",
-           "GPSolveParams", "CREPSParams", "BoTorchParams"]
+           "GPSolveParams", "CREPSParams", "BoTorchParams", "GPREPSParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
 KERNELS = ("tricube", "gaussian", "uniform")
@@ -220,3 +220,37 @@ class BoTorchParams:
     mc_samples: int = 128
     refit_start: int = 8
     refit_growth: float = 1.25
+
+
+@dataclass(frozen=True)
+class GPREPSParams:
+    """Defaults of a ``strategy: gpreps`` stage: contextual REPS on artificial rollouts of a learned GP
+    forward model (:class:`~kickctl.learning.learners.GPREPSLearner`; Kupcsik et al. 2017).
+
+    Parameters
+    ----------
+    epsilon : float, default 1.0
+        The KL bound of each policy update.
+    rollouts : int, default 100
+        Real rollouts the stage runs (after its demonstrations).
+    samples : int, default 500
+        Artificial samples (context, h, predicted outcome) per policy update.
+    updates : int, default 2
+        Policy updates after each model refit, each on fresh artificial samples.
+    refit_every : int, default 1
+        Real rollouts between two model refits (each followed by ``updates`` policy updates).
+    std, value_features, min_std
+        As :class:`CREPSParams`'s (initial exploration std as a fraction of each h
+        component's range, the value baseline's features, the std floor).
+
+    The forward model's hyper-parameter schedule is :class:`GPParams`'s.
+    """
+
+    epsilon: float = 1.0
+    rollouts: int = 100
+    samples: int = 500
+    updates: int = 2
+    refit_every: int = 1
+    std: float = 0.1
+    value_features: str = "quadratic"
+    min_std: float = 1e-3

@@ -18,7 +18,7 @@ import numpy as np
 
 from kickctl.learning.learners import Observation, make_learner
 from kickctl.learning.memory import Memory
-from kickctl.regimen.schema import LearnerChoice, Regimen, StageSpec
+from kickctl.regimen.schema import POLICY_SEARCHES, LearnerChoice, Regimen, StageSpec
 from kickctl.tasks import Task
 
 __all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans", "bind_demonstrated"]
@@ -227,9 +227,10 @@ class StageStack:
             self.h_idx.append(np.array([h_space.names.index(n) for n in names], dtype=int))
         self.memories = [Memory(p.scale, p.xf_idx.size if self._aims(i) else idx.size)
                          for i, (p, idx) in enumerate(zip(plans, self.h_idx))]
-        if prior is not None and (plans[0].spec.strategy == "creps" or plans[0].learner.kind != "lwr"):
+        searches = plans[0].spec.strategy in POLICY_SEARCHES
+        if prior is not None and (searches or plans[0].learner.kind != "lwr"):
             raise ValueError(f"stage {plans[0].name!r} aims a prior model (--init-from), which only LWR does "
-                             f"(its learner: {'creps' if plans[0].spec.strategy == 'creps' else plans[0].learner.kind})")
+                             f"(its learner: {plans[0].spec.strategy if searches else plans[0].learner.kind})")
         self.learners = [make_learner(p, h_space, idx) for p, idx in zip(plans, self.h_idx)]
         # base(upto, x0, xf) is a pure function of its arguments while stages < upto are
         # unchanged; a goal attempted again asks for the same base, so it is kept

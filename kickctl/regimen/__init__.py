@@ -15,13 +15,14 @@ so that importing the schema, or this package, stays light.
 from __future__ import annotations
 
 from kickctl.regimen.schema import (
-    LEARNERS, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec, ExplicitDemo,
-    GoalSpec, GPForwardSpec, GPInverseSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen, StageSpec,
+    LEARNERS, POLICY_SEARCHES, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec,
+    ExplicitDemo, GoalSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen,
+    StageSpec,
 )
 
 __all__ = [
-    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
-    "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
+    "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
     "ConditionValue", "GoalSpec",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)
     "Source", "RegimenError", "RegimenIssue", "ResolvedRegimen", "format_path", "load_regimen",

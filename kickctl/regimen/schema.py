@@ -46,12 +46,12 @@ from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
 from kickctl.learning.params import (ACQUISITIONS, DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES,
-                                     BoTorchParams, CREPSParams, GPParams, GPSolveParams, LWRParams)
+                                     BoTorchParams, CREPSParams, GPParams, GPREPSParams, GPSolveParams, LWRParams)
 from kickctl.tasks import TASKS
 
 __all__ = [
-    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
-    "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
+    "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
     "ConditionValue", "GoalSpec",
 ]
 
@@ -86,6 +86,7 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 
 #: the learner settings' defaults
 _LWR, _GP, _SOLVE, _CREPS, _BO = LWRParams(), GPParams(), GPSolveParams(), CREPSParams(), BoTorchParams()
+_GPREPS = GPREPSParams()
 
 
 def _at_most(limit: int, why: str):
@@ -149,12 +150,10 @@ class LearnerSpec(_Learner):
         return LWRParams(**self.model_dump(exclude={"kind"}))
 
 
-class GPInverseSpec(_Learner):
-    """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
-    (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
+class _GPModelOptions(_Model):
+    """A Gaussian-process model's options (:mod:`kickctl.learning.gp`, defaults
+    :class:`~kickctl.learning.params.GPParams`): the GP learners' and a ``strategy: gpreps`` stage's."""
 
-    kind: Literal["gp-inverse"]
-    """``gp-inverse``: a Gaussian-process inverse model."""
     n_restarts_optimizer: Annotated[int, Field(ge=0), _MAX_RESTARTS] = _GP.n_restarts_optimizer
     """Random restarts of each hyper-parameter optimisation."""
     refit_start: Annotated[int, Field(ge=1)] = _GP.refit_start
@@ -162,11 +161,19 @@ class GPInverseSpec(_Learner):
     refit_growth: Annotated[float, Field(gt=1)] = _GP.refit_growth
     """Factor the memory must grow by before the next optimisation."""
     outputs: Literal[GP_OUTPUTS] = _GP.outputs
-    """One GP per h component (separate) or one kernel for all (shared)."""
+    """One GP per output component (separate) or one kernel for all (shared)."""
 
     def gp_options(self) -> dict:
         """The keyword options of the GP model."""
         return self.model_dump(include={"n_restarts_optimizer", "refit_start", "refit_growth", "outputs"})
+
+
+class GPInverseSpec(_Learner, _GPModelOptions):
+    """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
+    (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
+
+    kind: Literal["gp-inverse"]
+    """``gp-inverse``: a Gaussian-process inverse model."""
 
 
 class GPForwardSpec(GPInverseSpec):
@@ -291,6 +298,45 @@ class CREPSSpec(_Model):
     """Floor of the policy's std, as a fraction of the initial std."""
 
 
+_MAX_SAMPLES = _at_most(100_000, "each artificial sample is one prediction of the forward model at every policy "
+                                 "update; more than 100000 would take seconds per update (the default is 500)")
+_MAX_UPDATES = _at_most(100, "each update draws fresh artificial samples from the model after every refit; more "
+                             "than 100 would take minutes per trial (the default is 2)")
+
+
+class GPREPSSpec(_GPModelOptions):
+    """Options of a ``strategy: gpreps`` stage: contextual REPS on artificial rollouts drawn from a
+    learned Gaussian-process forward model (GPREPS: Kupcsik et al., Artificial Intelligence 2017;
+    :class:`~kickctl.learning.learners.GPREPSLearner`, defaults
+    :class:`~kickctl.learning.params.GPREPSParams`).
+
+    The stage runs its demonstrations, then ``rollouts`` real rollouts, each at a fresh goal drawn
+    from the stage's conditions with h drawn from the policy. Every ``refit_every`` real rollouts
+    the forward model (x0, h) -> xf (:class:`~kickctl.learning.gp.GPForward`, on every feasible
+    trial of the stage) is refitted, and the policy updated ``updates`` times, each from
+    ``samples`` artificial rollouts: contexts drawn from the stage's conditions, h from the policy,
+    the outcome drawn from the model's posterior, reward ``-error^2``. Then it is done (no prowess
+    test, no ``stage_budget``); the episode's budget stops it earlier (not converged).
+    """
+
+    epsilon: Annotated[float, Field(gt=0)] = _GPREPS.epsilon
+    """The KL bound of each policy update (on the artificial samples)."""
+    rollouts: Annotated[int, Field(ge=1)] = _GPREPS.rollouts
+    """Real rollouts the stage runs after its demonstrations."""
+    samples: Annotated[int, Field(ge=2), _MAX_SAMPLES] = _GPREPS.samples
+    """Artificial rollouts (drawn from the model) per policy update (more than the value baseline has features)."""
+    updates: Annotated[int, Field(ge=1), _MAX_UPDATES] = _GPREPS.updates
+    """Policy updates after each model refit, each on fresh artificial rollouts."""
+    refit_every: Annotated[int, Field(ge=1)] = _GPREPS.refit_every
+    """Real rollouts between two refits of the forward model (each followed by the policy updates)."""
+    std: Annotated[float, Field(gt=0)] = _GPREPS.std
+    """Initial exploration std of each h component, as a fraction of its range."""
+    value_features: Literal[VALUE_FEATURES] = _GPREPS.value_features
+    """Features of the value baseline over the normalised stage input."""
+    min_std: Annotated[float, Field(gt=0)] = _GPREPS.min_std
+    """Floor of the policy's std, as a fraction of the initial std."""
+
+
 class ExplicitDemo(_Model):
     """One demonstration: full initial conditions and absolute trajectory parameters."""
 
@@ -353,8 +399,8 @@ class StageSpec(_Model):
     """Std of practice x0 draws around the goal, as a fraction of each component's range."""
     mu: Annotated[float, Field(ge=0)] = 0.02
     """Std of practice xf draws around the goal, as a fraction of each component's range."""
-    strategy: Literal["zero-beat", "stochastic", "directed-random", "creps"] = "directed-random"
-    """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search (creps)."""
+    strategy: Literal["zero-beat", "stochastic", "directed-random", "creps", "gpreps"] = "directed-random"
+    """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search: model-free (creps) or on a learned GP forward model's artificial rollouts (gpreps)."""
     goal_sampling: Literal["uniform", "spread", "informative"] = "uniform"
     """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design)."""
     walk_step: Annotated[float, Field(ge=0)] = 0.0
@@ -371,17 +417,20 @@ class StageSpec(_Model):
     """What a trial's stored correction is relative to: the frozen stages' kick for the trial's target (the paper), or for the outcome it achieved, so that base plus correction is the executed kick at the input it is stored under. A stage needs 'achieved' when it sees an xf component an earlier stage sees: its base then moves with what it learns."""
     creps: CREPSSpec | None = None
     """Options of ``strategy: creps``."""
+    gpreps: GPREPSSpec | None = None
+    """Options of ``strategy: gpreps``."""
 
     @model_validator(mode="after")
     def _strategy_options(self):
-        if self.creps is not None and self.strategy != "creps":
-            raise ValueError(f"creps: its options are for strategy 'creps' (this stage's strategy is "
-                             f"{self.strategy!r})")
-        if self.strategy == "creps":
+        for search in POLICY_SEARCHES:
+            if getattr(self, search) is not None and self.strategy != search:
+                raise ValueError(f"{search}: its options are for strategy {search!r} (this stage's strategy is "
+                                 f"{self.strategy!r})")
+        if self.strategy in POLICY_SEARCHES:
             for name in _GOAL_LOOP_FIELDS:  # (at its default it says nothing: a resolved regimen lists every field)
                 if getattr(self, name) != type(self).model_fields[name].default:
-                    raise ValueError(f"{name}: does not apply to strategy 'creps' (a policy search over batches of "
-                                     "rollouts; its options go under creps)")
+                    raise ValueError(f"{name}: does not apply to strategy {self.strategy!r} (a policy search over "
+                                     f"rollouts; its options go under {self.strategy})")
         return self
 
     @field_validator("conditions")
@@ -393,8 +442,12 @@ class StageSpec(_Model):
         return v
 
 
-#: Stage fields of the goal-by-goal loops, which a ``strategy: creps`` stage does not have (its
-#: length is its batches; the episode's budget still caps it).
+#: The strategies that are policy searches over rollouts, not goal-by-goal loops (each with its
+#: options under the field of its name).
+POLICY_SEARCHES = ("creps", "gpreps")
+
+#: Stage fields of the goal-by-goal loops, which a policy-search stage does not have (its
+#: length is its rollouts; the episode's budget still caps it).
 _GOAL_LOOP_FIELDS = ("delta", "prowess", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget", "base_at",
                      "stage_budget", "learner")
 

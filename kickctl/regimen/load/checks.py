@@ -15,7 +15,7 @@ import math
 from typing import TYPE_CHECKING
 
 from kickctl.regimen.load.source import RegimenError, RegimenIssue, _find, _Node
-from kickctl.regimen.schema import BackendDemos, ConditionValue, CREPSSpec, PerturbDemos, Regimen
+from kickctl.regimen.schema import BackendDemos, ConditionValue, CREPSSpec, GPREPSSpec, PerturbDemos, Regimen
 
 if TYPE_CHECKING:
     from kickctl.regimen.load import ResolvedRegimen
@@ -134,17 +134,19 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                 reg.learner_for(st).check()
             except ValueError as e:  # each is valid alone, not merged with the regimen's learner
                 add(base + ("learner",), f"{e} (with the regimen's learner settings)")
-        if st.strategy == "creps":
+        if st.strategy in ("creps", "gpreps"):
             from kickctl.learning.features import n_terms
 
-            creps = st.creps or CREPSSpec()
+            opts = getattr(st, st.strategy) or (CREPSSpec() if st.strategy == "creps" else GPREPSSpec())
+            field, what = ("batch", "a batch of {n} rollouts is") if st.strategy == "creps" else \
+                ("samples", "{n} artificial samples per update are")
             d = len(st.x0) + len(st.xf)
-            need = n_terms(d, 2 if creps.value_features == "quadratic" else 1)
-            if creps.batch <= need:
-                add(base + (("creps", "batch") if st.creps is not None and "batch" in st.creps.model_fields_set
-                            else ("strategy",)),
-                    f"a batch of {creps.batch} rollouts is too small for a {creps.value_features} value baseline "
-                    f"over the stage's {d}-D input: it needs more than {need} rollouts")
+            need = n_terms(d, 2 if opts.value_features == "quadratic" else 1)
+            if getattr(opts, field) <= need:
+                given = getattr(st, st.strategy) is not None and field in opts.model_fields_set
+                add(base + ((st.strategy, field) if given else ("strategy",)),
+                    f"{what.format(n=getattr(opts, field))} too small for a {opts.value_features} value baseline "
+                    f"over the stage's {d}-D input: it needs more than {need}" + (" rollouts" if field == "batch" else ""))
         demos = reg.demonstrations_for(si)
         dpath = base + ("demonstrations",) if st.demonstrations is not None else ("demonstrations",)
         if si > 0 and isinstance(demos, BackendDemos):

@@ -15,8 +15,8 @@ from typing import Any, Sequence
 from pydantic import ValidationError
 
 from kickctl.regimen.load.source import RegimenIssue, _Node, _short
-from kickctl.regimen.schema import (LEARNERS, BackendDemos, CREPSSpec, EvaluationSpec, ExplicitDemo, LearnerSpec,
-                                    PerturbDemos, Regimen, StageSpec)
+from kickctl.regimen.schema import (LEARNERS, BackendDemos, CREPSSpec, EvaluationSpec, ExplicitDemo, GPREPSSpec,
+                                    LearnerSpec, PerturbDemos, Regimen, StageSpec)
 
 _UNION_EXPECT = {
     "conditions": "expected a number (fixed), [low, high] (uniform), 'range' (the task's range) or "
@@ -107,7 +107,8 @@ def _known_fields(data_path: tuple) -> list[str]:
     for p in data_path:
         if isinstance(p, int):
             continue
-        sub = {"learner": LearnerSpec, "evaluation": EvaluationSpec, "stages": StageSpec, "creps": CREPSSpec}.get(p)
+        sub = {"learner": LearnerSpec, "evaluation": EvaluationSpec, "stages": StageSpec, "creps": CREPSSpec,
+               "gpreps": GPREPSSpec}.get(p)
         if p == "demonstrations":
             return sorted(set(ExplicitDemo.model_fields) | set(PerturbDemos.model_fields) | set(BackendDemos.model_fields))
         if sub is None:
@@ -165,7 +166,8 @@ def _issues_from_validation(tree: _Node, exc: ValidationError) -> list[RegimenIs
             key = tail
             src = node.key_source or node.source
             kind = next((k for k, cls in LEARNERS.items() if cls.__name__ in tags), None)
-            known = list(LEARNERS[kind].model_fields) if kind else _known_fields(path[:-1])
+            # a learner's options with its kind first (the GP learners' shared options are declared in a base)
+            known = sorted(LEARNERS[kind].model_fields, key=lambda n: n != "kind") if kind else _known_fields(path[:-1])
             close = difflib.get_close_matches(str(key), known, n=1)
             hint = f"; did you mean {close[0]!r}?" if close else (f"; expected one of: {', '.join(known)}" if known else "")
             msg = f"unknown field{hint}"
