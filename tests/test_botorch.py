@@ -16,7 +16,7 @@ from kickctl.tasks import ROLLING, STAND
 pytest.importorskip("botorch")
 
 #: small settings, so that an episode of a dozen trials takes seconds (a tight tolerance keeps it learning)
-SMALL = "learner={kind: botorch, num_restarts: 2, raw_samples: 32, mc_samples: 32, refit_start: 6, refit_growth: 2.0}"
+SMALL = "learner={kind: botorch, acquisition: qlognei, num_restarts: 2, raw_samples: 32, mc_samples: 32, refit_start: 6, refit_growth: 2.0}"
 
 
 def _stand(*sets):
@@ -82,7 +82,9 @@ def test_the_model_rebuilt_from_the_first_t_records_is_the_live_model(episode, a
 
 def test_the_rolling_task_holds_the_context_fixed(analytic_rolling):
     # one goal of the rolling task: the model's x0 columns are fixed features, and the kick lies in the box
-    reg = load_regimen("regimens/one-stage-botorch.yaml", ["backend=analytic", SMALL, "budget=6"])
+    # (the default acquisition, qucb)
+    reg = load_regimen("regimens/one-stage-botorch.yaml", ["backend=analytic", SMALL.replace("acquisition: qlognei, ", ""),
+                                                           "budget=6"])
     res, records = _train(reg, analytic_rolling, 1)
     assert len(records) == 6
     stack = res.model.stack
@@ -90,14 +92,14 @@ def test_the_rolling_task_holds_the_context_fixed(analytic_rolling):
     xf = res.model.full_target({"y": 0.5, "z": 0.8})
     h, info = stack.stage_output(0, x0, xf)
     low, high = analytic_rolling.h_space.low, analytic_rolling.h_space.high
-    assert np.all(h >= low) and np.all(h <= high) and info["starts"] >= 32
+    assert np.all(h >= low) and np.all(h <= high) and info["starts"] >= 32 and info["acquisition"] == "qucb"
 
 
 def test_the_schema_bounds_its_settings_with_clear_errors():
-    assert BoTorchSpec(kind="botorch").acquisition == "qlognei"
+    assert BoTorchSpec(kind="botorch").acquisition == "qucb"
     for sets, where, says in [
         ("learner={kind: botorch, acquisition: ei}", "learner.acquisition", "'qlognei', 'qucb' or 'posterior-mean'"),
-        ("learner={kind: botorch, beta: 2.0}", "learner", "beta: is qUCB's exploration weight"),
+        ("learner={kind: botorch, acquisition: qlognei, beta: 2.0}", "learner", "beta: is qUCB's exploration weight"),
         ("learner={kind: botorch, raw_samples: 100000}", "learner.raw_samples", "must be <= 4096"),
         ("learner={kind: botorch, num_restarts: 0}", "learner.num_restarts", "must be >= 1"),
         ("learner={kind: botorch, num_restarts: 65}", "learner.num_restarts", "must be <= 64"),

@@ -194,7 +194,7 @@ class BoTorchParams:
 
     Parameters
     ----------
-    acquisition : {"qlognei", "qucb", "posterior-mean"}, default "qlognei"
+    acquisition : {"qlognei", "qucb", "posterior-mean"}, default "qucb"
         What h maximises for a goal, on the composite objective ``-||f(x0, h) - target||``:
         BoTorch's ``qLogNoisyExpectedImprovement`` (the stored kicks at this context its
         baseline), ``qUpperConfidenceBound`` (``beta``) or ``qSimpleRegret`` (the posterior
@@ -210,10 +210,12 @@ class BoTorchParams:
     refit_start, refit_growth : int, float, default 8, 1.25
         The hyper-parameter refit schedule (:func:`~kickctl.learning.gp.refit_sizes`).
 
-    The defaults are those tuned on root seed 2100 (docs/peers-tuning.md).
+    The acquisition is the one tuned on root seed 2100 (docs/peers-tuning.md: on the analytic rolling
+    task qucb and posterior-mean scored alike and qlognei worse); the other settings are BoTorch's
+    tutorials' scale cut for a trial's compute.
     """
 
-    acquisition: str = "qlognei"
+    acquisition: str = "qucb"
     beta: float = 0.2
     num_restarts: int = 4
     raw_samples: int = 128
