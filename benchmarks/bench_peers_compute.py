@@ -5,7 +5,8 @@ head-to-head on the analytic backend.
     python benchmarks/bench_peers_compute.py --head-to-head --seed 3100 --episodes 4 --jobs 2 --out /tmp/h2h
 
 **Compute.** One data stream for all three: the trials of one analytic episode of
-``regimens/one-stage-gp.yaml`` (the rolling task's default, root seed ``--seed``), fed one at a time
+``regimens/one-stage-gp.yaml`` (the rolling task's default, root seed ``--seed``, its tolerance cut to
+1 cm so that it runs its whole ``--budget``), fed one at a time
 (``TrainedModel.extend``), each followed by the learner's answer for the next trial's goal (the
 GP forward model's solve, BoTorch's acquisition optimisation, GPREPS's policy draw): the learning
 time of that trial. For GPREPS the stream's trials after the demonstrations are its rollouts, so each
@@ -50,7 +51,9 @@ def stream(seed: int, budget: int):
     from kickctl.regimen import load_regimen
     from kickctl.tasks import task_of
 
-    reg = load_regimen(ROOT / "regimens/one-stage-gp.yaml", ["backend=analytic", f"budget={budget}"])
+    # a tolerance the episode does not reach within the budget: the stream is ``budget`` trials long
+    reg = load_regimen(ROOT / "regimens/one-stage-gp.yaml", ["backend=analytic", f"budget={budget}",
+                                                             "stages.0.tolerance=0.01"])
     backend = make_backend("analytic", task_of(reg))
     recs = []
     train_episode(reg, backend, np.random.SeedSequence(seed), on_trial=recs.append)
