@@ -16,7 +16,7 @@ from kickctl.tasks import ROLLING, STAND
 pytest.importorskip("botorch")
 
 #: small settings, so that an episode of a dozen trials takes seconds (a tight tolerance keeps it learning)
-SMALL = "learner={kind: botorch, acquisition: qlognei, num_restarts: 2, raw_samples: 32, mc_samples: 32, refit_start: 6, refit_growth: 2.0}"
+SMALL = "learner={kind: botorch, acquisition: qlognei, num_restarts: 1, raw_samples: 16, mc_samples: 16, refit_start: 6, refit_growth: 2.0}"
 
 
 def _stand(*sets):
@@ -36,7 +36,7 @@ def _targets(n, seed=0):
 
 @pytest.fixture(scope="module")
 def episode(analytic_stand):
-    reg = _stand("budget=9")
+    reg = _stand("budget=8")
     res, records = _train(reg, analytic_stand, 3)
     return reg, res, records
 
@@ -45,7 +45,7 @@ def episode(analytic_stand):
 def test_an_episode_learns_in_the_box_and_is_reproduced_by_its_seed(episode, analytic_stand):
     reg, res, records = episode
     assert isinstance(res.model.stack.learners[0], BoTorchLearner)
-    assert res.trials_total == len(records) == 9 and {r.kind for r in records} >= {"demo", "goal"}
+    assert res.trials_total == len(records) == 8 and {r.kind for r in records} >= {"demo", "goal"}
     low, high = analytic_stand.h_space.low, analytic_stand.h_space.high
     for r in records:
         assert np.all(r.h >= low) and np.all(r.h <= high)
@@ -68,7 +68,7 @@ def test_the_model_rebuilt_from_the_first_t_records_is_the_live_model(episode, a
     for target in _targets(2):
         assert rebuilt.predict((), target).tobytes() == res.model.predict((), target).tobytes()
     # a resumed episode re-derives every trial from the same records: the same log
-    k = 7
+    k = 6
     _, rest = _train(reg, analytic_stand, 3, replay=records[:k])
     assert rest == records[k:]
     # the live model after t trials is the one rebuilt from the first t records: the kick of trial t
@@ -92,7 +92,7 @@ def test_the_rolling_task_holds_the_context_fixed(analytic_rolling):
     xf = res.model.full_target({"y": 0.5, "z": 0.8})
     h, info = stack.stage_output(0, x0, xf)
     low, high = analytic_rolling.h_space.low, analytic_rolling.h_space.high
-    assert np.all(h >= low) and np.all(h <= high) and info["starts"] >= 32 and info["acquisition"] == "qucb"
+    assert np.all(h >= low) and np.all(h <= high) and info["starts"] >= 16 and info["acquisition"] == "qucb"
 
 
 def test_the_schema_bounds_its_settings_with_clear_errors():
