@@ -14,13 +14,15 @@ evaluated through one executor (``--jobs``):
   targets and the claims about the improved regimens are judged on these.
 
 Each sweep is an ordinary sweep folder under ``--out`` (``kickctl compare-runs
-OUT/NAME``, ``kickctl sweep --resume OUT/NAME``). A finished sweep of the same
-cells is reused (a report regenerated after a prose edit), a crashed or
-interrupted one is resumed, anything else is refused. The stand rows are also
-evaluated at the paper's five points (``evaluation-paper.json`` beside each
-episode's ``evaluation.json``). The statistics come from :mod:`kickctl.compare`,
-the figures from :mod:`kickctl.plots`; this script assembles ``docs/results.md``
-(figures in ``docs/img/results/``) and prints, in the report, the ``kickctl sweep``
+OUT/NAME``, ``kickctl sweep --resume OUT/NAME``), run as a study
+(:mod:`kickctl.study`): a finished sweep of the same resolved cells (the
+fingerprint in its ``sweep.json``) is reused (a report regenerated after a prose
+edit), a crashed or interrupted one is resumed, anything else is refused, naming
+what differs. The stand rows are also evaluated at the paper's five points
+(``evaluation-paper.json`` beside each episode's ``evaluation.json``). The
+statistics come from :mod:`kickctl.compare`, the figures from :mod:`kickctl.plots`;
+this script fills in its prose, ``benchmarks/reports/paper.md.j2``, to make
+``docs/results.md`` (figures in ``docs/img/results/``) and prints, in the report, the ``kickctl sweep``
 command lines that re-run any row by hand.
 
 Usage::
@@ -45,6 +47,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from report_common import HELDOUT_SEED  # noqa: E402  (the held-out root seed, chosen before any run on it)
 
 #: The paper's figures (section 4 and 6 of ../shared/paper.txt).
 PAPER = {
@@ -56,8 +61,6 @@ STRETCH = {"rolling": {"trials": 200, "mean_error": 0.25}, "stand": {"trials": 5
 
 #: The root seed the improved regimens were tuned on (the regimens' own ``seed``).
 TUNING_SEED = 0
-#: The held-out root seed (chosen before any run on it; nothing was tuned on it).
-HELDOUT_SEED = 20261216
 #: --quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
 QUICK_SETS = ("budget=150", "stages.0.goal_budget=20")
 
@@ -180,48 +183,22 @@ def sweep_sets(args) -> list[str]:
 
 
 def plan_cells(plan: SweepPlan, args):
-    """One :class:`kickctl.sweep.Cell` per row: its regimen file and its overrides as grid values."""
-    from kickctl.sweep import Cell
+    """One :class:`kickctl.study.Cell` per row: its regimen file and its overrides."""
+    from kickctl.study import Cell
 
     cells = []
     for v in plan.rows:
         grid = _pairs_of(v.sets + (v.analytic_sets if args.backend == "analytic" else ()))
-        cells.append(Cell(v.key, str(ROOT / v.regimen), tuple(grid.items())))
+        cells.append(Cell(ROOT / v.regimen, tuple(grid.items()), v.key))
     return cells
 
 
-def _grid_of(cells) -> list[tuple[str, list[str]]]:
-    """Every key the cells set, with the values they give it (what ``sweep.json`` lists as its grid)."""
-    grid: dict[str, list[str]] = {}
-    for c in cells:
-        for k, v in c.grid:
-            values = grid.setdefault(k, [])
-            if v not in values:
-                values.append(v)
-    return list(grid.items())
+def plan_study(plan: SweepPlan, args):
+    """The plan as a :class:`kickctl.study.Study`: its cells, root seed, episodes, the sweep-wide sets."""
+    from kickctl.study import Study
 
-
-def _mismatch(sweep, plan: SweepPlan, cells, resolved, sets, backend) -> str | None:
-    """Why the sweep folder on disk is not the planned sweep (None if it is)."""
-    from kickctl.regimen import load_regimen
-    from kickctl.regimen import parse_set
-    from kickctl.runs import jsonable
-
-    rec = sweep.record
-    for what, have, want in (("root seed", rec.get("seed"), plan.seed),
-                             ("episodes", rec.get("episodes"), plan.episodes),
-                             ("--set", rec.get("sets"), list(sets)), ("backend", rec.get("backend"), backend),
-                             ("cells", [c["name"] for c in rec["cells"]], [c.name for c in cells])):
-        if have != want:
-            return f"its {what} {have!r} is not this report's {want!r}"
-    for stored, cell, res in zip(rec["cells"], cells, resolved):
-        want = json.loads(json.dumps(jsonable({k: parse_set(f"{k}={v}")[1] for k, v in cell.grid})))
-        if stored.get("overrides") != want:
-            return f"cell {cell.name}'s overrides {stored.get('overrides')!r} are not {want!r}"
-        yaml_path = sweep.path / stored["run"] / "regimen.yaml"
-        if not yaml_path.is_file() or load_regimen(yaml_path).model_dump() != res.regimen.model_dump():
-            return f"cell {cell.name}'s regimen is not the one {Path(cell.regimen).name} resolves to now"
-    return None
+    return Study(tuple(plan_cells(plan, args)), seed=plan.seed, episodes=plan.episodes, backend=args.backend,
+                 sets=tuple(sweep_sets(args)))
 
 
 def _evaluated(sweep) -> bool:
@@ -247,41 +224,29 @@ def run_plan(plan: SweepPlan, args, log=None) -> dict:
     """
     from kickctl import sweep as sw
     from kickctl.executors import make_executor
+    from kickctl.study import FingerprintMismatch, run_study
     from kickctl.training import StopFlag
 
     log = log or (lambda msg: None)
-    cells = plan_cells(plan, args)
-    sets = sweep_sets(args)
-    resolved = sw.resolve_cells(cells, sets, plan.seed, args.backend)
+    study = plan_study(plan, args)
     path = args.out / plan.name
+    how = None
     if (path / sw.SWEEP_JSON).is_file():
         sweep = sw.open_sweep(path)
-        why = _mismatch(sweep, plan, cells, resolved, sets, args.backend)
+        try:
+            sw.check_fingerprint(sweep, study.fingerprint())
+        except FingerprintMismatch as e:
+            raise SystemExit(f"{e}\nremove it or give another --out") from None
         status = sweep.status()
-        if why is not None:
-            raise SystemExit(f"{path} is another sweep ({why}); remove it or give another --out")
         if status in ("completed", "failed"):   # trained: reuse it, evaluating what is not yet
             if _evaluated(sweep):
                 return {"sweep": sweep, "how": "reused", "paper": sweep.record.get("paper", {})}
-            runs, how = [], "evaluated"
-        elif status in ("crashed", "interrupted"):
-            runs, how = sw.resume_sweep(sweep, argv=sys.argv), "resumed"
-        else:
+            how = "evaluated"
+        elif status not in ("crashed", "interrupted"):
             raise SystemExit(f"{path} is a sweep that is {status}; wait for it to end")
     elif path.exists():
         raise SystemExit(f"{path} exists and is not a sweep; remove it or give another --out")
-    else:
-        built = sw.backends_for(resolved)   # for the checks and the runs' descriptions (the executor has its own)
-        try:
-            sw.check_cells(cells, resolved, built)
-            sweep, runs = sw.create_sweep(args.out, plan.name, cells, resolved, sets=sets, seed=plan.seed,
-                                          episodes=plan.episodes, backend=args.backend, grid=_grid_of(cells),
-                                          executor="local", jobs=args.jobs, backends=built, argv=sys.argv)
-        finally:
-            for b in built.values():
-                b.close()
-        how = "ran"
-    name_of = {str(path / c["run"]): c["name"] for c in sweep.record["cells"]}
+    name_of = {str(path / c.name): c.name for c in study.sweep_cells()}
     t0 = time.perf_counter()
     trained_by: dict[str, float] = {}
 
@@ -291,12 +256,14 @@ def run_plan(plan: SweepPlan, args, log=None) -> dict:
             log(f"{plan.name}: {name_of[key[0]]} episode {key[1]:03d} {payload.get('status')} "
                 f"({payload.get('trials_total')} trials)")
 
-    with StopFlag() as stop, make_executor("local", jobs=args.jobs) as ex:
-        result = sw.run_sweep(sweep, runs, executor=ex, progress=progress, should_stop=stop, log=None)
+    with StopFlag() as stop:
+        result = run_study(study, args.out, plan.name, jobs=args.jobs, progress=progress, should_stop=stop)
         if stop():
             raise SystemExit(f"stopped; resume with the same command (or kickctl sweep --resume {path})")
+        sweep, how = result.sweep, how or result.how
         t_train = max(trained_by.values(), default=0.0)
-        points = points_evaluation(sweep, ex)
+        with make_executor("local", jobs=args.jobs) as ex:
+            points = points_evaluation(sweep, ex)
     wall = time.perf_counter() - t0
     timing = {"how": how, "train_wall": t_train, "eval_wall": wall - t_train, "points_evaluated": points,
               "trained_by": trained_by, "jobs": args.jobs}
@@ -365,12 +332,12 @@ def sweep_commands(plan: SweepPlan, args) -> list[str]:
     if args.backend is not None:
         tail.append(f"--backend {args.backend}")
     tail += [f"--jobs {args.jobs}", "--out runs/by-hand"]
-    plain = [c for c in cells if not c.grid]
-    groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.grid]
+    plain = [c for c in cells if not c.overrides]
+    groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.overrides]
     lines = []
     for name, group in groups:
         regs = [os.path.relpath(c.regimen, ROOT) for c in group]
-        grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.grid]
+        grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.overrides]
         lines.append(" ".join(["kickctl sweep", *regs, *grid, *tail, f"--name {name}"]))
     return lines
 
@@ -866,258 +833,50 @@ CAPTIONS = (
 
 def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan], sweeps: dict[str, dict], args,
                  figures: dict[str, str], started: str, report: Path, sens: list[str]) -> None:
+    """docs/results.md: benchmarks/reports/paper.md.j2 filled in."""
+    from report_common import render
+
     rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
     cmd = "python benchmarks/paper.py " + " ".join(args.argv)
     results = tuned + heldout
-    L = ["# Results: the paper's experiments on our simulator", ""]
     walls = [s["paper"].get("train_wall", math.nan) + s["paper"].get("eval_wall", math.nan) for s in sweeps.values()]
-    L.append(f"Generated by `{cmd.strip()}` (report written {started}; backend: "
-             f"{args.backend or 'each regimen’s own, pybullet'}; {os.cpu_count()} cores shared with other "
-             f"work, so wall times are noisy). The runs are {len(plans)} sweeps of `kickctl.sweep` under "
-             f"`{args.out}`, {sum(len(p.rows) for p in plans)} cells, trained and evaluated with `--jobs {args.jobs}` "
-             f"in {_minutes(sum(walls))} of wall time (*What ran*, below; inspect any with "
-             f"`kickctl compare-runs {args.out}/NAME`). Every number below comes from those runs; nothing is "
-             "typed in by hand.")
-    L.append("")
-    if args.only:
-        left = [v.key for v in VARIANTS if v.key not in args.only]
-        L.append(f"**Only some rows.** `--only` ran {', '.join(f'`{k}`' for k in args.only)}; the other rows "
-                 f"({', '.join(f'`{k}`' for k in left) or 'none'}) are not in this report, nor are the comparisons "
-                 "and claims that need them. The full report is the same command without `--only` (it reuses "
-                 "the finished sweeps).")
-        L.append("")
-    L.append(f"**Seeds.** The improved regimens (`paper-4stage-improved`, `one-stage-improved`, "
-             f"`stand-kick-noisy-improved`) were tuned by short experiments on root seed {TUNING_SEED}, the "
-             f"regimens' own seed, which the seed-{TUNING_SEED} sweeps run again: their rows, the ablations and "
-             "the ladder (one change at a time) are the tuning evidence. The held-out sweeps run the improved "
-             f"regimens and the as-specified ones beside them on root seed {args.heldout_seed}, which nothing was "
-             "tuned on; the *Targets* table and the claims about the improved regimens are judged on those rows. "
-             "The evaluation conditions have their own seed (each regimen's `evaluation.seed`), the same for both.")
-    L.append("")
-    L.append("Episodes: " + ", ".join(f"`{r['variant'].key}` {r['stats']['episodes']}" for r in tuned) + ". "
-             f"`paper-4stage` as specified and the improved rolling regimens run `--episodes-rolling "
-             f"{args.episodes_rolling}` episodes, the rolling ablations and ladder rows `--episodes-ablation "
-             f"{args.episodes_ablation}` (an episode that does not converge spends its whole 2000-trial "
-             "budget; the converged column says how many did), the stand regimens `--episodes-stand "
-             f"{args.episodes_stand}`; the held-out rolling rows `--episodes-heldout {args.episodes_heldout}` (fewer "
-             "than on the tuning seed, to fit the report on 2 cores; its stand rows as on the tuning seed). The paper's "
-             "rows are 100 episodes (rolling) and 7 runs (stand).")
-    L.append("")
-    L.append("## The table")
-    L.append("")
-    L.append("Trials to learn count every executed trial of the episode, demonstrations included "
-             "(an episode that does not converge counts its whole budget). Evaluation: each regimen's "
-             f"`evaluation` block ({_evaluation_text()}), memory frozen; an infeasible kick "
-             "(miss, never reaching the plane) scores the distance to the farthest goal corner. "
-             "Mean ± standard error over episodes. Training worker time: the episodes' wall times added up "
-             "(the cells of a sweep share its workers, so a row has no wall time of its own).")
-    L.append("")
-    L.append(f"### Root seed {TUNING_SEED} (the seed the improved regimens were tuned on)")
-    L.append("")
-    L += main_table(tuned)
-    L.append("")
-    if heldout:
-        L.append(f"### Held-out root seed {args.heldout_seed}")
-        L.append("")
-        L += main_table(heldout)
-        L.append("")
-    L.append("Rows: " + "; ".join(f"`{r['variant'].key}` ({Path(r['variant'].regimen).name}) {r['variant'].note}"
-                                  for r in tuned) + ".")
-    L.append("")
-    L.append(f"Paper (section 4): rolling task {PAPER['rolling']['trials']} trials on average over 100 episodes, "
-             "mean error 0.35 m, mean worst case 0.98 m; stand task 83 trials over 7 runs, mean error under "
-             "0.10 m, worst case 0.18 m.")
-    L.append("")
     stand_pts = stand_paper_lines(results)
+    pts = ""
     if stand_pts:
         from kickctl.tasks import get_task
 
         pts = ", ".join(f"({y:g}, {z:g})" for y, z in stand_paper_points(get_task("stand")))
-        L.append(f"Stand task, evaluated as the paper did (section 4.2: the middle and each corner of the goal; our "
-                 f"corners {STAND_CORNER_MARGIN} m inside the mouth, targets (y, z) = {pts} m), one kick each "
-                 "(with tracker noise, the measurement is noisy too):")
-        L.append("")
-        L += stand_pts
-        L.append("")
-    L.append("### Targets")
-    L.append("")
-    L.append(f"Judged on the held-out rows (root seed {args.heldout_seed}); the sweep-time rows on each rolling "
-             "sweep's measured wall time.")
-    L.append("")
-    L += target_lines(heldout, sweeps)
-    L.append("")
-    L.append("### Rank tests (Mann-Whitney U, two-sided; kickctl.compare.rank_test)")
-    L.append("")
-    L.append(f"Root seed {TUNING_SEED}: the ablations and the ladder (the tuning evidence).")
-    L.append("")
-    L += tests_lines(tuned, TUNED_PAIRS)
-    L.append("")
-    if heldout:
-        L.append(f"Held-out root seed {args.heldout_seed}: the improved regimens against the as-specified ones.")
-        L.append("")
-        L += tests_lines(heldout, HELDOUT_PAIRS)
-        L.append("")
-        L.append(f"The same regimen on the two seeds (a difference here is what tuning on seed {TUNING_SEED} "
-                 "bought that does not carry over, or chance):")
-        L.append("")
-        L += seed_lines(tuned, heldout)
-        L.append("")
-    L.append("### What ran")
-    L.append("")
-    L += sweep_lines(plans, sweeps, results, args)
-    L.append("")
-    L.append("## Figures")
-    L.append("")
-    for key, cap in CAPTIONS:
-        if key in figures:
-            L += [f"![{cap}]({rel(figures[key])})", "", f"*{cap}*", ""]
-    L += ["## Where our simulator differs from the paper's", ""] + DIFFERENCES + [""]
-    L += ["## Why: measured evidence", "", "### The paper's claims, tested by the ablations", ""]
-    L += claims_lines(tuned, heldout)
-    L += ["", "### Which stage spends the trials", ""]
-    L += stage_evidence(results)
-    L += ["", "### Which h components move the ball", ""]
-    L += sens
-    L += ["", "### Which kicks fail", ""]
-    L.append(f"Evaluation kicks of every episode pooled (seed {TUNING_SEED} rows), binned by initial conditions "
-             "and target. A bin whose error grows with |angle| or speed while the angle stage reports learned is "
-             "the decomposition's coupling error: stages 3-4 of the paper see only the goal point, so "
-             "whatever stages 1-2 left uncorrected at extreme incoming angles and speeds is averaged "
-             "over, never learned.")
-    L.append("")
-    L += kick_bins(tuned)
-    L += ["## What the improved regimens change, and why", ""] + IMPROVEMENTS + [""]
-    L += ["## Limitations of this report", ""] + LIMITATIONS
     imp = _get(tuned, "paper-4stage-improved")
+    small = ""
     if imp and imp["stats"]["episodes"] > 8:
         rows = imp["stats"]["per_episode"]
         first = rows[:8]
-        L.append(f"* Small samples mislead: the first 8 episodes of `paper-4stage-improved` (the ones the "
+        small = (f"* Small samples mislead: the first 8 episodes of `paper-4stage-improved` (the ones the "
                  f"experiments saw) took {np.mean([x['trials_total'] for x in first]):.0f} trials on average "
                  f"with mean error {np.mean([x['mean_error'] for x in first if x['mean_error'] is not None]):.2f} m; "
                  f"all {len(rows)} took {_val(imp, 'trials_total'):.0f} and {_val(imp, 'mean_error'):.2f} m. "
                  "The four-stage regimen's trial counts have a long tail (the IQR column), from goals the "
                  "height and width stages give up at their goal budget.")
-    L.append("")
-    report.write_text("\n".join(L) + "\n")
-
-
-DIFFERENCES = [
-    "* **Physics engine.** The paper simulated its arm in ODE; we use PyBullet 3.2.7 (Bullet's "
-    "sequential-impulse solver) with a contact step of 1/2000 s chosen by a convergence check "
-    "(docs/scene.md). Contact between a rolling ball and a swinging foot is the most step-sensitive "
-    "part of either engine, so the map from trajectory parameters to launch velocity differs in shape, "
-    "not only in numbers: in our scene the crossing height is not monotone in loft (a higher loft "
-    "strikes further below the ball's centre and the launch slows), which the paper's height stage "
-    "does not expect.",
-    "* **Robot.** The paper's robot is not ours: we use the KUKA iiwa model from pybullet_data, hung "
-    "from an A-frame with a cylindrical kicking foot, on the URDF's joint limits (10 rad/s), driven by "
-    "computed torque. Its reach sets which goal points can be hit at all: the top corners of the FIFA "
-    "goal for balls arriving fast from behind, and the top edge and the very bottom of the stand "
-    "task's goal, are at or "
-    "beyond the edge of the parameter box, so some worst-case errors are floored by reach, not by "
-    "learning.",
-    "* **Parameterisation.** The paper does not give its trajectory parameters in full; ours are "
-    "the backend's h: rolling (timing, yaw, loft, speed, duration), stand (yaw, loft, speed, "
-    "duration) with ranges calibrated to the scene (kickctl/backends/pybullet/calibrate.py). Which "
-    "h components a stage may correct (the regimen's `h:`) is our addition; the paper's stages "
-    "correct the whole vector.",
-    "* **Measurement.** Our stand task's tracker noise is an emulation (jitter and marker swaps); the "
-    "paper's was a real motion-capture system. The rolling task is measured noise-free, as the "
-    "paper's simulation was.",
-    "* **Evaluation.** The paper does not say how its rolling-task evaluation conditions were drawn; "
-    "ours are random over the whole x0 range and the goal mouth less one ball radius, and a miss "
-    "scores the distance to the farthest goal corner (about 7.6 m for the FIFA goal), so one "
-    "infeasible kick in 50 moves an episode's worst case by metres and its mean by 0.15 m. For the "
-    "stand task the paper kicked at the middle and the four corners of the goal; we report both our "
-    "30 random targets and that 5-point evaluation.",
-]
-
-IMPROVEMENTS = [
-    "Each change was found by a short experiment (4-16 episodes, traces read trial by trial) and is "
-    "shown in this run by a *ladder* row that adds it; the rank-test table above compares neighbouring "
-    "rows and says which changes made a significant difference in this run.",
-    "",
-    "`regimens/paper-4stage-improved.yaml` (rolling, four stages kept):",
-    "",
-    "* **each stage corrects only the h components that move its outcome** (`ladder-h`): angle "
-    "[yaw, loft, speed], height [loft, speed], width [yaw]. The sensitivity table above shows why: "
-    "duration moves the crossing by nothing measurable, and a ±1% step of timing moves the height the "
-    "same way in both directions (the nominal timing sits at an extremum), so a local linear fit in "
-    "them is flat and a stage that regresses them on its one goal coordinate learns only the "
-    "accidental correlations of its perturbation demonstrations: unexplained variance in every local "
-    "fit, and predictions that wander. Loft alone saturates for high targets, hence loft and speed "
-    "for the height stage;",
-    "* **stages 3 and 4 also see x0 (speed, angle)** (`ladder-h-x0`): the angle stage is learned at "
-    "prowess 1 from a handful of points, so at extreme incoming conditions the 'same outbound velocity' "
-    "is off by metres per second and the paper's stages 3-4, blind to x0, can only average over it "
-    "(the coupling error the paper names, section 4.1). Seen, it is learned;",
-    "* with the coupling learned the paper's reason for loose tolerances is gone: **height 0.2 m, width "
-    "0.3 m** instead of 0.3 and 0.4; stages 1-2 aim at one fixed outbound velocity, so their practice "
-    "targets stay near it (**mu 0.005** instead of 0.02 of the velocity ranges: about 0.1 m/s instead "
-    "of 0.5 m/s, against tolerances of 0.05 and 0.2 m/s); and directed random walk draws are centred "
-    "**0.05 (normalised) ahead toward the goal** (`walk_step`) — together `ladder-4-walk`;",
-    "* **goals drawn `spread`** (of 8 uniform candidates, the one farthest from every stored "
-    "experience) **and local fits of at least 10 neighbours** (`learner.min_neighbors: 10`): the "
-    "largest evaluation errors were single wild kicks, and tracing them showed a stage's PRESS choosing "
-    "a 6-point neighbourhood in a 3-D or 4-D input (the smallest it may) whose slope extrapolates far "
-    "outside the data; prowess shown at uniform goals leaves corners of the condition space unvisited. "
-    "Spread goals put the prowess trials where the memory is thinnest, and the neighbour floor keeps a "
-    "fit from trusting a slope that a few points happen to agree on. Found by the lead after the first "
-    "full run of this report, from 12-24-episode experiments (not the seeds' first 8 alone).",
-    "",
-    "`regimens/one-stage-improved.yaml` (rolling, the stretch row): the shipped one-stage ablation "
-    "(`no-decomposition`) already beats four stages on our scene (see the claims above), so the "
-    "stretch row improves it instead: the walk step, a tighter tolerance and more prowess. More "
-    "prowess costs little here (most goals succeed at the first attempt) and spreads the memory "
-    "over more of the 4-D condition space, which is what the worst case needs: the worst kicks "
-    "are extrapolations into corners of (speed, angle, y, z) that no goal visited. Spread goals and "
-    "fits of at least 10 neighbours, as for the four stages, do the rest (`ladder-one-walk`, "
-    "`ladder-one-spread`, then `one-stage-improved`).",
-    "",
-    "`regimens/stand-kick-noisy-improved.yaml` (stand, tracker noise): **demonstrations that vary loft "
-    "with height** (`ladder-stand-demos`; the shipped ones all strike at loft 0.55, so the learner sees "
-    "no loft variation and can raise the ball only by foot speed, which saturates at 8 m/s near "
-    "z = 0.8 m: the top of the goal was out of reach), **a walk step of 0.05** (`ladder-stand-walk`) "
-    "and **prowess 8** instead of 5.",
-    "",
-    "What was tried and not kept (short experiments on seed 0, not in this run, so only their "
-    "direction is told here): prowess 3 for the angle stage (its goals then fail just over the 0.2 m/s "
-    "tolerance, because with x0 = [angle] the speed it cannot see moves the velocity too; more trials); "
-    "the angle stage seeing (speed, angle) with all five h (more failed goals); more prowess for the "
-    "height and width stages (many more trials for a small gain in error); a larger goal budget (no "
-    "gain); wider x0 practice spread in stages 3-4 (no gain); for the stand task, restricting h to "
-    "[yaw, speed] fails outright (see *Limitations*) and perturbation demonstrations in loft (random "
-    "loft-speed combinations) mislead the fit. After the first full run of this report (by the lead): a "
-    "higher neighbour floor (four stages: more trials, larger error); the height stage also correcting "
-    "yaw (few episodes converged); a looser height tolerance (no gain); clipping each stage's output "
-    "to the range of the corrections in its memory (a smaller worst case, a larger mean error); less "
-    "prowess for the speed and more for the angle stage (more trials: its goals fail just over 0.2 m/s).",
-]
-
-LIMITATIONS = [
-    "* The rolling ablations and the ladder rows ran with fewer episodes than the paper's 100 (the "
-    "table's episodes column); their means carry the standard errors shown.",
-    "* The improved regimens were chosen by short experiments on the first episodes' seeds of root seed "
-    "0, before the seed-0 sweeps ran; the first 4-24 episodes of each improved seed-0 row are the same "
-    "episodes those experiments saw, so those rows flatter the regimens they chose. The held-out rows "
-    "(another root seed, fixed before any run on it and used to choose nothing) are the unbiased "
-    "measurement; the seed-0 rows stay as the evidence of each change (the ladder), and the rank tests "
-    "between the two seeds show how much of the tuning carried over. Neither seed's rows were tuned on "
-    "the evaluation conditions, which have their own seed (`evaluation.seed`), the same on both.",
-    "* When these regimens were chosen, a first stage restricted with `h:` output zero for the other "
-    "components (for the stand task's single stage: loft = 0 and duration = 0, so restricting it to "
-    "[yaw, speed] failed every episode). The first stage now holds them at the backend's nominal "
-    "kick; that restriction was not tried again.",
-    "* Speed: almost all physics steps of a trial are the contact phase; the PyBullet backend already "
-    "rolls the ball in in closed form and integrates the flight after the ball leaves the foot by RK4 "
-    "(`fast=True`, the default; tests/test_pybullet.py checks it against the fully stepped reference). "
-    "The wall times above are with that fast path. The profile table (*Where a trial's time goes*) "
-    "shows what is left: Bullet's own stepping is a small share; the Python around each contact step "
-    "(computed-torque control: joint-state reads and inverse dynamics every step), the Python RK4 "
-    "flight and the learner's local fits are the rest. The rolling sweep's wall time is dominated by "
-    "`paper-4stage` as specified, whose non-converging episodes each spend the full 2000-trial budget.",
-]
+    text = render(
+        "paper.md.j2", cmd=cmd.strip(), started=started, backend=args.backend or "each regimen’s own, pybullet",
+        cores=os.cpu_count(), n_sweeps=len(plans), out=args.out, n_cells=sum(len(p.rows) for p in plans),
+        jobs=args.jobs, wall=_minutes(sum(walls)),
+        only=", ".join(f"`{k}`" for k in args.only) if args.only else "",
+        left=", ".join(f"`{v.key}`" for v in VARIANTS if v.key not in (args.only or ())) or "none",
+        tuning_seed=TUNING_SEED, heldout_seed=args.heldout_seed,
+        episodes=", ".join(f"`{r['variant'].key}` {r['stats']['episodes']}" for r in tuned),
+        episodes_rolling=args.episodes_rolling, episodes_ablation=args.episodes_ablation,
+        episodes_stand=args.episodes_stand, episodes_heldout=args.episodes_heldout, evaluation=_evaluation_text(),
+        tuned_table=main_table(tuned), heldout_table=main_table(heldout) if heldout else [],
+        rows="; ".join(f"`{r['variant'].key}` ({Path(r['variant'].regimen).name}) {r['variant'].note}" for r in tuned),
+        paper_trials=PAPER["rolling"]["trials"], stand_points=stand_pts, corner_margin=STAND_CORNER_MARGIN,
+        points=pts, targets=target_lines(heldout, sweeps), tuned_tests=tests_lines(tuned, TUNED_PAIRS),
+        heldout_tests=tests_lines(heldout, HELDOUT_PAIRS) if heldout else [],
+        seed_tests=seed_lines(tuned, heldout) if heldout else [], what_ran=sweep_lines(plans, sweeps, results, args),
+        figures=[(rel(figures[key]), cap) for key, cap in CAPTIONS if key in figures],
+        claims=claims_lines(tuned, heldout), stages=stage_evidence(results), sensitivity=sens,
+        kick_bins=kick_bins(tuned), small_samples=small)
+    report.write_text(text)
 
 
 # ---------------------------------------------------------------------------

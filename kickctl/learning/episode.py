@@ -14,7 +14,11 @@ on the machine that logged it or on any other.
 Per stage (see docs/algorithm.md): run the stage's demonstrations; then draw a
 fresh goal from the stage's conditions and attempt it once with the current
 model (a "goal" trial). A success extends the streak of first-attempt
-successes; ``prowess`` of them in a row and the stage is learned and frozen.
+successes; ``prowess`` of them in a row and the stage is learned and frozen
+(``stop: {kind: prowess}``, the default; with ``stop: {kind: predicted-error}``
+the stage is learned instead when, before a fresh goal, its forward model
+predicts a success rate over its probe conditions of at least the rule's
+confidence: :meth:`_Episode.model_sure`).
 A failure resets the streak and the stage practises at that goal with its
 strategy (zero-beat, stochastic or directed-random) until it succeeds or a
 budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
@@ -35,7 +39,7 @@ from typing import Any, Callable, Iterable, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
-from kickctl.learning.design import INFORMATIVE_CANDIDATES, most_informative, predicted_error
+from kickctl.learning.design import most_informative, predicted_error, predicted_success
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
@@ -47,9 +51,10 @@ __all__ = ["compact_outcome", "record_floats", "train_episode", "EpisodeResult",
            "plan_demonstrations", "ResumeMismatch", "ReplayMismatch"]
 
 
-#: candidates drawn per goal by ``goal_sampling: spread``
-SPREAD_CANDIDATES = 8
 
+#: seed of the probe conditions of ``stop: predicted-error`` (with the stage's index): the same probes in
+#: every episode, and none drawn from the episode's generator
+PROBE_SEED = 20260
 
 #: the name resume has always caught (a replayed trial that is not the logged one)
 ResumeMismatch = ReplayMismatch
@@ -269,6 +274,7 @@ class _Episode:
         self.last_error = math.nan
         self.demo_xf: list[np.ndarray] = []
         self.demonstrated: list[str] = []
+        self.probes: dict[int, list] = {}  # stage -> its probe goals (stop: predicted-error)
 
     # -- Practice protocol -------------------------------------------------
     def predict(self, x0, xf) -> np.ndarray:
@@ -360,8 +366,16 @@ class _Episode:
         """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
         if plan.spec.goal_sampling == "uniform":
             return plan.draw_goal(self.rng)
+        k = plan.spec.goal_candidates
         if plan.spec.goal_sampling == "informative":
-            candidates = [plan.draw_goal(self.rng) for _ in range(INFORMATIVE_CANDIDATES)]
+            candidates = [plan.draw_goal(self.rng) for _ in range(k)]
+            if self.stack.predicts_outcomes(plan.index):
+                # a forward model: its uncertainty about the outcome of the kick it would send, among the
+                # goals it predicts it can reach (within the tolerance): a predicted miss is not information
+                infos = self.stack.stage_predictions(plan.index, candidates)
+                errors = [float(np.linalg.norm(i["std"])) if i else math.inf for i in infos]
+                inside = [bool(i) and i["residual"] < plan.spec.tolerance for i in infos]
+                return candidates[most_informative(errors, inside)]
             errors, inside = [], []
             for x0, xf in candidates:
                 out, info = self.stack.stage_output(plan.index, x0, xf)
@@ -370,7 +384,7 @@ class _Episode:
                 inside.append(bool(np.all((h >= self.h_space.low) & (h <= self.h_space.high))))
             return candidates[most_informative(errors, inside)]
         mem = self.stack.memories[plan.index]
-        candidates = [plan.draw_goal(self.rng) for _ in range(SPREAD_CANDIDATES)]
+        candidates = [plan.draw_goal(self.rng) for _ in range(k)]
         if len(mem) == 0:  # a stage on a prior, before its first feasible trial: every one is as far
             return candidates[0]
         gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]
@@ -392,7 +406,8 @@ class _Episode:
             info["demonstrations"] += 1
         on_prior = plan.index == 0 and self.stack.prior is not None
         if len(self.stack.memories[plan.index]) == 0 and not on_prior:
-            info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
+            if info["status"] == "learned":  # (a budget that stopped the demonstrations says so itself)
+                info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
         elif plan.index == 0:
             # on a prior without demonstrations of its own, 'demonstrated' is what the prior's were
             demo_xf = self.demo_xf or (demonstrated_outcomes(self.stack.prior) if on_prior else [])
@@ -407,7 +422,7 @@ class _Episode:
             return info
         loop = STRATEGIES[spec.strategy]
         streak = 0
-        while info["status"] == "learned" and streak < spec.prowess:
+        while info["status"] == "learned" and not self.stage_learned(plan, streak, info):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
@@ -431,6 +446,47 @@ class _Episode:
         info["trials"] = self.stage_trials
         return info
 
+
+    def stage_learned(self, plan: StagePlan, streak: int, info: dict) -> bool:
+        """Whether the stage is learned before its next fresh goal, by its ``stop`` rule: ``prowess``
+        first-attempt successes in a row, or (``predicted-error``) the model's own predicted outcome
+        error at the stage's probe conditions (:meth:`model_sure`)."""
+        rule = plan.spec.stop
+        if rule.kind == "prowess":
+            return streak >= plan.spec.prowess
+        goals = info["goals"]
+        if goals < rule.min_goals or (goals - rule.min_goals) % rule.every:
+            return False
+        return self.model_sure(plan, rule, info)
+
+    def model_sure(self, plan: StagePlan, rule, info: dict) -> bool:
+        """``stop: predicted-error``: the model's predicted success rate over the stage's probe conditions
+        is at least ``rule.confidence``.
+
+        At each probe goal the model predicts the probability that the kick it
+        would send lands within ``rule.at`` (the stage's tolerance by default):
+        :func:`~kickctl.learning.design.predicted_success`, its predictive
+        distribution of the outcome (latent uncertainty plus fitted noise). The
+        mean over the probes is its predicted success rate over the stage's
+        conditions, what the evaluation's success rate measures. The probes are
+        ``rule.probes`` goals drawn from the stage's conditions by a generator
+        of their own (:data:`PROBE_SEED`, the stage's index), so they are the
+        same in every episode and draw nothing from the episode's generator;
+        the predictions are one batched solve of the current model, a pure
+        function of the memory, so a replay re-derives the same decision.
+        ``info["stop"]`` keeps the checks made and the last predicted rate."""
+        probes = self.probes.get(plan.index)
+        if probes is None:
+            rng = np.random.default_rng([PROBE_SEED, plan.index])
+            probes = self.probes[plan.index] = [plan.draw_goal(rng) for _ in range(rule.probes)]
+        at = plan.spec.tolerance if rule.at == "tolerance" else float(rule.at)
+        infos = self.stack.stage_predictions(plan.index, probes)
+        rates = [predicted_success(i, xf[plan.xf_idx], at) if i else 0.0 for i, (_, xf) in zip(infos, probes)]
+        rate = float(np.mean(rates))
+        stop = info.setdefault("stop", {"kind": rule.kind, "checks": 0})
+        stop.update(checks=stop["checks"] + 1, predicted_success=rate, at=at,
+                    median_predicted_error=float(np.median([predicted_error(i) if i else math.inf for i in infos])))
+        return rate >= rule.confidence
 
     def policy_search(self, plan: StagePlan, info: dict) -> None:
         """A policy-search stage after its demonstrations: ``strategy: creps``, ``batches`` batches of

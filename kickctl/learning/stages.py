@@ -343,6 +343,25 @@ class StageStack:
             return y, info
         return self.stage_vector(i, y), info
 
+    def predicts_outcomes(self, i: int) -> bool:
+        """Whether stage ``i``'s learner is a forward model whose prediction info is about outcomes
+        (``predicted``, ``std``, ``residual`` in the stage's xf units) and batches (``predict_many``)."""
+        return hasattr(self.learners[i], "predict_many") and not self._aims(i)
+
+    def stage_predictions(self, i: int, goals) -> list[dict]:
+        """Stage ``i``'s prediction info (what its learner returns beside the estimate) at each goal
+        ``(x0, xf_target)``: one batched solve where the learner has ``predict_many`` (the same answers as
+        one :meth:`stage_output` per goal), else one prediction per goal; ``{}`` for an empty memory."""
+        mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
+        goals = list(goals)
+        if len(mem) == 0 and learner.uses_memory:
+            return [{} for _ in goals]
+        if hasattr(learner, "predict_many") and not self._aims(i) and goals:
+            boxes = [self.box(i, x0, xf) for x0, xf in goals]
+            out = learner.predict_many(mem, np.array([plan.input_of(x0, xf) for x0, xf in goals]), boxes)
+            return [info for _, info in out]
+        return [self.stage_output(i, x0, xf)[1] for x0, xf in goals]
+
     def base(self, upto: int, x0, xf_target) -> np.ndarray:
         """Sum of the outputs of stages ``0 .. upto-1`` (the frozen ones); on a prior, the prior's
         kick for the target (``upto`` 0) or for the first stage's aim, plus the later stages'."""

@@ -374,6 +374,57 @@ class BackendDemos(_Model):
 DemonstrationSpec = Union[list[ExplicitDemo], PerturbDemos, BackendDemos]
 
 
+class ProwessStop(_Model):
+    """``stop: {kind: prowess}`` (the default, the paper's rule): the stage is learned after ``prowess``
+    fresh goals in a row succeed at their first attempt."""
+
+    kind: Literal["prowess"] = "prowess"
+    """``prowess``: consecutive first-attempt successes (the stage's ``prowess`` field says how many)."""
+
+
+class PredictedErrorStop(_Model):
+    """``stop: {kind: predicted-error, ...}``: the stage is learned when the model says so, with no kicks.
+
+    Before each fresh goal (every ``every`` goals, once ``min_goals`` were
+    attempted), the stage's forward model predicts, at ``probes`` fixed probe
+    conditions drawn from the stage's conditions (the same probes in every
+    episode: a generator of their own, not the episode's), the probability
+    that the kick it would send lands within ``at``: its predictive
+    distribution of the outcome, the latent uncertainty plus the fitted
+    observation noise. The stage is learned when the mean of those
+    probabilities, the model's predicted success rate over the stage's
+    conditions, is at least ``confidence``. It needs a learner that predicts
+    outcomes, ``kind: gp-forward``.
+    """
+
+    kind: Literal["predicted-error"] = "predicted-error"
+    """``predicted-error``: the model's own predicted outcome error over probe conditions."""
+    confidence: Annotated[float, Field(gt=0, lt=1)] = 0.95
+    """The predicted success rate (probability of an error below ``at``, averaged over the probes) that ends the stage."""
+    at: Union[Literal["tolerance"], Annotated[float, Field(gt=0)]] = "tolerance"
+    """The error bound, in the stage's xf units: ``tolerance`` (the stage's) or a number."""
+    probes: Annotated[int, Field(ge=8, le=1024)] = 64
+    """Probe conditions, drawn once from the stage's conditions."""
+    every: Annotated[int, Field(ge=1)] = 1
+    """Fresh goals between checks (a check solves for every probe: one batched solve)."""
+    min_goals: Annotated[int, Field(ge=0)] = 1
+    """Fresh goals the stage attempts before the first check."""
+
+
+def _stop_tag(value) -> str | None:
+    kind = value.get("kind", "prowess") if isinstance(value, dict) else getattr(value, "kind", "prowess")
+    return {"prowess": "ProwessStop", "predicted-error": "PredictedErrorStop"}.get(kind) if isinstance(kind, str) \
+        else None
+
+
+#: A stage's stopping rule, chosen by ``kind`` (default ``prowess``).
+StopChoice = Annotated[
+    Union[Annotated[ProwessStop, Tag("ProwessStop")], Annotated[PredictedErrorStop, Tag("PredictedErrorStop")]],
+    Discriminator(_stop_tag, custom_error_type="stop_kind",
+                  custom_error_message="unknown stop kind (prowess or predicted-error)"),
+]
+
+
 class StageSpec(_Model):
     """One stage of the additive stack of learners."""
 
@@ -393,6 +444,8 @@ class StageSpec(_Model):
     """How near (normalised condition units) a practice target must be to the goal, or the walk to the goal, to count (the paper's epsilon in the stochastic and directed-random loops). Default: 3 * max(eta, mu), at least 0.1."""
     prowess: Annotated[int, Field(ge=1)] = 1
     """Consecutive fresh goals that must succeed at the first attempt before the stage is learned."""
+    stop: StopChoice = ProwessStop()
+    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, confidence, at, probes, every, min_goals}`` (the model's predicted success rate over probe conditions; a gp-forward learner)."""
     repeats: Annotated[int, Field(ge=1)] = 1
     """Successful practice trials a stochastic or directed-random loop needs at a goal (the paper's n)."""
     eta: Annotated[float, Field(ge=0)] = 0.02
@@ -402,7 +455,9 @@ class StageSpec(_Model):
     strategy: Literal["zero-beat", "stochastic", "directed-random", "creps", "gpreps"] = "directed-random"
     """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search: model-free (creps) or on a learned GP forward model's artificial rollouts (gpreps)."""
     goal_sampling: Literal["uniform", "spread", "informative"] = "uniform"
-    """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design)."""
+    """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design; a forward model (gp-forward): the largest uncertainty of the outcome of the kick it would send, among the candidates it predicts it can reach within the tolerance). In simulation a candidate is a whole condition, x0 and goal; ``goal_candidates`` sets how many."""
+    goal_candidates: Annotated[int, Field(ge=2, le=1024)] = 8
+    """Candidates drawn per fresh goal by ``goal_sampling: spread`` and ``informative`` (one batched solve for a forward model)."""
     walk_step: Annotated[float, Field(ge=0)] = 0.0
     """Directed random learning: how far (normalised units) the centre of the practice draws is moved from the walk point toward the goal. 0 is the paper's walk (draws centred on the walk point)."""
     goal_budget: Annotated[int, Field(ge=1)] = 60
@@ -448,7 +503,8 @@ POLICY_SEARCHES = ("creps", "gpreps")
 
 #: Stage fields of the goal-by-goal loops, which a policy-search stage does not have (its
 #: length is its rollouts; the episode's budget still caps it).
-_GOAL_LOOP_FIELDS = ("delta", "prowess", "repeats", "eta", "mu", "goal_sampling", "walk_step", "goal_budget", "base_at",
+_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step",
+                     "goal_budget", "base_at",
                      "stage_budget", "learner")
 
 
