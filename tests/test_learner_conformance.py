@@ -42,6 +42,9 @@ LEARNER_SETS = {
     "lwr": ["learner={kind: lwr}"],
     "gp-inverse": ["learner={kind: gp-inverse, n_restarts_optimizer: 0, refit_start: 6}"],
     "gp-forward": ["learner={kind: gp-forward, n_restarts_optimizer: 0, starts: 2, data_starts: 1, refit_start: 6}"],
+    # (the bo extra; the smallest acquisition settings and one hyper-parameter fit in a short episode)
+    "botorch": ["learner={kind: botorch, num_restarts: 1, raw_samples: 16, mc_samples: 16, refit_start: 6, "
+                "refit_growth: 4.0}"],
 }
 CREPS = "creps"
 #: the stage budgets that take a short episode through all four rolling stages

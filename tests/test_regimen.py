@@ -103,7 +103,7 @@ BROKEN = {
     "bad-unset-xf.yaml": "bad-unset-xf.yaml:4:13 stages[0].xf[1]: stage sees xf component 'z' but neither it nor an "
                          "earlier stage sets it in conditions",
     "bad-strategy.yaml": "bad-strategy.yaml:7:15 stages[0].strategy: expected 'zero-beat', 'stochastic', "
-                         "'directed-random' or 'creps' (got 'zero_beat')",
+                         "'directed-random', 'creps' or 'gpreps' (got 'zero_beat')",
     "bad-missing-tolerance.yaml": "bad-missing-tolerance.yaml:3:5 stages[0]: required field 'tolerance' is missing",
     "bad-yaml-syntax.yaml": "bad-yaml-syntax.yaml:5:14: not valid YAML: expected ',' or ']', but got ':'",
     "bad-duplicate-key.yaml": "bad-duplicate-key.yaml:7:5 stages[0].tolerance: duplicate key (first given at line 6)",
@@ -127,7 +127,7 @@ BROKEN = {
     "bad-stage-learner.yaml": "bad-stage-learner.yaml:9:14 stages[0].learner: min_neighbors (30) must be <= "
                               "max_neighbors (20) (with the regimen's learner settings)",
     "bad-not-mapping.yaml": "bad-not-mapping.yaml:1:1: a regimen must be a mapping (got [{task: stand}])",
-    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse' or 'gp-forward' "
+    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse', 'gp-forward' or 'botorch' "
                              "(got 'gaussian-process')",
     "bad-learner-option.yaml": "bad-learner-option.yaml:5:3 learner.max_neighbors: does not apply to learner kind "
                                "'gp-inverse' (its options: kind, n_restarts_optimizer,",

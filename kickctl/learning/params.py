@@ -15,8 +15,8 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
-__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "LWRParams", "GPParams", "GPSolveParams",
-           "CREPSParams"]
+__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "ACQUISITIONS", "LWRParams", "GPParams",
+           "GPSolveParams", "CREPSParams", "BoTorchParams", "GPREPSParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
 KERNELS = ("tricube", "gaussian", "uniform")
@@ -28,6 +28,8 @@ SELECTIONS = ("press", "query")
 GP_OUTPUTS = ("separate", "shared")
 #: Value-baseline features of contextual REPS (:mod:`kickctl.learning.creps`).
 VALUE_FEATURES = ("linear", "quadratic")
+#: Acquisitions of the BoTorch learner (:mod:`kickctl.learning.bo`).
+ACQUISITIONS = ("qlognei", "qucb", "posterior-mean")
 
 
 def _check_count(name, value, allow_none=True):
@@ -183,3 +185,74 @@ class CREPSParams:
     batch: int = 100
     batches: int = 20
     std: float = 0.1
+
+
+@dataclass(frozen=True)
+class BoTorchParams:
+    """Defaults of the contextual Bayesian-optimisation learner (``learner: {kind: botorch}``,
+    :class:`~kickctl.learning.bo.BoTorchForward`); the schema bounds them.
+
+    Parameters
+    ----------
+    acquisition : {"qlognei", "qucb", "posterior-mean"}, default "qucb"
+        What h maximises for a goal, on the composite objective ``-||f(x0, h) - target||``:
+        BoTorch's ``qLogNoisyExpectedImprovement`` (the stored kicks at this context its
+        baseline), ``qUpperConfidenceBound`` (``beta``) or ``qSimpleRegret`` (the posterior
+        expectation of the objective).
+    beta : float, default 0.2
+        qUCB's exploration weight (``qucb`` only).
+    num_restarts : int, default 4
+        L-BFGS-B restarts of the acquisition's optimisation.
+    raw_samples : int, default 128
+        Sobol candidates screened (with every stored h) for the restarts.
+    mc_samples : int, default 128
+        Quasi-Monte-Carlo samples of the posterior in the acquisition.
+    refit_start, refit_growth : int, float, default 8, 1.25
+        The hyper-parameter refit schedule (:func:`~kickctl.learning.gp.refit_sizes`).
+
+    The acquisition is the one tuned on root seed 2100 (docs/peers-tuning.md: on the analytic rolling
+    task qucb and posterior-mean scored alike and qlognei worse); the other settings are BoTorch's
+    tutorials' scale cut for a trial's compute.
+    """
+
+    acquisition: str = "qucb"
+    beta: float = 0.2
+    num_restarts: int = 4
+    raw_samples: int = 128
+    mc_samples: int = 128
+    refit_start: int = 8
+    refit_growth: float = 1.25
+
+
+@dataclass(frozen=True)
+class GPREPSParams:
+    """Defaults of a ``strategy: gpreps`` stage: contextual REPS on artificial rollouts of a learned GP
+    forward model (:class:`~kickctl.learning.learners.GPREPSLearner`; Kupcsik et al. 2017).
+
+    Parameters
+    ----------
+    epsilon : float, default 1.0
+        The KL bound of each policy update.
+    rollouts : int, default 100
+        Real rollouts the stage runs (after its demonstrations).
+    samples : int, default 500
+        Artificial samples (context, h, predicted outcome) per policy update.
+    updates : int, default 2
+        Policy updates after each model refit, each on fresh artificial samples.
+    refit_every : int, default 1
+        Real rollouts between two model refits (each followed by ``updates`` policy updates).
+    std, value_features, min_std
+        As :class:`CREPSParams`'s (initial exploration std as a fraction of each h
+        component's range, the value baseline's features, the std floor).
+
+    The forward model's hyper-parameter schedule is :class:`GPParams`'s.
+    """
+
+    epsilon: float = 1.0
+    rollouts: int = 100
+    samples: int = 500
+    updates: int = 2
+    refit_every: int = 1
+    std: float = 0.1
+    value_features: str = "quadratic"
+    min_std: float = 1e-3

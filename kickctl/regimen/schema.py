@@ -28,7 +28,8 @@ Learners and strategies
 -----------------------
 ``learner`` picks a stage's learner by its ``kind`` (:data:`LEARNERS`): ``lwr``
 (locally weighted regression, the paper's), ``gp-inverse`` or ``gp-forward``
-(Gaussian-process models; ``gp-forward`` is the default, :data:`DEFAULT_LEARNER_KIND`); each kind has its own options and a field of another
+(Gaussian-process models; ``gp-forward`` is the default, :data:`DEFAULT_LEARNER_KIND`) or ``botorch``
+(contextual Bayesian optimisation in BoTorch, the ``bo`` extra); each kind has its own options and a field of another
 kind is an error. A stage's own ``learner`` overrides the regimen's: fields
 given replace the regimen's when it names the same kind (or none), and the
 whole learner when it names another. ``strategy: creps`` makes a stage a
@@ -44,13 +45,13 @@ from pydantic import AfterValidator, BaseModel, BeforeValidator, ConfigDict, Dis
 from pydantic_core import PydanticCustomError
 
 from kickctl.backends import BACKENDS
-from kickctl.learning.params import (DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES, CREPSParams, GPParams,
-                                     GPSolveParams, LWRParams)
+from kickctl.learning.params import (ACQUISITIONS, DEGREES, GP_OUTPUTS, KERNELS, SELECTIONS, VALUE_FEATURES,
+                                     BoTorchParams, CREPSParams, GPParams, GPREPSParams, GPSolveParams, LWRParams)
 from kickctl.tasks import TASKS
 
 __all__ = [
-    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "LearnerChoice", "LEARNERS", "CREPSSpec", "PerturbDemos",
-    "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
+    "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
+    "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
     "ConditionValue", "GoalSpec",
 ]
 
@@ -84,7 +85,8 @@ ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrate
 
 
 #: the learner settings' defaults
-_LWR, _GP, _SOLVE, _CREPS = LWRParams(), GPParams(), GPSolveParams(), CREPSParams()
+_LWR, _GP, _SOLVE, _CREPS, _BO = LWRParams(), GPParams(), GPSolveParams(), CREPSParams(), BoTorchParams()
+_GPREPS = GPREPSParams()
 
 
 def _at_most(limit: int, why: str):
@@ -148,12 +150,10 @@ class LearnerSpec(_Learner):
         return LWRParams(**self.model_dump(exclude={"kind"}))
 
 
-class GPInverseSpec(_Learner):
-    """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
-    (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
+class _GPModelOptions(_Model):
+    """A Gaussian-process model's options (:mod:`kickctl.learning.gp`, defaults
+    :class:`~kickctl.learning.params.GPParams`): the GP learners' and a ``strategy: gpreps`` stage's."""
 
-    kind: Literal["gp-inverse"]
-    """``gp-inverse``: a Gaussian-process inverse model."""
     n_restarts_optimizer: Annotated[int, Field(ge=0), _MAX_RESTARTS] = _GP.n_restarts_optimizer
     """Random restarts of each hyper-parameter optimisation."""
     refit_start: Annotated[int, Field(ge=1)] = _GP.refit_start
@@ -161,11 +161,19 @@ class GPInverseSpec(_Learner):
     refit_growth: Annotated[float, Field(gt=1)] = _GP.refit_growth
     """Factor the memory must grow by before the next optimisation."""
     outputs: Literal[GP_OUTPUTS] = _GP.outputs
-    """One GP per h component (separate) or one kernel for all (shared)."""
+    """One GP per output component (separate) or one kernel for all (shared)."""
 
     def gp_options(self) -> dict:
         """The keyword options of the GP model."""
         return self.model_dump(include={"n_restarts_optimizer", "refit_start", "refit_growth", "outputs"})
+
+
+class GPInverseSpec(_Learner, _GPModelOptions):
+    """``kind: gp-inverse``: a Gaussian-process inverse model, stage input -> the stage's h
+    (:class:`~kickctl.learning.gp.GPInverse`, defaults :class:`~kickctl.learning.params.GPParams`)."""
+
+    kind: Literal["gp-inverse"]
+    """``gp-inverse``: a Gaussian-process inverse model."""
 
 
 class GPForwardSpec(GPInverseSpec):
@@ -188,8 +196,54 @@ class GPForwardSpec(GPInverseSpec):
             raise ValueError(f"data_starts ({self.data_starts}) must be <= starts ({self.starts})")
 
 
+_MAX_RAW_SAMPLES = _at_most(4096, "every raw sample is one posterior evaluation of the acquisition for every "
+                                   "goal; more than 4096 would take seconds per trial (the default is 128)")
+_MAX_BO_RESTARTS = _at_most(64, "each restart is one L-BFGS-B run of the acquisition for every goal; more than 64 "
+                                "would take seconds per trial (the default is 4)")
+_MAX_MC_SAMPLES = _at_most(4096, "each sample is one draw of the posterior in every acquisition evaluation; more "
+                                 "than 4096 would take seconds per trial (the default is 128)")
+
+
+class BoTorchSpec(_Learner):
+    """``kind: botorch``: contextual Bayesian optimisation in BoTorch (the ``bo`` extra). One
+    ``SingleTaskGP`` per outcome component over (x0 projection, h), in a ``ModelListGP``, fitted
+    with ``fit_gpytorch_mll``; for a goal, h maximises an acquisition on the composite objective
+    ``-||f(x0, h) - target||`` with the context held fixed (``optimize_acqf(...,
+    fixed_features=...)``): :class:`~kickctl.learning.bo.BoTorchForward`, defaults
+    :class:`~kickctl.learning.params.BoTorchParams`."""
+
+    kind: Literal["botorch"]
+    """``botorch``: contextual Bayesian optimisation in BoTorch (needs the ``bo`` extra)."""
+    acquisition: Literal[ACQUISITIONS] = _BO.acquisition
+    """What h maximises on -||f(x0, h) - target||: qLogNoisyExpectedImprovement (``qlognei``, the stored kicks at this context its baseline), qUpperConfidenceBound (``qucb``, with ``beta``) or the posterior expectation of the objective (``posterior-mean``, qSimpleRegret)."""
+    beta: Annotated[float, Field(gt=0, le=100)] = _BO.beta
+    """qUCB's exploration weight (``acquisition: qucb`` only)."""
+    num_restarts: Annotated[int, Field(ge=1), _MAX_BO_RESTARTS] = _BO.num_restarts
+    """L-BFGS-B restarts of the acquisition's optimisation for each goal (the best candidates of the screening)."""
+    raw_samples: Annotated[int, Field(ge=1), _MAX_RAW_SAMPLES] = _BO.raw_samples
+    """Sobol points of the h box screened by the acquisition, with every stored h, for the restarts."""
+    mc_samples: Annotated[int, Field(ge=16), _MAX_MC_SAMPLES] = _BO.mc_samples
+    """Quasi-Monte-Carlo (Sobol) samples of the posterior in the acquisition."""
+    refit_start: Annotated[int, Field(ge=1)] = _BO.refit_start
+    """Memory size of the first hyper-parameter fit (below it, every size is fitted)."""
+    refit_growth: Annotated[float, Field(gt=1)] = _BO.refit_growth
+    """Factor the memory must grow by before the next hyper-parameter fit."""
+
+    def check(self) -> None:
+        """Raise ValueError if ``beta`` is set (off its default) for an acquisition other than ``qucb``
+        (at its default it says nothing: a resolved regimen lists every field)."""
+        if self.beta != _BO.beta and self.acquisition != "qucb":
+            raise ValueError(f"beta: is qUCB's exploration weight, for acquisition 'qucb' (this learner's "
+                             f"acquisition is {self.acquisition!r})")
+
+    def bo_options(self) -> dict:
+        """The keyword options of :class:`~kickctl.learning.bo.BoTorchForward`."""
+        return self.model_dump(exclude={"kind"})
+
+
 #: Learner kinds: the value of ``learner.kind`` -> its settings.
-LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec}
+LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec,
+                                       "botorch": BoTorchSpec}
 
 
 #: The learner kind of a regimen that names none, and of a learner mapping without ``kind``: the
@@ -241,6 +295,45 @@ class CREPSSpec(_Model):
     value_features: Literal[VALUE_FEATURES] = _CREPS.value_features
     """Features of the value baseline over the normalised stage input."""
     min_std: Annotated[float, Field(gt=0)] = _CREPS.min_std
+    """Floor of the policy's std, as a fraction of the initial std."""
+
+
+_MAX_SAMPLES = _at_most(100_000, "each artificial sample is one prediction of the forward model at every policy "
+                                 "update; more than 100000 would take seconds per update (the default is 500)")
+_MAX_UPDATES = _at_most(100, "each update draws fresh artificial samples from the model after every refit; more "
+                             "than 100 would take minutes per trial (the default is 2)")
+
+
+class GPREPSSpec(_GPModelOptions):
+    """Options of a ``strategy: gpreps`` stage: contextual REPS on artificial rollouts drawn from a
+    learned Gaussian-process forward model (GPREPS: Kupcsik et al., Artificial Intelligence 2017;
+    :class:`~kickctl.learning.learners.GPREPSLearner`, defaults
+    :class:`~kickctl.learning.params.GPREPSParams`).
+
+    The stage runs its demonstrations, then ``rollouts`` real rollouts, each at a fresh goal drawn
+    from the stage's conditions with h drawn from the policy. Every ``refit_every`` real rollouts
+    the forward model (x0, h) -> xf (:class:`~kickctl.learning.gp.GPForward`, on every feasible
+    trial of the stage) is refitted, and the policy updated ``updates`` times, each from
+    ``samples`` artificial rollouts: contexts drawn from the stage's conditions, h from the policy,
+    the outcome drawn from the model's posterior, reward ``-error^2``. Then it is done (no prowess
+    test, no ``stage_budget``); the episode's budget stops it earlier (not converged).
+    """
+
+    epsilon: Annotated[float, Field(gt=0)] = _GPREPS.epsilon
+    """The KL bound of each policy update (on the artificial samples)."""
+    rollouts: Annotated[int, Field(ge=1)] = _GPREPS.rollouts
+    """Real rollouts the stage runs after its demonstrations."""
+    samples: Annotated[int, Field(ge=2), _MAX_SAMPLES] = _GPREPS.samples
+    """Artificial rollouts (drawn from the model) per policy update (more than the value baseline has features)."""
+    updates: Annotated[int, Field(ge=1), _MAX_UPDATES] = _GPREPS.updates
+    """Policy updates after each model refit, each on fresh artificial rollouts."""
+    refit_every: Annotated[int, Field(ge=1)] = _GPREPS.refit_every
+    """Real rollouts between two refits of the forward model (each followed by the policy updates)."""
+    std: Annotated[float, Field(gt=0)] = _GPREPS.std
+    """Initial exploration std of each h component, as a fraction of its range."""
+    value_features: Literal[VALUE_FEATURES] = _GPREPS.value_features
+    """Features of the value baseline over the normalised stage input."""
+    min_std: Annotated[float, Field(gt=0)] = _GPREPS.min_std
     """Floor of the policy's std, as a fraction of the initial std."""
 
 
@@ -359,8 +452,8 @@ class StageSpec(_Model):
     """Std of practice x0 draws around the goal, as a fraction of each component's range."""
     mu: Annotated[float, Field(ge=0)] = 0.02
     """Std of practice xf draws around the goal, as a fraction of each component's range."""
-    strategy: Literal["zero-beat", "stochastic", "directed-random", "creps"] = "directed-random"
-    """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search (creps)."""
+    strategy: Literal["zero-beat", "stochastic", "directed-random", "creps", "gpreps"] = "directed-random"
+    """How the stage learns: goal by goal with one of the paper's loops, or by contextual policy search: model-free (creps) or on a learned GP forward model's artificial rollouts (gpreps)."""
     goal_sampling: Literal["uniform", "spread", "informative"] = "uniform"
     """How fresh goals are drawn: uniformly from the conditions (the paper), or 'spread': of 8 uniform candidates, the one farthest (normalised) from every stored experience, so that prowess is shown where the memory is thinnest, or 'informative': of 8 uniform candidates, the one where the stage's learner predicts the largest error of its own estimate (kickctl.learning.design; a forward model (gp-forward): the largest uncertainty of the outcome of the kick it would send, among the candidates it predicts it can reach within the tolerance). In simulation a candidate is a whole condition, x0 and goal; ``goal_candidates`` sets how many."""
     goal_candidates: Annotated[int, Field(ge=2, le=1024)] = 8
@@ -379,17 +472,20 @@ class StageSpec(_Model):
     """What a trial's stored correction is relative to: the frozen stages' kick for the trial's target (the paper), or for the outcome it achieved, so that base plus correction is the executed kick at the input it is stored under. A stage needs 'achieved' when it sees an xf component an earlier stage sees: its base then moves with what it learns."""
     creps: CREPSSpec | None = None
     """Options of ``strategy: creps``."""
+    gpreps: GPREPSSpec | None = None
+    """Options of ``strategy: gpreps``."""
 
     @model_validator(mode="after")
     def _strategy_options(self):
-        if self.creps is not None and self.strategy != "creps":
-            raise ValueError(f"creps: its options are for strategy 'creps' (this stage's strategy is "
-                             f"{self.strategy!r})")
-        if self.strategy == "creps":
+        for search in POLICY_SEARCHES:
+            if getattr(self, search) is not None and self.strategy != search:
+                raise ValueError(f"{search}: its options are for strategy {search!r} (this stage's strategy is "
+                                 f"{self.strategy!r})")
+        if self.strategy in POLICY_SEARCHES:
             for name in _GOAL_LOOP_FIELDS:  # (at its default it says nothing: a resolved regimen lists every field)
                 if getattr(self, name) != type(self).model_fields[name].default:
-                    raise ValueError(f"{name}: does not apply to strategy 'creps' (a policy search over batches of "
-                                     "rollouts; its options go under creps)")
+                    raise ValueError(f"{name}: does not apply to strategy {self.strategy!r} (a policy search over "
+                                     f"rollouts; its options go under {self.strategy})")
         return self
 
     @field_validator("conditions")
@@ -401,9 +497,14 @@ class StageSpec(_Model):
         return v
 
 
-#: Stage fields of the goal-by-goal loops, which a ``strategy: creps`` stage does not have (its
-#: length is its batches; the episode's budget still caps it).
-_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step", "goal_budget", "base_at",
+#: The strategies that are policy searches over rollouts, not goal-by-goal loops (each with its
+#: options under the field of its name).
+POLICY_SEARCHES = ("creps", "gpreps")
+
+#: Stage fields of the goal-by-goal loops, which a policy-search stage does not have (its
+#: length is its rollouts; the episode's budget still caps it).
+_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step",
+                     "goal_budget", "base_at",
                      "stage_budget", "learner")
 
 
