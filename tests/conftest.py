@@ -72,7 +72,8 @@ def pytest_collection_finish(session):
     its slow start (a fresh store migrated: 10-30 s of one core) overlaps the tests before them."""
     import importlib.util
 
-    if session.config.option.collectonly or importlib.util.find_spec("mlflow") is None:
+    if session.config.option.collectonly or importlib.util.find_spec("mlflow") is None \
+            or hasattr(session.config, "workerinput"):  # a pytest-xdist worker: its fixture starts one if it runs them
         return
     if any(item.nodeid.startswith("tests/test_export_mlflow.py") for item in session.items):
         import mlflow_server

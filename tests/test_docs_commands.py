@@ -31,7 +31,7 @@ SKIPS = {
         "a fresh install (what .ci/run does); its kickctl command is run on its own below",
     r"pip install -e \"\.\[test\]\" && python -m pytest": "the test suite itself",
     r"--executor ray --address HEAD:6379": "needs a Ray cluster at HEAD:6379",
-    r"^pip install torch --index-url \S+ && pip install -e \"\.\[bo\]\"$":
+    r"^pip install 'torch==\S+' --extra-index-url \S+ && pip install -e \"\.\[bo\]\"$":
         "an install (the bo extra; .ci/run installs the test extra, which holds it)",
     r"^kickctl bridge --emulate &$": "a long-lived server: the test serves the emulated cell in-process on a free port",
     r"--tracking-uri http://127\.0\.0\.1:5000|--mlflow http://127\.0\.0\.1:5000":

@@ -57,7 +57,9 @@ CREPS_THIRD = ("stages.2={name: height, xf: [z], conditions: {z: [0.1, 2.3], y: 
                "strategy: creps, creps: {batch: 5, batches: 2, std: 0.05}, demonstrations: {perturb: 6, scale: 0.03}}")
 USES = ("one-stage", "stage-wise")
 KINDS = (*LEARNER_SETS, CREPS)
-CASES = [f"{kind}/{use}" for kind in KINDS for use in USES]
+#: BoTorch stage-wise is left out: its stage-wise path is the forward learners' (gp-forward runs it), and with
+#: BoTorch's fits and acquisition it cost 50 s of the suite; BoTorch's own code runs in its one-stage case
+CASES = [f"{kind}/{use}" for kind in KINDS for use in USES if (kind, use) != ("botorch", "stage-wise")]
 SEED = 3
 
 
