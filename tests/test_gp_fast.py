@@ -235,3 +235,17 @@ def test_the_stacked_objective_is_the_sum_over_posteriors_of_their_own_evaluatio
     np.testing.assert_allclose(g, g0, rtol=1e-9, atol=1e-11)
     np.testing.assert_allclose(Hs, H0, rtol=1e-8, atol=1e-10)
     np.testing.assert_array_equal(Hs, np.swapaxes(Hs, 1, 2))
+
+
+def test_predict_many_is_predict_row_by_row():
+    X0, H, XF = _data(30, seed=6)
+    model = GPForward(seed=2).fit(X0, H, XF)
+    rng = np.random.default_rng(7)
+    A, B = rng.random((9, 2)), rng.random((9, 4))
+    mean, std = model.predict_many(A, B)
+    for i in range(9):
+        m, info = model.predict(A[i], B[i])
+        np.testing.assert_allclose(mean[i], m, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(std[i], info["std"], rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="columns"):
+        model.predict_many(A[:, :1], B)

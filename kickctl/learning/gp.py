@@ -895,6 +895,17 @@ class GPForward(_Model):
         std = np.sqrt(var[0])
         return mean[0], {"std": std, "predicted_error": float(np.linalg.norm(std))}
 
+    def predict_many(self, X0, H) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`predict` for the rows of ``X0`` (k, d0) and ``H`` (k, dh) in one evaluation of the posterior:
+        the means (k, p) and latent standard deviations (k, p), output units."""
+        d0, dh, _ = self._check_fitted()
+        H = _matrix("H", H)
+        X0 = _matrix("X0", X0, n=len(H))
+        if X0.shape[1] != d0 or H.shape[1] != dh:
+            raise ValueError(f"X0 and H must have {d0} and {dh} columns (got {X0.shape[1]} and {H.shape[1]})")
+        mean, var = self._gp.evaluate(np.concatenate([X0, H], axis=1))
+        return mean, np.sqrt(var)
+
     def _check_solve(self, starts, data_starts, variance_weight) -> int:
         if isinstance(starts, bool) or not isinstance(starts, Integral) or starts < 1:
             raise ValueError(f"starts must be a whole number >= 1 (got {starts!r})")

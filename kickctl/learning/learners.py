@@ -463,10 +463,8 @@ class GPREPSLearner(CREPSLearner):
         if self.box is not None:
             H = np.clip(H, self.box[0], self.box[1])
         Z = rng.standard_normal((len(U), U.shape[1] - n))
-        XF = np.empty_like(Z)
-        for i in range(len(U)):
-            mean, info = self.model.predict(U[i, :n] / self.scale[:n], (H[i] - self.offset) / self.span)
-            XF[i] = mean + info["std"] * Z[i]
+        mean, std = self.model.predict_many(U[:, :n] / self.scale[:n], (H - self.offset) / self.span)
+        XF = mean + std * Z
         T = U[:, n:]
         R = -np.einsum("ij,ij->i", XF - T, XF - T)
         return S, H, XF, T, R
