@@ -284,17 +284,14 @@ class BoTorchForward:
                 values = torch.cat([acqf(c[:, None, :]) for c in candidates.split(512)])
             k = min(self.num_restarts, len(candidates))
             best = torch.argsort(values, descending=True, stable=True)[:k]
-            fixed = {i: float(x0_u[i]) for i in range(d0)}
-            if free.all() or not free.any():
-                X, value = (optimize_acqf(acqf, bounds, q=1, num_restarts=k, fixed_features=fixed or None,
-                                          batch_initial_conditions=candidates[best][:, None, :],
-                                          options=ACQF_OPTIONS, retry_on_optimization_warning=False)
-                            if free.any() else (candidates[:1], values[:1]))
-            else:  # a degenerate box side is one more fixed feature
-                fixed |= {d0 + i: float(low[i]) for i in range(dh) if not free[i]}
-                X, value = optimize_acqf(acqf, bounds, q=1, num_restarts=k, fixed_features=fixed,
+            # x0 is held, and so is a degenerate side of the box
+            fixed = {i: float(x0_u[i]) for i in range(d0)} | {d0 + i: float(low[i]) for i in range(dh) if not free[i]}
+            if free.any():
+                X, value = optimize_acqf(acqf, bounds, q=1, num_restarts=k, fixed_features=fixed or None,
                                          batch_initial_conditions=candidates[best][:, None, :],
                                          options=ACQF_OPTIONS, retry_on_optimization_warning=False)
+            else:
+                X, value = candidates[:1], values[:1]
         h = np.clip(X.reshape(-1)[d0:].detach().numpy().astype(float), low, high)
         xf, info = self.predict(x0_u, h)
         residual = float(np.linalg.norm(xf - t))

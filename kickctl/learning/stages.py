@@ -356,7 +356,7 @@ class StageStack:
         goals = list(goals)
         if len(mem) == 0 and learner.uses_memory:
             return [{} for _ in goals]
-        if hasattr(learner, "predict_many") and not self._aims(i) and goals:
+        if self.predicts_outcomes(i) and goals:
             boxes = [self.box(i, x0, xf) for x0, xf in goals]
             out = learner.predict_many(mem, np.array([plan.input_of(x0, xf) for x0, xf in goals]), boxes)
             return [info for _, info in out]
