@@ -154,8 +154,7 @@ def _predict_all(model: TrainedModel, conds) -> list[np.ndarray] | None:
     stage on no prior whose learner batches (``predict_many``: the forward model's vectorised solve,
     the same answers as one condition at a time); None otherwise (the caller predicts one by one)."""
     stack = model.stack
-    if len(model.plans) != 1 or stack.prior is not None or not hasattr(stack.learners[0], "predict_many") \
-            or len(stack.memories[0]) == 0 or not conds:
+    if len(model.plans) != 1 or not stack.predicts_outcomes(0) or len(stack.memories[0]) == 0 or not conds:
         return None
     plan, learner, memory = model.plans[0], stack.learners[0], stack.memories[0]
     xfs = [model.full_target({"y": float(goal[0]), "z": float(goal[1])}) for _, goal in conds]
