@@ -34,6 +34,7 @@ regimen edited since, other options) is refused, naming what differs.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime as _dt
 import json
 import math
@@ -58,6 +59,10 @@ CREPS_CHECKPOINTS = CHECKPOINTS + (600, 1000, 1500, 2000, 3000, 4000, 5000)
 TABLE_AT = (25, 50, 100, 200, 400)
 #: Episodes of a 20-episode cell and of a C-REPS cell; a C-REPS episode's budget.
 EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
+#: Episodes of a BoTorch cell: its acquisition optimisation costs 0.5-0.8 s per trial and per evaluation
+#: condition (the compute table), so one rolling episode with its curve costs about 7 minutes of a core, and
+#: 20 episodes of both tasks would take the 2 cores over 3 hours: it runs 10 (a study of its own)
+BOTORCH_EPISODES = 10
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
 #: The default regimens are checked on report_common.HELDOUT_SEED, docs/results.md's held-out root seed
@@ -98,6 +103,12 @@ DEMO_ALLOWANCE = 100
 GP_INVERSE = {"kind": "gp-inverse"}
 GP_FORWARD = {"kind": "gp-forward", "starts": 4}
 CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
+#: Issue 21's peers: BoTorch with the acquisition docs/peers-tuning.md chose on root seed 2100 (the schema's
+#: default, qUCB with beta 0.2), GPREPS with the schema's defaults (not tuned: docs/peers-tuning.md)
+BOTORCH = {"kind": "botorch", "acquisition": "qucb"}
+GPREPS: dict = {}
+#: The variance weight docs/worst-case.md chose by the mean worst case on root seed 8081 (checked on 9191)
+GP_FORWARD_VW10 = {"kind": "gp-forward", "starts": 4, "variance_weight": 10.0}
 #: Per task, each peer's candidate (of TUNE) with the best score in docs/peers-tuning.md (root seed
 #: TUNING_SEED, 3 episodes per candidate): the report runs every peer at its best.
 TUNED = {
@@ -122,6 +133,12 @@ class Method:
     learner: dict | None = None     # the regimen's learner replaced by this one
     creps: dict | None = None       # every stage's strategy made creps with these options
     note: str = ""
+    gpreps: dict | None = None      # every stage's strategy made gpreps with these options
+    #: the task keys it runs on (None: every task)
+    tasks: tuple[str, ...] | None = None
+
+    def runs_on(self, task: "TaskDef") -> bool:
+        return self.tasks is None or task.key in self.tasks
 
 
 METHODS = (
@@ -129,6 +146,12 @@ METHODS = (
     Method("gp-inverse", "GP inverse", learner=GP_INVERSE),
     Method("gp-forward", "GP forward", learner=GP_FORWARD),
     Method("creps", "C-REPS", creps=CREPS),
+    # issue 21's peers, on the two tasks its targets name: BoTorch's acquisition optimisation costs about
+    # half a second per trial and per evaluation condition, and the four-stage task would multiply it by four
+    Method("botorch", "BoTorch (contextual BO)", learner=BOTORCH, tasks=("stand", "rolling-1")),
+    Method("gpreps", "GPREPS", gpreps=GPREPS, tasks=("stand", "rolling-1")),
+    # the GP forward model with the variance weight docs/worst-case.md chose (root seed 8081, checked on 9191)
+    Method("gp-forward-vw10", "GP forward, variance weight 10", learner=GP_FORWARD_VW10, tasks=("rolling-1",)),
 )
 
 
@@ -137,15 +160,40 @@ def creps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = Fal
     components, conditions, tolerance and demonstrations (the goal loops' fields go: they do not
     apply), and the stages share the budget's batches equally, DEMO_ALLOWANCE trials kept for the
     demonstrations."""
+    reg = _task_regimen(task, analytic)
+    batches = (budget - DEMO_ALLOWANCE) // (options["batch"] * len(reg.stages))
+    return [{**d, "strategy": "creps", "creps": {**options, "batches": batches}} for d in _policy_stages(reg)]
+
+
+def gpreps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = False) -> list[dict]:
+    """The task regimen's stages with ``strategy: gpreps`` (kept as :func:`creps_stages` keeps them):
+    the stages share the budget's real rollouts equally, after the first stage's demonstrations, so an
+    episode ends by itself at the budget."""
+    from kickctl.backends import make_backend
+    from kickctl.learning.episode import plan_demonstrations
+
+    reg = _task_regimen(task, analytic)
+    backend = make_backend("analytic" if analytic else reg.backend, reg.task, **({} if analytic else reg.backend_options))
+    try:
+        demos = len(plan_demonstrations(reg, backend, np.random.SeedSequence(0)))
+    finally:
+        backend.close()
+    rollouts = (budget - demos) // len(reg.stages)
+    return [{**d, "strategy": "gpreps", "gpreps": {**options, "rollouts": rollouts}} for d in _policy_stages(reg)]
+
+
+def _task_regimen(task: TaskDef, analytic: bool):
     from kickctl.regimen import load_regimen
 
-    reg = load_regimen(ROOT / task.regimen, [f"{k}={v}" for k, v in task.analytic_sets] if analytic else [])
-    batches = (budget - DEMO_ALLOWANCE) // (options["batch"] * len(reg.stages))
+    return load_regimen(ROOT / task.regimen, [f"{k}={v}" for k, v in task.analytic_sets] if analytic else [])
+
+
+def _policy_stages(reg) -> list[dict]:
+    """Each stage's name, projections, h components, conditions, tolerance and demonstrations."""
     out = []
     for st in reg.stages:
         d = st.model_dump(mode="json", include={"name", "x0", "xf", "h", "conditions", "tolerance", "demonstrations"})
-        d = {k: v for k, v in d.items() if v not in (None, [], ())}
-        out.append({**d, "strategy": "creps", "creps": {**options, "batches": batches}})
+        out.append({k: v for k, v in d.items() if v not in (None, [], ())})
     return out
 
 
@@ -154,8 +202,8 @@ def tuned(task: TaskDef, m: Method) -> Method:
     opts = TUNED.get(task.key, {}).get(m.key)
     if opts is None:
         return m
-    return Method(m.key, m.label, learner=None if m.creps is not None else opts,
-                  creps=opts if m.creps is not None else None, note=m.note)
+    return dataclasses.replace(m, learner=None if m.creps is not None else opts,
+                               creps=opts if m.creps is not None else None)
 
 
 def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> tuple[tuple[str, str], ...]:
@@ -166,6 +214,8 @@ def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> 
         grid.append(("learner", _flow(m.learner)))
     if m.creps is not None:
         grid.append(("stages", _flow(creps_stages(task, m.creps, budget, analytic))))
+    if m.gpreps is not None:
+        grid.append(("stages", _flow(gpreps_stages(task, m.gpreps, budget, analytic))))
     grid.append(("budget", str(budget)))
     return tuple(grid)
 
@@ -189,16 +239,19 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
 
 
 def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False):
-    """The report's cells: (those of 20 episodes, the C-REPS ones)."""
+    """The report's cells: (those of 20 episodes, the C-REPS ones, the BoTorch ones)."""
     from kickctl.study import Cell
 
-    main, creps = [], []
+    main, creps, bo = [], [], []
     for task in tasks:
         for m in methods:
+            if not m.runs_on(task):
+                continue
             m = tuned(task, m)
             grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
-            (creps if m.creps is not None else main).append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
-    return main, creps
+            group = creps if m.creps is not None else bo if (m.learner or {}).get("kind") == "botorch" else main
+            group.append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
+    return main, creps, bo
 
 
 # ---------------------------------------------------------------------------
@@ -259,7 +312,7 @@ def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
 # ---------------------------------------------------------------------------
 
 def compute_per_trial(records: list, task: TaskDef, backend: str | None,
-                      sizes=(25, 50, 100, 200, 400)) -> dict[str, dict[int, float]]:
+                      sizes=(25, 50, 100, 200, 400), methods=METHODS) -> dict[str, dict[int, float]]:
     """Milliseconds a trial costs each learner at memory sizes ``sizes``, on one data stream.
 
     The records of one logged episode (first stage only) are fed one at a time to
@@ -267,7 +320,8 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
     <kickctl.learning.episode.TrainedModel.extend>`: the memory store, and the
     learner's observation, which updates a C-REPS policy when a batch fills),
     followed by the next trial's prediction (which refits a GP whose memory grew;
-    a C-REPS policy draw instead). Each figure is the mean process time over the
+    BoTorch's acquisition optimisation; a C-REPS policy draw instead, or for GPREPS the
+    draw after its forward model's refit and policy updates on artificial rollouts). Each figure is the mean process time over the
     trials whose memory size is within 20 % of the size (amortised: the GP
     hyper-parameter optimisations in that window included).
     """
@@ -279,7 +333,7 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
     stream = [r for r in records if r.stage == 0][: int(max(sizes) * 1.25) + 2]
     out: dict[str, dict[int, float]] = {}
     rng = np.random.default_rng(0)
-    for m in METHODS:
+    for m in (m for m in methods if m.runs_on(task)):
         sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET, backend == "analytic")]
         reg = load_regimen(ROOT / task.regimen, sets + ([f"backend={backend}"] if backend else []))
         be = make_backend(reg.backend, reg.task, **reg.backend_options)
@@ -292,7 +346,7 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
             x0, xf = nxt.x0, nxt.xf_target
             t0 = time.process_time()
             model.extend([rec])
-            if m.creps is not None:
+            if m.creps is not None or m.gpreps is not None:  # a policy draw (GPREPS: after its refit and updates)
                 learner.sample(plan.input_of(x0, xf), rng)
             elif len(model.stack.memories[0]):
                 model.stack.stage_output(0, x0, xf)
@@ -544,6 +598,44 @@ def targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str
     return rows
 
 
+#: Issue 21: the default reaches the task's finer level in at most 1/PEER_FACTOR of the trials of the better
+#: of these peers (rolling task); its median error is no worse than either's at every checkpoint 25-400
+#: (rolling) or at STAND_AT (stand).
+PEERS_21, PEER_FACTOR, STAND_AT = ("botorch", "gpreps"), 1.5, (15, 25)
+
+
+def peer_targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
+    """Issue 21's targets for ``ours`` against BoTorch and GPREPS (rows of the targets table)."""
+    from kickctl.compare import rank_test
+
+    unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
+    peers = [f"{task.key}-{k}" for k in PEERS_21 if f"{task.key}-{k}" in cells]
+    if not peers:
+        return []
+    name, rows = info["labels"][ours], []
+    if task.key != "stand":
+        level = task.levels[1]
+        med = {n: censored_median(info["levels"][n][level], info["tops"][n]) for n in (ours, *peers)}
+        best = min(peers, key=med.get)
+        ratio = med[best] / med[ours]
+        rows.append(f"| {task.label}: {name} reaches {level * scale:g} {unit} in <= 1/{PEER_FACTOR:g} of the trials of "
+                    f"the better of {' and '.join(info['labels'][p] for p in peers)} | {PEER_FACTOR:g}x | "
+                    f"{ratio:.2g}x (median {med[ours]:.0f} vs {info['labels'][best]}'s {med[best]:.0f}) | "
+                    f"{'met' if ratio >= PEER_FACTOR else '**not met**'} |")
+    at = PICK_AT if task.key != "stand" else STAND_AT
+    for n in peers:
+        bad = []
+        for t in at:
+            a, b = at_checkpoint(cells[n], t), at_checkpoint(cells[ours], t)
+            if a and b and np.median(b) > np.median(a):
+                bad.append(f"{t} ({np.median(b) * scale:.3g} vs {np.median(a) * scale:.3g} {unit}, "
+                           f"p {_p(rank_test(b, a))})")
+        where = "every checkpoint 25-400" if task.key != "stand" else "t = " + " and ".join(map(str, at))
+        rows.append(f"| {task.label}: {name}'s median evaluation error no worse than {info['labels'][n]}'s at {where} | "
+                    f"all | {'every one' if not bad else 'worse at ' + ', '.join(bad)} | {'met' if not bad else '**not met**'} |")
+    return rows
+
+
 def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
     """For each trials target not met, what bounds it, measured: how many episodes of each method reach
     the level already at the first checkpoint (the demonstrations and a few trials, where no method can
@@ -590,12 +682,13 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
 def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: Path, img: Path,
                  heldout: dict | None = None) -> None:
     """docs/peers.md: benchmarks/reports/peers.md.j2 filled in."""
-    sections, all_targets, all_wins, all_picks, all_why = [], [], [], [], []
+    sections, all_targets, all_wins, all_picks, all_why, all_peer_targets = [], [], [], [], [], []
     for task in tasks:
         info = task_section(task, cells, img, report, sections)
         ours, picked = pick_lines(task, cells, info)
         all_picks += picked
         all_targets += targets_lines(task, cells, info, ours)
+        all_peer_targets += peer_targets_lines(task, cells, info, ours)
         all_why += why_lines(task, cells, info, ours)
         all_wins += [(task.label, w) for w in wins_lines(task, cells, info)]
     spent = {k: v for k, v in walls.items() if v >= 30}
@@ -611,12 +704,13 @@ def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: P
         tuned="; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
                         for t in tasks if t.key in TUNED),
         backend=args.backend or "each regimen’s own, pybullet", episodes=args.episodes, seed=args.seed,
-        tuning_seed=TUNING_SEED, creps_episodes=args.creps_episodes, creps_budget=args.creps_budget,
+        tuning_seed=TUNING_SEED, creps_episodes=args.creps_episodes, botorch_episodes=args.botorch_episodes, creps_budget=args.creps_budget,
         budget=args.budget, checkpoints=", ".join(map(str, CHECKPOINTS)),
         creps_checkpoints=", ".join(map(str, creps_at(args.creps_budget)[len(CHECKPOINTS):])),
         walls="; ".join(f"{k} {v / 60:.1f} min" for k, v in spent.items()),
         sections="\n".join(sections), wins=all_wins, pick_at=", ".join(map(str, PICK_AT)), picks=all_picks,
-        targets=all_targets, why=all_why, heldout=heldout, compute={"task": stream, "rows": rows},
+        targets=all_targets, why=all_why, peer_targets=all_peer_targets,
+        new_peers=", ".join(f"{m.label} ({', '.join(m.tasks or ['every task'])})" for m in METHODS if m.tasks), heldout=heldout, compute={"task": stream, "rows": rows},
         candidates="; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items()))
     report.write_text(text)
 
@@ -640,8 +734,9 @@ def main(argv: list[str] | None = None) -> int:
     log = stderr_log()
 
     tasks = [t for t in TASKS if not args.tasks or t.key in args.tasks]
-    main_cells, creps_cells = cells_for(tasks, METHODS, budget=args.budget, creps_budget=args.creps_budget,
-                                        analytic=args.backend == "analytic")
+    methods = [m for m in METHODS if not args.methods or m.key in args.methods]
+    main_cells, creps_cells, bo_cells = cells_for(tasks, methods, budget=args.budget, creps_budget=args.creps_budget,
+                                                  analytic=args.backend == "analytic")
     walls = {}
     t1 = time.time()
     main_path = run_cells(main_cells, episodes=args.episodes, seed=args.seed, jobs=args.jobs, out=args.out,
@@ -653,6 +748,12 @@ def main(argv: list[str] | None = None) -> int:
                            log=log)
     walls["C-REPS cells, training and curves"] = time.time() - t1
     t1 = time.time()
+    paths = [main_path, creps_path]
+    if bo_cells:
+        paths.append(run_cells(bo_cells, episodes=args.botorch_episodes, seed=args.seed, jobs=args.jobs, out=args.out,
+                               name="peers-botorch", at=lambda name: CHECKPOINTS, backend=args.backend, log=log))
+        walls["BoTorch cells, training and curves"] = time.time() - t1
+    t1 = time.time()
     hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
     heldout = None
     if hcells:
@@ -660,11 +761,12 @@ def main(argv: list[str] | None = None) -> int:
                           name="defaults", at=None, backend=args.backend, log=log)
         heldout = heldout_lines(htasks, hpath, args)
         walls["default regimens on the held-out seed"] = time.time() - t1
-    cells = {**gather(main_path), **gather(creps_path)}
+    cells = {k: v for p in paths for k, v in gather(p).items()}
     log("compute per trial")
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
-    records = cells[f"{stream_task.key}-creps"]["run"].trials(0)
-    compute = compute_per_trial(records, stream_task, args.backend)
+    stream_cell = cells.get(f"{stream_task.key}-creps") or max(
+        (c for n, c in cells.items() if n.startswith(stream_task.key + "-")), key=lambda c: len(c["run"].trials(0)))
+    compute = compute_per_trial(stream_cell["run"].trials(0), stream_task, args.backend, methods=methods)
     compute["_task"] = stream_task.label
     args.img.mkdir(parents=True, exist_ok=True)
     write_report(args, tasks, cells, compute, walls, args.report, args.img, heldout)
@@ -689,11 +791,15 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=REPORT_SEED, help="root seed of every cell")
     ap.add_argument("--episodes", type=int, default=EPISODES, help="episodes of each LWR and GP cell")
     ap.add_argument("--creps-episodes", type=int, default=CREPS_EPISODES, help="episodes of each C-REPS cell")
+    ap.add_argument("--botorch-episodes", type=int, default=BOTORCH_EPISODES, help="episodes of each BoTorch cell")
+    ap.add_argument("--methods", nargs="*", default=None, help="only these methods (keys: "
+                    + ", ".join(m.key for m in METHODS) + ")")
     ap.add_argument("--creps-budget", type=int, default=CREPS_BUDGET, help="episode budget of the C-REPS cells")
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "peers.md", help="the report to write")
     ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/peers)")
     if ap.parse_known_args(argv)[0].quick:   # small defaults; options given explicitly still win
-        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, budget=60, creps_budget=600)
+        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, botorch_episodes=2, budget=60,
+                        creps_budget=600)
     args = ap.parse_args(argv)
     args.argv = argv
     if args.img is None:

@@ -106,6 +106,42 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
         assert f"{peer.split('-', 2)[2]} at {med_trials(cells[peer]):.0f};" in line
 
 
+def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_checkpoint(peers):
+    """Issue 21's rows: the trials ratio is taken against the better (fewer trials to 0.15 m) of BoTorch
+    and GPREPS, by brute force; a checkpoint at which the default's median is worse is named; the stand
+    task is judged at 15 and 25 trials only."""
+    task = next(t for t in peers.TASKS if t.key == "rolling-1")
+    at = peers.PICK_AT
+    # ours halves the error of "botorch" everywhere; "gpreps" is ours shifted: it reaches each error at 2x the trials
+    curve = {t: 0.6 / math.sqrt(t) for t in at}
+    cells = {"rolling-1-gp-forward": _cell([[(t, curve[t] * f) for t in at] for f in (0.9, 1.0, 1.1)]),
+             "rolling-1-botorch": _cell([[(t, 2 * curve[t] * f) for t in at] for f in (0.9, 1.0, 1.1)]),
+             "rolling-1-gpreps": _cell([[(t, 0.6 / math.sqrt(t / 2) * f) for t in at] for f in (0.9, 1.0, 1.1)])}
+    info = _info(peers, task, cells)
+    rows = peers.peer_targets_lines(task, cells, info, "rolling-1-gp-forward")
+    firsts = {n: float(np.median([next((p["trials"] for p in c["points"] if p["mean_error"] <= 0.15), max(at) + 1)
+                                  for c in cell["curves"]])) for n, cell in cells.items()}
+    best = min(firsts["rolling-1-botorch"], firsts["rolling-1-gpreps"])
+    ratio = best / firsts["rolling-1-gp-forward"]
+    assert f"| {ratio:.2g}x (median {firsts['rolling-1-gp-forward']:.0f} vs" in rows[0]
+    assert rows[0].endswith("| met |") == (ratio >= 1.5)
+    assert len(rows) == 3 and all(r.endswith("| met |") for r in rows[1:])
+    # judged for botorch's curves, ours is worse than gpreps at every checkpoint, and each is named
+    rows_b = peers.peer_targets_lines(task, {**cells, "rolling-1-gp-forward": cells["rolling-1-botorch"]}, info,
+                                      "rolling-1-gp-forward")
+    assert "**not met**" in rows_b[2] and all(f" {t} (" in rows_b[2] for t in at)
+    # the stand task: no trials row, and only t = 15 and 25 count (ours worse at 50 only: met)
+    stand = next(t for t in peers.TASKS if t.key == "stand")
+    good = _cell([[(15, 0.01), (25, 0.01), (50, 0.05)]])
+    peer = _cell([[(15, 0.02), (25, 0.02), (50, 0.01)]])
+    sc = {"stand-gp-forward": good, "stand-botorch": peer}
+    rows_s = peers.peer_targets_lines(stand, sc, _info(peers, stand, sc), "stand-gp-forward")
+    assert len(rows_s) == 1 and rows_s[0].endswith("| met |") and "t = 15 and 25" in rows_s[0]
+    sc["stand-botorch"] = _cell([[(15, 0.02), (25, 0.005), (50, 0.01)]])
+    rows_s = peers.peer_targets_lines(stand, sc, _info(peers, stand, sc), "stand-gp-forward")
+    assert "worse at 25 (1 vs 0.5 cm" in rows_s[0] and rows_s[0].endswith("**not met** |")
+
+
 # -- the report end to end on a tiny spec (kickctl.study underneath) ------------------------------
 
 @pytest.fixture(scope="module")
@@ -116,7 +152,8 @@ def tiny(peers, tmp_path_factory):
     fake = {m.key: {25: 1.0 + i, 50: 2.0 + i} for i, m in enumerate(peers.METHODS)}
     real, peers.compute_per_trial = peers.compute_per_trial, lambda *a, **k: {k: dict(v) for k, v in fake.items()}
     try:
-        argv = ["--quick", "--tasks", "stand", "--episodes", "1", "--creps-episodes", "1", "--budget", "30",
+        argv = ["--quick", "--tasks", "stand", "--methods", "lwr", "gp-inverse", "gp-forward", "creps", "gpreps",
+                "--episodes", "1", "--creps-episodes", "1", "--budget", "30",
                 "--creps-budget", "200", "--jobs", "1", "--out", str(out), "--report", str(out / "peers.md")]
         assert peers.main(argv) == 0
         lines = sum(len(p.read_text().splitlines()) for p in out.glob("*/*/episodes/*/trials.jsonl"))
@@ -134,6 +171,7 @@ def test_the_tiny_report_has_its_sections_and_well_formed_tables(tiny):
     assert heads == ["# Peers on the same scene: evaluation error against trials",
                      "## stand task, tracker noise (`regimens/stand-kick-noisy-improved.yaml`)",
                      "## Where a peer wins", "## The default learner per task", "## Targets",
+                     "### Against BoTorch and GPREPS (issue 21)",
                      "## The default regimens on a held-out seed", "## Compute per trial as the memory grows",
                      "## How the peers were tuned"]
     assert text.endswith("has the table.\n")
