@@ -710,7 +710,9 @@ def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: P
         walls="; ".join(f"{k} {v / 60:.1f} min" for k, v in spent.items()),
         sections="\n".join(sections), wins=all_wins, pick_at=", ".join(map(str, PICK_AT)), picks=all_picks,
         targets=all_targets, why=all_why, peer_targets=all_peer_targets,
-        new_peers=", ".join(f"{m.label} ({', '.join(m.tasks or ['every task'])})" for m in METHODS if m.tasks), heldout=heldout, compute={"task": stream, "rows": rows},
+        new_peers=" and ".join(m.label for m in METHODS if m.key in PEERS_21),
+        bo_cost=(lambda v: f"{min(v) / 1e3:.2g}-{max(v) / 1e3:.2g} s" if v else "seconds")(
+            list(compute.get("botorch", {}).values())), heldout=heldout, compute={"task": stream, "rows": rows},
         candidates="; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items()))
     report.write_text(text)
 
