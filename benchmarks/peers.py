@@ -59,10 +59,12 @@ CREPS_CHECKPOINTS = CHECKPOINTS + (600, 1000, 1500, 2000, 3000, 4000, 5000)
 TABLE_AT = (25, 50, 100, 200, 400)
 #: Episodes of a 20-episode cell and of a C-REPS cell; a C-REPS episode's budget.
 EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
-#: Episodes of a BoTorch cell: its acquisition optimisation costs 0.5-0.8 s per trial and per evaluation
-#: condition (the compute table), so one rolling episode with its curve costs about 7 minutes of a core, and
-#: 20 episodes of both tasks would take the 2 cores over 3 hours: it runs 10 (a study of its own)
-BOTORCH_EPISODES = 10
+#: Episodes of a GPREPS and of a BoTorch cell (each a study of its own, on the first seeds of the others').
+#: GPREPS refits its forward model and runs two policy updates on 500 artificial rollouts after every real
+#: one, about 0.35 s a trial on PyBullet here, and its episodes run the whole 400-trial budget: 20 episodes of
+#: both tasks would be 1.5 hours of both cores. BoTorch's acquisition optimisation costs 0.5-0.8 s per trial
+#: and as much per evaluation condition at every checkpoint: about 6 minutes of a core per rolling episode.
+GPREPS_EPISODES, BOTORCH_EPISODES = 10, 6
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
 #: The default regimens are checked on report_common.HELDOUT_SEED, docs/results.md's held-out root seed
@@ -238,20 +240,29 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
         raise SystemExit(f"{e}\ngive a new --out, or delete the folder") from None
 
 
-def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False):
-    """The report's cells: (those of 20 episodes, the C-REPS ones, the BoTorch ones)."""
+def study_of(m: Method) -> str:
+    """The study a method's cells run in: ``peers`` (EPISODES episodes), ``peers-creps`` (fewer, longer
+    episodes), ``peers-gpreps`` and ``peers-botorch`` (fewer episodes: the cost per trial, see their counts)."""
+    if m.creps is not None:
+        return "peers-creps"
+    if m.gpreps is not None:
+        return "peers-gpreps"
+    return "peers-botorch" if (m.learner or {}).get("kind") == "botorch" else "peers"
+
+
+def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool = False) -> dict[str, list]:
+    """The report's cells by study (:func:`study_of`), in the order of ``tasks`` and ``methods``."""
     from kickctl.study import Cell
 
-    main, creps, bo = [], [], []
+    out: dict[str, list] = {}
     for task in tasks:
         for m in methods:
             if not m.runs_on(task):
                 continue
             m = tuned(task, m)
             grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
-            group = creps if m.creps is not None else bo if (m.learner or {}).get("kind") == "botorch" else main
-            group.append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
-    return main, creps, bo
+            out.setdefault(study_of(m), []).append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
+    return out
 
 
 # ---------------------------------------------------------------------------
@@ -679,6 +690,11 @@ def why_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
     return out
 
 
+def _cost_range(row: dict | None) -> str:
+    """A compute row's range over memory sizes, in seconds ("unmeasured" if the method did not run)."""
+    return f"{min(row.values()) / 1e3:.2g}-{max(row.values()) / 1e3:.2g} s" if row else "unmeasured"
+
+
 def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: Path, img: Path,
                  heldout: dict | None = None) -> None:
     """docs/peers.md: benchmarks/reports/peers.md.j2 filled in."""
@@ -704,15 +720,16 @@ def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: P
         tuned="; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
                         for t in tasks if t.key in TUNED),
         backend=args.backend or "each regimen’s own, pybullet", episodes=args.episodes, seed=args.seed,
-        tuning_seed=TUNING_SEED, creps_episodes=args.creps_episodes, botorch_episodes=args.botorch_episodes, creps_budget=args.creps_budget,
+        tuning_seed=TUNING_SEED, creps_episodes=args.creps_episodes, botorch_episodes=args.botorch_episodes,
+        gpreps_episodes=args.gpreps_episodes,
+        left_out=" and ".join(f"the {t.label}," for t in TASKS if t not in tasks).capitalize(), creps_budget=args.creps_budget,
         budget=args.budget, checkpoints=", ".join(map(str, CHECKPOINTS)),
         creps_checkpoints=", ".join(map(str, creps_at(args.creps_budget)[len(CHECKPOINTS):])),
         walls="; ".join(f"{k} {v / 60:.1f} min" for k, v in spent.items()),
         sections="\n".join(sections), wins=all_wins, pick_at=", ".join(map(str, PICK_AT)), picks=all_picks,
         targets=all_targets, why=all_why, peer_targets=all_peer_targets,
         new_peers=" and ".join(m.label for m in METHODS if m.key in PEERS_21),
-        bo_cost=(lambda v: f"{min(v) / 1e3:.2g}-{max(v) / 1e3:.2g} s" if v else "seconds")(
-            list(compute.get("botorch", {}).values())), heldout=heldout, compute={"task": stream, "rows": rows},
+        bo_cost=_cost_range(compute.get("botorch")), gpreps_cost=_cost_range(compute.get("gpreps")), heldout=heldout, compute={"task": stream, "rows": rows},
         candidates="; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items()))
     report.write_text(text)
 
@@ -737,32 +754,29 @@ def main(argv: list[str] | None = None) -> int:
 
     tasks = [t for t in TASKS if not args.tasks or t.key in args.tasks]
     methods = [m for m in METHODS if not args.methods or m.key in args.methods]
-    main_cells, creps_cells, bo_cells = cells_for(tasks, methods, budget=args.budget, creps_budget=args.creps_budget,
-                                                  analytic=args.backend == "analytic")
-    walls = {}
-    t1 = time.time()
-    main_path = run_cells(main_cells, episodes=args.episodes, seed=args.seed, jobs=args.jobs, out=args.out,
-                          name="peers", at=lambda name: CHECKPOINTS, backend=args.backend, log=log)
-    walls["LWR and GP cells, training and curves"] = time.time() - t1
-    t1 = time.time()
-    creps_path = run_cells(creps_cells, episodes=args.creps_episodes, seed=args.seed, jobs=args.jobs, out=args.out,
-                           name="peers-creps", at=lambda name: creps_at(args.creps_budget), backend=args.backend,
-                           log=log)
-    walls["C-REPS cells, training and curves"] = time.time() - t1
-    t1 = time.time()
-    paths = [main_path, creps_path]
-    if bo_cells:
-        paths.append(run_cells(bo_cells, episodes=args.botorch_episodes, seed=args.seed, jobs=args.jobs, out=args.out,
-                               name="peers-botorch", at=lambda name: CHECKPOINTS, backend=args.backend, log=log))
-        walls["BoTorch cells, training and curves"] = time.time() - t1
-    t1 = time.time()
-    hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
+    studies = cells_for(tasks, methods, budget=args.budget, creps_budget=args.creps_budget,
+                        analytic=args.backend == "analytic")
+    walls, paths = {}, []
+    # the studies in order of cost, the held-out check before the two slow peers
+    plan = [("peers", args.episodes, CHECKPOINTS, "LWR and GP cells"),
+            ("peers-creps", args.creps_episodes, creps_at(args.creps_budget), "C-REPS cells"),
+            ("defaults", None, None, None),
+            ("peers-gpreps", args.gpreps_episodes, CHECKPOINTS, "GPREPS cells"),
+            ("peers-botorch", args.botorch_episodes, CHECKPOINTS, "BoTorch cells")]
     heldout = None
-    if hcells:
-        hpath = run_cells(hcells, episodes=args.episodes, seed=HELDOUT_SEED, jobs=args.jobs, out=args.out,
-                          name="defaults", at=None, backend=args.backend, log=log)
-        heldout = heldout_lines(htasks, hpath, args)
-        walls["default regimens on the held-out seed"] = time.time() - t1
+    for name, episodes, at, label in plan:
+        t1 = time.time()
+        if name == "defaults":
+            hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
+            if hcells:
+                hpath = run_cells(hcells, episodes=args.episodes, seed=HELDOUT_SEED, jobs=args.jobs, out=args.out,
+                                  name="defaults", at=None, backend=args.backend, log=log)
+                heldout = heldout_lines(htasks, hpath, args)
+                walls["default regimens on the held-out seed"] = time.time() - t1
+        elif studies.get(name):
+            paths.append(run_cells(studies[name], episodes=episodes, seed=args.seed, jobs=args.jobs, out=args.out,
+                                   name=name, at=lambda _c, at=at: at, backend=args.backend, log=log))
+            walls[f"{label}, training and curves"] = time.time() - t1
     cells = {k: v for p in paths for k, v in gather(p).items()}
     log("compute per trial")
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
@@ -793,6 +807,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--seed", type=int, default=REPORT_SEED, help="root seed of every cell")
     ap.add_argument("--episodes", type=int, default=EPISODES, help="episodes of each LWR and GP cell")
     ap.add_argument("--creps-episodes", type=int, default=CREPS_EPISODES, help="episodes of each C-REPS cell")
+    ap.add_argument("--gpreps-episodes", type=int, default=GPREPS_EPISODES, help="episodes of each GPREPS cell")
     ap.add_argument("--botorch-episodes", type=int, default=BOTORCH_EPISODES, help="episodes of each BoTorch cell")
     ap.add_argument("--methods", nargs="*", default=None, help="only these methods (keys: "
                     + ", ".join(m.key for m in METHODS) + ")")
@@ -800,7 +815,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--report", type=Path, default=ROOT / "docs" / "peers.md", help="the report to write")
     ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/peers)")
     if ap.parse_known_args(argv)[0].quick:   # small defaults; options given explicitly still win
-        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, botorch_episodes=2, budget=60,
+        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, gpreps_episodes=2, botorch_episodes=2, budget=60,
                         creps_budget=600)
     args = ap.parse_args(argv)
     args.argv = argv
