@@ -86,6 +86,8 @@ class TaskDef:
     #: the regimen kickctl ships as this task's default: ``regimen`` with the learner the report's
     #: evidence picked (section "The default learner per task" checks that it is that cell's regimen)
     default: str = ""
+    #: the method (a METHODS key) whose cell ``default`` is
+    default_method: str = "gp-forward"
 
 
 TASKS = (
@@ -93,10 +95,10 @@ TASKS = (
             (("backend_options", "{}"), ("demonstrations", "{source: backend}")),
             default="regimens/stand-kick-noisy-gp.yaml"),
     TaskDef("rolling-1", "rolling task, one stage", "regimens/one-stage-improved.yaml", (0.30, 0.15),
-            default="regimens/one-stage-gp.yaml"),
+            default="regimens/one-stage-gp.yaml", default_method="gp-forward-vw10"),
     TaskDef("rolling-4", "rolling task, four stages", "regimens/paper-4stage-improved.yaml", (0.30, 0.15),
             (("stages.1.h", "[yaw, loft, swing_speed]"), ("stages.2.h", "[loft, swing_speed]")),
-            default="regimens/paper-4stage-improved.yaml"),
+            default="regimens/paper-4stage-improved.yaml", default_method="lwr"),
 )
 #: Trials kept for the demonstrations when a C-REPS episode's batches are shared out.
 DEMO_ALLOWANCE = 100

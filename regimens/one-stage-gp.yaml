@@ -3,18 +3,21 @@
 # the best LWR regimen of docs/results.md) with a Gaussian-process forward model
 # (x0, h) -> xf in place of LWR. docs/peers.md ran both on the same 20 seeds
 # (root seed 2027, which chose nothing) and picked this learner by its evaluation
-# error at every budget from 25 to 400 trials; its options are the best of the
-# tuning runs on root seed 1000 (docs/peers-tuning.md):
-# * starts: 4 -- the kick for a goal is found by L-BFGS-B in the h box from
-#   four starts: the two stored kicks the model predicts nearest the goal for
-#   this x0, and two uniform draws (8 by default; 4 scored better);
-# * variance_weight: 1.0 -- what is minimised is the posterior expectation of
-#   the squared miss (predicted miss plus predictive variance), so the kick
-#   stays where the model has data.
+# error at every budget from 25 to 400 trials; its options:
+# * starts: 4 -- the best of the tuning runs on root seed 1000
+#   (docs/peers-tuning.md): the kick for a goal is found in the h box from four
+#   starts, the two stored kicks the model predicts nearest the goal for this
+#   x0 and two uniform draws (8 by default; 4 scored better);
+# * variance_weight: 10.0 -- what is minimised is the predicted squared miss
+#   plus 10 times the predictive variance, so the kick stays where the model
+#   has data. docs/worst-case.md chose 10 (against 1 and 3) by the mean worst
+#   case on root seed 8081 and checked it on 9191; docs/peers.md ran it beside
+#   the tuned 1.0 on its seed 2027, picked it, and checked it on the held-out
+#   seed. The stand task's default keeps 1.0 (the schema's default).
 # Everything else (walk step, tolerance 0.3 m, prowess 10, spread goals, budget,
 # evaluation) is one-stage-improved's. The GP forward
 # model with these options is the schema's default learner since issue 19; the
 # regimen names it anyway, so that it stays this regimen whatever the default.
 extends: one-stage-improved.yaml
 description: The rolling task in one 4-D stage (one-stage-improved) with a Gaussian-process forward model instead of LWR.
-learner: {kind: gp-forward, starts: 4, variance_weight: 1.0}
+learner: {kind: gp-forward, starts: 4, variance_weight: 10.0}

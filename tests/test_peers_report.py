@@ -35,8 +35,9 @@ def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(
         base = load_regimen(ROOT / task.regimen)
         if task.default == task.regimen:
             continue
-        kind = default.learner.kind
-        options = peers.TUNED[task.key][kind]
+        method = peers.tuned(task, next(m for m in peers.METHODS if m.key == task.default_method))
+        options = method.learner
+        assert default.learner.kind == options["kind"]
         assert {k: v for k, v in default.learner.model_dump().items() if k in options} == options
         a, b = default.model_dump(mode="json"), base.model_dump(mode="json")
         assert sorted(k for k in a if a[k] != b[k]) == ["description", "learner"], task.key
@@ -45,8 +46,7 @@ def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(
         assert tree["extends"] == Path(task.regimen).name
         assert set(tree) == {"extends", "description", "learner"}
         assert tree["learner"] == options
-        method = next(m for m in peers.METHODS if m.key == kind)
-        assert peers.same_regimen(default, peers.cell_regimen(task, peers.tuned(task, method))) == []
+        assert peers.same_regimen(default, peers.cell_regimen(task, method)) == []
 
 
 def _cell(curves: list[list[tuple[int, float]]]) -> dict:
