@@ -63,8 +63,8 @@ EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
 #: GPREPS refits its forward model and runs two policy updates on 500 artificial rollouts after every real
 #: one, about 0.35 s a trial on PyBullet here, and its episodes run the whole 400-trial budget: 20 episodes of
 #: both tasks would be 1.5 hours of both cores. BoTorch's acquisition optimisation costs 0.5-0.8 s per trial
-#: and as much per evaluation condition at every checkpoint: about 6 minutes of a core per rolling episode.
-GPREPS_EPISODES, BOTORCH_EPISODES = 10, 6
+#: and as much per evaluation condition at every checkpoint: about 7 minutes of a core per rolling episode.
+GPREPS_EPISODES, BOTORCH_EPISODES = 10, 4
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
 #: The default regimens are checked on report_common.HELDOUT_SEED, docs/results.md's held-out root seed
@@ -229,12 +229,13 @@ def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> 
 # ---------------------------------------------------------------------------
 
 def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: str, at, backend: str | None,
-              log) -> Path:
+              log, evaluate: bool = True) -> Path:
     """Train ``cells`` as one study (or finish it, or reuse it if its fingerprint matches), evaluate every
-    episode, and (``at`` not None: ``at(cell name)`` gives the checkpoints) write every curve.json."""
+    episode (unless not ``evaluate``), and (``at`` not None: ``at(cell name)`` gives the checkpoints) write
+    every curve.json."""
     from kickctl.study import FingerprintMismatch, Study, run_study
 
-    study = Study(tuple(cells), seed=seed, episodes=episodes, backend=backend,
+    study = Study(tuple(cells), seed=seed, episodes=episodes, backend=backend, evaluate=evaluate,
                   checkpoints={c.name: at(c.name) for c in cells} if at is not None else ())
     try:
         return run_study(study, out, name, jobs=jobs, log=log).path
@@ -776,8 +777,12 @@ def main(argv: list[str] | None = None) -> int:
                 heldout = heldout_lines(htasks, hpath, args)
                 walls["default regimens on the held-out seed"] = time.time() - t1
         elif studies.get(name):
+            # the report reads the curves, whose last point is the final model: the two slow peers skip the
+            # separate final evaluation (a GPREPS model is rebuilt by replaying every policy update, as long
+            # as the training's learning was; a BoTorch one solves every condition again)
             paths.append(run_cells(studies[name], episodes=episodes, seed=args.seed, jobs=args.jobs, out=args.out,
-                                   name=name, at=lambda _c, at=at: at, backend=args.backend, log=log))
+                                   name=name, at=lambda _c, at=at: at, backend=args.backend, log=log,
+                                   evaluate=name not in ("peers-gpreps", "peers-botorch")))
             walls[f"{label}, training and curves"] = time.time() - t1
     cells = {k: v for p in paths for k, v in gather(p).items()}
     log("compute per trial")
