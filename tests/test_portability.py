@@ -59,8 +59,16 @@ def _fingerprint(setting) -> dict:
     return json.loads(out.stdout)
 
 
-@pytest.mark.parametrize("first, then", [("sandybridge", None), (None, "zen")])
+def _other_than(setting) -> str:
+    """The first stand-in whose floating point differs from ``setting``'s on this machine (on an AMD Zen,
+    OpenBLAS's Zen kernels are the native ones, so "zen" is no other CPU there)."""
+    own = _fingerprint(setting)
+    return next(s for s in ("zen", "haswell", "sandybridge") if _fingerprint(s) != own)
+
+
+@pytest.mark.parametrize("first, then", [("sandybridge", None), (None, "other")])
 def test_a_run_killed_on_one_cpu_resumes_on_another(tmp_path, first, then):
+    then = _other_than(first) if then == "other" else then
     assert _fingerprint(first) != _fingerprint(then)  # the two really compute differently
     proc = _kickctl(first, "train", ROLLING, "--out", tmp_path, "--name", "k", "--seed", 11, "--no-figures")
     log = tmp_path / "k" / "episodes" / "000" / "trials.jsonl"

@@ -47,6 +47,7 @@ def test_the_text_is_well_formed(worst):
 def test_the_fix_is_chosen_on_one_seed_and_checked_on_another(worst):
     tune, check = worst.fix_studies("10.0")
     assert tune.seed != check.seed and [dict(c.overrides)[worst.KEY] for c in check.cells] == ["1.0", "10.0"]
-    from kickctl.regimen import load_regimen
-
-    assert load_regimen(worst.REGIMEN).learner.variance_weight == 1.0  # the first cell is the default
+    # every cell pins the weight, so neither study moves when the default does: the check's first cell is the
+    # rolling default as the report found it (1.0); docs/peers.md later made the chosen weight the default
+    assert all(worst.KEY in dict(c.overrides) for c in tune.cells + check.cells)
+    assert dict(check.cells[0].overrides)[worst.KEY] == "1.0"
