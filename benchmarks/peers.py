@@ -63,7 +63,7 @@ EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
 #: GPREPS refits its forward model and runs two policy updates on 500 artificial rollouts after every real
 #: one, about 0.35 s a trial on PyBullet here, and its episodes run the whole 400-trial budget: 20 episodes of
 #: both tasks would be 1.5 hours of both cores. BoTorch's acquisition optimisation costs 0.5-0.8 s per trial
-#: and as much per evaluation condition at every checkpoint: about 7 minutes of a core per rolling episode.
+#: and as much per evaluation condition at every checkpoint (4 episodes of both tasks took 8 minutes of the 2 cores).
 GPREPS_EPISODES, BOTORCH_EPISODES = 10, 4
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
