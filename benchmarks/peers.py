@@ -36,6 +36,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import datetime as _dt
+import functools
 import json
 import math
 import os
@@ -173,17 +174,24 @@ def gpreps_stages(task: TaskDef, options: dict, budget: int, analytic: bool = Fa
     """The task regimen's stages with ``strategy: gpreps`` (kept as :func:`creps_stages` keeps them):
     the stages share the budget's real rollouts equally, after the first stage's demonstrations, so an
     episode ends by itself at the budget."""
+    reg = _task_regimen(task, analytic)
+    rollouts = (budget - _demo_count(task, analytic)) // len(reg.stages)
+    return [{**d, "strategy": "gpreps", "gpreps": {**options, "rollouts": rollouts}} for d in _policy_stages(reg)]
+
+
+@functools.lru_cache(maxsize=None)
+def _demo_count(task: TaskDef, analytic: bool) -> int:
+    """How many demonstrations the task regimen's first stage runs on its backend (made once per task:
+    every cell grid, the compute table and the default-regimen check ask)."""
     from kickctl.backends import make_backend
     from kickctl.learning.episode import plan_demonstrations
 
     reg = _task_regimen(task, analytic)
     backend = make_backend("analytic" if analytic else reg.backend, reg.task, **({} if analytic else reg.backend_options))
     try:
-        demos = len(plan_demonstrations(reg, backend, np.random.SeedSequence(0)))
+        return len(plan_demonstrations(reg, backend, np.random.SeedSequence(0)))
     finally:
         backend.close()
-    rollouts = (budget - demos) // len(reg.stages)
-    return [{**d, "strategy": "gpreps", "gpreps": {**options, "rollouts": rollouts}} for d in _policy_stages(reg)]
 
 
 def _task_regimen(task: TaskDef, analytic: bool):
