@@ -101,46 +101,14 @@ def study_spec(episodes: int, seed: int):
 def _relearn(sweep_path: Path, episodes: int, seed: int, jobs: int, log) -> None:
     """The re-learning run inside the study's folder (after its source cell finished): made, resumed, or
     reused when its resolved regimen is today's (else SystemExit naming what differs); then evaluated."""
-    from kickctl import sweep as sw
-    from kickctl import training
-    from kickctl.executors import InProcess, make_executor
-    from kickctl.regimen import check_against_backend, load_regimen, resolve_regimen
+    from kickctl.study import Cell, FingerprintMismatch, run_initialised
 
     name, regimen, grid, _, source = RELEARN
-    overrides = [f"{k}={v}" for k, v in grid] + [f"seed={seed}"]
-    res = resolve_regimen(ROOT / regimen, overrides)
-    spec = training.BackendSpec.of(res.regimen)
-    be = training.build_backend(spec)
     try:
-        check_against_backend(res, be)
-        ex = make_executor("local", jobs=jobs)
-        if isinstance(ex, InProcess):
-            ex = InProcess({spec: be})
-        with ex:
-            if (sweep_path / name / "run.json").exists():
-                prep = training.prepare_resume(sweep_path / name)
-                had = load_regimen(prep.run.regimen_yaml).model_dump(mode="json")
-                diff = sw.fingerprint_diff(
-                    sw.fingerprint_of([name], [had], seed=seed, episodes=prep.run.episodes(), backend=None),
-                    sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
-                if diff:
-                    raise SystemExit(f"{sweep_path / name} was made for another regimen:\n  " + "\n  ".join(diff)
-                                     + "\ngive another --out")
-                run = prep.run
-                if not prep.completed:
-                    training.take_over(prep)
-                    training.train_run(run, prep.resolved.regimen, executor=ex, backend=spec)
-            else:
-                init = training.prepare_init(sweep_path / source, res, be, episodes=episodes)
-                run = training.create_run(res, out=sweep_path, name=name, episodes=episodes, regimen_file=regimen,
-                                          overrides=overrides, backend_description=be.describe(), jobs=jobs,
-                                          init=init)
-                training.train_run(run, res.regimen, executor=ex, backend=spec)
-            todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
-            if todo:
-                training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen, episodes=todo), log=log)
-    finally:
-        be.close()
+        run_initialised(sweep_path, name, Cell(str(ROOT / regimen), grid, name), source=sweep_path / source,
+                        seed=seed, episodes=episodes, jobs=jobs, log=log)
+    except FingerprintMismatch as e:
+        raise SystemExit(f"{e}\ngive another --out") from None
 
 
 def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:

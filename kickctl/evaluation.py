@@ -177,6 +177,19 @@ class Carried:
         """The carried episode's model (the prior of the episode that carries it)."""
         return TrainedModel.from_records(self.regimen, task_of(self.regimen), h_space, self.records)
 
+    def prior(self, regimen: Regimen, h_space: ParameterSpace):
+        """What an episode of ``regimen`` initialised from it starts from: where its first stage is
+        learned by a Gaussian process (:data:`~kickctl.learning.stages.CARRYING_LEARNERS`), the carried
+        trials as experiences of another world (:class:`~kickctl.learning.stages.CarriedExperiences`);
+        else the carried episode's model, which the first stage aims (:meth:`model`)."""
+        from kickctl.learning.stages import CARRYING_LEARNERS, CarriedExperiences
+        from kickctl.regimen.schema import POLICY_SEARCHES
+
+        first = regimen.stages[0]
+        if first.strategy not in POLICY_SEARCHES and regimen.learner_for(first).kind in CARRYING_LEARNERS:
+            return CarriedExperiences.of(as_records(self.records))
+        return self.model(h_space)
+
 
 def carried_of(run: Run, episode: int) -> Carried | None:
     """What episode ``episode`` of ``run`` was initialised from (None for a run trained from scratch).
@@ -230,8 +243,8 @@ def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records
     trials : int, optional
         Rebuild from the records of the first ``trials`` trials only (trial
         indices below it): the model as it stood after them. Default: every record.
-    prior : TrainedModel, optional
-        The model the episode was trained on (:meth:`Carried.model`), if it was initialised.
+    prior : TrainedModel or CarriedExperiences, optional
+        What the episode was initialised from (:meth:`Carried.prior`), if it was.
     """
     if trials is not None:
         records = [r for r in as_records(records) if r.trial < trials]
@@ -306,7 +319,7 @@ def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[Trial
     if not records:
         return "no trials logged"
     task = task or task_of(regimen)
-    prior = None if carried is None else carried.model(backend.h_space)
+    prior = None if carried is None else carried.prior(regimen, backend.h_space)
     model = rebuild_model(regimen, task, backend.h_space, records, prior=prior)
     if not model.usable:
         return "no feasible demonstration of the first stage, nothing to kick with"
@@ -362,8 +375,8 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
     hyper-parameters once per checkpoint (at its refit size then), not once per
     refit size of the schedule.
 
-    ``prior``: the model an ``--init-from`` episode was trained on
-    (:meth:`Carried.model`); its carried trials are not counted in ``t``.
+    ``prior``: what an ``--init-from`` episode was trained on
+    (:meth:`Carried.prior`); its carried trials are not counted in ``t``.
     """
     records = sorted(as_records(records), key=lambda r: r.trial)
     total = len(records)
@@ -410,7 +423,7 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
     """
     task = task or task_of(regimen)
     points, result, final_result = [], None, None
-    prior = None if carried is None else carried.model(backend.h_space)
+    prior = None if carried is None else carried.prior(regimen, backend.h_space)
     for t, model, final in anytime_models(regimen, task, backend.h_space, records, at, prior=prior):
         if model is None:
             points.append({"trials": t, **{k: None for k in CURVE_KEYS}, "n": 0, "final": final})

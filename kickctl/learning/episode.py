@@ -140,6 +140,17 @@ def demonstrated_outcomes(model: "TrainedModel") -> list[np.ndarray]:
             if mem.meta(r).kind == "demo" and mem.meta(r).xf is not None]
 
 
+def carried_demonstrations(stack: StageStack) -> list[np.ndarray]:
+    """The full xf of the first-stage demonstrations of the run a stack starts from (``--init-from``):
+    those the prior model learned from, or those among the carried experiences; none for a stack
+    trained from scratch."""
+    if stack.prior is not None:
+        return demonstrated_outcomes(stack.prior)
+    if stack.source is not None:
+        return list(stack.source.demonstrated)
+    return []
+
+
 # ---------------------------------------------------------------------------
 # the trained model
 # ---------------------------------------------------------------------------
@@ -168,8 +179,8 @@ class TrainedModel:
         model = cls(regimen, task, h_space, prior=prior)
         records = as_records(records)
         demo_xf = [r.xf for r in records if r.kind == "demo" and r.stage == 0 and r.feasible]
-        if not demo_xf and prior is not None:
-            demo_xf = demonstrated_outcomes(prior)
+        if not demo_xf:
+            demo_xf = carried_demonstrations(model.stack)
         if demo_xf:
             bind_demonstrated(model.stack.plans, np.array(demo_xf))
         model.extend(records)
@@ -189,9 +200,9 @@ class TrainedModel:
 
     @property
     def usable(self) -> bool:
-        """Whether the model can kick: it aims a prior, or its first stage (absolute
-        trajectories) has experiences."""
-        return self.stack.prior is not None or len(self.stack.memories[0]) > 0
+        """Whether the model can kick: it starts from another run (``--init-from``), or its first stage
+        (absolute trajectories) has experiences."""
+        return self.stack.carries or len(self.stack.memories[0]) > 0
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
         """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
@@ -398,19 +409,19 @@ class _Episode:
                 "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
         self.stage_info = info      # what an interruption reports of this stage (its counts so far)
         for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng,
-                                            self.stack.prior is not None):
+                                            self.stack.carries):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
             self.trial("demo", x0, xf, h, walk={"note": note})
             info["demonstrations"] += 1
-        on_prior = plan.index == 0 and self.stack.prior is not None
+        on_prior = plan.index == 0 and self.stack.carries
         if len(self.stack.memories[plan.index]) == 0 and not on_prior:
             if info["status"] == "learned":  # (a budget that stopped the demonstrations says so itself)
                 info.update(status="not_converged", reason="no feasible demonstration: nothing to learn from")
         elif plan.index == 0:
             # on a prior without demonstrations of its own, 'demonstrated' is what the prior's were
-            demo_xf = self.demo_xf or (demonstrated_outcomes(self.stack.prior) if on_prior else [])
+            demo_xf = self.demo_xf or (carried_demonstrations(self.stack) if on_prior else [])
             try:
                 self.demonstrated = bind_demonstrated(self.stack.plans, np.array(demo_xf))
             except ValueError as exc:
@@ -542,13 +553,15 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Called after every trial with a small dict for display.
     should_stop : callable, optional
         Polled before every new trial; True interrupts the episode.
-    prior : TrainedModel, optional
-        A model learned before (another run's episode, its task and h space this
-        one's): the first stage learns where to aim it (:class:`StageStack
+    prior : TrainedModel or CarriedExperiences, optional
+        What another run's episode (its task and h space this one's) learned. A
+        model: the first stage (LWR) learns where to aim it (:class:`StageStack
         <kickctl.learning.stages.StageStack>`), later stages correct its kick as
-        usual. The prior's kicks are the first stage's demonstrations: it runs none
-        of its own, and a ``demonstrated`` condition is bound to the prior's
-        demonstrations' outcomes.
+        usual. Its trials (:class:`~kickctl.learning.stages.CarriedExperiences`):
+        the first stage's Gaussian process takes them as experiences of another
+        world. Either way the first stage runs no demonstrations of its own, and a
+        ``demonstrated`` condition is bound to the other run's demonstrations'
+        outcomes.
     replay_check : ReplayComparator, optional
         How a replayed trial is checked (default: the task's and parameter space's
         ranges at :data:`~kickctl.record.REPLAY_TOLERANCE`).

@@ -103,7 +103,7 @@ from scipy.linalg import solve_triangular
 
 from kickctl.learning.params import GP_OUTPUTS, GPParams, GPSolveParams
 
-__all__ = ["GPInverse", "GPForward", "refit_sizes", "last_refit_size",
+__all__ = ["GPInverse", "GPForward", "refit_sizes", "last_refit_size", "carried_refit_sizes", "SOURCE_FLAG",
            "LENGTH_SCALE_BOUNDS", "CONSTANT_BOUNDS", "NOISE_BOUNDS"]
 
 #: Initial length scale of every input component (normalised units).
@@ -117,6 +117,11 @@ NOISE_LEVEL = 1e-2
 #: Bounds of the white-noise variance (standardised output units).
 NOISE_BOUNDS = (1e-6, 1.0)
 _GP, _SOLVE = GPParams(), GPSolveParams()
+#: The source input of an experience carried from another run (``--init-from``); the run's own have 0.
+#: The kernel's length scale over it sets how alike the two worlds are: the correlation between their
+#: outcomes at one input is ``exp(-SOURCE_FLAG^2 / (2 l^2))``, 0.98 at the initial length scale, 1 - 5e-7
+#: at the upper bound and exp(-50) at the lower, so the likelihood can find either world alike or apart.
+SOURCE_FLAG = 0.1
 
 
 def refit_sizes(n: int, *, start: int = 8, growth: float = 1.25) -> list[int]:
@@ -155,6 +160,28 @@ def last_refit_size(n: int, *, start: int = 8, growth: float = 1.25) -> int | No
     """The largest refit size ``<= n`` (:func:`refit_sizes`), or None if ``n < start``."""
     sizes = refit_sizes(n, start=start, growth=growth)
     return sizes[-1] if sizes else None
+
+
+def carried_refit_sizes(n: int, carried: int, *, start: int = 8, growth: float = 1.25) -> list[int]:
+    """Refit sizes up to ``n`` of a model whose first ``carried`` experiences come from another run
+    (``--init-from``): :func:`refit_sizes` of the carried ones and ``carried`` itself, then
+    ``carried + refit_sizes(n - carried, start=1)``, so that the hyper-parameters (among them how much
+    the two worlds agree) are optimised again after each of the first own experiences, not only when the
+    carried and own data together have grown by ``growth``.
+
+    Examples
+    --------
+    >>> carried_refit_sizes(40, 20)
+    [8, 10, 13, 17, 20, 21, 22, 23, 24, 25, 27, 29, 32, 35, 39]
+    >>> carried_refit_sizes(30, 0) == refit_sizes(30)
+    True
+    """
+    if carried <= 0:
+        return refit_sizes(n, start=start, growth=growth)
+    sizes = refit_sizes(min(n, carried), start=start, growth=growth)
+    if n >= carried and (not sizes or sizes[-1] != carried):
+        sizes.append(carried)
+    return sizes + [carried + k for k in refit_sizes(n - carried, start=1, growth=growth)]
 
 
 def _check_schedule(start, growth) -> None:
@@ -575,20 +602,26 @@ class _ScheduledGP:
         self._factors: list[_Factor] = []
         self._Z = np.empty((0, 0))  # the inputs the factors hold
         self.n = 0
+        self._carried = 0  # how many of the first rows come from another run (fit's carried)
 
-    def fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
+    def fit(self, Z: np.ndarray, Y: np.ndarray, carried: int = 0) -> None:
+        """The posterior of (Z, Y); the first ``carried`` rows come from another run
+        (:func:`carried_refit_sizes` is then the schedule)."""
         with _one_blas_thread():
-            self._fit(Z, Y)
+            self._fit(Z, Y, int(carried))
+
+    def _sizes(self, n: int) -> list[int]:
+        return carried_refit_sizes(n, self._carried, start=self.start, growth=self.growth)
 
     def _optimise(self, Z, groups, s, d):
         """The kernels optimised at refit size ``s``: the chain of optimisations at every refit size up to
         ``s``, each warm-started from the one before (cached per data prefix, in this instance and for the
         process: a pure function of the seed, the options and the data)."""
-        sizes = refit_sizes(s, start=self.start, growth=self.growth)
+        sizes = self._sizes(s)
         Y = np.concatenate(groups, axis=1)
         thetas = None
         for r in sizes:
-            key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, r,
+            key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r,
                    hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode())
                    .hexdigest())
             cached = _THETAS.get(key)
@@ -610,10 +643,13 @@ class _ScheduledGP:
         rng = np.random.default_rng(state)
         return [rng.uniform(lo, hi) for _ in range(self.n_restarts)]
 
-    def _fit(self, Z: np.ndarray, Y: np.ndarray) -> None:
+    def _fit(self, Z: np.ndarray, Y: np.ndarray, carried: int = 0) -> None:
         n, d = Z.shape
         groups = [Y] if self.outputs == "shared" else [Y[:, [j]] for j in range(Y.shape[1])]
-        s = last_refit_size(n, start=self.start, growth=self.growth)
+        if carried != self._carried:  # another schedule: nothing optimised before holds
+            self._carried, self._optimised_at, self._prefix, self.fitted_at, self._factors = carried, None, None, None, []
+        sizes = self._sizes(n)
+        s = sizes[-1] if sizes else None
         same_kernels = s == self.fitted_at and (s is None or (
             s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())))
         m = len(self._Z)
@@ -722,7 +758,7 @@ class GPInverse(_Model):
     ([1.5, -0.5], ['fitted_at', 'n', 'predicted_error', 'std'])
     """
 
-    def fit(self, U, H) -> GPInverse:
+    def fit(self, U, H, carried: int = 0) -> GPInverse:
         """The model for the experiences ``(U[i], H[i])``, in this order.
 
         Parameters
@@ -731,6 +767,8 @@ class GPInverse(_Model):
             Normalised stage inputs.
         H : array_like, shape (n, p)
             The stage's h components.
+        carried : int, default 0
+            How many of the first experiences come from another run (:func:`carried_refit_sizes`).
 
         Returns
         -------
@@ -745,7 +783,7 @@ class GPInverse(_Model):
         H = _matrix("H", H, n=len(U))
         if len(U) == 0:
             raise ValueError("GPInverse needs at least one experience to fit (got none)")
-        self._gp.fit(U, H)
+        self._gp.fit(U, H, carried)
         self._dims = (U.shape[1], H.shape[1])
         return self
 
@@ -792,7 +830,7 @@ class GPForward(_Model):
     ([0.6, 0.5], True)
     """
 
-    def fit(self, X0, H, XF) -> GPForward:
+    def fit(self, X0, H, XF, carried: int = 0) -> GPForward:
         """The model for the experiences ``(X0[i], H[i]) -> XF[i]``, in this order.
 
         Parameters
@@ -803,6 +841,9 @@ class GPForward(_Model):
             Normalised h components.
         XF : array_like, shape (n, p)
             Achieved xf projections, output units.
+        carried : int, default 0
+            How many of the first experiences come from another run; they
+            change only the refit schedule (:func:`carried_refit_sizes`).
 
         Returns
         -------
@@ -813,7 +854,7 @@ class GPForward(_Model):
         XF = _matrix("XF", XF, n=len(H))
         if len(H) == 0:
             raise ValueError("GPForward needs at least one experience to fit (got none)")
-        self._gp.fit(np.concatenate([X0, H], axis=1), XF)
+        self._gp.fit(np.concatenate([X0, H], axis=1), XF, carried)
         self._dims = (X0.shape[1], H.shape[1], XF.shape[1])
         # the stored h, each once, in order of first occurrence: candidate starts of solve
         first = np.sort(np.unique(H, axis=0, return_index=True)[1])

@@ -144,13 +144,44 @@ class _GPLearner(_MemoryLearner):
 
     def __init__(self, model):
         self.model = model
-        self._fitted = 0  # memory size the model was fitted to
+        self._fitted = -1  # memory size the model was fitted to
+        self._carried: tuple[np.ndarray, np.ndarray] | None = None
+
+    def carry(self, U: np.ndarray, H: np.ndarray) -> None:
+        """Take another run's experiences of this stage (stage inputs ``U``, h components ``H``; ``--init-from``)
+        into the model, before the memory's own: the model's inputs get a last x0 component, the source flag
+        (:data:`~kickctl.learning.gp.SOURCE_FLAG` for a carried experience, 0 for an own one), and the
+        hyper-parameters are refitted after each of the first own experiences
+        (:func:`~kickctl.learning.gp.carried_refit_sizes`). See :class:`~kickctl.learning.stages.CarriedExperiences`."""
+        self._carried = (np.asarray(U, float), np.asarray(H, float))
+        self._fitted = -1
 
     def _fit_if_grown(self, memory: Memory) -> None:
         if len(memory) != self._fitted:
             U, H = memory.arrays()
             self._fit(U, H, memory.scale)
             self._fitted = len(memory)
+
+    def _flagged(self, U: np.ndarray, H: np.ndarray):
+        """The model's data: the carried experiences (if any) before ``(U, H)``, with the source flag as a
+        last input column (None without carried ones), and how many are carried."""
+        if self._carried is None:
+            return U, H, None, 0
+        from kickctl.learning.gp import SOURCE_FLAG
+
+        Uc, Hc = self._carried
+        flag = np.concatenate([np.full(len(Uc), SOURCE_FLAG), np.zeros(len(U))])[:, None]
+        return np.concatenate([Uc, U.reshape(-1, Uc.shape[1])]), np.concatenate([Hc, H.reshape(-1, Hc.shape[1])]), \
+            flag, len(Uc)
+
+    def _query_flag(self, memory: Memory) -> np.ndarray:
+        """The source flag of a query (empty without carried experiences): this run's world, or, while the
+        memory is empty, the carried world the model knows alone."""
+        if self._carried is None:
+            return np.empty(0)
+        from kickctl.learning.gp import SOURCE_FLAG
+
+        return np.array([SOURCE_FLAG if len(memory) == 0 else 0.0])
 
 
 class GPInverseLearner(_GPLearner):
@@ -170,13 +201,15 @@ class GPInverseLearner(_GPLearner):
         super().__init__(GPInverse(**spec.gp_options(), seed=stage))
 
     def _fit(self, U, H, scale):
-        self.model.fit(U / scale, H)
+        U, H, flag, carried = self._flagged(U, H)
+        U = U / scale
+        self.model.fit(U if flag is None else np.concatenate([U, flag], axis=1), H, carried=carried)
 
     def predict(self, memory, u, box=None):
         """The posterior mean (refitted if the memory grew); ``info`` as :meth:`GPInverse.predict
         <kickctl.learning.gp.GPInverse.predict>`."""
         self._fit_if_grown(memory)
-        return self.model.predict(memory.normalise(u))
+        return self.model.predict(np.concatenate([memory.normalise(u), self._query_flag(memory)]))
 
 
 class _ForwardLearner(_GPLearner):
@@ -193,16 +226,25 @@ class _ForwardLearner(_GPLearner):
 
     def _fit(self, U, H, scale):
         n = self.n_x0
-        self.model.fit(U[:, :n] / scale[:n], (H - self.offset) / self.span, U[:, n:])
+        U, H, flag, carried = self._flagged(U, H)
+        X0 = U[:, :n] / scale[:n]
+        if flag is not None:
+            self.model.fit(np.concatenate([X0, flag], axis=1), (H - self.offset) / self.span, U[:, n:],
+                           carried=carried)
+        else:
+            self.model.fit(X0, (H - self.offset) / self.span, U[:, n:])
+
+    def _x0(self, memory, u) -> np.ndarray:
+        """The model's x0 input for the stage input ``u``: normalised, with the query's source flag."""
+        return np.concatenate([np.asarray(u, float)[:self.n_x0] / memory.scale[:self.n_x0], self._query_flag(memory)])
 
     def _solve(self, memory, u, box, **options):
         """The model's ``solve`` for the goal ``u`` in ``box`` (refitted if the memory grew), in h units."""
         self._fit_if_grown(memory)
         u = np.asarray(u, float)
-        n = self.n_x0
         low, high = ((np.asarray(b, float) - self.offset) / self.span for b in box)
         rng = np.random.default_rng([self.stage, len(memory)])
-        h, info = self.model.solve(u[:n] / memory.scale[:n], u[n:], low, high, rng=rng, **options)
+        h, info = self.model.solve(self._x0(memory, u), u[self.n_x0:], low, high, rng=rng, **options)
         return self.offset + h * self.span, info
 
 
@@ -248,8 +290,8 @@ class GPForwardLearner(_ForwardLearner):
         lows = [(np.asarray(b[0], float) - self.offset) / self.span for b in boxes]
         highs = [(np.asarray(b[1], float) - self.offset) / self.span for b in boxes]
         rngs = [np.random.default_rng([self.stage, len(memory)]) for _ in boxes]
-        out = self.model.solve_many(U[:, :n] / memory.scale[:n], U[:, n:], lows, highs, rngs=rngs,
-                                    **self.solve_options)
+        X0 = np.array([self._x0(memory, u) for u in U]).reshape(len(U), -1)
+        out = self.model.solve_many(X0, U[:, n:], lows, highs, rngs=rngs, **self.solve_options)
         return [(self.offset + h * self.span, info) for h, info in out]
 
 

@@ -21,7 +21,12 @@ from kickctl.learning.memory import Memory
 from kickctl.regimen.schema import POLICY_SEARCHES, LearnerChoice, Regimen, StageSpec
 from kickctl.tasks import Task
 
-__all__ = ["Condition", "StagePlan", "StageStack", "resolve_conditions", "make_plans", "bind_demonstrated"]
+__all__ = ["Condition", "StagePlan", "StageStack", "CarriedExperiences", "CARRYING_LEARNERS", "resolve_conditions",
+           "make_plans", "bind_demonstrated"]
+
+#: The learners whose first stage takes another run's trials as experiences of its own model
+#: (``--init-from``, :class:`CarriedExperiences`); an LWR first stage aims the other run's model instead.
+CARRYING_LEARNERS = ("gp-forward", "gp-inverse")
 
 
 @dataclass(frozen=True)
@@ -187,6 +192,58 @@ def make_plans(regimen: Regimen, task: Task) -> list[StagePlan]:
             for i, spec in enumerate(regimen.stages)]
 
 
+@dataclass(frozen=True)
+class CarriedExperiences:
+    """Another run's trials, carried over (``--init-from``) into the model of a first stage learned by a
+    Gaussian process (:data:`CARRYING_LEARNERS`): each feasible trial's x0, executed h and achieved xf, in
+    log order, and the achieved xf of its first-stage demonstrations (what ``demonstrated`` conditions bind to).
+
+    They enter the model as experiences of another world: the model's input gets one more component,
+    :data:`~kickctl.learning.gp.SOURCE_FLAG` for a carried experience and 0 for the run's own, and the
+    likelihood fits its length scale, i.e. how far the carried outcomes are the new world's. With no own
+    experience yet the model answers as the carried world (input flagged as carried); the model is again a
+    pure function of its data. Why data and not a frozen model: a Gaussian process keeps every experience
+    and knows how sure it is, so the carried ones count where the new world agrees with them and fade where
+    it does not; an aim learned on top of a frozen model (LWR's way) cannot unlearn a prior that is wrong.
+    """
+
+    x0: np.ndarray          # (n, x0 dim)
+    h: np.ndarray           # (n, h dim), as executed
+    xf: np.ndarray          # (n, xf dim), as achieved
+    demonstrated: tuple     # xf of the feasible first-stage demonstrations
+
+    @classmethod
+    def of(cls, records) -> CarriedExperiences:
+        """From a trial log's records (:class:`~kickctl.record.TrialRecord`)."""
+        keep = [r for r in records if r.feasible and np.all(np.isfinite(r.xf)) and np.all(np.isfinite(r.h))]
+        if not keep:
+            return cls(np.empty((0, 0)), np.empty((0, 0)), np.empty((0, 0)), ())
+        return cls(np.array([r.x0 for r in keep], float), np.array([r.h for r in keep], float),
+                   np.array([r.xf for r in keep], float),
+                   tuple(np.array(r.xf, float) for r in keep if r.kind == "demo" and r.stage == 0))
+
+    def stage_data(self, plan: StagePlan, h_idx: np.ndarray, h_space) -> tuple[np.ndarray, np.ndarray]:
+        """The experiences of the first stage ``plan`` (learning the h components ``h_idx``): stage inputs
+        (n, input dim) and h components (n, len(h_idx)). A trial whose other h components are not the
+        nominal kick's (a later stage's correction in the other run) is not an experience of this stage's
+        map, and is left out, as are outcomes outside the stage's projection."""
+        if len(self.h) == 0:
+            return np.empty((0, plan.n_x0 + plan.xf_idx.size)), np.empty((0, len(h_idx)))
+        if self.h.shape[1] != h_space.dim:
+            raise ValueError(f"the carried trials have {self.h.shape[1]} h components, this backend {h_space.dim}")
+        other = np.setdiff1d(np.arange(h_space.dim), h_idx)
+        nominal = np.asarray(h_space.nominal, float)[other]
+        U, H = [], []
+        for x0, h, xf in zip(self.x0, self.h, self.xf):
+            if not np.allclose(h[other], nominal, rtol=0, atol=1e-12):
+                continue
+            u = plan.input_of(x0, xf)
+            if u is not None and np.all(np.isfinite(u)):
+                U.append(u)
+                H.append(h[h_idx])
+        return np.array(U, float).reshape(len(U), -1), np.array(H, float).reshape(len(H), len(h_idx))
+
+
 class StageStack:
     """The additive stack: one memory and one learner per stage; the trajectory is the sum of stage outputs.
 
@@ -215,7 +272,9 @@ class StageStack:
     def __init__(self, plans: list[StagePlan], h_space, prior=None):
         self.plans = plans
         self.h_space = h_space
-        self.prior = prior
+        self.source = prior if isinstance(prior, CarriedExperiences) else None
+        self.prior = None if self.source is not None else prior
+        prior = self.prior
         self.h_dim = h_space.dim
         self.h_idx = []
         for plan in plans:
@@ -232,9 +291,29 @@ class StageStack:
             raise ValueError(f"stage {plans[0].name!r} aims a prior model (--init-from), which only LWR does "
                              f"(its learner: {plans[0].spec.strategy if searches else plans[0].learner.kind})")
         self.learners = [make_learner(p, h_space, idx) for p, idx in zip(plans, self.h_idx)]
+        if self.source is not None:
+            kind = plans[0].spec.strategy if searches else plans[0].learner.kind
+            if searches or kind not in CARRYING_LEARNERS:
+                raise ValueError(f"stage {plans[0].name!r} learns by {kind}, which cannot take carried trials "
+                                 f"(--init-from) as experiences; {', '.join(CARRYING_LEARNERS)} can")
+            U, H = self.source.stage_data(plans[0], self.h_idx[0], h_space)
+            if len(U) == 0:
+                raise ValueError(f"none of the carried trials is an experience of stage {plans[0].name!r} "
+                                 "(feasible, with the other h components at the nominal kick)")
+            self.learners[0].carry(U, H)
         # base(upto, x0, xf) is a pure function of its arguments while stages < upto are
         # unchanged; a goal attempted again asks for the same base, so it is kept
         self._base_cache: dict[tuple[int, bytes, bytes], np.ndarray] = {}
+
+    @property
+    def carries(self) -> bool:
+        """Whether the first stage starts from another run (``--init-from``): it aims a prior model, or its
+        learner holds carried experiences."""
+        return self.prior is not None or self.source is not None
+
+    def _answers_empty(self, i: int) -> bool:
+        """Whether stage ``i`` answers with an empty memory: its learner needs none, or holds carried trials."""
+        return not self.learners[i].uses_memory or (i == 0 and self.source is not None)
 
     def _aims(self, i: int) -> bool:
         """Whether stage ``i`` aims the prior (the first stage of a stack on a prior)."""
@@ -332,7 +411,7 @@ class StageStack:
         for the stage that aims the prior, the aim offset of its xf components; zero while the
         memory its learner learns from is empty."""
         mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
-        if len(mem) == 0 and learner.uses_memory:
+        if len(mem) == 0 and not self._answers_empty(i):
             if i == 0 and self.prior is None:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
             zero = np.zeros(mem.h_dim) if self._aims(i) else self.stage_vector(i, np.zeros(self.h_idx[i].size))
@@ -354,7 +433,7 @@ class StageStack:
         one :meth:`stage_output` per goal), else one prediction per goal; ``{}`` for an empty memory."""
         mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
         goals = list(goals)
-        if len(mem) == 0 and learner.uses_memory:
+        if len(mem) == 0 and not self._answers_empty(i):
             return [{} for _ in goals]
         if self.predicts_outcomes(i) and goals:
             boxes = [self.box(i, x0, xf) for x0, xf in goals]

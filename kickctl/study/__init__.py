@@ -14,13 +14,16 @@ and the episode's metrics, with curve points; filter, group by cell, rows as dic
 is installed), the Markdown formatters of :mod:`kickctl.study.markdown` (one way to write mean ±
 s.e. (n=), median [IQR], IQM, p values and tables), and the common figures of
 :mod:`kickctl.study.figures`.
+
+A run that starts from another one (``--init-from``) is not a sweep cell: :func:`run_initialised`
+makes, resumes or reuses it by the same rule, beside the study's sweep.
 """
 
 from kickctl.study.markdown import (fmt_iqm, fmt_mean, fmt_median_iqr, fmt_p, markdown_table, results_markdown,
                                     compare_markdown)
-from kickctl.study.spec import Cell, Study, StudyResult, run_study
+from kickctl.study.spec import Cell, Study, StudyResult, run_initialised, run_study
 from kickctl.study.table import ResultTable
 from kickctl.sweep import FingerprintMismatch
 
-__all__ = ["Cell", "Study", "StudyResult", "run_study", "ResultTable", "FingerprintMismatch", "fmt_mean",
+__all__ = ["Cell", "Study", "StudyResult", "run_study", "run_initialised", "ResultTable", "FingerprintMismatch", "fmt_mean",
            "fmt_median_iqr", "fmt_iqm", "fmt_p", "markdown_table", "results_markdown", "compare_markdown"]

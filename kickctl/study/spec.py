@@ -9,7 +9,7 @@ from typing import Callable, Mapping, Sequence
 from kickctl import sweep as sw
 from kickctl.runs import Run
 
-__all__ = ["Cell", "Study", "StudyResult", "run_study"]
+__all__ = ["Cell", "Study", "StudyResult", "run_study", "run_initialised"]
 
 
 @dataclass(frozen=True)
@@ -163,3 +163,54 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
         for c in sweep.record["cells"]:
             Run.open(sweep.path / c["run"]).write_summary()
     return StudyResult(sweep, how, sweep.status(), n_curves)
+
+
+def run_initialised(out: Path | str, name: str, cell: Cell, *, source: Path | str, seed: int, episodes: int,
+                    jobs: int = 1, log: Callable[[str], None] | None = None) -> Run:
+    """Make sure ``out/name`` holds ``cell``'s run started from the finished run at ``source``
+    (``kickctl train --init-from``), trained and evaluated: made and run; or resumed or reused, only
+    if its resolved regimen, seed and episodes are the ones asked for (else
+    :class:`kickctl.sweep.FingerprintMismatch` names what differs and nothing is touched).
+
+    A run on the hardware backend names its cell in ``cell``'s overrides
+    (``backend_options.bridge``), and takes one episode at a time: the cell is one robot.
+    """
+    from kickctl import training
+    from kickctl.executors import InProcess, make_executor
+    from kickctl.regimen import check_against_backend, load_regimen, resolve_regimen
+
+    overrides = [f"{k}={v}" for k, v in cell.overrides] + [f"seed={seed}"]
+    res = resolve_regimen(cell.regimen, overrides)
+    spec = training.BackendSpec.of(res.regimen)
+    path = Path(out) / name
+    be = training.build_backend(spec)
+    try:
+        check_against_backend(res, be)
+        ex = make_executor("local", jobs=1 if res.regimen.backend == "hardware" else jobs)
+        if isinstance(ex, InProcess):
+            ex = InProcess({spec: be})
+        with ex:
+            if (path / "run.json").exists():
+                prep = training.prepare_resume(path)
+                had = load_regimen(prep.run.regimen_yaml).model_dump(mode="json")
+                diff = sw.fingerprint_diff(
+                    sw.fingerprint_of([name], [had], seed=seed, episodes=prep.run.episodes(), backend=None),
+                    sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
+                if diff:
+                    raise sw.FingerprintMismatch(path, diff)
+                run = prep.run
+                if not prep.completed:
+                    training.take_over(prep)
+                    training.train_run(run, prep.resolved.regimen, executor=ex, backend=spec)
+            else:
+                init = training.prepare_init(source, res, be, episodes=episodes)
+                run = training.create_run(res, out=Path(out), name=name, episodes=episodes, regimen_file=cell.regimen,
+                                          overrides=overrides, backend_description=be.describe(), jobs=jobs,
+                                          init=init)
+                training.train_run(run, res.regimen, executor=ex, backend=spec)
+            todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
+            if todo:
+                training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen, episodes=todo), log=log)
+    finally:
+        be.close()
+    return run

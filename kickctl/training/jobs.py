@@ -155,7 +155,7 @@ def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) ->
     base = _summary_base(job, len(replay))
     t0 = time.time()
     try:
-        prior = None if job.carried is None else job.carried.model(backend.h_space)
+        prior = None if job.carried is None else job.carried.prior(job.regimen, backend.h_space)
         result = train_episode(job.regimen, backend, job.seed, on_trial=on_trial, replay=replay,
                                should_stop=should_stop, prior=prior)
         summary = {**base, **result.summary()}

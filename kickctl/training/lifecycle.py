@@ -50,18 +50,24 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
         If ``source`` is not a finished run, was itself initialised, or was trained for
         another task or another h space (a different backend or parameterisation), or
         an episode it would start from has nothing to kick with; or if this regimen's
-        first stage, which aims the carried model, is not learned by LWR.
+        first stage cannot start from another run: only LWR (which aims the carried
+        model) and the Gaussian-process learners (which take the carried trials as
+        experiences of another world) can.
     """
     import hashlib
 
     from kickctl.evaluation import Carried
+    from kickctl.learning.episode import TrainedModel
+    from kickctl.learning.stages import CARRYING_LEARNERS
     from kickctl.regimen import RegimenError, regimen_from_text
+    from kickctl.regimen.schema import POLICY_SEARCHES
 
     first = resolved.regimen.stages[0]
-    kind = first.strategy if first.strategy in ("creps", "gpreps") else resolved.regimen.learner_for(first).kind
-    if kind != "lwr":
-        raise RunError(f"--init-from: this regimen's first stage ({first.name!r}) learns by {kind}; the first stage "
-                       "aims the carried model, which only the LWR learner does")
+    kind = first.strategy if first.strategy in POLICY_SEARCHES else resolved.regimen.learner_for(first).kind
+    if kind != "lwr" and kind not in CARRYING_LEARNERS:
+        raise RunError(f"--init-from: this regimen's first stage ({first.name!r}) learns by {kind}, which cannot start "
+                       f"from another run; LWR (which aims the carried model) and {', '.join(CARRYING_LEARNERS)} "
+                       "(which take its trials as experiences) can")
     src = Run.open(source)
     status = src.status()
     if status in ("running", "crashed"):
@@ -93,7 +99,13 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
         j = i if i < src.episodes() else 0
         data = src.trials_path(j).read_bytes() if src.trials_path(j).exists() else b""
         records = src.trials(j)
-        if not Carried(regimen, tuple(records)).model(backend.h_space).usable:
+        prior = Carried(regimen, tuple(records)).prior(resolved.regimen, backend.h_space)
+        if not isinstance(prior, TrainedModel):  # carried experiences: is one of them the first stage's?
+            try:
+                TrainedModel(resolved.regimen, task, backend.h_space, prior=prior)
+            except ValueError as e:
+                raise RunError(f"--init-from {src.path}: its episode {j:03d}: {e}") from None
+        elif not prior.usable:
             raise RunError(f"--init-from {src.path}: its episode {j:03d} has no feasible first-stage demonstration, "
                            "nothing to start from")
         data = data[: sum(len(line) + 1 for line in data.split(b"\n")[: len(records)])]  # complete lines only
