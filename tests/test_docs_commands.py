@@ -126,6 +126,8 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
             if made and argv[0] == "train":
                 if "hardware" in argv:
                     names.setdefault("runs/<hardware run>", made)
+                elif "stand-kick" in line:                # the stand task on PyBullet (the main job)
+                    names.setdefault("runs/<PyBullet run>", made)
                 elif "paper-4stage" in line:             # the rolling task, its goal at 9 m
                     names.setdefault("runs/<run>", made)
                     names.setdefault("runs/<run at 9 m>", made)

@@ -212,3 +212,19 @@ def test_a_stack_refuses_carried_trials_none_of_which_is_its_first_stages(runs):
                                       if not r.feasible])
         with pytest.raises(ValueError, match="none of the carried trials is an experience of stage"):
             StageStack(make_plans(reg, task), be.h_space, none)
+
+
+def test_a_reports_initialised_run_is_made_then_reused_and_another_regimen_is_refused(runs, tmp_path):
+    from kickctl.study import Cell, FingerprintMismatch, run_initialised
+
+    src, _ = runs
+    cell = Cell(str(STAND), (("backend", "analytic"), ("learner", GP[1].split("=", 1)[1]), ("budget", "30")), "i")
+    run = run_initialised(tmp_path, "i", cell, source=src, seed=5, episodes=2)
+    assert run.status() == "completed" and all(run.evaluation(i) is not None for i in range(2))
+    before = {p: p.read_bytes() for p in sorted((tmp_path / "i").rglob("*.jsonl"))}
+    assert run_initialised(tmp_path, "i", cell, source=src, seed=5, episodes=2).path == run.path
+    assert {p: p.read_bytes() for p in sorted((tmp_path / "i").rglob("*.jsonl"))} == before  # reused as it was
+    other = Cell(cell.regimen, cell.overrides[:-1] + (("budget", "31"),), "i")
+    with pytest.raises(FingerprintMismatch, match="budget"):
+        run_initialised(tmp_path, "i", other, source=src, seed=5, episodes=2)
+    assert {p: p.read_bytes() for p in sorted((tmp_path / "i").rglob("*.jsonl"))} == before

@@ -18,18 +18,22 @@ A run's lifecycle::
     result = train_run(run, resolved.regimen, executor=..., progress=..., should_stop=...)
 
 A run made with :func:`prepare_init` (``kickctl train --init-from RUN``) starts
-every episode from the model of the other run's matching episode (or of its
-episode 0): that model becomes the frozen prior of the episode's stack, and the
-episode's first stage learns where to aim it
-(:func:`kickctl.learning.episode.train_episode`'s ``prior``). Why not the other
-run's experiences themselves: an experience is ``(x0, xf) -> h``, and once the
-goal has moved the same ``(x0, h)`` lands elsewhere, so the carried experiences
-would contradict the new ones at the same input, for good. Frozen as a prior
-they say instead "this is how to kick for that point of the old goal", and what
-is learned is which point to ask it for, a smooth map between goal points that
-needs few trials. The carried log is copied into the run (``init/``, its sha256
-in ``run.json``), so resuming and evaluating the run rebuild the model exactly
-as it was trained, without the other run.
+every episode from what the other run's matching episode (or its episode 0)
+learned (:meth:`kickctl.evaluation.Carried.prior`, given to
+:func:`kickctl.learning.episode.train_episode` as ``prior``):
+
+* a first stage learned by a Gaussian process takes that episode's trials as
+  experiences of another world (:class:`kickctl.learning.stages.CarriedExperiences`):
+  the model gets a source input whose length scale the likelihood fits, so the
+  carried outcomes count as far as the new world's agree with them;
+* an LWR first stage freezes the episode's model as a prior and learns where
+  to aim it. Its memory cannot carry the experiences themselves: once the
+  goal has moved the same ``(x0, h)`` lands elsewhere, and carried and new
+  experiences would contradict each other in every neighbourhood, for good.
+
+The carried log is copied into the run (``init/``, its sha256 in ``run.json``),
+so resuming and evaluating the run rebuild the model exactly as it was
+trained, without the other run.
 
 The package in three parts, every name served here too:
 
