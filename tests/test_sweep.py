@@ -18,7 +18,9 @@ from kickctl.sweep import parse_grid, plan_cells, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
-GRID = ["--grid", "stages.3.tolerance=0.4,0.6"]
+#: every cell's budget: long enough for the kills below (150 trials into an episode), half the file's 400
+BUDGET = ["--set", "budget=200"]
+GRID = ["--grid", "stages.3.tolerance=0.4,0.6", *BUDGET]
 
 
 def logs(run: Path) -> dict[str, bytes]:
@@ -35,7 +37,7 @@ def trained(tmp_path_factory):
     out = tmp_path_factory.mktemp("train")
     refs = []
     for tol in ("0.4", "0.6"):
-        res = cli("train", ROLLING, "--set", f"stages.3.tolerance={tol}", "--seed", 5, "--episodes", 2,
+        res = cli("train", ROLLING, "--set", f"stages.3.tolerance={tol}", *BUDGET, "--seed", 5, "--episodes", 2,
                   "--out", out, "--name", f"t{tol}", "--no-figures")
         assert res.exit_code == 0, res.stderr
         refs.append(logs(out / f"t{tol}"))
@@ -75,7 +77,7 @@ def test_local_sweep_cells_log_what_train_logs(tmp_path, trained):
         assert logs(run) == ref
         assert (run / "episodes" / "000" / "evaluation.json").is_file()  # every cell is evaluated
         assert json.loads((run / "run.json").read_text())["overrides"] == [
-            f"stages.3.tolerance={run.name.rsplit('=', 1)[1]}", "seed=5"]
+            "budget=200", f"stages.3.tolerance={run.name.rsplit('=', 1)[1]}", "seed=5"]
     # compare-runs SWEEPDIR: one row per cell, keyed by the grid value
     res = cli("compare-runs", sweep, "--json")
     table = json.loads(res.stdout)["sweep"]
@@ -166,7 +168,7 @@ def test_a_killed_sweep_resumes_to_identical_logs(tmp_path, trained, executor, r
 
 def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path, trained, ray_cluster):
     """A lost task is retried: the worker process is killed from outside while it trains."""
-    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", "--episodes", 2, "--seed", 5,
+    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", *BUDGET, "--episodes", 2, "--seed", 5,
                    "--executor", "ray", "--address", ray_cluster, "--jobs", 1, "--out", tmp_path, "--name", "w",
                    "--no-evaluate"])
     log = tmp_path / "w" / "00-rolling-analytic-tolerance=0.4" / "episodes" / "000" / "trials.jsonl"
@@ -210,17 +212,28 @@ class _Interrupted(Exception):
     pass
 
 
+@pytest.fixture(scope="module")
+def three_episodes(tmp_path_factory):
+    """A trained run of three episodes, not evaluated (each test evaluates a copy)."""
+    out = tmp_path_factory.mktemp("three")
+    res = cli("train", ROLLING, "--seed", 5, "--episodes", 3, "--set", "budget=120", "--out", out, "--name", "e",
+              "--no-figures")
+    assert res.exit_code == 0, res.stderr
+    return out / "e"
+
+
 @pytest.mark.parametrize("executor", ["in-process", "pool", "ray"])
-def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path, executor, request):
+def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path, executor, request, three_episodes):
     """evaluate_jobs writes each evaluation.json as its evaluation ends, not all at the end: a call
     interrupted after the first result leaves that episode's file, equal to an uninterrupted one's."""
+    import shutil
+
     from kickctl.executors import InProcess, LocalPool, RayExecutor
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
     from kickctl.training import evaluate_jobs, evaluation_jobs
 
-    res = cli("train", ROLLING, "--seed", 5, "--episodes", 3, "--out", tmp_path, "--name", "e", "--no-figures")
-    assert res.exit_code == 0, res.stderr
+    shutil.copytree(three_episodes, tmp_path / "e")
     run = Run.open(tmp_path / "e")
     jobs = evaluation_jobs(run, load_regimen(run.regimen_yaml))
     reference = evaluate_jobs(InProcess(), jobs)

@@ -226,7 +226,7 @@ class CarriedExperiences:
         """The experiences of the first stage ``plan`` (learning the h components ``h_idx``): stage inputs
         (n, input dim) and h components (n, len(h_idx)). A trial whose other h components are not the
         nominal kick's (a later stage's correction in the other run) is not an experience of this stage's
-        map, and is left out, as are outcomes outside the stage's projection."""
+        map, and is left out, as is one whose stage input is not finite."""
         if len(self.h) == 0:
             return np.empty((0, plan.n_x0 + plan.xf_idx.size)), np.empty((0, len(h_idx)))
         if self.h.shape[1] != h_space.dim:
@@ -238,7 +238,7 @@ class CarriedExperiences:
             if not np.allclose(h[other], nominal, rtol=0, atol=1e-12):
                 continue
             u = plan.input_of(x0, xf)
-            if u is not None and np.all(np.isfinite(u)):
+            if np.all(np.isfinite(u)):
                 U.append(u)
                 H.append(h[h_idx])
         return np.array(U, float).reshape(len(U), -1), np.array(H, float).reshape(len(H), len(h_idx))
@@ -267,6 +267,12 @@ class StageStack:
     wherever the two choose differently; the aim is a map between goal points,
     as smooth as the flight.) The stage that aims is learned by LWR (an aim is
     not an ``h``: the h box of a forward model or a policy's does not apply).
+
+    With a ``prior`` of :class:`CarriedExperiences` (another run's trials) the
+    first stage's Gaussian process takes them into its model instead
+    (:data:`CARRYING_LEARNERS`; ``learner.carry``), and the stack is otherwise
+    one trained from scratch whose first stage can answer before its memory
+    holds anything (:attr:`carries`).
     """
 
     def __init__(self, plans: list[StagePlan], h_space, prior=None):
