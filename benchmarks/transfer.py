@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import datetime as dt
+import statistics
 import sys
 from pathlib import Path
 
@@ -79,8 +80,96 @@ def run_transfer(key: str, learners, out: Path, seed: int, episodes: int, jobs: 
                               log=log)
         log(f"{key} {lab} initialised: {run.path}")
         paths[lab] = {"source": src.path / f"{slug}-source", "scratch": new.path / f"{slug}-scratch",
-                      "init": run.path, "init_regimen": init_reg or reg}
+                      "init": run.path, "init_regimen": init_reg or reg, "slug": slug}
     return paths
+
+
+#: the own trials after which :func:`correlations` also reads the model (early in an episode)
+EARLY = 10
+
+
+def correlations(run_path: Path) -> list[dict]:
+    """Per episode of an initialised run whose first stage is a GP: how alike its model finds the two
+    worlds after its first :data:`EARLY` trials and at the end, per output (the correlation
+    ``exp(-SOURCE_FLAG^2 / (2 l^2))`` of its source input's fitted length scale ``l``), with the
+    episode's trials."""
+    import math
+
+    import numpy as np
+
+    from kickctl.backends import make_backend
+    from kickctl.evaluation import carried_of, rebuild_model
+    from kickctl.learning.gp import SOURCE_FLAG
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+    from kickctl.tasks import task_of
+
+    run = Run.open(run_path)
+    reg = load_regimen(run.regimen_yaml)
+    task = task_of(reg)
+    out = []
+    with make_backend("pybullet", task) as be:  # the h space the runs' carried trials share
+        for i in range(run.episodes()):
+            records = run.trials(i)
+            prior = carried_of(run, i).prior(reg, be.h_space)
+            row = {"episode": i, "trials": len(records)}
+            for key, t in (("early", min(EARLY, len(records))), ("rho", len(records))):
+                model = rebuild_model(reg, task, be.h_space, records, trials=t, prior=prior)
+                plan = model.plans[0]
+                learner = model.stack.learners[0]
+                learner._fit_if_grown(model.stack.memories[0])
+                lengths = [float(np.atleast_1d(k.k1.k2.length_scale)[plan.n_x0]) for k in learner.model.kernels]
+                row[key] = {task.xf_names[j]: math.exp(-SOURCE_FLAG**2 / (2 * ell**2))
+                            for j, ell in zip(plan.xf_idx, lengths)}
+            out.append(row)
+    return out
+
+
+def _longest(run_path: Path) -> dict:
+    """The run's longest episode: its trials, and how many of its goals took the stage's whole goal budget."""
+    import collections
+
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+
+    run = Run.open(run_path)
+    budget = load_regimen(run.regimen_yaml).stages[0].goal_budget
+    i = max(range(run.episodes()), key=lambda j: len(run.trials(j)))
+    per_goal = collections.Counter((r.stage, r.goal) for r in run.trials(i))
+    return {"episode": i, "trials": len(run.trials(i)), "goal_budget": budget,
+            "at_budget": sum(n >= budget for n in per_goal.values()), "goals": len(per_goal)}
+
+
+def _prowess(run_path: Path) -> int | None:
+    """The first stage's prowess in the run's regimen (None when it stops by another rule)."""
+    from kickctl.regimen import load_regimen
+
+    stage = load_regimen(Path(run_path) / "regimen.yaml").stages[0]
+    return stage.prowess if stage.stop.kind == "prowess" else None
+
+
+def _correlation_lines(rows: list[dict]) -> dict:
+    """What the template says of :func:`correlations`: per output the median correlation at the end, and the
+    episodes where some output's was below 0.5 after the first :data:`EARLY` trials (the worlds found apart
+    early) against the others."""
+    names = list(rows[0]["rho"])
+    apart = [r for r in rows if min(r["early"].values()) < 0.5]
+    alike = [r for r in rows if r not in apart]
+    mean = lambda rs: f"{sum(r['trials'] for r in rs) / len(rs):.4g}" if rs else "-"  # noqa: E731
+    longest = sorted(rows, key=lambda r: -r["trials"])[:3]
+    return {"median": ", ".join(f"{n} {statistics.median(r['rho'][n] for r in rows):.3f}" for n in names),
+            "early_median": ", ".join(f"{n} {statistics.median(r['early'][n] for r in rows):.3f}" for n in names),
+            "apart": len(apart), "n": len(rows), "early": EARLY, "apart_outputs": ", ".join(
+                f"{n} in {sum(r['early'][n] < 0.5 for r in rows)}" for n in names),
+            "apart_median": f"{statistics.median(r['trials'] for r in apart):.4g}" if apart else "-",
+            "alike_median": f"{statistics.median(r['trials'] for r in alike):.4g}" if alike else "-",
+            "unexplained": "; ".join(f"episode {r['episode']} ({r['trials']} trials): least correlation "
+                                     f"{min(r['early'].values()):.2f} after {EARLY} trials, {min(r['rho'].values()):.2f} "
+                                     "at the end" for r in longest if r not in apart) or "none",
+            "apart_trials": mean(apart), "alike_trials": mean(alike),
+            "per_episode": "; ".join(
+                f"{r['episode']}: " + ", ".join(f"{n} {r['early'][n]:.2f} -> {r['rho'][n]:.2f}" for n in names)
+                + f" ({r['trials']} trials)" for r in rows)}
 
 
 def section(key: str, title: str, unit: str, scale: float, target: float, paths: dict[str, dict]) -> dict:
@@ -102,7 +191,13 @@ def section(key: str, title: str, unit: str, scale: float, target: float, paths:
         first8 = list(zip(tb[:8], ta[:8]))
         k = len(first8)
         learners.append({
-            "label": lab, "init_regimen": p["init_regimen"],
+            "label": lab, "init_regimen": p["init_regimen"], "slug": p["slug"],
+            "trials": {w: f"{tabs[w].describe('trials_total')['mean']:.3g}" for w in tabs},
+            "error": {w: f"{tabs[w].describe('mean_error')['mean'] * scale:.3g}" for w in tabs},
+            "worst": {w: f"{tabs[w].describe('worst_error')['mean'] * scale:.3g}" for w in tabs},
+            "worst_ratio": f"{b.describe('worst_error')['mean'] / a.describe('worst_error')['mean']:.2f}",
+            "at_budget": sum(1 for r in b.rows() if not r.get("converged")),
+            "max_init": max(tb), "max_scratch": max(ta),
             "ratio": f"{ratio:.2f}", "met": ratio <= target,
             "no_more": sum(x <= y for x, y in zip(tb, ta)), "n": len(ta),
             "no_more8": sum(x <= y for x, y in first8), "k": k, "ratio8": f"{sum(x for x, _ in first8) / sum(y for _, y in first8):.2f}",
@@ -112,8 +207,20 @@ def section(key: str, title: str, unit: str, scale: float, target: float, paths:
             "p_worst": fmt_p(rank_test(a.values("worst_error"), b.values("worst_error"))),
             "error_ratio": f"{b.describe('mean_error')['mean'] / a.describe('mean_error')['mean']:.2f}",
             "paths": {w: str(p[w]) for w in ("source", "scratch", "init")},
+            "median_trials": {w: f"{statistics.median(tabs[w].values('trials_total')):.3g}" for w in tabs},
+            "prowess": (prowess := _prowess(p["init"])), "at_floor": sum(x == prowess for x in tb),
+            "longest": _longest(p["init"]),
+            "p_worst_value": rank_test(a.values("worst_error"), b.values("worst_error"))["p"],
+            "p_error_value": rank_test(a.values("mean_error"), b.values("mean_error"))["p"],
         })
-    return {"key": key, "title": title, "unit": unit, "rows": rows, "learners": learners, "target": target}
+        l = learners[-1]
+        # "at the same accuracy": the initialised runs' mean error no larger, or no difference a rank test shows
+        l["no_worse"] = (b.describe("mean_error")["mean"] <= a.describe("mean_error")["mean"]
+                         or (l["p_error_value"] or 1.0) > 0.05)
+        if p["slug"].startswith("gp"):
+            learners[-1]["correlations"] = _correlation_lines(correlations(p["init"]))
+    return {"key": key, "title": title, "unit": unit, "rows": rows, "learners": learners, "target": target,
+            "by": {l["slug"]: l for l in learners}}
 
 
 def main() -> None:
@@ -138,7 +245,7 @@ def main() -> None:
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = f"python benchmarks/transfer.py --jobs {a.jobs} --seed {a.seed} --episodes {a.episodes} --out {a.out}"
     a.doc.write_text(render("transfer.md.j2", cmd=cmd, now=now, seed=a.seed, episodes=a.episodes,
-                            sections=sections))
+                            sections=sections, by={s["key"]: s for s in sections}))
     print(f"wrote {a.doc}")
 
 
