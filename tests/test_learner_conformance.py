@@ -58,7 +58,8 @@ CREPS_THIRD = ("stages.2={name: height, xf: [z], conditions: {z: [0.1, 2.3], y: 
 USES = ("one-stage", "stage-wise")
 KINDS = (*LEARNER_SETS, CREPS)
 #: BoTorch stage-wise is left out: its stage-wise path is the forward learners' (gp-forward runs it), and with
-#: BoTorch's fits and acquisition it cost 50 s of the suite; BoTorch's own code runs in its one-stage case
+#: BoTorch's fits and acquisition it cost 50 s of the suite; BoTorch's own code runs in its one-stage case,
+#: whose episode is 16 trials (the others' 25: 62 s of the suite went to BoTorch's one-stage case at 25)
 CASES = [f"{kind}/{use}" for kind in KINDS for use in USES if (kind, use) != ("botorch", "stage-wise")]
 SEED = 3
 
@@ -68,7 +69,8 @@ def _regimen(case: str):
     """(regimen, task) of a case (cached: a regimen is immutable, and loading one is 10 ms)."""
     kind, use = case.split("/")
     if use == "one-stage":
-        sets = [CREPS_STAND] if kind == CREPS else [*LEARNER_SETS[kind], "stages.0.tolerance=0.002", "budget=25"]
+        sets = [CREPS_STAND] if kind == CREPS else [*LEARNER_SETS[kind], "stages.0.tolerance=0.002",
+                                                    f"budget={16 if kind == 'botorch' else 25}"]
         return load_regimen("regimens/stand-kick.yaml", ["backend=analytic", *sets]), STAND
     # (C-REPS's stage runs all its 16 trials: a budget of 36 leaves the last stage its 6 demonstrations)
     sets = ["learner={kind: lwr}", *FOUR_STAGES, CREPS_THIRD, "budget=36"] if kind == CREPS \
