@@ -35,6 +35,21 @@ def flow(value) -> str:
     return yaml.safe_dump(value, default_flow_style=True, width=1_000_000).strip().removesuffix("...").strip()
 
 
+def report_parser(description: str, doc: str, *, seed: int, episodes: int | None = None):
+    """The options every report script takes: ``--jobs``, ``--seed``, ``--episodes`` (when it has a
+    default), ``--out`` (where the runs go, default ``runs/``) and ``--doc`` (default ``docs/<doc>``)."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=seed)
+    if episodes is not None:
+        ap.add_argument("--episodes", type=int, default=episodes)
+    ap.add_argument("--out", type=Path, default=ROOT / "runs")
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / doc)
+    return ap
+
+
 def stderr_log():
     """A ``log(msg)`` printing ``[  12s] msg`` (seconds since this call) on stderr, as the reports do."""
     import sys

@@ -15,13 +15,12 @@ settings are its schema defaults; root seed 6061 ran a first version of the rule
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import ROOT, render, stderr_log  # noqa: E402  (a script beside it, not a package)
+from report_common import render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
 
 from kickctl.compare import rank_test
 from kickctl.study import Cell, Study, run_study
@@ -59,13 +58,7 @@ def task_section(task: str, spec: Study, path: Path, table, unit: str, scale: fl
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=SEED)
-    ap.add_argument("--episodes", type=int, default=EPISODES)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs")
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "stopping.md")
-    a = ap.parse_args()
+    a = report_parser(__doc__.splitlines()[0], "stopping.md", seed=SEED, episodes=EPISODES).parse_args()
     log = stderr_log()
     sections = []
     for task, prowess, sure, unit, scale in TASKS:

@@ -23,14 +23,13 @@ The prose is ``benchmarks/reports/transfer.md.j2``.
 
 from __future__ import annotations
 
-import argparse
 import datetime as dt
 import statistics
 import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import ROOT, render, stderr_log  # noqa: E402  (a script beside it, not a package)
+from report_common import ROOT, render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
 
 from kickctl.compare import rank_test
 from kickctl.study import Cell, FingerprintMismatch, ResultTable, Study, run_initialised, run_study
@@ -224,13 +223,7 @@ def section(key: str, title: str, unit: str, scale: float, target: float, paths:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=SEED)
-    ap.add_argument("--episodes", type=int, default=EPISODES)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs")
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "transfer.md")
-    a = ap.parse_args()
+    a = report_parser(__doc__.splitlines()[0], "transfer.md", seed=SEED, episodes=EPISODES).parse_args()
     log = stderr_log()
     from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, PyBulletWorld
 

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from kickctl.backends import make_backend
+from carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
 from clirun import cli
 from kickctl.evaluation import carried_of, rebuild_model
 from kickctl.regimen import load_regimen
@@ -96,24 +97,9 @@ def test_each_trial_is_the_prior_aimed_where_it_says_and_stores_that_aim_against
 
 def test_evaluation_and_resume_rebuild_the_model_with_what_was_carried(runs, tmp_path):
     src, moved = runs
-    res = cli("evaluate", moved, "--json")
-    assert res.exit_code == 0, res.stderr
-    ev = json.loads((moved / "episodes" / "002" / "evaluation.json").read_text())
-    assert ev["carried_trials"] == Run.open(moved).info()["init_from"]["episodes"][2]["trials"]
-    assert ev["carried_from"] == f"{src.name} episode 000" and ev["mean_error"] < 0.1
+    check_evaluation_records_what_was_carried(src, moved)
     # cut episode 1 short and resume: the log ends up byte for byte as before
-    copy = tmp_path / "copy"
-    shutil.copytree(moved, copy)
-    run = Run(copy)
-    log = run.trials_path(1)
-    whole = log.read_bytes()
-    keep = whole.splitlines(keepends=True)[: max(3, whole.count(b"\n") // 2)]
-    log.write_bytes(b"".join(keep))
-    (run.episode_dir(1) / "summary.json").unlink()
-    run.update_info(status="interrupted")
-    res = cli("train", "--resume", copy, "--no-figures")
-    assert res.exit_code == 0, res.stderr
-    assert log.read_bytes() == whole
+    check_a_cut_episode_resumes_to_the_same_log(moved, tmp_path / "copy")
     # and workers of a pool build the same model from what the job carries
     res = cli("train", STAND, "--backend", "analytic", "--episodes", 3, "--seed", 5, "--set", "goal.distance=3.6",
               "--init-from", src, "--out", tmp_path, "--name", "j2", "--jobs", 2, "--no-figures")

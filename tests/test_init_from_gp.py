@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import json
 import math
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
 from clirun import cli
 from kickctl.backends import make_backend
 from kickctl.evaluation import carried_of, rebuild_model
@@ -141,11 +141,7 @@ def test_the_first_kick_is_the_solve_of_a_model_fitted_by_hand_on_the_carried_tr
 
 def test_evaluation_resume_and_jobs_rebuild_the_gp_model_with_what_was_carried(runs, tmp_path):
     src, moved = runs
-    res = cli("evaluate", moved, "--json")
-    assert res.exit_code == 0, res.stderr
-    ev = json.loads((moved / "episodes" / "002" / "evaluation.json").read_text())
-    assert ev["carried_trials"] == Run.open(moved).info()["init_from"]["episodes"][2]["trials"]
-    assert ev["carried_from"] == f"{src.name} episode 000" and ev["mean_error"] < 0.1
+    check_evaluation_records_what_was_carried(src, moved)
     # the model rebuilt from the log and what was carried is the model the episode learned: it asks the
     # kick the log executed next, trial after trial
     run = Run(moved)
@@ -164,16 +160,7 @@ def test_evaluation_resume_and_jobs_rebuild_the_gp_model_with_what_was_carried(r
                 checked += 1
         assert checked >= 3
     # cut episode 1 short and resume: the log ends up byte for byte as before
-    copy = tmp_path / "copy"
-    shutil.copytree(moved, copy)
-    log = Run(copy).trials_path(1)
-    whole = log.read_bytes()
-    log.write_bytes(b"".join(whole.splitlines(keepends=True)[: max(2, whole.count(b"\n") // 2)]))
-    (Run(copy).episode_dir(1) / "summary.json").unlink()
-    Run(copy).update_info(status="interrupted")
-    res = cli("train", "--resume", copy, "--no-figures")
-    assert res.exit_code == 0, res.stderr
-    assert log.read_bytes() == whole
+    check_a_cut_episode_resumes_to_the_same_log(moved, tmp_path / "copy", keep=2)
     res = cli("train", STAND, "--backend", "analytic", *GP, "--episodes", 2, "--seed", 5,
               "--set", "goal.distance=3.6", "--init-from", src, "--out", tmp_path, "--name", "j2", "--jobs", 2,
               "--no-figures")
