@@ -39,7 +39,7 @@ def train(
     name: Name = None,
     set_: Sets = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
-    init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from the model of RUN's matching episode (else its episode 0), same task and h space: this run learns where to aim it.")] = None,
+    init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from what RUN's matching episode (else its episode 0) learned, same task and h space: a GP first stage takes its trials as another world's experiences, an LWR one learns where to aim its model.")] = None,
     bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT (default: the regimen's backend_options.bridge, else tcp://127.0.0.1:47300). A bridge with a token needs --set backend_options.token_file=FILE or $KICKCTL_BRIDGE_TOKEN.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: JsonResult = False,
