@@ -40,8 +40,15 @@ def tune_study(episodes: int = TUNE_EPISODES) -> Study:
     return Study(cells=tuple(_cell(r, k) for r, k in RULES), seed=TUNE_SEED, episodes=episodes)
 
 
+#: the rolling default's goal rule, and the one ``one-stage-gp-informative.yaml`` holds (an earlier pick)
+DEFAULT_RULE, VARIANT_RULE = ("spread", 8), ("informative", 32)
+
+
 def held_study(chosen: tuple[str, int], episodes: int = HELD_EPISODES) -> Study:
-    return Study(cells=(_cell("spread", 8), _cell(*chosen)), seed=HELD_SEED, episodes=episodes)
+    """The check: the default against the pick, or, when the pick is the default's own rule, against the
+    variant regimen's rule."""
+    other = VARIANT_RULE if tuple(chosen) == DEFAULT_RULE else tuple(chosen)
+    return Study(cells=(_cell(*DEFAULT_RULE), _cell(*other)), seed=HELD_SEED, episodes=episodes)
 
 
 RULE_KEYS = ("stages.0.goal_sampling", "stages.0.goal_candidates")
@@ -74,7 +81,7 @@ def pick(spec: Study, tables) -> tuple[str, int]:
     return o["stages.0.goal_sampling"], int(o["stages.0.goal_candidates"])
 
 
-def comparison(tables) -> tuple[str, bool]:
+def comparison(tables, name: str = "pick") -> tuple[str, bool]:
     """The check's sentence (the pick, second cell, against the default, first) and how the pick did:
     ``better`` (a lower mean worst-case error, p < 0.05), ``lower`` (lower, not significant) or ``not``."""
     a, b = tables
@@ -86,7 +93,7 @@ def comparison(tables) -> tuple[str, bool]:
     pt = rank_test(a.values("trials_total"), b.values("trials_total"))["p"]
     med = [t.describe("worst_error")["median"] for t in tables]
     status = "not" if not w[1] < w[0] else ("better" if pw is not None and pw < 0.05 else "lower")
-    return (f"On the seed that chose nothing, the pick's mean worst-case error is {w[1]:.3g} m against the default's "
+    return (f"On the seed that chose nothing, the {name}'s mean worst-case error is {w[1]:.3g} m against the default's "
             f"{w[0]:.3g} m ({w[1] / w[0]:.2f} times, p {pw:.2g}; medians {med[1]:.3g} and {med[0]:.3g} m), its mean "
             f"error {m[1]:.3g} against {m[0]:.3g} m (p {pm:.2g}), for {n[1]:.3g} against {n[0]:.3g} trials "
             f"(p {pt:.2g}). "), status
@@ -99,6 +106,26 @@ def verdict(tables) -> str:
     return text + ("The choice does not hold up on a seed that chose nothing: the rolling default keeps its spread "
                    "goals, and `one-stage-gp-informative.yaml` stays a variant. What the worst case is made of, and "
                    "what would lower it: docs/worst-case.md.")
+
+
+def verdict_of(tables, chosen: tuple[str, int]) -> str:
+    """:func:`verdict`, or, when the choosing seed picked the default's own rule, what the check of the
+    variant regimen's rule against it says."""
+    if tuple(chosen) != DEFAULT_RULE:
+        return verdict(tables)
+    text, status = comparison(tables, name="variant")
+    head = ("The choosing seed picked the rolling default's own rule (spread goals, 8 candidates): with the "
+            "default's variance weight 10, no informative rule lowered the mean worst case there. So the check "
+            "runs the rule `one-stage-gp-informative.yaml` holds (informative goals, 32 candidates: this study's "
+            "pick when it ran on the earlier variance weight 1) against the default. ")
+    if status == "better":
+        return head + text + "The variant lowers the worst case on a seed that chose nothing, though no seed chose it."
+    tail = ("The rolling default keeps its spread goals. What the worst case is made of, and what would lower it: "
+            "docs/worst-case.md.")
+    if status == "lower":
+        return head + text + ("The variant's mean worst case is lower, but no rank test shows a difference (the "
+                              "medians are close: a few episodes make the means). " + tail)
+    return head + text + "The variant does not lower it either. " + tail
 
 
 def main() -> None:
@@ -122,7 +149,7 @@ def main() -> None:
     a.doc.write_text(render("informative.md.j2", cmd=cmd, now=now, chosen=f"{chosen[0]}, {chosen[1]} candidates",
                             tune={"seed": TUNE_SEED, "episodes": TUNE_EPISODES, "path": res.path, "rows": tune_rows},
                             held={"seed": HELD_SEED, "episodes": HELD_EPISODES, "path": res2.path, "rows": held_rows},
-                            verdict=verdict(held_tables)))
+                            verdict=verdict_of(held_tables, chosen)))
     print(f"wrote {a.doc}")
 
 

@@ -65,3 +65,23 @@ def test_the_text_is_well_formed_and_the_verdict_is_the_rows(informative):
                               tune={"seed": 8081, "episodes": 10, "path": "p", "rows": tune_rows},
                               held={"seed": 9091, "episodes": 20, "path": "q", "rows": held_rows}, verdict=v)
     assert len(check_markdown(text)) == 2 and v in text
+
+
+def test_when_the_default_wins_the_choice_the_check_is_the_variant_against_it(informative):
+    rng = np.random.default_rng(3)
+    tune = informative.tune_study(10)
+    _, tables = informative.rows(tune, _table(tune, [0.2, 0.35, 0.5, 0.3], rng))
+    chosen = informative.pick(tune, tables)
+    assert chosen == ("spread", 8)
+    held = informative.held_study(chosen)   # never the default against itself
+    assert [dict(c.overrides)["stages.0.goal_sampling"] for c in held.cells] == ["spread", "informative"]
+    for worst, said in (([0.4, 0.2], "mean worst case is lower, but"), ([0.2, 0.4], "does not lower it either")):
+        _, held_tables = informative.rows(held, _table(held, worst, rng, n=20))
+        v = informative.verdict_of(held_tables, chosen)
+        assert v.startswith("The choosing seed picked the rolling default's own rule") and "variant's mean" in v
+        if worst[1] < worst[0]:   # lower; p decides whether it is "better"
+            p = informative.rank_test(held_tables[0].values("worst_error"), held_tables[1].values("worst_error"))["p"]
+            said = "The variant lowers the worst case" if p < 0.05 else said
+        assert said in v
+    # a pick other than the default: the plain verdict
+    assert informative.verdict_of(held_tables, ("informative", 8)) == informative.verdict(held_tables)
