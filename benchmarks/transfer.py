@@ -133,9 +133,10 @@ def _longest(run_path: Path) -> dict:
 
     run = Run.open(run_path)
     budget = load_regimen(run.regimen_yaml).stages[0].goal_budget
-    i = max(range(run.episodes()), key=lambda j: len(run.trials(j)))
-    per_goal = collections.Counter((r.stage, r.goal) for r in run.trials(i))
-    return {"episode": i, "trials": len(run.trials(i)), "goal_budget": budget,
+    logs = [run.trials(j) for j in range(run.episodes())]
+    i = max(range(len(logs)), key=lambda j: len(logs[j]))
+    per_goal = collections.Counter((r.stage, r.goal) for r in logs[i])
+    return {"episode": i, "trials": len(logs[i]), "goal_budget": budget,
             "at_budget": sum(n >= budget for n in per_goal.values()), "goals": len(per_goal)}
 
 
@@ -189,33 +190,29 @@ def section(key: str, title: str, unit: str, scale: float, target: float, paths:
         per_seed = [f"{x}/{y}" for x, y in zip(tb, ta)]
         first8 = list(zip(tb[:8], ta[:8]))
         k = len(first8)
+        p_error = rank_test(a.values("mean_error"), b.values("mean_error"))["p"]
         learners.append({
             "label": lab, "init_regimen": p["init_regimen"], "slug": p["slug"],
             "trials": {w: f"{tabs[w].describe('trials_total')['mean']:.3g}" for w in tabs},
             "error": {w: f"{tabs[w].describe('mean_error')['mean'] * scale:.3g}" for w in tabs},
             "worst": {w: f"{tabs[w].describe('worst_error')['mean'] * scale:.3g}" for w in tabs},
-            "worst_ratio": f"{b.describe('worst_error')['mean'] / a.describe('worst_error')['mean']:.2f}",
-            "at_budget": sum(1 for r in b.rows() if not r.get("converged")),
             "max_init": max(tb), "max_scratch": max(ta),
             "ratio": f"{ratio:.2f}", "met": ratio <= target,
             "no_more": sum(x <= y for x, y in zip(tb, ta)), "n": len(ta),
             "no_more8": sum(x <= y for x, y in first8), "k": k, "ratio8": f"{sum(x for x, _ in first8) / sum(y for _, y in first8):.2f}",
             "per_seed": ", ".join(per_seed),
             "p_trials": fmt_p(rank_test(ta, tb)),
-            "p_error": fmt_p(rank_test(a.values("mean_error"), b.values("mean_error"))),
+            "p_error": fmt_p({"p": p_error}),
             "p_worst": fmt_p(rank_test(a.values("worst_error"), b.values("worst_error"))),
             "error_ratio": f"{b.describe('mean_error')['mean'] / a.describe('mean_error')['mean']:.2f}",
             "paths": {w: str(p[w]) for w in ("source", "scratch", "init")},
             "median_trials": {w: f"{statistics.median(tabs[w].values('trials_total')):.3g}" for w in tabs},
             "prowess": (prowess := _prowess(p["init"])), "at_floor": sum(x == prowess for x in tb),
             "longest": _longest(p["init"]),
-            "p_worst_value": rank_test(a.values("worst_error"), b.values("worst_error"))["p"],
-            "p_error_value": rank_test(a.values("mean_error"), b.values("mean_error"))["p"],
+            # "at the same accuracy": the initialised runs' mean error no larger, or no difference a rank test shows
+            "no_worse": (b.describe("mean_error")["mean"] <= a.describe("mean_error")["mean"]
+                         or (p_error or 1.0) > 0.05),
         })
-        l = learners[-1]
-        # "at the same accuracy": the initialised runs' mean error no larger, or no difference a rank test shows
-        l["no_worse"] = (b.describe("mean_error")["mean"] <= a.describe("mean_error")["mean"]
-                         or (l["p_error_value"] or 1.0) > 0.05)
         if p["slug"].startswith("gp"):
             learners[-1]["correlations"] = _correlation_lines(correlations(p["init"]))
     return {"key": key, "title": title, "unit": unit, "rows": rows, "learners": learners, "target": target,

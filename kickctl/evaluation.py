@@ -182,11 +182,9 @@ class Carried:
         learned by a Gaussian process (:data:`~kickctl.learning.stages.CARRYING_LEARNERS`), the carried
         trials as experiences of another world (:class:`~kickctl.learning.stages.CarriedExperiences`);
         else the carried episode's model, which the first stage aims (:meth:`model`)."""
-        from kickctl.learning.stages import CARRYING_LEARNERS, CarriedExperiences
-        from kickctl.regimen.schema import POLICY_SEARCHES
+        from kickctl.learning.stages import CARRYING_LEARNERS, CarriedExperiences, first_stage_kind
 
-        first = regimen.stages[0]
-        if first.strategy not in POLICY_SEARCHES and regimen.learner_for(first).kind in CARRYING_LEARNERS:
+        if first_stage_kind(regimen) in CARRYING_LEARNERS:
             return CarriedExperiences.of(as_records(self.records))
         return self.model(h_space)
 

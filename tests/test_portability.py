@@ -9,6 +9,7 @@ there, checked by the replay comparator, and then used as logged.
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import signal
@@ -52,7 +53,9 @@ def _killed_after(log: Path, n: int, proc) -> None:
     proc.wait()
 
 
+@functools.lru_cache(maxsize=None)
 def _fingerprint(setting) -> dict:
+    """The machine fingerprint a process with ``setting``'s CPU kernels reports (one process per setting)."""
     out = subprocess.run([sys.executable, "-c", "import json; from kickctl.runs import machine_fingerprint; "
                           "print(json.dumps(machine_fingerprint()))"], env=_env(setting), capture_output=True,
                          text=True, check=True, cwd=ROOT)

@@ -21,12 +21,18 @@ from kickctl.learning.memory import Memory
 from kickctl.regimen.schema import POLICY_SEARCHES, LearnerChoice, Regimen, StageSpec
 from kickctl.tasks import Task
 
-__all__ = ["Condition", "StagePlan", "StageStack", "CarriedExperiences", "CARRYING_LEARNERS", "resolve_conditions",
-           "make_plans", "bind_demonstrated"]
+__all__ = ["Condition", "StagePlan", "StageStack", "CarriedExperiences", "CARRYING_LEARNERS", "first_stage_kind",
+           "resolve_conditions", "make_plans", "bind_demonstrated"]
 
 #: The learners whose first stage takes another run's trials as experiences of its own model
 #: (``--init-from``, :class:`CarriedExperiences`); an LWR first stage aims the other run's model instead.
 CARRYING_LEARNERS = ("gp-forward", "gp-inverse")
+
+
+def first_stage_kind(regimen: Regimen) -> str:
+    """How a regimen's first stage learns: its policy search (``creps``, ``gpreps``), else its learner's kind."""
+    first = regimen.stages[0]
+    return first.strategy if first.strategy in POLICY_SEARCHES else regimen.learner_for(first).kind
 
 
 @dataclass(frozen=True)
@@ -293,13 +299,13 @@ class StageStack:
         self.memories = [Memory(p.scale, p.xf_idx.size if self._aims(i) else idx.size)
                          for i, (p, idx) in enumerate(zip(plans, self.h_idx))]
         searches = plans[0].spec.strategy in POLICY_SEARCHES
-        if prior is not None and (searches or plans[0].learner.kind != "lwr"):
+        kind = plans[0].spec.strategy if searches else plans[0].learner.kind
+        if prior is not None and kind != "lwr":
             raise ValueError(f"stage {plans[0].name!r} aims a prior model (--init-from), which only LWR does "
-                             f"(its learner: {plans[0].spec.strategy if searches else plans[0].learner.kind})")
+                             f"(its learner: {kind})")
         self.learners = [make_learner(p, h_space, idx) for p, idx in zip(plans, self.h_idx)]
         if self.source is not None:
-            kind = plans[0].spec.strategy if searches else plans[0].learner.kind
-            if searches or kind not in CARRYING_LEARNERS:
+            if kind not in CARRYING_LEARNERS:
                 raise ValueError(f"stage {plans[0].name!r} learns by {kind}, which cannot take carried trials "
                                  f"(--init-from) as experiences; {', '.join(CARRYING_LEARNERS)} can")
             U, H = self.source.stage_data(plans[0], self.h_idx[0], h_space)

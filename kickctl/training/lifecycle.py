@@ -58,12 +58,11 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
 
     from kickctl.evaluation import Carried
     from kickctl.learning.episode import TrainedModel
-    from kickctl.learning.stages import CARRYING_LEARNERS
+    from kickctl.learning.stages import CARRYING_LEARNERS, first_stage_kind
     from kickctl.regimen import RegimenError, regimen_from_text
-    from kickctl.regimen.schema import POLICY_SEARCHES
 
     first = resolved.regimen.stages[0]
-    kind = first.strategy if first.strategy in POLICY_SEARCHES else resolved.regimen.learner_for(first).kind
+    kind = first_stage_kind(resolved.regimen)
     if kind != "lwr" and kind not in CARRYING_LEARNERS:
         raise RunError(f"--init-from: this regimen's first stage ({first.name!r}) learns by {kind}, which cannot start "
                        f"from another run; LWR (which aims the carried model) and {', '.join(CARRYING_LEARNERS)} "
