@@ -71,15 +71,51 @@ ROWS = (
         note="stand-kick.yaml --set goal.distance=3.6"),
     Row("rolling-11m", R + "one-stage-improved.yaml", (("goal.distance", "11"),), "moved goal",
         note="one-stage-improved.yaml --set goal.distance=11, from scratch"),
+    # the same study with each task's default learner (issue 20, item 5): the GP forward model
+    Row("4d-one-gp", R + "one-stage-gp.yaml", family="shipped (default)", dim=4,
+        note="one-stage-gp, the rolling default, as shipped (60 trials per goal); also the 9 m run its re-learning "
+             "starts from"),
+    Row("4d-one-gp-gb25", R + "one-stage-gp.yaml", (("stages.0.goal_budget", "25"), ("stages.0.stage_budget", "2000")),
+        "one stage (default)", 4, "one-stage-gp with the 5-D and 6-D one-stage regimens' budgets"),
+    Row("5d-one-gp", R + "rolling-5d-gp.yaml", (), "one stage (default)", 5, "rolling-5d-gp.yaml"),
+    Row("6d-one-gp", R + "rolling-6d-gp.yaml", (), "one stage (default)", 6, "rolling-6d-gp.yaml"),
+    Row("4d-staged-gp", R + "paper-4stage-gp.yaml", (), "staged (default)", 4,
+        "paper-4stage-gp.yaml: 4 stages, the default learner in each"),
+    Row("stand-3m-gp", R + "stand-kick-noisy-gp.yaml", (), "moved goal (default)",
+        note="stand-kick-noisy-gp.yaml (the stand default, tracker noise), its goal at 3 m"),
+    Row("stand-3.6m-gp", R + "stand-kick-noisy-gp.yaml", (("goal.distance", "3.6"),), "moved goal (default)",
+        note="stand-kick-noisy-gp.yaml --set goal.distance=3.6"),
+    Row("rolling-11m-gp", R + "one-stage-gp.yaml", (("goal.distance", "11"),), "moved goal (default)",
+        note="one-stage-gp.yaml --set goal.distance=11, from scratch"),
 )
-#: the re-learning run: its name, regimen and overrides, the row it is compared with (the same goal
-#: from scratch) and the row whose runs it starts from
-RELEARN = ("rolling-11m-init", R + "one-stage-relearn.yaml", (("goal.distance", "11"),), "rolling-11m", "4d-one")
+
+
+@dataclass(frozen=True)
+class Relearn:
+    """A re-learning run: its name, regimen and overrides, the row it is compared with (the same goal
+    from scratch) and the row whose runs it starts from."""
+
+    name: str
+    regimen: str
+    grid: tuple[tuple[str, str], ...]
+    like: str
+    source: str
+    learner: str
+
+
+#: the re-learning runs, LWR's (the old model aimed by the goal point) and the default learner's (the
+#: carried trials as another world's experiences, docs/algorithm.md)
+RELEARNS = (
+    Relearn("rolling-11m-init", R + "one-stage-relearn.yaml", (("goal.distance", "11"),), "rolling-11m", "4d-one",
+            "LWR"),
+    Relearn("rolling-11m-gp-init", R + "one-stage-gp.yaml", (("goal.distance", "11"),), "rolling-11m-gp",
+            "4d-one-gp", "GP forward (default)"),
+)
 
 #: the cells whose learning curves (anytime evaluation) the report draws, and where: the 6-D pair the
 #: target is about (each point one evaluation of the model after t trials; a t past an episode's last
 #: trial is its final model, evaluated once)
-CURVE_CELLS = ("6d-one", "6d-staged")
+CURVE_CELLS = ("6d-one", "6d-staged", "6d-one-gp")
 CURVE_AT = (25, 50, 100, 200, 400, 800, 1200, 1600, 2000)
 
 TARGETS = {"5d_trials_ratio": 2.0, "5d_error": 0.20, "relearn_ratio": 0.5, "stand_moved": 0.06,
@@ -99,16 +135,17 @@ def study_spec(episodes: int, seed: int):
 
 
 def _relearn(sweep_path: Path, episodes: int, seed: int, jobs: int, log) -> None:
-    """The re-learning run inside the study's folder (after its source cell finished): made, resumed, or
-    reused when its resolved regimen is today's (else SystemExit naming what differs); then evaluated."""
+    """The re-learning runs inside the study's folder (after their source cells finished): each made,
+    resumed, or reused when its resolved regimen is today's (else SystemExit naming what differs); then
+    evaluated."""
     from kickctl.study import Cell, FingerprintMismatch, run_initialised
 
-    name, regimen, grid, _, source = RELEARN
-    try:
-        run_initialised(sweep_path, name, Cell(str(ROOT / regimen), grid, name), source=sweep_path / source,
-                        seed=seed, episodes=episodes, jobs=jobs, log=log)
-    except FingerprintMismatch as e:
-        raise SystemExit(f"{e}\ngive another --out") from None
+    for r in RELEARNS:
+        try:
+            run_initialised(sweep_path, r.name, Cell(str(ROOT / r.regimen), r.grid, r.name),
+                            source=sweep_path / r.source, seed=seed, episodes=episodes, jobs=jobs, log=log)
+        except FingerprintMismatch as e:
+            raise SystemExit(f"{e}\ngive another --out") from None
 
 
 def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
