@@ -10,7 +10,8 @@ itself by principal components. :func:`decompose` does that in three steps
    components and the goal components of the regimen's last stage (its
    conditions), each kicked with the memory's current estimate of h for that
    condition (locally weighted regression on everything run so far, the
-   regimen's own learner settings) plus a Gaussian perturbation of
+   regimen's own LWR settings, LWR's defaults when it learns by another
+   kind: :func:`analysis_params`) plus a Gaussian perturbation of
    :data:`PROBE_SCALE` of each h component's range, so that every h component
    varies independently of the conditions. Trials go through
    :meth:`kickctl.backends.base.Backend.trial` like any trial, each with its
@@ -66,6 +67,7 @@ import numpy as np
 from kickctl.backends.base import Backend
 from kickctl.learning.episode import plan_demonstrations
 from kickctl.learning.memory import Memory
+from kickctl.learning.params import LWRParams
 from kickctl.learning.stages import resolve_conditions
 from kickctl.regimen.schema import Regimen
 from kickctl.tasks import task_of
@@ -191,6 +193,14 @@ def _streams(seed: int) -> list[np.random.SeedSequence]:
     return np.random.SeedSequence(seed).spawn(4)
 
 
+def analysis_params(regimen: Regimen) -> LWRParams:
+    """The local fits' settings of the probes' estimates and of the measurement: the regimen's last
+    stage's LWR settings, or LWR's defaults when that stage learns by another kind (a GP learner is
+    what the written regimen learns with, not how the analysis measures slopes)."""
+    spec = regimen.learner_for(regimen.stages[-1])
+    return spec.params() if spec.kind == "lwr" else LWRParams()
+
+
 def default_probes(regimen: Regimen) -> int:
     """:data:`PROBES_PER_DIMENSION` times the dimension of the regimen's condition space."""
     return PROBES_PER_DIMENSION * (len(task_of(regimen).x0_names) + len(OUTCOMES))
@@ -210,7 +220,7 @@ def run_probes(regimen: Regimen, backend: Backend, probes: int | None = None, se
     noise_words = [int(w) for w in noise_ss.generate_state(2)]
     o_idx = task.xf_index(OUTCOMES)
     mem = Memory(np.concatenate([task.x0_scale(), task.xf_scale()[o_idx]]), hs.dim)
-    params = regimen.learner_for(last).params()
+    params = analysis_params(regimen)
     trials: list[ProbeTrial] = []
 
     def run(kind, x0, h, target=()):
@@ -264,7 +274,7 @@ def measure(regimen: Regimen, h_space, trials: Sequence[ProbeTrial], seed: int =
     task = task_of(regimen)
     last = regimen.stages[-1]
     o_idx = task.xf_index(OUTCOMES)
-    params = regimen.learner_for(last).params()
+    params = analysis_params(regimen)
     ok = [t for t in trials if t.xf is not None]
     if len(ok) < 3:
         raise ValueError(f"only {len(ok)} feasible trial(s): too few to measure sensitivities; "

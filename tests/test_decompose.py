@@ -140,6 +140,20 @@ def test_written_regimen_validates_lists_the_probes_and_carries_its_numbers(pape
         assert needle in text
 
 
+def test_a_regimen_of_another_learner_is_probed_and_measured_by_lwrs_defaults_and_keeps_its_learner(paper_rolling):
+    """The analysis is a measurement: with a GP learner it is the one the same regimen with LWR's default
+    settings gives, bit for bit, and the written regimen learns with the GP."""
+    reg, be = paper_rolling
+    gp = load_regimen(R / "paper-4stage.yaml", ["backend=analytic", "learner={kind: gp-forward}"])
+    lwr = load_regimen(R / "paper-4stage.yaml", ["backend=analytic", "learner={kind: lwr}"])
+    a, b = decompose(gp, be, 12, seed=5), decompose(lwr, be, 12, seed=5)
+    assert a.trials == b.trials
+    np.testing.assert_array_equal(a.sensitivities.grad_h, b.sensitivities.grad_h)
+    assert a.analysis.stages == b.analysis.stages
+    out = regimen_from_text(write_regimen(a, source="gp.yaml"), "auto.yaml").regimen
+    assert out.learner.kind == "gp-forward"
+
+
 def test_cli_writes_a_regimen_that_validates_and_trains_with_the_probes_counted(tmp_path):
     out = tmp_path / "auto.yaml"
     runner = CliRunner()
