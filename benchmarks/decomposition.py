@@ -47,13 +47,25 @@ REPORT_SEED = 7000
 
 @dataclass(frozen=True)
 class Task:
-    """One task of the report: the regimen decompose starts from, its hand-made and its one-stage regimen."""
+    """One task of the report with one learner: the regimen decompose starts from, its hand-made and its
+    one-stage regimen."""
 
     name: str
     source: str          # kickctl decompose's input (its practice settings are kept)
     auto: str            # where the written regimen goes
-    hand: str | None     # hand-made stages (None: the task's hand-made regimen is one stage)
+    hand: str | None     # hand-made stages (None: the task's hand-made regimen is one stage, or not run here)
     one: str             # one stage, as shipped
+    task: str = ""       # rolling | stand (the targets'); default: the name
+    learner: str = "LWR"
+    sampling: str = ""   # the goal sampling its regimens ship with; default: the task's
+
+    @property
+    def kind(self) -> str:
+        return self.task or self.name
+
+    @property
+    def shipped_sampling(self) -> str:
+        return self.sampling or ("spread" if self.kind == "rolling" else "uniform")
 
 
 TASKS = (
@@ -61,6 +73,12 @@ TASKS = (
          "regimens/paper-4stage-improved.yaml", "regimens/one-stage-improved.yaml"),
     Task("stand", "regimens/stand-kick-noisy-improved.yaml", "regimens/auto-stand.yaml",
          None, "regimens/stand-kick-noisy-improved.yaml"),
+    # each task's default learner (issue 20, item 5): decompose starts from the default-learner regimens;
+    # the hand-made four stages with the default learner are docs/dimension.md's 4d-staged-gp, not rerun here
+    Task("rolling-gp", "regimens/paper-4stage-gp.yaml", "regimens/auto-rolling-gp.yaml", None,
+         "regimens/one-stage-gp.yaml", "rolling", "GP forward (default)"),
+    Task("stand-gp", "regimens/stand-kick-noisy-gp.yaml", "regimens/auto-stand-gp.yaml", None,
+         "regimens/stand-kick-noisy-gp.yaml", "stand", "GP forward (default)"),
 )
 SAMPLING = ("uniform", "spread", "informative")
 
@@ -107,7 +125,8 @@ def cells_for(long: bool):
 
     if long:
         return [Cell(ROOT / "regimens/paper-4stage-improved.yaml", name="rolling-hand"),
-                Cell(ROOT / "regimens/auto-rolling.yaml", name="rolling-auto")]
+                Cell(ROOT / "regimens/auto-rolling.yaml", name="rolling-auto"),
+                Cell(ROOT / "regimens/auto-rolling-gp.yaml", name="rolling-gp-auto")]
     cells = []
     for t in TASKS:
         for s in SAMPLING:
@@ -218,7 +237,7 @@ def _method() -> str:
     from kickctl.learning.params import LWRParams
     from kickctl.regimen import load_regimen
 
-    n = {t.name: d.default_probes(load_regimen(ROOT / t.source)) for t in TASKS}
+    n = {t.kind: d.default_probes(load_regimen(ROOT / t.source)) for t in TASKS}
     return render("decomposition-method.md.j2", per_dim=d.PROBES_PER_DIMENSION, per_dim_rolling=n["rolling"],
                   per_dim_stand=n["stand"], scale=f"{100 * d.PROBE_SCALE:g}", max_k=LWRParams().max_neighbors,
                   queries=d.SPAN_QUERIES, halves=d.HALVES, candidates=INFORMATIVE_CANDIDATES)
@@ -246,7 +265,7 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
         d = dec[t.name]
         s = d["summary"]
         reg = load_regimen(ROOT / t.auto)
-        lines += [f"### {t.name} task (`kickctl decompose {t.source} --seed {args.seed} -o {t.auto}`)", "",
+        lines += [f"### {t.kind} task, {t.learner} (`kickctl decompose {t.source} --seed {args.seed} -o {t.auto}`)", "",
                   f"{s['demonstrations']} demonstrations and {s['probes']} probes ({s['feasible']} feasible); "
                   f"tolerance unit {s['tolerance']:g} m (the source's last stage). Span of h the task needs "
                   "(fraction of each range): " + ", ".join(f"{n} {v:.2f}" for n, v in zip(s["h"], s["h_span"])) + ".",
@@ -280,6 +299,8 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
               "episodes)", "", HEAD]
     lines.append(_row("rolling-hand", L["rolling-hand"], "`paper-4stage-improved` (hand-made four stages)"))
     lines.append(_row("rolling-auto", L["rolling-auto"], "`auto-rolling` (automatic)"))
+    lines.append(_row("rolling-gp-auto", L["rolling-gp-auto"], "`auto-rolling-gp` (automatic, from the default "
+                                                               "learner's four stages)"))
     lines += ["", f"### One stage, hand-made and automatic stages, goal sampling ({args.episodes} episodes each)", "",
               HEAD]
     for t in TASKS:
@@ -298,27 +319,28 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
 
     la, lh = L["rolling-auto"]["metrics"], L["rolling-hand"]["metrics"]
     lines += ["", "## Targets", "", "| target | bound | measured | |", "|---|---|---|---|"]
-    for key, label in (("trials", "trials_total"), ("mean_error", "mean_error"), ("worst_error", "worst_error")):
-        v = la[label]["mean"]
-        lines.append(f"| automatic stages, rolling, {label.replace('_', ' ')} ({L['rolling-auto']['episodes']} "
-                     f"episodes) | <= {PAPER_ROLLING[key]:g} | {v:.3g} | {met(v, PAPER_ROLLING[key])} |")
+    for cell, who in (("rolling-auto", "LWR"), ("rolling-gp-auto", "default learner")):
+        for key, label in (("trials", "trials_total"), ("mean_error", "mean_error"), ("worst_error", "worst_error")):
+            v = L[cell]["metrics"][label]["mean"]
+            lines.append(f"| automatic stages, rolling, {who}, {label.replace('_', ' ')} ({L[cell]['episodes']} "
+                         f"episodes) | <= {PAPER_ROLLING[key]:g} | {v:.3g} | {met(v, PAPER_ROLLING[key])} |")
     for label in ("trials_total", "mean_error", "worst_error"):
         a, h = la[label]["mean"], lh[label]["mean"]
         p = _test(L["rolling-auto"], L["rolling-hand"], label)
         lines.append(f"| automatic better than `paper-4stage-improved`: {label.replace('_', ' ')} | < {h:.3g} | "
                      f"{a:.3g} (Mann-Whitney p = {p}) | {'met' if a < h else '**not met**'} |")
     for t in TASKS:
-        tg = INFORMATIVE_TARGETS[t.name]
+        tg = INFORMATIVE_TARGETS[t.kind]
         m = S[f"{t.name}-one-informative"]["metrics"]
         w, n = m["worst_error"]["mean"], m["trials_total"]["mean"]
-        lines.append(f"| informative goals, {t.name} one stage: mean worst case | <= {tg['worst_error']:g} m | "
-                     f"{w:.3g} m | {met(w, tg['worst_error'])} |")
-        lines.append(f"| informative goals, {t.name} one stage: trials | <= {tg['trials']:g} | {n:.4g} | "
+        lines.append(f"| informative goals, {t.kind} one stage, {t.learner}: mean worst case | <= "
+                     f"{tg['worst_error']:g} m | {w:.3g} m | {met(w, tg['worst_error'])} |")
+        lines.append(f"| informative goals, {t.kind} one stage, {t.learner}: trials | <= {tg['trials']:g} | {n:.4g} | "
                      f"{met(n, tg['trials'])} |")
     for t in TASKS:
         w = statistics.median(dec[t.name]["walls"])
-        lines.append(f"| `kickctl decompose` {t.name}, probes included (median wall) | < {DECOMPOSE_SECONDS:g} s | "
-                     f"{w:.1f} s | {met(w, DECOMPOSE_SECONDS)} |")
+        lines.append(f"| `kickctl decompose` {t.kind} from the {t.learner} regimen, probes included (median wall) | "
+                     f"< {DECOMPOSE_SECONDS:g} s | {w:.1f} s | {met(w, DECOMPOSE_SECONDS)} |")
 
     lines += ["", "## What the goals and the evaluation kicks did", "",
               "Per episode (mean ± s.e. over episodes): fresh goals drawn, the share of them hit at the first "
@@ -336,10 +358,10 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
     for t in TASKS:
         uni, spr, inf = (S[f"{t.name}-one-{s}"]["metrics"] for s in SAMPLING)
         du, ds, di = (diag[f"{t.name}-one-{s}"] for s in SAMPLING)
-        tg = INFORMATIVE_TARGETS[t.name]
+        tg = INFORMATIVE_TARGETS[t.kind]
         ok = inf["worst_error"]["mean"] <= tg["worst_error"] and inf["trials_total"]["mean"] <= tg["trials"]
         lines.append(
-            f"* {t.name}, one stage: informative goals are harder than uniform ones ({di['first_try']['mean']:.0%} hit "
+            f"* {t.kind}, one stage, {t.learner}: informative goals are harder than uniform ones ({di['first_try']['mean']:.0%} hit "
             f"at the first attempt; uniform {du['first_try']['mean']:.0%}, spread {ds['first_try']['mean']:.0%}), and "
             f"the episodes took {inf['trials_total']['mean']:.4g} trials (uniform {uni['trials_total']['mean']:.4g}, "
             f"spread {spr['trials_total']['mean']:.4g}). Their mean worst case is {inf['worst_error']['mean']:.3g} m "
@@ -355,30 +377,41 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
             f"({tg['worst_error']:g} m at <= {tg['trials']:g} trials) is {'met' if ok else '**not met**'}"
             + ("." if ok else ": on this scene, choosing the goal the memory knows least made the goals harder "
                "without making the worst kick of an episode better."))
-    a, o = S["rolling-auto-spread"]["metrics"], S["rolling-one-spread"]["metrics"]
-    lines.append(
-        f"* rolling, automatic against one stage (both spread goals): {a['trials_total']['mean']:.4g} against "
-        f"{o['trials_total']['mean']:.4g} trials (p = {_test(S['rolling-auto-spread'], S['rolling-one-spread'], 'trials_total')}), "
-        f"mean error {a['mean_error']['mean']:.3g} against {o['mean_error']['mean']:.3g} m "
-        f"(p = {_test(S['rolling-auto-spread'], S['rolling-one-spread'], 'mean_error')}). The automatic regimen is one stage "
-        "like `one-stage-improved`, but with the probes in its memory from the start and the source's practice settings "
-        "(`paper-4stage-improved`'s last stage: prowess 5, where `one-stage-improved` shows prowess 10), and it corrects "
-        "only the h components whose effect the probes showed.")
+    for name, one, source in (("rolling", "one-stage-improved", "paper-4stage-improved"),
+                              ("rolling-gp", "one-stage-gp", "paper-4stage-gp")):
+        a, o = S[f"{name}-auto-spread"]["metrics"], S[f"{name}-one-spread"]["metrics"]
+        stages = len(load_regimen(ROOT / next(t.auto for t in TASKS if t.name == name)).stages)
+        lines.append(
+            f"* {name}, automatic against one stage (both spread goals): {a['trials_total']['mean']:.4g} against "
+            f"{o['trials_total']['mean']:.4g} trials (p = {_test(S[f'{name}-auto-spread'], S[f'{name}-one-spread'], 'trials_total')}), "
+            f"mean error {a['mean_error']['mean']:.3g} against {o['mean_error']['mean']:.3g} m "
+            f"(p = {_test(S[f'{name}-auto-spread'], S[f'{name}-one-spread'], 'mean_error')})."
+            + (f" The automatic regimen is one stage like `{one}`, but with the probes in its memory from the start and "
+               f"the source's practice settings (`{source}`'s last stage: prowess 5, where `{one}` shows prowess 10), "
+               "and it corrects only the h components whose effect the probes showed." if stages == 1 else
+               f" The automatic regimen has {stages} stages."))
     lines += ["", "## Rank tests (Mann-Whitney U, two-sided; kickctl.compare.rank_test)", "",
               "| a | b | p trials | p mean error | p worst case |", "|---|---|---|---|---|"]
     pairs = [(L, "rolling-auto", L, "rolling-hand")]
     for t in TASKS:
+        ship = t.shipped_sampling
         pairs += [(S, f"{t.name}-one-informative", S, f"{t.name}-one-uniform"),
                   (S, f"{t.name}-one-informative", S, f"{t.name}-one-spread"),
-                  (S, f"{t.name}-auto-informative", S, f"{t.name}-auto-{'spread' if t.name == 'rolling' else 'uniform'}"),
-                  (S, f"{t.name}-auto-{'spread' if t.name == 'rolling' else 'uniform'}", S,
-                   f"{t.name}-one-{'spread' if t.name == 'rolling' else 'uniform'}")]
+                  (S, f"{t.name}-auto-informative", S, f"{t.name}-auto-{ship}"),
+                  (S, f"{t.name}-auto-{ship}", S, f"{t.name}-one-{ship}")]
+    # the default learner against LWR, row by row (the same seeds)
+    for lwr, gp in (("rolling", "rolling-gp"), ("stand", "stand-gp")):
+        for kind in ("one", "auto"):
+            for s in SAMPLING:
+                pairs.append((S, f"{gp}-{kind}-{s}", S, f"{lwr}-{kind}-{s}"))
+    pairs.append((L, "rolling-gp-auto", L, "rolling-auto"))
     for A, a, B, b in pairs:
         lines.append(f"| `{a}` | `{b}` | {_test(A[a], B[b], 'trials_total')} | {_test(A[a], B[b], 'mean_error')} | "
                      f"{_test(A[a], B[b], 'worst_error')} |")
-    lines += ["", "## Harder tasks", "", "The 5-D and 6-D tasks (another issue) are not on main yet. When they land, "
-              "a `Task` row for each in `TASKS` of `benchmarks/decomposition.py` (its source regimen, where its "
-              "written regimen goes, its one-stage regimen) adds its decomposition, its rows and its tests here.", ""]
+    lines += ["", "## Harder tasks", "", "The 5-D and 6-D tasks are measured in docs/dimension.md (one stage against "
+              "hand-made stages, with LWR and with the default learner); their decompositions are not run here. A "
+              "`Task` row for each in `TASKS` of `benchmarks/decomposition.py` (its source regimen, where its written "
+              "regimen goes, its one-stage regimen) would add its decomposition and its rows.", ""]
     doc.write_text("\n".join(lines) + "\n")
 
 

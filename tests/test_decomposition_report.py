@@ -29,8 +29,13 @@ def test_the_method_section_renders_the_codes_settings(decomposition):
 def test_the_cells_are_named_and_their_regimens_found_from_any_folder(decomposition, monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     short = decomposition.cells_for(False)
-    assert [c.name for c in decomposition.cells_for(True)] == ["rolling-hand", "rolling-auto"]
-    assert len({c.name for c in short}) == len(short) == 3 + 1 + 3 + 3 + 3
+    assert [c.name for c in decomposition.cells_for(True)] == ["rolling-hand", "rolling-auto", "rolling-gp-auto"]
+    # per task and learner: one stage and automatic stages under three goal samplings; rolling LWR's hand-made
+    assert len({c.name for c in short}) == len(short) == (3 + 1 + 3) + (3 + 3) + (3 + 3) + (3 + 3)
+    gp = {c.name: c for c in short if "-gp-" in c.name}
+    assert sorted(gp) == sorted(f"{t}-gp-{k}-{s}" for t in ("rolling", "stand") for k in ("one", "auto")
+                                for s in decomposition.SAMPLING)
+    assert all(str(c.regimen).endswith("-gp.yaml") for c in gp.values())
     from kickctl.study import Study
 
     hand = [c for c in short if c.name == "rolling-hand"]
