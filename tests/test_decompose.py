@@ -173,6 +173,20 @@ def test_cli_writes_a_regimen_that_validates_and_trains_with_the_probes_counted(
     assert len(lines) > n_demo
 
 
+def test_a_regimen_written_beside_the_schema_names_it_on_its_first_line(tmp_path):
+    (tmp_path / "beside").mkdir()
+    (tmp_path / "beside" / "regimen.schema.json").write_text("{}")
+    runner = CliRunner()
+    for where, first in (("beside", "# yaml-language-server: $schema=regimen.schema.json"),
+                         (".", "# Written by kickctl decompose from")):
+        out = tmp_path / where / "auto.yaml"
+        res = runner.invoke(app, ["decompose", str(R / "stand-kick.yaml"), "--backend", "analytic", "--probes", "4",
+                                  "--seed", "1", "-o", str(out)])
+        assert res.exit_code == 0, res.output
+        assert out.read_text().splitlines()[0].startswith(first)
+        assert regimen_from_text(out.read_text(), "auto.yaml").regimen.task == "stand"
+
+
 def test_cli_refuses_bad_input_in_one_line(tmp_path):
     runner = CliRunner()
     res = runner.invoke(app, ["decompose", str(R / "stand-kick.yaml"), "--probes", "-3", "-o", str(tmp_path / "x")])

@@ -12,6 +12,7 @@ import typer
 from kickctl.cli.common import CliError, _backend, _check_backend_flag, _errors, _out, app
 from kickctl.cli.options import Sets
 from kickctl.regimen import check_against_backend, resolve_regimen
+from kickctl.regimen.editor_schema import schema_line_for
 from kickctl.runs import jsonable
 from kickctl.training import BackendSpec
 
@@ -55,6 +56,9 @@ def decompose(
                            + ([f"--backend {backend}"] if backend else []) + [f"--set {x}" for x in set_ or []]
                            + ["-o", str(out)])
         text = dec_mod.write_regimen(result, source=str(regimen), command=command)
+        line = schema_line_for(out)
+        if line is not None:   # beside the schema (regimens/): name it, as every shipped regimen does
+            text = f"{line}\n{text}"
         try:
             out.write_text(text)
         except OSError as e:

@@ -27,10 +27,20 @@ import copy
 import json
 from typing import Any
 
-__all__ = ["regimen_json_schema", "schema_text", "SCHEMA_ID"]
+__all__ = ["regimen_json_schema", "schema_text", "SCHEMA_ID", "SCHEMA_FILE", "schema_line_for"]
 
 #: the schema's ``$id`` (a name, not a place it is fetched from)
 SCHEMA_ID = "kickctl-regimen.schema.json"
+#: the file name the shipped schema has beside the shipped regimens (``regimens/``)
+SCHEMA_FILE = "regimen.schema.json"
+
+
+def schema_line_for(path) -> str | None:
+    """The first line that attaches the schema to a regimen written at ``path``, when the schema is in
+    that folder (as in ``regimens/``); None elsewhere (a relative reference would name nothing)."""
+    from pathlib import Path
+
+    return f"# yaml-language-server: $schema={SCHEMA_FILE}" if (Path(path).parent / SCHEMA_FILE).is_file() else None
 
 
 def regimen_json_schema() -> dict[str, Any]:
