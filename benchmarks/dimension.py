@@ -54,6 +54,11 @@ class Row:
     dim: int | None = None
     note: str = ""
 
+    @property
+    def learner(self) -> str:
+        """The cell's learner, as the report's tables name it."""
+        return "GP forward (default)" if self.family.endswith("(default)") else "LWR"
+
 
 ROWS = (
     Row("4d-one", R + "one-stage-improved.yaml", family="shipped", dim=4,
@@ -120,6 +125,11 @@ CURVE_AT = (25, 50, 100, 200, 400, 800, 1200, 1600, 2000)
 
 TARGETS = {"5d_trials_ratio": 2.0, "5d_error": 0.20, "relearn_ratio": 0.5, "stand_moved": 0.06,
            "rolling_moved": 0.30}
+#: issue 20's targets for the default learner (one stage, and re-learning)
+DEFAULT_TARGETS = {"5d_trials_ratio": 2.0, "5d_error": 0.10, "6d_trials_ratio": 3.0, "6d_error": 0.15,
+                   "relearn_ratio": 0.5}
+#: the paper's figures for its four stages (section 6): mean trials, mean error, mean worst case (m)
+PAPER = {"trials": 346, "mean_error": 0.35, "worst_error": 0.98}
 
 
 # ---------------------------------------------------------------------------
@@ -194,8 +204,93 @@ def gather(sweep_dir: Path) -> dict:
     from kickctl.compare import run_stats
     from kickctl.runs import Run
 
-    keys = [row.key for row in ROWS] + [RELEARN[0]]
+    keys = [row.key for row in ROWS] + [r.name for r in RELEARNS]
     return {k: run_stats(Run.open(sweep_dir / k)) for k in keys}
+
+
+#: the one-stage cells whose trials the report follows goal by goal (LWR's and the default's, 4-D to 6-D)
+SPENDING_CELLS = ("4d-one-gb25", "5d-one", "6d-one", "4d-one-gp-gb25", "5d-one-gp", "6d-one-gp")
+
+
+def spending(records) -> dict:
+    """Where one episode's trials went, goal by goal: demonstrations; fresh goals and their first
+    attempts (how many succeeded); the further trials at goals that were then reached (a goal-kind
+    trial succeeded); the further trials at goals never reached (the goal budget ran out, or the
+    episode ended)."""
+    goals: dict = {}
+    for r in records:
+        goals.setdefault((r.stage, r.goal), []).append(r)
+    out = {"trials": len(records), "demos": 0, "fresh": 0, "first_ok": 0, "reached_more": 0, "given_up": 0}
+    for g in goals.values():
+        if g[0].kind == "demo":
+            out["demos"] += len(g)
+            continue
+        out["fresh"] += 1
+        out["first_ok"] += bool(g[0].success)
+        more = len(g) - 1
+        out["reached_more" if any(r.kind == "goal" and r.success for r in g) else "given_up"] += more
+    return out
+
+
+def spending_rows(sweep_dir: Path) -> list[str]:
+    """The table of where the one-stage cells' trials went (mean over episodes)."""
+    from kickctl.runs import Run
+
+    lines = []
+    for key in SPENDING_CELLS:
+        run = Run.open(sweep_dir / key)
+        per = [spending(run.trials(i)) for i in range(run.episodes())]
+        mean = {k: sum(p[k] for p in per) / len(per) for k in per[0]}
+        lines.append(f"| `{key}` | {mean['trials']:.4g} | {mean['demos']:.3g} | {mean['fresh']:.3g} | "
+                     f"{mean['first_ok'] / max(mean['fresh'], 1e-12):.0%} | {mean['reached_more']:.4g} | "
+                     f"{mean['given_up']:.4g} | {mean['given_up'] / mean['trials']:.0%} |")
+    return lines
+
+
+#: the staged pair whose earlier stages' kick (the base a later stage corrects) the report measures
+BASE_CELLS = ("4d-staged", "4d-staged-gp")
+
+
+def base_spread(records, low, high) -> dict[str, float]:
+    """Per stage after the first: over the stage's goals with more than one trial, the median of the
+    largest spread (max - min) of the earlier stages' kick, ``h - h_stage``, among its trials, each
+    component in units of its box width. Within one goal the conditions the earlier stages see move
+    only by the practice draws (``mu``), so a smooth stack moves its base little."""
+    import numpy as np
+
+    width = np.asarray(high, float) - np.asarray(low, float)
+    by: dict = {}
+    for r in records:
+        if r.stage > 0 and r.kind != "demo":
+            by.setdefault((r.stage_name, r.goal), []).append(np.asarray(r.h, float) - np.asarray(r.h_stage, float))
+    out: dict[str, list] = {}
+    for (stage, _), bases in by.items():
+        if len(bases) > 1:
+            b = np.array(bases)
+            out.setdefault(stage, []).append(float(np.max((b.max(0) - b.min(0)) / width)))
+    return {k: float(np.median(v)) for k, v in out.items()}
+
+
+def base_rows(sweep_dir: Path) -> list[str]:
+    """The staged pair's base spread per stage: mean ± s.e. over episodes of each episode's median."""
+    from kickctl.backends import make_backend
+    from kickctl.compare import describe
+    from kickctl.regimen import load_regimen
+    from kickctl.runs import Run
+    from kickctl.tasks import task_of
+
+    lines = []
+    for key in BASE_CELLS:
+        run = Run.open(sweep_dir / key)
+        reg = load_regimen(run.regimen_yaml)
+        with make_backend(reg.backend, task_of(reg), **reg.backend_options) as be:
+            low, high = be.h_space.low, be.h_space.high
+        per = [base_spread(run.trials(i), low, high) for i in range(run.episodes())]
+        for stage in [s.name for s in reg.stages[1:]]:
+            d = describe([p.get(stage) for p in per])
+            lines.append(f"| `{key}` | {stage} | {_ms(d)} | {d['median']:.3g} |" if d["n"] else
+                         f"| `{key}` | {stage} | - (no goal with two trials) | - |")
+    return lines
 
 
 def mass_effect(masses=(0.35, 0.50)) -> float:
@@ -222,7 +317,12 @@ def mass_effect(masses=(0.35, 0.50)) -> float:
 
 
 def frozen_at_11(sweep_dir: Path) -> dict:
-    """The 9 m one-stage models evaluated, frozen, with the goal at 11 m (no re-learning)."""
+    """Each re-learning source's 9 m one-stage models evaluated, frozen, with the goal at 11 m (no
+    re-learning): {source cell: describe of the mean errors}."""
+    return {r.source: _frozen_at_11(sweep_dir, r.source) for r in RELEARNS}
+
+
+def _frozen_at_11(sweep_dir: Path, source: str) -> dict:
     from kickctl.backends import make_backend
     from kickctl.compare import describe
     from kickctl.evaluation import evaluate_model, rebuild_model
@@ -230,7 +330,7 @@ def frozen_at_11(sweep_dir: Path) -> dict:
     from kickctl.runs import Run
     from kickctl.tasks import task_of
 
-    src = Run.open(sweep_dir / RELEARN[-1])
+    src = Run.open(sweep_dir / source)
     reg = load_regimen(src.regimen_yaml)
     task = task_of(reg)
     errors = []
@@ -245,7 +345,7 @@ def frozen_at_11(sweep_dir: Path) -> dict:
 def stage_rows(stats: dict) -> list[str]:
     """The staged regimens' trials per stage: one table row each."""
     lines = []
-    for key in ("4d-staged", "5d-staged", "6d-staged"):
+    for key in ("4d-staged", "5d-staged", "6d-staged", "4d-staged-gp"):
         s = stats[key]
         total = s["metrics"]["trials_total"]["mean"] or math.nan
         for st, d in s["trials_by_stage"].items():
@@ -284,11 +384,18 @@ def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> dict:
         rows.append(f"| `{k}` | {len(got)}/{len(reach[k])} | {np.median(got):.4g} |" if got else
                     f"| `{k}` | 0/{len(reach[k])} | - |")
     test = censored_rank_test(reach["6d-staged"], reach["6d-one"], above)
-    return {"level": f"{level:.3g}", "table": table, "reach": rows, "p": _p(test)}
+    default = censored_rank_test(reach["6d-one-gp"], reach["6d-one"], above)
+    return {"level": f"{level:.3g}", "table": table, "reach": rows, "p": _p(test), "p_default": _p(default)}
 
 
-def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes: int, seed: int, jobs: int,
-                 figure_dir: Path, cmd: str, mass: float) -> None:
+def trial_tables(sweep_dir: Path) -> dict:
+    """The tables the report reads from the cells' trial logs: where one stage's trials go, and the staged
+    pair's base spread (the template's ``default.spending_rows`` and ``default.base_rows``)."""
+    return {"spending_rows": spending_rows(sweep_dir), "base_rows": base_rows(sweep_dir)}
+
+
+def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path, *, episodes: int, seed: int,
+                 jobs: int, figure_dir: Path, cmd: str, mass: float) -> None:
     """docs/dimension.md: benchmarks/reports/dimension.md.j2 filled in."""
     from report_common import render
 
@@ -305,11 +412,12 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
         s = stats[row.key]
         mm = s["metrics"]
         dimension_rows.append(
-            f"| `{row.key}` | {row.note} | {row.dim} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+            f"| `{row.key}` | {row.learner} | {row.note} | {row.dim} | {s['episodes']} | "
+            f"{s['converged']}/{s['episodes']} | "
             f"{_ms(mm['trials_total'], 4)} | {mm['trials_total']['median']:.4g} | {_ms(mm['mean_error'])} | "
             f"{mm['mean_error']['median']:.3g} | {_ms(mm['worst_error'])} |")
     series = []
-    for fam in ("one stage", "staged"):
+    for fam in ("one stage", "staged", "one stage (default)", "staged (default)"):
         for row in ROWS:
             if row.family == fam:
                 series.append({"series": fam, "x": row.dim, **{k: m[row.key][k] for k in
@@ -318,14 +426,16 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
                    metrics={"trials_total": "trials to learn", "mean_error": "eval mean error (m)",
                             "worst_error": "eval worst-case error (m)"})
     growth_rows = []
-    for fam, keys in (("one stage", ("4d-one-gb25", "5d-one", "6d-one")), ("staged", ("4d-staged", "5d-staged",
-                                                                                       "6d-staged"))):
+    for fam, keys in (("one stage", ("4d-one-gb25", "5d-one", "6d-one")),
+                      ("staged", ("4d-staged", "5d-staged", "6d-staged")),
+                      ("one stage, default learner", ("4d-one-gp-gb25", "5d-one-gp", "6d-one-gp"))):
         t = [m[k]["trials_total"]["mean"] for k in keys]
         e = [m[k]["mean_error"]["mean"] for k in keys]
         growth_rows.append(f"| {fam} | {t[1] / t[0]:.2f} | {t[2] / t[1]:.2f} | {t[2] / t[0]:.2f} | "
                            + ", ".join(f"{x:.3g}" for x in e) + " |")
     pair_rows, tests = [], {}
-    for d, a, b in ((4, "4d-one-gb25", "4d-staged"), (5, "5d-one", "5d-staged"), (6, "6d-one", "6d-staged")):
+    for d, a, b in ((4, "4d-one-gb25", "4d-staged"), (5, "5d-one", "5d-staged"), (6, "6d-one", "6d-staged"),
+                    ("4, default learner", "4d-one-gp-gb25", "4d-staged-gp")):
         tt = rank_test(_values(stats[a], "trials_total"), _values(stats[b], "trials_total"))
         te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
         tests[d] = (tt, te)
@@ -355,53 +465,112 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
     one_growth = m["6d-one"]["trials_total"]["mean"] / m["4d-one-gb25"]["trials_total"]["mean"]
     st_growth = m["6d-staged"]["trials_total"]["mean"] / m["4d-staged"]["trials_total"]["mean"]
 
-    # re-learning
-    name, regimen, grid, like, source = RELEARN
-    a, b = m[name], m[like]
-    tt = rank_test(_values(stats[name], "trials_total"), _values(stats[like], "trials_total"))
-    te = rank_test(_values(stats[name], "mean_error"), _values(stats[like], "mean_error"))
-    ratio = a["trials_total"]["mean"] / b["trials_total"]["mean"]
-    relearn_rows = []
-    for k in (name, like):
-        s = stats[k]
-        relearn_rows.append(f"| `{k}` | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-                            f"{_ms(m[k]['trials_total'], 4)} | {m[k]['trials_total']['median']:.4g} | "
-                            f"{_ms(m[k]['mean_error'])} | {m[k]['mean_error']['median']:.3g} | "
-                            f"{_ms(m[k]['worst_error'])} |")
+    # re-learning, one section per learner
+    relearn = []
+    for r in RELEARNS:
+        a, b = m[r.name], m[r.like]
+        tt = rank_test(_values(stats[r.name], "trials_total"), _values(stats[r.like], "trials_total"))
+        te = rank_test(_values(stats[r.name], "mean_error"), _values(stats[r.like], "mean_error"))
+        rows = []
+        for k in (r.name, r.like):
+            s = stats[k]
+            rows.append(f"| `{k}` | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+                        f"{_ms(m[k]['trials_total'], 4)} | {m[k]['trials_total']['median']:.4g} | "
+                        f"{_ms(m[k]['mean_error'])} | {m[k]['mean_error']['median']:.3g} | "
+                        f"{_ms(m[k]['worst_error'])} |")
+        ratio = a["trials_total"]["mean"] / b["trials_total"]["mean"]
+        relearn.append({
+            "name": r.name, "regimen": r.regimen, "source": r.source, "like": r.like, "learner": r.learner,
+            "rows": rows, "source_trials": f"{m[r.source]['trials_total']['mean']:.4g}", "ratio": ratio,
+            "ratio_text": f"{ratio:.2f}", "p_trials": _p(tt), "p_error": _p(te), "te": te,
+            "error": a["mean_error"]["mean"], "like_error": b["mean_error"]["mean"],
+            "error_text": f"{a['mean_error']['mean']:.3g}", "like_error_text": f"{b['mean_error']['mean']:.3g}",
+            "median": f"{a['trials_total']['median']:.4g}", "like_median": f"{b['trials_total']['median']:.4g}",
+            "frozen": _ms(frozen[r.source])})
     moved_rows = []
     for k, goal in (("stand-3m", "stand, 3 m (shipped)"), ("stand-3.6m", "stand, 3.6 m"),
-                    ("4d-one", "rolling, 9 m (shipped)"), ("rolling-11m", "rolling, 11 m")):
+                    ("4d-one", "rolling, 9 m (shipped)"), ("rolling-11m", "rolling, 11 m"),
+                    ("stand-3m-gp", "stand with tracker noise, 3 m (shipped)"),
+                    ("stand-3.6m-gp", "stand with tracker noise, 3.6 m"),
+                    ("4d-one-gp", "rolling, 9 m (shipped)"), ("rolling-11m-gp", "rolling, 11 m")):
         s = stats[k]
-        moved_rows.append(f"| `{k}` | {goal} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
+        learner = next(row.learner for row in ROWS if row.key == k)
+        moved_rows.append(f"| `{k}` | {learner} | {goal} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
                           f"{_ms(m[k]['trials_total'], 4)} | {_ms(m[k]['mean_error'])} | {_ms(m[k]['worst_error'])} |")
 
-    # targets
+    # targets: the LWR study's own (the issue that asked for it), then issue 20's for the default learner
     def met(ok: bool) -> str:
         return "met" if ok else "**not met**"
 
-    r5 = m["5d-one"]["trials_total"]["mean"] / m["4d-one"]["trials_total"]["mean"]
-    r5b = m["5d-one"]["trials_total"]["mean"] / m["4d-one-gb25"]["trials_total"]["mean"]
-    e5 = m["5d-one"]["mean_error"]["mean"]
+    def ratio_row(what: str, a: str, b: str, bound: float) -> str:
+        r = m[a]["trials_total"]["mean"] / m[b]["trials_total"]["mean"]
+        return f"| {what} | <= {bound:g} | {r:.2f} | {met(r <= bound)} |"
+
+    def error_row(what: str, key: str, bound: float, metric: str = "mean_error") -> str:
+        e = m[key][metric]["mean"]
+        return f"| {what} | <= {bound:g} m | {e:.3g} m | {met(e <= bound)} |"
+
+    def relearn_rows(r: dict, bound: float) -> list[str]:
+        return [f"| {r['learner']}: re-learning at 11 m, trials / from scratch | <= {bound:g} | {r['ratio_text']} | "
+                f"{met(r['ratio'] <= bound)} |",
+                f"| {r['learner']}: re-learning at 11 m, the same accuracy (mean error no larger than from scratch, "
+                f"or not shown to differ) | <= {r['like_error_text']} m | {r['error_text']} m (p = {r['p_error']}) | "
+                f"{met(r['error'] <= r['like_error'] or (r['te']['p'] or 0) > 0.05)} |"]
+
+    paper4 = m["4d-staged-gp"]
     target_rows = [
-        f"| 6-D: the best staged regimen needs fewer trials than one stage to reach the same mean error | "
+        f"| LWR, 6-D: the best staged regimen needs fewer trials than one stage to reach the same mean error | "
         f"fewer trials, error no larger | {b6['trials_total']['mean']:.4g} vs {a6['trials_total']['mean']:.4g} "
         f"trials, {b6['mean_error']['mean']:.3g} vs {a6['mean_error']['mean']:.3g} m | {met(fewer and as_good)} |",
-        f"| one stage, 5-D trials / 4-D trials (shipped one-stage-improved) | <= {TARGETS['5d_trials_ratio']:g} | "
-        f"{r5:.2f} | {met(r5 <= TARGETS['5d_trials_ratio'])} |",
-        f"| one stage, 5-D trials / 4-D trials (the same 25 trials per goal) | <= {TARGETS['5d_trials_ratio']:g} | "
-        f"{r5b:.2f} | {met(r5b <= TARGETS['5d_trials_ratio'])} |",
-        f"| one stage, 5-D mean error | <= {TARGETS['5d_error']:g} m | {e5:.3g} m | {met(e5 <= TARGETS['5d_error'])} |",
-        f"| re-learning at 11 m: trials / from scratch | <= {TARGETS['relearn_ratio']:g} | {ratio:.2f} | "
-        f"{met(ratio <= TARGETS['relearn_ratio'])} |",
-        f"| re-learning at 11 m: the same accuracy (mean error no larger than from scratch) | <= "
-        f"{b['mean_error']['mean']:.3g} m | {a['mean_error']['mean']:.3g} m (p = {_p(te)}) | "
-        f"{met(a['mean_error']['mean'] <= b['mean_error']['mean'] or (te['p'] or 0) > 0.05)} |",
-        f"| stand at 3.6 m, mean error | <= {TARGETS['stand_moved']:g} m | "
-        f"{m['stand-3.6m']['mean_error']['mean']:.3g} m | "
-        f"{met(m['stand-3.6m']['mean_error']['mean'] <= TARGETS['stand_moved'])} |",
-        f"| rolling at 11 m, one stage, mean error | <= {TARGETS['rolling_moved']:g} m | "
-        f"{m['rolling-11m']['mean_error']['mean']:.3g} m | "
-        f"{met(m['rolling-11m']['mean_error']['mean'] <= TARGETS['rolling_moved'])} |"]
+        ratio_row("LWR, one stage, 5-D trials / 4-D trials (shipped one-stage-improved)", "5d-one", "4d-one",
+                  TARGETS["5d_trials_ratio"]),
+        ratio_row("LWR, one stage, 5-D trials / 4-D trials (the same 25 trials per goal)", "5d-one", "4d-one-gb25",
+                  TARGETS["5d_trials_ratio"]),
+        error_row("LWR, one stage, 5-D mean error", "5d-one", TARGETS["5d_error"]),
+        *relearn_rows(relearn[0], TARGETS["relearn_ratio"]),
+        error_row("LWR, stand at 3.6 m, mean error", "stand-3.6m", TARGETS["stand_moved"]),
+        error_row("LWR, rolling at 11 m, one stage, mean error", "rolling-11m", TARGETS["rolling_moved"]),
+        ratio_row("default, one stage, 5-D trials / 4-D trials (shipped one-stage-gp)", "5d-one-gp", "4d-one-gp",
+                  DEFAULT_TARGETS["5d_trials_ratio"]),
+        ratio_row("default, one stage, 5-D trials / 4-D trials (the same 25 trials per goal)", "5d-one-gp",
+                  "4d-one-gp-gb25", DEFAULT_TARGETS["5d_trials_ratio"]),
+        error_row("default, one stage, 5-D mean error", "5d-one-gp", DEFAULT_TARGETS["5d_error"]),
+        ratio_row("default, one stage, 6-D trials / 4-D trials (shipped one-stage-gp)", "6d-one-gp", "4d-one-gp",
+                  DEFAULT_TARGETS["6d_trials_ratio"]),
+        ratio_row("default, one stage, 6-D trials / 4-D trials (the same 25 trials per goal)", "6d-one-gp",
+                  "4d-one-gp-gb25", DEFAULT_TARGETS["6d_trials_ratio"]),
+        error_row("default, one stage, 6-D mean error", "6d-one-gp", DEFAULT_TARGETS["6d_error"]),
+        f"| default in every stage of the paper's four: trials (the paper's figure) | <= {PAPER['trials']:g} | "
+        f"{paper4['trials_total']['mean']:.4g} | {met(paper4['trials_total']['mean'] <= PAPER['trials'])} |",
+        error_row("default in every stage of the paper's four: mean error (the paper's figure)", "4d-staged-gp",
+                  PAPER["mean_error"]),
+        error_row("default in every stage of the paper's four: mean worst case (the paper's figure)", "4d-staged-gp",
+                  PAPER["worst_error"], "worst_error"),
+        *relearn_rows(relearn[1], DEFAULT_TARGETS["relearn_ratio"]),
+        error_row("default, stand at 3.6 m, mean error", "stand-3.6m-gp", TARGETS["stand_moved"]),
+        error_row("default, rolling at 11 m, one stage, mean error", "rolling-11m-gp", TARGETS["rolling_moved"])]
+
+    # the default learner against LWR, one stage, dimension by dimension (the same seeds)
+    learner_rows = []
+    for d, a, b in ((4, "4d-one-gb25", "4d-one-gp-gb25"), (5, "5d-one", "5d-one-gp"), (6, "6d-one", "6d-one-gp"),
+                    ("4, staged", "4d-staged", "4d-staged-gp")):
+        tt = rank_test(_values(stats[a], "trials_total"), _values(stats[b], "trials_total"))
+        te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
+        tw = rank_test(_values(stats[a], "worst_error"), _values(stats[b], "worst_error"))
+        learner_rows.append(
+            f"| {d} | `{a}` | `{b}` | {m[a]['trials_total']['mean']:.4g} / {m[b]['trials_total']['mean']:.4g} | "
+            f"{_p(tt)} | {m[a]['mean_error']['mean']:.3g} / {m[b]['mean_error']['mean']:.3g} | {_p(te)} | "
+            f"{m[a]['worst_error']['mean']:.3g} / {m[b]['worst_error']['mean']:.3g} | {_p(tw)} |")
+    stalled = max(stats["4d-staged-gp"]["trials_by_stage"].items(), key=lambda kv: kv[1]["mean"] or 0)
+    default = {
+        "learner_rows": learner_rows, **tables,
+        "r5": f"{m['5d-one-gp']['trials_total']['mean'] / m['4d-one-gp']['trials_total']['mean']:.2f}",
+        "r6": f"{m['6d-one-gp']['trials_total']['mean'] / m['4d-one-gp']['trials_total']['mean']:.2f}",
+        "e5": f"{m['5d-one-gp']['mean_error']['mean']:.3g}", "e6": f"{m['6d-one-gp']['mean_error']['mean']:.3g}",
+        "paper_trials": f"{paper4['trials_total']['mean']:.4g}", "paper_error": f"{paper4['mean_error']['mean']:.3g}",
+        "paper_worst": f"{paper4['worst_error']['mean']:.3g}",
+        "paper_converged": f"{stats['4d-staged-gp']['converged']}/{stats['4d-staged-gp']['episodes']}",
+        "stalled_stage": stalled[0], "stalled_trials": _ms(stalled[1], 4)}
     reach = REACH["rolling"]
     text = render(
         "dimension.md.j2", cmd=cmd, now=now, jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,
@@ -410,10 +579,7 @@ def write_report(info: dict, stats: dict, frozen: dict, path: Path, *, episodes:
         dimension_rows=dimension_rows, growth_rows=growth_rows, pair_rows=pair_rows, stage_rows=stage_rows(stats),
         verdict=verdict, one_growth=f"{one_growth:.2f}", staged_growth=f"{st_growth:.2f}",
         curve_at=",".join(str(t) for t in CURVE_AT), curve=curve_lines(info["sweep"], m, figure_dir),
-        relearn={"name": name, "regimen": regimen, "source": source, "like": like, "rows": relearn_rows,
-                 "source_trials": f"{m[source]['trials_total']['mean']:.4g}", "ratio": f"{ratio:.2f}",
-                 "p_trials": _p(tt), "p_error": _p(te), "error": f"{a['mean_error']['mean']:.3g}",
-                 "like_error": f"{b['mean_error']['mean']:.3g}", "frozen": _ms(frozen)},
+        relearn=relearn, default=default, paper=PAPER,
         moved_rows=moved_rows, target_rows=target_rows, resumed=bool(info.get("resumed")),
         sweep_minutes=f"{info.get('sweep_time', 0) / 60:.1f}", init_minutes=f"{info.get('init_time', 0) / 60:.1f}")
     path.write_text(text)
@@ -454,7 +620,7 @@ def main(argv=None) -> int:
     cmd = "python benchmarks/dimension.py" + "".join(
         f" --{k} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("jobs", args.jobs))
         if v != ap.get_default(k))
-    write_report(info, stats, frozen_at_11(info["sweep"]), args.report, episodes=args.episodes, seed=args.seed,
+    write_report(info, stats, frozen_at_11(info["sweep"]), trial_tables(info["sweep"]), args.report, episodes=args.episodes, seed=args.seed,
                  jobs=args.jobs, figure_dir=figures, cmd=cmd, mass=mass_effect())
     log(f"report {args.report}")
     return 0

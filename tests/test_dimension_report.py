@@ -33,7 +33,7 @@ def test_the_study_is_every_row_with_the_curves_of_the_6d_pair(dimension):
 def _stats(dimension, seed: int, n: int = 4) -> dict:
     rng = np.random.default_rng(seed)
     out = {}
-    for k in [r.key for r in dimension.ROWS] + [dimension.RELEARN[0]]:
+    for k in [r.key for r in dimension.ROWS] + [r.name for r in dimension.RELEARNS]:
         per = [{"trials_total": int(rng.integers(50, 2000)), "mean_error": float(rng.uniform(0.05, 0.6)),
                 "worst_error": float(rng.uniform(0.5, 2))} for _ in range(n)]
         out[k] = {"metrics": {m: describe([p[m] for p in per]) for m in ("trials_total", "mean_error", "worst_error")},
@@ -69,7 +69,10 @@ def test_the_report_renders_its_sections_and_well_formed_tables(dimension, tmp_p
     monkeypatch.setattr(kickctl.plots, "scaling_figure", lambda *a, **k: None)
     stats = _stats(dimension, 1)
     info = {"sweep": tmp_path / "dimension", "resumed": False, "sweep_time": 600.0, "init_time": 60.0}
-    dimension.write_report(info, stats, describe([0.5, 0.7]), tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
+    frozen = {r.source: describe([0.5, 0.7]) for r in dimension.RELEARNS}
+    tables = {"spending_rows": ["| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |"],
+              "base_rows": ["| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |"]}
+    dimension.write_report(info, stats, frozen, tables, tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
                            figure_dir=tmp_path, cmd="python benchmarks/dimension.py", mass=0.04)
     text = (tmp_path / "d.md").read_text()
     heads = [x for x in text.splitlines() if x.startswith("#")]
@@ -77,7 +80,54 @@ def test_the_report_renders_its_sections_and_well_formed_tables(dimension, tmp_p
                          "## The tasks", "## Trials and errors against dimension", "### Growth per added dimension"]
     assert heads[-3:] == ["## Moved goals", "## Targets", "## How the regimens were chosen"]
     tables = check_markdown(text)
-    assert len(tables) == 10
+    assert len(tables) == 14
+    assert "## With the default learner" in heads and heads.index("## With the default learner") < heads.index(
+        "## Re-learning after the goal moves from 9 m to 11 m")
+    assert [h for h in heads if h in ("### LWR", "### The default learner")] == ["### LWR", "### The default learner"]
+    assert "| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |" in text and "| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |" in text
+    # the targets name issue 20's for the default learner, judged on the numbers given
+    r = stats["6d-one-gp"]["metrics"]["trials_total"]["mean"] / stats["4d-one-gp"]["metrics"]["trials_total"]["mean"]
+    row = next(x for x in text.splitlines() if x.startswith("| default, one stage, 6-D trials / 4-D trials (shipped"))
+    assert row.endswith(f"| <= 3 | {r:.2f} | {'met' if r <= 3 else '**not met**'} |")
     m = stats["5d-one"]["metrics"]["trials_total"]
     assert f"| {m['mean']:.4g} ± {m['se']:.4g} (n=4) |" in text    # mean ± s.e. (n=), the report's way
     assert "Wall time (noisy, shared machine): the sweep 10.0 min, the re-learning run 1.0 min." in text
+
+
+def _rec(stage, goal, kind, success, h=(0.0, 0.0), h_stage=(0.0, 0.0), stage_name="s"):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(stage=stage, goal=goal, kind=kind, success=success, h=h, h_stage=h_stage,
+                           stage_name=stage_name)
+
+
+def test_spending_counts_each_goals_trials_by_how_the_goal_ended(dimension):
+    recs = ([_rec(0, 0, "demo", True)] * 3                                       # 3 demonstrations
+            + [_rec(0, 1, "goal", True)]                                           # reached at the first attempt
+            + [_rec(0, 2, "goal", False), _rec(0, 2, "practice", True), _rec(0, 2, "goal", True)]   # reached later
+            + [_rec(0, 3, "goal", False)] + [_rec(0, 3, "practice", True)] * 4    # never reached
+            + [_rec(1, 1, "goal", True)])                                          # goal 1 of another stage
+    got = dimension.spending(recs)
+    assert got == {"trials": 13, "demos": 3, "fresh": 4, "first_ok": 2, "reached_more": 2, "given_up": 4}
+    assert got["demos"] + got["fresh"] + got["reached_more"] + got["given_up"] == got["trials"]
+
+
+def test_base_spread_is_the_median_over_goals_of_the_widest_spread_in_box_widths(dimension):
+    low, high = (0.0, 0.0), (2.0, 10.0)
+    recs = [
+        # stage 1, goal 1: bases (1, 5) and (1.5, 5) -> spreads 0.25, 0 of the widths -> 0.25
+        _rec(1, 1, "goal", False, h=(1.2, 6.0), h_stage=(0.2, 1.0), stage_name="angle"),
+        _rec(1, 1, "practice", True, h=(1.5, 5.0), h_stage=(0.0, 0.0), stage_name="angle"),
+        # goal 2: bases (0, 0), (0, 4), (0, 2) -> 0, 0.4 -> 0.4
+        _rec(1, 2, "goal", False, h=(0.0, 0.0), h_stage=(0.0, 0.0), stage_name="angle"),
+        _rec(1, 2, "practice", True, h=(0.0, 4.0), h_stage=(0.0, 0.0), stage_name="angle"),
+        _rec(1, 2, "practice", True, h=(0.5, 2.5), h_stage=(0.5, 0.5), stage_name="angle"),
+        # goal 3: one trial, no spread; goal 4: bases equal -> 0
+        _rec(1, 3, "goal", True, h=(9.0, 9.0), stage_name="angle"),
+        _rec(1, 4, "goal", False, h=(1.0, 1.0), stage_name="angle"),
+        _rec(1, 4, "goal", True, h=(1.0, 1.0), stage_name="angle"),
+        # the first stage and the demonstrations have no base to measure
+        _rec(0, 5, "goal", False, h=(0.0, 0.0)), _rec(0, 5, "goal", True, h=(2.0, 10.0)),
+        _rec(1, 6, "demo", True, h=(0.0, 0.0), stage_name="angle"),
+        _rec(1, 6, "demo", True, h=(2.0, 10.0), stage_name="angle")]
+    assert dimension.base_spread(recs, low, high) == {"angle": pytest.approx(0.25)}   # median of 0.25, 0.4, 0
