@@ -81,8 +81,8 @@ def pick(spec: Study, tables) -> tuple[str, int]:
     return o["stages.0.goal_sampling"], int(o["stages.0.goal_candidates"])
 
 
-def comparison(tables, name: str = "pick") -> tuple[str, bool]:
-    """The check's sentence (the pick, second cell, against the default, first) and how the pick did:
+def comparison(tables, name: str = "pick", base: str = "default") -> tuple[str, bool]:
+    """The check's sentence (the pick, second cell, against the ``base``, first) and how the pick did:
     ``better`` (a lower mean worst-case error, p < 0.05), ``lower`` (lower, not significant) or ``not``."""
     a, b = tables
     w = [t.describe("worst_error")["mean"] for t in tables]
@@ -93,7 +93,7 @@ def comparison(tables, name: str = "pick") -> tuple[str, bool]:
     pt = rank_test(a.values("trials_total"), b.values("trials_total"))["p"]
     med = [t.describe("worst_error")["median"] for t in tables]
     status = "not" if not w[1] < w[0] else ("better" if pw is not None and pw < 0.05 else "lower")
-    return (f"On the seed that chose nothing, the {name}'s mean worst-case error is {w[1]:.3g} m against the default's "
+    return (f"On the seed that chose nothing, the {name}'s mean worst-case error is {w[1]:.3g} m against the {base}'s "
             f"{w[0]:.3g} m ({w[1] / w[0]:.2f} times, p {pw:.2g}; medians {med[1]:.3g} and {med[0]:.3g} m), its mean "
             f"error {m[1]:.3g} against {m[0]:.3g} m (p {pm:.2g}), for {n[1]:.3g} against {n[0]:.3g} trials "
             f"(p {pt:.2g}). "), status

@@ -1,13 +1,16 @@
-"""The rolling default's worst case, diagnosed: which conditions produce it and what it is made of
-(docs/worst-case.md).
+"""The rolling default's worst case, diagnosed before and after its fix: which conditions produce it and
+what it is made of (docs/worst-case.md).
 
 Run by hand; it writes docs/worst-case.md::
 
-    python benchmarks/worst_case.py --out /work/runs-20
+    python benchmarks/worst_case.py --jobs 2 --out /work/runs-23
 
-The runs are the check study of docs/informative.md (``benchmarks/informative.py``: the rolling default
-``one-stage-gp.yaml``, 20 episodes on PyBullet, root seed 9091, which chose nothing), reused by fingerprint
-or made; the diagnosis reads its default cell. For each episode's worst evaluation kick it measures:
+The fix tried is a larger weight of the posterior variance in the GP forward model's solve. It is chosen on
+root seed 8081 (10 episodes a weight, by the mean worst case) and checked on root seed 9191 (20 episodes,
+which chose nothing): the check study runs the weight the rolling default had before (1.0) and the chosen one
+on the same seeds. Both studies are reused by fingerprint, or made. The diagnosis reads both cells of the
+check study, so that the same conditions are taken apart before and after. For each episode's worst
+evaluation kick it measures:
 
 * **miss penalty**: the kick was infeasible and scored the penalty (the distance to the goal mouth's
   farthest corner), not an error of where it went;
@@ -37,7 +40,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from informative import comparison, held_study, least_worst, rows as study_rows  # noqa: E402  (its check study is diagnosed)
+from informative import comparison, least_worst, rows as study_rows  # noqa: E402  (the same tables and tests)
 from report_common import ROOT, render, stderr_log  # noqa: E402
 
 SEARCH = 256
@@ -51,8 +54,15 @@ REGIMEN = "regimens/one-stage-gp.yaml"
 KEY = "learner.variance_weight"
 
 
+#: the shares of a worst-case error, in the order the report names them
+SHARES = ("penalty", "unreachable", "model", "predicted")
+SHARE_NAMES = {"penalty": "the miss penalty of infeasible kicks", "unreachable": "the reachable floor",
+               "model": "the model's error about the kick it sent", "predicted": "its predicted miss"}
+
+
 def fix_studies(chosen: str | None = None):
-    """The fix's choice study, and (given the chosen weight) its check study: the default (1.0) against it."""
+    """The fix's choice study, and (given the chosen weight) its check study: the weight the rolling default had
+    before the fix (1.0) against it."""
     from kickctl.study import Cell, Study
 
     tune = Study(cells=tuple(Cell(REGIMEN, ((KEY, w),)) for w in WEIGHTS), seed=FIX_TUNE_SEED, episodes=10)
@@ -113,39 +123,34 @@ def shares(d: dict) -> dict:
     return {"penalty": 0.0, "unreachable": floor, "model": rest * w, "predicted": rest * (1 - w)}
 
 
-def main() -> None:
+def diagnose_run(run, search: int, log) -> list[dict]:
+    """Every episode of a run: its worst evaluation kick taken apart (:func:`diagnose_episode`), with its shares."""
     from kickctl.backends import make_backend
     from kickctl.regimen import load_regimen
-    from kickctl.runs import Run
-    from kickctl.study import run_study
     from kickctl.tasks import task_of
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs")
-    ap.add_argument("--search", type=int, default=SEARCH)
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "worst-case.md")
-    a = ap.parse_args()
-    log = stderr_log()
-    study = held_study(("informative", 32))
-    res = run_study(study, a.out, f"informative-check-{study.seed}", jobs=a.jobs, log=log)
-    log(f"runs: {res.how} {res.path}")
-    run = Run.open(res.path / study.sweep_cells()[0].name)
     reg = load_regimen(run.regimen_yaml)
     task = task_of(reg)
     backend = make_backend("pybullet", task)
     rows = []
     try:
         for ep in range(run.episodes()):
-            evaluation = json.loads((run.path / "episodes" / f"{ep:03d}" / "evaluation.json").read_text())
-            d = diagnose_episode(reg, task, backend, run.trials(ep), evaluation,
-                                 np.random.default_rng([20262, ep]), a.search)
+            d = diagnose_episode(reg, task, backend, run.trials(ep), run.evaluation(ep),
+                                 np.random.default_rng([20262, ep]), search)
             d["shares"] = shares(d)
             rows.append(d)
-            log(f"episode {ep}: worst {d['error']:.3f} m, floor {d['floor']}, model error {d['model_error']}")
+            log(f"{run.path.name} episode {ep}: worst {d['error']:.3f} m, floor {d['floor']}, "
+                f"model error {d['model_error']}")
     finally:
         backend.close()
-    total = {k: float(sum(r["shares"][k] for r in rows)) for k in ("penalty", "unreachable", "model", "predicted")}
+    return rows
+
+
+def summarise(rows: list[dict]) -> dict:
+    """The template's view of one diagnosed run: the worst kicks' table (largest first), the shares of the
+    summed worst-case error, the largest share, how many worst conditions lie in the farthest tenth from the
+    stored experiences, and how many worst kicks were infeasible."""
+    total = {k: float(sum(r["shares"][k] for r in rows)) for k in SHARES}
     whole = sum(total.values())
     table = []
     for r in sorted(rows, key=lambda r: -r["error"]):
@@ -154,7 +159,32 @@ def main() -> None:
                      f"{r['target'][0]:+.2f}, {r['target'][1]:.2f} | {'yes' if r['feasible'] else 'no'} | "
                      f"{f(r['floor'])} | {f(r['model_error'])} | {f(r['predicted_miss'])} | {r['gap']:.3f} "
                      f"({r['gap_rank']:.0%}) |")
-    far = sum(r["gap_rank"] >= 0.9 for r in rows)
+    largest = max(SHARES, key=lambda k: total[k])
+    return {"rows": table, "shares": {k: f"{v / whole:.0%}" for k, v in total.items()},
+            "metres": {k: f"{v / len(rows):.3g}" for k, v in total.items()},
+            "largest": SHARE_NAMES[largest], "largest_key": largest, "episodes": len(rows),
+            "mean_worst": f"{whole / len(rows):.3g}", "far": sum(r["gap_rank"] >= 0.9 for r in rows),
+            "infeasible": sum(not r["feasible"] for r in rows)}
+
+
+def default_weight() -> str:
+    """The rolling default's variance weight as shipped (``regimens/one-stage-gp.yaml``)."""
+    from kickctl.regimen import load_regimen
+
+    return f"{load_regimen(ROOT / REGIMEN).learner.variance_weight:.1f}"
+
+
+def main() -> None:
+    from kickctl.runs import Run
+    from kickctl.study import run_study
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=ROOT / "runs")
+    ap.add_argument("--search", type=int, default=SEARCH)
+    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "worst-case.md")
+    a = ap.parse_args()
+    log = stderr_log()
     tune = fix_studies()
     t_res = run_study(tune, a.out, f"vw-tune-{FIX_TUNE_SEED}", jobs=a.jobs, log=log)
     tune_rows, tune_tables = study_rows(tune, t_res.table(), (KEY,))
@@ -162,25 +192,22 @@ def main() -> None:
     _, check = fix_studies(chosen)
     c_res = run_study(check, a.out, f"vw-check-{FIX_CHECK_SEED}", jobs=a.jobs, log=log)
     check_rows, check_tables = study_rows(check, c_res.table(), (KEY,))
-    text, status = comparison(check_tables)
+    before, after = (Run.open(c_res.path / c.name) for c in check.sweep_cells())
+    diag = {"before": summarise(diagnose_run(before, a.search, log)),
+            "after": summarise(diagnose_run(after, a.search, log))}
+    text, status = comparison(check_tables, name="chosen weight", base="old weight")
     fix = text + {
         "better": "A larger variance weight lowers the worst case on a seed that chose nothing, for the trials shown.",
         "lower": "It points the same way on the seed that chose nothing, but the worst case's difference is not "
                  "significant at 20 episodes a cell.",
-        "not": "The fix does not hold up on a seed that chose nothing."}[status] + (
-        " The rolling default is not changed here: docs/peers.md, which chose its options, is to be regenerated "
-        "with this weight among the tuned ones (issue 21's report)." if status != "not" else
-        " The default keeps its weight.")
+        "not": "The fix does not hold up on a seed that chose nothing."}[status]
     now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     cmd = f"python benchmarks/worst_case.py --jobs {a.jobs} --out {a.out} --search {a.search}"
-    a.doc.write_text(render("worst-case.md.j2", cmd=cmd, now=now, run=run.path, seed=study.seed,
-                            episodes=len(rows), search=a.search, rows=table,
-                            shares={k: f"{v / whole:.0%}" for k, v in total.items()},
-                            mean_worst=f"{np.mean([r['error'] for r in rows]):.3g}",
-                            far=far, infeasible=sum(not r["feasible"] for r in rows),
+    a.doc.write_text(render("worst-case.md.j2", cmd=cmd, now=now, search=a.search, diag=diag,
+                            before_path=before.path, after_path=after.path, shipped=default_weight(),
                             fix={"tune_seed": FIX_TUNE_SEED, "check_seed": FIX_CHECK_SEED, "tune_path": t_res.path,
                                  "check_path": c_res.path, "tune_rows": tune_rows, "check_rows": check_rows,
-                                 "chosen": chosen, "verdict": fix}))
+                                 "chosen": chosen, "verdict": fix, "status": status}))
     print(f"wrote {a.doc}")
 
 

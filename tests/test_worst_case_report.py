@@ -33,15 +33,41 @@ def test_the_shares_of_a_worst_case_add_up_to_it(worst, d):
             assert s["model"] / s["predicted"] == pytest.approx(d["model_error"] / d["predicted_miss"])
 
 
-def test_the_text_is_well_formed(worst):
-    row = "| 2 | 0.784 | 3.93 | +0.58 | -1.99, 0.51 | yes | 0.604 | 0.466 | 0.318 | 0.542 (100%) |"
-    text = worst.render("worst-case.md.j2", cmd="c", now="n", run="r", seed=9091, episodes=1, search=8, rows=[row],
-                        shares={"penalty": "0%", "unreachable": "31%", "model": "62%", "predicted": "8%"},
-                        mean_worst="0.784", far=1, infeasible=0,
+def _diagnosed(errors, feasible=True):
+    return [{"episode": i, "error": e, "feasible": feasible, "x0": [2.0, 0.1], "target": [1.0, 1.0],
+             "floor": 0.1 if feasible else None, "model_error": 0.3 if feasible else None,
+             "predicted_miss": 0.1 if feasible else None, "gap": 0.2, "gap_rank": 0.95 if i == 0 else 0.5}
+            for i, e in enumerate(errors)]
+
+
+def test_a_run_is_summarised_by_its_shares_largest_first(worst):
+    rows = _diagnosed([0.5, 0.9])
+    for r in rows:
+        r["shares"] = worst.shares(r)
+    s = worst.summarise(rows)
+    # 0.5: floor 0.1, the rest 0.4 split 3:1; 0.9: floor 0.1, 0.8 split 3:1 -> model 0.9, predicted 0.3, floor 0.2
+    assert s["metres"] == {"penalty": "0", "unreachable": "0.1", "model": "0.45", "predicted": "0.15"}
+    assert s["shares"] == {"penalty": "0%", "unreachable": "14%", "model": "64%", "predicted": "21%"}
+    assert s["largest"] == worst.SHARE_NAMES["model"] and s["mean_worst"] == "0.7" and s["far"] == 1
+    assert [r.split(" | ")[1] for r in s["rows"]] == ["0.900", "0.500"]   # the largest worst case first
+    miss = _diagnosed([4.0], feasible=False)
+    miss[0]["shares"] = worst.shares(miss[0])
+    assert worst.summarise(miss)["largest_key"] == "penalty" and worst.summarise(miss)["infeasible"] == 1
+
+
+@pytest.mark.parametrize("shipped", ["10.0", "1.0"])
+def test_the_text_is_well_formed(worst, shipped):
+    rows = _diagnosed([0.784, 0.3])
+    for r in rows:
+        r["shares"] = worst.shares(r)
+    d = worst.summarise(rows)
+    text = worst.render("worst-case.md.j2", cmd="c", now="n", search=8, diag={"before": d, "after": d},
+                        before_path="b", after_path="a", shipped=shipped,
                         fix={"tune_seed": 8081, "check_seed": 9191, "tune_path": "t", "check_path": "c",
                              "tune_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"], "check_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
-                             "chosen": "10.0", "verdict": "v"})
-    assert len(check_markdown(text)) == 3 and row in text
+                             "chosen": "10.0", "verdict": "v", "status": "lower"})
+    assert len(check_markdown(text)) == 5 and d["rows"][0] in text
+    assert ("ships with this weight, 10.0" in text) == (shipped == "10.0")
 
 
 def test_the_fix_is_chosen_on_one_seed_and_checked_on_another(worst):
