@@ -43,6 +43,10 @@ TUNING_SEED = 1000
 REPORT_SEED = 2026
 
 
+#: the episode budget of the four stages with the default learner (docs/dimension.md says why it is cut)
+STAGED_GP_BUDGET = 400
+
+
 @dataclass(frozen=True)
 class Row:
     """One cell of the study: a regimen, grid values, what it stands for."""
@@ -84,8 +88,10 @@ ROWS = (
         "one stage (default)", 4, "one-stage-gp with the 5-D and 6-D one-stage regimens' budgets"),
     Row("5d-one-gp", R + "rolling-5d-gp.yaml", (), "one stage (default)", 5, "rolling-5d-gp.yaml"),
     Row("6d-one-gp", R + "rolling-6d-gp.yaml", (), "one stage (default)", 6, "rolling-6d-gp.yaml"),
-    Row("4d-staged-gp", R + "paper-4stage-gp.yaml", (), "staged (default)", 4,
-        "paper-4stage-gp.yaml: 4 stages, the default learner in each"),
+    # its budget cut to 400 trials (the paper's figure is 346) for compute: the GPs of its later stages grow to
+    # a thousand experiences and more in the episodes that do not converge, and their cost with them
+    Row("4d-staged-gp", R + "paper-4stage-gp.yaml", (("budget", str(STAGED_GP_BUDGET)),), "staged (default)", 4,
+        f"paper-4stage-gp.yaml: 4 stages, the default learner in each; budget {STAGED_GP_BUDGET} trials"),
     Row("stand-3m-gp", R + "stand-kick-noisy-gp.yaml", (), "moved goal (default)",
         note="stand-kick-noisy-gp.yaml (the stand default, tracker noise), its goal at 3 m"),
     Row("stand-3.6m-gp", R + "stand-kick-noisy-gp.yaml", (("goal.distance", "3.6"),), "moved goal (default)",
@@ -434,8 +440,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         growth_rows.append(f"| {fam} | {t[1] / t[0]:.2f} | {t[2] / t[1]:.2f} | {t[2] / t[0]:.2f} | "
                            + ", ".join(f"{x:.3g}" for x in e) + " |")
     pair_rows, tests = [], {}
-    for d, a, b in ((4, "4d-one-gb25", "4d-staged"), (5, "5d-one", "5d-staged"), (6, "6d-one", "6d-staged"),
-                    ("4, default learner", "4d-one-gp-gb25", "4d-staged-gp")):
+    for d, a, b in ((4, "4d-one-gb25", "4d-staged"), (5, "5d-one", "5d-staged"), (6, "6d-one", "6d-staged")):
         tt = rank_test(_values(stats[a], "trials_total"), _values(stats[b], "trials_total"))
         te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
         tests[d] = (tt, te)
@@ -552,8 +557,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
 
     # the default learner against LWR, one stage, dimension by dimension (the same seeds)
     learner_rows = []
-    for d, a, b in ((4, "4d-one-gb25", "4d-one-gp-gb25"), (5, "5d-one", "5d-one-gp"), (6, "6d-one", "6d-one-gp"),
-                    ("4, staged", "4d-staged", "4d-staged-gp")):
+    for d, a, b in ((4, "4d-one-gb25", "4d-one-gp-gb25"), (5, "5d-one", "5d-one-gp"), (6, "6d-one", "6d-one-gp")):
         tt = rank_test(_values(stats[a], "trials_total"), _values(stats[b], "trials_total"))
         te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
         tw = rank_test(_values(stats[a], "worst_error"), _values(stats[b], "worst_error"))
@@ -570,6 +574,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         "paper_trials": f"{paper4['trials_total']['mean']:.4g}", "paper_error": f"{paper4['mean_error']['mean']:.3g}",
         "paper_worst": f"{paper4['worst_error']['mean']:.3g}",
         "paper_converged": f"{stats['4d-staged-gp']['converged']}/{stats['4d-staged-gp']['episodes']}",
+        "staged_budget": STAGED_GP_BUDGET,
         "stalled_stage": stalled[0], "stalled_trials": _ms(stalled[1], 4)}
     reach = REACH["rolling"]
     text = render(
