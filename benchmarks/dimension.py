@@ -277,15 +277,16 @@ def base_spread(records, low, high) -> dict[str, float]:
     return {k: float(np.median(v)) for k, v in out.items()}
 
 
-def base_rows(sweep_dir: Path) -> list[str]:
-    """The staged pair's base spread per stage: mean ± s.e. over episodes of each episode's median."""
+def base_rows(sweep_dir: Path) -> tuple[list[str], dict]:
+    """The staged pair's base spread per stage: the table rows (mean ± s.e. over episodes of each episode's
+    median) and {cell: {stage: describe}}."""
     from kickctl.backends import make_backend
     from kickctl.compare import describe
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
     from kickctl.tasks import task_of
 
-    lines = []
+    lines, stats = [], {}
     for key in BASE_CELLS:
         run = Run.open(sweep_dir / key)
         reg = load_regimen(run.regimen_yaml)
@@ -293,10 +294,10 @@ def base_rows(sweep_dir: Path) -> list[str]:
             low, high = be.h_space.low, be.h_space.high
         per = [base_spread(run.trials(i), low, high) for i in range(run.episodes())]
         for stage in [s.name for s in reg.stages[1:]]:
-            d = describe([p.get(stage) for p in per])
+            d = stats.setdefault(key, {})[stage] = describe([p.get(stage) for p in per])
             lines.append(f"| `{key}` | {stage} | {_ms(d)} | {d['median']:.3g} |" if d["n"] else
                          f"| `{key}` | {stage} | - (no goal with two trials) | - |")
-    return lines
+    return lines, stats
 
 
 def mass_effect(masses=(0.35, 0.50)) -> float:
@@ -397,7 +398,8 @@ def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> dict:
 def trial_tables(sweep_dir: Path) -> dict:
     """The tables the report reads from the cells' trial logs: where one stage's trials go, and the staged
     pair's base spread (the template's ``default.spending_rows`` and ``default.base_rows``)."""
-    return {"spending_rows": spending_rows(sweep_dir), "base_rows": base_rows(sweep_dir)}
+    rows, base = base_rows(sweep_dir)
+    return {"spending_rows": spending_rows(sweep_dir), "base_rows": rows, "base": base}
 
 
 def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path, *, episodes: int, seed: int,
@@ -567,7 +569,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
             f"{m[a]['worst_error']['mean']:.3g} / {m[b]['worst_error']['mean']:.3g} | {_p(tw)} |")
     stalled = max(stats["4d-staged-gp"]["trials_by_stage"].items(), key=lambda kv: kv[1]["mean"] or 0)
     default = {
-        "learner_rows": learner_rows, **tables,
+        "learner_rows": learner_rows, "spending_rows": tables["spending_rows"], "base_rows": tables["base_rows"],
         "r5": f"{m['5d-one-gp']['trials_total']['mean'] / m['4d-one-gp']['trials_total']['mean']:.2f}",
         "r6": f"{m['6d-one-gp']['trials_total']['mean'] / m['4d-one-gp']['trials_total']['mean']:.2f}",
         "e5": f"{m['5d-one-gp']['mean_error']['mean']:.3g}", "e6": f"{m['6d-one-gp']['mean_error']['mean']:.3g}",
@@ -575,7 +577,10 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         "paper_worst": f"{paper4['worst_error']['mean']:.3g}",
         "paper_converged": f"{stats['4d-staged-gp']['converged']}/{stats['4d-staged-gp']['episodes']}",
         "staged_budget": STAGED_GP_BUDGET,
-        "stalled_stage": stalled[0], "stalled_trials": _ms(stalled[1], 4)}
+        "stalled_stage": stalled[0], "stalled_trials": _ms(stalled[1], 4),
+        "stalled_share": f"{(stalled[1]['mean'] or 0) / paper4['trials_total']['mean']:.0%}",
+        "base_default": _ms(tables["base"]["4d-staged-gp"][stalled[0]]),
+        "base_lwr": _ms(tables["base"]["4d-staged"][stalled[0]])}
     reach = REACH["rolling"]
     text = render(
         "dimension.md.j2", cmd=cmd, now=now, jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,

@@ -70,8 +70,10 @@ def test_the_report_renders_its_sections_and_well_formed_tables(dimension, tmp_p
     stats = _stats(dimension, 1)
     info = {"sweep": tmp_path / "dimension", "resumed": False, "sweep_time": 600.0, "init_time": 60.0}
     frozen = {r.source: describe([0.5, 0.7]) for r in dimension.RELEARNS}
+    spread = {f"s{j}": describe([0.1, 0.3]) for j in range(2)}
     tables = {"spending_rows": ["| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |"],
-              "base_rows": ["| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |"]}
+              "base_rows": ["| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |"],
+              "base": {"4d-staged": spread, "4d-staged-gp": spread}}
     dimension.write_report(info, stats, frozen, tables, tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
                            figure_dir=tmp_path, cmd="python benchmarks/dimension.py", mass=0.04)
     text = (tmp_path / "d.md").read_text()
