@@ -1,13 +1,14 @@
 """The dimension study: one stage against stages on the 4-, 5- and 6-D rolling tasks, re-learning
-after the goal moves, and moved goals. One command, one report (docs/dimension.md).
+after the goal moves, and moved goals, with LWR and with each task's default learner (the GP forward
+model). One command, one report (docs/dimension.md).
 
 Every cell is a run of one study (:mod:`kickctl.study`: one sweep, the same root seed and episode
 count for every cell), trained and then evaluated with its memory frozen, the 6-D pair's learning
 curves at CURVE_AT; a study folder that exists is reused (finished) or resumed (stopped) only when the
 fingerprint of its resolved cells is this command's, and refused, naming what differs, otherwise. The
-re-learning run is made with ``--init-from`` (:func:`kickctl.training.prepare_init`) on the 9 m
-one-stage cell's episodes once that cell has finished, and reused only if its resolved regimen is
-today's. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n, median,
+re-learning runs (:data:`RELEARNS`, one per learner) are made with ``--init-from``
+(:func:`kickctl.training.prepare_init`) on their 9 m one-stage cell's episodes once that cell has
+finished, and reused only if their resolved regimen is today's. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n, median,
 Mann-Whitney U) and the results table, numbers are written by :mod:`kickctl.study.markdown`,
 figures drawn by :mod:`kickctl.plots`.
 
