@@ -57,7 +57,6 @@ class Task:
     one: str             # one stage, as shipped
     task: str = ""       # rolling | stand (the targets'); default: the name
     learner: str = "LWR"
-    sampling: str = ""   # the goal sampling its regimens ship with; default: the task's
 
     @property
     def kind(self) -> str:
@@ -65,7 +64,8 @@ class Task:
 
     @property
     def shipped_sampling(self) -> str:
-        return self.sampling or ("spread" if self.kind == "rolling" else "uniform")
+        """The goal sampling the task's regimens ship with (rolling: spread, stand: uniform)."""
+        return "spread" if self.kind == "rolling" else "uniform"
 
 
 TASKS = (

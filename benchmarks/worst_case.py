@@ -206,7 +206,7 @@ def main() -> None:
                             before_path=before.path, after_path=after.path, shipped=default_weight(),
                             fix={"tune_seed": FIX_TUNE_SEED, "check_seed": FIX_CHECK_SEED, "tune_path": t_res.path,
                                  "check_path": c_res.path, "tune_rows": tune_rows, "check_rows": check_rows,
-                                 "chosen": chosen, "verdict": fix, "status": status}))
+                                 "chosen": chosen, "verdict": fix}))
     print(f"wrote {a.doc}")
 
 

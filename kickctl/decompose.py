@@ -214,7 +214,6 @@ def run_probes(regimen: Regimen, backend: Backend, probes: int | None = None, se
         raise ValueError(f"probes must be >= 0 (got {probes})")
     task = task_of(regimen)
     hs = backend.h_space
-    last = regimen.stages[-1]
     design_ss, noise_ss, _, _ = _streams(seed)
     rng = np.random.default_rng(design_ss)
     noise_words = [int(w) for w in noise_ss.generate_state(2)]
@@ -272,7 +271,6 @@ def _forward_slopes(trials: Sequence[ProbeTrial], o_idx, scale, params) -> tuple
 def measure(regimen: Regimen, h_space, trials: Sequence[ProbeTrial], seed: int = 0) -> Sensitivities:
     """Forward slopes at every feasible trial and the span of h the task needs (module docstring, step 2)."""
     task = task_of(regimen)
-    last = regimen.stages[-1]
     o_idx = task.xf_index(OUTCOMES)
     params = analysis_params(regimen)
     ok = [t for t in trials if t.xf is not None]
