@@ -49,7 +49,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from report_common import HELDOUT_SEED  # noqa: E402  (the held-out root seed, chosen before any run on it)
 
 #: The paper's figures (section 4 and 6 of ../shared/paper.txt).
 PAPER = {
@@ -58,9 +57,21 @@ PAPER = {
 }
 #: The issue's stretch targets.
 STRETCH = {"rolling": {"trials": 200, "mean_error": 0.25}, "stand": {"trials": 50, "mean_error": 0.07}}
+#: Issue 20's targets for each task's default regimen (held-out seed, 20 episodes; stand
+#: demonstrations counted), judged on the 30 random evaluation targets.
+DEFAULT_TARGETS = {"one-stage-gp": {"trials_total": 40, "mean_error": 0.05, "worst_error": 0.25},
+                   "stand-kick-noisy-gp": {"trials_total": 12, "mean_error": 0.015, "worst_error": 0.04}}
 
 #: The root seed the improved regimens were tuned on (the regimens' own ``seed``).
 TUNING_SEED = 0
+#: The four stages with the GP in every stage stop here (the paper's figure is 346): at the full 2000 an
+#: episode that does not converge costs about an hour (docs/dimension.md), far more than the rest.
+STAGED_GP_BUDGET = 400
+#: The held-out root seed of this report, chosen on 2026-12-22 before any run on it.
+#: report_common.HELDOUT_SEED (20261216), this report's held-out seed until then, checked the
+#: default learner's settings (benchmarks/peers.py ran them there, and the rolling default's
+#: variance weight was confirmed on it), so it is not held out for the default learner's rows.
+REPORT_HELDOUT_SEED = 20261222
 #: --quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
 QUICK_SETS = ("budget=150", "stages.0.goal_budget=20")
 
@@ -127,12 +138,25 @@ VARIANTS = (
     Variant("stand-kick-noisy-improved", "regimens/stand-kick-noisy-improved.yaml", "stand", "improved", "stand",
             "loft-spanning demonstrations, walk step 0.05, prowess 8",
             analytic_sets=("demonstrations={source: backend}",)),
+    # each task's default learner (the GP forward model): the rows of issue 20's targets
+    Variant("one-stage-gp", "regimens/one-stage-gp.yaml", "rolling", "default", "rolling",
+            "the rolling task's default: one-stage-improved's one 4-D stage, learned by the GP forward model "
+            "(4 starts, variance weight 10)"),
+    Variant("paper-4stage-gp", "regimens/paper-4stage-gp.yaml", "rolling", "default learner", "ablation",
+            f"paper-4stage-improved's four stages with the GP forward model in every stage; budget "
+            f"{STAGED_GP_BUDGET} trials (as in docs/dimension.md)",
+            sets=(f"budget={STAGED_GP_BUDGET}",),
+            analytic_sets=("stages.1.h=[yaw,loft,swing_speed]", "stages.2.h=[loft,swing_speed]")),
+    Variant("stand-kick-noisy-gp", "regimens/stand-kick-noisy-gp.yaml", "stand", "default", "stand",
+            "the stand task's default: stand-kick-noisy-improved learned by the GP forward model",
+            analytic_sets=("demonstrations={source: backend}",)),
 )
 
 
-#: The rows run again on the held-out seed: the improved regimens and the as-specified ones beside them.
+#: The rows run again on the held-out seed: the improved regimens, the as-specified ones beside them and
+#: the default learner's.
 HELDOUT = ("paper-4stage", "paper-4stage-improved", "one-stage-improved", "stand-kick-noisy",
-           "stand-kick-noisy-improved")
+           "stand-kick-noisy-improved", "one-stage-gp", "paper-4stage-gp", "stand-kick-noisy-gp")
 
 
 # ---------------------------------------------------------------------------
@@ -161,7 +185,7 @@ def sweep_plans(args) -> list[SweepPlan]:
         if count != "ablation":
             plans.append(SweepPlan(f"heldout-{count}", args.heldout_seed,
                                    args.episodes_heldout if count == "rolling" else counts[count],
-                                   tuple(v for v in chosen if v.count == count and v.key in HELDOUT), True))
+                                   tuple(v for v in chosen if v.task == count and v.key in HELDOUT), True))
     return [p for p in plans if p.rows]
 
 
@@ -433,25 +457,27 @@ def target_lines(heldout: list[dict], sweeps: dict[str, dict]) -> list[str]:
         ok = value <= bound if op == "<=" else value < bound
         return f"| {label} | {op} {bound:g}{unit} | {value:.3g}{unit} | {'met' if ok else '**not met**'} |"
 
-    def judged(prefix, key, bounds, task):
+    def judged(prefix, key, bounds, task, points=True, strict=None):
         r = _get(heldout, key)
-        pe = (r or {}).get("paper_eval")
+        pe = (r or {}).get("paper_eval") if points else None
         stand = task == "stand"
-        op_error = "<" if stand else "<="   # the paper: "under 10 cm" (stand), "0.35 m" (rolling)
+        strict = stand if strict is None else strict
+        op_error = "<" if strict else "<="   # the paper: "under 10 cm" (stand), "0.35 m" (rolling)
         names = {"trials_total": "trials", "mean_error": "mean error", "worst_error": "mean worst case"}
         out, points = [], []
         for metric, bound in bounds:
             op, unit, where = ("<=", "", "") if metric == "trials_total" else (
                 op_error, " m", " (30 random targets)" if stand else "")
             out.append(row(f"{prefix}`{key}` {names[metric]}{where}", _val(r, metric), op, bound, unit))
-            if stand and metric != "trials_total":
+            if stand and points and metric != "trials_total":
                 points.append(row(f"{prefix}`{key}` {names[metric]} (paper's 5 points)",
                                   pe["metrics"][metric]["mean"] if pe else None, op, bound, unit))
         return out + points
 
     lines = ["| target | bound | measured (mean over held-out episodes) | |", "|---|---|---|---|"]
-    for task, keys in (("rolling", ("paper-4stage", "paper-4stage-improved", "one-stage-improved")),
-                       ("stand", ("stand-kick-noisy", "stand-kick-noisy-improved"))):
+    for task, keys in (("rolling", ("paper-4stage", "paper-4stage-improved", "one-stage-improved", "one-stage-gp",
+                                    "paper-4stage-gp")),
+                       ("stand", ("stand-kick-noisy", "stand-kick-noisy-improved", "stand-kick-noisy-gp"))):
         bounds = [(m, PAPER[task]["trials" if m == "trials_total" else m])
                   for m in ("trials_total", "mean_error", "worst_error")]
         for key in keys:
@@ -464,11 +490,14 @@ def target_lines(heldout: list[dict], sweeps: dict[str, dict]) -> list[str]:
             t = s["paper"].get("train_wall", math.nan) + s["paper"].get("eval_wall", math.nan)
             lines.append(row(f"sweep `{name}` ({len(rec['cells'])} regimen(s) x {rec['episodes']} episodes), "
                              "train + evaluate (wall)", t / 60, "<", 20, " min"))
-    for task, keys in (("rolling", ("paper-4stage-improved", "one-stage-improved")),
-                       ("stand", ("stand-kick-noisy-improved",))):
+    for task, keys in (("rolling", ("paper-4stage-improved", "one-stage-improved", "one-stage-gp")),
+                       ("stand", ("stand-kick-noisy-improved", "stand-kick-noisy-gp"))):
         for key in keys:
             lines += judged("stretch: ", key, [("trials_total", STRETCH[task]["trials"]),
                                                ("mean_error", STRETCH[task]["mean_error"])], task)
+    for key, bounds in DEFAULT_TARGETS.items():   # issue 20: "<= 1.5 cm", so not strict
+        v = next(v for v in VARIANTS if v.key == key)
+        lines += judged("default: ", key, list(bounds.items()), v.task, points=False, strict=False)
     return lines
 
 
@@ -507,14 +536,19 @@ TUNED_PAIRS = [
     ("ladder-stand-walk", "ladder-stand-demos", "stand, noisy: loft-spanning demonstrations"),
     ("ladder-stand-demos", "stand-kick-noisy-improved", "stand, noisy: prowess 5 vs 8"),
     ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved"),
+] + [
+    ("one-stage-improved", "one-stage-gp", "one stage: LWR (improved) vs the default GP"),
+    ("paper-4stage-improved", "paper-4stage-gp", f"four stages: LWR (improved) vs GP (budget {STAGED_GP_BUDGET})"),
+    ("paper-4stage-gp", "one-stage-gp", "GP: four stages vs one"),
+    ("stand-kick-noisy-improved", "stand-kick-noisy-gp", "stand, noisy: LWR (improved) vs the default GP"),
 ]
-#: The same comparisons of the improved regimens on the held-out seed.
+#: The same comparisons of the improved regimens and of the default learner on the held-out seed.
 HELDOUT_PAIRS = [
     ("paper-4stage", "paper-4stage-improved", "as specified vs improved"),
     ("paper-4stage-improved", "one-stage-improved", "improved: four stages vs one"),
     ("paper-4stage", "one-stage-improved", "as specified vs one stage improved"),
     ("stand-kick-noisy", "stand-kick-noisy-improved", "stand, noisy: as specified vs improved"),
-]
+] + TUNED_PAIRS[-4:]
 
 
 def _test_row(ra: dict, rb: dict, what: str, a: str, b: str) -> str:
@@ -602,6 +636,50 @@ def claims_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             + " As specified, every rolling variant spends most of its budget in the height and width stages, so "
               "these comparisons are between regimens that mostly do not converge; read them with the "
               "converged counts.")
+    return lines
+
+
+#: Each default-learner row and the LWR row it replaces (same regimen otherwise).
+DEFAULT_AGAINST = (("one-stage-gp", "one-stage-improved"), ("paper-4stage-gp", "paper-4stage-improved"),
+                   ("stand-kick-noisy-gp", "stand-kick-noisy-improved"))
+
+
+def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
+    """The default learner against the LWR regimen it replaces, on each seed: trials, errors, p-values
+    and the paper's figures, one bullet per row and seed that ran."""
+    from kickctl.compare import pair_test, rank_test
+
+    lines = []
+    for gp_key, lwr_key in DEFAULT_AGAINST:
+        for results in (heldout, tuned):
+            g, lw = _get(results, gp_key), _get(results, lwr_key)
+            if g is None or lw is None:
+                continue
+            a, b = lw["stats"]["per_episode"], g["stats"]["per_episode"]
+            tests = pair_test(a, b) | {"worst_error": rank_test([r["worst_error"] for r in a],
+                                                                [r["worst_error"] for r in b])}
+            task = g["variant"].task
+            unit, scale = (" cm", 100) if task == "stand" else (" m", 1)
+
+            def err(r, metric):
+                return f"{scale * _val(r, metric):.3g}{unit}"
+
+            fewer = _val(g, "trials_total") < _val(lw, "trials_total")
+            smaller = _val(g, "mean_error") < _val(lw, "mean_error")
+            ref = PAPER[task]
+            paper_met = (_val(g, "trials_total") <= ref["trials"] and _val(g, "mean_error") <= ref["mean_error"]
+                         and _val(g, "worst_error") <= ref["worst_error"])
+            lines.append(
+                f"* `{gp_key}` against `{lwr_key}`, seed {g['plan'].seed} ({g['stats']['episodes']} episodes each): "
+                f"**{_val(g, 'trials_total'):.1f} against {_val(lw, 'trials_total'):.1f} trials** "
+                f"({'fewer' if fewer else 'more'}, p = {_p(tests['trials_total'])}; converged "
+                f"{g['stats']['converged']}/{g['stats']['episodes']} against "
+                f"{lw['stats']['converged']}/{lw['stats']['episodes']}), **mean error {err(g, 'mean_error')} against "
+                f"{err(lw, 'mean_error')}** ({'smaller' if smaller else 'larger'}, p = {_p(tests['mean_error'])}), "
+                f"mean worst case {err(g, 'worst_error')} against {err(lw, 'worst_error')} "
+                f"(p = {_p(tests['worst_error'])}). Against the paper's {ref['trials']} trials, "
+                f"{scale * ref['mean_error']:g}{unit} and {scale * ref['worst_error']:g}{unit}: "
+                f"{'all three met' if paper_met else '**not all met**'}.")
     return lines
 
 
@@ -804,7 +882,8 @@ def figures_of(tuned: list[dict], heldout: list[dict], img: Path) -> dict[str, s
         rows = [r for r in heldout if r["variant"].task == task]
         if rows:
             boxes(rows, task, f"heldout-{prefix}-box", f"{task} task, held-out seed {rows[0]['plan'].seed}")
-    for key in ("paper-4stage-improved", "paper-4stage", "one-stage-improved", "stand-kick-noisy-improved"):
+    for key in ("paper-4stage-improved", "paper-4stage", "one-stage-improved", "one-stage-gp",
+                "stand-kick-noisy-improved", "stand-kick-noisy-gp"):
         r = _get(tuned, key)
         if r is not None and (p := kicks_figure(r["run"], img / f"{key}-goal.png", name=key)) is not None:
             figures[f"{key}-goal"] = str(p)
@@ -822,12 +901,14 @@ CAPTIONS = (
                                    "(evaluation goals and where the ball crossed the goal plane, every episode)."),
     ("paper-4stage-goal", "The same for the as-specified regimen."),
     ("one-stage-improved-goal", "The same for the one-stage improved regimen."),
+    ("one-stage-gp-goal", "The same for the rolling task's default (one stage, the GP forward model)."),
     ("paper-4stage-improved-training", "The paper's Figure 1 proper: the last stage's training goals (x) and "
                                        "the kicks at them (o), episode 0 of the improved four-stage regimen."),
     ("stand-box", "Stand task, seed 0: trials and errors per episode."),
     ("heldout-stand-box", "The same for the held-out seed's stand rows."),
     ("stand-curves", "Stand task, seed 0: learning curves."),
     ("stand-kick-noisy-improved-goal", "Stand task with tracker noise, improved regimen (seed 0): goals and crossings."),
+    ("stand-kick-noisy-gp-goal", "The same for the stand task's default (the GP forward model)."),
 )
 
 
@@ -874,7 +955,8 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
         heldout_tests=tests_lines(heldout, HELDOUT_PAIRS) if heldout else [],
         seed_tests=seed_lines(tuned, heldout) if heldout else [], what_ran=sweep_lines(plans, sweeps, results, args),
         figures=[(rel(figures[key]), cap) for key, cap in CAPTIONS if key in figures],
-        claims=claims_lines(tuned, heldout), stages=stage_evidence(results), sensitivity=sens,
+        claims=claims_lines(tuned, heldout), defaults=default_lines(tuned, heldout),
+        staged_gp_budget=STAGED_GP_BUDGET, stages=stage_evidence(results), sensitivity=sens,
         kick_bins=kick_bins(tuned), small_samples=small)
     report.write_text(text)
 
@@ -896,7 +978,7 @@ def parse(argv: list[str]) -> argparse.Namespace:
     ap.add_argument("--episodes-heldout", type=int, default=20,
                     help="episodes of each rolling regimen on the held-out seed")
     ap.add_argument("--episodes-stand", type=int, default=20, help="episodes of each stand regimen")
-    ap.add_argument("--heldout-seed", type=int, default=HELDOUT_SEED,
+    ap.add_argument("--heldout-seed", type=int, default=REPORT_HELDOUT_SEED,
                     help="root seed of the held-out sweeps (nothing may have been tuned on it)")
     ap.add_argument("--backend", default=None, help="override every regimen's backend (default: their own)")
     ap.add_argument("--only", nargs="*", default=None, help="run only these variants (keys)")
