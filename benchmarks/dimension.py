@@ -219,34 +219,15 @@ def gather(sweep_dir: Path) -> dict:
 SPENDING_CELLS = ("4d-one-gb25", "5d-one", "6d-one", "4d-one-gp-gb25", "5d-one-gp", "6d-one-gp")
 
 
-def spending(records) -> dict:
-    """Where one episode's trials went, goal by goal: demonstrations; fresh goals and their first
-    attempts (how many succeeded); the further trials at goals that were then reached (a goal-kind
-    trial succeeded); the further trials at goals never reached (the goal budget ran out, or the
-    episode ended)."""
-    goals: dict = {}
-    for r in records:
-        goals.setdefault((r.stage, r.goal), []).append(r)
-    out = {"trials": len(records), "demos": 0, "fresh": 0, "first_ok": 0, "reached_more": 0, "given_up": 0}
-    for g in goals.values():
-        if g[0].kind == "demo":
-            out["demos"] += len(g)
-            continue
-        out["fresh"] += 1
-        out["first_ok"] += bool(g[0].success)
-        more = len(g) - 1
-        out["reached_more" if any(r.kind == "goal" and r.success for r in g) else "given_up"] += more
-    return out
-
-
 def spending_rows(sweep_dir: Path) -> list[str]:
     """The table of where the one-stage cells' trials went (mean over episodes)."""
+    from kickctl.compare import trial_spending
     from kickctl.runs import Run
 
     lines = []
     for key in SPENDING_CELLS:
         run = Run.open(sweep_dir / key)
-        per = [spending(run.trials(i)) for i in range(run.episodes())]
+        per = [trial_spending(run.trials(i)) for i in range(run.episodes())]
         mean = {k: sum(p[k] for p in per) / len(per) for k in per[0]}
         lines.append(f"| `{key}` | {mean['trials']:.4g} | {mean['demos']:.3g} | {mean['fresh']:.3g} | "
                      f"{mean['first_ok'] / max(mean['fresh'], 1e-12):.0%} | {mean['reached_more']:.4g} | "

@@ -683,6 +683,35 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
     return lines
 
 
+def spending_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
+    """Where the one-stage rows' trials went, goal by goal (:func:`kickctl.compare.trial_spending`, mean
+    over episodes), beside the least any episode of the row can take: its demonstrations and
+    ``prowess`` fresh goals in a row, each reached at the first attempt."""
+    from kickctl.compare import trial_spending
+    from kickctl.regimen import load_regimen
+
+    keys = [k for pair in DEFAULT_AGAINST for k in pair[::-1]]
+    lines = ["| regimen | seed | trials | least possible (demonstrations + prowess) | demonstrations | fresh goals | "
+             "first attempts within tolerance | more trials at goals reached | trials at goals never reached |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for results in (heldout, tuned):
+        for key in keys:
+            r = _get(results, key)
+            if r is None:
+                continue
+            run = r["run"]
+            stages = load_regimen(run.regimen_yaml).stages
+            if len(stages) != 1:
+                continue
+            per = [trial_spending(run.trials(i)) for i in range(run.episodes())]
+            mean = {k: float(np.mean([x[k] for x in per])) for k in per[0]}
+            lines.append(f"| `{key}` | {r['plan'].seed} | {mean['trials']:.1f} | "
+                         f"{mean['demos'] + stages[0].prowess:.0f} | {mean['demos']:.3g} | {mean['fresh']:.3g} | "
+                         f"{mean['first_ok'] / max(mean['fresh'], 1e-12):.0%} | {mean['reached_more']:.3g} | "
+                         f"{mean['given_up']:.3g} ({mean['given_up'] / mean['trials']:.0%}) |")
+    return lines if len(lines) > 2 else []
+
+
 def stage_evidence(results: list[dict]) -> list[str]:
     lines = ["| regimen | seed | stage | trials: mean (median) | share of the episode's trials | "
              "goals given up per episode | limit cycles per episode |", "|---|---|---|---|---|---|---|"]
@@ -956,6 +985,7 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
         seed_tests=seed_lines(tuned, heldout) if heldout else [], what_ran=sweep_lines(plans, sweeps, results, args),
         figures=[(rel(figures[key]), cap) for key, cap in CAPTIONS if key in figures],
         claims=claims_lines(tuned, heldout), defaults=default_lines(tuned, heldout),
+        spending=spending_lines(tuned, heldout),
         staged_gp_budget=STAGED_GP_BUDGET, stages=stage_evidence(results), sensitivity=sens,
         kick_bins=kick_bins(tuned), small_samples=small)
     report.write_text(text)

@@ -361,6 +361,29 @@ def stage_stats(run: Run) -> dict[str, dict[str, Any]]:
                    "limit_cycles": describe(cycles.get(name, []))} for name in names}
 
 
+def trial_spending(records) -> dict[str, int]:
+    """Where one episode's trials went, goal by goal: demonstrations; fresh goals and their first
+    attempts (how many succeeded); the further trials at goals that were then reached (a goal-kind
+    trial succeeded); the further trials at goals never reached (the goal budget ran out, or the
+    episode ended).
+
+    ``records`` are one episode's trial records (:meth:`kickctl.runs.Run.trials`); the four
+    parts ``demos + fresh + reached_more + given_up`` add up to ``trials``."""
+    goals: dict = {}
+    for r in records:
+        goals.setdefault((r.stage, r.goal), []).append(r)
+    out = {"trials": len(records), "demos": 0, "fresh": 0, "first_ok": 0, "reached_more": 0, "given_up": 0}
+    for g in goals.values():
+        if g[0].kind == "demo":
+            out["demos"] += len(g)
+            continue
+        out["fresh"] += 1
+        out["first_ok"] += bool(g[0].success)
+        more = len(g) - 1
+        out["reached_more" if any(r.kind == "goal" and r.success for r in g) else "given_up"] += more
+    return out
+
+
 def evaluation_stats(run: Run, file: str = "evaluation.json") -> dict[str, Any]:
     """Across-episode statistics of the evaluations a run's episodes hold in ``episodes/NNN/<file>``.
 

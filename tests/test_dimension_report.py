@@ -103,17 +103,6 @@ def _rec(stage, goal, kind, success, h=(0.0, 0.0), h_stage=(0.0, 0.0), stage_nam
                            stage_name=stage_name)
 
 
-def test_spending_counts_each_goals_trials_by_how_the_goal_ended(dimension):
-    recs = ([_rec(0, 0, "demo", True)] * 3                                       # 3 demonstrations
-            + [_rec(0, 1, "goal", True)]                                           # reached at the first attempt
-            + [_rec(0, 2, "goal", False), _rec(0, 2, "practice", True), _rec(0, 2, "goal", True)]   # reached later
-            + [_rec(0, 3, "goal", False)] + [_rec(0, 3, "practice", True)] * 4    # never reached
-            + [_rec(1, 1, "goal", True)])                                          # goal 1 of another stage
-    got = dimension.spending(recs)
-    assert got == {"trials": 13, "demos": 3, "fresh": 4, "first_ok": 2, "reached_more": 2, "given_up": 4}
-    assert got["demos"] + got["fresh"] + got["reached_more"] + got["given_up"] == got["trials"]
-
-
 def test_base_spread_is_the_median_over_goals_of_the_widest_spread_in_box_widths(dimension):
     low, high = (0.0, 0.0), (2.0, 10.0)
     recs = [

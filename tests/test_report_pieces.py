@@ -272,3 +272,37 @@ def test_a_run_without_evaluations_still_gets_its_boxes(runs, tmp_path, drawn):
         assert [t.get_text() for t in ax.get_xticklabels()] == ["bare", "rolling"]   # the bare run keeps its place
         _box_medians(ax, values)
     assert not [x for x in rows[0] if x["mean_error"] is not None]  # (it has no evaluation to box)
+
+
+def _record(stage, goal, kind, success):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(stage=stage, goal=goal, kind=kind, success=success)
+
+
+def test_trial_spending_counts_each_goals_trials_by_how_the_goal_ended():
+    from kickctl.compare import trial_spending
+
+    recs = ([_record(0, 0, "demo", True)] * 3                                          # 3 demonstrations
+            + [_record(0, 1, "goal", True)]                                             # reached at the first attempt
+            + [_record(0, 2, "goal", False), _record(0, 2, "practice", True),
+               _record(0, 2, "goal", True)]                                             # reached later
+            + [_record(0, 3, "goal", False)] + [_record(0, 3, "practice", True)] * 4   # never reached
+            + [_record(1, 1, "goal", True)])                                            # goal 1 of another stage
+    got = trial_spending(recs)
+    assert got == {"trials": 13, "demos": 3, "fresh": 4, "first_ok": 2, "reached_more": 2, "given_up": 4}
+
+
+def test_trial_spending_of_real_episodes_adds_up_to_their_summaries(runs):
+    from kickctl.compare import trial_spending
+    from kickctl.regimen import load_regimen
+
+    prowess = load_regimen(runs["stand"].regimen_yaml).stages[0].prowess
+    for name, run in runs.items():
+        for i, row in enumerate(episode_metrics(run)):
+            got = trial_spending(run.trials(i))
+            assert got["trials"] == row["trials_total"] == len(_records(run, i))
+            assert got["demos"] + got["fresh"] + got["reached_more"] + got["given_up"] == got["trials"]
+            assert got["demos"] == row["demonstrations"]
+            if name == "stand":   # converged: its last `prowess` fresh goals each succeeded at the first attempt
+                assert got["first_ok"] >= prowess
