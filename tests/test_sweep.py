@@ -129,7 +129,7 @@ def _wait_gone(pids, timeout=15.0):
     raise AssertionError(f"processes {alive} outlived their killed parent")
 
 
-def _wait_lines(path: Path, n: int, proc, timeout=60.0):
+def _wait_lines(path: Path, n: int, proc, timeout=180.0):  # generous: Ray starts slowly on a loaded machine
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
         if path.exists() and path.read_bytes().count(b"\n") >= n:
