@@ -451,10 +451,13 @@ def _val(r, metric):
 def target_lines(heldout: list[dict], sweeps: dict[str, dict]) -> list[str]:
     """The issue's targets (:data:`PAPER`, :data:`STRETCH`), judged on the held-out rows; the sweep-time
     target on each rolling sweep."""
-    def row(label, value, op, bound, unit=""):
+    def row(label, value, op, bound, unit="", unlearned=0, episodes=0):
         if value is None or not math.isfinite(value):
             return f"| {label} | {op} {bound:g}{unit} | - | not run |"
         ok = value <= bound if op == "<=" else value < bound
+        if unlearned:   # an episode cut at the budget did not learn: the mean is a lower bound, never "met"
+            ok = False
+            label += f" ({unlearned} of {episodes} episodes stopped at the budget unlearned: the mean is a lower bound)"
         return f"| {label} | {op} {bound:g}{unit} | {value:.3g}{unit} | {'met' if ok else '**not met**'} |"
 
     def judged(prefix, key, bounds, task, points=True, strict=None):
@@ -468,7 +471,9 @@ def target_lines(heldout: list[dict], sweeps: dict[str, dict]) -> list[str]:
         for metric, bound in bounds:
             op, unit, where = ("<=", "", "") if metric == "trials_total" else (
                 op_error, " m", " (30 random targets)" if stand else "")
-            out.append(row(f"{prefix}`{key}` {names[metric]}{where}", _val(r, metric), op, bound, unit))
+            cut = r["stats"]["episodes"] - r["stats"]["converged"] if r and metric == "trials_total" else 0
+            out.append(row(f"{prefix}`{key}` {names[metric]}{where}", _val(r, metric), op, bound, unit,
+                           cut, r["stats"]["episodes"] if r else 0))
             if stand and points and metric != "trials_total":
                 points.append(row(f"{prefix}`{key}` {names[metric]} (paper's 5 points)",
                                   pe["metrics"][metric]["mean"] if pe else None, op, bound, unit))
@@ -669,12 +674,20 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             ref = PAPER[task]
             paper_met = (_val(g, "trials_total") <= ref["trials"] and _val(g, "mean_error") <= ref["mean_error"]
                          and _val(g, "worst_error") <= ref["worst_error"])
+            n_g, n_l = g["stats"]["episodes"], lw["stats"]["episodes"]
+            count = f"{n_g} episodes each" if n_g == n_l else f"{n_g} against {n_l} episodes"
+            cut = ""
+            if g["stats"]["converged"] < n_g:
+                from kickctl.regimen import load_regimen
+
+                cut = (f"; an unconverged episode counts its {load_regimen(g['run'].regimen_yaml).budget}-trial "
+                       "budget, so its trials are a lower bound")
             lines.append(
-                f"* `{gp_key}` against `{lwr_key}`, seed {g['plan'].seed} ({g['stats']['episodes']} episodes each): "
+                f"* `{gp_key}` against `{lwr_key}`, seed {g['plan'].seed} ({count}): "
                 f"**{_val(g, 'trials_total'):.1f} against {_val(lw, 'trials_total'):.1f} trials** "
                 f"({'fewer' if fewer else 'more'}, p = {_p(tests['trials_total'])}; converged "
-                f"{g['stats']['converged']}/{g['stats']['episodes']} against "
-                f"{lw['stats']['converged']}/{lw['stats']['episodes']}), **mean error {err(g, 'mean_error')} against "
+                f"{g['stats']['converged']}/{n_g} against "
+                f"{lw['stats']['converged']}/{n_l}{cut}), **mean error {err(g, 'mean_error')} against "
                 f"{err(lw, 'mean_error')}** ({'smaller' if smaller else 'larger'}, p = {_p(tests['mean_error'])}), "
                 f"mean worst case {err(g, 'worst_error')} against {err(lw, 'worst_error')} "
                 f"(p = {_p(tests['worst_error'])}). Against the paper's {ref['trials']} trials, "

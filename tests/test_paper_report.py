@@ -218,6 +218,12 @@ def test_figures_are_small_pngs_the_report_links(quick):
     held = _tables(report)["heldout"]["paper-4stage"]
     assert float(target.split("|")[3].strip()) == pytest.approx(_mean(held[4]), rel=6e-3)
     assert not math.isnan(float(target.split("|")[3].strip()))
+    # an episode stopped at the budget unlearned makes the trials mean a lower bound: never "met", even
+    # when the (capped) mean is under the bound, as in this smoke run's short budget
+    converged, episodes = map(int, held[3].split("/"))
+    if converged < episodes:
+        assert f"{episodes - converged} of {episodes} episodes stopped at the budget unlearned" in target
+        assert target.rstrip().endswith("**not met** |")
 
 
 def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
