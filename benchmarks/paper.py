@@ -672,9 +672,9 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             fewer = _val(g, "trials_total") < _val(lw, "trials_total")
             smaller = _val(g, "mean_error") < _val(lw, "mean_error")
             ref = PAPER[task]
-            paper_met = (_val(g, "trials_total") <= ref["trials"] and _val(g, "mean_error") <= ref["mean_error"]
-                         and _val(g, "worst_error") <= ref["worst_error"])
             n_g, n_l = g["stats"]["episodes"], lw["stats"]["episodes"]
+            paper_met = (g["stats"]["converged"] == n_g and _val(g, "trials_total") <= ref["trials"]
+                         and _val(g, "mean_error") <= ref["mean_error"] and _val(g, "worst_error") <= ref["worst_error"])
             count = f"{n_g} episodes each" if n_g == n_l else f"{n_g} against {n_l} episodes"
             cut = ""
             if g["stats"]["converged"] < n_g:

@@ -219,11 +219,12 @@ def test_figures_are_small_pngs_the_report_links(quick):
     assert float(target.split("|")[3].strip()) == pytest.approx(_mean(held[4]), rel=6e-3)
     assert not math.isnan(float(target.split("|")[3].strip()))
     # an episode stopped at the budget unlearned makes the trials mean a lower bound: never "met", even
-    # when the (capped) mean is under the bound, as in this smoke run's short budget
+    # when the (capped) mean is under the bound, as here: the smoke run's 150-trial budget is under the
+    # paper's 346 and too short for the four stages to converge
     converged, episodes = map(int, held[3].split("/"))
-    if converged < episodes:
-        assert f"{episodes - converged} of {episodes} episodes stopped at the budget unlearned" in target
-        assert target.rstrip().endswith("**not met** |")
+    assert converged < episodes and float(held[4].split()[0]) <= 346
+    assert f"{episodes - converged} of {episodes} episodes stopped at the budget unlearned" in target
+    assert target.rstrip().endswith("**not met** |")
 
 
 def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
