@@ -373,6 +373,7 @@ def sweep_commands(plan: SweepPlan, args) -> list[str]:
 def gather(v: Variant, plan: SweepPlan, sweep) -> dict:
     """Statistics of one row's run (kickctl.compare) plus what the report's evidence needs."""
     from kickctl.compare import evaluation_stats, run_stats, stage_stats
+    from kickctl.regimen import load_regimen
     from kickctl.runs import Run
 
     cell = next(c for c in sweep.record["cells"] if c["name"] == v.key)
@@ -380,9 +381,9 @@ def gather(v: Variant, plan: SweepPlan, sweep) -> dict:
     ev = evaluation_stats(run)
     pe = evaluation_stats(run, POINTS_FILE) if v.task == "stand" else None
     walls = [(run.episode_summary(i) or {}).get("wall_time") for i in range(run.episodes())]
-    return {"variant": v, "plan": plan, "run": run, "stats": run_stats(run),
-            "stages": stage_stats(run), "kicks": ev["kicks"], "paper_eval": pe if pe and pe["episodes"] else None,
-            "worker_time": float(sum(w for w in walls if w is not None))}
+    return {"variant": v, "plan": plan, "run": run, "regimen": load_regimen(run.regimen_yaml),
+            "stats": run_stats(run), "stages": stage_stats(run), "kicks": ev["kicks"],
+            "paper_eval": pe if pe and pe["episodes"] else None, "worker_time": float(sum(w for w in walls if w is not None))}
 
 
 # ---------------------------------------------------------------------------
@@ -676,12 +677,8 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             paper_met = (g["stats"]["converged"] == n_g and _val(g, "trials_total") <= ref["trials"]
                          and _val(g, "mean_error") <= ref["mean_error"] and _val(g, "worst_error") <= ref["worst_error"])
             count = f"{n_g} episodes each" if n_g == n_l else f"{n_g} against {n_l} episodes"
-            cut = ""
-            if g["stats"]["converged"] < n_g:
-                from kickctl.regimen import load_regimen
-
-                cut = (f"; an unconverged episode counts its {load_regimen(g['run'].regimen_yaml).budget}-trial "
-                       "budget, so its trials are a lower bound")
+            cut = (f"; an unconverged episode counts its {g['regimen'].budget}-trial budget, so its trials are "
+                   "a lower bound" if g["stats"]["converged"] < n_g else "")
             lines.append(
                 f"* `{gp_key}` against `{lwr_key}`, seed {g['plan'].seed} ({count}): "
                 f"**{_val(g, 'trials_total'):.1f} against {_val(lw, 'trials_total'):.1f} trials** "
@@ -701,7 +698,6 @@ def spending_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
     over episodes), beside the least any episode of the row can take: its demonstrations and
     ``prowess`` fresh goals in a row, each reached at the first attempt."""
     from kickctl.compare import trial_spending
-    from kickctl.regimen import load_regimen
 
     keys = [k for pair in DEFAULT_AGAINST for k in pair[::-1]]
     lines = ["| regimen | seed | trials | least possible (demonstrations + prowess) | demonstrations | fresh goals | "
@@ -713,7 +709,7 @@ def spending_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             if r is None:
                 continue
             run = r["run"]
-            stages = load_regimen(run.regimen_yaml).stages
+            stages = r["regimen"].stages
             if len(stages) != 1:
                 continue
             per = [trial_spending(run.trials(i)) for i in range(run.episodes())]
