@@ -22,12 +22,17 @@ new. Their cost is shown apart (``refit``: one optimisation as the live learner
 runs it, amortised over the refit interval at N, ``N * (growth - 1)``), and in
 the total; the old column's refit is the scikit-learn path's cost.
 
+The new model's solve and likelihood run compiled (:mod:`kickctl.learning.gp_compiled`,
+numba); the ``numpy`` column is the same model with both in numpy and scipy
+(``gp.COMPILED_SOLVE = False``, ``gp._neg_lml_numpy``): what the library path
+costs. The three columns make the same decisions to rounding.
+
 Rows:
 
 * ``learn N`` -- per trial at memory size N, on rolling-task data from the
   analytic backend (x0 and h drawn in their ranges, kicked): ``post`` adding
   the N-th experience to the posterior, ``solve`` the h for a goal (starts 4,
-  variance weight 1, as ``one-stage-gp.yaml``), ``refit`` one hyper-parameter
+  variance weight 10, as ``one-stage-gp.yaml``), ``refit`` one hyper-parameter
   optimisation at N amortised, ``total`` their sum. Medians over repeats.
 * ``evaluate`` -- one evaluation of a rolling model (50 conditions, analytic
   backend): rebuild from the log plus 50 kicks; the log is an analytic episode
@@ -61,7 +66,7 @@ from kickctl.learning.episode import train_episode  # noqa: E402
 from kickctl.regimen import load_regimen  # noqa: E402
 from kickctl.tasks import task_of  # noqa: E402
 
-STARTS, WEIGHT = 4, 1.0
+STARTS, WEIGHT = 4, 10.0  # one-stage-gp.yaml's learner
 
 
 class Old:
@@ -73,6 +78,17 @@ class Old:
 
     def __exit__(self, *exc):
         gp.GPForward, evaluation._predict_all = self.saved
+
+
+class NumpyKernels:
+    """Context: the new model with its solve and likelihood in numpy and scipy (the library path)."""
+
+    def __enter__(self):
+        self.saved = gp.COMPILED_SOLVE, gp._neg_lml
+        gp.COMPILED_SOLVE, gp._neg_lml = False, gp._neg_lml_numpy
+
+    def __exit__(self, *exc):
+        gp.COMPILED_SOLVE, gp._neg_lml = self.saved
 
 
 def rolling_data(n: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -139,7 +155,7 @@ def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
 
 def episode_records(budget: int, seed: int) -> tuple:
     # a tight tolerance keeps it learning to the budget
-    regimen = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml", [f"budget={budget}", "stages.0.tolerance=0.02"])
+    regimen = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml", [f"budget={budget}", "stages.0.tolerance=0.002"])
     backend = make_backend("analytic", task_of(regimen))
     records = []
     train_episode(regimen, backend, np.random.SeedSequence(seed), on_trial=records.append)
@@ -172,13 +188,16 @@ def main() -> None:
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     sizes = [int(s) for s in a.sizes.split(",")]
     data = rolling_data(max(sizes), np.random.default_rng(0))
-    print(f"{'row':<14}{'old ms':>12}{'new ms':>12}{'old/new':>10}   new: post / solve / refit amortised (ms)")
+    print(f"{'row':<14}{'old ms':>10}{'numpy ms':>10}{'new ms':>10}{'old/new':>9}{'numpy/new':>10}"
+          "   post / solve / refit amortised (ms): new; numpy; old")
     for n in sizes:
         old = learn_row(gp_baseline.GPForward, n, data, a.repeats, n)
+        with NumpyKernels():
+            lib = learn_row(gp.GPForward, n, data, a.repeats, n)
         new = learn_row(gp.GPForward, n, data, a.repeats, n)
-        print(f"{'learn ' + str(n):<14}{old['total']:>12.2f}{new['total']:>12.2f}{old['total'] / new['total']:>10.1f}"
-              f"   {new['post']:.2f} / {new['solve']:.2f} / {new['refit']:.2f}"
-              f"   (old {old['post']:.2f} / {old['solve']:.2f} / {old['refit']:.2f})", flush=True)
+        parts = "; ".join(f"{r['post']:.2f} / {r['solve']:.2f} / {r['refit']:.2f}" for r in (new, lib, old))
+        print(f"{'learn ' + str(n):<14}{old['total']:>10.2f}{lib['total']:>10.2f}{new['total']:>10.2f}"
+              f"{old['total'] / new['total']:>9.1f}{lib['total'] / new['total']:>10.1f}   {parts}", flush=True)
 
     regimen, backend, records = episode_records(a.budget, 7)
     n_rec = len(records)
@@ -193,9 +212,11 @@ def main() -> None:
 
     for name, fn in ((f"evaluate ({n_rec} tr)", evaluate), (f"anytime x{len(at)}", anytime)):
         new = np.median([ms(fn) for _ in range(a.eval_repeats)])
+        with NumpyKernels():
+            lib = np.median([ms(fn) for _ in range(a.eval_repeats)])
         with Old():
             old = np.median([ms(fn) for _ in range(a.eval_repeats)])
-        print(f"{name:<14}{old:>12.0f}{new:>12.0f}{old / new:>10.1f}", flush=True)
+        print(f"{name:<14}{old:>10.0f}{lib:>10.0f}{new:>10.0f}{old / new:>9.1f}{lib / new:>10.1f}", flush=True)
 
     if not a.no_sweep:
         a.out.mkdir(parents=True, exist_ok=True)

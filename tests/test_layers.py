@@ -10,6 +10,8 @@ import sys
 import textwrap
 from pathlib import Path
 
+import pytest
+
 import kickctl
 import kickctl.learning
 import kickctl.regimen
@@ -34,9 +36,15 @@ def test_the_learning_modules_are_the_ones_expected():
     assert {"kickctl.learning.episode", "kickctl.learning.lwr", "kickctl.learning.stages"} <= set(LEARNING)
 
 
-def test_importing_every_learning_module_loads_no_yaml_nor_cli():
-    loaded = _loaded_after(*(f"import {m}" for m in LEARNING))
-    assert not any(loaded[m] for m in CLI_ONLY + ("kickctl.regimen.load",)), loaded
+def test_importing_every_learning_module_needs_no_yaml_nor_cli():
+    # the CLI's libraries made unimportable: numba tries yaml for its own config file and goes on without
+    # it, so "not loaded" is no longer the test; a learning module that imports one of them fails here
+    blocked = [f"sys.modules[{m!r}] = None" for m in CLI_ONLY]
+    loaded = _loaded_after(*blocked, *(f"import {m}" for m in LEARNING))
+    assert not loaded["kickctl.regimen.load"], loaded
+    with pytest.raises(subprocess.CalledProcessError) as failed:
+        _loaded_after(*blocked, "import kickctl.regimen.load")  # the block bites
+    assert "ModuleNotFoundError: import of yaml halted" in failed.value.stderr
 
 
 def test_importing_the_learning_package_is_light():

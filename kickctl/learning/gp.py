@@ -75,6 +75,18 @@ the t-th (tested). ``fit`` keeps the last optimised kernel while the data keep
 the same first ``s`` rows, so feeding a growing memory costs one Cholesky
 factorisation per trial plus an optimisation at each refit size.
 
+Compiled numerics
+-----------------
+The forward model's solve (:meth:`GPForward.solve`: the stacked objective and
+the proximal rounds of projected Newton) and the likelihood's kernel matrix and
+gradient sums run compiled (:mod:`kickctl.learning.gp_compiled`, numba); the
+factorisations stay LAPACK's. At a trial's sizes the numpy versions spent most of
+their time in the interpreter. Those versions stay here as the references
+(:meth:`_Stack.objective` with :func:`_box_newton`, :func:`_neg_lml_numpy`;
+``COMPILED_SOLVE = False`` selects the numpy solve): the two agree to rounding
+(tests/test_gp_compiled.py), so the decisions are the same (the recorded episodes
+replay), and ``benchmarks/bench_gp_forward.py`` times both.
+
 Uncertainty
 -----------
 ``std`` is the posterior standard deviation of the latent function (the
@@ -91,6 +103,7 @@ outcome error of that h.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
 import warnings
@@ -99,8 +112,10 @@ from numbers import Integral
 from typing import Sequence
 
 import numpy as np
+from scipy.linalg import lapack as _lapack
 from scipy.linalg import solve_triangular
 
+from kickctl.learning.gp_compiled import lml_gradient, lml_kernel, proximal_newton
 from kickctl.learning.params import GP_OUTPUTS, GPParams, GPSolveParams
 
 __all__ = ["GPInverse", "GPForward", "refit_sizes", "last_refit_size", "carried_refit_sizes", "SOURCE_FLAG",
@@ -399,14 +414,20 @@ class _Stack:
         self.Linv = np.stack([p.Linv if p.Linv is not None else
                               solve_triangular(p.L, np.eye(len(p.X)), lower=True, check_finite=False)
                               for p in posteriors])  # (P, n, n)
-        self.LinvT = np.ascontiguousarray(self.Linv.transpose(0, 2, 1))
-        self.alpha = np.stack([p.alpha for p in posteriors])  # (P, n, q)
+        # C-ordered, as the compiled solve's signature has it (a shared GP's alpha comes F-ordered)
+        self.alpha = np.ascontiguousarray(np.stack([p.alpha for p in posteriors]))  # (P, n, q)
         self.y_mean = np.stack([p.y_mean for p in posteriors])  # (P, q)
         self.y_std = np.stack([p.y_std for p in posteriors])  # (P, q)
         self.s2 = (self.y_std**2).sum(axis=1)  # (P,)
         self.constant = np.array([p.constant for p in posteriors])  # (P,)
         self.length = np.stack([np.broadcast_to(p.length, self.X.shape[1:]) for p in posteriors])  # (P, d)
         self.P, self.q = P, self.alpha.shape[2]
+
+    @functools.cached_property
+    def LinvT(self) -> np.ndarray:
+        """``L^-T`` per posterior, C-ordered (P, n, n): the numpy objective's; the compiled solve reads
+        ``Linv`` transposed in place, so a trial no longer copies it."""
+        return np.ascontiguousarray(self.Linv.transpose(0, 2, 1))
 
     def objective(self, Z: np.ndarray, T: np.ndarray, w: float, order: int, lo: int):
         """``sum ||mean - T||^2 + w sum var`` at Z (m, d) for targets T (m, P q), with ``order`` >= 1 its
@@ -482,7 +503,28 @@ def _neg_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[float, np
     """Minus the log marginal likelihood of ``C * RBF + White`` (plus JITTER) at the log hyper-parameters
     theta, and its gradient (Rasmussen & Williams eq. 5.9), for standardised outputs y (n, q) summed over
     the q columns; D (d, n, n) the squared differences of the inputs per component. What scikit-learn's
-    ``log_marginal_likelihood(theta, eval_gradient=True)`` computes, in one pass for all columns."""
+    ``log_marginal_likelihood(theta, eval_gradient=True)`` computes, in one pass for all columns.
+
+    The kernel matrices and the gradient's sums over the n^2 pairs are compiled
+    (:func:`~kickctl.learning.gp_compiled.lml_kernel`, :func:`~kickctl.learning.gp_compiled.lml_gradient`:
+    one pass each, no n^2 temporaries); the factorisation, the solve and the inverse are LAPACK's
+    (potrf, potrs, potri). :func:`_neg_lml_numpy` is the same in numpy, the reference (tested)."""
+    d, n, _ = D.shape
+    q = y.shape[1]
+    K, cE = lml_kernel(theta, D, JITTER)
+    # K is symmetric, so its transpose is the Fortran-ordered matrix LAPACK factors in place
+    L, info = _lapack.dpotrf(K.T, lower=1, clean=0, overwrite_a=1)
+    if info != 0:
+        return math.inf, np.zeros_like(theta)
+    alpha, _ = _lapack.dpotrs(L, y, lower=1)
+    lml = -0.5 * float(np.einsum("nq,nq->", y, alpha)) - q * float(np.log(L.diagonal()).sum()) \
+        - 0.5 * q * n * math.log(2 * math.pi)
+    Kinv, _ = _lapack.dpotri(L, lower=1, overwrite_c=1)
+    return -lml, -lml_gradient(theta, D, cE, np.ascontiguousarray(alpha), Kinv)
+
+
+def _neg_lml_numpy(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
+    """:func:`_neg_lml` in numpy and scipy (the reference, and what the benchmark times it against)."""
     from scipy.linalg import cho_solve as _cho_solve, cholesky
 
     d, n, _ = D.shape
@@ -1093,12 +1135,19 @@ class GPForward(_Model):
 
             # proximal-point rounds: each re-anchors the regulariser where the last ended, so its pull off
             # the valley shrinks by rho / (rho + curvature) per round while nothing moves along it
-            H, iterations = anchor.copy(), 0
-            for _ in range(PROXIMAL_ROUNDS):
-                H, J, its = _box_newton(fun, H, low, high, **NEWTON_OPTIONS)
-                iterations = iterations + its
-                if _ < PROXIMAL_ROUNDS - 1:
-                    anchor = H.copy()
+            if COMPILED_SOLVE:
+                st = self._gp.stack
+                H, J, _, _, anchor, iterations = proximal_newton(
+                    st.X, st.Linv, st.alpha, st.y_mean, st.y_std, st.s2, st.constant, st.length,
+                    np.ascontiguousarray(X0), np.ascontiguousarray(T), anchor, np.ascontiguousarray(low),
+                    np.ascontiguousarray(high), w, self._unit, rho, PROXIMAL_ROUNDS, **NEWTON_OPTIONS)
+            else:
+                H, iterations = anchor.copy(), 0
+                for _ in range(PROXIMAL_ROUNDS):
+                    H, J, its = _box_newton(fun, H, low, high, **NEWTON_OPTIONS)
+                    iterations = iterations + its
+                    if _ < PROXIMAL_ROUNDS - 1:
+                        anchor = H.copy()
             dev = H - anchor
             J = J - rho * np.einsum("me,me->m", dev, dev)  # J itself: what the starts compete on
             # the fitted observation noise per output, output units (the white kernel's level is in
@@ -1159,6 +1208,10 @@ REGULARISER = 1e-3
 TIE = (1e-12, 1e-6)
 #: Proximal-point rounds of the solve (Rockafellar 1976): the regulariser re-anchored at the last end point.
 PROXIMAL_ROUNDS = 2
+#: Whether :meth:`GPForward.solve` runs its proximal rounds compiled (:func:`kickctl.learning.gp_compiled.
+#: proximal_newton`) or in numpy (:func:`_box_newton` on :meth:`_Stack.objective`, the reference): the same
+#: steps, to rounding. ``benchmarks/bench_gp_forward.py`` times both.
+COMPILED_SOLVE = True
 
 
 def _box_newton(fun, X, low, high, *, maxiter: int, xtol: float, halvings: int, max_step: float, floor: float,
