@@ -46,8 +46,12 @@ def _eigh(A):
     formulas), to full precision: rotations stop when every off-diagonal element is negligible next to its
     diagonal pair. A is left unchanged."""
     e = A.shape[0]
-    a = A.copy()
-    Q = np.eye(e)
+    a = np.empty((e, e))
+    Q = np.empty((e, e))
+    for p in range(e):
+        for q in range(e):
+            a[p, q] = A[p, q]
+            Q[p, q] = 1.0 if p == q else 0.0
     for _sweep in range(100):
         off = 0.0
         for p in range(e):
@@ -114,21 +118,27 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
     for i in range(m):
         for c in range(e):
             Xr[i, c] = min(max(start[i, c], low[i, c]), high[i, c])
-    anchor = Xr.copy()
-    iterations = np.zeros(m, np.int64)
+    anchor = np.empty((m, e))
+    for i in range(m):
+        for c in range(e):
+            anchor[i, c] = Xr[i, c]
+    iterations = np.empty(m, np.int64)
     f = np.empty(m)
     g = np.empty((m, e))
     H = np.empty((m, e, e))
     # one Newton iteration's state, by row
-    step = np.zeros((m, e))
-    held = np.zeros((m, e), np.bool_)
-    converged = np.zeros(m, np.bool_)
-    accepted = np.zeros(m, np.bool_)
-    failed = np.zeros(m, np.bool_)
-    active = np.zeros(m, np.bool_)  # running at the iteration's start
-    running = np.zeros(m, np.bool_)
-    pg = np.zeros(m)
-    t_len = np.ones(m)
+    # (every element is written before it is read; np.empty alone keeps numba's compile time down)
+    step = np.empty((m, e))
+    held = np.empty((m, e), np.bool_)
+    converged = np.empty(m, np.bool_)
+    accepted = np.empty(m, np.bool_)
+    failed = np.empty(m, np.bool_)
+    active = np.empty(m, np.bool_)  # running at the iteration's start
+    running = np.empty(m, np.bool_)
+    pg = np.empty(m)
+    t_len = np.empty(m)
+    for i in range(m):
+        iterations[i] = 0
     nx = np.empty((m, e))
     nf = np.empty(m)
     ng = np.empty((m, e))
@@ -161,9 +171,12 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                     Zb[i, c] = X0[rows[i], c]
                 for c in range(e):
                     Zb[i, d0 + c] = pts[i, c]
-            Jb[:nr] = 0.0
-            gb[:nr] = 0.0
-            Hb[:nr] = 0.0
+            for i in range(nr):
+                Jb[i] = 0.0
+                for c in range(e):
+                    gb[i, c] = 0.0
+                    for c2 in range(e):
+                        Hb[i, c, c2] = 0.0
             for p in range(P):
                 cp = constant[p]
                 for i in range(nr):
@@ -174,9 +187,14 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                             acc += t * t
                             if k >= d0:
                                 G[i, a, k - d0] = t / length[p, k]
-                        Kz[i, a] = cp * np.exp(-0.5 * acc)
-                Kzb = Kz[:nr]
-                mu = np.dot(Kzb, alpha[p])  # (nr, q)
+                        Kz[i, a] = cp * math.exp(-0.5 * acc)
+                mu = np.empty((nr, q))
+                for i in range(nr):
+                    for j in range(q):
+                        acc = 0.0
+                        for a in range(n):
+                            acc += Kz[i, a] * alpha[p, a, j]
+                        mu[i, j] = acc
                 for i in range(nr):
                     for j in range(q):
                         r[i, j] = y_mean[p, j] + y_std[p, j] * mu[i, j] - T[rows[i], p * q + j]
@@ -193,7 +211,11 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                             for k in range(e):
                                 KD[a, nr + i * e + k] = Kz[i, a] * G[i, a, k]
                     VB = np.dot(Linv[p], KD)
-                    W = np.dot(Linv[p].T, np.ascontiguousarray(VB[:, :nr]))  # K^-1 k, (n, nr)
+                    V = np.empty((n, nr))
+                    for a in range(n):
+                        for i in range(nr):
+                            V[a, i] = VB[a, i]
+                    W = np.dot(Linv[p].T, V)  # K^-1 k, (n, nr)
                     for i in range(nr):
                         acc = 0.0
                         for a in range(n):
@@ -318,14 +340,13 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                     for i in range(m):
                         if not active[i]:
                             continue
-                        Hm = np.zeros((e, e))
+                        Hm = np.empty((e, e))
                         for c in range(e):
                             held[i, c] = ((Xr[i, c] <= low[i, c]) and (g[i, c] > 0)) or \
                                 ((Xr[i, c] >= high[i, c]) and (g[i, c] < 0))
                         for c in range(e):
                             for c2 in range(e):
-                                if not held[i, c] and not held[i, c2]:
-                                    Hm[c, c2] = H[i, c, c2]
+                                Hm[c, c2] = H[i, c, c2] if not held[i, c] and not held[i, c2] else 0.0
                             if held[i, c]:
                                 Hm[c, c] += 1.0
                         lam, Q = _eigh(Hm)
@@ -433,7 +454,9 @@ def lml_gradient(theta, D, cE, alpha, Kinv):
     d, n, _ = D.shape
     q = alpha.shape[1]
     noise = math.exp(theta[d + 1])
-    grad = np.zeros(d + 2)
+    grad = np.empty(d + 2)
+    for k in range(d + 2):
+        grad[k] = 0.0
     trace = 0.0
     for a in range(n):
         for b in range(a + 1):
