@@ -429,14 +429,21 @@ def lml_kernel(theta, D, jitter):
     inv_l2 = np.empty(d)
     for k in range(d):
         inv_l2[k] = math.exp(-2.0 * theta[1 + k])
+    # the sums over k component by component, so that every pass reads D[k] in memory order
+    acc = np.empty((n, n))
+    for a in range(n):
+        for b in range(a + 1):
+            acc[a, b] = 0.0
+    for k in range(d):
+        f = inv_l2[k]
+        for a in range(n):
+            for b in range(a + 1):
+                acc[a, b] += f * D[k, a, b]
     cE = np.empty((n, n))
     K = np.empty((n, n))
     for a in range(n):
         for b in range(a + 1):
-            acc = 0.0
-            for k in range(d):
-                acc += inv_l2[k] * D[k, a, b]
-            v = c * math.exp(-0.5 * acc)
+            v = c * math.exp(-0.5 * acc[a, b])
             cE[a, b] = v
             cE[b, a] = v
             K[a, b] = v
@@ -455,21 +462,30 @@ def lml_gradient(theta, D, cE, alpha, Kinv):
     q = alpha.shape[1]
     noise = math.exp(theta[d + 1])
     grad = np.empty(d + 2)
-    for k in range(d + 2):
-        grad[k] = 0.0
+    # pair (a, b), a >= b, is read as Kinv[a, b] (potri's Fortran order: contiguous in a) and, the matrices
+    # being symmetric, as cE[b, a] and D[k, b, a] (C order: contiguous in a); W[b, a] holds its weight,
+    # counted twice off the diagonal
+    W = np.empty((n, n))
     trace = 0.0
-    for a in range(n):
-        for b in range(a + 1):
+    total = 0.0
+    for b in range(n):
+        for a in range(b, n):
             inner = -q * Kinv[a, b]
             for j in range(q):
                 inner += alpha[a, j] * alpha[b, j]
-            wgt = 1.0 if a == b else 2.0  # the upper triangle's element is the same
             if a == b:
                 trace += inner
-            W = wgt * inner * cE[a, b]
-            grad[0] += W
-            for k in range(d):
-                grad[1 + k] += W * D[k, a, b]
+                W[b, a] = inner * cE[b, a]
+            else:
+                W[b, a] = 2.0 * inner * cE[b, a]
+            total += W[b, a]
+    grad[0] = total
+    for k in range(d):
+        acc = 0.0
+        for b in range(n):
+            for a in range(b, n):
+                acc += W[b, a] * D[k, b, a]
+        grad[1 + k] = acc
     grad[0] *= 0.5
     for k in range(d):
         grad[1 + k] *= 0.5 * math.exp(-2.0 * theta[1 + k])
