@@ -243,9 +243,20 @@ def test_predict_many_is_predict_row_by_row():
     rng = np.random.default_rng(7)
     A, B = rng.random((9, 2)), rng.random((9, 4))
     mean, std = model.predict_many(A, B)
+    # the mean is y_mean + y_std k.alpha: a batched product and a row's may round apart by n eps sum |k_i alpha_i|
+    # (alpha is large where the fitted noise is small), which is the bound, not a fixed fraction of the mean
+    Z = np.concatenate([A, B], axis=1)
+    bound = np.zeros((9, 2))
+    col = 0
+    for post in model._gp.posteriors:
+        diff = (post.X[None, :, :] - Z[:, None, :]) / post.length
+        Kz = post.constant * np.exp(-0.5 * (diff**2).sum(axis=2))
+        q = post.alpha.shape[1]
+        bound[:, col:col + q] = len(post.X) * np.finfo(float).eps * post.y_std * (np.abs(Kz) @ np.abs(post.alpha))
+        col += q
     for i in range(9):
         m, info = model.predict(A[i], B[i])
-        np.testing.assert_allclose(mean[i], m, rtol=1e-12, atol=1e-14)
+        assert np.all(np.abs(mean[i] - m) <= bound[i]), (mean[i] - m, bound[i])
         np.testing.assert_allclose(std[i], info["std"], rtol=1e-9, atol=1e-12)
     with pytest.raises(ValueError, match="columns"):
         model.predict_many(A[:, :1], B)
