@@ -6,7 +6,7 @@ regimen with its backend in a third). Each is built once per test module (module
 built them before) and closed at its end.
 
 Shared plain helpers (not fixtures) live beside this file as modules: ``clirun`` (the CLI through
-Typer's runner), ``worlds``, ``toy_cell``, ``flights``.
+Typer's runner), ``worlds``, ``toy_cell``, ``flights``, ``gp_data``.
 
 ``global_random_seed`` (as scikit-learn's): the seed of a statistical test, one that asserts something
 about a random draw (a rate, a mean, a coverage, a convergence), so that its claim is checked for more

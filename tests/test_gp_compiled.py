@@ -9,16 +9,10 @@ import pytest
 
 pytest.importorskip("sklearn")
 
+from gp_data import gp_data  # noqa: E402
+
 import kickctl.learning.gp as gp  # noqa: E402
 from kickctl.learning.gp_compiled import _eigh, proximal_newton  # noqa: E402
-
-
-def _data(n, seed=0):
-    rng = np.random.default_rng(seed)
-    X0, H = rng.random((n, 2)), rng.random((n, 4))
-    XF = np.column_stack([np.sin(3 * H[:, 0]) + X0[:, 0] + H[:, 1] ** 2,
-                          np.cos(2 * H[:, 2]) * (1 + X0[:, 1]) + 0.3 * H[:, 3]])
-    return X0, H, XF
 
 
 @pytest.mark.parametrize("outputs", ["separate", "shared"])
@@ -26,7 +20,7 @@ def _data(n, seed=0):
 def test_the_compiled_objective_is_the_numpy_objective(outputs, w):
     """maxiter=0 returns the values, gradients and Hessians at the starts (anchored there, so the
     regulariser adds only its curvature): the numpy objective's, divided by the unit."""
-    X0, H, XF = _data(45, seed=21)
+    X0, H, XF = gp_data(45, seed=21)
     model = gp.GPForward(outputs=outputs, seed=3).fit(X0, H, XF)
     st = model._gp.stack
     rng = np.random.default_rng(22)
@@ -51,7 +45,7 @@ def test_the_compiled_objective_is_the_numpy_objective(outputs, w):
 def test_the_compiled_solve_ends_where_the_numpy_solve_ends(monkeypatch, n, outputs, w):
     """Both paths from the same starts, on boxes that bind and boxes that do not: the same end points and
     objective to rounding, hence the same choice."""
-    X0, H, XF = _data(n, seed=n)
+    X0, H, XF = gp_data(n, seed=n)
     model = gp.GPForward(outputs=outputs, seed=4).fit(X0, H, XF)
     rng = np.random.default_rng(n + 1)
     k = 10
@@ -94,7 +88,7 @@ def test_the_jacobi_eigensolver_is_lapacks_to_rounding(e):
 
 @pytest.mark.parametrize("n", [5, 40, 130])
 def test_the_compiled_likelihood_is_the_numpy_likelihood(n):
-    X0, H, XF = _data(n, seed=n + 2)
+    X0, H, XF = gp_data(n, seed=n + 2)
     Z = np.concatenate([X0, H], axis=1)
     y = (XF - XF.mean(axis=0)) / XF.std(axis=0)
     D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2

@@ -6,16 +6,10 @@ import pytest
 
 pytest.importorskip("sklearn")
 
+from gp_data import gp_data  # noqa: E402
+
 from kickctl.learning.gp import (GPForward, GPInverse, _box_newton, _Factor, _Posterior, _THETAS,  # noqa: E402
                                  refit_sizes)
-
-
-def _data(n, seed=0):
-    rng = np.random.default_rng(seed)
-    X0, H = rng.random((n, 2)), rng.random((n, 4))
-    XF = np.column_stack([np.sin(3 * H[:, 0]) + X0[:, 0] + H[:, 1] ** 2,
-                          np.cos(2 * H[:, 2]) * (1 + X0[:, 1]) + 0.3 * H[:, 3]])
-    return X0, H, XF
 
 
 def test_hessians_of_mean_and_variance_agree_with_finite_differences_of_the_gradients():
@@ -63,7 +57,7 @@ def test_the_grown_factor_is_the_fresh_factor_of_the_kernel_matrix():
 def test_a_growing_model_appends_rows_between_refits_and_matches_scikit_learn():
     from sklearn.gaussian_process import GaussianProcessRegressor
 
-    X0, H, XF = _data(40, seed=3)
+    X0, H, XF = gp_data(40, seed=3)
     model = GPForward(n_restarts_optimizer=0, seed=2)
     for n in range(5, 41):
         model.fit(X0[:n], H[:n], XF[:n])
@@ -77,7 +71,7 @@ def test_a_growing_model_appends_rows_between_refits_and_matches_scikit_learn():
 
 @pytest.mark.parametrize("outputs", ["separate", "shared"])
 def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_bit(outputs):
-    X0, H, XF = _data(60, seed=5)
+    X0, H, XF = gp_data(60, seed=5)
     options = dict(n_restarts_optimizer=1, outputs=outputs, seed=np.random.SeedSequence(9))
     live = GPForward(**options)
     for n in range(1, 61):
@@ -101,7 +95,7 @@ def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_
 
 @pytest.mark.parametrize("weight", [0.0, 1.0])
 def test_screened_data_starts_are_the_brute_force_choice(weight):
-    X0, H, XF = _data(120, seed=6)
+    X0, H, XF = gp_data(120, seed=6)
     model = GPForward(n_restarts_optimizer=0, seed=3).fit(X0, H, XF)
     model._unit = float(sum((p.y_std**2).sum() for p in model._gp.posteriors))
     rng = np.random.default_rng(7)
@@ -116,7 +110,7 @@ def test_screened_data_starts_are_the_brute_force_choice(weight):
 
 
 def test_a_batch_of_conditions_solves_as_one_condition_at_a_time_and_inside_the_box():
-    X0, H, XF = _data(80, seed=8)
+    X0, H, XF = gp_data(80, seed=8)
     model = GPForward(n_restarts_optimizer=0, seed=4).fit(X0, H, XF)
     rng = np.random.default_rng(9)
     k = 12
@@ -159,7 +153,7 @@ def test_the_hand_written_likelihood_and_its_gradient_are_scikit_learns():
 
     from kickctl.learning.gp import _initial_kernel, _neg_lml
 
-    X0, H, XF = _data(50, seed=11)
+    X0, H, XF = gp_data(50, seed=11)
     Z = np.concatenate([X0, H], axis=1)
     gpr = GaussianProcessRegressor(_initial_kernel(6), normalize_y=True, optimizer=None).fit(Z, XF[:, 0])
     y = (XF[:, :1] - XF[:, :1].mean()) / XF[:, :1].std()
@@ -173,7 +167,7 @@ def test_the_hand_written_likelihood_and_its_gradient_are_scikit_learns():
 
 @pytest.mark.parametrize("case", ["one point", "one h repeated", "constant outcomes", "two points"])
 def test_degenerate_memories_give_finite_predictions_and_h_in_the_box(case):
-    X0, H, XF = _data(12, seed=12)
+    X0, H, XF = gp_data(12, seed=12)
     if case == "one point":
         X0, H, XF = X0[:1], H[:1], XF[:1]
     elif case == "one h repeated":
@@ -197,7 +191,7 @@ def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
     # condition, and the same condition inside a batch of others) ends at the same h to 1e-8 (measured:
     # 4e-10 with SkylakeX BLAS kernels, 1.9e-9 with Haswell's; without the proximal term the end point
     # slid along the valley by 5e-6; the replay tolerance is 1e-6)
-    X0, H, XF = _data(150, seed=13)
+    X0, H, XF = gp_data(150, seed=13)
     model = GPForward(seed=5).fit(X0, H, XF)
     rng = np.random.default_rng(14)
     k = 8
@@ -214,7 +208,7 @@ def test_the_solves_minimiser_is_unique_to_rounding_on_a_flat_valley():
 def test_the_stacked_objective_is_the_sum_over_posteriors_of_their_own_evaluation(outputs, w):
     """The solve's vectorised objective (all GPs, all rows, matrix products) against J, its gradient and
     Hessian composed from each posterior's own evaluation (triangular solves, one GP at a time)."""
-    X0, H, XF = _data(40, seed=4)
+    X0, H, XF = gp_data(40, seed=4)
     model = GPForward(outputs=outputs, seed=3).fit(X0, H, XF)
     rng = np.random.default_rng(5)
     Z = np.concatenate([rng.random((7, 2)), rng.random((7, 4))], axis=1)
@@ -238,7 +232,7 @@ def test_the_stacked_objective_is_the_sum_over_posteriors_of_their_own_evaluatio
 
 
 def test_predict_many_is_predict_row_by_row():
-    X0, H, XF = _data(30, seed=6)
+    X0, H, XF = gp_data(30, seed=6)
     model = GPForward(seed=2).fit(X0, H, XF)
     rng = np.random.default_rng(7)
     A, B = rng.random((9, 2)), rng.random((9, 4))

@@ -95,6 +95,18 @@ def _eigh(A):
     return lam, Q
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _put(f, x, g, H, i, f2, x2, g2, H2, j):
+    """Row i of the point, value, gradient and Hessian arrays (f, x, g, H) := row j of (f2, x2, g2, H2)."""
+    e = x.shape[1]
+    f[i] = f2[j]
+    for c in range(e):
+        x[i, c] = x2[j, c]
+        g[i, c] = g2[j, c]
+        for c2 in range(e):
+            H[i, c, c2] = H2[j, c, c2]
+
+
 @njit(cache=True, nogil=True)
 def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, start, low, high, w, unit,
                     rho, rounds, maxiter, xtol, halvings, max_step, floor, near):
@@ -310,12 +322,7 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                             pgt += u * u
                         ok = pgt <= 0.25 * pg[i]
                     if ok:
-                        nf[i] = Jb[tt]
-                        for c in range(e):
-                            nx[i, c] = pts[tt, c]
-                            ng[i, c] = gb[tt, c]
-                            for c2 in range(e):
-                                nH[i, c, c2] = Hb[tt, c, c2]
+                        _put(nf, nx, ng, nH, i, Jb, pts, gb, Hb, tt)
                         accepted[i] = True
                     else:
                         if short:
@@ -376,12 +383,7 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                         t_len[i] = 1.0
                         accepted[i] = False
                         failed[i] = False
-                        nf[i] = f[i]
-                        for c in range(e):
-                            nx[i, c] = Xr[i, c]
-                            ng[i, c] = g[i, c]
-                            for c2 in range(e):
-                                nH[i, c, c2] = H[i, c, c2]
+                        _put(nf, nx, ng, nH, i, f, Xr, g, H, i)
                     begin = False
                 if halving < halvings:
                     for i in range(m):
@@ -399,12 +401,7 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                             moved = max(moved, abs(nx[i, c] - Xr[i, c]))
                         if accepted[i]:
                             iterations[i] += 1
-                        f[i] = nf[i]
-                        for c in range(e):
-                            Xr[i, c] = nx[i, c]
-                            g[i, c] = ng[i, c]
-                            for c2 in range(e):
-                                H[i, c, c2] = nH[i, c, c2]
+                        _put(f, Xr, g, H, i, nf, nx, ng, nH, i)
                         if converged[i] or not accepted[i] or not moved > 0:
                             running[i] = False
                     begin = True
