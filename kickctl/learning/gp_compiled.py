@@ -21,9 +21,9 @@ rounding (tested: end points, values, gradients and Hessians of the two; the
 recorded episodes replay trial by trial). ``benchmarks/bench_gp_forward.py``
 prints the time of both paths in one run.
 
-It is one function, its objective written once inside the loop: numba
-re-optimises a called function's code inside every caller, and the nested
-version took 11 s to compile against this one's few. The compiled code is
+It is one function, its objective written once inside the loop (the row copies
+inlined): numba re-optimises a called function's code inside every caller, and
+the nested version took 11 to 16 s to compile, this one about 9 s. The compiled code is
 cached on disk (``cache=True``: next to this file, or in the user's cache
 folder where that is read-only), so a machine compiles it once per
 installation and every later process loads it.
