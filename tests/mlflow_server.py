@@ -68,5 +68,8 @@ def start(root: Path | None = None) -> Server:
            # whose start is slow on a loaded machine (with two, both "died" under the full suite)
            "--workers", "1"]
     log = open(root / "server.log", "w")
-    proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    # no job execution: the export uses none, and it starts three more processes (huey consumers), each
+    # importing mlflow, beside the two test workers
+    env = dict(os.environ, MLFLOW_SERVER_ENABLE_JOB_EXECUTION="false")
+    proc = subprocess.Popen(cmd, cwd=root, stdout=log, stderr=subprocess.STDOUT, start_new_session=True, env=env)
     return Server(proc, f"http://127.0.0.1:{port}", root, log)
