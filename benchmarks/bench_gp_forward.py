@@ -58,6 +58,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
 import gp_baseline  # noqa: E402  (today's implementation, verbatim)
+import gp_baseline_swap  # noqa: E402
 
 import kickctl.evaluation as evaluation  # noqa: E402
 import kickctl.learning.gp as gp  # noqa: E402
@@ -73,11 +74,10 @@ class Old:
     """Context: the baseline forward model in the learners, evaluation one condition at a time."""
 
     def __enter__(self):
-        self.saved = gp.GPForward, evaluation._predict_all
-        gp.GPForward, evaluation._predict_all = gp_baseline.GPForward, (lambda *a: None)
+        self.saved = gp_baseline_swap.swap_in()
 
     def __exit__(self, *exc):
-        gp.GPForward, evaluation._predict_all = self.saved
+        gp_baseline_swap.restore(self.saved)
 
 
 class NumpyKernels:
@@ -164,8 +164,7 @@ def episode_records(budget: int, seed: int) -> tuple:
 
 def sweep_seconds(regimen: str, episodes: int, out: Path, old: bool = False) -> float:
     code = ("import sys; sys.path.insert(0, %r); " % str(ROOT / "benchmarks")
-            + ("import gp_baseline, kickctl.learning.gp as g, kickctl.evaluation as e; g.GPForward = "
-               "gp_baseline.GPForward; e._predict_all = lambda *a: None; " if old else "")
+            + ("import gp_baseline_swap; gp_baseline_swap.swap_in(); " if old else "")
             + "from kickctl.cli import main; sys.argv[0] = 'kickctl'; main()")
     args = [sys.executable, "-c", code, "sweep", str(ROOT / "regimens" / regimen), "--episodes", str(episodes),
             "--jobs", "1", "--out", str(out), "--seed", "4242"]

@@ -28,13 +28,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from report_common import render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
 
 if os.environ.get("KICKCTL_GP_BASELINE") == "1":  # the model before issue 19, here and in every worker
-    import gp_baseline  # noqa: E402
+    import gp_baseline_swap  # noqa: E402
 
-    import kickctl.evaluation as _evaluation  # noqa: E402
-    import kickctl.learning.gp as _gp  # noqa: E402
-
-    _gp.GPForward = gp_baseline.GPForward
-    _evaluation._predict_all = lambda *a: None  # its solve takes one condition at a time
+    gp_baseline_swap.swap_in()
 
 from kickctl.compare import rank_test  # noqa: E402
 from kickctl.study import Cell, ResultTable, Study, run_study  # noqa: E402

@@ -1006,6 +1006,31 @@ class GPForward(_Model):
         unit = self._unit
         return J / unit, (g / unit if order >= 1 else None), (H / unit if order >= 2 else None)
 
+    def _proximal_rounds(self, X0, T, anchor, low, high, w: float, rho: float):
+        """The solve's proximal rounds in numpy (the reference of :func:`~kickctl.learning.gp_compiled.
+        proximal_newton`): :func:`_box_newton` on ``J / unit + rho ||h - anchor||^2`` from ``anchor``, the
+        anchor moved to each round's end but the last's. Returns (end points, values, last anchor,
+        iterations per row)."""
+        dh = anchor.shape[1]
+
+        def fun(idx, H, order):
+            J, g, Hs = self._objective(np.concatenate([X0[idx], H], axis=1), T[idx], w, order)
+            dev = H - anchor[idx]
+            J = J + rho * np.einsum("me,me->m", dev, dev)
+            if order >= 1:
+                g = g + 2.0 * rho * dev
+            if order >= 2:
+                Hs = Hs + 2.0 * rho * np.eye(dh)
+            return J, g, Hs
+
+        H, iterations = anchor.copy(), 0
+        for r in range(PROXIMAL_ROUNDS):
+            H, J, its = _box_newton(fun, H, low, high, **NEWTON_OPTIONS)
+            iterations = iterations + its
+            if r < PROXIMAL_ROUNDS - 1:
+                anchor = H.copy()
+        return H, J, anchor, iterations
+
     def _data_starts(self, x0_u, target, n_data: int, w: float, low, high) -> np.ndarray:
         """The ``n_data`` distinct stored h with the least J at ``x0_u`` (first among equals), clipped.
 
@@ -1122,32 +1147,15 @@ class GPForward(_Model):
 
             anchor = np.clip(np.concatenate(H0), low, high)
             rho = REGULARISER
-
-            def fun(idx, H, order):
-                J, g, Hs = self._objective(np.concatenate([X0[idx], H], axis=1), T[idx], w, order)
-                dev = H - anchor[idx]
-                J = J + rho * np.einsum("me,me->m", dev, dev)
-                if order >= 1:
-                    g = g + 2.0 * rho * dev
-                if order >= 2:
-                    Hs = Hs + 2.0 * rho * np.eye(dh)
-                return J, g, Hs
-
             # proximal-point rounds: each re-anchors the regulariser where the last ended, so its pull off
             # the valley shrinks by rho / (rho + curvature) per round while nothing moves along it
             if COMPILED_SOLVE:
                 st = self._gp.stack
                 H, J, _, _, anchor, iterations = proximal_newton(
-                    st.X, st.Linv, st.alpha, st.y_mean, st.y_std, st.s2, st.constant, st.length,
-                    np.ascontiguousarray(X0), np.ascontiguousarray(T), anchor, np.ascontiguousarray(low),
-                    np.ascontiguousarray(high), w, self._unit, rho, PROXIMAL_ROUNDS, **NEWTON_OPTIONS)
+                    st.X, st.Linv, st.alpha, st.y_mean, st.y_std, st.s2, st.constant, st.length, X0, T, anchor,
+                    low, high, w, self._unit, rho, PROXIMAL_ROUNDS, **NEWTON_OPTIONS)
             else:
-                H, iterations = anchor.copy(), 0
-                for _ in range(PROXIMAL_ROUNDS):
-                    H, J, its = _box_newton(fun, H, low, high, **NEWTON_OPTIONS)
-                    iterations = iterations + its
-                    if _ < PROXIMAL_ROUNDS - 1:
-                        anchor = H.copy()
+                H, J, anchor, iterations = self._proximal_rounds(X0, T, anchor, low, high, w, rho)
             dev = H - anchor
             J = J - rho * np.einsum("me,me->m", dev, dev)  # J itself: what the starts compete on
             # the fitted observation noise per output, output units (the white kernel's level is in
