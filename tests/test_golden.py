@@ -94,3 +94,31 @@ def test_the_fingerprint_says_which_blas_kernel_and_simd_code_run():
     fp = machine_fingerprint()
     assert fp["blas"] and all("architecture" in b for b in fp["blas"])
     assert fp["versions"]["numpy"] == np.__version__
+
+
+def _case_regimen_today(name: str):
+    """The regimen that case ``name``'s command line resolves to today: its file, ``--set`` overrides,
+    ``--seed`` and ``--backend``."""
+    from kickctl.regimen import load_regimen
+
+    args = [str(a) for a in CASES[name]["args"]]
+    sets = [args[i + 1] for i, a in enumerate(args) if a == "--set"]
+    sets += [f"{opt[2:]}={args[i + 1]}" for i, opt in enumerate(args) if opt in ("--seed", "--backend")]
+    return load_regimen(args[0], sets)
+
+
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_every_case_replays_the_regimen_its_command_runs_today(name):
+    # a regimen file changed after its case was recorded leaves the case replaying the old regimen
+    # (analytic-one-stage-gp replayed variance_weight 1 after the rolling default took 10): re-record it
+    from kickctl.regimen import regimen_from_text
+
+    def plain(reg):
+        data = reg.model_dump()
+        data["backend_options"] = {k: v for k, v in data["backend_options"].items() if k != "bridge"}  # per session
+        return data
+
+    recorded = plain(regimen_from_text(load(name)["regimen"], f"{name}/regimen.yaml").regimen)
+    today = plain(_case_regimen_today(name))
+    changed = sorted(k for k in recorded.keys() | today.keys() if recorded.get(k) != today.get(k))
+    assert not changed, f"{name}: the recording's regimen differs from today's in {changed}: re-record the case"
