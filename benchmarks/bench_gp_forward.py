@@ -41,6 +41,11 @@ Rows:
 * ``sweep`` -- wall time of ``kickctl sweep`` of the rolling default on
   PyBullet (``--episodes``, evaluated), new GP vs the same regimen with LWR
   (``one-stage-improved.yaml``); ``--baseline-sweep`` adds the old GP (slow).
+* ``--what-if`` -- not the model as it runs: the new model's solve with fewer
+  proximal rounds (``gp.PROXIMAL_ROUNDS``) or starts than the tuned 2 rounds
+  and 4 starts, on the same models and goals, beside the post and refit times
+  of its ``learn N`` row: what the per-trial time would be with the cheaper
+  solves that change the decisions (issue 19's closing note).
 """
 
 from __future__ import annotations
@@ -153,6 +158,32 @@ def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
     return row
 
 
+#: (proximal rounds, starts) of the --what-if solves; the first is the model as it runs
+WHAT_IF = ((2, 4), (1, 4), (2, 2), (1, 2), (1, 1))
+
+
+def what_if_solves(n: int, data, repeats: int, rng_seed: int) -> list[float]:
+    """Median solve time (ms) at memory size n for each of :data:`WHAT_IF`, on the models and goals of
+    :func:`learn_row`'s new rows."""
+    X0, H, XF = data
+    times = [[] for _ in WHAT_IF]
+    saved = gp.PROXIMAL_ROUNDS
+    try:
+        for r in range(repeats):
+            model = gp.GPForward(seed=r)
+            model.fit(X0[:n], H[:n], XF[:n])
+            for k, (rounds, starts) in enumerate(WHAT_IF):
+                goal_rng = np.random.default_rng([rng_seed, r])
+                j = goal_rng.integers(n)
+                target = XF[j] + 0.1 * goal_rng.normal(size=2)
+                gp.PROXIMAL_ROUNDS = rounds
+                times[k].append(ms(lambda: model.solve(X0[j], target, np.zeros(4), np.ones(4), starts=starts,
+                                                       variance_weight=WEIGHT, rng=goal_rng)))
+    finally:
+        gp.PROXIMAL_ROUNDS = saved
+    return [float(np.median(t)) for t in times]
+
+
 def episode_records(budget: int, seed: int) -> tuple:
     # a tight tolerance keeps it learning to the budget
     regimen = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml", [f"budget={budget}", "stages.0.tolerance=0.002"])
@@ -182,6 +213,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20, help="episodes of each sweep")
     ap.add_argument("--no-sweep", action="store_true")
     ap.add_argument("--baseline-sweep", action="store_true", help="also sweep with the old GP (slow)")
+    ap.add_argument("--what-if", action="store_true", help="also time cheaper solves (fewer rounds or starts)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_gp_forward"))
     a = ap.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
@@ -189,14 +221,22 @@ def main() -> None:
     data = rolling_data(max(sizes), np.random.default_rng(0))
     print(f"{'row':<14}{'old ms':>10}{'numpy ms':>10}{'new ms':>10}{'old/new':>9}{'numpy/new':>10}"
           "   post / solve / refit amortised (ms): new; numpy; old")
+    rows = {}
     for n in sizes:
         old = learn_row(gp_baseline.GPForward, n, data, a.repeats, n)
         with NumpyKernels():
             lib = learn_row(gp.GPForward, n, data, a.repeats, n)
-        new = learn_row(gp.GPForward, n, data, a.repeats, n)
+        new = rows[n] = learn_row(gp.GPForward, n, data, a.repeats, n)
         parts = "; ".join(f"{r['post']:.2f} / {r['solve']:.2f} / {r['refit']:.2f}" for r in (new, lib, old))
         print(f"{'learn ' + str(n):<14}{old['total']:>10.2f}{lib['total']:>10.2f}{new['total']:>10.2f}"
               f"{old['total'] / new['total']:>9.1f}{lib['total'] / new['total']:>10.1f}   {parts}", flush=True)
+
+    if a.what_if:
+        print("what if (new model; ms): solve with (rounds, starts), and post + solve + refit amortised")
+        print(f"{'N':<8}" + "".join(f"{str(v):>18}" for v in WHAT_IF))
+        for n in sizes:
+            solves, r = what_if_solves(n, data, a.repeats, n), rows[n]
+            print(f"{n:<8}" + "".join(f"{t:>8.2f} /{r['post'] + t + r['refit']:>8.2f}" for t in solves), flush=True)
 
     regimen, backend, records = episode_records(a.budget, 7)
     n_rec = len(records)
