@@ -172,6 +172,10 @@ def what_if_solves(n: int, data, repeats: int, rng_seed: int) -> list[float]:
         for r in range(repeats):
             model = gp.GPForward(seed=r)
             model.fit(X0[:n], H[:n], XF[:n])
+            # untimed: the first solve after a fit from scratch (its refit chain has just evicted the factors
+            # from cache) took twice the time of the learn row's, which follows a one-row update
+            model.solve(X0[0], XF[0], np.zeros(4), np.ones(4), starts=STARTS, variance_weight=WEIGHT,
+                        rng=np.random.default_rng(0))
             for k, (rounds, starts) in enumerate(WHAT_IF):
                 goal_rng = np.random.default_rng([rng_seed, r])
                 j = goal_rng.integers(n)
