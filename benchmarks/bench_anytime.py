@@ -27,7 +27,6 @@ The machine may be shared: the table says how many cores were busy.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import statistics
 import sys

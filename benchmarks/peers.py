@@ -37,13 +37,12 @@ import argparse
 import dataclasses
 import datetime as _dt
 import functools
-import json
 import math
 import os
 import platform
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np

@@ -450,7 +450,7 @@ def write_regimen(dec: Decomposition, *, source: str = "", command: str = "") ->
                  "could leave a coupling error of half a tolerance or more unseen; fewer, wider stages it is.")
     else:
         c.append(f"Result: {len(an.stages)} stages, ordered by their leading singular value (strongest first).")
-    c.append(f"Forward fits' leave-one-out RMS error: "
+    c.append("Forward fits' leave-one-out RMS error: "
              + ", ".join(f"{o} {v:.3g}" for o, v in zip(sens.outcomes, sens.forward_rms)))
     c.append("Practice settings (strategy, prowess, eta, mu, walk step, goal sampling, budgets) are the source's "
              "last stage's.")

@@ -50,7 +50,7 @@ from pathlib import Path
 from typing import Any
 
 from kickctl.backends.base import jsonable  # re-exported: the CLI uses it
-from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord, dumps_line
+from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord
 
 __all__ = [
     "FINAL_STATUSES", "Run", "RunError", "TrialLog", "jsonable", "read_json", "read_trials",

@@ -11,7 +11,7 @@ from kickctl.learning.episode import train_episode
 from kickctl.learning.learners import BoTorchLearner, check_available
 from kickctl.record import read_back
 from kickctl.regimen import BoTorchSpec, RegimenError, load_regimen
-from kickctl.tasks import ROLLING, STAND
+from kickctl.tasks import STAND
 
 pytest.importorskip("botorch")
 

@@ -1,6 +1,5 @@
 """Whole episodes: the staged 4-stage task, reproducibility, replay, the rebuilt model."""
 
-import json
 
 import numpy as np
 

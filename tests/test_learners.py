@@ -1,6 +1,5 @@
 """The learner interface: LWR unchanged, the peers in the same episodes, rebuilt from their logs bit for bit."""
 
-import json
 import sys
 
 import numpy as np

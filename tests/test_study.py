@@ -194,7 +194,7 @@ def test_markdown_formatters_and_compare_runs_format_markdown(done):
     assert lines[1].startswith("|:---|---:|")
     table = ResultTable.from_sweep(path)
     a = table.cell("a").describe("trials_total")
-    assert lines[2].startswith(f"| `a` | ") and f"| {fmt_mean(a, 4, n=True)} |" in lines[2]
+    assert lines[2].startswith("| `a` | ") and f"| {fmt_mean(a, 4, n=True)} |" in lines[2]
     assert any(x.startswith("| `a` | `b` |") for x in lines)  # the rank test between the two cells
 
 

@@ -43,7 +43,7 @@ budget (docs/decomposition.md).
 from __future__ import annotations
 
 import math
-from typing import Callable, Sequence
+from typing import Sequence
 
 import numpy as np
 

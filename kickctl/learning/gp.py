@@ -106,7 +106,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import math
-import warnings
 from dataclasses import dataclass
 from numbers import Integral
 from typing import Sequence
@@ -509,7 +508,7 @@ def _neg_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[float, np
     (:func:`~kickctl.learning.gp_compiled.lml_kernel`, :func:`~kickctl.learning.gp_compiled.lml_gradient`:
     one pass each, no n^2 temporaries); the factorisation, the solve and the inverse are LAPACK's
     (potrf, potrs, potri). :func:`_neg_lml_numpy` is the same in numpy, the reference (tested)."""
-    d, n, _ = D.shape
+    n = D.shape[1]
     q = y.shape[1]
     K, cE = lml_kernel(theta, D, JITTER)
     # K is symmetric, so its transpose is the Fortran-ordered matrix LAPACK factors in place

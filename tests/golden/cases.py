@@ -182,7 +182,6 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
     """
     import math
 
-    import numpy as np
 
     from kickctl.evaluation import Carried, evaluate_episode
     from kickctl.learning.episode import train_episode
