@@ -5,7 +5,9 @@ run in-process. ``python -m tests.golden.cases --record [NAME ...]`` runs it and
 stores what it wrote in ``tests/data/golden/NAME.json.gz``: the resolved regimen,
 the seed, every episode's trial log line for line, its summary and evaluation, and
 the fingerprint of the recording machine (:func:`kickctl.runs.machine_fingerprint`).
-Re-record only for a deliberate, explained change of behaviour.
+Re-record only for a deliberate, explained change of behaviour; a change of a case's
+regimen file (or of a file it extends) is one, and tests/test_golden.py names the case
+whose recorded regimen is no longer what its command line resolves to.
 
 :func:`replay_case` is teacher-forced replay of a recording: each episode is run
 again with its log as ``replay`` and ``rerun=True``, so every decision is
