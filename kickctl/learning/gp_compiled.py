@@ -211,8 +211,9 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                     for j in range(q):
                         r[i, j] = y_mean[p, j] + y_std[p, j] * mu[i, j] - T[rows[i], p * q + j]
                         Jb[i] += r[i, j] * r[i, j]
-                VB = np.empty((n, nr * (e + 1)))
-                W = np.empty((n, nr))
+                # typed on both branches, read only where w > 0 (which replaces them): empty placeholders
+                VB = np.empty((0, 0))
+                W = np.empty((0, 0))
                 if w > 0:
                     # L^-1 [k, dk] in one product (Linv is read once: at N = 400 these products are bound
                     # by memory, not arithmetic): columns i of L^-1 k, then nr + i e + k of L^-1 dk
