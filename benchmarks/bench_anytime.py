@@ -47,9 +47,9 @@ TARGET_S = 10.0
 def episode(learner: str | None, seed: int):
     """Train one 400-trial episode; its regimen, backend and records."""
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import train_episode
     from kickctl.record import read_back
     from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
 
     sets = ["budget=400", "stages.0.prowess=1000"] + ([f"learner={learner}"] if learner else [])
     reg = load_regimen(ROOT / "regimens/one-stage-improved.yaml", sets)

@@ -68,9 +68,9 @@ import gp_baseline_swap  # noqa: E402
 import kickctl.evaluation as evaluation  # noqa: E402
 import kickctl.learning.gp as gp  # noqa: E402
 from kickctl.backends import make_backend  # noqa: E402
-from kickctl.learning.episode import train_episode  # noqa: E402
 from kickctl.regimen import load_regimen  # noqa: E402
 from kickctl.tasks import task_of  # noqa: E402
+from kickctl.training.episode import train_episode  # noqa: E402
 
 STARTS, WEIGHT = 4, 10.0  # one-stage-gp.yaml's learner
 

@@ -37,9 +37,9 @@ from kickctl.backends.physics import drag_per_m, fly_in_time
 from kickctl.backends.pybullet import PyBulletBackend
 from kickctl.backends.tracking import TrackerModel, plain_fit, simulate_frames
 from kickctl.evaluation import evaluate_model
-from kickctl.learning.episode import train_episode
 from kickctl.regimen import load_regimen
 from kickctl.tasks import STAND
+from kickctl.training.episode import train_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -47,9 +47,9 @@ ANALYTIC_SETS = {"stand-noisy": ["demonstrations={source: backend}", "backend_op
 
 def stream(seed: int, budget: int):
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import load_regimen
     from kickctl.tasks import task_of
+    from kickctl.training.episode import train_episode
 
     # a tolerance the episode does not reach within the budget: the stream is ``budget`` trials long
     reg = load_regimen(ROOT / "regimens/one-stage-gp.yaml", ["backend=analytic", f"budget={budget}",
@@ -62,7 +62,7 @@ def stream(seed: int, budget: int):
 
 def per_trial(path: str, sets: list[str], backend, records, *, rollouts: bool) -> dict[int, float]:
     """Process time (s) of each trial's learning, keyed by the memory size after it."""
-    from kickctl.learning.episode import TrainedModel
+    from kickctl.learning.model import TrainedModel
     from kickctl.regimen import load_regimen
     from kickctl.tasks import task_of
 

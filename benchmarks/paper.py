@@ -314,8 +314,9 @@ def stand_paper_points(task) -> list[tuple[float, float]]:
 def points_evaluation(sweep, executor) -> int:
     """Evaluate every stand cell's episodes at the paper's five points (one kick each), through
     ``executor``; each written to the episode's :data:`POINTS_FILE`. Returns how many were evaluated."""
+    from kickctl.io import jsonable
     from kickctl.regimen import EvaluationSpec, load_regimen
-    from kickctl.runs import jsonable, write_json_atomic
+    from kickctl.runs import write_json_atomic
     from kickctl.tasks import task_of
     from kickctl.training import evaluation_jobs
 
@@ -854,8 +855,8 @@ def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
     import pstats
 
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
 
     reg = load_regimen(ROOT / "regimens/paper-4stage.yaml", [f"budget={trials}"])
     be = make_backend(backend_name or reg.backend, reg.task)

@@ -183,7 +183,7 @@ def _demo_count(task: TaskDef, analytic: bool) -> int:
     """How many demonstrations the task regimen's first stage runs on its backend (made once per task:
     every cell grid, the compute table and the default-regimen check ask)."""
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import plan_demonstrations
+    from kickctl.training.demonstrations import plan_demonstrations
 
     reg = _task_regimen(task, analytic)
     backend = make_backend("analytic" if analytic else reg.backend, reg.task, **({} if analytic else reg.backend_options))
@@ -338,7 +338,7 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
 
     The records of one logged episode (first stage only) are fed one at a time to
     a model of each method (:meth:`TrainedModel.extend
-    <kickctl.learning.episode.TrainedModel.extend>`: the memory store, and the
+    <kickctl.learning.model.TrainedModel.extend>`: the memory store, and the
     learner's observation, which updates a C-REPS policy when a batch fills),
     followed by the next trial's prediction (which refits a GP whose memory grew;
     BoTorch's acquisition optimisation; a C-REPS policy draw instead, or for GPREPS the

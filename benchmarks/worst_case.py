@@ -73,7 +73,7 @@ def fix_studies(chosen: str | None = None):
 
 def diagnose_episode(reg, task, backend, records, evaluation: dict, rng: np.random.Generator, search: int) -> dict:
     """The worst kick of one evaluated episode, taken apart (see the module docstring)."""
-    from kickctl.learning.episode import TrainedModel
+    from kickctl.learning.model import TrainedModel
 
     conds = evaluation["conditions"]
     worst = max(conds, key=lambda c: c["error"])

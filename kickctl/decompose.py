@@ -65,12 +65,12 @@ from typing import Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend
-from kickctl.learning.episode import plan_demonstrations
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
 from kickctl.learning.stages import resolve_conditions
 from kickctl.regimen.schema import Regimen
 from kickctl.tasks import task_of
+from kickctl.training.demonstrations import plan_demonstrations
 
 __all__ = ["OUTCOMES", "PROBES_PER_DIMENSION", "default_probes", "PROBE_SCALE", "SPAN_QUERIES", "COUPLING", "TOLERANCE_MARGIN", "HALVES", "CONFIDENCE", "ProbeTrial",
            "Sensitivities", "StageChoice", "Analysis", "Decomposition", "run_probes", "measure", "analyse", "decompose",

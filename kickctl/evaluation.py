@@ -2,7 +2,7 @@
 
 * :func:`evaluation_conditions`: the test conditions (initial conditions and
   wanted goal-plane crossings), drawn at random, on a grid, or at given points.
-* :func:`evaluate_model`: kick with a :class:`~kickctl.learning.episode.TrainedModel`
+* :func:`evaluate_model`: kick with a :class:`~kickctl.learning.model.TrainedModel`
   at those conditions; nothing is stored, the memory stays as it is.
 * :func:`rebuild_model`: the model of an episode rebuilt from its trial log, from
   all of it or from its first ``trials`` trials (the model as it stood then).
@@ -30,7 +30,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend, ParameterSpace
-from kickctl.learning.episode import TrainedModel
+from kickctl.learning.model import TrainedModel
 from kickctl.record import TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import Regimen
 from kickctl.runs import Run, RunError, now_iso
@@ -175,7 +175,7 @@ class Carried:
 
     def model(self, h_space: ParameterSpace) -> TrainedModel:
         """The carried episode's model (the prior of the episode that carries it)."""
-        return TrainedModel.from_records(self.regimen, task_of(self.regimen), h_space, self.records)
+        return TrainedModel.from_records(self.regimen, task_of(self.regimen), h_space, as_records(self.records))
 
     def prior(self, regimen: Regimen, h_space: ParameterSpace):
         """What an episode of ``regimen`` initialised from it starts from: where its first stage is
@@ -244,8 +244,9 @@ def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records
     prior : TrainedModel or CarriedExperiences, optional
         What the episode was initialised from (:meth:`Carried.prior`), if it was.
     """
+    records = as_records(records)
     if trials is not None:
-        records = [r for r in as_records(records) if r.trial < trials]
+        records = [r for r in records if r.trial < trials]
     return TrainedModel.from_records(regimen, task, h_space, records, prior=prior)
 
 

@@ -7,6 +7,11 @@ from the source with :mod:`ast`, wherever they stand (a function-local import
 counts like one at the top of the file); only imports under ``if TYPE_CHECKING:``
 are exempt, since they never run (annotations only).
 
+Some imports the order allows are forbidden all the same (:data:`FORBIDDEN`):
+the learner (``learning`` and its sub-components) imports no backend, no trial
+record, no run directory and no stop signal, so its models can be used and
+tested without any of them.
+
 Backends obey one more rule: a backend (``analytic``, ``pybullet/``,
 ``hardware/``) imports its own modules, the shared backend modules
 (:data:`BACKEND_SHARED`: the registry, ``base``, ``physics``, ``tracking``,
@@ -28,20 +33,19 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["LAYERS", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Violation", "component_of", "layer_of", "imports_of",
-           "violations", "layers_line"]
+__all__ = ["LAYERS", "FORBIDDEN", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Violation", "component_of", "layer_of",
+           "imports_of", "forbidden", "violations", "layers_line"]
 
 #: The components, bottom layer first; a component is a module or a package, named by its path
 #: under kickctl/ without ``.py`` (``regimen/schema`` is kickctl.regimen.schema).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("layers", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
+    ("layers", "io", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
     ("backends",),
-    ("record",),
-    ("runs", "regimen/schema"),
-    ("learning", "regimen/load", "regimen/editor_schema"),
-    ("evaluation", "decompose"),
+    ("record", "regimen/schema"),
+    ("learning", "runs", "regimen/load", "regimen/editor_schema"),
+    ("evaluation",),
     ("training",),
-    ("executors",),
+    ("executors", "decompose"),
     ("sweep",),
     ("compare",),
     ("plots",),
@@ -49,6 +53,11 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("report", "export_mlflow"),
     ("cli",),
 )
+
+#: Lower components a component may not import all the same (nor may its sub-components, such as
+#: ``learning/params``): the learner knows nothing of robots, runs or signals. It sits above the
+#: backends only because its settings (``regimen/schema``) name the registered backends.
+FORBIDDEN: dict[str, tuple[str, ...]] = {"learning": ("backends", "record", "runs", "stopping")}
 
 #: Modules that belong to another component than their path says: the regimen package's
 #: ``__init__`` serves the reader's names (it loads the reader on first use).
@@ -100,6 +109,20 @@ def component_of(module: str, layers=LAYERS) -> str | None:
 def layer_of(component: str, layers=LAYERS) -> int:
     """The index of the layer holding ``component`` (0 is the bottom)."""
     return next(i for i, layer in enumerate(layers) if component in layer)
+
+
+def _in_component(component: str, parent: str) -> bool:
+    return component == parent or component.startswith(parent + "/")
+
+
+def forbidden(source: str, dest: str, rules=FORBIDDEN) -> str | None:
+    """Why component ``source`` may not import component ``dest`` by :data:`FORBIDDEN`, None if it may."""
+    for owner, banned in rules.items():
+        if _in_component(source, owner) and not _in_component(dest, owner):
+            hit = next((b for b in banned if _in_component(dest, b)), None)
+            if hit is not None:
+                return f"{owner} may not import {hit}: it knows nothing of {', '.join(banned)}"
+    return None
 
 
 def _is_type_checking(test: ast.expr) -> bool:
@@ -156,7 +179,7 @@ def _backend_of(module: str) -> str | None:
 
 def violations(root: str | Path | None = None, layers=LAYERS) -> list[Violation]:
     """Every import under ``root`` (the kickctl package folder; by default this one) against
-    ``layers`` and the backend rule; a module in no component is reported too."""
+    ``layers``, :data:`FORBIDDEN` and the backend rule; a module in no component is reported too."""
     root = Path(root) if root is not None else Path(__file__).parent
     modules = _modules(root)
     known = set(modules)
@@ -184,6 +207,8 @@ def violations(root: str | Path | None = None, layers=LAYERS) -> list[Violation]
                 elif dest_layer == src_layer:
                     found.append(Violation(display, line, module, target,
                                            f"{dest} and {source} share a layer and are independent"))
+                elif (why := forbidden(source, dest)) is not None:
+                    found.append(Violation(display, line, module, target, why))
             mine = _backend_of(module)
             if _within(module, f"{PACKAGE}.backends") and _within(target, f"{PACKAGE}.backends") \
                     and not _within(target, mine or "\0") and target not in BACKEND_SHARED \

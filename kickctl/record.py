@@ -64,10 +64,11 @@ from typing import Any, Iterable, Mapping
 
 import numpy as np
 
-from kickctl.backends.base import TrialOutcome, jsonable
+from kickctl.backends.base import TrialOutcome
+from kickctl.io import jsonable
 
 __all__ = ["TRIAL_RECORD_VERSION", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator", "ReplayMismatch",
-           "record_floats", "dumps_line", "as_records", "as_logged", "read_back"]
+           "record_floats", "compact_outcome", "dumps_line", "as_records", "as_logged", "read_back"]
 
 #: the format of the trial records this version writes (``run.json``: ``trial_record_version``)
 TRIAL_RECORD_VERSION = 1
@@ -101,6 +102,14 @@ def record_floats(a) -> list[float | None]:
     return [None if not math.isfinite(v) else float(v) for v in np.asarray(a, float).ravel()]
 
 
+def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
+    """The outcome as a record's ``outcome``, without large arrays (trajectories stay out of the log)."""
+    rec = outcome.to_record()
+    rec["info"] = {k: v for k, v in rec["info"].items()
+                   if not isinstance(v, list) or len(v) <= 16}
+    return rec
+
+
 def _array(values) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in values], dtype=float)
 
@@ -120,8 +129,8 @@ class TrialRecord:
     Vectors are float arrays with NaN where the log has ``null``; ``error`` is
     None when the trial was not scored (infeasible, or a demonstration whose
     target was not yet defined). ``outcome`` is the backend's outcome record
-    (:meth:`kickctl.backends.base.TrialOutcome.to_record`, large arrays left
-    out); :meth:`trial_outcome` gives it typed.
+    (:func:`compact_outcome`: :meth:`kickctl.backends.base.TrialOutcome.to_record`, large
+    arrays left out); :meth:`trial_outcome` gives it typed.
     """
 
     trial: int

@@ -49,11 +49,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from kickctl.backends.base import jsonable  # re-exported: the CLI uses it
+from kickctl.io import jsonable
 from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord
 
 __all__ = [
-    "FINAL_STATUSES", "Run", "RunError", "TrialLog", "jsonable", "read_json", "read_trials",
+    "FINAL_STATUSES", "Run", "RunError", "TrialLog", "read_json", "read_trials",
     "write_json_atomic", "validate_name", "make_dir", "pid_alive", "versions", "git_state", "machine_fingerprint",
 ]
 

@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from kickctl.evaluation import anytime_models, rebuild_model
-from kickctl.learning.episode import train_episode
 from kickctl.learning.learners import BoTorchLearner, check_available
 from kickctl.record import read_back
 from kickctl.regimen import BoTorchSpec, RegimenError, load_regimen
 from kickctl.tasks import STAND
+from kickctl.training.episode import train_episode
 
 pytest.importorskip("botorch")
 

@@ -145,8 +145,8 @@ def test_an_unknown_backend_option_names_the_options(tmp_path):
 
 def test_an_interrupted_episode_counts_the_demonstrations_it_ran():
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
 
     reg = load_regimen(STAND, ["backend=analytic", "demonstrations={perturb: 5, scale: 0.04}"])
     records = []

@@ -147,32 +147,33 @@ def test_a_forward_model_ranks_reachable_candidates_by_its_outcome_uncertainty(m
     # outcome of the kick it would send, among those it predicts within the tolerance; checked against the
     # candidates' own one-at-a-time predictions (stage_output) of the live model at that moment
     pytest.importorskip("sklearn")
-    import kickctl.learning.episode as episode
+    import kickctl.training.episode as episode
+    import kickctl.training.goals as goals
     from kickctl.backends.analytic import AnalyticBackend
     from kickctl.regimen import load_regimen
     from kickctl.tasks import STAND
 
     seen = []
-    real_draw = episode._Episode.draw_goal
+    real_draw = goals.draw_goal
 
-    def draw(self, plan):
-        state = self.rng.bit_generator.state
+    def draw(plan, stack, rng):
+        state = rng.bit_generator.state
         calls = []
-        monkeypatch.setattr(episode, "most_informative", lambda e, i: calls.append((list(e), list(i))) or
+        monkeypatch.setattr(goals, "most_informative", lambda e, i: calls.append((list(e), list(i))) or
                             most_informative(e, i))
-        goal = real_draw(self, plan)
-        after = self.rng.bit_generator.state
-        self.rng.bit_generator.state = state
-        cands = [plan.draw_goal(self.rng) for _ in range(plan.spec.goal_candidates)]
-        assert self.rng.bit_generator.state == after  # the rule drew exactly the candidates
-        infos = [self.stack.stage_output(plan.index, x0, xf)[1] for x0, xf in cands]
+        goal = real_draw(plan, stack, rng)
+        after = rng.bit_generator.state
+        rng.bit_generator.state = state
+        cands = [plan.draw_goal(rng) for _ in range(plan.spec.goal_candidates)]
+        assert rng.bit_generator.state == after  # the rule drew exactly the candidates
+        infos = [stack.stage_output(plan.index, x0, xf)[1] for x0, xf in cands]
         (errors, inside), = calls
         np.testing.assert_allclose(errors, [np.linalg.norm(i["std"]) for i in infos], rtol=1e-6, atol=1e-12)
         assert inside == [i["residual"] < plan.spec.tolerance for i in infos]
         seen.append(len(errors))
         return goal
 
-    monkeypatch.setattr(episode._Episode, "draw_goal", draw)
+    monkeypatch.setattr(episode, "draw_goal", draw)
     reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "stages.0.goal_sampling=informative",
                                                     f"stages.0.goal_candidates={k}", "budget=40",
                                                     "learner={kind: gp-forward, starts: 2}"])
@@ -183,20 +184,21 @@ def test_a_forward_model_ranks_reachable_candidates_by_its_outcome_uncertainty(m
 def test_an_informative_episode_asks_the_rule_once_per_fresh_goal_with_every_candidate(monkeypatch):
     # once per goal trial, with the 8 candidates' predicted errors and box flags; the pick is the
     # largest predicted error inside the box
-    import kickctl.learning.episode as episode
+    import kickctl.training.episode as episode
+    import kickctl.training.goals as goals
     from kickctl.backends.analytic import AnalyticBackend
     from kickctl.regimen import load_regimen
     from kickctl.tasks import STAND
 
     calls = []
-    real = episode.most_informative
+    real = goals.most_informative
 
     def spy(errors, inside):
         pick = real(errors, inside)
         calls.append((list(errors), list(inside), pick))
         return pick
 
-    monkeypatch.setattr(episode, "most_informative", spy)
+    monkeypatch.setattr(goals, "most_informative", spy)
     reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "stages.0.goal_sampling=informative",
                                                     "budget=60"])
     recs = []
@@ -214,14 +216,15 @@ def test_informative_goals_with_a_gp_learner_rank_candidates_by_its_posterior_un
     # the peers' GP inverse model says how wrong it expects to be (its posterior std over the prior's,
     # root-sum-square over the h components): the rule ranks the candidates by that number
     pytest.importorskip("sklearn")
-    import kickctl.learning.episode as episode
+    import kickctl.training.episode as episode
+    import kickctl.training.goals as goals
     from kickctl.backends.analytic import AnalyticBackend
     from kickctl.regimen import load_regimen
     from kickctl.tasks import STAND
 
     seen = []
-    real = episode.most_informative
-    monkeypatch.setattr(episode, "most_informative", lambda e, i: seen.append(list(e)) or real(e, i))
+    real = goals.most_informative
+    monkeypatch.setattr(goals, "most_informative", lambda e, i: seen.append(list(e)) or real(e, i))
     reg = load_regimen("regimens/stand-kick.yaml", ["backend=analytic", "stages.0.goal_sampling=informative",
                                                     "learner={kind: gp-inverse, n_restarts_optimizer: 0}",
                                                     "budget=60"])

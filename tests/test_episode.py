@@ -9,9 +9,11 @@ import pytest
 from kickctl.backends.analytic import AnalyticBackend
 from kickctl.backends.base import TrialOutcome
 from kickctl.evaluation import evaluate_model
-from kickctl.learning.episode import ResumeMismatch, TrainedModel, plan_demonstrations, train_episode
+from kickctl.learning.model import TrainedModel
 from kickctl.regimen import load_regimen
 from kickctl.tasks import ROLLING
+from kickctl.training.demonstrations import plan_demonstrations
+from kickctl.training.episode import ResumeMismatch, train_episode
 
 
 # The paper's four stages with the two choices docs/algorithm.md explains: the goal-plane

@@ -13,10 +13,11 @@ from kickctl.backends.analytic import AnalyticBackend
 from kickctl.backends.base import TrialOutcome
 from kickctl.evaluation import (anytime_models, evaluate_curve, evaluate_model, evaluate_run,
                                 evaluation_conditions, rebuild_model)
-from kickctl.learning.episode import TrainedModel, train_episode
+from kickctl.learning.model import TrainedModel
 from kickctl.regimen import load_regimen
 from kickctl.runs import Run
 from kickctl.tasks import ROLLING, STAND
+from kickctl.training.episode import train_episode
 
 # The paper's four stages on the analytic backend, as tests/test_episode.py trains them.
 STAGED = ["backend=analytic", "stages.2.h=[loft]", "stages.3.h=[yaw]",
@@ -113,7 +114,7 @@ def test_evaluate_run_writes_each_usable_episode_and_skips_the_rest(tmp_path):
 
 def test_the_learning_layer_imports_neither_evaluation_nor_runs():
     # evaluation builds on learning and on the run directories, never the reverse
-    code = ("import sys, kickctl.learning.episode, kickctl.learning.loops, kickctl.learning.stages; "
+    code = ("import sys, kickctl.learning.model, kickctl.learning.loops, kickctl.learning.stages; "
             "print(sorted(m for m in sys.modules if m in ('kickctl.evaluation', 'kickctl.runs')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"

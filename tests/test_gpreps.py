@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from kickctl.evaluation import anytime_models, rebuild_model
-from kickctl.learning.episode import train_episode
 from kickctl.learning.features import design_matrix
 from kickctl.learning.learners import GPREPSLearner, Observation
 from kickctl.record import read_back
 from kickctl.regimen import GPREPSSpec, RegimenError, load_regimen
 from kickctl.tasks import STAND
+from kickctl.training.episode import train_episode
 
 pytest.importorskip("sklearn")
 

@@ -41,8 +41,8 @@ def _journal(path):
 
 
 def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
 
     reg = load_regimen(REGIMEN, ["budget=60", *_demo_overrides()])
     journal = tmp_path / "cell.jsonl"
@@ -128,8 +128,8 @@ def test_bridge_process_crash_and_restart_mid_run(tmp_path):
     import socket
     import threading
 
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

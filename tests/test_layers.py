@@ -3,6 +3,7 @@ interpreters: the learner knows no YAML and no CLI)."""
 
 from __future__ import annotations
 
+import ast
 import json
 import pkgutil
 import subprocess
@@ -33,7 +34,8 @@ def _loaded_after(*statements: str) -> dict:
 
 
 def test_the_learning_modules_are_the_ones_expected():
-    assert {"kickctl.learning.episode", "kickctl.learning.lwr", "kickctl.learning.stages"} <= set(LEARNING)
+    assert {"kickctl.learning.model", "kickctl.learning.lwr", "kickctl.learning.stages"} <= set(LEARNING)
+    assert "kickctl.learning.episode" not in LEARNING  # the episode, which drives a backend, is training's
 
 
 def test_importing_every_learning_module_needs_no_yaml_nor_cli():
@@ -86,10 +88,11 @@ def test_every_module_is_in_a_layer_and_the_named_ones_are_where_the_docs_say():
         module = ".".join(path.relative_to(ROOT.parent).with_suffix("").parts).removesuffix(".__init__")
         assert module == "kickctl" or layers.component_of(module) is not None, module
     order = [c for layer in layers.LAYERS for c in layer]
-    assert {"decompose", "record", "stopping", "learning/features", "regimen/load"} <= set(order)
+    assert {"decompose", "record", "stopping", "learning/features", "regimen/load", "io"} <= set(order)
     at = {c: layers.layer_of(c) for c in order}
-    assert at["stopping"] < at["backends"] < at["record"] < at["regimen/schema"] < at["learning"] < at["evaluation"]
-    assert at["learning"] == at["regimen/load"] < at["decompose"] < at["cli"]
+    assert at["io"] == at["stopping"] < at["backends"] < at["record"] == at["regimen/schema"] < at["learning"]
+    assert at["learning"] == at["runs"] == at["regimen/load"] < at["evaluation"] < at["training"] < at["decompose"]
+    assert at["decompose"] < at["cli"]
 
 
 def test_the_architecture_page_states_the_layers_of_the_module():
@@ -157,3 +160,86 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
 def test_the_check_exempts_only_what_is_under_if_type_checking():
     source = "import typing\nif typing.TYPE_CHECKING:\n    import kickctl.cli\nelse:\n    import kickctl.sweep\n"
     assert layers.imports_of(source, "kickctl.tasks", False, set()) == [(5, "kickctl.sweep")]
+
+
+# -- the rules stated on their own, read from the source independently of the check ----------------------------
+
+def _all_imports(path: Path) -> list[tuple[int, str]]:
+    """(line, module) of every import of kickctl in a file, wherever it stands, ``if TYPE_CHECKING:`` included;
+    ``from a import b`` as ``a.b``."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found += [(node.lineno, f"{node.module}.{a.name}") for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            raise AssertionError(f"{path}:{node.lineno}: a relative import; the checks below read absolute ones")
+    return [(line, name) for line, name in found if name == "kickctl" or name.startswith("kickctl.")]
+
+
+def _under(name: str, package: str) -> bool:
+    return name == package or name.startswith(package + ".")
+
+
+def test_the_learner_imports_no_backend_record_run_nor_signal():
+    banned = ("kickctl.backends", "kickctl.record", "kickctl.runs", "kickctl.stopping")
+    files = sorted((ROOT / "learning").rglob("*.py"))
+    assert len(files) >= 10
+    bad = [f"{path.relative_to(ROOT)}:{line}: {name}" for path in files for line, name in _all_imports(path)
+           if any(_under(name, b) for b in banned)]
+    assert bad == []
+    # and the check says so too: learning may not import them although they are below it
+    assert {c for c in layers.FORBIDDEN["learning"]} == {"backends", "record", "runs", "stopping"}
+    for dest in ("backends", "record", "runs", "stopping"):
+        assert layers.forbidden("learning", dest) is not None
+        assert layers.forbidden("learning/params", dest) is not None
+    assert layers.forbidden("learning", "regimen/schema") is None and layers.forbidden("training", "backends") is None
+
+
+def test_no_backend_imports_a_sibling_backend():
+    backends = [b.removeprefix("kickctl.backends.") for b in layers.BACKENDS]
+    seen = set()
+    for path in sorted((ROOT / "backends").rglob("*.py")):
+        rel = path.relative_to(ROOT / "backends")
+        mine = next((b for b in backends if rel.parts[0] in (b, b + ".py")), None)
+        if mine is None:   # a shared module: it imports no backend at all
+            assert not [n for _, n in _all_imports(path)
+                        if any(_under(n, f"kickctl.backends.{b}") for b in backends)], rel
+            continue
+        seen.add(mine)
+        for line, name in _all_imports(path):
+            if _under(name, "kickctl.backends") and not _under(name, f"kickctl.backends.{mine}"):
+                assert any(name == s or name.rpartition(".")[0] == s for s in layers.BACKEND_SHARED), \
+                    f"{rel}:{line}: {name}"
+    assert seen == set(backends)
+
+
+def _copy_of_the_package(tmp_path: Path) -> Path:
+    for path in ROOT.rglob("*.py"):
+        dest = tmp_path / "kickctl" / path.relative_to(ROOT)
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_text(path.read_text(encoding="utf-8"), encoding="utf-8")
+    return tmp_path / "kickctl"
+
+
+def test_a_violation_planted_in_a_copy_of_the_package_fails_the_check(tmp_path):
+    package = _copy_of_the_package(tmp_path)
+    assert layers.violations(package) == []      # the copy is the package
+    plants = {
+        "learning/memory.py": "\ndef _planted():\n    from kickctl.record import TrialRecord\n    return TrialRecord\n",
+        "learning/stages.py": "\nimport kickctl.stopping\n",
+        "learning/params.py": "\nfrom kickctl.backends.base import ParameterSpace\n",
+        "backends/analytic.py": "\nfrom kickctl.backends.pybullet import scene\n",
+    }
+    for name, text in plants.items():
+        path = package / name
+        path.write_text(path.read_text(encoding="utf-8") + text, encoding="utf-8")
+    found = {(Path(v.file).relative_to(package).as_posix(), v.target): v.why for v in layers.violations(package)}
+    assert set(found) == {("learning/memory.py", "kickctl.record"), ("learning/stages.py", "kickctl.stopping"),
+                          ("learning/params.py", "kickctl.backends.base"),
+                          ("backends/analytic.py", "kickctl.backends.pybullet.scene")}, found
+    assert found[("learning/memory.py", "kickctl.record")].startswith("learning may not import record")
+    assert found[("learning/stages.py", "kickctl.stopping")].startswith("learning may not import stopping")
+    assert found[("learning/params.py", "kickctl.backends.base")] == "backends is above learning/params"
+    assert found[("backends/analytic.py", "kickctl.backends.pybullet.scene")].startswith("a backend imports only")

@@ -28,12 +28,12 @@ import numpy as np
 import pytest
 
 from kickctl.evaluation import rebuild_model
-from kickctl.learning.episode import train_episode
 from kickctl.learning.stages import StageStack, make_plans
 from kickctl.record import read_back
 from kickctl.regimen import load_regimen
 from kickctl.regimen.schema import LEARNERS
 from kickctl.tasks import ROLLING, STAND
+from kickctl.training.episode import train_episode
 
 pytest.importorskip("sklearn")
 

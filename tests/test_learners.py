@@ -10,12 +10,12 @@ import pytest
 from kickctl.backends.analytic import AnalyticBackend
 from kickctl.evaluation import anytime_models, rebuild_model
 from kickctl.learning.creps import ContextualREPS
-from kickctl.learning.episode import train_episode
 from kickctl.learning.learners import CREPSLearner, LWRLearner, Observation, check_available
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
 from kickctl.regimen import CREPSSpec, load_regimen
 from kickctl.tasks import ROLLING, STAND
+from kickctl.training.episode import train_episode
 
 pytest.importorskip("sklearn")
 

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.learning.episode import train_episode
 from kickctl.regimen import Regimen
 from kickctl.tasks import STAND
+from kickctl.training.episode import train_episode
 from worlds import LinearWorld
 
 

@@ -124,8 +124,8 @@ def test_a_first_stage_that_learns_some_components_keeps_the_others_nominal():
 def test_a_stage_stores_its_correction_relative_to_the_base_where_it_says():
     # a second stage that sees z, which the first stage sees too: its base moves with the outcome
     from kickctl.backends import make_backend
-    from kickctl.learning.episode import train_episode
     from kickctl.regimen import regimen_from_text
+    from kickctl.training.episode import train_episode
 
     text = """task: stand
 backend: analytic

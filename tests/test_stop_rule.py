@@ -14,11 +14,13 @@ import numpy as np
 import pytest
 
 from kickctl.learning.design import SUCCESS_DRAWS, predicted_success
-from kickctl.learning.episode import PROBE_SEED, TrainedModel, train_episode
+from kickctl.learning.model import TrainedModel
 from kickctl.record import read_back
 from kickctl.regimen import load_regimen
 from kickctl.regimen.load import RegimenError
 from kickctl.tasks import STAND
+from kickctl.training.episode import train_episode
+from kickctl.training.stop_rules import PROBE_SEED
 
 pytest.importorskip("sklearn")
 

@@ -51,14 +51,14 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import asdict, dataclass, field
 from functools import cached_property
-from pathlib import PurePath
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from kickctl.io import jsonable
 from kickctl.tasks import Component, Task, get_task
 
-__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "INFEASIBLE_REASONS", "jsonable",
+__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "INFEASIBLE_REASONS",
            "Renderer", "TrajectoryChecker", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics"]
 
 #: Reasons a trial is infeasible (never scored as if it were a kick).
@@ -213,28 +213,6 @@ class TrialOutcome:
 
 def _finite_list(a) -> list[float | None]:
     return [None if (v is None or not math.isfinite(v)) else float(v) for v in np.asarray(a, float).ravel()]
-
-
-def jsonable(obj):
-    """Plain JSON types from numpy scalars/arrays, tuples, paths and NaN (-> None)."""
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, PurePath):
-        return str(obj)
-    if hasattr(obj, "to_record"):
-        return jsonable(obj.to_record())
-    return obj
 
 
 class Backend(ABC):

@@ -11,9 +11,9 @@ import typer
 
 from kickctl.cli.common import CliError, _backend, _check_backend_flag, _errors, _out, app
 from kickctl.cli.options import Sets
+from kickctl.io import jsonable
 from kickctl.regimen import check_against_backend, resolve_regimen
 from kickctl.regimen.editor_schema import schema_line_for
-from kickctl.runs import jsonable
 from kickctl.training import BackendSpec
 
 

@@ -11,15 +11,15 @@ import typer
 
 from kickctl.cli.common import EXIT_FAILED, CliError, _backend, _errors, app
 from kickctl.cli.tables import _print_replay
+from kickctl.io import jsonable
+from kickctl.record import compact_outcome
 from kickctl.regimen import resolve_regimen
-from kickctl.runs import Run, jsonable
+from kickctl.runs import Run
 from kickctl.training import BackendSpec, stdout_to_stderr
 
 
 def _compact(outcome) -> dict:
     """The outcome exactly as the trial log records it (after a JSON round trip)."""
-    from kickctl.learning.episode import compact_outcome
-
     return json.loads(json.dumps(jsonable(compact_outcome(outcome))))
 
 

@@ -9,7 +9,8 @@ import json
 from pathlib import Path
 
 from kickctl.cli.common import _out
-from kickctl.runs import Run, jsonable
+from kickctl.io import jsonable
+from kickctl.runs import Run
 
 
 # ---------------------------------------------------------------------------

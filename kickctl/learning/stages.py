@@ -262,7 +262,7 @@ class StageStack:
     memory and sees every trial of the stage (:meth:`observe`).
 
     With a ``prior`` (a frozen model learned before, anything with ``predict(x0,
-    xf) -> h``: a :class:`~kickctl.learning.episode.TrainedModel`) the stack is
+    xf) -> h``: a :class:`~kickctl.learning.model.TrainedModel`) the stack is
     built on it, and its first stage learns *where to aim the prior*: its memory
     maps the stage's input ``(x0, xf)`` to an offset of the xf components it sees,
     and its kick is the prior's kick for the target plus that offset

@@ -20,7 +20,7 @@ A run's lifecycle::
 A run made with :func:`prepare_init` (``kickctl train --init-from RUN``) starts
 every episode from what the other run's matching episode (or its episode 0)
 learned (:meth:`kickctl.evaluation.Carried.prior`, given to
-:func:`kickctl.learning.episode.train_episode` as ``prior``):
+:func:`kickctl.training.episode.train_episode` as ``prior``):
 
 * a first stage learned by a Gaussian process takes that episode's trials as
   experiences of another world (:class:`kickctl.learning.stages.CarriedExperiences`):

@@ -18,7 +18,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from kickctl import stopping
-from kickctl.runs import Run, jsonable
+from kickctl.io import jsonable
+from kickctl.runs import Run
 from kickctl.training.jobs import BackendSpec, EpisodeJob, EvaluationJob, episode_jobs
 from kickctl.training.lifecycle import TrainResult, finish_run
 
@@ -222,7 +223,7 @@ def dry_run(regimen, backend, seeds: Sequence[np.random.SeedSequence]) -> list[d
     backend has no envelope to check against.
     """
     from kickctl.backends.base import TrajectoryChecker
-    from kickctl.learning.episode import plan_demonstrations
+    from kickctl.training.demonstrations import plan_demonstrations
 
     if not isinstance(backend, TrajectoryChecker):
         raise TypeError(f"the {regimen.backend} backend has no safety envelope (hardware has)")

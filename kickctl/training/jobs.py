@@ -150,7 +150,7 @@ def _summary_base(job: EpisodeJob, resumed_after: int) -> dict:
 
 def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) -> dict:
     """Train (or continue) one episode; the summary, whatever happens (never raises but for bugs of ours)."""
-    from kickctl.learning.episode import ResumeMismatch, train_episode
+    from kickctl.training.episode import ResumeMismatch, train_episode
 
     base = _summary_base(job, len(replay))
     t0 = time.time()

@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
-from kickctl.runs import Run, RunError, jsonable, now_iso, write_text_atomic
+from kickctl.io import jsonable
+from kickctl.runs import Run, RunError, now_iso, write_text_atomic
 from kickctl.tasks import task_of
 
 __all__ = ["InitFrom", "prepare_init", "create_run", "Resumption", "prepare_resume", "TrainPlan", "plan_new",
@@ -57,7 +58,7 @@ def prepare_init(source: Path | str, resolved, backend, *, episodes: int) -> Ini
     import hashlib
 
     from kickctl.evaluation import Carried
-    from kickctl.learning.episode import TrainedModel
+    from kickctl.learning.model import TrainedModel
     from kickctl.learning.stages import CARRYING_LEARNERS, first_stage_kind
     from kickctl.regimen import RegimenError, regimen_from_text
 

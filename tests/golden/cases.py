@@ -186,12 +186,12 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
 
 
     from kickctl.evaluation import Carried, evaluate_episode
-    from kickctl.learning.episode import train_episode
     from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord
     from kickctl.regimen import regimen_from_text
     from kickctl.runs import machine_fingerprint
     from kickctl.tasks import task_of
     from kickctl.training import BackendSpec, build_backend, seeds_for
+    from kickctl.training.episode import train_episode
 
     rec = load(name)
     case = CASES[name]

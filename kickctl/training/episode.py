@@ -18,7 +18,7 @@ successes; ``prowess`` of them in a row and the stage is learned and frozen
 (``stop: {kind: prowess}``, the default; with ``stop: {kind: predicted-error}``
 the stage is learned instead when, before a fresh goal, its forward model
 predicts a success rate over its probe conditions of at least the rule's
-confidence: :meth:`_Episode.model_sure`).
+confidence: :func:`~kickctl.training.stop_rules.model_sure`).
 A failure resets the streak and the stage practises at that goal with its
 strategy (zero-beat, stochastic or directed-random) until it succeeds or a
 budget runs out, then draws the next goal. A ``strategy: creps`` stage instead
@@ -27,6 +27,12 @@ from its policy, which is updated after each batch
 (:class:`~kickctl.learning.learners.CREPSLearner`), until its batches are done; a
 ``strategy: gpreps`` stage likewise runs its rollouts, its policy improved on a learned
 model's artificial rollouts (:class:`~kickctl.learning.learners.GPREPSLearner`).
+
+This module is the state machine; the parts it asks are modules of their own:
+the demonstrations (:mod:`kickctl.training.demonstrations`), the fresh goals
+(:mod:`kickctl.training.goals`), the stop rules (:mod:`kickctl.training.stop_rules`),
+the practice loops at one goal (:mod:`kickctl.learning.loops`) and the model the
+episode leaves behind (:class:`~kickctl.learning.model.TrainedModel`).
 """
 
 from __future__ import annotations
@@ -34,202 +40,27 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Iterable, Sequence
+from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
-from kickctl.learning.design import most_informative, predicted_error, predicted_success
+from kickctl.backends.base import Backend
 from kickctl.learning.loops import STRATEGIES, TrialResult
+from kickctl.learning.model import TrainedModel, carried_demonstrations
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
-from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, record_floats
-from kickctl.regimen.schema import POLICY_SEARCHES, BackendDemos, PerturbDemos, Regimen
+from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, compact_outcome
+from kickctl.regimen.schema import POLICY_SEARCHES, Regimen
 from kickctl.stopping import StopRequested
-from kickctl.tasks import Task, task_of
+from kickctl.tasks import task_of
+from kickctl.training.demonstrations import stage_demonstrations
+from kickctl.training.goals import draw_goal
+from kickctl.training.stop_rules import stage_learned
 
-__all__ = ["compact_outcome", "record_floats", "train_episode", "EpisodeResult", "TrainedModel",
-           "plan_demonstrations", "ResumeMismatch", "ReplayMismatch"]
-
-
-
-#: seed of the probe conditions of ``stop: predicted-error`` (with the stage's index): the same probes in
-#: every episode, and none drawn from the episode's generator
-PROBE_SEED = 20260
+__all__ = ["train_episode", "EpisodeResult", "ResumeMismatch"]
 
 #: the name resume has always caught (a replayed trial that is not the logged one)
 ResumeMismatch = ReplayMismatch
 
-
-def compact_outcome(outcome: TrialOutcome) -> dict[str, Any]:
-    """The outcome as a record, without large arrays (trajectories stay out of the log)."""
-    rec = outcome.to_record()
-    rec["info"] = {k: v for k, v in rec["info"].items()
-                   if not isinstance(v, list) or len(v) <= 16}
-    return rec
-
-
-# ---------------------------------------------------------------------------
-# demonstrations
-# ---------------------------------------------------------------------------
-
-def _demo_spec(regimen: Regimen, i: int, h_dim: int):
-    spec = regimen.demonstrations_for(i)
-    if spec is None:
-        n_own = len(regimen.stages[i].h) or h_dim
-        spec = BackendDemos(source="backend") if i == 0 else PerturbDemos(perturb=n_own + 2, scale=0.03)
-    return spec
-
-
-def _stage_demos(regimen: Regimen, plan: StagePlan, backend: Backend, h_space: ParameterSpace,
-                 rng: np.random.Generator, prior: bool = False) -> list[tuple[np.ndarray, np.ndarray, np.ndarray, str]]:
-    """The stage's demonstrations as (x0, xf_target, h_stage, note); h_stage absolute for stage 0.
-    On a ``prior`` the first stage has none: it aims the prior's kicks, which are its demonstrations."""
-    out = []
-    if prior and plan.index == 0:
-        return out
-    spec = _demo_spec(regimen, plan.index, h_space.dim)
-    if isinstance(spec, BackendDemos):
-        demos = backend.demonstrations()
-        if spec.count is not None:
-            demos = demos[: spec.count]
-        if plan.index > 0:
-            raise ValueError(f"stage {plan.name!r}: backend demonstrations give absolute kicks; "
-                             "a later stage needs 'perturb' demonstrations or an explicit list")
-        for d in demos:
-            out.append((np.array(d.x0, float), plan.default_target(), np.array(d.h, float), d.note or "backend"))
-    elif isinstance(spec, PerturbDemos):
-        span = h_space.high - h_space.low
-        if isinstance(spec.scale, dict):
-            std = np.array([spec.scale.get(n, 0.0) for n in h_space.names], float)
-        else:
-            std = spec.scale * span
-        own = np.zeros(h_space.dim, bool)
-        own[[h_space.names.index(n) for n in (plan.spec.h or h_space.names) if n in h_space.names]] = True
-        std = np.where(own, std, 0.0)
-        centre = np.array(h_space.nominal, float) if plan.index == 0 else np.zeros(h_space.dim)
-        for j in range(spec.perturb):
-            x0, xf = plan.draw_goal(rng)
-            h = centre if j == 0 else centre + std * rng.standard_normal(h_space.dim)
-            out.append((x0, xf, h, "nominal" if j == 0 else f"perturbation {j}"))
-    else:  # explicit list
-        for d in spec:
-            out.append((np.array(d.x0, float), plan.default_target(), np.array(d.h, float), "explicit"))
-    return out
-
-
-def plan_demonstrations(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence):
-    """Every (stage index, x0, absolute h) of the first stage's demonstrations, exactly as the
-    episode will send them first.
-
-    A later stage's demonstrations are corrections on top of the stages learned
-    before it, and their conditions are drawn after those stages' practice, so
-    they cannot be known before the episode runs; a backend with a safety
-    envelope checks them when they are sent, like every other trial.
-    """
-    task = task_of(regimen)
-    plans = make_plans(regimen, task)
-    learn_ss, _ = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
-    rng = np.random.default_rng(learn_ss)
-    return [(0, x0, h) for x0, _xf, h, _note in _stage_demos(regimen, plans[0], backend, backend.h_space, rng)]
-
-
-def demonstrated_outcomes(model: "TrainedModel") -> list[np.ndarray]:
-    """The full xf of the feasible first-stage demonstrations ``model`` learned from."""
-    mem = model.stack.memories[0]
-    return [np.array(mem.meta(r).xf, float) for r in range(len(mem))
-            if mem.meta(r).kind == "demo" and mem.meta(r).xf is not None]
-
-
-def carried_demonstrations(stack: StageStack) -> list[np.ndarray]:
-    """The full xf of the first-stage demonstrations of the run a stack starts from (``--init-from``):
-    those the prior model learned from, or those among the carried experiences; none for a stack
-    trained from scratch."""
-    if stack.prior is not None:
-        return demonstrated_outcomes(stack.prior)
-    if stack.source is not None:
-        return list(stack.source.demonstrated)
-    return []
-
-
-# ---------------------------------------------------------------------------
-# the trained model
-# ---------------------------------------------------------------------------
-
-class TrainedModel:
-    """The frozen stack of stage learners: maps (x0, wanted xf) to h."""
-
-    def __init__(self, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                 stack: StageStack | None = None, prior: "TrainedModel | None" = None):
-        self.regimen, self.task, self.h_space = regimen, task, h_space
-        self.stack = stack if stack is not None else StageStack(make_plans(regimen, task), h_space, prior)
-
-    @property
-    def plans(self) -> list[StagePlan]:
-        return self.stack.plans
-
-    @classmethod
-    def from_records(cls, regimen: Regimen, task: Task, h_space: ParameterSpace,
-                     records: Iterable[TrialRecord], prior: "TrainedModel | None" = None) -> "TrainedModel":
-        """Rebuild the memories and learners from a trial log's records;
-        ``prior``: the model the episode was trained on (``train_episode``'s).
-
-        The conditions ``demonstrated`` are bound to the mean outcome of the
-        first stage's feasible demonstrations among ``records`` (else the prior's).
-        """
-        model = cls(regimen, task, h_space, prior=prior)
-        records = as_records(records)
-        demo_xf = [r.xf for r in records if r.kind == "demo" and r.stage == 0 and r.feasible]
-        if not demo_xf:
-            demo_xf = carried_demonstrations(model.stack)
-        if demo_xf:
-            bind_demonstrated(model.stack.plans, np.array(demo_xf))
-        model.extend(records)
-        return model
-
-    def extend(self, records: Iterable[TrialRecord]) -> None:
-        """Learn from further trial records, in log order, as the episode did: each feasible one
-        stored in its stage's memory, every one shown to its stage's learner."""
-        for rec in as_records(records):
-            i = rec.stage
-            plan = self.stack.plans[i]
-            u = plan.input_of(rec.x0, rec.xf) if rec.feasible else None
-            if u is not None:
-                stored = self.stack.correction(i, rec.x0, rec.xf_target, rec.xf, rec.h, rec.h_stage, rec.aim)
-                self.stack.store(i, u, stored, trial=rec.trial, kind=rec.kind, stage=i, x0=rec.x0, xf=rec.xf)
-            self.stack.observe(i, rec.kind, plan.input_of(rec.x0, rec.xf_target), u, rec.h_stage, rec.error)
-
-    @property
-    def usable(self) -> bool:
-        """Whether the model can kick: it starts from another run (``--init-from``), or its first stage
-        (absolute trajectories) has experiences."""
-        return self.stack.carries or len(self.stack.memories[0]) > 0
-
-    def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
-        """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
-        xf = self.plans[-1].default_target()
-        if isinstance(target, dict):
-            for name, v in target.items():
-                xf[self.task.xf_names.index(name)] = float(v)
-        else:
-            t = np.asarray(target, float)
-            xf = np.where(np.isfinite(t), t, xf)
-        return xf
-
-    def predict(self, x0, target) -> np.ndarray:
-        """Trajectory parameters for initial conditions ``x0`` and a wanted outcome.
-
-        ``target`` maps xf component names to wanted values (e.g. ``{"y": 0.5, "z": 1.2}``), or is
-        a full xf vector with NaN for components left to the stages' conditions.
-        """
-        xf = self.full_target(target)
-        n = len(self.plans)
-        h = self.stack.base(n, np.asarray(x0, float), xf)
-        return self.h_space.clip(h)
-
-
-# ---------------------------------------------------------------------------
-# the episode
-# ---------------------------------------------------------------------------
 
 @dataclass
 class EpisodeResult:
@@ -263,7 +94,7 @@ class _Interrupted(Exception):
 class _Episode:
     """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
 
-    def __init__(self, regimen, backend, seed, on_trial, replay, progress, should_stop, prior,
+    def __init__(self, regimen, backend, seed, on_trial, replay, should_stop, prior,
                  replay_check=None, rerun=False):
         self.regimen, self.backend = regimen, backend
         self.task = task_of(regimen)
@@ -274,7 +105,7 @@ class _Episode:
         learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
-        self.on_trial, self.progress, self.should_stop = on_trial, progress, should_stop
+        self.on_trial, self.should_stop = on_trial, should_stop
         self.replay = as_records(replay)
         self.replay_check = replay_check or ReplayComparator.of(self.task, self.h_space)
         self.rerun = rerun
@@ -367,39 +198,7 @@ class _Episode:
         self.last_error = error
         if not replayed and self.on_trial is not None:
             self.on_trial(record)
-        if self.progress is not None:
-            self.progress({"stage": plan.index, "stage_name": plan.name, "trials": self.n,
-                           "stage_trials": self.stage_trials, "error": record.error, "kind": kind,
-                           "success": success, "replayed": replayed})
         return TrialResult(feasible, error, success, u, executed)
-
-    def draw_goal(self, plan: StagePlan) -> tuple[np.ndarray, np.ndarray]:
-        """A fresh goal for the stage (see ``StageSpec.goal_sampling``)."""
-        if plan.spec.goal_sampling == "uniform":
-            return plan.draw_goal(self.rng)
-        k = plan.spec.goal_candidates
-        if plan.spec.goal_sampling == "informative":
-            candidates = [plan.draw_goal(self.rng) for _ in range(k)]
-            if self.stack.predicts_outcomes(plan.index):
-                # a forward model: its uncertainty about the outcome of the kick it would send, among the
-                # goals it predicts it can reach (within the tolerance): a predicted miss is not information
-                infos = self.stack.stage_predictions(plan.index, candidates)
-                errors = [float(np.linalg.norm(i["std"])) if i else math.inf for i in infos]
-                inside = [bool(i) and i["residual"] < plan.spec.tolerance for i in infos]
-                return candidates[most_informative(errors, inside)]
-            errors, inside = [], []
-            for x0, xf in candidates:
-                out, info = self.stack.stage_output(plan.index, x0, xf)
-                h = self.stack.trajectory(plan.index, x0, xf, out)[0]
-                errors.append(predicted_error(info))
-                inside.append(bool(np.all((h >= self.h_space.low) & (h <= self.h_space.high))))
-            return candidates[most_informative(errors, inside)]
-        mem = self.stack.memories[plan.index]
-        candidates = [plan.draw_goal(self.rng) for _ in range(k)]
-        if len(mem) == 0:  # a stage on a prior, before its first feasible trial: every one is as far
-            return candidates[0]
-        gaps = [mem.nearest(plan.input_of(x0, xf), 1)[0][0] for x0, xf in candidates]
-        return candidates[int(np.argmax(gaps))]
 
     # -- stages ------------------------------------------------------------
     def run_stage(self, plan: StagePlan) -> dict:
@@ -408,8 +207,8 @@ class _Episode:
         info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
                 "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
         self.stage_info = info      # what an interruption reports of this stage (its counts so far)
-        for x0, xf, h, note in _stage_demos(self.regimen, plan, self.backend, self.h_space, self.rng,
-                                            self.stack.carries):
+        for x0, xf, h, note in stage_demonstrations(self.regimen, plan, self.backend, self.h_space, self.rng,
+                                                    self.stack.carries):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
@@ -433,13 +232,13 @@ class _Episode:
             return info
         loop = STRATEGIES[spec.strategy]
         streak = 0
-        while info["status"] == "learned" and not self.stage_learned(plan, streak, info):
+        while info["status"] == "learned" and not stage_learned(plan, self.stack, streak, info, self.probes):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
             self.goal += 1
             info["goals"] += 1
-            x0, xf = self.draw_goal(plan)
+            x0, xf = draw_goal(plan, self.stack, self.rng)
             first = self.trial("goal", x0, xf, self.predict(x0, xf), walk=None)
             if first.success:
                 streak += 1
@@ -457,47 +256,6 @@ class _Episode:
         info["trials"] = self.stage_trials
         return info
 
-
-    def stage_learned(self, plan: StagePlan, streak: int, info: dict) -> bool:
-        """Whether the stage is learned before its next fresh goal, by its ``stop`` rule: ``prowess``
-        first-attempt successes in a row, or (``predicted-error``) the model's own predicted outcome
-        error at the stage's probe conditions (:meth:`model_sure`)."""
-        rule = plan.spec.stop
-        if rule.kind == "prowess":
-            return streak >= plan.spec.prowess
-        goals = info["goals"]
-        if goals < rule.min_goals or (goals - rule.min_goals) % rule.every:
-            return False
-        return self.model_sure(plan, rule, info)
-
-    def model_sure(self, plan: StagePlan, rule, info: dict) -> bool:
-        """``stop: predicted-error``: the model's predicted success rate over the stage's probe conditions
-        is at least ``rule.confidence``.
-
-        At each probe goal the model predicts the probability that the kick it
-        would send lands within ``rule.at`` (the stage's tolerance by default):
-        :func:`~kickctl.learning.design.predicted_success`, its predictive
-        distribution of the outcome (latent uncertainty plus fitted noise). The
-        mean over the probes is its predicted success rate over the stage's
-        conditions, what the evaluation's success rate measures. The probes are
-        ``rule.probes`` goals drawn from the stage's conditions by a generator
-        of their own (:data:`PROBE_SEED`, the stage's index), so they are the
-        same in every episode and draw nothing from the episode's generator;
-        the predictions are one batched solve of the current model, a pure
-        function of the memory, so a replay re-derives the same decision.
-        ``info["stop"]`` keeps the checks made and the last predicted rate."""
-        probes = self.probes.get(plan.index)
-        if probes is None:
-            rng = np.random.default_rng([PROBE_SEED, plan.index])
-            probes = self.probes[plan.index] = [plan.draw_goal(rng) for _ in range(rule.probes)]
-        at = plan.spec.tolerance if rule.at == "tolerance" else float(rule.at)
-        infos = self.stack.stage_predictions(plan.index, probes)
-        rates = [predicted_success(i, xf[plan.xf_idx], at) if i else 0.0 for i, (_, xf) in zip(infos, probes)]
-        rate = float(np.mean(rates))
-        stop = info.setdefault("stop", {"kind": rule.kind, "checks": 0})
-        stop.update(checks=stop["checks"] + 1, predicted_success=rate, at=at,
-                    median_predicted_error=float(np.median([predicted_error(i) if i else math.inf for i in infos])))
-        return rate >= rule.confidence
 
     def policy_search(self, plan: StagePlan, info: dict) -> None:
         """A policy-search stage after its demonstrations: ``strategy: creps``, ``batches`` batches of
@@ -529,7 +287,6 @@ class _Episode:
 
 def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequence, *,
                   on_trial: Callable[[TrialRecord], None] | None = None, replay: Sequence[TrialRecord] = (),
-                  progress: Callable[[dict], None] | None = None,
                   should_stop: Callable[[], bool] | None = None,
                   prior: TrainedModel | None = None, replay_check: ReplayComparator | None = None,
                   rerun: bool = False) -> EpisodeResult:
@@ -549,8 +306,6 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         Records of a previous, interrupted execution of the same episode: each is
         re-derived, checked by ``replay_check`` and then used as logged; a mismatch
         raises :class:`~kickctl.record.ReplayMismatch` naming the trial and field.
-    progress : callable, optional
-        Called after every trial with a small dict for display.
     should_stop : callable, optional
         Polled before every new trial; True interrupts the episode.
     prior : TrainedModel or CarriedExperiences, optional
@@ -570,7 +325,7 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
         logged one too (the golden tests); by default the logged outcome is served.
     """
     t0 = time.perf_counter()
-    ep = _Episode(regimen, backend, seed, on_trial, replay, progress, should_stop, prior, replay_check, rerun)
+    ep = _Episode(regimen, backend, seed, on_trial, replay, should_stop, prior, replay_check, rerun)
     stages: list[dict] = []
     status = "completed"
     try:
