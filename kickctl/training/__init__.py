@@ -42,6 +42,11 @@ The package in three parts, every name served here too:
 * :mod:`~kickctl.training.jobs`: the units of work (an episode, an evaluation) and what a worker
   builds its backend from;
 * :mod:`~kickctl.training.engine`: the orchestration (train runs, evaluate episodes) and the stop flag.
+
+Under them, one episode on one backend, imported where it runs (a worker loads it with its
+first job): :mod:`~kickctl.training.episode` (:func:`~kickctl.training.episode.train_episode`,
+the state machine), with its demonstrations (:mod:`~kickctl.training.demonstrations`), fresh
+goals (:mod:`~kickctl.training.goals`) and stop rules (:mod:`~kickctl.training.stop_rules`).
 """
 
 from kickctl.training.engine import (Progress, StopFlag, dry_run, evaluate_jobs, run_jobs, train_run,

@@ -64,6 +64,14 @@ ResumeMismatch = ReplayMismatch
 
 @dataclass
 class EpisodeResult:
+    """What :func:`train_episode` returns: how the episode ended, its counts and its model.
+
+    ``status`` is ``"completed"`` (every stage ran to its end), ``"not_converged"`` (a stage or the
+    episode ran out of budget, or had nothing to learn from) or ``"interrupted"`` (``should_stop``);
+    ``stages`` holds one dict per stage reached (its status, reason and counts); ``model`` is the
+    trained model; :meth:`summary` is all but the model, as an episode's ``summary.json`` holds it.
+    """
+
     status: str  # "completed" | "not_converged" | "interrupted"
     converged: bool
     trials_total: int
