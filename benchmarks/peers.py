@@ -354,12 +354,13 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
     stream = [r for r in records if r.stage == 0][: int(max(sizes) * 1.25) + 2]
     out: dict[str, dict[int, float]] = {}
     rng = np.random.default_rng(0)
-    from kickctl.learning import gp
+    from kickctl.learning.gp.likelihood import REFITS
 
     for m in (m for m in methods if m.runs_on(task)):
-        # every method pays its own hyper-parameter optimisations: the process keeps optimised kernels per data
-        # prefix, and a second GP forward model on the same stream would otherwise find them all cached
-        gp._THETAS.clear()
+        # every method pays its own hyper-parameter optimisations: the learners' models keep optimised kernels
+        # per data prefix in the process's cache, and a second GP forward model on the same stream would
+        # otherwise find them all cached
+        REFITS.clear()
         sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET, backend == "analytic")]
         reg = load_regimen(ROOT / task.regimen, sets + ([f"backend={backend}"] if backend else []))
         be = make_backend(reg.backend, reg.task, **reg.backend_options)

@@ -8,7 +8,8 @@ import pytest
 
 pytest.importorskip("sklearn")
 
-from kickctl.learning.gp import GPForward, GPInverse, _Posterior, last_refit_size, refit_sizes  # noqa: E402
+from kickctl.learning.gp import GPForward, GPInverse, last_refit_size, refit_sizes  # noqa: E402
+from kickctl.learning.gp.posterior import _Posterior  # noqa: E402
 
 
 def test_refit_sizes_follow_the_documented_rule():

@@ -1,5 +1,5 @@
-"""The compiled solve and likelihood (kickctl.learning.gp_compiled) against their numpy references in
-kickctl.learning.gp: the same objective, the same Newton steps to the same end points, the same
+"""The compiled solve and likelihood (kickctl.learning.gp.compiled, .compiled_likelihood) against their numpy
+references in kickctl.learning.gp (forward, likelihood): the same objective, the same Newton steps to the same end points, the same
 likelihood, to rounding; and the small eigensolver against LAPACK."""
 
 import math
@@ -12,7 +12,8 @@ pytest.importorskip("sklearn")
 from gp_data import gp_data  # noqa: E402
 
 import kickctl.learning.gp as gp  # noqa: E402
-from kickctl.learning.gp_compiled import _eigh, proximal_newton  # noqa: E402
+from kickctl.learning.gp import forward, kernel, likelihood  # noqa: E402
+from kickctl.learning.gp.compiled import _eigh, proximal_newton  # noqa: E402
 
 
 @pytest.mark.parametrize("outputs", ["separate", "shared"])
@@ -56,7 +57,7 @@ def test_the_compiled_solve_ends_where_the_numpy_solve_ends(monkeypatch, n, outp
     high = np.where(rng.random((k, 4)) < 0.3, 0.7, 1.0)
     out = {}
     for compiled in (False, True):
-        monkeypatch.setattr(gp, "COMPILED_SOLVE", compiled)
+        monkeypatch.setattr(forward, "COMPILED_SOLVE", compiled)
         out[compiled] = model.solve_many(x0s, targets, low, high, starts=4, variance_weight=w,
                                          rngs=[np.random.default_rng([7, i]) for i in range(k)])
     on_face = 0
@@ -92,11 +93,11 @@ def test_the_compiled_likelihood_is_the_numpy_likelihood(n):
     Z = np.concatenate([X0, H], axis=1)
     y = (XF - XF.mean(axis=0)) / XF.std(axis=0)
     D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
-    lo, hi = gp._LOG_BOUNDS(6)
+    lo, hi = kernel.log_bounds(6)
     rng = np.random.default_rng(n)
-    for theta in [np.log([1.0] + [gp.LENGTH_SCALE] * 6 + [gp.NOISE_LEVEL])] + [rng.uniform(lo, hi) for _ in range(8)]:
-        f0, g0 = gp._neg_lml_numpy(theta, D, y)
-        f1, g1 = gp._neg_lml(theta, D, y)
+    for theta in [np.log([1.0] + [kernel.LENGTH_SCALE] * 6 + [kernel.NOISE_LEVEL])] + [rng.uniform(lo, hi) for _ in range(8)]:
+        f0, g0 = likelihood._neg_lml_numpy(theta, D, y)
+        f1, g1 = likelihood._neg_lml(theta, D, y)
         assert math.isfinite(f1) and f1 == pytest.approx(f0, rel=1e-9)
         np.testing.assert_allclose(g1, g0, rtol=1e-6, atol=1e-7 * np.abs(g0).max())
 
@@ -110,6 +111,6 @@ def test_the_compiled_likelihood_of_a_kernel_that_is_not_positive_definite_is_in
     D[:, 0, 2] = D[:, 2, 0] = 0.0
     D[:, 1, 2] = D[:, 2, 1] = 40.0  # ... whose third is alike the one and far from the other
     theta = np.log([1.0, 1.0, 1.0, 1e-6])
-    assert gp._neg_lml_numpy(theta, D, np.ones((6, 1)))[0] == math.inf
-    f, g = gp._neg_lml(theta, D, np.ones((6, 1)))
+    assert likelihood._neg_lml_numpy(theta, D, np.ones((6, 1)))[0] == math.inf
+    f, g = likelihood._neg_lml(theta, D, np.ones((6, 1)))
     assert f == math.inf and not g.any()

@@ -8,8 +8,10 @@ pytest.importorskip("sklearn")
 
 from gp_data import gp_data  # noqa: E402
 
-from kickctl.learning.gp import (GPForward, GPInverse, _box_newton, _Factor, _Posterior, _THETAS,  # noqa: E402
-                                 refit_sizes)
+from kickctl.learning.gp import GPForward, GPInverse, refit_sizes  # noqa: E402
+from kickctl.learning.gp.likelihood import RefitCache  # noqa: E402
+from kickctl.learning.gp.optim import box_newton  # noqa: E402
+from kickctl.learning.gp.posterior import _Factor, _Posterior  # noqa: E402
 
 
 def test_hessians_of_mean_and_variance_agree_with_finite_differences_of_the_gradients():
@@ -77,8 +79,8 @@ def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_
     for n in range(1, 61):
         live.fit(X0[:n], H[:n], XF[:n])
         if n in (6, 12, 30, 60):
-            _THETAS.clear()  # the rebuilt model runs its own chain of warm-started refits, not the live one's cache
-            rebuilt = GPForward(**options).fit(X0[:n], H[:n], XF[:n])
+            # a cache of its own: the rebuilt model runs its own chain of warm-started refits, not the live one's
+            rebuilt = GPForward(**options, cache=RefitCache()).fit(X0[:n], H[:n], XF[:n])
             assert n < 8 or rebuilt.optimisations == len(refit_sizes(n))
             for post_a, post_b in zip(live._gp.posteriors, rebuilt._gp.posteriors):
                 assert post_a.L.tobytes() == post_b.L.tobytes() and post_a.alpha.tobytes() == post_b.alpha.tobytes()
@@ -97,15 +99,15 @@ def test_a_model_rebuilt_from_the_first_t_experiences_is_the_live_model_bit_for_
 def test_screened_data_starts_are_the_brute_force_choice(weight):
     X0, H, XF = gp_data(120, seed=6)
     model = GPForward(n_restarts_optimizer=0, seed=3).fit(X0, H, XF)
-    model._unit = float(sum((p.y_std**2).sum() for p in model._gp.posteriors))
+    unit = float(sum((p.y_std**2).sum() for p in model._gp.posteriors))
     rng = np.random.default_rng(7)
     for _ in range(5):
         x0, target = rng.random(2), XF[rng.integers(120)] + 0.05 * rng.normal(size=2)
         for n_data in (1, 2, 5):
-            chosen = model._data_starts(x0, target, n_data, weight, np.zeros(4), np.ones(4))
-            mean, var = model._gp.evaluate(model._inputs(x0, model._distinct_h))
+            chosen = model._screen.data_starts(x0, target, n_data, weight, np.zeros(4), np.ones(4), unit)
+            mean, var = model._gp.evaluate(model._inputs(x0, model._screen.stored))
             J = ((mean - target) ** 2).sum(axis=1) + weight * var.sum(axis=1)
-            brute = model._distinct_h[np.argsort(J, kind="stable")[:n_data]]
+            brute = model._screen.stored[np.argsort(J, kind="stable")[:n_data]]
             np.testing.assert_array_equal(chosen, brute)
 
 
@@ -142,7 +144,7 @@ def test_box_newton_finds_the_minimum_of_quadratics_inside_and_on_the_box():
         g = 2 * np.einsum("mij,mj->mi", A[idx], r)
         return np.einsum("mi,mi->m", r, g) / 2, g, 2 * A[idx]
 
-    X, f, it = _box_newton(fun, np.full((2, 2), 0.5), np.zeros((2, 2)), np.ones((2, 2)), maxiter=50,
+    X, f, it = box_newton(fun, np.full((2, 2), 0.5), np.zeros((2, 2)), np.ones((2, 2)), maxiter=50,
                            xtol=1e-12, halvings=20, max_step=0.25, floor=1e-6, near=1e-4)
     np.testing.assert_allclose(X[0], c[0], atol=1e-10)
     assert X[1, 0] == 1.0 and X[1, 1] == pytest.approx(0.2, abs=1e-10)
@@ -151,11 +153,12 @@ def test_box_newton_finds_the_minimum_of_quadratics_inside_and_on_the_box():
 def test_the_hand_written_likelihood_and_its_gradient_are_scikit_learns():
     from sklearn.gaussian_process import GaussianProcessRegressor
 
-    from kickctl.learning.gp import _initial_kernel, _neg_lml
+    from kickctl.learning.gp.kernel import initial_kernel
+    from kickctl.learning.gp.likelihood import _neg_lml
 
     X0, H, XF = gp_data(50, seed=11)
     Z = np.concatenate([X0, H], axis=1)
-    gpr = GaussianProcessRegressor(_initial_kernel(6), normalize_y=True, optimizer=None).fit(Z, XF[:, 0])
+    gpr = GaussianProcessRegressor(initial_kernel(6), normalize_y=True, optimizer=None).fit(Z, XF[:, 0])
     y = (XF[:, :1] - XF[:, :1].mean()) / XF[:, :1].std()
     D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
     for theta in (np.log([2.0] + [0.3] * 6 + [0.05]), np.log([0.5, 0.1, 1.0, 3.0, 0.2, 0.7, 10.0, 1e-5])):
@@ -254,3 +257,20 @@ def test_predict_many_is_predict_row_by_row():
         np.testing.assert_allclose(std[i], info["std"], rtol=1e-9, atol=1e-12)
     with pytest.raises(ValueError, match="columns"):
         model.predict_many(A[:, :1], B)
+
+
+def test_a_shared_refit_cache_saves_the_refits_and_changes_nothing():
+    X0, H, XF = gp_data(40, seed=15)
+    cache = RefitCache()
+    first = GPForward(seed=2, cache=cache).fit(X0, H, XF)
+    again = GPForward(seed=2, cache=cache).fit(X0, H, XF)
+    alone = GPForward(seed=2, cache=RefitCache()).fit(X0, H, XF)
+    other_seed = GPForward(seed=3, cache=cache).fit(X0, H, XF)
+    assert first.optimisations == alone.optimisations == other_seed.optimisations == len(refit_sizes(40))
+    assert again.optimisations == 0 and len(cache) == 2 * len(refit_sizes(40))
+    for model in (again, alone):
+        for a, b in zip(first._gp.posteriors, model._gp.posteriors):
+            assert a.L.tobytes() == b.L.tobytes() and a.alpha.tobytes() == b.alpha.tobytes()
+    small = RefitCache(kept=3)
+    GPForward(seed=2, cache=small).fit(X0, H, XF)
+    assert len(small) == 3  # the oldest dropped

@@ -1,15 +1,14 @@
-"""The GP forward model's solve, compiled: its objective and its projected Newton method in numba.
+"""The forward model's solve compiled by numba: one function by design (numba compiles a nested one far slower).
 
 :meth:`kickctl.learning.gp.GPForward.solve` minimises, from several starts,
 ``J(h) / unit + rho ||h - anchor||^2`` over a box, where ``J`` is the stacked
 posterior's squared miss plus the weighted latent variance
-(:meth:`kickctl.learning.gp._Stack.objective`), by proximal rounds of a
-projected Newton method (:func:`kickctl.learning.gp._box_newton`). Both are
-written there in numpy, as the reference. At the sizes of a trial (4 starts,
-N = 25 .. 400 experiences, a 4-D h) each numpy call works on a few hundred
-numbers, so the solve's time was interpreter overhead: about 0.3 ms per
-objective call at N = 100 and 6 ms of Python in the Newton loop per solve,
-where the arithmetic needs tens of microseconds.
+(:meth:`kickctl.learning.gp.posterior._Stack.objective`), by proximal rounds of a
+projected Newton method (:func:`kickctl.learning.gp.optim.box_newton`). Both are
+written there in numpy, as the reference. At the sizes of a trial each numpy
+call works on a few hundred numbers, so the numpy solve's time is interpreter
+overhead, not arithmetic (docs/architecture.md, *Measurements behind the GP
+models*).
 
 :func:`proximal_newton` is the same computation, step by step, compiled by
 numba: the same kernel rows, the same matrix products (BLAS, through numba's
@@ -19,14 +18,16 @@ The order of some sums differs and the small eigenproblems are solved by
 Jacobi rotations instead of LAPACK, so results agree with the reference to
 rounding (tested: end points, values, gradients and Hessians of the two; the
 recorded episodes replay trial by trial). ``benchmarks/bench_gp_forward.py``
-prints the time of both paths in one run.
+times both paths in one run.
 
 It is one function, its objective written once inside the loop (the row copies
-inlined): numba re-optimises a called function's code inside every caller, and
-the nested version took 11 to 16 s to compile, this one about 9 s. The compiled code is
-cached on disk (``cache=True``: next to this file, or in the user's cache
-folder where that is read-only), so a machine compiles it once per
-installation and every later process loads it.
+inlined): numba re-optimises a called function's code inside every caller, so
+the nested version took longer to compile. The compiled code is cached on disk
+(``cache=True``: next to this file, or in the user's cache folder where that is
+read-only), so a machine compiles it once per installation and every later
+process loads it. :func:`_eigh` stays in this file: numba checks a cached
+function against its own file only, so a callee in another file could change
+without the caller being compiled again.
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["proximal_newton", "lml_kernel", "lml_gradient"]
+__all__ = ["proximal_newton"]
 
 
 @njit(cache=True, nogil=True)
@@ -110,7 +111,7 @@ def _put(f, x, g, H, i, f2, x2, g2, H2, j):
 @njit(cache=True, nogil=True)
 def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, start, low, high, w, unit,
                     rho, rounds, maxiter, xtol, halvings, max_step, floor, near):
-    """The solve's proximal rounds of :func:`kickctl.learning.gp._box_newton` on the stacked objective.
+    """The solve's proximal rounds of :func:`kickctl.learning.gp.optim.box_newton` on the stacked objective.
 
     The posteriors: X (n, d) the inputs; per posterior p, ``Linv[p] = L^-1`` (n, n), ``alpha[p]`` (n, q),
     ``y_mean[p]`` and ``y_std[p]`` (q,), ``s2[p] = sum y_std[p]^2``, ``constant[p]`` and ``length[p]``
@@ -413,79 +414,3 @@ def proximal_newton(X, Linv, alpha, y_mean, y_std, s2, constant, length, X0, T, 
                 for c in range(e):
                     anchor[i, c] = Xr[i, c]
     return Xr, f, g, H, anchor, iterations
-
-
-@njit(cache=True, nogil=True)
-def lml_kernel(theta, D, jitter):
-    """``c exp(-sum_k D[k] / (2 l_k^2))`` (n, n) and the same plus ``(noise + jitter) I``, for the log
-    hyper-parameters theta (log c, log l_1..d, log noise) and the squared input differences D (d, n, n):
-    the kernel matrices of :func:`kickctl.learning.gp._neg_lml`, each element computed once for both
-    triangles (symmetric to the last bit)."""
-    d, n, _ = D.shape
-    c = math.exp(theta[0])
-    noise = math.exp(theta[d + 1])
-    inv_l2 = np.empty(d)
-    for k in range(d):
-        inv_l2[k] = math.exp(-2.0 * theta[1 + k])
-    # the sums over k component by component, so that every pass reads D[k] in memory order
-    acc = np.empty((n, n))
-    for a in range(n):
-        for b in range(a + 1):
-            acc[a, b] = 0.0
-    for k in range(d):
-        f = inv_l2[k]
-        for a in range(n):
-            for b in range(a + 1):
-                acc[a, b] += f * D[k, a, b]
-    cE = np.empty((n, n))
-    K = np.empty((n, n))
-    for a in range(n):
-        for b in range(a + 1):
-            v = c * math.exp(-0.5 * acc[a, b])
-            cE[a, b] = v
-            cE[b, a] = v
-            K[a, b] = v
-            K[b, a] = v
-        K[a, a] += noise + jitter
-    return K, cE
-
-
-@njit(cache=True, nogil=True)
-def lml_gradient(theta, D, cE, alpha, Kinv):
-    """The gradient of the log marginal likelihood (Rasmussen & Williams eq. 5.9) with respect to the log
-    hyper-parameters, from ``K^-1`` (its lower triangle: ``Kinv[a, b]`` for a >= b, as LAPACK's potri
-    leaves it), ``alpha = K^-1 y`` (n, q), the kernel without noise cE and D: ``0.5 tr((alpha alpha^T -
-    q K^-1) dK/dtheta)``, summed over the q columns."""
-    d, n, _ = D.shape
-    q = alpha.shape[1]
-    noise = math.exp(theta[d + 1])
-    grad = np.empty(d + 2)
-    # pair (a, b), a >= b, is read as Kinv[a, b] (potri's Fortran order: contiguous in a) and, the matrices
-    # being symmetric, as cE[b, a] and D[k, b, a] (C order: contiguous in a); W[b, a] holds its weight,
-    # counted twice off the diagonal
-    W = np.empty((n, n))
-    trace = 0.0
-    total = 0.0
-    for b in range(n):
-        for a in range(b, n):
-            inner = -q * Kinv[a, b]
-            for j in range(q):
-                inner += alpha[a, j] * alpha[b, j]
-            if a == b:
-                trace += inner
-                W[b, a] = inner * cE[b, a]
-            else:
-                W[b, a] = 2.0 * inner * cE[b, a]
-            total += W[b, a]
-    grad[0] = total
-    for k in range(d):
-        acc = 0.0
-        for b in range(n):
-            for a in range(b, n):
-                acc += W[b, a] * D[k, b, a]
-        grad[1 + k] = acc
-    grad[0] *= 0.5
-    for k in range(d):
-        grad[1 + k] *= 0.5 * math.exp(-2.0 * theta[1 + k])
-    grad[d + 1] = 0.5 * noise * trace
-    return grad
