@@ -1,4 +1,4 @@
-"""Benchmark: the fast GP forward model (issue 19) against today's implementation, measured in the same run.
+"""Benchmark: the GP forward model's per-trial cost, compiled and in numpy, and its sweeps against LWR.
 
 Run by hand (not part of the test suite)::
 
@@ -6,26 +6,26 @@ Run by hand (not part of the test suite)::
     python benchmarks/bench_gp_forward.py --episodes 2         # a quick run: 2-episode sweeps
     python benchmarks/bench_gp_forward.py --no-sweep           # learning, evaluation and anytime only
 
-The baseline ("old") is the module as it was before issue 19, kept verbatim in
-``benchmarks/gp_baseline.py``: the posterior refactored by scikit-learn at every
-trial (O(N^3)), the solve by scipy L-BFGS-B from each start in turn, one
-condition at a time in evaluation. The fast path ("new") is
-:mod:`kickctl.learning.gp`: the Cholesky factor grown by one row per trial, all
-starts advanced together by a vectorised projected Newton method with analytic
-gradients and Hessians, all evaluation conditions in one batched solve.
-Hyper-parameters are optimised at the same refit sizes in both: by scikit-learn
-(the library path: its likelihood, L-BFGS-B from the initial kernel plus one random
-restart) in the old, by the hand-written likelihood with its analytic gradient
-for all outputs of a GP in one pass, warm-started from the previous optimum plus
-the initial kernel, at most 200 points, each end point polished by Newton, in the
-new. Their cost is shown apart (``refit``: one optimisation as the live learner
-runs it, amortised over the refit interval at N, ``N * (growth - 1)``), and in
-the total; the old column's refit is the scikit-learn path's cost.
+The model is :mod:`kickctl.learning.gp`: the Cholesky factor grown by one row
+per trial, all starts advanced together by projected Newton with analytic
+gradients and Hessians, all evaluation conditions in one batched solve, the
+hyper-parameters optimised at the refit sizes by the hand-written likelihood
+with its analytic gradient for all outputs of a GP in one pass, warm-started
+from the previous optimum plus the initial kernel, at most 200 points, each end
+point polished by Newton. Its refits are shown apart (``refit``: one
+optimisation as the live learner runs it, amortised over the refit interval at
+N, ``N * (growth - 1)``), and in the total.
 
-The new model's solve and likelihood run compiled (:mod:`kickctl.learning.gp_compiled`,
-numba); the ``numpy`` column is the same model with both in numpy and scipy
-(``gp.COMPILED_SOLVE = False``, ``gp._neg_lml_numpy``): what the library path
-costs. The three columns make the same decisions to rounding.
+Its solve and likelihood run compiled (:mod:`kickctl.learning.gp.compiled`,
+:mod:`kickctl.learning.gp.compiled_likelihood`, numba); the ``numpy`` column is
+the same model with both in numpy and scipy (``forward.COMPILED_SOLVE = False``,
+``likelihood._neg_lml_numpy``). The two columns make the same decisions to
+rounding.
+
+Until its retirement this script also timed the model before issue 19 in the
+same run (``benchmarks/gp_baseline.py``); the figures README.md quotes for it
+were measured with the script and the baseline at git tag
+``gp-baseline-retired``.
 
 Rows:
 
@@ -39,13 +39,13 @@ Rows:
   of ``one-stage-gp.yaml`` (extended to a long budget so that N is large).
 * ``anytime`` -- the model after its first t trials at 6 checkpoints, each evaluated.
 * ``sweep`` -- wall time of ``kickctl sweep`` of the rolling default on
-  PyBullet (``--episodes``, evaluated), new GP vs the same regimen with LWR
-  (``one-stage-improved.yaml``); ``--baseline-sweep`` adds the old GP (slow).
-* ``--what-if`` -- not the model as it runs: the new model's solve with fewer
-  proximal rounds (``gp.PROXIMAL_ROUNDS``) or starts than the tuned 2 rounds
-  and 4 starts, on the same models and goals, beside the post and refit times
-  of its ``learn N`` row: what the per-trial time would be with the cheaper
-  solves that change the decisions (issue 19's closing note).
+  PyBullet (``--episodes``, evaluated), the GP vs the same regimen with LWR
+  (``one-stage-improved.yaml``).
+* ``--what-if`` -- not the model as it runs: its solve with fewer proximal
+  rounds (``forward.PROXIMAL_ROUNDS``) or starts than the tuned 2 rounds and 4
+  starts, on the same models and goals, beside the post and refit times of its
+  ``learn N`` row: what the per-trial time would be with the cheaper solves
+  that change the decisions (issue 19's closing note).
 """
 
 from __future__ import annotations
@@ -60,14 +60,12 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-import gp_baseline  # noqa: E402  (today's implementation, verbatim)
-import gp_baseline_swap  # noqa: E402
 
 import kickctl.evaluation as evaluation  # noqa: E402
 import kickctl.learning.gp as gp  # noqa: E402
 from kickctl.backends import make_backend  # noqa: E402
+from kickctl.learning.gp import forward, likelihood  # noqa: E402
+from kickctl.learning.params import GPParams  # noqa: E402
 from kickctl.regimen import load_regimen  # noqa: E402
 from kickctl.tasks import task_of  # noqa: E402
 from kickctl.training.episode import train_episode  # noqa: E402
@@ -75,25 +73,15 @@ from kickctl.training.episode import train_episode  # noqa: E402
 STARTS, WEIGHT = 4, 10.0  # one-stage-gp.yaml's learner
 
 
-class Old:
-    """Context: the baseline forward model in the learners, evaluation one condition at a time."""
-
-    def __enter__(self):
-        self.saved = gp_baseline_swap.swap_in()
-
-    def __exit__(self, *exc):
-        gp_baseline_swap.restore(self.saved)
-
-
 class NumpyKernels:
-    """Context: the new model with its solve and likelihood in numpy and scipy (the library path)."""
+    """Context: the model with its solve and likelihood in numpy and scipy (the references)."""
 
     def __enter__(self):
-        self.saved = gp.COMPILED_SOLVE, gp._neg_lml
-        gp.COMPILED_SOLVE, gp._neg_lml = False, gp._neg_lml_numpy
+        self.saved = forward.COMPILED_SOLVE, likelihood._neg_lml
+        forward.COMPILED_SOLVE, likelihood._neg_lml = False, likelihood._neg_lml_numpy
 
     def __exit__(self, *exc):
-        gp.COMPILED_SOLVE, gp._neg_lml = self.saved
+        forward.COMPILED_SOLVE, likelihood._neg_lml = self.saved
 
 
 def rolling_data(n: int, rng) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -122,28 +110,24 @@ def ms(fn) -> float:
     return (time.perf_counter() - t0) * 1e3
 
 
-def refit_ms(cls, seed: int, n: int, data) -> float:
-    """One hyper-parameter optimisation at the refit size s <= n, as the live learner runs it: the old
-    model optimises afresh (scikit-learn, its restarts); the new one is warm-started from the optimum at
-    the refit size before s, so that one is computed first (untimed, the process cache cleared)."""
+def refit_ms(seed: int, n: int, data) -> float:
+    """One hyper-parameter optimisation at the refit size s <= n, as the live learner runs it: warm-started
+    from the optimum at the refit size before s, so that one is computed first (untimed, in a cache of the
+    model's own, so that nothing is found cached)."""
     X0, H, XF = data
     s = gp.last_refit_size(n)
-    if cls is gp.GPForward:
-        gp._THETAS.clear()
-        model = cls(seed=seed)
-        sizes = gp.refit_sizes(s)
-        if len(sizes) > 1:
-            model.fit(X0[:sizes[-2]], H[:sizes[-2]], XF[:sizes[-2]])
-        return ms(lambda: model.fit(X0[:s], H[:s], XF[:s]))
-    fresh = cls(seed=seed)
-    return ms(lambda: fresh.fit(X0[:s], H[:s], XF[:s]))
+    model = gp.GPForward(seed=seed, cache=likelihood.RefitCache())
+    sizes = gp.refit_sizes(s)
+    if len(sizes) > 1:
+        model.fit(X0[:sizes[-2]], H[:sizes[-2]], XF[:sizes[-2]])
+    return ms(lambda: model.fit(X0[:s], H[:s], XF[:s]))
 
 
-def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
+def learn_row(n: int, data, repeats: int, rng_seed: int) -> dict:
     X0, H, XF = data
     posts, solves, refits = [], [], []
     for r in range(repeats):
-        model = cls(seed=r)
+        model = gp.GPForward(seed=r)
         for m in range(max(1, n - 3), n):  # the live state at n - 1: fitted step by step near n
             model.fit(X0[:m], H[:m], XF[:m])
         posts.append(ms(lambda: model.fit(X0[:n], H[:n], XF[:n])))
@@ -151,8 +135,8 @@ def learn_row(cls, n: int, data, repeats: int, rng_seed: int) -> dict:
         j = goal_rng.integers(n)
         solves.append(ms(lambda: model.solve(X0[j], XF[j] + 0.1 * goal_rng.normal(size=2), np.zeros(4), np.ones(4),
                                              starts=STARTS, variance_weight=WEIGHT, rng=goal_rng)))
-        refits.append(refit_ms(cls, r, n, data))
-    interval = max(1.0, n * (gp._GP.refit_growth - 1))
+        refits.append(refit_ms(r, n, data))
+    interval = max(1.0, n * (GPParams().refit_growth - 1))
     row = {"post": np.median(posts), "solve": np.median(solves), "refit": np.median(refits) / interval}
     row["total"] = row["post"] + row["solve"] + row["refit"]
     return row
@@ -167,7 +151,7 @@ def what_if_solves(n: int, data, repeats: int, rng_seed: int) -> list[float]:
     :func:`learn_row`'s new rows."""
     X0, H, XF = data
     times = [[] for _ in WHAT_IF]
-    saved = gp.PROXIMAL_ROUNDS
+    saved = forward.PROXIMAL_ROUNDS
     try:
         for r in range(repeats):
             model = gp.GPForward(seed=r)
@@ -180,11 +164,11 @@ def what_if_solves(n: int, data, repeats: int, rng_seed: int) -> list[float]:
                 goal_rng = np.random.default_rng([rng_seed, r])
                 j = goal_rng.integers(n)
                 target = XF[j] + 0.1 * goal_rng.normal(size=2)
-                gp.PROXIMAL_ROUNDS = rounds
+                forward.PROXIMAL_ROUNDS = rounds
                 times[k].append(ms(lambda: model.solve(X0[j], target, np.zeros(4), np.ones(4), starts=starts,
                                                        variance_weight=WEIGHT, rng=goal_rng)))
     finally:
-        gp.PROXIMAL_ROUNDS = saved
+        forward.PROXIMAL_ROUNDS = saved
     return [float(np.median(t)) for t in times]
 
 
@@ -197,11 +181,8 @@ def episode_records(budget: int, seed: int) -> tuple:
     return regimen, backend, records
 
 
-def sweep_seconds(regimen: str, episodes: int, out: Path, old: bool = False) -> float:
-    code = ("import sys; sys.path.insert(0, %r); " % str(ROOT / "benchmarks")
-            + ("import gp_baseline_swap; gp_baseline_swap.swap_in(); " if old else "")
-            + "from kickctl.cli import main; sys.argv[0] = 'kickctl'; main()")
-    args = [sys.executable, "-c", code, "sweep", str(ROOT / "regimens" / regimen), "--episodes", str(episodes),
+def sweep_seconds(regimen: str, episodes: int, out: Path) -> float:
+    args = [sys.executable, "-m", "kickctl.cli", "sweep", str(ROOT / "regimens" / regimen), "--episodes", str(episodes),
             "--jobs", "1", "--out", str(out), "--seed", "4242"]
     t0 = time.perf_counter()
     subprocess.run(args, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -216,24 +197,23 @@ def main() -> None:
     ap.add_argument("--budget", type=int, default=250, help="trials of the analytic episode evaluated")
     ap.add_argument("--episodes", type=int, default=20, help="episodes of each sweep")
     ap.add_argument("--no-sweep", action="store_true")
-    ap.add_argument("--baseline-sweep", action="store_true", help="also sweep with the old GP (slow)")
     ap.add_argument("--what-if", action="store_true", help="also time cheaper solves (fewer rounds or starts)")
     ap.add_argument("--out", type=Path, default=Path("/tmp/bench_gp_forward"))
     a = ap.parse_args()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     sizes = [int(s) for s in a.sizes.split(",")]
     data = rolling_data(max(sizes), np.random.default_rng(0))
-    print(f"{'row':<14}{'old ms':>10}{'numpy ms':>10}{'new ms':>10}{'old/new':>9}{'numpy/new':>10}"
-          "   post / solve / refit amortised (ms): new; numpy; old")
+    print(f"{'row':<14}{'numpy ms':>10}{'new ms':>10}{'numpy/new':>10}"
+          "   post / solve / refit amortised (ms): new; numpy")
+    learn_row(sizes[0], data, 1, 0)  # untimed: the first compiled calls load numba's cache from disk
     rows = {}
     for n in sizes:
-        old = learn_row(gp_baseline.GPForward, n, data, a.repeats, n)
         with NumpyKernels():
-            lib = learn_row(gp.GPForward, n, data, a.repeats, n)
-        new = rows[n] = learn_row(gp.GPForward, n, data, a.repeats, n)
-        parts = "; ".join(f"{r['post']:.2f} / {r['solve']:.2f} / {r['refit']:.2f}" for r in (new, lib, old))
-        print(f"{'learn ' + str(n):<14}{old['total']:>10.2f}{lib['total']:>10.2f}{new['total']:>10.2f}"
-              f"{old['total'] / new['total']:>9.1f}{lib['total'] / new['total']:>10.1f}   {parts}", flush=True)
+            lib = learn_row(n, data, a.repeats, n)
+        new = rows[n] = learn_row(n, data, a.repeats, n)
+        parts = "; ".join(f"{r['post']:.2f} / {r['solve']:.2f} / {r['refit']:.2f}" for r in (new, lib))
+        print(f"{'learn ' + str(n):<14}{lib['total']:>10.2f}{new['total']:>10.2f}"
+              f"{lib['total'] / new['total']:>10.1f}   {parts}", flush=True)
 
     if a.what_if:
         print("what if (new model; ms): solve with (rounds, starts), and post + solve + refit amortised")
@@ -257,19 +237,13 @@ def main() -> None:
         new = np.median([ms(fn) for _ in range(a.eval_repeats)])
         with NumpyKernels():
             lib = np.median([ms(fn) for _ in range(a.eval_repeats)])
-        with Old():
-            old = np.median([ms(fn) for _ in range(a.eval_repeats)])
-        print(f"{name:<14}{old:>10.0f}{lib:>10.0f}{new:>10.0f}{old / new:>9.1f}{lib / new:>10.1f}", flush=True)
+        print(f"{name:<14}{lib:>10.0f}{new:>10.0f}{lib / new:>10.1f}", flush=True)
 
     if not a.no_sweep:
         a.out.mkdir(parents=True, exist_ok=True)
         lwr = sweep_seconds("one-stage-improved.yaml", a.episodes, a.out)
         fast = sweep_seconds("one-stage-gp.yaml", a.episodes, a.out)
-        line = f"sweep x{a.episodes} (s): LWR {lwr:.1f}, new GP {fast:.1f} ({fast / lwr:.2f}x LWR)"
-        if a.baseline_sweep:
-            old = sweep_seconds("one-stage-gp.yaml", a.episodes, a.out, old=True)
-            line += f", old GP {old:.1f} ({old / lwr:.2f}x LWR)"
-        print(line)
+        print(f"sweep x{a.episodes} (s): LWR {lwr:.1f}, GP {fast:.1f} ({fast / lwr:.2f}x LWR)")
 
 
 if __name__ == "__main__":
