@@ -1,6 +1,6 @@
-"""The compiled solve and likelihood (kickctl.learning.gp.compiled, .compiled_likelihood) against their numpy
-references in kickctl.learning.gp (forward, likelihood): the same objective, the same Newton steps to the same end points, the same
-likelihood, to rounding; and the small eigensolver against LAPACK."""
+"""The compiled solve and likelihood (kickctl.learning.gp.compiled, .compiled_likelihood) against their
+numpy references in kickctl.learning.gp (forward, likelihood): the same objective, the same Newton steps to
+the same end points, the same likelihood, to rounding; and the small eigensolver against LAPACK."""
 
 import math
 
