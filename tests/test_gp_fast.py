@@ -1,6 +1,8 @@
 """The fast forward model's numerics against independent truth: finite differences, a fresh Cholesky
 factorisation, brute-force screening, one condition at a time, and its own rebuild from a prefix."""
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ pytest.importorskip("sklearn")
 from gp_data import gp_data  # noqa: E402
 
 from kickctl.learning.gp import GPForward, GPInverse, refit_sizes  # noqa: E402
-from kickctl.learning.gp.likelihood import RefitCache  # noqa: E402
+from kickctl.learning.gp.likelihood import REFITS, RefitCache  # noqa: E402
 from kickctl.learning.gp.optim import box_newton  # noqa: E402
 from kickctl.learning.gp.posterior import _Factor, _Posterior  # noqa: E402
 
@@ -274,3 +276,7 @@ def test_a_shared_refit_cache_saves_the_refits_and_changes_nothing():
     small = RefitCache(kept=3)
     GPForward(seed=2, cache=small).fit(X0, H, XF)
     assert len(small) == 3  # the oldest dropped
+    # a pickled model refers to the process's cache; one with its own carries a copy of it
+    shared, own = (pickle.loads(pickle.dumps(GPForward(seed=2, cache=c).fit(X0[:9], H[:9], XF[:9])))
+                   for c in (None, small))
+    assert shared._gp.cache is REFITS and own._gp.cache is not small and len(own._gp.cache) == 3

@@ -115,7 +115,7 @@ class _ScheduledGP:
             cached = self.cache.get(key)
             if cached is None:
                 cached = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
-                                             None if thetas is None else thetas[j])
+                                            None if thetas is None else thetas[j])
                                for j, y in enumerate(groups))
                 self.optimisations += 1
                 self.cache.put(key, cached)

@@ -86,6 +86,10 @@ class RefitCache:
     def __len__(self) -> int:
         return len(self._thetas)
 
+    def __reduce_ex__(self, protocol):
+        # a pickled model refers to the process's cache, not a copy of it (it was a module global before)
+        return "REFITS" if self is REFITS else super().__reduce_ex__(protocol)
+
 
 #: The cache every model uses unless it is given its own (``cache=``): one per process.
 REFITS = RefitCache()
