@@ -23,8 +23,9 @@ The package is split as the model is built:
   trial and the closed-form posterior (kickctl's own: scikit-learn serves only
   the kernel objects and, in the tests, the reference);
 * :mod:`~kickctl.learning.gp.optim` -- the projected Newton method both share;
-* :mod:`~kickctl.learning.gp.compiled` -- the solve and the likelihood's loops,
-  compiled by numba (the numpy versions stay as the references);
+* :mod:`~kickctl.learning.gp.compiled`, :mod:`~kickctl.learning.gp.compiled_likelihood`
+  -- the solve and the likelihood's loops, compiled by numba (the numpy versions
+  stay as the references);
 * :mod:`~kickctl.learning.gp.inverse`, :mod:`~kickctl.learning.gp.forward` and
   :mod:`~kickctl.learning.gp.screen` -- the two models and the forward model's
   data starts, over the scheduled core (``_scheduled``).
