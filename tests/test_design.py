@@ -71,7 +71,8 @@ def test_informative_picks_the_candidate_whose_brute_force_leave_one_out_error_i
 
 def test_query_leverage_is_the_estimates_variance_factor_by_brute_force():
     # the estimate is linear in the outputs, y(q) = sum_i l_i h_i; its smoother weights l_i, found by
-    # nudging one output at a time, give sum_i l_i^2 / w_i = a_q^T G^-1 a_q for a weighted fit
+    # nudging one output at a time, give the variance of the estimate under outputs of one noise variance,
+    # that variance times sum_i l_i^2 (the kernel's weights localise the fit; they are not precisions)
     rng = np.random.default_rng(2)
     U = rng.random((30, 2))
     H = U @ [[1.0], [-2.0]] + 0.1 * rng.standard_normal((30, 1))
@@ -90,7 +91,31 @@ def test_query_leverage_is_the_estimates_variance_factor_by_brute_force():
     w = np.asarray(info["weights"])
     pos = w > 0
     assert np.allclose(np.asarray(ell)[~pos], 0.0, atol=1e-9)
-    assert info["query_leverage"] == pytest.approx(float(np.sum(np.asarray(ell)[pos] ** 2 / w[pos])), rel=1e-6)
+    assert info["query_leverage"] == pytest.approx(float(np.sum(np.asarray(ell) ** 2)), rel=1e-6)
+
+
+@pytest.mark.parametrize("kernel", ["tricube", "gaussian"])
+def test_a_common_scale_of_the_weights_changes_neither_the_fit_nor_its_predicted_error(monkeypatch, kernel):
+    # what a local fit estimates, and how sure it is, depends on the weights' ratios only: scaling every
+    # weight by 1e-8 (as the tricube does to points near the bandwidth) must change nothing but rounding
+    import kickctl.learning.lwr as lwr
+
+    rng = np.random.default_rng(3)
+    X = rng.random((40, 2))
+    Y = np.c_[X @ [1.0, -2.0], X @ [0.5, 3.0]] + 0.05 * rng.standard_normal((40, 2))
+    q = np.array([0.4, 0.7])
+    dist = np.linalg.norm(X - q, axis=1)
+    o = np.argsort(dist)
+    params = LWRParams(kernel=kernel, ridge=0.0)
+    y1, i1 = lwr.local_fit(X[o], Y[o], dist[o], q, params)
+    real = lwr.kernel_weights
+    monkeypatch.setattr(lwr, "kernel_weights", lambda *a, **k: 1e-8 * real(*a, **k))
+    y2, i2 = lwr.local_fit(X[o], Y[o], dist[o], q, params)
+    assert i2["k"] == i1["k"]
+    assert np.allclose(y2, y1, rtol=1e-9, atol=1e-12)
+    assert i2["press"] == pytest.approx(i1["press"], rel=1e-6)
+    assert i2["query_leverage"] == pytest.approx(i1["query_leverage"], rel=1e-6)
+    assert predicted_error(i2) == pytest.approx(predicted_error(i1), rel=1e-6)
 
 
 def test_predicted_error_grows_as_the_query_leaves_the_data(global_random_seed):
@@ -112,15 +137,10 @@ def test_predicted_error_grows_as_the_query_leaves_the_data(global_random_seed):
     assert outside[-1] > 10 * max(inside)
 
 
-@pytest.mark.xfail(strict=True, reason="LWR issue found by the seeded tests (issue 22): the tricube gives the k-th "
-                   "neighbour and every one tied with it a weight of 2.7e-17 (bandwidth d_k (1 + 1e-6)); press is a "
-                   "weighted mean (scale-free) but query_leverage a_q^T G^-1 a_q scales as 1 / weight, so a query "
-                   "equidistant from its neighbours predicts an error 1e8 times its neighbour's")
 def test_the_predicted_error_does_not_depend_on_ties_at_the_bandwidth():
-    # seed 57 of the grid memory: at (0.5, 0.5), the centre of a grid cell, PRESS picks k = 4, the cell's
-    # corners, all at the bandwidth: weights 2.7e-17, query leverage 9e15, predicted error 2.3e6; 0.02 away
-    # (no tie) it is 0.007. Fixing it changes LWR's predicted errors, which informative goal sampling ranks
-    # (the golden pybullet-one-stage-informative log), so it is reported, not fixed here.
+    # seed 57 of the grid memory: at (0.5, 0.5), the centre of a grid cell, PRESS picked k = 4 before issue
+    # 37, the cell's corners, all at the bandwidth: weights 2.7e-17, query leverage 9e15, predicted error
+    # 2.3e6; 0.02 away (no tie) it is 0.007.
     mem = _grid_memory(lambda u: 0.02, np.random.default_rng(57), n=10)
     at_tie = predicted_error(mem.predict(np.array([0.5, 0.5]), EXACT)[1])
     beside = predicted_error(mem.predict(np.array([0.52, 0.47]), EXACT)[1])

@@ -91,12 +91,18 @@ def test_each_loop_reaches_a_reachable_goal_on_the_analytic_backend(strategy, de
     assert practised >= REACHED[strategy], (strategy, practised)
 
 
+#: A goal zero-beat stalls at from the backend's demonstrations. (GOAL was one until issue 37: there
+#: LWR fitted a plane pinned by three of the four demonstrations, the fourth at the bandwidth with a
+#: weight of 2.7e-17, and predicted the same kick for ever; a correct fit reaches it in 8 trials.)
+STALL = {"y": -0.6, "z": 0.3}
+
+
 def test_randomness_reaches_a_goal_that_zero_beat_stalls_at():
     # Same goal and demonstrations for the three loops: zero-beat practises at the goal and
     # stops with a reported reason (budget or limit cycle); drawing around the goal
     # (stochastic) or walking toward it (directed random) gets there.
     b = AnalyticBackend(STAND)
-    zb_reg = _stand_regimen("zero-beat", GOAL, tolerance=0.01, demonstrations=BACKEND_DEMOS, stage_budget=200)
+    zb_reg = _stand_regimen("zero-beat", STALL, tolerance=0.01, demonstrations=BACKEND_DEMOS, stage_budget=200)
     stalls = {(r.converged, r.trials_total, r.stages[0]["reason"],
                r.stages[0]["goals_failed"] + r.stages[0]["limit_cycles"])
               for r in (train_episode(zb_reg, b, np.random.SeedSequence(seed)) for seed in range(3))}
@@ -108,7 +114,7 @@ def test_randomness_reaches_a_goal_that_zero_beat_stalls_at():
     # 12-48 (directed random) trials, against zero-beat's 200; asked here of 7 in 8 seeds, with
     # mean trials under half of zero-beat's.
     for strategy in ("stochastic", "directed-random"):
-        runs = [train_episode(_stand_regimen(strategy, GOAL, tolerance=0.01, demonstrations=BACKEND_DEMOS),
+        runs = [train_episode(_stand_regimen(strategy, STALL, tolerance=0.01, demonstrations=BACKEND_DEMOS),
                               b, np.random.SeedSequence(seed)) for seed in range(8)]
         won = [r.trials_total for r in runs if r.converged]
         assert len(won) >= 7 and np.mean(won) < zb_trials / 2, (strategy, won)

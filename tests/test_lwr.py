@@ -134,8 +134,9 @@ def test_press_equals_brute_force_leave_one_out(kernel, d):
 @pytest.mark.parametrize("kernel", KERNELS)
 @pytest.mark.parametrize("degree", [1, 2])
 def test_selection_at_the_query_minimises_press_times_one_plus_the_query_leverage(kernel, degree):
-    # independent truth: brute-force leave-one-out refits for PRESS, and the query's leverage
-    # a_q^T (F^T W F)^-1 a_q from uncentred features (the same for any centring of the design)
+    # independent truth: brute-force leave-one-out refits for PRESS, and the query's leverage sum_i l_i^2,
+    # l = W F (F^T W F)^-1 a_q the smoother weights of the estimate, from uncentred features (the same for
+    # any centring of the design)
     rng = np.random.default_rng(11 + degree + 3 * KERNELS.index(kernel))
     chose_other = 0
     for trial in range(6):
@@ -155,7 +156,8 @@ def test_selection_at_the_query_minimises_press_times_one_plus_the_query_leverag
             w = ref_weights(dist, k, kernel)[:k]
             F = ref_features(Xc[:k], degree)
             aq = ref_features(xq, degree)[0]
-            lev = aq @ np.linalg.solve(F.T @ (F * w[:, None]), aq)
+            ell = w * (F @ np.linalg.solve(F.T @ (F * w[:, None]), aq))
+            lev = ell @ ell
             score[k] = ref_loo(Xc, Yc, dist, k, kernel, degree) * (1 + lev)
         k_best = min(score, key=score.get)
         assert info["k"] == k_best, trial
@@ -578,14 +580,10 @@ def test_works_in_a_pipeline_cross_validation_and_a_grid_search(global_random_se
     assert raw.mean() < 0.75 and raw.mean() < np.median(scores) - 0.25
 
 
-@pytest.mark.xfail(strict=True, reason="LWR issue found by the seeded tests (issue 22): PRESS picks k = n_terms + 1 "
-                   "when its k-th neighbour sits at the bandwidth (tricube weight 2.7e-17): the affine fit is then "
-                   "pinned by n_terms points, an interpolating plane extrapolated to the query")
 def test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight():
     # seed 82 of the pipeline test, its first fold, the worst point: an error of 11.1 on a function within
-    # [-2, 2] (k = 4, weights [2.7e-17, 0.020, 0.031, 0.575], max leverage 0.981); selection="query" there is
-    # 0.084 off. Fixing it changes the neighbourhoods LWR picks, so the golden logs' decisions: reported, not
-    # fixed here.
+    # [-2, 2] before issue 37 (k = 4, weights [2.7e-17, 0.020, 0.031, 0.575], max leverage 0.981: an affine
+    # fit pinned by its three weighted points, extrapolated); selection="query" there is 0.084 off.
     from sklearn.model_selection import KFold
     from sklearn.preprocessing import StandardScaler
 
@@ -597,6 +595,24 @@ def test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight():
     model = LocallyWeightedRegression().fit(scaler.transform(X[train]), y[train])
     errors = np.abs(model.predict(scaler.transform(X[test])) - y[test])
     assert errors.max() < 1.0, errors.max()
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_no_neighbourhood_has_fewer_weighted_points_than_terms(d, global_random_seed):
+    # the tricube gives the k-th neighbour (and any tied with it) a weight of about 2.7e-17: a candidate
+    # k counts only its points of non-negligible weight, which must outnumber the affine fit's d + 1 terms
+    from kickctl.learning.lwr import NEGLIGIBLE_WEIGHT, local_fit
+
+    rng = np.random.default_rng(global_random_seed)
+    X = rng.random((60, d))
+    Y = np.sin(3 * X).sum(axis=1) + 0.05 * rng.standard_normal(60)
+    for q in rng.random((20, d)) * 1.2 - 0.1:
+        dist = np.linalg.norm(X - q, axis=1)
+        order = np.argsort(dist)
+        _, info = local_fit(X[order], Y[order], dist[order], q)
+        w = info["weights"]
+        assert info["fallback"] is None
+        assert (w > NEGLIGIBLE_WEIGHT * w.max()).sum() > d + 1, (info["k"], w)
 
 
 def test_one_set_of_defaults_the_regimens():

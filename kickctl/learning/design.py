@@ -19,10 +19,13 @@ locally weighted regression it is computed from the local fit:
 ``press`` is the fit's leave-one-out criterion (the weighted mean squared
 leave-one-out residual of h over the chosen neighbourhood, summed over the
 outputs): how well an affine model explains the neighbourhood, an estimate of
-the residual variance there. ``query_leverage`` is ``a_q^T G^-1 a_q``, the
-leverage a point at the query would have in that fit: small inside a dense
+the residual variance there. ``query_leverage`` is ``sum_i l_i^2``, with
+``l_i`` the weight of stored point i in the estimate at the query (the
+estimate is linear in the stored outputs): small inside a dense
 neighbourhood, growing with the square of the distance as the query leaves it
-(extrapolation). Their product is the variance of the local estimate at the
+(extrapolation), and unchanged by a common scale of the kernel's weights (a
+neighbourhood whose points all sit near the bandwidth is not 1e8 times less
+certain than its neighbour's). Their product is the variance of the local estimate at the
 query under that residual variance, the same quantity as a GP's latent
 posterior variance, so a candidate ranks high when its neighbourhood is badly
 explained, thinly populated, or far away. Both factors are per query, in the

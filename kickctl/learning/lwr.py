@@ -58,8 +58,11 @@ without a fixed ridge penalty), and the criterion of a neighbourhood is
 *Selection at the query* (``selection: "query"``; the default ``"press"``
 minimises PRESS itself). PRESS estimates the error at the neighbourhood's own
 points; the estimate is wanted at the query, where a fit's variance is the
-noise's times ``h_q = a_q^T G^-1 a_q`` (``a_q`` the query's design row; the
-weights read as precisions). A small neighbourhood whose few points happen to
+noise's times ``h_q = sum_i l_i^2``, with ``l = W A G^-1 a_q`` the smoother
+weights of the estimate (``y_q = sum_i l_i y_i``; ``a_q`` the query's design
+row). The kernel's weights localise the fit, they are not precisions, so
+``h_q`` does not change when every weight is scaled alike; without weights
+(uniform) it is the classical ``a_q^T G^-1 a_q``. A small neighbourhood whose few points happen to
 agree has a small PRESS, but a query at its edge, or outside it, has a large
 ``h_q``: with noisy outcomes such fits are the wild ones. This selection
 minimises ``PRESS(k) (1 + h_q(k))``, PRESS taken as the noise's estimate and
@@ -72,9 +75,15 @@ equations over a (K, m) weight matrix (one matrix product gives every
 ``A^T W_k A`` and ``A^T W_k Y``; one batched inverse). A candidate is
 excluded (criterion ``inf``) when its normal matrix is singular or nearly so
 (a bound on the condition number of its unit-diagonal scaling, ``q^2 max
-|S_ij|`` with ``S`` the scaled inverse, above ``1e12``) or when some point with
+|S_ij|`` with ``S`` the scaled inverse, above ``1e12``), when some point with
 ``w_i > 0`` has ``H_ii >= 1 - 1e-10`` (its leave-one-out residual is
-undefined). The least criterion wins; ties go to the smaller k.
+undefined), or, outside the fallbacks' ridge steps, when it has no more
+points of non-negligible weight (above ``NEGLIGIBLE_WEIGHT = 1e-9`` times its
+largest) than the fit has terms: the tricube gives the k-th neighbour, and
+every one tied with it, a weight of about ``2.7e-17``, so ``k = q + 1`` is
+then a fit pinned by ``q`` points, which interpolates them (a small ridge can
+hide this from the leverages) and extrapolates wildly to the query. The least
+criterion wins; ties go to the smaller k.
 
 *Precision.* ``1 - H_ii`` computed by subtraction keeps only
 ``eps / (1 - H_ii)`` relative precision, and high leverages are common with
@@ -133,6 +142,9 @@ CONDITION_LIMIT = 1e12
 PRECISE_LEVERAGE = 1.0 - 1e-3
 #: Relative ridge of the "ridge" fallback (times the mean diagonal of each group of terms).
 FALLBACK_RIDGE = 1e-6
+#: A point whose weight is at most this times the neighbourhood's largest is not counted as a point
+#: of the fit (the tricube gives the k-th neighbour, and every one tied with it, about 2.7e-17).
+NEGLIGIBLE_WEIGHT = 1e-9
 
 
 def kernel_weights(dist: np.ndarray, ks, kernel: str = "tricube") -> np.ndarray:
@@ -225,6 +237,11 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
                     penalty[:, group] += np.where(level > 0, level, floor)
         diag += penalty
     valid = (diag > 0).all(axis=1)
+    if not auto_ridge:
+        # No more points of non-negligible weight than the fit has terms: the fit interpolates them,
+        # whatever leverage a tiny ridge leaves them, and its extrapolation to the query is wild.
+        counted = (W > NEGLIGIBLE_WEIGHT * W.max(axis=1, keepdims=True)).sum(axis=1)
+        valid &= counted > q
     if not valid.all():
         G[~valid] = np.eye(q)  # placeholders so the batch stays invertible
     s = 1.0 / np.sqrt(diag)  # Jacobi scaling: the scaled matrix has a unit diagonal
@@ -262,6 +279,27 @@ def _press_batch(A, Y, W, ridge, auto_ridge, d):
     valid &= np.isfinite(crit) & np.isfinite(beta[:, 0, :]).all(axis=1)
     crit = np.where(valid, crit, np.inf)
     return crit, beta, penalty, max_lev, Ginv
+
+
+def _query_leverage(A, W, Ginv, aq):
+    """The variance factor of the estimate at the query, per neighbourhood: ``sum_i l_i^2``.
+
+    The estimate is linear in the outputs, ``y_q = sum_i l_i y_i`` with smoother weights
+    ``l = W A G^-1 a_q``; under outputs of a common noise variance its variance is that
+    variance times ``sum_i l_i^2``. Unlike ``a_q^T G^-1 a_q`` this does not change when every
+    weight is scaled alike (the kernel's weights say where the fit looks, not how precise
+    each point is), and without weights (uniform) the two agree.
+
+    Parameters
+    ----------
+    A : (m, q) design matrix; W : (K, m) weights; Ginv : (K, q, q); aq : (q,) the query's design row.
+
+    Returns
+    -------
+    (K,) ndarray
+    """
+    ell = W * ((Ginv @ aq) @ A.T)  # (K, m): l_ki = w_ki a_i^T G_k^-1 a_q
+    return (ell * ell).sum(axis=1)
 
 
 def _press_qr(A, Y, W, penalty):
@@ -335,10 +373,11 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         points"`` or ``"degenerate neighbourhood"``), ``degree`` (degree
         used), ``penalty`` (diagonal ridge penalty per term at k),
         ``max_leverage`` (largest ``H_ii`` at k), ``query_leverage``
-        (``a_q^T G^-1 a_q`` with ``a_q`` the design row of ``xq``: the
-        leverage a point of weight 1 at the query would have, so that
-        ``press * query_leverage`` estimates the variance of the estimate
-        there; it grows as the query leaves the neighbourhood), ``coef`` (coefficients,
+        (``sum_i l_i^2``, the smoother weights ``l`` of the estimate at
+        ``xq``, see the module docstring: ``press * query_leverage``
+        estimates the variance of the estimate there; it grows as the query
+        leaves the neighbourhood and does not depend on a common scale of the
+        weights; for the weighted mean ``sum w_i^2 / (sum w_i)^2``), ``coef`` (coefficients,
         shape (n_terms, p), in powers of ``x - centre``), ``centre`` (the
         nearest candidate, ``X[0]``) and ``gradient`` (d y / d x at ``xq``,
         shape (d, p); zero for the weighted mean).
@@ -412,9 +451,10 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         A = A_by_degree[g]
         W = kernel_weights(dist, ks, kernel)
         crit, beta, penalty, max_lev, Ginv = _press_batch(A, Y, W, float(params.ridge), auto, d)
+        aq = design_matrix(xq[None, :], centre, g)[0]
         if params.selection == "query":
-            aq = design_matrix(xq[None, :], centre, g)[0]
-            score = crit * (1.0 + np.einsum("i,kij,j->k", aq, Ginv, aq))
+            hq = _query_leverage(A, W, Ginv, aq)
+            score = crit * (1.0 + hq)
         else:
             score = crit
         best = int(np.argmin(score))
@@ -424,7 +464,6 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
                 reason = "degenerate neighbourhood"
             coef = beta[best].copy()
             coef[0] += y0
-            aq = design_matrix(xq[None, :], centre, g)[0]
             y = aq @ coef
             info = {
                 "k": k,
@@ -438,7 +477,7 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
                 "degree": g,
                 "penalty": penalty[best].copy(),
                 "max_leverage": float(max_lev[best]),
-                "query_leverage": float(aq @ Ginv[best] @ aq),
+                "query_leverage": float(_query_leverage(A, W[best:best + 1], Ginv[best:best + 1], aq)[0]),
                 "coef": coef,
                 "centre": centre.copy(),
                 "gradient": _gradient(coef, xq - centre, g),
@@ -463,7 +502,7 @@ def local_fit(X, Y, dist, xq, params: LWRParams = _DEFAULT):
         "degree": 0,
         "penalty": np.zeros(1),
         "max_leverage": float(w.max() / w.sum()),
-        "query_leverage": float(1.0 / w.sum()),
+        "query_leverage": float((w @ w) / (w.sum() * w.sum())),
         "coef": y[None, :].copy(),
         "centre": centre.copy(),
         "gradient": np.zeros((d, Y.shape[1])),
