@@ -11,7 +11,7 @@ import typer
 
 from kickctl.cli.common import CliError, _errors, _out, _say, app
 from kickctl.cli.options import Sets
-from kickctl.regimen import dump_regimen, resolve_regimen
+from kickctl.regimen import check_against_backend, dump_regimen, resolve_regimen
 
 
 @app.command()
@@ -20,15 +20,31 @@ def validate(
     set_: Sets = None,
     show: Annotated[bool, typer.Option("--show", help="Print the resolved regimen (YAML).")] = False,
 ) -> None:
-    """Check a regimen file against the schema and its task; exit 2 with file:line:col messages if bad."""
+    """Check a regimen file against the schema, its task and its backend (every check train runs before
+    a trial); exit 2 with file:line:col messages if bad."""
     with _errors():
         resolved = resolve_regimen(regimen, list(set_ or []))
         reg = resolved.regimen
+        _check_backend(resolved)
         if show:
             _out(dump_regimen(resolved).rstrip())
         else:
             _out(f"ok {regimen}: task {reg.task}, {len(reg.stages)} stage(s) "
                  f"({', '.join(s.name for s in reg.stages)}), budget {reg.budget}, backend {reg.backend}")
+
+
+def _check_backend(resolved) -> None:
+    """The checks ``kickctl train`` runs against the regimen's backend before any trial
+    (:func:`kickctl.regimen.check_against_backend`: its reach, h components, demonstrations),
+    on the backend built as train builds it but not connected to anything (a hardware bridge is
+    the cell's business, not the file's): building one costs well under a second."""
+    from kickctl.training import BackendSpec, build_backend
+
+    be = build_backend(BackendSpec.of(resolved.regimen))
+    try:
+        check_against_backend(resolved, be)
+    finally:
+        be.close()
 
 
 @app.command()

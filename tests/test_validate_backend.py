@@ -1,0 +1,46 @@
+"""``kickctl validate`` runs every check ``kickctl train`` runs for the backend the regimen names
+(issue 37, item 6): what needs the backend (its reach, its h components, the length of explicit
+demonstrations' h) refuses the file in validate with train's own line, exit 2."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from clirun import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+ROLLING = ROOT / "regimens" / "one-stage-improved.yaml"
+STAND = ROOT / "regimens" / "stand-kick.yaml"
+
+
+def _lines(res) -> list[str]:
+    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
+
+
+#: (regimen, --set overrides, what the refusal says): each needs the backend to see
+BREAKS = [
+    (ROLLING, ["goal.distance=30"], "backend's rolling scene supports goal planes"),
+    (STAND, ["goal.distance=30"], "backend's stand scene supports goal planes"),
+    (STAND, ["stages.0.h=[lofty]"], "has no h component 'lofty'"),
+    (STAND, ["demonstrations=[{h: [0.1, 0.5]}]"], "h must have 4 component(s)"),
+]
+
+
+@pytest.mark.parametrize("backend", ["analytic", "pybullet"])
+@pytest.mark.parametrize("regimen, sets, says", BREAKS)
+def test_validate_refuses_what_train_refuses_with_the_same_line(tmp_path, backend, regimen, sets, says):
+    args = [a for s in sets + [f"backend={backend}"] for a in ("--set", s)]
+    v = cli("validate", regimen, *args)
+    t = cli("train", regimen, *args, "--out", tmp_path / "runs")
+    assert t.exit_code == 2 and not (tmp_path / "runs").exists()       # train refuses before making a run
+    assert v.exit_code == 2, v.output
+    assert len(_lines(v)) == 1 and says in _lines(v)[0] and backend in _lines(v)[0], v.stderr
+    assert _lines(v) == _lines(t)                                       # the one check, the one line
+
+
+@pytest.mark.parametrize("backend", ["analytic", "pybullet"])
+def test_validate_still_says_ok_where_the_backend_reaches(backend):
+    res = cli("validate", ROLLING, "--set", "goal.distance=11", "--set", f"backend={backend}")
+    assert res.exit_code == 0 and res.stdout.startswith(f"ok {ROLLING}") and f"backend {backend}" in res.stdout
