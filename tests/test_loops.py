@@ -110,8 +110,8 @@ def test_randomness_reaches_a_goal_that_zero_beat_stalls_at():
     assert len(stalls) == 1
     converged, zb_trials, reason, given_up = stalls.pop()
     assert not converged and reason.startswith("stage budget") and given_up >= 1
-    # Measured over 130 seeds: both random loops converged every time, in 9-10 (stochastic) and
-    # 12-48 (directed random) trials, against zero-beat's 200; asked here of 7 in 8 seeds, with
+    # Measured over 40 seeds at STALL: both random loops converged every time, in 8-11 (stochastic) and
+    # 11-33 (directed random) trials, against zero-beat's 200; asked here of 7 in 8 seeds, with
     # mean trials under half of zero-beat's.
     for strategy in ("stochastic", "directed-random"):
         runs = [train_episode(_stand_regimen(strategy, STALL, tolerance=0.01, demonstrations=BACKEND_DEMOS),
