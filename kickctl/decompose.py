@@ -47,8 +47,10 @@ itself by principal components. :func:`decompose` does that in three steps
    shown are corrected by no stage (held at the backend's nominal kick, so
    they move nothing).
 
-:func:`write_regimen` writes the result as a regimen: the input's task,
-backend, budget, learner and evaluation, its last stage's practice settings
+:func:`write_regimen` writes the result as a regimen: every top-level field of
+the input the probes ran under (task, backend and its options, goal, ranges,
+seed, budget, evaluation, and any the schema gains; not its description,
+stages or demonstrations), its last stage's learner and practice settings
 (strategy, prowess, eta, mu, walk step, goal sampling, budgets), the stages of
 the analysis, and the demonstrations and probes as the first stage's explicit
 demonstrations (so they count in trials to learn), with the measured numbers
@@ -455,14 +457,18 @@ def write_regimen(dec: Decomposition, *, source: str = "", command: str = "") ->
     c.append("Practice settings (strategy, prowess, eta, mu, walk step, goal sampling, budgets) are the source's "
              "last stage's.")
     out = ["# " + line if line else "#" for line in c]
-    head = {"task": reg.task, "backend": reg.backend}
-    if reg.backend_options:
-        head["backend_options"] = dict(reg.backend_options)
-    head["description"] = (f"Stages found by kickctl decompose from {source or 'a regimen'}: "
-                           + "; ".join(f"{'+'.join(s.outcomes)} by {', '.join(s.h)}" for s in an.stages) + ".")
-    head.update(seed=reg.seed, budget=reg.budget,
-                learner=reg.learner_for(last).model_dump(mode="json"))
-    out.append(yaml.safe_dump(head, sort_keys=False, default_flow_style=None, width=100).rstrip())
+    # Every top-level field of the source as the probes ran under it (task, backend and its options, goal,
+    # ranges, seed, budget, evaluation, and any field the schema gains), but for those written anew here:
+    # the description, the learner (the last stage's), the demonstrations (the probes, in the first stage).
+    fields = reg.model_dump(mode="json", exclude_none=True)
+    fields.update(description=f"Stages found by kickctl decompose from {source or 'a regimen'}: "
+                  + "; ".join(f"{'+'.join(s.outcomes)} by {', '.join(s.h)}" for s in an.stages) + ".",
+                  learner=reg.learner_for(last).model_dump(mode="json"))
+    fields.pop("demonstrations", None)
+    names = list(fields)
+    before, after = names[:names.index("stages")], names[names.index("stages") + 1:]
+    out.append(yaml.safe_dump({n: fields[n] for n in before}, sort_keys=False, default_flow_style=None,
+                              width=100).rstrip())
     out.append("stages:")
     conds = resolve_conditions(reg, task)[-1]
     practice = last.model_dump(include={"prowess", "strategy", "eta", "mu", "walk_step", "goal_sampling",
@@ -490,8 +496,8 @@ def write_regimen(dec: Decomposition, *, source: str = "", command: str = "") ->
                        ", ".join(f"{o} {t.xf[task.xf_names.index(o)]:.3f}" for o in sens.outcomes))
                 out.append(f"      - {{x0: [{', '.join(map(_num, t.x0))}], h: [{', '.join(map(_num, t.h))}]}}"
                            f"  # {what}: {got}")
-    ev = reg.evaluation.model_dump(mode="json")
-    out.append(yaml.safe_dump({"evaluation": ev}, sort_keys=False, default_flow_style=None, width=100).rstrip())
+    out.append(yaml.safe_dump({n: fields[n] for n in after}, sort_keys=False, default_flow_style=None,
+                              width=100).rstrip())
     return "\n".join(out) + "\n"
 
 

@@ -195,3 +195,40 @@ def test_cli_refuses_bad_input_in_one_line(tmp_path):
     assert res.exit_code == 2 and "is a folder" in res.output
     res = runner.invoke(app, ["decompose", str(tmp_path / "nope.yaml"), "-o", str(tmp_path / "x.yaml")])
     assert res.exit_code == 2 and "Traceback" not in res.output
+
+
+#: top-level fields decompose writes anew: its own description, the stages it found, the probes as the first
+#: stage's demonstrations, and the source's last stage's learner as the regimen's (each checked below)
+REWRITTEN = {"description", "stages", "demonstrations", "learner"}
+
+
+def test_every_task_level_field_the_probes_ran_under_is_carried_into_the_written_regimen():
+    # issue 37, item 2: a moved goal was probed but not written, so the written regimen trained at 9 m.
+    # The fields come from the schema, so that a field added to it is carried or fails here.
+    from kickctl.regimen.schema import Regimen
+    from kickctl.tasks import task_of
+
+    src = load_regimen(R / "paper-4stage.yaml", [
+        "backend=analytic", "seed=17", "budget=333", "backend_options={noise: 0.01}", "goal.distance=7.0",
+        "ranges={speed: [1.5, 3.0]}", "evaluation={conditions: 7, seed: 99, margin: 0.1, tolerance: 0.25}"])
+    carried = set(Regimen.model_fields) - REWRITTEN
+    for name in carried - {"task"}:   # each off its default, so that a dropped one shows
+        assert getattr(src, name) != Regimen.model_fields[name].get_default(call_default_factory=True), name
+    with make_backend("analytic", task_of(src), **src.backend_options) as be:
+        dec = decompose(src, be, 12, seed=1)
+    text = write_regimen(dec, source="src.yaml")
+    out = regimen_from_text(text, "auto.yaml").regimen
+    for name in sorted(carried):
+        assert getattr(out, name) == getattr(src, name), (name, getattr(out, name))
+    assert task_of(out) == task_of(src)
+    assert out.learner == src.learner_for(src.stages[-1])
+    assert out.description.startswith("Stages found by kickctl decompose from src.yaml")
+    assert [(d.x0, d.h) for d in out.stages[0].demonstrations] == [(t.x0, t.h) for t in dec.trials]
+
+
+def test_cli_decompose_writes_the_goal_a_set_moved(tmp_path):
+    out = tmp_path / "auto.yaml"
+    res = CliRunner().invoke(app, ["decompose", str(R / "stand-kick.yaml"), "--backend", "analytic", "--probes", "4",
+                                   "--set", "goal.distance=3.4", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    assert load_regimen(out).goal.distance == 3.4
