@@ -201,15 +201,22 @@ class Task:
             raise KeyError(f"task {self.name!r} has no x0 component {', '.join(sorted(unknown))}")
         return tuple(float(values[n] if n in values else defaults[n]) for n in self.x0_names)
 
+    def x0_inside(self, **values: float) -> tuple[float, ...]:
+        """:meth:`x0_at`, each component then moved to the nearest value inside its range: the
+        reference conditions of the demonstrations (2.5 m/s, angle 0, the goal's distance, the
+        reference spot) as near as a regimen's narrowed ranges allow (unchanged for the task's own)."""
+        return tuple(min(max(v, c.low), c.high) for v, c in zip(self.x0_at(**values), self.x0))
+
     def goal_demonstration_x0(self) -> list[tuple[float, ...]]:
         """Where a task whose goal moves adds demonstrations (aimed at the goal's centre):
         a 2.5 m/s ball at angle 0 at each end of the ``distance`` range, then at each end of
-        the ``spot`` range (at the reference distance). Empty for a task whose goal stands still."""
+        the ``spot`` range (at the reference distance), each inside the ranges
+        (:meth:`x0_inside`). Empty for a task whose goal stands still."""
         out = []
         for name in GOAL_COMPONENTS:
             if name in self.x0_names:
                 c = self.component(name)
-                out += [self.x0_at(speed=2.5, angle=0.0, **{name: v}) for v in (c.low, c.high)]
+                out += [self.x0_inside(speed=2.5, angle=0.0, **{name: v}) for v in (c.low, c.high)]
         return out
 
     # -- what a regimen may change ---------------------------------------------

@@ -510,20 +510,24 @@ class AnalyticBackend(Backend):
         return DEMO_LAUNCH_VELOCITY
 
     def demonstrations(self) -> list[Demonstration]:
-        """Working kicks: rolling, five speeds over [1, 4] m/s at angle 0, all
-        launched along :meth:`demo_launch_velocity`, each struck on the sweet
-        spot (at the reference distance and kick spot), then, for a task whose
-        goal moves, a kick into the goal's centre at each of
+        """Working kicks, derived for the task's ranges (a regimen's narrowed ones too): rolling,
+        five speeds evenly over the speed range (1, 1.75, 2.5, 3.25 and 4 m/s for the task's own)
+        at angle 0 (or the angle of the range nearest it), all launched along
+        :meth:`demo_launch_velocity`, each struck on the sweet spot (at the reference distance
+        and kick spot, or the nearest inside the ranges), then, for a task whose goal moves, a
+        kick into the goal's centre at each of
         :meth:`Task.goal_demonstration_x0 <kickctl.tasks.Task.goal_demonstration_x0>`;
         stand, four kicks near the goal centre."""
         demos = []
         task = self.task
         if self._rolling:
             v = self.demo_launch_velocity()
-            for s in (1.0, 1.75, 2.5, 3.25, 4.0):
-                x0 = task.x0_at(speed=s, angle=0.0)
+            c = task.component("speed")
+            for f in (0.0, 0.25, 0.5, 0.75, 1.0):
+                s = c.low + f * (c.high - c.low)
+                x0 = task.x0_inside(speed=s, angle=0.0)
                 h = self.solve(x0, launch=v)
-                demos.append(Demonstration(x0=x0, h=h, note=f"speed {s} m/s, angle 0, launch {v}"))
+                demos.append(Demonstration(x0=x0, h=h, note=f"speed {s} m/s, angle {x0[1]:g}, launch {v}"))
             centre = (0.0, task.goal.height / 2)
             for x0 in task.goal_demonstration_x0():
                 h = self.solve(x0, crossing=centre, free=(1, 2, 3))

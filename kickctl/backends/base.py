@@ -307,7 +307,9 @@ class Backend(ABC):
 
     @abstractmethod
     def demonstrations(self) -> list[Demonstration]:
-        """A handful of working kicks for this task (the paper's LfD seed)."""
+        """A handful of working kicks for this task (the paper's LfD seed), every ``x0`` inside
+        the task's ranges (a regimen's narrowed ones included): derived there, or those of a
+        fixed table that lie inside (possibly none; the regimen's check then refuses it)."""
 
     def describe(self) -> dict[str, Any]:
         """Limits, parameterisation and settings, for the run's record."""

@@ -200,8 +200,12 @@ class PyBulletBackend(Backend):
         return d
 
     def demonstrations(self) -> list[Demonstration]:
-        """The working kicks of :mod:`~kickctl.backends.pybullet.demonstrations`, the nominal first."""
-        return [Demonstration(tuple(x0), tuple(h), note) for x0, h, note in DEMONSTRATIONS[self.task.name]]
+        """The working kicks of :mod:`~kickctl.backends.pybullet.demonstrations` whose ``x0`` lies
+        inside the task's ranges (all of them for the task's own; a regimen's narrowed ranges may
+        leave fewer, or none), the nominal first."""
+        task = self.task
+        return [Demonstration(tuple(x0), tuple(h), note) for x0, h, note in DEMONSTRATIONS[task.name]
+                if all(c.contains(v) for v, c in zip(x0, task.x0))]
 
     def close(self) -> None:
         if getattr(self, "scene", None) is not None:

@@ -169,7 +169,10 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                     for k, (n, val) in enumerate(zip(x0_names, d.x0)):
                         c = task.component(n)
                         if not c.contains(val):
-                            add(dpath + (j, "x0", k), f"{n} must lie inside [{c.low:g}, {c.high:g}] {c.unit} (got {val:g})")
+                            why = (f", the range ranges.{n} narrows it to: the world presents no other initial "
+                                   f"conditions" if n in reg.ranges else "")
+                            add(dpath + (j, "x0", k),
+                                f"{n} must lie inside [{c.low:g}, {c.high:g}] {c.unit}{why} (got {val:g})")
     ev = reg.evaluation
     if ev.mode == "points":
         if not ev.points:
@@ -202,12 +205,20 @@ def _reach_issues(resolved: ResolvedRegimen, backend) -> list[RegimenIssue]:
 
 def check_against_backend(resolved: ResolvedRegimen, backend) -> None:
     """Checks that need the backend: the goal against what the backend can reach
-    (:attr:`Backend.reach <kickctl.backends.base.Backend.reach>`), the h components a
+    (:attr:`Backend.reach <kickctl.backends.base.Backend.reach>`), narrowed ranges that leave
+    the first stage none of the backend's demonstrations, the h components a
     stage names, lengths of explicit demonstrations' ``h``, names in a per-component
     perturbation ``scale``. Raises :class:`RegimenError`."""
     reg = resolved.regimen
     hs = backend.h_space
     issues = _reach_issues(resolved, backend)
+    first = reg.demonstrations_for(0)
+    if reg.ranges and (first is None or isinstance(first, BackendDemos)) and not backend.demonstrations():
+        issues.append(RegimenIssue(resolved.source_of(("ranges",)), ("ranges",),
+                                   f"no demonstration of the {backend.name} backend lies inside these ranges (its "
+                                   f"working kicks are for the task's own ranges); give the first stage "
+                                   f"demonstrations: {{perturb: N}} (around the nominal kick, drawn from the stage's "
+                                   f"conditions) or a list of {{x0, h}} inside them"))
     for si, st in enumerate(reg.stages):
         for j, n in enumerate(getattr(st, "h", ()) or ()):
             path = ("stages", si, "h", j)
