@@ -132,9 +132,11 @@ def test_predicted_error_grows_as_the_query_leaves_the_data(global_random_seed):
     # Each outside query is less certain than every inside one, and 1.5 data widths out by far. Not "10x"
     # at every outside query, as this test said for one seed: 0.15 beyond the data, where PRESS takes a
     # large neighbourhood, the query's leverage is only 2-10 times an inside one's, and the ratio of the
-    # errors was 1.29 at least over seeds 0-99 (median 2.8); at 2.5 it was 31.5 at least.
+    # errors was 1.13 at least over seeds 0-99 (median 2.4). At 2.5 it was 7.3 at least (median 19): an
+    # affine fit over data of width 0.9 has a variance about 1 + 12 (2 / 0.9)^2 = 60 times larger 2 m from
+    # their centre than at it, an error about 8 times (until issue 37 the leverage's 1 / weight made it 31.5).
     assert min(outside) > max(inside)
-    assert outside[-1] > 10 * max(inside)
+    assert outside[-1] > 5 * max(inside)
 
 
 def test_the_predicted_error_does_not_depend_on_ties_at_the_bandwidth():
