@@ -133,7 +133,7 @@ def test_predicted_error_grows_as_the_query_leaves_the_data(global_random_seed):
     # at every outside query, as this test said for one seed: 0.15 beyond the data, where PRESS takes a
     # large neighbourhood, the query's leverage is only 2-10 times an inside one's, and the ratio of the
     # errors was 1.13 at least over seeds 0-99 (median 2.4). At 2.5 it was 7.3 at least (median 19): an
-    # affine fit over data of width 0.9 has a variance about 1 + 12 (2 / 0.9)^2 = 60 times larger 2 m from
+    # affine fit over data of width 0.9 has a variance about 1 + 12 (2 / 0.9)^2 = 60 times larger 2 away from
     # their centre than at it, an error about 8 times (until issue 37 the leverage's 1 / weight made it 31.5).
     assert min(outside) > max(inside)
     assert outside[-1] > 5 * max(inside)
