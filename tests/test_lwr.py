@@ -566,10 +566,10 @@ def test_works_in_a_pipeline_cross_validation_and_a_grid_search(global_random_se
     folds = KFold(4, shuffle=True, random_state=0)
     pipe = make_pipeline(StandardScaler(), LocallyWeightedRegression())
     scores = cross_val_score(pipe, X, y, cv=folds)
-    # Not every fold > 0.8, as this test said for seeds 0-2: one fold in about twenty is ruined by one wild
-    # prediction (test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight), down to
-    # R^2 = -1.3 (seed 82). Over seeds 0-99 the median fold scored 0.947 at least and the second-lowest 0.90.
-    assert scores.shape == (4,) and np.median(scores) > 0.9 and np.sort(scores)[1] > 0.8
+    # Until issue 37 one fold in about twenty was ruined by one wild prediction, down to R^2 = -1.3 (seed 82:
+    # test_press_does_not_pick_a_neighbourhood_whose_last_point_has_no_weight). Since, over seeds 0-99, every
+    # fold scored 0.879 at least (seed 5), the second-lowest 0.986 and the median 0.991.
+    assert scores.shape == (4,) and np.median(scores) > 0.95 and scores.min() > 0.8
     search = GridSearchCV(pipe, {"locallyweightedregression__degree": [0, 1],
                                  "locallyweightedregression__kernel": ["uniform", "tricube"]}, cv=folds).fit(X, y)
     assert search.best_params_["locallyweightedregression__degree"] == 1   # a local line beats a local mean
