@@ -103,7 +103,8 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     Infeasible kicks are failures: they count in ``n`` and in the success
     rate, and their error is the distance from the goal point to the farthest
     corner of the goal mouth (a miss is at least as bad as the worst in-goal
-    error), reported separately as ``n_infeasible``.
+    error; :meth:`~kickctl.backends.base.TrialOutcome.score`), reported separately as
+    ``n_infeasible``.
     """
     ev = model.regimen.evaluation
     n = conditions or ev.conditions
@@ -122,12 +123,7 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
         noise_seed = [int(seed), i]
         out = backend.trial(x0, h, np.random.default_rng(noise_seed))
         crossing = out.xf[[iy, iz]]
-        feasible = bool(out.feasible) and bool(np.all(np.isfinite(crossing)))
-        if feasible:
-            err = task.goal_error(out.xf, xf_target)
-        else:
-            corners = np.array([(sy * task.goal.width / 2, z) for sy in (-1, 1) for z in (0, task.goal.height)])
-            err = float(np.max(np.hypot(corners[:, 0] - goal[0], corners[:, 1] - goal[1])))
+        feasible, err = out.score(task, goal)
         rec = {"condition": i, "kind": "eval", "x0": record_floats(x0), "target": record_floats(goal),
                "xf_target": record_floats(xf_target), "h": record_floats(h),
                "xf": record_floats(out.xf), "crossing": record_floats(crossing), "error": err,

@@ -43,7 +43,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("backends",),
     ("record", "regimen/schema"),
     ("learning", "runs", "regimen/load", "regimen/editor_schema"),
-    ("evaluation",),
+    ("evaluation", "gym"),
     ("training",),
     ("executors", "decompose"),
     ("sweep",),

@@ -272,6 +272,20 @@ class Task:
         iy, iz = self.xf_index(("y", "z"))
         return float(math.hypot(xf[iy] - xf_target[iy], xf[iz] - xf_target[iz]))
 
+    def miss_error(self, goal):
+        """The error (m) a miss aimed at goal point ``goal`` (y, z) is scored with: the distance
+        from the goal point to the farthest corner of the goal mouth, so that a miss is at least
+        as bad as the worst kick into the goal (see :meth:`TrialOutcome.score
+        <kickctl.backends.base.TrialOutcome.score>`).
+
+        ``goal`` may be an array of goal points, shape ``(..., 2)``: the result is then an array
+        of shape ``(...)``; for one goal point it is a float.
+        """
+        corners = np.array([(sy * self.goal.width / 2, z) for sy in (-1, 1) for z in (0, self.goal.height)])
+        g = np.asarray(goal, dtype=float)
+        far = np.max(np.hypot(corners[:, 0] - g[..., 0, None], corners[:, 1] - g[..., 1, None]), axis=-1)
+        return float(far) if far.ndim == 0 else far
+
 
 # Launch-velocity ranges cover what the backends' parameter boxes produce (measured
 # over them: PyBullet rolling vy -7.9..10.1, vz -0.4..10.0 m/s); they scale distances.

@@ -195,6 +195,25 @@ class TrialOutcome:
         return np.concatenate([np.asarray(self.launch_velocity, float),
                                np.asarray(self.crossing, float)])
 
+    def score(self, task: Task, goal) -> tuple[bool, float]:
+        """How an evaluation scores this kick, aimed at goal point ``goal`` (y, z) of ``task``.
+
+        Returns
+        -------
+        feasible : bool
+            The backend's verdict, and a goal-plane crossing exists.
+        error : float
+            The distance (m) in the goal plane between the crossing and the goal point; a kick
+            that is not feasible is a miss, scored with :meth:`Task.miss_error
+            <kickctl.tasks.Task.miss_error>` (the farthest corner of the goal mouth).
+        """
+        iy, iz = task.xf_index(("y", "z"))
+        xf = self.xf
+        feasible = bool(self.feasible) and bool(np.all(np.isfinite(xf[[iy, iz]])))
+        if not feasible:
+            return False, task.miss_error(goal)
+        return True, float(math.hypot(xf[iy] - float(goal[0]), xf[iz] - float(goal[1])))
+
     def to_record(self) -> dict[str, Any]:
         """A JSON-ready dict (NaN becomes None). Large arrays in ``info`` are kept as lists."""
         d = asdict(self)
@@ -320,6 +339,13 @@ class Backend(ABC):
 
     def close(self) -> None:
         """Release resources (physics clients, sockets)."""
+
+    def __deepcopy__(self, memo):
+        """The backend itself: it is a handle on a world (a physics client, a connection to a cell),
+        which a copy cannot duplicate. So a structure that holds one, such as the keyword arguments
+        that Gymnasium's environment specs copy, copies without a second handle that would close
+        the world when it is collected."""
+        return self
 
     def __enter__(self):
         return self
