@@ -77,8 +77,9 @@ _COMMON = """
 
     Keyword arguments of ``gymnasium.make`` (:meth:`KickWorld.build <kickctl.gym.world.KickWorld.build>`):
 
-    * ``backend``: ``"analytic"`` (default), ``"pybullet"`` or ``"hardware"``, or a backend already
-      built for the task (which the environment then does not close).
+    * ``backend``: ``"analytic"``, ``"pybullet"`` or ``"hardware"`` (default: the regimen's, else
+      ``"pybullet"``, as for a regimen that names none), or a backend already built for the task
+      (which the environment then does not close).
     * ``backend_options``: the backend's options; ``bridge``: the hardware bridge's address
       (``tcp://HOST:PORT``).
     * ``regimen``: a regimen file (or a loaded regimen) of the task, whose goal geometry, x0 ranges,

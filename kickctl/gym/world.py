@@ -24,12 +24,16 @@ import numpy as np
 from kickctl.backends import Backend, ParameterSpace, TrialOutcome, make_backend
 from kickctl.tasks import Task, get_task, task_of
 
-__all__ = ["KickCodec", "KickWorld", "DEFAULT_TOLERANCE", "GOAL_FIELDS"]
+__all__ = ["KickCodec", "KickWorld", "DEFAULT_BACKEND", "DEFAULT_TOLERANCE", "GOAL_FIELDS"]
 
 #: The success tolerance (m in the goal plane) of an environment given neither ``tolerance`` nor a
 #: regimen: the rolling regimens' stage tolerance (one-stage-improved.yaml: 0.3 m) and
 #: stand-kick.yaml's evaluation tolerance (0.1 m), per scene.
 DEFAULT_TOLERANCE = {"rolling": 0.3, "stand": 0.1}
+
+#: The backend of an environment given neither ``backend`` nor a regimen: the main world, as for a
+#: regimen that names none (:mod:`kickctl.regimen.schema`).
+DEFAULT_BACKEND = "pybullet"
 
 #: The fields of the ``goal`` argument (a regimen's ``goal:``).
 GOAL_FIELDS = ("distance", "width", "height")
@@ -132,13 +136,14 @@ class KickCodec:
     def h(self, action) -> np.ndarray:
         """The trajectory parameters an action asks for (float64).
 
-        An action inside ``[-1, 1]`` gives an ``h`` inside the parameter space (rounding is
-        clipped away); one outside it, or not finite, gives an ``h`` outside it, which the
+        An action inside ``[-1, 1]`` gives an ``h`` inside the parameter space, its bounds at
+        -1 and 1 exactly; one outside it, or not finite, gives an ``h`` outside it, which the
         backend reports as an infeasible kick (``out_of_range``), scored as a miss.
         """
         a = np.asarray(action, dtype=float).ravel()
         low, high = self.h_space.low, self.h_space.high
-        h = low + (a + 1.0) / 2.0 * (high - low)
+        t = (a + 1.0) / 2.0
+        h = (1.0 - t) * low + t * high      # exactly low at -1 and high at 1
         return np.where(np.abs(a) <= 1.0, np.clip(h, low, high), h)
 
     def action(self, h) -> np.ndarray:
@@ -174,8 +179,9 @@ class KickWorld:
             A task of :data:`kickctl.tasks.TASKS` (the environment's).
         backend : str or Backend, optional
             ``"analytic"``, ``"pybullet"`` or ``"hardware"`` (default: the regimen's backend,
-            else ``"analytic"``), or a backend already built for the task (it is used as it is;
-            ``goal`` and ``ranges`` then do not apply and the environment does not close it).
+            else :data:`DEFAULT_BACKEND`), or a backend already built for the task (used as it
+            is: ``goal``, ``ranges`` and options do not apply, and the environment does not
+            close it).
         backend_options : mapping, optional
             The backend's options, over the regimen's ``backend_options`` when the backend is
             the regimen's (for instance ``{"noise": 0.02}`` for the analytic backend,
@@ -225,7 +231,7 @@ class KickWorld:
             task = task.with_ranges(dict(ranges or {}))
             if goal:
                 task = task.with_goal(**{k: float(v) for k, v in goal.items()})
-            name = backend or (reg.backend if reg is not None else "analytic")
+            name = backend or (reg.backend if reg is not None else DEFAULT_BACKEND)
             options = dict(reg.backend_options) if reg is not None and name == reg.backend else {}
             options.update(backend_options or {})
             if bridge is not None:
