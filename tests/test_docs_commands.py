@@ -7,12 +7,19 @@ becomes 1, ``--jobs N`` 1, ``--conditions N`` 5, a new run or sweep gets ``--set
 (``runs/<run>``, ``runs/<a>``, ...) name runs made by earlier lines, and the emulated bridge's port is
 a free one. Lines that cannot run here are skipped for the reason :data:`SKIPS` gives; each entry must
 still match a line (a stale entry fails), so new commands are run by default.
+
+Every ```python block of README.md runs too, as a script in a fresh interpreter, with its training budget at
+CI size (``total_timesteps=N`` becomes :data:`CI_TIMESTEPS`) and one thread for torch (``OMP_NUM_THREADS=1``:
+the suite's two workers share two cores, and torch's thread pool oversubscribed them took 13 times longer).
 """
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -21,6 +28,10 @@ from typer.testing import CliRunner
 from kickctl.cli import app
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: an agent's training budget in a README Python block, at CI size: SAC's first 100 steps are random, so a
+#: few dozen gradient steps
+CI_TIMESTEPS = 150
 
 #: the install line whose last command (after the last ``&&``), the main job, is run on its own
 INSTALL_THEN_RUN = r"python3 -m venv .* pip install -e \. && kickctl train"
@@ -173,3 +184,19 @@ def test_regimens_md_example_regimen_validates(tmp_path):
         (tmp_path / "l.yaml").write_text(f"extends: {ROOT / 'regimens' / 'stand-kick.yaml'}\n{snippet}\n")
         res = _run(["validate", str(tmp_path / "l.yaml")])
         assert res.exit_code == 0, f"{snippet}: {res.output}"
+
+
+def python_blocks(path: Path) -> list[str]:
+    """The ```python blocks of a Markdown file."""
+    return re.findall(r"```python\n(.*?)```", path.read_text(), re.S)
+
+
+def test_every_readme_python_block_runs_at_ci_size(tmp_path):
+    blocks = python_blocks(ROOT / "README.md")
+    assert blocks, "README.md has no Python block (the Gymnasium section has one)"
+    for block in blocks:
+        code = re.sub(r"total_timesteps=[\d_]+", f"total_timesteps={CI_TIMESTEPS}", block)
+        res = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300,
+                             env={**os.environ, "OMP_NUM_THREADS": "1"})
+        assert res.returncode == 0, f"{block}\n-> exit {res.returncode}\n{res.stderr[-3000:]}"
+        assert "Traceback" not in res.stderr, res.stderr
