@@ -207,12 +207,10 @@ class TrialOutcome:
             that is not feasible is a miss, scored with :meth:`Task.miss_error
             <kickctl.tasks.Task.miss_error>` (the farthest corner of the goal mouth).
         """
-        iy, iz = task.xf_index(("y", "z"))
-        xf = self.xf
-        feasible = bool(self.feasible) and bool(np.all(np.isfinite(xf[[iy, iz]])))
-        if not feasible:
+        y, z = (float(v) for v in self.crossing)     # xf's y and z (see xf)
+        if not (self.feasible and math.isfinite(y) and math.isfinite(z)):
             return False, task.miss_error(goal)
-        return True, float(math.hypot(xf[iy] - float(goal[0]), xf[iz] - float(goal[1])))
+        return True, float(math.hypot(y - float(goal[0]), z - float(goal[1])))
 
     def to_record(self) -> dict[str, Any]:
         """A JSON-ready dict (NaN becomes None). Large arrays in ``info`` are kept as lists."""

@@ -173,11 +173,6 @@ def fly_in_x(position, velocity, plane_x: float, drag: float, ground_z: float, *
     return FlightInX(plane_x, y, z, t, False, y, sqrt(c / w), p)
 
 
-def _acc(vx, vy, vz, k):
-    s = k * math.sqrt(vx * vx + vy * vy + vz * vz)
-    return -s * vx, -s * vy, -GRAVITY - s * vz
-
-
 def fly_in_time(pos, vel, plane_x: float, drag: float, ground_z: float, *, dt: float = 0.005,
                 t_max: float = 4.0) -> dict:
     """Free flight integrated in time until the ball reaches the plane or the ground.
@@ -213,21 +208,31 @@ def fly_in_time(pos, vel, plane_x: float, drag: float, ground_z: float, *, dt: f
     t = 0.0
     ts, xs, ys, zs = [t], [x], [y], [z]
     h = dt
+    sqrt = math.sqrt
     event = "timeout"
     while t < t_max:
         if vx <= 0.0 and x < plane_x:
             event = "away"
             break
-        a1 = _acc(vx, vy, vz, k)
-        a2 = _acc(vx + 0.5 * h * a1[0], vy + 0.5 * h * a1[1], vz + 0.5 * h * a1[2], k)
-        a3 = _acc(vx + 0.5 * h * a2[0], vy + 0.5 * h * a2[1], vz + 0.5 * h * a2[2], k)
-        a4 = _acc(vx + h * a3[0], vy + h * a3[1], vz + h * a3[2], k)
-        nx = x + h * (vx + h * (a1[0] + a2[0] + a3[0]) / 6.0)
-        ny = y + h * (vy + h * (a1[1] + a2[1] + a3[1]) / 6.0)
-        nz = z + h * (vz + h * (a1[2] + a2[2] + a3[2]) / 6.0)
-        nvx = vx + h * (a1[0] + 2 * a2[0] + 2 * a3[0] + a4[0]) / 6.0
-        nvy = vy + h * (a1[1] + 2 * a2[1] + 2 * a3[1] + a4[1]) / 6.0
-        nvz = vz + h * (a1[2] + 2 * a2[2] + 2 * a3[2] + a4[2]) / 6.0
+        # the acceleration -k |v| v - g e_z at RK4's four stages, written out: a function call and a
+        # tuple per stage cost a third of the flight's time
+        s = k * sqrt(vx * vx + vy * vy + vz * vz)
+        a1x, a1y, a1z = -s * vx, -s * vy, -GRAVITY - s * vz
+        ux, uy, uz = vx + 0.5 * h * a1x, vy + 0.5 * h * a1y, vz + 0.5 * h * a1z
+        s = k * sqrt(ux * ux + uy * uy + uz * uz)
+        a2x, a2y, a2z = -s * ux, -s * uy, -GRAVITY - s * uz
+        ux, uy, uz = vx + 0.5 * h * a2x, vy + 0.5 * h * a2y, vz + 0.5 * h * a2z
+        s = k * sqrt(ux * ux + uy * uy + uz * uz)
+        a3x, a3y, a3z = -s * ux, -s * uy, -GRAVITY - s * uz
+        ux, uy, uz = vx + h * a3x, vy + h * a3y, vz + h * a3z
+        s = k * sqrt(ux * ux + uy * uy + uz * uz)
+        a4x, a4y, a4z = -s * ux, -s * uy, -GRAVITY - s * uz
+        nx = x + h * (vx + h * (a1x + a2x + a3x) / 6.0)
+        ny = y + h * (vy + h * (a1y + a2y + a3y) / 6.0)
+        nz = z + h * (vz + h * (a1z + a2z + a3z) / 6.0)
+        nvx = vx + h * (a1x + 2 * a2x + 2 * a3x + a4x) / 6.0
+        nvy = vy + h * (a1y + 2 * a2y + 2 * a3y + a4y) / 6.0
+        nvz = vz + h * (a1z + 2 * a2z + 2 * a3z + a4z) / 6.0
         hit_plane = nx >= plane_x
         hit_ground = nz <= r and nvz < 0.0
         if hit_plane or hit_ground:

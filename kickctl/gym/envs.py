@@ -8,6 +8,7 @@ of :data:`kickctl.gym.ENVIRONMENTS`; its class docstring is its specification.
 
 from __future__ import annotations
 
+from copy import deepcopy
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -161,6 +162,7 @@ class KickEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, (codec.h_space.dim,), np.float32)
         self._x0: np.ndarray | None = None
         self._goal: np.ndarray | None = None
+        self._obs = None     # the episode's observation before its kick
 
     def _observation_space(self) -> spaces.Space:
         return spaces.Box(-1.0, 1.0, (len(self.world.codec.context_names),), np.float32)
@@ -180,7 +182,8 @@ class KickEnv(gym.Env):
             self._x0, self._goal = self.world.codec.check_context(options["context"])
         else:
             self._x0, self._goal = self.world.codec.draw(self.np_random)
-        return self._observation(), {"x0": self._x0.copy(), "goal": self._goal.copy()}
+        self._obs = self._observation()
+        return deepcopy(self._obs), {"x0": self._x0.copy(), "goal": self._goal.copy()}
 
     def step(self, action):
         """Kick once; the episode ends (``terminated=True``)."""
@@ -192,9 +195,10 @@ class KickEnv(gym.Env):
         info = {"x0": self._x0.copy(), "goal": self._goal.copy(), "h": h, "xf": record_floats(outcome.xf),
                 "error": error, "feasible": feasible, "reason": None if feasible else outcome.reason,
                 "in_goal": bool(outcome.in_goal), "success": success, "is_success": success}
-        obs = self._observation(self._achieved(outcome, feasible))
+        achieved = self._achieved(outcome, feasible)
+        obs = self._obs if achieved is None else self._observation(achieved)   # the context is as it was
         reward = self._reward(obs, error, info)
-        self._x0 = self._goal = None
+        self._x0 = self._goal = self._obs = None
         return obs, reward, True, False, info
 
     def _achieved(self, outcome, feasible: bool) -> np.ndarray | None:

@@ -79,6 +79,9 @@ class KickCodec:
         self.context_low = np.array([c.low for c in task.x0] + [ylo + margin, zlo + margin], dtype=float)
         self.context_high = np.array([c.high for c in task.x0] + [yhi - margin, zhi - margin], dtype=float)
         self.n_x0 = len(task.x0)
+        span = self.context_high - self.context_low
+        self._mid = (self.context_low + self.context_high) / 2.0
+        self._scale = np.divide(2.0, span, out=np.zeros_like(span), where=span > 0)  # 0: a range of one value
 
     # -- contexts ------------------------------------------------------------------------
     def draw(self, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +126,7 @@ class KickCodec:
 
     def observation(self, x0, goal) -> np.ndarray:
         """The normalised context: float32 in ``[-1, 1]``, x0 components then ``y``, ``z``."""
-        u = _unit(self.context_low, self.context_high, np.concatenate([np.asarray(x0, float), np.asarray(goal, float)]))
+        u = (np.concatenate([np.asarray(x0, float), np.asarray(goal, float)]) - self._mid) * self._scale
         return np.clip(u, -1.0, 1.0).astype(np.float32)
 
     def context(self, observation) -> tuple[np.ndarray, np.ndarray]:

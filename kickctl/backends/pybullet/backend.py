@@ -417,6 +417,9 @@ class PyBulletBackend(Backend):
         t = t0
         prev = np.array(bpos)
         js = p.getJointStates(robot, joints, physicsClientId=c)
+        # the ball's position as PyBullet reports it, for the drag force of the next step (None: the
+        # ball was moved since, ask again)
+        drag_at = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0]
         while True:
             if phase == "approach" and k_grid < n_cmd and abs(t - t_grid[k_grid]) < 1e-12:
                 dt = dt_c
@@ -429,7 +432,7 @@ class PyBulletBackend(Backend):
             tau = self._computed_torque(js, qr, qdr, qddr, tlim)
             p.setJointMotorControlArray(robot, joints, p.TORQUE_CONTROL, forces=tau,
                                         physicsClientId=c)
-            sc.apply_drag(cd)
+            sc.apply_drag(cd, drag_at)
             p.stepSimulation(physicsClientId=c)
             steps += 1
             t = t + dt
@@ -447,12 +450,12 @@ class PyBulletBackend(Backend):
                 if record:
                     jt.append(t)
                     jq.append(np.array([j[0] for j in js]))
-            pos = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0]
+            pos = drag_at = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[0]
             if keep_path:
                 bt.append(t)
                 bp.append(np.array(pos))
             if phase in ("approach", "contact") and t >= t_swing:
-                gap, hit = self._gap(pos)
+                gap, _ = self._gap(pos)
                 if phase == "approach":
                     if gap < _CONTACT_GAP:
                         phase = "contact"
@@ -461,11 +464,12 @@ class PyBulletBackend(Backend):
                         break         # the swing is over and the foot never came near the ball
                 elif gap <= 0.0:
                     frac = g_prev / (g_prev - gap) if g_prev is not None and g_prev > 0 else 1.0
-                    launch = self._strike(pos, hit, (1.0 - frac) * dt)
+                    launch = self._strike(pos, self._foot(velocity=True), (1.0 - frac) * dt)
                     contact, t_contact = True, t - (1.0 - frac) * dt
                     t_launch = t
                     if self.fast:
                         break
+                    drag_at = None         # the strike moved the ball
                     phase = "flight"
                     sc.set_step(dt_c)
                 elif gap > _CONTACT_GAP:
@@ -521,13 +525,14 @@ class PyBulletBackend(Backend):
         return self._outcome(True, launch, crossing, t_cross, None, peak_qd, peak_tau, info,
                              bt, bp, jt, jq, record, rng, t_launch, plane, offset)
 
-    def _foot(self):
-        st = p.getLinkState(self.scene.robot, FOOT_LINK, computeLinkVelocity=1,
-                            computeForwardKinematics=1, physicsClientId=self.scene.client)
-        return st
+    def _foot(self, velocity: bool = False):
+        """The foot link's state (with its velocity only if asked: the strike needs it, the gap
+        checked at every step does not)."""
+        return p.getLinkState(self.scene.robot, FOOT_LINK, computeLinkVelocity=int(velocity),
+                              computeForwardKinematics=1, physicsClientId=self.scene.client)
 
     def _gap(self, ball_pos):
-        """Surface gap (m) between foot and ball, and the foot's link state."""
+        """Surface gap (m) between foot and ball, and the foot's link state (no velocity)."""
         st = self._foot()
         x, y, z, w = st[5]
         axis = (2.0 * (x * z + w * y), 2.0 * (y * z - w * x), 1.0 - 2.0 * (x * x + y * y))

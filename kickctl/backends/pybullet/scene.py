@@ -173,13 +173,18 @@ class Scene:
                      rgbaColor=grey)
 
     # -- state ---------------------------------------------------------------
-    def apply_drag(self, drag_kg_per_m: float) -> None:
-        """Air drag ``-c |v| v`` on the ball for the next step (a world-frame force at its centre)."""
+    def apply_drag(self, drag_kg_per_m: float, pos=None) -> None:
+        """Air drag ``-c |v| v`` on the ball for the next step (a world-frame force at its centre).
+
+        ``pos``: the ball's position as PyBullet last reported it, when the caller has it (the
+        stepping loop queries it after every step); None: it is queried here.
+        """
         c = self.client
         v = p.getBaseVelocity(self.ball, physicsClientId=c)[0]
         s = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
         if s > 0.0:
-            pos = p.getBasePositionAndOrientation(self.ball, physicsClientId=c)[0]
+            if pos is None:
+                pos = p.getBasePositionAndOrientation(self.ball, physicsClientId=c)[0]
             k = -drag_kg_per_m * s
             p.applyExternalForce(self.ball, -1, [k * v[0], k * v[1], k * v[2]], pos, p.WORLD_FRAME,
                                  physicsClientId=c)
