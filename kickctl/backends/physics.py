@@ -48,7 +48,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["GRAVITY", "AIR_DENSITY", "drag_kg_per_m", "drag_per_m", "FlightInX", "fly_in_x",
+__all__ = ["cross3", "GRAVITY", "AIR_DENSITY", "drag_kg_per_m", "drag_per_m", "FlightInX", "fly_in_x",
            "fly_in_time", "rolled_speed_squared"]
 
 #: gravitational acceleration (m/s^2)
@@ -284,3 +284,12 @@ def rolled_speed_squared(v0: float, distance: float, deceleration: float, drag: 
     if drag > 0.0:
         return (v0 * v0 + deceleration / drag) * math.exp(-2.0 * drag * distance) - deceleration / drag
     return v0 * v0 - 2.0 * deceleration * distance
+
+
+def cross3(a, b) -> np.ndarray:
+    """The cross product of two 3-vectors: numpy.cross's operations for them (each component one
+    difference of two products, in its order, so the same numbers) without its axis handling, which
+    took about 30 us a call, a tenth of a PyBullet strike."""
+    a0, a1, a2 = (float(v) for v in a)
+    b0, b1, b2 = (float(v) for v in b)
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])

@@ -36,6 +36,7 @@ import numpy as np
 import pybullet as p
 
 from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
+from kickctl.backends.physics import cross3
 from kickctl.backends.pybullet.demonstrations import DEMONSTRATIONS
 from kickctl.backends.pybullet.flight import fly_bounce_roll, roll_state
 from kickctl.backends.pybullet.impact import cylinder_sphere, cylinder_sphere_gap, impact_impulse
@@ -556,11 +557,11 @@ class PyBulletBackend(Backend):
         axis = np.array(p.getMatrixFromQuaternion(st[5])).reshape(3, 3)[:, 2]
         bpos = np.array(ball_pos)
         point, n, _ = cylinder_sphere(st[4], axis, FOOT_RADIUS, FOOT_LENGTH, bpos, r)
-        vfoot = vcom + np.cross(wf, point - com)
+        vfoot = vcom + cross3(wf, point - com)
         bpos = bpos - rewind * (vb - vfoot)
         point, n, _ = cylinder_sphere(st[4], axis, FOOT_RADIUS, FOOT_LENGTH, bpos, r)
-        vfoot = vcom + np.cross(wf, point - com)
-        u = vb + np.cross(wb, -r * n) - vfoot
+        vfoot = vcom + cross3(wf, point - com)
+        u = vb + cross3(wb, -r * n) - vfoot
         # the arm's inverse inertia at the contact point
         js = p.getJointStates(robot, list(range(N_JOINTS)), physicsClientId=c)
         q = [j[0] for j in js]
@@ -577,7 +578,7 @@ class PyBulletBackend(Backend):
         k_ball = eye / b.mass + (r * r / b.inertia) * (eye - np.outer(n, n))
         imp = impact_impulse(u, n, k_ball + k_foot, self._restitution, self._friction)
         vb_new = vb + imp / b.mass
-        wb_new = wb + np.cross(-r * n, imp) / b.inertia
+        wb_new = wb + cross3(-r * n, imp) / b.inertia
         qd_new = qd - minv_jt @ imp
         orn = p.getBasePositionAndOrientation(ballid, physicsClientId=c)[1]
         p.resetBasePositionAndOrientation(ballid, bpos.tolist(), orn, physicsClientId=c)

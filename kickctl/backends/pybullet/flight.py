@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from kickctl.backends.physics import GRAVITY, drag_kg_per_m, fly_in_time, rolled_speed_squared
+from kickctl.backends.physics import GRAVITY, cross3, drag_kg_per_m, fly_in_time, rolled_speed_squared
 
 __all__ = ["Ball", "roll_state", "roll_start", "fly_bounce_roll"]
 
@@ -192,10 +192,10 @@ def fly_bounce_roll(ball: Ball, pos, vel, omega, plane_x: float, *, restitution:
             return {"event": ev, "t": t_total, "pos": fl["pos"], "vel": fl["vel"],
                     "bounces": bounce, "samples": _cat(samples)}
         p_, v_ = fl["pos"], fl["vel"]
-        u = v_ + np.cross(w_, -r * n)
+        u = v_ + cross3(w_, -r * n)
         imp = impact_impulse(u, n, k_ball, restitution, friction)
         v_new = v_ + imp / m
-        w_new = w_ + np.cross(-r * n, imp) / inertia
+        w_new = w_ + cross3(-r * n, imp) / inertia
         if v_new[2] < 0.5:
             imp = impact_impulse(u, n, k_ball, 0.0, friction)
             v_roll = v_ + imp / m
