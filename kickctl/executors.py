@@ -76,6 +76,18 @@ class Executor:
         """
         raise NotImplementedError
 
+    def lend(self, backends: dict[BackendSpec, Any]) -> None:
+        """Train with ``backends`` (already built by spec: the caller built them for its checks) where
+        that is possible, and otherwise close them now.
+
+        :class:`InProcess` trains with them, and the caller still closes them when the executor
+        is done; executors whose workers are other processes build their own there, so the lent
+        backends are closed here (and ``backends`` emptied) rather than held open while they train.
+        """
+        for b in backends.values():
+            b.close()
+        backends.clear()
+
     def close(self) -> None:
         """Release what the executor holds (backends, a Ray connection)."""
 
@@ -109,6 +121,10 @@ class InProcess(Executor):
     def __init__(self, backends: dict[BackendSpec, Any] | None = None):
         self._lent = dict(backends or {})
         self._built: dict[BackendSpec, Any] = {}
+
+    def lend(self, backends: dict[BackendSpec, Any]) -> None:
+        """Train with ``backends`` (the caller closes them); see :meth:`Executor.lend`."""
+        self._lent.update(backends)
 
     def backend(self, spec: BackendSpec):
         if spec in self._lent:
@@ -269,15 +285,32 @@ class LocalPool(Executor):
         return {job.key: out[job.key] for job in jobs}
 
 
-def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None) -> Executor:
-    """``local`` (in this process for one job, else a pool) or ``ray``."""
+def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None,
+                  lend: dict[BackendSpec, Any] | None = None) -> Executor:
+    """``local`` (in this process for one job, else a pool) or ``ray``.
+
+    Parameters
+    ----------
+    name : {"local", "ray"}
+    jobs : int
+        Episodes at once (``ray``: 0 for as many as the instance or cluster has CPUs).
+    address : str, optional
+        The Ray cluster to attach to (``ray`` only).
+    lend : dict, optional
+        Backends already built, by spec, handed to :meth:`Executor.lend`: an executor in this
+        process trains with them (the caller closes them), any other closes them at once.
+    """
     if name == "local":
         if address is not None:
             raise ValueError("--address is for --executor ray")
-        return InProcess() if jobs <= 1 else LocalPool(jobs)
-    if name == "ray":
-        return RayExecutor(jobs=jobs or None, address=address)
-    raise ValueError(f"unknown executor {name!r}; expected one of {', '.join(EXECUTORS)}")
+        ex = InProcess() if jobs <= 1 else LocalPool(jobs)
+    elif name == "ray":
+        ex = RayExecutor(jobs=jobs or None, address=address)
+    else:
+        raise ValueError(f"unknown executor {name!r}; expected one of {', '.join(EXECUTORS)}")
+    if lend is not None:
+        ex.lend(lend)
+    return ex
 
 
 # ---------------------------------------------------------------------------

@@ -49,6 +49,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("sweep",),
     ("compare",),
     ("plots",),
+    ("api",),
     ("study",),
     ("report", "export_mlflow"),
     ("cli",),

@@ -1,5 +1,5 @@
-"""What every command shares: the Typer app, the exit codes, stdout and stderr, and the checks of the
-flags several commands take (``--backend``, ``--executor``/``--jobs``/``--address``, ``--mlflow``).
+"""What every command shares: the Typer app, the exit codes, stdout and stderr, the mapping of the
+library's errors to exit codes, and the ``--mlflow`` and stop-flag set-up.
 
 The names with a leading underscore are this package's own helpers (the command modules use them),
 not kickctl's API.
@@ -12,9 +12,11 @@ from contextlib import contextmanager
 
 import typer
 
+from kickctl import api as _api
+from kickctl.api import UsageError
 from kickctl.regimen import RegimenError
 from kickctl.runs import RunError
-from kickctl.training import BackendError, BackendSpec, build_backend
+from kickctl.training import BackendError
 
 app = typer.Typer(
     add_completion=False,
@@ -27,11 +29,12 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_OF_STATUS = {"completed": EXIT_OK, "failed": EXIT_FAILED, "interrupted": EXIT_INTERRUPTED}
 
 
-class CliError(Exception):
-    """An error to report on stderr (one line, no traceback) with an exit code."""
+class CliError(UsageError):
+    """An error to report on stderr (one line, no traceback) with an exit code: the API's
+    :class:`~kickctl.api.UsageError` with the code said outright."""
 
     def __init__(self, message: str, code: int = EXIT_USAGE):
-        super().__init__(message)
+        super().__init__(message, failed=code == EXIT_FAILED)
         self.code = code
 
 
@@ -67,74 +70,13 @@ def _errors():
     except BackendError as e:
         _say(f"error: {e}")
         raise typer.Exit(EXIT_USAGE if e.usage else EXIT_FAILED) from None
-    except CliError as e:
+    except UsageError as e:  # CliError too
         _say(f"error: {e}")
-        raise typer.Exit(e.code) from None
+        raise typer.Exit(getattr(e, "code", EXIT_FAILED if e.failed else EXIT_USAGE)) from None
 
 
-def _backend(spec: BackendSpec):
-    """The backend ``spec`` names; a bridge that wants a token we lack (or refuses ours) fails
-    here, within seconds and before anything is written, instead of being retried for ever."""
-    be = build_backend(spec)
-    preflight = getattr(be, "preflight", None)
-    if preflight is not None:
-        try:
-            preflight()  # unreachable is fine: the run waits for the bridge (a signal stops it)
-        except ValueError as e:  # BridgeAuthError: a missing or wrong token
-            be.close()
-            raise CliError(str(e)) from None
-    return be
-
-
-def _executor(name: str, jobs: int | None, address: str | None, backend_names):
-    """The executor for ``--executor``/``--jobs``/``--address`` (checked against the backends it will run).
-
-    ``jobs`` None: one episode at a time locally; with Ray, as many as the instance or cluster has CPUs.
-    """
-    from kickctl.executors import EXECUTORS, make_executor
-
-    if name not in EXECUTORS:
-        raise CliError(f"--executor must be one of {', '.join(EXECUTORS)} (got {name!r})")
-    if address is not None and name != "ray":
-        raise CliError("--address is for --executor ray (a Ray cluster to attach to)")
-    if "hardware" in backend_names and (name == "ray" or (jobs or 1) > 1):
-        raise CliError("the hardware backend drives one robot, which kicks one ball at a time: "
-                       "use --executor local --jobs 1")
-    if name == "ray":
-        import os
-
-        from kickctl.executors import probe_ray_address
-
-        where = address or os.environ.get("RAY_ADDRESS") or None
-        if where is not None:  # a dead cluster fails here, in seconds, before any run or sweep is made
-            try:
-                probe_ray_address(where)
-            except ValueError as e:
-                raise CliError(str(e) + ("" if address else " (from $RAY_ADDRESS)")) from None
-    try:
-        return make_executor(name, jobs=jobs or (1 if name == "local" else 0), address=address)
-    except ImportError as e:
-        raise CliError(str(e), EXIT_FAILED) from None
-
-
-def _check_backend_flag(backend: str | None) -> None:
-    """``--backend NAME`` named in its own words (not as the ``--set backend`` it becomes)."""
-    from kickctl.backends import BACKENDS
-
-    if backend is not None and backend not in BACKENDS:
-        names = ["pybullet"] + [b for b in BACKENDS if b != "pybullet"]  # the default first, as --help has it
-        raise CliError(f"--backend must be one of {', '.join(names)} (got {backend!r})")
-
-
-def _learners_available(reg) -> None:
-    """Exit 1 with one line if a learner the regimen asks for needs a package this machine lacks
-    (the regimen is right; the environment lacks an optional extra, as for a backend not installed)."""
-    from kickctl.learning.learners import check_available
-
-    try:
-        check_available(reg)
-    except ImportError as e:
-        raise CliError(str(e), EXIT_FAILED) from None
+#: the checks the commands share with the Python API (:mod:`kickctl.api`), which raises UsageError
+_backend, _check_backend_flag, _learners_available = _api._backend, _api._check_backend_name, _api._learners_available
 
 
 def _stop_flag():

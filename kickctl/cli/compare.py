@@ -1,5 +1,5 @@
 """``kickctl compare-runs``: statistics across runs (or a sweep's cells) with rank tests, box plots and
-learning curves; the statistics are :mod:`kickctl.compare`'s, the figures :mod:`kickctl.plots`'."""
+learning curves; the comparison is :func:`kickctl.compare` (:mod:`kickctl.api`), here only printed."""
 
 from __future__ import annotations
 
@@ -8,9 +8,8 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import CliError, _errors, _out, app
+from kickctl.cli.common import _errors, _out, app
 from kickctl.cli.tables import _print_comparison
-from kickctl.runs import Run
 
 
 @app.command("compare-runs")
@@ -27,36 +26,13 @@ def compare_runs(
     With --curves, the median and interquartile band over episodes of each run's
     learning curve (evaluation mean error after t trials), all runs on one figure.
     """
-    from kickctl.compare import compare, sweep_table
-    from kickctl.sweep import SWEEP_JSON
+    from kickctl import api
 
     with _errors():
-        sweeps = [p for p in runs if (p / SWEEP_JSON).is_file()]
-        if sweeps and len(runs) > 1:
-            raise CliError("give one sweep folder, or run directories (a sweep's cells are its run directories)")
-        table = sweep_table(sweeps[0]) if sweeps else None
-        opened = [Run.open(c["run"]) for c in table["cells"]] if table else [Run.open(p) for p in runs]
-        result = compare(opened)
-        if plot is not None:
-            from kickctl.plots import comparison_figure, sweep_heatmap
-
-            if table is not None and len(table["keys"]) == 2:
-                sweep_heatmap(table, plot)
-            else:
-                comparison_figure(opened, plot)
-            result["plot"] = str(plot)
-        if curves is not None:
-            from kickctl.compare import run_curves
-            from kickctl.plots import curves_figure
-
-            result["curves"] = {r.path.name: run_curves(r) for r in opened}
-            if not any(result["curves"].values()):
-                raise CliError("no run has learning curves: run kickctl evaluate RUN --at T1,T2,... first")
-            curves_figure(opened, curves)
-            result["curves_plot"] = str(curves)
+        result = api.compare(runs, plot=plot, curves=curves)
         if fmt != "text" and not json_out:
             from kickctl.study import compare_markdown
 
             _out(compare_markdown(runs, fmt).rstrip("\n"))
         else:
-            _print_comparison(result, table, json_out)
+            _print_comparison(result.stats, result.sweep, json_out)

@@ -1,24 +1,24 @@
 """``kickctl sweep``: a grid of regimen variants, one run per cell, trained then evaluated (or ``--resume`` one),
 and ``--dry-run``, the plan without training.
 
-The cells, their checks and the sweep folder are :mod:`kickctl.sweep`'s; here are the argument
-checks, the executor and the printing.
+The sweep is :func:`kickctl.sweep` / :func:`kickctl.resume` (:mod:`kickctl.api`), its cells and folder
+:mod:`kickctl.sweep`'s; here are the checks of the flags that do not go together, the progress display
+and the printing.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import (EXIT_OF_STATUS, EXIT_OK, CliError, _check_backend_flag, _errors, _executor,
-                                _learners_available, _live_mlflow, _say, _stop_flag, app)
+from kickctl.cli.common import EXIT_OF_STATUS, EXIT_OK, CliError, _errors, _live_mlflow, _say, _stop_flag, app
 from kickctl.cli.options import (Address, Executor, Fsync, Jobs, JsonResult, Mlflow, backend_option, name_option,
                                  out_option)
 from kickctl.cli.progress import SweepReporter
 from kickctl.cli.tables import _print_sweep, _print_sweep_plan
+from kickctl.sweep import SWEEP_JSON, open_sweep
 
 #: the options train and sweep share, in a sweep's words
 Backend, Out, Name = backend_option("each regimen's"), out_option("sweeps"), name_option("Sweep")
@@ -45,8 +45,7 @@ def sweep(
     fsync: Fsync = True,
 ) -> None:
     """Train a grid of regimen variants with the same seeds, one run per cell, then evaluate every cell."""
-    from kickctl import sweep as sw
-    from kickctl.executors import InProcess
+    from kickctl import api
 
     with _errors():
         live = _live_mlflow(mlflow)
@@ -57,82 +56,40 @@ def sweep(
                 raise CliError(f"{', '.join(clash)} cannot change a sweep being resumed (it keeps its own settings)")
             if dry_run:
                 raise CliError("--dry-run plans a new sweep; it does not go with --resume")
-            sweep_ = sw.open_sweep(resume)
-            backends_used = {json.loads((sweep_.path / c["run"] / "run.json").read_text()).get("backend")
-                             for c in sweep_.record["cells"] if (sweep_.path / c["run"] / "run.json").is_file()}
-            ex = _executor(executor, jobs, address, backends_used)
-            runs = sw.resume_sweep(sweep_)
-            built: dict = {}
-        else:
-            if not regimens:
-                raise CliError("missing REGIMEN... (regimen YAML files), or --resume SWEEPDIR")
-            if episodes is None:
-                raise CliError("missing --episodes N (episodes of every cell)")
-            _check_backend_flag(backend)
-            try:
-                grid_items = sw.parse_grid(grid or [])
-            except sw.GridError as e:
-                raise CliError(str(e)) from None
-            cells = sw.plan_cells([str(r) for r in regimens], grid_items)
-            resolved = sw.resolve_cells(cells, set_ or [], seed, backend)
-            for r in resolved:
-                _learners_available(r.regimen)
-            seeds = {r.regimen.seed for r in resolved}
-            if len(seeds) > 1:
-                raise CliError(f"the cells' regimens have different seeds ({', '.join(map(str, sorted(seeds)))}): "
-                               "give --seed S for all of them")
-            root_seed = seeds.pop()
-            if dry_run:
-                raise typer.Exit(_sweep_dry_run(cells, resolved, set_ or [], seed, backend, episodes, root_seed,
-                                                json_out))
-            ex = _executor(executor, jobs, address, {r.regimen.backend for r in resolved})
-            built = sw.backends_for(resolved)
-            try:
-                sw.check_cells(cells, resolved, built)  # every cell checked before any trial runs
-                sweep_, runs = sw.create_sweep(out, name, cells, resolved, sets=set_ or [], seed=root_seed,
-                                               episodes=episodes, backend=backend, grid=grid_items,
-                                               executor=executor, jobs=ex.workers, backends=built)
-            except BaseException:
-                for b in built.values():
-                    b.close()
-                raise
-        n_eps = int(sweep_.record["episodes"])
-        _say(f"sweep {sweep_.path}: {len(sweep_.record['cells'])} cell(s) x {n_eps} episode(s), "
-             f"seed {sweep_.record['seed']}, {ex.name} executor" + (f", {ex.workers} at once" if ex.workers > 1 else ""))
-        if isinstance(ex, InProcess):
-            ex = InProcess(built)
-        else:
-            for b in built.values():
-                b.close()
-            built = {}
-        reporter = SweepReporter({str(run.path): run.path.name for run, _ in runs}, n_eps)
+        elif not regimens:
+            raise CliError("missing REGIMEN... (regimen YAML files), or --resume SWEEPDIR")
+        elif episodes is None:
+            raise CliError("missing --episodes N (episodes of every cell)")
+        elif dry_run:
+            plan = api.sweep_plan(regimens, episodes=episodes, grid=grid or [], sets=set_ or [], seed=seed,
+                                  backend=backend)
+            _print_sweep_plan(plan["cells"], episodes, plan["seed"], json_out)
+            raise typer.Exit(EXIT_OK)
+        reporter = None
+
+        def started(sweep_, runs) -> None:
+            nonlocal reporter
+            reporter = SweepReporter({str(run.path): run.path.name for run, _ in runs}, int(sweep_.record["episodes"]))
+
+        def progress(kind, key, payload) -> None:
+            reporter.event(kind, key, payload)
+
+        options = dict(executor=executor, jobs=jobs, address=address, evaluate=not no_evaluate, fsync=fsync,
+                       progress=live.progress(progress) if live else progress, should_stop=_stop_flag(), log=_say,
+                       on_start=started)
         try:
-            with _stop_flag() as stop, ex:
-                result = sw.run_sweep(sweep_, runs, executor=ex, evaluate=not no_evaluate,
-                                      progress=live.progress(reporter.event) if live else reporter.event, should_stop=stop, fsync=fsync, log=_say)
+            if resume is not None:
+                if not (resume / SWEEP_JSON).is_file():
+                    open_sweep(resume)  # not a sweep folder (kickctl.resume would take it for a run): its error
+                result = api.resume(resume, **options)
+            else:
+                result = api.sweep(regimens, episodes=episodes, grid=grid or [], sets=set_ or [], seed=seed,
+                                   backend=backend, out=out, name=name, **options)
         finally:
-            reporter.close()
-            for b in built.values():
-                b.close()
-        for run, _ in runs if live is not None else ():
-            live.finish(run)
+            if reporter is not None:
+                reporter.close()
+        if live is not None:
+            for t in result.trained:
+                live.finish(t.run)
         _print_sweep(result, json_out)
         raise typer.Exit(EXIT_OF_STATUS[result.status])
-
-
-def _sweep_dry_run(cells, resolved, sets, seed, backend, episodes: int, root_seed: int, json_out: bool) -> int:
-    """``sweep --dry-run``: every cell checked as the sweep would, then the plan printed; nothing written."""
-    from kickctl import sweep as sw
-
-    built = sw.backends_for(resolved)
-    try:
-        sw.check_cells(cells, resolved, built)
-    finally:
-        for b in built.values():
-            b.close()
-    rows = [{"cell": c.name, "regimen": c.regimen, "grid": {k: v for k, v in c.grid},
-             "overrides": c.overrides(sets, seed, backend), "backend": r.regimen.backend,
-             "budget": r.regimen.budget, "planned_trials": r.regimen.budget * episodes}
-            for c, r in zip(cells, resolved)]
-    _print_sweep_plan(rows, episodes, root_seed, json_out)
-    return EXIT_OK

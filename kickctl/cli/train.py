@@ -1,8 +1,7 @@
 """``kickctl train``: a regimen's episodes written to a run directory (or ``--resume`` one), and ``--dry-run``.
 
-What a call trains, fresh or resumed, is :func:`kickctl.training.plan_new` /
-:func:`~kickctl.training.plan_resume`; here are the argument checks, the backend and executor
-set-up and the printing.
+The training is :func:`kickctl.train` / :func:`kickctl.resume` (:mod:`kickctl.api`); here are the
+checks of the flags that do not go together, the progress display and the printing.
 """
 
 from __future__ import annotations
@@ -13,14 +12,12 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import (EXIT_FAILED, EXIT_OF_STATUS, EXIT_OK, CliError, _backend, _check_backend_flag,
-                                _errors, _executor, _learners_available, _live_mlflow, _out, _say, _stop_flag, app)
+from kickctl.cli.common import (EXIT_FAILED, EXIT_OF_STATUS, EXIT_OK, CliError, _errors, _live_mlflow, _out, _say,
+                                _stop_flag, app)
 from kickctl.cli.options import (Address, Executor, Fsync, Jobs, JsonResult, Mlflow, Sets, backend_option,
                                  name_option, out_option)
 from kickctl.cli.progress import Reporter
 from kickctl.cli.tables import _print_dry_run, _print_train_result
-from kickctl.regimen import check_against_backend
-from kickctl.training import BackendSpec
 
 #: the options train and sweep share, in a run's words
 Backend, Out, Name = backend_option("the regimen's"), out_option("runs"), name_option("Run")
@@ -48,62 +45,42 @@ def train(
     fsync: Fsync = True,
 ) -> None:
     """Train a regimen: episodes of learning from scratch, written to a run directory."""
-    from kickctl import training
-    from kickctl.executors import InProcess
+    from kickctl import api
 
     with _errors():
         live = _live_mlflow(mlflow)
-        plan = _plan(regimen, resume, seed=seed, backend=backend, name=name, sets=set_, episodes=episodes,
-                     init_from=init_from, bridge=bridge, dry_run=dry_run)
-        resolved, entropy, n_episodes = plan.resolved, plan.entropy, plan.episodes
-        reg = resolved.regimen
-        if bridge is not None and reg.backend != "hardware":
-            raise CliError(f"--bridge is the hardware backend's; this run is on the {reg.backend} backend "
-                           "(add --backend hardware, or drop --bridge)")
-        _learners_available(reg)
-        ex = _executor(executor, jobs, address, {reg.backend})
-        spec = BackendSpec.of(reg, **({"bridge": bridge} if resume is not None and bridge else {}))
-        be = _backend(spec)
-        try:
-            check_against_backend(resolved, be)
-            if init_from is not None and dry_run:
-                raise CliError("--dry-run checks the demonstrations of a run from scratch; with --init-from the "
-                               "first kicks are the other run's model's, checked as they are sent")
-            init = training.prepare_init(init_from, resolved, be, episodes=n_episodes) if init_from else None
-            if dry_run:
-                raise typer.Exit(_dry_run(reg, be, training.seeds_for(entropy, n_episodes), json_out))
-            if resume is not None:
-                run = plan.resumption.run
-                training.take_over(plan.resumption)
-            else:
-                run = training.create_run(resolved, out=out, name=name, episodes=n_episodes,
-                                          regimen_file=str(regimen), overrides=list(plan.overrides),
-                                          backend_description=be.describe(), jobs=ex.workers, init=init)
-            _say(f"run {run.path}: {reg.task} task on the {reg.backend} backend, {n_episodes} episode(s), seed {entropy}"
-                 + (f", initialised from {init.source}" if init_from else ""))
-            if isinstance(ex, InProcess):
-                ex = InProcess({spec: be})  # the backend built for the checks trains too
-            else:
-                be.close()  # the workers build their own
-            reporter = Reporter(list(range(n_episodes)), reg.budget)
-            progress = lambda kind, key, p: reporter.event(kind, key[1], p)  # noqa: E731
-            try:
-                with _stop_flag() as stop, ex:
-                    result = training.train_run(run, reg, executor=ex,
-                                                progress=live.progress(progress) if live else progress,
-                                                should_stop=stop, fsync=fsync, backend=spec)
-            finally:
-                reporter.close()
-        finally:
-            be.close()
-        figs: list[Path] = []
-        if figures and any((s.get("trials_total") or 0) > 0 for s in result.summaries.values()):
-            try:
-                from kickctl.plots import run_figures
+        _check_flags(regimen, resume, seed=seed, backend=backend, name=name, sets=set_, episodes=episodes,
+                     init_from=init_from, dry_run=dry_run)
+        if dry_run:
+            rows = api.dry_run(regimen, resume=resume, backend=backend, seed=seed, episodes=episodes, sets=set_ or [],
+                               bridge=bridge, jobs=jobs, executor=executor, address=address)
+            raise typer.Exit(EXIT_OK if _print_dry_run(rows, json_out) else EXIT_FAILED)
+        reporter = None
 
-                figs = run_figures(run)
-            except Exception as e:  # a figure is never worth losing a run over
-                _say(f"warning: could not draw figures: {type(e).__name__}: {e}")
+        def started(run, reg) -> None:
+            nonlocal reporter
+            reporter = Reporter(list(range(run.episodes())), reg.budget)
+
+        def progress(kind, key, payload) -> None:
+            reporter.event(kind, key[1], payload)
+
+        options = dict(jobs=jobs, executor=executor, address=address, bridge=bridge, fsync=fsync, figures=figures,
+                       progress=live.progress(progress) if live else progress, should_stop=_stop_flag(), log=_say,
+                       on_start=started)
+        try:
+            if resume is not None:
+                result = api.resume(resume, **options)
+            else:
+                result = api.train(regimen, backend=backend, seed=seed, episodes=episodes, sets=set_ or [], out=out,
+                                   name=name, init_from=init_from, **options)
+        finally:
+            if reporter is not None:
+                reporter.close()
+        run = result.run
+        if result.extra.get("already_completed"):
+            _out(f"run {run.path} is already completed; nothing to resume")
+            raise typer.Exit(EXIT_OK)
+        figs = result.extra.get("figures", [])
         if live is not None:
             live.finish(run)
         if json_out:
@@ -114,11 +91,8 @@ def train(
         raise typer.Exit(EXIT_OF_STATUS[result.status])
 
 
-def _plan(regimen, resume, *, seed, backend, name, sets, episodes, init_from, bridge, dry_run):
-    """What this call trains (:func:`kickctl.training.plan_new` / :func:`~kickctl.training.plan_resume`),
-    once the flags are checked against it: a resumed run keeps its own settings."""
-    from kickctl import training
-
+def _check_flags(regimen, resume, *, seed, backend, name, sets, episodes, init_from, dry_run) -> None:
+    """The flags that do not go together (a resumed run keeps its own settings)."""
     if resume is not None:
         if regimen is not None:
             raise CliError("give a REGIMEN or --resume RUN, not both")
@@ -132,24 +106,8 @@ def _plan(regimen, resume, *, seed, backend, name, sets, episodes, init_from, br
             clash.append("--init-from")
         if clash:
             raise CliError(f"{', '.join(clash)} cannot change a run being resumed (it keeps its own settings)")
-        plan = training.plan_resume(resume, completed_too=dry_run)
-        if plan.resolved is None:
-            _out(f"run {plan.resumption.run.path} is already completed; nothing to resume")
-            raise typer.Exit(EXIT_OK)
-    else:
-        if regimen is None:
-            raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
-        _check_backend_flag(backend)
-        plan = training.plan_new(regimen, sets or [], episodes=episodes, seed=seed, backend=backend,
-                                 bridge=bridge)
-    return plan
-
-
-def _dry_run(reg, be, seeds, json_out: bool) -> int:
-    from kickctl.training import dry_run
-
-    try:
-        rows = dry_run(reg, be, seeds)
-    except TypeError:
-        raise CliError(f"--dry-run needs a backend with a safety envelope (hardware); {reg.backend} has none") from None
-    return EXIT_OK if _print_dry_run(rows, json_out) else EXIT_FAILED
+    elif regimen is None:
+        raise CliError("missing REGIMEN (a regimen YAML file), or --resume RUN")
+    if init_from is not None and dry_run:
+        raise CliError("--dry-run checks the demonstrations of a run from scratch; with --init-from the "
+                       "first kicks are the other run's model's, checked as they are sent")

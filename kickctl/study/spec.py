@@ -111,7 +111,7 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
     fingerprint is the study's: otherwise :class:`kickctl.sweep.FingerprintMismatch` names each
     difference and nothing is touched. Cells not yet evaluated are evaluated, curves lacking written.
     """
-    from kickctl.executors import InProcess, make_executor
+    from kickctl.executors import make_executor
     from kickctl.regimen import load_regimen
     from kickctl.training import evaluate_jobs, evaluation_jobs
 
@@ -138,9 +138,7 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
                                       episodes=study.episodes, backend=study.backend, grid=study.grid(),
                                       executor=executor, jobs=jobs, backends=built)
         how = "ran"
-    ex = make_executor(executor, jobs=jobs)
-    if isinstance(ex, InProcess):
-        ex = InProcess(built)
+    ex = make_executor(executor, jobs=jobs, lend=built)
     n_curves = 0
     try:
         with ex:
@@ -175,42 +173,28 @@ def run_initialised(out: Path | str, name: str, cell: Cell, *, source: Path | st
     A run on the hardware backend names its cell in ``cell``'s overrides
     (``backend_options.bridge``), and takes one episode at a time: the cell is one robot.
     """
-    from kickctl import training
-    from kickctl.executors import InProcess, make_executor
-    from kickctl.regimen import check_against_backend, load_regimen, resolve_regimen
+    from kickctl import api, training
+    from kickctl.executors import make_executor
+    from kickctl.regimen import load_regimen, resolve_regimen
 
-    overrides = [f"{k}={v}" for k, v in cell.overrides] + [f"seed={seed}"]
-    res = resolve_regimen(cell.regimen, overrides)
-    spec = training.BackendSpec.of(res.regimen)
+    overrides = [f"{k}={v}" for k, v in cell.overrides]
+    res = resolve_regimen(cell.regimen, overrides + [f"seed={seed}"])
     path = Path(out) / name
-    be = training.build_backend(spec)
-    try:
-        check_against_backend(res, be)
-        ex = make_executor("local", jobs=1 if res.regimen.backend == "hardware" else jobs)
-        if isinstance(ex, InProcess):
-            ex = InProcess({spec: be})
-        with ex:
-            if (path / "run.json").exists():
-                prep = training.prepare_resume(path)
-                had = load_regimen(prep.run.regimen_yaml).model_dump(mode="json")
-                diff = sw.fingerprint_diff(
-                    sw.fingerprint_of([name], [had], seed=seed, episodes=prep.run.episodes(), backend=None),
-                    sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
-                if diff:
-                    raise sw.FingerprintMismatch(path, diff)
-                run = prep.run
-                if not prep.completed:
-                    training.take_over(prep)
-                    training.train_run(run, prep.resolved.regimen, executor=ex, backend=spec)
-            else:
-                init = training.prepare_init(source, res, be, episodes=episodes)
-                run = training.create_run(res, out=Path(out), name=name, episodes=episodes, regimen_file=cell.regimen,
-                                          overrides=overrides, backend_description=be.describe(), jobs=jobs,
-                                          init=init)
-                training.train_run(run, res.regimen, executor=ex, backend=spec)
-            todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
-            if todo:
-                training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen, episodes=todo), log=log)
-    finally:
-        be.close()
+    jobs = 1 if res.regimen.backend == "hardware" else jobs
+    if (path / "run.json").exists():
+        run = Run.open(path)
+        had = load_regimen(run.regimen_yaml).model_dump(mode="json")
+        diff = sw.fingerprint_diff(
+            sw.fingerprint_of([name], [had], seed=seed, episodes=run.episodes(), backend=None),
+            sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
+        if diff:
+            raise sw.FingerprintMismatch(path, diff)
+        run = api.resume(path, jobs=jobs).run
+    else:
+        run = api.train(cell.regimen, sets=overrides, seed=seed, episodes=episodes, out=out, name=name, jobs=jobs,
+                        init_from=source).run
+    todo = [i for i in range(run.episodes()) if run.evaluation(i) is None]
+    if todo:
+        with make_executor("local", jobs=jobs) as ex:
+            training.evaluate_jobs(ex, training.evaluation_jobs(run, res.regimen, episodes=todo), log=log)
     return run
