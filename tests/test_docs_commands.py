@@ -200,3 +200,20 @@ def test_every_readme_python_block_runs_at_ci_size(tmp_path):
                              env={**os.environ, "OMP_NUM_THREADS": "1"})
         assert res.returncode == 0, f"{block}\n-> exit {res.returncode}\n{res.stderr[-3000:]}"
         assert "Traceback" not in res.stderr, res.stderr
+
+
+def test_python_api_page_runs(tmp_path, monkeypatch, capsys):
+    """docs/python-api.md's example runs as written (it is already CI-sized: the analytic backend,
+    2 episodes of at most 40 trials), and does what it says: two runs trained, evaluated and compared."""
+    (tmp_path / "regimens").symlink_to(ROOT / "regimens")
+    monkeypatch.chdir(tmp_path)
+    blocks = python_blocks(ROOT / "docs" / "python-api.md")
+    assert len(blocks) == 1
+    exec(compile(blocks[0], "docs/python-api.md", "exec"), {})
+    out = capsys.readouterr().out.splitlines()
+    assert out[0].split()[0] in ("completed", "failed"), out
+    for name in ("exact", "noisy"):
+        run = tmp_path / "runs" / name
+        assert sorted(p.name for p in (run / "episodes").iterdir()) == ["000", "001"]
+        assert all((run / "episodes" / e / "evaluation.json").is_file() for e in ("000", "001"))
+    assert [line.split()[0] for line in out[1:]] == ["exact", "noisy", "exact", "noisy"]
