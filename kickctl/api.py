@@ -24,6 +24,10 @@ function                  as                                   returns
 :func:`compare`           ``kickctl compare-runs RUN...``      :class:`Comparison`
 ========================  ===================================  ==============================
 
+:func:`resume_run` and :func:`resume_sweep` are :func:`resume` for the one kind of folder each (what
+``kickctl train --resume`` and ``kickctl sweep --resume`` call); :func:`dry_run` and :func:`sweep_plan`
+are ``--dry-run``'s.
+
 Input refused before anything is written raises :class:`UsageError` (the CLI's exit 2, or 1 where
 ``failed``), :class:`kickctl.regimen.RegimenError` (every problem of a regimen, file:line:col),
 :class:`kickctl.runs.RunError` (a run or sweep folder that is not one, damaged or busy) or
@@ -48,7 +52,8 @@ from kickctl.runs import Run
 from kickctl.sweep import SweepResult
 from kickctl.training import BackendSpec, TrainResult
 
-__all__ = ["train", "resume", "evaluate", "sweep", "compare", "dry_run", "sweep_plan", "UsageError",
+__all__ = ["train", "resume", "evaluate", "sweep", "compare", "resume_run", "resume_sweep", "dry_run", "sweep_plan",
+           "UsageError",
            "TrainResult", "SweepResult", "Evaluation", "Comparison"]
 
 Log = Callable[[str], None]
@@ -283,12 +288,22 @@ def resume(path: Path | str, *, jobs: int | None = None, executor: str = "local"
         See the module docstring; :class:`kickctl.sweep.FingerprintMismatch` (a RunError) when
         a sweep's regimen files changed since.
     """
-    from kickctl import training
     from kickctl.sweep import SWEEP_JSON
 
     if (Path(path) / SWEEP_JSON).is_file():
-        return _resume_sweep(path, jobs=jobs, executor=executor, address=address, evaluate=evaluate, fsync=fsync,
-                             progress=progress, should_stop=should_stop, log=log, on_start=on_start)
+        return resume_sweep(path, jobs=jobs, executor=executor, address=address, evaluate=evaluate, fsync=fsync,
+                            progress=progress, should_stop=should_stop, log=log, on_start=on_start)
+    return resume_run(path, jobs=jobs, executor=executor, address=address, bridge=bridge, fsync=fsync,
+                      figures=figures, progress=progress, should_stop=should_stop, log=log, on_start=on_start)
+
+
+def resume_run(path: Path | str, *, jobs: int | None = None, executor: str = "local", address: str | None = None,
+               bridge: str | None = None, fsync: bool = True, figures: bool = False,
+               progress: Callable | None = None, should_stop: Callable[[], bool] | None = None,
+               log: Log | None = None, on_start: Callable[[Run, Any], None] | None = None) -> TrainResult:
+    """:func:`resume` of a run directory (``kickctl train --resume RUN``); a sweep folder is a RunError here."""
+    from kickctl import training
+
     plan = training.plan_resume(path)
     if plan.resolved is None:
         run = plan.resumption.run
@@ -598,8 +613,11 @@ def sweep(regimens: Sequence[Path | str], *, episodes: int, grid: Sequence[str] 
                       should_stop=should_stop, log=log, on_start=on_start)
 
 
-def _resume_sweep(path, *, jobs, executor, address, evaluate, fsync, progress, should_stop, log,
-                  on_start) -> SweepResult:
+def resume_sweep(path: Path | str, *, jobs: int | None = None, executor: str = "local", address: str | None = None,
+                 evaluate: bool = True, fsync: bool = True, progress: Callable | None = None,
+                 should_stop: Callable[[], bool] | None = None, log: Log | None = None,
+                 on_start: Callable | None = None) -> SweepResult:
+    """:func:`resume` of a sweep folder (``kickctl sweep --resume SWEEPDIR``); any other folder is a RunError."""
     from kickctl import sweep as sw
 
     sweep_ = sw.open_sweep(path)

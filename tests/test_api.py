@@ -13,7 +13,7 @@ import pytest
 import kickctl
 from kickctl.api import UsageError
 from kickctl.regimen import RegimenError
-from kickctl.runs import Run, RunError
+from kickctl.runs import RunError
 
 ROOT = Path(__file__).resolve().parents[1]
 STAND = str(ROOT / "regimens" / "stand-kick.yaml")

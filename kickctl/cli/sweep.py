@@ -18,7 +18,6 @@ from kickctl.cli.options import (Address, Executor, Fsync, Jobs, JsonResult, Mlf
                                  out_option)
 from kickctl.cli.progress import SweepReporter
 from kickctl.cli.tables import _print_sweep, _print_sweep_plan
-from kickctl.sweep import SWEEP_JSON, open_sweep
 
 #: the options train and sweep share, in a sweep's words
 Backend, Out, Name = backend_option("each regimen's"), out_option("sweeps"), name_option("Sweep")
@@ -79,9 +78,7 @@ def sweep(
                        on_start=started)
         try:
             if resume is not None:
-                if not (resume / SWEEP_JSON).is_file():
-                    open_sweep(resume)  # not a sweep folder (kickctl.resume would take it for a run): its error
-                result = api.resume(resume, **options)
+                result = api.resume_sweep(resume, **options)
             else:
                 result = api.sweep(regimens, episodes=episodes, grid=grid or [], sets=set_ or [], seed=seed,
                                    backend=backend, out=out, name=name, **options)

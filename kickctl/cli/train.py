@@ -69,7 +69,7 @@ def train(
                        on_start=started)
         try:
             if resume is not None:
-                result = api.resume(resume, **options)
+                result = api.resume_run(resume, **options)
             else:
                 result = api.train(regimen, backend=backend, seed=seed, episodes=episodes, sets=set_ or [], out=out,
                                    name=name, init_from=init_from, **options)

@@ -189,7 +189,7 @@ def run_initialised(out: Path | str, name: str, cell: Cell, *, source: Path | st
             sw.fingerprint_of([name], [res], seed=seed, episodes=episodes, backend=None))
         if diff:
             raise sw.FingerprintMismatch(path, diff)
-        run = api.resume(path, jobs=jobs).run
+        run = api.resume_run(path, jobs=jobs).run
     else:
         run = api.train(cell.regimen, sets=overrides, seed=seed, episodes=episodes, out=out, name=name, jobs=jobs,
                         init_from=source).run
