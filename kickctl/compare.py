@@ -10,6 +10,9 @@ Beside them, the robust statistics of :mod:`kickctl.stats` (rliable's practice):
 and metric the interquartile mean with a stratified bootstrap 95% interval (``robust``),
 and per pair the probability that an episode of one run does better than one of the other,
 with its interval (``improvement``); seeded, so the same runs give the same numbers.
+
+Called, this module is :func:`kickctl.api.compare` (``kickctl.compare(...)``, the Python API; see
+``kickctl._UseCaseModule``); its own names are the pieces that function is made of.
 """
 
 from __future__ import annotations

@@ -19,6 +19,9 @@ Layout::
 cell finishes. A sweep whose driver was killed reads as ``crashed``;
 :func:`resume_sweep` finishes it: completed episodes are kept, the others
 continue from their logs, so the logs end up identical to an uninterrupted sweep.
+
+Called, this module is :func:`kickctl.api.sweep` (``kickctl.sweep(...)``, the Python API; see
+``kickctl._UseCaseModule``); its own names are the pieces that function is made of.
 """
 
 from __future__ import annotations
