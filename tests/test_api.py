@@ -174,3 +174,23 @@ def test_the_package_serves_the_api_lazily():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == str(sorted(["train", "resume", "evaluate", "sweep", "compare", "LocallyWeightedRegression",
                                       "__version__"]))
+
+
+def test_lent_backends_train_in_this_process_and_are_closed_for_other_ones():
+    from kickctl.executors import InProcess, LocalPool, make_executor
+
+    class Backend:
+        closed = 0
+
+        def close(self):
+            self.closed += 1
+
+    be, spec = Backend(), ("a spec",)
+    lent = {spec: be}
+    ex = make_executor("local", jobs=1, lend=lent)
+    assert isinstance(ex, InProcess) and ex.backend(spec) is be
+    ex.close()
+    assert be.closed == 0 and lent == {spec: be}  # still the lender's, to close
+    lent = {spec: be}
+    assert isinstance(make_executor("local", jobs=2, lend=lent), LocalPool)
+    assert be.closed == 1 and lent == {}  # a pool's workers build their own: nothing is held open
