@@ -12,8 +12,7 @@ from contextlib import contextmanager
 
 import typer
 
-from kickctl import api as _api
-from kickctl.api import UsageError
+from kickctl.api.checks import UsageError, check_backend_name, checked_backend, learners_available
 from kickctl.regimen import RegimenError
 from kickctl.runs import RunError
 from kickctl.training import BackendError
@@ -76,7 +75,7 @@ def _errors():
 
 
 #: the checks the commands share with the Python API (:mod:`kickctl.api`), which raises UsageError
-_backend, _check_backend_flag, _learners_available = _api._backend, _api._check_backend_name, _api._learners_available
+_backend, _check_backend_flag, _learners_available = checked_backend, check_backend_name, learners_available
 
 
 def _stop_flag():
