@@ -63,17 +63,19 @@ def test_train_logs_the_engines_trials_bit_for_bit_and_returns_what_it_wrote(tmp
 
 
 def test_a_stopped_run_resumes_to_the_uninterrupted_log(tmp_path, reference):
+    whole = len(trials_bytes(reference, 0).splitlines())
     seen = []
 
     def progress(kind, key, payload):
         if kind == "trial":
             seen.append(payload["trials"])
 
-    stopped = kickctl.train(STAND, out=tmp_path, name="s", progress=progress, should_stop=lambda: len(seen) >= 12,
-                            **SMALL)
+    # stopped half way through episode 0 (the flag is polled between trials)
+    stopped = kickctl.train(STAND, out=tmp_path, name="s", progress=progress,
+                            should_stop=lambda: len(seen) >= whole // 2, **SMALL)
     assert stopped.status == "interrupted"
     logged = len(trials_bytes(stopped.run.path, 0).splitlines())
-    assert 12 <= logged < len(trials_bytes(reference, 0).splitlines())  # stopped part way through episode 0
+    assert whole // 2 <= logged < whole and not (stopped.run.path / "episodes" / "001" / "trials.jsonl").exists()
     resumed = kickctl.resume(stopped.run.path)
     assert resumed.status == "completed" and resumed.run.path == stopped.run.path
     for ep in (0, 1):
