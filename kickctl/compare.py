@@ -23,11 +23,11 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from kickctl.runs import Run
+from kickctl.runs import Run, evaluation_label
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
            "trials_to_level", "censored_rank_test", "learning_curve", "stage_stats", "evaluation_stats", "pair_test",
-           "robust_stats", "improvement_stats"]
+           "robust_stats", "improvement_stats", "ComparisonError", "mismatch"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -68,7 +68,7 @@ def episode_metrics(run: Run) -> list[dict[str, Any]]:
             "trials_by_stage": dict(s.get("trials_by_stage") or {}),
             "mean_error": ev.get("mean_error"), "median_error": ev.get("median_error"),
             "worst_error": ev.get("worst_error"), "success_rate": ev.get("success_rate"),
-            "evaluated": bool(ev),
+            "evaluated": bool(ev), "evaluation": evaluation_label(ev) if ev else None,
         })
     return rows
 
@@ -110,6 +110,7 @@ def run_stats(run: Run) -> dict[str, Any]:
         "backend": info.get("backend"), "regimen": info.get("regimen"),
         "episodes": len(rows), "finished": sum(r["status"] in ("completed", "not_converged") for r in rows),
         "converged": sum(r["converged"] for r in rows), "evaluated": sum(r["evaluated"] for r in rows),
+        "evaluations": sorted({r["evaluation"] for r in rows if r["evaluation"]}),
         "metrics": {m: describe([r[m] for r in rows]) for m in METRICS},
         "robust": robust_stats(rows),
         "trials_by_stage": {st: describe([r["trials_by_stage"].get(st) for r in rows]) for st in stages},
@@ -131,14 +132,45 @@ def rank_test(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
             "n": [len(a), len(b)]}
 
 
-def compare(runs: Sequence[Run]) -> dict[str, Any]:
-    """Statistics of every run and a rank test for every pair of runs."""
+class ComparisonError(ValueError):
+    """Runs that cannot be compared: another task, or evaluations made another way."""
+
+
+def mismatch(stats: Sequence[dict[str, Any]]) -> str | None:
+    """What makes :func:`run_stats` of several runs incomparable, in one line, or None.
+
+    Runs differ when their tasks differ, or when their evaluations (mode, number of
+    conditions, seed; each run's episodes may hold only one way) differ: their errors
+    then measure different things.
+    """
+    tasks = {s["task"] for s in stats}
+    if len(tasks) > 1:
+        return "the runs are of different tasks: " + "; ".join(f"{s['name']} {s['task']}" for s in stats)
+    ways = [tuple(s["evaluations"]) for s in stats if s["evaluations"]]
+    if len(set(ways)) > 1 or any(len(w) > 1 for w in ways):
+        return ("the runs were evaluated differently (mode, n, seed): "
+                + "; ".join(f"{s['name']} {' + '.join(s['evaluations'])}" for s in stats if s["evaluations"]))
+    return None
+
+
+def compare(runs: Sequence[Run], *, allow_mixed: bool = False) -> dict[str, Any]:
+    """Statistics of every run and a rank test for every pair of runs.
+
+    Raises
+    ------
+    ComparisonError
+        If the runs differ in task or in how they were evaluated (:func:`mismatch`),
+        unless ``allow_mixed``; the result then holds the difference as ``mismatch``.
+    """
     stats = [run_stats(r) for r in runs]
+    why = mismatch(stats)
+    if why is not None and not allow_mixed:
+        raise ComparisonError(f"cannot compare: {why}")
     tests = []
     for (i, a), (j, b) in combinations(enumerate(stats), 2):
         tests.append({"a": a["name"], "b": b["name"], **pair_test(a["per_episode"], b["per_episode"]),
                       "improvement": improvement_stats(a["per_episode"], b["per_episode"])})
-    return {"runs": stats, "tests": tests}
+    return {"runs": stats, "tests": tests, "mismatch": why}
 
 
 def _fmt(d: dict, digits: int = 3) -> str:
@@ -175,6 +207,7 @@ def format_comparison(result: dict[str, Any]) -> str:
     for s in result["runs"]:
         lines.append(f"{s['name']}  ({s['task']} task, {s['backend']}, {s['status']}; {s['episodes']} episode(s), "
                      f"{s['converged']} converged, {s['evaluated']} evaluated)")
+        lines.append(f"  {'evaluation':<22} {' + '.join(s['evaluations']) or 'none'}")
         for m in METRICS:
             lines.append(f"  {labels[m]:<22} {_fmt(s['metrics'][m])}")
         for st, d in s["trials_by_stage"].items():
@@ -238,9 +271,11 @@ def sweep_table(path) -> dict[str, Any]:
         if (run_dir / "run.json").is_file():
             st = run_stats(Run.open(run_dir))
             row.update(episodes=st["episodes"], converged=st["converged"], evaluated=st["evaluated"],
+                       evaluations=st["evaluations"], task=st["task"],
                        metrics={m: st["metrics"][m] for m in SWEEP_METRICS}, robust=st["robust"])
         else:
-            row.update(episodes=0, converged=0, evaluated=0, metrics={m: describe([]) for m in SWEEP_METRICS})
+            row.update(episodes=0, converged=0, evaluated=0, evaluations=[], task=None,
+                       metrics={m: describe([]) for m in SWEEP_METRICS})
         rows.append(row)
     return {"sweep": str(sw.path), "status": sw.status(), "keys": (["regimen"] if several else []) + keys,
             "cells": rows}
@@ -276,7 +311,9 @@ def format_sweep(table: dict[str, Any]) -> str:
             ms(m["worst_error"]), "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"])
     widths = [max(len(c), *(len(r[i]) for r in lines)) if lines else len(c) for i, c in enumerate(cols)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
-    return "\n".join([fmt.format(*cols)] + [fmt.format(*r) for r in lines])
+    ways = sorted({w for row in table["cells"] for w in row.get("evaluations", [])})
+    return "\n".join([f"evaluation: {' + '.join(ways) or 'none yet'}", fmt.format(*cols)]
+                     + [fmt.format(*r) for r in lines])
 
 
 # -- learning curves (anytime evaluation) -------------------------------------------------

@@ -7,7 +7,9 @@
 * :func:`rebuild_model`: the model of an episode rebuilt from its trial log, from
   all of it or from its first ``trials`` trials (the model as it stood then).
 * :func:`evaluate_run`: every episode of a run, each written to
-  ``episodes/NNN/evaluation.json`` (never appended to the training log).
+  ``episodes/NNN/evaluation.json`` when evaluated as its regimen asks, else beside
+  it to ``evaluation-MODE-nN-seedS.json`` (never appended to the training log,
+  never replacing the regimen's own evaluation).
 * :class:`Carried` and :func:`carried_of`: what an episode of a run made with
   ``kickctl train --init-from`` was trained on (the other run's model, rebuilt
   from the log it carried over), so that its model is rebuilt as it was trained.
@@ -33,7 +35,7 @@ from kickctl.backends.base import Backend, ParameterSpace
 from kickctl.learning.model import TrainedModel
 from kickctl.record import TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import Regimen
-from kickctl.runs import Run, RunError, now_iso
+from kickctl.runs import Run, RunError, evaluation_file, now_iso
 from kickctl.tasks import Task, task_of
 
 __all__ = ["evaluation_conditions", "evaluate_model", "rebuild_model", "evaluate_run", "evaluate_episode",
@@ -268,12 +270,17 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
     Returns
     -------
     dict
-        Episode index -> the evaluation, as written to ``episodes/NNN/evaluation.json``:
+        Episode index -> the evaluation, as written to ``episodes/NNN/<file>``:
         :func:`evaluate_model`'s result with ``episode``, ``evaluated_at``,
-        ``trials_learned_from`` and ``training_status``. An episode without logged
-        trials, or whose first stage has no feasible demonstration (nothing to kick
-        with), is left out and not written.
+        ``trials_learned_from`` and ``training_status``, and (not written) ``file``:
+        ``evaluation.json`` when ``conditions``, ``mode`` and ``seed`` are the
+        regimen's own (or not given), else ``evaluation-MODE-nN-seedS.json``
+        (:func:`kickctl.runs.evaluation_file`), so that another evaluation never
+        replaces the regimen's. An episode without logged trials, or whose first
+        stage has no feasible demonstration (nothing to kick with), is left out and not written.
     """
+    ev = regimen.evaluation
+    own = conditions in (None, ev.conditions) and mode in (None, ev.mode) and seed in (None, ev.seed)
     task = task_of(regimen)
     todo = list(episodes if episodes is not None else range(run.episodes()))
     # every log and summary is read before the first evaluation is written: a damaged one
@@ -289,8 +296,9 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
             if log:
                 log(f"episode {i:03d}: {result}; not evaluated")
             continue
-        run.write_evaluation(i, result)
-        out[i] = result
+        file = evaluation_file(result["mode"], result["n"], result["seed"], own=own)
+        run.write_evaluation(i, result, file)
+        out[i] = {**result, "file": file}
         if log:
             log(evaluation_line(result))
     return out

@@ -25,7 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
-from kickctl.runs import Run
+from kickctl.runs import EVALUATION_JSON, Run, evaluation_label
 
 __all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure", "sweep_heatmap",
            "curves_figure", "scaling_figure", "box_figure", "learned_figure", "kicks_figure"]
@@ -197,21 +197,24 @@ def errors_figure(run: Run, path: Path, episodes: Sequence[int] | None = None) -
     return path
 
 
-def evaluation_figure(run: Run, episode: int, path: Path | None = None) -> Path | None:
-    """The evaluation kicks of one episode: goal x, result o, pairs linked."""
-    ev = run.evaluation(episode)
+def evaluation_figure(run: Run, episode: int, path: Path | None = None, file: str = EVALUATION_JSON) -> Path | None:
+    """The evaluation kicks of one episode (its ``file``, default the regimen's own): goal x, result o,
+    pairs linked; the title names the evaluation's mode, n and seed."""
+    ev = run.evaluation(episode, file)
     if ev is None:
         return None
     task = _task(run)
     run.figures.mkdir(exist_ok=True)
-    path = Path(path) if path is not None else run.figures / f"evaluation-{episode:03d}.png"
+    stem = Path(file).stem
+    path = Path(path) if path is not None else run.figures / f"{stem}-{episode:03d}.png"
     pairs = _evaluation_pairs(ev["conditions"])
     plt = _plt()
     fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
     _pairs(ax, pairs, order=False, label_targets="goal", label_results="result")
-    ax.set_title(f"{run.path.name} episode {episode}: evaluation, mean error {ev['mean_error']:.3g} m, "
-                 f"success {ev['success_rate']:.0%} (n={ev['n']}, {ev['n_infeasible']} infeasible)", fontsize=9)
+    ax.set_title(f"{run.path.name} episode {episode}: evaluation ({evaluation_label(ev)}), mean error "
+                 f"{ev['mean_error']:.3g} m, success {ev['success_rate']:.0%} ({ev['n_infeasible']} infeasible)",
+                 fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

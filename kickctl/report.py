@@ -187,7 +187,7 @@ class _Job:
                 ("regimen file", info.get("regimen")),
                 ("overrides", ", ".join(info.get("overrides") or []) or "none"),
                 ("root seed", info.get("seed_entropy")),
-                ("evaluation seed", (self.regimen_data or {}).get("evaluation", {}).get("seed")),
+                ("evaluation", " + ".join(self.stats["evaluations"]) or "none"),
             ],
             "seeds": _seeds(info, self.stats["episodes"]),
             "regimen_yaml": run.regimen_yaml.read_text() if run.regimen_yaml.is_file() else "",

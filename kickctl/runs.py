@@ -10,7 +10,9 @@ Layout::
       episodes/000/
         trials.jsonl      one JSON object per executed trial, appended, flushed, fsynced
         summary.json      the episode's status, trial counts, demonstrations, wall time
-        evaluation.json   after ``kickctl evaluate``
+        evaluation.json   after ``kickctl evaluate``: the evaluation the regimen asks for
+        evaluation-MODE-nN-seedS.json  any other evaluation (``kickctl evaluate --grid``, ``--conditions``,
+                          ``--seed``), kept beside it: never replacing it
         curve.json        after ``kickctl evaluate --at T1,T2,...``: the model after its first t trials, evaluated
       figures/            plots
       init/               a run made with ``--init-from``: what it carried over
@@ -55,6 +57,7 @@ from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord
 __all__ = [
     "FINAL_STATUSES", "Run", "RunError", "TrialLog", "read_json", "read_trials",
     "write_json_atomic", "validate_name", "make_dir", "pid_alive", "versions", "git_state", "machine_fingerprint",
+    "EVALUATION_JSON", "evaluation_file", "evaluation_label",
 ]
 
 #: Statuses a run (or an episode) can end with.
@@ -65,6 +68,23 @@ EPISODE_DONE = ("completed", "not_converged")
 
 class RunError(RuntimeError):
     """A run directory is missing, malformed, locked or cannot be created."""
+
+
+#: An episode's evaluation as its regimen's ``evaluation`` settings ask for it (sweeps, ``kickctl evaluate``).
+EVALUATION_JSON = "evaluation.json"
+
+
+def evaluation_file(mode: str, n: int, seed: int, *, own: bool) -> str:
+    """The file an episode's evaluation is written to: :data:`EVALUATION_JSON` for the regimen's
+    own (``own``), else ``evaluation-MODE-nN-seedS.json``, kept beside it (never replacing it)."""
+    return EVALUATION_JSON if own else f"evaluation-{mode}-n{int(n)}-seed{int(seed)}.json"
+
+
+def evaluation_label(ev: dict | None) -> str:
+    """How an evaluation was made, for tables and reports: ``random, n=100, seed 7``; ``-`` for none."""
+    if not ev:
+        return "-"
+    return f"{ev.get('mode') or '?'}, n={ev.get('n') if ev.get('n') is not None else '?'}, seed {ev.get('seed', '?')}"
 
 
 # -- JSON helpers ------------------------------------------------------------------
@@ -629,11 +649,13 @@ class Run:
     def write_episode_summary(self, i: int, summary: dict) -> None:
         write_json_atomic(self.episode_dir(i) / "summary.json", summary)
 
-    def evaluation(self, i: int) -> dict | None:
-        return _read_record(self.episode_dir(i) / "evaluation.json")
+    def evaluation(self, i: int, file: str = EVALUATION_JSON) -> dict | None:
+        """Episode ``i``'s evaluation (``file``: default the regimen's own, :data:`EVALUATION_JSON`), or None."""
+        return _read_record(self.episode_dir(i) / file)
 
-    def write_evaluation(self, i: int, evaluation: dict) -> None:
-        write_json_atomic(self.episode_dir(i) / "evaluation.json", evaluation)
+    def write_evaluation(self, i: int, evaluation: dict, file: str = EVALUATION_JSON) -> None:
+        """Write episode ``i``'s evaluation to ``file`` (see :func:`evaluation_file`)."""
+        write_json_atomic(self.episode_dir(i) / file, evaluation)
 
     def curve(self, i: int) -> dict | None:
         """Episode ``i``'s learning curve (``curve.json``, from ``kickctl evaluate --at``), or None."""
@@ -670,7 +692,8 @@ class Run:
             ev = self.evaluation(i)
             if ev is not None:
                 s["evaluation"] = {k: ev.get(k) for k in ("mean_error", "median_error", "worst_error",
-                                                          "success_rate", "n", "n_infeasible", "tolerance")}
+                                                          "success_rate", "n", "n_infeasible", "tolerance",
+                                                          "mode", "seed")}
             eps.append(s)
         summary = {
             "name": self.path.name,

@@ -106,7 +106,10 @@ def test_train_evaluate_compare_end_to_end_stand(tmp_path, drawn):
     out = json.loads(res.stdout)
     assert [e["episode"] for e in out["episodes"]] == [0, 1]
     for ep in range(2):
-        ev = json.loads((run / "episodes" / f"{ep:03d}" / "evaluation.json").read_text())
+        # not the regimen's own evaluation (30 conditions): kept beside its evaluation.json (issue 37)
+        path = Path(out["episodes"][ep]["evaluation"])
+        assert path.parent == run / "episodes" / f"{ep:03d}" and path.name.startswith("evaluation-random-n12-seed")
+        ev = json.loads(path.read_text())
         errs = [k["error"] for k in ev["conditions"]]
         assert ev["n"] == len(errs) == 12
         assert ev["mean_error"] == pytest.approx(sum(errs) / 12)
@@ -117,8 +120,10 @@ def test_train_evaluate_compare_end_to_end_stand(tmp_path, drawn):
         assert all({"x0", "h", "xf", "target", "error", "success", "feasible"} <= set(k) for k in ev["conditions"])
         # memory frozen: evaluation kicks are not in the training log
         assert all(r.kind != "eval" for r in read_trials(run / "episodes" / f"{ep:03d}" / "trials.jsonl"))
+    assert not (run / "episodes" / "000" / "evaluation.json").exists()
+    assert cli("evaluate", run).exit_code == 0                      # the regimen's own
     summary = json.loads((run / "summary.json").read_text())
-    assert summary["episodes"][0]["evaluation"]["n"] == 12
+    assert summary["episodes"][0]["evaluation"]["n"] == 30 and summary["episodes"][0]["evaluation"]["mode"] == "random"
 
     res = cli("compare-runs", run, run, "--json", "--plot", tmp_path / "cmp.png")
     assert res.exit_code == 0, res.stderr
@@ -147,7 +152,8 @@ def test_train_evaluate_compare_end_to_end_rolling(tmp_path, rolling_reference):
     for run in (zb, rolling_reference):
         res = cli("evaluate", run, "--conditions", 8, "--grid")
         assert res.exit_code == 0, res.stderr
-        assert "mean" in res.stdout and "success" in res.stdout
+        assert "mean" in res.stdout and "success" in res.stdout and "grid, n=8" in res.stdout
+        assert cli("evaluate", run).exit_code == 0     # the regimen's own, which compare-runs reads (issue 37)
     res = cli("compare-runs", rolling_reference, zb, "--json")
     assert res.exit_code == 0, res.stderr
     cmp = json.loads(res.stdout)

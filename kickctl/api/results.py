@@ -47,8 +47,9 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
              at: str | Sequence[int] | None = None, figures: bool = False, log: Log | None = None) -> Evaluation:
     """Kick with each episode's learned model, memory frozen, over the regimen's range of conditions.
 
-    As ``kickctl evaluate RUN``: each evaluation is written to ``episodes/NNN/evaluation.json`` and
-    the run's ``summary.json`` updated. With ``at``, the model as it stood after its first ``t``
+    As ``kickctl evaluate RUN``: each evaluation is written to ``episodes/NNN/evaluation.json`` (or,
+    with ``conditions``, ``grid`` or ``seed`` other than the regimen's, beside it to
+    ``evaluation-MODE-nN-seedS.json``, named by each result's ``file``) and the run's ``summary.json`` updated. With ``at``, the model as it stood after its first ``t``
     trials (demonstrations included) for each ``t``, each episode's learning curve written to its
     ``curve.json``.
 
@@ -118,7 +119,8 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
         try:
             from kickctl.plots import evaluation_figure
 
-            figs = [evaluation_figure(run, min(results))]
+            first = min(results)
+            figs = [evaluation_figure(run, first, file=results[first]["file"])]
         except Exception as e:
             tell(log, f"warning: could not draw the evaluation figure: {type(e).__name__}: {e}")
     return Evaluation(run, results, None, figs)
@@ -126,7 +128,7 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
 
 
 def compare(*runs: Run | Path | str, plot: Path | str | None = None,
-            curves: Path | str | None = None) -> Comparison:
+            curves: Path | str | None = None, log: Log | None = None) -> Comparison:
     """Trials to learn and evaluation errors across episodes, per run, with rank tests between runs.
 
     As ``kickctl compare-runs RUN...``. Given one sweep folder, its cells are the runs, and the
@@ -141,6 +143,8 @@ def compare(*runs: Run | Path | str, plot: Path | str | None = None,
     curves : path, optional
         Write the runs' evaluation mean error against trials (from :func:`evaluate` with ``at``)
         to this image; the curves' statistics go into ``stats["curves"]``.
+    log : callable, optional
+        Told (a warning) when a sweep's cells differ in task or in how they were evaluated.
 
     Returns
     -------
@@ -149,10 +153,12 @@ def compare(*runs: Run | Path | str, plot: Path | str | None = None,
     Raises
     ------
     UsageError
-        A sweep folder with other folders, or ``curves`` where no run has a learning curve.
+        A sweep folder with other folders, ``curves`` where no run has a learning curve, or runs
+        of different tasks or evaluated differently (mode, n, seed: :func:`kickctl.compare.mismatch`).
     RunError
         A folder that is not a run.
     """
+    from kickctl.compare import ComparisonError
     from kickctl.compare import compare as compare_runs
     from kickctl.compare import run_curves, sweep_table
     from kickctl.sweep import SWEEP_JSON
@@ -165,7 +171,12 @@ def compare(*runs: Run | Path | str, plot: Path | str | None = None,
         raise UsageError("give one sweep folder, or run directories (a sweep's cells are its run directories)")
     table = sweep_table(sweeps[0]) if sweeps else None
     opened = [Run.open(c["run"]) for c in table["cells"]] if table else [Run.open(p) for p in paths]
-    stats = compare_runs(opened)
+    try:  # runs of other tasks, or evaluated another way, are refused; a sweep's cells are warned of
+        stats = compare_runs(opened, allow_mixed=table is not None)
+    except ComparisonError as e:
+        raise UsageError(str(e)) from None
+    if stats["mismatch"]:
+        tell(log, f"warning: {stats['mismatch']}; their errors measure different things")
     if plot is not None:
         from kickctl.plots import comparison_figure, sweep_heatmap
 

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import _errors, _out, app
+from kickctl.cli.common import _errors, _out, _say, app
 from kickctl.cli.tables import _print_comparison
 
 
@@ -29,7 +29,7 @@ def compare_runs(
     from kickctl import api
 
     with _errors():
-        result = api.compare(runs, plot=plot, curves=curves)
+        result = api.compare(runs, plot=plot, curves=curves, log=_say)
         if fmt != "text" and not json_out:
             from kickctl.study import compare_markdown
 

@@ -93,16 +93,22 @@ def _print_sweep(result, json_out: bool) -> None:
 # ---------------------------------------------------------------------------
 
 def _print_evaluations(run: Run, results: dict[int, dict], figs: list, json_out: bool) -> None:
-    """``evaluate``: each episode's evaluation of its final model."""
+    """``evaluate``: each episode's evaluation of its final model, and the file it went to."""
+    from kickctl.runs import EVALUATION_JSON, evaluation_label
+
     keys = ("n", "mean_error", "median_error", "worst_error", "success_rate", "n_infeasible", "tolerance", "mode", "seed")
     if json_out:
         _out(json.dumps({"run": str(run.path), "episodes": [
             {"episode": i, **{k: r.get(k) for k in keys},
-             "evaluation": str(run.episode_dir(i) / "evaluation.json")} for i, r in sorted(results.items())],
+             "evaluation": str(run.episode_dir(i) / r["file"])} for i, r in sorted(results.items())],
             "figures": [str(f) for f in figs]}, indent=2))
     else:
+        first = next(iter(results.values()))
         _out(f"run {run.path}: {len(results)} episode(s) evaluated "
-             f"({next(iter(results.values()))['mode']}, tolerance {next(iter(results.values()))['tolerance']:g} m)")
+             f"({evaluation_label(first)}, tolerance {first['tolerance']:g} m)")
+        if first["file"] != EVALUATION_JSON:
+            _out(f"written to episodes/NNN/{first['file']}, beside the regimen's own {EVALUATION_JSON} "
+                 "(which is kept, and is what compare-runs and report read)")
         _out(f"{'episode':>7} {'n':>4} {'mean':>8} {'median':>8} {'worst':>8} {'success':>8} {'infeasible':>10}")
         for i, r in sorted(results.items()):
             _out(f"{i:>7} {r['n']:>4} {r['mean_error']:>8.4f} {r['median_error']:>8.4f} {r['worst_error']:>8.4f} "

@@ -12,6 +12,8 @@ import math
 from pathlib import Path
 from typing import Any, Sequence
 
+from kickctl.runs import Run
+
 __all__ = ["fmt_mean", "fmt_median_iqr", "fmt_iqm", "fmt_p", "markdown_table", "results_markdown",
            "compare_markdown", "DASH"]
 
@@ -111,6 +113,21 @@ def results_markdown(table, metrics: Sequence[str] = ("trials_total", "mean_erro
     return markdown_table(header, rows, ["l", "r"] + ["r"] * (3 * len(metrics)))
 
 
+def _evaluations(paths: Sequence[Path | str]) -> list[str]:
+    """How the episodes of the runs (or sweeps' cells) at ``paths`` were evaluated, each way once."""
+    from kickctl.compare import episode_metrics
+    from kickctl.sweep import SWEEP_JSON, open_sweep
+
+    runs = []
+    for p in map(Path, paths):
+        if (p / SWEEP_JSON).is_file():
+            sw = open_sweep(p)
+            runs += [Run.open(sw.path / c["run"]) for c in sw.record["cells"] if (sw.path / c["run"] / "run.json").is_file()]
+        else:
+            runs.append(Run.open(p))
+    return sorted({r["evaluation"] for run in runs for r in episode_metrics(run) if r["evaluation"]})
+
+
 def compare_markdown(paths: Sequence[Path | str], fmt: str = "markdown") -> str:
     """``kickctl compare-runs --format markdown``: the per-cell table of the runs (or one sweep's
     cells), then the rank tests between every pair of cells. ``fmt`` other than ``markdown``:
@@ -124,7 +141,7 @@ def compare_markdown(paths: Sequence[Path | str], fmt: str = "markdown") -> str:
     if fmt != "markdown":
         raise RunError(f"--format {fmt!r}: expected text or markdown")
     table = ResultTable.from_runs(paths)
-    lines = results_markdown(table)
+    lines = results_markdown(table) + ["", f"Evaluation (mode, n, seed): {' + '.join(_evaluations(paths)) or 'none'}"]
     cells = table.by_cell()
     if len(cells) > 1:
         lines += ["", "Mann-Whitney U, two-sided (p):", ""]

@@ -1,0 +1,96 @@
+"""What a new user still hit (issue 37, items 3-5 and 7-12): an evaluation that replaced another, a
+sweep that ignored Ctrl-C, a traceback for a missing extra, private result files, help text cut at 80
+columns, clipped figures, a sweep table that mixed unfinished episodes in, progress lines without
+units, and outputs that disagreed with each other.
+
+Everything runs on the analytic backend at a few trials, in seconds."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from clirun import cli
+
+ROOT = Path(__file__).resolve().parents[1]
+REGIMENS = ROOT / "regimens"
+STAND = REGIMENS / "stand-kick.yaml"
+ROLLING = REGIMENS / "paper-4stage.yaml"
+
+
+def err_lines(res) -> list[str]:
+    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
+
+
+def train(out: Path, name: str, regimen: Path = STAND, *extra) -> Path:
+    res = cli("train", regimen, "--backend", "analytic", "--episodes", "1", "--out", out, "--name", name, *extra)
+    assert res.exit_code == 0, res.output
+    return out / name
+
+
+@pytest.fixture(scope="module")
+def stand_run(tmp_path_factory) -> Path:
+    """A one-episode stand-kick run, evaluated as its regimen asks (30 random conditions)."""
+    run = train(tmp_path_factory.mktemp("stand"), "s", STAND, "--set", "evaluation.conditions=12")
+    assert cli("evaluate", run).exit_code == 0
+    return run
+
+
+# -- 3: an evaluation that is not the regimen's own is kept beside it --------------------------------
+
+def test_a_grid_evaluation_is_kept_beside_the_regimens_own_and_names_its_file(stand_run, tmp_path):
+    own = stand_run / "episodes" / "000" / "evaluation.json"
+    before = own.read_bytes()
+    seed = json.loads(before)["seed"]
+    res = cli("evaluate", stand_run, "--grid", "--conditions", "16")
+    assert res.exit_code == 0, res.output
+    assert own.read_bytes() == before                               # the regimen's own, untouched
+    other = stand_run / "episodes" / "000" / f"evaluation-grid-n16-seed{seed}.json"
+    ev = json.loads(other.read_text())
+    assert (ev["mode"], ev["n"], ev["seed"]) == ("grid", 16, seed) and len(ev["conditions"]) == 16
+    assert f"grid, n=16, seed {seed}" in res.stdout and other.name in res.stdout
+    assert (stand_run / "figures" / f"{other.stem}-000.png").is_file()
+    # what compare-runs and the summary read is still the regimen's evaluation, and says how it was made
+    text = cli("compare-runs", stand_run).stdout
+    assert f"random, n=12, seed {seed}" in text and "grid" not in text
+    js = json.loads(cli("compare-runs", stand_run, "--json").stdout)
+    assert js["runs"][0]["evaluations"] == [f"random, n=12, seed {seed}"]
+
+
+def test_compare_runs_refuses_runs_evaluated_differently_naming_the_difference(stand_run, tmp_path):
+    other = train(tmp_path, "o", STAND, "--set", "evaluation.conditions=8")
+    assert cli("evaluate", other).exit_code == 0
+    res = cli("compare-runs", stand_run, other)
+    assert res.exit_code == 2, res.output
+    lines = err_lines(res)
+    assert len(lines) == 1 and "evaluated differently" in lines[0], res.stderr
+    assert "n=12" in lines[0] and "n=8" in lines[0]
+    assert res.stdout == ""
+    md = cli("compare-runs", stand_run, other, "--format", "markdown")
+    assert md.exit_code == 2
+
+
+def test_compare_runs_refuses_a_rolling_run_against_a_stand_run(stand_run, tmp_path):
+    rolling = train(tmp_path, "r", ROLLING, "--set", "budget=6")
+    res = cli("compare-runs", stand_run, rolling)
+    assert res.exit_code == 2, res.output
+    lines = err_lines(res)
+    assert len(lines) == 1 and "different tasks" in lines[0] and "rolling" in lines[0] and "stand" in lines[0]
+
+
+def test_the_report_and_the_markdown_table_name_the_evaluation(stand_run, tmp_path):
+    seed = json.loads((stand_run / "episodes" / "000" / "evaluation.json").read_text())["seed"]
+    md = cli("compare-runs", stand_run, "--format", "markdown")
+    assert md.exit_code == 0 and f"random, n=12, seed {seed}" in md.stdout
+    from kickctl.report import _Job
+    from kickctl.runs import Run
+
+    page = _Job(Run.open(stand_run), "run", tmp_path).context({})
+    assert ("evaluation", f"random, n=12, seed {seed}") in page["provenance"]
