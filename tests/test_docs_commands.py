@@ -142,7 +142,10 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
                 elif "paper-4stage" in line:             # the rolling task, its goal at 9 m
                     names.setdefault("runs/<run>", made)
                     names.setdefault("runs/<run at 9 m>", made)
-                names.setdefault("runs/<b>" if "runs/<a>" in names else "runs/<a>", made)
+                    # compare-runs refuses runs of two tasks (issue 37): <a> and <b> are the README's one
+                    # rolling run made before its compare-runs lines, compared with itself
+                    names.setdefault("runs/<a>", made)
+                    names.setdefault("runs/<b>", made)
     assert len(ran) == len(todo) and len(ran) >= 20
 
 
