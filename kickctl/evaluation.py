@@ -40,7 +40,11 @@ from kickctl.tasks import Task, task_of
 
 __all__ = ["evaluation_conditions", "evaluate_model", "rebuild_model", "evaluate_run", "evaluate_episode",
            "evaluation_line", "Carried", "carried_of", "anytime_models", "evaluate_curve", "curve_run", "curve_line", "parse_checkpoints",
-           "CURVE_KEYS"]
+           "CURVE_KEYS", "EvaluationStopped"]
+
+
+class EvaluationStopped(Exception):
+    """An evaluation stopped at a condition boundary (a signal asked it to); nothing of it is kept."""
 
 
 def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: float = 0.0,
@@ -76,7 +80,8 @@ def evaluation_conditions(task: Task, n: int, mode: str, seed: int, margin: floa
 
 def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | None = None,
                    mode: str | None = None, seed: int | None = None, tolerance: float | None = None,
-                   on_trial: Callable[[dict], None] | None = None) -> dict[str, Any]:
+                   on_trial: Callable[[dict], None] | None = None,
+                   should_stop: Callable[[], bool] | None = None) -> dict[str, Any]:
     """Kick with the frozen model over the full range of conditions and goal points.
 
     Parameters
@@ -92,6 +97,9 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
         regimen's evaluation tolerance, else its last stage's).
     on_trial : callable, optional
         Called with each kick's record.
+    should_stop : callable, optional
+        Polled before each condition; once it is true the evaluation stops there
+        (:class:`EvaluationStopped`: a part of an evaluation is not an evaluation).
 
     Returns
     -------
@@ -119,6 +127,8 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     conds = evaluation_conditions(task, n, mode, seed, ev.margin, ev.points)
     planned = _predict_all(model, conds)
     for i, (x0, goal) in enumerate(conds):
+        if should_stop is not None and should_stop():
+            raise EvaluationStopped(f"stopped after {i} of {len(conds)} conditions")
         target = {"y": float(goal[0]), "z": float(goal[1])}
         xf_target = model.full_target(target)
         h = planned[i] if planned is not None else model.predict(x0, target)
@@ -250,7 +260,8 @@ def rebuild_model(regimen: Regimen, task: Task, h_space: ParameterSpace, records
 
 def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: int | None = None,
                  mode: str | None = None, seed: int | None = None, episodes: list[int] | None = None,
-                 log: Callable[[str], None] | None = None) -> dict[int, dict]:
+                 log: Callable[[str], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> dict[int, dict]:
     """Evaluate every episode of ``run`` that logged trials, and write each evaluation.
 
     Parameters
@@ -266,6 +277,9 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
         Only these episodes (default: all).
     log : callable, optional
         Receives one progress line per episode.
+    should_stop : callable, optional
+        Polled before each condition: once true, the episode under way is left unevaluated
+        (nothing written for it) and so are those after it; what ended is kept and returned.
 
     Returns
     -------
@@ -290,8 +304,14 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
     carried = {i: carried_of(run, i) for i in todo}
     out: dict[int, dict] = {}
     for i in todo:
-        result = evaluate_episode(regimen, backend, logs[i], episode=i, training_status=summaries[i].get("status"),
-                                  conditions=conditions, mode=mode, seed=seed, task=task, carried=carried[i])
+        try:
+            result = evaluate_episode(regimen, backend, logs[i], episode=i, training_status=summaries[i].get("status"),
+                                      conditions=conditions, mode=mode, seed=seed, task=task, carried=carried[i],
+                                      should_stop=should_stop)
+        except EvaluationStopped as e:
+            if log:
+                log(f"episode {i:03d}: {e}; not evaluated")
+            break
         if isinstance(result, str):
             if log:
                 log(f"episode {i:03d}: {result}; not evaluated")
@@ -306,7 +326,8 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
 
 def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], *, episode: int,
                      training_status: str | None = None, conditions: int | None = None, mode: str | None = None,
-                     seed: int | None = None, task: Task | None = None, carried: Carried | None = None) -> dict | str:
+                     seed: int | None = None, task: Task | None = None, carried: Carried | None = None,
+                     should_stop: Callable[[], bool] | None = None) -> dict | str:
     """Evaluate one episode from its trial log (and, for an initialised episode, what it
     carried over): the evaluation to write, or why there is none.
 
@@ -326,7 +347,7 @@ def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[Trial
     model = rebuild_model(regimen, task, backend.h_space, records, prior=prior)
     if not model.usable:
         return "no feasible demonstration of the first stage, nothing to kick with"
-    result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed)
+    result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed, should_stop=should_stop)
     init = {} if carried is None else {"carried_trials": len(carried.records), "carried_from": carried.source}
     return {"episode": episode, "evaluated_at": now_iso(), "trials_learned_from": len(records),
             **init, "training_status": training_status, **result}
@@ -407,7 +428,8 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
 
 def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], at: Sequence[int], *,
                    episode: int, conditions: int | None = None, mode: str | None = None, seed: int | None = None,
-                   task: Task | None = None, carried: Carried | None = None) -> dict:
+                   task: Task | None = None, carried: Carried | None = None,
+                   should_stop: Callable[[], bool] | None = None) -> dict:
     """One episode's learning curve: its model after the first t trials, for each t of ``at``, evaluated.
 
     Every point is evaluated by :func:`evaluate_model` under the same
@@ -434,7 +456,8 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
         if final and final_result is not None:
             result = final_result  # every t past the log: the final model, evaluated once
         else:
-            result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed)
+            result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed,
+                                    should_stop=should_stop)
             final_result = result if final else None
         points.append({"trials": t, **{k: result[k] for k in CURVE_KEYS}, "final": final})
     ev = regimen.evaluation
@@ -445,9 +468,12 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
 
 def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *, conditions: int | None = None,
               mode: str | None = None, seed: int | None = None, episodes: list[int] | None = None,
-              log: Callable[[str], None] | None = None) -> dict[int, dict]:
+              log: Callable[[str], None] | None = None,
+              should_stop: Callable[[], bool] | None = None) -> dict[int, dict]:
     """The learning curve of every episode of ``run`` that logged trials, each written to
-    ``episodes/NNN/curve.json`` (see :func:`evaluate_curve`); ``{episode: curve}``."""
+    ``episodes/NNN/curve.json`` (see :func:`evaluate_curve`); ``{episode: curve}``. Once
+    ``should_stop`` is true (polled before each condition) the curve under way is not written,
+    nor those after it."""
     task = task_of(regimen)
     todo = list(episodes if episodes is not None else range(run.episodes()))
     logs = {i: run.trials(i) for i in todo}  # every log read before the first curve is written
@@ -458,8 +484,14 @@ def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *
             if log:
                 log(f"episode {i:03d}: no trials logged; no curve")
             continue
-        out[i] = curve = evaluate_curve(regimen, backend, logs[i], at, episode=i, conditions=conditions, mode=mode,
-                                        seed=seed, task=task, carried=carried[i])
+        try:
+            out[i] = curve = evaluate_curve(regimen, backend, logs[i], at, episode=i, conditions=conditions,
+                                            mode=mode, seed=seed, task=task, carried=carried[i],
+                                            should_stop=should_stop)
+        except EvaluationStopped as e:
+            if log:
+                log(f"episode {i:03d}: {e}; no curve")
+            break
         run.write_curve(i, curve)
         if log:
             log(curve_line(curve))

@@ -37,6 +37,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from kickctl import stopping
 from kickctl.record import TrialRecord
 from kickctl.runs import Run
 from kickctl.training import (BackendSpec, EpisodeJob, EvaluationJob, Progress, build_backend, evaluate_job,
@@ -146,8 +147,8 @@ class InProcess(Executor):
 
     def evaluate(self, jobs, on_result=None):
         out: dict = {}
-        for job in jobs:
-            _told(out, on_result, job.key, evaluate_job(job, self.backend(job.backend)))
+        for job in jobs:  # a signal (kickctl.stopping) stops the one under way at its next condition
+            _told(out, on_result, job.key, evaluate_job(job, self.backend(job.backend), stopping.requested))
         return out
 
     def close(self) -> None:
@@ -213,7 +214,7 @@ def _pool_episode(job: EpisodeJob) -> dict:
 
 
 def _pool_evaluate(job: EvaluationJob) -> dict | str:
-    return evaluate_job(job, _worker_backend(job.backend))
+    return evaluate_job(job, _worker_backend(job.backend), _pool_should_stop)
 
 
 class LocalPool(Executor):
@@ -277,11 +278,24 @@ class LocalPool(Executor):
             return {}
         ctx = mp.get_context("spawn")
         out: dict = {}
-        with ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)), mp_context=ctx, initializer=_pool_init,
-                                 initargs=(ctx.Event(), ctx.Queue())) as pool:
-            futures = {pool.submit(_pool_evaluate, job): job for job in jobs}
-            for f in as_completed(futures):
-                _told(out, on_result, futures[f].key, f.result())
+        stop_event = ctx.Event()
+        relay_done = threading.Event()
+
+        def relay():  # a signal here (kickctl.stopping) -> the workers stop at their next condition
+            while not relay_done.wait(0.05):
+                if stopping.requested():
+                    stop_event.set()
+                    return
+
+        threading.Thread(target=relay, daemon=True).start()
+        try:
+            with ProcessPoolExecutor(max_workers=min(self.workers, len(jobs)), mp_context=ctx, initializer=_pool_init,
+                                     initargs=(stop_event, ctx.Queue())) as pool:
+                futures = {pool.submit(_pool_evaluate, job): job for job in jobs}
+                for f in as_completed(futures):
+                    _told(out, on_result, futures[f].key, f.result())
+        finally:
+            relay_done.set()
         return {job.key: out[job.key] for job in jobs}
 
 

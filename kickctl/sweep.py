@@ -37,6 +37,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
+from kickctl import stopping
 from kickctl.flatten import flatten
 from kickctl.record import TRIAL_RECORD_VERSION
 from kickctl.regimen import RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
@@ -397,34 +398,51 @@ def resume_sweep(sweep: Sweep, *, argv: Sequence[str] | None = None,
 def run_sweep(sweep: Sweep, runs: Sequence[tuple[Run, Any]], *, executor, evaluate: bool = True,
               progress=None, should_stop: Callable[[], bool] | None = None, fsync: bool = True,
               log: Callable[[str], None] | None = None) -> SweepResult:
-    """Train the given cells' runs in one executor call, then evaluate every cell not yet evaluated.
+    """Train the given cells' runs in one executor call, then evaluate every episode not yet evaluated.
 
-    ``sweep.json`` is updated as each cell's run finishes, and at the end.
+    ``sweep.json`` is updated as each cell's run finishes, and at the end. A stop (``should_stop``,
+    or the process-wide request of :mod:`kickctl.stopping` that a signal makes) ends the evaluation
+    at the next condition boundary: the evaluations that ended are kept, the sweep is recorded
+    ``interrupted``, and ``--resume`` evaluates only the episodes left. A KeyboardInterrupt (a second
+    Ctrl-C) is recorded the same way, never leaving ``sweep.json`` saying ``running``.
     """
     should_stop = should_stop or (lambda: False)
     name_of = {str(sweep.path / c["run"]): c["name"] for c in sweep.record["cells"]}
 
+    def stopped() -> bool:
+        return should_stop() or stopping.requested()
+
     def cell_done(res: TrainResult) -> None:
         sweep.update_cell(name_of[str(res.run.path)], status=res.status)
 
-    trained = train_runs(runs, executor=executor, progress=progress, should_stop=should_stop, fsync=fsync,
-                         on_run_done=cell_done)
+    trained: dict = {}
     n_eval = 0
-    if evaluate and not should_stop():
-        jobs = []
+    broken = False
+    try:
+        trained = train_runs(runs, executor=executor, progress=progress, should_stop=should_stop, fsync=fsync,
+                             on_run_done=cell_done)
+        if evaluate and not stopped():
+            jobs = []
+            for c in sweep.record["cells"]:
+                run = sweep.cell_run(c)
+                if c.get("evaluated") or run.status() != "completed":
+                    continue
+                left = [i for i in range(run.episodes()) if run.evaluation(i) is None]  # a resume: what is left
+                jobs += evaluation_jobs(run, load_regimen(run.regimen_yaml), episodes=left)
+            results = evaluate_jobs(executor, jobs, log=log)
+            n_eval = len(results)
+            cut = stopped()
+            for c in sweep.record["cells"]:
+                mine = [job.key for job in jobs if job.run == str(sweep.path / c["run"])]
+                if mine and (not cut or all(k in results for k in mine)):
+                    c["evaluated"] = True
+    except KeyboardInterrupt:  # a second Ctrl-C: stop now, but say so in sweep.json
+        broken = True
         for c in sweep.record["cells"]:
-            run = sweep.cell_run(c)
-            if c.get("evaluated") or run.status() != "completed":
-                continue
-            jobs += evaluation_jobs(run, load_regimen(run.regimen_yaml))
-        results = evaluate_jobs(executor, jobs, log=log)
-        n_eval = len(results)
-        evaluated_runs = {job.run for job in jobs}
-        for c in sweep.record["cells"]:
-            if str(sweep.path / c["run"]) in evaluated_runs:
-                c["evaluated"] = True
+            if c.get("status") == "running":
+                c["status"] = "interrupted"
     statuses = [c.get("status") for c in sweep.record["cells"]]
-    if should_stop() or "interrupted" in statuses or "running" in statuses:
+    if broken or stopped() or "interrupted" in statuses or "running" in statuses:
         status = "interrupted"
     elif "failed" in statuses:
         status = "failed"

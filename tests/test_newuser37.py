@@ -94,3 +94,93 @@ def test_the_report_and_the_markdown_table_name_the_evaluation(stand_run, tmp_pa
 
     page = _Job(Run.open(stand_run), "run", tmp_path).context({})
     assert ("evaluation", f"random, n=12, seed {seed}") in page["provenance"]
+
+
+# -- 4: Ctrl-C or SIGTERM during a sweep's evaluation stops it ---------------------------------------
+
+def _kickctl(*args, **kw) -> subprocess.Popen:
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "NO_COLOR": "1"}
+    return subprocess.Popen([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, **kw)
+
+
+def _wait_for_line(proc: subprocess.Popen, needle: str, timeout: float = 120) -> list[str]:
+    """stderr lines up to the first containing ``needle`` (bounded: the test fails, never hangs)."""
+    import threading
+
+    seen: list[str] = []
+    ended = threading.Event()
+
+    def read():
+        for line in proc.stderr:
+            seen.append(line)
+            if needle in line:
+                break
+        ended.set()
+    threading.Thread(target=read, daemon=True).start()
+    ended.wait(timeout)
+    assert seen and needle in seen[-1], f"no {needle!r} on stderr within {timeout} s: {''.join(seen)}"
+    return seen
+
+
+def _evaluations(sweep: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(sweep)): p.read_bytes() for p in sorted(sweep.glob("*/episodes/*/evaluation.json"))}
+
+
+SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2",
+              "--set", "evaluation.conditions=1500")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_sweeps_evaluation_stops_it_and_resume_does_only_what_is_left(tmp_path, sig):
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    try:
+        _wait_for_line(proc, "mean error")               # the first evaluation ended; three are left
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    sweep = tmp_path / "sw"
+    assert proc.returncode == 130, err
+    record = json.loads((sweep / "sweep.json").read_text())
+    assert record["status"] == "interrupted"
+    done = _evaluations(sweep)
+    assert 1 <= len(done) < 4                            # stopped at a condition boundary, not after all four
+    assert f"{len(done)} episode(s) evaluated" in out and "resume" in out
+    res = subprocess.run([sys.executable, "-m", "kickctl.cli", "sweep", "--resume", sweep], cwd=ROOT, text=True,
+                         capture_output=True, timeout=300, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert res.returncode == 0, res.stderr
+    after = _evaluations(sweep)
+    assert len(after) == 4 and all(after[k] == v for k, v in done.items())   # only what was left
+    assert res.stderr.count("mean error") == 4 - len(done)
+    assert json.loads((sweep / "sweep.json").read_text())["status"] == "completed"
+
+
+def test_a_second_ctrl_c_still_records_the_sweep_as_interrupted(tmp_path):
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    try:
+        _wait_for_line(proc, "mean error")
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)                  # stop now: while the evaluation still winds down
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    assert json.loads((tmp_path / "sw" / "sweep.json").read_text())["status"] == "interrupted"
+
+
+def test_ctrl_c_stops_kickctl_evaluate_with_130_saying_what_it_did(tmp_path):
+    run = train(tmp_path, "r", STAND, "--episodes", "3", "--set", "evaluation.conditions=1500")
+    proc = _kickctl("evaluate", run)
+    try:
+        _wait_for_line(proc, "mean error")
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 130, err
+    n = len(list(run.glob("episodes/*/evaluation.json")))
+    assert 1 <= n < 3
+    assert f"{n} of 3 episode(s) evaluated" in err and f"{n} episode(s) evaluated" in out

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Callable, Sequence
 
 from kickctl.api.checks import Log, UsageError, checked_backend, learners_available, tell
 from kickctl.runs import Run
@@ -18,13 +18,15 @@ class Evaluation:
     """What :func:`evaluate` computed (and wrote) for a run.
 
     ``episodes``: episode -> its evaluation (``episodes/NNN/evaluation.json``) or, with ``at``, its
-    learning curve (``curve.json``); ``figures``: the images drawn.
+    learning curve (``curve.json``); ``figures``: the images drawn; ``stopped``: ``should_stop``
+    ended it before every episode was evaluated.
     """
 
     run: Run
     episodes: dict[int, dict]
     at: list[int] | None = None
     figures: list[Path] = field(default_factory=list)
+    stopped: bool = False
 
 
 @dataclass
@@ -44,7 +46,8 @@ class Comparison:
 
 
 def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool = False, seed: int | None = None,
-             at: str | Sequence[int] | None = None, figures: bool = False, log: Log | None = None) -> Evaluation:
+             at: str | Sequence[int] | None = None, figures: bool = False, log: Log | None = None,
+             should_stop: Callable[[], bool] | None = None) -> Evaluation:
     """Kick with each episode's learned model, memory frozen, over the regimen's range of conditions.
 
     As ``kickctl evaluate RUN``: each evaluation is written to ``episodes/NNN/evaluation.json`` (or,
@@ -69,6 +72,9 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
         Draw the evaluation figure (not with ``at``).
     log : callable, optional
         One line per episode evaluated, and the warnings.
+    should_stop : callable, optional
+        Polled before each condition: once true, the episode under way is left unevaluated and
+        so are those after it (the result says ``stopped``; what ended is written and kept).
 
     Returns
     -------
@@ -104,15 +110,20 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
     be = checked_backend(BackendSpec.of(reg))
     try:
         if checkpoints is not None:
-            results = curve_run(run, reg, be, checkpoints, conditions=conditions, mode=mode, seed=seed, log=log)
+            results = curve_run(run, reg, be, checkpoints, conditions=conditions, mode=mode, seed=seed, log=log,
+                                should_stop=should_stop)
         else:
-            results = evaluate_run(run, reg, be, conditions=conditions, mode=mode, seed=seed, log=log)
+            results = evaluate_run(run, reg, be, conditions=conditions, mode=mode, seed=seed, log=log,
+                                   should_stop=should_stop)
     finally:
         be.close()
+    stopped = should_stop is not None and bool(should_stop())
+    if not results and stopped:
+        return Evaluation(run, {}, checkpoints, [], True)
     if not results:
         raise UsageError(f"run {run.path} has no logged trials to learn from", failed=True)
     if checkpoints is not None:
-        return Evaluation(run, results, checkpoints)
+        return Evaluation(run, results, checkpoints, [], stopped)
     run.write_summary()
     figs: list[Path] = []
     if figures:
@@ -123,7 +134,7 @@ def evaluate(run: Run | Path | str, *, conditions: int | None = None, grid: bool
             figs = [evaluation_figure(run, first, file=results[first]["file"])]
         except Exception as e:
             tell(log, f"warning: could not draw the evaluation figure: {type(e).__name__}: {e}")
-    return Evaluation(run, results, None, figs)
+    return Evaluation(run, results, None, figs, stopped)
 
 
 

@@ -8,7 +8,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import _errors, _say, app
+from kickctl.cli.common import EXIT_INTERRUPTED, _errors, _say, _stop_flag, app
 from kickctl.cli.options import JsonResult
 from kickctl.cli.tables import _print_curves, _print_evaluations
 
@@ -31,8 +31,20 @@ def evaluate(
     from kickctl import api
 
     with _errors():
-        ev = api.evaluate(run_dir, conditions=conditions, grid=grid, seed=seed, at=at, figures=True, log=_say)
-        if ev.at is not None:
-            _print_curves(ev.run, ev.at, ev.episodes, json_out)
-        else:
-            _print_evaluations(ev.run, ev.episodes, ev.figures, json_out)
+        try:
+            with _stop_flag() as stop:  # Ctrl-C or SIGTERM: stop at the next condition, keep what ended
+                ev = api.evaluate(run_dir, conditions=conditions, grid=grid, seed=seed, at=at, figures=True,
+                                  log=_say, should_stop=stop)
+        except KeyboardInterrupt:  # a second Ctrl-C: the episodes whose evaluation ended are written
+            _say(f"interrupted again: stopped at once; the evaluations that had ended are in {run_dir}")
+            raise typer.Exit(EXIT_INTERRUPTED) from None
+        if ev.episodes:
+            if ev.at is not None:
+                _print_curves(ev.run, ev.at, ev.episodes, json_out)
+            else:
+                _print_evaluations(ev.run, ev.episodes, ev.figures, json_out)
+        if ev.stopped:
+            what = "learning curve(s) written" if ev.at is not None else "episode(s) evaluated"
+            _say(f"interrupted: {len(ev.episodes)} of {ev.run.episodes()} {what}; "
+                 "run the same kickctl evaluate again for all of them")
+            raise typer.Exit(EXIT_INTERRUPTED)

@@ -272,15 +272,29 @@ def evaluation_jobs(run: Run, regimen, *, conditions: int | None = None, mode: s
             for i in todo]
 
 
-def evaluate_job(job: EvaluationJob, backend) -> dict | str:
-    """The evaluation (or learning curve) of one episode, or why there is none; writes nothing."""
-    from kickctl.evaluation import evaluate_curve, evaluate_episode
+#: What :func:`evaluate_job` gives for an evaluation a signal stopped (at a condition boundary).
+EVALUATION_STOPPED = "stopped before its evaluation ended"
 
-    if job.at is not None:
-        if not job.records:
-            return "no trials logged"
-        return evaluate_curve(job.regimen, backend, job.records, job.at, episode=job.episode,
-                              conditions=job.conditions, mode=job.mode, seed=job.seed, carried=job.carried)
-    return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
-                            training_status=job.training_status, conditions=job.conditions, mode=job.mode,
-                            seed=job.seed, carried=job.carried)
+
+def evaluate_job(job: EvaluationJob, backend, should_stop: Callable[[], bool] | None = None) -> dict | str:
+    """The evaluation (or learning curve) of one episode, or why there is none; writes nothing.
+
+    ``should_stop`` is polled before each condition; once true, the result is
+    :data:`EVALUATION_STOPPED` (a part of an evaluation is not kept).
+    """
+    from kickctl.evaluation import EvaluationStopped, evaluate_curve, evaluate_episode
+
+    if should_stop is not None and should_stop():
+        return EVALUATION_STOPPED
+    try:
+        if job.at is not None:
+            if not job.records:
+                return "no trials logged"
+            return evaluate_curve(job.regimen, backend, job.records, job.at, episode=job.episode,
+                                  conditions=job.conditions, mode=job.mode, seed=job.seed, carried=job.carried,
+                                  should_stop=should_stop)
+        return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
+                                training_status=job.training_status, conditions=job.conditions, mode=job.mode,
+                                seed=job.seed, carried=job.carried, should_stop=should_stop)
+    except EvaluationStopped:
+        return EVALUATION_STOPPED
