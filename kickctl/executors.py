@@ -449,15 +449,22 @@ def probe_ray_address(address: str, timeout: float = RAY_PROBE_TIMEOUT) -> None:
                          f"({e.strerror or e})") from None
 
 
+def require_ray():
+    """The ``ray`` module; ImportError naming the ``ray`` extra (one line for the user) if it is not installed."""
+    try:
+        import ray
+    except ImportError:
+        raise ImportError("--executor ray needs Ray, the 'ray' extra of kickctl, which is not installed here: "
+                          "pip install -e \".[ray]\"") from None
+    return ray
+
+
 def ray_init(address: str | None, workers: int | None):
     """Attach to the cluster at ``address`` (or ``RAY_ADDRESS``), else start a local instance.
 
     Returns True when this call started the instance (and the caller should stop it).
     """
-    try:
-        import ray
-    except ImportError:
-        raise ImportError("Ray is not installed: pip install -e \".[ray]\"") from None
+    ray = require_ray()
     if ray.is_initialized():
         return False
     address = address or os.environ.get("RAY_ADDRESS") or None
@@ -489,6 +496,7 @@ class RayExecutor(Executor):
     name = "ray"
 
     def __init__(self, jobs: int | None = None, address: str | None = None, max_retries: int = 3):
+        require_ray()  # ImportError now, before any run or sweep is made, if Ray is not installed
         self.workers = jobs or 0
         self.address = address
         self.max_retries = max_retries

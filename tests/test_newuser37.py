@@ -184,3 +184,19 @@ def test_ctrl_c_stops_kickctl_evaluate_with_130_saying_what_it_did(tmp_path):
     n = len(list(run.glob("episodes/*/evaluation.json")))
     assert 1 <= n < 3
     assert f"{n} of 3 episode(s) evaluated" in err and f"{n} episode(s) evaluated" in out
+
+
+# -- 5: --executor ray without Ray -------------------------------------------------------------------
+
+@pytest.mark.parametrize("cmd", ["sweep", "train"])
+def test_executor_ray_without_ray_is_one_line_naming_the_extra_and_makes_nothing(tmp_path, cmd):
+    extra = ["--grid", "stages.0.tolerance=0.1,0.2"] if cmd == "sweep" else []
+    code = ("import sys; sys.modules['ray'] = None; sys.argv = ['kickctl'] + sys.argv[1:]; "   # as if not installed
+            "from kickctl.cli import main; main()")
+    r = subprocess.run([sys.executable, "-c", code, cmd, STAND, "--backend", "analytic", "--episodes", "1", *extra,
+                        "--executor", "ray", "--out", tmp_path / "out"], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT), "RAY_ADDRESS": ""})
+    assert r.returncode == 2, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and 'pip install -e ".[ray]"' in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()                # no run, no sweep folder

@@ -96,8 +96,8 @@ def executor_for(name: str, jobs: int | None, address: str | None, backend_names
                 raise UsageError(str(e) + ("" if address else " (from $RAY_ADDRESS)")) from None
     try:
         return make_executor(name, jobs=jobs or (1 if name == "local" else 0), address=address)
-    except ImportError as e:
-        raise UsageError(str(e), failed=True) from None
+    except ImportError as e:  # an executor this install lacks: named like an unknown one, nothing made
+        raise UsageError(str(e)) from None
 
 
 def check_bridge(bridge: str | None, reg) -> None:
