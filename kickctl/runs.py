@@ -102,11 +102,32 @@ def _write_fd(fd: int, text: str | bytes) -> None:
         os.fsync(f.fileno())
 
 
+def _umask() -> int:
+    """The process's umask (read by setting it and setting it back)."""
+    mask = os.umask(0o077)
+    os.umask(mask)
+    return mask
+
+
+def _mkstemp(path: Path) -> tuple[int, str]:
+    """A temporary file beside ``path`` with the mode a plain ``open(path, "w")`` would give it
+    (0666 less the umask): ``mkstemp`` makes it 0600, which would make every result file private."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+    except BaseException:
+        os.close(fd)
+        os.unlink(tmp)
+        raise
+    return fd, tmp
+
+
 def write_text_atomic(path: Path | str, text: str | bytes) -> None:
     """Write text (or bytes, as they are) to a temporary file in the same folder, fsync it, and
-    move it into place (the temporary file is removed if anything fails)."""
+    move it into place (the temporary file is removed if anything fails). The file gets the
+    umask's mode, as one written in place would (``run.json`` and the report are for sharing)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _mkstemp(path)
     try:
         _write_fd(fd, text)
         os.replace(tmp, path)
@@ -378,7 +399,7 @@ def _create_file(path: Path, text: str) -> bool:
     written. On a filesystem without hard links it is created with ``O_EXCL`` and
     then written.
     """
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = _mkstemp(path)
     try:
         _write_fd(fd, text)
         try:
@@ -389,7 +410,7 @@ def _create_file(path: Path, text: str) -> bool:
         except OSError:  # no hard links here
             pass
         try:
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
         except FileExistsError:
             return False
         _write_fd(fd, text)

@@ -200,3 +200,29 @@ def test_executor_ray_without_ray_is_one_line_naming_the_extra_and_makes_nothing
     lines = [line for line in r.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and 'pip install -e ".[ray]"' in lines[0] and "Traceback" not in r.stderr, r.stderr
     assert not (tmp_path / "out").exists()                # no run, no sweep folder
+
+
+# -- 7: result files get the umask's mode ------------------------------------------------------------
+
+@pytest.mark.parametrize("umask", [0o022, 0o077])
+def test_result_files_keep_the_umasks_mode(tmp_path, umask):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+    def kickctl(*args):
+        r = subprocess.run([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, env=env, text=True,
+                           capture_output=True, timeout=300, umask=umask)
+        assert r.returncode == 0, r.stderr
+
+    kickctl("train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path, "--name", "r",
+            "--set", "evaluation.conditions=6")
+    kickctl("evaluate", tmp_path / "r")
+    kickctl("report", tmp_path / "r", "-o", tmp_path / "report.html")
+    kickctl("sweep", STAND, "--backend", "analytic", "--episodes", "1", "--grid", "stages.0.tolerance=0.1,0.2",
+            "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw")
+    files = [p for p in tmp_path.rglob("*") if p.is_file()]
+    names = {p.name for p in files}
+    assert {"run.json", "summary.json", "regimen.yaml", "evaluation.json", "sweep.json", "trials.jsonl",
+            "goals.png", "report.html"} <= names
+    wanted = 0o666 & ~umask
+    modes = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in files}
+    assert set(modes.values()) == {oct(wanted)}, modes
