@@ -23,7 +23,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from kickctl.runs import Run, evaluation_label
+from kickctl.runs import EPISODE_DONE, Run, evaluation_label
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
            "trials_to_level", "censored_rank_test", "learning_curve", "stage_stats", "evaluation_stats", "pair_test",
@@ -251,8 +251,11 @@ def sweep_table(path) -> dict[str, Any]:
 
     Returns ``{"sweep", "status", "keys", "cells": [row]}``: ``keys`` are the
     grid keys, with ``regimen`` first when the sweep crosses several regimens; a
-    row has those keys' values, the cell's name, status, episode counts and
-    :func:`describe` of each of :data:`SWEEP_METRICS`.
+    row has those keys' values, the cell's name, status, episode counts
+    (``finished``, ``unfinished``: begun, not ended; ``started``: whether any
+    episode logged a trial) and :func:`describe` of each of :data:`SWEEP_METRICS`:
+    trials to learn over the finished episodes only (an interrupted episode's count
+    so far is not a number of trials to learn).
     """
     from pathlib import Path
 
@@ -270,12 +273,17 @@ def sweep_table(path) -> dict[str, Any]:
                "run": str(run_dir)}
         if (run_dir / "run.json").is_file():
             st = run_stats(Run.open(run_dir))
+            eps = st["per_episode"]
+            finished = [r for r in eps if r["status"] in EPISODE_DONE]
+            begun = [r for r in eps if r not in finished and (r["trials_total"] or 0) > 0]
+            metrics = {m: st["metrics"][m] for m in SWEEP_METRICS}
+            metrics["trials_total"] = describe([r["trials_total"] for r in finished])
             row.update(episodes=st["episodes"], converged=st["converged"], evaluated=st["evaluated"],
-                       evaluations=st["evaluations"], task=st["task"],
-                       metrics={m: st["metrics"][m] for m in SWEEP_METRICS}, robust=st["robust"])
+                       finished=len(finished), unfinished=len(begun), started=bool(finished or begun),
+                       evaluations=st["evaluations"], task=st["task"], metrics=metrics, robust=st["robust"])
         else:
-            row.update(episodes=0, converged=0, evaluated=0, evaluations=[], task=None,
-                       metrics={m: describe([]) for m in SWEEP_METRICS})
+            row.update(episodes=0, converged=0, evaluated=0, finished=0, unfinished=0, started=False,
+                       evaluations=[], task=None, metrics={m: describe([]) for m in SWEEP_METRICS})
         rows.append(row)
     return {"sweep": str(sw.path), "status": sw.status(), "keys": (["regimen"] if several else []) + keys,
             "cells": rows}
@@ -290,12 +298,22 @@ def cell_label(row: dict, key: str) -> str:
     return _short_value(row["values"].get(key))
 
 
+def sweep_trials(row: dict) -> str:
+    """A :func:`sweep_table` row's trials to learn as text: mean ± se over its finished episodes,
+    how many are unfinished, or ``not started``."""
+    if not row.get("started", True):
+        return "not started"
+    d = row["metrics"]["trials_total"]
+    text = "-" if not d["n"] else f"{d['mean']:.4g}" + (f" ± {d['se']:.2g}" if d["se"] is not None else "")
+    return text + (f" ({row['unfinished']} unfinished)" if row.get("unfinished") else "")
+
+
 def format_sweep(table: dict[str, Any]) -> str:
     """A plain-text table of :func:`sweep_table`: one line per cell."""
     keys = table["keys"] or ["regimen"]
     head = [k.rsplit(".", 1)[-1] if k != "regimen" else k for k in keys]
-    cols = head + ["status", "converged", "trials (mean ± se)", "median", "eval mean (m)", "eval worst (m)",
-                   "success"]
+    cols = head + ["status", "converged", "trials (mean ± se, finished)", "median", "eval mean (m)",
+                   "eval worst (m)", "success"]
     lines = []
     for row in table["cells"]:
         m = row["metrics"]
@@ -305,8 +323,9 @@ def format_sweep(table: dict[str, Any]) -> str:
                 return "-"
             return f"{d['mean']:.{digits}g}" + (f" ± {d['se']:.2g}" if d["se"] is not None else "")
 
+        trials = sweep_trials(row)
         lines.append([cell_label(row, k) for k in keys] + [
-            str(row["status"]), f"{row['converged']}/{row['episodes']}", ms(m["trials_total"], 4),
+            str(row["status"]), f"{row['converged']}/{row['episodes']}", trials,
             "-" if not m["trials_total"]["n"] else f"{m['trials_total']['median']:.4g}", ms(m["mean_error"]),
             ms(m["worst_error"]), "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"])
     widths = [max(len(c), *(len(r[i]) for r in lines)) if lines else len(c) for i, c in enumerate(cols)]

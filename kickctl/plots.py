@@ -25,7 +25,7 @@ from typing import Sequence
 
 import numpy as np
 
-from kickctl.runs import EVALUATION_JSON, Run, evaluation_label
+from kickctl.runs import EVALUATION_JSON, Run
 
 __all__ = ["run_figures", "goals_figure", "errors_figure", "evaluation_figure", "comparison_figure", "sweep_heatmap",
            "curves_figure", "scaling_figure", "box_figure", "learned_figure", "kicks_figure"]
@@ -212,9 +212,9 @@ def evaluation_figure(run: Run, episode: int, path: Path | None = None, file: st
     fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
     _pairs(ax, pairs, order=False, label_targets="goal", label_results="result")
-    ax.set_title(f"{run.path.name} episode {episode}: evaluation ({evaluation_label(ev)}), mean error "
-                 f"{ev['mean_error']:.3g} m, success {ev['success_rate']:.0%} ({ev['n_infeasible']} infeasible)",
-                 fontsize=9)
+    ax.set_title(f"{run.path.name} episode {episode}: evaluation, {ev.get('mode')}, seed {ev.get('seed')}\n"
+                 f"mean error {ev['mean_error']:.3g} m, success {ev['success_rate']:.0%} "
+                 f"(n={ev['n']}, {ev['n_infeasible']} infeasible)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

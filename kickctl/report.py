@@ -259,7 +259,7 @@ def _environment():
 
 
 def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, Any]:
-    from kickctl.compare import cell_label, sweep_table
+    from kickctl.compare import cell_label, sweep_table, sweep_trials
     from kickctl.flatten import differing, flatten
     from kickctl.plots import comparison_figure, curves_figure, learned_figure, sweep_heatmap
     from kickctl.sweep import open_sweep
@@ -282,7 +282,7 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
                 f" [{_fmt(d['ci'][0])}, {_fmt(d['ci'][1])}]" if d.get("ci") else "")
 
         rows.append({"name": row["name"], "labels": [cell_label(row, k) for k in keys], "status": row["status"],
-                     "converged": f"{row['converged']}/{row['episodes']}", "trials": ms(m["trials_total"], 4),
+                     "converged": f"{row['converged']}/{row['episodes']}", "trials": sweep_trials(row),
                      "trials_iqm": iq(r.get("trials_total")), "mean_error": ms(m["mean_error"]),
                      "error_iqm": iq(r.get("mean_error")), "worst_error": ms(m["worst_error"]),
                      "success": "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"})
@@ -305,6 +305,7 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
         "grid_keys": keys, "rows": rows, "figures": figs,
         "differences": [{"key": k, "values": [f.get(k, "(absent)") for f in flats]} for k in diff_keys],
         "cell_names": names,
+        "evaluations": " + ".join(sorted({w for row in table["cells"] for w in row.get("evaluations", [])})) or "none",
     }
 
 

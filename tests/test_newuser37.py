@@ -226,3 +226,46 @@ def test_result_files_keep_the_umasks_mode(tmp_path, umask):
     wanted = 0o666 & ~umask
     modes = {str(p.relative_to(tmp_path)): oct(p.stat().st_mode & 0o777) for p in files}
     assert set(modes.values()) == {oct(wanted)}, modes
+
+
+# -- 10: the sweep table after an interrupt ----------------------------------------------------------
+
+def test_the_sweep_table_after_an_interrupt_counts_finished_episodes_only(tmp_path):
+    from kickctl import sweep as sw
+    from kickctl.compare import format_sweep, sweep_table
+    from kickctl.executors import InProcess
+
+    grid = sw.parse_grid(["stages.0.tolerance=0.1,0.2,0.3"])
+    cells = sw.plan_cells([str(ROLLING)], grid)
+    resolved = sw.resolve_cells(cells, ["budget=200"], None, "analytic")
+    built = sw.backends_for(resolved)
+    try:
+        sweep, runs = sw.create_sweep(tmp_path, "sw", cells, resolved, sets=["budget=200"],
+                                      seed=resolved[0].regimen.seed, episodes=2, backend="analytic", grid=grid,
+                                      executor="local", jobs=1, backends=built)
+        first = str(runs[0][0].path)
+        seen = {"finished": 0, "second": 0}
+
+        def progress(kind, key, payload):
+            if key[0] == first and kind == "finished":
+                seen["finished"] += 1
+            if key == (first, 1) and kind == "trial":
+                seen["second"] += 1
+
+        def stop():  # the first cell's second episode is under way: three trials into it
+            return seen["finished"] >= 1 and seen["second"] >= 3
+
+        result = sw.run_sweep(sweep, runs, executor=InProcess(built), progress=progress, should_stop=stop)
+    finally:
+        for b in built.values():
+            b.close()
+    assert result.status == "interrupted"
+    done = json.loads((runs[0][0].path / "episodes" / "000" / "summary.json").read_text())
+    assert done["status"] in ("completed", "not_converged")
+    table = sweep_table(sweep.path)
+    row0, row1, row2 = table["cells"]
+    assert row0["metrics"]["trials_total"]["n"] == 1 and row0["metrics"]["trials_total"]["mean"] == done["trials_total"]
+    assert row0["unfinished"] == 1 and not row1["started"] and not row2["started"]
+    lines = format_sweep(table).splitlines()
+    assert f"{done['trials_total']} (1 unfinished)" in lines[2]
+    assert "not started" in lines[3] and "not started" in lines[4] and "0 ± 0" not in "\n".join(lines)
