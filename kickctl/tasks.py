@@ -134,6 +134,12 @@ class Task:
     def x0_index(self, names) -> list[int]:
         return [self.x0_names.index(n) for n in names]
 
+    def error_unit(self, names) -> str:
+        """The unit of a stage's error over the xf components ``names`` (Euclidean over them, in their
+        physical units): their common unit, or ``mixed units`` when they differ."""
+        units = {self.component(n).unit for n in names}
+        return units.pop() if len(units) == 1 else "mixed units"
+
     def xf_index(self, names) -> list[int]:
         return [self.xf_names.index(n) for n in names]
 

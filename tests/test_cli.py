@@ -506,10 +506,10 @@ def test_plain_progress_lines_at_stage_changes_and_every_n_trials(capsys):
     out, err = capsys.readouterr()
     assert out == ""  # progress never goes to stdout
     assert err.splitlines() == [
-        "episode 000: stage speed, 1 trials, error 0.5",
-        "episode 000: stage speed, 10 trials, error 0.05",
-        "episode 000: stage angle, 13 trials, error 0.0385",
-        "episode 000: stage angle, 20 trials, error 0.025",
+        "episode 000: stage speed, 1 trial, last error 0.5",
+        "episode 000: stage speed, 10 trials, last error 0.05",
+        "episode 000: stage angle, 13 trials, last error 0.0385",
+        "episode 000: stage angle, 20 trials, last error 0.025",
         "episode 000: completed, 25 trials (5 demonstrations)",
     ]
 

@@ -269,3 +269,59 @@ def test_the_sweep_table_after_an_interrupt_counts_finished_episodes_only(tmp_pa
     lines = format_sweep(table).splitlines()
     assert f"{done['trials_total']} (1 unfinished)" in lines[2]
     assert "not started" in lines[3] and "not started" in lines[4] and "0 ± 0" not in "\n".join(lines)
+
+
+# -- 11: progress lines ---------------------------------------------------------------------------------
+
+def test_progress_lines_count_trials_in_words_and_give_each_stages_unit(capsys):
+    from kickctl.cli.progress import Reporter, stage_units
+    from kickctl.regimen import load_regimen
+    from kickctl.tasks import ROLLING as TASK
+
+    units = stage_units([load_regimen(ROLLING)])
+    stages = load_regimen(ROLLING).stages
+    # each stage's unit is its xf components' unit, as the task declares them
+    assert units == {st.name: TASK.component(st.xf[0]).unit for st in stages}
+    assert {units["speed"], units["height"]} == {"m/s", "m"}
+    rep = Reporter([0], budget=100, tty=False, every=10, units=units)
+    rep.update(0, "speed", 1, None)              # a trial not scored
+    rep.update(0, "speed", 10, 0.05)
+    rep.update(0, "height", 11, 0.2)
+    rep.finished(0, {"status": "completed", "trials_total": 1, "demonstrations": 1})
+    assert capsys.readouterr().err.splitlines() == [
+        "episode 000: stage speed, 1 trial, last error not scored",
+        f"episode 000: stage speed, 10 trials, last error 0.05 {units['speed']}",
+        f"episode 000: stage height, 11 trials, last error 0.2 {units['height']}",
+        "episode 000: completed, 1 trial (1 demonstration)",
+    ]
+
+
+def test_a_sweep_shows_progress_within_an_episode(capsys):
+    from kickctl.cli.progress import SweepReporter
+
+    rep = SweepReporter({"/s/a": "a", "/s/b": "b"}, 2, tty=False, every=10, units={"goal": "m"})
+    for t in range(1, 21):
+        rep.event("trial", ("/s/b", 1), {"stage": "goal", "trials": t, "error": 1.0 / t})
+    rep.event("finished", ("/s/b", 1), {"status": "completed", "trials_total": 20})
+    rep.close()
+    assert capsys.readouterr().err.splitlines() == [
+        "b episode 001: stage goal, 1 trial, last error 1 m",
+        "b episode 001: stage goal, 10 trials, last error 0.1 m",
+        "b episode 001: stage goal, 20 trials, last error 0.05 m",
+        "b episode 001: completed, 20 trials",
+    ]
+
+
+def test_the_bridges_start_up_line_names_its_faults_as_flags():
+    from kickctl.backends.hardware.faults import Faults
+
+    assert Faults.parse([]).describe() == "no faults"
+    pytest.importorskip("pybullet")
+    proc = _kickctl("bridge", "--emulate", "--port", "0", "--fault", "drop-after=2,5", "--fault", "delay=0.2")
+    try:
+        line = _wait_for_line(proc, "listening", timeout=60)[-1]
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert "faults drop-after=2,5, delay=0.2)" in line and "{" not in line, line

@@ -16,7 +16,7 @@ import typer
 from kickctl.cli.common import EXIT_OF_STATUS, EXIT_OK, CliError, _errors, _live_mlflow, _say, _stop_flag, app
 from kickctl.cli.options import (Address, Executor, Fsync, Jobs, JsonResult, Mlflow, backend_option, name_option,
                                  out_option)
-from kickctl.cli.progress import SweepReporter
+from kickctl.cli.progress import SweepReporter, stage_units
 from kickctl.cli.tables import _print_sweep, _print_sweep_plan
 
 #: the options train and sweep share, in a sweep's words
@@ -68,7 +68,8 @@ def sweep(
 
         def started(sweep_, runs) -> None:
             nonlocal reporter
-            reporter = SweepReporter({str(run.path): run.path.name for run, _ in runs}, int(sweep_.record["episodes"]))
+            reporter = SweepReporter({str(run.path): run.path.name for run, _ in runs}, int(sweep_.record["episodes"]),
+                                     units=stage_units([reg for _, reg in runs]))
 
         def progress(kind, key, payload) -> None:
             reporter.event(kind, key, payload)

@@ -16,7 +16,7 @@ from kickctl.cli.common import (EXIT_FAILED, EXIT_OF_STATUS, EXIT_OK, CliError, 
                                 _stop_flag, app)
 from kickctl.cli.options import (Address, Executor, Fsync, Jobs, JsonResult, Mlflow, Sets, backend_option,
                                  name_option, out_option)
-from kickctl.cli.progress import Reporter
+from kickctl.cli.progress import Reporter, stage_units
 from kickctl.cli.tables import _print_dry_run, _print_train_result
 
 #: the options train and sweep share, in a run's words
@@ -59,7 +59,7 @@ def train(
 
         def started(run, reg) -> None:
             nonlocal reporter
-            reporter = Reporter(list(range(run.episodes())), reg.budget)
+            reporter = Reporter(list(range(run.episodes())), reg.budget, units=stage_units([reg]))
 
         def progress(kind, key, payload) -> None:
             reporter.event(kind, key[1], payload)

@@ -87,6 +87,15 @@ class Faults:
         return {"drop_after": sorted(self.drop_after), "delay": self.delay, "estop_at": self.estop_at,
                 "slow_reset": self.slow_reset, "crash_after": self.crash_after}
 
+    def describe(self) -> str:
+        """The faults as the ``--fault`` strings that give them (``no faults`` for none), for the bridge's
+        start-up line: ``faults drop-after=2,5, delay=0.2``."""
+        parts = ([f"drop-after={','.join(map(str, sorted(self.drop_after)))}"] if self.drop_after else []) + [
+            f"{name}={value:g}" for name, value in (("delay", self.delay), ("estop-at", self.estop_at),
+                                                     ("slow-reset", self.slow_reset),
+                                                     ("crash-after", self.crash_after)) if value]
+        return "faults " + ", ".join(parts) if parts else "no faults"
+
     def cut(self, execution: int) -> bool:
         """Whether the ``execution``-th execution engages the emergency stop halfway (``estop-at``)."""
         return self.estop_at == execution

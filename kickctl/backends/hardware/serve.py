@@ -43,7 +43,7 @@ def serve_cli(emulate: bool, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
         print(f"kickctl bridge: {exc}", file=sys.stderr)
         return 2
     print(f"kickctl bridge: emulated stand cell listening on {cell.address} "
-          f"(tracker noise {'on' if tracker_noise else 'off'}; faults {fl.to_dict()}"
+          f"(tracker noise {'on' if tracker_noise else 'off'}; {fl.describe()}"
           f"{'; token required' if token else ''})", file=sys.stderr, flush=True)
     def on_term(signum, frame):
         raise KeyboardInterrupt     # SIGTERM (systemd, schedulers) stops the bridge as Ctrl-C does
