@@ -27,7 +27,7 @@ from kickctl.runs import EPISODE_DONE, Run, evaluation_label
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
            "trials_to_level", "censored_rank_test", "learning_curve", "stage_stats", "evaluation_stats", "pair_test",
-           "robust_stats", "improvement_stats", "ComparisonError", "mismatch"]
+           "robust_stats", "improvement_stats", "ComparisonError", "mismatch", "format_tests", "sweep_trials"]
 
 #: Metrics read from each episode, in display order.
 METRICS = ("trials_total", "demonstrations", "mean_error", "median_error", "worst_error", "success_rate")
@@ -197,6 +197,28 @@ def _fmt_poi(d: dict | None) -> str:
     return f"{d['p']:.2f}" + (f" [{d['ci'][0]:.2f}, {d['ci'][1]:.2f}]" if d.get("ci") else "")
 
 
+def format_tests(result: dict[str, Any]) -> list[str]:
+    """The rank tests and probabilities of improvement of :func:`compare`'s result, as text lines
+    (none for a single run): what ``compare-runs`` prints for runs and for a sweep's cells alike."""
+    if not result["tests"]:
+        return []
+
+    def p(x):
+        return "-" if x["p"] is None else f"{x['p']:.3g}"
+
+    lines = ["Mann-Whitney U, two-sided (p):"]
+    for t in result["tests"]:
+        lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={p(t['trials_total'])}, "
+                     f"mean error p={p(t['mean_error'])}")
+    lines.append(f"probability of improvement, P(an episode of a does better than one of b), "
+                 f"{CONFIDENCE_TEXT} stratified bootstrap interval:")
+    for t in result["tests"]:
+        imp = t.get("improvement", {})
+        lines.append(f"  {t['a']} over {t['b']}: fewer trials {_fmt_poi(imp.get('trials_total'))}, "
+                     f"lower mean error {_fmt_poi(imp.get('mean_error'))}")
+    return lines
+
+
 def format_comparison(result: dict[str, Any]) -> str:
     """A plain-text report of :func:`compare`'s result."""
     lines = []
@@ -214,19 +236,7 @@ def format_comparison(result: dict[str, Any]) -> str:
             lines.append(f"  {'trials, stage ' + st:<22} {_fmt(d)}")
         for m, d in s.get("robust", {}).items():
             lines.append(f"  {'IQM ' + labels[m].replace('eval ', ''):<22} {_fmt_iqm(d)}")
-    if result["tests"]:
-        lines.append("Mann-Whitney U, two-sided (p):")
-        for t in result["tests"]:
-            def p(x):
-                return "-" if x["p"] is None else f"{x['p']:.3g}"
-            lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={p(t['trials_total'])}, "
-                         f"mean error p={p(t['mean_error'])}")
-        lines.append(f"probability of improvement, P(an episode of a does better than one of b), "
-                     f"{CONFIDENCE_TEXT} stratified bootstrap interval:")
-        for t in result["tests"]:
-            imp = t.get("improvement", {})
-            lines.append(f"  {t['a']} over {t['b']}: fewer trials {_fmt_poi(imp.get('trials_total'))}, "
-                         f"lower mean error {_fmt_poi(imp.get('mean_error'))}")
+    lines += format_tests(result)
     if "plot" in result:
         lines.append(f"plot {result['plot']}")
     return "\n".join(lines)

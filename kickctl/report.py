@@ -184,6 +184,9 @@ class _Job:
                 ("versions", ", ".join(f"{k} {v}" for k, v in (info.get("versions") or {}).items())),
                 ("host", info.get("host")), ("started", info.get("start")), ("ended", info.get("end")),
                 ("command", " ".join(info.get("argv") or []) or None),
+                *[(f"resumed ({k + 1})", f"{r.get('at', '?')}, was {r.get('was', '?')}: "
+                   + (" ".join(r.get("argv") or []) or "-"))
+                  for k, r in enumerate(info.get("resumed") or [])],
                 ("regimen file", info.get("regimen")),
                 ("overrides", ", ".join(info.get("overrides") or []) or "none"),
                 ("root seed", info.get("seed_entropy")),

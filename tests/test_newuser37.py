@@ -325,3 +325,43 @@ def test_the_bridges_start_up_line_names_its_faults_as_flags():
     finally:
         proc.kill()
     assert "faults drop-after=2,5, delay=0.2)" in line and "{" not in line, line
+
+
+# -- 12: docs and outputs that disagree -----------------------------------------------------------------
+
+def test_docs_name_one_main_job_the_readmes():
+    import re
+
+    readme = (ROOT / "README.md").read_text()
+    (main,) = set(re.findall(r"pip install -e \. && kickctl train regimens/(\S+\.yaml)", readme))
+    for line in (ROOT / "docs" / "regimens.md").read_text().splitlines():
+        if line.startswith("| `") and "main job" in line:
+            file = line.split("`")[1]
+            assert file == main or f"the main job is `{main}`" in line, line
+
+
+def test_the_reports_provenance_shows_every_resume(tmp_path):
+    from kickctl.report import _Job
+    from kickctl.runs import Run
+
+    run_dir = train(tmp_path, "r", STAND)
+    for _ in range(2):
+        Run.open(run_dir).update_info(status="interrupted")  # as after a Ctrl-C
+        assert cli("train", "--resume", run_dir).exit_code == 0
+    info = json.loads((run_dir / "run.json").read_text())
+    assert len(info["resumed"]) == 2
+    page = _Job(Run.open(run_dir), "run", tmp_path / "tmp").context({})
+    rows = [(k, v) for k, v in page["provenance"] if k.startswith("resumed")]
+    assert [k for k, _ in rows] == ["resumed (1)", "resumed (2)"]
+    for (_, v), r in zip(rows, info["resumed"]):
+        assert r["at"] in v and " ".join(r["argv"]) in v and "was interrupted" in v
+
+
+def test_compare_runs_text_prints_a_sweeps_rank_tests_as_markdown_does(tmp_path):
+    res = cli("sweep", STAND, "--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2",
+              "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw")
+    assert res.exit_code == 0, res.output
+    text = cli("compare-runs", tmp_path / "sw").stdout
+    md = cli("compare-runs", tmp_path / "sw", "--format", "markdown").stdout
+    assert "Mann-Whitney U" in md and "Mann-Whitney U" in text
+    assert "00-stand-kick-tolerance=0.1 vs 01-stand-kick-tolerance=0.2: trials to learn p=" in text

@@ -143,13 +143,15 @@ def _print_curves(run: Run, at: list[int], curves: dict[int, dict], json_out: bo
 
 def _print_comparison(result: dict, table: dict | None, json_out: bool) -> None:
     """``compare-runs``: the runs' statistics and tests, or a sweep's table; the curves' medians."""
-    from kickctl.compare import format_comparison, format_sweep
+    from kickctl.compare import format_comparison, format_sweep, format_tests
 
     if json_out:
         _out(json.dumps(jsonable({"sweep": table, **result} if table else result), indent=2))
     elif table is not None:
         _out(f"sweep {table['sweep']} ({table['status']}): {len(table['cells'])} cell(s)")
         _out(format_sweep(table))
+        for line in format_tests(result):  # the rank tests between cells, as --format markdown has them
+            _out(line)
         if "plot" in result:
             _out(f"plot {result['plot']}")
     else:
