@@ -352,11 +352,21 @@ def run_curves(run: Run, metric: str = "mean_error") -> list[dict[str, Any]]:
 
     Each row is ``{"trials": t, **describe(metric of every episode at t)}``, in
     ascending t over the checkpoints any episode has; an episode counts at t
-    only if its curve has that checkpoint with a value. Empty if no episode has a curve.
+    only if its curve has that checkpoint with a value (one that stopped before t
+    counts with its final model). The rows end at the run's last trial (the most
+    any episode logged): checkpoints past it give one row there
+    (:func:`kickctl.evaluation.curve_points`).
+    Empty if no episode has a curve.
     """
+    from kickctl.evaluation import curve_points
+
+    curves = [c for c in (run.curve(i) for i in range(run.episodes())) if c]
+    if not curves:
+        return []
+    last = max(int(c.get("trials_logged") or max(p["trials"] for p in c["points"])) for c in curves)
     values: dict[int, list[float]] = {}
-    for i in range(run.episodes()):
-        for p in (run.curve(i) or {}).get("points", []):
+    for c in curves:
+        for p in curve_points(c.get("points", []), last):
             values.setdefault(int(p["trials"]), []).append(p.get(metric))
     return [{"trials": t, **describe(values[t])} for t in sorted(values)]
 

@@ -40,7 +40,7 @@ from kickctl.tasks import Task, task_of
 
 __all__ = ["evaluation_conditions", "evaluate_model", "rebuild_model", "evaluate_run", "evaluate_episode",
            "evaluation_line", "Carried", "carried_of", "anytime_models", "evaluate_curve", "curve_run", "curve_line", "parse_checkpoints",
-           "CURVE_KEYS", "EvaluationStopped"]
+           "CURVE_KEYS", "EvaluationStopped", "curve_points"]
 
 
 class EvaluationStopped(Exception):
@@ -498,8 +498,24 @@ def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *
     return out
 
 
+def curve_points(points: Sequence[dict], last: int) -> list[dict]:
+    """A learning curve's points ending at trial ``last``: the checkpoints past it (the final model,
+    asked for at more trials than were logged) become one point at ``last``, or none if ``last`` is
+    a checkpoint itself; a curve is not drawn past the trials that were run."""
+    out, ended = [], False
+    for p in sorted(points, key=lambda p: p["trials"]):
+        if int(p["trials"]) <= last:
+            out.append(p)
+            ended = int(p["trials"]) == last
+        elif not ended:
+            out.append({**p, "trials": int(last), "asked": int(p["trials"])})
+            ended = True
+    return out
+
+
 def curve_line(curve: dict) -> str:
     """One progress line for an episode's learning curve."""
     pts = ", ".join(f"{p['trials']}{'*' if p['final'] else ''}: "
-                    + ("-" if p["mean_error"] is None else f"{p['mean_error']:.3g}") for p in curve["points"])
+                    + ("-" if p["mean_error"] is None else f"{p['mean_error']:.3g}")
+                    for p in curve_points(curve["points"], curve["trials_logged"]))
     return f"episode {curve['episode']:03d}: mean error after t trials (* final) {pts}"

@@ -40,6 +40,25 @@ def _plt():
     return plt
 
 
+def _title(ax, text: str, fontsize: float = 9) -> None:
+    """``ax``'s title, broken after its commas and colons into lines the figure's width holds
+    (a long title is not clipped; a phrase such as ``mean error 0.1 m`` stays on one line)."""
+    import re
+
+    width = max(int(ax.figure.get_figwidth() * 72 / (0.6 * fontsize) * 0.9), 20)  # characters of ~0.6 em
+    lines = []
+    for part in text.split("\n"):
+        line = ""
+        for piece in re.split(r"(?<=[:,]) ", part):
+            if line and len(line) + 1 + len(piece) > width:
+                lines.append(line)
+                line = piece
+            else:
+                line = f"{line} {piece}" if line else piece
+        lines.append(line)
+    ax.set_title("\n".join(lines), fontsize=fontsize)
+
+
 def _save(fig, path: Path | str, dpi: int = 110) -> Path:
     """Lay out, write (making the folder) and close a figure; its path."""
     path = Path(path)
@@ -136,8 +155,8 @@ def goals_figure(run: Run, episode: int, path: Path) -> Path | None:
     _goal_mouth(ax, task)
     name = records[-1].stage_name
     _pairs(ax, pairs, order=one_stage, label_targets="goal", label_results="result")
-    ax.set_title(f"{run.path.name} episode {episode}: goals of stage {name!r}"
-                 + (" (numbers: training order)" if one_stage else ""), fontsize=9)
+    _title(ax, f"{run.path.name} episode {episode}: goals of stage {name!r}"
+           + (" (numbers: training order)" if one_stage else ""))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -212,9 +231,9 @@ def evaluation_figure(run: Run, episode: int, path: Path | None = None, file: st
     fig, ax = plt.subplots(figsize=_mouth_figsize(task))
     _goal_mouth(ax, task)
     _pairs(ax, pairs, order=False, label_targets="goal", label_results="result")
-    ax.set_title(f"{run.path.name} episode {episode}: evaluation, {ev.get('mode')}, seed {ev.get('seed')}\n"
-                 f"mean error {ev['mean_error']:.3g} m, success {ev['success_rate']:.0%} "
-                 f"(n={ev['n']}, {ev['n_infeasible']} infeasible)", fontsize=9)
+    _title(ax, f"{run.path.name} episode {episode}: evaluation, {ev.get('mode')}, seed {ev.get('seed')}\n"
+               f"mean error {ev['mean_error']:.3g} m, success {ev['success_rate']:.0%} "
+               f"(n={ev['n']}, {ev['n_infeasible']} infeasible)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

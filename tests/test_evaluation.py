@@ -186,7 +186,9 @@ def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp
     res = _cli("compare-runs", run.path, "--curves", tmp_path / "curves.png", "--json")
     assert res.exit_code == 0, res.output
     curves = json.loads(res.stdout)["curves"]["r"]
-    assert [row["trials"] for row in curves] == [3, 10, 25, 400] and all(row["n"] == 2 for row in curves)
+    last = max(len(run.trials(i)) for i in range(2))     # the curves end at the run's last trial (issue 37)
+    assert [row["trials"] for row in curves] == [t for t in (3, 10, 25) if t < last] + [last]
+    assert all(row["n"] == 2 for row in curves)
     assert curves[-1]["median"] == float(np.median([run.evaluation(i)["mean_error"] for i in range(2)]))
     assert (tmp_path / "curves.png").stat().st_size > 10_000
     # the figure draws those medians against those trial counts, on log axes

@@ -365,3 +365,43 @@ def test_compare_runs_text_prints_a_sweeps_rank_tests_as_markdown_does(tmp_path)
     md = cli("compare-runs", tmp_path / "sw", "--format", "markdown").stdout
     assert "Mann-Whitney U" in md and "Mann-Whitney U" in text
     assert "00-stand-kick-tolerance=0.1 vs 01-stand-kick-tolerance=0.2: trials to learn p=" in text
+
+
+# -- 9: figures ---------------------------------------------------------------------------------------
+
+def _title_inside(fig) -> None:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    canvas = FigureCanvasAgg(fig)                        # the figure as it was saved (closed since)
+    canvas.draw()
+    renderer = canvas.get_renderer()
+    box, frame = fig.axes[0].title.get_window_extent(renderer), fig.bbox
+    assert box.x0 >= frame.x0 and box.x1 <= frame.x1 and box.y1 <= frame.y1, (box, frame)
+
+
+def test_the_titles_of_the_goals_and_evaluation_figures_are_inside_them(tmp_path, drawn):
+    res = cli("train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path,
+              "--set", "evaluation.conditions=6")                # the run's default name: a time stamp
+    assert res.exit_code == 0, res.output
+    (run,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert cli("evaluate", run).exit_code == 0
+    for name in ("goals.png", "evaluation-000.png"):
+        _title_inside(drawn[run / "figures" / name])
+
+
+def test_a_learning_curve_ends_at_the_runs_last_trial(tmp_path, drawn):
+    run = train(tmp_path, "r", STAND, "--set", "evaluation.conditions=6")
+    last = len((run / "episodes" / "000" / "trials.jsonl").read_text().splitlines())
+    at = [2, 5, last + 3, last + 40]                   # the last two asked for past the run's end
+    res = cli("evaluate", run, "--at", ",".join(map(str, at)))
+    assert res.exit_code == 0, res.output
+    rows = [line.split() for line in res.stdout.splitlines()[2:]]
+    assert [r[1] for r in rows] == ["2", "5", f"{last}*"]
+    from kickctl.compare import run_curves
+    from kickctl.runs import Run
+
+    assert [r["trials"] for r in run_curves(Run.open(run))] == [2, 5, last]
+    res = cli("compare-runs", run, "--curves", tmp_path / "curves.png")
+    assert res.exit_code == 0, res.output
+    (line,) = drawn[tmp_path / "curves.png"].axes[0].lines
+    assert list(line.get_xdata()) == [2, 5, last]

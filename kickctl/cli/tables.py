@@ -124,12 +124,14 @@ def _print_curves(run: Run, at: list[int], curves: dict[int, dict], json_out: bo
             {"episode": i, "points": c["points"], "curve": str(run.episode_dir(i) / "curve.json")}
             for i, c in sorted(curves.items())]}, indent=2))
         return
+    from kickctl.evaluation import curve_points
+
     first = next(iter(curves.values()))
     _out(f"run {run.path}: learning curves of {len(curves)} episode(s) ({first['mode']}, tolerance "
-         f"{first['tolerance']:g} m); * the final model")
+         f"{first['tolerance']:g} m); * the final model, at the episode's last trial (the curve ends there)")
     _out(f"{'episode':>7} {'trials':>7} {'n':>4} {'mean':>8} {'median':>8} {'worst':>8} {'success':>8}")
     for i, c in sorted(curves.items()):
-        for p in c["points"]:
+        for p in curve_points(c["points"], c["trials_logged"]):
             if p["n"] == 0:
                 _out(f"{i:>7} {p['trials']:>7} {0:>4} {'(no model yet: no feasible demonstration)':>35}")
                 continue
