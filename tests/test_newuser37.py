@@ -405,3 +405,28 @@ def test_a_learning_curve_ends_at_the_runs_last_trial(tmp_path, drawn):
     assert res.exit_code == 0, res.output
     (line,) = drawn[tmp_path / "curves.png"].axes[0].lines
     assert list(line.get_xdata()) == [2, 5, last]
+
+
+# -- 8: help text at 80 columns ---------------------------------------------------------------------------
+
+COMMANDS = ["train", "sweep", "evaluate", "compare-runs", "report", "export mlflow", "validate", "schema",
+            "decompose", "replay", "bridge"]
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraphs(command):
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "80", "NO_COLOR": "1", "TERM": "dumb"}
+    r = subprocess.run([sys.executable, "-m", "kickctl.cli", *command.split(), "--help"], cwd=ROOT, env=env,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    text = r.stdout
+    assert "…" not in text, text                         # no word cut short (backend_options.token_file)
+    assert "``" not in text, text                        # no reST markup
+    # the description's paragraphs (outside the option boxes) break only where the next word did not fit
+    lines = [ln.rstrip() for ln in text.splitlines()]
+    prose = [ln for ln in lines if not ln.lstrip().startswith(("│", "╭", "╰", "Usage:"))]
+    for a, b in zip(prose, prose[1:]):
+        if a.strip() and b.strip():
+            assert len(a) + 1 + len(b.split()[0]) > 79, f"a hard line break after {a!r}"
+    if command == "train":
+        assert "backend_options.token_file=FILE" in text

@@ -35,8 +35,10 @@ import sys
 # the command modules register their commands on app as they are imported, in the order --help lists them
 from kickctl.cli import train, sweep, evaluate, compare, report, regimen, decompose, replay, bridge  # noqa: F401,E401
 from kickctl.cli.common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OF_STATUS, EXIT_OK, EXIT_USAGE, CliError, _say,
-                                app)
+                                app, reflow_help)
 from kickctl.cli.progress import Reporter, SweepReporter
+
+reflow_help(app)  # every command registered: their --help paragraphs wrap to the terminal
 
 __all__ = ["app", "main", "CliError", "Reporter", "SweepReporter", "EXIT_OK", "EXIT_FAILED", "EXIT_USAGE",
            "EXIT_INTERRUPTED", "EXIT_OF_STATUS"]

@@ -28,6 +28,28 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
 EXIT_OF_STATUS = {"completed": EXIT_OK, "failed": EXIT_FAILED, "interrupted": EXIT_INTERRUPTED}
 
 
+def help_text(doc: str | None) -> str | None:
+    """A command's docstring as its ``--help`` shows it: each paragraph one line (Typer keeps the
+    docstring's line breaks in every paragraph after the first, so a sentence broke where the source
+    did), and ``literal`` for ````literal```` (reST markup means nothing in a terminal)."""
+    import inspect
+    import re
+
+    if doc is None:
+        return None
+    paragraphs = inspect.cleandoc(doc).split("\n\n")
+    return "\n\n".join(re.sub(r"``([^`]+)``", r"\1", " ".join(p.split())) for p in paragraphs)
+
+
+def reflow_help(typer_app) -> None:
+    """Set every command's help (of ``typer_app`` and its groups) from its docstring by :func:`help_text`."""
+    for cmd in typer_app.registered_commands:
+        if cmd.help is None and cmd.callback is not None:
+            cmd.help = help_text(cmd.callback.__doc__)
+    for group in typer_app.registered_groups:
+        reflow_help(group.typer_instance)
+
+
 class CliError(UsageError):
     """An error to report on stderr (one line, no traceback) with an exit code: the API's
     :class:`~kickctl.api.UsageError` with the code said outright."""

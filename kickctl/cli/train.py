@@ -27,7 +27,7 @@ Backend, Out, Name = backend_option("the regimen's"), out_option("runs"), name_o
 def train(
     regimen: Annotated[Optional[Path], typer.Argument(help="Regimen YAML file (not with --resume).")] = None,
     backend: Backend = None,
-    seed: Annotated[Optional[int], typer.Option(help="Root seed; episodes get SeedSequence(seed).spawn(n).")] = None,
+    seed: Annotated[Optional[int], typer.Option(help="Root seed; the episodes' seeds are spawned from it (numpy SeedSequence.spawn).")] = None,
     episodes: Annotated[int, typer.Option(min=1, help="Independent trainings from scratch.")] = 1,
     jobs: Jobs = None,
     executor: Executor = "local",
@@ -37,14 +37,18 @@ def train(
     set_: Sets = None,
     resume: Annotated[Optional[Path], typer.Option(help="Continue a killed or interrupted run.")] = None,
     init_from: Annotated[Optional[Path], typer.Option("--init-from", metavar="RUN", help="Start every episode from what RUN's matching episode (else its episode 0) learned, same task and h space: a GP first stage takes its trials as another world's experiences, an LWR one learns where to aim its model.")] = None,
-    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT (default: the regimen's backend_options.bridge, else tcp://127.0.0.1:47300). A bridge with a token needs --set backend_options.token_file=FILE or $KICKCTL_BRIDGE_TOKEN.")] = None,
+    bridge: Annotated[Optional[str], typer.Option(help="Hardware bridge address, tcp://HOST:PORT (default: the regimen's backend_options.bridge, else tcp://127.0.0.1:47300). A bridge with a token: see above.")] = None,
     dry_run: Annotated[bool, typer.Option("--dry-run", help="Hardware: check every demonstration against the safety envelope, move nothing.")] = False,
     json_out: JsonResult = False,
     figures: Annotated[bool, typer.Option(help="Draw the run's figures at the end.")] = True,
     mlflow: Mlflow = None,
     fsync: Fsync = True,
 ) -> None:
-    """Train a regimen: episodes of learning from scratch, written to a run directory."""
+    """Train a regimen: episodes of learning from scratch, written to a run directory.
+
+    A hardware bridge started with a token needs it too: --set backend_options.token_file=FILE
+    (a file only you can read) or $KICKCTL_BRIDGE_TOKEN.
+    """
     from kickctl import api
 
     with _errors():
