@@ -96,11 +96,14 @@ def test_evaluate_returns_the_evaluations_and_curves_it_wrote(tmp_path, referenc
     ev = kickctl.evaluate(run, conditions=8)
     assert sorted(ev.episodes) == [0, 1] and ev.at is None
     for ep, result in ev.episodes.items():
-        written = json.loads((run / "episodes" / f"{ep:03d}" / "evaluation.json").read_text())
-        assert result == written and written["n"] == 8
-    # the run's summary gathered them
+        # not the regimen's own evaluation: kept beside its evaluation.json, never replacing it (issue 37)
+        assert result["file"].startswith("evaluation-random-n8-seed")
+        written = json.loads((run / "episodes" / f"{ep:03d}" / result["file"]).read_text())
+        assert {k: v for k, v in result.items() if k != "file"} == written and written["n"] == 8
+    own = kickctl.evaluate(run)
+    # the run's summary gathered the regimen's own
     assert [e["evaluation"]["mean_error"] for e in json.loads((run / "summary.json").read_text())["episodes"]] \
-        == [ev.episodes[0]["mean_error"], ev.episodes[1]["mean_error"]]
+        == [own.episodes[0]["mean_error"], own.episodes[1]["mean_error"]]
     curves = kickctl.evaluate(run, conditions=8, at=[5, 30])
     assert curves.at == [5, 30]  # 30: the budget, so the final model
     for ep, curve in curves.episodes.items():
