@@ -34,7 +34,7 @@ from typing import Any, Callable, Iterable
 
 from kickctl.runs import Run, RunError
 
-__all__ = ["ExportError", "MlflowUnavailable", "Exporter", "export", "LiveExport", "run_key"]
+__all__ = ["ExportError", "MlflowUnavailable", "MlflowMissing", "Exporter", "export", "LiveExport", "run_key"]
 
 #: tags that key the MLflow runs
 RUN_TAG, EPISODE_TAG, KIND_TAG = "kickctl.run_id", "kickctl.episode", "kickctl.kind"
@@ -54,7 +54,11 @@ class ExportError(RunError):
 
 
 class MlflowUnavailable(RuntimeError):
-    """MLflow is not installed, or the tracking server cannot be reached (exit 1)."""
+    """MLflow cannot be used: the tracking server cannot be reached (exit 1), or MLflow is missing (:class:`MlflowMissing`, exit 2)."""
+
+
+class MlflowMissing(MlflowUnavailable):
+    """MLflow itself is not installed (the ``mlflow`` extra): bad set-up, not a failed export."""
 
 
 def run_key(run: Run) -> str:
@@ -80,7 +84,7 @@ def _client(tracking_uri: str):
     try:
         from mlflow.tracking import MlflowClient
     except ImportError:
-        raise MlflowUnavailable("MLflow is not installed: pip install -e '.[mlflow]'") from None
+        raise MlflowMissing("MLflow is not installed, the 'mlflow' extra of kickctl: pip install -e '.[mlflow]'") from None
     return MlflowClient(tracking_uri=tracking_uri)
 
 

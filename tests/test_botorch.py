@@ -125,6 +125,6 @@ def test_without_botorch_the_learner_is_refused_naming_the_extra(monkeypatch, tm
     check_available(load_regimen("regimens/one-stage-gp.yaml"))  # the GP forward model needs no BoTorch
     res = CliRunner().invoke(app, ["train", "regimens/stand-kick-noisy-botorch.yaml", "--backend", "analytic",
                                    "--out", str(tmp_path), "--no-figures"])
-    assert res.exit_code == 1 and not list(tmp_path.iterdir())
+    assert res.exit_code == 2 and not list(tmp_path.iterdir())  # a missing extra is bad set-up, as for ray and mlflow
     line = res.stderr.strip().splitlines()[-1]
     assert line.startswith("error: learner 'botorch' needs BoTorch and torch, the 'bo' extra") and "CPU-only" in line

@@ -202,6 +202,19 @@ def test_executor_ray_without_ray_is_one_line_naming_the_extra_and_makes_nothing
     assert not (tmp_path / "out").exists()                # no run, no sweep folder
 
 
+def test_train_mlflow_without_mlflow_is_one_line_naming_the_extra_exit_2_and_makes_nothing(tmp_path):
+    # the same rule for every missing extra: one line naming it, exit 2 (bad set-up), no run made
+    code = ("import sys; sys.modules['mlflow'] = None; sys.modules['mlflow.tracking'] = None; "
+            "sys.argv = ['kickctl'] + sys.argv[1:]; from kickctl.cli import main; main()")
+    r = subprocess.run([sys.executable, "-c", code, "train", STAND, "--backend", "analytic", "--mlflow",
+                        "http://127.0.0.1:9", "--out", tmp_path / "out"], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    assert r.returncode == 2, r.stderr
+    lines = [line for line in r.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "'mlflow' extra" in lines[0] and "Traceback" not in r.stderr, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
 # -- 7: result files get the umask's mode ------------------------------------------------------------
 
 @pytest.mark.parametrize("umask", [0o022, 0o077])

@@ -49,8 +49,8 @@ def learners_available(reg) -> None:
 
     try:
         check_available(reg)
-    except ImportError as e:
-        raise UsageError(str(e), failed=True) from None
+    except ImportError as e:  # a missing extra: bad set-up, exit 2, as for Ray and MLflow
+        raise UsageError(str(e)) from None
 
 
 def checked_backend(spec: BackendSpec):

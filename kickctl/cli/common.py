@@ -111,9 +111,9 @@ def _live_mlflow(uri: str | None):
     """``--mlflow URI``: a :class:`~kickctl.export_mlflow.LiveExport`, checked before any trial (exit 1)."""
     if uri is None:
         return None
-    from kickctl.export_mlflow import LiveExport, MlflowUnavailable
+    from kickctl.export_mlflow import LiveExport, MlflowMissing, MlflowUnavailable
 
     try:
         return LiveExport(uri, warn=_say)
-    except MlflowUnavailable as e:
-        raise CliError(str(e), EXIT_FAILED) from None
+    except MlflowUnavailable as e:  # a missing extra is bad set-up (2), a server that fails is a failure (1)
+        raise CliError(str(e), EXIT_USAGE if isinstance(e, MlflowMissing) else EXIT_FAILED) from None

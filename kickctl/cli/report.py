@@ -9,7 +9,7 @@ from typing import Annotated, Optional
 
 import typer
 
-from kickctl.cli.common import EXIT_FAILED, CliError, _errors, _out, _say, app
+from kickctl.cli.common import EXIT_FAILED, EXIT_USAGE, CliError, _errors, _out, _say, app
 
 
 @app.command()
@@ -37,13 +37,13 @@ def export_mlflow(
     json_out: Annotated[bool, typer.Option("--json", help="Print what was exported as JSON on stdout.")] = False,
 ) -> None:
     """Export to MLflow: a parent run per kickctl run, a nested run per episode (idempotent: again changes nothing)."""
-    from kickctl.export_mlflow import MlflowUnavailable, export
+    from kickctl.export_mlflow import MlflowMissing, MlflowUnavailable, export
 
     with _errors():
         try:
             done = export(target, tracking_uri, experiment)
-        except MlflowUnavailable as e:
-            raise CliError(str(e), EXIT_FAILED) from None
+        except MlflowUnavailable as e:  # a missing extra is bad set-up (2), a server that fails is a failure (1)
+            raise CliError(str(e), EXIT_USAGE if isinstance(e, MlflowMissing) else EXIT_FAILED) from None
         if json_out:
             _out(json.dumps(done, indent=2))
         else:
