@@ -121,12 +121,8 @@ probability, displaced by one ball diameter in a random direction (the paper's
 motion-capture misidentifications). ``in_goal`` judges the reported crossing.
 Infeasible trials report no noise and draw nothing from the rng.
 
-Speed, measured by hand with ``python -c "from kickctl.backends.analytic import
-_measure_rate; print(_measure_rate())"`` (median of 5 x 20,000 calls of the
-nominal rolling kick, one core of the shared 2-core development machine):
-about 60,000 ``trial()`` calls per second with the machine otherwise idle
-(stand the same; about 47,000 with noise drawn from an rng, 39,000 with
-``record=True``), and 30,000-48,000 while other jobs load both cores.
+Speed: ``python benchmarks/bench_gym.py`` times kicks per second through the backend and its
+Gymnasium environment (docs/architecture.md, "Measurements", has the figures).
 """
 
 from __future__ import annotations
@@ -614,21 +610,3 @@ class AnalyticBackend(Backend):
         if self._rolling:  # and the contact point's sideways offset on the face
             out = np.append(out, info["contact_lateral"])
         return out
-
-
-def _measure_rate(n: int = 20000, repeats: int = 5) -> float:
-    """trial() calls per second (median of ``repeats`` runs of ``n`` calls)."""
-    import time
-
-    from kickctl.tasks import ROLLING
-
-    b = AnalyticBackend(ROLLING)
-    x0 = np.array([2.5, 0.3])
-    h = np.array(b.h_space.nominal)
-    rates = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(n):
-            b.trial(x0, h)
-        rates.append(n / (time.perf_counter() - t0))
-    return float(np.median(rates))
