@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend, ParameterSpace
+from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.model import TrainedModel
 from kickctl.record import TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import Regimen
@@ -105,6 +105,16 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     corner of the goal mouth (a miss is at least as bad as the worst in-goal
     error; :meth:`~kickctl.backends.base.TrialOutcome.score`), reported separately as
     ``n_infeasible``.
+
+    No kick the backend would refuse is sent: where the model's kick fails the
+    backend's :meth:`~kickctl.backends.base.Backend.feasibility`, the model is
+    asked for an executable one (:meth:`~kickctl.learning.model.TrainedModel.predict_feasible`).
+    A condition with none is *unreachable*: nothing is executed (``executed``
+    False, reason ``"no_feasible_kick"``), it is counted in ``n_unreachable`` and
+    named in ``unreachable``, and it is scored as a miss (the skill cannot kick
+    there), so it stays in the mean and the worst case; ``mean_error_executed``
+    and ``worst_error_executed`` are those of the executed kicks alone, so that
+    the two causes of a bad worst case can be told apart.
     """
     ev = model.regimen.evaluation
     n = conditions or ev.conditions
@@ -121,18 +131,29 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
         xf_target = model.full_target(target)
         h = planned[i] if planned is not None else model.predict(x0, target)
         noise_seed = [int(seed), i]
-        out = backend.trial(x0, h, np.random.default_rng(noise_seed))
+        executed = True
+        if not backend.feasibility(x0, h).ok:   # a kick the backend would refuse is never sent
+            h_ok, _ = model.predict_feasible(x0, target, backend.feasible_many)
+            if h_ok is None:
+                executed = False
+            else:
+                h = h_ok
+        if executed:
+            out = backend.trial(x0, h, np.random.default_rng(noise_seed))
+        else:
+            out = TrialOutcome(feasible=False, reason="no_feasible_kick")
         crossing = out.xf[[iy, iz]]
         feasible, err = out.score(task, goal)
         rec = {"condition": i, "kind": "eval", "x0": record_floats(x0), "target": record_floats(goal),
                "xf_target": record_floats(xf_target), "h": record_floats(h),
                "xf": record_floats(out.xf), "crossing": record_floats(crossing), "error": err,
                "feasible": feasible, "reason": out.reason if not feasible else None, "in_goal": bool(out.in_goal),
-               "success": bool(feasible and err < tol), "noise_seed": noise_seed}
+               "success": bool(feasible and err < tol), "noise_seed": noise_seed, "executed": executed}
         kicks.append(rec)
         if on_trial is not None:
             on_trial(rec)
     errs = np.array([k["error"] for k in kicks])
+    reachable = [k["error"] for k in kicks if k["executed"]]
     return {
         "n": len(kicks), "mode": mode, "seed": seed, "tolerance": tol,
         "mean_error": float(errs.mean()), "median_error": float(np.median(errs)),
@@ -140,7 +161,11 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
         "mean_error_feasible": float(np.mean([k["error"] for k in kicks if k["feasible"]]))
         if any(k["feasible"] for k in kicks) else None,
         "success_rate": float(np.mean([k["success"] for k in kicks])),
-        "n_infeasible": int(sum(not k["feasible"] for k in kicks)),
+        "n_infeasible": int(sum(k["executed"] and not k["feasible"] for k in kicks)),
+        "n_unreachable": len(kicks) - len(reachable),
+        "unreachable": [k["condition"] for k in kicks if not k["executed"]],
+        "mean_error_executed": float(np.mean(reachable)) if reachable else None,
+        "worst_error_executed": float(np.max(reachable)) if reachable else None,
         "conditions": kicks,
     }
 

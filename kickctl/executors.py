@@ -37,7 +37,7 @@ import time
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from kickctl.record import TrialRecord
+from kickctl.record import TrialRecord, log_entry
 from kickctl.runs import Run
 from kickctl.training import (BackendSpec, EpisodeJob, EvaluationJob, Progress, build_backend, evaluate_job,
                               finish_episode, run_episode, stream_episode)
@@ -324,7 +324,7 @@ def _ray_episode(job: EpisodeJob, store) -> dict:
 
     import ray
 
-    replay = [TrialRecord.from_json(json.loads(line)) for line in ray.get(store.prefix.remote(job.key))]
+    replay = [log_entry(json.loads(line)) for line in ray.get(store.prefix.remote(job.key))]
     appended = [len(replay)]  # lines the store holds of this episode
 
     def send(batch: list[TrialRecord]) -> None:  # waited for: the trials are in the store before the result is

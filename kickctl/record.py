@@ -12,7 +12,9 @@ Versions
 :data:`TRIAL_RECORD_VERSION` is recorded in ``run.json`` as
 ``trial_record_version``. Version 1 is the format every run has written so far
 (runs without the key are version 1); a later version adds a reader here and
-keeps this one.
+keeps this one. A log may also hold lines that are not trials: a goal found
+unreachable (:class:`UnreachableGoal`, ``"event": "unreachable"``), which
+:func:`as_records` and :func:`kickctl.runs.read_trials` pass over.
 
 Replaying a log
 ---------------
@@ -68,7 +70,8 @@ from kickctl.backends.base import TrialOutcome
 from kickctl.io import jsonable
 
 __all__ = ["TRIAL_RECORD_VERSION", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator", "ReplayMismatch",
-           "record_floats", "compact_outcome", "dumps_line", "as_records", "as_logged", "read_back"]
+           "record_floats", "compact_outcome", "dumps_line", "as_records", "as_logged", "read_back",
+           "UnreachableGoal", "UNREACHABLE_REASONS", "log_entry", "as_log"]
 
 #: the format of the trial records this version writes (``run.json``: ``trial_record_version``)
 TRIAL_RECORD_VERSION = 1
@@ -198,9 +201,77 @@ class TrialRecord:
         return TrialOutcome.from_record(self.outcome)
 
 
-def as_records(items: Iterable[TrialRecord | Mapping]) -> list[TrialRecord]:
-    """Records from records or parsed log lines (version 1)."""
-    return [r if isinstance(r, TrialRecord) else TrialRecord.from_json(r) for r in items]
+@dataclass(frozen=True, eq=False)
+class UnreachableGoal:
+    """A goal the episode found no executable kick for: a line of the trial log that is not a trial.
+
+    Nothing was sent to the backend and no trial is counted; ``trial`` is the
+    number of trials before it (the next trial's number), ``kind`` the kind of
+    trial that was to run, ``why`` one of :data:`UNREACHABLE_REASONS`, ``h``
+    the kick the learner would have sent (None when it had none). Its line
+    holds ``"event": "unreachable"``, which no trial's has: readers of trials
+    (:func:`as_records`) pass over it, the episode's replay checks it
+    (:meth:`ReplayComparator.check_event`).
+    """
+
+    trial: int
+    stage: int
+    stage_name: str
+    kind: str
+    goal: int
+    x0: np.ndarray
+    xf_target: np.ndarray
+    why: str
+    h: np.ndarray | None = None
+
+    event = "unreachable"
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> "UnreachableGoal":
+        try:
+            return cls(trial=int(d["trial"]), stage=int(d["stage"]), stage_name=str(d["stage_name"]),
+                       kind=str(d["kind"]), goal=int(d["goal"]), x0=_array(d["x0"]), xf_target=_array(d["xf_target"]),
+                       why=str(d["why"]), h=None if d.get("h") is None else _array(d["h"]))
+        except (KeyError, TypeError, ValueError) as e:
+            raise ValueError(f"not an unreachable-goal record ({type(e).__name__}: {e})") from None
+
+    def to_json(self) -> dict[str, Any]:
+        return {"event": self.event, "trial": self.trial, "stage": self.stage, "stage_name": self.stage_name,
+                "kind": self.kind, "goal": self.goal, "x0": record_floats(self.x0),
+                "xf_target": record_floats(self.xf_target), "why": self.why,
+                "h": None if self.h is None else record_floats(self.h)}
+
+    def line(self) -> str:
+        return dumps_line(self.to_json())
+
+
+#: Why a goal is unreachable (:class:`UnreachableGoal`'s ``why``).
+UNREACHABLE_REASONS = {
+    "no_feasible_kick": "no kick the learner found for it would be executed (refused before moving)",
+    "feasible_kicks_miss": "the best executable kick is predicted to miss it by far more than the tolerance",
+    "refused": "the kick chosen for it would be refused before moving",
+}
+
+
+def log_entry(d: Mapping[str, Any] | TrialRecord | UnreachableGoal, *,
+              version: int = TRIAL_RECORD_VERSION) -> "TrialRecord | UnreachableGoal":
+    """One parsed log line (or an entry already) as a :class:`TrialRecord` or an :class:`UnreachableGoal`."""
+    if isinstance(d, (TrialRecord, UnreachableGoal)):
+        return d
+    if d.get("event") == UnreachableGoal.event:
+        return UnreachableGoal.from_json(d)
+    return TrialRecord.from_json(d, version=version)
+
+
+def as_log(items: Iterable) -> list:
+    """The entries of a log, in order: :class:`TrialRecord` and :class:`UnreachableGoal` (:func:`log_entry`)."""
+    return [log_entry(r) for r in items]
+
+
+def as_records(items: Iterable[TrialRecord | UnreachableGoal | Mapping]) -> list[TrialRecord]:
+    """Records from records or parsed log lines (version 1); the log's other entries
+    (:class:`UnreachableGoal`) are passed over."""
+    return [r for r in as_log(items) if isinstance(r, TrialRecord)]
 
 
 # ---------------------------------------------------------------------------
@@ -301,6 +372,15 @@ class ReplayComparator:
             if dumps_line(a) != dumps_line(b):
                 key = next(k for k in sorted(set(a) | set(b)) if dumps_line({k: a.get(k)}) != dumps_line({k: b.get(k)}))
                 raise ReplayMismatch(t, key, a.get(key), b.get(key), "an exact replay wants the logged record")
+
+    def check_event(self, logged: UnreachableGoal, derived: UnreachableGoal) -> None:
+        """Raise :class:`ReplayMismatch` unless the re-derived unreachable goal is the logged one
+        (where, which stage, goal and kind, and why, equal; x0 and target within the tolerance)."""
+        t = logged.trial
+        for name in ("trial", "stage", "stage_name", "kind", "goal", "why"):
+            self._equal(t, f"unreachable {name}", getattr(logged, name), getattr(derived, name))
+        self._vector(t, "unreachable x0", logged.x0, derived.x0, self.x0_span)
+        self._vector(t, "unreachable xf_target", logged.xf_target, derived.xf_target, self.xf_span)
 
     def _walk(self, t: int, logged: dict | None, derived: dict | None) -> None:
         if logged is None or derived is None:

@@ -50,10 +50,10 @@ from pathlib import Path
 from typing import Any
 
 from kickctl.io import jsonable
-from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord
+from kickctl.record import TRIAL_RECORD_VERSION, TrialRecord, log_entry
 
 __all__ = [
-    "FINAL_STATUSES", "Run", "RunError", "TrialLog", "read_json", "read_trials",
+    "FINAL_STATUSES", "Run", "RunError", "TrialLog", "read_json", "read_trials", "read_log",
     "write_json_atomic", "validate_name", "make_dir", "pid_alive", "versions", "git_state", "machine_fingerprint",
 ]
 
@@ -141,7 +141,7 @@ def _scan(path: Path, version: int = TRIAL_RECORD_VERSION) -> tuple[list[TrialRe
         if not isinstance(obj, dict):
             return records, good, "not a JSON trial record"
         try:
-            records.append(TrialRecord.from_json(obj, version=version))
+            records.append(log_entry(obj, version=version))
         except ValueError as e:
             return records, good, str(e)
         pos = nl + 1
@@ -149,8 +149,18 @@ def _scan(path: Path, version: int = TRIAL_RECORD_VERSION) -> tuple[list[TrialRe
     return records, good, None
 
 
+def _trials_only(entries: list) -> list[TrialRecord]:
+    return [r for r in entries if isinstance(r, TrialRecord)]
+
+
 def read_trials(path: Path | str, version: int = TRIAL_RECORD_VERSION) -> list[TrialRecord]:
-    """Every complete record of a ``trials.jsonl`` of format ``version`` (a truncated last line is ignored)."""
+    """Every complete trial record of a ``trials.jsonl`` of format ``version`` (a truncated last line is
+    ignored; the log's other entries, :class:`~kickctl.record.UnreachableGoal`, are left out: :func:`read_log`)."""
+    return _trials_only(_scan(Path(path), version)[0])
+
+
+def read_log(path: Path | str, version: int = TRIAL_RECORD_VERSION) -> list:
+    """Every complete entry of a ``trials.jsonl``, in order: trial records and unreachable goals."""
     return _scan(Path(path), version)[0]
 
 
@@ -448,7 +458,7 @@ class Run:
         """The trial log episode ``i`` carried over from the run it was initialised from;
         :class:`RunError` if it is damaged."""
         version = int((self.info().get("init_from") or {}).get("trial_record_version", 1))
-        return _scan_undamaged(self.carried_trials_path(i), version)[0]
+        return _trials_only(_scan_undamaged(self.carried_trials_path(i), version)[0])
 
     # creation / opening
     @classmethod
@@ -620,8 +630,8 @@ class Run:
 
     def trials(self, i: int) -> list[TrialRecord]:
         """Episode ``i``'s trial records (a torn last line is left out); :class:`RunError` if the
-        log is damaged mid-file."""
-        return _scan_undamaged(self.trials_path(i), self.record_version())[0]
+        log is damaged mid-file; the log's unreachable goals are left out)."""
+        return _trials_only(_scan_undamaged(self.trials_path(i), self.record_version())[0])
 
     def episode_summary(self, i: int) -> dict | None:
         return _read_record(self.episode_dir(i) / "summary.json")

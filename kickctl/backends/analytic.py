@@ -333,6 +333,11 @@ class AnalyticBackend(Backend):
     def h_space(self) -> ParameterSpace:
         return self._h
 
+    # Feasibility: the model has no robot, so no joint limits and nothing that refuses a kick
+    # before it moves; every h inside h_space is executed (the default
+    # :meth:`~kickctl.backends.base.Backend.feasibility`). A kick that misses the ball or never
+    # reaches the goal plane is the world's answer ("missed", "no_crossing"), known only by kicking.
+
     @property
     def reach(self) -> Reach:
         """:data:`REACH` of the task's scene."""

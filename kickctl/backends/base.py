@@ -26,6 +26,17 @@ what is wrong                              outcome
 Every other public entry of a backend that takes ``x0`` validates it with the
 same :meth:`Backend.check_x0`.
 
+Feasibility
+-----------
+:meth:`Backend.feasibility` says, for free (no physics stepped, nothing moved,
+nothing sent), whether :meth:`Backend.trial` would execute a kick or refuse it
+before moving; :meth:`Backend.feasible_many` asks it of many ``h`` at one ``x0``.
+By default a kick is feasible when ``h`` lies inside :attr:`Backend.h_space`; a
+backend that refuses more (PyBullet's plan and joint limits, the hardware cell's
+safety envelope) overrides :meth:`Backend._feasibility`, and its :meth:`_trial`
+refuses by the very same function, so the check and the trial cannot disagree. A
+kick that is executed and misses the ball is feasible here: only the world knows.
+
 Reach
 -----
 A backend declares the goals its world supports (:attr:`Backend.reach`, a
@@ -58,7 +69,8 @@ import numpy as np
 from kickctl.io import jsonable
 from kickctl.tasks import Component, Task, get_task
 
-__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "INFEASIBLE_REASONS",
+__all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "Feasibility",
+           "INFEASIBLE_REASONS",
            "Renderer", "TrajectoryChecker", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics"]
 
 #: Reasons a trial is infeasible (never scored as if it were a kick).
@@ -69,6 +81,7 @@ INFEASIBLE_REASONS = {
     "refused": "the safety envelope refused the trajectory",
     "tracking": "the ball's flight could not be measured",
     "out_of_range": "h lies outside the parameter space",
+    "no_feasible_kick": "no kick the model found would be executed (an evaluation condition; nothing was sent)",
 }
 
 
@@ -157,6 +170,21 @@ class Demonstration:
     x0: tuple[float, ...]
     h: tuple[float, ...]
     note: str = ""
+
+
+@dataclass(frozen=True)
+class Feasibility:
+    """Whether a backend would execute a kick (:meth:`Backend.feasibility`).
+
+    ``ok`` False means :meth:`Backend.trial` refuses the kick before anything
+    moves, with ``reason`` (a key of :data:`INFEASIBLE_REASONS`: ``"out_of_range"``,
+    ``"limits"``, ``"refused"``); ``info`` says what the check found (what the
+    refused trial's outcome carries in its ``info``).
+    """
+
+    ok: bool
+    reason: str | None = None
+    info: dict[str, Any] = field(default_factory=dict)
 
 
 def _nan3() -> np.ndarray:
@@ -316,6 +344,32 @@ class Backend(ABC):
         if not self.h_space.contains(h):
             return TrialOutcome(feasible=False, reason="out_of_range")
         return self._trial(x0, h, rng, record)
+
+    def feasibility(self, x0, h) -> Feasibility:
+        """Whether :meth:`trial` would execute the kick ``(x0, h)``, asked for free: no physics
+        stepped, nothing moved or sent (see the module docstring).
+
+        Raises
+        ------
+        ValueError
+            For a bad ``x0`` or an ``h`` of the wrong length, as :meth:`trial`.
+        """
+        x0 = self.check_x0(x0)
+        h = self.check_h(h)
+        if not self.h_space.contains(h):
+            return Feasibility(False, "out_of_range", {"h": "outside h_space"})
+        return self._feasibility(x0, h)
+
+    def feasible_many(self, x0, H) -> np.ndarray:
+        """:meth:`feasibility`'s ``ok`` for each row of ``H`` (k, h dim) at one ``x0``: a bool array (k,)."""
+        x0 = self.check_x0(x0)
+        H = np.asarray(H, dtype=float).reshape(-1, self.h_space.dim)
+        return np.array([self.feasibility(x0, h).ok for h in H], dtype=bool)
+
+    def _feasibility(self, x0: np.ndarray, h: np.ndarray) -> Feasibility:
+        """The backend's own check of a kick whose ``x0`` and ``h`` are valid and ``h`` inside the space:
+        by default every such kick is executed."""
+        return Feasibility(True)
 
     @abstractmethod
     def _trial(self, x0: np.ndarray, h: np.ndarray, rng: np.random.Generator | None,

@@ -47,6 +47,13 @@ unit is the learner's own, so compare it only between queries of one learner:
 the first stage, the correction on top of the frozen stages for a later one),
 computed only for learners whose ``uses_box`` is true (the forward models).
 
+A learner whose ``solves_feasible`` is true (the GP forward model) also takes
+``feasible``, a plain predicate ``feasible(Y) -> bool array`` on rows of its own
+output (what the world would execute; :meth:`StageStack.stage_output
+<kickctl.learning.stages.StageStack.stage_output>` builds it), and answers the best
+feasible point its solve finds; the others' answers are projected onto the
+feasible set by the stack.
+
 Every learner sees the stage's trials in log order through ``observe`` (the
 memory-based ones learn from the memory and ignore it), so that the episode
 and a model rebuilt from the trial log are the same function of the same
@@ -105,6 +112,8 @@ class Learner(Protocol):
 
     #: whether :meth:`predict` needs the box its output may take
     uses_box: bool
+    #: whether :meth:`predict` takes ``feasible`` and answers only points that pass it
+    solves_feasible: bool
     #: whether the learner learns from the stage's memory (and so cannot answer while it is empty)
     uses_memory: bool
 
@@ -121,6 +130,7 @@ class _MemoryLearner:
 
     uses_box = False
     uses_memory = True
+    solves_feasible = False
 
     def observe(self, obs: Observation) -> None:
         """Nothing to do: the stage's memory holds what this learner needs."""
@@ -247,6 +257,12 @@ class _ForwardLearner(_GPLearner):
         h, info = self.model.solve(self._x0(memory, u), u[self.n_x0:], low, high, rng=rng, **options)
         return self.offset + h * self.span, info
 
+    def _normalised(self, feasible):
+        """``feasible`` (on h units) as a predicate on the model's normalised h (None stays None)."""
+        if feasible is None:
+            return None
+        return lambda Hn: feasible(self.offset + np.asarray(Hn, float) * self.span)
+
 
 class GPForwardLearner(_ForwardLearner):
     """A Gaussian-process forward model (x0 projection, h) -> xf projection, solved for each goal.
@@ -276,14 +292,17 @@ class GPForwardLearner(_ForwardLearner):
         super().__init__(GPForward(**spec.gp_options(), seed=stage), stage, n_x0, offset, span)
         self.solve_options = spec.model_dump(include={"starts", "data_starts", "variance_weight"})
 
-    def predict(self, memory, u, box):
-        """The solve's h for the goal ``u`` inside ``box``; ``info`` as :meth:`GPForward.solve
-        <kickctl.learning.gp.GPForward.solve>`."""
-        return self._solve(memory, u, box, **self.solve_options)
+    solves_feasible = True
 
-    def predict_many(self, memory, U, boxes):
+    def predict(self, memory, u, box, feasible=None):
+        """The solve's h for the goal ``u`` inside ``box`` (with ``feasible``, the best feasible point it
+        finds); ``info`` as :meth:`GPForward.solve <kickctl.learning.gp.GPForward.solve>`."""
+        return self._solve(memory, u, box, feasible=self._normalised(feasible), **self.solve_options)
+
+    def predict_many(self, memory, U, boxes, feasible=None):
         """:meth:`predict` for several goals at once (one vectorised solve, the same answers):
-        ``U`` (k, d) stage inputs, ``boxes`` a sequence of k ``(low, high)``; a list of ``(h, info)``."""
+        ``U`` (k, d) stage inputs, ``boxes`` a sequence of k ``(low, high)``, ``feasible`` None or k
+        predicates; a list of ``(h, info)``."""
         self._fit_if_grown(memory)
         U = np.asarray(U, float).reshape(len(boxes), -1)
         n = self.n_x0
@@ -291,7 +310,8 @@ class GPForwardLearner(_ForwardLearner):
         highs = [(np.asarray(b[1], float) - self.offset) / self.span for b in boxes]
         rngs = [np.random.default_rng([self.stage, len(memory)]) for _ in boxes]
         X0 = np.array([self._x0(memory, u) for u in U]).reshape(len(U), -1)
-        out = self.model.solve_many(X0, U[:, n:], lows, highs, rngs=rngs, **self.solve_options)
+        checks = None if feasible is None else [self._normalised(f) for f in feasible]
+        out = self.model.solve_many(X0, U[:, n:], lows, highs, rngs=rngs, feasible=checks, **self.solve_options)
         return [(self.offset + h * self.span, info) for h, info in out]
 
 
@@ -348,6 +368,7 @@ class CREPSLearner:
 
     uses_box = False
     uses_memory = False
+    solves_feasible = False
 
     def __init__(self, spec: CREPSSpec, centre, extent, span, initial, miss: float):
         self.spec = spec

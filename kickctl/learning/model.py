@@ -129,3 +129,29 @@ class TrainedModel:
         n = len(self.plans)
         h = self.stack.base(n, np.asarray(x0, float), xf)
         return self.h_space.clip(h)
+
+    def predict_feasible(self, x0, target, feasible) -> tuple[np.ndarray | None, dict]:
+        """:meth:`predict` restricted to kicks the world executes: ``feasible(x0, H) -> bool array`` says
+        which full kicks (rows of H) it would (a backend's ``feasible_many``). The last stage solves, or
+        projects its answer, on the frozen stages' base (:meth:`StageStack.stage_output
+        <kickctl.learning.stages.StageStack.stage_output>` with ``feasible``); where :meth:`predict`'s kick
+        is executable it is the answer.
+
+        Returns
+        -------
+        h : ndarray or None
+            The kick, clipped to the parameter space; None when no executable kick was found.
+        info : dict
+            The last stage's prediction info (``feasible``, ``constrained``, ``checks``, ...).
+        """
+        xf = self.full_target(target)
+        x0 = np.asarray(x0, float)
+        i = len(self.plans) - 1
+        saved, self.stack.feasible = self.stack.feasible, feasible
+        try:
+            out, info = self.stack.stage_output(i, x0, xf, feasible=True)
+        finally:
+            self.stack.feasible = saved
+        if info.get("feasible") is False:
+            return None, info
+        return self.stack.kick(i, x0, xf, out)[0], info

@@ -281,9 +281,17 @@ class StageStack:
     holds anything (:attr:`carries`).
     """
 
-    def __init__(self, plans: list[StagePlan], h_space, prior=None):
+    #: Nearest stored experiences a projection onto the feasible set tries as its anchor (:meth:`project`).
+    PROJECTION_ANCHORS = 16
+    #: Halvings of the segment from that anchor to an infeasible answer (the boundary to 2^-10 of it).
+    PROJECTION_BISECTIONS = 10
+
+    def __init__(self, plans: list[StagePlan], h_space, prior=None, feasible=None):
         self.plans = plans
         self.h_space = h_space
+        #: ``feasible(x0, H) -> bool array``: which full kicks (rows of H) the world would execute at x0;
+        #: None: every kick in the box (a plain function: the episode or evaluation builds it from the backend)
+        self.feasible = feasible
         self.source = prior if isinstance(prior, CarriedExperiences) else None
         self.prior = None if self.source is not None else prior
         prior = self.prior
@@ -418,21 +426,89 @@ class StageStack:
         base = self.base(i, x0, xf_target)
         return (low - base)[idx], (high - base)[idx]
 
-    def stage_output(self, i: int, x0, xf_target) -> tuple[np.ndarray, dict]:
+    def _output(self, i: int, y) -> np.ndarray:
+        """Stage ``i``'s output (what :meth:`stage_output` returns) for its own components ``y``."""
+        return np.asarray(y, float) if self._aims(i) else self.stage_vector(i, y)
+
+    def stage_check(self, i: int, x0, xf_target):
+        """The predicate ``check(Y) -> bool array`` on rows of stage ``i``'s own components (its h
+        components, or the aim offsets): whether the world executes the kick each gives at
+        ``(x0, xf_target)``, on the frozen stages' base, clipped to the parameter space
+        (:meth:`kick`). Needs :attr:`feasible`."""
+        x0 = np.asarray(x0, float)
+        width = self.memories[i].h_dim
+
+        def check(Y) -> np.ndarray:
+            Y = np.asarray(Y, float).reshape(-1, width)
+            H = np.array([self.kick(i, x0, xf_target, self._output(i, y))[0] for y in Y]).reshape(len(Y), -1)
+            return np.asarray(self.feasible(x0, H), bool)
+
+        return check
+
+    def project(self, i: int, u, y, check) -> tuple[np.ndarray, dict]:
+        """``y`` (stage ``i``'s own components for the stage input ``u``) if ``check`` passes it, else
+        its projection onto the feasible set: the segment from the nearest stored experience (by
+        stage input) whose output passes ``check`` toward ``y``, halved
+        :attr:`PROJECTION_BISECTIONS` times to the feasibility boundary, the anchor's side kept.
+
+        Returns ``(y or its projection, info)`` with ``feasible`` (False when no stored experience
+        among the :attr:`PROJECTION_ANCHORS` nearest passes: ``y`` is then returned unchanged and
+        must not be executed), ``constrained`` and ``checks``.
+        """
+        y = np.asarray(y, float)
+        if bool(check(y[None])[0]):
+            return y, {"feasible": True, "constrained": False, "checks": 1}
+        mem = self.memories[i]
+        if len(mem) == 0:
+            return y, {"feasible": False, "constrained": True, "checks": 1}
+        _, rows = mem.nearest(u, min(len(mem), self.PROJECTION_ANCHORS))
+        anchors = mem.arrays()[1][np.asarray(rows, int)]
+        ok = np.asarray(check(anchors), bool)
+        checks = 1 + len(anchors)
+        if not ok.any():
+            return y, {"feasible": False, "constrained": True, "checks": checks}
+        a = anchors[int(np.argmax(ok))]
+        lo, hi = 0.0, 1.0
+        for _ in range(self.PROJECTION_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            checks += 1
+            if bool(check((a + mid * (y - a))[None])[0]):
+                lo = mid
+            else:
+                hi = mid
+        return a + lo * (y - a), {"feasible": True, "constrained": True, "checks": checks}
+
+    def stage_output(self, i: int, x0, xf_target, *, feasible: bool = False) -> tuple[np.ndarray, dict]:
         """Stage ``i``'s prediction for desired conditions: its part of ``h`` (full length), or,
         for the stage that aims the prior, the aim offset of its xf components; zero while the
-        memory its learner learns from is empty."""
+        memory its learner learns from is empty.
+
+        With ``feasible`` (and :attr:`feasible` set), the prediction is one whose kick the world
+        executes: a learner that ``solves_feasible`` solves with :meth:`stage_check`, another's
+        answer is :meth:`project`-ed; ``info["feasible"]`` False says none was found (the answer
+        must then not be executed).
+        """
         mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
+        check = self.stage_check(i, x0, xf_target) if feasible and self.feasible is not None else None
+        own = self.h_idx[i]
         if len(mem) == 0 and not self._answers_empty(i):
             if i == 0 and self.prior is None:
                 raise ValueError("the first stage has no experiences: it needs demonstrations")
-            zero = np.zeros(mem.h_dim) if self._aims(i) else self.stage_vector(i, np.zeros(self.h_idx[i].size))
-            return zero, {"k": 0, "fallback": "empty memory", "predicted_error": math.inf}
+            zero = np.zeros(mem.h_dim) if self._aims(i) else np.zeros(own.size)
+            info = {"k": 0, "fallback": "empty memory", "predicted_error": math.inf}
+            if check is not None:
+                info["feasible"] = bool(check(zero[None])[0])
+            return self._output(i, zero), info
+        u = plan.input_of(x0, xf_target)
         box = self.box(i, x0, xf_target) if learner.uses_box else None
-        y, info = learner.predict(mem, plan.input_of(x0, xf_target), box)
-        if self._aims(i):
-            return y, info
-        return self.stage_vector(i, y), info
+        if check is not None and learner.solves_feasible:
+            y, info = learner.predict(mem, u, box, feasible=check)
+        else:
+            y, info = learner.predict(mem, u, box)
+            if check is not None:
+                y, extra = self.project(i, u, y, check)
+                info = {**info, **extra}
+        return self._output(i, y), info
 
     def predicts_outcomes(self, i: int) -> bool:
         """Whether stage ``i``'s learner is a forward model whose prediction info is about outcomes

@@ -48,12 +48,14 @@ from kickctl.backends.base import Backend
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.model import TrainedModel, carried_demonstrations
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
-from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord, as_logged, as_records, compact_outcome
+from kickctl.record import (ReplayComparator, ReplayMismatch, TrialRecord, UnreachableGoal, as_log, as_logged,
+                            compact_outcome)
 from kickctl.regimen.schema import POLICY_SEARCHES, Regimen
 from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
 from kickctl.training.demonstrations import stage_demonstrations
 from kickctl.training.goals import draw_goal
+from kickctl.training.reach import MAX_IN_A_ROW, unreachable
 from kickctl.training.stop_rules import stage_learned
 
 __all__ = ["train_episode", "EpisodeResult", "ResumeMismatch"]
@@ -99,6 +101,14 @@ class _Interrupted(Exception):
     pass
 
 
+class _Unreachable(Exception):
+    """No executable kick for a target: what the episode logs instead of a trial."""
+
+    def __init__(self, kind: str, x0, xf, why: str, h=None):
+        super().__init__(why)
+        self.kind, self.x0, self.xf, self.why, self.h = kind, x0, xf, why, h
+
+
 class _Episode:
     """State of one running episode; also the loops' :class:`~kickctl.learning.loops.Practice`."""
 
@@ -109,12 +119,16 @@ class _Episode:
         if backend.task.name != self.task.name:
             raise ValueError(f"backend is set up for task {backend.task.name!r}, regimen wants {self.task.name!r}")
         self.h_space = backend.h_space
-        self.stack = StageStack(make_plans(regimen, self.task), self.h_space, prior)
+        # the stages solve only for kicks the backend would execute (a plain predicate: learning knows no robot)
+        self.stack = StageStack(make_plans(regimen, self.task), self.h_space, prior, feasible=backend.feasible_many)
         learn_ss, noise_ss = np.random.SeedSequence(seed.entropy, spawn_key=seed.spawn_key).spawn(2)
         self.rng = np.random.default_rng(learn_ss)
         self.noise_words = [int(w) for w in noise_ss.generate_state(2)]
         self.on_trial, self.should_stop = on_trial, should_stop
-        self.replay = as_records(replay)
+        logged = as_log(replay)
+        self.replay = [r for r in logged if isinstance(r, TrialRecord)]
+        self.replay_unreachable = [r for r in logged if isinstance(r, UnreachableGoal)]
+        self.unreachable = 0  # unreachable goals met in the episode (logged, not trials)
         self.replay_check = replay_check or ReplayComparator.of(self.task, self.h_space)
         self.rerun = rerun
         self.n = 0  # trials executed in the episode
@@ -128,7 +142,29 @@ class _Episode:
 
     # -- Practice protocol -------------------------------------------------
     def predict(self, x0, xf) -> np.ndarray:
-        return self.stack.stage_output(self.plan.index, x0, xf)[0]
+        """The stage's kick for the target, one the backend executes; :class:`_Unreachable` if there is none
+        that is predicted to reach it (:func:`~kickctl.training.reach.unreachable`)."""
+        out, info = self.stack.stage_output(self.plan.index, x0, xf, feasible=True)
+        why = unreachable(info, self.plan.spec.tolerance)
+        if why is not None:
+            raise _Unreachable("goal", x0, xf, why, self.stack.kick(self.plan.index, x0, xf, out)[0])
+        return out
+
+    def log_unreachable(self, u: _Unreachable) -> None:
+        """Log a target found out of reach (no trial: nothing was sent), or check it against the log."""
+        plan = self.plan
+        event = UnreachableGoal(trial=self.n, stage=plan.index, stage_name=plan.name, kind=u.kind, goal=self.goal,
+                                x0=np.asarray(u.x0, float), xf_target=np.asarray(u.xf, float), why=u.why,
+                                h=None if u.h is None else np.asarray(u.h, float))
+        k = self.unreachable
+        self.unreachable += 1
+        if k >= len(self.replay_unreachable) and self.n < len(self.replay):
+            raise ReplayMismatch(self.n, "kind", self.replay[self.n].kind, "unreachable",
+                                 f"the goal is found out of reach ({u.why}) where the log has a trial")
+        if k < len(self.replay_unreachable):
+            self.replay_check.check_event(self.replay_unreachable[k], UnreachableGoal.from_json(event.to_json()))
+        elif self.on_trial is not None:
+            self.on_trial(event)
 
     def nearest(self, u) -> np.ndarray:
         mem = self.stack.memories[self.plan.index]
@@ -155,6 +191,8 @@ class _Episode:
         # the stage's output as executed: its aim offset, or what it added to the frozen stages' kick
         executed = np.asarray(h_stage, float) if aim is not None else h - base
         h_stage = h - base
+        if not self.backend.feasibility(x0, h).ok:   # never sent: a refused kick is no trial
+            raise _Unreachable(kind, x0, xf, "refused", h)
         noise_seed = self.noise_words + [self.n]
         replayed = self.n < len(self.replay)
         if replayed:
@@ -213,14 +251,19 @@ class _Episode:
         self.plan, self.stage_trials, self.goal = plan, 0, 0
         spec = plan.spec
         info = {"name": plan.name, "status": "learned", "trials": 0, "demonstrations": 0, "goals": 0,
-                "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "reason": ""}
+                "first_try_successes": 0, "goals_failed": 0, "limit_cycles": 0, "unreachable": 0, "reason": ""}
         self.stage_info = info      # what an interruption reports of this stage (its counts so far)
         for x0, xf, h, note in stage_demonstrations(self.regimen, plan, self.backend, self.h_space, self.rng,
                                                     self.stack.carries):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
-            self.trial("demo", x0, xf, h, walk={"note": note})
+            try:
+                self.trial("demo", x0, xf, h, walk={"note": note})
+            except _Unreachable as u:   # a demonstration the backend would refuse is not run
+                self.log_unreachable(u)
+                info["unreachable"] += 1
+                continue
             info["demonstrations"] += 1
         on_prior = plan.index == 0 and self.stack.carries
         if len(self.stack.memories[plan.index]) == 0 and not on_prior:
@@ -240,21 +283,39 @@ class _Episode:
             return info
         loop = STRATEGIES[spec.strategy]
         streak = 0
+        in_a_row = 0   # unreachable goals since the last goal that was kicked at
         while info["status"] == "learned" and not stage_learned(plan, self.stack, streak, info, self.probes):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break
+            if in_a_row >= MAX_IN_A_ROW:
+                info.update(status="not_converged", reason=f"{in_a_row} goals in a row had no executable kick "
+                                                           "predicted to reach them")
+                break
             self.goal += 1
             info["goals"] += 1
             x0, xf = draw_goal(plan, self.stack, self.rng)
-            first = self.trial("goal", x0, xf, self.predict(x0, xf), walk=None)
+            try:
+                first = self.trial("goal", x0, xf, self.predict(x0, xf), walk=None)
+            except _Unreachable as u:   # out of reach for this x0: an answer, not a trial; the next goal
+                self.log_unreachable(u)
+                info["unreachable"] += 1
+                in_a_row += 1
+                continue
+            in_a_row = 0
             if first.success:
                 streak += 1
                 info["first_try_successes"] += 1
                 continue
             streak = 0
             budget = spec.goal_budget
-            res = loop(self, x0, xf, budget=budget, first=first)
+            try:
+                res = loop(self, x0, xf, budget=budget, first=first)
+            except _Unreachable as u:   # practice found no executable kick near the goal: the goal is left
+                self.log_unreachable(u)
+                info["unreachable"] += 1
+                info["goals_failed"] += 1
+                continue
             if res.status == "limit_cycle":
                 info["limit_cycles"] += 1
             if res.status == "stopped":
@@ -285,10 +346,21 @@ class _Episode:
             self.goal += 1
             info["goals"] += 1
             x0, xf = plan.draw_goal(self.rng)
-            y = learner.sample(plan.input_of(x0, xf), self.rng)
-            r = self.trial("rollout", x0, xf, self.stack.stage_vector(plan.index, y),
-                           walk={"phase": "gpreps", "rollout": j} if gpreps else
-                           {"phase": "creps", "batch": j // spec.batch, "rollout": j % spec.batch})
+            u = plan.input_of(x0, xf)
+            y = learner.sample(u, self.rng)
+            # a draw the backend would refuse is projected onto what it executes (toward the nearest stored kick)
+            y, found = self.stack.project(plan.index, u, y, self.stack.stage_check(plan.index, x0, xf))
+            try:
+                if not found["feasible"]:
+                    raise _Unreachable("rollout", x0, xf, "no_feasible_kick",
+                                       self.stack.kick(plan.index, x0, xf, self.stack.stage_vector(plan.index, y))[0])
+                r = self.trial("rollout", x0, xf, self.stack.stage_vector(plan.index, y),
+                               walk={"phase": "gpreps", "rollout": j} if gpreps else
+                               {"phase": "creps", "batch": j // spec.batch, "rollout": j % spec.batch})
+            except _Unreachable as e:
+                self.log_unreachable(e)
+                info["unreachable"] += 1
+                continue
             info["first_try_successes"] += int(r.success)
         info["updates"] = learner.updates
 

@@ -20,7 +20,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from kickctl.record import TrialRecord
+from kickctl.record import TrialRecord, UnreachableGoal, as_records
 from kickctl.runs import Run, machine_fingerprint
 from kickctl.tasks import Task, get_task, task_of
 from kickctl.training.lifecycle import finish_episode
@@ -152,7 +152,7 @@ def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) ->
     """Train (or continue) one episode; the summary, whatever happens (never raises but for bugs of ours)."""
     from kickctl.training.episode import ResumeMismatch, train_episode
 
-    base = _summary_base(job, len(replay))
+    base = _summary_base(job, len(as_records(replay)))
     t0 = time.time()
     try:
         prior = None if job.carried is None else job.carried.prior(job.regimen, backend.h_space)
@@ -183,9 +183,9 @@ def run_episode(job: EpisodeJob, backend, *, report: Callable[[str, int, Any], N
     run = Run(Path(job.run))
     log = run.trial_log(job.episode, fsync=job.fsync)
 
-    def on_trial(rec: TrialRecord) -> None:
+    def on_trial(rec: TrialRecord | UnreachableGoal) -> None:
         log.append(rec)
-        if report is not None:
+        if report is not None and isinstance(rec, TrialRecord):
             report(rec.stage_name, rec.trial + 1, rec.error)
 
     try:

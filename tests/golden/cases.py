@@ -141,14 +141,15 @@ def run_case(name: str, out: Path) -> Path:
 
 def recording_of(run_dir: Path) -> dict:
     """What a golden file stores of a run."""
-    from kickctl.runs import Run, machine_fingerprint
+    from kickctl.runs import Run, machine_fingerprint, read_log
 
     run = Run.open(run_dir)
     info = run.info()
     episodes = []
     for i in range(run.episodes()):
         ev = run.evaluation(i)
-        episodes.append({"lines": [r.line() for r in run.trials(i)], "summary": run.episode_summary(i),
+        episodes.append({"lines": [r.line() for r in read_log(run.trials_path(i))],
+                         "summary": run.episode_summary(i),
                          "evaluation": None if ev is None else _without_time(ev)})
     return {"regimen": run.regimen_yaml.read_text(encoding="utf-8"), "seed_entropy": int(info["seed_entropy"]),
             "trial_record_version": run.record_version(), "init_from": info.get("init_from"),
@@ -186,7 +187,7 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
 
 
     from kickctl.evaluation import Carried, evaluate_episode
-    from kickctl.record import ReplayComparator, ReplayMismatch, TrialRecord
+    from kickctl.record import ReplayComparator, ReplayMismatch, as_records, log_entry
     from kickctl.regimen import regimen_from_text
     from kickctl.runs import machine_fingerprint
     from kickctl.tasks import task_of
@@ -209,14 +210,13 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
             cmp = ReplayComparator.of(task_of(reg), be.h_space, exact=exact,
                                       **({"tolerance": math.inf, "worst": worst} if worst is not None else {}))
             for i, ep in enumerate(rec["episodes"]):
-                logged = [TrialRecord.from_json(json.loads(line), version=rec["trial_record_version"])
-                          for line in ep["lines"]]
+                logged = [log_entry(json.loads(line), version=rec["trial_record_version"]) for line in ep["lines"]]
                 carried = None
                 if src is not None:
                     entry = next(e for e in rec["init_from"]["episodes"] if e["episode"] == i)
                     j = int(entry["from_episode"])
-                    carried = Carried(src_reg, tuple(TrialRecord.from_json(json.loads(line))
-                                                     for line in src["episodes"][j]["lines"]),
+                    carried = Carried(src_reg, tuple(as_records(json.loads(line)
+                                                                for line in src["episodes"][j]["lines"])),
                                       f"{case['init_from']} episode {j:03d}")
                 prior = None if carried is None else carried.model(be.h_space)
                 new = []
@@ -228,16 +228,16 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
                     raise AssertionError(f"{name}, episode {i}: {e}") from None
                 if new:
                     raise AssertionError(f"{name}, episode {i}: the replayed episode goes on past the {len(logged)} "
-                                         f"logged trials (trial {new[0].trial} is not in the log)")
+                                         f"logged lines (its line {new[0].line()[:120]} is not in the log)")
                 want = ep["summary"]
                 got = res.summary()
                 for key in ("status", "converged", "trials_total", "trials_by_stage", "demonstrations"):
                     if got[key] != want[key]:
                         raise AssertionError(f"{name}, episode {i}: summary {key} is {got[key]!r}, recorded "
                                              f"{want[key]!r}")
-                report["trials"] += len(logged)
+                report["trials"] += len(as_records(logged))
                 if ep["evaluation"] is not None:
-                    ev = evaluate_episode(reg, be, logged, episode=i, training_status=want["status"],
+                    ev = evaluate_episode(reg, be, as_records(logged), episode=i, training_status=want["status"],
                                           carried=carried)
                     _compare_evaluation(name, i, ep["evaluation"], _without_time(json.loads(json.dumps(ev))),
                                         0.0 if exact else EVALUATION_RTOL, worst)
@@ -246,9 +246,26 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
     return report
 
 
+#: Evaluation keys added after some cases were recorded (issue 36: unreachable conditions), and the value each
+#: must have in the evaluation of a recording that predates it (nothing unreachable), given the dict it is in.
+EVALUATION_ADDITIONS = {
+    "n_unreachable": lambda d: 0,
+    "unreachable": lambda d: [],
+    "mean_error_executed": lambda d: d["mean_error"],
+    "worst_error_executed": lambda d: d["worst_error"],
+    "executed": lambda d: True,
+}
+
+
 def _compare_evaluation(name: str, episode: int, want: dict, got: dict, rtol: float, worst: dict | None) -> None:
     def walk(path, a, b):
         if isinstance(a, dict) and isinstance(b, dict):
+            added = [k for k in b if k not in a and k in EVALUATION_ADDITIONS]
+            for k in added:  # a recording older than the key: the key must say what the recording implies
+                if b[k] != EVALUATION_ADDITIONS[k](b):
+                    raise AssertionError(f"{name}, episode {episode}: evaluation {path}.{k} is {b[k]!r}, which the "
+                                         f"recording (made before {k} existed) implies is {EVALUATION_ADDITIONS[k](b)!r}")
+            b = {k: v for k, v in b.items() if k not in added}
             if sorted(a) != sorted(b):
                 raise AssertionError(f"{name}, episode {episode}: evaluation {path} has keys {sorted(b)}, "
                                      f"recorded {sorted(a)}")

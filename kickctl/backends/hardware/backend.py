@@ -33,8 +33,8 @@ from typing import Any, Callable
 import numpy as np
 
 from kickctl.backends import make_backend
-from kickctl.backends.base import (Backend, Demonstration, ForwardKinematics, ParameterSpace, TrajectoryGenerator,
-                                   TrialOutcome)
+from kickctl.backends.base import (Backend, Demonstration, Feasibility, ForwardKinematics, ParameterSpace,
+                                   TrajectoryGenerator, TrialOutcome)
 from kickctl.backends.hardware.client import BridgeClient
 from kickctl.backends.hardware.envelope import (
     DEFAULT_WORKSPACE, LBR4_LIMITS, EnvelopeCheck, SafetyEnvelope, Workspace, approach,
@@ -239,16 +239,30 @@ class HardwareBackend(Backend):
         return t, q
 
     # -- trials ----------------------------------------------------------------
+    def _checked(self, x0, h) -> tuple[np.ndarray, np.ndarray, EnvelopeCheck]:
+        """The trajectory a trial of ``h`` would send now (approach from the pose the robot reports,
+        then the kick) and the envelope's verdict on it: the one check both :meth:`feasibility` and
+        a trial refuse by. Asks the cell for its status only; nothing moves."""
+        env = self.envelope()
+        current = self.client.status().get("q")
+        t, q = self.command(x0, h, env, current)
+        return t, q, env.check(t, q, current)
+
+    def _feasibility(self, x0, h) -> Feasibility:
+        """The safety envelope's verdict on what the trial would send (:meth:`_checked`); nothing is sent.
+        Infeasible with reason ``"refused"`` and ``info["refusal"]``, as the refused trial would be."""
+        check = self._checked(x0, h)[2]
+        if check.ok:
+            return Feasibility(True)
+        return Feasibility(False, "refused", {"refusal": check.to_dict()})
+
     def _trial(self, x0, h, rng, record) -> TrialOutcome:
         """Execute one kick on the cell.
 
         ``rng`` is ignored: a cell's noise is its own (the emulated cell seeds
         its tracker noise from its seed and the trial's trajectory).
         """
-        env = self.envelope()
-        current = self.client.status().get("q")
-        t, q = self.command(x0, h, env, current)
-        check = env.check(t, q, current)
+        t, q, check = self._checked(x0, h)
         if not check.ok:
             self.refused += 1
             log.warning("trajectory refused by the safety envelope, not sent: %s", check.reason)

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
+from kickctl.backends.base import Backend, Demonstration, Feasibility, ParameterSpace, Reach, TrialOutcome
 from kickctl.backends.physics import cross3
 from kickctl.backends.pybullet.demonstrations import DEMONSTRATIONS
 from kickctl.backends.pybullet.flight import fly_bounce_roll, roll_state
@@ -266,13 +266,27 @@ class PyBulletBackend(Backend):
         }
 
     # -- the public trial API ---------------------------------------------------------
-    def _trial(self, x0, h, rng, record) -> TrialOutcome:
+    def _planned(self, x0, h) -> tuple[KickPlan | None, Feasibility]:
+        """The plan of ``h`` and the verdict on it: the one check both :meth:`feasibility` and a trial
+        refuse by ("limits": the impact pose out of reach, or the planned stroke out of the joints'
+        position, velocity or torque limits)."""
         plan = self.plan(x0, h)
         if plan is None:
-            return TrialOutcome(feasible=False, reason="limits", info={"limit": "impact pose out of reach"})
+            return None, Feasibility(False, "limits", {"limit": "impact pose out of reach"})
         lim = self.check_limits(plan)
         if not (lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]):
-            return TrialOutcome(feasible=False, reason="limits", info=lim)
+            return plan, Feasibility(False, "limits", lim)
+        return plan, Feasibility(True, None, lim)
+
+    def _feasibility(self, x0, h) -> Feasibility:
+        """The plan and its limits (:meth:`_planned`), about 0.4 ms; nothing is stepped."""
+        return self._planned(x0, h)[1]
+
+    def _trial(self, x0, h, rng, record) -> TrialOutcome:
+        plan, verdict = self._planned(x0, h)
+        if not verdict.ok:
+            return TrialOutcome(feasible=False, reason=verdict.reason, info=verdict.info)
+        lim = verdict.info
         out = self._execute(x0, plan.q, plan.qd, plan.qdd, plan.t_end, rng, record=record,
                             t_swing=plan.t_start, t_begin=plan.t_impact - PRE_IMPACT)
         out.info.update({k: v for k, v in lim.items() if k.startswith("planned")})

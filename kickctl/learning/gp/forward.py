@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 from numbers import Integral
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -27,7 +27,7 @@ from kickctl.learning.gp.optim import box_newton, first_of_tied
 from kickctl.learning.gp.screen import _Screen
 from kickctl.learning.params import GPSolveParams
 
-__all__ = ["GPForward", "COMPILED_SOLVE", "NEWTON_OPTIONS", "REGULARISER", "PROXIMAL_ROUNDS"]
+__all__ = ["GPForward", "COMPILED_SOLVE", "NEWTON_OPTIONS", "REGULARISER", "PROXIMAL_ROUNDS", "BOUNDARY_BISECTIONS"]
 
 _SOLVE = GPSolveParams()
 
@@ -158,8 +158,8 @@ class GPForward(_Model):
         return H, J, anchor, iterations
 
     def solve(self, x0_u, target, h_low, h_high, *, starts: int = _SOLVE.starts, rng: np.random.Generator,
-              data_starts: int | None = _SOLVE.data_starts,
-              variance_weight: float = _SOLVE.variance_weight) -> tuple[np.ndarray, dict]:
+              data_starts: int | None = _SOLVE.data_starts, variance_weight: float = _SOLVE.variance_weight,
+              feasible: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[np.ndarray, dict]:
         """The h in the box whose predicted outcome at ``x0_u`` is nearest ``target``.
 
         Minimises ``J(h) = ||mean(x0_u, h) - target||^2 + variance_weight *
@@ -192,6 +192,11 @@ class GPForward(_Model):
             once, clipped into the box.
         variance_weight : float, default 0.0
             Weight of the posterior variance in ``J`` (>= 0).
+        feasible : callable, optional
+            ``feasible(H) -> bool array``: which rows of ``H`` (k, dh), normalised h, the world would
+            execute. With it the answer is the best feasible point found (:meth:`_feasible_choice`):
+            the optimum if it is feasible, else the least ``J`` among the feasible end points and
+            starts and the feasibility boundary on the segment from the best of them to the optimum.
 
         Returns
         -------
@@ -202,17 +207,23 @@ class GPForward(_Model):
             deviation per output, which an outcome adds), ``residual`` (``||predicted - target||``),
             ``predicted_error`` (``sqrt(residual^2 + ||std||^2)``, the expected
             outcome error), ``objective`` (``J(h)``), ``starts`` and
-            ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts).
+            ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts); with
+            ``feasible``, also ``feasible`` (False when no point found is: ``h`` is then the
+            unconstrained optimum, which must not be executed), ``constrained`` (the optimum was
+            infeasible) and ``checks`` (rows asked of ``feasible``).
         """
         return self.solve_many([x0_u], [target], [h_low], [h_high], starts=starts, rngs=[rng],
-                               data_starts=data_starts, variance_weight=variance_weight)[0]
+                               data_starts=data_starts, variance_weight=variance_weight,
+                               feasible=None if feasible is None else [feasible])[0]
 
     def solve_many(self, x0_u, targets, h_low, h_high, *, starts: int = _SOLVE.starts,
                    rngs: Sequence[np.random.Generator], data_starts: int | None = _SOLVE.data_starts,
-                   variance_weight: float = _SOLVE.variance_weight) -> list[tuple[np.ndarray, dict]]:
+                   variance_weight: float = _SOLVE.variance_weight,
+                   feasible: Sequence[Callable[[np.ndarray], np.ndarray] | None] | None = None
+                   ) -> list[tuple[np.ndarray, dict]]:
         """:meth:`solve` for several conditions at once: row ``i`` of ``x0_u``, ``targets``, ``h_low``,
-        ``h_high`` with ``rngs[i]``; the same answers as one :meth:`solve` per condition (each start
-        follows its own path; only the vectorised arithmetic is shared)."""
+        ``h_high`` with ``rngs[i]`` (and ``feasible[i]``); the same answers as one :meth:`solve` per
+        condition (each start follows its own path; only the vectorised arithmetic is shared)."""
         d0, dh, p = self._check_fitted()
         k = len(rngs)
         rows = [(_vector("x0_u", x, d0), _vector("target", t, p), _vector("h_low", lo, dh), _vector("h_high", hi, dh))
@@ -242,6 +253,7 @@ class GPForward(_Model):
             high = np.array([rows[i][3] for i in cond]).reshape(len(cond), dh)
 
             anchor = np.clip(np.concatenate(H0), low, high)
+            begun = anchor.copy()  # the starts, for a feasible choice
             rho = REGULARISER
             # proximal-point rounds: each re-anchors the regulariser where the last ended, so its pull off
             # the valley shrinks by rho / (rho + curvature) per round while nothing moves along it
@@ -262,13 +274,101 @@ class GPForward(_Model):
                 j = first + first_of_tied(J[first:first + counts[i]])
                 first += counts[i]
                 h = H[j].copy()
+                check = None if feasible is None else feasible[i]
+                extra = {}
+                if check is not None:
+                    mine = slice(first - counts[i], first)
+                    h, extra = self._feasible_choice(check, x0, target, w, h, H[mine], begun[mine],
+                                                     rows[i][2], rows[i][3])
                 xf, info = self.predict(x0, h)
                 residual = float(np.linalg.norm(xf - target))
+                objective = float(J[j] * unit) if not extra.get("constrained") else self._J(x0, target, w, h[None])[0]
                 out.append((h, {"predicted": xf, "std": info["std"], "noise_std": noise_std, "residual": residual,
                                 "predicted_error": math.hypot(residual, info["predicted_error"]),
-                                "objective": float(J[j] * unit), "starts": counts[i], "data_starts": n_data,
-                                "iterations": int(iterations[cond == i].sum())}))
+                                "objective": objective, "starts": counts[i], "data_starts": n_data,
+                                "iterations": int(iterations[cond == i].sum()), **extra}))
         return out
+
+    def _J(self, x0_u: np.ndarray, target: np.ndarray, w: float, H: np.ndarray) -> np.ndarray:
+        """The solve's objective ``||mean - target||^2 + w sum(var)`` (output units) at the rows of ``H``."""
+        mean, var = self._gp.evaluate(self._inputs(x0_u, H))
+        r = mean - target
+        return np.einsum("mp,mp->m", r, r) + w * var.sum(axis=1)
+
+    def _feasible_choice(self, feasible, x0_u, target, w: float, optimum: np.ndarray, ends: np.ndarray,
+                         begun: np.ndarray, low: np.ndarray, high: np.ndarray) -> tuple[np.ndarray, dict]:
+        """The best feasible point near the solve's answer, and what was found.
+
+        The optimum itself if it is feasible (one check: the answer is then the
+        unconstrained one). Otherwise the candidates are the feasible end points
+        and starts of the solve (one batched check); the :data:`BOUNDARY_ANCHORS`
+        of them with the least ``J`` are anchors, and :data:`BOUNDARY_BISECTIONS`
+        halvings of the segment from each to the optimum find the feasibility
+        boundary along it, the anchor's side kept (so every point returned passed
+        the check). The least ``J`` among the best anchor and the boundary points
+        is refined by a compass search over the feasible set (:meth:`_compass`):
+        where the optimum lies beyond the boundary, the best feasible kick is on
+        it, and the segments alone find a point of it facing the optimum, not the
+        best one. No feasible end point or start: every stored h is a candidate;
+        none feasible: the optimum with ``feasible`` False.
+        """
+        checks = 1
+        if bool(feasible(optimum[None])[0]):
+            return optimum, {"feasible": True, "constrained": False, "checks": checks}
+        cand = np.concatenate([ends, begun])
+        ok = np.asarray(feasible(cand), bool)
+        checks += len(cand)
+        if not ok.any():  # the last resort: every stored h, clipped into the box
+            cand = np.clip(self._screen.stored, low, high)
+            ok = np.asarray(feasible(cand), bool)
+            checks += len(cand)
+        if not ok.any():
+            return optimum, {"feasible": False, "constrained": True, "checks": checks}
+        cand = cand[ok]
+        Jc = self._J(x0_u, target, w, cand)
+        # the boundary along the segments from the best few feasible candidates toward the optimum; where the
+        # feasible set is convex near the optimum, the best of these approaches the constrained optimum
+        anchors = cand[np.argsort(Jc, kind="stable")[:BOUNDARY_ANCHORS]]
+        lo, hi = np.zeros(len(anchors)), np.ones(len(anchors))
+        for _ in range(BOUNDARY_BISECTIONS):
+            mid = 0.5 * (lo + hi)
+            ok = np.asarray(feasible(anchors + mid[:, None] * (optimum - anchors)), bool)
+            checks += len(anchors)
+            lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+        points = np.concatenate([anchors[:1], anchors + lo[:, None] * (optimum - anchors)])
+        J = self._J(x0_u, target, w, points)
+        j = first_of_tied(J)
+        h, checks = self._compass(feasible, x0_u, target, w, points[j], J[j], optimum, low, high, checks)
+        return h, {"feasible": True, "constrained": True, "checks": checks}
+
+    def _compass(self, feasible, x0_u, target, w: float, h: np.ndarray, J: float, optimum: np.ndarray,
+                 low: np.ndarray, high: np.ndarray, checks: int) -> tuple[np.ndarray, int]:
+        """Compass search (Kolda, Lewis & Torczon 2003) for ``J`` over the feasible part of the box from the
+        feasible ``h``, infeasible trial points rejected (the extreme barrier): each round tries ``h`` plus
+        and minus the step along every h axis and toward the optimum, moves to the best that is feasible and
+        lowers ``J``, else halves the step; from :data:`COMPASS_STEP` down to :data:`COMPASS_MIN_STEP`.
+        Every point it returns passed ``feasible``. Returns (h, checks so far)."""
+        dh = len(h)
+        step = COMPASS_STEP
+        for _ in range(COMPASS_ROUNDS):
+            if step < COMPASS_MIN_STEP:
+                break
+            toward = optimum - h
+            norm = float(np.linalg.norm(toward))
+            dirs = np.concatenate([np.eye(dh), -np.eye(dh)] + ([toward[None] / norm] if norm > 0 else []))
+            trial = np.clip(h + step * dirs, low, high)
+            Jt = self._J(x0_u, target, w, trial)
+            better = Jt < J
+            if better.any():
+                order = np.flatnonzero(better)[np.argsort(Jt[better], kind="stable")]
+                ok = np.asarray(feasible(trial[order]), bool)
+                checks += len(order)
+                if ok.any():
+                    k = order[int(np.argmax(ok))]
+                    h, J = trial[k], Jt[k]
+                    continue
+            step *= 0.5
+        return h.copy(), checks
 
 
 def _rows(value, k: int) -> list:
@@ -276,6 +376,19 @@ def _rows(value, k: int) -> list:
     a = np.asarray(value, dtype=float)
     return list(a.reshape(k, -1)) if a.size or k == 0 else [np.empty(0)] * k
 
+
+#: Halvings of each segment from a feasible candidate to an infeasible optimum
+#: (:meth:`GPForward._feasible_choice`): the boundary is found to 2^-10 (1e-3) of the segment, finer than
+#: any kick's resolution that matters, at ten checks a segment (~4 ms on PyBullet).
+BOUNDARY_BISECTIONS = 10
+#: Feasible candidates (least J first) from which a segment to an infeasible optimum is bisected.
+BOUNDARY_ANCHORS = 3
+#: The compass search that refines the best boundary point (:meth:`GPForward._compass`): its first and
+#: last step (normalised h, the box's range 1) and its most rounds. Only points that lower J are checked,
+#: best first, and the check stops at the first feasible one.
+COMPASS_STEP = 0.1
+COMPASS_MIN_STEP = 2.0 ** -10
+COMPASS_ROUNDS = 40
 
 #: Options of the projected Newton method of :meth:`GPForward.solve` (:func:`~kickctl.learning.gp.optim.box_newton`).
 NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-10, "halvings": 20, "max_step": 0.25, "floor": 1e-6, "near": 1e-4}
