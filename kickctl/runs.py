@@ -681,6 +681,7 @@ class Run:
             if ev is not None:
                 s["evaluation"] = {k: ev.get(k) for k in ("mean_error", "median_error", "worst_error",
                                                           "success_rate", "n", "n_infeasible", "tolerance")}
+                s["evaluation"]["n_unreachable"] = ev.get("n_unreachable", 0)   # 0 before issue 36
             eps.append(s)
         summary = {
             "name": self.path.name,

@@ -94,7 +94,8 @@ def _print_sweep(result, json_out: bool) -> None:
 
 def _print_evaluations(run: Run, results: dict[int, dict], figs: list, json_out: bool) -> None:
     """``evaluate``: each episode's evaluation of its final model."""
-    keys = ("n", "mean_error", "median_error", "worst_error", "success_rate", "n_infeasible", "tolerance", "mode", "seed")
+    keys = ("n", "mean_error", "median_error", "worst_error", "success_rate", "n_infeasible", "n_unreachable",
+            "tolerance", "mode", "seed")
     if json_out:
         _out(json.dumps({"run": str(run.path), "episodes": [
             {"episode": i, **{k: r.get(k) for k in keys},
@@ -103,10 +104,11 @@ def _print_evaluations(run: Run, results: dict[int, dict], figs: list, json_out:
     else:
         _out(f"run {run.path}: {len(results)} episode(s) evaluated "
              f"({next(iter(results.values()))['mode']}, tolerance {next(iter(results.values()))['tolerance']:g} m)")
-        _out(f"{'episode':>7} {'n':>4} {'mean':>8} {'median':>8} {'worst':>8} {'success':>8} {'infeasible':>10}")
+        _out(f"{'episode':>7} {'n':>4} {'mean':>8} {'median':>8} {'worst':>8} {'success':>8} {'infeasible':>10} "
+             f"{'unreachable':>11}")
         for i, r in sorted(results.items()):
             _out(f"{i:>7} {r['n']:>4} {r['mean_error']:>8.4f} {r['median_error']:>8.4f} {r['worst_error']:>8.4f} "
-                 f"{r['success_rate']:>8.1%} {r['n_infeasible']:>10}")
+                 f"{r['success_rate']:>8.1%} {r['n_infeasible']:>10} {r.get('n_unreachable', 0):>11}")
         for f in figs:
             _out(f"figure {f}")
 
