@@ -248,6 +248,16 @@ class HardwareBackend(Backend):
         t, q = self.command(x0, h, env, current)
         return t, q, env.check(t, q, current)
 
+    def feasible_many(self, x0, H) -> np.ndarray:
+        """:meth:`feasibility` of each row of ``H`` at ``x0``, asking the cell for its pose once for all of them
+        (rows outside ``h_space`` are infeasible, as a trial of them would be)."""
+        x0 = self.check_x0(x0)
+        H = np.asarray(H, dtype=float).reshape(-1, self.h_space.dim)
+        env = self.envelope()
+        current = self.client.status().get("q")
+        return np.array([self.h_space.contains(h) and env.check(*self.command(x0, h, env, current), current).ok
+                         for h in H], dtype=bool)
+
     def _feasibility(self, x0, h) -> Feasibility:
         """The safety envelope's verdict on what the trial would send (:meth:`_checked`); nothing is sent.
         Infeasible with reason ``"refused"`` and ``info["refusal"]``, as the refused trial would be."""
