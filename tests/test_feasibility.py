@@ -239,3 +239,49 @@ def test_evaluation_reports_conditions_without_an_executable_kick():
     executed = [k["error"] for k in ev["conditions"] if k["executed"]]
     assert ev["worst_error_executed"] == max(executed) <= ev["worst_error"]
     assert ev["n_infeasible"] == sum(k["executed"] and not k["feasible"] for k in ev["conditions"])
+
+
+class SpeedLimited(AnalyticBackend):
+    """The analytic world with a swing-speed limit the learner does not know: a kick faster than SPEED is
+    refused before moving (by the check its trial refuses by)."""
+
+    SPEED = 12.0
+
+    def _feasibility(self, x0, h):
+        return Feasibility(True) if h[1] <= self.SPEED else Feasibility(False, "limits", {"limit": "swing speed"})
+
+    def _trial(self, x0, h, rng, record):
+        verdict = self._feasibility(x0, h)
+        if not verdict.ok:
+            return TrialOutcome(feasible=False, reason=verdict.reason, info=verdict.info)
+        return super()._trial(x0, h, rng, record)
+
+
+def test_the_gp_forward_episode_proposes_only_executable_kicks():
+    from kickctl.regimen import load_regimen
+    from kickctl.training.episode import train_episode
+
+    reg = load_regimen(ROOT / "regimens" / "one-stage-gp.yaml", ["budget=30", "backend=analytic"])
+    log = []
+    res = train_episode(reg, SpeedLimited(ROLLING), np.random.SeedSequence(36), on_trial=log.append)
+    trials = [r for r in log if isinstance(r, TrialRecord)]
+    assert res.trials_total == len(trials) > 0
+    assert all(t.h[1] <= SpeedLimited.SPEED for t in trials)          # nothing refused was sent
+    # the solve itself kept to the limit: the check before the kick never had to stop one
+    assert not [e for e in log if isinstance(e, UnreachableGoal) and e.why == "refused"]
+    # and the limit bound: without it the same episode asks for faster swings
+    free = []
+    train_episode(reg, AnalyticBackend(ROLLING), np.random.SeedSequence(36), on_trial=free.append)
+    assert max(r.h[1] for r in free if isinstance(r, TrialRecord)) > SpeedLimited.SPEED
+
+
+def test_an_unreachable_verdict_needs_no_kick_or_a_sure_miss_of_a_constrained_one():
+    from kickctl.training.reach import SURE, unreachable
+
+    assert unreachable({"feasible": False}, 0.3) == "no_feasible_kick"
+    sure = {"feasible": True, "constrained": True, "std": [0.03, 0.04], "noise_std": [0.0, 0.0]}
+    edge = 0.3 + SURE * 0.05                               # the predictive std is 0.05
+    assert unreachable({**sure, "residual": edge + 1e-9}, 0.3) == "feasible_kicks_miss"
+    assert unreachable({**sure, "residual": edge - 1e-9}, 0.3) is None
+    assert unreachable({**sure, "constrained": False, "residual": 5.0}, 0.3) is None   # unconstrained: tried
+    assert unreachable({"feasible": True, "constrained": True}, 0.3) is None          # no outcome model
