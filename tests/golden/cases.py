@@ -262,9 +262,10 @@ def _compare_evaluation(name: str, episode: int, want: dict, got: dict, rtol: fl
         if isinstance(a, dict) and isinstance(b, dict):
             added = [k for k in b if k not in a and k in EVALUATION_ADDITIONS]
             for k in added:  # a recording older than the key: the key must say what the recording implies
-                if b[k] != EVALUATION_ADDITIONS[k](b):
+                implied = EVALUATION_ADDITIONS[k](b)
+                if b[k] != implied:
                     raise AssertionError(f"{name}, episode {episode}: evaluation {path}.{k} is {b[k]!r}, which the "
-                                         f"recording (made before {k} existed) implies is {EVALUATION_ADDITIONS[k](b)!r}")
+                                         f"recording (made before {k} existed) implies is {implied!r}")
             b = {k: v for k, v in b.items() if k not in added}
             if sorted(a) != sorted(b):
                 raise AssertionError(f"{name}, episode {episode}: evaluation {path} has keys {sorted(b)}, "
