@@ -34,7 +34,7 @@ import numpy as np
 from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.model import TrainedModel
 from kickctl.record import TrialRecord, as_records, record_floats
-from kickctl.regimen.schema import Regimen
+from kickctl.regimen.schema import RL_KINDS, Regimen
 from kickctl.runs import Run, RunError, evaluation_file, now_iso
 from kickctl.tasks import Task, task_of
 
@@ -186,6 +186,8 @@ def _predict_all(model: TrainedModel, conds) -> list[np.ndarray] | None:
     """``model.predict`` for every condition in one batched call of the learner, when the model is one
     stage on no prior whose learner batches (``predict_many``: the forward model's vectorised solve,
     the same answers as one condition at a time); None otherwise (the caller predicts one by one)."""
+    if hasattr(model, "predict_all"):   # an RL or ES peer's policy (kickctl.training.rl.PeerModel)
+        return model.predict_all(conds)
     stack = model.stack
     if len(model.plans) != 1 or not stack.predicts_outcomes(0) or len(stack.memories[0]) == 0 or not conds:
         return None
@@ -332,7 +334,8 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
         try:
             result = evaluate_episode(regimen, backend, logs[i], episode=i, training_status=summaries[i].get("status"),
                                       conditions=conditions, mode=mode, seed=seed, task=task, carried=carried[i],
-                                      should_stop=should_stop)
+                                      should_stop=should_stop,
+                                      episode_dir=run.episode_dir(i))
         except EvaluationStopped as e:
             if log:
                 log(f"episode {i:03d}: {e}; not evaluated")
@@ -352,9 +355,14 @@ def evaluate_run(run: Run, regimen: Regimen, backend: Backend, *, conditions: in
 def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], *, episode: int,
                      training_status: str | None = None, conditions: int | None = None, mode: str | None = None,
                      seed: int | None = None, task: Task | None = None, carried: Carried | None = None,
-                     should_stop: Callable[[], bool] | None = None) -> dict | str:
+                     should_stop: Callable[[], bool] | None = None,
+                     episode_dir: Path | str | None = None) -> dict | str:
     """Evaluate one episode from its trial log (and, for an initialised episode, what it
     carried over): the evaluation to write, or why there is none.
+
+    An RL or ES peer's episode (``learner: {kind: sb3 | cmaes}``) is evaluated with its last policy
+    checkpoint under ``episode_dir`` (:func:`kickctl.training.rl.peer_model`; the result's
+    ``policy_at`` says after how many trials).
 
     Returns
     -------
@@ -368,14 +376,32 @@ def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[Trial
     if not records:
         return "no trials logged"
     task = task or task_of(regimen)
+    peer = _peer_model(regimen, task, backend.h_space, episode_dir, None)
+    if isinstance(peer, str):
+        return peer
     prior = None if carried is None else carried.prior(regimen, backend.h_space)
-    model = rebuild_model(regimen, task, backend.h_space, records, prior=prior)
+    model = peer or rebuild_model(regimen, task, backend.h_space, records, prior=prior)
     if not model.usable:
         return "no feasible demonstration of the first stage, nothing to kick with"
     result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed, should_stop=should_stop)
+    if peer is not None:
+        result["policy_at"] = peer.policy_at
     init = {} if carried is None else {"carried_trials": len(carried.records), "carried_from": carried.source}
     return {"episode": episode, "evaluated_at": now_iso(), "trials_learned_from": len(records),
             **init, "training_status": training_status, **result}
+
+
+def _peer_model(regimen: Regimen, task: Task, h_space, episode_dir, trials: int | None):
+    """An RL or ES peer's model after ``trials`` trials (:func:`kickctl.training.rl.peer_model`), a reason
+    string when it has no checkpoint, or None for a regimen of another learner."""
+    from kickctl.regimen.schema import RL_KINDS
+
+    if regimen.learner.kind not in RL_KINDS:
+        return None
+    from kickctl.training.rl import peer_model
+
+    model = None if episode_dir is None else peer_model(regimen, task, h_space, episode_dir, trials)
+    return model if model is not None else "no policy checkpoint of the agent under the episode's folder"
 
 
 def evaluation_line(result: dict) -> str:
@@ -454,8 +480,13 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
 def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRecord], at: Sequence[int], *,
                    episode: int, conditions: int | None = None, mode: str | None = None, seed: int | None = None,
                    task: Task | None = None, carried: Carried | None = None,
-                   should_stop: Callable[[], bool] | None = None) -> dict:
+                   should_stop: Callable[[], bool] | None = None,
+                   episode_dir: Path | str | None = None) -> dict:
     """One episode's learning curve: its model after the first t trials, for each t of ``at``, evaluated.
+
+    An RL or ES peer's model after t trials is its policy checkpoint at or below t under
+    ``episode_dir`` (:func:`kickctl.training.rl.peer_model`): each point's ``policy_at`` says which,
+    and :func:`curve_line` says so where it is not t.
 
     Every point is evaluated by :func:`evaluate_model` under the same
     conditions (the regimen's ``evaluation``, or ``conditions``, ``mode`` and
@@ -474,7 +505,9 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
     task = task or task_of(regimen)
     points, result, final_result = [], None, None
     prior = None if carried is None else carried.prior(regimen, backend.h_space)
-    for t, model, final in anytime_models(regimen, task, backend.h_space, records, at, prior=prior):
+    models = _peer_models(regimen, task, backend.h_space, episode_dir, len(records), at) \
+        if regimen.learner.kind in RL_KINDS else anytime_models(regimen, task, backend.h_space, records, at, prior=prior)
+    for t, model, final in models:
         if model is None:
             points.append({"trials": t, **{k: None for k in CURVE_KEYS}, "n": 0, "final": final})
             continue
@@ -484,11 +517,19 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
             result = evaluate_model(model, backend, conditions=conditions, mode=mode, seed=seed,
                                     should_stop=should_stop)
             final_result = result if final else None
-        points.append({"trials": t, **{k: result[k] for k in CURVE_KEYS}, "final": final})
+        points.append({"trials": t, **{k: result[k] for k in CURVE_KEYS}, "final": final,
+                       **({"policy_at": model.policy_at} if hasattr(model, "policy_at") else {})})
     ev = regimen.evaluation
     return {"episode": episode, "evaluated_at": now_iso(), "trials_logged": len(records),
             "mode": mode or ev.mode, "seed": ev.seed if seed is None else seed,
             "tolerance": result["tolerance"] if result else None, "points": points}
+
+
+def _peer_models(regimen, task, h_space, episode_dir, logged: int, at):
+    """:func:`anytime_models` of an RL or ES peer: ``(t, its model after min(t, logged) trials or None, final)``."""
+    for t in at:
+        model = _peer_model(regimen, task, h_space, episode_dir, min(int(t), logged))
+        yield int(t), None if isinstance(model, str) else model, int(t) >= logged
 
 
 def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *, conditions: int | None = None,
@@ -512,7 +553,7 @@ def curve_run(run: Run, regimen: Regimen, backend: Backend, at: Sequence[int], *
         try:
             out[i] = curve = evaluate_curve(regimen, backend, logs[i], at, episode=i, conditions=conditions,
                                             mode=mode, seed=seed, task=task, carried=carried[i],
-                                            should_stop=should_stop)
+                                            should_stop=should_stop, episode_dir=run.episode_dir(i))
         except EvaluationStopped as e:
             if log:
                 log(f"episode {i:03d}: {e}; no curve")
@@ -542,5 +583,6 @@ def curve_line(curve: dict) -> str:
     """One progress line for an episode's learning curve."""
     pts = ", ".join(f"{p['trials']}{'*' if p['final'] else ''}: "
                     + ("-" if p["mean_error"] is None else f"{p['mean_error']:.3g}")
+                    + (f" (policy of {p['policy_at']})" if p.get("policy_at", p["trials"]) != p["trials"] else "")
                     for p in curve_points(curve["points"], curve["trials_logged"]))
     return f"episode {curve['episode']:03d}: mean error after t trials (* final) {pts}"

@@ -80,7 +80,7 @@ from kickctl.learning.design import predicted_error as lwr_predicted_error
 from kickctl.learning.features import design_matrix
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
-from kickctl.regimen.schema import (POLICY_SEARCHES, BoTorchSpec, CREPSSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec,
+from kickctl.regimen.schema import (POLICY_SEARCHES, RL_KINDS, BoTorchSpec, CREPSSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec,
                                     Regimen)
 
 __all__ = ["Learner", "Observation", "LWRLearner", "GPInverseLearner", "GPForwardLearner", "BoTorchLearner",
@@ -574,6 +574,20 @@ def make_learner(plan, h_space, h_idx: np.ndarray) -> Learner:
 def check_available(regimen: Regimen) -> None:
     """Raise ImportError, naming the extra, if a learner ``regimen`` asks for needs a package not installed."""
     kinds = {regimen.learner_for(st).kind for st in regimen.stages if st.strategy not in POLICY_SEARCHES}
+    if kinds & set(RL_KINDS):
+        from kickctl.learning.rl import RL_EXTRA
+
+        try:
+            import cma  # noqa: F401
+            import gymnasium  # noqa: F401
+            import stable_baselines3  # noqa: F401
+            import torch  # noqa: F401
+        except ImportError as e:
+            kind = sorted(kinds & set(RL_KINDS))[0]
+            raise ImportError(f"learner {kind!r} needs Stable-Baselines3, cma, Gymnasium and torch, the {RL_EXTRA!r} "
+                              f"extra of kickctl, which is not installed here ({e.name or e}: not found): pip install "
+                              f"'kickctl[{RL_EXTRA}]' (from a checkout: pip install -e '.[{RL_EXTRA}]'; a CPU-only torch "
+                              "first, as the README says, saves several GB)") from None
     if any(st.strategy == "gpreps" for st in regimen.stages):
         kinds.add("gp-forward")  # a gpreps stage's model
     if "botorch" in kinds:

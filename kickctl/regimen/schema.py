@@ -52,7 +52,7 @@ from kickctl.tasks import TASKS
 __all__ = [
     "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
     "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
-    "ConditionValue", "GoalSpec",
+    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS",
 ]
 
 
@@ -241,9 +241,91 @@ class BoTorchSpec(_Learner):
         return self.model_dump(exclude={"kind"})
 
 
+#: The SB3 algorithms ``kind: sb3`` runs, and those of them that learn off-policy (from a replay buffer).
+SB3_ALGOS = ("sac", "td3", "ppo")
+_OFF_POLICY = ("sac", "td3")
+#: Each SB3 field that only some algorithms take -> those algorithms.
+_SB3_ONLY = {"buffer_size": _OFF_POLICY, "learning_starts": _OFF_POLICY, "train_freq": _OFF_POLICY,
+             "gradient_steps": _OFF_POLICY, "tau": _OFF_POLICY, "ent_coef": ("sac",), "action_noise": ("td3",),
+             "n_steps": ("ppo",), "n_epochs": ("ppo",), "clip_range": ("ppo",)}
+_MAX_STATE_EVERY = _at_most(1_000_000, "the agent's full state is saved every state_every trials")
+
+
+class _PeerSpec(_Learner):
+    """What the reinforcement-learning and evolution-strategy peers share (the ``rl`` extra)."""
+
+    state_every: Annotated[int, Field(ge=1), _MAX_STATE_EVERY] = 1000
+    """Trials between two saves of the agent's full state (a resumed episode reloads the last and replays the logged trials after it)."""
+
+
+class SB3Spec(_PeerSpec):
+    """``kind: sb3``: a deep-RL agent of Stable-Baselines3 (the ``rl`` extra) learning online from the
+    episode's kicks, one kick a one-step episode (:mod:`kickctl.training.rl`). A field left out (None)
+    is the algorithm's default as :data:`kickctl.learning.rl.SB3_DEFAULTS` lists it (the RL Zoo's
+    continuous-control defaults, which are SB3's own); a field of another algorithm is an error."""
+
+    kind: Literal["sb3"]
+    """``sb3``: an agent of Stable-Baselines3 (needs the ``rl`` extra)."""
+    algo: Literal[SB3_ALGOS]
+    """The algorithm: ``sac``, ``td3`` or ``ppo``."""
+    learning_rate: Annotated[float, Field(gt=0, le=1)] | None = None
+    """Adam's step size (constant)."""
+    batch_size: Annotated[int, Field(ge=1)] | None = None
+    """Minibatch size of each gradient step."""
+    net_arch: tuple[Annotated[int, Field(ge=1)], ...] | None = None
+    """Hidden layer widths of the actor and the critic (the same for both)."""
+    buffer_size: Annotated[int, Field(ge=1)] | None = None
+    """Replay buffer capacity in transitions (sac, td3)."""
+    learning_starts: Annotated[int, Field(ge=0)] | None = None
+    """Kicks with uniformly random actions before the first gradient step (sac, td3)."""
+    train_freq: Annotated[int, Field(ge=1)] | None = None
+    """Kicks between two training phases (sac, td3)."""
+    gradient_steps: Annotated[int, Field(ge=1)] | None = None
+    """Gradient steps per training phase (sac, td3)."""
+    tau: Annotated[float, Field(gt=0, le=1)] | None = None
+    """Polyak coefficient of the target networks (sac, td3)."""
+    ent_coef: Union[Literal["auto"], Annotated[float, Field(ge=0)]] | None = None
+    """SAC's entropy coefficient: a number, or ``auto`` (learned, SAC's default) (sac)."""
+    action_noise: Annotated[float, Field(ge=0)] | None = None
+    """Std of TD3's Gaussian exploration noise on the [-1, 1] action (td3; default 0.1, the RL Zoo's)."""
+    n_steps: Annotated[int, Field(ge=2)] | None = None
+    """Kicks per rollout between two policy updates (ppo)."""
+    n_epochs: Annotated[int, Field(ge=1)] | None = None
+    """Passes over each rollout (ppo)."""
+    clip_range: Annotated[float, Field(gt=0)] | None = None
+    """PPO's clipping parameter (ppo)."""
+
+    def check(self) -> None:
+        """Raise ValueError for a field of another algorithm."""
+        for name, algos in _SB3_ONLY.items():
+            if getattr(self, name) is not None and self.algo not in algos:
+                raise ValueError(f"{name}: is an option of {' and '.join(algos)}, not of algo {self.algo!r}")
+
+
+class CMAESSpec(_PeerSpec):
+    """``kind: cmaes``: CMA-ES (the ``cma`` package, the ``rl`` extra) searching the weights of a
+    contextual policy ``action = clip(W phi(s), -1, 1)``, C-CMA-ES style: each candidate W is scored
+    by the mean error of ``kicks_per_candidate`` kicks at fresh contexts
+    (:class:`kickctl.learning.rl.ContextualCMAES`)."""
+
+    kind: Literal["cmaes"]
+    """``cmaes``: CMA-ES over a contextual policy's weights (needs the ``rl`` extra)."""
+    features: Literal["affine", "quadratic"] = "affine"
+    """phi(s) of the normalised context s: ``affine`` (1, s) or ``quadratic`` (1, s, s_i s_j)."""
+    sigma0: Annotated[float, Field(gt=0, le=2)] = 0.3
+    """Initial step size, in units of the [-1, 1] action per unit feature."""
+    popsize: Annotated[int, Field(ge=2, le=10_000)] | None = None
+    """Candidates per generation (default: CMA-ES's, 4 + 3 ln n for n weights)."""
+    kicks_per_candidate: Annotated[int, Field(ge=1, le=10_000)] = 8
+    """Kicks at fresh contexts whose mean error is a candidate's fitness."""
+
+
+#: The learner kinds that are agents of other libraries driving whole episodes (:mod:`kickctl.training.rl`).
+RL_KINDS = ("sb3", "cmaes")
+
 #: Learner kinds: the value of ``learner.kind`` -> its settings.
 LEARNERS: dict[str, type[_Learner]] = {"lwr": LearnerSpec, "gp-inverse": GPInverseSpec, "gp-forward": GPForwardSpec,
-                                       "botorch": BoTorchSpec}
+                                       "botorch": BoTorchSpec, "sb3": SB3Spec, "cmaes": CMAESSpec}
 
 
 #: The learner kind of a regimen that names none, and of a learner mapping without ``kind``: the
@@ -582,6 +664,28 @@ class Regimen(_Model):
                   if isinstance(st, dict) and isinstance(st.get("learner"), dict) and "kind" not in st["learner"]
                   else st for st in data["stages"]]
         return {**data, "stages": stages}
+
+    @model_validator(mode="after")
+    def _peer_has_one_stage(self):
+        # an RL or ES peer (kickctl.training.rl) learns the whole task in one stage: its conditions,
+        # xf and tolerance say where its kicks are aimed and what a success is
+        if self.learner.kind in RL_KINDS:
+            st = self.stages[0]
+            if len(self.stages) != 1:
+                raise ValueError(f"learner kind {self.learner.kind!r} learns the whole task in one stage "
+                                 f"(this regimen has {len(self.stages)})")
+            if st.strategy in POLICY_SEARCHES or st.learner is not None:
+                raise ValueError(f"learner kind {self.learner.kind!r} drives the episode itself: its stage has no "
+                                 "strategy creps/gpreps and no learner of its own")
+            if set(st.xf) != {"y", "z"}:
+                raise ValueError(f"learner kind {self.learner.kind!r} aims at goal points: its stage's xf is [y, z] "
+                                 f"(got {list(st.xf)})")
+            if "demonstrated" in st.conditions.values():
+                raise ValueError(f"learner kind {self.learner.kind!r} runs no demonstrations: its stage's "
+                                 "conditions cannot be 'demonstrated'")
+        elif any(st.learner is not None and st.learner.kind in RL_KINDS for st in self.stages):
+            raise ValueError(f"learner kinds {' and '.join(RL_KINDS)} are the regimen's learner, not a stage's")
+        return self
 
     def demonstrations_for(self, i: int) -> DemonstrationSpec | None:
         """Stage ``i``'s own demonstrations, else (first stage only) the regimen's; None if neither."""

@@ -50,7 +50,7 @@ from kickctl.learning.model import TrainedModel, carried_demonstrations
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
 from kickctl.record import (ReplayComparator, ReplayMismatch, TrialRecord, UnreachableGoal, as_log, as_logged,
                             compact_outcome)
-from kickctl.regimen.schema import POLICY_SEARCHES, Regimen
+from kickctl.regimen.schema import POLICY_SEARCHES, RL_KINDS, Regimen
 from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
 from kickctl.training.demonstrations import stage_demonstrations
@@ -369,7 +369,7 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
                   on_trial: Callable[[TrialRecord], None] | None = None, replay: Sequence[TrialRecord] = (),
                   should_stop: Callable[[], bool] | None = None,
                   prior: TrainedModel | None = None, replay_check: ReplayComparator | None = None,
-                  rerun: bool = False) -> EpisodeResult:
+                  rerun: bool = False, episode_dir=None) -> EpisodeResult:
     """Train one episode of ``regimen`` on ``backend`` from an empty memory, or on a prior model.
 
     Parameters
@@ -403,7 +403,15 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
     rerun : bool
         Run each replayed trial on the backend again and check its outcome against the
         logged one too (the golden tests); by default the logged outcome is served.
+    episode_dir : path, optional
+        The episode's folder in its run: where an RL or ES peer (``learner: {kind: sb3 | cmaes}``,
+        whose episode :func:`kickctl.training.rl.train_peer_episode` drives) keeps its checkpoints.
     """
+    if regimen.learner.kind in RL_KINDS:
+        from kickctl.training.rl import train_peer_episode
+
+        return train_peer_episode(regimen, backend, seed, on_trial=on_trial, replay=replay, should_stop=should_stop,
+                                  episode_dir=episode_dir, replay_check=replay_check, prior=prior)
     t0 = time.perf_counter()
     ep = _Episode(regimen, backend, seed, on_trial, replay, should_stop, prior, replay_check, rerun)
     stages: list[dict] = []

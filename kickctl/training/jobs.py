@@ -148,7 +148,7 @@ def _summary_base(job: EpisodeJob, resumed_after: int) -> dict:
             "resumed_after": resumed_after, "machine": machine_fingerprint()}
 
 
-def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) -> dict:
+def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop, episode_dir=None) -> dict:
     """Train (or continue) one episode; the summary, whatever happens (never raises but for bugs of ours)."""
     from kickctl.training.episode import ResumeMismatch, train_episode
 
@@ -157,7 +157,7 @@ def _episode_summary(job: EpisodeJob, backend, replay, on_trial, should_stop) ->
     try:
         prior = None if job.carried is None else job.carried.prior(job.regimen, backend.h_space)
         result = train_episode(job.regimen, backend, job.seed, on_trial=on_trial, replay=replay,
-                               should_stop=should_stop, prior=prior)
+                               should_stop=should_stop, prior=prior, episode_dir=episode_dir)
         summary = {**base, **result.summary()}
     except ResumeMismatch as e:
         summary = {**base, "status": "failed", "error": f"the logged trials do not match the regimen: {e}"}
@@ -189,7 +189,7 @@ def run_episode(job: EpisodeJob, backend, *, report: Callable[[str, int, Any], N
             report(rec.stage_name, rec.trial + 1, rec.error)
 
     try:
-        summary = _episode_summary(job, backend, log.existing, on_trial, should_stop)
+        summary = _episode_summary(job, backend, log.existing, on_trial, should_stop, run.episode_dir(job.episode))
     finally:
         log.close()
     return finish_episode(run, job.episode, summary)
@@ -286,15 +286,17 @@ def evaluate_job(job: EvaluationJob, backend, should_stop: Callable[[], bool] | 
 
     if should_stop is not None and should_stop():
         return EVALUATION_STOPPED
+    folder = Run(Path(job.run)).episode_dir(job.episode)   # an RL or ES peer's policy checkpoints
     try:
         if job.at is not None:
             if not job.records:
                 return "no trials logged"
             return evaluate_curve(job.regimen, backend, job.records, job.at, episode=job.episode,
                                   conditions=job.conditions, mode=job.mode, seed=job.seed, carried=job.carried,
-                                  should_stop=should_stop)
+                                  should_stop=should_stop, episode_dir=folder)
         return evaluate_episode(job.regimen, backend, job.records, episode=job.episode,
                                 training_status=job.training_status, conditions=job.conditions, mode=job.mode,
-                                seed=job.seed, carried=job.carried, should_stop=should_stop)
+                                seed=job.seed, carried=job.carried, should_stop=should_stop,
+                                episode_dir=folder)
     except EvaluationStopped:
         return EVALUATION_STOPPED
