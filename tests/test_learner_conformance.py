@@ -1,7 +1,8 @@
 """One conformance suite every learner kind must pass (as tests/test_backend_contract.py does for backends,
 and scikit-learn's ``parametrize_with_checks`` for estimators).
 
-The kinds are every ``learner.kind`` the regimen schema knows (:data:`kickctl.regimen.schema.LEARNERS`) and
+The kinds are every ``learner.kind`` the regimen schema knows (:data:`kickctl.regimen.schema.LEARNERS`) but
+the RL and ES peers (:data:`~kickctl.regimen.schema.RL_KINDS`, tests/test_rl_peers.py), and
 the ``strategy: creps`` stages' policy; a kind added to the schema without a case here fails
 :func:`test_every_learner_kind_has_a_case`. Each kind is used one-stage (the stand, analytic backend) and
 stage-wise (the paper's four rolling stages, analytic backend; for C-REPS its third stage). Each case checks:
@@ -31,7 +32,7 @@ from kickctl.evaluation import rebuild_model
 from kickctl.learning.stages import StageStack, make_plans
 from kickctl.record import read_back
 from kickctl.regimen import load_regimen
-from kickctl.regimen.schema import LEARNERS
+from kickctl.regimen.schema import LEARNERS, RL_KINDS
 from kickctl.tasks import ROLLING, STAND
 from kickctl.training.episode import train_episode
 
@@ -121,7 +122,9 @@ def episode(request):
 
 
 def test_every_learner_kind_has_a_case():
-    assert set(LEARNER_SETS) == set(LEARNERS)  # a new kind in the schema needs a case here
+    # a new kind in the schema needs a case here; the RL and ES peers, which drive whole episodes and are
+    # rebuilt from policy checkpoints, not from the records, have theirs in test_rl_peers.py
+    assert set(LEARNER_SETS) == set(LEARNERS) - set(RL_KINDS)
     for case in CASES:
         reg, _ = _regimen(case)
         kind = case.split("/")[0]

@@ -127,7 +127,7 @@ BROKEN = {
     "bad-stage-learner.yaml": "bad-stage-learner.yaml:9:14 stages[0].learner: min_neighbors (30) must be <= "
                               "max_neighbors (20) (with the regimen's learner settings)",
     "bad-not-mapping.yaml": "bad-not-mapping.yaml:1:1: a regimen must be a mapping (got [{task: stand}])",
-    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse', 'gp-forward' or 'botorch' "
+    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse', 'gp-forward', 'botorch', 'sb3' or 'cmaes' "
                              "(got 'gaussian-process')",
     "bad-learner-option.yaml": "bad-learner-option.yaml:5:3 learner.max_neighbors: does not apply to learner kind "
                                "'gp-inverse' (its options: kind, n_restarts_optimizer,",

@@ -196,6 +196,19 @@ def test_runs_evaluate_and_curves_and_jobs_change_nothing(tmp_path):
     assert ev["policy_at"] == 60 and ev["mean_error"] == curve["points"][-1]["mean_error"]
 
 
+def test_an_sb3_run_is_the_same_whatever_jobs(tmp_path):
+    args = ["train", "regimens/one-stage-sac.yaml", "--backend", "analytic", "--set", "budget=40",
+            "--set", f"learner={SMALL['sac']}", "--episodes", "2", "--out", str(tmp_path), "--no-figures"]
+    assert _cli(args + ["--name", "one"]).exit_code == 0
+    assert _cli(args + ["--name", "two", "--jobs", "2"]).exit_code == 0
+    for ep in ("000", "001"):
+        a = (tmp_path / "one" / "episodes" / ep / "trials.jsonl").read_text()
+        assert a == (tmp_path / "two" / "episodes" / ep / "trials.jsonl").read_text() and a.count("\n") == 40
+        assert (tmp_path / "one" / "episodes" / ep / "policies" / "t000040.zip").exists()
+    assert (tmp_path / "one" / "episodes" / "000" / "trials.jsonl").read_text() != \
+        (tmp_path / "one" / "episodes" / "001" / "trials.jsonl").read_text()
+
+
 @pytest.mark.parametrize("sets, says", [
     ("learner={kind: sb3, algo: sac, n_steps: 10}", "n_steps: is an option of ppo, not of algo 'sac'"),
     ("learner={kind: sb3, algo: dqn}", "learner.algo"),
