@@ -112,6 +112,19 @@ def test_the_model_after_t_trials_is_the_agent_trained_for_t(kind, tmp_path):
     assert ev_at["mean_error"] == ev_final["mean_error"]
 
 
+@pytest.mark.parametrize("kind", ["sac", "td3", "ppo"])
+def test_sb3_learns_in_chunks_as_in_one_learn_call(kind, tmp_path, monkeypatch):
+    # the checkpoints cut SB3's learn() into chunks of whole update periods: the same kicks as one call
+    import kickctl.training.rl as rl
+
+    reg = _regimen(kind, 90)
+    _, chunked, _ = _train(reg, tmp_path / "chunked")
+    monkeypatch.setattr(rl, "POLICY_SCHEDULE", ())
+    _, whole, _ = _train(_regimen(kind, 90, ["learner.state_every=1000"]), tmp_path / "whole")
+    assert sorted(policy_checkpoints(tmp_path / "whole")) == [0, 90]
+    assert _lines(whole) == _lines(chunked)
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_stopped_episode_resumes_with_no_trial_lost(kind, tmp_path):
     reg = _regimen(kind, 90)
