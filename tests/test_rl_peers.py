@@ -249,6 +249,6 @@ def test_without_the_rl_extra_the_peers_are_refused_naming_it(monkeypatch, tmp_p
     check_available(load_regimen("regimens/one-stage-gp.yaml"))
     res = _cli(["train", "regimens/stand-kick-noisy-sac.yaml", "--backend", "analytic", "--out", str(tmp_path),
                 "--no-figures"])
-    assert res.exit_code == 1 and not list(tmp_path.iterdir())
+    assert res.exit_code == 2 and not list(tmp_path.iterdir())   # a missing extra is bad set-up
     line = res.stderr.strip().splitlines()[-1]
     assert line.startswith("error: learner 'sb3' needs Stable-Baselines3") and "'rl' extra" in line
