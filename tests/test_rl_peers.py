@@ -150,6 +150,28 @@ def test_a_stopped_episode_resumes_with_no_trial_lost(kind, tmp_path):
                                   _policy_actions(reg, backend, tmp_path / "whole", t, OBS)[1])
 
 
+@pytest.mark.parametrize("kind", ["sac", "cmaes"])
+def test_a_stopped_run_resumes_through_its_run_directory(kind, tmp_path):
+    import kickctl
+
+    sets = ["budget=90", f"learner={SMALL[kind]}"]
+    whole = kickctl.train(f"regimens/{REGIMEN[kind]}", backend="analytic", sets=sets, out=tmp_path, name="whole")
+    started = []
+
+    def stop():   # after 47 logged trials, as a signal would
+        log = Path(started[0].path) / "episodes" / "000" / "trials.jsonl"
+        return log.exists() and log.read_text().count("\n") >= 47
+
+    cut = kickctl.train(f"regimens/{REGIMEN[kind]}", backend="analytic", sets=sets, out=tmp_path, name="cut",
+                        should_stop=stop, on_start=lambda run, _: started.append(run))
+    assert cut.status == "interrupted"
+    assert (tmp_path / "cut" / "episodes" / "000" / "trials.jsonl").read_text().count("\n") == 47
+    assert kickctl.resume(tmp_path / "cut").status == "completed"
+    a, b = (tmp_path / n / "episodes" / "000" for n in ("whole", "cut"))
+    assert (a / "trials.jsonl").read_text() == (b / "trials.jsonl").read_text()
+    assert whole.status == "completed" and sorted(policy_checkpoints(a)) == sorted(policy_checkpoints(b))
+
+
 def test_a_resumed_episode_refuses_a_log_it_does_not_reproduce(tmp_path):
     from kickctl.record import ReplayMismatch, TrialRecord
 
