@@ -32,7 +32,8 @@ Checkpoints, under the episode's folder
 ``W``) is the agent's deterministic policy after ``NNNNNN`` trials, at 0 (the initial policy), at
 :data:`POLICY_SCHEDULE`'s counts below the budget (an SB3 count rounded down to a whole update
 period: the policy does not change in between, so it *is* the policy after the scheduled count), and
-at the last trial. :func:`peer_model` rebuilds "the model after t trials" from the latest checkpoint
+at the last trial (a resumed episode's SB3 checkpoints have the uninterrupted one's weights; the
+zip's pickled constructor arguments may differ in bytes). :func:`peer_model` rebuilds "the model after t trials" from the latest checkpoint
 at or below t (``policy_at`` in an evaluation says which). ``agent.pkl`` is the agent's full state
 (SB3: the model with its optimisers, the replay buffer and the generators' states; CMA-ES: the
 pickled search), saved every ``state_every`` trials (on an SB3 update period's boundary, a CMA-ES
@@ -58,7 +59,6 @@ from __future__ import annotations
 import io
 import json
 import math
-import os
 import pickle
 import random
 import re
@@ -76,20 +76,13 @@ from kickctl.runs import write_text_atomic
 from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
 
-__all__ = ["POLICY_SCHEDULE", "is_peer", "train_peer_episode", "peer_model", "policy_checkpoints", "PeerModel"]
+__all__ = ["POLICY_SCHEDULE", "train_peer_episode", "peer_model", "policy_checkpoints", "PeerModel"]
 
 #: Trial counts at which the agent's policy is checkpointed (besides 0 and the last trial): the
 #: learning curves' geometric schedule.
 POLICY_SCHEDULE = (10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 50000)
 
 _POLICY_FILE = re.compile(r"^t(\d+)\.(zip|json)$")
-
-
-def is_peer(regimen) -> bool:
-    """Whether ``regimen``'s learner is an RL or ES peer driven here."""
-    from kickctl.regimen.schema import RL_KINDS
-
-    return regimen.learner.kind in RL_KINDS
 
 
 class _Interrupted(Exception):
@@ -253,9 +246,9 @@ def _peer_env(kicker: _Kicker, algo: str):
 def _drive_sb3(kicker: _Kicker, spec, episode_dir: Path) -> None:
     from stable_baselines3 import PPO, SAC, TD3
 
-    from kickctl.learning.rl import make_sb3, sb3_unit
+    from kickctl.learning.rl import SB3_DEFAULTS, make_sb3, sb3_unit
 
-    if spec.algo != "ppo" and (spec.buffer_size or 1_000_000) > kicker.budget:
+    if spec.algo != "ppo" and (spec.buffer_size or SB3_DEFAULTS[spec.algo]["buffer_size"]) > kicker.budget:
         spec = spec.model_copy(update={"buffer_size": kicker.budget})   # never full: samples as a bigger one
     cls = {"sac": SAC, "td3": TD3, "ppo": PPO}[spec.algo]
     env = _peer_env(kicker, spec.algo)
