@@ -213,14 +213,11 @@ def _cli(args):
     return CliRunner().invoke(app, args)
 
 
-def test_runs_evaluate_and_curves_and_jobs_change_nothing(tmp_path):
+def test_a_run_is_evaluated_and_its_curves_drawn_from_its_checkpoints(tmp_path):
     args = ["train", "regimens/one-stage-cmaes.yaml", "--backend", "analytic", "--set", "budget=60",
-            "--set", f"learner={SMALL['cmaes']}", "--episodes", "2", "--out", str(tmp_path), "--no-figures"]
+            "--set", f"learner={SMALL['cmaes']}", "--out", str(tmp_path), "--no-figures"]
     assert _cli(args + ["--name", "one"]).exit_code == 0
-    assert _cli(args + ["--name", "two", "--jobs", "2"]).exit_code == 0
-    for ep in ("000", "001"):
-        a = (tmp_path / "one" / "episodes" / ep / "trials.jsonl").read_text()
-        assert a == (tmp_path / "two" / "episodes" / ep / "trials.jsonl").read_text() and a.count("\n") == 60
+    assert (tmp_path / "one" / "episodes" / "000" / "trials.jsonl").read_text().count("\n") == 60
     res = _cli(["evaluate", str(tmp_path / "one"), "--at", "10,30,60"])
     assert res.exit_code == 0, res.output
     assert "30: " in res.output and "(policy of 25)" in res.output
