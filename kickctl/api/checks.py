@@ -69,6 +69,22 @@ def checked_backend(spec: BackendSpec):
     return be
 
 
+def check_peer_placement(regimens, executor: str, init_from) -> None:
+    """Refuse, before anything is made, what a deep-RL or evolution-strategy peer (``learner: {kind: sb3 |
+    cmaes}``) cannot do: it keeps its policy checkpoints in the run's episode folders, so it runs on the
+    local executors only, and it learns from its own kicks, so ``--init-from`` does not apply."""
+    from kickctl.regimen.schema import RL_KINDS
+
+    kinds = sorted({r.learner.kind for r in regimens if r.learner.kind in RL_KINDS})
+    if not kinds:
+        return
+    if executor == "ray":
+        raise UsageError(f"learner kind {kinds[0]!r} keeps its policy checkpoints in the run's episode folders: "
+                         "use --executor local (any --jobs), not ray")
+    if init_from is not None:
+        raise UsageError(f"learner kind {kinds[0]!r} learns from its own kicks: --init-from does not apply")
+
+
 def executor_for(name: str, jobs: int | None, address: str | None, backend_names):
     """The executor ``name`` with ``jobs`` and ``address``, checked against the backends it will run.
 

@@ -7,8 +7,8 @@ import json
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from kickctl.api.checks import (Log, UsageError, check_backend_name, executor_for, learners_available, stopping,
-                                tell)
+from kickctl.api.checks import (Log, UsageError, check_backend_name, check_peer_placement, executor_for,
+                                learners_available, stopping, tell)
 from kickctl.api.training import resume_run
 from kickctl.sweep import SweepResult
 from kickctl.training import TrainResult
@@ -163,6 +163,7 @@ def sweep(regimens: Sequence[Path | str], *, episodes: int, grid: Sequence[str] 
     from kickctl import sweep as sw
 
     cells, resolved, grid_items, root_seed = _plan_sweep(regimens, grid, sets, seed, backend)
+    check_peer_placement([r.regimen for r in resolved], executor, None)
     ex = executor_for(executor, jobs, address, {r.regimen.backend for r in resolved})
     built = sw.backends_for(resolved)
     try:

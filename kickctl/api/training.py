@@ -5,8 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from kickctl.api.checks import (Log, UsageError, check_backend_name, check_bridge, checked_backend, executor_for,
-                                learners_available, stopping, tell)
+from kickctl.api.checks import (Log, UsageError, check_backend_name, check_bridge, check_peer_placement, checked_backend,
+                                executor_for, learners_available, stopping, tell)
 from kickctl.runs import Run
 from kickctl.training import BackendSpec, TrainResult
 
@@ -106,6 +106,7 @@ def _train(plan, *, out, name, regimen_file, jobs, executor, address, init_from,
     resolved, entropy, n_episodes = plan.resolved, plan.entropy, plan.episodes
     reg = resolved.regimen
     learners_available(reg)
+    check_peer_placement([reg], executor, init_from)
     ex = executor_for(executor, jobs, address, {reg.backend})
     spec = BackendSpec.of(reg, **({"bridge": bridge} if bridge else {}))
     be = checked_backend(spec)
