@@ -241,15 +241,13 @@ def test_an_sb3_run_is_the_same_whatever_jobs(tmp_path):
         (tmp_path / "one" / "episodes" / "001" / "trials.jsonl").read_text()
 
 
-@pytest.mark.parametrize("flags, says", [
-    (["--executor", "ray"], "use --executor local (any --jobs), not ray"),
-    (["--init-from", "runs/none"], "--init-from does not apply"),
+@pytest.mark.parametrize("cmd, flags, says", [
+    ("train", ["--executor", "ray"], "use --executor local (any --jobs), not ray"),
+    ("sweep", ["--executor", "ray"], "use --executor local (any --jobs), not ray"),
+    ("train", ["--init-from", "runs/none"], "--init-from does not apply"),
 ])
-@pytest.mark.parametrize("cmd", ["train", "sweep"])
 def test_what_a_peer_cannot_do_is_refused_before_anything_is_made(tmp_path, cmd, flags, says):
-    if cmd == "sweep" and "--init-from" in flags:
-        pytest.skip("a sweep has no --init-from")
-    extra = ["--grid", "budget=20,30"] if cmd == "sweep" else ["--no-figures"]
+    extra = ["--grid", "budget=20,30", "--episodes", "1"] if cmd == "sweep" else ["--no-figures"]
     res = _cli([cmd, "regimens/one-stage-cmaes.yaml", "--backend", "analytic", *extra, *flags,
                 "--out", str(tmp_path / "out")])
     assert res.exit_code == 2, res.output
