@@ -15,6 +15,20 @@ Versions
 keeps this one. A log may also hold lines that are not trials: a goal found
 unreachable (:class:`UnreachableGoal`, ``"event": "unreachable"``), which
 :func:`as_records` and :func:`kickctl.runs.read_trials` pass over.
+Version 2 adds ``model``: on the record of a trial after which a learner refitted its
+hyper-parameters, the fitted state, ``[{"stage": i, "n": data size, "theta": [log hyper-parameters
+per GP]}]`` (absent on the others). A version-1 log reads as version 2 without it, and a model rebuilt
+from it optimises its hyper-parameters again, as it always did.
+
+The model kept with the log
+---------------------------
+A model rebuilt from a log's records (evaluation, anytime curves, reports, resume and replay) takes
+each logged refit's hyper-parameters instead of optimising them
+(:meth:`kickctl.learning.stages.StageStack.keep`), so the model after t trials is the live one's, bit
+for bit on the machine that logged it, and on another machine the same kernels: the logged
+hyper-parameters are authoritative as the logged trials are. A replay can re-derive each of them and
+check it within :data:`REPLAY_TOLERANCE` (of 1, log hyper-parameters being dimensionless) when asked
+(:class:`ReplayComparator`'s ``models``); the logged one is used either way.
 
 Replaying a log
 ---------------
@@ -62,19 +76,22 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Mapping
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
 from kickctl.backends.base import TrialOutcome
 from kickctl.io import jsonable
 
-__all__ = ["TRIAL_RECORD_VERSION", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator", "ReplayMismatch",
-           "record_floats", "compact_outcome", "dumps_line", "as_records", "as_logged", "read_back",
+__all__ = ["TRIAL_RECORD_VERSION", "READ_VERSIONS", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator",
+           "ReplayMismatch", "record_floats", "compact_outcome", "dumps_line", "as_records", "as_logged", "read_back",
            "UnreachableGoal", "UNREACHABLE_REASONS", "log_entry", "as_log"]
 
 #: the format of the trial records this version writes (``run.json``: ``trial_record_version``)
-TRIAL_RECORD_VERSION = 1
+TRIAL_RECORD_VERSION = 2
+
+#: the formats :meth:`TrialRecord.from_json` reads
+READ_VERSIONS = (1, 2)
 
 #: how far a re-derived continuous value may be from the logged one, as a fraction of its
 #: component's declared range (see the module docstring for why)
@@ -154,14 +171,16 @@ class TrialRecord:
     noise_seed: tuple[int, ...]
     outcome: dict = field(repr=False)
     aim: np.ndarray | None = None   #: where a stage aiming a prior aimed it
+    #: the learners' hyper-parameter refits this trial led to (version 2): ``{"stage", "n", "theta"}`` each
+    model: tuple | None = None
 
     # -- reading and writing ------------------------------------------------
     @classmethod
     def from_json(cls, d: Mapping[str, Any], *, version: int = TRIAL_RECORD_VERSION) -> "TrialRecord":
         """A record from one parsed log line of format ``version``; ValueError if it is not one."""
-        if version != 1:
+        if version not in READ_VERSIONS:
             raise ValueError(f"trial record version {version} is not known to this kickctl "
-                             f"(it reads version 1); upgrade kickctl")
+                             f"(it reads versions {', '.join(map(str, READ_VERSIONS))}); upgrade kickctl")
         try:
             return cls(
                 trial=int(d["trial"]), stage=int(d["stage"]), stage_name=str(d.get("stage_name", d["stage"])),
@@ -171,7 +190,8 @@ class TrialRecord:
                 success=bool(d.get("success", False)), feasible=bool(d["feasible"]), reason=d.get("reason"),
                 walk=d.get("walk"), noise_seed=tuple(int(w) for w in d.get("noise_seed") or ()),
                 outcome=dict(d.get("outcome") or {}),
-                aim=_array(d["aim"]) if d.get("aim") is not None else None)
+                aim=_array(d["aim"]) if d.get("aim") is not None else None,
+                model=_model(d.get("model")) if version >= 2 else None)
         except (KeyError, TypeError, ValueError) as e:
             raise ValueError(f"not a trial record ({type(e).__name__}: {e})") from None
 
@@ -185,6 +205,8 @@ class TrialRecord:
         }
         if self.aim is not None:
             d["aim"] = record_floats(self.aim)
+        if self.model:
+            d["model"] = [dict(e) for e in self.model]
         return d
 
     def line(self) -> str:
@@ -199,6 +221,23 @@ class TrialRecord:
     def trial_outcome(self):
         """The outcome as a :class:`~kickctl.backends.base.TrialOutcome`."""
         return TrialOutcome.from_record(self.outcome)
+
+
+def _model(value) -> tuple | None:
+    """A record's ``model`` checked: a list of ``{"stage": int, "n": int, "theta": [[float, ...], ...]}``."""
+    if value is None:
+        return None
+    if not isinstance(value, list):
+        raise TypeError(f"model must be a list of refits, got {type(value).__name__}")
+    out = []
+    for e in value:
+        if not isinstance(e, Mapping) or set(e) != {"stage", "n", "theta"} or not isinstance(e["theta"], list):
+            raise ValueError(f"a refit of model must be {{stage, n, theta: [[...], ...]}}, got {_short(e)}")
+        theta = [[float(v) for v in t] for t in e["theta"]]
+        if not all(math.isfinite(v) for t in theta for v in t):
+            raise ValueError(f"a refit's theta must be finite, got {_short(e['theta'])}")
+        out.append({"stage": int(e["stage"]), "n": int(e["n"]), "theta": theta})
+    return tuple(out)
 
 
 @dataclass(frozen=True, eq=False)
@@ -269,7 +308,7 @@ def as_log(items: Iterable) -> list:
 
 
 def as_records(items: Iterable[TrialRecord | UnreachableGoal | Mapping]) -> list[TrialRecord]:
-    """Records from records or parsed log lines (version 1); the log's other entries
+    """Records from records or parsed log lines (this version's format); the log's other entries
     (:class:`UnreachableGoal`) are passed over."""
     return [r for r in as_log(items) if isinstance(r, TrialRecord)]
 
@@ -294,6 +333,9 @@ class ReplayComparator:
         The fraction of a range two values may differ by (default :data:`REPLAY_TOLERANCE`).
     exact : bool
         Require the same record, value for value (one machine: the same bits), as a byte check does.
+    models : bool
+        Optimise each logged refit's hyper-parameters again and check them against the log's (within the
+        tolerance of 1; exactly with ``exact``); by default the logged ones are taken as they are.
     worst : dict, optional
         Filled with the largest deviation seen per field, as a fraction of the field's range
         (outcomes: relative to ``max(1, |logged|)``); for measuring what another machine changes.
@@ -305,6 +347,7 @@ class ReplayComparator:
     tolerance: float = REPLAY_TOLERANCE
     exact: bool = False
     worst: dict | None = None
+    models: bool = False
 
     @classmethod
     def of(cls, task, h_space, **kw) -> "ReplayComparator":
@@ -368,6 +411,8 @@ class ReplayComparator:
         self.outcomes(t, logged.outcome, derived.outcome)
         if self.exact:  # and nothing else differs either: the line the episode would write is the logged one
             a, b = logged.to_json(), derived.to_json()
+            a.pop("model", None)  # the refits: compared once they ran (fitted_state)
+            b.pop("model", None)
             a["outcome"], b["outcome"] = _without_session(a["outcome"]), _without_session(b["outcome"])
             if dumps_line(a) != dumps_line(b):
                 key = next(k for k in sorted(set(a) | set(b)) if dumps_line({k: a.get(k)}) != dumps_line({k: b.get(k)}))
@@ -381,6 +426,22 @@ class ReplayComparator:
             self._equal(t, f"unreachable {name}", getattr(logged, name), getattr(derived, name))
         self._vector(t, "unreachable x0", logged.x0, derived.x0, self.x0_span)
         self._vector(t, "unreachable xf_target", logged.xf_target, derived.xf_target, self.xf_span)
+
+    def fitted_state(self, t: int, logged: tuple | None, derived: Sequence[Mapping]) -> None:
+        """Check the refits trial ``t`` led to against the logged ones: the same stages and data sizes
+        (their hyper-parameters are the log's, or were checked by :meth:`refit`). A log without them
+        (version 1) leaves them to the re-derivation."""
+        if logged is None:
+            return
+        self._equal(t, "model", [(e["stage"], e["n"]) for e in logged], [(e["stage"], e["n"]) for e in derived])
+
+    def refit(self, t: int, stage: int, n: int, logged, derived) -> None:
+        """Check a refit's hyper-parameters optimised again (``derived``) against the logged ones, each
+        GP's log hyper-parameters within the tolerance (exactly on the recording machine)."""
+        if len(logged) != len(derived):
+            raise ReplayMismatch(t, f"model[stage {stage}, n {n}]", len(logged), len(derived), "GPs differ")
+        for j, (a, b) in enumerate(zip(logged, derived)):
+            self._vector(t, f"model[stage {stage}, n {n}].theta[{j}]", a, b, 1.0)
 
     def _walk(self, t: int, logged: dict | None, derived: dict | None) -> None:
         if logged is None or derived is None:

@@ -166,6 +166,25 @@ class _GPLearner(_MemoryLearner):
         self._carried = (np.asarray(U, float), np.asarray(H, float))
         self._fitted = -1
 
+    def fitted_state(self, memory: Memory, fit: bool) -> list[tuple[int, tuple]]:
+        """The model's hyper-parameter refits since the last call, ``(n, thetas)`` each
+        (:meth:`GPForward.take_refits <kickctl.learning.gp.GPForward.take_refits>`); with ``fit``, the model
+        fitted to ``memory`` first, so that a refit at its size runs now, not at the next prediction
+        (the same model: it is a function of the data). BoTorch's torch fit is not kept: none."""
+        if not hasattr(self.model, "take_refits"):
+            return []
+        if fit and (len(memory) > 0 or self._carried is not None):
+            self._fit_if_grown(memory)
+        return self.model.take_refits()
+
+    def keep(self, n: int, thetas, verify=None) -> None:
+        """Use the logged hyper-parameters ``thetas`` for the model's refit at data size ``n``
+        (:meth:`GPForward.keep <kickctl.learning.gp.GPForward.keep>`); ``verify(n, kept, derived)``, if
+        given, is shown each such refit optimised again."""
+        if hasattr(self.model, "keep"):
+            self.model.keep(n, thetas)
+            self.model.verify = verify
+
     def _fit_if_grown(self, memory: Memory) -> None:
         if len(memory) != self._fitted:
             U, H = memory.arrays()
@@ -508,6 +527,15 @@ class GPREPSLearner(CREPSLearner):
             self._refit()
             for k in range(self.spec.updates):
                 self._artificial_update(np.random.default_rng([self.stage, self.rollouts, k]))
+
+    def fitted_state(self, memory: Memory, fit: bool) -> list[tuple[int, tuple]]:
+        """The model's hyper-parameter refits since the last call (they run as it observes rollouts)."""
+        return self.model.take_refits()
+
+    def keep(self, n: int, thetas, verify=None) -> None:
+        """Use logged hyper-parameters for the model's refit at data size ``n`` (:meth:`_GPLearner.keep`)."""
+        self.model.keep(n, thetas)
+        self.model.verify = verify
 
     def _refit(self) -> None:
         U, H = (np.array(x) for x in zip(*self._data))

@@ -92,8 +92,11 @@ class TrainedModel:
 
     def extend(self, records: Iterable) -> None:
         """Learn from further trial records (:class:`~kickctl.record.TrialRecord`), in log order, as the
-        episode did: each feasible one stored in its stage's memory, every one shown to its stage's learner."""
+        episode did: each feasible one stored in its stage's memory, every one shown to its stage's learner,
+        and the hyper-parameter refits it logged (``model``) taken as they are, not optimised again
+        (:meth:`~kickctl.learning.stages.StageStack.keep`; a log without them re-optimises)."""
         for rec in records:
+            self.stack.keep(getattr(rec, "model", None))
             i = rec.stage
             plan = self.stack.plans[i]
             u = plan.input_of(rec.x0, rec.xf) if rec.feasible else None

@@ -11,6 +11,7 @@ their conditions (uniformly over a range), so it learns to average over them.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -361,6 +362,28 @@ class StageStack:
         self.learners[i].observe(Observation(kind, np.asarray(target, float),
                                              None if achieved is None else np.asarray(achieved, float),
                                              np.asarray(h_stage, float)[self.h_idx[i]], error))
+
+    def fitted_state(self, i: int | None = None) -> list[dict]:
+        """The learners' hyper-parameter refits since the last call, as a trial record keeps them
+        (``{"stage", "n", "theta"}`` each, :attr:`kickctl.record.TrialRecord.model`); stage ``i``'s model
+        fitted to its memory first, so that the refit its last trial led to is among them."""
+        out = []
+        for j, (learner, mem) in enumerate(zip(self.learners, self.memories)):
+            state = getattr(learner, "fitted_state", None)
+            for n, thetas in (state(mem, j == i) if state is not None else ()):
+                out.append({"stage": j, "n": int(n), "theta": [[float(v) for v in t] for t in thetas]})
+        return out
+
+    def keep(self, refits, verify=None) -> None:
+        """Take logged refits (:meth:`fitted_state`'s) into the learners: each is used instead of optimising
+        that refit again. ``verify(stage, n, logged, derived)``, if given, is shown each refit optimised again."""
+        for e in refits or ():
+            stage = int(e["stage"])
+            if not 0 <= stage < len(self.learners):
+                raise ValueError(f"a logged refit names stage {stage}, the regimen has {len(self.learners)}")
+            keep = getattr(self.learners[stage], "keep", None)
+            if keep is not None:
+                keep(e["n"], e["theta"], None if verify is None else functools.partial(verify, stage))
 
     def correction(self, i: int, x0, xf_target, xf_achieved, h, h_stage, aim=None) -> np.ndarray:
         """What stage ``i`` stores for a trial that executed ``h`` (``h_stage`` on its base at

@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -140,6 +140,10 @@ class _Episode:
         self.demonstrated: list[str] = []
         self.probes: dict[int, list] = {}  # stage -> its probe goals (stop: predicted-error)
 
+    def _verify(self, stage: int, n: int, logged, derived) -> None:
+        """A logged refit optimised again (``models`` replay): checked against the log's."""
+        self.replay_check.refit(self.n, stage, n, logged, derived)
+
     # -- Practice protocol -------------------------------------------------
     def predict(self, x0, xf) -> np.ndarray:
         """The stage's kick for the target, one the backend executes; :class:`_Unreachable` if there is none
@@ -231,6 +235,8 @@ class _Episode:
             error = record.error if record.error is not None else error
             if aim is None:
                 executed = h_stage
+            # the refits it led to: the log's hyper-parameters, optimised again only to check them
+            self.stack.keep(logged.model, self._verify if self.replay_check.models else None)
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
             self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim),
@@ -239,6 +245,12 @@ class _Episode:
                 self.demo_xf.append(xf_got)
         self.stack.observe(plan.index, kind, plan.input_of(x0, xf), u, h_stage,
                            error if math.isfinite(error) else None)
+        # the model kept with the log: the hyper-parameters of the refits this trial led to (run now)
+        refits = self.stack.fitted_state(plan.index)
+        if replayed:
+            self.replay_check.fitted_state(self.n, logged.model, refits)
+        else:
+            record = replace(record, model=tuple(refits) or None)
         self.n += 1
         self.stage_trials += 1
         self.last_error = error

@@ -91,6 +91,10 @@ class _ScheduledGP:
         self._Z = np.empty((0, 0))  # the inputs the factors hold
         self.n = 0
         self._carried = 0  # how many of the first rows come from another run (fit's carried)
+        self.kept: dict[int, tuple] = {}  # refit size -> log hyper-parameters given from a log (keep)
+        self.verify = None  # verify(n, kept, derived): re-derive every kept refit and check it (replay)
+        self._refits: list[tuple[int, tuple]] = []  # refits obtained since take_refits last drained them
+        self._seen: dict[int, str] = {}  # refit size -> the data key its hyper-parameters were obtained for
 
     def fit(self, Z: np.ndarray, Y: np.ndarray, carried: int = 0) -> None:
         """The posterior of (Z, Y); the first ``carried`` rows come from another run
@@ -109,18 +113,38 @@ class _ScheduledGP:
         Y = np.concatenate(groups, axis=1)
         thetas = None
         for r in sizes:
-            key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r,
-                   hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode())
-                   .hexdigest())
-            cached = self.cache.get(key)
-            if cached is None:
-                cached = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
-                                            None if thetas is None else thetas[j])
-                               for j, y in enumerate(groups))
-                self.optimisations += 1
-                self.cache.put(key, cached)
-            thetas = cached
+            digest = hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode()
+                                    ).hexdigest()
+            kept = self.kept.get(r)
+            if kept is not None and self.verify is None:
+                found = kept  # the log's: authoritative, not optimised again
+            else:
+                key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r, digest)
+                found = self.cache.get(key)
+                if found is None:
+                    found = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
+                                               None if thetas is None else thetas[j])
+                                  for j, y in enumerate(groups))
+                    self.optimisations += 1
+                    self.cache.put(key, found)
+                if kept is not None:  # re-derived to check it; the log's is used
+                    self.verify(r, kept, found)
+                    found = kept
+            if self._seen.get(r) != digest:
+                self._seen[r] = digest
+                self._refits.append((r, found))
+            thetas = found
         return [initial_kernel(d).clone_with_theta(t) for t in thetas]
+
+    def keep(self, n: int, thetas) -> None:
+        """Use ``thetas`` (log hyper-parameters, one array per GP) as the refit at size ``n`` instead of
+        optimising them: the fitted state a trial log kept (:meth:`take_refits` of the live model)."""
+        self.kept[int(n)] = tuple(np.array(t, float) for t in thetas)
+
+    def take_refits(self) -> list[tuple[int, tuple]]:
+        """The refits (size, log hyper-parameters per GP) this instance obtained since the last call, in order."""
+        out, self._refits = self._refits, []
+        return out
 
     def _restart_draws(self, r: int, j: int, d: int) -> list[np.ndarray]:
         """The random starts of the chain's first optimisation (output group j), log-uniform in the bounds."""
@@ -209,6 +233,27 @@ class _Model:
     def optimisations(self) -> int:
         """Hyper-parameter optimisations run by this instance so far."""
         return self._gp.optimisations
+
+    def keep(self, n: int, thetas) -> None:
+        """Take the hyper-parameters of the refit at data size ``n`` from a log instead of optimising them
+        (see :meth:`take_refits`)."""
+        self._gp.keep(n, thetas)
+
+    def take_refits(self) -> list[tuple[int, tuple]]:
+        """The refits run (or taken from the cache or a log) since the last call: ``(n, thetas)``, the data
+        size and the log hyper-parameters of each GP (scikit-learn's theta order), in order. Given back to
+        :meth:`keep` of a model fitted to the same data, they make it this one, bit for bit."""
+        return self._gp.take_refits()
+
+    @property
+    def verify(self):
+        """``verify(n, kept, derived)`` or None: when set, a refit whose hyper-parameters were kept (:meth:`keep`)
+        is optimised again and both are handed to it (a replay's check); the kept ones are used still."""
+        return self._gp.verify
+
+    @verify.setter
+    def verify(self, fn) -> None:
+        self._gp.verify = fn
 
     @property
     def kernels(self) -> tuple:
