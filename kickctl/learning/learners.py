@@ -62,7 +62,7 @@ records. Nothing here draws from the episode's generator except
 functions of the stage index and of the memory size (module functions below),
 so a rebuilt model predicts bit for bit what the live one did.
 
-scikit-learn is imported only when a Gaussian-process learner is built, BoTorch
+scikit-learn is imported only for a Gaussian-process model's ``kernels`` (the numerics are kickctl's), BoTorch
 (the ``bo`` extra) only when the BoTorch learner is; :func:`check_available`
 tells beforehand.
 """
@@ -616,8 +616,9 @@ def check_available(regimen: Regimen) -> None:
                               "README says, saves several GB)") from None
     gp = sorted(k for k in kinds if k.startswith("gp-"))
     if gp:
-        try:
-            import sklearn.gaussian_process  # noqa: F401
-        except ImportError:
+        import importlib.util
+
+        # found, not imported: the models' numerics are kickctl's own, and the import costs seconds
+        if importlib.util.find_spec("sklearn") is None:
             raise ImportError(f"learner {gp[0]!r} needs scikit-learn, a dependency of kickctl that is not "
-                              "installed here: pip install scikit-learn (or reinstall kickctl)") from None
+                              "installed here: pip install scikit-learn (or reinstall kickctl)")

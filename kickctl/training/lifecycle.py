@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any, Sequence
 
 from kickctl.io import jsonable
+from kickctl.record import TRIAL_RECORD_VERSION
 from kickctl.runs import Run, RunError, now_iso, write_text_atomic
 from kickctl.tasks import task_of
 
@@ -194,12 +195,15 @@ def prepare_resume(path: Path | str) -> Resumption:
 
 
 def take_over(res: Resumption, *, argv: Sequence[str] | None = None) -> None:
-    """Take the lock of a run being resumed and mark it running again (its history kept in ``resumed``)."""
+    """Take the lock of a run being resumed and mark it running again (its history kept in ``resumed``).
+
+    A run logged in an older trial record format goes on in today's, which reads the older lines as
+    they are (:data:`~kickctl.record.READ_VERSIONS`); ``resumed`` says which format it was."""
     res.run.acquire()
     prev = res.info.get("resumed", [])
-    res.run.update_info(status="running", end=None, pid=os.getpid(),
+    res.run.update_info(status="running", end=None, pid=os.getpid(), trial_record_version=TRIAL_RECORD_VERSION,
                         resumed=prev + [{"at": now_iso(), "argv": list(sys.argv if argv is None else argv),
-                                         "was": res.status}])
+                                         "was": res.status, "trial_record_version": res.run.record_version()}])
 
 
 @dataclass(frozen=True)

@@ -68,12 +68,6 @@ class _ScheduledGP:
         check_schedule(refit_start, refit_growth)
         if outputs not in GP_OUTPUTS:
             raise ValueError(f"outputs must be one of {GP_OUTPUTS} (got {outputs!r})")
-        try:  # fail here, not at the first fit
-            import sklearn.gaussian_process  # noqa: F401
-        except ImportError as exc:
-            raise ImportError("the Gaussian-process learners need scikit-learn: pip install 'scikit-learn>=1.9'") \
-                from exc
-
         self.n_restarts = int(n_restarts_optimizer)
         self.start, self.growth = int(refit_start), float(refit_growth)
         self.outputs = outputs
@@ -84,7 +78,8 @@ class _ScheduledGP:
         self._kernels = None  # the kernels optimised at self._optimised_at
         self._optimised_at: int | None = None
         self._prefix: tuple[bytes, bytes] | None = None  # the data the kernels were optimised on
-        self.kernels: tuple = ()  # the kernels of the posteriors
+        self.thetas: tuple = ()  # the log hyper-parameters of the posteriors' kernels (None: the initial kernel)
+        self._d = 0  # their input dimension
         self.fitted_at: int | None = None  # refit size of the kernels in use (None: initial kernel)
         self.posteriors: list[_Posterior] = []
         self._factors: list[_Factor] = []
@@ -105,8 +100,14 @@ class _ScheduledGP:
     def _sizes(self, n: int) -> list[int]:
         return carried_refit_sizes(n, self._carried, start=self.start, growth=self.growth)
 
+    @property
+    def kernels(self) -> tuple:
+        """The kernels of the posteriors as scikit-learn objects (made on demand: the numerics need none)."""
+        return tuple(initial_kernel(self._d) if t is None else initial_kernel(self._d).clone_with_theta(t)
+                     for t in self.thetas)
+
     def _optimise(self, Z, groups, s, d):
-        """The kernels optimised at refit size ``s``: the chain of optimisations at every refit size up to
+        """The log hyper-parameters optimised at refit size ``s`` (one array per GP): the chain of optimisations at every refit size up to
         ``s``, each warm-started from the one before (kept per data prefix in this instance and in
         :attr:`cache`: a pure function of the seed, the options and the data)."""
         sizes = self._sizes(s)
@@ -134,7 +135,7 @@ class _ScheduledGP:
                 self._seen[r] = digest
                 self._refits.append((r, found))
             thetas = found
-        return [initial_kernel(d).clone_with_theta(t) for t in thetas]
+        return list(thetas)
 
     def keep(self, n: int, thetas) -> None:
         """Use ``thetas`` (log hyper-parameters, one array per GP) as the refit at size ``n`` instead of
@@ -167,17 +168,17 @@ class _ScheduledGP:
                 and Z[:m].tobytes() == self._Z.tobytes())
         if not grow:
             if s is None:
-                kernels = [initial_kernel(d)] * len(groups)
+                kernels = [None] * len(groups)  # the initial kernel
             else:
                 if not (s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())):
                     self._kernels, self._optimised_at = self._optimise(Z, groups, s, d), s
                     self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
                 kernels = self._kernels
-            self._factors = [_Factor(*kernel_values(k, d)) for k in kernels]
+            self._factors = [_Factor(*kernel_values(t, d)) for t in kernels]
             for f in self._factors:
                 f.start(Z[:s or 0])
             m = s or 0
-            self.kernels, self.fitted_at = tuple(kernels), s
+            self.thetas, self.fitted_at, self._d = tuple(kernels), s, d
         for f in self._factors:
             for i in range(m, n):
                 f.append(Z[i])

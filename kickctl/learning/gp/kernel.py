@@ -6,9 +6,10 @@ bounds :data:`LENGTH_SCALE_BOUNDS`), a signal variance (bounds
 :data:`CONSTANT_BOUNDS`) and white observation noise (bounds
 :data:`NOISE_BOUNDS`, the lower one a jitter that keeps the Cholesky factor of
 a noise-free scene well conditioned); variances are in units of the
-standardised outputs, length scales in normalised input units. The kernels are
-scikit-learn objects (what :attr:`~kickctl.learning.gp.GPForward.kernels`
-returns); the numerics read their values (:func:`kernel_values`).
+standardised outputs, length scales in normalised input units. The models keep
+log hyper-parameters (scikit-learn's theta) and the numerics read their values
+(:func:`kernel_values`); :attr:`~kickctl.learning.gp.GPForward.kernels` makes
+the scikit-learn objects on demand (its import costs seconds a model does not need).
 """
 
 from __future__ import annotations
@@ -45,11 +46,20 @@ def initial_kernel(d: int):
             + WhiteKernel(NOISE_LEVEL, NOISE_BOUNDS))
 
 
-def kernel_values(kernel, d: int) -> tuple[float, np.ndarray, float]:
-    """(signal variance, length scales (d,), noise variance) of a ``C * RBF + White`` kernel."""
-    return (float(kernel.k1.k1.constant_value),
-            np.array(np.broadcast_to(np.asarray(kernel.k1.k2.length_scale, float), (d,))),
-            float(kernel.k2.noise_level))
+def kernel_values(theta, d: int) -> tuple[float, np.ndarray, float]:
+    """(signal variance, length scales (d,), noise variance) of the kernel with log hyper-parameters
+    ``theta`` (scikit-learn's order: log c, log l_1..d, log noise), None for the initial kernel.
+
+    The values are those of ``initial_kernel(d).clone_with_theta(theta)``, computed as scikit-learn
+    computes them (``np.exp`` of each hyper-parameter's part of theta: a length scale alone, d = 1, as a
+    scalar), bit for bit (tested), without importing it: the models need scikit-learn only for
+    :attr:`~kickctl.learning.gp.GPForward.kernels`."""
+    if theta is None:
+        return 1.0, np.full(d, LENGTH_SCALE), NOISE_LEVEL
+    theta = np.asarray(theta, float)
+    length = np.exp(theta[1:d + 1]) if d > 1 else np.exp(theta[1])
+    return float(np.exp(theta[0])), np.array(np.broadcast_to(np.asarray(length, float), (d,))), \
+        float(np.exp(theta[-1]))
 
 
 def log_bounds(d: int) -> tuple[np.ndarray, np.ndarray]:
