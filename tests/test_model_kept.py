@@ -200,3 +200,24 @@ def test_a_replay_takes_the_logged_refits_and_checks_them_when_asked(episode, op
         _train(40, replay=moved, check=dataclasses.replace(cmp, models=True))
     with pytest.raises(ReplayMismatch, match=r"logged trial \d+: (h|h_stage|xf)\["):
         _train(40, replay=moved, check=cmp)
+
+
+@pytest.mark.parametrize("d", [1, 2, 5])
+def test_kernel_values_are_scikit_learns_bit_for_bit(d):
+    # the models no longer import scikit-learn to read a kernel; what they read is what its kernel holds
+    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+
+    from kickctl.learning.gp.kernel import initial_kernel, kernel_values, log_bounds
+
+    def sklearn_values(k):
+        return (float(k.k1.k1.constant_value), np.broadcast_to(np.asarray(k.k1.k2.length_scale, float), (d,)),
+                float(k.k2.noise_level))
+
+    lo, hi = log_bounds(d)
+    rng = np.random.default_rng(d)
+    for theta in [rng.uniform(lo, hi) for _ in range(20)] + [None]:
+        k = initial_kernel(d) if theta is None else initial_kernel(d).clone_with_theta(theta)
+        c, length, noise = kernel_values(theta, d)
+        want = sklearn_values(k)
+        assert (c, noise) == (want[0], want[2]) and length.tobytes() == np.ascontiguousarray(want[1]).tobytes()
+    assert isinstance(initial_kernel(d), type(ConstantKernel() * RBF() + WhiteKernel()))

@@ -14,7 +14,8 @@ again with its log as ``replay`` and ``rerun=True``, so every decision is
 re-derived from the logged prefix, every outcome is run again on its backend, and
 both are checked by the replay comparator (:mod:`kickctl.record`): decisions
 equal, values within :data:`~kickctl.record.REPLAY_TOLERANCE` of their ranges,
-outcomes within atol + rtol. The episode must then end exactly where the log
+outcomes within atol + rtol, and each hyper-parameter refit a recording kept (trial record
+version 2) optimised again and checked against it. The episode must then end exactly where the log
 ends, with the recorded summary, and the model rebuilt from the log must
 evaluate as recorded (within :data:`EVALUATION_RTOL`). On the recording machine
 (same fingerprint) every comparison is exact, which is the byte-for-byte check
@@ -207,7 +208,8 @@ def replay_case(name: str, *, exact: bool | None = None, worst: dict | None = No
     with bridge(case.get("bridge")) as address:
         be = build_backend(BackendSpec.of(reg, **({"bridge": address} if address else {})))
         try:
-            cmp = ReplayComparator.of(task_of(reg), be.h_space, exact=exact,
+            # models: a refit a recording kept (trial record version 2) is optimised again and checked too
+            cmp = ReplayComparator.of(task_of(reg), be.h_space, exact=exact, models=True,
                                       **({"tolerance": math.inf, "worst": worst} if worst is not None else {}))
             for i, ep in enumerate(rec["episodes"]):
                 logged = [log_entry(json.loads(line), version=rec["trial_record_version"]) for line in ep["lines"]]

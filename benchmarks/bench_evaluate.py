@@ -1,0 +1,101 @@
+"""Benchmark: ``kickctl evaluate`` and training of a 250-trial episode, the GP default against LWR.
+
+Run by hand (not part of the test suite)::
+
+    .venv/bin/python benchmarks/bench_evaluate.py               # 5 repeats each; a few minutes
+    .venv/bin/python benchmarks/bench_evaluate.py --repeats 3
+
+Setting: one episode of ``regimens/one-stage-gp.yaml`` (the rolling task's default, the GP forward
+model) and one of ``regimens/one-stage-improved.yaml`` (LWR), both on the analytic backend, seed 5,
+``budget=250`` and ``stages.0.prowess=1000`` so that each runs its whole budget of 250 trials.
+Every figure is a whole process (``python -m kickctl.cli ...``, start-up and imports included) timed
+by wall clock, the median of ``--repeats``, GP and LWR alternated so that both see the same load:
+
+* ``train``: ``kickctl train`` of the episode, and ``episode``, its ``summary.json`` wall time (the
+  episode alone, as the issue's target counts it);
+* ``evaluate``: ``kickctl evaluate RUN`` (50 kicks, the figure drawn), the model rebuilt from the log
+  with the hyper-parameters it kept (trial record version 2);
+* ``evaluate, v1 log``: the same on a copy of the GP run's log without the kept refits (as a run
+  logged before version 2 is), which optimises them again: what the kept model saves.
+
+Issue 36's targets: evaluate at most 1.5 times LWR's, the episode at most 3 times LWR's. The machine
+may be shared: the table says the load average, and the ratios (measured in one session) are what
+to compare.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+SETS = ["--backend", "analytic", "--seed", "5", "--set", "budget=250", "--set", "stages.0.prowess=1000"]
+REGIMENS = {"gp": ROOT / "regimens" / "one-stage-gp.yaml", "lwr": ROOT / "regimens" / "one-stage-improved.yaml"}
+TARGETS = {"evaluate": 1.5, "episode": 3.0}
+
+
+def kickctl(*args) -> float:
+    """Run ``kickctl *args`` in a fresh process; its wall time (s)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    return time.perf_counter() - t0
+
+
+def without_refits(run: Path, to: Path) -> Path:
+    """A copy of ``run`` whose log has no kept refits and says version 1 (a run from before version 2)."""
+    from kickctl.runs import Run
+
+    shutil.copytree(run, to)
+    old = Run.open(to)
+    for i in range(old.episodes()):
+        old.trials_path(i).write_text("".join(dataclasses.replace(r, model=None).line() + "\n"
+                                              for r in old.trials(i)))
+    old.update_info(trial_record_version=1)
+    return to
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    args = ap.parse_args(argv)
+    times: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for r in range(args.repeats):
+            for name, regimen in REGIMENS.items():
+                run = out / f"{name}-{r}"
+                times.setdefault(f"train {name}", []).append(kickctl("train", regimen, *SETS, "--out", out,
+                                                                     "--name", run.name, "--no-figures"))
+                summary = json.loads((run / "episodes" / "000" / "summary.json").read_text())
+                assert summary["trials_total"] == 250, summary["trials_total"]
+                times.setdefault(f"episode {name}", []).append(summary["wall_time"])
+        for r in range(args.repeats):
+            for name in REGIMENS:
+                times.setdefault(f"evaluate {name}", []).append(kickctl("evaluate", out / f"{name}-0"))
+            old = without_refits(out / "gp-0", out / f"gp-v1-{r}")
+            times.setdefault("evaluate gp, v1 log", []).append(kickctl("evaluate", old))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"250-trial episodes, analytic backend, seed 5; median of {args.repeats} whole processes "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)\n")
+    print(f"{'what':<22} {'GP (s)':>8} {'LWR (s)':>8} {'GP / LWR':>9} {'target':>7}")
+    for what in ("train", "episode", "evaluate"):
+        ratio = med[f"{what} gp"] / med[f"{what} lwr"]
+        target = f"{TARGETS[what]:.1f}" if what in TARGETS else ""
+        print(f"{what:<22} {med[f'{what} gp']:8.2f} {med[f'{what} lwr']:8.2f} {ratio:9.2f} {target:>7}")
+    v1 = med["evaluate gp, v1 log"]
+    print(f"{'evaluate, v1 log':<22} {v1:8.2f} {med['evaluate lwr']:8.2f} {v1 / med['evaluate lwr']:9.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
