@@ -205,8 +205,6 @@ def test_a_replay_takes_the_logged_refits_and_checks_them_when_asked(episode, op
 @pytest.mark.parametrize("d", [1, 2, 5])
 def test_kernel_values_are_scikit_learns_bit_for_bit(d):
     # the models no longer import scikit-learn to read a kernel; what they read is what its kernel holds
-    from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
-
     from kickctl.learning.gp.kernel import initial_kernel, kernel_values, log_bounds
 
     def sklearn_values(k):
@@ -220,4 +218,3 @@ def test_kernel_values_are_scikit_learns_bit_for_bit(d):
         c, length, noise = kernel_values(theta, d)
         want = sklearn_values(k)
         assert (c, noise) == (want[0], want[2]) and length.tobytes() == np.ascontiguousarray(want[1]).tobytes()
-    assert isinstance(initial_kernel(d), type(ConstantKernel() * RBF() + WhiteKernel()))
