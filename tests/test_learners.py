@@ -182,7 +182,7 @@ def test_a_gp_learner_without_scikit_learn_is_refused_naming_the_package(monkeyp
 
     from kickctl.cli import app
 
-    monkeypatch.setitem(sys.modules, "sklearn.gaussian_process", None)  # import fails as if not installed
+    monkeypatch.setitem(sys.modules, "sklearn", None)  # not found, as if not installed
     with pytest.raises(ImportError, match=r"pip install scikit-learn"):
         check_available(_stand("learner={kind: gp-inverse}"))
     check_available(_stand())  # LWR needs nothing more
