@@ -5,7 +5,8 @@
 * :func:`evaluate_model`: kick with a :class:`~kickctl.learning.model.TrainedModel`
   at those conditions; nothing is stored, the memory stays as it is.
 * :func:`rebuild_model`: the model of an episode rebuilt from its trial log, from
-  all of it or from its first ``trials`` trials (the model as it stood then).
+  all of it or from its first ``trials`` trials (the model as it stood then),
+  with the hyper-parameters the log kept (none optimised again).
 * :func:`evaluate_run`: every episode of a run, each written to
   ``episodes/NNN/evaluation.json`` when evaluated as its regimen asks, else beside
   it to ``evaluation-MODE-nN-seedS.json`` (never appended to the training log,
@@ -420,9 +421,10 @@ def anytime_models(regimen: Regimen, task: Task, h_space: ParameterSpace, record
     Demonstrations count as trials. A checkpoint inside the first stage's
     demonstrations gets a model of its own (the ``demonstrated`` conditions are
     bound to the demonstrations it has); past them, one model grows from
-    checkpoint to checkpoint, so a Gaussian-process learner optimises its
-    hyper-parameters once per checkpoint (at its refit size then), not once per
-    refit size of the schedule.
+    checkpoint to checkpoint. A Gaussian-process learner takes the
+    hyper-parameters each refit logged (trial record version 2) and optimises
+    none; on an older log it optimises them once per checkpoint (at its refit
+    size then; the chain before it cached), not once per refit size of the schedule.
 
     ``prior``: what an ``--init-from`` episode was trained on
     (:meth:`Carried.prior`); its carried trials are not counted in ``t``.
