@@ -39,7 +39,7 @@ from typing import Any, Callable, Sequence
 
 from kickctl import stopping
 from kickctl.flatten import flatten
-from kickctl.record import TRIAL_RECORD_VERSION
+from kickctl.record import READ_VERSIONS, TRIAL_RECORD_VERSION
 from kickctl.regimen import RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
 from kickctl.runs import Run, RunError, make_dir, now_iso, pid_alive, read_json, write_json_atomic
 from kickctl.training import (BackendSpec, TrainResult, build_backend, create_run, evaluate_jobs, evaluation_jobs,
@@ -192,8 +192,23 @@ def fingerprint_of(names: Sequence[str], resolved: Sequence, *, seed: int, episo
     body = {"trial_record_version": TRIAL_RECORD_VERSION, "seed": seed, "episodes": episodes, "backend": backend,
             "cells": [{"name": n, "regimen": flatten(r.data() if hasattr(r, "data") else r)}
                       for n, r in zip(names, resolved)]}
+    return _hashed(body)
+
+
+def _hashed(body: dict) -> dict:
     digest = hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
     return {"hash": digest, **body}
+
+
+def _readable_as_today(fp: dict) -> dict:
+    """``fp`` with a trial record version this kickctl reads and goes on in today's format
+    (:data:`kickctl.record.READ_VERSIONS`: its runs resume in today's) taken as today's: the format
+    alone does not make a sweep another one (its trials' decisions are the same). Other versions stay."""
+    v = fp.get("trial_record_version")
+    versions = set(v) if isinstance(v, list) else {v}
+    if v == TRIAL_RECORD_VERSION or not versions <= set(READ_VERSIONS):
+        return fp
+    return _hashed({**{k: x for k, x in fp.items() if k != "hash"}, "trial_record_version": TRIAL_RECORD_VERSION})
 
 
 def _short(text: str | None, limit: int = 80) -> str:
@@ -257,7 +272,8 @@ def current_fingerprint(sweep: "Sweep") -> dict:
 def check_fingerprint(sweep: "Sweep", wanted: dict | None = None) -> None:
     """Refuse (:class:`FingerprintMismatch`) a sweep folder whose recorded fingerprint is not
     ``wanted`` (default: :func:`current_fingerprint`, its own cells resolved again)."""
-    diff = fingerprint_diff(recorded_fingerprint(sweep), current_fingerprint(sweep) if wanted is None else wanted)
+    diff = fingerprint_diff(_readable_as_today(recorded_fingerprint(sweep)),
+                            current_fingerprint(sweep) if wanted is None else wanted)
     if diff:
         raise FingerprintMismatch(sweep.path, diff)
 

@@ -88,6 +88,31 @@ def test_a_sweep_made_before_the_fingerprint_is_judged_by_what_its_runs_logged(d
                         seed=5, episodes=2), tmp_path, "s")
 
 
+@pytest.mark.parametrize("version", [1, 99])
+def test_a_sweep_logged_in_an_older_readable_record_format_is_the_same_sweep(done, tmp_path, version):
+    import hashlib
+
+    from kickctl.runs import Run
+
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    rec = json.loads((copy / "sweep.json").read_text())
+    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
+    body["trial_record_version"] = version  # what a kickctl of that format recorded
+    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
+                          .hexdigest(), **body}
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    for run_json in copy.glob("*/run.json"):
+        Run(run_json.parent).update_info(trial_record_version=version)
+    before = _trial_lines(copy)
+    if version == 1:  # read, and resumed in today's format: the same sweep
+        assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
+    else:  # a format this kickctl does not read is another sweep
+        with pytest.raises(FingerprintMismatch, match=r"trial_record_version: 99 -> 2"):
+            run_study(study, tmp_path, "s")
+
+
 def test_an_edited_regimen_is_refused_naming_the_cell_field_and_values(done, tmp_path):
     tmp, reg, study, path = done
     copy = tmp_path / "s"
