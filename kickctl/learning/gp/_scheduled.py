@@ -75,7 +75,7 @@ class _ScheduledGP:
         self.cache = cache  # optimised hyper-parameters by data prefix, shared with other models or not
         self.optimisations = 0  # hyper-parameter optimisations run so far (for diagnostics and tests)
         self.appended = 0  # rows appended to a factor (not refactored) so far (for diagnostics and tests)
-        self._kernels = None  # the kernels optimised at self._optimised_at
+        self._optimised = None  # the log hyper-parameters optimised at self._optimised_at
         self._optimised_at: int | None = None
         self._prefix: tuple[bytes, bytes] | None = None  # the data the kernels were optimised on
         self.thetas: tuple = ()  # the log hyper-parameters of the posteriors' kernels (None: the initial kernel)
@@ -107,9 +107,10 @@ class _ScheduledGP:
                      for t in self.thetas)
 
     def _optimise(self, Z, groups, s, d):
-        """The log hyper-parameters optimised at refit size ``s`` (one array per GP): the chain of optimisations at every refit size up to
-        ``s``, each warm-started from the one before (kept per data prefix in this instance and in
-        :attr:`cache`: a pure function of the seed, the options and the data)."""
+        """The log hyper-parameters optimised at refit size ``s`` (one array per GP): the chain of
+        optimisations at every refit size up to ``s``, each warm-started from the one before (kept per data
+        prefix in this instance and in :attr:`cache`: a pure function of the seed, the options and the
+        data), or for a size in :attr:`kept` the log's."""
         sizes = self._sizes(s)
         Y = np.concatenate(groups, axis=1)
         thetas = None
@@ -168,17 +169,17 @@ class _ScheduledGP:
                 and Z[:m].tobytes() == self._Z.tobytes())
         if not grow:
             if s is None:
-                kernels = [None] * len(groups)  # the initial kernel
+                thetas = [None] * len(groups)  # the initial kernel
             else:
                 if not (s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())):
-                    self._kernels, self._optimised_at = self._optimise(Z, groups, s, d), s
+                    self._optimised, self._optimised_at = self._optimise(Z, groups, s, d), s
                     self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
-                kernels = self._kernels
-            self._factors = [_Factor(*kernel_values(t, d)) for t in kernels]
+                thetas = self._optimised
+            self._factors = [_Factor(*kernel_values(t, d)) for t in thetas]
             for f in self._factors:
                 f.start(Z[:s or 0])
             m = s or 0
-            self.thetas, self.fitted_at, self._d = tuple(kernels), s, d
+            self.thetas, self.fitted_at, self._d = tuple(thetas), s, d
         for f in self._factors:
             for i in range(m, n):
                 f.append(Z[i])
