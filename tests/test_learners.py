@@ -188,7 +188,7 @@ def test_a_gp_learner_without_scikit_learn_is_refused_naming_the_package(monkeyp
     check_available(_stand())  # LWR needs nothing more
     res = CliRunner().invoke(app, ["train", "regimens/stand-kick.yaml", "--backend", "analytic", "--set",
                                    "learner={kind: gp-forward}", "--out", str(tmp_path), "--no-figures"])
-    assert res.exit_code == 1 and not list(tmp_path.iterdir())
+    assert res.exit_code == 2 and not list(tmp_path.iterdir())
     assert res.stderr.strip().splitlines()[-1] == ("error: learner 'gp-forward' needs scikit-learn, a dependency of "
                                                    "kickctl that is not installed here: pip install scikit-learn "
                                                    "(or reinstall kickctl)")
