@@ -25,7 +25,9 @@ to compare.
 Measured on 2026-12-24 (2 shared cores, load average 5.4; 5 repeats): evaluate 7.5 s against LWR's
 5.6 s (1.34 times; before the model was kept and scikit-learn left the GP's start-up, 3.4 times in
 the same session's check, and the v1 log row, 2.1 times, is the optimisation alone); the episode
-9.3 s against 2.4 s (3.95 times), whole ``kickctl train`` 2.2 times. What the episode's time is
+9.3 s against 2.4 s (3.95 times), whole ``kickctl train`` 2.2 times. Again after the feasibility
+check landed (3 repeats, load 5.0): evaluate 1.49 times, the v1 log 2.31, the episode 4.48, train
+2.68. What GP evaluation still pays beyond LWR's is numba's import and cache load (about 0.7 s). What the episode's time is
 (cProfile): the hyper-parameter optimisations at the refit sizes (about half: LAPACK in the
 likelihood, L-BFGS-B and the Newton polish), the solves (a quarter) and numba's start-up (about
 1 s); each of the first two is the logged decisions' own arithmetic, not cut here.
