@@ -62,7 +62,7 @@ records. Nothing here draws from the episode's generator except
 functions of the stage index and of the memory size (module functions below),
 so a rebuilt model predicts bit for bit what the live one did.
 
-scikit-learn is imported only when a Gaussian-process learner is built, BoTorch
+scikit-learn is imported only for a Gaussian-process model's ``kernels`` (the numerics are kickctl's), BoTorch
 (the ``bo`` extra) only when the BoTorch learner is; :func:`check_available`
 tells beforehand.
 """
@@ -165,6 +165,25 @@ class _GPLearner(_MemoryLearner):
         (:func:`~kickctl.learning.gp.carried_refit_sizes`). See :class:`~kickctl.learning.stages.CarriedExperiences`."""
         self._carried = (np.asarray(U, float), np.asarray(H, float))
         self._fitted = -1
+
+    def fitted_state(self, memory: Memory, fit: bool) -> list[tuple[int, tuple]]:
+        """The model's hyper-parameter refits since the last call, ``(n, thetas)`` each
+        (:meth:`GPForward.take_refits <kickctl.learning.gp.GPForward.take_refits>`); with ``fit``, the model
+        fitted to ``memory`` first, so that a refit at its size runs now, not at the next prediction
+        (the same model: it is a function of the data). BoTorch's torch fit is not kept: none."""
+        if not hasattr(self.model, "take_refits"):
+            return []
+        if fit and (len(memory) > 0 or self._carried is not None):
+            self._fit_if_grown(memory)
+        return self.model.take_refits()
+
+    def keep(self, n: int, thetas, verify=None) -> None:
+        """Use the logged hyper-parameters ``thetas`` for the model's refit at data size ``n``
+        (:meth:`GPForward.keep <kickctl.learning.gp.GPForward.keep>`); ``verify(n, kept, derived)``, if
+        given, is shown each such refit optimised again."""
+        if hasattr(self.model, "keep"):
+            self.model.keep(n, thetas)
+            self.model.verify = verify
 
     def _fit_if_grown(self, memory: Memory) -> None:
         if len(memory) != self._fitted:
@@ -509,6 +528,15 @@ class GPREPSLearner(CREPSLearner):
             for k in range(self.spec.updates):
                 self._artificial_update(np.random.default_rng([self.stage, self.rollouts, k]))
 
+    def fitted_state(self, memory: Memory, fit: bool) -> list[tuple[int, tuple]]:
+        """The model's hyper-parameter refits since the last call (they run as it observes rollouts)."""
+        return self.model.take_refits()
+
+    def keep(self, n: int, thetas, verify=None) -> None:
+        """Use logged hyper-parameters for the model's refit at data size ``n`` (:meth:`_GPLearner.keep`)."""
+        self.model.keep(n, thetas)
+        self.model.verify = verify
+
     def _refit(self) -> None:
         U, H = (np.array(x) for x in zip(*self._data))
         n = self.n_x0
@@ -602,8 +630,9 @@ def check_available(regimen: Regimen) -> None:
                               "README says, saves several GB)") from None
     gp = sorted(k for k in kinds if k.startswith("gp-"))
     if gp:
-        try:
-            import sklearn.gaussian_process  # noqa: F401
-        except ImportError:
+        import importlib.util
+
+        # found, not imported: the models' numerics are kickctl's own, and the import costs seconds
+        if importlib.util.find_spec("sklearn") is None:
             raise ImportError(f"learner {gp[0]!r} needs scikit-learn, a dependency of kickctl that is not "
-                              "installed here: pip install scikit-learn (or reinstall kickctl)") from None
+                              "installed here: pip install scikit-learn (or reinstall kickctl)")

@@ -68,12 +68,6 @@ class _ScheduledGP:
         check_schedule(refit_start, refit_growth)
         if outputs not in GP_OUTPUTS:
             raise ValueError(f"outputs must be one of {GP_OUTPUTS} (got {outputs!r})")
-        try:  # fail here, not at the first fit
-            import sklearn.gaussian_process  # noqa: F401
-        except ImportError as exc:
-            raise ImportError("the Gaussian-process learners need scikit-learn: pip install 'scikit-learn>=1.9'") \
-                from exc
-
         self.n_restarts = int(n_restarts_optimizer)
         self.start, self.growth = int(refit_start), float(refit_growth)
         self.outputs = outputs
@@ -81,16 +75,21 @@ class _ScheduledGP:
         self.cache = cache  # optimised hyper-parameters by data prefix, shared with other models or not
         self.optimisations = 0  # hyper-parameter optimisations run so far (for diagnostics and tests)
         self.appended = 0  # rows appended to a factor (not refactored) so far (for diagnostics and tests)
-        self._kernels = None  # the kernels optimised at self._optimised_at
+        self._optimised = None  # the log hyper-parameters optimised at self._optimised_at
         self._optimised_at: int | None = None
         self._prefix: tuple[bytes, bytes] | None = None  # the data the kernels were optimised on
-        self.kernels: tuple = ()  # the kernels of the posteriors
+        self.thetas: tuple = ()  # the log hyper-parameters of the posteriors' kernels (None: the initial kernel)
+        self._d = 0  # their input dimension
         self.fitted_at: int | None = None  # refit size of the kernels in use (None: initial kernel)
         self.posteriors: list[_Posterior] = []
         self._factors: list[_Factor] = []
         self._Z = np.empty((0, 0))  # the inputs the factors hold
         self.n = 0
         self._carried = 0  # how many of the first rows come from another run (fit's carried)
+        self.kept: dict[int, tuple] = {}  # refit size -> log hyper-parameters given from a log (keep)
+        self.verify = None  # verify(n, kept, derived): re-derive every kept refit and check it (replay)
+        self._refits: list[tuple[int, tuple]] = []  # refits obtained since take_refits last drained them
+        self._seen: dict[int, str] = {}  # refit size -> the data key its hyper-parameters were obtained for
 
     def fit(self, Z: np.ndarray, Y: np.ndarray, carried: int = 0) -> None:
         """The posterior of (Z, Y); the first ``carried`` rows come from another run
@@ -101,26 +100,53 @@ class _ScheduledGP:
     def _sizes(self, n: int) -> list[int]:
         return carried_refit_sizes(n, self._carried, start=self.start, growth=self.growth)
 
+    @property
+    def kernels(self) -> tuple:
+        """The kernels of the posteriors as scikit-learn objects (made on demand: the numerics need none)."""
+        return tuple(initial_kernel(self._d) if t is None else initial_kernel(self._d).clone_with_theta(t)
+                     for t in self.thetas)
+
     def _optimise(self, Z, groups, s, d):
-        """The kernels optimised at refit size ``s``: the chain of optimisations at every refit size up to
-        ``s``, each warm-started from the one before (kept per data prefix in this instance and in
-        :attr:`cache`: a pure function of the seed, the options and the data)."""
+        """The log hyper-parameters optimised at refit size ``s`` (one array per GP): the chain of
+        optimisations at every refit size up to ``s``, each warm-started from the one before (kept per data
+        prefix in this instance and in :attr:`cache`: a pure function of the seed, the options and the
+        data), or for a size in :attr:`kept` the log's."""
         sizes = self._sizes(s)
         Y = np.concatenate(groups, axis=1)
         thetas = None
         for r in sizes:
-            key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r,
-                   hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode())
-                   .hexdigest())
-            cached = self.cache.get(key)
-            if cached is None:
-                cached = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
-                                            None if thetas is None else thetas[j])
-                               for j, y in enumerate(groups))
-                self.optimisations += 1
-                self.cache.put(key, cached)
-            thetas = cached
-        return [initial_kernel(d).clone_with_theta(t) for t in thetas]
+            digest = hashlib.sha256(Z[:r].tobytes() + Y[:r].tobytes() + str(Z.shape[1:] + Y.shape[1:]).encode()
+                                    ).hexdigest()
+            kept = self.kept.get(r)
+            if kept is not None and self.verify is None:
+                found = kept  # the log's: authoritative, not optimised again
+            else:
+                key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r, digest)
+                found = self.cache.get(key)
+                if found is None:
+                    found = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
+                                               None if thetas is None else thetas[j])
+                                  for j, y in enumerate(groups))
+                    self.optimisations += 1
+                    self.cache.put(key, found)
+                if kept is not None:  # re-derived to check it; the log's is used
+                    self.verify(r, kept, found)
+                    found = kept
+            if self._seen.get(r) != digest:
+                self._seen[r] = digest
+                self._refits.append((r, found))
+            thetas = found
+        return list(thetas)
+
+    def keep(self, n: int, thetas) -> None:
+        """Use ``thetas`` (log hyper-parameters, one array per GP) as the refit at size ``n`` instead of
+        optimising them: the fitted state a trial log kept (:meth:`take_refits` of the live model)."""
+        self.kept[int(n)] = tuple(np.array(t, float) for t in thetas)
+
+    def take_refits(self) -> list[tuple[int, tuple]]:
+        """The refits (size, log hyper-parameters per GP) this instance obtained since the last call, in order."""
+        out, self._refits = self._refits, []
+        return out
 
     def _restart_draws(self, r: int, j: int, d: int) -> list[np.ndarray]:
         """The random starts of the chain's first optimisation (output group j), log-uniform in the bounds."""
@@ -143,17 +169,17 @@ class _ScheduledGP:
                 and Z[:m].tobytes() == self._Z.tobytes())
         if not grow:
             if s is None:
-                kernels = [initial_kernel(d)] * len(groups)
+                thetas = [None] * len(groups)  # the initial kernel
             else:
                 if not (s == self._optimised_at and self._prefix == (Z[:s].tobytes(), Y[:s].tobytes())):
-                    self._kernels, self._optimised_at = self._optimise(Z, groups, s, d), s
+                    self._optimised, self._optimised_at = self._optimise(Z, groups, s, d), s
                     self._prefix = (Z[:s].tobytes(), Y[:s].tobytes())
-                kernels = self._kernels
-            self._factors = [_Factor(*kernel_values(k, d)) for k in kernels]
+                thetas = self._optimised
+            self._factors = [_Factor(*kernel_values(t, d)) for t in thetas]
             for f in self._factors:
                 f.start(Z[:s or 0])
             m = s or 0
-            self.kernels, self.fitted_at = tuple(kernels), s
+            self.thetas, self.fitted_at, self._d = tuple(thetas), s, d
         for f in self._factors:
             for i in range(m, n):
                 f.append(Z[i])
@@ -209,6 +235,27 @@ class _Model:
     def optimisations(self) -> int:
         """Hyper-parameter optimisations run by this instance so far."""
         return self._gp.optimisations
+
+    def keep(self, n: int, thetas) -> None:
+        """Take the hyper-parameters of the refit at data size ``n`` from a log instead of optimising them
+        (see :meth:`take_refits`)."""
+        self._gp.keep(n, thetas)
+
+    def take_refits(self) -> list[tuple[int, tuple]]:
+        """The refits run (or taken from the cache or a log) since the last call: ``(n, thetas)``, the data
+        size and the log hyper-parameters of each GP (scikit-learn's theta order), in order. Given back to
+        :meth:`keep` of a model fitted to the same data, they make it this one, bit for bit."""
+        return self._gp.take_refits()
+
+    @property
+    def verify(self):
+        """``verify(n, kept, derived)`` or None: when set, a refit whose hyper-parameters were kept (:meth:`keep`)
+        is optimised again and both are handed to it (a replay's check); the kept ones are used still."""
+        return self._gp.verify
+
+    @verify.setter
+    def verify(self, fn) -> None:
+        self._gp.verify = fn
 
     @property
     def kernels(self) -> tuple:
