@@ -40,7 +40,7 @@ __all__ = ["LAYERS", "FORBIDDEN", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Viol
 #: under kickctl/ without ``.py`` (``regimen/schema`` is kickctl.regimen.schema).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("layers", "io", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
-    ("backends",),
+    ("backends", "format"),
     ("record", "regimen/schema"),
     ("learning", "runs", "regimen/load", "regimen/editor_schema"),
     ("evaluation", "gym"),
@@ -51,7 +51,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("plots",),
     ("api",),
     ("study",),
-    ("report", "export_mlflow"),
+    ("studies", "report", "export_mlflow"),
     ("cli",),
 )
 

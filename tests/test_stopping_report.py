@@ -1,4 +1,4 @@
-"""benchmarks/stopping.py on kickctl.study: its two studies, and its text (benchmarks/reports/stopping.md.j2),
+"""kickctl.studies.stopping on kickctl.study: its two studies, and its text (templates/stopping.md.j2),
 whose numbers are checked against a brute-force recomputation from the rows they come from.
 
 The studies themselves (PyBullet, 20 episodes a cell) are run by hand."""
@@ -6,19 +6,14 @@ The studies themselves (PyBullet, 20 episodes a cell) are run by hand."""
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
-from benchmark_module import load_benchmark
+from kickctl.studies import TEMPLATES, stopping
 from kickctl.study import ResultTable
+from kickctl.study.common import render
 from markdown_check import check_markdown
 
 
-@pytest.fixture(scope="module")
-def stopping():
-    return load_benchmark("stopping")
-
-
-def test_each_task_is_its_default_beside_the_same_regimen_with_the_rule(stopping):
+def test_each_task_is_its_default_beside_the_same_regimen_with_the_rule():
     for task, prowess, sure, _, _ in stopping.TASKS:
         spec = stopping.study(prowess, sure, 7071, 20)
         fp = spec.fingerprint()
@@ -38,7 +33,7 @@ def _table(spec, rng, n=6):
     return ResultTable(rows)
 
 
-def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(stopping, tmp_path):
+def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(tmp_path):
     rng = np.random.default_rng(3)
     sections = []
     for task, prowess, sure, unit, scale in stopping.TASKS:
@@ -52,7 +47,7 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
         assert sec["success"] == f"{np.mean(b.values('success_rate')):.0%}"
         assert f"{np.mean(a.values('mean_error')) * scale:.3g} ± " in sec["rows"][0]
         sections.append(sec)
-    text = stopping.render("stopping.md.j2", cmd="python benchmarks/stopping.py", now="now", seed=7071, episodes=6,
-                           tasks=sections)
+    text = render(TEMPLATES / "stopping.md.j2", cmd="kickctl study run stopping", now="now", seed=7071, episodes=6,
+                  tasks=sections)
     tables = check_markdown(text)
     assert len(tables) == 2 and "## History" in text and "root seed 7071" in text

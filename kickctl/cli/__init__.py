@@ -1,5 +1,5 @@
 """The kickctl command line: train, sweep, evaluate, compare-runs, report, export, validate, schema,
-decompose, replay, bridge.
+decompose, replay, bridge, study.
 
 Results (and ``--json``) go to stdout; progress, warnings and errors to stderr.
 Exit codes: 0 success, 1 a run failed, 2 bad usage or bad input, 130 interrupted.
@@ -25,6 +25,7 @@ commands print :mod:`~kickctl.cli.tables`:
 ``decompose``      :mod:`kickctl.cli.decompose`
 ``replay``         :mod:`kickctl.cli.replay`
 ``bridge``         :mod:`kickctl.cli.bridge`
+``study``          :mod:`kickctl.cli.study`
 =================  ==========================================
 """
 
@@ -33,7 +34,7 @@ from __future__ import annotations
 import sys
 
 # the command modules register their commands on app as they are imported, in the order --help lists them
-from kickctl.cli import train, sweep, evaluate, compare, report, regimen, decompose, replay, bridge  # noqa: F401,E401
+from kickctl.cli import train, sweep, evaluate, compare, report, regimen, decompose, replay, bridge, study  # noqa: F401,E401
 from kickctl.cli.common import (EXIT_FAILED, EXIT_INTERRUPTED, EXIT_OF_STATUS, EXIT_OK, EXIT_USAGE, CliError, _say,
                                 app, reflow_help)
 from kickctl.cli.progress import Reporter, SweepReporter

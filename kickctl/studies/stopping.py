@@ -1,31 +1,30 @@
 """The model-based stopping rule against prowess: trials and evaluation error, both tasks (docs/stopping.md).
 
-Run by hand; it writes docs/stopping.md from the runs it makes (a finished study is reused, a stopped one
-resumed, both only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
+It writes docs/stopping.md from the runs it makes (a finished study is reused, a stopped one resumed, both
+only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
 
-    python benchmarks/stopping.py --jobs 2 --out /work/runs-20
+    kickctl study run stopping --jobs 2 --out /work/runs-20 --doc docs/stopping.md
 
 Each task's default regimen (``one-stage-gp.yaml``, ``stand-kick-noisy-gp.yaml``: the stage is learned after
 ``prowess`` first-attempt successes in a row) is run beside the same regimen with ``stop: {kind:
 predicted-error}`` (``*-sure.yaml``: learned when the forward model predicts a success rate of at least
 95% over 64 fixed probe conditions), 20 episodes each on the PyBullet backend, root seed 7071. The rule's
 settings are its schema defaults; root seed 6061 ran a first version of the rule (the template's History),
-7071 chose nothing and is used by no other report. The prose is ``benchmarks/reports/stopping.md.j2``.
+7071 chose nothing and is used by no other report. The prose is ``templates/stopping.md.j2``.
 """
 
 from __future__ import annotations
 
-import datetime as dt
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
-
 from kickctl.compare import rank_test
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, Study, run_study
-from kickctl.study.markdown import fmt_mean, fmt_p
+from kickctl.study.common import command, regimen, render, stamp, stderr_log
 
+NAME = "stopping"
+DOC = "stopping.md"
 SEED = 7071
 EPISODES = 20
 #: (task, prowess regimen, the same with the rule, unit, metres -> unit)
@@ -34,7 +33,7 @@ TASKS = (("rolling", "one-stage-gp.yaml", "one-stage-gp-sure.yaml", "m", 1.0),
 
 
 def study(prowess: str, sure: str, seed: int, episodes: int) -> Study:
-    return Study(cells=(Cell(f"regimens/{prowess}"), Cell(f"regimens/{sure}")), seed=seed, episodes=episodes)
+    return Study(cells=(Cell(regimen(prowess)), Cell(regimen(sure))), seed=seed, episodes=episodes)
 
 
 def task_section(task: str, spec: Study, path: Path, table, unit: str, scale: float) -> dict:
@@ -57,20 +56,25 @@ def task_section(task: str, spec: Study, path: Path, table, unit: str, scale: fl
             "success": f"{b.describe('success_rate')['mean']:.0%}"}
 
 
-def main() -> None:
-    a = report_parser(__doc__.splitlines()[0], "stopping.md", seed=SEED, episodes=EPISODES).parse_args()
-    log = stderr_log()
-    sections = []
+def describe() -> str:
+    """One line: what the study measures."""
+    return __doc__.splitlines()[0]
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = SEED,
+        episodes: int = EPISODES) -> Path:
+    """Run or reuse both tasks' studies under ``out`` and write the report (default ``out/stopping.md``)."""
+    log = log or stderr_log()
+    sections, results = [], []
     for task, prowess, sure, unit, scale in TASKS:
-        spec = study(prowess, sure, a.seed, a.episodes)
-        res = run_study(spec, a.out, f"{task}-stop-{a.seed}", jobs=a.jobs, log=log)
+        spec = study(prowess, sure, seed, episodes)
+        res = run_study(spec, out, f"{task}-stop-{seed}", jobs=jobs, log=log)
         log(f"{task}: {res.how} {res.path}")
+        results.append(res)
         sections.append(task_section(task, spec, res.path, res.table(), unit, scale))
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = f"python benchmarks/stopping.py --jobs {a.jobs} --seed {a.seed} --out {a.out}"
-    a.doc.write_text(render("stopping.md.j2", cmd=cmd, now=now, seed=a.seed, episodes=a.episodes, tasks=sections))
-    print(f"wrote {a.doc}")
-
-
-if __name__ == "__main__":
-    main()
+    cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
+                  episodes=episodes if episodes != EPISODES else None)
+    doc = Path(doc) if doc is not None else Path(out) / DOC
+    doc.write_text(render(TEMPLATES / "stopping.md.j2", cmd=cmd, now=stamp(results), seed=seed, episodes=episodes,
+                          tasks=sections))
+    return doc
