@@ -1,5 +1,5 @@
-"""benchmarks/dimension.py on kickctl.study: its cells are one study (reused only by fingerprint), and its
-text (benchmarks/reports/dimension.md.j2) renders, for given numbers, into well-formed Markdown.
+"""kickctl.studies.dimension on kickctl.study: its cells are one study (reused only by fingerprint), and its
+text (templates/dimension.md.j2) renders, for given numbers, into well-formed Markdown.
 
 The study itself (PyBullet, 20 episodes a cell, hours) is run by hand."""
 
@@ -10,17 +10,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark_module import load_benchmark
+from kickctl.studies import dimension
 from kickctl.compare import describe
 from markdown_check import check_markdown
 
 
-@pytest.fixture(scope="module")
-def dimension():
-    return load_benchmark("dimension")
-
-
-def test_the_study_is_every_row_with_the_curves_of_the_6d_pair(dimension):
+def test_the_study_is_every_row_with_the_curves_of_the_6d_pair():
     study = dimension.study_spec(3, 7)
     assert [c.name for c in study.cells] == [r.key for r in dimension.ROWS]
     assert study.checkpoints_of("6d-one") == dimension.CURVE_AT and study.checkpoints_of("4d-one") == ()
@@ -30,7 +25,7 @@ def test_the_study_is_every_row_with_the_curves_of_the_6d_pair(dimension):
     assert by["stand-3.6m"]["goal.distance"] == "3.6" and by["4d-one-gb25"]["stages.0.goal_budget"] == "25"
 
 
-def _stats(dimension, seed: int, n: int = 4) -> dict:
+def _stats(seed: int, n: int = 4) -> dict:
     rng = np.random.default_rng(seed)
     out = {}
     for k in [r.key for r in dimension.ROWS] + [r.name for r in dimension.RELEARNS]:
@@ -60,23 +55,23 @@ class _Run:
                            for t in (25, 50, 100, 200, 400, 800, 1200, 1600, 2000)]}
 
 
-def test_the_report_renders_its_sections_and_well_formed_tables(dimension, tmp_path, monkeypatch):
+def test_the_report_renders_its_sections_and_well_formed_tables(tmp_path, monkeypatch):
     import kickctl.plots
     import kickctl.runs
 
     monkeypatch.setattr(kickctl.runs, "Run", _Run)
     monkeypatch.setattr(kickctl.plots, "curves_figure", lambda *a, **k: None)
     monkeypatch.setattr(kickctl.plots, "scaling_figure", lambda *a, **k: None)
-    stats = _stats(dimension, 1)
-    info = {"sweep": tmp_path / "dimension", "resumed": False, "sweep_time": 600.0, "init_time": 60.0}
+    stats = _stats(1)
+    info = {"sweep": tmp_path / "dimension", "resumed": False, "sweep_time": 600.0, "init_time": 60.0,
+            "finished": "2026-12-24 10:00 UTC"}
     frozen = {r.source: describe([0.5, 0.7]) for r in dimension.RELEARNS}
     spread = {f"s{j}": describe([0.1, 0.3]) for j in range(2)}
     tables = {"spending_rows": ["| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |"],
               "base_rows": ["| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |"],
               "base": {"4d-staged": spread, "4d-staged-gp": spread}}
-    dimension.write_report(info, stats, frozen, tables, tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
-                           figure_dir=tmp_path, cmd="python benchmarks/dimension.py", mass=0.04)
-    text = (tmp_path / "d.md").read_text()
+    text = dimension.write_report(info, stats, frozen, tables, tmp_path / "d.md", episodes=4, seed=2026, jobs=2,
+                                  figure_dir=tmp_path, cmd="kickctl study run dimension", mass=0.04)
     heads = [x for x in text.splitlines() if x.startswith("#")]
     assert heads[:4] == ["# The dimension study: one stage against stages, as the rolling task gains dimensions",
                          "## The tasks", "## Trials and errors against dimension", "### Growth per added dimension"]
@@ -103,7 +98,7 @@ def _rec(stage, goal, kind, success, h=(0.0, 0.0), h_stage=(0.0, 0.0), stage_nam
                            stage_name=stage_name)
 
 
-def test_base_spread_is_the_median_over_goals_of_the_widest_spread_in_box_widths(dimension):
+def test_base_spread_is_the_median_over_goals_of_the_widest_spread_in_box_widths():
     low, high = (0.0, 0.0), (2.0, 10.0)
     recs = [
         # stage 1, goal 1: bases (1, 5) and (1.5, 5) -> spreads 0.25, 0 of the widths -> 0.25

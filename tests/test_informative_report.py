@@ -1,5 +1,5 @@
-"""benchmarks/informative.py on kickctl.study: its two studies, its pick, the regimen it names, and its text
-(benchmarks/reports/informative.md.j2), checked against the rows the numbers come from.
+"""kickctl.studies.informative on kickctl.study: its two studies, its pick, the regimen it names, and its text
+(templates/informative.md.j2), checked against the rows the numbers come from.
 
 The studies themselves (PyBullet, 80 episodes) are run by hand."""
 
@@ -8,15 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from benchmark_module import load_benchmark
+from kickctl.studies import TEMPLATES, informative
+from kickctl.study.common import render
 from kickctl.regimen import load_regimen
 from kickctl.study import ResultTable
 from markdown_check import check_markdown
-
-
-@pytest.fixture(scope="module")
-def informative():
-    return load_benchmark("informative")
 
 
 def _table(spec, worst_means, rng, n=5):
@@ -29,7 +25,7 @@ def _table(spec, worst_means, rng, n=5):
     return ResultTable(rows)
 
 
-def test_the_pick_is_the_least_mean_worst_case_and_the_check_is_the_default_against_it(informative):
+def test_the_pick_is_the_least_mean_worst_case_and_the_check_is_the_default_against_it():
     tune = informative.tune_study(10)
     assert len(tune.cells) == 4 and tune.seed != informative.HELD_SEED
     _, tables = informative.rows(tune, _table(tune, [0.4, 0.35, 0.5, 0.2], np.random.default_rng(1)))
@@ -52,7 +48,7 @@ def test_the_named_regimen_is_the_chosen_cell():
     assert a == b
 
 
-def test_the_text_is_well_formed_and_the_verdict_is_the_rows(informative):
+def test_the_text_is_well_formed_and_the_verdict_is_the_rows():
     rng = np.random.default_rng(2)
     tune = informative.tune_study(10)
     tune_rows, tune_tables = informative.rows(tune, _table(tune, [0.4, 0.35, 0.5, 0.2], rng))
@@ -61,13 +57,13 @@ def test_the_text_is_well_formed_and_the_verdict_is_the_rows(informative):
     v = informative.verdict(held_tables)
     w = [np.mean(t.values("worst_error")) for t in held_tables]
     assert f"{w[1]:.3g} m against the default's {w[0]:.3g} m ({w[1] / w[0]:.2f} times" in v
-    text = informative.render("informative.md.j2", cmd="c", now="n", chosen="informative, 32 candidates",
+    text = render(TEMPLATES / "informative.md.j2", cmd="c", now="n", chosen="informative, 32 candidates",
                               tune={"seed": 8081, "episodes": 10, "path": "p", "rows": tune_rows},
                               held={"seed": 9091, "episodes": 20, "path": "q", "rows": held_rows}, verdict=v)
     assert len(check_markdown(text)) == 2 and v in text
 
 
-def test_when_the_default_wins_the_choice_the_check_is_the_variant_against_it(informative):
+def test_when_the_default_wins_the_choice_the_check_is_the_variant_against_it():
     rng = np.random.default_rng(3)
     tune = informative.tune_study(10)
     _, tables = informative.rows(tune, _table(tune, [0.2, 0.35, 0.5, 0.3], rng))

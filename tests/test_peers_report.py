@@ -14,19 +14,14 @@ import numpy as np
 import pytest
 import yaml
 
-from benchmark_module import load_benchmark
+from kickctl.studies import peers
 from markdown_check import check_markdown
 from kickctl.regimen import load_regimen
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(scope="module")
-def peers():
-    return load_benchmark("peers")
-
-
-def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(peers):
+def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner():
     """The default regimen of a task is the report's regimen with only the learner the tuning chose
     for that kind (so its trials are the report's cell's, seed for seed): checked field by field
     against the YAML of the two files, not through the report's own comparison."""
@@ -53,14 +48,14 @@ def _cell(curves: list[list[tuple[int, float]]]) -> dict:
     return {"curves": [{"points": [{"trials": t, "mean_error": e} for t, e in c]} for c in curves]}
 
 
-def _info(peers, task, cells):
+def _info(task, cells):
     names = list(cells)
     return {"names": names, "labels": {n: n.split("-", 1)[1] for n in names},
             "levels": {n: peers.to_levels(cells[n], task.levels) for n in names},
             "tops": {n: max(p["trials"] for c in cells[n]["curves"] for p in c["points"]) + 1 for n in names}}
 
 
-def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curves(peers):
+def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curves():
     task = next(t for t in peers.TASKS if t.key == "rolling-1")
     at = peers.PICK_AT
     rng = np.random.default_rng(3)
@@ -79,7 +74,7 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
     assert scores["rolling-1-b"] < scores["rolling-1-a"] < scores["rolling-1-c"]
     assert scores["rolling-1-a"] - scores["rolling-1-b"] == pytest.approx(math.log10(2), abs=0.05)
 
-    info = _info(peers, task, cells)
+    info = _info(task, cells)
     rows = peers.targets_lines(task, cells, info, "rolling-1-b")
     # b is never worse than a or c at any checkpoint: the "every checkpoint" row is met
     assert rows[-1].endswith("| met |")
@@ -106,7 +101,7 @@ def test_the_pick_is_the_lowest_mean_log_median_and_the_targets_follow_the_curve
         assert f"{peer.split('-', 2)[2]} at {med_trials(cells[peer]):.0f};" in line
 
 
-def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_checkpoint(peers):
+def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_checkpoint():
     """Issue 21's rows: the trials ratio is taken against the better (fewer trials to 0.15 m) of BoTorch
     and GPREPS, by brute force; a checkpoint at which the default's median is worse is named; the stand
     task is judged at 15 and 25 trials only."""
@@ -117,7 +112,7 @@ def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_chec
     cells = {"rolling-1-gp-forward": _cell([[(t, curve[t] * f) for t in at] for f in (0.9, 1.0, 1.1)]),
              "rolling-1-botorch": _cell([[(t, 2 * curve[t] * f) for t in at] for f in (0.9, 1.0, 1.1)]),
              "rolling-1-gpreps": _cell([[(t, 0.6 / math.sqrt(t / 2) * f) for t in at] for f in (0.9, 1.0, 1.1)])}
-    info = _info(peers, task, cells)
+    info = _info(task, cells)
     rows = peers.peer_targets_lines(task, cells, info, "rolling-1-gp-forward")
     firsts = {n: float(np.median([next((p["trials"] for p in c["points"] if p["mean_error"] <= 0.15), max(at) + 1)
                                   for c in cell["curves"]])) for n, cell in cells.items()}
@@ -135,17 +130,17 @@ def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_chec
     good = _cell([[(15, 0.01), (25, 0.01), (50, 0.05)]])
     peer = _cell([[(15, 0.02), (25, 0.02), (50, 0.01)]])
     sc = {"stand-gp-forward": good, "stand-botorch": peer}
-    rows_s = peers.peer_targets_lines(stand, sc, _info(peers, stand, sc), "stand-gp-forward")
+    rows_s = peers.peer_targets_lines(stand, sc, _info(stand, sc), "stand-gp-forward")
     assert len(rows_s) == 1 and rows_s[0].endswith("| met |") and "t = 15 and 25" in rows_s[0]
     sc["stand-botorch"] = _cell([[(15, 0.02), (25, 0.005), (50, 0.01)]])
-    rows_s = peers.peer_targets_lines(stand, sc, _info(peers, stand, sc), "stand-gp-forward")
+    rows_s = peers.peer_targets_lines(stand, sc, _info(stand, sc), "stand-gp-forward")
     assert "worse at 25 (1 vs 0.5 cm" in rows_s[0] and rows_s[0].endswith("**not met** |")
 
 
 # -- the report end to end on a tiny spec (kickctl.study underneath) ------------------------------
 
 @pytest.fixture(scope="module")
-def tiny(peers, tmp_path_factory):
+def tiny(tmp_path_factory):
     """The report's main on the stand task, analytic backend, --quick sizes; the compute-per-trial
     timing (a minute of GP fits, and a measurement, not the report's structure) replaced by fixed numbers."""
     out = tmp_path_factory.mktemp("peers")
@@ -180,7 +175,7 @@ def test_the_tiny_report_has_its_sections_and_well_formed_tables(tiny):
     assert "`python benchmarks/peers_tuning.py`" in text
 
 
-def test_an_edited_cell_refuses_the_reused_sweep(peers, tiny):
+def test_an_edited_cell_refuses_the_reused_sweep(tiny):
     out, _ = tiny
     sweep = out / "defaults"
     rec = json.loads((sweep / "sweep.json").read_text())

@@ -1,14 +1,10 @@
-"""benchmarks/transfer.py's reading of the fitted correlations, against lists built by hand."""
+"""kickctl.studies.transfer's reading of the fitted correlations, against lists built by hand."""
 
 from __future__ import annotations
 
 import statistics
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import transfer  # noqa: E402
+from kickctl.studies import transfer
 
 
 def _row(i, trials, early, end):

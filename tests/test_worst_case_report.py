@@ -1,4 +1,4 @@
-"""benchmarks/worst_case.py: the split of a worst-case error adds up to it, and the template renders.
+"""kickctl.studies.worst_case: the split of a worst-case error adds up to it, and the template renders.
 
 The diagnosis itself (the check study's 20 episodes, a search of PyBullet kicks per worst condition) is run
 by hand."""
@@ -7,13 +7,9 @@ from __future__ import annotations
 
 import pytest
 
-from benchmark_module import load_benchmark
+from kickctl.studies import TEMPLATES, worst_case as worst
+from kickctl.study.common import render
 from markdown_check import check_markdown
-
-
-@pytest.fixture(scope="module")
-def worst():
-    return load_benchmark("worst_case")
 
 
 @pytest.mark.parametrize("d", [
@@ -22,7 +18,7 @@ def worst():
     {"error": 0.3, "feasible": True, "floor": 0.0, "model_error": 0.0, "predicted_miss": 0.0},
     {"error": 4.2, "feasible": False, "floor": None, "model_error": None, "predicted_miss": None},
 ])
-def test_the_shares_of_a_worst_case_add_up_to_it(worst, d):
+def test_the_shares_of_a_worst_case_add_up_to_it(d):
     s = worst.shares(d)
     assert sum(s.values()) == pytest.approx(d["error"], rel=1e-12) and min(s.values()) >= 0
     if not d["feasible"]:
@@ -40,7 +36,7 @@ def _diagnosed(errors, feasible=True):
             for i, e in enumerate(errors)]
 
 
-def test_a_run_is_summarised_by_its_shares_largest_first(worst):
+def test_a_run_is_summarised_by_its_shares_largest_first():
     rows = _diagnosed([0.5, 0.9])
     for r in rows:
         r["shares"] = worst.shares(r)
@@ -56,12 +52,12 @@ def test_a_run_is_summarised_by_its_shares_largest_first(worst):
 
 
 @pytest.mark.parametrize("shipped", ["10.0", "1.0"])
-def test_the_text_is_well_formed(worst, shipped):
+def test_the_text_is_well_formed(shipped):
     rows = _diagnosed([0.784, 0.3])
     for r in rows:
         r["shares"] = worst.shares(r)
     d = worst.summarise(rows)
-    text = worst.render("worst-case.md.j2", cmd="c", now="n", search=8, diag={"before": d, "after": d},
+    text = render(TEMPLATES / "worst-case.md.j2", cmd="c", now="n", search=8, diag={"before": d, "after": d},
                         before_path="b", after_path="a", shipped=shipped,
                         fix={"tune_seed": 8081, "check_seed": 9191, "tune_path": "t", "check_path": "c",
                              "tune_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"], "check_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
@@ -70,7 +66,7 @@ def test_the_text_is_well_formed(worst, shipped):
     assert ("ships with this weight, 10.0" in text) == (shipped == "10.0")
 
 
-def test_the_fix_is_chosen_on_one_seed_and_checked_on_another(worst):
+def test_the_fix_is_chosen_on_one_seed_and_checked_on_another():
     tune, check = worst.fix_studies("10.0")
     assert tune.seed != check.seed and [dict(c.overrides)[worst.KEY] for c in check.cells] == ["1.0", "10.0"]
     # every cell pins the weight, so neither study moves when the default does: the check's first cell is the

@@ -32,7 +32,16 @@ __all__ = ["REGISTRY", "TEMPLATES", "names", "get", "options_of", "UnknownStudy"
 
 #: The study modules by name (``NAME``), each ``kickctl.studies.<module>``.
 REGISTRY: dict[str, str] = {
+    "paper": "kickctl.studies.paper",
+    "peers": "kickctl.studies.peers",
+    "peers-tuning": "kickctl.studies.peers_tuning",
+    "dimension": "kickctl.studies.dimension",
+    "decomposition": "kickctl.studies.decomposition",
+    "gp-sample-efficiency": "kickctl.studies.gp_sample_efficiency",
     "stopping": "kickctl.studies.stopping",
+    "informative": "kickctl.studies.informative",
+    "worst-case": "kickctl.studies.worst_case",
+    "transfer": "kickctl.studies.transfer",
 }
 
 #: The studies' templates (package data).

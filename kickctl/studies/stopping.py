@@ -21,7 +21,7 @@ from kickctl.compare import rank_test
 from kickctl.format import fmt_mean, fmt_p
 from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, Study, run_study
-from kickctl.study.common import command, regimen, render, stamp, stderr_log
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
 
 NAME = "stopping"
 DOC = "stopping.md"
@@ -58,7 +58,7 @@ def task_section(task: str, spec: Study, path: Path, table, unit: str, scale: fl
 
 def describe() -> str:
     """One line: what the study measures."""
-    return __doc__.splitlines()[0]
+    return summary_line(__doc__)
 
 
 def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = SEED,
@@ -74,7 +74,5 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
         sections.append(task_section(task, spec, res.path, res.table(), unit, scale))
     cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
                   episodes=episodes if episodes != EPISODES else None)
-    doc = Path(doc) if doc is not None else Path(out) / DOC
-    doc.write_text(render(TEMPLATES / "stopping.md.j2", cmd=cmd, now=stamp(results), seed=seed, episodes=episodes,
-                          tasks=sections))
-    return doc
+    return write_doc(render(TEMPLATES / "stopping.md.j2", cmd=cmd, now=stamp(results), seed=seed, episodes=episodes,
+                            tasks=sections), doc, out, DOC)

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
-__all__ = ["HELDOUT_SEED", "REGIMENS", "regimen", "render", "flow", "stderr_log", "stamp", "command"]
+__all__ = ["HELDOUT_SEED", "REGIMENS", "regimen", "render", "flow", "stderr_log", "stamp", "wall_seconds", "summary_line", "command", "write_doc"]
 
 #: The held-out root seed of the reports (docs/results.md's): it chose no setting, so rows run on it
 #: in several reports are the same episodes and comparable.
@@ -25,9 +25,10 @@ REGIMENS = Path(__file__).resolve().parents[1] / "regimens"
 
 
 def regimen(name: str) -> str:
-    """The path of the shipped regimen ``name`` (``"one-stage-gp.yaml"``), from an installed kickctl or a
-    checkout alike. A regimen's ``extends:`` is read beside it, so shipped regimens extend each other."""
-    path = REGIMENS / name
+    """The path of the shipped regimen ``name`` (``"one-stage-gp.yaml"``, or ``"regimens/one-stage-gp.yaml"``
+    as the docs write it), from an installed kickctl or a checkout alike. A regimen's ``extends:`` is read
+    beside it, so shipped regimens extend each other."""
+    path = REGIMENS / Path(name).name
     if not path.is_file():
         raise FileNotFoundError(f"{name}: no such regimen shipped with kickctl (in {REGIMENS})")
     return str(path)
@@ -60,15 +61,49 @@ def stderr_log() -> Callable[[str], None]:
     return log
 
 
-def stamp(results: Iterable) -> str:
-    """When the study's runs were finished: the latest ``end`` of the sweeps of ``results``
-    (:class:`~kickctl.study.StudyResult`), as ``YYYY-MM-DD HH:MM UTC``. A report stamped so is the same,
-    byte for byte, each time it is rendered from the same runs (never the wall clock of the rendering)."""
-    ends = [r.sweep.record.get("end") or r.sweep.record.get("start") for r in results]
-    ends = [_dt.datetime.fromisoformat(e) for e in ends if e]
+def _record(folder) -> dict:
+    """The ``sweep.json`` of a sweep folder, else the ``run.json`` of a run directory (a path, or an
+    object with a ``path``)."""
+    import json
+
+    path = Path(getattr(folder, "path", folder))
+    record = path / "sweep.json" if (path / "sweep.json").exists() else path / "run.json"
+    return json.loads(record.read_text())
+
+
+def wall_seconds(folder) -> float:
+    """A sweep's or a run's wall time as its record gives it: ``end - start`` (s; resumes included);
+    ``nan`` while it has not ended."""
+    rec = _record(folder)
+    if not rec.get("start") or not rec.get("end"):
+        return float("nan")
+    return (_dt.datetime.fromisoformat(rec["end"]) - _dt.datetime.fromisoformat(rec["start"])).total_seconds()
+
+
+def stamp(folders: Iterable) -> str:
+    """When a study's runs were finished: the latest ``end`` (else ``start``) recorded by the sweep folders
+    or run directories ``folders`` (paths, or objects with a ``path``: :class:`~kickctl.study.StudyResult`,
+    :class:`~kickctl.runs.Run`), as ``YYYY-MM-DD HH:MM UTC``. A report stamped so is the same, byte for
+    byte, each time it is rendered from the same runs (never the wall clock of the rendering)."""
+    ends = []
+    for f in folders:
+        info = _record(f)
+        when = info.get("end") or info.get("start")
+        if when:
+            ends.append(_dt.datetime.fromisoformat(when))
     if not ends:
         return "(no runs)"
     return max(ends).astimezone(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+
+
+def summary_line(doc: str) -> str:
+    """A module docstring's first sentence as one line of plain text (a study's ``describe()``):
+    reST roles and literals unwrapped (``:mod:`x``` and ````x```` are ``x``)."""
+    import re
+
+    text = " ".join(doc.strip().split("\n\n")[0].split())
+    text = re.sub(r":\w+:`([^`]*)`", r"\1", text).replace("``", "")
+    return re.split(r"(?<=\.) (?=[A-Z])", text)[0]
 
 
 def command(name: str, *, jobs: int, out: Path | str, **options) -> str:
@@ -79,3 +114,11 @@ def command(name: str, *, jobs: int, out: Path | str, **options) -> str:
         if value is not None:
             parts += ["--option", f"{key}={flow(value)}"]
     return " ".join(parts)
+
+
+def write_doc(text: str, doc: Path | str | None, out: Path | str, name: str) -> Path:
+    """Write a study's report to ``doc``, or (``None``) to ``out/name`` (``name``: its docs/ file); its path."""
+    path = Path(doc) if doc is not None else Path(out) / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(text)
+    return path

@@ -1,9 +1,9 @@
 """The rolling default's worst case, diagnosed before and after its fix: which conditions produce it and
 what it is made of (docs/worst-case.md).
 
-Run by hand; it writes docs/worst-case.md::
+It writes docs/worst-case.md::
 
-    python benchmarks/worst_case.py --jobs 2 --out /work/runs-23
+    kickctl study run worst-case --jobs 2 --out /work/runs-23 --doc docs/worst-case.md
 
 The fix tried is a larger weight of the posterior variance in the GP forward model's solve. It is chosen on
 root seed 8081 (10 episodes a weight, by the mean worst case) and checked on root seed 9191 (20 episodes,
@@ -15,7 +15,7 @@ evaluation kick it measures:
 * **miss penalty**: the kick was infeasible and scored the penalty (the distance to the goal mouth's
   farthest corner), not an error of where it went;
 * **unreachable**: the least error the backend itself reaches for that condition, by a search of
-  ``--search`` uniform kicks in the h box plus as many perturbations of the sent kick (5% of each range):
+  ``search`` uniform kicks in the h box plus as many perturbations of the sent kick (5% of each range):
   the part of the error no learner could remove (an upper bound of the true floor: the search can miss);
 * **model error**: ``||f(x0, h) - xf||``, the rebuilt model's predicted outcome of the kick it sent against
   the outcome: the model was wrong about that kick;
@@ -31,17 +31,16 @@ unreachable share, and the rest is split between the model's error and its predi
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from informative import comparison, least_worst, rows as study_rows  # noqa: E402  (the same tables and tests)
-from report_common import ROOT, render, stderr_log  # noqa: E402
+from kickctl.studies import TEMPLATES
+from kickctl.studies.informative import comparison, least_worst, rows as study_rows   # the same tables and tests
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
 
+NAME = "worst-case"
+DOC = "worst-case.md"
 SEARCH = 256
 PERTURB = 0.05
 #: The fix tried: a larger weight of the posterior variance in the solve (kicks kept where the model is sure),
@@ -49,7 +48,7 @@ PERTURB = 0.05
 #: cell, by the mean worst case; checked on 9191, 20 episodes, which chose nothing and is used by no other report.
 WEIGHTS = ("1.0", "3.0", "10.0")
 FIX_TUNE_SEED, FIX_CHECK_SEED = 8081, 9191
-REGIMEN = "regimens/one-stage-gp.yaml"
+REGIMEN = regimen("one-stage-gp.yaml")
 KEY = "learner.variance_weight"
 
 
@@ -170,45 +169,41 @@ def default_weight() -> str:
     """The rolling default's variance weight as shipped (``regimens/one-stage-gp.yaml``)."""
     from kickctl.regimen import load_regimen
 
-    return f"{load_regimen(ROOT / REGIMEN).learner.variance_weight:.1f}"
+    return f"{load_regimen(REGIMEN).learner.variance_weight:.1f}"
 
 
-def main() -> None:
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, search: int = SEARCH) -> Path:
+    """Run or reuse the choosing and the checking studies under ``out``, diagnose the check's worst cases
+    (``search`` uniform kicks a condition) and write the report (default ``out/worst-case.md``)."""
     from kickctl.runs import Run
     from kickctl.study import run_study
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs")
-    ap.add_argument("--search", type=int, default=SEARCH)
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "worst-case.md")
-    a = ap.parse_args()
-    log = stderr_log()
+    log = log or stderr_log()
     tune = fix_studies()
-    t_res = run_study(tune, a.out, f"vw-tune-{FIX_TUNE_SEED}", jobs=a.jobs, log=log)
+    t_res = run_study(tune, out, f"vw-tune-{FIX_TUNE_SEED}", jobs=jobs, log=log)
     tune_rows, tune_tables = study_rows(tune, t_res.table(), (KEY,))
     chosen = dict(tune.cells[least_worst(tune_tables)].overrides)[KEY]
     _, check = fix_studies(chosen)
-    c_res = run_study(check, a.out, f"vw-check-{FIX_CHECK_SEED}", jobs=a.jobs, log=log)
+    c_res = run_study(check, out, f"vw-check-{FIX_CHECK_SEED}", jobs=jobs, log=log)
     check_rows, check_tables = study_rows(check, c_res.table(), (KEY,))
     before, after = (Run.open(c_res.path / c.name) for c in check.sweep_cells())
-    diag = {"before": summarise(diagnose_run(before, a.search, log)),
-            "after": summarise(diagnose_run(after, a.search, log))}
+    diag = {"before": summarise(diagnose_run(before, search, log)),
+            "after": summarise(diagnose_run(after, search, log))}
     text, status = comparison(check_tables, name="chosen weight", base="old weight")
     fix = text + {
         "better": "A larger variance weight lowers the worst case on a seed that chose nothing, for the trials shown.",
         "lower": "It points the same way on the seed that chose nothing, but the worst case's difference is not "
                  "significant at 20 episodes a cell.",
         "not": "The fix does not hold up on a seed that chose nothing."}[status]
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = f"python benchmarks/worst_case.py --jobs {a.jobs} --out {a.out} --search {a.search}"
-    a.doc.write_text(render("worst-case.md.j2", cmd=cmd, now=now, search=a.search, diag=diag,
-                            before_path=before.path, after_path=after.path, shipped=default_weight(),
-                            fix={"tune_seed": FIX_TUNE_SEED, "check_seed": FIX_CHECK_SEED, "tune_path": t_res.path,
-                                 "check_path": c_res.path, "tune_rows": tune_rows, "check_rows": check_rows,
-                                 "chosen": chosen, "verdict": fix}))
-    print(f"wrote {a.doc}")
-
-
-if __name__ == "__main__":
-    main()
+    cmd = command(NAME, jobs=jobs, out=out, search=search if search != SEARCH else None)
+    text = render(TEMPLATES / "worst-case.md.j2", cmd=cmd, now=stamp([t_res, c_res]), search=search, diag=diag,
+                  before_path=before.path, after_path=after.path, shipped=default_weight(),
+                  fix={"tune_seed": FIX_TUNE_SEED, "check_seed": FIX_CHECK_SEED, "tune_path": t_res.path,
+                       "check_path": c_res.path, "tune_rows": tune_rows, "check_rows": check_rows,
+                       "chosen": chosen, "verdict": fix})
+    return write_doc(text, doc, out, DOC)

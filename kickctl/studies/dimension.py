@@ -9,36 +9,33 @@ fingerprint of its resolved cells is this command's, and refused, naming what di
 re-learning runs (:data:`RELEARNS`, one per learner) are made with ``--init-from``
 (:func:`kickctl.training.prepare_init`) on their 9 m one-stage cell's episodes once that cell has
 finished, and reused only if their resolved regimen is today's. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n, median,
-Mann-Whitney U) and the results table, numbers are written by :mod:`kickctl.study.markdown`,
+Mann-Whitney U) and the results table, numbers are written by :mod:`kickctl.format`,
 figures drawn by :mod:`kickctl.plots`.
 
 Usage::
 
-    python benchmarks/dimension.py --jobs 2                      # the report: 20 episodes a cell
-    python benchmarks/dimension.py --episodes 2 --out /tmp/dim --report /tmp/dimension.md   # smoke run
+    kickctl study run dimension --jobs 2 --out runs/dimension --doc docs/dimension.md   # 20 episodes a cell
+    kickctl study run dimension --out /tmp/dim --option episodes=2                      # smoke run
 
-The run directories stay in ``--out`` (default ``runs/dimension-<UTC time>``): inspect them with
-``kickctl compare-runs OUT/dimension``.
+The run directories stay in ``OUT``: inspect them with ``kickctl compare-runs OUT/dimension``. Run again
+on the same ``OUT``, the study is reused (only learning curves it lacks are computed) and the report
+written again from it; its figures go to ``img/dimension/`` beside the report.
 """
 
 from __future__ import annotations
 
-import argparse
-import datetime as _dt
-import json
 import math
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
-R = "regimens/"
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, wall_seconds, write_doc
+
+NAME = "dimension"
+DOC = "dimension.md"
 
 
-#: what the study's run records beside the sweep (wall times), so that --from can write the report again
-STUDY_JSON = "study.json"
 #: seed the regimens were tuned on (docs/dimension.md says what); the report uses another
 TUNING_SEED = 1000
 REPORT_SEED = 2026
@@ -66,38 +63,38 @@ class Row:
 
 
 ROWS = (
-    Row("4d-one", R + "one-stage-improved.yaml", family="shipped", dim=4,
+    Row("4d-one", "one-stage-improved.yaml", family="shipped", dim=4,
         note="one-stage-improved as shipped (60 trials per goal); also the 9 m run the re-learning starts from"),
-    Row("4d-one-gb25", R + "one-stage-improved.yaml", (("stages.0.goal_budget", "25"), ("stages.0.stage_budget", "2000")),
+    Row("4d-one-gb25", "one-stage-improved.yaml", (("stages.0.goal_budget", "25"), ("stages.0.stage_budget", "2000")),
         "one stage", 4, "one-stage-improved with the 5-D and 6-D one-stage regimens' budgets (25 trials per goal, "
                         "2000 per stage)"),
-    Row("5d-one", R + "rolling-5d.yaml", (), "one stage", 5, "rolling-5d.yaml"),
-    Row("6d-one", R + "rolling-6d.yaml", (), "one stage", 6, "rolling-6d.yaml"),
-    Row("4d-staged", R + "paper-4stage-improved.yaml", (), "staged", 4, "paper-4stage-improved.yaml: 4 stages"),
-    Row("5d-staged", R + "rolling-5d-staged.yaml", (), "staged", 5, "rolling-5d-staged.yaml: 5 stages"),
-    Row("6d-staged", R + "rolling-6d-staged.yaml", (), "staged", 6, "rolling-6d-staged.yaml: 6 stages"),
-    Row("stand-3m", R + "stand-kick.yaml", (), "moved goal", note="stand-kick.yaml, its goal at 3 m"),
-    Row("stand-3.6m", R + "stand-kick.yaml", (("goal.distance", "3.6"),), "moved goal",
+    Row("5d-one", "rolling-5d.yaml", (), "one stage", 5, "rolling-5d.yaml"),
+    Row("6d-one", "rolling-6d.yaml", (), "one stage", 6, "rolling-6d.yaml"),
+    Row("4d-staged", "paper-4stage-improved.yaml", (), "staged", 4, "paper-4stage-improved.yaml: 4 stages"),
+    Row("5d-staged", "rolling-5d-staged.yaml", (), "staged", 5, "rolling-5d-staged.yaml: 5 stages"),
+    Row("6d-staged", "rolling-6d-staged.yaml", (), "staged", 6, "rolling-6d-staged.yaml: 6 stages"),
+    Row("stand-3m", "stand-kick.yaml", (), "moved goal", note="stand-kick.yaml, its goal at 3 m"),
+    Row("stand-3.6m", "stand-kick.yaml", (("goal.distance", "3.6"),), "moved goal",
         note="stand-kick.yaml --set goal.distance=3.6"),
-    Row("rolling-11m", R + "one-stage-improved.yaml", (("goal.distance", "11"),), "moved goal",
+    Row("rolling-11m", "one-stage-improved.yaml", (("goal.distance", "11"),), "moved goal",
         note="one-stage-improved.yaml --set goal.distance=11, from scratch"),
     # the same study with each task's default learner (issue 20, item 5): the GP forward model
-    Row("4d-one-gp", R + "one-stage-gp.yaml", family="shipped (default)", dim=4,
+    Row("4d-one-gp", "one-stage-gp.yaml", family="shipped (default)", dim=4,
         note="one-stage-gp, the rolling default, as shipped (60 trials per goal); also the 9 m run its re-learning "
              "starts from"),
-    Row("4d-one-gp-gb25", R + "one-stage-gp.yaml", (("stages.0.goal_budget", "25"), ("stages.0.stage_budget", "2000")),
+    Row("4d-one-gp-gb25", "one-stage-gp.yaml", (("stages.0.goal_budget", "25"), ("stages.0.stage_budget", "2000")),
         "one stage (default)", 4, "one-stage-gp with the 5-D and 6-D one-stage regimens' budgets"),
-    Row("5d-one-gp", R + "rolling-5d-gp.yaml", (), "one stage (default)", 5, "rolling-5d-gp.yaml"),
-    Row("6d-one-gp", R + "rolling-6d-gp.yaml", (), "one stage (default)", 6, "rolling-6d-gp.yaml"),
+    Row("5d-one-gp", "rolling-5d-gp.yaml", (), "one stage (default)", 5, "rolling-5d-gp.yaml"),
+    Row("6d-one-gp", "rolling-6d-gp.yaml", (), "one stage (default)", 6, "rolling-6d-gp.yaml"),
     # its budget cut to 400 trials (the paper's figure is 346) for compute: the GPs of its later stages grow to
     # a thousand experiences and more in the episodes that do not converge, and their cost with them
-    Row("4d-staged-gp", R + "paper-4stage-gp.yaml", (("budget", str(STAGED_GP_BUDGET)),), "staged (default)", 4,
+    Row("4d-staged-gp", "paper-4stage-gp.yaml", (("budget", str(STAGED_GP_BUDGET)),), "staged (default)", 4,
         f"paper-4stage-gp.yaml: 4 stages, the default learner in each; budget {STAGED_GP_BUDGET} trials"),
-    Row("stand-3m-gp", R + "stand-kick-noisy-gp.yaml", (), "moved goal (default)",
+    Row("stand-3m-gp", "stand-kick-noisy-gp.yaml", (), "moved goal (default)",
         note="stand-kick-noisy-gp.yaml (the stand default, tracker noise), its goal at 3 m"),
-    Row("stand-3.6m-gp", R + "stand-kick-noisy-gp.yaml", (("goal.distance", "3.6"),), "moved goal (default)",
+    Row("stand-3.6m-gp", "stand-kick-noisy-gp.yaml", (("goal.distance", "3.6"),), "moved goal (default)",
         note="stand-kick-noisy-gp.yaml --set goal.distance=3.6"),
-    Row("rolling-11m-gp", R + "one-stage-gp.yaml", (("goal.distance", "11"),), "moved goal (default)",
+    Row("rolling-11m-gp", "one-stage-gp.yaml", (("goal.distance", "11"),), "moved goal (default)",
         note="one-stage-gp.yaml --set goal.distance=11, from scratch"),
 )
 
@@ -118,9 +115,9 @@ class Relearn:
 #: the re-learning runs, LWR's (the old model aimed by the goal point) and the default learner's (the
 #: carried trials as another world's experiences, docs/algorithm.md)
 RELEARNS = (
-    Relearn("rolling-11m-init", R + "one-stage-relearn.yaml", (("goal.distance", "11"),), "rolling-11m", "4d-one",
+    Relearn("rolling-11m-init", "one-stage-relearn.yaml", (("goal.distance", "11"),), "rolling-11m", "4d-one",
             "LWR"),
-    Relearn("rolling-11m-gp-init", R + "one-stage-gp.yaml", (("goal.distance", "11"),), "rolling-11m-gp",
+    Relearn("rolling-11m-gp-init", "one-stage-gp.yaml", (("goal.distance", "11"),), "rolling-11m-gp",
             "4d-one-gp", "GP forward (default)"),
 )
 
@@ -147,60 +144,36 @@ def study_spec(episodes: int, seed: int):
     """The study: every row a cell (named by its key), the 6-D pair's curves at CURVE_AT."""
     from kickctl.study import Cell, Study
 
-    return Study(tuple(Cell(ROOT / row.regimen, row.grid, row.key) for row in ROWS), seed=seed, episodes=episodes,
+    return Study(tuple(Cell(regimen(row.regimen), row.grid, row.key) for row in ROWS), seed=seed, episodes=episodes,
                  checkpoints={k: CURVE_AT for k in CURVE_CELLS})
 
 
-def _relearn(sweep_path: Path, episodes: int, seed: int, jobs: int, log) -> None:
+def _relearn(sweep_path: Path, episodes: int, seed: int, jobs: int, log) -> list[Path]:
     """The re-learning runs inside the study's folder (after their source cells finished): each made,
-    resumed, or reused when its resolved regimen is today's (else SystemExit naming what differs); then
-    evaluated."""
-    from kickctl.study import Cell, FingerprintMismatch, run_initialised
+    resumed, or reused when its resolved regimen is today's (else FingerprintMismatch naming what differs);
+    then evaluated. Returns their directories."""
+    from kickctl.study import Cell, run_initialised
 
-    for r in RELEARNS:
-        try:
-            run_initialised(sweep_path, r.name, Cell(str(ROOT / r.regimen), r.grid, r.name),
-                            source=sweep_path / r.source, seed=seed, episodes=episodes, jobs=jobs, log=log)
-        except FingerprintMismatch as e:
-            raise SystemExit(f"{e}\ngive another --out") from None
+    return [run_initialised(sweep_path, r.name, Cell(regimen(r.regimen), r.grid, r.name), source=sweep_path / r.source,
+                            seed=seed, episodes=episodes, jobs=jobs, log=log).path for r in RELEARNS]
 
 
 def run_study(out: Path, episodes: int, seed: int, jobs: int, log) -> dict:
-    """Train and evaluate every row (one study), with the curves, then the re-learning run; returns
-    what was run (also written to OUT/dimension/study.json)."""
-    from kickctl.study import FingerprintMismatch, run_study as run
+    """Train and evaluate every row (one study), with the curves, then the re-learning runs; run, resumed or
+    reused by :func:`kickctl.study.run_study`'s rule. Returns what was run, its wall times as the sweep's
+    and the runs' records give them (so a report written again from the same runs is the same)."""
+    from kickctl.study import run_study as run
 
-    t0 = time.perf_counter()
-    try:
-        result = run(study_spec(episodes, seed), out, "dimension", jobs=jobs, log=log)
-    except FingerprintMismatch as e:
-        raise SystemExit(f"{e}\ngive another --out") from None
-    sweep_time = time.perf_counter() - t0
-    t1 = time.perf_counter()
-    _relearn(result.path, episodes, seed, jobs, log)
-    init_time = time.perf_counter() - t1
-    info = {"sweep": str(result.path), "status": result.status, "sweep_time": sweep_time, "init_time": init_time,
-            "resumed": result.how != "ran"}
-    (result.path / STUDY_JSON).write_text(json.dumps(info, indent=2) + "\n")
-    return info
+    result = run(study_spec(episodes, seed), out, "dimension", jobs=jobs, log=log)
+    inits = _relearn(result.path, episodes, seed, jobs, log)
+    return {"sweep": result.path, "status": result.status, "sweep_time": wall_seconds(result.path),
+            "init_time": sum(wall_seconds(p) for p in inits), "resumed": bool(result.sweep.record.get("resumed")),
+            "finished": stamp([result.path, *inits])}
 
 
 # ---------------------------------------------------------------------------
 # the report
 # ---------------------------------------------------------------------------
-
-def _ms(d: dict, digits: int = 3) -> str:
-    """mean ± s.e. (n) of a :func:`kickctl.compare.describe` result (kickctl.study.markdown.fmt_mean)."""
-    from kickctl.study.markdown import fmt_mean
-
-    return fmt_mean(d, digits, n=True)
-
-
-def _p(test: dict) -> str:
-    from kickctl.study.markdown import fmt_p
-
-    return fmt_p(test)
-
 
 def _values(stats: dict, metric: str) -> list:
     return [r[metric] for r in stats["per_episode"]]
@@ -277,7 +250,7 @@ def base_rows(sweep_dir: Path) -> tuple[list[str], dict]:
         per = [base_spread(run.trials(i), low, high) for i in range(run.episodes())]
         for stage in [s.name for s in reg.stages[1:]]:
             d = stats.setdefault(key, {})[stage] = describe([p.get(stage) for p in per])
-            lines.append(f"| `{key}` | {stage} | {_ms(d)} | {d['median']:.3g} |" if d["n"] else
+            lines.append(f"| `{key}` | {stage} | {fmt_mean(d, n=True)} | {d['median']:.3g} |" if d["n"] else
                          f"| `{key}` | {stage} | - (no goal with two trials) | - |")
     return lines, stats
 
@@ -338,7 +311,7 @@ def stage_rows(stats: dict) -> list[str]:
         s = stats[key]
         total = s["metrics"]["trials_total"]["mean"] or math.nan
         for st, d in s["trials_by_stage"].items():
-            lines.append(f"| `{key}` | {st} | {_ms(d)} | {d['median']:.4g} | "
+            lines.append(f"| `{key}` | {st} | {fmt_mean(d, n=True)} | {d['median']:.4g} | "
                          f"{(d['mean'] or 0) / total:.0%} |" if d["n"] else f"| `{key}` | {st} | - | - | - |")
     return lines
 
@@ -374,7 +347,7 @@ def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> dict:
                     f"| `{k}` | 0/{len(reach[k])} | - |")
     test = censored_rank_test(reach["6d-staged"], reach["6d-one"], above)
     default = censored_rank_test(reach["6d-one-gp"], reach["6d-one"], above)
-    return {"level": f"{level:.3g}", "table": table, "reach": rows, "p": _p(test), "p_default": _p(default)}
+    return {"level": f"{level:.3g}", "table": table, "reach": rows, "p": fmt_p(test), "p_default": fmt_p(default)}
 
 
 def trial_tables(sweep_dir: Path) -> dict:
@@ -385,16 +358,13 @@ def trial_tables(sweep_dir: Path) -> dict:
 
 
 def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path, *, episodes: int, seed: int,
-                 jobs: int, figure_dir: Path, cmd: str, mass: float) -> None:
-    """docs/dimension.md: benchmarks/reports/dimension.md.j2 filled in."""
-    from report_common import render
-
+                 jobs: int, figure_dir: Path, cmd: str, mass: float) -> str:
+    """docs/dimension.md: templates/dimension.md.j2 filled in."""
     from kickctl.backends.pybullet.backend import REACH
     from kickctl.compare import rank_test
     from kickctl.plots import scaling_figure
 
     m = {k: s["metrics"] for k, s in stats.items()}
-    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     dimension_rows = []
     for row in ROWS:
         if row.dim is None:
@@ -404,8 +374,8 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         dimension_rows.append(
             f"| `{row.key}` | {row.learner} | {row.note} | {row.dim} | {s['episodes']} | "
             f"{s['converged']}/{s['episodes']} | "
-            f"{_ms(mm['trials_total'], 4)} | {mm['trials_total']['median']:.4g} | {_ms(mm['mean_error'])} | "
-            f"{mm['mean_error']['median']:.3g} | {_ms(mm['worst_error'])} |")
+            f"{fmt_mean(mm['trials_total'], 4, n=True)} | {mm['trials_total']['median']:.4g} | {fmt_mean(mm['mean_error'], n=True)} | "
+            f"{mm['mean_error']['median']:.3g} | {fmt_mean(mm['worst_error'], n=True)} |")
     series = []
     for fam in ("one stage", "staged", "one stage (default)", "staged (default)"):
         for row in ROWS:
@@ -429,8 +399,8 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         te = rank_test(_values(stats[a], "mean_error"), _values(stats[b], "mean_error"))
         tests[d] = (tt, te)
         pair_rows.append(f"| {d} | `{a}` | `{b}` | {m[a]['trials_total']['mean']:.4g} / "
-                         f"{m[b]['trials_total']['mean']:.4g} | {_p(tt)} | {m[a]['mean_error']['mean']:.3g} / "
-                         f"{m[b]['mean_error']['mean']:.3g} | {_p(te)} |")
+                         f"{m[b]['trials_total']['mean']:.4g} | {fmt_p(tt)} | {m[a]['mean_error']['mean']:.3g} / "
+                         f"{m[b]['mean_error']['mean']:.3g} | {fmt_p(te)} |")
 
     # the paper's claim
     a6, b6 = m["6d-one"], m["6d-staged"]
@@ -439,18 +409,18 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
     tt6, te6 = tests[6]
     if fewer and as_good:
         verdict = (f"**holds at 6-D**: the six stages learned in fewer trials ({b6['trials_total']['mean']:.4g} "
-                   f"against {a6['trials_total']['mean']:.4g}, p = {_p(tt6)}) to a mean error no larger "
-                   f"({b6['mean_error']['mean']:.3g} m against {a6['mean_error']['mean']:.3g} m, p = {_p(te6)}).")
+                   f"against {a6['trials_total']['mean']:.4g}, p = {fmt_p(tt6)}) to a mean error no larger "
+                   f"({b6['mean_error']['mean']:.3g} m against {a6['mean_error']['mean']:.3g} m, p = {fmt_p(te6)}).")
     elif fewer:
         verdict = (f"**not shown at 6-D**: the six stages stop after fewer trials ({b6['trials_total']['mean']:.4g} "
-                   f"against {a6['trials_total']['mean']:.4g}, p = {_p(tt6)}) but at a larger mean error "
-                   f"({b6['mean_error']['mean']:.3g} m against {a6['mean_error']['mean']:.3g} m, p = {_p(te6)}), so "
+                   f"against {a6['trials_total']['mean']:.4g}, p = {fmt_p(tt6)}) but at a larger mean error "
+                   f"({b6['mean_error']['mean']:.3g} m against {a6['mean_error']['mean']:.3g} m, p = {fmt_p(te6)}), so "
                    "they did not reach the same error in fewer trials.")
     else:
         verdict = (f"**does not hold at 6-D**: the six stages needed no fewer trials ({b6['trials_total']['mean']:.4g} "
-                   f"against {a6['trials_total']['mean']:.4g}, p = {_p(tt6)}) and reached a mean error of "
+                   f"against {a6['trials_total']['mean']:.4g}, p = {fmt_p(tt6)}) and reached a mean error of "
                    f"{b6['mean_error']['mean']:.3g} m against one stage's {a6['mean_error']['mean']:.3g} m "
-                   f"(p = {_p(te6)}).")
+                   f"(p = {fmt_p(te6)}).")
     one_growth = m["6d-one"]["trials_total"]["mean"] / m["4d-one-gb25"]["trials_total"]["mean"]
     st_growth = m["6d-staged"]["trials_total"]["mean"] / m["4d-staged"]["trials_total"]["mean"]
 
@@ -464,18 +434,18 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         for k in (r.name, r.like):
             s = stats[k]
             rows.append(f"| `{k}` | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-                        f"{_ms(m[k]['trials_total'], 4)} | {m[k]['trials_total']['median']:.4g} | "
-                        f"{_ms(m[k]['mean_error'])} | {m[k]['mean_error']['median']:.3g} | "
-                        f"{_ms(m[k]['worst_error'])} |")
+                        f"{fmt_mean(m[k]['trials_total'], 4, n=True)} | {m[k]['trials_total']['median']:.4g} | "
+                        f"{fmt_mean(m[k]['mean_error'], n=True)} | {m[k]['mean_error']['median']:.3g} | "
+                        f"{fmt_mean(m[k]['worst_error'], n=True)} |")
         ratio = a["trials_total"]["mean"] / b["trials_total"]["mean"]
         relearn.append({
             "name": r.name, "regimen": r.regimen, "source": r.source, "like": r.like, "learner": r.learner,
             "rows": rows, "source_trials": f"{m[r.source]['trials_total']['mean']:.4g}", "ratio": ratio,
-            "ratio_text": f"{ratio:.2f}", "p_trials": _p(tt), "p_error": _p(te), "te": te,
+            "ratio_text": f"{ratio:.2f}", "p_trials": fmt_p(tt), "p_error": fmt_p(te), "te": te,
             "error": a["mean_error"]["mean"], "like_error": b["mean_error"]["mean"],
             "error_text": f"{a['mean_error']['mean']:.3g}", "like_error_text": f"{b['mean_error']['mean']:.3g}",
             "median": f"{a['trials_total']['median']:.4g}", "like_median": f"{b['trials_total']['median']:.4g}",
-            "frozen": _ms(frozen[r.source])})
+            "frozen": fmt_mean(frozen[r.source], n=True)})
     moved_rows = []
     for k, goal in (("stand-3m", "stand, 3 m (shipped)"), ("stand-3.6m", "stand, 3.6 m"),
                     ("4d-one", "rolling, 9 m (shipped)"), ("rolling-11m", "rolling, 11 m"),
@@ -485,7 +455,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         s = stats[k]
         learner = next(row.learner for row in ROWS if row.key == k)
         moved_rows.append(f"| `{k}` | {learner} | {goal} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-                          f"{_ms(m[k]['trials_total'], 4)} | {_ms(m[k]['mean_error'])} | {_ms(m[k]['worst_error'])} |")
+                          f"{fmt_mean(m[k]['trials_total'], 4, n=True)} | {fmt_mean(m[k]['mean_error'], n=True)} | {fmt_mean(m[k]['worst_error'], n=True)} |")
 
     # targets: the LWR study's own (the issue that asked for it), then issue 20's for the default learner
     def met(ok: bool) -> str:
@@ -547,8 +517,8 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         tw = rank_test(_values(stats[a], "worst_error"), _values(stats[b], "worst_error"))
         learner_rows.append(
             f"| {d} | `{a}` | `{b}` | {m[a]['trials_total']['mean']:.4g} / {m[b]['trials_total']['mean']:.4g} | "
-            f"{_p(tt)} | {m[a]['mean_error']['mean']:.3g} / {m[b]['mean_error']['mean']:.3g} | {_p(te)} | "
-            f"{m[a]['worst_error']['mean']:.3g} / {m[b]['worst_error']['mean']:.3g} | {_p(tw)} |")
+            f"{fmt_p(tt)} | {m[a]['mean_error']['mean']:.3g} / {m[b]['mean_error']['mean']:.3g} | {fmt_p(te)} | "
+            f"{m[a]['worst_error']['mean']:.3g} / {m[b]['worst_error']['mean']:.3g} | {fmt_p(tw)} |")
     stalled = max(stats["4d-staged-gp"]["trials_by_stage"].items(), key=lambda kv: kv[1]["mean"] or 0)
     default = {
         "learner_rows": learner_rows, "spending_rows": tables["spending_rows"], "base_rows": tables["base_rows"],
@@ -559,13 +529,13 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         "paper_worst": f"{paper4['worst_error']['mean']:.3g}",
         "paper_converged": f"{stats['4d-staged-gp']['converged']}/{stats['4d-staged-gp']['episodes']}",
         "staged_budget": STAGED_GP_BUDGET,
-        "stalled_stage": stalled[0], "stalled_trials": _ms(stalled[1], 4),
+        "stalled_stage": stalled[0], "stalled_trials": fmt_mean(stalled[1], 4, n=True),
         "stalled_share": f"{(stalled[1]['mean'] or 0) / paper4['trials_total']['mean']:.0%}",
-        "base_default": _ms(tables["base"]["4d-staged-gp"][stalled[0]]),
-        "base_lwr": _ms(tables["base"]["4d-staged"][stalled[0]])}
+        "base_default": fmt_mean(tables["base"]["4d-staged-gp"][stalled[0]], n=True),
+        "base_lwr": fmt_mean(tables["base"]["4d-staged"][stalled[0]], n=True)}
     reach = REACH["rolling"]
     text = render(
-        "dimension.md.j2", cmd=cmd, now=now, jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,
+        TEMPLATES / "dimension.md.j2", cmd=cmd, now=info["finished"], jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,
         tuning_seed=TUNING_SEED, mass_cm=f"{mass * 100:.0f}", mass_share=f"{mass / 0.3:.0%}",
         reach_from=f"{reach.distance[0]:g}", reach_to=f"{reach.distance[1]:g}", reach_note=reach.note,
         dimension_rows=dimension_rows, growth_rows=growth_rows, pair_rows=pair_rows, stage_rows=stage_rows(stats),
@@ -574,49 +544,26 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         relearn=relearn, default=default, paper=PAPER,
         moved_rows=moved_rows, target_rows=target_rows, resumed=bool(info.get("resumed")),
         sweep_minutes=f"{info.get('sweep_time', 0) / 60:.1f}", init_minutes=f"{info.get('init_time', 0) / 60:.1f}")
-    path.write_text(text)
+    return text
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--seed", type=int, default=REPORT_SEED)
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=None)
-    ap.add_argument("--report", type=Path, default=ROOT / "docs" / "dimension.md")
-    ap.add_argument("--from", dest="done", type=Path, default=None,
-                    help="write the report from a study already run (OUT/dimension), running nothing but the "
-                         "learning curves it lacks")
-    args = ap.parse_args(argv)
-    out = args.out or ROOT / "runs" / f"dimension-{_dt.datetime.now(_dt.timezone.utc):%Y%m%d-%H%M%S}"
-    figures = args.report.parent / "img" / "dimension"
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = REPORT_SEED,
+        episodes: int = 20) -> Path:
+    """Run or reuse the study under ``out`` (``out/dimension``) and write the report (default
+    ``out/dimension.md``), its figures in ``img/dimension/`` beside it."""
+    log = log or stderr_log()
+    doc = Path(doc) if doc is not None else Path(out) / DOC
+    figures = doc.parent / "img" / "dimension"
     figures.mkdir(parents=True, exist_ok=True)
-
-    def log(msg: str) -> None:
-        print(msg, file=sys.stderr, flush=True)
-
-    if args.done is not None:   # the study as it was run: reused (its curves completed) if its cells are today's
-        from kickctl.study import FingerprintMismatch, run_study as run
-        from kickctl.sweep import open_sweep
-
-        info = json.loads((args.done / STUDY_JSON).read_text())
-        rec = open_sweep(args.done).record
-        try:
-            run(study_spec(rec["episodes"], rec["seed"]), args.done.parent, args.done.name, jobs=args.jobs, log=log)
-        except FingerprintMismatch as e:
-            raise SystemExit(str(e)) from None
-    else:
-        info = run_study(out, args.episodes, args.seed, args.jobs, log)
-    info["sweep"] = Path(info["sweep"])
+    info = run_study(Path(out), episodes, seed, jobs, log)
     stats = gather(info["sweep"])
-    cmd = "python benchmarks/dimension.py" + "".join(
-        f" --{k} {v}" for k, v in (("episodes", args.episodes), ("seed", args.seed), ("jobs", args.jobs))
-        if v != ap.get_default(k))
-    write_report(info, stats, frozen_at_11(info["sweep"]), trial_tables(info["sweep"]), args.report, episodes=args.episodes, seed=args.seed,
-                 jobs=args.jobs, figure_dir=figures, cmd=cmd, mass=mass_effect())
-    log(f"report {args.report}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != REPORT_SEED else None,
+                  episodes=episodes if episodes != 20 else None)
+    text = write_report(info, stats, frozen_at_11(info["sweep"]), trial_tables(info["sweep"]), doc, episodes=episodes,
+                        seed=seed, jobs=jobs, figure_dir=figures, cmd=cmd, mass=mass_effect())
+    return write_doc(text, doc, out, DOC)

@@ -3,18 +3,19 @@
 1. ``kickctl decompose`` on the rolling task (from ``paper-4stage-improved.yaml``) and on the stand task
    with tracker noise (from ``stand-kick-noisy-improved.yaml``), each run ``--repeats`` times as a
    command (probes, analysis, writing, process start-up and PyBullet's load included) to time it; the
-   written regimens go to ``regimens/auto-rolling.yaml`` and ``regimens/auto-stand.yaml``.
-2. Two sweeps (kickctl.sweep, memory-frozen evaluation of every episode), root seed ``--seed``:
+   written regimens go to ``OUT/regimens/auto-rolling.yaml`` and ``OUT/regimens/auto-stand.yaml`` (the ones
+   shipped in ``regimens/`` are copies of a past report's).
+2. Two sweeps (kickctl.sweep, memory-frozen evaluation of every episode), root seed ``seed``:
    the automatic stages on the rolling task and the hand-made four stages beside them over
-   ``--episodes-long`` episodes; one stage, the hand-made and automatic stages of both tasks and the
-   goal-sampling rows (uniform, spread, informative) over ``--episodes`` episodes.
+   ``episodes_long`` episodes; one stage, the hand-made and automatic stages of both tasks and the
+   goal-sampling rows (uniform, spread, informative) over ``episodes`` episodes.
 3. docs/decomposition.md: how the analysis works, what it found, the tables, the targets and the
    Mann-Whitney tests (kickctl.compare).
 
 Usage::
 
-    python benchmarks/decomposition.py --jobs 2                      # the report (33 min here, machine shared)
-    python benchmarks/decomposition.py --episodes 2 --episodes-long 2 --repeats 1 --out /tmp/dec --doc /tmp/d.md
+    kickctl study run decomposition --jobs 2 --out runs/decomposition --doc docs/decomposition.md   # 33 min here
+    kickctl study run decomposition --out /tmp/dec --option episodes=2 --option episodes_long=2 --option repeats=1
 
 The harder 5-D and 6-D tasks are not on main yet: when they land, add a :class:`Task` row for each to
 :data:`TASKS` (its source regimen, its one-stage regimen) and the report gains their rows.
@@ -23,7 +24,6 @@ The harder 5-D and 6-D tasks are not on main yet: when they land, add a :class:`
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
 import json
 import os
 import statistics
@@ -33,9 +33,12 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
+from kickctl.study.common import command, regimen, render, stamp, summary_line, wall_seconds, write_doc
+
+NAME = "decomposition"
+DOC = "decomposition.md"
 
 #: The paper's rolling figures (section 4.1) and the issue's targets.
 PAPER_ROLLING = {"trials": 346, "mean_error": 0.35, "worst_error": 0.98}
@@ -51,8 +54,8 @@ class Task:
     one-stage regimen."""
 
     name: str
-    source: str          # kickctl decompose's input (its practice settings are kept)
-    auto: str            # where the written regimen goes
+    source: str          # kickctl decompose's input (its practice settings are kept), a shipped regimen
+    auto: str            # the written regimen's file name (in OUT/regimens/)
     hand: str | None     # hand-made stages (None: the task's hand-made regimen is one stage, or not run here)
     one: str             # one stage, as shipped
     task: str = ""       # rolling | stand (the targets'); default: the name
@@ -69,16 +72,15 @@ class Task:
 
 
 TASKS = (
-    Task("rolling", "regimens/paper-4stage-improved.yaml", "regimens/auto-rolling.yaml",
-         "regimens/paper-4stage-improved.yaml", "regimens/one-stage-improved.yaml"),
-    Task("stand", "regimens/stand-kick-noisy-improved.yaml", "regimens/auto-stand.yaml",
-         None, "regimens/stand-kick-noisy-improved.yaml"),
+    Task("rolling", "paper-4stage-improved.yaml", "auto-rolling.yaml", "paper-4stage-improved.yaml",
+         "one-stage-improved.yaml"),
+    Task("stand", "stand-kick-noisy-improved.yaml", "auto-stand.yaml", None, "stand-kick-noisy-improved.yaml"),
     # each task's default learner (issue 20, item 5): decompose starts from the default-learner regimens;
     # the hand-made four stages with the default learner are docs/dimension.md's 4d-staged-gp, not rerun here
-    Task("rolling-gp", "regimens/paper-4stage-gp.yaml", "regimens/auto-rolling-gp.yaml", None,
-         "regimens/one-stage-gp.yaml", "rolling", "GP forward (default)"),
-    Task("stand-gp", "regimens/stand-kick-noisy-gp.yaml", "regimens/auto-stand-gp.yaml", None,
-         "regimens/stand-kick-noisy-gp.yaml", "stand", "GP forward (default)"),
+    Task("rolling-gp", "paper-4stage-gp.yaml", "auto-rolling-gp.yaml", None, "one-stage-gp.yaml", "rolling",
+         "GP forward (default)"),
+    Task("stand-gp", "stand-kick-noisy-gp.yaml", "auto-stand-gp.yaml", None, "stand-kick-noisy-gp.yaml", "stand",
+         "GP forward (default)"),
 )
 SAMPLING = ("uniform", "spread", "informative")
 
@@ -88,18 +90,28 @@ def _kickctl() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-c", "from kickctl.cli import main; main()"]
 
 
-def run_decompose(task: Task, seed: int, repeats: int) -> dict:
-    """``kickctl decompose`` ``repeats`` times; the summary of the last and every wall time (s)."""
+def auto_path(out: Path, task: Task) -> Path:
+    """Where the study writes ``task``'s decomposed regimen: ``out/regimens/<task.auto>``."""
+    return Path(out) / "regimens" / task.auto
+
+
+def run_decompose(task: Task, seed: int, repeats: int, out: Path) -> dict:
+    """``kickctl decompose`` ``repeats`` times, writing :func:`auto_path`; the summary of the last and every
+    wall time (s)."""
+    auto_path(out, task).parent.mkdir(parents=True, exist_ok=True)
     walls, loads = [], []
     summary = None
     for _ in range(repeats):
         loads.append(os.getloadavg()[0])
         t0 = time.perf_counter()
-        proc = subprocess.run(_kickctl() + ["decompose", task.source, "--seed", str(seed), "-o", task.auto, "--json"],
-                              cwd=ROOT, capture_output=True, text=True)
+        proc = subprocess.run(_kickctl() + ["decompose", regimen(task.source), "--seed", str(seed), "-o",
+                                           str(auto_path(out, task)), "--json"], capture_output=True, text=True)
         walls.append(time.perf_counter() - t0)
         if proc.returncode != 0:
-            raise SystemExit(f"kickctl decompose {task.source} exited {proc.returncode}: {proc.stderr[-2000:]}")
+            from kickctl.runs import RunError
+
+            raise RunError(f"kickctl decompose {task.source} exited {proc.returncode}: "
+                           f"{proc.stderr.strip().splitlines()[-1:] or ''}")
         summary = json.loads(proc.stdout)
     return {"summary": summary, "walls": walls, "loads": loads}
 
@@ -108,52 +120,39 @@ def run_cells(cells, episodes: int, seed: int, out: Path, name: str, jobs: int) 
     """Train and evaluate explicit cells as one study: reused if a finished one of the same resolved
     cells is there (a report regenerated after a prose edit), resumed if it stopped, refused (naming
     what differs) if it was made for other cells."""
-    from kickctl.study import FingerprintMismatch, Study, run_study
+    from kickctl.runs import RunError
+    from kickctl.study import Study, run_study
 
-    try:
-        res = run_study(Study(tuple(cells), seed=seed, episodes=episodes), out, name, jobs=jobs)
-    except FingerprintMismatch as e:
-        raise SystemExit(f"{e}\nremove it or give another --out") from None
+    res = run_study(Study(tuple(cells), seed=seed, episodes=episodes), out, name, jobs=jobs)
     if res.status != "completed":
-        raise SystemExit(f"sweep {res.path} ended {res.status}")
+        raise RunError(f"sweep {res.path} ended {res.status}")
     return res.path
 
 
-def cells_for(long: bool):
-    """The report's cells: the long rows (automatic against hand-made stages) or the short ones."""
+def cells_for(long: bool, out: Path):
+    """The report's cells: the long rows (automatic against hand-made stages) or the short ones; the
+    automatic stages are the regimens written under ``out`` (:func:`auto_path`)."""
     from kickctl.study import Cell
 
+    by = {t.name: t for t in TASKS}
     if long:
-        return [Cell(ROOT / "regimens/paper-4stage-improved.yaml", name="rolling-hand"),
-                Cell(ROOT / "regimens/auto-rolling.yaml", name="rolling-auto"),
-                Cell(ROOT / "regimens/auto-rolling-gp.yaml", name="rolling-gp-auto")]
+        return [Cell(regimen("paper-4stage-improved.yaml"), name="rolling-hand"),
+                Cell(str(auto_path(out, by["rolling"])), name="rolling-auto"),
+                Cell(str(auto_path(out, by["rolling-gp"])), name="rolling-gp-auto")]
     cells = []
     for t in TASKS:
         for s in SAMPLING:
-            cells.append(Cell(ROOT / t.one, (("stages.0.goal_sampling", s),), f"{t.name}-one-{s}"))
+            cells.append(Cell(regimen(t.one), (("stages.0.goal_sampling", s),), f"{t.name}-one-{s}"))
         if t.hand is not None:
-            cells.append(Cell(ROOT / t.hand, name=f"{t.name}-hand"))
+            cells.append(Cell(regimen(t.hand), name=f"{t.name}-hand"))
         for s in SAMPLING:
-            cells.append(Cell(ROOT / t.auto, (("stages.0.goal_sampling", s),), f"{t.name}-auto-{s}"))
+            cells.append(Cell(str(auto_path(out, t)), (("stages.0.goal_sampling", s),), f"{t.name}-auto-{s}"))
     return cells
 
 
 # ---------------------------------------------------------------------------
 # the report
 # ---------------------------------------------------------------------------
-
-def _rel(path: Path) -> str:
-    path = Path(path).resolve()
-    return str(path.relative_to(ROOT)) if path.is_relative_to(ROOT) else str(path)
-
-
-def _sweep_minutes(sweep: Path) -> float:
-    from kickctl.sweep import open_sweep
-
-    rec = open_sweep(sweep).record
-    start, end = (_dt.datetime.fromisoformat(rec[k]) for k in ("start", "end"))
-    return (end - start).total_seconds() / 60
-
 
 def _stats(sweep: Path) -> dict[str, dict]:
     from kickctl.compare import run_stats
@@ -164,18 +163,11 @@ def _stats(sweep: Path) -> dict[str, dict]:
     return {c["name"]: run_stats(Run.open(sw.path / c["run"])) for c in sw.record["cells"]}
 
 
-def _pm(d: dict, digits: int = 3) -> str:
-    """mean ± s.e. (kickctl.study.markdown.fmt_mean, the s.e. to two digits)."""
-    from kickctl.study.markdown import fmt_mean
-
-    return fmt_mean(d, digits, se_digits=2)
-
-
 def _row(name: str, st: dict, what: str) -> str:
     m = st["metrics"]
     return (f"| `{name}` | {what} | {st['episodes']} | {st['converged']}/{st['episodes']} | "
-            f"{_pm(m['trials_total'], 4)} | {m['trials_total']['median']:.4g} | {_pm(m['mean_error'])} | "
-            f"{_pm(m['worst_error'])} | {m['worst_error']['median']:.3g} | {_pm(m['success_rate'], 2)} |")
+            f"{fmt_mean(m['trials_total'], 4, se_digits=2)} | {m['trials_total']['median']:.4g} | {fmt_mean(m['mean_error'], se_digits=2)} | "
+            f"{fmt_mean(m['worst_error'], se_digits=2)} | {m['worst_error']['median']:.3g} | {fmt_mean(m['success_rate'], 2, se_digits=2)} |")
 
 
 def _values(st: dict, metric: str) -> list[float]:
@@ -229,32 +221,30 @@ HEAD = ("| cell | regimen | episodes | converged | trials to learn: mean ± s.e.
 
 
 def _method() -> str:
-    """The method section (benchmarks/reports/decomposition-method.md.j2) with the settings the code uses."""
-    from report_common import render
-
+    """The method section (templates/decomposition-method.md.j2) with the settings the code uses."""
     from kickctl import decompose as d
     from kickctl.learning.design import INFORMATIVE_CANDIDATES
     from kickctl.learning.params import LWRParams
     from kickctl.regimen import load_regimen
 
-    n = {t.kind: d.default_probes(load_regimen(ROOT / t.source)) for t in TASKS}
-    return render("decomposition-method.md.j2", per_dim=d.PROBES_PER_DIMENSION, per_dim_rolling=n["rolling"],
+    n = {t.kind: d.default_probes(load_regimen(regimen(t.source))) for t in TASKS}
+    return render(TEMPLATES / "decomposition-method.md.j2", per_dim=d.PROBES_PER_DIMENSION, per_dim_rolling=n["rolling"],
                   per_dim_stand=n["stand"], scale=f"{100 * d.PROBE_SCALE:g}", max_k=LWRParams().max_neighbors,
                   queries=d.SPAN_QUERIES, halves=d.HALVES, candidates=INFORMATIVE_CANDIDATES)
 
 
-def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: float) -> None:
+def report_text(dec: dict, short: Path, long: Path, args, wall: float) -> str:
+    """docs/decomposition.md's text; ``args``: the run's options (``jobs``, ``seed``, ``episodes``,
+    ``episodes_long``, ``out``, ``cmd``)."""
     from kickctl.decompose import stage_line
     from kickctl.regimen import load_regimen
 
     S, L = _stats(short), _stats(long)
-    now = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     lines = ["# Decompositions found from data, and informative goals", "",
-             f"Generated by `python benchmarks/decomposition.py --jobs {args.jobs} --seed {args.seed} --episodes "
-             f"{args.episodes} --episodes-long {args.episodes_long} --out {_rel(args.out)}` (report written {now}; "
+             f"Generated by `{args.cmd}` (runs finished {stamp([short, long])}; "
              f"PyBullet backend; 2 cores shared with other agents' work, so wall times are noisy). Wall time of the "
-             f"sweeps, training and evaluation (from their sweep.json): {_sweep_minutes(long):.1f} min "
-             f"({args.episodes_long}-episode rows) and {_sweep_minutes(short):.1f} min ({args.episodes}-episode rows); "
+             f"sweeps, training and evaluation (from their sweep.json): {wall_seconds(long) / 60:.1f} min "
+             f"({args.episodes_long}-episode rows) and {wall_seconds(short) / 60:.1f} min ({args.episodes}-episode rows); "
              f"this report's command took {wall / 60:.1f} min (a finished sweep is reused). Every number below comes from that run: sweeps `{short}` and `{long}` "
              "(inspect with `kickctl compare-runs`). Root seed of every probe and episode: "
              f"{args.seed}, used to choose no setting; the settings (the decomposition rule's thresholds, the probe "
@@ -264,8 +254,9 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
     for t in TASKS:
         d = dec[t.name]
         s = d["summary"]
-        reg = load_regimen(ROOT / t.auto)
-        lines += [f"### {t.kind} task, {t.learner} (`kickctl decompose {t.source} --seed {args.seed} -o {t.auto}`)", "",
+        reg = load_regimen(auto_path(args.out, t))
+        lines += [f"### {t.kind} task, {t.learner} (`kickctl decompose regimens/{t.source} --seed {args.seed} -o "
+                  f"OUT/regimens/{t.auto}`)", "",
                   f"{s['demonstrations']} demonstrations and {s['probes']} probes ({s['feasible']} feasible); "
                   f"tolerance unit {s['tolerance']:g} m (the source's last stage). Span of h the task needs "
                   "(fraction of each range): " + ", ".join(f"{n} {v:.2f}" for n, v in zip(s["h"], s["h_span"])) + ".",
@@ -352,8 +343,8 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
     diag = {}
     for name in [c.name for c in cells_for(False)]:
         d = diag[name] = diagnostics(short / name)
-        lines.append(f"| `{name}` | {_pm(d['goals'])} | {_pm(d['first_try'], 2)} | {_pm(d['given_up'], 2)} | "
-                     f"{_pm(d['infeasible'], 2)} | {_pm(d['worst_feasible'])} | {_pm(d['worst_is_miss'], 2)} |")
+        lines.append(f"| `{name}` | {fmt_mean(d['goals'], se_digits=2)} | {fmt_mean(d['first_try'], 2, se_digits=2)} | {fmt_mean(d['given_up'], 2, se_digits=2)} | "
+                     f"{fmt_mean(d['infeasible'], 2, se_digits=2)} | {fmt_mean(d['worst_feasible'], se_digits=2)} | {fmt_mean(d['worst_is_miss'], 2, se_digits=2)} |")
     lines += ["", "### Reading", ""]
     for t in TASKS:
         uni, spr, inf = (S[f"{t.name}-one-{s}"]["metrics"] for s in SAMPLING)
@@ -380,7 +371,7 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
     for name, one, source in (("rolling", "one-stage-improved", "paper-4stage-improved"),
                               ("rolling-gp", "one-stage-gp", "paper-4stage-gp")):
         a, o = S[f"{name}-auto-spread"]["metrics"], S[f"{name}-one-spread"]["metrics"]
-        stages = len(load_regimen(ROOT / next(t.auto for t in TASKS if t.name == name)).stages)
+        stages = len(load_regimen(auto_path(args.out, next(t for t in TASKS if t.name == name))).stages)
         lines.append(
             f"* {name}, automatic against one stage (both spread goals): {a['trials_total']['mean']:.4g} against "
             f"{o['trials_total']['mean']:.4g} trials (p = {_test(S[f'{name}-auto-spread'], S[f'{name}-one-spread'], 'trials_total')}), "
@@ -410,30 +401,29 @@ def write_report(doc: Path, dec: dict, short: Path, long: Path, args, wall: floa
                      f"{_test(A[a], B[b], 'worst_error')} |")
     lines += ["", "## Harder tasks", "", "The 5-D and 6-D tasks are measured in docs/dimension.md (one stage against "
               "hand-made stages, with LWR and with the default learner); their decompositions are not run here. A "
-              "`Task` row for each in `TASKS` of `benchmarks/decomposition.py` (its source regimen, where its written "
+              "`Task` row for each in `TASKS` of `kickctl/studies/decomposition.py` (its source regimen, where its written "
               "regimen goes, its one-stage regimen) would add its decomposition and its rows.", ""]
-    doc.write_text("\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seed", type=int, default=REPORT_SEED)
-    ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--episodes-long", type=int, default=100)
-    ap.add_argument("--repeats", type=int, default=3, help="kickctl decompose runs per task (timed)")
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "decomposition")
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "decomposition.md")
-    args = ap.parse_args(argv)
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = REPORT_SEED,
+        episodes: int = 20, episodes_long: int = 100, repeats: int = 3) -> Path:
+    """Decompose every task ``repeats`` times (timed), run or reuse the two sweeps under ``out`` and write
+    the report (default ``out/decomposition.md``). Its decomposition timings are measured on each call,
+    so only they differ between two reports of the same runs."""
+    out = Path(out)
     t0 = time.perf_counter()
-    dec = {t.name: run_decompose(t, args.seed, args.repeats) for t in TASKS}
-    args.out.mkdir(parents=True, exist_ok=True)
-    long = run_cells(cells_for(True), args.episodes_long, args.seed, args.out, "long", args.jobs)
-    short = run_cells(cells_for(False), args.episodes, args.seed, args.out, "short", args.jobs)
-    write_report(args.doc, dec, short, long, args, time.perf_counter() - t0)
-    print(f"wrote {args.doc}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != REPORT_SEED else None,
+                  episodes=episodes if episodes != 20 else None,
+                  episodes_long=episodes_long if episodes_long != 100 else None,
+                  repeats=repeats if repeats != 3 else None)
+    args = argparse.Namespace(jobs=jobs, seed=seed, episodes=episodes, episodes_long=episodes_long, out=out, cmd=cmd)
+    dec = {t.name: run_decompose(t, seed, repeats, out) for t in TASKS}
+    long = run_cells(cells_for(True, out), episodes_long, seed, out, "long", jobs)
+    short = run_cells(cells_for(False, out), episodes, seed, out, "short", jobs)
+    return write_doc(report_text(dec, short, long, args, time.perf_counter() - t0), doc, out, DOC)

@@ -14,19 +14,17 @@ nothing and is used by no other report). The prose is ``benchmarks/reports/infor
 
 from __future__ import annotations
 
-import argparse
-import datetime as dt
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import ROOT, render, stderr_log  # noqa: E402  (a script beside it, not a package)
-
 from kickctl.compare import rank_test
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, Study, run_study
-from kickctl.study.markdown import fmt_mean, fmt_p
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
 
-REGIMEN = "regimens/one-stage-gp.yaml"
+NAME = "informative"
+DOC = "informative.md"
+REGIMEN = regimen("one-stage-gp.yaml")
 TUNE_SEED, TUNE_EPISODES = 8081, 10
 HELD_SEED, HELD_EPISODES = 9091, 20
 RULES = (("spread", 8), ("spread", 32), ("informative", 8), ("informative", 32))
@@ -128,30 +126,27 @@ def verdict_of(tables, chosen: tuple[str, int]) -> str:
     return head + text + "The variant does not lower it either. " + tail
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--jobs", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=ROOT / "runs")
-    ap.add_argument("--doc", type=Path, default=ROOT / "docs" / "informative.md")
-    a = ap.parse_args()
-    log = stderr_log()
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None) -> Path:
+    """Run or reuse the choosing study, then the held-out check, under ``out`` and write the report
+    (default ``out/informative.md``)."""
+    log = log or stderr_log()
     tune = tune_study()
-    res = run_study(tune, a.out, f"informative-tune-{TUNE_SEED}", jobs=a.jobs, log=log)
+    res = run_study(tune, out, f"informative-tune-{TUNE_SEED}", jobs=jobs, log=log)
     log(f"choice: {res.how} {res.path}")
     tune_rows, tune_tables = rows(tune, res.table())
     chosen = pick(tune, tune_tables)
     held = held_study(chosen)
-    res2 = run_study(held, a.out, f"informative-check-{HELD_SEED}", jobs=a.jobs, log=log)
+    res2 = run_study(held, out, f"informative-check-{HELD_SEED}", jobs=jobs, log=log)
     log(f"check: {res2.how} {res2.path}")
     held_rows, held_tables = rows(held, res2.table())
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = f"python benchmarks/informative.py --jobs {a.jobs} --out {a.out}"
-    a.doc.write_text(render("informative.md.j2", cmd=cmd, now=now, chosen=f"{chosen[0]}, {chosen[1]} candidates",
-                            tune={"seed": TUNE_SEED, "episodes": TUNE_EPISODES, "path": res.path, "rows": tune_rows},
-                            held={"seed": HELD_SEED, "episodes": HELD_EPISODES, "path": res2.path, "rows": held_rows},
-                            verdict=verdict_of(held_tables, chosen)))
-    print(f"wrote {a.doc}")
-
-
-if __name__ == "__main__":
-    main()
+    text = render(TEMPLATES / "informative.md.j2", cmd=command(NAME, jobs=jobs, out=out), now=stamp([res, res2]),
+                  chosen=f"{chosen[0]}, {chosen[1]} candidates",
+                  tune={"seed": TUNE_SEED, "episodes": TUNE_EPISODES, "path": res.path, "rows": tune_rows},
+                  held={"seed": HELD_SEED, "episodes": HELD_EPISODES, "path": res2.path, "rows": held_rows},
+                  verdict=verdict_of(held_tables, chosen))
+    return write_doc(text, doc, out, DOC)

@@ -3,9 +3,9 @@ and contextual REPS, by evaluation error against trials. One command, one report
 
 Usage::
 
-    python benchmarks/peers.py --jobs 2 --creps-budget 2000 --out runs/peers   # docs/peers.md (PyBullet), 1.5-2 h on 2 cores
-    python benchmarks/peers_tuning.py --jobs 2 --out runs/peers    # the peers' tuning runs (docs/peers-tuning.md)
-    python benchmarks/peers.py --quick --out /tmp/peers            # smoke run: analytic backend, tiny sizes
+    kickctl study run peers --jobs 2 --out runs/peers --option creps_budget=2000 --doc docs/peers.md   # 1.5-2 h on 2 cores
+    kickctl study run peers-tuning --jobs 2 --out runs/peers --doc docs/peers-tuning.md   # the peers' tuning runs
+    kickctl study run peers --out /tmp/peers --option quick=true   # smoke run: analytic backend, tiny sizes
 
 Every method runs in the same loops, on the same backend, from the same regimen
 with only the learner (``learner: {kind: ...}``) or the strategy (each stage
@@ -13,15 +13,15 @@ with only the learner (``learner: {kind: ...}``) or the strategy (each stage
 with the same root seed and the same evaluation (each regimen's ``evaluation``
 block, memory frozen). Everything runs as studies (:mod:`kickctl.study`): one sweep
 of the 20-episode cells of every task, one of the C-REPS cells (10 episodes of
-up to ``--creps-budget`` trials, 5,000 by default; docs/peers.md ran 2,000),
+up to ``creps_budget`` trials, 5,000 by default; docs/peers.md ran 2,000),
 each cell a run directory; then every episode's model is rebuilt after its
 first t trials and evaluated (``curve.json``, the anytime evaluation of
 ``kickctl evaluate --at``). Each task's default learner is then picked from the
 curves, and the default regimens are run as they are, with the LWR regimens
 they replace, on a held-out seed (a third sweep, ``defaults``). Statistics come from
 :mod:`kickctl.compare` and the study's results table, numbers are written by
-:mod:`kickctl.study.markdown`, figures drawn by :mod:`kickctl.plots`; the prose is
-``benchmarks/reports/peers.md.j2``.
+:mod:`kickctl.format`, figures drawn by :mod:`kickctl.plots`; the prose is
+``templates/peers.md.j2``.
 
 Each episode of a non-C-REPS cell is capped at the largest checkpoint (400
 trials): a budget only stops an episode, so its first 400 trials, and the
@@ -35,22 +35,25 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime as _dt
 import functools
 import math
 import os
 import platform
-import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from kickctl.api import UsageError
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
+from kickctl.study.common import HELDOUT_SEED, command, flow as _flow, regimen, render, stderr_log, summary_line
+from kickctl.study.common import stamp, wall_seconds, write_doc
 
-from report_common import HELDOUT_SEED, flow as _flow, render, stderr_log  # noqa: E402
+NAME = "peers"
+DOC = "peers.md"
+
 
 #: Trial counts of the learning curves (demonstrations included), and those C-REPS adds.
 CHECKPOINTS = (10, 15, 25, 35, 50, 75, 100, 150, 200, 300, 400)
@@ -67,7 +70,7 @@ EPISODES, CREPS_EPISODES, CREPS_BUDGET = 20, 10, 5000
 GPREPS_EPISODES, BOTORCH_EPISODES = 10, 4
 #: The report's root seed (used to choose no setting) and the tuning runs' root seed.
 REPORT_SEED, TUNING_SEED = 2027, 1000
-#: The default regimens are checked on report_common.HELDOUT_SEED, docs/results.md's held-out root seed
+#: The default regimens are checked on kickctl.study.common.HELDOUT_SEED, docs/results.md's held-out root seed
 #: (it chose no setting, and neither the learner nor its options were picked on it), so its LWR rows are comparable.
 #: The tasks whose default is checked on HELDOUT_SEED (those whose default regimen is not their LWR one).
 HELDOUT_TASKS = ("rolling-1", "stand")
@@ -103,7 +106,7 @@ TASKS = (
 #: Trials kept for the demonstrations when a C-REPS episode's batches are shared out.
 DEMO_ALLOWANCE = 100
 
-#: The peers' options, chosen by benchmarks/peers_tuning.py on root seed TUNING_SEED (docs/peers-tuning.md).
+#: The peers' options, chosen by kickctl/studies/peers_tuning.py on root seed TUNING_SEED (docs/peers-tuning.md).
 GP_INVERSE = {"kind": "gp-inverse"}
 GP_FORWARD = {"kind": "gp-forward", "starts": 4}
 CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
@@ -196,7 +199,7 @@ def _demo_count(task: TaskDef, analytic: bool) -> int:
 def _task_regimen(task: TaskDef, analytic: bool):
     from kickctl.regimen import load_regimen
 
-    return load_regimen(ROOT / task.regimen, [f"{k}={v}" for k, v in task.analytic_sets] if analytic else [])
+    return load_regimen(regimen(task.regimen), [f"{k}={v}" for k, v in task.analytic_sets] if analytic else [])
 
 
 def _policy_stages(reg) -> list[dict]:
@@ -240,14 +243,11 @@ def run_cells(cells, *, episodes: int, seed: int, jobs: int, out: Path, name: st
     """Train ``cells`` as one study (or finish it, or reuse it if its fingerprint matches), evaluate every
     episode (unless not ``evaluate``), and (``at`` not None: ``at(cell name)`` gives the checkpoints) write
     every curve.json."""
-    from kickctl.study import FingerprintMismatch, Study, run_study
+    from kickctl.study import Study, run_study
 
     study = Study(tuple(cells), seed=seed, episodes=episodes, backend=backend, evaluate=evaluate,
                   checkpoints={c.name: at(c.name) for c in cells} if at is not None else ())
-    try:
-        return run_study(study, out, name, jobs=jobs, log=log).path
-    except FingerprintMismatch as e:
-        raise SystemExit(f"{e}\ngive a new --out, or delete the folder") from None
+    return run_study(study, out, name, jobs=jobs, log=log).path
 
 
 def study_of(m: Method) -> str:
@@ -271,7 +271,7 @@ def cells_for(tasks, methods, *, budget: int, creps_budget: int, analytic: bool 
                 continue
             m = tuned(task, m)
             grid = cell_grid(task, m, creps_budget if m.creps is not None else budget, analytic)
-            out.setdefault(study_of(m), []).append(Cell(ROOT / task.regimen, grid, f"{task.key}-{m.key}"))
+            out.setdefault(study_of(m), []).append(Cell(regimen(task.regimen), grid, f"{task.key}-{m.key}"))
     return out
 
 
@@ -362,7 +362,7 @@ def compute_per_trial(records: list, task: TaskDef, backend: str | None,
         # otherwise find them all cached
         REFITS.clear()
         sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET, backend == "analytic")]
-        reg = load_regimen(ROOT / task.regimen, sets + ([f"backend={backend}"] if backend else []))
+        reg = load_regimen(regimen(task.regimen), sets + ([f"backend={backend}"] if backend else []))
         be = make_backend(reg.backend, reg.task, **reg.backend_options)
         h_space = be.h_space
         be.close()
@@ -394,7 +394,7 @@ def heldout_cells(tasks, analytic: bool = False):
 
     files = [(t, f) for key in HELDOUT_TASKS for t in tasks if t.key == key and t.default != t.regimen
              for f in (t.default, t.regimen)]
-    return [Cell(ROOT / f, tuple(t.analytic_sets) if analytic else (), f"{i:02d}-{Path(f).stem}")
+    return [Cell(regimen(f), tuple(t.analytic_sets) if analytic else (), f"{i:02d}-{Path(f).stem}")
             for i, (t, f) in enumerate(files)], [t for t, _ in files[::2]]
 
 
@@ -421,10 +421,10 @@ def heldout_lines(tasks, sweep_path: Path, args) -> dict:
         unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
         d, b = (values(c) for c in pair)
         for c, v in zip(pair, (d, b)):
-            p = "" if v is b else ", ".join(_p(rank_test(d[m], b[m])) for m in ("trials", "mean", "worst"))
+            p = "" if v is b else ", ".join(fmt_p(rank_test(d[m], b[m])) for m in ("trials", "mean", "worst"))
             lines.append(f"| `{Path(c['regimen']).name}` ({task.label}) | "
-                         f"{v['converged']}/{v['n']} | {_fmt(describe(v['trials']), 4)} | "
-                         f"{_fmt(describe(v['mean']), 3, scale)} {unit} | {_fmt(describe(v['worst']), 3, scale)} {unit} | "
+                         f"{v['converged']}/{v['n']} | {fmt_mean(describe(v['trials']), 4, se_digits=2, median=True)} | "
+                         f"{fmt_mean(describe(v['mean']), 3, se_digits=2, median=True, scale=scale)} {unit} | {fmt_mean(describe(v['worst']), 3, se_digits=2, median=True, scale=scale)} {unit} | "
                          f"{np.mean(v['success']):.0%} | {p} |")
     return {"seed": HELDOUT_SEED, "sweep": sweep.path, "rows": lines}
 
@@ -432,19 +432,6 @@ def heldout_lines(tasks, sweep_path: Path, args) -> dict:
 # ---------------------------------------------------------------------------
 # the report
 # ---------------------------------------------------------------------------
-
-def _fmt(d: dict, digits: int = 3, scale: float = 1.0) -> str:
-    """mean ± s.e. (median), the report's way (kickctl.study.markdown.fmt_mean)."""
-    from kickctl.study.markdown import fmt_mean
-
-    return fmt_mean(d, digits, se_digits=2, median=True, scale=scale)
-
-
-def _p(x: dict) -> str:
-    from kickctl.study.markdown import fmt_p
-
-    return fmt_p(x)
-
 
 def _level_text(vals: list[int | None], above: int) -> str:
     reached = [v for v in vals if v is not None]
@@ -476,7 +463,7 @@ def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path,
     for n in names:
         s = cells[n]["summaries"]
         lines.append(f"| {labels[n]} | {len(s)} | {sum(bool(x.get('converged')) for x in s)}/{len(s)} | "
-                     f"{_fmt(describe([x.get('trials_total') for x in s]), 4)} | "
+                     f"{fmt_mean(describe([x.get('trials_total') for x in s]), 4, se_digits=2, median=True)} | "
                      f"{np.mean([x.get('wall_time') or 0 for x in s]):.1f} |")
     lines.append("")
     for metric, what in (("mean_error", "evaluation mean error"), ("worst_error", "evaluation worst-case error")):
@@ -489,9 +476,9 @@ def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path,
             row = []
             for t in TABLE_AT:
                 v = at_checkpoint(cells[n], t, metric)
-                txt = _fmt(describe(v), 3, scale)
+                txt = fmt_mean(describe(v), 3, se_digits=2, median=True, scale=scale)
                 if lwr is not None and n != f"{task.key}-lwr" and v:
-                    txt += f", p {_p(rank_test(v, at_checkpoint(lwr, t, metric)))}"
+                    txt += f", p {fmt_p(rank_test(v, at_checkpoint(lwr, t, metric)))}"
                 row.append(txt)
             lines.append(f"| {labels[n]} | " + " | ".join(row) + " |")
         lines.append("")
@@ -509,7 +496,7 @@ def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path,
             txt = _level_text(lv[n][level], tops[n])
             if n != f"{task.key}-lwr" and f"{task.key}-lwr" in lv:
                 above = max(tops[n], tops[f"{task.key}-lwr"])
-                txt += f", p {_p(censored_rank_test(lv[n][level], lv[f'{task.key}-lwr'][level], above))}"
+                txt += f", p {fmt_p(censored_rank_test(lv[n][level], lv[f'{task.key}-lwr'][level], above))}"
             row.append(txt)
         lines.append(f"| {labels[n]} | " + " | ".join(row) + " |")
     lines.append("")
@@ -533,7 +520,7 @@ def wins_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
             a, b = at_checkpoint(cells[n], t), at_checkpoint(lwr, t)
             if a and b and np.median(a) < np.median(b):
                 wins.append(f"t = {t}: {np.median(a) * scale:.3g} vs {np.median(b) * scale:.3g} {unit}, "
-                            f"{1 - np.median(a) / np.median(b):.0%} lower, p {_p(rank_test(a, b))}")
+                            f"{1 - np.median(a) / np.median(b):.0%} lower, p {fmt_p(rank_test(a, b))}")
         if wins:
             out.append(f"{info['labels'][n]} has the lower median evaluation mean error at " + "; ".join(wins))
     return out
@@ -555,7 +542,7 @@ def cell_regimen(task: TaskDef, m: Method):
     from kickctl.regimen import load_regimen
 
     sets = [f"{k}={v}" for k, v in cell_grid(task, tuned(task, m), CREPS_BUDGET) if k != "budget"]
-    return load_regimen(ROOT / task.regimen, sets)
+    return load_regimen(regimen(task.regimen), sets)
 
 
 def same_regimen(a, b) -> list[str]:
@@ -582,7 +569,7 @@ def pick_lines(task: TaskDef, cells: dict, info: dict) -> tuple[str, list[str]]:
         + (f", ahead of {info['labels'][ranked[1]]} by {margin:.3f}: a factor of {10 ** margin:.3f} in median "
            "error, averaged over the checkpoints" if len(ranked) > 1 else "") + "."]
     if task.default:
-        diff = same_regimen(load_regimen(ROOT / task.default), cell_regimen(task, method))
+        diff = same_regimen(load_regimen(regimen(task.default)), cell_regimen(task, method))
         lines.append(f"  `{task.default}`, the task's default regimen, is "
                      + ("that cell's regimen (`" + task.regimen + "` with "
                         + (f"`learner: {_flow(method.learner)}`" if method.learner else "its learner") + "), "
@@ -656,7 +643,7 @@ def peer_targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> lis
             a, b = at_checkpoint(cells[n], t), at_checkpoint(cells[ours], t)
             if a and b and np.median(b) > np.median(a):
                 bad.append(f"{t} ({np.median(b) * scale:.3g} vs {np.median(a) * scale:.3g} {unit}, "
-                           f"p {_p(rank_test(b, a))})")
+                           f"p {fmt_p(rank_test(b, a))})")
         where = "every checkpoint 25-400" if task.key != "stand" else "t = " + " and ".join(map(str, at))
         rows.append(f"| {task.label}: {name}'s median evaluation error no worse than {info['labels'][n]}'s at {where} | "
                     f"all | {'every one' if not bad else 'worse at ' + ', '.join(bad)} | {'met' if not bad else '**not met**'} |")
@@ -712,8 +699,8 @@ def _cost_range(row: dict | None) -> str:
 
 
 def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: Path, img: Path,
-                 heldout: dict | None = None) -> None:
-    """docs/peers.md: benchmarks/reports/peers.md.j2 filled in."""
+                 heldout: dict | None = None) -> str:
+    """docs/peers.md's text: templates/peers.md.j2 filled in."""
     sections, all_targets, all_wins, all_picks, all_why, all_peer_targets = [], [], [], [], [], []
     for task in tasks:
         info = task_section(task, cells, img, report, sections)
@@ -731,7 +718,7 @@ def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: P
         rows.append(f"| {key} | " + " | ".join(f"{v:.3g} ms ({v / compute['lwr'][s]:.2g}x)" if key != "lwr"
                                                else f"{v:.3g} ms" for s, v in row.items()) + " |")
     text = render(
-        "peers.md.j2", argv=" ".join(args.argv), stamp=_dt.datetime.now(_dt.timezone.utc).strftime('%Y-%m-%d %H:%M UTC'),
+        TEMPLATES / "peers.md.j2", cmd=args.cmd, stamp=args.stamp,
         node=platform.node(), out=args.out,
         tuned="; ".join(f"{t.label}: " + ", ".join(f"{k} `{_flow(v)}`" for k, v in TUNED[t.key].items())
                         for t in tasks if t.key in TUNED),
@@ -747,11 +734,11 @@ def write_report(args, tasks, cells: dict, compute: dict, walls: dict, report: P
         new_peers=" and ".join(m.label for m in METHODS if m.key in PEERS_21),
         bo_cost=_cost_range(compute.get("botorch")), gpreps_cost=_cost_range(compute.get("gpreps")), heldout=heldout, compute={"task": stream, "rows": rows},
         candidates="; ".join(f"{k}: " + ", ".join(f"`{_flow(v)}`" for v in vs) for k, vs in TUNE.items()))
-    report.write_text(text)
+    return text
 
 
 # ---------------------------------------------------------------------------
-# the peers' candidate options (run by benchmarks/peers_tuning.py)
+# the peers' candidate options (run by kickctl/studies/peers_tuning.py)
 # ---------------------------------------------------------------------------
 
 TUNE = {
@@ -763,16 +750,46 @@ TUNE = {
 }
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parse(sys.argv[1:] if argv is None else argv)
-    args.out.mkdir(parents=True, exist_ok=True)
-    log = stderr_log()
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+#: ``quick``: the smoke run's sizes (analytic backend, 2 episodes, small budgets); options given still win.
+QUICK = {"backend": "analytic", "episodes": 2, "creps_episodes": 2, "gpreps_episodes": 2, "botorch_episodes": 2,
+         "budget": 60, "creps_budget": 600}
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int | None = None,
+        episodes: int | None = None, creps_episodes: int | None = None, gpreps_episodes: int | None = None,
+        botorch_episodes: int | None = None, budget: int | None = None, creps_budget: int | None = None,
+        tasks: list[str] | None = None, methods: list[str] | None = None, backend: str | None = None,
+        quick: bool = False) -> Path:
+    """Run or reuse the peers' studies under ``out`` and write the report (default ``out/peers.md``, its
+    figures in ``img/peers/`` beside it). An option left ``None`` takes the report's value (``quick``: the
+    smoke run's, :data:`QUICK`). ``tasks``, ``methods``: only these keys."""
+    given = {k: v for k, v in dict(seed=seed, episodes=episodes, creps_episodes=creps_episodes,
+                                   gpreps_episodes=gpreps_episodes, botorch_episodes=botorch_episodes, budget=budget,
+                                   creps_budget=creps_budget, tasks=tasks, methods=methods,
+                                   backend=backend).items() if v is not None}
+    defaults = dict(seed=REPORT_SEED, episodes=EPISODES, creps_episodes=CREPS_EPISODES,
+                    gpreps_episodes=GPREPS_EPISODES, botorch_episodes=BOTORCH_EPISODES, budget=max(CHECKPOINTS),
+                    creps_budget=CREPS_BUDGET, tasks=None, methods=None, backend=None)
+    args = argparse.Namespace(**{**defaults, **(QUICK if quick else {}), **given}, jobs=jobs, out=Path(out),
+                              cmd=command(NAME, jobs=jobs, out=out, **given, quick=True if quick else None))
+    for key, known in (("tasks", [t.key for t in TASKS]), ("methods", [m.key for m in METHODS])):
+        unknown = sorted(set(getattr(args, key) or ()) - set(known))
+        if unknown:
+            raise UsageError(f"{key}: no such key {', '.join(unknown)} (expected some of {', '.join(known)})")
+    doc = Path(doc) if doc is not None else Path(out) / DOC
+    args.img = doc.parent / "img" / "peers"
+    log = log or stderr_log()
 
     tasks = [t for t in TASKS if not args.tasks or t.key in args.tasks]
     methods = [m for m in METHODS if not args.methods or m.key in args.methods]
     studies = cells_for(tasks, methods, budget=args.budget, creps_budget=args.creps_budget,
                         analytic=args.backend == "analytic")
-    walls, paths = {}, []
+    walls, paths, made = {}, [], []
     # the studies in order of cost, the held-out check before the two slow peers
     plan = [("peers", args.episodes, CHECKPOINTS, "LWR and GP cells"),
             ("peers-creps", args.creps_episodes, creps_at(args.creps_budget), "C-REPS cells"),
@@ -781,14 +798,14 @@ def main(argv: list[str] | None = None) -> int:
             ("peers-botorch", args.botorch_episodes, CHECKPOINTS, "BoTorch cells")]
     heldout = None
     for name, episodes, at, label in plan:
-        t1 = time.time()
         if name == "defaults":
             hcells, htasks = heldout_cells(tasks, args.backend == "analytic")
             if hcells:
                 hpath = run_cells(hcells, episodes=args.episodes, seed=HELDOUT_SEED, jobs=args.jobs, out=args.out,
                                   name="defaults", at=None, backend=args.backend, log=log)
                 heldout = heldout_lines(htasks, hpath, args)
-                walls["default regimens on the held-out seed"] = time.time() - t1
+                made.append(hpath)
+                walls["default regimens on the held-out seed"] = wall_seconds(hpath)
         elif studies.get(name):
             # the report reads the curves, whose last point is the final model: the two slow peers skip the
             # separate final evaluation (a GPREPS model is rebuilt by replaying every policy update, as long
@@ -796,7 +813,8 @@ def main(argv: list[str] | None = None) -> int:
             paths.append(run_cells(studies[name], episodes=episodes, seed=args.seed, jobs=args.jobs, out=args.out,
                                    name=name, at=lambda _c, at=at: at, backend=args.backend, log=log,
                                    evaluate=name not in ("peers-gpreps", "peers-botorch")))
-            walls[f"{label}, training and curves"] = time.time() - t1
+            made.append(paths[-1])
+            walls[f"{label}, training and evaluation"] = wall_seconds(paths[-1])
     cells = {k: v for p in paths for k, v in gather(p).items()}
     log("compute per trial")
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
@@ -805,44 +823,7 @@ def main(argv: list[str] | None = None) -> int:
     compute = compute_per_trial(stream_cell["run"].trials(0), stream_task, args.backend, methods=methods)
     compute["_task"] = stream_task.label
     args.img.mkdir(parents=True, exist_ok=True)
-    write_report(args, tasks, cells, compute, walls, args.report, args.img, heldout)
-    log(f"wrote {args.report}")
-    return 0
+    args.stamp = stamp(made)
+    return write_doc(write_report(args, tasks, cells, compute, walls, doc, args.img, heldout), doc, out, DOC)
 
 
-def base_parser(doc: str) -> argparse.ArgumentParser:
-    """The options the report and its tuning runs (benchmarks/peers_tuning.py) share."""
-    ap = argparse.ArgumentParser(description=doc.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
-    ap.add_argument("--budget", type=int, default=max(CHECKPOINTS), help="episode budget of the LWR and GP cells")
-    ap.add_argument("--tasks", nargs="*", default=None, help="only these tasks (keys: stand, rolling-1, rolling-4)")
-    ap.add_argument("--backend", default=None, help="override every regimen's backend")
-    ap.add_argument("--quick", action="store_true", help="smoke run: analytic backend, 2 episodes, small budgets")
-    ap.add_argument("--out", type=Path, default=ROOT / "runs" / "peers", help="folder of the sweeps")
-    return ap
-
-
-def parse(argv: list[str]) -> argparse.Namespace:
-    ap = base_parser(__doc__)
-    ap.add_argument("--seed", type=int, default=REPORT_SEED, help="root seed of every cell")
-    ap.add_argument("--episodes", type=int, default=EPISODES, help="episodes of each LWR and GP cell")
-    ap.add_argument("--creps-episodes", type=int, default=CREPS_EPISODES, help="episodes of each C-REPS cell")
-    ap.add_argument("--gpreps-episodes", type=int, default=GPREPS_EPISODES, help="episodes of each GPREPS cell")
-    ap.add_argument("--botorch-episodes", type=int, default=BOTORCH_EPISODES, help="episodes of each BoTorch cell")
-    ap.add_argument("--methods", nargs="*", default=None, help="only these methods (keys: "
-                    + ", ".join(m.key for m in METHODS) + ")")
-    ap.add_argument("--creps-budget", type=int, default=CREPS_BUDGET, help="episode budget of the C-REPS cells")
-    ap.add_argument("--report", type=Path, default=ROOT / "docs" / "peers.md", help="the report to write")
-    ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/peers)")
-    if ap.parse_known_args(argv)[0].quick:   # small defaults; options given explicitly still win
-        ap.set_defaults(backend="analytic", episodes=2, creps_episodes=2, gpreps_episodes=2, botorch_episodes=2, budget=60,
-                        creps_budget=600)
-    args = ap.parse_args(argv)
-    args.argv = argv
-    if args.img is None:
-        args.img = args.report.parent / "img" / "peers"
-    return args
-
-
-if __name__ == "__main__":
-    sys.exit(main())

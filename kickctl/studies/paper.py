@@ -2,52 +2,54 @@
 
 The report's runs are a few sweeps of :mod:`kickctl.sweep` (one cell per row of
 the report: a regimen file and the row's overrides as grid values), trained and
-evaluated through one executor (``--jobs``):
+evaluated through one executor (``jobs``):
 
 * root seed 0, the seed the improved regimens were tuned on: ``rolling`` (the
   as-specified four stages and the two improved rolling regimens,
-  ``--episodes-rolling``), ``ablation`` (the ablations and the ladder rows that add
-  one change at a time, ``--episodes-ablation``), ``stand`` (``--episodes-stand``);
-* a held-out root seed (``--heldout-seed``), never used to choose a setting:
+  ``episodes_rolling``), ``ablation`` (the ablations and the ladder rows that add
+  one change at a time, ``episodes_ablation``), ``stand`` (``episodes_stand``);
+* a held-out root seed (``heldout_seed``), never used to choose a setting:
   ``heldout-rolling`` and ``heldout-stand``, the improved regimens and the
   as-specified ones they are compared with, at the same episode counts. The
   targets and the claims about the improved regimens are judged on these.
 
-Each sweep is an ordinary sweep folder under ``--out`` (``kickctl compare-runs
-OUT/NAME``, ``kickctl sweep --resume OUT/NAME``), run as a study
-(:mod:`kickctl.study`): a finished sweep of the same resolved cells (the
-fingerprint in its ``sweep.json``) is reused (a report regenerated after a prose
-edit), a crashed or interrupted one is resumed, anything else is refused, naming
-what differs. The stand rows are also evaluated at the paper's five points
+Each sweep is an ordinary sweep folder under ``OUT`` (``kickctl compare-runs
+OUT/NAME``, ``kickctl sweep --resume OUT/NAME``), run by :func:`kickctl.study.run_study`:
+a finished sweep of the same resolved cells (the fingerprint in its ``sweep.json``)
+is reused (a report regenerated after a prose edit), a crashed or interrupted one
+is resumed, anything else is refused, naming what differs. The wall times the report
+gives are the ones the sweeps and their runs recorded. The stand rows are also evaluated at the paper's five points
 (``evaluation-paper.json`` beside each episode's ``evaluation.json``). The
 statistics come from :mod:`kickctl.compare`, the figures from :mod:`kickctl.plots`;
-this script fills in its prose, ``benchmarks/reports/paper.md.j2``, to make
-``docs/results.md`` (figures in ``docs/img/results/``) and prints, in the report, the ``kickctl sweep``
+this study fills in its prose, ``templates/paper.md.j2``, to make
+``docs/results.md`` (figures in ``img/results/`` beside it) and prints, in the report, the ``kickctl sweep``
 command lines that re-run any row by hand.
 
 Usage::
 
-    python benchmarks/paper.py --jobs 2 --out runs/paper-final   # the full report (PyBullet)
-    python benchmarks/paper.py --quick --out /tmp/paper          # smoke run on the analytic backend
+    kickctl study run paper --jobs 2 --out runs/paper-final --doc docs/results.md   # the full report (PyBullet)
+    kickctl study run paper --out /tmp/paper --option quick=true   # smoke run on the analytic backend
 """
 
 from __future__ import annotations
 
 import argparse
-import datetime as _dt
+import inspect
 import math
 import os
 import shlex
-import sys
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from kickctl.api import UsageError
+from kickctl.format import fmt_mean, fmt_median_iqr, fmt_p
+from kickctl.studies import TEMPLATES
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, wall_seconds, write_doc
 
+NAME = "paper"
+DOC = "results.md"
 
 #: The paper's figures (section 4 and 6 of ../shared/paper.txt).
 PAPER = {
@@ -67,11 +69,11 @@ TUNING_SEED = 0
 #: episode that does not converge costs about an hour (docs/dimension.md), far more than the rest.
 STAGED_GP_BUDGET = 400
 #: The held-out root seed of this report, chosen on 2026-12-22 before any run on it.
-#: report_common.HELDOUT_SEED (20261216), this report's held-out seed until then, checked the
+#: kickctl.study.common.HELDOUT_SEED (20261216), this report's held-out seed until then, checked the
 #: default learner's settings (benchmarks/peers.py ran them there, and the rolling default's
 #: variance weight was confirmed on it), so it is not held out for the default learner's rows.
 REPORT_HELDOUT_SEED = 20261222
-#: --quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
+#: quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
 QUICK_SETS = ("budget=150", "stages.0.goal_budget=20")
 
 
@@ -198,7 +200,7 @@ def _pairs_of(items) -> dict[str, str]:
 
 
 def sweep_sets(args) -> list[str]:
-    """The overrides every cell of every sweep gets (only --quick and --backend have any)."""
+    """The overrides every cell of every sweep gets (only quick and backend have any)."""
     sets = list(QUICK_SETS) if args.quick else []
     if args.backend is not None and args.backend != "pybullet":
         sets.append("backend_options={}")   # tracker_noise is a PyBullet option
@@ -212,7 +214,7 @@ def plan_cells(plan: SweepPlan, args):
     cells = []
     for v in plan.rows:
         grid = _pairs_of(v.sets + (v.analytic_sets if args.backend == "analytic" else ()))
-        cells.append(Cell(ROOT / v.regimen, tuple(grid.items()), v.key))
+        cells.append(Cell(regimen(v.regimen), tuple(grid.items()), v.key))
     return cells
 
 
@@ -224,77 +226,56 @@ def plan_study(plan: SweepPlan, args):
                  sets=tuple(sweep_sets(args)))
 
 
-def _evaluated(sweep) -> bool:
-    """Whether every trained cell of the sweep is evaluated (stand cells at the paper's five points too)."""
+def timing(sweep) -> dict:
+    """A sweep's wall times as its records give them: ``trained_by`` (cell -> seconds from the sweep's
+    start to its run's end), ``train_wall`` (the last of them), ``eval_wall`` (the rest of the sweep's
+    wall time: the evaluations after the training) and the sweep's ``jobs``; resumes included."""
+    import datetime as dt
+
     from kickctl.runs import Run
 
+    start = dt.datetime.fromisoformat(sweep.record["start"])
+    trained_by = {}
     for c in sweep.record["cells"]:
-        if c.get("status") != "completed":
-            continue
-        run = Run(sweep.path / c["run"])
-        if not c.get("evaluated") or (run.info().get("task") == "stand" and not all(
-                (run.episode_dir(i) / POINTS_FILE).is_file() for i in range(run.episodes()))):
-            return False
-    return True
+        end = Run.open(sweep.path / c["run"]).info().get("end")
+        if end:
+            trained_by[c["name"]] = (dt.datetime.fromisoformat(end) - start).total_seconds()
+    t_train = max(trained_by.values(), default=math.nan)
+    return {"train_wall": t_train, "eval_wall": wall_seconds(sweep.path) - t_train, "trained_by": trained_by,
+            "jobs": sweep.record.get("jobs", 1)}
 
 
 def run_plan(plan: SweepPlan, args, log=None) -> dict:
-    """Make sure the sweep of ``plan`` is finished under ``args.out``: run it, resume it, or reuse it.
+    """Make sure the sweep of ``plan`` is finished under ``args.out``: run it, resume it, or reuse it by
+    :func:`kickctl.study.run_study`'s rule (a folder made for other cells: FingerprintMismatch, nothing
+    touched), then evaluate its stand cells at the paper's five points (those not yet evaluated).
 
-    Returns ``{"sweep": Sweep, "how": "ran" | "resumed" | "evaluated" | "reused", "paper": timings}``; the
-    timings (training and evaluation wall time of the call that finished it, and when each
-    cell's last episode ended) are kept in ``sweep.json`` under ``"paper"`` for a regenerated report.
+    Returns ``{"sweep": Sweep, "how": "ran" | "resumed" | "reused", "paper": timing(sweep)}``.
     """
-    from kickctl import sweep as sw
     from kickctl.executors import make_executor
-    from kickctl.study import FingerprintMismatch, run_study
+    from kickctl.runs import RunError
+    from kickctl.study import run_study
     from kickctl.training import StopFlag
 
     log = log or (lambda msg: None)
     study = plan_study(plan, args)
     path = args.out / plan.name
-    how = None
-    if (path / sw.SWEEP_JSON).is_file():
-        sweep = sw.open_sweep(path)
-        try:
-            sw.check_fingerprint(sweep, study.fingerprint())
-        except FingerprintMismatch as e:
-            raise SystemExit(f"{e}\nremove it or give another --out") from None
-        status = sweep.status()
-        if status in ("completed", "failed"):   # trained: reuse it, evaluating what is not yet
-            if _evaluated(sweep):
-                return {"sweep": sweep, "how": "reused", "paper": sweep.record.get("paper", {})}
-            how = "evaluated"
-        elif status not in ("crashed", "interrupted"):
-            raise SystemExit(f"{path} is a sweep that is {status}; wait for it to end")
-    elif path.exists():
-        raise SystemExit(f"{path} exists and is not a sweep; remove it or give another --out")
     name_of = {str(path / c.name): c.name for c in study.sweep_cells()}
-    t0 = time.perf_counter()
-    trained_by: dict[str, float] = {}
 
     def progress(kind, key, payload) -> None:
         if kind == "finished":
-            trained_by[name_of[key[0]]] = time.perf_counter() - t0
             log(f"{plan.name}: {name_of[key[0]]} episode {key[1]:03d} {payload.get('status')} "
                 f"({payload.get('trials_total')} trials)")
 
     with StopFlag() as stop:
         result = run_study(study, args.out, plan.name, jobs=args.jobs, progress=progress, should_stop=stop)
         if stop():
-            raise SystemExit(f"stopped; resume with the same command (or kickctl sweep --resume {path})")
-        sweep, how = result.sweep, how or result.how
-        t_train = max(trained_by.values(), default=0.0)
+            raise RunError(f"stopped; resume with the same command (or kickctl sweep --resume {path})")
         with make_executor("local", jobs=args.jobs) as ex:
-            points = points_evaluation(sweep, ex)
-    wall = time.perf_counter() - t0
-    timing = {"how": how, "train_wall": t_train, "eval_wall": wall - t_train, "points_evaluated": points,
-              "trained_by": trained_by, "jobs": args.jobs}
-    sweep.record["paper"] = timing
-    sweep.save()
+            points_evaluation(result.sweep, ex)
     if result.status not in ("completed", "failed"):
-        raise SystemExit(f"{path}: the sweep ended {result.status}")
-    return {"sweep": sweep, "how": how, "paper": timing}
+        raise RunError(f"{path}: the sweep ended {result.status}")
+    return {"sweep": result.sweep, "how": result.how, "paper": timing(result.sweep)}
 
 
 #: The paper's hardware evaluation (section 4.2): "kick the ball to the middle and each corner of
@@ -360,7 +341,7 @@ def sweep_commands(plan: SweepPlan, args) -> list[str]:
     groups = ([(plan.name, plain)] if plain else []) + [(f"{plan.name}-{c.name}", [c]) for c in cells if c.overrides]
     lines = []
     for name, group in groups:
-        regs = [os.path.relpath(c.regimen, ROOT) for c in group]
+        regs = [f"regimens/{Path(c.regimen).name}" for c in group]
         grid = [f"--grid {shlex.quote(f'{k}={v}')}" for c in group for k, v in c.overrides]
         lines.append(" ".join(["kickctl sweep", *regs, *grid, *tail, f"--name {name}"]))
     return lines
@@ -390,33 +371,8 @@ def gather(v: Variant, plan: SweepPlan, sweep) -> dict:
 # report
 # ---------------------------------------------------------------------------
 
-def _ms(d: dict | None, digits: int = 3) -> str:
-    if not d or not d.get("n"):
-        return "-"
-    se = f" ± {d['se']:.{digits}g}" if d.get("se") is not None else ""
-    return f"{d['mean']:.{digits}g}{se}"
-
-
-def _ms_fixed(d: dict | None, decimals: int = 1) -> str:
-    """mean ± s.e. with a fixed number of decimals (trial counts)."""
-    if not d or not d.get("n"):
-        return "-"
-    se = f" ± {d['se']:.{decimals}f}" if d.get("se") is not None else ""
-    return f"{d['mean']:.{decimals}f}{se}"
-
-
-def _med_iqr_int(d: dict | None) -> str:
-    if not d or not d.get("n"):
-        return "-"
-    return f"{d['median']:.0f} [{d['q25']:.0f}, {d['q75']:.0f}]"
-
-
 def _sig(x: dict) -> str:
     return "-" if x.get("p") is None else ("yes" if x["p"] < 0.05 else "no")
-
-
-def _p(x: dict) -> str:
-    return "-" if x.get("p") is None else f"{x['p']:.2g}"
 
 
 def _minutes(seconds) -> str:
@@ -435,9 +391,9 @@ def main_table(results: list[dict]) -> list[str]:
                               if d["n"])
         lines.append(
             f"| `{r['variant'].key}` | {r['variant'].role} | {s['episodes']} | {s['converged']}/{s['episodes']} | "
-            f"{_ms_fixed(m['trials_total'])} | {_med_iqr_int(m['trials_total'])} | {per_stage} | "
-            f"{_ms(m['demonstrations'], 2)} | {_ms(m['mean_error'], 3)} | {_ms(m['worst_error'], 3)} | "
-            f"{_ms(m['success_rate'], 2)} | {r['worker_time']:.0f} |")
+            f"{fmt_mean(m['trials_total'], 1, fixed=True)} | {fmt_median_iqr(m['trials_total'])} | {per_stage} | "
+            f"{fmt_mean(m['demonstrations'], 2)} | {fmt_mean(m['mean_error'], 3)} | {fmt_mean(m['worst_error'], 3)} | "
+            f"{fmt_mean(m['success_rate'], 2)} | {r['worker_time']:.0f} |")
     return lines
 
 
@@ -517,8 +473,8 @@ def stand_paper_lines(results: list[dict]) -> list[str]:
     for r in rows:
         pe = r["paper_eval"]["metrics"]
         lines.append(f"| `{r['variant'].key}` | {r['plan'].seed} | {pe['mean_error']['n']} | "
-                     f"{_ms(pe['mean_error'], 2)} | {_ms(pe['worst_error'], 2)} | {_ms(pe['success_rate'], 2)} | "
-                     f"{_ms(pe['n_infeasible'], 2)} |")
+                     f"{fmt_mean(pe['mean_error'], 2)} | {fmt_mean(pe['worst_error'], 2)} | {fmt_mean(pe['success_rate'], 2)} | "
+                     f"{fmt_mean(pe['n_infeasible'], 2)} |")
     return lines
 
 
@@ -564,8 +520,8 @@ def _test_row(ra: dict, rb: dict, what: str, a: str, b: str) -> str:
     t, e = tests["trials_total"], tests["mean_error"]
     return (f"| {what} | `{a}` | `{b}` | {_val(ra, 'trials_total'):.0f} / {_val(rb, 'trials_total'):.0f} | "
             f"{ra['stats']['converged']}/{ra['stats']['episodes']} / "
-            f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {_p(t)} | "
-            f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {_p(e)} | {_sig(t)}, {_sig(e)} |")
+            f"{rb['stats']['converged']}/{rb['stats']['episodes']} | {fmt_p(t)} | "
+            f"{_val(ra, 'mean_error'):.3g} / {_val(rb, 'mean_error'):.3g} | {fmt_p(e)} | {_sig(t)}, {_sig(e)} |")
 
 
 _TEST_HEAD = ["| comparison | a | b | trials a / b (mean) | converged a / b | p (trials) | "
@@ -597,7 +553,7 @@ def claims_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
     from kickctl.compare import pair_test
 
     def p(a, b, metric="trials_total"):
-        return _p(pair_test(a["stats"]["per_episode"], b["stats"]["per_episode"])[metric])
+        return fmt_p(pair_test(a["stats"]["per_episode"], b["stats"]["per_episode"])[metric])
 
     lines = []
     spec, nd = _get(tuned, "paper-4stage"), _get(tuned, "no-decomposition")
@@ -682,12 +638,12 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
             lines.append(
                 f"* `{gp_key}` against `{lwr_key}`, seed {g['plan'].seed} ({count}): "
                 f"**{_val(g, 'trials_total'):.1f} against {_val(lw, 'trials_total'):.1f} trials** "
-                f"({'fewer' if fewer else 'more'}, p = {_p(tests['trials_total'])}; converged "
+                f"({'fewer' if fewer else 'more'}, p = {fmt_p(tests['trials_total'])}; converged "
                 f"{g['stats']['converged']}/{n_g} against "
                 f"{lw['stats']['converged']}/{n_l}{cut}), **mean error {err(g, 'mean_error')} against "
-                f"{err(lw, 'mean_error')}** ({'smaller' if smaller else 'larger'}, p = {_p(tests['mean_error'])}), "
+                f"{err(lw, 'mean_error')}** ({'smaller' if smaller else 'larger'}, p = {fmt_p(tests['mean_error'])}), "
                 f"mean worst case {err(g, 'worst_error')} against {err(lw, 'worst_error')} "
-                f"(p = {_p(tests['worst_error'])}). Against the paper's {ref['trials']} trials, "
+                f"(p = {fmt_p(tests['worst_error'])}). Against the paper's {ref['trials']} trials, "
                 f"{scale * ref['mean_error']:g}{unit} and {scale * ref['worst_error']:g}{unit}: "
                 f"{'all three met' if paper_met else '**not all met**'}.")
     return lines
@@ -731,13 +687,13 @@ def stage_evidence(results: list[dict]) -> list[str]:
             if not t["n"]:
                 continue
             lines.append(f"| `{r['variant'].key}` | {r['plan'].seed} | {name} | {t['mean']:.0f} ({t['median']:.0f}) | "
-                         f"{t['mean'] / tot:.0%} | {_ms(d['goals_failed'], 3)} | {_ms(d['limit_cycles'], 3)} |")
+                         f"{t['mean'] / tot:.0%} | {fmt_mean(d['goals_failed'], 3)} | {fmt_mean(d['limit_cycles'], 3)} |")
     return lines
 
 
 def sweep_lines(plans: list[SweepPlan], sweeps: dict[str, dict], results: list[dict], args) -> list[str]:
     """What ran: one line per sweep (seed, cells, wall times, trials per second) and the commands."""
-    lines = ["| sweep | root seed | cells x episodes | status | this report | training wall | evaluation wall | "
+    lines = ["| sweep | root seed | cells x episodes | status | resumed | training wall | evaluation wall | "
              "training trials | trials/s | cells trained by (min after the start) |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for plan in plans:
@@ -748,9 +704,9 @@ def sweep_lines(plans: list[SweepPlan], sweeps: dict[str, dict], results: list[d
         rate = (f"{n / tw:.0f} ({1000 * tw * pp.get('jobs', 1) / n:.1f} ms per trial per worker)"
                 if n and tw and math.isfinite(tw) and tw > 0 else "-")
         by = ", ".join(f"{k} {v / 60:.1f}" for k, v in sorted(pp.get("trained_by", {}).items(), key=lambda kv: kv[1]))
-        how = s["how"] + (f" (timings: the call that {pp.get('how', '?')} it)" if s["how"] == "reused" else "")
+        resumed = len(rec.get("resumed", []))
         lines.append(f"| `{plan.name}` | {plan.seed} | {len(rec['cells'])} x {rec['episodes']} | {s['sweep'].status()} | "
-                     f"{how} | "
+                     f"{f'{resumed} time(s)' if resumed else 'no'} | "
                      f"{_minutes(tw)} | {_minutes(pp.get('eval_wall'))} | {n} | {rate} | {by or '-'} |")
     lines += ["", "Each row re-runs by hand with the same trials (from the repository's root; compare with "
               "`kickctl compare-runs runs/by-hand/NAME`):", "", "```"]
@@ -841,7 +797,7 @@ def _evaluation_text() -> str:
 
     parts = []
     for name, path in (("rolling", "regimens/paper-4stage.yaml"), ("stand", "regimens/stand-kick.yaml")):
-        ev = load_regimen(ROOT / path).evaluation
+        ev = load_regimen(regimen(path)).evaluation
         parts.append(f"{name}: {ev.conditions} {ev.mode} conditions over the x0 range and the goal mouth "
                      f"kept {ev.margin:g} m inside its edges, success within {ev.tolerance:g} m, "
                      f"seed {ev.seed}")
@@ -858,7 +814,7 @@ def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
     from kickctl.regimen import load_regimen
     from kickctl.training.episode import train_episode
 
-    reg = load_regimen(ROOT / "regimens/paper-4stage.yaml", [f"budget={trials}"])
+    reg = load_regimen(regimen("paper-4stage.yaml"), [f"budget={trials}"])
     be = make_backend(backend_name or reg.backend, reg.task)
     try:
         prof = cProfile.Profile()
@@ -951,12 +907,10 @@ CAPTIONS = (
 
 
 def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan], sweeps: dict[str, dict], args,
-                 figures: dict[str, str], started: str, report: Path, sens: list[str]) -> None:
-    """docs/results.md: benchmarks/reports/paper.md.j2 filled in."""
-    from report_common import render
-
+                 figures: dict[str, str], started: str, report: Path, sens: list[str]) -> str:
+    """docs/results.md's text: templates/paper.md.j2 filled in."""
     rel = lambda p: os.path.relpath(p, report.parent)  # noqa: E731
-    cmd = "python benchmarks/paper.py " + " ".join(args.argv)
+    cmd = args.cmd
     results = tuned + heldout
     walls = [s["paper"].get("train_wall", math.nan) + s["paper"].get("eval_wall", math.nan) for s in sweeps.values()]
     stand_pts = stand_paper_lines(results)
@@ -977,7 +931,7 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
                  "The four-stage regimen's trial counts have a long tail (the IQR column), from goals the "
                  "height and width stages give up at their goal budget.")
     text = render(
-        "paper.md.j2", cmd=cmd.strip(), started=started, backend=args.backend or "each regimen’s own, pybullet",
+        TEMPLATES / "paper.md.j2", cmd=cmd.strip(), started=started, backend=args.backend or "each regimen’s own, pybullet",
         cores=os.cpu_count(), n_sweeps=len(plans), out=args.out, n_cells=sum(len(p.rows) for p in plans),
         jobs=args.jobs, wall=_minutes(sum(walls)),
         only=", ".join(f"`{k}`" for k in args.only) if args.only else "",
@@ -997,84 +951,61 @@ def write_report(tuned: list[dict], heldout: list[dict], plans: list[SweepPlan],
         spending=spending_lines(tuned, heldout),
         staged_gp_budget=STAGED_GP_BUDGET, stages=stage_evidence(results), sensitivity=sens,
         kick_bins=kick_bins(tuned), small_samples=small)
-    report.write_text(text)
+    return text
 
 
 # ---------------------------------------------------------------------------
 # main
 # ---------------------------------------------------------------------------
 
-def parse(argv: list[str]) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true",
-                    help="smoke run: analytic backend, 2 episodes per regimen, small budgets")
-    ap.add_argument("--jobs", type=int, default=2, help="worker processes (results do not depend on it)")
-    ap.add_argument("--episodes-rolling", type=int, default=100,
-                    help="episodes of paper-4stage as specified and of the improved rolling regimens")
-    ap.add_argument("--episodes-ablation", type=int, default=10,
-                    help="episodes of the rolling ablations and ladder rows")
-    ap.add_argument("--episodes-heldout", type=int, default=20,
-                    help="episodes of each rolling regimen on the held-out seed")
-    ap.add_argument("--episodes-stand", type=int, default=20, help="episodes of each stand regimen")
-    ap.add_argument("--heldout-seed", type=int, default=REPORT_HELDOUT_SEED,
-                    help="root seed of the held-out sweeps (nothing may have been tuned on it)")
-    ap.add_argument("--backend", default=None, help="override every regimen's backend (default: their own)")
-    ap.add_argument("--only", nargs="*", default=None, help="run only these variants (keys)")
-    ap.add_argument("--out", type=Path, default=None, help="folder of the sweeps (default runs/paper-<UTC time>; "
-                    "a finished sweep of the same cells is reused, a crashed one resumed)")
-    ap.add_argument("--report", type=Path, default=ROOT / "docs" / "results.md", help="the report to write")
-    ap.add_argument("--img", type=Path, default=None, help="figure folder (default docs/img/results next to the report)")
-    args = ap.parse_args(argv)
-    args.argv = argv
-    if args.jobs < 1:
-        ap.error(f"--jobs must be at least 1 (got {args.jobs})")
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+#: ``quick``: the smoke run's sizes (analytic backend unless one is given, 2 episodes a regimen).
+QUICK = {"episodes_rolling": 2, "episodes_ablation": 2, "episodes_stand": 2, "episodes_heldout": 2}
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes_rolling: int = 100,
+        episodes_ablation: int = 10, episodes_heldout: int = 20, episodes_stand: int = 20,
+        heldout_seed: int = REPORT_HELDOUT_SEED, backend: str | None = None, only: list[str] | None = None,
+        quick: bool = False) -> Path:
+    """Run or reuse the report's sweeps under ``out`` and write the report (default ``out/results.md``, its
+    figures in ``img/results/`` beside it). ``only``: just these rows (:data:`VARIANTS` keys); ``quick``: the
+    smoke run (:data:`QUICK`, :data:`QUICK_SETS`, the analytic backend unless ``backend`` says)."""
+    given = dict(episodes_rolling=episodes_rolling, episodes_ablation=episodes_ablation,
+                 episodes_heldout=episodes_heldout, episodes_stand=episodes_stand, heldout_seed=heldout_seed,
+                 backend=backend, only=list(only) if only else None)
+    defaults = {k: p.default for k, p in inspect.signature(run).parameters.items() if k in given}
+    cmd = command(NAME, jobs=jobs, out=out, **{k: v for k, v in given.items() if v != defaults[k]},
+                  quick=True if quick else None)
+    args = argparse.Namespace(**given, quick=quick, jobs=jobs, out=Path(out), cmd=cmd)
     unknown = sorted(set(args.only or ()) - {v.key for v in VARIANTS})
     if unknown:
-        ap.error(f"--only: no such variant {', '.join(unknown)} (expected some of {', '.join(v.key for v in VARIANTS)})")
-    if args.quick:
+        raise UsageError(f"only: no such variant {', '.join(unknown)} (expected some of "
+                         f"{', '.join(v.key for v in VARIANTS)})")
+    if quick:
         args.backend = args.backend or "analytic"
-        args.episodes_rolling = min(args.episodes_rolling, 2)
-        args.episodes_ablation = min(args.episodes_ablation, 2)
-        args.episodes_stand = min(args.episodes_stand, 2)
-        args.episodes_heldout = min(args.episodes_heldout, 2)
-    if args.out is None:
-        stamp = _dt.datetime.now(_dt.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
-        args.out = ROOT / "runs" / f"paper-{stamp}"
-    if args.img is None:
-        args.img = args.report.parent / "img" / "results"
-    return args
-
-
-def main(argv: list[str] | None = None) -> int:
-    args = parse(sys.argv[1:] if argv is None else argv)
+        for key, n in QUICK.items():
+            setattr(args, key, min(getattr(args, key), n))
+    doc = Path(doc) if doc is not None else Path(out) / DOC
+    img = doc.parent / "img" / "results"
     args.out.mkdir(parents=True, exist_ok=True)
-    args.img.mkdir(parents=True, exist_ok=True)
-    started = _dt.datetime.now(_dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    t0 = time.time()
-
-    def log(msg: str) -> None:
-        print(f"[{time.time() - t0:6.0f}s] {msg}", file=sys.stderr, flush=True)
-
-    from kickctl.regimen import RegimenError
-    from kickctl.runs import RunError
-    from kickctl.training import BackendError
+    img.mkdir(parents=True, exist_ok=True)
+    log = log or stderr_log()
 
     plans = sweep_plans(args)
     sweeps, tuned, heldout = {}, [], []
     for plan in plans:
         log(f"sweep {plan.name}: {len(plan.rows)} cell(s) x {plan.episodes} episode(s), seed {plan.seed}")
-        try:
-            sweeps[plan.name] = s = run_plan(plan, args, log)
-        except (RegimenError, RunError, BackendError) as e:
-            print(f"error: sweep {plan.name}: {e}", file=sys.stderr)
-            return 2
+        sweeps[plan.name] = s = run_plan(plan, args, log)
         log(f"sweep {plan.name}: {s['how']}")
         (heldout if plan.heldout else tuned).extend(gather(v, plan, s["sweep"]) for v in plan.rows)
     order = {v.key: i for i, v in enumerate(VARIANTS)}
     tuned.sort(key=lambda r: order[r["variant"].key])
     heldout.sort(key=lambda r: order[r["variant"].key])
-    figures = figures_of(tuned, heldout, args.img)
+    figures = figures_of(tuned, heldout, img)
     roll = any(r["variant"].task == "rolling" for r in tuned + heldout)
     sens = sensitivity(args.backend) if roll else []
     try:
@@ -1082,10 +1013,5 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # a profile is never worth losing the report over
         prof = [f"(profile failed: {type(e).__name__}: {e})"]
     sens = sens + ([""] + ["### Where a trial's time goes", ""] + prof if prof else [])
-    write_report(tuned, heldout, plans, sweeps, args, figures, started, args.report, sens)
-    log(f"wrote {args.report}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    started = stamp(s["sweep"] for s in sweeps.values())
+    return write_doc(write_report(tuned, heldout, plans, sweeps, args, figures, started, doc, sens), doc, out, DOC)

@@ -1,10 +1,10 @@
 """Sample efficiency of the fast GP forward model on a seed nothing was tuned on (issue 19, item 4;
 docs/gp-sample-efficiency.md).
 
-Run by hand; it writes docs/gp-sample-efficiency.md from the runs it makes (a finished study is reused, a
-stopped one resumed, both only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
+It writes docs/gp-sample-efficiency.md from the runs it makes (a finished study is reused, a stopped one
+resumed, both only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
 
-    python benchmarks/gp_sample_efficiency.py --jobs 2 --out /work/runs-26
+    kickctl study run gp-sample-efficiency --jobs 2 --out /work/runs-26 --doc docs/gp-sample-efficiency.md
 
 Each task's default regimen (``one-stage-gp.yaml``, ``stand-kick-noisy-gp.yaml``) runs on the PyBullet
 backend, 20 episodes, root seed 4646, with today's forward model (:mod:`kickctl.learning.gp`). Root seed 4646
@@ -18,16 +18,15 @@ tag ``gp-baseline-retired``.
 
 from __future__ import annotations
 
-import datetime as dt
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
+from kickctl.format import fmt_mean
+from kickctl.studies import TEMPLATES
+from kickctl.study import Cell, ResultTable, Study, run_study
+from kickctl.study.common import command, regimen as shipped, render, stamp, stderr_log, summary_line, write_doc
 
-from kickctl.study import Cell, ResultTable, Study, run_study  # noqa: E402
-from kickctl.study.markdown import fmt_mean  # noqa: E402
-
+NAME = "gp-sample-efficiency"
+DOC = "gp-sample-efficiency.md"
 SEED = 4646
 EPISODES = 20
 #: (task, regimen, unit, metres -> unit)
@@ -36,7 +35,7 @@ METRICS = (("trials_total", "trials", 1.0), ("mean_error", "mean error", None), 
 
 
 def study(regimen: str, seed: int, episodes: int) -> Study:
-    return Study(cells=(Cell(f"regimens/{regimen}"),), seed=seed, episodes=episodes)
+    return Study(cells=(Cell(shipped(regimen)),), seed=seed, episodes=episodes)
 
 
 def folder(task: str, seed: int) -> str:
@@ -52,21 +51,22 @@ def task_section(task: str, regimen: str, path: Path, table: ResultTable, unit: 
     return {"title": task.capitalize(), "regimen": regimen, "unit": unit, "rows": [row], "path": str(path)}
 
 
-def main() -> None:
-    ap = report_parser(__doc__.splitlines()[0], "gp-sample-efficiency.md", seed=SEED, episodes=EPISODES)
-    a = ap.parse_args()
-    log = stderr_log()
-    sections = []
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = SEED,
+        episodes: int = EPISODES) -> Path:
+    """Run or reuse both tasks' studies under ``out`` and write the report (default ``out/gp-sample-efficiency.md``)."""
+    log = log or stderr_log()
+    sections, results = [], []
     for task, regimen, unit, scale in TASKS:
-        res = run_study(study(regimen, a.seed, a.episodes), a.out, folder(task, a.seed), jobs=a.jobs, log=log)
+        res = run_study(study(regimen, seed, episodes), out, folder(task, seed), jobs=jobs, log=log)
         log(f"{task}: {res.how} {res.path}")
+        results.append(res)
         sections.append(task_section(task, regimen, res.path, ResultTable.from_sweep(res.path), unit, scale))
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = f"python benchmarks/gp_sample_efficiency.py --jobs {a.jobs} --seed {a.seed} --out {a.out}"
-    a.doc.write_text(render("gp-sample-efficiency.md.j2", cmd=cmd, now=now, seed=a.seed, episodes=a.episodes,
-                            tasks=sections))
-    print(f"wrote {a.doc}")
-
-
-if __name__ == "__main__":
-    main()
+    cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
+                  episodes=episodes if episodes != EPISODES else None)
+    return write_doc(render(TEMPLATES / "gp-sample-efficiency.md.j2", cmd=cmd, now=stamp(results), seed=seed,
+                            episodes=episodes, tasks=sections), doc, out, DOC)

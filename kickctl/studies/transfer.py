@@ -23,49 +23,48 @@ The prose is ``benchmarks/reports/transfer.md.j2``.
 
 from __future__ import annotations
 
-import datetime as dt
 import statistics
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from report_common import ROOT, render, report_parser, stderr_log  # noqa: E402  (a script beside it, not a package)
-
 from kickctl.compare import rank_test
-from kickctl.study import Cell, FingerprintMismatch, ResultTable, Study, run_initialised, run_study
-from kickctl.study.markdown import fmt_mean, fmt_p
+from kickctl.format import fmt_mean, fmt_p
+from kickctl.studies import TEMPLATES
+from kickctl.study import Cell, ResultTable, Study, run_initialised, run_study
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
 
+NAME = "transfer"
+DOC = "transfer.md"
 SEED = 2031
 EPISODES = 20
 #: the loopback port of the emulated cell this script serves
 PORT = 47391
 BRIDGE = f"backend_options.bridge=tcp://127.0.0.1:{PORT}"
-R = "regimens/"
 #: (key, title, unit, metres -> unit, target's trials ratio, learners: (run name, label, regimen of the
 #:  source and of the new world, the new world's overrides, the initialised run's regimen))
 TRANSFERS = (
     ("sim-to-cell", "Simulation to the cell (stand task, tracker noise)", "cm", 100.0, 0.5, (
-        ("gp", "GP forward (default)", R + "stand-kick-noisy-gp.yaml", (("backend", "hardware"),), None),
-        ("gp-sure", "GP forward, `stop: predicted-error`", R + "stand-kick-noisy-gp-sure.yaml",
+        ("gp", "GP forward (default)", "stand-kick-noisy-gp.yaml", (("backend", "hardware"),), None),
+        ("gp-sure", "GP forward, `stop: predicted-error`", "stand-kick-noisy-gp-sure.yaml",
          (("backend", "hardware"),), None),
-        ("lwr", "LWR", R + "stand-kick-noisy-improved.yaml", (("backend", "hardware"),), None))),
+        ("lwr", "LWR", "stand-kick-noisy-improved.yaml", (("backend", "hardware"),), None))),
     ("moved-goal", "9 m to 11 m (rolling task, one stage)", "m", 1.0, 0.5, (
-        ("gp", "GP forward (default)", R + "one-stage-gp.yaml", (("goal.distance", "11"),), None),
-        ("gp-sure", "GP forward, `stop: predicted-error`", R + "one-stage-gp-sure.yaml", (("goal.distance", "11"),),
+        ("gp", "GP forward (default)", "one-stage-gp.yaml", (("goal.distance", "11"),), None),
+        ("gp-sure", "GP forward, `stop: predicted-error`", "one-stage-gp-sure.yaml", (("goal.distance", "11"),),
          None),
-        ("lwr", "LWR", R + "one-stage-improved.yaml", (("goal.distance", "11"),), R + "one-stage-relearn.yaml"))),
+        ("lwr", "LWR", "one-stage-improved.yaml", (("goal.distance", "11"),), "one-stage-relearn.yaml"))),
 )
 
 
-def run_transfer(key: str, learners, out: Path, seed: int, episodes: int, jobs: int, log) -> dict[str, dict]:
+def run_transfer(key: str, learners, out: Path, seed: int, episodes: int, jobs: int, log
+                 ) -> tuple[dict[str, dict], list[Path]]:
     """The three runs of each learner: the source, the new world from scratch, the new world initialised.
-    Returns, per learner label, the three run paths."""
+    Returns, per learner label, the three run paths; and the folders made or reused (sweeps and runs)."""
     hardware = key == "sim-to-cell"
-    sources = Study(tuple(Cell(reg, (), f"{slug}-source") for slug, _, reg, _, _ in learners), seed=seed,
+    sources = Study(tuple(Cell(regimen(reg), (), f"{slug}-source") for slug, _, reg, _, _ in learners), seed=seed,
                     episodes=episodes)
     src = run_study(sources, out, f"{key}-source-{seed}", jobs=jobs, log=log)
     log(f"{key} sources: {src.how} {src.path}")
-    scratch = Study(tuple(Cell(reg, () if hardware else ov, f"{slug}-scratch") for slug, _, reg, ov, _ in learners),
+    scratch = Study(tuple(Cell(regimen(reg), () if hardware else ov, f"{slug}-scratch") for slug, _, reg, ov, _ in learners),
                     seed=seed, episodes=episodes, backend="hardware" if hardware else None,
                     sets=(BRIDGE,) if hardware else ())
     new = run_study(scratch, out, f"{key}-scratch-{seed}", jobs=1 if hardware else jobs, log=log)
@@ -74,13 +73,13 @@ def run_transfer(key: str, learners, out: Path, seed: int, episodes: int, jobs: 
     for slug, lab, reg, ov, init_reg in learners:
         name = f"{slug}-init"
         extra = ((("backend_options.bridge", f"tcp://127.0.0.1:{PORT}"),) if hardware else ())
-        run = run_initialised(out / f"{key}-init-{seed}", name, Cell(str(ROOT / (init_reg or reg)), ov + extra, name),
+        run = run_initialised(out / f"{key}-init-{seed}", name, Cell(regimen(init_reg or reg), ov + extra, name),
                               source=src.path / f"{slug}-source", seed=seed, episodes=episodes, jobs=jobs,
                               log=log)
         log(f"{key} {lab} initialised: {run.path}")
         paths[lab] = {"source": src.path / f"{slug}-source", "scratch": new.path / f"{slug}-scratch",
                       "init": run.path, "init_regimen": init_reg or reg, "slug": slug}
-    return paths
+    return paths, [src.path, new.path] + [p["init"] for p in paths.values()]
 
 
 #: the own trials after which :func:`correlations` also reads the model (early in an episode)
@@ -219,25 +218,26 @@ def section(key: str, title: str, unit: str, scale: float, target: float, paths:
             "by": {l["slug"]: l for l in learners}}
 
 
-def main() -> None:
-    a = report_parser(__doc__.splitlines()[0], "transfer.md", seed=SEED, episodes=EPISODES).parse_args()
-    log = stderr_log()
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = SEED,
+        episodes: int = EPISODES) -> Path:
+    """Serve the emulated cell on loopback, run or reuse both transfers under ``out`` and write the report
+    (default ``out/transfer.md``). A run or sweep made for other cells: FingerprintMismatch, nothing touched."""
     from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, PyBulletWorld
 
-    sections = []
+    log = log or stderr_log()
+    out = Path(out)
+    sections, made = [], []
     with EmulatedCell(PyBulletWorld, port=PORT, tracker=NOISY_TRACKER, seed=0):
         for key, title, unit, scale, target, learners in TRANSFERS:
-            try:
-                paths = run_transfer(key, learners, a.out, a.seed, a.episodes, a.jobs, log)
-            except FingerprintMismatch as e:
-                raise SystemExit(f"{e}\ngive another --out") from None
+            paths, folders = run_transfer(key, learners, out, seed, episodes, jobs, log)
+            made += folders
             sections.append(section(key, title, unit, scale, target, paths))
-    now = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    cmd = f"python benchmarks/transfer.py --jobs {a.jobs} --seed {a.seed} --episodes {a.episodes} --out {a.out}"
-    a.doc.write_text(render("transfer.md.j2", cmd=cmd, now=now, seed=a.seed, episodes=a.episodes,
-                            sections=sections, by={s["key"]: s for s in sections}))
-    print(f"wrote {a.doc}")
-
-
-if __name__ == "__main__":
-    main()
+    cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
+                  episodes=episodes if episodes != EPISODES else None)
+    return write_doc(render(TEMPLATES / "transfer.md.j2", cmd=cmd, now=stamp(made), seed=seed, episodes=episodes,
+                            sections=sections, by={s["key"]: s for s in sections}), doc, out, DOC)
