@@ -37,7 +37,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 AT = (10, 25, 50, 100, 200, 400)
-#: Each learner with the options the peers report runs on this task (benchmarks/peers.py TUNED,
+#: Each learner with the options the peers report runs on this task (kickctl.studies.peers.TUNED,
 #: "rolling-1"); gp-forward's are those of regimens/one-stage-gp.yaml, the task's default.
 LEARNERS = {"lwr": None, "gp-inverse": "{kind: gp-inverse, outputs: shared}",
             "gp-forward": "{kind: gp-forward, starts: 4, variance_weight: 1.0}"}

@@ -4,7 +4,7 @@
 # outcome of the kick it would send, among those it predicts it can reach within the tolerance
 # (goal_sampling: informative with a forward model; one batched solve per goal). Chosen on root seed 8081
 # from spread / informative x 8 / 32 candidates by the worst-case evaluation error; on 9091, which chose
-# nothing, it did not lower the worst case (docs/informative.md, python benchmarks/informative.py), so the
+# nothing, it did not lower the worst case (docs/informative.md, kickctl study run informative), so the
 # default keeps its spread goals and this stays a variant.
 extends: one-stage-gp.yaml
 description: The rolling task in one stage, GP forward model, fresh conditions where the model is least sure.

@@ -4,7 +4,7 @@
 # fixed probe conditions (the probability, under its predictive distribution, that a kick lands within the
 # stage's tolerance, 0.3 m), averaged over the probes -- no kicks spent on showing it. Settings are the
 # rule's defaults, chosen before any run (nothing tuned).
-# docs/stopping.md compares it with prowess (python benchmarks/stopping.py).
+# docs/stopping.md compares it with prowess (kickctl study run stopping).
 extends: one-stage-gp.yaml
 description: The rolling task in one stage, GP forward model, stopped when the model predicts it is within tolerance.
 stages:

@@ -65,7 +65,7 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
         assert se == pytest.approx(values.std(ddof=1) / np.sqrt(n), rel=5e-2)  # 2
         assert median == pytest.approx(np.median(values), rel=5e-3)
     text = render(TEMPLATES / "gp-sample-efficiency.md.j2", cmd="kickctl study run gp-sample-efficiency", now="now",
-                  seed=4646, episodes=n, tasks=[sec, sec])
+                  seed=4646, episodes=n, backend="PyBullet", tasks=[sec, sec])
     # today's table per task, and the recorded comparison's four tables
     assert len(check_markdown(text)) == 2 + 4 and "root seed 4646" in text and "gp-baseline-retired" in text
     assert text.count(sec["rows"][0]) == 2

@@ -1,12 +1,13 @@
-"""benchmarks/paper.py --quick: a smoke run of the results report on the analytic backend.
+"""kickctl.studies.paper, quick: a smoke run of the results report on the analytic backend.
 
 The report's tables are checked against the sweep folders it names, recomputed
 here from the raw files (trials.jsonl line counts, evaluation.json per-kick
-errors), not from the statistics module the report uses.
+errors), not from the statistics module the report uses. Rendered again from the
+same runs, the report is the same, byte for byte.
 
 It runs the smallest configuration that exercises every table and claim checked
-here: two variants (``QUICK``), two episodes each (``--quick``; two are needed for
-the ``--jobs`` check and for a standard error), on the tuning seed and, for
+here: two variants (``QUICK``), two episodes each (``quick``; two are needed for
+the ``jobs`` check and for a standard error), on the tuning seed and, for
 paper-4stage (a held-out row), on the held-out seed.
 """
 
@@ -22,10 +23,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from benchmark_module import load_benchmark
 from conftest import check_png
-
-ROOT = Path(__file__).resolve().parents[1]
+from kickctl.studies import paper
+from kickctl.study import FingerprintMismatch
 
 #: paper-4stage: the rolling task, a four-stage row (per-stage trial counts), a held-out row (the
 #: targets table is judged on it), and the rolling figures (box plot, curves, Figure 1); stand-kick:
@@ -33,22 +33,16 @@ ROOT = Path(__file__).resolve().parents[1]
 QUICK = ("paper-4stage", "stand-kick")
 
 
-def _load_paper():
-    return load_benchmark("paper")
-
-
-def _argv(out: Path, tmp: Path, jobs: int = 1) -> list[str]:
-    return ["--quick", "--jobs", str(jobs), "--only", *QUICK, "--out", str(out), "--report", str(tmp / "results.md"),
-            "--img", str(tmp / "img")]
+def _args(out: Path, jobs: int = 1, **options):
+    return paper.arguments(out, jobs=jobs, quick=True, only=list(QUICK), **options)
 
 
 @pytest.fixture(scope="module")
 def quick(tmp_path_factory):
-    paper = _load_paper()
     tmp = tmp_path_factory.mktemp("paper")
     out = tmp / "runs"
-    assert paper.main(_argv(out, tmp)) == 0
-    return paper, out, tmp / "results.md", tmp / "img"
+    assert paper.run(out, jobs=1, doc=tmp / "results.md", quick=True, only=list(QUICK)) == tmp / "results.md"
+    return paper, out, tmp / "results.md", tmp / "img" / "results"
 
 
 def _tables(report: Path) -> dict[str, dict[str, list[str]]]:
@@ -73,7 +67,7 @@ def _mean(cell: str) -> float:
 
 
 def _plans(paper, out: Path, tmp: Path):
-    return {p.name: p for p in paper.sweep_plans(paper.parse(_argv(out, tmp)))}
+    return {p.name: p for p in paper.sweep_plans(_args(out))}
 
 
 def test_every_row_has_a_cell_of_a_sweep(quick):
@@ -148,7 +142,7 @@ def test_results_do_not_depend_on_jobs(quick, tmp_path):
     from kickctl.executors import make_executor
 
     paper, out, _, _ = quick
-    args = paper.parse(_argv(tmp_path, tmp_path, jobs=2))
+    args = _args(tmp_path, jobs=2)
     plan = next(p for p in paper.sweep_plans(args) if p.name == "stand")
     study = paper.plan_study(plan, args)
     cells, sets, resolved = study.sweep_cells(), list(study.sets), study.resolved()
@@ -167,7 +161,7 @@ def test_results_do_not_depend_on_jobs(quick, tmp_path):
 
 def test_a_finished_sweep_is_reused_a_stopped_one_resumed_another_refused(quick):
     paper, out, report, _ = quick
-    args = paper.parse(_argv(out, report.parent))
+    args = _args(out)
     plan = next(p for p in paper.sweep_plans(args) if p.name == "stand")
     before = _logs(out / "stand" / "stand-kick")
     assert paper.run_plan(plan, args)["how"] == "reused"
@@ -179,10 +173,11 @@ def test_a_finished_sweep_is_reused_a_stopped_one_resumed_another_refused(quick)
     points = out / "stand" / "stand-kick" / "episodes" / "001" / "evaluation-paper.json"
     kicks = json.loads(points.read_text())["conditions"]
     points.unlink()
-    assert paper.run_plan(plan, args)["how"] == "evaluated"     # trained, not yet fully evaluated
+    assert paper.run_plan(plan, args)["how"] == "reused"     # trained; the evaluation it lacks made again
     assert json.loads(points.read_text())["conditions"] == kicks
-    other = paper.parse(_argv(out, report.parent) + ["--episodes-stand", "1"])
-    with pytest.raises(SystemExit, match=r"(?s)made for other cells than these.*episodes: 2 -> 1"):
+    assert _logs(out / "stand" / "stand-kick") == before
+    other = _args(out, episodes_stand=1)
+    with pytest.raises(FingerprintMismatch, match=r"(?s)made for other cells than these.*episodes: 2 -> 1"):
         paper.run_plan(next(p for p in paper.sweep_plans(other) if p.name == "stand"), other)
 
 
@@ -210,7 +205,7 @@ def test_figures_are_small_pngs_the_report_links(quick):
         assert p.stat().st_size < 300_000
         img = check_png(p)   # decodes to a picture that is not blank
         assert min(img.shape[:2]) >= 200, (p.name, img.shape)
-        assert f"img/{p.name}" in text
+        assert f"img/results/{p.name}" in text
     assert "Where our simulator differs" in text and "Why: measured evidence" in text
     # the targets table states met / not met from the measured (held-out) means, never blank
     target = next(x for x in text.splitlines() if x.startswith("| `paper-4stage` trials"))

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from kickctl.api import UsageError
 from kickctl.format import fmt_mean
 from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, ResultTable, Study, run_study
@@ -34,8 +35,11 @@ TASKS = (("rolling", "one-stage-gp.yaml", "m", 1.0), ("stand", "stand-kick-noisy
 METRICS = (("trials_total", "trials", 1.0), ("mean_error", "mean error", None), ("worst_error", "mean worst case", None))
 
 
-def study(regimen: str, seed: int, episodes: int) -> Study:
-    return Study(cells=(Cell(shipped(regimen)),), seed=seed, episodes=episodes)
+def study(regimen: str, seed: int, episodes: int, backend: str | None = None, budget: int | None = None) -> Study:
+    """One task's study: its default regimen, the root seed and episodes (``backend``, ``budget``: every
+    cell's, for a smaller run than the report's)."""
+    return Study(cells=(Cell(shipped(regimen)),), seed=seed, episodes=episodes, backend=backend,
+                 sets=() if budget is None else (f"budget={budget}",))
 
 
 def folder(task: str, seed: int) -> str:
@@ -57,16 +61,25 @@ def describe() -> str:
 
 
 def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: int = SEED,
-        episodes: int = EPISODES) -> Path:
-    """Run or reuse both tasks' studies under ``out`` and write the report (default ``out/gp-sample-efficiency.md``)."""
+        episodes: int = EPISODES, tasks: list[str] | None = None, backend: str | None = None,
+        budget: int | None = None) -> Path:
+    """Run or reuse the tasks' studies under ``out`` and write the report (default
+    ``out/gp-sample-efficiency.md``). ``tasks`` (``rolling``, ``stand``; default both), ``backend`` and
+    ``budget`` (trials an episode) make a smaller run than the report's."""
+    known = [t[0] for t in TASKS]
+    if set(tasks or ()) - set(known):
+        raise UsageError(f"tasks: no such task {', '.join(sorted(set(tasks) - set(known)))} (expected some of "
+                         f"{', '.join(known)})")
     log = log or stderr_log()
     sections, results = [], []
     for task, regimen, unit, scale in TASKS:
-        res = run_study(study(regimen, seed, episodes), out, folder(task, seed), jobs=jobs, log=log)
+        if tasks and task not in tasks:
+            continue
+        res = run_study(study(regimen, seed, episodes, backend, budget), out, folder(task, seed), jobs=jobs, log=log)
         log(f"{task}: {res.how} {res.path}")
         results.append(res)
         sections.append(task_section(task, regimen, res.path, ResultTable.from_sweep(res.path), unit, scale))
     cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
-                  episodes=episodes if episodes != EPISODES else None)
+                  episodes=episodes if episodes != EPISODES else None, tasks=tasks, backend=backend, budget=budget)
     return write_doc(render(TEMPLATES / "gp-sample-efficiency.md.j2", cmd=cmd, now=stamp(results), seed=seed,
-                            episodes=episodes, tasks=sections), doc, out, DOC)
+                            episodes=episodes, backend=backend or "PyBullet", tasks=sections), doc, out, DOC)

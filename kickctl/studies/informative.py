@@ -1,15 +1,15 @@
 """Informative conditions with the forward model's posterior against the rolling default's spread goals: the
 worst case (docs/informative.md).
 
-Run by hand; it writes docs/informative.md from the runs it makes (a finished study is reused, a stopped one
-resumed, both only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
+It writes docs/informative.md from the runs it makes (a finished study is reused, a stopped one resumed, both
+only when the fingerprint of the resolved cells matches: :mod:`kickctl.study`)::
 
-    python benchmarks/informative.py --jobs 2 --out /work/runs-20
+    kickctl study run informative --jobs 2 --out /work/runs-20 --doc docs/informative.md
 
 Two studies of the rolling default ``one-stage-gp.yaml`` on PyBullet: the choice (``goal_sampling`` spread or
 informative x ``goal_candidates`` 8 or 32, 10 episodes each on root seed 8081, picked by the mean worst-case
 evaluation error) and the check (the default against the pick, 20 episodes each on root seed 9091, which chose
-nothing and is used by no other report). The prose is ``benchmarks/reports/informative.md.j2``.
+nothing and is used by no other report). The prose is ``templates/informative.md.j2``.
 """
 
 from __future__ import annotations

@@ -70,7 +70,7 @@ TUNING_SEED = 0
 STAGED_GP_BUDGET = 400
 #: The held-out root seed of this report, chosen on 2026-12-22 before any run on it.
 #: kickctl.study.common.HELDOUT_SEED (20261216), this report's held-out seed until then, checked the
-#: default learner's settings (benchmarks/peers.py ran them there, and the rolling default's
+#: default learner's settings (the peers study ran them there, and the rolling default's
 #: variance weight was confirmed on it), so it is not held out for the default learner's rows.
 REPORT_HELDOUT_SEED = 20261222
 #: quick: sweep-wide overrides that keep the analytic smoke run short whatever converges.
@@ -967,6 +967,30 @@ def describe() -> str:
 QUICK = {"episodes_rolling": 2, "episodes_ablation": 2, "episodes_stand": 2, "episodes_heldout": 2}
 
 
+def arguments(out: Path, *, jobs: int = 2, **options) -> argparse.Namespace:
+    """The options of a run of the report, as the functions of this module read them: ``options`` (the
+    keyword arguments of :func:`run`) over their defaults, ``quick`` applied, and ``cmd``, the ``kickctl
+    study run`` command that makes the same report. Unknown options or rows: UsageError."""
+    defaults = {k: p.default for k, p in inspect.signature(run).parameters.items()
+                if p.kind is inspect.Parameter.KEYWORD_ONLY and k not in ("jobs", "doc", "log")}
+    unknown = sorted(set(options) - set(defaults))
+    if unknown:
+        raise UsageError(f"paper: no option {', '.join(unknown)} (expected some of {', '.join(defaults)})")
+    args = argparse.Namespace(**{**defaults, **options}, jobs=jobs, out=Path(out))
+    args.only = list(args.only) if args.only else None
+    args.cmd = command(NAME, jobs=jobs, out=out, **{k: v for k, v in vars(args).items()
+                                                     if k in defaults and v != defaults[k]})
+    unknown = sorted(set(args.only or ()) - {v.key for v in VARIANTS})
+    if unknown:
+        raise UsageError(f"only: no such variant {', '.join(unknown)} (expected some of "
+                         f"{', '.join(v.key for v in VARIANTS)})")
+    if args.quick:
+        args.backend = args.backend or "analytic"
+        for key, n in QUICK.items():
+            setattr(args, key, min(getattr(args, key), n))
+    return args
+
+
 def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes_rolling: int = 100,
         episodes_ablation: int = 10, episodes_heldout: int = 20, episodes_stand: int = 20,
         heldout_seed: int = REPORT_HELDOUT_SEED, backend: str | None = None, only: list[str] | None = None,
@@ -974,21 +998,9 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
     """Run or reuse the report's sweeps under ``out`` and write the report (default ``out/results.md``, its
     figures in ``img/results/`` beside it). ``only``: just these rows (:data:`VARIANTS` keys); ``quick``: the
     smoke run (:data:`QUICK`, :data:`QUICK_SETS`, the analytic backend unless ``backend`` says)."""
-    given = dict(episodes_rolling=episodes_rolling, episodes_ablation=episodes_ablation,
-                 episodes_heldout=episodes_heldout, episodes_stand=episodes_stand, heldout_seed=heldout_seed,
-                 backend=backend, only=list(only) if only else None)
-    defaults = {k: p.default for k, p in inspect.signature(run).parameters.items() if k in given}
-    cmd = command(NAME, jobs=jobs, out=out, **{k: v for k, v in given.items() if v != defaults[k]},
-                  quick=True if quick else None)
-    args = argparse.Namespace(**given, quick=quick, jobs=jobs, out=Path(out), cmd=cmd)
-    unknown = sorted(set(args.only or ()) - {v.key for v in VARIANTS})
-    if unknown:
-        raise UsageError(f"only: no such variant {', '.join(unknown)} (expected some of "
-                         f"{', '.join(v.key for v in VARIANTS)})")
-    if quick:
-        args.backend = args.backend or "analytic"
-        for key, n in QUICK.items():
-            setattr(args, key, min(getattr(args, key), n))
+    args = arguments(out, jobs=jobs, episodes_rolling=episodes_rolling, episodes_ablation=episodes_ablation,
+                     episodes_heldout=episodes_heldout, episodes_stand=episodes_stand, heldout_seed=heldout_seed,
+                     backend=backend, only=only, quick=quick)
     doc = Path(doc) if doc is not None else Path(out) / DOC
     img = doc.parent / "img" / "results"
     args.out.mkdir(parents=True, exist_ok=True)

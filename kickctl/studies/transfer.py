@@ -1,9 +1,9 @@
 """Transfer with ``--init-from``: from simulation to the (emulated) cell, and from a moved goal (docs/transfer.md).
 
-Run by hand; it writes docs/transfer.md from the runs it makes (a finished study or run is reused, a
-stopped one resumed, both only when the fingerprint of the resolved regimen matches: :mod:`kickctl.study`)::
+It writes docs/transfer.md from the runs it makes (a finished study or run is reused, a stopped one
+resumed, both only when the fingerprint of the resolved regimen matches: :mod:`kickctl.study`)::
 
-    python benchmarks/transfer.py --jobs 2 --out /work/runs-22
+    kickctl study run transfer --jobs 2 --out /work/runs-22 --doc docs/transfer.md
 
 Two transfers, each learned with the task's default learner (the Gaussian-process forward model, whose
 first stage takes the carried trials as experiences of another world) and with LWR (whose first stage
@@ -12,13 +12,13 @@ aims the carried model), and each against learning from scratch in the new world
 * **simulation -> cell** (stand task, tracker noise): the source runs on the PyBullet backend; the new
   world is the hardware backend driving an emulated cell (``kickctl bridge --emulate``: the PyBullet
   stand scene behind the bridge protocol, seen by the emulated motion tracker and its flight fit,
-  within the cell's acceleration and jerk limits), started by this script on loopback;
+  within the cell's acceleration and jerk limits), started by this study on loopback;
 * **9 m -> 11 m** (rolling task, one stage): the goal moved 2 m back.
 
 Every episode ``i`` of an initialised run starts from episode ``i`` of its source run (same root seed).
 Root seed 2031 chose nothing: the transfer's design (the source input, :data:`kickctl.learning.gp.SOURCE_FLAG`,
 and the refit schedule) was fixed before any of these runs, and this seed is used by no other report.
-The prose is ``benchmarks/reports/transfer.md.j2``.
+The prose is ``templates/transfer.md.j2``.
 """
 
 from __future__ import annotations

@@ -108,11 +108,13 @@ def summary_line(doc: str) -> str:
 
 def command(name: str, *, jobs: int, out: Path | str, **options) -> str:
     """The ``kickctl study run`` command line that regenerates report ``name`` with these options
-    (each ``--option KEY=VALUE``, in the order given; ``None`` left out)."""
-    parts = ["kickctl study run", name, "--jobs", str(jobs), "--out", str(out)]
+    (each ``--option KEY=VALUE``, in the order given, quoted for a POSIX shell; ``None`` left out)."""
+    import shlex
+
+    parts = ["kickctl study run", name, "--jobs", str(jobs), "--out", shlex.quote(str(out))]
     for key, value in options.items():
         if value is not None:
-            parts += ["--option", f"{key}={flow(value)}"]
+            parts += ["--option", shlex.quote(f"{key}={flow(value)}")]
     return " ".join(parts)
 
 

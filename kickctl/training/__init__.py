@@ -1,7 +1,7 @@
 """The run engine: start, resume and run the episodes of runs.
 
 ``kickctl train`` and ``kickctl sweep`` are argument checks and printing on top
-of this module; ``benchmarks/paper.py`` calls it directly. Nothing here parses a
+of this module; the studies (:mod:`kickctl.studies`) call it through :mod:`kickctl.study`. Nothing here parses a
 command line or prints.
 
 The unit of work is one *episode* of one run (:class:`EpisodeJob`): learning
