@@ -23,6 +23,7 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from kickctl.format import DASH, fmt_iqm, fmt_mean, fmt_p, fmt_probability, fmt_value
 from kickctl.runs import EPISODE_DONE, Run, evaluation_label
 
 __all__ = ["describe", "episode_metrics", "run_stats", "compare", "format_comparison", "rank_test", "run_curves",
@@ -174,27 +175,21 @@ def compare(runs: Sequence[Run], *, allow_mixed: bool = False) -> dict[str, Any]
 
 
 def _fmt(d: dict, digits: int = 3) -> str:
+    """mean ± s.e. (n=), median, IQR: the text table's summary of a :func:`describe` result."""
     if not d or d["n"] == 0:
-        return "-"
-    se = f" ± {d['se']:.{digits}g}" if d["se"] is not None else ""
-    return (f"{d['mean']:.{digits}g}{se} (n={d['n']}), median {d['median']:.{digits}g}, "
-            f"IQR {d['iqr']:.{digits}g}")
+        return DASH
+    return f"{fmt_mean(d, digits, n=True)}, median {fmt_value(d['median'], digits)}, IQR {fmt_value(d['iqr'], digits)}"
 
 
 CONFIDENCE_TEXT = "95%"
 
 
 def _fmt_iqm(d: dict, digits: int = 3) -> str:
+    """The IQM with its interval, and how the interval was made."""
     if not d or d.get("iqm") is None:
-        return "-"
-    ci = f" [{d['ci'][0]:.{digits}g}, {d['ci'][1]:.{digits}g}]" if d.get("ci") else " (no interval: n < 2)"
-    return f"{d['iqm']:.{digits}g}{ci} (n={d['n']}, {d['confidence']:.0%} stratified bootstrap)"
-
-
-def _fmt_poi(d: dict | None) -> str:
-    if not d or d.get("p") is None:
-        return "-"
-    return f"{d['p']:.2f}" + (f" [{d['ci'][0]:.2f}, {d['ci'][1]:.2f}]" if d.get("ci") else "")
+        return DASH
+    return (fmt_iqm(d, digits) + ("" if d.get("ci") else " (no interval: n < 2)")
+            + f" (n={d['n']}, {d['confidence']:.0%} stratified bootstrap)")
 
 
 def format_tests(result: dict[str, Any]) -> list[str]:
@@ -203,19 +198,16 @@ def format_tests(result: dict[str, Any]) -> list[str]:
     if not result["tests"]:
         return []
 
-    def p(x):
-        return "-" if x["p"] is None else f"{x['p']:.3g}"
-
     lines = ["Mann-Whitney U, two-sided (p):"]
     for t in result["tests"]:
-        lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={p(t['trials_total'])}, "
-                     f"mean error p={p(t['mean_error'])}")
+        lines.append(f"  {t['a']} vs {t['b']}: trials to learn p={fmt_p(t['trials_total'], 3)}, "
+                     f"mean error p={fmt_p(t['mean_error'], 3)}")
     lines.append(f"probability of improvement, P(an episode of a does better than one of b), "
                  f"{CONFIDENCE_TEXT} stratified bootstrap interval:")
     for t in result["tests"]:
         imp = t.get("improvement", {})
-        lines.append(f"  {t['a']} over {t['b']}: fewer trials {_fmt_poi(imp.get('trials_total'))}, "
-                     f"lower mean error {_fmt_poi(imp.get('mean_error'))}")
+        lines.append(f"  {t['a']} over {t['b']}: fewer trials {fmt_probability(imp.get('trials_total'))}, "
+                     f"lower mean error {fmt_probability(imp.get('mean_error'))}")
     return lines
 
 
@@ -314,7 +306,7 @@ def sweep_trials(row: dict) -> str:
     if not row.get("started", True):
         return "not started"
     d = row["metrics"]["trials_total"]
-    text = "-" if not d["n"] else f"{d['mean']:.4g}" + (f" ± {d['se']:.2g}" if d["se"] is not None else "")
+    text = fmt_mean(d, 4, se_digits=2)
     return text + (f" ({row['unfinished']} unfinished)" if row.get("unfinished") else "")
 
 
@@ -328,16 +320,11 @@ def format_sweep(table: dict[str, Any]) -> str:
     for row in table["cells"]:
         m = row["metrics"]
 
-        def ms(d, digits=3):
-            if not d["n"]:
-                return "-"
-            return f"{d['mean']:.{digits}g}" + (f" ± {d['se']:.2g}" if d["se"] is not None else "")
-
         trials = sweep_trials(row)
         lines.append([cell_label(row, k) for k in keys] + [
             str(row["status"]), f"{row['converged']}/{row['episodes']}", trials,
-            "-" if not m["trials_total"]["n"] else f"{m['trials_total']['median']:.4g}", ms(m["mean_error"]),
-            ms(m["worst_error"]), "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"])
+            DASH if not m["trials_total"]["n"] else fmt_value(m["trials_total"]["median"], 4), fmt_mean(m["mean_error"], se_digits=2),
+            fmt_mean(m["worst_error"], se_digits=2), "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"])
     widths = [max(len(c), *(len(r[i]) for r in lines)) if lines else len(c) for i, c in enumerate(cols)]
     fmt = "  ".join("{:<%d}" % w for w in widths)
     ways = sorted({w for row in table["cells"] for w in row.get("evaluations", [])})

@@ -14,13 +14,20 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["fmt_mean", "fmt_median_iqr", "fmt_iqm", "fmt_p", "DASH"]
+__all__ = ["fmt_value", "fmt_mean", "fmt_median_iqr", "fmt_iqm", "fmt_p", "fmt_probability", "DASH"]
 
 DASH = "-"
 
 
 def _num(x: float, digits: int, fixed: bool) -> str:
     return f"{x:.{digits}f}" if fixed else f"{x:.{digits}g}"
+
+
+def fmt_value(v, digits: int = 3) -> str:
+    """One value: a float to ``digits`` significant digits, anything else as its text, ``None`` as ``-``."""
+    if v is None:
+        return DASH
+    return f"{v:.{digits}g}" if isinstance(v, float) else str(v)
 
 
 def fmt_mean(d: dict | None, digits: int = 3, *, se_digits: int | None = None, n: bool = False,
@@ -67,3 +74,12 @@ def fmt_p(test: dict | None, digits: int = 2) -> str:
     """A test's p value (``{"p": ...}``) to ``digits`` significant digits, ``-`` if there is none."""
     p = (test or {}).get("p")
     return DASH if p is None or not math.isfinite(p) else f"{p:.{digits}g}"
+
+
+def fmt_probability(d: dict | None, decimals: int = 2) -> str:
+    """A probability of improvement (``{"p": ..., "ci": [lo, hi]}``, :func:`kickctl.stats.improvement_interval`)
+    to ``decimals`` decimals with its interval when it has one: ``0.72 [0.55, 0.86]``; ``-`` if there is none."""
+    if not d or d.get("p") is None:
+        return DASH
+    ci = f" [{d['ci'][0]:.{decimals}f}, {d['ci'][1]:.{decimals}f}]" if d.get("ci") else ""
+    return f"{d['p']:.{decimals}f}{ci}"

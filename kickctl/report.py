@@ -29,6 +29,7 @@ import time
 from pathlib import Path
 from typing import Any, Sequence
 
+from kickctl.format import DASH, fmt_iqm, fmt_mean, fmt_value
 from kickctl.runs import Run, RunError
 
 __all__ = ["build_report", "write_report", "ReportError", "GIF_SIZE"]
@@ -82,14 +83,6 @@ def _seeds(info: dict, n: int) -> list[dict[str, Any]]:
     return [{"episode": i, "entropy": s.entropy, "spawn_key": list(s.spawn_key)} for i, s in enumerate(seqs)]
 
 
-def _fmt(v, digits: int = 3) -> str:
-    if v is None:
-        return "-"
-    if isinstance(v, float):
-        return f"{v:.{digits}g}"
-    return str(v)
-
-
 def _summary_rows(stats: dict) -> list[dict[str, str]]:
     labels = {"trials_total": "trials to learn", "mean_error": "evaluation mean error (m)",
               "median_error": "evaluation median error (m)", "worst_error": "evaluation worst error (m)",
@@ -99,11 +92,9 @@ def _summary_rows(stats: dict) -> list[dict[str, str]]:
         d = stats["metrics"].get(m) or {}
         r = stats.get("robust", {}).get(m) or {}
         rows.append({"metric": label, "n": d.get("n", 0),
-                     "mean": "-" if not d.get("n") else _fmt(d["mean"]) + (f" ± {d['se']:.2g}" if d.get("se") else ""),
-                     "median": _fmt(d.get("median")),
-                     "iqr": "-" if not d.get("n") else f"{_fmt(d['q25'])} – {_fmt(d['q75'])}",
-                     "iqm": "" if not r else _fmt(r.get("iqm")) + (
-                         f" [{_fmt(r['ci'][0])}, {_fmt(r['ci'][1])}]" if r.get("ci") else "")})
+                     "mean": fmt_mean(d, se_digits=2), "median": fmt_value(d.get("median")),
+                     "iqr": DASH if not d.get("n") else f"{fmt_value(d['q25'])} – {fmt_value(d['q75'])}",
+                     "iqm": "" if not r else fmt_iqm(r)})
     return rows
 
 
@@ -161,7 +152,7 @@ class _Job:
         git = info.get("git") or {}
         ev_rows = []
         for r in self.stats["per_episode"]:
-            ev_rows.append({k: _fmt(r.get(k)) for k in ("episode", "status", "trials_total", "demonstrations",
+            ev_rows.append({k: fmt_value(r.get(k)) for k in ("episode", "status", "trials_total", "demonstrations",
                                                         "mean_error", "median_error", "worst_error")}
                            | {"converged": "yes" if r["converged"] else "no",
                               "success_rate": "-" if r["success_rate"] is None else f"{r['success_rate']:.0%}"})
@@ -197,8 +188,8 @@ class _Job:
             "summary": _summary_rows(self.stats), "per_episode": ev_rows,
             "figures": figs, "kicks": kick_rows, "n_kicks": len(self.kicks),
             "renders": self.backend == "pybullet",
-            "curves": [{"trials": r["trials"], "n": r["n"], "median": _fmt(r["median"]), "q25": _fmt(r["q25"]),
-                        "q75": _fmt(r["q75"])} for r in curves],
+            "curves": [{"trials": r["trials"], "n": r["n"], "median": fmt_value(r["median"]), "q25": fmt_value(r["q25"]),
+                        "q75": fmt_value(r["q75"])} for r in curves],
         }
 
 
@@ -256,8 +247,8 @@ def _environment():
 
     env = Environment(loader=PackageLoader("kickctl", "templates"), autoescape=select_autoescape(["html", "j2"]),
                       trim_blocks=True, lstrip_blocks=True)
-    env.filters["num"] = _fmt
-    env.filters["vec"] = lambda v: "-" if v is None else "(" + ", ".join(_fmt(x) for x in v) + ")"
+    env.filters["num"] = fmt_value
+    env.filters["vec"] = lambda v: DASH if v is None else "(" + ", ".join(fmt_value(x) for x in v) + ")"
     return env
 
 
@@ -277,17 +268,13 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
     for row in table["cells"]:
         m, r = row["metrics"], row.get("robust") or {}
 
-        def ms(d, digits=3):
-            return "-" if not d["n"] else _fmt(d["mean"], digits) + (f" ± {d['se']:.2g}" if d["se"] is not None else "")
-
         def iq(d):
-            return "-" if not d or d.get("iqm") is None else _fmt(d["iqm"]) + (
-                f" [{_fmt(d['ci'][0])}, {_fmt(d['ci'][1])}]" if d.get("ci") else "")
+            return DASH if not d else fmt_iqm(d)
 
         rows.append({"name": row["name"], "labels": [cell_label(row, k) for k in keys], "status": row["status"],
                      "converged": f"{row['converged']}/{row['episodes']}", "trials": sweep_trials(row),
-                     "trials_iqm": iq(r.get("trials_total")), "mean_error": ms(m["mean_error"]),
-                     "error_iqm": iq(r.get("mean_error")), "worst_error": ms(m["worst_error"]),
+                     "trials_iqm": iq(r.get("trials_total")), "mean_error": fmt_mean(m["mean_error"], se_digits=2),
+                     "error_iqm": iq(r.get("mean_error")), "worst_error": fmt_mean(m["worst_error"], se_digits=2),
                      "success": "-" if not m["success_rate"]["n"] else f"{m['success_rate']['mean']:.0%}"})
     runs = [j.run for j in jobs]
     names = [j.run.path.name for j in jobs]
