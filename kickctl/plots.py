@@ -13,7 +13,7 @@
 * :func:`curves_figure`: evaluation error against trials (anytime evaluation), median and
   interquartile band over episodes, for several runs.
 * :func:`box_figure`, :func:`learned_figure`: those box plots (with worst-case error, and
-  reference lines) and the fraction-learned curves alone, as the report scripts draw them.
+  reference lines) and the fraction-learned curves alone, as the studies (:mod:`kickctl.studies`) draw them.
 * :func:`kicks_figure`: every episode's evaluation kicks pooled (the paper's Figure-1 view).
 """
 

@@ -150,7 +150,7 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
 
 
 #: commands that are groups of subcommands (``kickctl export mlflow``): their options are the subcommand's
-GROUPS = ("export",)
+GROUPS = ("export", "study")
 
 
 def _help_options(*cmd: str) -> set[str]:
