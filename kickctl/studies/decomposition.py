@@ -166,8 +166,9 @@ def _stats(sweep: Path) -> dict[str, dict]:
 def _row(name: str, st: dict, what: str) -> str:
     m = st["metrics"]
     return (f"| `{name}` | {what} | {st['episodes']} | {st['converged']}/{st['episodes']} | "
-            f"{fmt_mean(m['trials_total'], 4, se_digits=2)} | {m['trials_total']['median']:.4g} | {fmt_mean(m['mean_error'], se_digits=2)} | "
-            f"{fmt_mean(m['worst_error'], se_digits=2)} | {m['worst_error']['median']:.3g} | {fmt_mean(m['success_rate'], 2, se_digits=2)} |")
+            f"{fmt_mean(m['trials_total'], 4, se_digits=2)} | {m['trials_total']['median']:.4g} | "
+            f"{fmt_mean(m['mean_error'], se_digits=2)} | {fmt_mean(m['worst_error'], se_digits=2)} | "
+            f"{m['worst_error']['median']:.3g} | {fmt_mean(m['success_rate'], 2, se_digits=2)} |")
 
 
 def _values(st: dict, metric: str) -> list[float]:

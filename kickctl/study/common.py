@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 from typing import Callable, Iterable
 
-__all__ = ["HELDOUT_SEED", "REGIMENS", "regimen", "render", "flow", "stderr_log", "stamp", "wall_seconds", "summary_line", "command", "write_doc"]
+__all__ = ["HELDOUT_SEED", "REGIMENS", "regimen", "render", "flow", "stderr_log", "stamp", "wall_seconds",
+           "summary_line", "command", "write_doc"]
 
 #: The held-out root seed of the reports (docs/results.md's): it chose no setting, so rows run on it
 #: in several reports are the same episodes and comparable.
