@@ -187,7 +187,7 @@ def _predict_all(model: TrainedModel, conds) -> list[np.ndarray] | None:
     """``model.predict`` for every condition in one batched call of the learner, when the model is one
     stage on no prior whose learner batches (``predict_many``: the forward model's vectorised solve,
     the same answers as one condition at a time); None otherwise (the caller predicts one by one)."""
-    if hasattr(model, "predict_all"):   # an RL or ES peer's policy (kickctl.training.rl.PeerModel)
+    if hasattr(model, "predict_all"):   # an RL or ES peer's policy (kickctl.learning.peer_policy.PeerModel)
         return model.predict_all(conds)
     stack = model.stack
     if len(model.plans) != 1 or not stack.predicts_outcomes(0) or len(stack.memories[0]) == 0 or not conds:
@@ -362,7 +362,7 @@ def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[Trial
     carried over): the evaluation to write, or why there is none.
 
     An RL or ES peer's episode (``learner: {kind: sb3 | cmaes}``) is evaluated with its last policy
-    checkpoint under ``episode_dir`` (:func:`kickctl.training.rl.peer_model`; the result's
+    checkpoint under ``episode_dir`` (:func:`kickctl.learning.peer_policy.peer_model`; the result's
     ``policy_at`` says after how many trials).
 
     Returns
@@ -393,13 +393,13 @@ def evaluate_episode(regimen: Regimen, backend: Backend, records: Sequence[Trial
 
 
 def _peer_model(regimen: Regimen, task: Task, h_space, episode_dir, trials: int | None):
-    """An RL or ES peer's model after ``trials`` trials (:func:`kickctl.training.rl.peer_model`), a reason
+    """An RL or ES peer's model after ``trials`` trials (:func:`kickctl.learning.peer_policy.peer_model`), a reason
     string when it has no checkpoint, or None for a regimen of another learner."""
     from kickctl.regimen.schema import RL_KINDS
 
     if regimen.learner.kind not in RL_KINDS:
         return None
-    from kickctl.training.rl import peer_model
+    from kickctl.learning.peer_policy import peer_model
 
     model = None if episode_dir is None else peer_model(regimen, task, h_space, episode_dir, trials)
     return model if model is not None else "no policy checkpoint of the agent under the episode's folder"
@@ -487,7 +487,7 @@ def evaluate_curve(regimen: Regimen, backend: Backend, records: Sequence[TrialRe
     """One episode's learning curve: its model after the first t trials, for each t of ``at``, evaluated.
 
     An RL or ES peer's model after t trials is its policy checkpoint at or below t under
-    ``episode_dir`` (:func:`kickctl.training.rl.peer_model`): each point's ``policy_at`` says which,
+    ``episode_dir`` (:func:`kickctl.learning.peer_policy.peer_model`): each point's ``policy_at`` says which,
     and :func:`curve_line` says so where it is not t.
 
     Every point is evaluated by :func:`evaluate_model` under the same

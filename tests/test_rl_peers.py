@@ -25,7 +25,7 @@ from kickctl.learning.learners import check_available  # noqa: E402
 from kickctl.regimen import RegimenError, load_regimen  # noqa: E402
 from kickctl.tasks import task_of  # noqa: E402
 from kickctl.training.episode import train_episode  # noqa: E402
-from kickctl.training.rl import peer_model, policy_checkpoints  # noqa: E402
+from kickctl.learning.peer_policy import peer_model, policy_checkpoints  # noqa: E402
 
 #: small agents of every kind (networks of 32 x 32, short warm-ups; PPO updates every 40 kicks)
 SMALL = {

@@ -17,13 +17,13 @@ from __future__ import annotations
 from kickctl.regimen.schema import (
     LEARNERS, POLICY_SEARCHES, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec,
     ExplicitDemo, GoalSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen,
-    StageSpec,
+    RL_KINDS, SB3_ALGOS, CMAESSpec, SB3Spec, StageSpec,
 )
 
 __all__ = [
     "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
     "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
-    "ConditionValue", "GoalSpec",
+    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)
     "Source", "RegimenError", "RegimenIssue", "ResolvedRegimen", "format_path", "load_regimen",
     "resolve_regimen", "regimen_from_text", "check_against_backend", "parse_set", "dump_regimen",

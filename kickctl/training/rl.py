@@ -7,7 +7,7 @@ own kicks on the run's backend, one kick a trial:
 * Trial ``n``'s context, x0 and the goal point, is drawn from the regimen's one stage's conditions
   with ``default_rng(context words + [n])``, its measurement noise from ``default_rng(noise words +
   [n])`` (both word lists from the episode's SeedSequence): a pure function of ``n``, whoever asks.
-  The agent sees it normalised (:class:`~kickctl.gym.world.KickCodec`, over the x0 ranges and the
+  The agent sees it normalised (:class:`~kickctl.learning.codec.KickCodec`, over the x0 ranges and the
   goal mouth less the evaluation margin) and answers an action in ``[-1, 1]``, which the codec turns
   into ``h``. The reward is minus the evaluation's error (a miss scores the miss error).
 * Every kick is a ``rollout`` trial in ``trials.jsonl`` (its ``walk`` says which agent, and for
@@ -61,7 +61,6 @@ import json
 import math
 import pickle
 import random
-import re
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -69,20 +68,20 @@ from typing import Callable, Sequence
 import numpy as np
 
 from kickctl.backends.base import Backend
-from kickctl.gym.world import KickCodec
+from kickctl.learning.codec import KickCodec
+from kickctl.learning.peer_policy import peer_model
 from kickctl.learning.stages import make_plans
 from kickctl.record import ReplayComparator, TrialRecord, as_logged, as_records, compact_outcome
 from kickctl.runs import write_text_atomic
 from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
 
-__all__ = ["POLICY_SCHEDULE", "train_peer_episode", "peer_model", "policy_checkpoints", "PeerModel"]
+__all__ = ["POLICY_SCHEDULE", "train_peer_episode"]
 
 #: Trial counts at which the agent's policy is checkpointed (besides 0 and the last trial): the
 #: learning curves' geometric schedule.
 POLICY_SCHEDULE = (10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 50000)
 
-_POLICY_FILE = re.compile(r"^t(\d+)\.(zip|json)$")
 
 
 class _Interrupted(Exception):
@@ -161,18 +160,6 @@ class _Kicker:
 # ---------------------------------------------------------------------------
 # checkpoints
 # ---------------------------------------------------------------------------
-
-def policy_checkpoints(episode_dir: Path | str) -> dict[int, Path]:
-    """``{trials: file}`` of the policy checkpoints under ``episode_dir/policies``."""
-    folder = Path(episode_dir) / "policies"
-    out = {}
-    if folder.is_dir():
-        for p in folder.iterdir():
-            m = _POLICY_FILE.match(p.name)
-            if m:
-                out[int(m.group(1))] = p
-    return dict(sorted(out.items()))
-
 
 def _policy_points(budget: int, unit: int) -> set[int]:
     return {0, budget} | {(t // unit) * unit for t in POLICY_SCHEDULE if t < budget}
@@ -364,7 +351,7 @@ def train_peer_episode(regimen, backend: Backend, seed: np.random.SeedSequence, 
                        should_stop: Callable[[], bool] | None = None, episode_dir: Path | str | None = None,
                        replay_check: ReplayComparator | None = None, prior=None):
     """Train (or resume) one episode of a peer; :func:`~kickctl.training.episode.train_episode`'s
-    parameters and result (its ``model`` the final :class:`PeerModel`, None if interrupted).
+    parameters and result (its ``model`` the final :class:`~kickctl.learning.peer_policy.PeerModel`, None if interrupted).
 
     ``episode_dir`` is the episode's folder, where its checkpoints are kept (see the module's
     docstring); a peer needs one.
@@ -401,62 +388,3 @@ def train_peer_episode(regimen, backend: Backend, seed: np.random.SeedSequence, 
 # the model after t trials
 # ---------------------------------------------------------------------------
 
-class PeerModel:
-    """A peer's deterministic policy as a model the evaluation kicks with (:func:`kickctl.evaluation.evaluate_model`).
-
-    ``policy_at``: the trial count of the checkpoint it was loaded from.
-    """
-
-    usable = True
-
-    def __init__(self, regimen, task, h_space, act: Callable[[np.ndarray], np.ndarray], policy_at: int):
-        self.regimen, self.task, self.h_space = regimen, task, h_space
-        self.plans = make_plans(regimen, task)
-        self.codec = KickCodec(task, h_space, regimen.evaluation.margin)
-        self.iyz = np.array(task.xf_index(("y", "z")), dtype=int)
-        self.act, self.policy_at = act, int(policy_at)
-
-    def full_target(self, target) -> np.ndarray:
-        """Full xf vector: given components, the rest from the stage's conditions (centres)."""
-        xf = self.plans[-1].default_target()
-        if isinstance(target, dict):
-            for name, v in target.items():
-                xf[self.task.xf_names.index(name)] = float(v)
-        else:
-            t = np.asarray(target, float)
-            xf = np.where(np.isfinite(t), t, xf)
-        return xf
-
-    def predict(self, x0, target) -> np.ndarray:
-        """The policy's h for initial conditions ``x0`` and the wanted crossing ``target``."""
-        xf = self.full_target(target)
-        obs = self.codec.observation(np.asarray(x0, float), xf[self.iyz])
-        return self.h_space.clip(self.codec.h(self.act(obs[None, :])[0]))
-
-    def predict_all(self, conditions) -> list[np.ndarray]:
-        """:meth:`predict` for every ``(x0, (y, z))`` of ``conditions`` in one batch of the policy."""
-        if not conditions:
-            return []
-        obs = np.array([self.codec.observation(np.asarray(x0, float), np.asarray(g, float)) for x0, g in conditions])
-        return [self.h_space.clip(self.codec.h(a)) for a in self.act(obs)]
-
-
-def peer_model(regimen, task, h_space, episode_dir: Path | str, trials: int | None = None) -> PeerModel | None:
-    """The model after ``trials`` trials (default: the last checkpoint): the policy of the latest
-    checkpoint at or below it (its ``policy_at``); None if the episode has none."""
-    found = {t: p for t, p in policy_checkpoints(episode_dir).items() if trials is None or t <= trials}
-    if not found:
-        return None
-    at = max(found)
-    path = found[at]
-    if path.suffix == ".json":
-        from kickctl.learning.rl import policy_actions
-
-        data = json.loads(path.read_text())
-        W, features = np.array(data["W"], float), data["features"]
-        return PeerModel(regimen, task, h_space, lambda S: policy_actions(W, features, S), at)
-    from kickctl.learning.rl import load_sb3_policy
-
-    policy = load_sb3_policy(regimen.learner.algo, path)
-    return PeerModel(regimen, task, h_space,
-                     lambda S: np.asarray(policy.predict(np.asarray(S, np.float32), deterministic=True)[0], float), at)
