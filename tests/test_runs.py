@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from kickctl.compare import describe, rank_test
-from kickctl import runs
 from kickctl.record import TrialRecord
 from kickctl.runs import Run, RunError, TrialLog, read_trials, validate_name, write_json_atomic
+from kickctl.runs import atomic, lock as run_lock
 
 
 def _rec(i: int, **kw) -> TrialRecord:
@@ -226,7 +226,7 @@ def test_a_takeover_rechecks_the_lock_and_loses_to_a_process_that_took_it_first(
     # under the takeover file, so this process must now be refused, and the winner's lock stay.
     run = _crashed(tmp_path)
     dead = run.lock_owner()[0]
-    real = runs._pid_alive
+    real = run_lock.pid_alive
 
     def alive(pid):
         if pid == dead and not run.takeover_path.exists():
@@ -234,7 +234,7 @@ def test_a_takeover_rechecks_the_lock_and_loses_to_a_process_that_took_it_first(
             return False
         return real(pid)
 
-    monkeypatch.setattr(runs, "_pid_alive", alive)
+    monkeypatch.setattr(run_lock, "pid_alive", alive)
     with pytest.raises(RunError, match=f"in use by process {live_pid}"):
         run.acquire()
     assert run.lock_owner()[0] == live_pid
@@ -253,7 +253,7 @@ def test_a_takeover_in_progress_makes_the_second_taker_wait_and_be_refused(tmp_p
         run.lock_path.write_text(_lock_text(live_pid))
         run.takeover_path.unlink()
 
-    monkeypatch.setattr(runs.time, "sleep", sleep)
+    monkeypatch.setattr(run_lock.time, "sleep", sleep)
     with pytest.raises(RunError, match=f"in use by process {live_pid}"):
         run.acquire()
     assert len(waits) == 1 and run.lock_owner()[0] == live_pid and not run.takeover_path.exists()
@@ -265,7 +265,7 @@ def test_a_takeover_cut_short_is_reported_not_broken(tmp_path, monkeypatch):
     run = _crashed(tmp_path)
     run.takeover_path.write_text(_lock_text(_dead_pid()))
     before = {p.name: p.read_bytes() for p in run.path.iterdir() if p.is_file()}
-    monkeypatch.setattr(runs, "TAKEOVER_WAIT", 0.05)
+    monkeypatch.setattr(run_lock, "TAKEOVER_WAIT", 0.05)
     with pytest.raises(RunError, match="takeover was cut short: remove .*lock.takeover"):
         run.acquire()
     assert {p.name: p.read_bytes() for p in run.path.iterdir() if p.is_file()} == before
@@ -275,7 +275,7 @@ def test_locking_works_without_hard_links(tmp_path, monkeypatch, live_pid):
     def no_links(src, dst):
         raise PermissionError(1, "Operation not permitted")
 
-    monkeypatch.setattr(runs.os, "link", no_links)
+    monkeypatch.setattr(atomic.os, "link", no_links)
     run = _run(tmp_path)  # created and locked through the fallback
     assert run.lock_owner() == (os.getpid(), os.uname().nodename)
     run.release()
