@@ -39,7 +39,7 @@ __all__ = ["LAYERS", "FORBIDDEN", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Viol
 #: The components, bottom layer first; a component is a module or a package, named by its path
 #: under kickctl/ without ``.py`` (``regimen/schema`` is kickctl.regimen.schema).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("layers", "io", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
+    ("layers", "io", "address", "stopping", "tasks", "learning/params", "learning/features", "flatten", "stats"),
     ("backends",),
     ("record", "regimen/schema"),
     ("learning", "runs", "regimen/load", "regimen/editor_schema"),

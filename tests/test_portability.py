@@ -108,7 +108,7 @@ def test_a_ray_task_continues_on_a_worker_with_other_cpu_settings(tmp_path):
     """What a retried Ray task does: it replays what the trial store holds of its episode (here written on
     another CPU, as by a dead attempt on another node) and continues it, on a worker whose CPU differs."""
     ray = pytest.importorskip("ray")
-    from kickctl.executors import _ray_episode, _TrialStore
+    from kickctl.executors.ray import _ray_episode, _TrialStore
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
     from kickctl.training import episode_jobs

@@ -21,6 +21,8 @@ from typing import Any
 
 import numpy as np
 
+from kickctl.address import AddressError, parse_host_port
+
 __all__ = [
     "PROTOCOL_VERSION", "MAX_MESSAGE", "DEFAULT_PORT", "TOKEN_ENV", "ERROR_CODES", "BridgeError",
     "ProtocolError", "Address", "parse_address", "is_loopback", "read_token", "auth_mac",
@@ -84,26 +86,14 @@ class Address:
 
 
 def parse_address(text: str) -> Address:
-    """Parse ``tcp://HOST:PORT`` (also ``HOST:PORT``; IPv6 as ``[::1]:PORT``)."""
-    s = text.strip()
-    if s.startswith("tcp://"):
-        s = s[len("tcp://"):]
-    elif "://" in s:
-        raise ValueError(f"bridge address {text!r}: only tcp:// is supported")
-    if s.startswith("["):
-        host, _, rest = s[1:].partition("]")
-        port = rest.lstrip(":")
-    else:
-        host, _, port = s.rpartition(":")
-    if not host or not port:
-        raise ValueError(f"bridge address {text!r}: expected tcp://HOST:PORT")
+    """Parse ``tcp://HOST:PORT`` (also ``HOST:PORT``; IPv6 as ``[::1]:PORT``); ``ValueError`` naming
+    the bridge address and what is wrong with it (:func:`kickctl.address.parse_host_port`)."""
     try:
-        p = int(port)
-    except ValueError:
-        raise ValueError(f"bridge address {text!r}: port {port!r} is not a number") from None
-    if not 0 <= p <= 65535:
-        raise ValueError(f"bridge address {text!r}: port {p} out of range")
-    return Address(host, p)
+        return Address(*parse_host_port(text, scheme="tcp"))
+    except AddressError as e:
+        why = {"scheme": "only tcp:// is supported", "not_a_number": f"port {e.port!r} is not a number",
+               "out_of_range": f"port {e.number} out of range"}.get(e.problem, "expected tcp://HOST:PORT")
+        raise ValueError(f"bridge address {text!r}: {why}") from None
 
 
 def is_loopback(host: str) -> bool:
