@@ -32,8 +32,6 @@ __all__ = ["FINAL_STATUSES", "EPISODE_DONE", "EVALUATION_JSON", "Run", "evaluati
 FINAL_STATUSES = ("completed", "interrupted", "failed")
 #: Episode statuses that mean "done, do not train again on resume".
 EPISODE_DONE = ("completed", "not_converged")
-
-
 #: An episode's evaluation as its regimen's ``evaluation`` settings ask for it (sweeps, ``kickctl evaluate``).
 EVALUATION_JSON = "evaluation.json"
 
@@ -268,6 +266,7 @@ class Run:
     # locking (see kickctl.runs.lock)
     @property
     def lock(self) -> RunLock:
+        """The run's lock file and its takeover (:class:`~kickctl.runs.lock.RunLock`)."""
         return RunLock(self.path)
 
     def lock_owner(self) -> tuple[int, str] | None:
