@@ -3,7 +3,7 @@
 Trains the same stand-task episodes (``regimens/stand-kick.yaml`` on PyBullet, or
 ``--regimen``) with each executor -- in this process (the baseline), the local
 pool and Ray, with 1 and 2 workers -- as sweeps of one cell through
-:mod:`kickctl.sweep`, and prints a table (run by hand, not a test)::
+:mod:`kickctl.sweeps`, and prints a table (run by hand, not a test)::
 
     python benchmarks/bench_sweep.py                      # 8 episodes, 3 repeats
     python benchmarks/bench_sweep.py --episodes 16 --repeats 5
@@ -37,7 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _sweep_once(regimen: Path, episodes: int, seed: int, executor, out: Path, name: str) -> float:
     """Wall time (s) of training one cell's episodes with ``executor`` (no evaluation)."""
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     cells = sw.plan_cells([str(regimen)], [])
     resolved = sw.resolve_cells(cells, [], seed, None)

@@ -177,7 +177,7 @@ class Exporter:
     def run(self, run: Run, *, episodes: Iterable[int] | None = None, whole: bool = True) -> dict[str, int]:
         """Export ``run`` (the given ``episodes``, default all; with ``whole`` also the parent's figures
         and artifacts). Returns counts of what was created or logged."""
-        from kickctl.compare import episode_metrics
+        from kickctl.comparison import episode_metrics
         from kickctl.flatten import flatten
         from kickctl.regimen import resolve_regimen
         from kickctl.stats import iqm
@@ -296,7 +296,7 @@ def _short(e: BaseException) -> str:
 
 def targets(path: Path | str) -> list[Run]:
     """The runs of ``path``: a run, or a sweep's cells; :class:`ExportError` if neither."""
-    from kickctl.sweep import SWEEP_JSON, open_sweep
+    from kickctl.sweeps import SWEEP_JSON, open_sweep
 
     path = Path(path)
     if not path.is_dir():

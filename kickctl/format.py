@@ -4,7 +4,7 @@
 (:mod:`kickctl.study.markdown`) and every study of :mod:`kickctl.studies` write their numbers with
 these, so a report states once how it writes a number (``digits``, whether it shows n or the median)
 instead of keeping its own that drifts from the others'. The formatters of summaries take
-:func:`kickctl.compare.describe` results (``mean``, ``se``, ``n``, ``median``, ``q25``, ``q75``).
+:func:`kickctl.comparison.describe` results (``mean``, ``se``, ``n``, ``median``, ``q25``, ``q75``).
 Missing values (no finite sample) are ``-``.
 
 This module imports nothing of kickctl but :mod:`kickctl.stats`, so it sits in the lowest layer.

@@ -252,7 +252,7 @@ def run_figures(run: Run) -> list[Path]:
 
 def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
     """Box plots (trials to learn, evaluation mean error) and learning curves of several runs."""
-    from kickctl.compare import episode_metrics
+    from kickctl.comparison import episode_metrics
 
     plt = _plt()
     fig, axes = plt.subplots(1, 3, figsize=(13, 4))
@@ -268,12 +268,12 @@ def comparison_figure(runs: Sequence[Run], path: Path | str) -> Path:
 def sweep_heatmap(table: dict, path: Path | str) -> Path:
     """Heat maps of a two-key sweep: mean trials to learn and mean evaluation error per cell.
 
-    ``table`` is :func:`kickctl.compare.sweep_table`'s result; its ``keys`` must be
+    ``table`` is :func:`kickctl.comparison.sweep_table`'s result; its ``keys`` must be
     two (grid keys, or the regimen and one grid key).
     """
     import numpy as np
 
-    from kickctl.compare import cell_label
+    from kickctl.comparison import cell_label
 
     keys = table["keys"]
     if len(keys) != 2:
@@ -309,8 +309,8 @@ def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str
                   levels: Sequence[float] = ()) -> Path:
     """Learning curves of several runs on one figure: the median over episodes of the evaluation
     ``metric`` against trials, with the interquartile band (from each episode's ``curve.json``,
-    :func:`kickctl.compare.run_curves`); log axes, ``levels`` drawn as dashed lines."""
-    from kickctl.compare import run_curves
+    :func:`kickctl.comparison.run_curves`); log axes, ``levels`` drawn as dashed lines."""
+    from kickctl.comparison import run_curves
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7.5, 4.4))
@@ -340,7 +340,7 @@ def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, me
     """One panel per metric: its mean ± standard error against a number, one line per series.
 
     ``points`` are ``{"series": label, "x": number, metric: describe-dict, ...}`` with, for each
-    key of ``metrics`` (metric -> panel title), a :func:`kickctl.compare.describe` result.
+    key of ``metrics`` (metric -> panel title), a :func:`kickctl.comparison.describe` result.
     """
     plt = _plt()
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.3 * len(metrics), 3.6), squeeze=False)
@@ -391,8 +391,8 @@ def _boxes(ax, names, data, title: str, *, reference: float | None = None, refer
 
 
 def _curves(ax, names, rows, *, reference: float | None = None, reference_label: str = "reference") -> None:
-    """Learning curves (:func:`kickctl.compare.learning_curve`) of several runs on ``ax``."""
-    from kickctl.compare import learning_curve
+    """Learning curves (:func:`kickctl.comparison.learning_curve`) of several runs on ``ax``."""
+    from kickctl.comparison import learning_curve
 
     for name, rr in zip(names, rows):
         if rr:
@@ -424,7 +424,7 @@ def box_figure(runs: Sequence[Run], path: Path | str, *, metrics: Sequence[str] 
         metric -> a value drawn as a dashed line labelled ``reference_label``.
     title : str, optional
     """
-    from kickctl.compare import episode_metrics
+    from kickctl.comparison import episode_metrics
 
     plt = _plt()
     fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 4.6), squeeze=False)
@@ -446,7 +446,7 @@ def learned_figure(runs: Sequence[Run], path: Path | str, *, names: Sequence[str
 
     ``reference`` (trials) is drawn as a dashed vertical line labelled ``reference_label``.
     """
-    from kickctl.compare import episode_metrics
+    from kickctl.comparison import episode_metrics
 
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 3.8))
@@ -466,7 +466,7 @@ def kicks_figure(run: Run, path: Path | str, *, file: str = "evaluation.json", l
     ``file`` evaluations in episode order (the title says how many of how many,
     and the median error over all of them). None if no episode holds one.
     """
-    from kickctl.compare import evaluation_stats
+    from kickctl.comparison import evaluation_stats
 
     kicks = evaluation_stats(run, file)["kicks"]
     if not kicks:

@@ -102,7 +102,7 @@ class _Job:
     """One run's part of the report: its context, the figures to draw and the GIFs to render."""
 
     def __init__(self, run: Run, role: str, tmp: Path):
-        from kickctl.compare import run_curves, run_stats
+        from kickctl.comparison import run_curves, run_stats
         from kickctl.regimen import resolve_regimen
 
         self.run, self.role, self.tmp = run, role, tmp / run.path.name
@@ -253,10 +253,10 @@ def _environment():
 
 
 def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, Any]:
-    from kickctl.compare import cell_label, sweep_table, sweep_trials
+    from kickctl.comparison import cell_label, sweep_table, sweep_trials
     from kickctl.flatten import differing, flatten
     from kickctl.plots import comparison_figure, curves_figure, learned_figure, sweep_heatmap
-    from kickctl.sweep import open_sweep
+    from kickctl.sweeps import open_sweep
 
     sw = open_sweep(sweep_path)
     rec = sw.record
@@ -301,7 +301,7 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
 
 def build_report(path: Path | str, *, log=None) -> str:
     """The HTML report of the run or sweep at ``path``; :class:`ReportError` if it is neither."""
-    from kickctl.sweep import SWEEP_JSON, open_sweep
+    from kickctl.sweeps import SWEEP_JSON, open_sweep
 
     path = Path(path)
     if not path.exists():

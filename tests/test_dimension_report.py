@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kickctl.studies import dimension
-from kickctl.compare import describe
+from kickctl.comparison import describe
 from markdown_check import check_markdown
 
 

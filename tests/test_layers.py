@@ -158,8 +158,8 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
 
 
 def test_the_check_exempts_only_what_is_under_if_type_checking():
-    source = "import typing\nif typing.TYPE_CHECKING:\n    import kickctl.cli\nelse:\n    import kickctl.sweep\n"
-    assert layers.imports_of(source, "kickctl.tasks", False, set()) == [(5, "kickctl.sweep")]
+    source = "import typing\nif typing.TYPE_CHECKING:\n    import kickctl.cli\nelse:\n    import kickctl.sweeps\n"
+    assert layers.imports_of(source, "kickctl.tasks", False, set()) == [(5, "kickctl.sweeps")]
 
 
 # -- the rules stated on their own, read from the source independently of the check ----------------------------

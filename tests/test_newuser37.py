@@ -244,8 +244,8 @@ def test_result_files_keep_the_umasks_mode(tmp_path, umask):
 # -- 10: the sweep table after an interrupt ----------------------------------------------------------
 
 def test_the_sweep_table_after_an_interrupt_counts_finished_episodes_only(tmp_path):
-    from kickctl import sweep as sw
-    from kickctl.compare import format_sweep, sweep_table
+    from kickctl import sweeps as sw
+    from kickctl.comparison import format_sweep, sweep_table
     from kickctl.executors import InProcess
 
     grid = sw.parse_grid(["stages.0.tolerance=0.1,0.2,0.3"])
@@ -410,7 +410,7 @@ def test_a_learning_curve_ends_at_the_runs_last_trial(tmp_path, drawn):
     assert res.exit_code == 0, res.output
     rows = [line.split() for line in res.stdout.splitlines()[2:]]
     assert [r[1] for r in rows] == ["2", "5", f"{last}*"]
-    from kickctl.compare import run_curves
+    from kickctl.comparison import run_curves
     from kickctl.runs import Run
 
     assert [r["trials"] for r in run_curves(Run.open(run))] == [2, 5, last]

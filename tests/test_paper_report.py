@@ -72,7 +72,7 @@ def _plans(paper, out: Path, tmp: Path):
 
 def test_every_row_has_a_cell_of_a_sweep(quick):
     paper, out, report, _ = quick
-    from kickctl.compare import sweep_table
+    from kickctl.comparison import sweep_table
 
     tables = _tables(report)
     assert set(tables["tuned"]) == set(QUICK) and set(tables["heldout"]) == {"paper-4stage"}
@@ -138,7 +138,7 @@ def _logs(run: Path) -> list[bytes]:
 
 def test_results_do_not_depend_on_jobs(quick, tmp_path):
     """The report's stand cell, trained by a pool of two workers (no evaluation: one pool), logs the same trials."""
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
     from kickctl.executors import make_executor
 
     paper, out, _, _ = quick

@@ -1,4 +1,4 @@
-"""The results report's generic pieces: kickctl.compare's per-stage, evaluation and learning-curve
+"""The results report's generic pieces: kickctl.comparison's per-stage, evaluation and learning-curve
 statistics, checked against a brute-force recomputation from the run files, and kickctl.plots'
 figures over several runs, checked to draw the runs' own data (what the Figure holds, and a PNG that
 decodes to a picture of its size).
@@ -18,7 +18,7 @@ import pytest
 from typer.testing import CliRunner
 
 from kickctl.cli import app
-from kickctl.compare import episode_metrics, evaluation_stats, learning_curve, stage_stats
+from kickctl.comparison import episode_metrics, evaluation_stats, learning_curve, stage_stats
 from kickctl.plots import BOX_METRICS, box_figure, comparison_figure, evaluation_figure, kicks_figure, learned_figure
 from kickctl.runs import Run
 from conftest import check_png
@@ -281,7 +281,7 @@ def _record(stage, goal, kind, success):
 
 
 def test_trial_spending_counts_each_goals_trials_by_how_the_goal_ended():
-    from kickctl.compare import trial_spending
+    from kickctl.comparison import trial_spending
 
     recs = ([_record(0, 0, "demo", True)] * 3                                          # 3 demonstrations
             + [_record(0, 1, "goal", True)]                                             # reached at the first attempt
@@ -294,7 +294,7 @@ def test_trial_spending_counts_each_goals_trials_by_how_the_goal_ended():
 
 
 def test_trial_spending_of_real_episodes_adds_up_to_their_summaries(runs):
-    from kickctl.compare import trial_spending
+    from kickctl.comparison import trial_spending
     from kickctl.regimen import load_regimen
 
     prowess = load_regimen(runs["stand"].regimen_yaml).stages[0].prowess

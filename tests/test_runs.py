@@ -11,7 +11,7 @@ import sys
 import numpy as np
 import pytest
 
-from kickctl.compare import describe, rank_test
+from kickctl.comparison import describe, rank_test
 from kickctl.record import TrialRecord
 from kickctl.runs import Run, RunError, TrialLog, read_trials, validate_name, write_json_atomic
 from kickctl.runs import atomic, lock as run_lock

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 
 from clirun import cli
-from kickctl.sweep import parse_grid, plan_cells, split_values
+from kickctl.sweeps import parse_grid, plan_cells, split_values
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend

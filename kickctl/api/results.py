@@ -33,7 +33,7 @@ class Evaluation:
 class Comparison:
     """What :func:`compare` computed: ``stats`` as ``kickctl compare-runs --json`` prints it (``runs``,
     ``tests``, and ``plot``, ``curves``, ``curves_plot`` where drawn); ``sweep``: the sweep's table
-    when one sweep folder was given (:func:`kickctl.compare.sweep_table`), else None."""
+    when one sweep folder was given (:func:`kickctl.comparison.sweep_table`), else None."""
 
     runs: list[Run]
     stats: dict[str, Any]
@@ -41,7 +41,7 @@ class Comparison:
 
     @property
     def rows(self) -> list[dict[str, Any]]:
-        """One row of statistics per run (:func:`kickctl.compare.run_stats`)."""
+        """One row of statistics per run (:func:`kickctl.comparison.run_stats`)."""
         return self.stats["runs"]
 
 
@@ -165,14 +165,14 @@ def compare(*runs: Run | Path | str, plot: Path | str | None = None,
     ------
     UsageError
         A sweep folder with other folders, ``curves`` where no run has a learning curve, or runs
-        of different tasks or evaluated differently (mode, n, seed: :func:`kickctl.compare.mismatch`).
+        of different tasks or evaluated differently (mode, n, seed: :func:`kickctl.comparison.mismatch`).
     RunError
         A folder that is not a run.
     """
-    from kickctl.compare import ComparisonError
-    from kickctl.compare import compare as compare_runs
-    from kickctl.compare import run_curves, sweep_table
-    from kickctl.sweep import SWEEP_JSON
+    from kickctl.comparison import ComparisonError
+    from kickctl.comparison import compare as compare_runs
+    from kickctl.comparison import run_curves, sweep_table
+    from kickctl.sweeps import SWEEP_JSON
 
     if len(runs) == 1 and isinstance(runs[0], (list, tuple)):
         runs = tuple(runs[0])

@@ -10,7 +10,7 @@ from typing import Callable, Mapping, Sequence
 from kickctl.api.checks import (Log, UsageError, check_backend_name, check_peer_placement, executor_for,
                                 learners_available, stopping, tell)
 from kickctl.api.training import resume_run
-from kickctl.sweep import SweepResult
+from kickctl.sweeps import SweepResult
 from kickctl.training import TrainResult
 
 __all__ = ["sweep", "sweep_plan", "resume_sweep", "resume", "SweepResult"]
@@ -48,10 +48,10 @@ def resume(path: Path | str, *, jobs: int | None = None, executor: str = "local"
     Raises
     ------
     UsageError, RegimenError, RunError, BackendError
-        See the module docstring; :class:`kickctl.sweep.FingerprintMismatch` (a RunError) when
+        See the module docstring; :class:`kickctl.sweeps.FingerprintMismatch` (a RunError) when
         a sweep's regimen files changed since.
     """
-    from kickctl.sweep import SWEEP_JSON
+    from kickctl.sweeps import SWEEP_JSON
 
     if (Path(path) / SWEEP_JSON).is_file():
         return resume_sweep(path, jobs=jobs, executor=executor, address=address, evaluate=evaluate, fsync=fsync,
@@ -62,7 +62,7 @@ def resume(path: Path | str, *, jobs: int | None = None, executor: str = "local"
 
 
 def _grid_items(grid: Sequence[str] | Mapping[str, Sequence]) -> list[tuple[str, list[str]]]:
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     if isinstance(grid, Mapping):
         grid = [f"{k}={','.join(str(v) for v in values)}" for k, values in grid.items()]
@@ -74,7 +74,7 @@ def _grid_items(grid: Sequence[str] | Mapping[str, Sequence]) -> list[tuple[str,
 
 def _plan_sweep(regimens, grid, sets, seed, backend):
     """The cells of a new sweep, resolved, and their one root seed."""
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     if not regimens:
         raise UsageError("missing REGIMEN... (regimen YAML files), or --resume SWEEPDIR")
@@ -102,7 +102,7 @@ def sweep_plan(regimens: Sequence[Path | str], *, episodes: int, grid: Sequence[
         ``seed`` (the root seed), ``episodes`` and ``cells``: one row per cell (``cell``, ``regimen``,
         ``grid``, ``overrides``, ``backend``, ``budget``, ``planned_trials``).
     """
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     cells, resolved, _, root_seed = _plan_sweep(regimens, grid, sets, seed, backend)
     built = sw.backends_for(resolved)
@@ -146,21 +146,21 @@ def sweep(regimens: Sequence[Path | str], *, episodes: int, grid: Sequence[str] 
     evaluate : bool
         Evaluate the cells after training.
     on_start : callable, optional
-        ``on_start(sweep, runs)`` once the sweep is made: its :class:`kickctl.sweep.Sweep` and the
+        ``on_start(sweep, runs)`` once the sweep is made: its :class:`kickctl.sweeps.Sweep` and the
         ``(run, regimen)`` of its cells.
 
     Returns
     -------
     SweepResult
         ``sweep`` (its folder and record), ``status``, ``trained`` (a TrainResult per run) and
-        ``evaluated``; its table is :func:`kickctl.compare.sweep_table` of ``sweep.path``.
+        ``evaluated``; its table is :func:`kickctl.comparison.sweep_table` of ``sweep.path``.
 
     Raises
     ------
     UsageError, RegimenError, RunError, BackendError
         See the module docstring; nothing is written.
     """
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     cells, resolved, grid_items, root_seed = _plan_sweep(regimens, grid, sets, seed, backend)
     check_peer_placement([r.regimen for r in resolved], executor, None)
@@ -184,7 +184,7 @@ def resume_sweep(path: Path | str, *, jobs: int | None = None, executor: str = "
                  should_stop: Callable[[], bool] | None = None, log: Log | None = None,
                  on_start: Callable | None = None) -> SweepResult:
     """:func:`resume` of a sweep folder (``kickctl sweep --resume SWEEPDIR``); any other folder is a RunError."""
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     sweep_ = sw.open_sweep(path)
     backends_used = {json.loads((sweep_.path / c["run"] / "run.json").read_text()).get("backend")
@@ -196,7 +196,7 @@ def resume_sweep(path: Path | str, *, jobs: int | None = None, executor: str = "
 
 
 def _run_sweep(sweep_, runs, ex, built, *, evaluate, fsync, progress, should_stop, log, on_start) -> SweepResult:
-    from kickctl import sweep as sw
+    from kickctl import sweeps as sw
 
     tell(log, f"sweep {sweep_.path}: {len(sweep_.record['cells'])} cell(s) x {int(sweep_.record['episodes'])} "
                f"episode(s), seed {sweep_.record['seed']}, {ex.name} executor"

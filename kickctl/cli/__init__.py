@@ -5,7 +5,7 @@ Results (and ``--json``) go to stdout; progress, warnings and errors to stderr.
 Exit codes: 0 success, 1 a run failed, 2 bad usage or bad input, 130 interrupted.
 The CLI only checks arguments, calls the library and prints: runs are trained by
 :mod:`kickctl.training` (with the executors of :mod:`kickctl.executors`), grids of
-runs by :mod:`kickctl.sweep`, the learning is in :mod:`kickctl.learning`, the
+runs by :mod:`kickctl.sweeps`, the learning is in :mod:`kickctl.learning`, the
 evaluation in :mod:`kickctl.evaluation`, the run directories in :mod:`kickctl.runs`.
 
 One module per command or command group, each registering its commands on :data:`app`

@@ -1,5 +1,5 @@
 """``kickctl compare-runs``: statistics across runs (or a sweep's cells) with rank tests, box plots and
-learning curves; the comparison is :func:`kickctl.compare` (:mod:`kickctl.api`), here only printed."""
+learning curves; the comparison is :func:`kickctl.comparison` (:mod:`kickctl.api`), here only printed."""
 
 from __future__ import annotations
 

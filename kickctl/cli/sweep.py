@@ -1,8 +1,8 @@
 """``kickctl sweep``: a grid of regimen variants, one run per cell, trained then evaluated (or ``--resume`` one),
 and ``--dry-run``, the plan without training.
 
-The sweep is :func:`kickctl.sweep` / :func:`kickctl.resume` (:mod:`kickctl.api`), its cells and folder
-:mod:`kickctl.sweep`'s; here are the checks of the flags that do not go together, the progress display
+The sweep is :func:`kickctl.sweeps` / :func:`kickctl.resume` (:mod:`kickctl.api`), its cells and folder
+:mod:`kickctl.sweeps`'s; here are the checks of the flags that do not go together, the progress display
 and the printing.
 """
 

@@ -68,7 +68,7 @@ def _print_sweep_plan(rows: list[dict], episodes: int, root_seed: int, json_out:
 
 
 def _print_sweep(result, json_out: bool) -> None:
-    from kickctl.compare import sweep_table
+    from kickctl.comparison import sweep_table
 
     table = sweep_table(result.sweep.path)
     if json_out:
@@ -81,7 +81,7 @@ def _print_sweep(result, json_out: bool) -> None:
                   for _ in (result.sweep.path / c["run"] / "episodes").glob("*/evaluation.json"))
     _out(f"status   {result.status}: {len(table['cells'])} cell(s), {on_disk} episode(s) evaluated"
          + (f" ({result.evaluated} by this call)" if result.evaluated != on_disk else ""))
-    from kickctl.compare import format_sweep
+    from kickctl.comparison import format_sweep
 
     _out(format_sweep(table))
     if result.status == "interrupted":
@@ -147,7 +147,7 @@ def _print_curves(run: Run, at: list[int], curves: dict[int, dict], json_out: bo
 
 def _print_comparison(result: dict, table: dict | None, json_out: bool) -> None:
     """``compare-runs``: the runs' statistics and tests, or a sweep's table; the curves' medians."""
-    from kickctl.compare import format_comparison, format_sweep, format_tests
+    from kickctl.comparison import format_comparison, format_sweep, format_tests
 
     if json_out:
         _out(json.dumps(jsonable({"sweep": table, **result} if table else result), indent=2))

@@ -5,12 +5,12 @@
    command (probes, analysis, writing, process start-up and PyBullet's load included) to time it; the
    written regimens go to ``OUT/regimens/auto-rolling.yaml`` and ``OUT/regimens/auto-stand.yaml`` (the ones
    shipped in ``regimens/`` are copies of a past report's).
-2. Two sweeps (kickctl.sweep, memory-frozen evaluation of every episode), root seed ``seed``:
+2. Two sweeps (kickctl.sweeps, memory-frozen evaluation of every episode), root seed ``seed``:
    the automatic stages on the rolling task and the hand-made four stages beside them over
    ``episodes_long`` episodes; one stage, the hand-made and automatic stages of both tasks and the
    goal-sampling rows (uniform, spread, informative) over ``episodes`` episodes.
 3. docs/decomposition.md: how the analysis works, what it found, the tables, the targets and the
-   Mann-Whitney tests (kickctl.compare).
+   Mann-Whitney tests (kickctl.comparison).
 
 Usage::
 
@@ -155,9 +155,9 @@ def cells_for(long: bool, out: Path):
 # ---------------------------------------------------------------------------
 
 def _stats(sweep: Path) -> dict[str, dict]:
-    from kickctl.compare import run_stats
+    from kickctl.comparison import run_stats
     from kickctl.runs import Run
-    from kickctl.sweep import open_sweep
+    from kickctl.sweeps import open_sweep
 
     sw = open_sweep(sweep)
     return {c["name"]: run_stats(Run.open(sw.path / c["run"])) for c in sw.record["cells"]}
@@ -176,7 +176,7 @@ def _values(st: dict, metric: str) -> list[float]:
 
 
 def _test(a: dict, b: dict, metric: str) -> str:
-    from kickctl.compare import rank_test
+    from kickctl.comparison import rank_test
 
     from kickctl.study.markdown import fmt_p
 
@@ -187,7 +187,7 @@ def diagnostics(cell_dir: Path) -> dict:
     """What the goals and the evaluation kicks of a cell's episodes did: per-episode means of goals drawn,
     their first-attempt success rate, goals given up, infeasible evaluation kicks, and the worst case over the
     feasible evaluation kicks only, with the share of episodes whose worst case is an infeasible kick."""
-    from kickctl.compare import describe
+    from kickctl.comparison import describe
     from kickctl.runs import Run
 
     run = Run.open(cell_dir)
@@ -382,7 +382,7 @@ def report_text(dec: dict, short: Path, long: Path, args, wall: float) -> str:
                f"the source's practice settings (`{source}`'s last stage: prowess 5, where `{one}` shows prowess 10), "
                "and it corrects only the h components whose effect the probes showed." if stages == 1 else
                f" The automatic regimen has {stages} stages."))
-    lines += ["", "## Rank tests (Mann-Whitney U, two-sided; kickctl.compare.rank_test)", "",
+    lines += ["", "## Rank tests (Mann-Whitney U, two-sided; kickctl.comparison.rank_test)", "",
               "| a | b | p trials | p mean error | p worst case |", "|---|---|---|---|---|"]
     pairs = [(L, "rolling-auto", L, "rolling-hand")]
     for t in TASKS:

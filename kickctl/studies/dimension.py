@@ -8,7 +8,7 @@ curves at CURVE_AT; a study folder that exists is reused (finished) or resumed (
 fingerprint of its resolved cells is this command's, and refused, naming what differs, otherwise. The
 re-learning runs (:data:`RELEARNS`, one per learner) are made with ``--init-from``
 (:func:`kickctl.training.prepare_init`) on their 9 m one-stage cell's episodes once that cell has
-finished, and reused only if their resolved regimen is today's. Statistics come from :mod:`kickctl.compare` (mean ± standard error with n, median,
+finished, and reused only if their resolved regimen is today's. Statistics come from :mod:`kickctl.comparison` (mean ± standard error with n, median,
 Mann-Whitney U) and the results table, numbers are written by :mod:`kickctl.format`,
 figures drawn by :mod:`kickctl.plots`.
 
@@ -181,7 +181,7 @@ def _values(stats: dict, metric: str) -> list:
 
 def gather(sweep_dir: Path) -> dict:
     """Per-run statistics of every cell and the re-learning run."""
-    from kickctl.compare import run_stats
+    from kickctl.comparison import run_stats
     from kickctl.runs import Run
 
     keys = [row.key for row in ROWS] + [r.name for r in RELEARNS]
@@ -194,7 +194,7 @@ SPENDING_CELLS = ("4d-one-gb25", "5d-one", "6d-one", "4d-one-gp-gb25", "5d-one-g
 
 def spending_rows(sweep_dir: Path) -> list[str]:
     """The table of where the one-stage cells' trials went (mean over episodes)."""
-    from kickctl.compare import trial_spending
+    from kickctl.comparison import trial_spending
     from kickctl.runs import Run
 
     lines = []
@@ -236,7 +236,7 @@ def base_rows(sweep_dir: Path) -> tuple[list[str], dict]:
     """The staged pair's base spread per stage: the table rows (mean ± s.e. over episodes of each episode's
     median) and {cell: {stage: describe}}."""
     from kickctl.backends import make_backend
-    from kickctl.compare import describe
+    from kickctl.comparison import describe
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
     from kickctl.tasks import task_of
@@ -286,7 +286,7 @@ def frozen_at_11(sweep_dir: Path) -> dict:
 
 def _frozen_at_11(sweep_dir: Path, source: str) -> dict:
     from kickctl.backends import make_backend
-    from kickctl.compare import describe
+    from kickctl.comparison import describe
     from kickctl.evaluation import evaluate_model, rebuild_model
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
@@ -321,7 +321,7 @@ def curve_lines(sweep_dir: Path, m: dict, figure_dir: Path) -> dict:
     to reach one stage's final mean error (the target's "same mean error"); the template's ``curve``."""
     import numpy as np
 
-    from kickctl.compare import censored_rank_test, describe, trials_to_level
+    from kickctl.comparison import censored_rank_test, describe, trials_to_level
     from kickctl.plots import curves_figure
     from kickctl.runs import Run
 
@@ -361,7 +361,7 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
                  jobs: int, figure_dir: Path, cmd: str, mass: float) -> str:
     """docs/dimension.md: templates/dimension.md.j2 filled in."""
     from kickctl.backends.pybullet.backend import REACH
-    from kickctl.compare import rank_test
+    from kickctl.comparison import rank_test
     from kickctl.plots import scaling_figure
 
     m = {k: s["metrics"] for k, s in stats.items()}

@@ -1,6 +1,6 @@
 """Reproduce the paper's results on our simulator: one command, one report.
 
-The report's runs are a few sweeps of :mod:`kickctl.sweep` (one cell per row of
+The report's runs are a few sweeps of :mod:`kickctl.sweeps` (one cell per row of
 the report: a regimen file and the row's overrides as grid values), trained and
 evaluated through one executor (``jobs``):
 
@@ -20,7 +20,7 @@ is reused (a report regenerated after a prose edit), a crashed or interrupted on
 is resumed, anything else is refused, naming what differs. The wall times the report
 gives are the ones the sweeps and their runs recorded. The stand rows are also evaluated at the paper's five points
 (``evaluation-paper.json`` beside each episode's ``evaluation.json``). The
-statistics come from :mod:`kickctl.compare`, the figures from :mod:`kickctl.plots`;
+statistics come from :mod:`kickctl.comparison`, the figures from :mod:`kickctl.plots`;
 this study fills in its prose, ``templates/paper.md.j2``, to make
 ``docs/results.md`` (figures in ``img/results/`` beside it) and prints, in the report, the ``kickctl sweep``
 command lines that re-run any row by hand.
@@ -352,8 +352,8 @@ def sweep_commands(plan: SweepPlan, args) -> list[str]:
 # ---------------------------------------------------------------------------
 
 def gather(v: Variant, plan: SweepPlan, sweep) -> dict:
-    """Statistics of one row's run (kickctl.compare) plus what the report's evidence needs."""
-    from kickctl.compare import evaluation_stats, run_stats, stage_stats
+    """Statistics of one row's run (kickctl.comparison) plus what the report's evidence needs."""
+    from kickctl.comparison import evaluation_stats, run_stats, stage_stats
     from kickctl.regimen import load_regimen
     from kickctl.runs import Run
 
@@ -514,7 +514,7 @@ HELDOUT_PAIRS = [
 
 
 def _test_row(ra: dict, rb: dict, what: str, a: str, b: str) -> str:
-    from kickctl.compare import pair_test
+    from kickctl.comparison import pair_test
 
     tests = pair_test(ra["stats"]["per_episode"], rb["stats"]["per_episode"])
     t, e = tests["trials_total"], tests["mean_error"]
@@ -550,7 +550,7 @@ def claims_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
     def conv(r):
         return f"{r['stats']['converged']}/{r['stats']['episodes']} converged"
 
-    from kickctl.compare import pair_test
+    from kickctl.comparison import pair_test
 
     def p(a, b, metric="trials_total"):
         return fmt_p(pair_test(a["stats"]["per_episode"], b["stats"]["per_episode"])[metric])
@@ -609,7 +609,7 @@ DEFAULT_AGAINST = (("one-stage-gp", "one-stage-improved"), ("paper-4stage-gp", "
 def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
     """The default learner against the LWR regimen it replaces, on each seed: trials, errors, p-values
     and the paper's figures, one bullet per row and seed that ran."""
-    from kickctl.compare import pair_test, rank_test
+    from kickctl.comparison import pair_test, rank_test
 
     lines = []
     for gp_key, lwr_key in DEFAULT_AGAINST:
@@ -650,10 +650,10 @@ def default_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
 
 
 def spending_lines(tuned: list[dict], heldout: list[dict]) -> list[str]:
-    """Where the one-stage rows' trials went, goal by goal (:func:`kickctl.compare.trial_spending`, mean
+    """Where the one-stage rows' trials went, goal by goal (:func:`kickctl.comparison.trial_spending`, mean
     over episodes), beside the least any episode of the row can take: its demonstrations and
     ``prowess`` fresh goals in a row, each reached at the first attempt."""
-    from kickctl.compare import trial_spending
+    from kickctl.comparison import trial_spending
 
     keys = [k for pair in DEFAULT_AGAINST for k in pair[::-1]]
     lines = ["| regimen | seed | trials | least possible (demonstrations + prowess) | demonstrations | fresh goals | "

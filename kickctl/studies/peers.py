@@ -19,7 +19,7 @@ first t trials and evaluated (``curve.json``, the anytime evaluation of
 ``kickctl evaluate --at``). Each task's default learner is then picked from the
 curves, and the default regimens are run as they are, with the LWR regimens
 they replace, on a held-out seed (a third sweep, ``defaults``). Statistics come from
-:mod:`kickctl.compare` and the study's results table, numbers are written by
+:mod:`kickctl.comparison` and the study's results table, numbers are written by
 :mod:`kickctl.format`, figures drawn by :mod:`kickctl.plots`; the prose is
 ``templates/peers.md.j2``.
 
@@ -133,7 +133,7 @@ TUNED = {
 
 @dataclass(frozen=True)
 class Method:
-    """One method: how a task's regimen is changed for it (``kickctl.sweep`` grid items)."""
+    """One method: how a task's regimen is changed for it (``kickctl.sweeps`` grid items)."""
 
     key: str
     label: str
@@ -323,7 +323,7 @@ def censored_median(vals: list[int | None], above: int) -> float:
 
 
 def to_levels(cell: dict, levels) -> dict[float, list[int | None]]:
-    from kickctl.compare import trials_to_level
+    from kickctl.comparison import trials_to_level
 
     return {lv: [trials_to_level((c or {}).get("points", []), lv) for c in cell["curves"]] for lv in levels}
 
@@ -401,9 +401,9 @@ def heldout_cells(tasks, analytic: bool = False):
 def heldout_lines(tasks, sweep_path: Path, args) -> dict:
     """The default regimens against their LWR regimens on HELDOUT_SEED: final evaluations (the
     template's ``heldout``: seed, sweep, table rows)."""
-    from kickctl.compare import describe, rank_test
+    from kickctl.comparison import describe, rank_test
     from kickctl.runs import Run
-    from kickctl.sweep import open_sweep
+    from kickctl.sweeps import open_sweep
 
     sweep = open_sweep(sweep_path)
     cells = sweep.record["cells"]  # (default, LWR) pairs, one per task, in HELDOUT_TASKS order
@@ -445,7 +445,7 @@ def _level_text(vals: list[int | None], above: int) -> str:
 
 def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path, lines: list[str]) -> dict:
     """The learning curves, tables and tests of one task; returns what the targets need."""
-    from kickctl.compare import censored_rank_test, describe, rank_test
+    from kickctl.comparison import censored_rank_test, describe, rank_test
     from kickctl.plots import curves_figure
 
     names = [f"{task.key}-{m.key}" for m in METHODS if f"{task.key}-{m.key}" in cells]
@@ -505,7 +505,7 @@ def task_section(task: TaskDef, cells: dict[str, dict], img: Path, report: Path,
 
 def wins_lines(task: TaskDef, cells: dict, info: dict) -> list[str]:
     """Every checkpoint 25..400 at which a peer's median mean error is below LWR's, with the gap and p."""
-    from kickctl.compare import rank_test
+    from kickctl.comparison import rank_test
 
     lwr = cells.get(f"{task.key}-lwr")
     if lwr is None:
@@ -620,7 +620,7 @@ PEERS_21, PEER_FACTOR, STAND_AT = ("botorch", "gpreps"), 1.5, (15, 25)
 
 def peer_targets_lines(task: TaskDef, cells: dict, info: dict, ours: str) -> list[str]:
     """Issue 21's targets for ``ours`` against BoTorch and GPREPS (rows of the targets table)."""
-    from kickctl.compare import rank_test
+    from kickctl.comparison import rank_test
 
     unit, scale = ("cm", 100.0) if task.key == "stand" else ("m", 1.0)
     peers = [f"{task.key}-{k}" for k in PEERS_21 if f"{task.key}-{k}" in cells]

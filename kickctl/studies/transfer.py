@@ -26,7 +26,7 @@ from __future__ import annotations
 import statistics
 from pathlib import Path
 
-from kickctl.compare import rank_test
+from kickctl.comparison import rank_test
 from kickctl.format import fmt_mean, fmt_p
 from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, ResultTable, Study, run_initialised, run_study

@@ -2,8 +2,8 @@
 
 A :class:`Study` is a list of :class:`Cell` (a regimen file, its overrides, a name), a root seed, an
 episode count, and optionally a backend and the checkpoints of the learning curves. :func:`run_study`
-makes its sweep folder with :mod:`kickctl.sweep`, or continues a stopped one, or reuses a finished
-one, and only when the fingerprint of the resolved cells (:func:`kickctl.sweep.fingerprint_of`,
+makes its sweep folder with :mod:`kickctl.sweeps`, or continues a stopped one, or reuses a finished
+one, and only when the fingerprint of the resolved cells (:func:`kickctl.sweeps.fingerprint_of`,
 stored in ``sweep.json``) is the one asked for: otherwise it refuses, naming every difference (cell,
 field, old -> new). Then every episode is evaluated and, at the checkpoints, its anytime curve
 written (:mod:`kickctl.evaluation`, through the run engine's evaluation jobs; curves already on
@@ -23,7 +23,7 @@ from kickctl.study.markdown import (fmt_iqm, fmt_mean, fmt_median_iqr, fmt_p, ma
                                     compare_markdown)
 from kickctl.study.spec import Cell, Study, StudyResult, run_initialised, run_study
 from kickctl.study.table import ResultTable
-from kickctl.sweep import FingerprintMismatch
+from kickctl.sweeps import FingerprintMismatch
 
 __all__ = ["Cell", "Study", "StudyResult", "run_study", "run_initialised", "ResultTable", "FingerprintMismatch", "fmt_mean",
            "fmt_median_iqr", "fmt_iqm", "fmt_p", "markdown_table", "results_markdown", "compare_markdown"]

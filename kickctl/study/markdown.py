@@ -62,8 +62,8 @@ def results_markdown(table, metrics: Sequence[str] = ("trials_total", "mean_erro
 
 def _evaluations(paths: Sequence[Path | str]) -> list[str]:
     """How the episodes of the runs (or sweeps' cells) at ``paths`` were evaluated, each way once."""
-    from kickctl.compare import episode_metrics
-    from kickctl.sweep import SWEEP_JSON, open_sweep
+    from kickctl.comparison import episode_metrics
+    from kickctl.sweeps import SWEEP_JSON, open_sweep
 
     runs = []
     for p in map(Path, paths):
@@ -81,7 +81,7 @@ def compare_markdown(paths: Sequence[Path | str], fmt: str = "markdown") -> str:
     RunError (a usage error, exit 2)."""
     from itertools import combinations
 
-    from kickctl.compare import rank_test
+    from kickctl.comparison import rank_test
     from kickctl.runs import RunError
     from kickctl.study.table import ResultTable
 

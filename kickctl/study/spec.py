@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-from kickctl import sweep as sw
+from kickctl import sweeps as sw
 from kickctl.runs import Run
 
 __all__ = ["Cell", "Study", "StudyResult", "run_study", "run_initialised"]
@@ -108,7 +108,7 @@ def run_study(study: Study, out: Path | str, name: str, *, jobs: int = 1, execut
 
     A folder that is not there is made and run; one that is there is reused (finished: completed,
     or failed, its failed episodes kept as results) or resumed (stopped, crashed) only if its recorded
-    fingerprint is the study's: otherwise :class:`kickctl.sweep.FingerprintMismatch` names each
+    fingerprint is the study's: otherwise :class:`kickctl.sweeps.FingerprintMismatch` names each
     difference and nothing is touched. Cells not yet evaluated are evaluated, curves lacking written.
     """
     from kickctl.executors import make_executor
@@ -168,7 +168,7 @@ def run_initialised(out: Path | str, name: str, cell: Cell, *, source: Path | st
     """Make sure ``out/name`` holds ``cell``'s run started from the finished run at ``source``
     (``kickctl train --init-from``), trained and evaluated: made and run; or resumed or reused, only
     if its resolved regimen, seed and episodes are the ones asked for (else
-    :class:`kickctl.sweep.FingerprintMismatch` names what differs and nothing is touched).
+    :class:`kickctl.sweeps.FingerprintMismatch` names what differs and nothing is touched).
 
     A run on the hardware backend names its cell in ``cell``'s overrides
     (``backend_options.bridge``), and takes one episode at a time: the cell is one robot.

@@ -5,7 +5,7 @@ the run folders. A row holds
 
 * ``cell``, ``episode``, ``run`` (the run directory), ``regimen`` (the file), ``task``, ``backend``;
 * ``config.<key>`` for each override of the cell (``config.stages.0.tolerance``), values as parsed YAML;
-* the episode's metrics (:func:`kickctl.compare.episode_metrics`): ``status``, ``converged``,
+* the episode's metrics (:func:`kickctl.comparison.episode_metrics`): ``status``, ``converged``,
   ``trials_total``, ``demonstrations``, ``trials_by_stage``, ``mean_error``, ``median_error``,
   ``worst_error``, ``success_rate``, ``evaluated``;
 * ``curve``: ``{t: {"mean_error", "median_error", "worst_error", "success_rate", "final"}}`` from
@@ -17,7 +17,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Callable, Iterable, Sequence
 
-from kickctl.compare import describe, episode_metrics
+from kickctl.comparison import describe, episode_metrics
 from kickctl.runs import Run
 
 __all__ = ["ResultTable"]
@@ -54,7 +54,7 @@ class ResultTable:
     @classmethod
     def from_sweep(cls, path: Path | str) -> "ResultTable":
         """Every cell of the sweep at ``path`` (cells not yet made have no rows)."""
-        from kickctl.sweep import open_sweep
+        from kickctl.sweeps import open_sweep
 
         sweep = open_sweep(path)
         rows, cells = [], []
@@ -68,7 +68,7 @@ class ResultTable:
     def from_runs(cls, paths: Sequence[Path | str]) -> "ResultTable":
         """Run directories (each a cell named by its folder, with its parent's name where two share one)
         or sweep folders (their cells), in order."""
-        from kickctl.sweep import SWEEP_JSON
+        from kickctl.sweeps import SWEEP_JSON
 
         paths = [Path(p) for p in paths]
         names = [p.name for p in paths]
@@ -138,7 +138,7 @@ class ResultTable:
         return self.column(metric)
 
     def describe(self, metric: str) -> dict[str, Any]:
-        """:func:`kickctl.compare.describe` of ``metric`` over the rows: mean, se, n, median, quartiles."""
+        """:func:`kickctl.comparison.describe` of ``metric`` over the rows: mean, se, n, median, quartiles."""
         return describe(self.values(metric))
 
     def at(self, t: int, metric: str = "mean_error") -> list:

@@ -20,8 +20,7 @@ cell finishes. A sweep whose driver was killed reads as ``crashed``;
 :func:`resume_sweep` finishes it: completed episodes are kept, the others
 continue from their logs, so the logs end up identical to an uninterrupted sweep.
 
-Called, this module is :func:`kickctl.api.sweep` (``kickctl.sweep(...)``, the Python API; see
-``kickctl._UseCaseModule``); its own names are the pieces that function is made of.
+The Python API's :func:`kickctl.sweep` (:func:`kickctl.api.sweep`) is made of this module's pieces.
 """
 
 from __future__ import annotations

@@ -11,8 +11,7 @@ and metric the interquartile mean with a stratified bootstrap 95% interval (``ro
 and per pair the probability that an episode of one run does better than one of the other,
 with its interval (``improvement``); seeded, so the same runs give the same numbers.
 
-Called, this module is :func:`kickctl.api.compare` (``kickctl.compare(...)``, the Python API; see
-``kickctl._UseCaseModule``); its own names are the pieces that function is made of.
+The Python API's :func:`kickctl.compare` (:func:`kickctl.api.compare`) is made of this module's pieces.
 """
 
 from __future__ import annotations
@@ -261,7 +260,7 @@ def sweep_table(path) -> dict[str, Any]:
     """
     from pathlib import Path
 
-    from kickctl.sweep import open_sweep
+    from kickctl.sweeps import open_sweep
 
     sw = open_sweep(path)
     rec = sw.record
