@@ -8,6 +8,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from clirun import cli
@@ -115,9 +116,30 @@ def test_a_pybullet_run_report_renders_its_best_and_worst_kick(pybullet_run, run
     best, worst = min(kicks, key=lambda k: k["error"]), max(kicks, key=lambda k: k["error"])
     gifs = [data for kind, data in _images(page) if kind == "gif"]
     assert len(gifs) == 2
-    for data in gifs:
-        img = Image.open(io.BytesIO(data))
-        assert img.n_frames > 10 and img.size == (320, 240)
+    # each GIF is its kick, re-simulated: one frame per 1/fps from lead before the strike to tail after
+    # the crossing (render_kick's defaults), as the kick's own recorded times give them
+    from kickctl.regimen import load_regimen
+    from kickctl.report import GIF_SIZE
+    from kickctl.training import BackendSpec, build_backend
+
+    backend = build_backend(BackendSpec.of(load_regimen(pybullet_run / "regimen.yaml")))
+    try:
+        for data, kick in zip(gifs, (best, worst)):
+            out = backend.trial(kick["x0"], kick["h"], record=True)
+            t_hit = out.info["t_contact"] if out.info.get("t_contact") is not None else \
+                backend.plan(backend.check_x0(kick["x0"]), np.asarray(kick["h"], float)).t_impact
+            t_end = out.info["t_cross"] if out.info.get("t_cross") is not None else out.info["ball_t"][-1]
+            fps = GIF_SIZE["run"][2]
+            frames = len(np.arange(max(0.0, t_hit - 0.6), t_end + 0.3 + 1e-9, 1.0 / fps))
+            img = Image.open(io.BytesIO(data))
+            shown = 0   # Pillow merges identical consecutive frames (the arm at rest), adding their durations
+            for i in range(img.n_frames):
+                img.seek(i)
+                shown += img.info["duration"]
+            assert shown == frames * round(1000.0 / fps) and img.size == (320, 240)
+            assert img.n_frames > 1
+    finally:
+        backend.close()
     assert f"error {best['error']:.3g} m" in page.split("best kick")[1].split("</figcaption>")[0]
     assert f"error {worst['error']:.3g} m" in page.split("worst kick")[1].split("</figcaption>")[0]
     assert "Re-simulated on PyBullet" in page
