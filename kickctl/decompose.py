@@ -14,7 +14,7 @@ itself by principal components. :func:`decompose` does that in three steps
    kind: :func:`analysis_params`) plus a Gaussian perturbation of
    :data:`PROBE_SCALE` of each h component's range, so that every h component
    varies independently of the conditions. Trials go through
-   :meth:`kickctl.backends.base.Backend.trial` like any trial, each with its
+   :meth:`kickctl.backends.contract.Backend.trial` like any trial, each with its
    own seeded noise generator.
 2. **Measure.** From the same experiences, a forward local affine fit
    ``(x0, h) -> goal components`` at every feasible probe gives
@@ -66,7 +66,7 @@ from typing import Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend
+from kickctl.backends.contract import Backend
 from kickctl.learning.memory import Memory
 from kickctl.learning.params import LWRParams
 from kickctl.learning.stages import resolve_conditions

@@ -32,7 +32,7 @@ from typing import Any, Callable, Iterable, Iterator, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend, ParameterSpace, TrialOutcome
+from kickctl.backends.contract import Backend, ParameterSpace, TrialOutcome
 from kickctl.learning.model import TrainedModel
 from kickctl.record import TrialRecord, as_records, record_floats
 from kickctl.regimen.schema import RL_KINDS, Regimen
@@ -114,11 +114,11 @@ def evaluate_model(model: TrainedModel, backend: Backend, *, conditions: int | N
     Infeasible kicks are failures: they count in ``n`` and in the success
     rate, and their error is the distance from the goal point to the farthest
     corner of the goal mouth (a miss is at least as bad as the worst in-goal
-    error; :meth:`~kickctl.backends.base.TrialOutcome.score`), reported separately as
+    error; :meth:`~kickctl.backends.contract.TrialOutcome.score`), reported separately as
     ``n_infeasible``.
 
     No kick the backend would refuse is sent: where the model's kick fails the
-    backend's :meth:`~kickctl.backends.base.Backend.feasibility`, the model is
+    backend's :meth:`~kickctl.backends.contract.Backend.feasibility`, the model is
     asked for an executable one (:meth:`~kickctl.learning.model.TrainedModel.predict_feasible`).
     A condition with none is *unreachable*: nothing is executed (``executed``
     False, reason ``"no_feasible_kick"``), it is counted in ``n_unreachable`` and

@@ -12,13 +12,20 @@ the learner (``learning`` and its sub-components) imports no backend, no trial
 record, no run directory and no stop signal, so its models can be used and
 tested without any of them.
 
-Backends obey one more rule: a backend (``analytic``, ``pybullet/``,
-``hardware/``) imports its own modules, the shared backend modules
-(:data:`BACKEND_SHARED`: the registry, ``base``, ``physics``, ``tracking``,
-``limits``) and the layers below the backends, never a sibling backend. A
-backend that needs another one's world asks the registry for it by name
-(:func:`kickctl.backends.make_backend`), so it depends on the contract, not on
-the other's code.
+Backends obey two more rules. A backend (``analytic``, ``pybullet/``, ``hardware/``) imports
+its own modules, the shared backend modules (:data:`BACKEND_SHARED`: the package, the contract,
+the registry, ``physics``, ``tracking``, ``limits``) and the layers below the backends, never a
+sibling backend: a backend that needs another one's world asks the registry for it by name
+(:func:`kickctl.backends.make_backend`) and uses it through the contract
+(:mod:`kickctl.backends.contract`). And a module outside the backends imports those shared
+modules only, never a concrete backend, unless :data:`CONCRETE_ALLOWED` names the pair with
+its reason.
+
+The tests (``tests/``, :func:`violations_in_tests`) may import any public name of kickctl; a
+private one (``from kickctl.x import _y``, ``kickctl.x._y``, ``monkeypatch.setattr(x, "_y",
+...)``, a private module such as ``kickctl.x._y``) only where :data:`TEST_PRIVATE` names the
+(module, name) with its reason. An allowance that nothing uses any more is reported too, so
+the lists stay the truth.
 
 docs/architecture.md's "Layers" line is :func:`layers_line` (a test compares
 them). ``python -m kickctl.layers`` prints the violations of the installed tree.
@@ -33,8 +40,9 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["LAYERS", "FORBIDDEN", "BACKENDS", "BACKEND_SHARED", "ALIASES", "Violation", "component_of", "layer_of",
-           "imports_of", "forbidden", "violations", "layers_line"]
+__all__ = ["LAYERS", "FORBIDDEN", "BACKENDS", "BACKEND_SHARED", "CONCRETE_ALLOWED", "TEST_PRIVATE", "ALIASES",
+           "Violation", "component_of", "layer_of", "imports_of", "private_reaches", "forbidden", "violations",
+           "violations_in_tests", "layers_line"]
 
 #: The components, bottom layer first; a component is a module or a package, named by its path
 #: under kickctl/ without ``.py`` (``regimen/schema`` is kickctl.regimen.schema).
@@ -66,9 +74,51 @@ ALIASES: dict[str, str] = {"kickctl.regimen": "regimen/load"}
 
 #: The backends, each a module or package under kickctl/backends/.
 BACKENDS: tuple[str, ...] = ("kickctl.backends.analytic", "kickctl.backends.pybullet", "kickctl.backends.hardware")
-#: What every backend may import of the backends component.
-BACKEND_SHARED: tuple[str, ...] = ("kickctl.backends", "kickctl.backends.base", "kickctl.backends.physics",
-                                   "kickctl.backends.tracking", "kickctl.backends.limits")
+#: What every backend, and every module outside the backends, may import of the backends component:
+#: the package (the contract's core names and the registry's), the contract, the registry and the
+#: physics, tracker and joint-limit records the backends share.
+BACKEND_SHARED: tuple[str, ...] = ("kickctl.backends", "kickctl.backends.contract", "kickctl.backends.registry",
+                                   "kickctl.backends.physics", "kickctl.backends.tracking", "kickctl.backends.limits")
+
+#: (module outside the backends, concrete backend) -> why it imports that backend itself rather
+#: than asking the registry (a module is named with its sub-modules: ``kickctl.cli`` would be
+#: every command). Each entry must be used: an unused one is a violation.
+CONCRETE_ALLOWED: dict[tuple[str, str], str] = {
+    ("kickctl.cli.bridge", "kickctl.backends.hardware"):
+        "`kickctl bridge` serves the bridge protocol (hardware.emulator.serve_cli), the server side of the "
+        "hardware backend, not a backend the registry makes",
+    ("kickctl.studies.transfer", "kickctl.backends.hardware"):
+        "the transfer study serves the emulated cell on loopback (EmulatedCell, PyBulletWorld) for its "
+        "hardware runs, as `kickctl bridge --emulate` does",
+    ("kickctl.studies.dimension", "kickctl.backends.pybullet"):
+        "mass_effect re-weighs the PyBullet scene's ball (its ball record and the physics client), "
+        "which no backend option offers",
+}
+
+#: (module, private name) -> why a test reaches it; the tests reach no other private name of
+#: kickctl (:func:`violations_in_tests`). Each entry must be used: an unused one is a violation.
+TEST_PRIVATE: dict[tuple[str, str], str] = {
+    # numerics checked against independent truth below the public models
+    ("kickctl.learning.creps", "_dual"): "the REPS dual's gradient against finite differences",
+    ("kickctl.learning.creps", "_features"): "the dual's context features, built as the model builds them",
+    ("kickctl.learning.gp.posterior", "_Posterior"): "the posterior and its derivatives against scikit-learn's "
+                                                     "fit and finite differences",
+    ("kickctl.learning.gp.posterior", "_Factor"): "the factor grown a row at a time against the kernel "
+                                                  "matrix's Cholesky factor",
+    ("kickctl.learning.gp.likelihood", "_neg_lml"): "the compiled likelihood against the numpy reference",
+    ("kickctl.learning.gp.likelihood", "_neg_lml_numpy"): "the numpy reference the compiled likelihood is held to",
+    ("kickctl.learning.gp.compiled", "_eigh"): "the compiled eigen-decomposition against numpy's",
+    ("kickctl.learning.gp", "_scheduled"): "counts the refits by wrapping the module's optimise_lml "
+                                           "(the schedule is a pure function of the data size)",
+    # a part of a run's machinery driven on its own
+    ("kickctl.executors.ray", "_ray_episode"): "a retried Ray task, run as the task body on a store that "
+                                               "holds a dead attempt's trials",
+    ("kickctl.executors.ray", "_TrialStore"): "the trial store that retried task replays from",
+    ("kickctl.report", "_Job"): "a report page's context as data (its provenance), without rendering GIFs",
+    # a study's wording tested on hand-made rows, without the study's runs
+    ("kickctl.studies.decomposition", "_method"): "the method section rendered from the code's settings",
+    ("kickctl.studies.transfer", "_correlation_lines"): "the template's correlation rows from synthetic episodes",
+}
 
 PACKAGE = "kickctl"
 
@@ -184,7 +234,7 @@ def violations(root: str | Path | None = None, layers=LAYERS) -> list[Violation]
     root = Path(root) if root is not None else Path(__file__).parent
     modules = _modules(root)
     known = set(modules)
-    found = []
+    found, used = [], set()
     for module, (path, is_package) in modules.items():
         display = str(path)
         if module == PACKAGE:   # the package's facade: above every layer, imported by no module
@@ -210,13 +260,128 @@ def violations(root: str | Path | None = None, layers=LAYERS) -> list[Violation]
                                            f"{dest} and {source} share a layer and are independent"))
                 elif (why := forbidden(source, dest)) is not None:
                     found.append(Violation(display, line, module, target, why))
-            mine = _backend_of(module)
-            if _within(module, f"{PACKAGE}.backends") and _within(target, f"{PACKAGE}.backends") \
-                    and not _within(target, mine or "\0") and target not in BACKEND_SHARED \
-                    and (mine or _backend_of(target)):
+            mine, theirs = _backend_of(module), _backend_of(target)
+            if not _within(module, f"{PACKAGE}.backends"):
+                allowed = next((key for key in CONCRETE_ALLOWED if _within(module, key[0]) and key[1] == theirs),
+                               None)
+                if theirs is not None and allowed is None:
+                    found.append(Violation(display, line, module, target,
+                                           f"{theirs} is a concrete backend: outside the backends import "
+                                           f"{', '.join(BACKEND_SHARED)}, or name the pair in CONCRETE_ALLOWED"))
+                used.add(allowed)
+            elif _within(target, f"{PACKAGE}.backends") and not _within(target, mine or "\0") \
+                    and target not in BACKEND_SHARED and (mine or theirs):
                 why = f"a backend imports only its own modules and {', '.join(BACKEND_SHARED)}" if mine else \
                     "the shared backend modules import no backend"
                 found.append(Violation(display, line, module, target, why))
+    for key in CONCRETE_ALLOWED:
+        if key not in used and any(_within(m, key[0]) for m in modules):
+            path = modules.get(key[0], (Path(key[0]), False))[0]
+            found.append(Violation(str(path), 1, key[0], key[1], "CONCRETE_ALLOWED names an import no longer made"))
+    return found
+
+
+def _dotted(node: ast.expr) -> list[str] | None:
+    """``a.b.c`` as ``["a", "b", "c"]``; None if ``node`` is not a chain of names."""
+    parts = []
+    while isinstance(node, ast.Attribute):
+        parts.append(node.attr)
+        node = node.value
+    if not isinstance(node, ast.Name):
+        return None
+    return [node.id, *reversed(parts)]
+
+
+def _private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def _reach(parts: list[str], known: set[str]) -> tuple[str, str] | None:
+    """The (module, private name) that the dotted path ``parts`` (``kickctl.x._y.z``) reaches,
+    None if it reaches none: the first private part after the longest known module prefix."""
+    module = parts[0]
+    for part in parts[1:]:
+        if _private(part):
+            return module, part
+        if f"{module}.{part}" not in known:
+            return None
+        module = f"{module}.{part}"
+    return None
+
+
+def private_reaches(source: str, known: set[str]) -> list[tuple[int, str, str]]:
+    """``(line, module, name)`` for every private name of the package that ``source`` (a test
+    file) reaches: imported (``from kickctl.x import _y``, ``import kickctl.x._y``), read as an
+    attribute of a module (``kickctl.x._y``, ``x._y`` after ``from kickctl import x``), named by a
+    string (``monkeypatch.setattr("kickctl.x._y", ...)``) or by a module and a string
+    (``monkeypatch.setattr(x, "_y", ...)``, ``getattr(x, "_y")``). ``known`` is the package's
+    module names. Private attributes of objects are not seen: only names of modules are.
+    """
+    tree = ast.parse(source)
+    bound: dict[str, str] = {}     # a local name -> the module of the package it is
+    found: set[tuple[int, str, str]] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                if not _within(a.name, PACKAGE):
+                    continue
+                if (hit := _reach(a.name.split("."), known | {a.name})) is not None:
+                    found.add((node.lineno, *hit))
+                if a.asname:
+                    bound[a.asname] = a.name
+                else:
+                    bound[a.name.split(".")[0]] = a.name.split(".")[0]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and _within(node.module or "", PACKAGE):
+            base = node.module
+            if (hit := _reach(base.split("."), known | {base})) is not None:
+                found.add((node.lineno, *hit))
+                continue
+            for a in node.names:
+                if _private(a.name):
+                    found.add((node.lineno, base, a.name))
+                elif f"{base}.{a.name}" in known:
+                    bound[a.asname or a.name] = f"{base}.{a.name}"
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and (parts := _dotted(node)) and parts[0] in bound \
+                and not isinstance(getattr(node, "ctx", None), ast.Del):
+            hit = _reach([*bound[parts[0]].split("."), *parts[1:]], known)
+            if hit is not None:
+                found.add((node.lineno, *hit))
+        elif isinstance(node, ast.Call):
+            args = node.args
+            for arg in args:
+                if isinstance(arg, ast.Constant) and isinstance(arg.value, str) and _within(arg.value, PACKAGE) \
+                        and all(p.isidentifier() for p in arg.value.split(".")):
+                    if (hit := _reach(arg.value.split("."), known)) is not None:
+                        found.add((node.lineno, *hit))
+            if len(args) >= 2 and (parts := _dotted(args[0])) and parts[0] in bound \
+                    and isinstance(args[1], ast.Constant) and isinstance(args[1].value, str):
+                module = ".".join([*bound[parts[0]].split("."), *parts[1:]])
+                if module in known and _private(args[1].value):
+                    found.add((node.lineno, module, args[1].value))
+    return sorted(found)
+
+
+def violations_in_tests(tests: str | Path | None = None, root: str | Path | None = None) -> list[Violation]:
+    """Every private name of the package (under ``root``, by default this one) that a test file
+    under ``tests`` (by default the checkout's ``tests/`` beside the package; none if there is
+    none) reaches and :data:`TEST_PRIVATE` does not allow, and every allowance no test uses."""
+    root = Path(root) if root is not None else Path(__file__).parent
+    tests = Path(tests) if tests is not None else root.parent / "tests"
+    if not tests.is_dir():
+        return []
+    known = set(_modules(root))
+    found, used = [], set()
+    for path in sorted(tests.rglob("*.py")):
+        for line, module, name in private_reaches(path.read_text(encoding="utf-8"), known):
+            if (module, name) in TEST_PRIVATE:
+                used.add((module, name))
+                continue
+            found.append(Violation(str(path), line, path.stem, f"{module}.{name}",
+                                   "a test reaches a private name; use a public one, or name it in TEST_PRIVATE "
+                                   "with the reason"))
+    found += [Violation(str(tests), 1, "tests", f"{module}.{name}", "TEST_PRIVATE names a reach no test makes")
+              for module, name in TEST_PRIVATE if (module, name) not in used]
     return found
 
 
@@ -226,6 +391,6 @@ def layers_line(layers=LAYERS) -> str:
 
 
 if __name__ == "__main__":
-    bad = violations()
+    bad = violations() + violations_in_tests()
     print("\n".join(map(str, bad)) or "no import against the layers")
     sys.exit(1 if bad else 0)

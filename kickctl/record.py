@@ -80,7 +80,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import TrialOutcome
+from kickctl.backends.contract import TrialOutcome
 from kickctl.io import jsonable
 
 __all__ = ["TRIAL_RECORD_VERSION", "READ_VERSIONS", "REPLAY_TOLERANCE", "TrialRecord", "ReplayComparator",
@@ -149,7 +149,7 @@ class TrialRecord:
     Vectors are float arrays with NaN where the log has ``null``; ``error`` is
     None when the trial was not scored (infeasible, or a demonstration whose
     target was not yet defined). ``outcome`` is the backend's outcome record
-    (:func:`compact_outcome`: :meth:`kickctl.backends.base.TrialOutcome.to_record`, large
+    (:func:`compact_outcome`: :meth:`kickctl.backends.contract.TrialOutcome.to_record`, large
     arrays left out); :meth:`trial_outcome` gives it typed.
     """
 
@@ -219,7 +219,7 @@ class TrialRecord:
     __hash__ = None  # mutable arrays inside
 
     def trial_outcome(self):
-        """The outcome as a :class:`~kickctl.backends.base.TrialOutcome`."""
+        """The outcome as a :class:`~kickctl.backends.contract.TrialOutcome`."""
         return TrialOutcome.from_record(self.outcome)
 
 

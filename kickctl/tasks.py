@@ -289,7 +289,7 @@ class Task:
         """The error (m) a miss aimed at goal point ``goal`` (y, z) is scored with: the distance
         from the goal point to the farthest corner of the goal mouth, so that a miss is at least
         as bad as the worst kick into the goal (see :meth:`TrialOutcome.score
-        <kickctl.backends.base.TrialOutcome.score>`).
+        <kickctl.backends.contract.TrialOutcome.score>`).
 
         ``goal`` may be an array of goal points, shape ``(..., 2)``: the result is then an array
         of shape ``(...)``; for one goal point it is a float.

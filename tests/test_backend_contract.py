@@ -1,7 +1,7 @@
 """One contract for every backend: the same outcome for each kind of bad x0 or h, and the
 optional capabilities declared as Protocols.
 
-The table of kinds and outcomes is kickctl/backends/base.py's module docstring. Every backend
+The table of kinds and outcomes is kickctl/backends/contract.py's module docstring. Every backend
 is run against it: the analytic backend (both tasks), PyBullet (both tasks) and the hardware
 backend against the closed-form toy cell. A bad value must never reach the backend's own step.
 """
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.base import (ForwardKinematics, Renderer, TrajectoryChecker, TrajectoryExecutor,
+from kickctl.backends.contract import (ForwardKinematics, Renderer, TrajectoryChecker, TrajectoryExecutor,
                                    TrajectoryGenerator)
 from kickctl.backends.hardware import HardwareBackend
 from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell

@@ -7,7 +7,7 @@ from kickctl.record import read_back
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.base import TrialOutcome
+from kickctl.backends.contract import TrialOutcome
 from kickctl.evaluation import evaluate_model
 from kickctl.learning.model import TrainedModel
 from kickctl.regimen import load_regimen

@@ -10,7 +10,7 @@ from kickctl.record import read_back
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.base import TrialOutcome
+from kickctl.backends.contract import TrialOutcome
 from kickctl.evaluation import (anytime_models, evaluate_curve, evaluate_model, evaluate_run,
                                 evaluation_conditions, rebuild_model)
 from kickctl.learning.model import TrainedModel

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.base import Feasibility, TrialOutcome
+from kickctl.backends.contract import Feasibility, TrialOutcome
 from kickctl.learning.memory import Memory
 from kickctl.learning.stages import StageStack
 from kickctl.record import TrialRecord, UnreachableGoal, as_log, as_records

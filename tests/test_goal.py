@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from kickctl.backends import make_backend
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.base import Reach
+from kickctl.backends.contract import Reach
 from kickctl.cli import app
 from kickctl.evaluation import evaluation_conditions
 from kickctl.regimen import RegimenError, check_against_backend, dump_regimen, regimen_from_text, resolve_regimen
@@ -138,7 +138,7 @@ def test_a_goal_out_of_reach_is_refused_at_its_line(tmp_path):
 
 
 def test_a_backend_that_declares_no_reach_supports_its_own_goal_only():
-    from kickctl.backends.base import Backend
+    from kickctl.backends.contract import Backend
 
     class Fixed(Backend):
         name = "fixed"

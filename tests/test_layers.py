@@ -132,8 +132,8 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
         "learning/lwr.py": "from kickctl.learning.params import P\n",   # fine: below
         "learning/params.py": "",
         "backends/__init__.py": "",
-        "backends/base.py": "from kickctl.backends.analytic import A\n",   # shared code importing a backend
-        "backends/analytic.py": "import kickctl.backends.base\nimport kickctl.tasks\n",   # fine
+        "backends/contract.py": "from kickctl.backends.analytic import A\n",   # shared code importing a backend
+        "backends/analytic.py": "import kickctl.backends.contract\nimport kickctl.tasks\n",   # fine
         "backends/pybullet/__init__.py": "from kickctl.backends.pybullet.scene import S\n",   # fine: its own
         "backends/pybullet/scene.py": "from kickctl.backends import analytic\n",   # a sibling backend
         "backends/hardware/__init__.py": "from kickctl.backends import make_backend\n",   # fine: the registry
@@ -145,7 +145,7 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
         ("tasks.py", 6, "kickctl.cli"),
         ("runs.py", 1, "kickctl.training"),
         ("regimen/load.py", 1, "kickctl.learning.lwr"),
-        ("backends/base.py", 1, "kickctl.backends.analytic"),
+        ("backends/contract.py", 1, "kickctl.backends.analytic"),
         ("backends/pybullet/scene.py", 1, "kickctl.backends.analytic"),
         ("stray.py", 1, "-"),
     }, found
@@ -153,8 +153,10 @@ def test_the_check_finds_a_deliberate_violation_of_each_kind(tmp_path):
     assert found[("regimen/load.py", 1, "kickctl.learning.lwr")] == \
         "learning and regimen/load share a layer and are independent"
     assert found[("backends/pybullet/scene.py", 1, "kickctl.backends.analytic")].startswith(
-        "a backend imports only its own modules and kickctl.backends, kickctl.backends.base")
-    assert found[("backends/base.py", 1, "kickctl.backends.analytic")] == "the shared backend modules import no backend"
+        "a backend imports only its own modules and kickctl.backends, kickctl.backends.contract, "
+        "kickctl.backends.registry")
+    assert found[("backends/contract.py", 1, "kickctl.backends.analytic")] == \
+        "the shared backend modules import no backend"
 
 
 def test_the_check_exempts_only_what_is_under_if_type_checking():
@@ -229,7 +231,7 @@ def test_a_violation_planted_in_a_copy_of_the_package_fails_the_check(tmp_path):
     plants = {
         "learning/memory.py": "\ndef _planted():\n    from kickctl.record import TrialRecord\n    return TrialRecord\n",
         "learning/stages.py": "\nimport kickctl.stopping\n",
-        "learning/params.py": "\nfrom kickctl.backends.base import ParameterSpace\n",
+        "learning/params.py": "\nfrom kickctl.backends.contract import ParameterSpace\n",
         "backends/analytic.py": "\nfrom kickctl.backends.pybullet import scene\n",
     }
     for name, text in plants.items():
@@ -237,9 +239,105 @@ def test_a_violation_planted_in_a_copy_of_the_package_fails_the_check(tmp_path):
         path.write_text(path.read_text(encoding="utf-8") + text, encoding="utf-8")
     found = {(Path(v.file).relative_to(package).as_posix(), v.target): v.why for v in layers.violations(package)}
     assert set(found) == {("learning/memory.py", "kickctl.record"), ("learning/stages.py", "kickctl.stopping"),
-                          ("learning/params.py", "kickctl.backends.base"),
+                          ("learning/params.py", "kickctl.backends.contract"),
                           ("backends/analytic.py", "kickctl.backends.pybullet.scene")}, found
     assert found[("learning/memory.py", "kickctl.record")].startswith("learning may not import record")
     assert found[("learning/stages.py", "kickctl.stopping")].startswith("learning may not import stopping")
-    assert found[("learning/params.py", "kickctl.backends.base")] == "backends is above learning/params"
+    assert found[("learning/params.py", "kickctl.backends.contract")] == "backends is above learning/params"
     assert found[("backends/analytic.py", "kickctl.backends.pybullet.scene")].startswith("a backend imports only")
+
+
+# -- the backends from outside: the contract and the registry, a concrete backend only where allowed -----------
+
+def test_outside_the_backends_no_module_imports_a_concrete_backend_but_the_allowed():
+    concrete = layers.BACKENDS
+    bad, used = [], set()
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT)
+        if rel.parts[0] == "backends":
+            continue
+        module = ".".join(("kickctl", *rel.with_suffix("").parts)).removesuffix(".__init__")
+        for line, name in _all_imports(path):
+            hit = next((b for b in concrete if _under(name, b)), None)
+            if hit is None:
+                continue
+            key = next((k for k in layers.CONCRETE_ALLOWED if _under(module, k[0]) and k[1] == hit), None)
+            (used.add(key) if key else bad.append(f"{rel}:{line}: {name}"))
+    assert bad == []
+    assert used == set(layers.CONCRETE_ALLOWED)      # every allowance is needed
+    # the hardware world reaches PyBullet by name, through the contract: no import of it at all
+    world = ROOT / "backends" / "hardware" / "world.py"
+    assert not [n for _, n in _all_imports(world) if _under(n, "kickctl.backends.pybullet")]
+    assert ("kickctl.training", "kickctl.backends.pybullet") not in layers.CONCRETE_ALLOWED   # it uses the registry
+
+
+def test_the_check_finds_a_concrete_backend_imported_from_outside(tmp_path):
+    package = _tree(tmp_path, {
+        "__init__.py": "",
+        "tasks.py": "",
+        "backends/__init__.py": "from kickctl.backends.registry import make_backend\n",
+        "backends/contract.py": "import kickctl.tasks\n",
+        "backends/registry.py": "from kickctl.backends.contract import Backend\n",
+        "backends/analytic.py": "from kickctl.backends.contract import Backend\n",
+        "backends/hardware/__init__.py": "",
+        "backends/hardware/emulator.py": "",
+        "evaluation.py": "from kickctl.backends import make_backend\nfrom kickctl.backends.contract import Backend\n",
+        "gym/__init__.py": "from kickctl.backends import analytic\n",            # a concrete backend
+        "training/__init__.py": "from kickctl.backends.analytic import AnalyticBackend\n",   # not allowed either
+        "cli/__init__.py": "",
+        "cli/bridge.py": "from kickctl.backends.hardware.emulator import serve_cli\n",   # allowed
+        "cli/train.py": "import kickctl.backends.hardware\n",     # the allowance is cli.bridge's only
+        "studies/__init__.py": "",
+        "studies/transfer.py": "",                     # allowed, and no longer used: reported
+    })
+    found = {(Path(v.file).relative_to(package).as_posix(), v.target): v.why for v in layers.violations(package)}
+    assert set(found) == {("gym/__init__.py", "kickctl.backends.analytic"),
+                          ("training/__init__.py", "kickctl.backends.analytic"),
+                          ("cli/train.py", "kickctl.backends.hardware"),
+                          ("studies/transfer.py", "kickctl.backends.hardware")}, found
+    assert found[("gym/__init__.py", "kickctl.backends.analytic")].startswith(
+        "kickctl.backends.analytic is a concrete backend: outside the backends import kickctl.backends, ")
+    assert found[("studies/transfer.py", "kickctl.backends.hardware")] == \
+        "CONCRETE_ALLOWED names an import no longer made"
+
+
+# -- the tests: public names, a private one only where TEST_PRIVATE says why -----------------------------------
+
+def test_no_test_reaches_a_private_name_unless_allowed():
+    assert [str(v) for v in layers.violations_in_tests()] == []
+    assert layers.TEST_PRIVATE and all(why.strip() for why in layers.TEST_PRIVATE.values())
+
+
+def test_a_private_reach_planted_in_a_test_fails_the_check(tmp_path):
+    tests = tmp_path / "tests"
+    tests.mkdir()
+    (tests / "test_ok.py").write_text(textwrap.dedent("""
+        import kickctl.evaluation as ev
+        from kickctl import layers
+        from kickctl.learning.creps import _dual, reps_weights        # _dual is allowed (TEST_PRIVATE)
+        from test_helpers import _local                                # a test module's own: not kickctl's
+        ev.evaluate_model, layers.LAYERS, _dual, reps_weights, _local
+        class Fake:
+            def _trial(self):
+                return self._h                                         # an object's own attribute
+        """), encoding="utf-8")
+    (tests / "test_planted.py").write_text(textwrap.dedent("""
+        import kickctl.evaluation
+        import kickctl.executors._planted                              # a private module
+        from kickctl import evaluation as ev
+        from kickctl.evaluation import _predict_all
+        def test_x(monkeypatch):
+            kickctl.evaluation._predict_all
+            monkeypatch.setattr(ev, "_predict_all", None)
+            monkeypatch.setattr("kickctl.evaluation._predict_all", None)
+        """), encoding="utf-8")
+    found = layers.violations_in_tests(tests)
+    planted = sorted((Path(v.file).name, v.line, v.target) for v in found if v.file != str(tests))
+    assert planted == [("test_planted.py", 3, "kickctl.executors._planted"),
+                       ("test_planted.py", 5, "kickctl.evaluation._predict_all"),
+                       ("test_planted.py", 7, "kickctl.evaluation._predict_all"),
+                       ("test_planted.py", 8, "kickctl.evaluation._predict_all"),
+                       ("test_planted.py", 9, "kickctl.evaluation._predict_all")], planted
+    # the allowances these two files do not use are reported: an allowance is for a test that needs it
+    unused = {v.target for v in found if v.file == str(tests)}
+    assert unused == {f"{m}.{n}" for m, n in layers.TEST_PRIVATE} - {"kickctl.learning.creps._dual"}

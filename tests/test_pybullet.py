@@ -16,7 +16,7 @@ import pybullet as p
 import pytest
 from scipy.integrate import solve_ivp
 
-from kickctl.backends.base import Backend
+from kickctl.backends.contract import Backend
 from kickctl.backends.pybullet import PyBulletBackend
 from kickctl.backends.pybullet.backend import ROLL_TIME
 from kickctl.backends.physics import GRAVITY, fly_in_time

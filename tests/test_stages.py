@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from kickctl.backends.base import ParameterSpace
+from kickctl.backends.contract import ParameterSpace
 from kickctl.learning.stages import Condition, StageStack, bind_demonstrated, make_plans, resolve_conditions
 from kickctl.regimen import load_regimen
 from kickctl.tasks import ROLLING, Component

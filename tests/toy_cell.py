@@ -9,7 +9,7 @@ from rest at ``T_KICK`` with a velocity that depends only on the final pose
 """
 import math
 import numpy as np
-from kickctl.backends.base import Demonstration, ParameterSpace
+from kickctl.backends.contract import Demonstration, ParameterSpace
 from kickctl.backends.hardware.emulator import World
 from kickctl.backends.limits import JointLimits
 from kickctl.backends.physics import GRAVITY

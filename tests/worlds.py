@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, TrialOutcome
+from kickctl.backends.contract import Backend, Demonstration, ParameterSpace, TrialOutcome
 from kickctl.tasks import STAND, Component
 
 M = np.array([[0.9, 0.3, -0.2], [0.1, 1.1, 0.4]])  # (y, z) from h (3 parameters)

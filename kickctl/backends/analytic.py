@@ -33,7 +33,7 @@ cm of the goal centre (rolling: at speed 2.5 m/s, angle 0). Over the whole
 rolling condition space every corner of the goal is reachable; 75-100% of the h
 box hits the ball (the timing window narrows as the ball gets faster). An x0
 outside the task's declared ranges is refused (``ValueError``), as by every
-backend (:mod:`kickctl.backends.base`).
+backend (:mod:`kickctl.backends.contract`).
 
 The model
 ---------
@@ -133,7 +133,7 @@ from typing import Any
 
 import numpy as np
 
-from kickctl.backends.base import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
+from kickctl.backends.contract import Backend, Demonstration, ParameterSpace, Reach, TrialOutcome
 from kickctl.backends.physics import AIR_DENSITY, GRAVITY, drag_per_m, fly_in_x, rolled_speed_squared
 from kickctl.tasks import Component, Task
 
@@ -239,7 +239,7 @@ def fly_to_plane(position, velocity, distance: float, k: float, radius: float, *
 # Per-task parameterisation
 # ---------------------------------------------------------------------------
 
-#: The goals the model supports, per scene (see :class:`~kickctl.backends.base.Reach`), from
+#: The goals the model supports, per scene (see :class:`~kickctl.backends.contract.Reach`), from
 #: ``python -m kickctl.backends.pybullet.calibrate --reach --analytic`` (x0 at the corners and
 #: the centre of the x0 box, 20 points of the goal mouth one ball radius inside it).
 REACH = {
@@ -331,7 +331,7 @@ class AnalyticBackend(Backend):
 
     # Feasibility: the model has no robot, so no joint limits and nothing that refuses a kick
     # before it moves; every h inside h_space is executed (the default
-    # :meth:`~kickctl.backends.base.Backend.feasibility`). A kick that misses the ball or never
+    # :meth:`~kickctl.backends.contract.Backend.feasibility`). A kick that misses the ball or never
     # reaches the goal plane is the world's answer ("missed", "no_crossing"), known only by kicking.
 
     @property

@@ -54,7 +54,7 @@ def replay(
     """
     import numpy as np
 
-    from kickctl.backends.base import Renderer
+    from kickctl.backends.contract import Renderer
 
     with _errors():
         run = Run.open(run_dir)

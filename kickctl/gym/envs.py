@@ -46,7 +46,7 @@ _COMMON = """
 
     Minus the task's error (m; a goal-conditioned environment's reward is its ``compute_reward``, which
     equals it to rounding), as the evaluation scores a kick
-    (:meth:`TrialOutcome.score <kickctl.backends.base.TrialOutcome.score>`): the distance in the goal
+    (:meth:`TrialOutcome.score <kickctl.backends.contract.TrialOutcome.score>`): the distance in the goal
     plane between the ball's crossing and the goal point; a kick that is not feasible (the foot missed
     the ball, the ball never reached the goal plane, the trajectory was refused or out of range) is
     scored with the distance from the goal point to the goal mouth's farthest corner.

@@ -9,7 +9,7 @@ driven by kickctl's own episode machine) can encode and score kicks as the envir
 * :class:`KickWorld`: a task, a backend, a success tolerance and a codec, set up from the
   keyword arguments of ``gymnasium.make`` (:meth:`KickWorld.build`); :meth:`KickWorld.kick`
   executes one kick and scores it as the evaluation does
-  (:meth:`~kickctl.backends.base.TrialOutcome.score`).
+  (:meth:`~kickctl.backends.contract.TrialOutcome.score`).
 """
 
 from __future__ import annotations
@@ -152,9 +152,9 @@ class KickWorld:
         -------
         outcome : TrialOutcome
             The backend's (measurement noise drawn from ``rng``, as :meth:`Backend.trial
-            <kickctl.backends.base.Backend.trial>` draws it).
+            <kickctl.backends.contract.Backend.trial>` draws it).
         feasible, error
-            :meth:`TrialOutcome.score <kickctl.backends.base.TrialOutcome.score>`: the evaluation's.
+            :meth:`TrialOutcome.score <kickctl.backends.contract.TrialOutcome.score>`: the evaluation's.
         success : bool
             Feasible and ``error < tolerance``, as the evaluation counts a success.
         """

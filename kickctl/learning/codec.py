@@ -32,7 +32,7 @@ class KickCodec:
     observation is each component mapped affinely from its range to ``[-1, 1]`` (``x0`` first,
     then ``y`` and ``z``); a component whose range is a single value maps to 0. An action is
     ``h`` mapped the same way from the ranges of the backend's
-    :class:`~kickctl.backends.base.ParameterSpace`.
+    :class:`~kickctl.backends.contract.ParameterSpace`.
 
     Parameters
     ----------

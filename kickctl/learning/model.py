@@ -9,7 +9,7 @@ did, so the model rebuilt from a log's first t records is the episode's model
 after t trials.
 
 It knows no backend and no run: the parameter space it clips to is any object
-with a :class:`~kickctl.backends.base.ParameterSpace`'s ``names``, ``low``,
+with a :class:`~kickctl.backends.contract.ParameterSpace`'s ``names``, ``low``,
 ``high``, ``nominal``, ``dim`` and ``clip``, and a record is any object with a
 :class:`~kickctl.record.TrialRecord`'s fields; the caller turns parsed log lines
 into records (:func:`kickctl.record.as_records`).
@@ -55,7 +55,7 @@ class TrainedModel:
     task : Task
         The regimen's task (:func:`kickctl.tasks.task_of`).
     h_space : ParameterSpace
-        The backend's trajectory parameters (:attr:`kickctl.backends.base.Backend.h_space`).
+        The backend's trajectory parameters (:attr:`kickctl.backends.contract.Backend.h_space`).
     stack : StageStack, optional
         The stages' memories and learners; by default empty ones for the regimen.
     prior : TrainedModel or CarriedExperiences, optional

@@ -360,7 +360,7 @@ def trial_tables(sweep_dir: Path) -> dict:
 def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path, *, episodes: int, seed: int,
                  jobs: int, figure_dir: Path, cmd: str, mass: float) -> str:
     """docs/dimension.md: templates/dimension.md.j2 filled in."""
-    from kickctl.backends.pybullet.backend import REACH
+    from kickctl.backends import make_backend
     from kickctl.comparison import rank_test
     from kickctl.plots import scaling_figure
 
@@ -533,7 +533,8 @@ def write_report(info: dict, stats: dict, frozen: dict, tables: dict, path: Path
         "stalled_share": f"{(stalled[1]['mean'] or 0) / paper4['trials_total']['mean']:.0%}",
         "base_default": fmt_mean(tables["base"]["4d-staged-gp"][stalled[0]], n=True),
         "base_lwr": fmt_mean(tables["base"]["4d-staged"][stalled[0]], n=True)}
-    reach = REACH["rolling"]
+    with make_backend("pybullet", "rolling") as be:   # the rolling scene's reach, by the contract
+        reach = be.reach
     text = render(
         TEMPLATES / "dimension.md.j2", cmd=cmd, now=info["finished"], jobs=jobs, sweep=info["sweep"], episodes=episodes, seed=seed,
         tuning_seed=TUNING_SEED, mass_cm=f"{mass * 100:.0f}", mass_share=f"{mass / 0.3:.0%}",

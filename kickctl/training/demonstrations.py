@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from kickctl.backends.base import Backend, ParameterSpace
+from kickctl.backends.contract import Backend, ParameterSpace
 from kickctl.learning.stages import StagePlan, make_plans
 from kickctl.regimen.schema import BackendDemos, PerturbDemos, Regimen
 from kickctl.tasks import task_of

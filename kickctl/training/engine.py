@@ -222,7 +222,7 @@ def dry_run(regimen, backend, seeds: Sequence[np.random.SeedSequence]) -> list[d
     ``x0``, ``h``, ``ok``, ``reason``, ``check``). Raises TypeError if the
     backend has no envelope to check against.
     """
-    from kickctl.backends.base import TrajectoryChecker
+    from kickctl.backends.contract import TrajectoryChecker
     from kickctl.training.demonstrations import plan_demonstrations
 
     if not isinstance(backend, TrajectoryChecker):

@@ -44,7 +44,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend
+from kickctl.backends.contract import Backend
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.model import TrainedModel, carried_demonstrations
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans

@@ -2,7 +2,7 @@
 
 The episode asks its stage for a kick that the backend would execute
 (:meth:`~kickctl.learning.stages.StageStack.stage_output` with ``feasible``, the
-backend's :meth:`~kickctl.backends.base.Backend.feasible_many` as the stack's
+backend's :meth:`~kickctl.backends.contract.Backend.feasible_many` as the stack's
 predicate). :func:`unreachable` reads the answer:
 
 * ``"no_feasible_kick"``: the learner found no feasible kick at all (none of the

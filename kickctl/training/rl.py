@@ -67,7 +67,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from kickctl.backends.base import Backend
+from kickctl.backends.contract import Backend
 from kickctl.learning.codec import KickCodec
 from kickctl.learning.peer_policy import peer_model
 from kickctl.learning.stages import make_plans

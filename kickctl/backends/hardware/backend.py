@@ -33,7 +33,7 @@ from typing import Any, Callable
 import numpy as np
 
 from kickctl.backends import make_backend
-from kickctl.backends.base import (Backend, Demonstration, Feasibility, ForwardKinematics, ParameterSpace,
+from kickctl.backends.contract import (Backend, Demonstration, Feasibility, ForwardKinematics, ParameterSpace,
                                    TrajectoryGenerator, TrialOutcome)
 from kickctl.backends.hardware.client import BridgeClient
 from kickctl.backends.hardware.envelope import (
@@ -72,8 +72,8 @@ class HardwareBackend(Backend):
     inlier_threshold : float
         Outlier distance (m) of the flight fit.
     generator : TrajectoryGenerator, optional
-        Maps ``h`` to joint trajectories (:class:`~kickctl.backends.base.TrajectoryGenerator`);
-        if it is also :class:`~kickctl.backends.base.ForwardKinematics`, the envelope
+        Maps ``h`` to joint trajectories (:class:`~kickctl.backends.contract.TrajectoryGenerator`);
+        if it is also :class:`~kickctl.backends.contract.ForwardKinematics`, the envelope
         checks the foot's workspace. Default the registry's :attr:`DEFAULT_GENERATOR`
         backend for the task (the PyBullet stand scene, no GUI).
     on_status : callable, optional

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from kickctl.backends.base import Backend, Demonstration, Feasibility, ParameterSpace, Reach, TrialOutcome
+from kickctl.backends.contract import Backend, Demonstration, Feasibility, ParameterSpace, Reach, TrialOutcome
 from kickctl.backends.physics import cross3
 from kickctl.backends.pybullet.demonstrations import DEMONSTRATIONS
 from kickctl.backends.pybullet.flight import fly_bounce_roll, roll_state
@@ -67,7 +67,7 @@ CONTROL_KP = 2500.0
 CONTROL_KD = 100.0
 _MAX_TIME = 6.0          # s of simulated time after which a trial gives up
 
-#: The goals each scene supports (see :class:`~kickctl.backends.base.Reach`), from
+#: The goals each scene supports (see :class:`~kickctl.backends.contract.Reach`), from
 #: ``python -m kickctl.backends.pybullet.calibrate --reach``: (x0 at the corners and the
 #: centre of the x0 box) x (20 points of the goal mouth, one ball radius inside it).
 REACH = {

@@ -5,7 +5,7 @@ the task, ranges, conditions, tolerances against the extent of a stage's xf
 space, C-REPS batches, demonstrations, evaluation points), each issue at the
 line that asks for it; :func:`check_against_backend` checks what needs the
 backend (the goal against :attr:`Backend.reach
-<kickctl.backends.base.Backend.reach>`, h components, demonstration lengths).
+<kickctl.backends.contract.Backend.reach>`, h components, demonstration lengths).
 """
 
 from __future__ import annotations
@@ -205,7 +205,7 @@ def _reach_issues(resolved: ResolvedRegimen, backend) -> list[RegimenIssue]:
 
 def check_against_backend(resolved: ResolvedRegimen, backend) -> None:
     """Checks that need the backend: the goal against what the backend can reach
-    (:attr:`Backend.reach <kickctl.backends.base.Backend.reach>`), narrowed ranges that leave
+    (:attr:`Backend.reach <kickctl.backends.contract.Backend.reach>`), narrowed ranges that leave
     the first stage none of the backend's demonstrations, the h components a
     stage names, lengths of explicit demonstrations' ``h``, names in a per-component
     perturbation ``scale``. Raises :class:`RegimenError`."""
