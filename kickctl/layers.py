@@ -100,7 +100,6 @@ CONCRETE_ALLOWED: dict[tuple[str, str], str] = {
 TEST_PRIVATE: dict[tuple[str, str], str] = {
     # numerics checked against independent truth below the public models
     ("kickctl.learning.creps", "_dual"): "the REPS dual's gradient against finite differences",
-    ("kickctl.learning.creps", "_features"): "the dual's context features, built as the model builds them",
     ("kickctl.learning.gp.posterior", "_Posterior"): "the posterior and its derivatives against scikit-learn's "
                                                      "fit and finite differences",
     ("kickctl.learning.gp.posterior", "_Factor"): "the factor grown a row at a time against the kernel "
@@ -262,13 +261,15 @@ def violations(root: str | Path | None = None, layers=LAYERS) -> list[Violation]
                     found.append(Violation(display, line, module, target, why))
             mine, theirs = _backend_of(module), _backend_of(target)
             if not _within(module, f"{PACKAGE}.backends"):
-                allowed = next((key for key in CONCRETE_ALLOWED if _within(module, key[0]) and key[1] == theirs),
-                               None)
-                if theirs is not None and allowed is None:
-                    found.append(Violation(display, line, module, target,
-                                           f"{theirs} is a concrete backend: outside the backends import "
-                                           f"{', '.join(BACKEND_SHARED)}, or name the pair in CONCRETE_ALLOWED"))
-                used.add(allowed)
+                if _within(target, f"{PACKAGE}.backends") and target not in BACKEND_SHARED:
+                    allowed = next((key for key in CONCRETE_ALLOWED
+                                    if _within(module, key[0]) and key[1] == theirs), None)
+                    if allowed is None:
+                        what = f"{theirs} is a concrete backend" if theirs else f"{target} is no shared backend module"
+                        found.append(Violation(display, line, module, target,
+                                               f"{what}: outside the backends import {', '.join(BACKEND_SHARED)}, "
+                                               "or name the pair in CONCRETE_ALLOWED"))
+                    used.add(allowed)
             elif _within(target, f"{PACKAGE}.backends") and not _within(target, mine or "\0") \
                     and target not in BACKEND_SHARED and (mine or theirs):
                 why = f"a backend imports only its own modules and {', '.join(BACKEND_SHARED)}" if mine else \

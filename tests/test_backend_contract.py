@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from kickctl.backends.analytic import AnalyticBackend
-from kickctl.backends.contract import (ForwardKinematics, Renderer, TrajectoryChecker, TrajectoryExecutor,
-                                   TrajectoryGenerator)
+from kickctl.backends.contract import (RECORDED, ForwardKinematics, JointLimited, Renderer, TrajectoryChecker,
+                                      TrajectoryExecutor, TrajectoryGenerator)
 from kickctl.backends.hardware import HardwareBackend
 from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell
 from kickctl.tasks import ROLLING, STAND
@@ -178,17 +178,36 @@ def test_optional_capabilities_are_protocols(toy_cell):
     pytest.importorskip("pybullet")
     from kickctl.backends.pybullet import PyBulletBackend
 
-    protocols = (Renderer, TrajectoryChecker, TrajectoryGenerator, TrajectoryExecutor, ForwardKinematics)
+    protocols = (Renderer, TrajectoryChecker, TrajectoryGenerator, TrajectoryExecutor, ForwardKinematics,
+                 JointLimited)
 
     def has(obj):
         return {p.__name__ for p in protocols if isinstance(obj, p)}
 
     with PyBulletBackend(STAND) as pb:
-        assert has(pb) == {"Renderer", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics"}
+        assert has(pb) == {"Renderer", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics",
+                           "JointLimited"}
     assert has(AnalyticBackend(STAND)) == set()
     with make("hardware-toy", toy_cell) as hw:
         assert has(hw) == {"TrajectoryChecker"}
     assert has(ToyGenerator()) == {"TrajectoryGenerator", "ForwardKinematics"}
+
+
+@pytest.mark.parametrize("name", ["analytic-rolling", "pybullet-stand", "hardware-toy"])
+def test_a_recorded_trial_carries_the_recorded_paths_the_contract_names(name, toy_cell):
+    with make(name, toy_cell) as backend:
+        out = backend.trial(backend.demonstrations()[0].x0, backend.demonstrations()[0].h, record=True)
+        plain = backend.trial(backend.demonstrations()[0].x0, backend.demonstrations()[0].h)
+    assert out.feasible and out.contact
+    robot = not name.startswith("analytic")
+    assert {k for k in RECORDED if k in out.info} == ({"ball_t", "ball_pos", "joint_t", "joint_q"} if robot
+                                                     else {"ball_t", "ball_pos"})
+    assert not any(k in plain.info for k in RECORDED)      # record=False adds none of them
+    bt, bp = np.asarray(out.info["ball_t"], float), np.asarray(out.info["ball_pos"], float)
+    assert bt.ndim == 1 and len(bt) > 2 and bp.shape == (len(bt), 3) and np.all(np.diff(bt) > 0)
+    if robot:
+        jt, jq = np.asarray(out.info["joint_t"], float), np.asarray(out.info["joint_q"], float)
+        assert jt.ndim == 1 and jq.shape[0] == len(jt) and jq.ndim == 2 and np.all(np.diff(jt) > 0)
 
 
 def test_the_hardware_backend_refuses_a_generator_that_is_not_one(toy_cell):

@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from kickctl.learning.creps import ETA_MIN, ContextualREPS, _dual, _features, reps_weights
+from kickctl.learning.creps import ETA_MIN, ContextualREPS, _dual, reps_weights
+from kickctl.learning.features import design_matrix
+
+
+def _features(S, degree):
+    """The dual's context features as C-REPS builds them: the polynomial terms about the origin."""
+    return design_matrix(S, np.zeros(S.shape[1]), degree)
 
 
 def _batch(rng, N=60, d=2):

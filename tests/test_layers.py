@@ -289,12 +289,17 @@ def test_the_check_finds_a_concrete_backend_imported_from_outside(tmp_path):
         "cli/train.py": "import kickctl.backends.hardware\n",     # the allowance is cli.bridge's only
         "studies/__init__.py": "",
         "studies/transfer.py": "",                     # allowed, and no longer used: reported
+        "backends/scratch.py": "",
+        "runs.py": "import kickctl.backends.scratch\n",    # a backends module that is not a shared one
     })
     found = {(Path(v.file).relative_to(package).as_posix(), v.target): v.why for v in layers.violations(package)}
     assert set(found) == {("gym/__init__.py", "kickctl.backends.analytic"),
                           ("training/__init__.py", "kickctl.backends.analytic"),
                           ("cli/train.py", "kickctl.backends.hardware"),
-                          ("studies/transfer.py", "kickctl.backends.hardware")}, found
+                          ("studies/transfer.py", "kickctl.backends.hardware"),
+                          ("runs.py", "kickctl.backends.scratch")}, found
+    assert found[("runs.py", "kickctl.backends.scratch")].startswith(
+        "kickctl.backends.scratch is no shared backend module: outside the backends import ")
     assert found[("gym/__init__.py", "kickctl.backends.analytic")].startswith(
         "kickctl.backends.analytic is a concrete backend: outside the backends import kickctl.backends, ")
     assert found[("studies/transfer.py", "kickctl.backends.hardware")] == \

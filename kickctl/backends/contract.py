@@ -53,7 +53,19 @@ runtime-checkable :class:`typing.Protocol`, so a caller asks
 :class:`Renderer` (pictures of a kick), :class:`TrajectoryChecker` (the safety
 envelope's verdict on what a trial would send), :class:`TrajectoryGenerator`
 (``h`` to a timed joint trajectory), :class:`TrajectoryExecutor` (running an
-arbitrary joint trajectory) and :class:`ForwardKinematics` (where the foot is).
+arbitrary joint trajectory), :class:`ForwardKinematics` (where the foot is) and
+:class:`JointLimited` (the robot's joint limits). A backend that builds another's
+world (the emulated cell's :class:`~kickctl.backends.hardware.world.PyBulletWorld`)
+asks the registry for it by name and uses these capabilities only.
+
+The recorded trial
+------------------
+With ``record=True`` (:meth:`Backend.trial`,
+:meth:`TrajectoryExecutor.execute_joint_trajectory`) a trial's
+:attr:`TrialOutcome.info` carries what was sampled (:data:`RECORDED`): the
+ball's path ``ball_t`` (n,) (s) and ``ball_pos`` (n, 3) (m, world frame), and,
+where the backend has a robot and the kick was executed, the joint trajectory
+actually followed, ``joint_t`` (m,) (s) and ``joint_q`` (m, joints) (rad).
 """
 
 from __future__ import annotations
@@ -66,12 +78,14 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from kickctl.backends.limits import JointLimits
 from kickctl.io import jsonable
 from kickctl.tasks import Component, Task, get_task
 
 __all__ = ["Backend", "Demonstration", "TrialOutcome", "ParameterSpace", "Reach", "Feasibility",
-           "INFEASIBLE_REASONS",
-           "Renderer", "TrajectoryChecker", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics"]
+           "INFEASIBLE_REASONS", "RECORDED",
+           "Renderer", "TrajectoryChecker", "TrajectoryGenerator", "TrajectoryExecutor", "ForwardKinematics",
+           "JointLimited"]
 
 #: Reasons a trial is infeasible (never scored as if it were a kick).
 INFEASIBLE_REASONS = {
@@ -82,6 +96,16 @@ INFEASIBLE_REASONS = {
     "tracking": "the ball's flight could not be measured",
     "out_of_range": "h lies outside the parameter space",
     "no_feasible_kick": "no kick the model found would be executed (an evaluation condition; nothing was sent)",
+}
+
+#: What a trial run with ``record=True`` carries in its outcome's ``info`` (see the module docstring):
+#: key -> what it holds. The ball's path is always there; the joints' where the backend has a robot
+#: and the kick was executed.
+RECORDED: dict[str, str] = {
+    "ball_t": "times of the ball's sampled path (n,), s",
+    "ball_pos": "the ball's centre (n, 3), m, world frame",
+    "joint_t": "times of the joint trajectory followed (m,), s (a backend with a robot)",
+    "joint_q": "the joint angles followed (m, joints), rad (a backend with a robot)",
 }
 
 
@@ -204,6 +228,9 @@ class TrialOutcome:
     the goal plane. Either is NaN when it does not exist (no contact, ball never
     reached the plane). ``feasible`` is False for a miss, a ball that never
     reaches the plane or a refused trajectory; ``reason`` then says which.
+    ``info`` holds what the backend adds; a trial run with ``record=True`` adds
+    the sampled paths of :data:`RECORDED` (``ball_t``, ``ball_pos`` and, with a
+    robot, ``joint_t``, ``joint_q``).
     """
 
     feasible: bool
@@ -330,7 +357,7 @@ class Backend(ABC):
 
         With ``record=True`` the outcome's ``info`` carries the ball's sampled
         trajectory (``ball_t``, ``ball_pos``) and, where the backend has a robot,
-        the joint trajectory actually followed.
+        the joint trajectory actually followed (``joint_t``, ``joint_q``; :data:`RECORDED`).
 
         Raises
         ------
@@ -455,7 +482,8 @@ class TrajectoryExecutor(Protocol):
 
     def execute_joint_trajectory(self, x0, t, q, rng: np.random.Generator | None = None, *,
                                  record: bool = True) -> TrialOutcome:
-        """Follow ``q(t)`` and report what the ball did."""
+        """Follow ``q(t)`` and report what the ball did; with ``record=True`` the outcome's ``info``
+        holds the sampled paths of :data:`RECORDED`."""
 
 
 @runtime_checkable
@@ -464,3 +492,12 @@ class ForwardKinematics(Protocol):
 
     def foot_position(self, q) -> np.ndarray:
         """World position (m) of the foot for joint angles ``q`` (rad)."""
+
+
+@runtime_checkable
+class JointLimited(Protocol):
+    """A backend whose robot has joint limits it keeps to (the PyBullet scene's own)."""
+
+    @property
+    def limits(self) -> JointLimits:
+        """The robot's joint limits (:class:`~kickctl.backends.limits.JointLimits`)."""

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from kickctl.backends.contract import JointLimited, TrajectoryExecutor, TrajectoryGenerator
 from kickctl.backends.hardware.envelope import DEFAULT_WORKSPACE, LBR4_LIMITS, Workspace
 from kickctl.backends.limits import JointLimits
 from kickctl.backends.physics import GRAVITY
@@ -58,6 +59,14 @@ class PyBulletWorld(World):
     there while the ball is put back. The scene follows the ball only up to the
     goal plane; the emulated tracker sees it ``after_plane`` seconds longer
     (free motion from its last velocity), as a real tracker would.
+
+    The scene is the registry's ``pybullet`` backend, used through the contract
+    only (:mod:`kickctl.backends.contract`): its joint limits
+    (:class:`~kickctl.backends.contract.JointLimited`), its kick as a joint
+    trajectory (:class:`~kickctl.backends.contract.TrajectoryGenerator`) and any
+    joint trajectory executed with the recorded paths
+    (:class:`~kickctl.backends.contract.TrajectoryExecutor`, ``record=True``:
+    :data:`~kickctl.backends.contract.RECORDED`).
     """
 
     name = "pybullet-stand"
@@ -68,6 +77,11 @@ class PyBulletWorld(World):
         from kickctl.tasks import STAND
 
         self.backend = make_backend("pybullet", STAND)   # by name: the hardware package imports no sibling
+        needs = (JointLimited, TrajectoryGenerator, TrajectoryExecutor)
+        if not all(isinstance(self.backend, need) for need in needs):
+            self.backend.close()
+            raise TypeError(f"the pybullet backend must be {', '.join(n.__name__ for n in needs)} "
+                            "to stand behind an emulated cell")
         scene = self.backend.limits
         self.limits = replace(scene, acceleration=np.broadcast_to(np.asarray(acceleration, float), (scene.n,)),
                               jerk=np.broadcast_to(np.asarray(jerk, float), (scene.n,)),
