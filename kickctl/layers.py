@@ -27,8 +27,12 @@ private one (``from kickctl.x import _y``, ``kickctl.x._y``, ``monkeypatch.setat
 (module, name) with its reason. An allowance that nothing uses any more is reported too, so
 the lists stay the truth.
 
+The studies (``kickctl/studies/``, the reports' code) are a component like any other: above the
+study library, below the command line, with no allowance of their own but those listed here.
+
 docs/architecture.md's "Layers" line is :func:`layers_line` (a test compares
-them). ``python -m kickctl.layers`` prints the violations of the installed tree.
+them). ``python -m kickctl.layers`` prints the violations of the installed tree and of the
+checkout's ``tests/`` beside it (if there is one).
 
 This module imports nothing of kickctl, so it sits in the lowest layer itself.
 """
