@@ -210,6 +210,24 @@ def test_a_recorded_trial_carries_the_recorded_paths_the_contract_names(name, to
         assert jt.ndim == 1 and jq.shape[0] == len(jt) and jq.ndim == 2 and np.all(np.diff(jt) > 0)
 
 
+def test_the_emulated_cells_world_asks_the_scene_for_the_contract_only(monkeypatch):
+    """PyBulletWorld gets its scene from the registry by name and needs JointLimited, TrajectoryGenerator
+    and TrajectoryExecutor of it: a backend without them is refused when the world is built (and closed)."""
+    import kickctl.backends
+    from kickctl.backends.hardware.emulator import PyBulletWorld
+
+    closed = []
+
+    class Closing(AnalyticBackend):
+        def close(self):
+            closed.append(self.name)
+
+    monkeypatch.setattr(kickctl.backends, "make_backend", lambda name, task: Closing(task))
+    with pytest.raises(TypeError, match="must be JointLimited, TrajectoryGenerator, TrajectoryExecutor"):
+        PyBulletWorld()
+    assert closed == ["analytic"]
+
+
 def test_the_hardware_backend_refuses_a_generator_that_is_not_one(toy_cell):
     class Half:
         h_space = ToyGenerator.h_space
