@@ -172,8 +172,12 @@ def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path,
                    "--executor", "ray", "--address", ray_cluster, "--jobs", 1, "--out", tmp_path, "--name", "w",
                    "--no-evaluate"])
     log = tmp_path / "w" / "00-rolling-analytic-tolerance=0.4" / "episodes" / "000" / "trials.jsonl"
-    _wait_lines(log, 100, proc)
-    pids = subprocess.run(["pgrep", "-f", "ray::_ray_episode"], capture_output=True, text=True).stdout.split()
+    _wait_lines(log, 20, proc)
+    # an analytic episode takes about a second on a quiet machine: look for the worker running it until
+    # one is seen (a worker between tasks is titled ray::IDLE), rather than once after a fixed count
+    pids, t0 = [], time.monotonic()
+    while not pids and proc.poll() is None and time.monotonic() - t0 < 60:
+        pids = subprocess.run(["pgrep", "-f", "ray::_ray_episode"], capture_output=True, text=True).stdout.split()
     assert pids, "no Ray worker running an episode"
     for pid in pids:
         os.kill(int(pid), signal.SIGKILL)
