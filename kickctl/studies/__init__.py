@@ -42,6 +42,7 @@ REGISTRY: dict[str, str] = {
     "informative": "kickctl.studies.informative",
     "worst-case": "kickctl.studies.worst_case",
     "transfer": "kickctl.studies.transfer",
+    "rl-peers": "kickctl.studies.rl_peers",
 }
 
 #: The studies' templates (package data).
