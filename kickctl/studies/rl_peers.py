@@ -274,15 +274,13 @@ def score(curve: list[dict]) -> float:
     return float(np.mean([math.log10(max(p["median"], 1e-9)) for p in curve]))
 
 
-def tune(m: Method, *, out: Path, jobs: int, log, seed: int, trials: int, budget: int, extra: dict,
+def tune_peer(m: Method, *, out: Path, jobs: int, log, seed: int, trials: int, budget: int, extra: dict,
          forced: dict) -> dict:
     """Peer ``m``'s Optuna search on root seed ``seed``: ``trials`` one-episode runs of ``budget`` kicks on
     the analytic backend, :data:`TUNE_BATCH` at a time (one sweep each, ``tune-<key>-NN``). Returns
     ``{"best": settings, "rows": [(settings, score, sweep)]}``."""
-    try:
-        import optuna
-    except ImportError:
-        raise UsageError("tune=true needs Optuna, which is not a kickctl dependency (pip install optuna)") from None
+    import optuna
+
     from kickctl.runs import Run
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -337,6 +335,9 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
     tune, tuning_seed, tune_trials, tune_budget
         The optional tuning phase (module docstring).
     """
+    if learner_overrides is not None and not (isinstance(learner_overrides, dict)
+                                              and all(isinstance(v, dict) for v in learner_overrides.values())):
+        raise UsageError(f"learner_overrides: expected a mapping of peer -> learner fields (got {learner_overrides!r})")
     learner_overrides = dict(learner_overrides or {})
     peer_keys = [m.key for m in PEERS]
     bad = sorted(set(learner_overrides) - set(peer_keys))
@@ -348,6 +349,11 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
             raise UsageError(f"{key}: expected a positive whole number (got {value!r})")
     if tune and tuning_seed == seed:
         raise UsageError(f"tuning_seed: must differ from the judging seed {seed}")
+    if tune:
+        try:
+            import optuna  # noqa: F401
+        except ImportError:
+            raise UsageError("tune=true needs Optuna, which is not a kickctl dependency (pip install optuna)") from None
     log = log or stderr_log()
     out = Path(out)
     doc = Path(doc) if doc is not None else out / DOC
@@ -357,7 +363,7 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
     if tune:
         forced = evaluation_overrides("analytic")
         for m in PEERS:
-            t = tune(m, out=out, jobs=jobs, log=log, seed=tuning_seed, trials=tune_trials, budget=tune_budget,
+            t = tune_peer(m, out=out, jobs=jobs, log=log, seed=tuning_seed, trials=tune_trials, budget=tune_budget,
                      extra=learner_overrides.get(m.key, {}), forced=forced)
             learner[m.key] = {**learner.get(m.key, {}), **t["best"]}
             tuning.append({"label": m.label, "best": _settings_text(t["best"]),
