@@ -8,9 +8,13 @@ from __future__ import annotations
 import json
 import os
 import re
+import sys
+import types
 from pathlib import Path
 
+import numpy as np
 import pytest
+import yaml
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 pytest.importorskip("stable_baselines3")
@@ -102,3 +106,71 @@ def test_every_cell_is_evaluated_as_the_default_regimen_is_and_checkpoints_end_a
     assert rl_peers.evaluation_overrides("analytic") == {m.key: () for m in rl_peers.METHODS}
     assert rl_peers.checkpoints(60) == (10, 25, 50, 60)
     assert rl_peers.checkpoints(50_000) == rl_peers.GRID
+
+
+class _FakeTrial:
+    """An Optuna trial stand-in: its given params, else draws from a seeded Generator."""
+
+    def __init__(self, params, rng):
+        self.params, self.rng = dict(params), rng
+
+    def suggest_float(self, name, low, high, log=False):
+        return self.params.setdefault(name, float(np.exp(self.rng.uniform(np.log(low), np.log(high)))
+                                                  if log else self.rng.uniform(low, high)))
+
+    def suggest_categorical(self, name, choices):
+        return self.params.setdefault(name, choices[int(self.rng.integers(len(choices)))])
+
+
+class _FakeStudy:
+    def __init__(self, seed):
+        self.rng, self.queue, self.told = np.random.default_rng(seed), [], []
+
+    def enqueue_trial(self, params):
+        self.queue.append(params)
+
+    def ask(self):
+        return _FakeTrial(self.queue.pop(0) if self.queue else {}, self.rng)
+
+    def tell(self, trial, value):
+        self.told.append((trial.params, value))
+
+
+def _fake_optuna():
+    """Optuna's surface the tuning phase uses (Optuna is not a kickctl dependency, nor installed here)."""
+    return types.SimpleNamespace(
+        logging=types.SimpleNamespace(WARNING=30, set_verbosity=lambda _level: None),
+        samplers=types.SimpleNamespace(TPESampler=lambda seed: seed),
+        create_study=lambda direction, sampler: _FakeStudy(sampler))
+
+
+def test_tuning_runs_its_trials_on_the_tuning_seed_scores_them_from_their_curves_and_picks_the_best(
+        tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "optuna", _fake_optuna())
+    cmaes = next(m for m in rl_peers.PEERS if m.key == "cmaes")
+    forced = rl_peers.evaluation_overrides("analytic")
+
+    def tune():
+        return rl_peers.tune_peer(cmaes, out=tmp_path, jobs=1, log=lambda _m: None, seed=77, trials=3, budget=30,
+                                  extra={"kicks_per_candidate": 2}, forced=forced)
+
+    got = tune()
+    settings = [s for s, _, _ in got["rows"]]
+    assert len(settings) == 3 and settings[0] == rl_peers._defaults(cmaes)   # the defaults are the first trial
+    assert [p.name for p in sorted(tmp_path.iterdir())] == ["tune-cmaes-00", "tune-cmaes-01"]
+    scores = []
+    for i, (s, value, sweep) in enumerate(got["rows"]):
+        record = json.loads((sweep / "sweep.json").read_text())
+        assert record["seed"] == 77 and record["episodes"] == 1
+        run_dir = sweep / f"cmaes-{i:02d}"
+        learner = yaml.safe_load((run_dir / "regimen.yaml").read_text())["learner"]
+        assert learner["sigma0"] == pytest.approx(s["sigma0"]) and learner["popsize"] == s["popsize"]
+        assert learner["kicks_per_candidate"] == 2
+        curve = json.loads((run_dir / "episodes" / "000" / "curve.json").read_text())
+        assert [p["trials"] for p in curve["points"]] == [10, 25, 30]
+        expected = float(np.mean([np.log10(p["mean_error"]) for p in curve["points"]]))
+        assert value == pytest.approx(expected, rel=1e-9)
+        scores.append(expected)
+    assert got["best"] == settings[int(np.argmin(scores))]
+    lines = _trial_lines(tmp_path)
+    assert tune() == got and _trial_lines(tmp_path) == lines   # reused: no trial run again
