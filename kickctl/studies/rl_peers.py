@@ -18,12 +18,13 @@ and stopping rule, and a sweep ``peers-<backend>`` of ``regimens/one-stage-{sac,
 the report says so) at the checkpoints :data:`GRID` up to its budget and at the budget, the peers from
 their policy checkpoints (``evaluate --at``: the policy at or below t, its ``policy_at``).
 
-Cost, measured here: SAC about 34 ms a kick on one core beside other work, so 50,000 kicks is about 30
-minutes an episode; TD3 (wider nets, one update a kick) is taken to cost as much, PPO (an update every
-2,048 kicks) and CMA-ES a few ms a kick; PyBullet adds about 24 ms a kick. At the defaults (2 episodes)
-the analytic peers are about 2.3 core-hours, the PyBullet peers about 0.5, the baselines minutes: about 3
-core-hours, 1.5-2 hours on 2 cores. ``tune=true`` adds :data:`TUNE_TRIALS` one-episode runs of
-:data:`TUNE_BUDGET` kicks per algorithm (about 1 core-hour). Every sweep is resumed when stopped and reused
+Cost, measured here on one core beside other work: SAC about 34 ms a kick (17 ms in a quieter moment), so
+50,000 kicks is about 30 minutes an episode; TD3 (400 x 300 nets) 1.4 times SAC's in the same moment, PPO (an
+update every 2,048 kicks) about 1 ms and CMA-ES under 1 ms a kick; PyBullet adds about 24 ms a kick. At the
+defaults (2 episodes a cell) the analytic peers are about 2.2 core-hours (SAC's and TD3's episodes the long
+ones), the PyBullet peers about 0.5, the baselines and the curves minutes: about 3 core-hours, 1.5-2 hours on 2
+cores. ``tune=true`` adds :data:`TUNE_TRIALS` one-episode runs of :data:`TUNE_BUDGET` kicks per algorithm
+(about 1 core-hour). Every sweep is resumed when stopped and reused
 when finished (:func:`kickctl.study.run_study`'s fingerprint rule), so an interrupted invocation continues.
 
 Hyper-parameters: the RL Zoo's defaults (:data:`kickctl.learning.rl.SB3_DEFAULTS`; CMA-ES the schema's).
