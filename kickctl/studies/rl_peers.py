@@ -32,7 +32,7 @@ Hyper-parameters: the RL Zoo's defaults (:data:`kickctl.learning.rl.SB3_DEFAULTS
 on root seed ``tuning_seed`` (not the judging seed): SB3 over learning rate and batch size, CMA-ES over
 sigma0 and popsize, each trial one episode of ``tune_budget`` kicks on the analytic backend, scored by the
 mean of log10 evaluation mean error over its checkpoints; the best settings are then the peers' on both
-backends (sweeps ``peers-<backend>-tuned``). Optuna is not a kickctl dependency: ``pip install optuna``.
+backends (sweeps ``peers-<backend>-tuned``). Optuna comes with the ``rl`` extra.
 """
 
 from __future__ import annotations
@@ -357,7 +357,7 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
         try:
             import optuna  # noqa: F401
         except ImportError:
-            raise UsageError("tune=true needs Optuna, which is not a kickctl dependency (pip install optuna)") from None
+            raise UsageError("tune=true needs Optuna, the 'rl' extra of kickctl: pip install -e '.[rl]'") from None
     log = log or stderr_log()
     out = Path(out)
     doc = Path(doc) if doc is not None else out / DOC
