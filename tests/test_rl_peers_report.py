@@ -137,7 +137,8 @@ class _FakeStudy:
 
 
 def _fake_optuna():
-    """Optuna's surface the tuning phase uses, deterministic and instant (the real one, of the rl extra, samples by TPE)."""
+    """Optuna's surface the tuning phase uses, deterministic and instant (the real one, of the rl extra,
+    samples by TPE)."""
     return types.SimpleNamespace(
         logging=types.SimpleNamespace(WARNING=30, set_verbosity=lambda _level: None),
         samplers=types.SimpleNamespace(TPESampler=lambda seed: seed),
