@@ -157,7 +157,7 @@ def test_tuning_runs_its_trials_on_the_tuning_seed_scores_them_from_their_curves
 
     got = tune()
     settings = [s for s, _, _ in got["rows"]]
-    assert len(settings) == 3 and settings[0] == rl_peers._defaults(cmaes)   # the defaults are the first trial
+    assert len(settings) == 3 and settings[0] == rl_peers.search_defaults(cmaes)   # the defaults: the first trial
     assert [p.name for p in sorted(tmp_path.iterdir())] == ["tune-cmaes-00", "tune-cmaes-01"]
     scores = []
     for i, (s, value, sweep) in enumerate(got["rows"]):

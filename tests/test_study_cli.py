@@ -45,7 +45,7 @@ def test_list_names_every_study_its_doc_and_what_it_measures():
         assert study.NAME == name and (DOCS / study.DOC).is_file()
     for doc in PENDING:
         text = (DOCS / doc).read_text()
-        assert "kickctl study run" in text and not re.search(r"\d+\.\d+ m\b", text)
+        assert "kickctl study run" in text and "|" not in text   # the command, and no table of results
 
 
 def test_a_bad_name_is_one_line_naming_the_studies():

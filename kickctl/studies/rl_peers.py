@@ -263,7 +263,7 @@ def _space(trial, m: Method) -> dict:
             "batch_size": trial.suggest_categorical("batch_size", [32, 64, 128, 256, 512])}
 
 
-def _defaults(m: Method) -> dict:
+def search_defaults(m: Method) -> dict:
     """The untuned settings, Optuna's first trial (CMA-ES: popsize 12, cma's default for 20 weights)."""
     from kickctl.learning.rl import SB3_DEFAULTS
 
@@ -289,7 +289,7 @@ def tune_peer(m: Method, *, out: Path, jobs: int, log, seed: int, trials: int, b
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     search = optuna.create_study(direction="minimize", sampler=optuna.samplers.TPESampler(seed=seed))
-    search.enqueue_trial(_defaults(m))
+    search.enqueue_trial(search_defaults(m))
     rows = []
     for k in range(math.ceil(trials / TUNE_BATCH)):
         batch = [search.ask() for _ in range(min(TUNE_BATCH, trials - k * TUNE_BATCH))]
