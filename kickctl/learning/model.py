@@ -21,7 +21,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
+from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, full_target, make_plans
 from kickctl.regimen.schema import Regimen
 from kickctl.tasks import Task
 
@@ -113,14 +113,7 @@ class TrainedModel:
 
     def full_target(self, target: dict[str, float] | Sequence[float]) -> np.ndarray:
         """Full xf vector: given components, the rest from the last stage's conditions (centres)."""
-        xf = self.plans[-1].default_target()
-        if isinstance(target, dict):
-            for name, v in target.items():
-                xf[self.task.xf_names.index(name)] = float(v)
-        else:
-            t = np.asarray(target, float)
-            xf = np.where(np.isfinite(t), t, xf)
-        return xf
+        return full_target(self.plans[-1], self.task, target)
 
     def predict(self, x0, target) -> np.ndarray:
         """Trajectory parameters for initial conditions ``x0`` and a wanted outcome.

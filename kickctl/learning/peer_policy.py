@@ -17,7 +17,7 @@ from typing import Callable
 import numpy as np
 
 from kickctl.learning.codec import KickCodec
-from kickctl.learning.stages import make_plans
+from kickctl.learning.stages import full_target, make_plans
 
 __all__ = ["POLICY_FILE", "policy_checkpoints", "PeerModel", "peer_model"]
 
@@ -56,14 +56,7 @@ class PeerModel:
 
     def full_target(self, target) -> np.ndarray:
         """Full xf vector: given components, the rest from the stage's conditions (centres)."""
-        xf = self.plans[-1].default_target()
-        if isinstance(target, dict):
-            for name, v in target.items():
-                xf[self.task.xf_names.index(name)] = float(v)
-        else:
-            t = np.asarray(target, float)
-            xf = np.where(np.isfinite(t), t, xf)
-        return xf
+        return full_target(self.plans[-1], self.task, target)
 
     def predict(self, x0, target) -> np.ndarray:
         """The policy's h for initial conditions ``x0`` and the wanted crossing ``target``."""

@@ -23,7 +23,7 @@ from kickctl.regimen.schema import POLICY_SEARCHES, LearnerChoice, Regimen, Stag
 from kickctl.tasks import Task
 
 __all__ = ["Condition", "StagePlan", "StageStack", "CarriedExperiences", "CARRYING_LEARNERS", "first_stage_kind",
-           "resolve_conditions", "make_plans", "bind_demonstrated"]
+           "resolve_conditions", "make_plans", "bind_demonstrated", "full_target"]
 
 #: The learners whose first stage takes another run's trials as experiences of its own model
 #: (``--init-from``, :class:`CarriedExperiences`); an LWR first stage aims the other run's model instead.
@@ -168,6 +168,19 @@ class StagePlan:
     def delta(self) -> float:
         s = self.spec
         return s.delta if s.delta is not None else max(0.1, 3.0 * max(s.eta, s.mu))
+
+
+def full_target(plan: StagePlan, task: Task, target) -> np.ndarray:
+    """The full xf vector a wanted outcome ``target`` names: ``{component: value}`` or a vector whose NaN
+    entries are unset; what it leaves unset comes from ``plan``'s conditions (their centres)."""
+    xf = plan.default_target()
+    if isinstance(target, dict):
+        for name, v in target.items():
+            xf[task.xf_names.index(name)] = float(v)
+    else:
+        t = np.asarray(target, float)
+        xf = np.where(np.isfinite(t), t, xf)
+    return xf
 
 
 def bind_demonstrated(plans: list[StagePlan], demo_xf: np.ndarray) -> list[str]:

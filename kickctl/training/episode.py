@@ -51,8 +51,8 @@ from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, ma
 from kickctl.record import (ReplayComparator, ReplayMismatch, TrialRecord, UnreachableGoal, as_log, as_logged,
                             compact_outcome)
 from kickctl.regimen.schema import POLICY_SEARCHES, RL_KINDS, Regimen
-from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
+from kickctl.training.kick import Interrupted, kick
 from kickctl.training.demonstrations import stage_demonstrations
 from kickctl.training.goals import draw_goal
 from kickctl.training.reach import MAX_IN_A_ROW, unreachable
@@ -95,10 +95,6 @@ class EpisodeResult:
             "stages": self.stages,
             "wall_time": self.wall_time,
         }
-
-
-class _Interrupted(Exception):
-    pass
 
 
 class _Unreachable(Exception):
@@ -183,7 +179,7 @@ class _Episode:
         if self.plan.spec.strategy not in POLICY_SEARCHES and self.stage_trials >= self.plan.spec.stage_budget:
             return f"stage budget of {self.plan.spec.stage_budget} trials spent"
         if self.should_stop is not None and self.n >= len(self.replay) and self.should_stop():
-            raise _Interrupted()
+            raise Interrupted()
         return None
 
     def trial(self, kind, x0, xf, h_stage, walk=None) -> TrialResult:
@@ -199,19 +195,9 @@ class _Episode:
             raise _Unreachable(kind, x0, xf, "refused", h)
         noise_seed = self.noise_words + [self.n]
         replayed = self.n < len(self.replay)
-        if replayed:
-            logged = self.replay[self.n]
-            if self.rerun:  # the outcome too is checked: the logged trial run again
-                outcome = self.backend.trial(logged.x0, logged.h, np.random.default_rng(list(logged.noise_seed)))
-            else:
-                outcome = logged.trial_outcome()
-        else:
-            if self.should_stop is not None and self.should_stop():
-                raise _Interrupted()
-            try:
-                outcome = self.backend.trial(x0, h, np.random.default_rng(noise_seed))
-            except StopRequested:       # a signal while the backend waited (a hardware cell)
-                raise _Interrupted() from None
+        logged = self.replay[self.n] if replayed else None
+        outcome = kick(self.backend, x0, h, noise_seed, logged=logged, rerun=self.rerun,
+                       should_stop=self.should_stop)
         xf_got = outcome.xf
         feasible = bool(outcome.feasible) and bool(np.all(np.isfinite(xf_got[plan.xf_idx])))
         error = plan.error(xf_got, xf) if feasible else math.inf
@@ -438,7 +424,7 @@ def train_episode(regimen: Regimen, backend: Backend, seed: np.random.SeedSequen
                 # absolute base (no feasible demonstration): the episode ends here.
                 if ep.n >= regimen.budget or len(ep.stack.memories[0]) == 0:
                     break
-    except _Interrupted:
+    except Interrupted:
         status = "interrupted"
         if ep.plan is not None and (not stages or stages[-1]["name"] != ep.plan.name):
             info = getattr(ep, "stage_info", None)

@@ -73,8 +73,8 @@ from kickctl.learning.peer_policy import peer_model
 from kickctl.learning.stages import make_plans
 from kickctl.record import ReplayComparator, TrialRecord, as_logged, as_records, compact_outcome
 from kickctl.runs import write_text_atomic
-from kickctl.stopping import StopRequested
 from kickctl.tasks import task_of
+from kickctl.training.kick import Interrupted, kick
 
 __all__ = ["POLICY_SCHEDULE", "train_peer_episode"]
 
@@ -82,10 +82,6 @@ __all__ = ["POLICY_SCHEDULE", "train_peer_episode"]
 #: learning curves' geometric schedule.
 POLICY_SCHEDULE = (10, 25, 50, 100, 250, 500, 1000, 2500, 5000, 10000, 25000, 50000)
 
-
-
-class _Interrupted(Exception):
-    pass
 
 
 class _BudgetSpent(Exception):
@@ -127,16 +123,8 @@ class _Kicker:
         h = self.codec.h(action)
         noise_seed = self.noise_words + [n]
         replayed = n < len(self.replay)
-        if replayed:
-            logged = self.replay[n]
-            outcome = logged.trial_outcome()
-        else:
-            if self.should_stop is not None and self.should_stop():
-                raise _Interrupted()
-            try:
-                outcome = self.backend.trial(x0, h, np.random.default_rng(noise_seed))
-            except StopRequested:
-                raise _Interrupted() from None
+        logged = self.replay[n] if replayed else None
+        outcome = kick(self.backend, x0, h, noise_seed, logged=logged, should_stop=self.should_stop)
         plan = self.plan
         feasible = bool(outcome.feasible) and bool(np.all(np.isfinite(outcome.xf[plan.xf_idx])))
         error = plan.error(outcome.xf, xf) if feasible else None
@@ -372,7 +360,7 @@ def train_peer_episode(regimen, backend: Backend, seed: np.random.SeedSequence, 
             _drive_sb3(kicker, regimen.learner, episode_dir)
         else:
             _drive_cmaes(kicker, regimen.learner, episode_dir)
-    except _Interrupted:
+    except Interrupted:
         status = "interrupted"
     name = kicker.plan.name
     stage = {"name": name, "status": "learned" if status == "completed" else "interrupted", "trials": kicker.n,
