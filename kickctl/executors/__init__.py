@@ -22,19 +22,49 @@ how many workers it had (every decision of an episode comes from its own seed).
   values used. So a retry on a node with another CPU is accepted, and the log
   continues exactly what was logged.
 
-The package's modules: :mod:`~kickctl.executors.base` (the interface, :meth:`Executor.lend`,
-:func:`make_executor`), :mod:`~kickctl.executors.local` (:class:`InProcess`, :class:`LocalPool`)
+The package's modules: :mod:`~kickctl.executors.base` (the interface, :meth:`Executor.lend`), :mod:`~kickctl.executors.local` (:class:`InProcess`, :class:`LocalPool`)
 and :mod:`~kickctl.executors.ray` (:class:`RayExecutor`, its trial store and driver log, and
-:func:`probe_ray_address`); every public name is served here.
+:func:`probe_ray_address`); every public name is served here, and :func:`make_executor` is defined here, above them.
 
 :func:`kickctl.training.run_jobs` is the entry point; ``progress(kind, key,
 payload)`` hears of every trial and every finished episode (see
 :data:`kickctl.training.Progress`).
 """
 
-from kickctl.executors.base import EXECUTORS, Executor, OnResult, make_executor
+from typing import Any
+
+from kickctl.executors.base import EXECUTORS, Executor, OnResult
 from kickctl.executors.local import InProcess, LocalPool
 from kickctl.executors.ray import RayExecutor, probe_ray_address, ray_init, require_ray
+from kickctl.training import BackendSpec
 
 __all__ = ["Executor", "InProcess", "LocalPool", "RayExecutor", "make_executor", "EXECUTORS", "OnResult",
            "probe_ray_address", "ray_init", "require_ray"]
+
+
+def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None,
+                  lend: dict[BackendSpec, Any] | None = None) -> Executor:
+    """``local`` (in this process for one job, else a pool) or ``ray``.
+
+    Parameters
+    ----------
+    name : {"local", "ray"}
+    jobs : int
+        Episodes at once (``ray``: 0 for as many as the instance or cluster has CPUs).
+    address : str, optional
+        The Ray cluster to attach to (``ray`` only).
+    lend : dict, optional
+        Backends already built, by spec, handed to :meth:`Executor.lend`: an executor in this
+        process trains with them (the caller closes them), any other closes them at once.
+    """
+    if name == "local":
+        if address is not None:
+            raise ValueError("--address is for --executor ray")
+        ex = InProcess() if jobs <= 1 else LocalPool(jobs)
+    elif name == "ray":
+        ex = RayExecutor(jobs=jobs or None, address=address)
+    else:
+        raise ValueError(f"unknown executor {name!r}; expected one of {', '.join(EXECUTORS)}")
+    if lend is not None:
+        ex.lend(lend)
+    return ex

@@ -1,4 +1,4 @@
-"""The executor interface (:class:`Executor`, with :meth:`~Executor.lend`), :func:`make_executor`, and
+"""The executor interface (:class:`Executor`, with :meth:`~Executor.lend`) and
 what the executors share: the backend cache of a process that trains, and the progress of a trial."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from typing import Any, Callable, Sequence
 
 from kickctl.training import BackendSpec, EpisodeJob, EvaluationJob, Progress, build_backend
 
-__all__ = ["EXECUTORS", "OnResult", "Executor", "Backends", "make_executor", "tell", "trial_report"]
+__all__ = ["EXECUTORS", "OnResult", "Executor", "Backends", "tell", "trial_report"]
 
 EXECUTORS = ("local", "ray")
 
@@ -90,36 +90,3 @@ class Executor:
     def __exit__(self, *exc):
         self.close()
         return False
-
-
-def make_executor(name: str = "local", *, jobs: int = 1, address: str | None = None,
-                  lend: dict[BackendSpec, Any] | None = None) -> Executor:
-    """``local`` (in this process for one job, else a pool) or ``ray``.
-
-    Parameters
-    ----------
-    name : {"local", "ray"}
-    jobs : int
-        Episodes at once (``ray``: 0 for as many as the instance or cluster has CPUs).
-    address : str, optional
-        The Ray cluster to attach to (``ray`` only).
-    lend : dict, optional
-        Backends already built, by spec, handed to :meth:`Executor.lend`: an executor in this
-        process trains with them (the caller closes them), any other closes them at once.
-    """
-    # the executors build on this module, so they are imported here, when one is made
-    if name == "local":
-        from kickctl.executors.local import InProcess, LocalPool
-
-        if address is not None:
-            raise ValueError("--address is for --executor ray")
-        ex = InProcess() if jobs <= 1 else LocalPool(jobs)
-    elif name == "ray":
-        from kickctl.executors.ray import RayExecutor
-
-        ex = RayExecutor(jobs=jobs or None, address=address)
-    else:
-        raise ValueError(f"unknown executor {name!r}; expected one of {', '.join(EXECUTORS)}")
-    if lend is not None:
-        ex.lend(lend)
-    return ex

@@ -39,8 +39,8 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field, replace
-from typing import Any, Callable, Sequence
+from dataclasses import replace
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -53,6 +53,7 @@ from kickctl.record import (ReplayComparator, ReplayMismatch, TrialRecord, Unrea
 from kickctl.regimen.schema import POLICY_SEARCHES, RL_KINDS, Regimen
 from kickctl.tasks import task_of
 from kickctl.training.kick import Interrupted, kick
+from kickctl.training.result import EpisodeResult
 from kickctl.training.demonstrations import stage_demonstrations
 from kickctl.training.goals import draw_goal
 from kickctl.training.reach import MAX_IN_A_ROW, unreachable
@@ -62,39 +63,6 @@ __all__ = ["train_episode", "EpisodeResult", "ResumeMismatch"]
 
 #: the name resume has always caught (a replayed trial that is not the logged one)
 ResumeMismatch = ReplayMismatch
-
-
-@dataclass
-class EpisodeResult:
-    """What :func:`train_episode` returns: how the episode ended, its counts and its model.
-
-    ``status`` is ``"completed"`` (every stage ran to its end), ``"not_converged"`` (a stage or the
-    episode ran out of budget, or had nothing to learn from) or ``"interrupted"`` (``should_stop``);
-    ``stages`` holds one dict per stage reached (its status, reason and counts); ``model`` is the
-    trained model; :meth:`summary` is all but the model, as an episode's ``summary.json`` holds it.
-    """
-
-    status: str  # "completed" | "not_converged" | "interrupted"
-    converged: bool
-    trials_total: int
-    trials_by_stage: dict[str, int]
-    demonstrations: int
-    stages: list[dict]
-    wall_time: float
-    model: TrainedModel
-    demonstrations_by_stage: dict[str, int] = field(default_factory=dict)
-
-    def summary(self) -> dict[str, Any]:
-        return {
-            "status": self.status,
-            "converged": self.converged,
-            "trials_total": self.trials_total,
-            "trials_by_stage": self.trials_by_stage,
-            "demonstrations": self.demonstrations,
-            "demonstrations_by_stage": self.demonstrations_by_stage,
-            "stages": self.stages,
-            "wall_time": self.wall_time,
-        }
 
 
 class _Unreachable(Exception):

@@ -75,6 +75,7 @@ from kickctl.record import ReplayComparator, TrialRecord, as_logged, as_records,
 from kickctl.runs import write_text_atomic
 from kickctl.tasks import task_of
 from kickctl.training.kick import Interrupted, kick
+from kickctl.training.result import EpisodeResult
 
 __all__ = ["POLICY_SCHEDULE", "train_peer_episode"]
 
@@ -344,8 +345,6 @@ def train_peer_episode(regimen, backend: Backend, seed: np.random.SeedSequence, 
     ``episode_dir`` is the episode's folder, where its checkpoints are kept (see the module's
     docstring); a peer needs one.
     """
-    from kickctl.training.episode import EpisodeResult
-
     if episode_dir is None:
         raise ValueError(f"learner kind {regimen.learner.kind!r} keeps its policies in the run's episode folder: "
                          "run it with the serial or process executor (not Ray)")
