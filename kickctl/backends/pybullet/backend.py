@@ -163,6 +163,7 @@ class PyBulletBackend(Backend):
         self.tracker = TrackerModel(rate_hz=TRACKER_RATE, jitter=0.003, dropout=0.0, misid=0.04,
                                     misid_jump=2.0 * self.ball.radius, misid_frames=1, random_phase=False)
         self._vlim = np.array(self.limits.velocity)
+        self._last_planned = None  # ((x0, h) bytes, (plan, verdict)) of the last kick planned (_planned)
         self._tlim = np.array(self.limits.torque)
         self._qlo = np.array(self.limits.lower)
         self._qhi = np.array(self.limits.upper)
@@ -269,14 +270,22 @@ class PyBulletBackend(Backend):
     def _planned(self, x0, h) -> tuple[KickPlan | None, Feasibility]:
         """The plan of ``h`` and the verdict on it: the one check both :meth:`feasibility` and a trial
         refuse by ("limits": the impact pose out of reach, or the planned stroke out of the joints'
-        position, velocity or torque limits)."""
+        position, velocity or torque limits).
+
+        The plan is a pure function of ``(x0, h)``, so the last one is kept: the episode checks a kick
+        before it sends it, and the trial that follows does not plan it again."""
+        key = (np.asarray(x0, float).tobytes(), np.asarray(h, float).tobytes())
+        if self._last_planned is not None and self._last_planned[0] == key:
+            return self._last_planned[1]
         plan = self.plan(x0, h)
         if plan is None:
-            return None, Feasibility(False, "limits", {"limit": "impact pose out of reach"})
-        lim = self.check_limits(plan)
-        if not (lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]):
-            return plan, Feasibility(False, "limits", lim)
-        return plan, Feasibility(True, None, lim)
+            result = None, Feasibility(False, "limits", {"limit": "impact pose out of reach"})
+        else:
+            lim = self.check_limits(plan)
+            ok = lim["positions_ok"] and lim["velocity_ok"] and lim["torque_ok"]
+            result = plan, Feasibility(True, None, lim) if ok else Feasibility(False, "limits", lim)
+        self._last_planned = (key, result)
+        return result
 
     def _feasibility(self, x0, h) -> Feasibility:
         """The plan and its limits (:meth:`_planned`), about 0.4 ms; nothing is stepped."""
