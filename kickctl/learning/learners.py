@@ -333,6 +333,17 @@ class GPForwardLearner(_ForwardLearner):
         out = self.model.solve_many(X0, U[:, n:], lows, highs, rngs=rngs, feasible=checks, **self.solve_options)
         return [(self.offset + h * self.span, info) for h, info in out]
 
+    def outcome(self, memory, u, h) -> dict:
+        """The model's predictive distribution of the outcome of the experience ``(u, h)`` (a stage input
+        and the stage's own h components, as :meth:`Memory.add <kickctl.learning.memory.Memory.add>` takes
+        them) from ``memory`` as it is: ``predicted`` (the mean of the stage's xf components), ``std``
+        (latent) and ``noise_std`` (the fitted observation noise), per component, output units. Asked before
+        an experience is stored, it is the model's honest prediction of it."""
+        self._fit_if_grown(memory)
+        u = np.asarray(u, float)
+        mean, info = self.model.predict(self._x0(memory, u), (np.asarray(h, float) - self.offset) / self.span)
+        return {"predicted": mean, "std": info["std"], "noise_std": info["noise_std"]}
+
 
 class BoTorchLearner(_ForwardLearner):
     """Contextual Bayesian optimisation in BoTorch: a forward model (x0 projection, h) -> xf projection,

@@ -551,6 +551,14 @@ class StageStack:
         (``predicted``, ``std``, ``residual`` in the stage's xf units) and batches (``predict_many``)."""
         return hasattr(self.learners[i], "predict_many") and not self._aims(i)
 
+    def predicted_outcome(self, i: int, u, h_stage) -> dict | None:
+        """Stage ``i``'s predictive distribution of the outcome of the experience ``(u, h_stage)`` (as
+        :meth:`store` takes it), from its memory as it is (``predicted``, ``std``, ``noise_std``: the
+        learner's ``outcome``); None where the learner predicts no outcomes or its memory is empty."""
+        if not self.predicts_outcomes(i) or (len(self.memories[i]) == 0 and not self._answers_empty(i)):
+            return None
+        return self.learners[i].outcome(self.memories[i], u, np.asarray(h_stage, float)[self.h_idx[i]])
+
     def stage_predictions(self, i: int, goals) -> list[dict]:
         """Stage ``i``'s prediction info (what its learner returns beside the estimate) at each goal
         ``(x0, xf_target)``: one batched solve where the learner has ``predict_many`` (the same answers as

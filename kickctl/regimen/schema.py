@@ -464,6 +464,24 @@ class ProwessStop(_Model):
     """``prowess``: consecutive first-attempt successes (the stage's ``prowess`` field says how many)."""
 
 
+class StopCalibration(_Model):
+    """``stop: {kind: predicted-error, calibrate: {kicks, level}}``: the model's predictive spread checked
+    against its own last ``kicks`` kicks and widened where it was too narrow, before its predicted
+    success rate is compared with ``confidence`` (:mod:`kickctl.learning.calibration`).
+
+    Before each of the stage's kicks after its demonstrations is stored, the
+    model predicts its outcome; the kick's score is its standardised miss. The
+    predictive standard deviations are multiplied by ``max(1, q / chi_p^-1(level))``,
+    ``q`` the split-conformal ``level``-quantile of the last ``kicks`` scores.
+    With fewer scored kicks the stage is not learned yet. It costs no kick.
+    """
+
+    kicks: Annotated[int, Field(ge=2, le=1000)] = 8
+    """The recent kicks (after the demonstrations) whose misses calibrate the model; the rule waits for as many."""
+    level: Annotated[float, Field(gt=0, lt=1)] = 0.5
+    """The level of the scores' conformal quantile that sets the widening."""
+
+
 class PredictedErrorStop(_Model):
     """``stop: {kind: predicted-error, ...}``: the stage is learned when the model says so, with no kicks.
 
@@ -491,6 +509,8 @@ class PredictedErrorStop(_Model):
     """Fresh goals between checks (a check solves for every probe: one batched solve)."""
     min_goals: Annotated[int, Field(ge=0)] = 1
     """Fresh goals the stage attempts before the first check."""
+    calibrate: StopCalibration | None = None
+    """Widen the model's predictive spread by its misses on its own recent kicks before the check (:class:`StopCalibration`); none (the default): the model as it is."""
 
 
 def _stop_tag(value) -> str | None:
@@ -527,7 +547,7 @@ class StageSpec(_Model):
     prowess: Annotated[int, Field(ge=1)] = 1
     """Consecutive fresh goals that must succeed at the first attempt before the stage is learned."""
     stop: StopChoice = ProwessStop()
-    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, confidence, at, probes, every, min_goals}`` (the model's predicted success rate over probe conditions; a gp-forward learner)."""
+    """When the stage is learned: ``{kind: prowess}`` (the paper's rule, ``prowess`` first-attempt successes in a row) or ``{kind: predicted-error, confidence, at, probes, every, min_goals, calibrate}`` (the model's predicted success rate over probe conditions; a gp-forward learner)."""
     repeats: Annotated[int, Field(ge=1)] = 1
     """Successful practice trials a stochastic or directed-random loop needs at a goal (the paper's n)."""
     eta: Annotated[float, Field(ge=0)] = 0.02

@@ -45,6 +45,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from kickctl.backends.contract import Backend
+from kickctl.learning.calibration import miss_score
 from kickctl.learning.loops import STRATEGIES, TrialResult
 from kickctl.learning.model import TrainedModel, carried_demonstrations
 from kickctl.learning.stages import StagePlan, StageStack, bind_demonstrated, make_plans
@@ -103,6 +104,8 @@ class _Episode:
         self.demo_xf: list[np.ndarray] = []
         self.demonstrated: list[str] = []
         self.probes: dict[int, list] = {}  # stage -> its probe goals (stop: predicted-error)
+        # stage -> the miss scores of its kicks after the demonstrations (stop: predicted-error, calibrate)
+        self.scores: dict[int, list[float]] = {}
 
     def _verify(self, stage: int, n: int, logged, derived) -> None:
         """A logged refit optimised again (``models`` replay): checked against the log's."""
@@ -193,8 +196,13 @@ class _Episode:
             self.stack.keep(logged.model, self._verify if self.replay_check.models else None)
         u = plan.input_of(x0, xf_got) if feasible else None
         if feasible:
-            self.stack.store(plan.index, u, self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim),
-                             trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
+            stored = self.stack.correction(plan.index, x0, xf, xf_got, h, h_stage, aim)
+            if kind != "demo" and self._calibrates(plan):
+                # the model's prediction of this kick before it is stored: a held-out check that costs no kick
+                prediction = self.stack.predicted_outcome(plan.index, u, stored)
+                if prediction is not None:
+                    self.scores.setdefault(plan.index, []).append(miss_score(prediction, u[plan.n_x0:]))
+            self.stack.store(plan.index, u, stored, trial=self.n, kind=kind, stage=plan.index, x0=x0, xf=xf_got)
             if kind == "demo" and plan.index == 0:
                 self.demo_xf.append(xf_got)
         self.stack.observe(plan.index, kind, plan.input_of(x0, xf), u, h_stage,
@@ -211,6 +219,11 @@ class _Episode:
         if not replayed and self.on_trial is not None:
             self.on_trial(record)
         return TrialResult(feasible, error, success, u, executed)
+
+    @staticmethod
+    def _calibrates(plan: StagePlan) -> bool:
+        """Whether the stage's stop rule checks its model against its own kicks (``calibrate``)."""
+        return getattr(plan.spec.stop, "calibrate", None) is not None
 
     # -- stages ------------------------------------------------------------
     def run_stage(self, plan: StagePlan) -> dict:
@@ -250,7 +263,8 @@ class _Episode:
         loop = STRATEGIES[spec.strategy]
         streak = 0
         in_a_row = 0   # unreachable goals since the last goal that was kicked at
-        while info["status"] == "learned" and not stage_learned(plan, self.stack, streak, info, self.probes):
+        scores = self.scores.setdefault(plan.index, [])   # (grown by trial(), read by the stop rule)
+        while info["status"] == "learned" and not stage_learned(plan, self.stack, streak, info, self.probes, scores):
             if (why := self.stop_reason()) is not None:
                 info.update(status="not_converged", reason=why)
                 break

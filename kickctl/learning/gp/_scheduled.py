@@ -202,6 +202,11 @@ class _ScheduledGP:
         """Prior standard deviation of each output's latent function, output units."""
         return np.concatenate([math.sqrt(p.constant) * p.y_std for p in self.posteriors])
 
+    def noise_std(self) -> np.ndarray:
+        """The fitted observation noise's standard deviation per output, output units (the white kernel's
+        level is in standardised units): what an outcome adds to the latent uncertainty."""
+        return np.concatenate([math.sqrt(p.noise) * p.y_std for p in self.posteriors])
+
 
 def _matrix(name: str, value, n: int | None = None) -> np.ndarray:
     a = np.asarray(value, dtype=float)

@@ -96,13 +96,15 @@ class GPForward(_Model):
         xf : ndarray, shape (p,)
         info : dict
             ``std`` (latent posterior standard deviation per output, output
-            units) and ``predicted_error`` (its norm, output units).
+            units), ``predicted_error`` (its norm, output units) and ``noise_std``
+            (the fitted observation noise's standard deviation per output, which an
+            outcome adds).
         """
         d0, dh, _ = self._check_fitted()
         z = self._inputs(_vector("x0_u", x0_u, d0), _vector("h", h, dh)[None, :])
         mean, var = self._gp.evaluate(z)
         std = np.sqrt(var[0])
-        return mean[0], {"std": std, "predicted_error": float(np.linalg.norm(std))}
+        return mean[0], {"std": std, "predicted_error": float(np.linalg.norm(std)), "noise_std": self._gp.noise_std()}
 
     def predict_many(self, X0, H) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`predict` for the rows of ``X0`` (k, d0) and ``H`` (k, dh) in one evaluation of the posterior:
@@ -266,9 +268,7 @@ class GPForward(_Model):
                 H, J, anchor, iterations = self._proximal_rounds(X0, T, anchor, low, high, w, rho, unit)
             dev = H - anchor
             J = J - rho * np.einsum("me,me->m", dev, dev)  # J itself: what the starts compete on
-            # the fitted observation noise per output, output units (the white kernel's level is in
-            # standardised units): what an outcome adds to the latent uncertainty
-            noise_std = np.concatenate([math.sqrt(p.noise) * p.y_std for p in self._gp.posteriors])
+            noise_std = self._gp.noise_std()
             out, first = [], 0
             for i, (x0, target, _, _) in enumerate(rows):
                 j = first + first_of_tied(J[first:first + counts[i]])

@@ -141,6 +141,11 @@ def _semantic_issues(reg: Regimen, tree: _Node) -> list[RegimenIssue]:
                     f"stop 'predicted-error' needs a learner that predicts outcomes, kind 'gp-forward' (this "
                     f"stage's learner is {kind!r}, whose predicted error is not in outcome units); use "
                     f"stop: {{kind: prowess}} or learner: {{kind: gp-forward}}")
+            cal = st.stop.calibrate
+            if cal is not None and math.ceil((cal.kicks + 1) * cal.level - 1e-12) > cal.kicks:
+                add(base + ("stop", "calibrate", "kicks"),
+                    f"{cal.kicks} kicks are too few for a conformal quantile at level {cal.level:g}: it needs "
+                    f"at least {math.ceil(cal.level / (1 - cal.level) - 1e-12)}, else the stage never stops")
         if st.strategy in ("creps", "gpreps"):
             from kickctl.learning.features import n_terms
 
