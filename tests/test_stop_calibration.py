@@ -153,18 +153,17 @@ def _episode(backend, overrides, seed):
 
 
 def _scores_from_the_log(reg, backend, records) -> list[float]:
-    """Each kick after the demonstrations, predicted by the model rebuilt from the trials before it and asked
-    directly (its GP, normalised inputs), scored against the logged outcome."""
+    """Each kick after the demonstrations, predicted by the model rebuilt from the trials before it (not the
+    episode's, grown one trial at a time), scored against the logged outcome."""
     scores = []
     for t, r in enumerate(records):
         if r.kind == "demo" or not r.feasible:
             continue
         model = TrainedModel.from_records(reg, STAND, backend.h_space, records[:t])
         plan, mem, learner = model.plans[0], model.stack.memories[0], model.stack.learners[0]
-        learner._fit_if_grown(mem)
-        idx = model.stack.h_idx[0]
-        mean, info = learner.model.predict(np.empty(0), (np.asarray(r.h, float)[idx] - learner.offset) / learner.span)
-        scores.append(miss_score({"predicted": mean, **info}, np.asarray(r.xf, float)[plan.xf_idx]))
+        xf = np.asarray(r.xf, float)
+        prediction = learner.outcome(mem, plan.input_of(r.x0, xf), np.asarray(r.h, float)[model.stack.h_idx[0]])
+        scores.append(miss_score(prediction, xf[plan.xf_idx]))
     return scores
 
 

@@ -64,7 +64,7 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
     for level, row in zip(stopping.LEVELS, cal["rows"]):
         cols = [c.strip() for c in row.strip("|").split("|")]
         assert cols[0] == f"{float(level):.0%}"
-        for j, (key, name, _) in enumerate(stopping.FORMS):
+        for j, (key, name, _, _) in enumerate(stopping.FORMS):
             t = cal_table.cell(f"{key}-{level}")
             got = np.array(t.values("success_at_rule"))
             assert cols[1 + 3 * j] == f"{np.mean(t.values('claimed')):.1%}"
@@ -84,23 +84,33 @@ def test_the_calibration_cells_are_each_form_at_each_claimed_level_and_the_held_
     got = [tuple(c["regimen"].get(f"stages.0.stop.{k}") for k in ("confidence", "calibrate", "calibrate.kicks",
                                                                    "calibrate.level")) for c in fp["cells"]]
     levels = list(stopping.LEVELS)
-    assert got == [(v, "null", None, None) for v in levels] + [(v, None, "8", "0.5") for v in levels]
+    assert got == [(v, "null", None, None) for v in levels] * 2 + [(v, None, "8", "0.5") for v in levels]
+    waits = [c["regimen"]["stages.0.stop.min_goals"] for c in fp["cells"]]
+    assert waits == ["1"] * len(levels) + ["8"] * len(levels) + ["1"] * len(levels)
     assert stopping.CALIBRATION_SEED not in (stopping.CALIBRATION_TUNING_SEED, stopping.SEED)
 
 
 def test_the_outcomes_of_the_stop_are_read_from_each_episode(tmp_path):
     from kickctl.study import Cell, Study, run_study
+    from kickctl.study.common import regimen
 
     pytest.importorskip("sklearn")
     # a tiny study on the analytic backend (its own demonstrations: the regimen's are PyBullet's)
-    spec = Study(cells=tuple(c for c in stopping.calibration_study(31, 1).cells if c.name.endswith("-0.8")), seed=31,
-                 episodes=1, backend="analytic", sets=("demonstrations={source: backend}", "backend_options={}"))
+    cells = (Cell(regimen("stand-kick-noisy-gp.yaml"), name="prowess"),) + tuple(
+        c for c in stopping.calibration_study(31, 1).cells if c.name in ("sure-0.8", "calibrated-0.8"))
+    spec = Study(cells=cells, seed=31, episodes=1, backend="analytic",
+                 sets=("demonstrations={source: backend}", "backend_options={}"))
     res = run_study(spec, tmp_path, "tiny", log=lambda m: None)
     table = stopping.with_stop_outcomes(res.table())
+    assert len(table) == 3
     for row in table.rows():
         episode = Path(row["run"]) / "episodes" / "000"
-        stop = json.loads((episode / "summary.json").read_text())["stages"][0]["stop"]
+        stop = json.loads((episode / "summary.json").read_text())["stages"][0].get("stop")
         conditions = json.loads((episode / "evaluation.json").read_text())["conditions"]
+        # the stand's stage tolerance, 5 cm, is the rule's bound and prowess's; the evaluation's is 10 cm
         assert row["at"] == 0.05 and row["eval_tolerance"] == 0.1
-        assert row["claimed"] == stop["predicted_success"] >= 0.8
+        if row["cell"] == "prowess":
+            assert stop is None and row["claimed"] is None
+        else:
+            assert row["claimed"] == stop["predicted_success"] >= 0.8
         assert row["success_at_rule"] == sum(c["error"] < 0.05 for c in conditions) / len(conditions)

@@ -10,7 +10,15 @@ Each task's default regimen (``one-stage-gp.yaml``, ``stand-kick-noisy-gp.yaml``
 predicted-error}`` (``*-sure.yaml``: learned when the forward model predicts a success rate of at least
 95% over 64 fixed probe conditions), 20 episodes each on the PyBullet backend, root seed 7071. The rule's
 settings are its schema defaults; root seed 6061 ran a first version of the rule (the template's History),
-7071 chose nothing and is used by no other report. The prose is ``templates/stopping.md.j2``.
+7071 chose nothing and is used by no other report.
+
+The calibration curve: the stand rule as it is and calibrated by its own recent kicks
+(``stand-kick-noisy-gp-calibrated.yaml``: ``calibrate: {kicks: 8, level: 0.5}``, chosen on root seed 3636
+on the analytic backend), each with ``confidence`` at 80, 90, 95 and 98%, 12 episodes a cell on the PyBullet
+backend, root seed 5151, which chose nothing; beside them, the rule waiting as long (``min_goals: 8``) with
+its spread as it is, the control for what the waiting alone buys. Evaluated success is the share of each evaluation's conditions
+kicked within the rule's own bound (``at``; the evaluation's ``success_rate`` is at its own tolerance, 10 cm
+on the stand where the rule's is 5 cm). The prose is ``templates/stopping.md.j2``.
 """
 
 from __future__ import annotations
@@ -18,6 +26,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 from kickctl.comparison import rank_test
 from kickctl.format import fmt_mean, fmt_p
@@ -42,9 +51,12 @@ CALIBRATION_SEED = 5151
 CALIBRATION_TUNING_SEED = 3636
 CALIBRATION_EPISODES = 12
 LEVELS = ("0.8", "0.9", "0.95", "0.98")
-#: (cell name prefix, the form's name in the report, its regimen)
-FORMS = (("sure", "as it is", "stand-kick-noisy-gp-sure.yaml"),
-         ("calibrated", "calibrated", "stand-kick-noisy-gp-calibrated.yaml"))
+#: (cell name prefix, the form's name in the report, its regimen, its overrides): the rule as it is; waiting
+#: alone, as long as calibrate does at least (8 goals, each at least one kick) but with the model's spread as it
+#: is (the control: what the waiting buys without the widening); calibrated
+FORMS = (("sure", "as it is", "stand-kick-noisy-gp-sure.yaml", ()),
+         ("waiting", "waiting alone", "stand-kick-noisy-gp-sure.yaml", (("stages.0.stop.min_goals", "8"),)),
+         ("calibrated", "calibrated", "stand-kick-noisy-gp-calibrated.yaml", ()))
 CONFIDENCE = "stages.0.stop.confidence"
 
 
@@ -54,23 +66,27 @@ def study(prowess: str, sure: str, seed: int, episodes: int) -> Study:
 
 def calibration_study(seed: int, episodes: int, backend: str | None = None, sets: tuple[str, ...] = ()) -> Study:
     """Each form of the rule (:data:`FORMS`) at each claimed level (:data:`LEVELS`): cells ``FORM-LEVEL``."""
-    cells = tuple(Cell(regimen(reg), ((CONFIDENCE, level),), name=f"{key}-{level}")
-                  for key, _, reg in FORMS for level in LEVELS)
+    cells = tuple(Cell(regimen(reg), overrides + ((CONFIDENCE, level),), name=f"{key}-{level}")
+                  for key, _, reg, overrides in FORMS for level in LEVELS)
     return Study(cells=cells, seed=seed, episodes=episodes, backend=backend, sets=sets)
 
 
 def with_stop_outcomes(table: ResultTable) -> ResultTable:
     """The rows with what the rule claimed and what the evaluation found at the rule's own bound, read from
-    each episode's files: ``at`` (the rule's bound), ``claimed`` (its predicted success rate when it stopped;
-    None if it never stopped) and ``success_at_rule`` (the share of the evaluation's conditions kicked within
-    ``at``; the evaluation's own ``success_rate`` is at its tolerance, which may be looser)."""
-    out = []
+    each episode's files: ``at`` (the rule's bound; for prowess, which has none, the stage's tolerance, the
+    bound its streak is judged by), ``claimed`` (the rule's predicted success rate when it stopped; None if it
+    never stopped, or for prowess) and ``success_at_rule`` (the share of the evaluation's conditions kicked
+    within ``at``; the evaluation's own ``success_rate`` is at its tolerance, which may be looser)."""
+    out, tolerances = [], {}
     for row in table.rows():
         run = Run.open(row["run"])
+        if row["run"] not in tolerances:   # the resolved regimen's first stage (every default filled in)
+            resolved = yaml.safe_load(run.regimen_yaml.read_text(encoding="utf-8"))
+            tolerances[row["run"]] = float(resolved["stages"][0]["tolerance"])
         stage = ((run.episode_summary(row["episode"]) or {}).get("stages") or [{}])[0]
         stop = stage.get("stop") or {}
         ev = run.evaluation(row["episode"]) or {}
-        at = stop.get("at")
+        at = stop.get("at", tolerances[row["run"]])
         conditions = ev.get("conditions") or []
         row.update(at=at, eval_tolerance=ev.get("tolerance"), claimed=stop.get("predicted_success") if stage.get("status") == "learned" else None,
                    success_at_rule=float(np.mean([c["error"] < at for c in conditions]))
@@ -92,7 +108,7 @@ def calibration_section(spec: Study, table: ResultTable, path: Path) -> dict:
     rows, shortfall = [], {}
     for level in LEVELS:
         cols = [f"{float(level):.0%}"]
-        for key, name, _ in FORMS:
+        for key, name, _, _ in FORMS:
             t = by[f"{key}-{level}"]
             got = t.describe("success_at_rule")
             claimed = _mean(t.values("claimed"))
