@@ -60,7 +60,7 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
     cal_table = _table(cal_spec, rng)
     cal = stopping.calibration_section(cal_spec, cal_table, tmp_path / "cal")
     # brute force: each claimed level's row, each form's mean claimed and evaluated success, and the shortfall
-    worst = {}
+    worst, gaps, trials = {}, {}, {}
     for level, row in zip(stopping.LEVELS, cal["rows"]):
         cols = [c.strip() for c in row.strip("|").split("|")]
         assert cols[0] == f"{float(level):.0%}"
@@ -70,7 +70,11 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
             assert cols[1 + 3 * j] == f"{np.mean(t.values('claimed')):.1%}"
             assert cols[2 + 3 * j] == f"{got.mean():.1%} ± {got.std(ddof=1) / np.sqrt(len(got)):.1%}"
             worst[name] = max(worst.get(name, 0.0), float(level) - got.mean())
+            gaps.setdefault(name, []).append(np.mean(t.values("claimed")) - got.mean())
+            trials.setdefault(name, []).append(np.mean(t.values("trials_total")))
     assert cal["shortfall"] == {name: f"{v:.1%}" for name, v in worst.items()} and cal["at"] == "5 cm"
+    assert cal["gap"] == {name: f"{np.mean(v):.1%}" for name, v in gaps.items()}
+    assert cal["trials"] == {name: f"{np.mean(v):.3g}" for name, v in trials.items()}
     text = render(TEMPLATES / "stopping.md.j2", cmd="kickctl study run stopping", now="now", seed=7071, episodes=6,
                   tasks=sections, calibration=cal)
     tables = check_markdown(text)

@@ -102,10 +102,11 @@ def _mean(values) -> float | None:
 
 def calibration_section(spec: Study, table: ResultTable, path: Path) -> dict:
     """The calibration curve's rows (one per claimed level: each form's predicted rate at its stop, evaluated
-    success at the rule's bound, trials) and each form's largest shortfall, from rows with
-    :func:`with_stop_outcomes`' columns."""
+    success at the rule's bound, trials) and per form its largest shortfall below the claimed level, its mean
+    gap from the predicted rate at the stop to the evaluated success and its mean trials over the levels, from
+    rows with :func:`with_stop_outcomes`' columns."""
     by = table.by_cell()
-    rows, shortfall = [], {}
+    rows, shortfall, gaps, trials = [], {}, {}, {}
     for level in LEVELS:
         cols = [f"{float(level):.0%}"]
         for key, name, _, _ in FORMS:
@@ -116,6 +117,9 @@ def calibration_section(spec: Study, table: ResultTable, path: Path) -> dict:
                      f"{got['mean']:.1%} ± {got['se']:.1%}" if got["n"] > 1 else f"{got['mean']:.1%}",
                      fmt_mean(t.describe("trials_total"), 3, se_digits=2)]
             shortfall[name] = max(shortfall.get(name, -1.0), float(level) - got["mean"])
+            if claimed is not None:
+                gaps.setdefault(name, []).append(claimed - got["mean"])
+            trials.setdefault(name, []).append(t.describe("trials_total")["mean"])
         rows.append("| " + " | ".join(cols) + " |")
     first = by[f"{FORMS[0][0]}-{LEVELS[0]}"]
     ats = {r["at"] for r in first.rows() if r["at"] is not None}
@@ -123,6 +127,8 @@ def calibration_section(spec: Study, table: ResultTable, path: Path) -> dict:
     return {"path": str(path), "rows": rows, "at": at, "seed": spec.seed, "episodes": spec.episodes,
             "tuning_seed": CALIBRATION_TUNING_SEED,
             "shortfall": {name: f"{max(v, 0.0):.1%}" for name, v in shortfall.items()},
+            "gap": {name: f"{np.mean(v):.1%}" if v else "-" for name, v in ((n, gaps.get(n)) for _, n, _, _ in FORMS)},
+            "trials": {name: f"{np.mean(v):.3g}" for name, v in trials.items()},
             "levels": ", ".join(f"{float(v):.0%}" for v in LEVELS)}
 
 
