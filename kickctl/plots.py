@@ -336,11 +336,13 @@ def curves_figure(runs: Sequence[Run], path: Path | str, *, labels: Sequence[str
     return _save(fig, path)
 
 
-def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, metrics: dict[str, str]) -> Path:
+def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, metrics: dict[str, str],
+                   identity: Sequence[str] = ()) -> Path:
     """One panel per metric: its mean ± standard error against a number, one line per series.
 
     ``points`` are ``{"series": label, "x": number, metric: describe-dict, ...}`` with, for each
-    key of ``metrics`` (metric -> panel title), a :func:`kickctl.comparison.describe` result.
+    key of ``metrics`` (metric -> panel title), a :func:`kickctl.comparison.describe` result. The
+    panels of the metrics in ``identity`` have the line ``y = x`` drawn dashed (a calibration curve's).
     """
     plt = _plt()
     fig, axes = plt.subplots(1, len(metrics), figsize=(4.3 * len(metrics), 3.6), squeeze=False)
@@ -354,6 +356,9 @@ def scaling_figure(points: Sequence[dict], path: Path | str, *, x_label: str, me
             ys = [p[metric]["mean"] for p in mine]
             es = [p[metric]["se"] or 0.0 for p in mine]
             ax.errorbar(xs, ys, yerr=es, marker="o", capsize=3, label=label)
+        if metric in identity:
+            xs = sorted({p["x"] for p in points})
+            ax.plot([xs[0], xs[-1]], [xs[0], xs[-1]], "k--", lw=0.8, label="y = x")
         ax.set_xticks(sorted({p["x"] for p in points}))
         ax.set_xlabel(x_label, fontsize=8)
         ax.set_title(title, fontsize=9)

@@ -75,6 +75,9 @@ def test_the_sections_numbers_are_the_rows_and_the_text_is_well_formed_markdown(
     assert cal["shortfall"] == {name: f"{v:.1%}" for name, v in worst.items()} and cal["at"] == "5 cm"
     assert cal["gap"] == {name: f"{np.mean(v):.1%}" for name, v in gaps.items()}
     assert cal["trials"] == {name: f"{np.mean(v):.3g}" for name, v in trials.items()}
+    figure = stopping.calibration_figure(cal_table, tmp_path / "img" / "calibration.png")
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    cal["figure"] = "img/calibration.png"
     text = render(TEMPLATES / "stopping.md.j2", cmd="kickctl study run stopping", now="now", seed=7071, episodes=6,
                   tasks=sections, calibration=cal)
     tables = check_markdown(text)

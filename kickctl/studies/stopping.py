@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from kickctl.comparison import rank_test
+from kickctl.comparison import describe as describe_values, rank_test
 from kickctl.format import fmt_mean, fmt_p
 from kickctl.runs import Run
 from kickctl.studies import TEMPLATES
@@ -161,6 +161,24 @@ def _bound(t: ResultTable, scale: float, unit: str, column: str = "at") -> str:
     return f"{values.pop() * scale:g} {unit}" if len(values) == 1 else "-"
 
 
+def calibration_figure(table: ResultTable, path: Path) -> Path:
+    """The calibration curve: each form's evaluated success at the rule's bound (mean ± s.e. over the
+    episodes) against the claimed level, beside ``y = x``, and its trials, from rows with
+    :func:`with_stop_outcomes`' columns."""
+    from kickctl.plots import scaling_figure
+
+    by = table.by_cell()
+    points = [{"series": name, "x": 100 * float(level),
+               "evaluated": describe_values([100 * v for v in by[f"{key}-{level}"].values("success_at_rule")
+                                             if v is not None]),
+               "trials": by[f"{key}-{level}"].describe("trials_total")}
+              for key, name, _, _ in FORMS for level in LEVELS]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return scaling_figure(points, path, x_label="claimed success (%): the rule's confidence",
+                          metrics={"evaluated": "evaluated success within the rule's bound (%)",
+                                   "trials": "trials to stop"}, identity=("evaluated",))
+
+
 def describe() -> str:
     """One line: what the study measures."""
     return summary_line(__doc__)
@@ -183,7 +201,11 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
     res = run_study(cal, out, f"stand-calibration-{CALIBRATION_SEED}", jobs=jobs, log=log)
     log(f"calibration: {res.how} {res.path}")
     results.append(res)
-    calibration = calibration_section(cal, with_stop_outcomes(res.table()), res.path)
+    cal_table = with_stop_outcomes(res.table())
+    calibration = calibration_section(cal, cal_table, res.path)
+    page = Path(doc) if doc is not None else Path(out) / DOC
+    figure = calibration_figure(cal_table, page.parent / "img" / "stopping" / "calibration.png")
+    calibration["figure"] = str(figure.relative_to(page.parent))
     cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
                   episodes=episodes if episodes != EPISODES else None)
     return write_doc(render(TEMPLATES / "stopping.md.j2", cmd=cmd, now=stamp(results), seed=seed, episodes=episodes,
