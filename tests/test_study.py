@@ -239,3 +239,31 @@ def test_the_common_curves_figure_draws_every_cell_with_its_band(done, tmp_path)
     assert len(colours) > 20     # lines, bands, text: not a blank canvas
     with pytest.raises(KeyError, match="no cell 'zz'"):
         curves(table, tmp_path / "d.png", cells=["zz"])
+
+
+def test_a_field_the_schema_gained_later_unset_is_the_same_sweep_and_set_another(done, tmp_path):
+    """A sweep recorded before a field existed (its cells lack the key) is reused while the field is
+    unset (null), and refused, naming the field, once a cell sets it."""
+    import hashlib
+
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    rec = json.loads((copy / "sweep.json").read_text())
+    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
+    nulls = [k for k, v in body["cells"][0]["regimen"].items() if v == "null"]
+    assert nulls, "the test regimen has no unset field to drop"
+    for cell in body["cells"]:  # what a kickctl without that field recorded
+        del cell["regimen"][nulls[0]]
+    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
+                          .hexdigest(), **body}
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    before = _trial_lines(copy)
+    assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
+    # the same field dropped from the record but set by a cell today is a difference
+    from kickctl.sweeps import fingerprint_diff
+    wanted = study.fingerprint()
+    flat = dict(wanted["cells"][1]["regimen"])
+    flat[nulls[0]] = "1"
+    changed = {**wanted, "hash": "x", "cells": [wanted["cells"][0], {"name": "b", "regimen": flat}]}
+    assert fingerprint_diff(rec["fingerprint"], changed) == [f"cell b: {nulls[0]}: (absent) -> 1"]
