@@ -260,7 +260,7 @@ def sweep_table(path) -> dict[str, Any]:
     """
     from pathlib import Path
 
-    from kickctl.sweeps import open_sweep
+    from kickctl.runs import open_sweep
 
     sw = open_sweep(path)
     rec = sw.record

@@ -256,7 +256,7 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
     from kickctl.comparison import cell_label, sweep_table, sweep_trials
     from kickctl.flatten import differing, flatten
     from kickctl.plots import comparison_figure, curves_figure, learned_figure, sweep_heatmap
-    from kickctl.sweeps import open_sweep
+    from kickctl.runs import open_sweep
 
     sw = open_sweep(sweep_path)
     rec = sw.record
@@ -301,7 +301,7 @@ def _sweep_context(sweep_path: Path, jobs: list[_Job], tmp: Path) -> dict[str, A
 
 def build_report(path: Path | str, *, log=None) -> str:
     """The HTML report of the run or sweep at ``path``; :class:`ReportError` if it is neither."""
-    from kickctl.sweeps import SWEEP_JSON, open_sweep
+    from kickctl.runs import SWEEP_JSON, open_sweep
 
     path = Path(path)
     if not path.exists():

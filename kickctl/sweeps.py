@@ -32,7 +32,7 @@ import os
 import re
 import socket
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -40,7 +40,7 @@ from kickctl import stopping
 from kickctl.flatten import flatten
 from kickctl.record import READ_VERSIONS, TRIAL_RECORD_VERSION
 from kickctl.regimen import RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
-from kickctl.runs import Run, RunError, make_dir, now_iso, pid_alive, read_json, write_json_atomic
+from kickctl.runs import SWEEP_JSON, Run, RunError, Sweep, make_dir, now_iso, open_sweep
 from kickctl.training import (BackendSpec, TrainResult, build_backend, create_run, evaluate_jobs, evaluation_jobs,
                               prepare_resume, take_over, train_runs)
 
@@ -48,9 +48,6 @@ __all__ = ["Cell", "GridError", "Sweep", "SweepResult", "parse_grid", "plan_cell
            "backends_for", "create_sweep", "open_sweep", "resume_sweep", "run_sweep", "split_values", "SWEEP_JSON",
            "FingerprintMismatch", "fingerprint_of", "fingerprint_diff", "recorded_fingerprint", "current_fingerprint",
            "check_fingerprint"]
-
-SWEEP_JSON = "sweep.json"
-
 
 class GridError(ValueError):
     """A ``--grid`` item that is not ``KEY=V1,V2,...``."""
@@ -275,63 +272,6 @@ def check_fingerprint(sweep: "Sweep", wanted: dict | None = None) -> None:
                             current_fingerprint(sweep) if wanted is None else wanted)
     if diff:
         raise FingerprintMismatch(sweep.path, diff)
-
-
-# ---------------------------------------------------------------------------
-# the sweep on disk
-# ---------------------------------------------------------------------------
-
-@dataclass
-class Sweep:
-    """A sweep folder and its ``sweep.json``."""
-
-    path: Path
-    record: dict = field(default_factory=dict)
-
-    @property
-    def json_path(self) -> Path:
-        return self.path / SWEEP_JSON
-
-    def save(self) -> None:
-        write_json_atomic(self.json_path, self.record)
-
-    def cell_run(self, cell: dict) -> Run:
-        return Run(self.path / cell["run"])
-
-    def status(self) -> str:
-        """running | completed | interrupted | failed | crashed (its driver is gone without a final status)."""
-        st = self.record.get("status", "crashed")
-        if st != "running":
-            return st
-        if self.record.get("host") != socket.gethostname():
-            return "running"
-        return "running" if pid_alive(int(self.record.get("pid", -1))) else "crashed"
-
-    def update_cell(self, name: str, **changes) -> None:
-        for c in self.record["cells"]:
-            if c["name"] == name:
-                c.update(changes)
-        self.save()
-
-
-def open_sweep(path: Path | str) -> Sweep:
-    """Open a sweep folder (RunError if it is not one, or its sweep.json is damaged)."""
-    path = Path(path)
-    if not (path / SWEEP_JSON).is_file():
-        raise RunError(f"{path} is not a sweep (no {SWEEP_JSON})")
-    try:
-        record = read_json(path / SWEEP_JSON)
-    except (OSError, ValueError) as e:
-        raise RunError(f"cannot read {path / SWEEP_JSON}: {e}") from None
-    if not isinstance(record, dict) or not isinstance(record.get("cells"), list) \
-            or not all(isinstance(c, dict) and {"name", "regimen", "run"} <= set(c) for c in record["cells"]):
-        raise RunError(f"{path / SWEEP_JSON} is damaged: expected a mapping with a list of cells "
-                       "(name, regimen, run each); the sweep is left as it is")
-    for key in ("seed", "episodes"):
-        if not isinstance(record.get(key), int) or isinstance(record.get(key), bool):
-            raise RunError(f"{path / SWEEP_JSON}: {key!r} is {record.get(key)!r}, expected a whole number; "
-                           "the sweep is left as it is")
-    return Sweep(path, record)
 
 
 @dataclass

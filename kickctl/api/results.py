@@ -172,7 +172,7 @@ def compare(*runs: Run | Path | str, plot: Path | str | None = None,
     from kickctl.comparison import ComparisonError
     from kickctl.comparison import compare as compare_runs
     from kickctl.comparison import run_curves, sweep_table
-    from kickctl.sweeps import SWEEP_JSON
+    from kickctl.runs import SWEEP_JSON
 
     if len(runs) == 1 and isinstance(runs[0], (list, tuple)):
         runs = tuple(runs[0])

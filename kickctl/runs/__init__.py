@@ -33,7 +33,8 @@ The package's modules, each one thing, every public name served here:
 :mod:`~kickctl.runs.atomic` (files that appear whole, with the umask's mode),
 :mod:`~kickctl.runs.trial_log` (``trials.jsonl``), :mod:`~kickctl.runs.provenance`
 (versions, git, :func:`machine_fingerprint`), :mod:`~kickctl.runs.lock` (pid liveness,
-the lock and its takeover), :mod:`~kickctl.runs.run` (:class:`Run`, folder naming) and
+the lock and its takeover), :mod:`~kickctl.runs.run` (:class:`Run`, folder naming),
+:mod:`~kickctl.runs.sweep` (a sweep folder's ``sweep.json``: :class:`Sweep`, :func:`open_sweep`) and
 :mod:`~kickctl.runs.errors` (:class:`RunError`).
 
 Damage is refused, never repaired: a ``run.json`` that is not a JSON object
@@ -48,11 +49,12 @@ from kickctl.runs.lock import RunLock, pid_alive
 from kickctl.runs.provenance import git_state, machine_fingerprint, now_iso, versions
 from kickctl.runs.run import (EPISODE_DONE, EVALUATION_JSON, FINAL_STATUSES, Run, evaluation_file, evaluation_label,
                               make_dir, validate_name)
+from kickctl.runs.sweep import SWEEP_JSON, Sweep, open_sweep
 from kickctl.runs.trial_log import TrialLog, read_log, read_trials, read_trials_checked
 
 __all__ = [
     "FINAL_STATUSES", "EPISODE_DONE", "Run", "RunError", "RunLock", "TrialLog", "read_json", "read_trials",
     "read_log", "read_trials_checked", "write_json_atomic", "write_text_atomic", "create_file", "validate_name",
     "make_dir", "pid_alive", "versions", "git_state", "machine_fingerprint", "now_iso",
-    "EVALUATION_JSON", "evaluation_file", "evaluation_label",
+    "EVALUATION_JSON", "evaluation_file", "evaluation_label", "SWEEP_JSON", "Sweep", "open_sweep",
 ]

@@ -157,7 +157,7 @@ def cells_for(long: bool, out: Path):
 def _stats(sweep: Path) -> dict[str, dict]:
     from kickctl.comparison import run_stats
     from kickctl.runs import Run
-    from kickctl.sweeps import open_sweep
+    from kickctl.runs import open_sweep
 
     sw = open_sweep(sweep)
     return {c["name"]: run_stats(Run.open(sw.path / c["run"])) for c in sw.record["cells"]}

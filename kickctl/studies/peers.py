@@ -403,7 +403,7 @@ def heldout_lines(tasks, sweep_path: Path, args) -> dict:
     template's ``heldout``: seed, sweep, table rows)."""
     from kickctl.comparison import describe, rank_test
     from kickctl.runs import Run
-    from kickctl.sweeps import open_sweep
+    from kickctl.runs import open_sweep
 
     sweep = open_sweep(sweep_path)
     cells = sweep.record["cells"]  # (default, LWR) pairs, one per task, in HELDOUT_TASKS order
