@@ -95,21 +95,25 @@ def test_descriptions_are_the_fields_docs(validator):
     defs = validator.schema["$defs"]
     # independent truth: the docstrings in the source, as Python's own attribute docs give them
     import ast
+    import importlib
     import inspect
+    import pkgutil
 
-    import kickctl.regimen.schema as mod
+    import kickctl.regimen.schema as pkg
 
-    tree = ast.parse(inspect.getsource(mod))
-    docs = {}
-    for cls in (n for n in tree.body if isinstance(n, ast.ClassDef)):
-        body = cls.body
-        for a, b in zip(body, body[1:]):
-            if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
-                docs[(cls.name, a.target.id)] = inspect.cleandoc(b.value.value)
+    docs, classes = {}, {}
+    for info in pkgutil.iter_modules(pkg.__path__):   # the schema package's modules
+        mod = importlib.import_module(f"{pkg.__name__}.{info.name}")
+        for cls in (n for n in ast.parse(inspect.getsource(mod)).body if isinstance(n, ast.ClassDef)):
+            classes[cls.name] = getattr(mod, cls.name)
+            body = cls.body
+            for a, b in zip(body, body[1:]):
+                if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(b.value, ast.Constant):
+                    docs[(cls.name, a.target.id)] = inspect.cleandoc(b.value.value)
     assert ("StageSpec", "tolerance") in docs
     for (cls, field), doc in docs.items():
         # a base class's fields (not itself in the schema) are documented in each model built on it
-        holders = [cls] if cls in defs else [sub.__name__ for sub in getattr(mod, cls).__subclasses__()]
+        holders = [cls] if cls in defs else [sub.__name__ for sub in classes[cls].__subclasses__()]
         assert holders and all(h in defs for h in holders), cls
         for holder in holders:
             assert defs[holder]["properties"][field]["description"] == doc, (holder, field)
