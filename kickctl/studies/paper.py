@@ -833,7 +833,7 @@ def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
     trial = cum("trial", "backend.py")[0] or cum("trial", "analytic.py")[0]
     step, n_steps = cum("<built-in method pybullet.stepSimulation>")
     flight = cum("fly_bounce_roll", "flight.py")[0]
-    execute = cum("_execute", "backend.py")[0]
+    execute = cum("execute", "pybullet/trial.py")[0]
     learner = cum("predict", "memory.py")[0]
     n = res.trials_total
     if total <= 0 or n == 0:
