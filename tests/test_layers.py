@@ -232,7 +232,7 @@ def test_a_violation_planted_in_a_copy_of_the_package_fails_the_check(tmp_path):
         "learning/memory.py": "\ndef _planted():\n    from kickctl.record import TrialRecord\n    return TrialRecord\n",
         "learning/stages.py": "\nimport kickctl.stopping\n",
         "learning/params.py": "\nfrom kickctl.backends.contract import ParameterSpace\n",
-        "backends/analytic.py": "\nfrom kickctl.backends.pybullet import scene\n",
+        "backends/analytic/backend.py": "\nfrom kickctl.backends.pybullet import scene\n",
     }
     for name, text in plants.items():
         path = package / name
@@ -240,11 +240,11 @@ def test_a_violation_planted_in_a_copy_of_the_package_fails_the_check(tmp_path):
     found = {(Path(v.file).relative_to(package).as_posix(), v.target): v.why for v in layers.violations(package)}
     assert set(found) == {("learning/memory.py", "kickctl.record"), ("learning/stages.py", "kickctl.stopping"),
                           ("learning/params.py", "kickctl.backends.contract"),
-                          ("backends/analytic.py", "kickctl.backends.pybullet.scene")}, found
+                          ("backends/analytic/backend.py", "kickctl.backends.pybullet.scene")}, found
     assert found[("learning/memory.py", "kickctl.record")].startswith("learning may not import record")
     assert found[("learning/stages.py", "kickctl.stopping")].startswith("learning may not import stopping")
     assert found[("learning/params.py", "kickctl.backends.contract")] == "backends is above learning/params"
-    assert found[("backends/analytic.py", "kickctl.backends.pybullet.scene")].startswith("a backend imports only")
+    assert found[("backends/analytic/backend.py", "kickctl.backends.pybullet.scene")].startswith("a backend imports only")
 
 
 # -- the backends from outside: the contract and the registry, a concrete backend only where allowed -----------
