@@ -1,4 +1,4 @@
-"""The studies behind the reports in docs/: one module per report, each with its template, run by name.
+"""The studies behind the reports in docs/: one module (or package) per report, each with its template, run by name.
 
 ``kickctl study list`` names them; ``kickctl study run NAME --out DIR [--jobs N] [--doc PATH]``
 regenerates one from an installed kickctl (its templates are package data, its regimens the ones
