@@ -1,4 +1,4 @@
-"""Statistics across the episodes of runs, and rank tests between runs.
+"""Statistics across the episodes of runs, and rank tests between runs: every number a comparison of runs reports.
 
 Per run and metric: mean ± standard error with n, median and interquartile
 range over the run's episodes. Between every pair of runs: a two-sided

@@ -1,4 +1,4 @@
-"""Decompositions found from data: probe the task, measure its sensitivities, write a staged regimen.
+"""Decompositions found from data: probe the task, measure its sensitivities, write a staged regimen (one pipeline).
 
 The paper's stages are made by hand; its section 5 proposes that the system
 explore a small part of the control manifold and find the decomposition

@@ -1,4 +1,4 @@
-"""Frozen-memory evaluation: kick with a learned model over the full range of conditions.
+"""Frozen-memory evaluation: kick with a learned model over the full range of conditions (one procedure, final or anytime).
 
 * :func:`evaluation_conditions`: the test conditions (initial conditions and
   wanted goal-plane crossings), drawn at random, on a grid, or at given points.

@@ -1,4 +1,4 @@
-"""Figures of runs (matplotlib, Agg backend, PNG files).
+"""Figures of runs (matplotlib, Agg backend, PNG files): every figure kickctl draws, on shared axes helpers.
 
 * :func:`goals_figure`: the paper's Figures 1 and 3: goal points as ``x``, the
   results as ``o``, each pair linked, for the last stage's goals (with the

@@ -1,4 +1,4 @@
-"""Trial records: the one format of a run's trial log, and the replay comparator.
+"""Trial records: the one format of a run's trial log, and its replay comparator (field by field of that format).
 
 A :class:`TrialRecord` is one executed trial as ``episodes/NNN/trials.jsonl``
 holds it, one JSON object a line. This module is the only place that turns a

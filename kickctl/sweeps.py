@@ -1,4 +1,4 @@
-"""Sweeps: regimen variants x the same seeds, as one set of runs.
+"""Sweeps: regimen variants x the same seeds, as one set of runs, from its grid to its last cell (one life cycle).
 
 A sweep's *cells* are the cross product of its regimens and the values of its
 grid keys (``--grid stages.0.tolerance=0.2,0.3``). Each cell is a normal run

@@ -1,4 +1,4 @@
-"""The Backend contract: what the learner may ask of a world that kicks.
+"""The Backend contract: what the learner may ask of a world that kicks (one contract: its records, base, capabilities).
 
 A backend executes one trial at a time: initial conditions ``x0`` (see
 :mod:`kickctl.tasks`) and a trajectory parameter vector ``h`` (the backend's

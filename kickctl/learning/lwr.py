@@ -1,4 +1,4 @@
-"""Locally weighted regression with PRESS-chosen neighbourhoods.
+"""Locally weighted regression with PRESS-chosen neighbourhoods: one estimator, and the linear algebra only it uses.
 
 The learner of the paper (section 2.2): to estimate ``h`` at a query ``x``, fit
 a weighted local polynomial (affine by default) to the ``k`` stored points

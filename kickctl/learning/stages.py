@@ -1,4 +1,4 @@
-"""Projections and the additive stack of stages (the paper's transfer learning, section 3.1).
+"""Projections and the additive stack of stages (the paper's transfer learning, section 3.1): the stack and its parts.
 
 A stage sees a projection of the conditions: some components of ``x0`` and some
 of ``xf`` (:class:`StagePlan`). Its learner maps that projection to its part

@@ -1,6 +1,6 @@
-"""The dimension study: one stage against stages on the 4-, 5- and 6-D rolling tasks, re-learning
-after the goal moves, and moved goals, with LWR and with each task's default learner (the GP forward
-model). One command, one report (docs/dimension.md).
+"""The dimension study, one report (docs/dimension.md): one stage against stages on the 4-, 5- and 6-D
+rolling tasks, re-learning after the goal moves, and moved goals, with LWR and with each task's default
+learner (the GP forward model). One command.
 
 Every cell is a run of one study (:mod:`kickctl.study`: one sweep, the same root seed and episode
 count for every cell), trained and then evaluated with its memory frozen, the 6-D pair's learning

@@ -1,7 +1,7 @@
-"""The deep-RL and evolution-strategy peers (SAC, TD3, PPO from Stable-Baselines3, CMA-ES) against the
-default learner and LWR on the rolling task, evaluation error against trials to 50,000 kicks on the analytic
-backend and 5,000 on PyBullet: about 3 core-hours, 1.5-2 hours on 2 cores, at the defaults (issue 34 item 4;
-docs/rl-peers.md).
+"""The RL peers study, one report: the deep-RL and evolution-strategy peers (SAC, TD3, PPO from Stable-Baselines3,
+CMA-ES) against the default learner and LWR on the rolling task, evaluation error against trials to 50,000 kicks
+on the analytic backend and 5,000 on PyBullet: about 3 core-hours, 1.5-2 hours on 2 cores, at the defaults
+(issue 34 item 4; docs/rl-peers.md).
 
 Usage::
 

@@ -1,4 +1,4 @@
-"""One training episode: demonstrations, then the stages in order, each until it shows prowess.
+"""One training episode: demonstrations, then the stages in order, each until it shows prowess (one state machine).
 
 :func:`train_episode` is the whole learning programme of a regimen on one
 backend, from an empty memory, driven by one seed. It calls ``on_trial`` with

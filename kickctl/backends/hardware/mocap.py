@@ -1,4 +1,4 @@
-"""Robust goal-plane crossing from raw motion-capture frames of the ball.
+"""Robust goal-plane crossing from raw motion-capture frames of the ball: one fit, and the steps only it uses.
 
 The paper's dominant error source was tracking: a passive marker tracker
 (OptiTrack V120:Trio, about 120 Hz) sporadically misidentifies the ball's dot

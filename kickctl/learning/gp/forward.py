@@ -1,4 +1,4 @@
-"""The Gaussian-process forward model: (x0 projection, h) -> xf projection, and its solve for h.
+"""The Gaussian-process forward model, (x0 projection, h) -> xf projection, and its solve for h: one model and its query.
 
 :meth:`GPForward.solve` finds the h in a box whose predicted outcome is nearest
 a target: a redundant h makes the inverse map one-to-many, the forward map is
