@@ -1,4 +1,4 @@
-"""Statistics across the episodes of runs, and rank tests between runs.
+"""Statistics across the episodes of runs, and rank tests between runs: every number a comparison of runs reports.
 
 Per run and metric: mean ± standard error with n, median and interquartile
 range over the run's episodes. Between every pair of runs: a two-sided
@@ -260,7 +260,7 @@ def sweep_table(path) -> dict[str, Any]:
     """
     from pathlib import Path
 
-    from kickctl.sweeps import open_sweep
+    from kickctl.runs import open_sweep
 
     sw = open_sweep(path)
     rec = sw.record
