@@ -217,21 +217,34 @@ def test_train_mlflow_without_mlflow_is_one_line_naming_the_extra_exit_2_and_mak
 
 # -- 7: result files get the umask's mode ------------------------------------------------------------
 
+#: the kickctl commands of one process, run one after another as a shell runs them (one interpreter
+#: started, not four: each start imports kickctl, a second of the suite); argv lists in sys.argv[1], as JSON
+_COMMANDS = ("import json, sys\n"
+             "from kickctl.cli import main\n"
+             "for argv in json.loads(sys.argv[1]):\n"
+             "    sys.argv = ['kickctl', *argv]\n"
+             "    try:\n"
+             "        main()\n"
+             "    except SystemExit as e:\n"
+             "        if e.code:\n"
+             "            sys.exit(f'kickctl {\" \".join(argv)}: exit {e.code}')\n")
+
+
 @pytest.mark.parametrize("umask", [0o022, 0o077])
 def test_result_files_keep_the_umasks_mode(tmp_path, umask):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-    def kickctl(*args):
-        r = subprocess.run([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, env=env, text=True,
-                           capture_output=True, timeout=300, umask=umask)
-        assert r.returncode == 0, r.stderr
-
-    kickctl("train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path, "--name", "r",
-            "--set", "evaluation.conditions=6")
-    kickctl("evaluate", tmp_path / "r")
-    kickctl("report", tmp_path / "r", "-o", tmp_path / "report.html")
-    kickctl("sweep", STAND, "--backend", "analytic", "--episodes", "1", "--grid", "stages.0.tolerance=0.1,0.2",
-            "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw")
+    commands = [
+        ["train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path, "--name", "r",
+         "--set", "evaluation.conditions=6"],
+        ["evaluate", tmp_path / "r"],
+        ["report", tmp_path / "r", "-o", tmp_path / "report.html"],
+        ["sweep", STAND, "--backend", "analytic", "--episodes", "1", "--grid", "stages.0.tolerance=0.1,0.2",
+         "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw"],
+    ]
+    # a fresh process under the umask, from its start (as a user's shell), running the four commands
+    r = subprocess.run([sys.executable, "-c", _COMMANDS, json.dumps([[str(a) for a in c] for c in commands])],
+                       cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, text=True, capture_output=True,
+                       timeout=300, umask=umask)
+    assert r.returncode == 0, r.stderr
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     names = {p.name for p in files}
     assert {"run.json", "summary.json", "regimen.yaml", "evaluation.json", "sweep.json", "trials.jsonl",
@@ -426,13 +439,41 @@ COMMANDS = ["train", "sweep", "evaluate", "compare-runs", "report", "export mlfl
             "decompose", "replay", "bridge"]
 
 
-@pytest.mark.parametrize("command", COMMANDS)
-def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraphs(command):
+_HELP_END = "--- end of help, exit "
+
+
+@pytest.fixture(scope="module")
+def helps() -> dict[str, tuple[int, str]]:
+    """Each command's ``--help`` at 80 columns: its exit code and stdout, by command. One process renders
+    them all (each with a new console, as a process of its own does), not eleven: each start imports kickctl."""
+    code = ("import sys\n"
+            "from kickctl.cli import main\n"
+            "for command in sys.argv[1:]:\n"
+            "    sys.argv = ['kickctl', *command.split(), '--help']\n"
+            "    try:\n"
+            "        main()\n"
+            "        status = 0\n"
+            "    except SystemExit as e:\n"
+            "        status = e.code or 0\n"
+            f"    print({_HELP_END!r} + str(status), flush=True)\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "80", "NO_COLOR": "1", "TERM": "dumb"}
-    r = subprocess.run([sys.executable, "-m", "kickctl.cli", *command.split(), "--help"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code, *COMMANDS], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 0, r.stderr
-    text = r.stdout
+    parts = r.stdout.split(_HELP_END)
+    assert len(parts) == len(COMMANDS) + 1, r.stdout
+    out, text = {}, parts[0]
+    for command, rest in zip(COMMANDS, parts[1:]):
+        status, _, following = rest.partition("\n")
+        out[command] = (int(status), text)
+        text = following
+    return out
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraphs(command, helps):
+    status, text = helps[command]
+    assert status == 0, text
     assert "…" not in text, text                         # no word cut short (backend_options.token_file)
     assert "``" not in text, text                        # no reST markup
     # the description's paragraphs (outside the option boxes) break only where the next word did not fit
