@@ -127,8 +127,12 @@ def _evaluations(sweep: Path) -> dict[str, bytes]:
     return {str(p.relative_to(sweep)): p.read_bytes() for p in sorted(sweep.glob("*/episodes/*/evaluation.json"))}
 
 
+#: the conditions of an evaluation long enough to be interrupted: 600 take about 0.7 s of one core (the
+#: stand, analytic), so the evaluations left after the first one's line take seconds, while the signal
+#: follows that line within milliseconds; a signal ignored still lets them all end (the tests fail)
+CONDITIONS = "evaluation.conditions=600"
 SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2",
-              "--set", "evaluation.conditions=1500")
+              "--set", CONDITIONS)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
@@ -172,7 +176,7 @@ def test_a_second_ctrl_c_still_records_the_sweep_as_interrupted(tmp_path):
 
 
 def test_ctrl_c_stops_kickctl_evaluate_with_130_saying_what_it_did(tmp_path):
-    run = train(tmp_path, "r", STAND, "--episodes", "3", "--set", "evaluation.conditions=1500")
+    run = train(tmp_path, "r", STAND, "--episodes", "3", "--set", CONDITIONS)
     proc = _kickctl("evaluate", run)
     try:
         _wait_for_line(proc, "mean error")
