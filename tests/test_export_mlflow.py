@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 import yaml
@@ -11,8 +13,20 @@ import yaml
 from clirun import cli
 from mlflow_server import _free_port
 
-mlflow = pytest.importorskip("mlflow", reason="MLflow is not installed (pip install -e '.[mlflow]')")
-from mlflow.tracking import MlflowClient  # noqa: E402
+if TYPE_CHECKING:
+    from mlflow.tracking import MlflowClient
+
+# (MLflow is imported by the tests that use it, not at collection: 3 s of every pytest-xdist worker's start,
+# while one worker runs this file)
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("mlflow") is None,
+                                reason="MLflow is not installed (pip install -e '.[mlflow]')")
+
+
+def _client(uri: str) -> MlflowClient:
+    """An MLflow client of the tracking server at ``uri``."""
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
 
 ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
@@ -73,7 +87,7 @@ def exported(server, run_dir):
 
 def test_export_logs_a_parent_per_run_and_a_nested_run_per_episode(server, run_dir, exported):
     assert exported["runs_created"] == 4
-    client = MlflowClient(tracking_uri=server)
+    client = _client(server)
     state = _server_state(client, "one")
     info = json.loads((run_dir / "run.json").read_text())
     key = f"{info['name']}@{info['start']}"
@@ -113,7 +127,7 @@ def test_export_logs_a_parent_per_run_and_a_nested_run_per_episode(server, run_d
 
 
 def test_exporting_twice_changes_nothing(server, run_dir, exported):
-    client = MlflowClient(tracking_uri=server)
+    client = _client(server)
     before = _server_state(client, "one")
     res = cli("export", "mlflow", run_dir, "--tracking-uri", server, "--experiment", "one", "--json")
     assert res.exit_code == 0
@@ -129,7 +143,7 @@ def test_a_sweep_exports_every_cell_and_live_logging_leaves_nothing_to_export(se
     res = cli("sweep", STAND, "--backend", "analytic", "--grid", "stages.0.tolerance=0.05,0.1", "--episodes", 1,
               "--set", "evaluation.conditions=5", "--out", tmp_path, "--name", "sw", "--mlflow", server, env=env)
     assert res.exit_code == 0, res.stderr
-    client = MlflowClient(tracking_uri=server)
+    client = _client(server)
     live = _server_state(client, "live")
     assert len(live) == 2 + 2
     assert {s["tags"].get("sweep") for s in live.values()} == {"sw"}
@@ -148,7 +162,7 @@ def test_train_with_mlflow_logs_the_run(server, tmp_path):
     res = cli("train", STAND, "--backend", "analytic", "--episodes", 1, "--out", tmp_path, "--name", "t",
               "--mlflow", server, "--no-figures", env={"MLFLOW_EXPERIMENT_NAME": "train"})
     assert res.exit_code == 0, res.stderr
-    state = _server_state(MlflowClient(tracking_uri=server), "train")
+    state = _server_state(_client(server), "train")
     (child,) = [s for k, s in state.items() if k[1] == "0"]
     assert [s for s, _ in child["metrics"]["error"]] == [r["trial"] for r in _records(tmp_path / "t", 0)
                                                          if r["error"] is not None]
