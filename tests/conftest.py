@@ -67,30 +67,23 @@ def pytest_generate_tests(metafunc):
         metafunc.parametrize("global_random_seed", parse_seeds(os.environ.get(SEED_VARIABLE)))
 
 
-#: The slowest test files, by file name (wherever they sit under tests/), slowest first (seconds of one
-#: worker on the idle 2-core machine, about: test_sweep 58 and test_newuser37 57 down to the last ones' 15).
-#: They run first, the other files after them in their collection order: see
-#: :func:`pytest_collection_modifyitems`. A file missing from the list only runs later; a name no file has
-#: is ignored.
-SLOWEST_FIRST = (
-    "test_sweep.py", "test_newuser37.py", "test_hardware_safety.py", "test_report.py",
-    "test_learner_conformance.py", "test_cli.py", "test_loops.py", "test_episode.py", "test_portability.py",
-    "test_golden.py", "test_docs_commands.py", "test_rl_peers.py", "test_report_pieces.py",
-    "test_hardware_e2e.py", "test_rl_peers_report.py", "test_export_mlflow.py", "test_botorch.py",
-    "test_peers_report.py", "test_model_kept.py", "test_paper_report.py",
-)
-
-
 def pytest_collection_modifyitems(config, items):
-    """Put the files of :data:`SLOWEST_FIRST` first, in its order, each file's tests kept together and in
-    order (a stable sort on the file's rank).
+    """Put the test files marked ``cost`` first, the costliest first, each file's tests kept together and in
+    order (a stable sort on the file's mark); the other files follow in their collection order.
 
-    ``--dist loadfile --no-loadscope-reorder`` (pyproject's addopts) hands the files to the two xdist workers
-    in this order, each to the next worker free: the longest files start first and the short ones fill
-    the end, so neither worker idles while the other finishes a slow file (xdist's own order, by number of
-    tests, put the slow files of few tests, Ray's and the RL study's, last)."""
-    rank = {name: i for i, name in enumerate(SLOWEST_FIRST)}
-    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))
+    A slow file says so (at its end), ``pytestmark = pytest.mark.cost(58)``: about the seconds it takes on one
+    worker of the idle 2-core machine (only the order matters). ``--dist loadfile --no-loadscope-reorder``
+    (pyproject's addopts) hands the files to the two xdist workers in this order, each to the next worker
+    free: the longest files start first and the short ones fill the end, so neither worker idles while the
+    other finishes a slow file (xdist's own order, by number of tests, put the slow files of few tests,
+    Ray's sweeps and the RL study, last)."""
+
+    def cost(item) -> float:
+        module = item.getparent(pytest.Module)
+        mark = module.get_closest_marker("cost") if module is not None else None
+        return float(mark.args[0]) if mark is not None else 0.0
+
+    items.sort(key=lambda item: -cost(item))
 
 
 def pytest_collection_finish(session):

@@ -220,3 +220,8 @@ def test_python_api_page_runs(tmp_path, monkeypatch, capsys):
         assert sorted(p.name for p in (run / "episodes").iterdir()) == ["000", "001"]
         assert all((run / "episodes" / e / "evaluation.json").is_file() for e in ("000", "001"))
     assert [line.split()[0] for line in out[1:]] == ["exact", "noisy", "exact", "noisy"]
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(27)

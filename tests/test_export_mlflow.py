@@ -183,3 +183,8 @@ def test_an_unreachable_server_is_one_line_and_exit_1_before_any_trial(tmp_path,
               "--mlflow", f"http://127.0.0.1:{port}")
     assert res.exit_code == 1 and res.stderr.count("\n") == 1 and "MLflow tracking server" in res.stderr
     assert not (tmp_path / "x").exists()
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = [pytestmark, pytest.mark.cost(20)]

@@ -122,3 +122,8 @@ def test_every_case_replays_the_regimen_its_command_runs_today(name):
     today = plain(_case_regimen_today(name))
     changed = sorted(k for k in recorded.keys() | today.keys() if recorded.get(k) != today.get(k))
     assert not changed, f"{name}: the recording's regimen differs from today's in {changed}: re-record the case"
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(27)

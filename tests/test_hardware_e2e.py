@@ -23,7 +23,7 @@ from kickctl.tasks import STAND  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 REGIMEN = ROOT / "regimens" / "stand-kick.yaml"
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.cost(20)]
 
 
 def _demo_overrides():

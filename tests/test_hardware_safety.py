@@ -258,3 +258,8 @@ def test_bridge_help_names_its_default():
     r = subprocess.run([sys.executable, "-m", "kickctl.cli", "train", "--help"], capture_output=True, text=True,
                        cwd=ROOT, timeout=60, env=dict(os.environ, COLUMNS="200", NO_COLOR="1"))
     assert "tcp://127.0.0.1:47300" in r.stdout
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(45)

@@ -293,3 +293,8 @@ def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
     if not (i == 0 and len(U) == 0 and learner.uses_memory):
         a, b = stack.stage_output(i, x0, xf)[0], copy.stage_output(i, x0, xf)[0]
         assert a.tobytes() == b.tobytes()
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(38)

@@ -207,3 +207,8 @@ def test_spread_goals_land_where_the_memory_is_thinnest():
                     mem.add(r.xf[3:], r.h)
         gaps[sampling] = float(np.mean(g))
     assert gaps["spread"] > 1.2 * gaps["uniform"], gaps
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(35)

@@ -218,3 +218,8 @@ def test_kernel_values_are_scikit_learns_bit_for_bit(d):
         c, length, noise = kernel_values(theta, d)
         want = sklearn_values(k)
         assert (c, noise) == (want[0], want[2]) and length.tobytes() == np.ascontiguousarray(want[1]).tobytes()
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(17)

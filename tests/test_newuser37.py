@@ -488,3 +488,8 @@ def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraph
             assert len(a) + 1 + len(b.split()[0]) > 79, f"a hard line break after {a!r}"
     if command == "train":
         assert "backend_options.token_file=FILE" in text
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(25)

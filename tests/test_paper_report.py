@@ -232,3 +232,8 @@ def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
                      "## Why: measured evidence", "## What the improved regimens change, and why",
                      "## Limitations of this report"]
     assert len(check_markdown(text)) >= 8 and text.endswith("\n\n")
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(15)

@@ -185,3 +185,8 @@ def test_an_edited_cell_refuses_the_reused_sweep(tiny):
     with pytest.raises(FingerprintMismatch, match=r"cell 00-stand-kick-noisy-gp: budget: 1 -> "):
         peers.run_cells(cells, episodes=1, seed=peers.HELDOUT_SEED, jobs=1, out=out, name="defaults", at=None,
                         backend="analytic", log=print)
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(18)

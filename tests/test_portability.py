@@ -134,3 +134,8 @@ def test_a_ray_task_continues_on_a_worker_with_other_cpu_settings(tmp_path):
     assert summary["resumed_after"] == len(lines) and not mismatch
     assert got[job.key][: len(lines)] == lines and len(got[job.key]) == summary["trials_total"] > len(lines)
     assert summary["machine"] == _fingerprint("zen") != _fingerprint("sandybridge")  # it ran with the other kernels
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(30)

@@ -263,3 +263,8 @@ def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path
     def timeless(e):
         return {k: v for k, v in json.loads(json.dumps(e)).items() if k != "evaluated_at"}
     assert timeless(run.evaluation(written[0])) == timeless(reference[(str(run.path), written[0])])
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(58)
