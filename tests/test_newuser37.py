@@ -131,13 +131,12 @@ def _evaluations(sweep: Path) -> dict[str, bytes]:
 #: stand, analytic), so the evaluations left after the first one's line take seconds, while the signal
 #: follows that line within milliseconds; a signal ignored still lets them all end (the tests fail)
 CONDITIONS = "evaluation.conditions=600"
-SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2",
-              "--set", CONDITIONS)
+SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_sweeps_evaluation_stops_it_and_resume_does_only_what_is_left(tmp_path, sig):
-    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--set", CONDITIONS, "--out", tmp_path, "--name", "sw")
     try:
         _wait_for_line(proc, "mean error")               # the first evaluation ended; three are left
         proc.send_signal(sig)
@@ -161,7 +160,11 @@ def test_a_signal_during_a_sweeps_evaluation_stops_it_and_resume_does_only_what_
 
 
 def test_a_second_ctrl_c_still_records_the_sweep_as_interrupted(tmp_path):
-    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    # (1500 conditions, as before the others went to 600: the second signal is meant to land while the first
+    # one's stop winds the evaluation down, and one run at 600 on a loaded machine saw it land after, where
+    # sweep.json stayed 'running')
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--set", "evaluation.conditions=1500", "--out", tmp_path,
+                    "--name", "sw")
     try:
         _wait_for_line(proc, "mean error")
         proc.send_signal(signal.SIGINT)
