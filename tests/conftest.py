@@ -67,6 +67,25 @@ def pytest_generate_tests(metafunc):
         metafunc.parametrize("global_random_seed", parse_seeds(os.environ.get(SEED_VARIABLE)))
 
 
+def pytest_collection_modifyitems(config, items):
+    """Put the test files marked ``cost`` first, the costliest first, each file's tests kept together and in
+    order (a stable sort on the file's mark); the other files follow in their collection order.
+
+    A slow file says so (at its end), ``pytestmark = pytest.mark.cost(58)``: about the seconds it takes on one
+    worker of the idle 2-core machine (only the order matters). ``--dist loadfile --no-loadscope-reorder``
+    (pyproject's addopts) hands the files to the two xdist workers in this order, each to the next worker
+    free: the longest files start first and the short ones fill the end, so neither worker idles while the
+    other finishes a slow file (xdist's own order, by number of tests, put the slow files of few tests,
+    Ray's sweeps and the RL study, last)."""
+
+    def cost(item) -> float:
+        module = item.getparent(pytest.Module)
+        mark = module.get_closest_marker("cost") if module is not None else None
+        return float(mark.args[0]) if mark is not None else 0.0
+
+    items.sort(key=lambda item: -cost(item))
+
+
 def pytest_collection_finish(session):
     """Start the MLflow tracking server of tests/test_export_mlflow.py now, if those tests are to run, so that
     its slow start (a fresh store migrated: 10-30 s of one core) overlaps the tests before them."""

@@ -127,13 +127,16 @@ def _evaluations(sweep: Path) -> dict[str, bytes]:
     return {str(p.relative_to(sweep)): p.read_bytes() for p in sorted(sweep.glob("*/episodes/*/evaluation.json"))}
 
 
-SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2",
-              "--set", "evaluation.conditions=1500")
+#: the conditions of an evaluation long enough to be interrupted: 600 take about 0.7 s of one core (the
+#: stand, analytic), so the evaluations left after the first one's line take seconds, while the signal
+#: follows that line within milliseconds; a signal ignored still lets them all end (the tests fail)
+CONDITIONS = "evaluation.conditions=600"
+SWEEP_ARGS = ("--backend", "analytic", "--episodes", "2", "--grid", "stages.0.tolerance=0.1,0.2")
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_sweeps_evaluation_stops_it_and_resume_does_only_what_is_left(tmp_path, sig):
-    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--set", CONDITIONS, "--out", tmp_path, "--name", "sw")
     try:
         _wait_for_line(proc, "mean error")               # the first evaluation ended; three are left
         proc.send_signal(sig)
@@ -157,7 +160,11 @@ def test_a_signal_during_a_sweeps_evaluation_stops_it_and_resume_does_only_what_
 
 
 def test_a_second_ctrl_c_still_records_the_sweep_as_interrupted(tmp_path):
-    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--out", tmp_path, "--name", "sw")
+    # (1500 conditions, as before the others went to 600: the second signal is meant to land while the first
+    # one's stop winds the evaluation down, and one run at 600 on a loaded machine saw it land after, where
+    # sweep.json stayed 'running')
+    proc = _kickctl("sweep", STAND, *SWEEP_ARGS, "--set", "evaluation.conditions=1500", "--out", tmp_path,
+                    "--name", "sw")
     try:
         _wait_for_line(proc, "mean error")
         proc.send_signal(signal.SIGINT)
@@ -172,7 +179,7 @@ def test_a_second_ctrl_c_still_records_the_sweep_as_interrupted(tmp_path):
 
 
 def test_ctrl_c_stops_kickctl_evaluate_with_130_saying_what_it_did(tmp_path):
-    run = train(tmp_path, "r", STAND, "--episodes", "3", "--set", "evaluation.conditions=1500")
+    run = train(tmp_path, "r", STAND, "--episodes", "3", "--set", CONDITIONS)
     proc = _kickctl("evaluate", run)
     try:
         _wait_for_line(proc, "mean error")
@@ -217,21 +224,34 @@ def test_train_mlflow_without_mlflow_is_one_line_naming_the_extra_exit_2_and_mak
 
 # -- 7: result files get the umask's mode ------------------------------------------------------------
 
+#: the kickctl commands of one process, run one after another as a shell runs them (one interpreter
+#: started, not four: each start imports kickctl, a second of the suite); argv lists in sys.argv[1], as JSON
+_COMMANDS = ("import json, sys\n"
+             "from kickctl.cli import main\n"
+             "for argv in json.loads(sys.argv[1]):\n"
+             "    sys.argv = ['kickctl', *argv]\n"
+             "    try:\n"
+             "        main()\n"
+             "    except SystemExit as e:\n"
+             "        if e.code:\n"
+             "            sys.exit(f'kickctl {\" \".join(argv)}: exit {e.code}')\n")
+
+
 @pytest.mark.parametrize("umask", [0o022, 0o077])
 def test_result_files_keep_the_umasks_mode(tmp_path, umask):
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-
-    def kickctl(*args):
-        r = subprocess.run([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, env=env, text=True,
-                           capture_output=True, timeout=300, umask=umask)
-        assert r.returncode == 0, r.stderr
-
-    kickctl("train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path, "--name", "r",
-            "--set", "evaluation.conditions=6")
-    kickctl("evaluate", tmp_path / "r")
-    kickctl("report", tmp_path / "r", "-o", tmp_path / "report.html")
-    kickctl("sweep", STAND, "--backend", "analytic", "--episodes", "1", "--grid", "stages.0.tolerance=0.1,0.2",
-            "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw")
+    commands = [
+        ["train", STAND, "--backend", "analytic", "--episodes", "1", "--out", tmp_path, "--name", "r",
+         "--set", "evaluation.conditions=6"],
+        ["evaluate", tmp_path / "r"],
+        ["report", tmp_path / "r", "-o", tmp_path / "report.html"],
+        ["sweep", STAND, "--backend", "analytic", "--episodes", "1", "--grid", "stages.0.tolerance=0.1,0.2",
+         "--set", "evaluation.conditions=6", "--out", tmp_path, "--name", "sw"],
+    ]
+    # a fresh process under the umask, from its start (as a user's shell), running the four commands
+    r = subprocess.run([sys.executable, "-c", _COMMANDS, json.dumps([[str(a) for a in c] for c in commands])],
+                       cwd=ROOT, env={**os.environ, "PYTHONPATH": str(ROOT)}, text=True, capture_output=True,
+                       timeout=300, umask=umask)
+    assert r.returncode == 0, r.stderr
     files = [p for p in tmp_path.rglob("*") if p.is_file()]
     names = {p.name for p in files}
     assert {"run.json", "summary.json", "regimen.yaml", "evaluation.json", "sweep.json", "trials.jsonl",
@@ -426,13 +446,41 @@ COMMANDS = ["train", "sweep", "evaluate", "compare-runs", "report", "export mlfl
             "decompose", "replay", "bridge"]
 
 
-@pytest.mark.parametrize("command", COMMANDS)
-def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraphs(command):
+_HELP_END = "--- end of help, exit "
+
+
+@pytest.fixture(scope="module")
+def helps() -> dict[str, tuple[int, str]]:
+    """Each command's ``--help`` at 80 columns: its exit code and stdout, by command. One process renders
+    them all (each with a new console, as a process of its own does), not eleven: each start imports kickctl."""
+    code = ("import sys\n"
+            "from kickctl.cli import main\n"
+            "for command in sys.argv[1:]:\n"
+            "    sys.argv = ['kickctl', *command.split(), '--help']\n"
+            "    try:\n"
+            "        main()\n"
+            "        status = 0\n"
+            "    except SystemExit as e:\n"
+            "        status = e.code or 0\n"
+            f"    print({_HELP_END!r} + str(status), flush=True)\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT), "COLUMNS": "80", "NO_COLOR": "1", "TERM": "dumb"}
-    r = subprocess.run([sys.executable, "-m", "kickctl.cli", *command.split(), "--help"], cwd=ROOT, env=env,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run([sys.executable, "-c", code, *COMMANDS], cwd=ROOT, env=env, capture_output=True, text=True,
+                       timeout=120)
     assert r.returncode == 0, r.stderr
-    text = r.stdout
+    parts = r.stdout.split(_HELP_END)
+    assert len(parts) == len(COMMANDS) + 1, r.stdout
+    out, text = {}, parts[0]
+    for command, rest in zip(COMMANDS, parts[1:]):
+        status, _, following = rest.partition("\n")
+        out[command] = (int(status), text)
+        text = following
+    return out
+
+
+@pytest.mark.parametrize("command", COMMANDS)
+def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraphs(command, helps):
+    status, text = helps[command]
+    assert status == 0, text
     assert "…" not in text, text                         # no word cut short (backend_options.token_file)
     assert "``" not in text, text                        # no reST markup
     # the description's paragraphs (outside the option boxes) break only where the next word did not fit
@@ -443,3 +491,8 @@ def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraph
             assert len(a) + 1 + len(b.split()[0]) > 79, f"a hard line break after {a!r}"
     if command == "train":
         assert "backend_options.token_file=FILE" in text
+
+
+#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(25)
