@@ -403,11 +403,24 @@ def run_sweep(sweep: Sweep, runs: Sequence[tuple[Run, Any]], *, executor, evalua
                     c["evaluated"] = True
     except KeyboardInterrupt:  # a second Ctrl-C: stop now, but say so in sweep.json
         broken = True
+    while True:  # a Ctrl-C that lands while the end is written is one more: the end is written again
+        try:
+            status = _record_end(sweep, broken=broken or stopped())
+            break
+        except KeyboardInterrupt:
+            broken = True
+    return SweepResult(sweep, status, trained, n_eval)
+
+
+def _record_end(sweep: Sweep, *, broken: bool) -> str:
+    """Write how the sweep ended into ``sweep.json`` (atomically, so writing it again is safe): ``broken``
+    (stopped, or a KeyboardInterrupt) leaves a cell that was running ``interrupted``, and the sweep too."""
+    if broken:
         for c in sweep.record["cells"]:
             if c.get("status") == "running":
                 c["status"] = "interrupted"
     statuses = [c.get("status") for c in sweep.record["cells"]]
-    if broken or stopped() or "interrupted" in statuses or "running" in statuses:
+    if broken or "interrupted" in statuses or "running" in statuses:
         status = "interrupted"
     elif "failed" in statuses:
         status = "failed"
@@ -415,7 +428,7 @@ def run_sweep(sweep: Sweep, runs: Sequence[tuple[Run, Any]], *, executor, evalua
         status = "completed"
     sweep.record.update(status=status, end=now_iso())
     sweep.save()
-    return SweepResult(sweep, status, trained, n_eval)
+    return status
 
 
 def check_cells(cells: Sequence[Cell], resolved: Sequence, backends: dict[BackendSpec, Any]) -> None:

@@ -304,6 +304,40 @@ def test_the_sweep_table_after_an_interrupt_counts_finished_episodes_only(tmp_pa
     assert "not started" in lines[3] and "not started" in lines[4] and "0 ± 0" not in "\n".join(lines)
 
 
+def test_a_ctrl_c_while_the_sweeps_end_is_written_still_leaves_it_interrupted(tmp_path, monkeypatch):
+    """The race a second Ctrl-C can hit: it lands while sweep.json is being written at the end. The end is
+    written again, so the file never stays ``running`` (a KeyboardInterrupt raised by the first write)."""
+    from kickctl import sweeps as sw
+    from kickctl.executors import InProcess
+    from kickctl.runs import Sweep
+
+    cells = sw.plan_cells([str(STAND)], [])
+    resolved = sw.resolve_cells(cells, ["budget=12"], None, "analytic")
+    built = sw.backends_for(resolved)
+    real_save = Sweep.save
+
+    try:
+        sweep, runs = sw.create_sweep(tmp_path, "sw", cells, resolved, sets=["budget=12"],
+                                      seed=resolved[0].regimen.seed, episodes=1, backend="analytic", grid=[],
+                                      executor="local", jobs=1, backends=built)
+        done = {"first": False}
+
+        def first_write_only(self):  # the cells' updates during training pass untouched
+            if not self.record.get("end") or done["first"]:
+                return real_save(self)
+            done["first"] = True
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(Sweep, "save", first_write_only)
+        result = sw.run_sweep(sweep, runs, executor=InProcess(built), evaluate=False)
+    finally:
+        for b in built.values():
+            b.close()
+    assert done["first"]
+    assert result.status == "interrupted"
+    assert json.loads((sweep.path / "sweep.json").read_text())["status"] == "interrupted"
+
+
 # -- 11: progress lines ---------------------------------------------------------------------------------
 
 def test_progress_lines_count_trials_in_words_and_give_each_stages_unit(capsys):
