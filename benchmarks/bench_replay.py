@@ -1,6 +1,6 @@
 """How far another CPU moves a replayed episode: the measurement behind the replay tolerance.
 
-Every golden case (tests/golden/cases.py) is replayed, teacher-forced, in a fresh process
+Every golden case (tests/support/golden.py) is replayed, teacher-forced, in a fresh process
 under each setting below, which stands in for another x86-64 CPU on this one: other
 OpenBLAS kernels (``OPENBLAS_CORETYPE``) and numpy dispatching to older SIMD code
 (``NPY_DISABLE_CPU_FEATURES``), both set before numpy is imported. The comparator records,
@@ -39,7 +39,7 @@ SETTINGS = {
 _CHILD = """
 import json, sys
 sys.path.insert(0, {root!r})
-from tests.golden.cases import CASES, replay_case
+from tests.support.golden import CASES, replay_case
 worst = {{}}
 names = {names!r} or list(CASES)
 for n in names:

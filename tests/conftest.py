@@ -5,14 +5,14 @@ The backends come per task and per world, named for both, so that a test says wh
 regimen with its backend in a third). Each is built once per test module (module scope, as the files
 built them before) and closed at its end.
 
-Shared plain helpers (not fixtures) live beside this file as modules: ``clirun`` (the CLI through
-Typer's runner), ``worlds``, ``toy_cell``, ``flights``, ``gp_data``.
+Shared plain helpers (not fixtures) live in the package :mod:`tests.support` (``clirun``: the CLI through
+Typer's runner, ``processes``, ``worlds``, ``toy_cell``, ``flights``, ``gp_data``, ``golden``, ...).
 
 ``global_random_seed`` (as scikit-learn's): the seed of a statistical test, one that asserts something
 about a random draw (a rate, a mean, a coverage, a convergence), so that its claim is checked for more
 than one trusted seed. The seeds come from the environment variable ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED``:
 
-* unset or empty: one fixed seed, :data:`DEFAULT_SEED` (42), so a plain run is quick and reproducible;
+* unset or empty: one fixed seed, :data:`tests.support.seeds.DEFAULT_SEED` (42), so a plain run is quick and reproducible;
 * an integer ``N``: that seed;
 * a range ``A-B``: every seed from A to B inclusive (each test runs once per seed);
 * a list ``A,B,C`` (items may be ranges): those seeds;
@@ -31,35 +31,7 @@ import os
 import pytest
 
 from kickctl.tasks import ROLLING, STAND
-
-#: The seed of ``global_random_seed`` when ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` is not set.
-DEFAULT_SEED = 42
-#: The seeds ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED=all`` runs.
-ALL_SEEDS = range(100)
-SEED_VARIABLE = "KICKCTL_TESTS_GLOBAL_RANDOM_SEED"
-
-
-def parse_seeds(text: str | None) -> list[int]:
-    """The seeds a value of ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED`` names (see the module docstring)."""
-    text = (text or "").strip()
-    if not text:
-        return [DEFAULT_SEED]
-    if text.lower() == "all":
-        return list(ALL_SEEDS)
-    seeds: list[int] = []
-    for item in text.split(","):
-        a, sep, b = item.strip().partition("-")
-        try:
-            lo = int(a)
-            hi = int(b) if sep else lo
-        except ValueError:
-            raise ValueError(f"{SEED_VARIABLE}={text!r}: expected 'all', a seed, a range 'A-B' or a list of "
-                             "them separated by commas") from None
-        if lo < 0 or hi < lo:
-            raise ValueError(f"{SEED_VARIABLE}={text!r}: a range must be 'A-B' with 0 <= A <= B")
-        seeds.extend(s for s in range(lo, hi + 1) if s not in seeds)
-    return seeds
-
+from tests.support.seeds import SEED_VARIABLE, parse_seeds
 
 def pytest_generate_tests(metafunc):
     """Parametrise ``global_random_seed`` over the seeds the environment names."""
@@ -76,7 +48,7 @@ def pytest_collection_finish(session):
             or hasattr(session.config, "workerinput"):  # a pytest-xdist worker: its fixture starts one if it runs them
         return
     if any(item.nodeid.startswith("tests/test_export_mlflow.py") for item in session.items):
-        import mlflow_server
+        from tests.support import mlflow_server
 
         session.config.kickctl_mlflow_server = mlflow_server.start()
 
@@ -137,7 +109,7 @@ def drawn(monkeypatch):
 
 class _Drawn:
     """The figures saved so far: ``drawn[path]`` the Figure, ``drawn.check(path)`` its PNG checked
-    (:func:`check_png` at the figure's size and dpi)."""
+    (:func:`tests.support.figures.check_png` at the figure's size and dpi)."""
 
     def __init__(self):
         self.saved: dict = {}
@@ -154,26 +126,8 @@ class _Drawn:
         """The Figure saved at ``path``, after checking the PNG there is a picture of it."""
         from pathlib import Path
 
+        from tests.support.figures import check_png
+
         fig, dpi = self.saved[Path(path).resolve()]
         check_png(path, size=fig.get_size_inches() * dpi, **kw)
         return fig
-
-
-def check_png(path, *, size=None, min_ink: float = 0.01):
-    """Decode a PNG written by matplotlib and check it is a picture: RGB(A), of ``size`` (width, height) in
-    pixels when given (to a pixel), and not blank (at least ``min_ink`` of its pixels differ from the
-    background, its most common colour). No pixel is compared with a reference: fonts and anti-aliasing
-    differ between machines."""
-    import matplotlib.image as mpimg
-    import numpy as np
-
-    img = mpimg.imread(path)
-    assert img.ndim == 3 and img.shape[2] in (3, 4), img.shape
-    if size is not None:
-        w, h = size
-        assert abs(img.shape[1] - w) <= 1 and abs(img.shape[0] - h) <= 1, (img.shape, w, h)
-    rgb = np.round(img[..., :3] * 255).astype(np.uint8).reshape(-1, 3)
-    colours, counts = np.unique(rgb, axis=0, return_counts=True)
-    ink = 1.0 - counts.max() / len(rgb)
-    assert ink >= min_ink, f"{path}: only {ink:.2%} of the pixels are not the background"
-    return img

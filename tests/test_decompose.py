@@ -13,7 +13,7 @@ from kickctl.decompose import (COUPLING, OUTCOMES, Sensitivities, analyse, decom
                                run_probes, write_regimen)
 from kickctl.regimen import load_regimen, regimen_from_text
 from kickctl.tasks import get_task
-from tests.golden.cases import R
+from tests.support.golden import R
 
 
 @pytest.fixture(scope="module")

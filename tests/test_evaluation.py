@@ -19,7 +19,7 @@ from kickctl.runs import Run
 from kickctl.tasks import ROLLING, STAND
 from kickctl.training.episode import train_episode
 
-# The paper's four stages on the analytic backend, as tests/test_episode.py trains them.
+# The paper's four stages on the analytic backend, as tests/training/test_episode.py trains them.
 STAGED = ["backend=analytic", "stages.2.h=[loft]", "stages.3.h=[yaw]",
           "stages.2.x0=[speed,angle]", "stages.3.x0=[speed,angle]"]
 

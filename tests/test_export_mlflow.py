@@ -8,21 +8,21 @@ from pathlib import Path
 import pytest
 import yaml
 
-from clirun import cli
-from mlflow_server import _free_port
+from tests.support.clirun import cli
+from tests.support.mlflow_server import _free_port
 
 mlflow = pytest.importorskip("mlflow", reason="MLflow is not installed (pip install -e '.[mlflow]')")
 from mlflow.tracking import MlflowClient  # noqa: E402
+from tests.support.paths import ROOT  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 
 @pytest.fixture(scope="module")
 def server(request, tmp_path_factory):
-    """``mlflow server`` on a SQLite store, on loopback (tests/mlflow_server.py): the one conftest started
+    """``mlflow server`` on a SQLite store, on loopback (tests/support/mlflow_server.py): the one conftest started
     early, else one started here; stopped (its process group) at the end."""
-    import mlflow_server
+    from tests.support import mlflow_server
 
     srv = getattr(request.config, "kickctl_mlflow_server", None)
     if srv is None:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import pickle
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,8 +22,8 @@ from kickctl.evaluation import evaluation_conditions
 from kickctl.regimen import RegimenError, check_against_backend, dump_regimen, regimen_from_text, resolve_regimen
 from kickctl.tasks import ROLLING, ROLLING_5D, ROLLING_6D, STAND, TASKS, task_of
 from kickctl.training import BackendSpec, build_backend
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 
 

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clirun import cli
+from tests.support.clirun import cli
 
-import browser
+from tests.support import browser
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 NO_CHROMIUM = "headless Chromium is not installed (apt-get install chromium; .ci/run installs it)"
 

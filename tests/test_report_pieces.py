@@ -21,10 +21,10 @@ from kickctl.cli import app
 from kickctl.comparison import episode_metrics, evaluation_stats, learning_curve, stage_stats
 from kickctl.plots import BOX_METRICS, box_figure, comparison_figure, evaluation_figure, kicks_figure, learned_figure
 from kickctl.runs import Run
-from conftest import check_png
+from tests.support.figures import check_png
+from tests.support.paths import DATA, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-ROLLING = Path(__file__).resolve().parent / "data" / "rolling-analytic.yaml"
+ROLLING = DATA / "rolling-analytic.yaml"
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 

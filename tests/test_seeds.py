@@ -2,7 +2,7 @@
 
 import pytest
 
-from conftest import ALL_SEEDS, DEFAULT_SEED, parse_seeds
+from tests.support.seeds import ALL_SEEDS, DEFAULT_SEED, parse_seeds
 
 
 @pytest.mark.parametrize("text,seeds", [(None, [DEFAULT_SEED]), ("", [DEFAULT_SEED]), (" 7 ", [7]),

@@ -11,8 +11,8 @@ from typer.testing import CliRunner
 
 from kickctl.cli import app
 from kickctl.stats import improvement_interval, iqm, iqm_interval, probability_of_improvement
+from tests.support.paths import ROOT
 
-ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
 
 def brute_iqm(values):

@@ -13,10 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from clirun import cli
 from kickctl.sweeps import parse_grid, plan_cells, split_values
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
 #: every cell's budget: long enough for the kills below (150 trials into an episode), half the file's 400
 BUDGET = ["--set", "budget=200"]

@@ -14,15 +14,12 @@ import kickctl
 from kickctl.api import UsageError
 from kickctl.regimen import RegimenError
 from kickctl.runs import RunError
+from tests.support.paths import ROOT
+from tests.support.processes import trials_bytes
 
-ROOT = Path(__file__).resolve().parents[1]
 STAND = str(ROOT / "regimens" / "stand-kick.yaml")
 #: the analytic stand task at a CI size: 2 episodes of at most 30 trials
 SMALL = dict(backend="analytic", seed=17, episodes=2, sets=["budget=30"])
-
-
-def trials_bytes(run: Path, ep: int) -> bytes:
-    return (Path(run) / "episodes" / f"{ep:03d}" / "trials.jsonl").read_bytes()
 
 
 @pytest.fixture(scope="module")

@@ -12,11 +12,11 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from flights import reference_flight
 from kickctl.backends import TrialOutcome, make_backend
 from kickctl.backends.analytic import DEMO_LAUNCH_VELOCITY, AnalyticBackend, fly_to_plane
 from kickctl.backends.physics import drag_per_m
 from kickctl.tasks import ROLLING, STAND
+from tests.support.flights import reference_flight
 
 G = 9.81
 

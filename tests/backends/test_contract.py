@@ -19,7 +19,7 @@ from kickctl.backends.contract import (RECORDED, ForwardKinematics, JointLimited
 from kickctl.backends.hardware import HardwareBackend
 from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell
 from kickctl.tasks import ROLLING, STAND
-from toy_cell import ToyGenerator, ToyWorld
+from tests.support.toy_cell import ToyGenerator, ToyWorld
 
 #: kind of bad value -> what every backend does with it
 EXPECTED = {

@@ -11,11 +11,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from clirun import cli
 from kickctl.backends import make_backend
 from kickctl.tasks import get_task
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 R = ROOT / "regimens"
 #: docs/regimens.md's example
 EXAMPLE = [R / "one-stage-gp.yaml", "--set", "ranges={speed: [1.5, 3.0]}"]

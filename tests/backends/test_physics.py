@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from flights import reference_flight
 from kickctl.backends.physics import (AIR_DENSITY, GRAVITY, drag_kg_per_m, drag_per_m, fly_in_time,
                                       fly_in_x, rolled_speed_squared)
+from tests.support.flights import reference_flight
 
 R = 0.11
 #: drag deceleration constants (1/m) of the two balls in use: FIFA (Cd 0.25, 0.43 kg), rubber (Cd 0.47, 0.30 kg)

@@ -11,42 +11,21 @@ import shutil
 import signal
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from clirun import cli
 from kickctl.runs import Run, read_trials
+from tests.support.clirun import cli
+from tests.support.paths import DATA, ROOT
+from tests.support.processes import kickctl_proc, trials_bytes, wait_for_lines
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
-DATA = Path(__file__).resolve().parent / "data"
 ROLLING = DATA / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
 STAND = REGIMENS / "stand-kick.yaml"
 RECORD_FIELDS = {"trial", "stage", "stage_name", "kind", "goal", "x0", "xf_target", "h", "h_stage", "xf", "error",
                  "success", "feasible", "reason", "walk", "noise_seed", "outcome"}
-
-
-def kickctl_proc(*args, **kw):
-    return subprocess.Popen([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
-
-
-def trials_bytes(run: Path, ep: int = 0) -> bytes:
-    return (run / "episodes" / f"{ep:03d}" / "trials.jsonl").read_bytes()
-
-
-def wait_for_lines(path: Path, n: int, proc, timeout: float = 60.0) -> None:
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if path.exists() and path.read_bytes().count(b"\n") >= n:
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"process ended before {n} trials: {proc.stderr.read()}")
-        time.sleep(0.002)
-    raise AssertionError("timed out")
 
 
 @pytest.fixture(scope="module")

@@ -8,14 +8,13 @@ import socket
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from clirun import cli
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 STAND = REGIMENS / "stand-kick.yaml"
 

@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from clirun import cli
 from kickctl import studies
 from kickctl.study.common import REGIMENS
+from tests.support.clirun import cli
+from tests.support.paths import DOCS
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 #: gp-sample-efficiency at its smallest: one task, one episode of 20 trials on the analytic backend
 TINY = ("--option", "episodes=1", "--option", "backend=analytic", "--option", "budget=20", "--option", "tasks=[rolling]")

@@ -4,13 +4,12 @@ demonstrations' h) refuses the file in validate with train's own line, exit 2.""
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import pytest
 
-from clirun import cli
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "regimens" / "one-stage-improved.yaml"
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 

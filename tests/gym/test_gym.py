@@ -17,7 +17,6 @@ from __future__ import annotations
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -35,8 +34,8 @@ from kickctl.gym.world import DEFAULT_TOLERANCE, KickCodec
 from kickctl.regimen import load_regimen
 from kickctl.tasks import get_task
 from kickctl.training.jobs import BackendSpec, build_backend
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 STAND_IDS = [i for i in ENVIRONMENTS if "Stand" in i]
 

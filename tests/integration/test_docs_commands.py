@@ -26,8 +26,8 @@ import pytest
 from typer.testing import CliRunner
 
 from kickctl.cli import app
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 #: an agent's training budget in a README Python block, at CI size: SAC's first 100 steps are random, so a
 #: few dozen gradient steps

@@ -1,4 +1,4 @@
-"""Recorded episodes replay, trial by trial, on any machine (tests/golden/cases.py says what each case is).
+"""Recorded episodes replay, trial by trial, on any machine (tests/support/golden.py says what each case is).
 
 Each case's recording (``tests/data/golden/NAME.json.gz``: the trial logs themselves,
 summaries, evaluations and the recording machine's fingerprint) is replayed through the
@@ -7,7 +7,7 @@ backend, the rebuilt model evaluated. On the recording machine every value must 
 recorded one exactly (the byte-for-byte check); on another CPU, decisions must be equal and
 values within the replay tolerance. A failure names the case, episode, trial, field and both
 values. Re-record only for a deliberate, explained change of behaviour
-(``python -m tests.golden.cases --record NAME``).
+(``python -m tests.support.golden --record NAME``).
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import pytest
 
 from kickctl.record import TrialRecord
 from kickctl.runs import machine_fingerprint
-from tests.golden.cases import CASES, load, path_of, replay_case
+from tests.support.golden import CASES, load, path_of, replay_case
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -40,7 +40,7 @@ def test_every_case_is_recorded_with_its_machine_and_is_small():
 
 def _tampered(name, tmp_path, monkeypatch, change, at=7):
     """Replay case ``name`` with trial ``at`` of episode 0 changed by ``change(record)``."""
-    import tests.golden.cases as cases
+    import tests.support.golden as cases
 
     rec = load(name)
     lines = rec["episodes"][0]["lines"]

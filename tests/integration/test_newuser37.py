@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from clirun import cli
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 STAND = REGIMENS / "stand-kick.yaml"
 ROLLING = REGIMENS / "paper-4stage.yaml"

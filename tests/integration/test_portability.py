@@ -19,8 +19,8 @@ import time
 from pathlib import Path
 
 import pytest
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
 
 #: stand-ins for other CPUs (see benchmarks/bench_replay.py, which measures what they move)

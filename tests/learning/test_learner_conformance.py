@@ -1,8 +1,8 @@
-"""One conformance suite every learner kind must pass (as tests/test_backend_contract.py does for backends,
+"""One conformance suite every learner kind must pass (as tests/backends/test_contract.py does for backends,
 and scikit-learn's ``parametrize_with_checks`` for estimators).
 
 The kinds are every ``learner.kind`` the regimen schema knows (:data:`kickctl.regimen.schema.LEARNERS`) but
-the RL and ES peers (:data:`~kickctl.regimen.schema.RL_KINDS`, tests/test_rl_peers.py), and
+the RL and ES peers (:data:`~kickctl.regimen.schema.RL_KINDS`, tests/training/test_rl.py), and
 the ``strategy: creps`` stages' policy; a kind added to the schema without a case here fails
 :func:`test_every_learner_kind_has_a_case`. Each kind is used one-stage (the stand, analytic backend) and
 stage-wise (the paper's four rolling stages, analytic backend; for C-REPS its third stage). Each case checks:

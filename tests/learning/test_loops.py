@@ -9,7 +9,7 @@ from kickctl.backends.analytic import AnalyticBackend
 from kickctl.regimen import Regimen
 from kickctl.tasks import STAND
 from kickctl.training.episode import train_episode
-from worlds import LinearWorld
+from tests.support.worlds import LinearWorld
 
 
 def _stand_regimen(strategy, conditions, *, tolerance=0.01, prowess=1, goal_budget=60, stage_budget=400,
@@ -27,7 +27,7 @@ def _stand_regimen(strategy, conditions, *, tolerance=0.01, prowess=1, goal_budg
 
 @pytest.mark.parametrize("strategy", ["zero-beat", "stochastic", "directed-random"])
 def test_on_an_affine_world_every_goal_is_hit_at_the_first_attempt(strategy):
-    # Least squares of h on xf inverts xf = M h + c exactly (see tests/worlds.py), so
+    # Least squares of h on xf inverts xf = M h + c exactly (see tests/support/worlds.py), so
     # after the 6 demonstrations every fresh goal must succeed at once: 6 + prowess trials.
     world = LinearWorld()
     reg = _stand_regimen(strategy, {"y": [-0.8, 0.8], "z": [0.2, 0.9]}, tolerance=1e-9, prowess=10)

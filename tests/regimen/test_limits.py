@@ -13,12 +13,13 @@ import pytest
 import yaml
 
 from kickctl.regimen import RegimenError, load, parse_set, regimen_from_text
+from tests.support.paths import REGIMENS
 
 #: A refusal taking longer than this is a regression (the alias bomb once ran for minutes); it is
 #: well above a CLI start on a busy machine (about a second alone).
 REFUSAL_SECONDS = 15
 
-STAND = (Path(__file__).resolve().parents[1] / "regimens" / "stand-kick.yaml").read_text()
+STAND = (REGIMENS / "stand-kick.yaml").read_text()
 
 
 def _billion_laughs() -> str:
@@ -175,7 +176,7 @@ def test_the_limits_count_what_the_expanded_document_holds(monkeypatch):
 
 
 def test_the_limits_are_far_above_a_real_regimen():
-    for text in (STAND, (Path(__file__).resolve().parents[1] / "regimens" / "paper-4stage.yaml").read_text()):
+    for text in (STAND, (REGIMENS / "paper-4stage.yaml").read_text()):
         nodes, levels = _expanded(yaml.compose(text, Loader=yaml.SafeLoader))
         assert nodes * 100 < load.MAX_NODES and levels * 10 < load.MAX_DEPTH
         assert len(text.encode()) * 100 < load.MAX_FILE_BYTES

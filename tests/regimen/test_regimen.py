@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 
 import pytest
 import yaml
@@ -16,10 +15,9 @@ from kickctl.regimen import (
     resolve_regimen,
 )
 from kickctl.tasks import get_task
+from tests.support.paths import DATA, ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
-DATA = Path(__file__).resolve().parent / "data"
 # the regimens issue 4 asks for; improved variants (docs/results.md) ship beside them
 REQUIRED = ["paper-4stage.yaml", "stand-kick.yaml", "no-decomposition.yaml", "zero-beat.yaml", "no-randomness.yaml"]
 SHIPPED = sorted(p.name for p in REGIMENS.glob("*.yaml"))

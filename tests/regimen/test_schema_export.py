@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import json
-from pathlib import Path
 
 import jsonschema
 import pytest
@@ -14,8 +13,8 @@ from typer.testing import CliRunner
 from kickctl.cli import app
 from kickctl.regimen import RegimenError, dump_regimen, load_regimen, resolve_regimen
 from kickctl.regimen.schema import Regimen, StageSpec
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMENS = ROOT / "regimens"
 SHIPPED = sorted(REGIMENS.glob("*.yaml"))
 LINE = "# yaml-language-server: $schema=regimen.schema.json"

@@ -7,7 +7,7 @@ from __future__ import annotations
 import pytest
 
 from kickctl.studies import decomposition
-from markdown_check import check_markdown
+from tests.support.markdown_check import check_markdown
 
 
 def test_the_method_section_renders_the_codes_settings():

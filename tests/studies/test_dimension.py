@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from kickctl.studies import dimension
 from kickctl.comparison import describe
-from markdown_check import check_markdown
+from kickctl.studies import dimension
+from tests.support.markdown_check import check_markdown
 
 
 def test_the_study_is_every_row_with_the_curves_of_the_6d_pair():

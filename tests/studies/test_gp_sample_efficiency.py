@@ -14,9 +14,10 @@ import numpy as np
 import pytest
 
 from kickctl.studies import TEMPLATES, gp_sample_efficiency as gse
-from kickctl.study.common import REGIMENS, render
 from kickctl.study import ResultTable
-from markdown_check import check_markdown
+from kickctl.study.common import REGIMENS, render
+from tests.support.markdown_check import check_markdown
+from tests.support.paths import ROOT
 
 
 def _table(n, rng):
@@ -37,7 +38,6 @@ def test_each_task_runs_its_default_regimen_and_the_folders_differ_by_task_and_s
     assert len({gse.folder(task, 1) for task, *_ in gse.TASKS}) == len(gse.TASKS)
 
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_nothing_refers_to_the_retired_baseline_but_as_a_tagged_record():

@@ -8,11 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from kickctl.studies import TEMPLATES, informative
-from kickctl.study.common import render
 from kickctl.regimen import load_regimen
+from kickctl.studies import TEMPLATES, informative
 from kickctl.study import ResultTable
-from markdown_check import check_markdown
+from kickctl.study.common import render
+from tests.support.markdown_check import check_markdown
 
 
 def _table(spec, worst_means, rng, n=5):

@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from conftest import check_png
 from kickctl.studies import paper
 from kickctl.study import FingerprintMismatch
+from tests.support.figures import check_png
 
 #: paper-4stage: the rolling task, a four-stage row (per-stage trial counts), a held-out row (the
 #: targets table is judged on it), and the rolling figures (box plot, curves, Figure 1); stand-kick:
@@ -223,7 +223,7 @@ def test_figures_are_small_pngs_the_report_links(quick):
 
 
 def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
-    from markdown_check import check_markdown
+    from tests.support.markdown_check import check_markdown
 
     _, _, report, _ = quick
     text = report.read_text()

@@ -18,7 +18,7 @@ from kickctl.regimen import load_regimen
 from kickctl.studies import peers
 from kickctl.study import FingerprintMismatch
 from kickctl.study.common import regimen
-from markdown_check import check_markdown
+from tests.support.markdown_check import check_markdown
 
 
 def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner():

@@ -21,7 +21,7 @@ pytest.importorskip("stable_baselines3")
 pytest.importorskip("cma")
 
 from kickctl.studies import rl_peers  # noqa: E402
-from markdown_check import check_markdown  # noqa: E402
+from tests.support.markdown_check import check_markdown  # noqa: E402
 
 TINY = {"sac": {"net_arch": [8, 8], "batch_size": 16, "learning_starts": 20},
         "td3": {"net_arch": [8, 8], "batch_size": 16, "learning_starts": 20},

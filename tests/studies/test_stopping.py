@@ -10,7 +10,7 @@ import numpy as np
 from kickctl.studies import TEMPLATES, stopping
 from kickctl.study import ResultTable
 from kickctl.study.common import render
-from markdown_check import check_markdown
+from tests.support.markdown_check import check_markdown
 
 
 def test_each_task_is_its_default_beside_the_same_regimen_with_the_rule():

@@ -9,7 +9,7 @@ import pytest
 
 from kickctl.studies import TEMPLATES, worst_case as worst
 from kickctl.study.common import render
-from markdown_check import check_markdown
+from tests.support.markdown_check import check_markdown
 
 
 @pytest.mark.parametrize("d", [

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from clirun import cli
+from kickctl.stats import iqm, iqm_interval
 from kickctl.study import Cell, FingerprintMismatch, ResultTable, Study, fmt_iqm, fmt_mean, fmt_median_iqr, fmt_p, \
     markdown_table, run_study
-from kickctl.stats import iqm, iqm_interval
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages, analytic backend
 TINY = (("budget", "40"), ("evaluation.conditions", "4"))
 

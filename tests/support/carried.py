@@ -6,8 +6,8 @@ import json
 import shutil
 from pathlib import Path
 
-from clirun import cli
 from kickctl.runs import Run
+from tests.support.clirun import cli
 
 
 def check_evaluation_records_what_was_carried(src: Path, moved: Path, episode: int = 2) -> dict:

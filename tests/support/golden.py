@@ -1,12 +1,12 @@
 """Recorded episodes, replayed: the trial logs a restructuring must leave unchanged.
 
 Each case is a ``kickctl train`` command line (and optionally ``kickctl evaluate``),
-run in-process. ``python -m tests.golden.cases --record [NAME ...]`` runs it and
+run in-process. ``python -m tests.support.golden --record [NAME ...]`` runs it and
 stores what it wrote in ``tests/data/golden/NAME.json.gz``: the resolved regimen,
 the seed, every episode's trial log line for line, its summary and evaluation, and
 the fingerprint of the recording machine (:func:`kickctl.runs.machine_fingerprint`).
 Re-record only for a deliberate, explained change of behaviour; a change of a case's
-regimen file (or of a file it extends) is one, and tests/test_golden.py names the case
+regimen file (or of a file it extends) is one, and tests/integration/test_golden.py names the case
 whose recorded regimen is no longer what its command line resolves to.
 
 :func:`replay_case` is teacher-forced replay of a recording: each episode is run
@@ -33,10 +33,10 @@ import json
 import re
 import sys
 from pathlib import Path
+from tests.support.paths import DATA, REGIMENS
 
-ROOT = Path(__file__).resolve().parents[2]
-GOLDEN = ROOT / "tests" / "data" / "golden"
-R = ROOT / "regimens"
+GOLDEN = DATA / "golden"
+R = REGIMENS
 
 #: how far a replayed evaluation's numbers may be from the recorded ones on another machine,
 #: relative to max(1, |value|): the model rebuilt from the log predicts what the recording's did

@@ -4,7 +4,6 @@ out of reach that it reveals, and how they are logged, replayed and evaluated.""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -16,8 +15,8 @@ from kickctl.learning.memory import Memory
 from kickctl.learning.stages import StageStack
 from kickctl.record import TrialRecord, UnreachableGoal, as_log, as_records
 from kickctl.tasks import ROLLING
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 #: the fenced world refuses every kick at an incoming ball faster than this (m/s): those goals are out of reach
 FENCE = 3.0
@@ -82,7 +81,7 @@ def test_hardware_feasibility_is_the_envelope_verdict_and_sends_nothing():
     from kickctl.backends.hardware import HardwareBackend
     from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell
     from kickctl.tasks import STAND
-    from toy_cell import ToyGenerator, ToyWorld
+    from tests.support.toy_cell import ToyGenerator, ToyWorld
 
     class Reckless(ToyGenerator):
         def joint_trajectory(self, x0, h, rate_hz=1000.0):

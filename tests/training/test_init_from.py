@@ -10,20 +10,19 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from kickctl.backends import make_backend
-from carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
-from clirun import cli
 from kickctl.evaluation import carried_of, rebuild_model
 from kickctl.regimen import load_regimen
 from kickctl.runs import Run, read_trials
 from kickctl.tasks import task_of
+from tests.support.carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 

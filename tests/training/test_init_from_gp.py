@@ -11,13 +11,10 @@ from __future__ import annotations
 
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
-from clirun import cli
 from kickctl.backends import make_backend
 from kickctl.evaluation import carried_of, rebuild_model
 from kickctl.learning import gp
@@ -25,8 +22,10 @@ from kickctl.learning.stages import CarriedExperiences, StageStack, make_plans
 from kickctl.regimen import load_regimen
 from kickctl.runs import Run, read_trials
 from kickctl.tasks import task_of
+from tests.support.carried import check_a_cut_episode_resumes_to_the_same_log, check_evaluation_records_what_was_carried
+from tests.support.clirun import cli
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 GP = ("--set", "learner={kind: gp-forward, starts: 4, variance_weight: 1.0}")
 
@@ -182,7 +181,7 @@ def test_a_gp_inverse_first_stage_also_starts_from_the_carried_trials(runs, tmp_
 
 def test_a_first_stage_that_cannot_take_carried_trials_is_refused(runs, tmp_path):
     # (the library call the CLI makes, which turns its RunError into one line and exit 2 as for every refusal
-    # of tests/test_init_from.py; here without importing BoTorch)
+    # of tests/training/test_init_from.py; here without importing BoTorch)
     from kickctl.regimen import resolve_regimen
     from kickctl.runs import RunError
     from kickctl.training import prepare_init

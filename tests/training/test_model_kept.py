@@ -11,13 +11,12 @@ from __future__ import annotations
 import dataclasses
 import json
 import signal
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from clirun import cli
-from test_cli import kickctl_proc, trials_bytes, wait_for_lines
+from tests.support.clirun import cli
+from tests.support.processes import kickctl_proc, trials_bytes, wait_for_lines
 
 from kickctl.backends import make_backend
 from kickctl.evaluation import anytime_models, evaluation_conditions, rebuild_model
@@ -29,9 +28,9 @@ from kickctl.regimen import load_regimen
 from kickctl.runs import Run, read_trials
 from kickctl.tasks import task_of
 from kickctl.training.episode import train_episode
-from tests.golden.cases import load
+from tests.support.golden import load
+from tests.support.paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 GP = ROOT / "regimens" / "one-stage-gp.yaml"
 SETS = ["backend=analytic", "stages.0.prowess=1000"]  # prowess out of reach: every episode runs its budget
 CLI_SETS = ["--backend", "analytic", "--set", "stages.0.prowess=1000"]

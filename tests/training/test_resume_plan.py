@@ -3,15 +3,15 @@
 
 from __future__ import annotations
 
-from pathlib import Path
 
 import pytest
 
 from kickctl import training
 from kickctl.regimen import dump_regimen
 from kickctl.runs import RunError
+from tests.support.paths import REGIMENS
 
-STAND = Path(__file__).resolve().parents[1] / "regimens" / "stand-kick.yaml"
+STAND = REGIMENS / "stand-kick.yaml"
 
 
 def _made(tmp_path, *, seed=11, episodes=3, status="interrupted"):

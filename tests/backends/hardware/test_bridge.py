@@ -22,7 +22,7 @@ from kickctl.backends.hardware.protocol import (
     PROTOCOL_VERSION, LineReader, auth_mac, encode, is_loopback, parse_address, read_token,
 )
 from kickctl.tasks import ROLLING, STAND
-from toy_cell import HOME, ToyGenerator, ToyWorld, toy_crossing
+from tests.support.toy_cell import HOME, ToyGenerator, ToyWorld, toy_crossing
 
 TOKEN = "correct-horse-battery-staple"
 

@@ -4,11 +4,8 @@ cell (PyBullet stand scene behind a real socket, noisy tracker), by library and 
 from __future__ import annotations
 
 import json
-import os
-import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +16,9 @@ pytest.importorskip("pybullet")
 from kickctl.backends.hardware import HardwareBackend  # noqa: E402
 from kickctl.backends.hardware.emulator import NOISY_TRACKER, EmulatedCell, Faults, PyBulletWorld  # noqa: E402
 from kickctl.tasks import STAND  # noqa: E402
+from tests.support.paths import ROOT  # noqa: E402
+from tests.support.processes import start_bridge  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMEN = ROOT / "regimens" / "stand-kick.yaml"
 
 pytestmark = pytest.mark.slow
@@ -72,27 +70,8 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
     assert max(errs) < 0.02 and np.median(errs) < 0.005
 
 
-def _start_bridge(tmp_path, *extra):
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    err = open(tmp_path / "bridge.err", "w+")
-    port = [] if "--port" in extra else ["--port", "0"]
-    proc = subprocess.Popen([sys.executable, "-m", "kickctl.cli", "bridge", "--emulate", *port,
-                             "--record", str(tmp_path / "cell.jsonl"), *extra],
-                            stdout=subprocess.DEVNULL, stderr=err, env=env, cwd=ROOT)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        m = re.search(r"listening on (tcp://\S+)", (tmp_path / "bridge.err").read_text())
-        if m:
-            return proc, m.group(1)
-        if proc.poll() is not None:
-            break
-        time.sleep(0.1)
-    proc.kill()
-    raise AssertionError("bridge did not start: " + (tmp_path / "bridge.err").read_text())
-
-
 def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
-    proc, address = _start_bridge(tmp_path, "--fault", "slow-reset=0.1", "--fault", "drop-after=3")
+    proc, address = start_bridge(tmp_path, "--fault", "slow-reset=0.1", "--fault", "drop-after=3")
     try:
         sets = ["--set", "budget=25"]
         for o in _demo_overrides():
@@ -134,13 +113,13 @@ def test_bridge_process_crash_and_restart_mid_run(tmp_path):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    proc, address = _start_bridge(tmp_path, "--port", str(port), "--fault", "crash-after=3")
+    proc, address = start_bridge(tmp_path, "--port", str(port), "--fault", "crash-after=3")
     procs = [proc]
 
     def restart():
         procs[0].wait(timeout=120)
         (tmp_path / "bridge.err").rename(tmp_path / "bridge1.err")
-        procs.append(_start_bridge(tmp_path, "--port", str(port))[0])
+        procs.append(start_bridge(tmp_path, "--port", str(port))[0])
 
     th = threading.Thread(target=restart)
     th.start()

@@ -23,9 +23,10 @@ from kickctl.backends.hardware import HardwareBackend
 from kickctl.backends.hardware.emulator import QUIET_TRACKER, EmulatedCell, Faults
 from kickctl.tasks import STAND
 from kickctl.training import StopFlag
-from toy_cell import ToyGenerator, ToyWorld
+from tests.support.paths import ROOT
+from tests.support.processes import start_bridge
+from tests.support.toy_cell import ToyGenerator, ToyWorld
 
-ROOT = Path(__file__).resolve().parents[1]
 REGIMEN = ROOT / "regimens" / "stand-kick.yaml"
 TOKEN = "correct-horse-battery-staple"
 
@@ -188,9 +189,8 @@ def test_one_signal_stops_a_run_that_waits_for_a_dead_bridge(tmp_path, sig):
 
 
 def test_one_sigterm_stops_a_run_that_waits_for_the_ball_and_replay_needs_on_cell(tmp_path):
-    from test_hardware_e2e import _start_bridge  # a real bridge process, PyBullet stand scene
-
-    bridge, address = _start_bridge(tmp_path, "--fault", "slow-reset=120", "--no-tracker-noise")
+    pytest.importorskip("pybullet")  # a real bridge process, PyBullet stand scene
+    bridge, address = start_bridge(tmp_path, "--fault", "slow-reset=120", "--no-tracker-noise")
     try:
         p = _kickctl("train", str(REGIMEN), "--backend", "hardware", "--bridge", address,
                      "--out", str(tmp_path / "runs"), "--name", "r", "--no-figures")
@@ -223,9 +223,8 @@ def _executions(tmp_path) -> int:
 
 
 def test_replay_on_cell_kicks_again_and_exits_0(tmp_path):
-    from test_hardware_e2e import _start_bridge
-
-    bridge, address = _start_bridge(tmp_path)
+    pytest.importorskip("pybullet")
+    bridge, address = start_bridge(tmp_path)
     try:
         run_dir = tmp_path / "runs" / "r"
         t = subprocess.run([sys.executable, "-m", "kickctl.cli", "train", str(REGIMEN), "--backend", "hardware",

@@ -9,7 +9,7 @@ import pytest
 
 pytest.importorskip("sklearn")
 
-from gp_data import gp_data  # noqa: E402
+from tests.support.gp_data import gp_data  # noqa: E402
 
 import kickctl.learning.gp as gp  # noqa: E402
 from kickctl.learning.gp import forward, kernel, likelihood  # noqa: E402

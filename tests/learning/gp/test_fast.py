@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("sklearn")
 
-from gp_data import gp_data  # noqa: E402
+from tests.support.gp_data import gp_data  # noqa: E402
 
 from kickctl.learning.gp import GPForward, GPInverse, refit_sizes  # noqa: E402
 from kickctl.learning.gp.likelihood import REFITS, RefitCache  # noqa: E402
