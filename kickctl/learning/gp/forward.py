@@ -10,7 +10,7 @@ by proximal rounds of projected Newton, compiled
 (:func:`kickctl.learning.gp.optim.box_newton` on
 :meth:`kickctl.learning.gp.posterior._Stack.objective`, the reference:
 ``COMPILED_SOLVE = False``); the two agree to rounding, so they make the same
-decisions (tests/test_gp_compiled.py).
+decisions (tests/learning/gp/test_compiled.py).
 """
 
 from __future__ import annotations
