@@ -21,7 +21,8 @@ sibling backend: a backend that needs another one's world asks the registry for 
 modules only, never a concrete backend, unless :data:`CONCRETE_ALLOWED` names the pair with
 its reason.
 
-The tests (``tests/``, :func:`violations_in_tests`) may import any public name of kickctl; a
+The tests (every ``.py`` file under ``tests/``, its support package included:
+:func:`violations_in_tests`) may import any public name of kickctl; a
 private one (``from kickctl.x import _y``, ``kickctl.x._y``, ``monkeypatch.setattr(x, "_y",
 ...)``, a private module such as ``kickctl.x._y``) only where :data:`TEST_PRIVATE` names the
 (module, name) with its reason. An allowance that nothing uses any more is reported too, so
@@ -382,7 +383,8 @@ def violations_in_tests(tests: str | Path | None = None, root: str | Path | None
             if (module, name) in TEST_PRIVATE:
                 used.add((module, name))
                 continue
-            found.append(Violation(str(path), line, path.stem, f"{module}.{name}",
+            found.append(Violation(str(path), line, ".".join(path.relative_to(tests.parent).with_suffix("").parts),
+                                   f"{module}.{name}",
                                    "a test reaches a private name; use a public one, or name it in TEST_PRIVATE "
                                    "with the reason"))
     found += [Violation(str(tests), 1, "tests", f"{module}.{name}", "TEST_PRIVATE names a reach no test makes")

@@ -326,7 +326,11 @@ def test_a_private_reach_planted_in_a_test_fails_the_check(tmp_path):
             def _trial(self):
                 return self._h                                         # an object's own attribute
         """), encoding="utf-8")
-    (tests / "test_planted.py").write_text(textwrap.dedent("""
+    deep = tests / "learning" / "gp"                                    # the folders that mirror the package
+    deep.mkdir(parents=True)
+    (tests / "support").mkdir()
+    (tests / "support" / "fakes.py").write_text("from kickctl.evaluation import _peer_model\n", encoding="utf-8")
+    (deep / "test_planted.py").write_text(textwrap.dedent("""
         import kickctl.evaluation
         import kickctl.executors._planted                              # a private module
         from kickctl import evaluation as ev
@@ -337,12 +341,15 @@ def test_a_private_reach_planted_in_a_test_fails_the_check(tmp_path):
             monkeypatch.setattr("kickctl.evaluation._predict_all", None)
         """), encoding="utf-8")
     found = layers.violations_in_tests(tests)
-    planted = sorted((Path(v.file).name, v.line, v.target) for v in found if v.file != str(tests))
-    assert planted == [("test_planted.py", 3, "kickctl.executors._planted"),
-                       ("test_planted.py", 5, "kickctl.evaluation._predict_all"),
-                       ("test_planted.py", 7, "kickctl.evaluation._predict_all"),
-                       ("test_planted.py", 8, "kickctl.evaluation._predict_all"),
-                       ("test_planted.py", 9, "kickctl.evaluation._predict_all")], planted
+    planted = sorted((v.source, v.line, v.target) for v in found if v.file != str(tests))
+    assert planted == [("tests.learning.gp.test_planted", 3, "kickctl.executors._planted"),
+                       ("tests.learning.gp.test_planted", 5, "kickctl.evaluation._predict_all"),
+                       ("tests.learning.gp.test_planted", 7, "kickctl.evaluation._predict_all"),
+                       ("tests.learning.gp.test_planted", 8, "kickctl.evaluation._predict_all"),
+                       ("tests.learning.gp.test_planted", 9, "kickctl.evaluation._predict_all"),
+                       ("tests.support.fakes", 1, "kickctl.evaluation._peer_model")], planted
+    assert {Path(v.file) for v in found if v.file != str(tests)} == {deep / "test_planted.py",
+                                                                      tests / "support" / "fakes.py"}
     # the allowances these two files do not use are reported: an allowance is for a test that needs it
     unused = {v.target for v in found if v.file == str(tests)}
     assert unused == {f"{m}.{n}" for m, n in layers.TEST_PRIVATE} - {"kickctl.learning.creps._dual"}
