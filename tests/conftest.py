@@ -12,7 +12,8 @@ Typer's runner, ``processes``, ``worlds``, ``toy_cell``, ``flights``, ``gp_data`
 about a random draw (a rate, a mean, a coverage, a convergence), so that its claim is checked for more
 than one trusted seed. The seeds come from the environment variable ``KICKCTL_TESTS_GLOBAL_RANDOM_SEED``:
 
-* unset or empty: one fixed seed, :data:`tests.support.seeds.DEFAULT_SEED` (42), so a plain run is quick and reproducible;
+* unset or empty: one fixed seed, :data:`tests.support.seeds.DEFAULT_SEED` (42), so a plain run is quick and
+  reproducible;
 * an integer ``N``: that seed;
 * a range ``A-B``: every seed from A to B inclusive (each test runs once per seed);
 * a list ``A,B,C`` (items may be ranges): those seeds;

@@ -78,7 +78,8 @@ def test_the_goal_plane_of_a_kick_spot_along_the_balls_path():
     assert ROLLING_5D.goal_plane((2.0, 0.3, 7.5)) == (7.5, 0.0)
     assert ROLLING.goal_plane((2.0, 0.3)) == (9.0, 0.0)
     lo, hi = ROLLING_6D.plane_range()
-    assert lo == pytest.approx(6.0 - 0.5 * math.sin(math.pi / 4)) and hi == pytest.approx(12.0 + 0.5 * math.sin(math.pi / 4))
+    assert lo == pytest.approx(6.0 - 0.5 * math.sin(math.pi / 4))
+    assert hi == pytest.approx(12.0 + 0.5 * math.sin(math.pi / 4))
 
 
 # -- regimens -------------------------------------------------------------------------------
@@ -107,7 +108,8 @@ def test_goal_and_ranges_errors_name_their_line():
     with pytest.raises(RegimenError, match=r":\d+:\d+ goal.width: must be > 0 \(got -2\)"):
         regimen_from_text(text + "goal: {width: -2}\n")
     # a narrower goal narrows y: a condition outside it is reported at the condition
-    with pytest.raises(RegimenError, match=r"stages\[0\].conditions.y: interval must lie inside y's range \[-0.5, 0.5\]"):
+    with pytest.raises(RegimenError,
+                       match=r"stages\[0\].conditions.y: interval must lie inside y's range \[-0.5, 0.5\]"):
         regimen_from_text(text + "goal: {width: 1.0}\n")
     five = REGIMENS / "rolling-5d.yaml"
     with pytest.raises(RegimenError, match=r"^--set goal.distance: task 'rolling-5d' draws its goal distance per goal"):
@@ -198,7 +200,8 @@ def test_a_drawn_distance_is_the_same_kick_as_a_goal_moved_there(backend):
         for _ in range(4):
             speed, angle, d, spot = rng.uniform(1, 4), rng.uniform(-0.7, 0.7), rng.uniform(7, 11), rng.uniform(-.5, .5)
             h = np.array(h_space.nominal)
-            moved, plain = six.trial((speed, angle, d, spot), h), five.trial((speed, angle, d + spot * math.sin(angle)), h)
+            moved = six.trial((speed, angle, d, spot), h)
+            plain = five.trial((speed, angle, d + spot * math.sin(angle)), h)
             assert moved.feasible and plain.feasible
             assert np.array_equal(moved.launch_velocity, plain.launch_velocity)
             assert moved.crossing[0] == pytest.approx(plain.crossing[0] + spot * math.cos(angle), abs=1e-12)

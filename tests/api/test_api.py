@@ -171,7 +171,8 @@ def test_the_package_serves_the_api_lazily():
     import sys
 
     code = ("import sys, kickctl; assert 'kickctl.api' not in sys.modules; "
-            "from kickctl import sweeps; assert sweeps.parse_grid and kickctl.sweep is __import__('kickctl.api').api.sweep; "
+            "from kickctl import sweeps; "
+            "assert sweeps.parse_grid and kickctl.sweep is __import__('kickctl.api').api.sweep; "
             "assert kickctl.train is __import__('kickctl.api').api.train; print(sorted(kickctl.__all__))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == str(sorted(["train", "resume", "evaluate", "sweep", "compare", "LocallyWeightedRegression",

@@ -321,7 +321,8 @@ def test_wrong_lengths_raise(analytic_rolling, analytic_stand):
         analytic_rolling.trial((2.0, 0.0), analytic_rolling.h_space.nominal[:3])
 
 
-def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic_rolling, analytic_stand, global_random_seed):
+def test_most_of_the_box_is_feasible_and_near_a_working_kick_almost_all(analytic_rolling, analytic_stand,
+                                                                       global_random_seed):
     rng = np.random.default_rng(global_random_seed)
     for b, x0s in ((analytic_rolling, _x0s(rng, 50)), (analytic_stand, [()])):
         hs = b.h_space

@@ -234,7 +234,8 @@ def test_resume_of_a_log_that_does_not_match_fails_with_exit_1(tmp_path):
     (["train", STAND, "--backend", "analytic", "--name", "x..y"], "invalid run name 'x..y'"),
     (["train", STAND, "--backend", "analytic", "--dry-run"], "--dry-run needs a backend with a safety envelope"),
     (["train"], "missing REGIMEN"),
-    (["train", STAND, "--backend", "analytic", "--set", "stages.9.tolerance=0.2"], "--set stages.9.tolerance: no item 9"),
+    (["train", STAND, "--backend", "analytic", "--set", "stages.9.tolerance=0.2"],
+     "--set stages.9.tolerance: no item 9"),
     (["train", "--resume", "{out}/none"], "no run directory at"),
 ])
 def test_bad_input_exits_2_and_runs_nothing(tmp_path, args, message):

@@ -18,7 +18,8 @@ from tests.support.paths import DOCS
 
 
 #: gp-sample-efficiency at its smallest: one task, one episode of 20 trials on the analytic backend
-TINY = ("--option", "episodes=1", "--option", "backend=analytic", "--option", "budget=20", "--option", "tasks=[rolling]")
+TINY = ("--option", "episodes=1", "--option", "backend=analytic", "--option", "budget=20",
+        "--option", "tasks=[rolling]")
 
 
 #: studies whose report awaits its long runs (docs/rl-peers.md: about two hours of both cores)

@@ -201,7 +201,8 @@ def test_the_tolerance_margin_goal_and_ranges_come_from_the_regimen_or_the_argum
     env = gym.make("kickctl/StandKick-v0", regimen=ROOT / "regimens" / "stand-kick.yaml", backend="analytic")
     world = env.unwrapped.world
     assert world.tolerance == 0.1 and world.codec.margin == 0.1            # its evaluation's
-    assert world.codec.context_low == pytest.approx([-0.9, 0.1]) and world.codec.context_high == pytest.approx([0.9, 0.9])
+    assert world.codec.context_low == pytest.approx([-0.9, 0.1])
+    assert world.codec.context_high == pytest.approx([0.9, 0.9])
     env.close()
     env = gym.make("kickctl/RollingKick-v0", backend="analytic", goal={"distance": 7.0, "width": 5.0},
                    ranges={"speed": (2.0, 2.0)})
@@ -251,7 +252,8 @@ def test_the_codec_maps_ranges_to_the_unit_box_and_back():
     assert be.h_space.contains(codec.h(np.ones(4, np.float32))) and not be.h_space.contains(codec.h(np.full(4, 1.01)))
     h = (low + high) / 2 + 0.1 * (high - low)
     assert np.allclose(codec.h(codec.action(h)), h, rtol=1e-6)
-    assert codec.context_low[-2:] == pytest.approx([-3.46, 0.2]) and codec.context_high[-2:] == pytest.approx([3.46, 2.24])
+    assert codec.context_low[-2:] == pytest.approx([-3.46, 0.2])
+    assert codec.context_high[-2:] == pytest.approx([3.46, 2.24])
     x0, goal = [1.0, np.pi / 4, 12.0, 0.0], [codec.context_low[-2], codec.context_high[-1]]
     obs = codec.observation(x0, goal)
     assert obs.dtype == np.float32 and obs.tolist() == [-1.0, 1.0, 1.0, 0.0, -1.0, 1.0]

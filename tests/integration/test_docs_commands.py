@@ -116,7 +116,8 @@ def test_every_readme_command_runs_at_ci_size(tmp_path, monkeypatch):
     monkeypatch.delenv("RAY_ADDRESS", raising=False)
     lines = sh_lines(ROOT / "README.md")
     skipped = {pat: [line for line in lines if re.search(pat, line)] for pat in SKIPS}
-    assert all(skipped.values()), f"stale SKIPS entries (no README line matches): {[p for p, v in skipped.items() if not v]}"
+    stale = [p for p, v in skipped.items() if not v]
+    assert not stale, f"stale SKIPS entries (no README line matches): {stale}"
     main_job = [line.rsplit("&&", 1)[1].strip() for line in skipped[INSTALL_THEN_RUN]]
     assert main_job and all(m.startswith("kickctl train regimens/") for m in main_job), main_job
     todo = main_job + [line for line in lines if not any(re.search(p, line) for p in SKIPS)]

@@ -63,7 +63,8 @@ def _recorded_here(name: str) -> bool:
 def test_a_changed_kick_is_named_by_case_trial_field_and_both_values(tmp_path, monkeypatch, exact):
     if exact and not _recorded_here("analytic-one-stage-improved"):
         pytest.skip("an exact replay is for the recording machine (another one fails at its first trial)")
-    replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch, lambda r: r.h.__setitem__(1, r.h[1] + 1e-4))
+    replay = _tampered("analytic-one-stage-improved", tmp_path, monkeypatch,
+                       lambda r: r.h.__setitem__(1, r.h[1] + 1e-4))
     with pytest.raises(AssertionError, match=r"analytic-one-stage-improved, episode 0: logged trial 7: h\[1\] is "):
         replay(exact=exact)
 

@@ -25,7 +25,8 @@ ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four 
 
 #: stand-ins for other CPUs (see benchmarks/bench_replay.py, which measures what they move)
 OTHER_CPUS = {
-    "sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge", "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"},
+    "sandybridge": {"OPENBLAS_CORETYPE": "Sandybridge",
+                    "NPY_DISABLE_CPU_FEATURES": "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"},
     "zen": {"OPENBLAS_CORETYPE": "Zen", "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"},
     "haswell": {"OPENBLAS_CORETYPE": "Haswell"},
 }

@@ -16,7 +16,8 @@ from kickctl.training.episode import train_episode
 pytest.importorskip("botorch")
 
 #: small settings, so that an episode of a dozen trials takes seconds (a tight tolerance keeps it learning)
-SMALL = "learner={kind: botorch, acquisition: qlognei, num_restarts: 1, raw_samples: 16, mc_samples: 16, refit_start: 6, refit_growth: 2.0}"
+SMALL = ("learner={kind: botorch, acquisition: qlognei, num_restarts: 1, raw_samples: 16, mc_samples: 16, "
+         "refit_start: 6, refit_growth: 2.0}")
 
 
 def _stand(*sets):
@@ -83,8 +84,8 @@ def test_the_model_rebuilt_from_the_first_t_records_is_the_live_model(episode, a
 def test_the_rolling_task_holds_the_context_fixed(analytic_rolling):
     # one goal of the rolling task: the model's x0 columns are fixed features, and the kick lies in the box
     # (the default acquisition, qucb)
-    reg = load_regimen("regimens/one-stage-botorch.yaml", ["backend=analytic", SMALL.replace("acquisition: qlognei, ", ""),
-                                                           "budget=6"])
+    reg = load_regimen("regimens/one-stage-botorch.yaml",
+                       ["backend=analytic", SMALL.replace("acquisition: qlognei, ", ""), "budget=6"])
     res, records = _train(reg, analytic_rolling, 1)
     assert len(records) == 6
     stack = res.model.stack

@@ -126,8 +126,9 @@ def test_the_schema_checks_gpreps_options():
         ("gpreps: {samples: 10}", "stages[0].gpreps: its options are for strategy 'gpreps' (this stage's strategy is "
                                   "'directed-random')"),
         ("strategy: gpreps, prowess: 3", "stages[0].prowess: does not apply to strategy 'gpreps'"),
-        ("strategy: gpreps, gpreps: {samples: 5}", "stages[0].gpreps.samples: 5 artificial samples per update are "
-                                                   "too small for a quadratic value baseline over the stage's 2-D input"),
+        ("strategy: gpreps, gpreps: {samples: 5}",
+         "stages[0].gpreps.samples: 5 artificial samples per update are "
+         "too small for a quadratic value baseline over the stage's 2-D input"),
         ("strategy: gpreps, gpreps: {samples: 1000000}", "stages[0].gpreps.samples: must be <= 100000"),
         ("strategy: gpreps, gpreps: {updates: 1000}", "stages[0].gpreps.updates: must be <= 100"),
         ("strategy: gpreps, gpreps: {refit_every: 0}", "stages[0].gpreps.refit_every: must be >= 1"),

@@ -105,7 +105,8 @@ def test_a_hostile_or_broken_regimen_is_refused_quickly_in_one_line(tmp_path, na
 def test_a_hostile_set_value_is_refused_like_a_file():
     bomb = "[&a [1, 1, 1, 1, 1, 1, 1, 1, 1]" + "".join(
         f", &{n} [{', '.join([f'*{p}'] * 9)}]" for p, n in zip("abcdefgh", "bcdefghi")) + "]"
-    for value, message in ((bomb, "more than 100,000 nodes"), ("[" * 5000 + "]" * 5000, "mappings and lists nested deeper than 100"),
+    for value, message in ((bomb, "more than 100,000 nodes"),
+                           ("[" * 5000 + "]" * 5000, "mappings and lists nested deeper than 100"),
                            ("&a [1, *a]", "alias *a is inside the node it names")):
         with pytest.raises(RegimenError) as exc:
             parse_set(f"description={value}")

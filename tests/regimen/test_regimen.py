@@ -125,8 +125,8 @@ BROKEN = {
     "bad-stage-learner.yaml": "bad-stage-learner.yaml:9:14 stages[0].learner: min_neighbors (30) must be <= "
                               "max_neighbors (20) (with the regimen's learner settings)",
     "bad-not-mapping.yaml": "bad-not-mapping.yaml:1:1: a regimen must be a mapping (got [{task: stand}])",
-    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse', 'gp-forward', 'botorch', 'sb3' or 'cmaes' "
-                             "(got 'gaussian-process')",
+    "bad-learner-kind.yaml": "bad-learner-kind.yaml:4:9 learner.kind: expected 'lwr', 'gp-inverse', 'gp-forward', "
+                             "'botorch', 'sb3' or 'cmaes' (got 'gaussian-process')",
     "bad-learner-option.yaml": "bad-learner-option.yaml:5:3 learner.max_neighbors: does not apply to learner kind "
                                "'gp-inverse' (its options: kind, n_restarts_optimizer,",
     "bad-creps-options.yaml": "bad-creps-options.yaml:9:12 stages[0].creps: its options are for strategy 'creps' "
@@ -240,7 +240,8 @@ def test_extends_merges_mappings_and_replaces_lists(tmp_path):
     assert [s.tolerance for s in reg.stages] == [0.1, 0.02]  # index-keyed merge into the parent's list
     assert reg.stages[1].demonstrations.perturb == 3
     replace = tmp_path / "sub" / "r.yaml"
-    replace.write_text("extends: ../p.yaml\nstages:\n  - {name: only, xf: [z], conditions: {z: range}, tolerance: 0.1}\n")
+    replace.write_text("extends: ../p.yaml\n"
+                       "stages:\n  - {name: only, xf: [z], conditions: {z: range}, tolerance: 0.1}\n")
     reg = load_regimen(replace)
     assert [s.name for s in reg.stages] == ["only"]  # a list replaces the parent's whole
     bad = tmp_path / "sub" / "bad.yaml"

@@ -114,7 +114,8 @@ def test_descriptions_are_the_fields_docs(validator):
             assert defs[holder]["properties"][field]["description"] == doc, (holder, field)
     # every field of every model is documented
     for name in ("Regimen", "StageSpec", "LearnerSpec", "EvaluationSpec", "GoalSpec", "CREPSSpec",
-                 "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "GPREPSSpec", "PerturbDemos", "BackendDemos", "ExplicitDemo"):
+                 "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "GPREPSSpec", "PerturbDemos", "BackendDemos",
+                 "ExplicitDemo"):
         undocumented = [k for k, v in defs[name]["properties"].items() if not v.get("description")]
         assert undocumented == [], (name, undocumented)
     assert set(defs["StageSpec"]["properties"]) == set(StageSpec.model_fields)

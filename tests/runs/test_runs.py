@@ -19,8 +19,9 @@ from kickctl.runs import atomic, lock as run_lock
 
 def _rec(i: int, **kw) -> TrialRecord:
     """A small, valid trial record (stand task shapes: no x0, 5 xf components, 3 h components)."""
-    f = dict(trial=i, stage=0, stage_name="all", kind="goal", goal=i, x0=np.zeros(0), xf_target=np.array([np.nan] * 3 + [0.1 * i, 0.5]),
-             h=np.array([0.5, i, 0.25]), h_stage=np.array([0.5, i, 0.25]), xf=np.array([1.0, 0.0, 2.0, 0.1 * i, math.nan]),
+    f = dict(trial=i, stage=0, stage_name="all", kind="goal", goal=i, x0=np.zeros(0),
+             xf_target=np.array([np.nan] * 3 + [0.1 * i, 0.5]), h=np.array([0.5, i, 0.25]),
+             h_stage=np.array([0.5, i, 0.25]), xf=np.array([1.0, 0.0, 2.0, 0.1 * i, math.nan]),
              error=np.float64(0.1 * i), success=np.bool_(i % 2), feasible=True, reason=None, walk=None,
              noise_seed=(1, 2, i), outcome={"feasible": True, "info": {}})
     f.update(kw)

@@ -24,7 +24,8 @@ def test_the_method_section_renders_the_codes_settings():
 def test_the_cells_are_named_and_their_regimens_found_from_any_folder(monkeypatch, tmp_path):
     monkeypatch.chdir(tmp_path)
     short = decomposition.cells_for(False, tmp_path)
-    assert [c.name for c in decomposition.cells_for(True, tmp_path)] == ["rolling-hand", "rolling-auto", "rolling-gp-auto"]
+    assert [c.name for c in decomposition.cells_for(True, tmp_path)] == \
+        ["rolling-hand", "rolling-auto", "rolling-gp-auto"]
     # per task and learner: one stage and automatic stages under three goal samplings; rolling LWR's hand-made
     assert len({c.name for c in short}) == len(short) == (3 + 1 + 3) + (3 + 3) + (3 + 3) + (3 + 3)
     gp = {c.name: c for c in short if "-gp-" in c.name}

@@ -20,7 +20,8 @@ def test_the_study_is_every_row_with_the_curves_of_the_6d_pair():
     assert [c.name for c in study.cells] == [r.key for r in dimension.ROWS]
     assert study.checkpoints_of("6d-one") == dimension.CURVE_AT and study.checkpoints_of("4d-one") == ()
     fp = study.fingerprint()
-    assert fp == dimension.study_spec(3, 7).fingerprint() and fp["hash"] != dimension.study_spec(3, 8).fingerprint()["hash"]
+    assert fp == dimension.study_spec(3, 7).fingerprint()
+    assert fp["hash"] != dimension.study_spec(3, 8).fingerprint()["hash"]
     by = {c["name"]: c["regimen"] for c in fp["cells"]}
     assert by["stand-3.6m"]["goal.distance"] == "3.6" and by["4d-one-gb25"]["stages.0.goal_budget"] == "25"
 
@@ -81,7 +82,8 @@ def test_the_report_renders_its_sections_and_well_formed_tables(tmp_path, monkey
     assert "## With the default learner" in heads and heads.index("## With the default learner") < heads.index(
         "## Re-learning after the goal moves from 9 m to 11 m")
     assert [h for h in heads if h in ("### LWR", "### The default learner")] == ["### LWR", "### The default learner"]
-    assert "| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |" in text and "| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |" in text
+    assert "| `5d-one` | 1 | 2 | 3 | 4% | 5 | 6 | 7% |" in text
+    assert "| `4d-staged` | angle | 0.1 ± 0.01 (n=4) | 0.1 |" in text
     # the targets name issue 20's for the default learner, judged on the numbers given
     r = stats["6d-one-gp"]["metrics"]["trials_total"]["mean"] / stats["4d-one-gp"]["metrics"]["trials_total"]["mean"]
     row = next(x for x in text.splitlines() if x.startswith("| default, one stage, 6-D trials / 4-D trials (shipped"))

@@ -60,7 +60,8 @@ def test_the_text_is_well_formed(shipped):
     text = render(TEMPLATES / "worst-case.md.j2", cmd="c", now="n", search=8, diag={"before": d, "after": d},
                         before_path="b", after_path="a", shipped=shipped,
                         fix={"tune_seed": 8081, "check_seed": 9191, "tune_path": "t", "check_path": "c",
-                             "tune_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"], "check_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
+                             "tune_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
+                             "check_rows": ["| 1.0 | 1/1 | 1 | 2 | 3 |  |"],
                              "chosen": "10.0", "verdict": "v", "status": "lower"})
     assert len(check_markdown(text)) == 5 and d["rows"][0] in text
     assert ("ships with this weight, 10.0" in text) == (shipped == "10.0")

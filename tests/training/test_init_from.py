@@ -71,7 +71,8 @@ def test_an_initialised_episode_starts_from_the_other_runs_kick(runs):
             first = read_trials(moved / "episodes" / f"{i:03d}" / "trials.jsonl")[0]
             target = np.array([np.nan if v is None else v for v in first.xf_target])
             assert first.h == pytest.approx(other.predict(first.x0, target).tolist(), abs=0)
-            assert first.h_stage.tolist() == [0.0] * be.h_space.dim and np.array_equal(first.aim, first.xf_target, equal_nan=True)
+            assert first.h_stage.tolist() == [0.0] * be.h_space.dim
+            assert np.array_equal(first.aim, first.xf_target, equal_nan=True)
 
 
 def test_each_trial_is_the_prior_aimed_where_it_says_and_stores_that_aim_against_the_point_reached(runs):

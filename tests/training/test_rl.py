@@ -188,7 +188,8 @@ def test_cmaes_improves_its_policy_on_the_stand_task():
     # the initial policy (the backend's nominal kick for every goal point) against the one after 600
     # kicks, both measured by the evaluation, over five seeds
     reg = load_regimen("regimens/stand-kick-noisy-cmaes.yaml",
-                       ["backend=analytic", "backend_options={}", "budget=600", "learner={kind: cmaes, kicks_per_candidate: 4}"])
+                       ["backend=analytic", "backend_options={}", "budget=600",
+                        "learner={kind: cmaes, kicks_per_candidate: 4}"])
     task = task_of(reg)
     backend = make_backend("analytic", task)
     import tempfile

@@ -87,7 +87,8 @@ GP = "learner={kind: gp-forward}"
     (["stages.0.stop={kind: predicted-error}"],  # stand-kick.yaml is the paper's: kind lwr
      r"stages\[0\]\.stop\.kind: stop 'predicted-error' needs a learner that predicts outcomes, kind 'gp-forward' "
      r"\(this stage's learner is 'lwr'"),
-    ([GP, "stages.0.stop={kind: predicted-error, confidence: 1.0}"], r"stages\[0\]\.stop\.confidence: must be < 1 \(got 1\.0\)"),
+    ([GP, "stages.0.stop={kind: predicted-error, confidence: 1.0}"],
+     r"stages\[0\]\.stop\.confidence: must be < 1 \(got 1\.0\)"),
     ([GP, "stages.0.stop={kind: predicted-error, probes: 2}"], r"stages\[0\]\.stop\.probes: must be >= 8 \(got 2\)"),
     ([GP, "stages.0.stop={kind: sure}"], r"stages\.0\.stop: unknown stop kind \(prowess or predicted-error\)"),
     ([GP, "stages.0.strategy=creps", "stages.0.prowess=1", "stages.0.stop={kind: predicted-error}"],

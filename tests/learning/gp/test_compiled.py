@@ -95,7 +95,8 @@ def test_the_compiled_likelihood_is_the_numpy_likelihood(n):
     D = (Z.T[:, :, None] - Z.T[:, None, :]) ** 2
     lo, hi = kernel.log_bounds(6)
     rng = np.random.default_rng(n)
-    for theta in [np.log([1.0] + [kernel.LENGTH_SCALE] * 6 + [kernel.NOISE_LEVEL])] + [rng.uniform(lo, hi) for _ in range(8)]:
+    start = np.log([1.0] + [kernel.LENGTH_SCALE] * 6 + [kernel.NOISE_LEVEL])
+    for theta in [start] + [rng.uniform(lo, hi) for _ in range(8)]:
         f0, g0 = likelihood._neg_lml_numpy(theta, D, y)
         f1, g1 = likelihood._neg_lml(theta, D, y)
         assert math.isfinite(f1) and f1 == pytest.approx(f0, rel=1e-9)
