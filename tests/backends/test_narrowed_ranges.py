@@ -13,16 +13,12 @@ import pytest
 
 from kickctl.backends import make_backend
 from kickctl.tasks import get_task
-from tests.support.clirun import cli
+from tests.support.clirun import cli, err_lines
 from tests.support.paths import ROOT
 
 R = ROOT / "regimens"
 #: docs/regimens.md's example
 EXAMPLE = [R / "one-stage-gp.yaml", "--set", "ranges={speed: [1.5, 3.0]}"]
-
-
-def _lines(res) -> list[str]:
-    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
 
 
 def _trials(run: Path) -> list[dict]:
@@ -113,7 +109,7 @@ def test_a_listed_demonstration_outside_the_ranges_is_refused_naming_it_and_why(
     for cmd in (["validate", f], ["train", f, "--out", tmp_path / "runs"]):
         res = cli(*cmd)
         assert res.exit_code == 2, res.output
-        (line,) = _lines(res)
+        (line,) = err_lines(res)
         assert line.startswith(f"{f}:6:") and "demonstrations[1].x0[0]" in line, line
         assert "speed" in line and "[1.5, 3]" in line and "ranges.speed" in line and "got 1" in line, line
     assert not (tmp_path / "runs").exists()
@@ -125,7 +121,7 @@ def test_backend_demonstrations_none_of_which_lies_inside_the_ranges_are_refused
         res = cli(*cmd, R / "one-stage-improved.yaml", "--set", "ranges={angle: [0.2, 0.6]}",
                   *(["--out", tmp_path / "runs"] if cmd == ["train"] else []))
         assert res.exit_code == 2, res.output
-        (line,) = _lines(res)
+        (line,) = err_lines(res)
         assert "ranges" in line and "pybullet backend" in line and "no demonstration" in line, line
         assert "perturb" in line, line
     assert not (tmp_path / "runs").exists()

@@ -12,15 +12,11 @@ import time
 import numpy as np
 import pytest
 
-from tests.support.clirun import cli
+from tests.support.clirun import cli, err_lines
 from tests.support.paths import ROOT
 
 REGIMENS = ROOT / "regimens"
 STAND = REGIMENS / "stand-kick.yaml"
-
-
-def err_lines(res) -> list[str]:
-    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
 
 
 def _dead_port() -> int:

@@ -7,15 +7,11 @@ from __future__ import annotations
 
 import pytest
 
-from tests.support.clirun import cli
+from tests.support.clirun import cli, err_lines
 from tests.support.paths import ROOT
 
 ROLLING = ROOT / "regimens" / "one-stage-improved.yaml"
 STAND = ROOT / "regimens" / "stand-kick.yaml"
-
-
-def _lines(res) -> list[str]:
-    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
 
 
 #: (regimen, --set overrides, what the refusal says): each needs the backend to see
@@ -35,8 +31,8 @@ def test_validate_refuses_what_train_refuses_with_the_same_line(tmp_path, backen
     t = cli("train", regimen, *args, "--out", tmp_path / "runs")
     assert t.exit_code == 2 and not (tmp_path / "runs").exists()       # train refuses before making a run
     assert v.exit_code == 2, v.output
-    assert len(_lines(v)) == 1 and says in _lines(v)[0] and backend in _lines(v)[0], v.stderr
-    assert _lines(v) == _lines(t)                                       # the one check, the one line
+    assert len(err_lines(v)) == 1 and says in err_lines(v)[0] and backend in err_lines(v)[0], v.stderr
+    assert err_lines(v) == err_lines(t)                                       # the one check, the one line
 
 
 @pytest.mark.parametrize("backend", ["analytic", "pybullet"])

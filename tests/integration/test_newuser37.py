@@ -17,16 +17,12 @@ from pathlib import Path
 
 import pytest
 
-from tests.support.clirun import cli
+from tests.support.clirun import cli, err_lines
 from tests.support.paths import ROOT
 
 REGIMENS = ROOT / "regimens"
 STAND = REGIMENS / "stand-kick.yaml"
 ROLLING = REGIMENS / "paper-4stage.yaml"
-
-
-def err_lines(res) -> list[str]:
-    return [line for line in res.stderr.splitlines() if line.strip() and "pybullet build time" not in line]
 
 
 def train(out: Path, name: str, regimen: Path = STAND, *extra) -> Path:
