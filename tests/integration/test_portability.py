@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from tests.support.paths import ROOT
 
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend

@@ -33,6 +33,7 @@ import json
 import re
 import sys
 from pathlib import Path
+
 from tests.support.paths import DATA, REGIMENS
 
 GOLDEN = DATA / "golden"
