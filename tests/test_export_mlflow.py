@@ -10,8 +10,9 @@ from typing import TYPE_CHECKING
 import pytest
 import yaml
 
-from clirun import cli
-from mlflow_server import _free_port
+from tests.support.clirun import cli
+from tests.support.mlflow_server import _free_port
+from tests.support.paths import ROOT
 
 if TYPE_CHECKING:
     from mlflow.tracking import MlflowClient
@@ -28,15 +29,15 @@ def _client(uri: str) -> MlflowClient:
 
     return MlflowClient(tracking_uri=uri)
 
-ROOT = Path(__file__).resolve().parents[1]
+
 STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 
 @pytest.fixture(scope="module")
 def server(request, tmp_path_factory):
-    """``mlflow server`` on a SQLite store, on loopback (tests/mlflow_server.py): the one conftest started
+    """``mlflow server`` on a SQLite store, on loopback (tests/support/mlflow_server.py): the one conftest started
     early, else one started here; stopped (its process group) at the end."""
-    import mlflow_server
+    from tests.support import mlflow_server
 
     srv = getattr(request.config, "kickctl_mlflow_server", None)
     if srv is None:
