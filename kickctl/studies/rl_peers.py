@@ -172,7 +172,7 @@ def value_at(curve: list[dict], t: float) -> tuple[int, float] | None:
 
 
 def method_result(m: Method, sweep: Path) -> dict:
-    """One method's curve, crossings, final error, trials and wall time, from its run in ``sweep``."""
+    """One method's curve, crossings, final error, trials and training time, from its run in ``sweep``."""
     from kickctl.comparison import describe as stats
     from kickctl.runs import Run
 
@@ -184,8 +184,7 @@ def method_result(m: Method, sweep: Path) -> dict:
     return {"method": m, "run": run, "curve": curve, "last": int(curve[-1]["trials"]) if curve else 0,
             "reach": {lv: first_crossing(curve, lv) for lv in LEVELS},
             "final": float(curve[-1]["median"]) if curve else None,
-            "trials": stats(trials), "train_s": float(sum(train)), "kicks": int(sum(trials)),
-            "wall_s": wall_seconds(run.path)}
+            "trials": stats(trials), "train_s": float(sum(train)), "kicks": int(sum(trials))}
 
 
 def _reach_text(r: dict, level: float) -> str:
@@ -240,14 +239,19 @@ def curve_rows(results: list[dict]) -> tuple[list[int], list[str]]:
 
 
 def cost_rows(results: list[dict]) -> list[str]:
-    """Wall time per method from its run's records: the run's ``end - start`` and the episodes'
-    training time (``wall_time``), per kick."""
+    """Training time per method from its episodes' records (``wall_time``), in all and per kick. (A run's
+    own ``end - start`` is not one: a sweep makes its cells' runs together, so a later cell's counts the
+    earlier cells' time; the sweeps' wall time is given whole, :func:`sweep_minutes`.)"""
     rows = []
     for r in results:
         per = 1000 * r["train_s"] / r["kicks"] if r["kicks"] else float("nan")
-        rows.append(f"| {r['method'].label} | {r['kicks']:,} | {r['train_s'] / 60:.3g} | {per:.3g} | "
-                    f"{r['wall_s'] / 60:.3g} |")
+        rows.append(f"| {r['method'].label} | {r['kicks']:,} | {r['train_s'] / 60:.3g} | {per:.3g} |")
     return rows
+
+
+def sweep_minutes(paths) -> list[dict]:
+    """Each sweep folder's wall time from its record, start to end (min; resumes and curves included)."""
+    return [{"path": str(p), "minutes": fmt_value(wall_seconds(p) / 60, 3)} for p in sorted({str(p) for p in paths})]
 
 
 # ---------------------------------------------------------------------------
@@ -392,7 +396,7 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
                          "headline": headline_rows(results), "ratio": [ratio_line(results, lv) for lv in LEVELS],
                          "default_trials": fmt_value(results[0]["trials"].get("median"), 3),
                          "curve_head": [f"{t:,}" for t in ts], "curves": crows, "cost": cost_rows(results),
-                         "sweeps": sorted({str(p) for p in paths.values()}),
+                         "sweeps": sweep_minutes(paths.values()),
                          "figure": str(Path(figure).relative_to(doc.parent))})
 
     cmd = command(NAME, jobs=jobs, out=out, seed=seed if seed != SEED else None,
