@@ -8,6 +8,7 @@ not kickctl's API.
 from __future__ import annotations
 
 import sys
+import threading
 from contextlib import contextmanager
 
 import typer
@@ -100,11 +101,20 @@ def _errors():
 _backend, _check_backend_flag, _learners_available = checked_backend, check_backend_name, learners_available
 
 
+#: set when a signal has asked this command to stop (its stop flag's first signal): a Ctrl-C after the
+#: flag is gone, as the stopped command says what finished, exits at once (kickctl.cli.main's handler)
+STOP_ASKED = threading.Event()
+
+
 def _stop_flag():
     from kickctl.training import StopFlag
 
-    return StopFlag(on_signal=lambda name: _say(
-        f"{name}: stopping (a trial under way is finished and logged first; the run is kept; --resume continues it)"))
+    def told(name: str) -> None:
+        STOP_ASKED.set()
+        _say(f"{name}: stopping (a trial under way is finished and logged first; the run is kept; --resume "
+             "continues it)")
+
+    return StopFlag(on_signal=told)
 
 
 def _live_mlflow(uri: str | None):
