@@ -16,6 +16,7 @@ import pytest
 from kickctl.sweeps import parse_grid, plan_cells, split_values
 from tests.support.clirun import cli
 from tests.support.paths import ROOT
+from tests.support.processes import wait_for_lines
 
 ROLLING = ROOT / "tests" / "data" / "rolling-analytic.yaml"  # the paper's four stages on the analytic backend
 #: every cell's budget: long enough for the kills below (150 trials into an episode), half the file's 400
@@ -129,17 +130,6 @@ def _wait_gone(pids, timeout=15.0):
     raise AssertionError(f"processes {alive} outlived their killed parent")
 
 
-def _wait_lines(path: Path, n: int, proc, timeout=180.0):  # generous: Ray starts slowly on a loaded machine
-    t0 = time.monotonic()
-    while time.monotonic() - t0 < timeout:
-        if path.exists() and path.read_bytes().count(b"\n") >= n:
-            return
-        if proc.poll() is not None:
-            raise AssertionError(f"ended before {n} trials: {proc.stderr.read()}")
-        time.sleep(0.01)
-    raise AssertionError("timed out")
-
-
 @pytest.mark.parametrize("executor", ["local", "ray"])
 def test_a_killed_sweep_resumes_to_identical_logs(tmp_path, trained, executor, request):
     extra = []
@@ -150,7 +140,8 @@ def test_a_killed_sweep_resumes_to_identical_logs(tmp_path, trained, executor, r
     proc = _start(args)
     sweep = tmp_path / "k"
     # kill the driver while the second cell's first episode is half done
-    _wait_lines(sweep / "01-rolling-analytic-tolerance=0.6" / "episodes" / "000" / "trials.jsonl", 150, proc)
+    wait_for_lines(sweep / "01-rolling-analytic-tolerance=0.6" / "episodes" / "000" / "trials.jsonl", 150, proc,
+                   timeout=180.0)  # generous: Ray starts slowly on a loaded machine
     workers = _children(proc.pid)
     proc.send_signal(signal.SIGKILL)
     proc.wait(timeout=30)
@@ -172,7 +163,7 @@ def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path,
                    "--executor", "ray", "--address", ray_cluster, "--jobs", 1, "--out", tmp_path, "--name", "w",
                    "--no-evaluate"])
     log = tmp_path / "w" / "00-rolling-analytic-tolerance=0.4" / "episodes" / "000" / "trials.jsonl"
-    _wait_lines(log, 20, proc)
+    wait_for_lines(log, 20, proc, timeout=180.0)
     # an analytic episode takes about a second on a quiet machine: look for the worker running it until
     # one is seen (a worker between tasks is titled ray::IDLE), rather than once after a fixed count
     pids, t0 = [], time.monotonic()
