@@ -213,18 +213,27 @@ def _short(text: str | None, limit: int = 80) -> str:
     return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
+#: a flattened field's text when unset: a field the schema gained later is ``null`` when unset, and unset it
+#: must leave the trials as they were (a new option is off by default), so it is no difference from a
+#: fingerprint recorded before the field existed
+UNSET = "null"
+
+
+def _same_value(a: str | None, b: str | None) -> bool:
+    """Two flattened values (``None``: the key is absent) that make no difference (:data:`UNSET`)."""
+    return a == b or {a, b} == {None, UNSET}
+
+
 def _without_unset(fp: dict) -> dict:
-    """``fp`` without its hash and without the cells' fields whose value is ``null``. A field the schema
-    gained later is ``null`` when unset, and unset it must leave the trials as they were (a new option is
-    off by default), so a sweep recorded before the field existed is the sweep asked for today."""
-    cells = [{"name": c.get("name"), "regimen": {k: v for k, v in c.get("regimen", {}).items() if v != "null"}}
+    """``fp`` without its hash and without the cells' :data:`UNSET` fields."""
+    cells = [{"name": c.get("name"), "regimen": {k: v for k, v in c.get("regimen", {}).items() if v != UNSET}}
              for c in fp.get("cells", [])]
     return {**{k: v for k, v in fp.items() if k != "hash"}, "cells": cells}
 
 
 def fingerprint_diff(old: dict, new: dict) -> list[str]:
     """What differs between two fingerprints, one line each (``cell X: stages.0.tolerance: 0.3 -> 0.2``).
-    A field present on one side only, ``null`` where present, is no difference (:func:`_without_unset`)."""
+    A field present on one side only, :data:`UNSET` where present, is no difference (:func:`_same_value`)."""
     if old.get("hash") == new.get("hash") or _without_unset(old) == _without_unset(new):
         return []
     out = [f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
@@ -239,7 +248,7 @@ def fingerprint_diff(old: dict, new: dict) -> list[str]:
             out.append(f"cell {name}: asked for, not in the sweep folder")
             continue
         for key in dict.fromkeys([*was[name], *flat]):
-            if was[name].get(key) != flat.get(key) and {was[name].get(key), flat.get(key)} != {None, "null"}:
+            if not _same_value(was[name].get(key), flat.get(key)):
                 out.append(f"cell {name}: {key}: {_short(was[name].get(key))} -> {_short(flat.get(key))}")
     if [c["name"] for c in old.get("cells", [])] != list(now) and set(was) == set(now):
         out.append("the cells are in another order")
