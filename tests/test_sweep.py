@@ -64,50 +64,7 @@ def test_cells_are_the_cross_product_of_regimens_and_grid_values_in_a_fixed_orde
     assert cells[1].overrides(["budget=9"], 3, "analytic") == ["budget=9", "a.b=1", "c=y", "seed=3", "backend=analytic"]
 
 
-# -- identical to kickctl train ------------------------------------------------------------
-
-def test_local_sweep_cells_log_what_train_logs(tmp_path, trained):
-    res = cli("sweep", ROLLING, *GRID, "--episodes", 2, "--seed", 5, "--jobs", 2, "--out", tmp_path, "--name", "s")
-    assert res.exit_code == 0, res.stderr
-    sweep = tmp_path / "s"
-    record = json.loads((sweep / "sweep.json").read_text())
-    assert record["status"] == "completed" and record["seed"] == 5 and record["episodes"] == 2
-    assert [c["overrides"] for c in record["cells"]] == [{"stages.3.tolerance": 0.4}, {"stages.3.tolerance": 0.6}]
-    assert all(c["status"] == "completed" and c["evaluated"] for c in record["cells"])
-    for run, ref in zip(cell_dirs(sweep), trained):
-        assert logs(run) == ref
-        assert (run / "episodes" / "000" / "evaluation.json").is_file()  # every cell is evaluated
-        assert json.loads((run / "run.json").read_text())["overrides"] == [
-            "budget=200", f"stages.3.tolerance={run.name.rsplit('=', 1)[1]}", "seed=5"]
-    # compare-runs SWEEPDIR: one row per cell, keyed by the grid value
-    res = cli("compare-runs", sweep, "--json")
-    table = json.loads(res.stdout)["sweep"]
-    assert [r["values"] for r in table["cells"]] == [{"stages.3.tolerance": 0.4}, {"stages.3.tolerance": 0.6}]
-    assert all(r["metrics"]["mean_error"]["n"] == 2 for r in table["cells"])
-
-
-@pytest.fixture(scope="module")
-def ray_cluster():
-    """A local Ray instance for the module (start-up costs seconds): its address, for --address."""
-    ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
-    try:
-        yield ray.get_runtime_context().gcs_address
-    finally:
-        ray.shutdown()
-
-
-def test_ray_sweep_cells_log_what_train_logs(tmp_path, trained, ray_cluster):
-    res = cli("sweep", ROLLING, *GRID, "--episodes", 2, "--seed", 5, "--executor", "ray", "--jobs", 2,
-              "--address", ray_cluster, "--out", tmp_path, "--name", "r")
-    assert res.exit_code == 0, res.stderr
-    for run, ref in zip(cell_dirs(tmp_path / "r"), trained):
-        assert logs(run) == ref
-        assert json.loads((run / "episodes" / "001" / "summary.json").read_text())["status"] in (
-            "completed", "not_converged")
-
-
-# -- killed, resumed --------------------------------------------------------------------------
+# -- a driver process and its children ----------------------------------------------------------
 
 def _start(args, env=None):
     return subprocess.Popen([sys.executable, "-m", "kickctl.cli", *map(str, args)], cwd=ROOT, env=env,
@@ -130,13 +87,28 @@ def _wait_gone(pids, timeout=15.0):
     raise AssertionError(f"processes {alive} outlived their killed parent")
 
 
+@pytest.fixture(scope="module")
+def ray_cluster():
+    """A local Ray instance for the module (start-up costs seconds): its address, for --address."""
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, configure_logging=False)
+    try:
+        yield ray.get_runtime_context().gcs_address
+    finally:
+        ray.shutdown()
+
+
+# -- identical to kickctl train, killed and resumed ------------------------------------------
+# One sweep per executor is both checks: its first cell runs uninterrupted, its driver is then killed in the
+# second cell's first episode, and the resumed sweep's cells must log exactly what kickctl train logs. (A
+# separate uninterrupted sweep per executor, as before, cost about 22 s of the suite for no path not run here.)
+
 @pytest.mark.parametrize("executor", ["local", "ray"])
-def test_a_killed_sweep_resumes_to_identical_logs(tmp_path, trained, executor, request):
-    extra = []
-    if executor == "ray":
-        extra = ["--executor", "ray", "--address", request.getfixturevalue("ray_cluster")]
+def test_a_killed_sweep_resumes_to_what_train_logs(tmp_path, trained, executor, request):
+    # local: evaluated as it goes; ray: --no-evaluate, which the resumed sweep does not inherit
+    extra = ["--executor", "ray", "--address", request.getfixturevalue("ray_cluster")] if executor == "ray" else []
     args = ["sweep", ROLLING, *GRID, "--episodes", 2, "--seed", 5, "--jobs", 2, "--out", tmp_path, "--name", "k",
-            "--no-evaluate", *extra]
+            *(["--no-evaluate"] if executor == "ray" else []), *extra]
     proc = _start(args)
     sweep = tmp_path / "k"
     # kill the driver while the second cell's first episode is half done
@@ -150,16 +122,28 @@ def test_a_killed_sweep_resumes_to_identical_logs(tmp_path, trained, executor, r
     assert json.loads(res.stdout)["sweep"]["status"] == "crashed"
     res = cli("sweep", "--resume", sweep, "--jobs", 2, *extra)
     assert res.exit_code == 0, res.stderr
-    for run, ref in zip(cell_dirs(sweep), trained):
-        assert logs(run) == ref
     record = json.loads((sweep / "sweep.json").read_text())
     assert record["status"] == "completed" and record["resumed"][0]["was"] == "crashed"
-    assert all(c["evaluated"] for c in record["cells"])  # --no-evaluate was the killed driver's
+    assert record["seed"] == 5 and record["episodes"] == 2
+    assert [c["overrides"] for c in record["cells"]] == [{"stages.3.tolerance": 0.4}, {"stages.3.tolerance": 0.6}]
+    assert all(c["status"] == "completed" and c["evaluated"] for c in record["cells"])
+    for run, ref in zip(cell_dirs(sweep), trained):
+        assert logs(run) == ref
+        for ep in ("000", "001"):   # every cell's every episode is evaluated, and ended as an episode ends
+            assert (run / "episodes" / ep / "evaluation.json").is_file()
+            assert json.loads((run / "episodes" / ep / "summary.json").read_text())["status"] in (
+                "completed", "not_converged")
+        assert json.loads((run / "run.json").read_text())["overrides"] == [
+            "budget=200", f"stages.3.tolerance={run.name.rsplit('=', 1)[1]}", "seed=5"]
+    # compare-runs SWEEPDIR: one row per cell, keyed by the grid value
+    table = json.loads(cli("compare-runs", sweep, "--json").stdout)["sweep"]
+    assert [r["values"] for r in table["cells"]] == [{"stages.3.tolerance": 0.4}, {"stages.3.tolerance": 0.6}]
+    assert all(r["metrics"]["mean_error"]["n"] == 2 for r in table["cells"])
 
 
 def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path, trained, ray_cluster):
     """A lost task is retried: the worker process is killed from outside while it trains."""
-    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", *BUDGET, "--episodes", 2, "--seed", 5,
+    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", *BUDGET, "--episodes", 1, "--seed", 5,
                    "--executor", "ray", "--address", ray_cluster, "--jobs", 1, "--out", tmp_path, "--name", "w",
                    "--no-evaluate"])
     log = tmp_path / "w" / "00-rolling-analytic-tolerance=0.4" / "episodes" / "000" / "trials.jsonl"
@@ -174,7 +158,8 @@ def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path,
         os.kill(int(pid), signal.SIGKILL)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
-    assert logs(tmp_path / "w" / "00-rolling-analytic-tolerance=0.4") == trained[0]
+    # (one episode: the retried one; the reference's first episode has the same seed)
+    assert logs(tmp_path / "w" / "00-rolling-analytic-tolerance=0.4") == {"000": trained[0]["000"]}
 
 
 # -- refused before any trial -----------------------------------------------------------------
@@ -258,4 +243,4 @@ def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path
 
 #: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(58)
+pytestmark = pytest.mark.cost(40)
