@@ -229,9 +229,14 @@ def _degenerate_stage(kind: str, use: str):
     return reg, task, (2 if kind == CREPS else 1)
 
 
+#: (kind, use) pairs of the degenerate-memory checks: every case's but BoTorch stage-wise, left out as its
+#: episode case is (its fit is the one-stage case's BoTorch code, on one more input), where its seven fits
+#: cost 15 s of the suite
+DEGENERATE_USES = [(kind, use) for kind in KINDS for use in USES if (kind, use) != ("botorch", "stage-wise")]
+
+
 @pytest.mark.parametrize("case", DEGENERATE)
-@pytest.mark.parametrize("use", USES)
-@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("kind, use", DEGENERATE_USES)
 def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
     reg, task, i = _degenerate_stage(kind, use)
     backend = request.getfixturevalue(f"analytic_{task.name}")
@@ -297,4 +302,4 @@ def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
 
 #: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(38)
+pytestmark = pytest.mark.cost(27)
