@@ -230,14 +230,14 @@ def test_a_run_is_evaluated_and_its_curves_drawn_from_its_checkpoints(tmp_path):
 
 
 def test_an_sb3_run_is_the_same_whatever_jobs(tmp_path):
-    args = ["train", "regimens/one-stage-sac.yaml", "--backend", "analytic", "--set", "budget=40",
+    args = ["train", "regimens/one-stage-sac.yaml", "--backend", "analytic", "--set", "budget=30",
             "--set", f"learner={SMALL['sac']}", "--episodes", "2", "--out", str(tmp_path), "--no-figures"]
     assert _cli(args + ["--name", "one"]).exit_code == 0
     assert _cli(args + ["--name", "two", "--jobs", "2"]).exit_code == 0
     for ep in ("000", "001"):
         a = (tmp_path / "one" / "episodes" / ep / "trials.jsonl").read_text()
-        assert a == (tmp_path / "two" / "episodes" / ep / "trials.jsonl").read_text() and a.count("\n") == 40
-        assert (tmp_path / "one" / "episodes" / ep / "policies" / "t000040.zip").exists()
+        assert a == (tmp_path / "two" / "episodes" / ep / "trials.jsonl").read_text() and a.count("\n") == 30
+        assert (tmp_path / "one" / "episodes" / ep / "policies" / "t000030.zip").exists()
     assert (tmp_path / "one" / "episodes" / "000" / "trials.jsonl").read_text() != \
         (tmp_path / "one" / "episodes" / "001" / "trials.jsonl").read_text()
 

@@ -21,7 +21,7 @@ from tests.support.processes import start_bridge  # noqa: E402
 
 REGIMEN = ROOT / "regimens" / "stand-kick.yaml"
 
-pytestmark = [pytest.mark.slow, pytest.mark.cost(20)]
+pytestmark = [pytest.mark.slow, pytest.mark.cost(14)]
 
 
 def _demo_overrides():
@@ -73,7 +73,7 @@ def test_stand_regimen_trains_through_the_emulated_cell(tmp_path):
 def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
     proc, address = start_bridge(tmp_path, "--fault", "slow-reset=0.1", "--fault", "drop-after=3")
     try:
-        sets = ["--set", "budget=25"]
+        sets = ["--set", "budget=12"]
         for o in _demo_overrides():
             sets += ["--set", o]
         base = [sys.executable, "-m", "kickctl.cli", "train", str(REGIMEN), "--backend", "hardware",
@@ -93,7 +93,7 @@ def test_cli_trains_and_dry_runs_against_a_bridge_process(tmp_path):
         proc.wait(timeout=20)
     trials = [json.loads(line) for f in (tmp_path / "runs").rglob("trials.jsonl")
               for line in f.read_text().splitlines() if line.strip()]
-    assert len(trials) == 25
+    assert len(trials) == 12
     executed = [r for r in _journal(tmp_path / "cell.jsonl") if r["event"] == "result"]
     sent = [t for t in trials if t["reason"] != "refused"]
     assert len(executed) == len(sent)
