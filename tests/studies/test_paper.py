@@ -234,6 +234,18 @@ def test_the_report_is_its_template_filled_in_with_well_formed_tables(quick):
     assert len(check_markdown(text)) >= 8 and text.endswith("\n\n")
 
 
+
+def test_the_profile_finds_the_backends_trials():
+    # the table's rows come from cProfile entries looked up by function and file: each row is found (a moved
+    # function once made "backend trials" read 0.00 ms in docs/results.md), and the parts fit in the whole
+    lines = paper.profile_lines("analytic", trials=40)
+    rows = {cells[0]: (float(cells[1]), cells[2]) for cells in
+            ([c.strip() for c in line.strip("|").split("|")] for line in lines if line.startswith("| ") and "---" not in line)
+            if cells[0] != "where"}
+    whole = rows.pop("the whole episode")[0]
+    trials, learner = rows["backend trials"][0], rows["learner (memory.predict: neighbours, PRESS, local fits)"][0]
+    assert 0 < trials < whole and 0 < learner < whole and trials + learner <= whole, rows
+
 #: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
 pytestmark = pytest.mark.cost(15)

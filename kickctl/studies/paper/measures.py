@@ -72,7 +72,7 @@ def profile_lines(backend_name: str | None, trials: int = 400) -> list[str]:
         return (sum(h[0] for h in hits), sum(h[1] for h in hits)) if hits else (0.0, 0)
 
     total = cum("train_episode", "episode.py")[0]
-    trial = cum("trial", "backend.py")[0] or cum("trial", "analytic.py")[0]
+    trial = cum("trial", "backends/contract.py")[0]   # Backend.trial: every backend's, in the contract
     step, n_steps = cum("<built-in method pybullet.stepSimulation>")
     flight = cum("fly_bounce_roll", "flight.py")[0]
     execute = cum("execute", "pybullet/trial.py")[0]
