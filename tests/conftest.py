@@ -29,10 +29,20 @@ from __future__ import annotations
 
 import os
 
-import pytest
+# One BLAS and OpenMP thread per process, before numpy is first imported (kickctl.tasks, below), and inherited
+# by every process a test starts: pytest-xdist already runs one worker per core (pyproject's addopts,
+# -n 2), so a worker that threads its BLAS as well puts two threads on each core. Measured on the 2-core
+# machine, the whole suite took 4 min 47 s with one thread against 4 min 57 s without, user time 7:44 against
+# 8:01; the suite passes either way. A user's setting is kept. (The machine fingerprint that a resume and the
+# golden replays compare has no thread count in it.)
+for _threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_threads, "1")
 
-from kickctl.tasks import ROLLING, STAND
-from tests.support.seeds import SEED_VARIABLE, parse_seeds
+import pytest  # noqa: E402
+
+from kickctl.tasks import ROLLING, STAND  # noqa: E402
+from tests.support.seeds import SEED_VARIABLE, parse_seeds  # noqa: E402
+
 
 def pytest_generate_tests(metafunc):
     """Parametrise ``global_random_seed`` over the seeds the environment names."""
