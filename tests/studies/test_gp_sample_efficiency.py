@@ -76,8 +76,11 @@ def test_the_recorded_comparison_is_the_one_the_docs_quote():
     docs/gp-sample-efficiency.md recorded them (no row of the baseline is computed any more)."""
     template = (TEMPLATES / "gp-sample-efficiency.md.j2").read_text()
     doc = (ROOT / "docs" / "gp-sample-efficiency.md").read_text()
+    # the quoted section, after today's (whose rows the study computes, and a rerun changes)
+    head = "## Against the model before issue 19"
+    assert doc.count(head) == 1 and template.count(head) == 1
     quoted = r"\| (today's|before issue 19|trials|mean error|mean worst)"
-    recorded = [line for line in doc.splitlines() if re.match(quoted, line)]
+    recorded = [line for line in doc.split(head)[1].splitlines() if re.match(quoted, line)]
     assert len(recorded) == 4 + 6
     for line in recorded:
         assert line in template, line
