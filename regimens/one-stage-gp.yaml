@@ -11,9 +11,10 @@
 # * variance_weight: 10.0 -- what is minimised is the predicted squared miss
 #   plus 10 times the predictive variance, so the kick stays where the model
 #   has data. docs/worst-case.md chose 10 (against 1 and 3) by the mean worst
-#   case on root seed 8081 and checked it on 9191; docs/peers.md ran it beside
-#   the tuned 1.0 on its seed 2027, picked it, and checked it on the held-out
-#   seed. The stand task's default keeps 1.0 (the schema's default).
+#   case on root seed 8081 and checked it on 9191 (2026-12-22; rerun with
+#   today's code on 2026-12-25 it picks 3, and on 9191 no weight beats 1);
+#   docs/peers.md ran 10 beside the tuned 1.0 on its seed 2027, picked it, and
+#   checked it on the held-out seed. The stand task's default keeps 1.0 (the schema's default).
 # Everything else (walk step, tolerance 0.3 m, prowess 10, spread goals, budget,
 # evaluation) is one-stage-improved's. The GP forward
 # model with these options is the schema's default learner since issue 19; the

@@ -79,7 +79,8 @@ CREPS = {"epsilon": 0.5, "batch": 100, "std": 0.05}
 #: default, qUCB with beta 0.2), GPREPS with the schema's defaults (not tuned: docs/peers-tuning.md)
 BOTORCH = {"kind": "botorch", "acquisition": "qucb"}
 GPREPS: dict = {}
-#: The variance weight docs/worst-case.md chose by the mean worst case on root seed 8081 (checked on 9191)
+#: The variance weight docs/worst-case.md chose by the mean worst case on root seed 8081 (checked on 9191) when
+#: first run, 2026-12-22 (rerun on 2026-12-25 it picks 3.0): the one docs/peers.md compares
 GP_FORWARD_VW10 = {"kind": "gp-forward", "starts": 4, "variance_weight": 10.0}
 #: Per task, each peer's candidate (of TUNE) with the best score in docs/peers-tuning.md (root seed
 #: TUNING_SEED, 3 episodes per candidate): the report runs every peer at its best.
@@ -122,7 +123,7 @@ METHODS = (
     # half a second per trial and per evaluation condition, and the four-stage task would multiply it by four
     Method("botorch", "BoTorch (contextual BO)", learner=BOTORCH, tasks=("stand", "rolling-1")),
     Method("gpreps", "GPREPS", gpreps=GPREPS, tasks=("stand", "rolling-1")),
-    # the GP forward model with the variance weight docs/worst-case.md chose (root seed 8081, checked on 9191)
+    # the GP forward model with the variance weight docs/worst-case.md first chose (GP_FORWARD_VW10)
     Method("gp-forward-vw10", "GP forward, variance weight 10", learner=GP_FORWARD_VW10, tasks=("rolling-1",)),
 )
 
