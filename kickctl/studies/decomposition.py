@@ -342,7 +342,7 @@ def report_text(dec: dict, short: Path, long: Path, args, wall: float) -> str:
               "| cell | goals | first-attempt hits | given up | infeasible eval kicks | worst case, feasible kicks (m) "
               "| worst case is a miss |", "|---|---|---|---|---|---|---|"]
     diag = {}
-    for name in [c.name for c in cells_for(False)]:
+    for name in [c.name for c in cells_for(False, args.out)]:
         d = diag[name] = diagnostics(short / name)
         lines.append(f"| `{name}` | {fmt_mean(d['goals'], se_digits=2)} | {fmt_mean(d['first_try'], 2, se_digits=2)} | {fmt_mean(d['given_up'], 2, se_digits=2)} | "
                      f"{fmt_mean(d['infeasible'], 2, se_digits=2)} | {fmt_mean(d['worst_feasible'], se_digits=2)} | {fmt_mean(d['worst_is_miss'], 2, se_digits=2)} |")
