@@ -143,13 +143,15 @@ def test_a_killed_sweep_resumes_to_what_train_logs(tmp_path, trained, executor, 
 
 def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path, trained, ray_cluster):
     """A lost task is retried: the worker process is killed from outside while it trains."""
-    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", *BUDGET, "--episodes", 1, "--seed", 5,
+    proc = _start(["sweep", ROLLING, "--grid", "stages.3.tolerance=0.4", *BUDGET, "--episodes", 2, "--seed", 5,
                    "--executor", "ray", "--address", ray_cluster, "--jobs", 1, "--out", tmp_path, "--name", "w",
                    "--no-evaluate"])
     log = tmp_path / "w" / "00-rolling-analytic-tolerance=0.4" / "episodes" / "000" / "trials.jsonl"
     wait_for_lines(log, 20, proc, timeout=180.0)
     # an analytic episode takes about a second on a quiet machine: look for the worker running it until
-    # one is seen (a worker between tasks is titled ray::IDLE), rather than once after a fixed count
+    # one is seen (a worker between tasks is titled ray::IDLE), rather than once after a fixed count; two
+    # episodes, so that one is still running if the first ends before it is seen (with one, it was missed on
+    # a fresh clone)
     pids, t0 = [], time.monotonic()
     while not pids and proc.poll() is None and time.monotonic() - t0 < 60:
         pids = subprocess.run(["pgrep", "-f", "ray::_ray_episode"], capture_output=True, text=True).stdout.split()
@@ -158,8 +160,7 @@ def test_a_ray_worker_killed_mid_episode_is_retried_to_the_same_trials(tmp_path,
         os.kill(int(pid), signal.SIGKILL)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 0, err
-    # (one episode: the retried one; the reference's first episode has the same seed)
-    assert logs(tmp_path / "w" / "00-rolling-analytic-tolerance=0.4") == {"000": trained[0]["000"]}
+    assert logs(tmp_path / "w" / "00-rolling-analytic-tolerance=0.4") == trained[0]
 
 
 # -- refused before any trial -----------------------------------------------------------------
