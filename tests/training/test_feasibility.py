@@ -22,7 +22,18 @@ from tests.support.paths import ROOT
 FENCE = 3.0
 
 
-class Fenced(AnalyticBackend):
+class _RefusesByItsCheck(AnalyticBackend):
+    """An analytic world whose trial refuses, before moving, exactly what its ``_feasibility`` refuses (as the
+    PyBullet backend's trial refuses by its plan's limits): the subclasses say what that is."""
+
+    def _trial(self, x0, h, rng, record):
+        verdict = self._feasibility(x0, h)
+        if not verdict.ok:
+            return TrialOutcome(feasible=False, reason=verdict.reason, info=verdict.info)
+        return super()._trial(x0, h, rng, record)
+
+
+class Fenced(_RefusesByItsCheck):
     """The analytic world with a known infeasible region: every kick at a ball faster than FENCE is refused
     before moving, by the one check its trial refuses by (as the PyBullet backend's limits are)."""
 
@@ -30,12 +41,6 @@ class Fenced(AnalyticBackend):
         if x0[0] > FENCE:
             return Feasibility(False, "limits", {"limit": "fenced"})
         return Feasibility(True)
-
-    def _trial(self, x0, h, rng, record):
-        verdict = self._feasibility(x0, h)
-        if not verdict.ok:
-            return TrialOutcome(feasible=False, reason=verdict.reason, info=verdict.info)
-        return super()._trial(x0, h, rng, record)
 
 
 # -- the contract ------------------------------------------------------------------------------------
@@ -240,7 +245,7 @@ def test_evaluation_reports_conditions_without_an_executable_kick():
     assert ev["n_infeasible"] == sum(k["executed"] and not k["feasible"] for k in ev["conditions"])
 
 
-class SpeedLimited(AnalyticBackend):
+class SpeedLimited(_RefusesByItsCheck):
     """The analytic world with a swing-speed limit the learner does not know: a kick faster than SPEED is
     refused before moving (by the check its trial refuses by)."""
 
@@ -248,12 +253,6 @@ class SpeedLimited(AnalyticBackend):
 
     def _feasibility(self, x0, h):
         return Feasibility(True) if h[1] <= self.SPEED else Feasibility(False, "limits", {"limit": "swing speed"})
-
-    def _trial(self, x0, h, rng, record):
-        verdict = self._feasibility(x0, h)
-        if not verdict.ok:
-            return TrialOutcome(feasible=False, reason=verdict.reason, info=verdict.info)
-        return super()._trial(x0, h, rng, record)
 
 
 def test_the_gp_forward_episode_proposes_only_executable_kicks():
