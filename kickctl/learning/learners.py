@@ -280,10 +280,11 @@ class GPForwardLearner(_ForwardLearner):
 
     solves_feasible = True
 
-    def predict(self, memory, u, box, feasible=None):
+    def predict(self, memory, u, box, feasible=None, **solve):
         """The solve's h for the goal ``u`` inside ``box`` (with ``feasible``, the best feasible point it
-        finds); ``info`` as :meth:`GPForward.solve <kickctl.learning.gp.GPForward.solve>`."""
-        return self._solve(memory, u, box, feasible=self._normalised(feasible), **self.solve_options)
+        finds); ``info`` as :meth:`GPForward.solve <kickctl.learning.gp.GPForward.solve>`. ``solve``: solve
+        options that replace the regimen's for this call (``variance_weight=0.0``: the mean's own optimum)."""
+        return self._solve(memory, u, box, feasible=self._normalised(feasible), **{**self.solve_options, **solve})
 
     def predict_many(self, memory, U, boxes, feasible=None):
         """:meth:`predict` for several goals at once (one vectorised solve, the same answers):

@@ -59,6 +59,10 @@ class Practice(Protocol):
     def predict(self, x0: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """This stage's estimate of its part of h for desired conditions."""
 
+    def check_reach(self, x0: np.ndarray, xf: np.ndarray, trials: int) -> None:
+        """Raise if the goal, with ``trials`` kicks at it so far, is now found out of reach (asked before
+        each further trial at it)."""
+
     def trial(self, kind: str, x0: np.ndarray, xf: np.ndarray, h_stage: np.ndarray,
               walk: dict | None = None) -> TrialResult:
         """Execute, log and store one trial."""
@@ -98,6 +102,7 @@ class _Attempts:
 
     def __init__(self, ctx: Practice, x0: np.ndarray, xf: np.ndarray, first: TrialResult | None):
         self.ctx = ctx
+        self.x0, self.xf = x0, xf
         self.goal = ctx.plan.input_of(x0, xf)
         self.res = GoalResult("goal_budget")
         self.cycles = LimitCycleDetector()
@@ -126,6 +131,10 @@ class _Attempts:
             self.res.status, self.res.reason = "stopped", why
             return False
         return True
+
+    def check_reach(self) -> None:
+        """Ask the context whether the goal is out of reach now (it raises if so), with the trials spent here."""
+        self.ctx.check_reach(self.x0, self.xf, self.res.trials)
 
     def repeats(self, h: np.ndarray) -> bool:
         """Whether ``h`` was already tried at the goal itself (checked before an attempt)."""
@@ -156,6 +165,7 @@ def zero_beat(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
     """
     a = _Attempts(ctx, x0, xf, first)
     while a.may_continue(budget):
+        a.check_reach()
         h = ctx.predict(x0, xf)
         if a.repeats(h):
             return a.limit_cycle()
@@ -191,6 +201,7 @@ def stochastic(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
             a.trial("goal", x0, xf, h, walk={"phase": "demonstrate", "counted": counted}, at_goal=True)
             counted = 0
             continue
+        a.check_reach()
         tx0, txf = plan.with_input(x0, xf, _draw(ctx, a.goal))
         near = plan.distance(plan.input_of(tx0, txf), a.goal) < plan.delta  # after clipping to the ranges
         r = a.trial("practice", tx0, txf, ctx.predict(tx0, txf),
@@ -215,7 +226,10 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
     it). A failed attempt is itself a new experience next to the goal, so
     attempts go on while they improve on the best error at this goal and change
     the prediction; otherwise the walk draws again (which adds the missing
-    information) and attempts resume after the next advance.
+    information) and attempts resume after the next advance. Before each draw
+    the goal is checked against the stage's reach rule (``ctx.check_reach``):
+    a walk stalled at the h box's end short of a goal the model is sure the box
+    cannot reach ends the goal there. (So do the other loops, before each trial.)
     """
     plan = ctx.plan
     a = _Attempts(ctx, x0, xf, first)
@@ -239,6 +253,7 @@ def directed_random(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: in
             if r.feasible and plan.distance(r.u, g) < d_w:
                 w, d_w = r.u, plan.distance(r.u, g)
             continue
+        a.check_reach()
         centre = w
         if plan.spec.walk_step > 0:
             centre = w + (g - w) * min(1.0, plan.spec.walk_step / max(d_w, 1e-12))

@@ -15,7 +15,7 @@ import math
 from dataclasses import dataclass
 from numbers import Integral, Real
 
-__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "ACQUISITIONS", "LWRParams", "GPParams",
+__all__ = ["KERNELS", "DEGREES", "SELECTIONS", "GP_OUTPUTS", "VALUE_FEATURES", "REACH_RULES", "LENGTH_PRIORS", "ACQUISITIONS", "LWRParams", "GPParams",
            "GPSolveParams", "CREPSParams", "BoTorchParams", "GPREPSParams"]
 
 #: Kernels of locally weighted regression (:func:`kickctl.learning.lwr.kernel_weights`).
@@ -28,6 +28,10 @@ SELECTIONS = ("press", "query")
 GP_OUTPUTS = ("separate", "shared")
 #: Value-baseline features of contextual REPS (:mod:`kickctl.learning.creps`).
 VALUE_FEATURES = ("linear", "quadratic")
+#: The priors a GP model may put on its length scales (kickctl.learning.gp.likelihood.length_prior).
+LENGTH_PRIORS = ("none", "gamma", "lognormal")
+#: A goal-loop stage's ``reach`` settings: which rules find a goal out of reach (kickctl.training.reach).
+REACH_RULES = ("feasibility", "limits")
 #: Acquisitions of the BoTorch learner (:mod:`kickctl.learning.bo`).
 ACQUISITIONS = ("qlognei", "qucb", "posterior-mean")
 
@@ -123,12 +127,16 @@ class GPParams:
         The refit schedule (:func:`~kickctl.learning.gp.refit_sizes`).
     outputs : {"separate", "shared"}, default "separate"
         One GP per output component, or one GP with a shared kernel.
+    length_prior : {"none", "gamma", "lognormal"}, default "none"
+        A prior on the length scales, the refits then maximum a posteriori
+        (:func:`~kickctl.learning.gp.likelihood.length_prior`); "none": maximum likelihood.
     """
 
     n_restarts_optimizer: int = 1
     refit_start: int = 8
     refit_growth: float = 1.25
     outputs: str = "separate"
+    length_prior: str = "none"
 
 
 @dataclass(frozen=True)

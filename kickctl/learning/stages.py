@@ -514,7 +514,8 @@ class StageStack:
                 hi = mid
         return a + lo * (y - a), {"feasible": True, "constrained": True, "checks": checks}
 
-    def stage_output(self, i: int, x0, xf_target, *, feasible: bool = False) -> tuple[np.ndarray, dict]:
+    def stage_output(self, i: int, x0, xf_target, *, feasible: bool = False,
+                     solve: dict | None = None) -> tuple[np.ndarray, dict]:
         """Stage ``i``'s prediction for desired conditions: its part of ``h`` (full length), or,
         for the stage that aims the prior, the aim offset of its xf components; zero while the
         memory its learner learns from is empty.
@@ -522,7 +523,9 @@ class StageStack:
         With ``feasible`` (and :attr:`feasible` set), the prediction is one whose kick the world
         executes: a learner that ``solves_feasible`` solves with :meth:`stage_check`, another's
         answer is :meth:`project`-ed; ``info["feasible"]`` False says none was found (the answer
-        must then not be executed).
+        must then not be executed). ``solve``: options of a forward model's solve that replace the
+        regimen's for this one answer (:meth:`GPForwardLearner.predict
+        <kickctl.learning.learners.GPForwardLearner.predict>`).
         """
         mem, plan, learner = self.memories[i], self.plans[i], self.learners[i]
         check = self.stage_check(i, x0, xf_target) if feasible and self.feasible is not None else None
@@ -537,10 +540,11 @@ class StageStack:
             return self._output(i, zero), info
         u = plan.input_of(x0, xf_target)
         box = self.box(i, x0, xf_target) if learner.uses_box else None
+        options = solve or {}
         if check is not None and learner.solves_feasible:
-            y, info = learner.predict(mem, u, box, feasible=check)
+            y, info = learner.predict(mem, u, box, feasible=check, **options)
         else:
-            y, info = learner.predict(mem, u, box)
+            y, info = learner.predict(mem, u, box, **options)
             if check is not None:
                 y, extra = self.project(i, u, y, check)
                 info = {**info, **extra}

@@ -57,7 +57,7 @@ from kickctl.training.kick import Interrupted, kick
 from kickctl.training.result import EpisodeResult
 from kickctl.training.demonstrations import stage_demonstrations
 from kickctl.training.goals import draw_goal
-from kickctl.training.reach import MAX_IN_A_ROW, unreachable
+from kickctl.training.reach import EVIDENCE, MAX_IN_A_ROW, held_by_limits, unreachable
 from kickctl.training.stop_rules import stage_learned
 
 __all__ = ["train_episode", "EpisodeResult", "ResumeMismatch"]
@@ -120,6 +120,20 @@ class _Episode:
         if why is not None:
             raise _Unreachable("goal", x0, xf, why, self.stack.kick(self.plan.index, x0, xf, out)[0])
         return out
+
+    def check_reach(self, x0, xf, trials: int) -> None:
+        """:class:`_Unreachable` if the goal ``(x0, xf)``, with ``trials`` kicks at it so far, is now found out
+        of reach by the stage's ``reach: limits`` rule (:func:`~kickctl.training.reach.held_by_limits`; asked
+        between practice trials at it, from :data:`~kickctl.training.reach.EVIDENCE` kicks on). A no-op under
+        ``reach: feasibility`` and for a learner without an outcome model."""
+        i, spec = self.plan.index, self.plan.spec
+        if spec.reach != "limits" or trials < EVIDENCE or not self.stack.predicts_outcomes(i):
+            return
+        out, info = self.stack.stage_output(i, x0, xf, feasible=True)
+        why = unreachable(info, spec.tolerance) or held_by_limits(info, spec.tolerance, lambda: self.stack.stage_output(
+            i, x0, xf, feasible=True, solve={"variance_weight": 0.0})[1])
+        if why is not None:
+            raise _Unreachable("goal", x0, xf, why, self.stack.kick(i, x0, xf, out)[0])
 
     def log_unreachable(self, u: _Unreachable) -> None:
         """Log a target found out of reach (no trial: nothing was sent), or check it against the log."""

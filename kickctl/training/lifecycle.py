@@ -22,7 +22,8 @@ from kickctl.record import TRIAL_RECORD_VERSION
 from kickctl.runs import Run, RunError, now_iso, write_text_atomic
 from kickctl.tasks import task_of
 
-__all__ = ["InitFrom", "prepare_init", "create_run", "Resumption", "prepare_resume", "TrainPlan", "plan_new",
+__all__ = ["InitFrom", "prepare_init", "create_run", "Resumption", "prepare_resume", "resolve_stored_regimen",
+           "TrainPlan", "plan_new",
            "plan_resume", "take_over", "finish_episode", "run_status", "TrainResult", "finish_run"]
 
 # ---------------------------------------------------------------------------
@@ -178,8 +179,6 @@ def prepare_resume(path: Path | str) -> Resumption:
     RunError
         Not a run, damaged, or in use.
     """
-    from kickctl.regimen import resolve_regimen
-
     run = Run.open(path)
     run.refuse_if_in_use()
     status = run.status()
@@ -191,7 +190,30 @@ def prepare_resume(path: Path | str) -> Resumption:
     if not isinstance(entropy, int) or isinstance(entropy, bool) or entropy < 0:
         raise RunError(f"{run.run_json}: 'seed_entropy' is {entropy!r}, expected a non-negative integer; "
                        "without it the run cannot be resumed, so it is left as it is")
-    return Resumption(run, resolve_regimen(run.regimen_yaml), status, info)
+    return Resumption(run, resolve_stored_regimen(run.regimen_yaml), status, info)
+
+
+def resolve_stored_regimen(path: Path | str):
+    """A run's ``regimen.yaml`` resolved as the run was made: a field added to the schema since then is
+    given the value that meant what the run did. A stored regimen is resolved (it lists every field), so a
+    field it lacks came later:
+
+    * a goal-loop stage without ``reach`` (runs before issue 36's corners work) had the ``feasibility`` rule.
+
+    A run resumed by a later kickctl then makes the decisions it made (its logged trials replay).
+    """
+    import yaml
+
+    from kickctl.regimen import POLICY_SEARCHES, resolve_regimen
+
+    try:
+        tree = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    except (OSError, yaml.YAMLError):
+        tree = None   # (resolve_regimen names what is wrong with it)
+    stages = tree.get("stages") if isinstance(tree, dict) else None
+    sets = [f"stages.{i}.reach=feasibility" for i, st in enumerate(stages if isinstance(stages, list) else [])
+            if isinstance(st, dict) and "reach" not in st and st.get("strategy") not in POLICY_SEARCHES]
+    return resolve_regimen(path, sets)
 
 
 def take_over(res: Resumption, *, argv: Sequence[str] | None = None) -> None:
@@ -262,12 +284,10 @@ def plan_resume(path: Path | str, *, completed_too: bool = False) -> TrainPlan:
     RunError
         Not a run, damaged, or in use (:func:`prepare_resume`).
     """
-    from kickctl.regimen import resolve_regimen
-
     res = prepare_resume(path)
     if res.completed and not completed_too:
         return TrainPlan(None, None, None, resumption=res)
-    resolved = res.resolved or resolve_regimen(res.run.regimen_yaml)
+    resolved = res.resolved or resolve_stored_regimen(res.run.regimen_yaml)
     return TrainPlan(resolved, int(res.info["seed_entropy"]), int(res.info["episodes"]), resumption=res)
 
 

@@ -21,6 +21,30 @@ what it already predicts, and the goal's budget would go to it. Learners without
 an outcome model (LWR, the inverse GP, the policies) have no predicted miss: for
 them only the first rule applies.
 
+With the stage's ``reach: limits`` (the default) a third rule holds for a goal
+itself, not for the practice targets drawn around it
+(:func:`held_by_limits`):
+
+* ``"box_kicks_miss"``: the forward model's answer lies on an end of the h
+  box (a component at its low or high limit, ``info["at_bound"]``), it is sure
+  that this kick misses by more than the tolerance, and the model's own
+  optimum of the mean miss alone (the same solve with ``variance_weight`` 0,
+  which trusts the mean where data is thin) is a sure miss too.
+
+It is asked before every further trial at a goal once :data:`EVIDENCE` kicks
+were made at it, never before its first: the model's certainty is trusted only
+where it rests on kicks made for this goal. (Asked before the first kick, it
+ended a goal after the five demonstrations, whose outcomes are all the middle
+of the goal: a model of constant outputs is sure of everything; the goal was
+reached in 13 trials without the rule, tuning root seed 3600, episode 13.) A goal at a corner of the condition space (a fast ball at a wide
+angle, aimed high into a far corner) can lie beyond what the h box reaches:
+the walk toward it then stalls at the box's end while each practice kick is
+stored next to the last, and the goal's budget went to it (docs/results.md,
+the spending table: 60, 60 and 54 trials at three such goals of one episode;
+in one traced goal the model was sure after 12 of them that the best kick in
+the box misses by 0.43 m, and spent 48 more). ``reach: feasibility`` keeps the
+first two rules only (before issue 36's corners work).
+
 An unreachable goal is logged (:class:`~kickctl.record.UnreachableGoal`), costs
 no trial and neither extends nor breaks the prowess streak; after
 :data:`MAX_IN_A_ROW` of them in a row a stage ends, not converged.
@@ -32,12 +56,18 @@ import math
 
 import numpy as np
 
-__all__ = ["unreachable", "SURE", "MAX_IN_A_ROW"]
+from kickctl.learning.params import REACH_RULES
+
+__all__ = ["unreachable", "held_by_limits", "sure_miss", "SURE", "EVIDENCE", "MAX_IN_A_ROW", "REACH_RULES"]
 
 #: Predictive standard deviations by which a constrained kick's predicted miss must exceed the tolerance
 #: for the goal to count as out of reach (a one-sided 3-sigma bound: 0.13 % of misses predicted this
 #: surely would in fact reach the goal, were the model's posterior right).
 SURE = 3.0
+
+#: Kicks at a goal before the ``reach: limits`` rule may end it (:func:`held_by_limits`). In the traced goal
+#: the model was sure after 12 of them.
+EVIDENCE = 5
 
 #: Unreachable goals in a row after which a stage stops drawing goals (each costs no trial, so nothing
 #: else would stop a stage whose whole condition space the robot cannot reach).
@@ -58,9 +88,38 @@ def unreachable(info: dict, tolerance: float) -> str | None:
     """
     if info.get("feasible") is False:
         return "no_feasible_kick"
-    if info.get("constrained") and "residual" in info:
-        spread = math.sqrt(float(np.sum(np.square(info.get("std", 0.0))))
-                           + float(np.sum(np.square(info.get("noise_std", 0.0)))))
-        if info["residual"] - SURE * spread > tolerance:
-            return "feasible_kicks_miss"
+    if info.get("constrained") and sure_miss(info, tolerance):
+        return "feasible_kicks_miss"
+    return None
+
+
+def sure_miss(info: dict, tolerance: float) -> bool:
+    """Whether a forward model is sure the kick of ``info`` misses: its predicted miss (``residual``) less
+    :data:`SURE` predictive standard deviations (``std``, latent, and ``noise_std``, the observation noise,
+    together) is above ``tolerance``. False for a prediction without a residual (no outcome model)."""
+    if "residual" not in info:
+        return False
+    spread = math.sqrt(float(np.sum(np.square(info.get("std", 0.0))))
+                       + float(np.sum(np.square(info.get("noise_std", 0.0)))))
+    return info["residual"] - SURE * spread > tolerance
+
+
+def held_by_limits(info: dict, tolerance: float, mean_optimum) -> str | None:
+    """``"box_kicks_miss"`` if a goal is out of the h box's reach (the third rule above), else None.
+
+    Parameters
+    ----------
+    info : dict
+        The forward model's answer for the goal (:meth:`~kickctl.learning.gp.GPForward.solve`'s info).
+    tolerance : float
+        The stage's success tolerance.
+    mean_optimum : callable
+        ``mean_optimum() -> info`` of the same solve with ``variance_weight`` 0; called only when the
+        answer itself is held by the box and a sure miss.
+    """
+    if not (info.get("at_bound") and sure_miss(info, tolerance)):
+        return None
+    mean = mean_optimum()
+    if mean.get("feasible") is False or sure_miss(mean, tolerance):
+        return "box_kicks_miss"
     return None

@@ -25,7 +25,7 @@ from kickctl.learning.gp.likelihood import REFITS
 from kickctl.record import (TRIAL_RECORD_VERSION, ReplayComparator, ReplayMismatch, TrialRecord,
                             read_back)
 from kickctl.regimen import load_regimen
-from kickctl.runs import Run, read_trials
+from kickctl.runs import Run, read_log, read_trials
 from kickctl.tasks import task_of
 from kickctl.training.episode import train_episode
 from tests.support.golden import load
@@ -162,14 +162,21 @@ def test_a_killed_gp_run_resumes_to_the_uninterrupted_log(tmp_path):
     wait_for_lines(log, 20, proc)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    killed_at = len(read_trials(log))
-    assert 20 <= killed_at < len(ref)
+    killed_at = len(read_trials(log))   # (the log's other lines are goals found out of reach: no trials)
+    assert 20 <= log.read_bytes().count(b"\n") and killed_at < len(ref)
     res = cli("train", "--resume", tmp_path / "k", "--no-figures")
     assert res.exit_code == 0, res.output
     assert trials_bytes(tmp_path / "k") == trials_bytes(tmp_path / "ref")
     # a run logged in version 1, killed: resumed in today's format, its older lines read as they are
     old = Run.open(tmp_path / "k")
-    old.trials_path(0).write_text("".join(dataclasses.replace(r, model=None).line() + "\n" for r in ref[:killed_at]))
+    entries, kept = read_log(tmp_path / "ref" / "episodes" / "000" / "trials.jsonl"), []
+    for e in entries:   # the first killed_at trials, and the goals found out of reach between them, as they were
+        if isinstance(e, TrialRecord):
+            if e.trial >= killed_at:
+                break
+            e = dataclasses.replace(e, model=None)
+        kept.append(e.line())
+    old.trials_path(0).write_text("".join(line + "\n" for line in kept))
     old.update_info(status="running", trial_record_version=1)
     (old.episode_dir(0) / "summary.json").unlink()
     res = cli("train", "--resume", tmp_path / "k", "--no-figures")

@@ -27,7 +27,7 @@ from kickctl.learning.gp.optim import box_newton, first_of_tied
 from kickctl.learning.gp.screen import _Screen
 from kickctl.learning.params import GPSolveParams
 
-__all__ = ["GPForward", "COMPILED_SOLVE", "NEWTON_OPTIONS", "REGULARISER", "PROXIMAL_ROUNDS", "BOUNDARY_BISECTIONS"]
+__all__ = ["GPForward", "AT_BOUND", "COMPILED_SOLVE", "NEWTON_OPTIONS", "REGULARISER", "PROXIMAL_ROUNDS", "BOUNDARY_BISECTIONS"]
 
 _SOLVE = GPSolveParams()
 
@@ -209,7 +209,9 @@ class GPForward(_Model):
             deviation per output, which an outcome adds), ``residual`` (``||predicted - target||``),
             ``predicted_error`` (``sqrt(residual^2 + ||std||^2)``, the expected
             outcome error), ``objective`` (``J(h)``), ``starts`` and
-            ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts); with
+            ``data_starts`` (numbers used), ``iterations`` (Newton iterations, all starts), ``at_bound``
+            (some component of h that the box leaves free lies on its low or high end: the box
+            holds the answer, see :data:`AT_BOUND`); with
             ``feasible``, also ``feasible`` (False when no point found is: ``h`` is then the
             unconstrained optimum, which must not be executed), ``constrained`` (the optimum was
             infeasible) and ``checks`` (rows asked of ``feasible``).
@@ -282,6 +284,7 @@ class GPForward(_Model):
                                                      rows[i][2], rows[i][3])
                 xf, info = self.predict(x0, h)
                 residual = float(np.linalg.norm(xf - target))
+                extra["at_bound"] = _at_bound(h, rows[i][2], rows[i][3])
                 objective = float(J[j] * unit) if not extra.get("constrained") else self._J(x0, target, w, h[None])[0]
                 out.append((h, {"predicted": xf, "std": info["std"], "noise_std": noise_std, "residual": residual,
                                 "predicted_error": math.hypot(residual, info["predicted_error"]),
@@ -371,6 +374,13 @@ class GPForward(_Model):
         return h.copy(), checks
 
 
+def _at_bound(h: np.ndarray, low: np.ndarray, high: np.ndarray) -> bool:
+    """Whether a component of ``h`` that the box leaves free (low < high) lies on the box's low or high end
+    (to :data:`AT_BOUND`): the box, not the model, holds the answer there."""
+    free = high - low > AT_BOUND
+    return bool(np.any(free & ((h <= low + AT_BOUND) | (h >= high - AT_BOUND))))
+
+
 def _rows(value, k: int) -> list:
     """The k rows of a (k, d) array-like (d may be 0)."""
     a = np.asarray(value, dtype=float)
@@ -389,6 +399,11 @@ BOUNDARY_ANCHORS = 3
 COMPASS_STEP = 0.1
 COMPASS_MIN_STEP = 2.0 ** -10
 COMPASS_ROUNDS = 40
+
+#: How near (normalised h, the box's range 1) a component of the solve's answer must be to an end of the box
+#: to count as held by it (``info["at_bound"]``). The projected Newton steps clip onto the box, so an answer
+#: the box holds lies on it exactly; an interior optimum this near the end is the same kick to any purpose.
+AT_BOUND = 1e-9
 
 #: Options of the projected Newton method of :meth:`GPForward.solve` (:func:`~kickctl.learning.gp.optim.box_newton`).
 NEWTON_OPTIONS = {"maxiter": 100, "xtol": 1e-10, "halvings": 20, "max_step": 0.25, "floor": 1e-6, "near": 1e-4}

@@ -10,7 +10,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Discriminator, Field, Tag, field_validator, model_validator
 
-from kickctl.learning.params import CREPSParams, GPREPSParams, VALUE_FEATURES
+from kickctl.learning.params import CREPSParams, GPREPSParams, REACH_RULES, VALUE_FEATURES
 from kickctl.regimen.schema.base import _Model, _at_most
 from kickctl.regimen.schema.learners import LearnerChoice, _GPModelOptions
 
@@ -234,6 +234,8 @@ class StageSpec(_Model):
     """Directed random learning: how far (normalised units) the centre of the practice draws is moved from the walk point toward the goal. 0 is the paper's walk (draws centred on the walk point)."""
     goal_budget: Annotated[int, Field(ge=1)] = 60
     """Trials at most per goal (practice included) before the goal is given up as non-converged."""
+    reach: Literal[REACH_RULES] = "limits"
+    """When a goal is given up as out of reach, with no trial spent on it (kickctl.training.reach): ``feasibility``: no executable kick is found, or the answer had to be moved onto the feasibility boundary and the forward model is sure it misses (asked before a goal's first kick); ``limits`` (the default): also when a forward model's answer for the goal lies on an end of the h box and it is sure that both this kick and its mean's own optimum miss, asked before every further trial at the goal once 5 kicks were made at it."""
     stage_budget: Annotated[int, Field(ge=1)] = 1000
     """Trials at most in this stage before it is given up (the episode then ends, not converged)."""
     demonstrations: DemonstrationSpec | None = None
@@ -276,5 +278,5 @@ POLICY_SEARCHES = ("creps", "gpreps")
 #: Stage fields of the goal-by-goal loops, which a policy-search stage does not have (its
 #: length is its rollouts; the episode's budget still caps it).
 _GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step",
-                     "goal_budget", "base_at",
+                     "goal_budget", "reach", "base_at",
                      "stage_budget", "learner")
