@@ -261,7 +261,7 @@ def test_a_learner_of_another_kind_replaces_the_parents_and_a_stage_learner_inhe
                      "stages: {0: {learner: {kind: gp-inverse, n_restarts_optimizer: 0}}}\n")
     reg = load_regimen(child)  # the parent's LWR fields would not apply: the learner is replaced whole
     assert reg.learner.model_dump() == {"kind": "gp-inverse", "n_restarts_optimizer": 1, "refit_start": 5,
-                                        "refit_growth": 1.25, "outputs": "separate"}
+                                        "refit_growth": 1.25, "outputs": "separate", "length_prior": "none"}
     assert reg.learner_for(reg.stages[0]).model_dump() == {**reg.learner.model_dump(), "n_restarts_optimizer": 0}
     # a stage's learner that names no kind changes fields of the regimen's, of the regimen's kind
     reg = load_regimen(parent, ["learner={kind: gp-forward, starts: 4}", "stages.0.learner={refit_growth: 2.0}"])

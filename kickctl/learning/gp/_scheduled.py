@@ -21,7 +21,7 @@ from kickctl.learning.gp.kernel import initial_kernel, kernel_values, log_bounds
 from kickctl.learning.gp.likelihood import REFITS, RefitCache, optimise_lml
 from kickctl.learning.gp.posterior import _Factor, _Posterior, _Stack
 from kickctl.learning.gp.schedule import carried_refit_sizes, check_schedule
-from kickctl.learning.params import GP_OUTPUTS, GPParams
+from kickctl.learning.params import GP_OUTPUTS, LENGTH_PRIORS, GPParams
 
 __all__ = ["_ScheduledGP", "_Model"]
 
@@ -61,7 +61,8 @@ def _one_blas_thread():
 class _ScheduledGP:
     """GP regression Z -> Y (p outputs) with the refit schedule; the shared core of both models."""
 
-    def __init__(self, n_restarts_optimizer, refit_start, refit_growth, outputs, seed, cache: RefitCache = REFITS):
+    def __init__(self, n_restarts_optimizer, refit_start, refit_growth, outputs, seed, cache: RefitCache = REFITS,
+                 length_prior: str = "none"):
         if isinstance(n_restarts_optimizer, bool) or not isinstance(n_restarts_optimizer, Integral) \
                 or n_restarts_optimizer < 0:
             raise ValueError(f"n_restarts_optimizer must be a whole number >= 0 (got {n_restarts_optimizer!r})")
@@ -71,6 +72,9 @@ class _ScheduledGP:
         self.n_restarts = int(n_restarts_optimizer)
         self.start, self.growth = int(refit_start), float(refit_growth)
         self.outputs = outputs
+        if length_prior not in LENGTH_PRIORS:
+            raise ValueError(f"length_prior must be one of {LENGTH_PRIORS} (got {length_prior!r})")
+        self.length_prior = length_prior
         self.entropy = _entropy(seed)
         self.cache = cache  # optimised hyper-parameters by data prefix, shared with other models or not
         self.optimisations = 0  # hyper-parameter optimisations run so far (for diagnostics and tests)
@@ -122,10 +126,13 @@ class _ScheduledGP:
                 found = kept  # the log's: authoritative, not optimised again
             else:
                 key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r, digest)
+                if self.length_prior != "none":  # (a key without it is the maximum-likelihood one, as before)
+                    key += (self.length_prior,)
                 found = self.cache.get(key)
                 if found is None:
                     found = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
-                                               None if thetas is None else thetas[j])
+                                               None if thetas is None else thetas[j],
+                                               **({} if self.length_prior == "none" else {"prior": self.length_prior}))
                                   for j, y in enumerate(groups))
                     self.optimisations += 1
                     self.cache.put(key, found)
@@ -231,9 +238,9 @@ class _Model:
 
     def __init__(self, *, n_restarts_optimizer: int = _GP.n_restarts_optimizer, refit_start: int = _GP.refit_start,
                  refit_growth: float = _GP.refit_growth, outputs: str = _GP.outputs, seed=0,
-                 cache: RefitCache | None = None):
+                 cache: RefitCache | None = None, length_prior: str = _GP.length_prior):
         self._gp = _ScheduledGP(n_restarts_optimizer, refit_start, refit_growth, outputs, seed,
-                                REFITS if cache is None else cache)
+                                REFITS if cache is None else cache, length_prior)
         self._dims: tuple[int, ...] | None = None
 
     @property

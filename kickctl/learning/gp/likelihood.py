@@ -31,9 +31,10 @@ from scipy.linalg import lapack as _lapack
 
 from kickctl.learning.gp.compiled_likelihood import lml_gradient, lml_kernel
 from kickctl.learning.gp.kernel import JITTER, LENGTH_SCALE, NOISE_LEVEL, log_bounds
+from kickctl.learning.params import LENGTH_PRIORS
 from kickctl.learning.gp.optim import box_newton, first_of_tied
 
-__all__ = ["RefitCache", "REFITS", "optimise_lml", "REFIT_POINTS", "LBFGS_OPTIONS", "LML_FD_STEP",
+__all__ = ["RefitCache", "REFITS", "optimise_lml", "length_prior", "LENGTH_PRIORS", "LENGTH_GAMMA", "REFIT_POINTS", "LBFGS_OPTIONS", "LML_FD_STEP",
            "LML_NEWTON_OPTIONS"]
 
 #: At most this many of the first s experiences enter the likelihood of a refit at size s: the ones at
@@ -42,6 +43,8 @@ REFIT_POINTS = 200
 #: Options of the likelihood's L-BFGS-B (scipy's defaults stop on a relative decrease of 2e-9, where the
 #: end point still depends on rounding: another BLAS moved a refit's kernel, and h, by up to 1e-3)
 LBFGS_OPTIONS = {"ftol": 1e-15, "gtol": 1e-9, "maxiter": 15000}
+#: Shape and rate of the ``gamma`` prior on each length scale (BoTorch's before 0.12).
+LENGTH_GAMMA = (3.0, 6.0)
 #: Forward-difference step of the likelihood's Hessian (log hyper-parameters).
 LML_FD_STEP = 1e-6
 #: Options of the projected Newton polish of the likelihood's optimum (:func:`_polish_lml`).
@@ -146,10 +149,51 @@ def _neg_lml_numpy(theta: np.ndarray, D: np.ndarray, y: np.ndarray) -> tuple[flo
     return -lml, -grad
 
 
-def optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray | None) -> np.ndarray:
+def length_prior(theta: np.ndarray, d: int, prior: str) -> tuple[float, np.ndarray]:
+    """Minus the log density of the prior ``prior`` on the kernel's d length scales, as a function of the log
+    hyper-parameters theta, and its gradient (zero but for the length scales); the density is that of the
+    log length scales (a change of variables from the length scales'), up to a constant.
+
+    * ``"none"``: no prior (maximum likelihood);
+    * ``"gamma"``: Gamma(3, 6) on each length scale (mean 1/2 of the unit box; as a density of the log
+      length scale, its mode is there too), BoTorch's ``SingleTaskGP`` prior before version 0.12, which keeps
+      a few data from being fitted with long length scales;
+    * ``"lognormal"``: LogNormal(sqrt(2) + log(d) / 2, sqrt(3)) on each, BoTorch's dimension-scaled prior
+      since 0.12 (Hvarfner, Hellsten & Nardi, ICML 2024), its median growing with sqrt(d).
+
+    The inputs are normalised to the unit box, as BoTorch's priors assume.
+    """
+    grad = np.zeros_like(theta)
+    if prior == "none":
+        return 0.0, grad
+    t = theta[1:d + 1]
+    if prior == "gamma":
+        a, b = LENGTH_GAMMA
+        grad[1:d + 1] = -a + b * np.exp(t)
+        return float(np.sum(-a * t + b * np.exp(t))), grad
+    if prior == "lognormal":
+        mu, sigma = math.sqrt(2.0) + 0.5 * math.log(d), math.sqrt(3.0)
+        grad[1:d + 1] = (t - mu) / sigma**2
+        return float(np.sum(0.5 * ((t - mu) / sigma) ** 2)), grad
+    raise ValueError(f"length_prior must be one of {LENGTH_PRIORS} (got {prior!r})")
+
+
+def _neg_log_posterior(theta: np.ndarray, D: np.ndarray, y: np.ndarray, prior: str) -> tuple[float, np.ndarray]:
+    """:func:`_neg_lml` plus :func:`length_prior` (once: the columns of y share the one kernel): what a refit
+    minimises."""
+    f, g = _neg_lml(theta, D, y)
+    if prior == "none" or not math.isfinite(f):
+        return f, g
+    fp, gp = length_prior(theta, D.shape[0], prior)
+    return f + fp, g + gp
+
+
+def optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray | None,
+                 prior: str = "none") -> np.ndarray:
     """The log hyper-parameters maximising the likelihood of (Z, y) (y standardised here as
-    ``normalize_y=True`` does) by L-BFGS-B with the analytic gradient, from ``warm`` (if given), the
-    initial kernel and each of ``restarts``, in this order; the best end point (the first among equals)."""
+    ``normalize_y=True`` does), times ``prior`` on the length scales (:func:`length_prior`), by L-BFGS-B
+    with the analytic gradient, from ``warm`` (if given), the initial kernel and each of ``restarts``, in
+    this order; the best end point (the first among equals)."""
     from scipy.optimize import minimize
 
     s, d = Z.shape
@@ -165,26 +209,28 @@ def optimise_lml(Z: np.ndarray, y: np.ndarray, restarts: list, warm: np.ndarray 
         + [np.log([1.0] + [LENGTH_SCALE] * d + [NOISE_LEVEL])] + list(restarts)
     ends, values = [], []
     for theta0 in starts:
-        res = minimize(_neg_lml, np.clip(theta0, lo, hi), args=(D, y), jac=True, method="L-BFGS-B",
+        res = minimize(_neg_log_posterior, np.clip(theta0, lo, hi), args=(D, y, prior), jac=True, method="L-BFGS-B",
                        bounds=list(zip(lo, hi)), options=LBFGS_OPTIONS)
-        theta, f = _polish_lml(np.clip(res.x, lo, hi), D, y, lo, hi)
+        theta, f = _polish_lml(np.clip(res.x, lo, hi), D, y, lo, hi, prior)
         ends.append(theta)
         values.append(f)
     return ends[first_of_tied(np.array(values))]
 
 
-def _polish_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+def _polish_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                prior: str = "none"):
     """L-BFGS-B's end point taken to the likelihood's optimum to rounding by projected Newton
     (:func:`~kickctl.learning.gp.optim.box_newton`, the Hessian by forward differences of the analytic gradient).
 
     L-BFGS-B stops where its line search can no longer show a decrease, which on a flat likelihood is
     up to 1e-4 from the optimum and moves with rounding (another BLAS moved a refit's log length scale by
     3e-5, and the solve's h by 1e-3). Newton's fixed point is where the gradient vanishes, so the end point
-    moves only by the gradient's rounding over the curvature. Returns (theta, minus the log likelihood)."""
+    moves only by the gradient's rounding over the curvature. Returns (theta, minus the log likelihood,
+    plus minus the log prior)."""
     e = len(theta)
 
     def fun(idx, X, order):
-        f, g = _neg_lml(X[0], D, y)
+        f, g = _neg_log_posterior(X[0], D, y, prior)
         if order < 2:
             return np.array([f]), g[None, :], None
         H = np.empty((e, e))
@@ -192,11 +238,11 @@ def _polish_lml(theta: np.ndarray, D: np.ndarray, y: np.ndarray, lo: np.ndarray,
             step = LML_FD_STEP if X[0, j] + LML_FD_STEP <= hi[j] else -LML_FD_STEP
             t = X[0].copy()
             t[j] += step
-            H[:, j] = (_neg_lml(t, D, y)[1] - g) / step
+            H[:, j] = (_neg_log_posterior(t, D, y, prior)[1] - g) / step
         H = 0.5 * (H + H.T)
         return np.array([f]), g[None, :], H[None, :, :]
 
-    if not math.isfinite(_neg_lml(theta, D, y)[0]):
+    if not math.isfinite(_neg_lml(theta, D, y)[0]):  # (the prior is finite everywhere)
         return theta, math.inf
     X, f, _ = box_newton(fun, theta[None, :], lo[None, :], hi[None, :], **LML_NEWTON_OPTIONS)
     return X[0], float(f[0])

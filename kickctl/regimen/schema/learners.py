@@ -12,7 +12,7 @@ from typing import Annotated, Literal, Union
 
 from pydantic import Discriminator, Field, Tag, model_validator
 
-from kickctl.learning.params import (ACQUISITIONS, BoTorchParams, DEGREES, GPParams, GPSolveParams, GP_OUTPUTS,
+from kickctl.learning.params import (ACQUISITIONS, BoTorchParams, DEGREES, GPParams, GPSolveParams, GP_OUTPUTS, LENGTH_PRIORS,
                                      KERNELS, LWRParams, SELECTIONS)
 from kickctl.regimen.schema.base import _Model, _at_most
 
@@ -84,10 +84,13 @@ class _GPModelOptions(_Model):
     """Factor the memory must grow by before the next optimisation."""
     outputs: Literal[GP_OUTPUTS] = _GP.outputs
     """One GP per output component (separate) or one kernel for all (shared)."""
+    length_prior: Literal[LENGTH_PRIORS] = _GP.length_prior
+    """A prior on the kernel's length scales, the hyper-parameters then maximum a posteriori: none (maximum likelihood), gamma (Gamma(3, 6) on each, BoTorch's before 0.12) or lognormal (BoTorch's dimension-scaled LogNormal(sqrt(2) + log(d)/2, sqrt(3)))."""
 
     def gp_options(self) -> dict:
         """The keyword options of the GP model."""
-        return self.model_dump(include={"n_restarts_optimizer", "refit_start", "refit_growth", "outputs"})
+        return self.model_dump(include={"n_restarts_optimizer", "refit_start", "refit_growth", "outputs",
+                                        "length_prior"})
 
 
 class GPInverseSpec(_Learner, _GPModelOptions):
