@@ -43,6 +43,7 @@ REGISTRY: dict[str, str] = {
     "worst-case": "kickctl.studies.worst_case",
     "transfer": "kickctl.studies.transfer",
     "rl-peers": "kickctl.studies.rl_peers",
+    "every-kick": "kickctl.studies.every_kick",
 }
 
 #: The studies' templates (package data).

@@ -1,0 +1,223 @@
+"""Every kick counts (issue 36): where the default regimens' trials go, per goal and per episode, before and after the reach rule, the length-scale prior and the rolling task's goal budget, on seeds that chose nothing (docs/every-kick.md).
+
+Usage::
+
+    kickctl study run every-kick --jobs 2 --out runs/every-kick --doc docs/every-kick.md   # 16 episodes a cell
+    kickctl study run every-kick --out /tmp/ek --option quick=true                       # smoke run
+
+Two parts, each a set of studies (:mod:`kickctl.study`: a study per root seed, every cell on the same episode
+seeds), trained on the PyBullet backend and evaluated with each regimen's own evaluation:
+
+* **Tuning** (root seeds :data:`TUNING_SEEDS`): the candidates of :data:`CANDIDATES` on the rolling default
+  (``one-stage-gp.yaml``), and before and after on the stand default (``stand-kick-noisy-gp.yaml``). These
+  runs chose what the default regimens now ship: the goal budget and the prior.
+* **Held-out** (root seeds :data:`HELDOUT_SEEDS`, which chose nothing): each default regimen as it was before
+  issue 36's corners work (:data:`BEFORE`: the feasibility rule alone, 60 trials a goal, maximum likelihood)
+  and as shipped. The report's claims are these runs'.
+
+A study folder that exists is reused (finished) or resumed (stopped) when the fingerprint of its resolved
+cells is this command's, and refused, naming what differs, otherwise. Statistics come from
+:mod:`kickctl.comparison` (spending per goal, Mann-Whitney U), numbers are written by :mod:`kickctl.format`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from kickctl.comparison import describe as describe_values, rank_test, trial_spending
+from kickctl.format import fmt_mean, fmt_p, fmt_value
+from kickctl.studies import TEMPLATES
+from kickctl.study import Cell, Study, run_study
+from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
+
+NAME = "every-kick"
+DOC = "every-kick.md"
+
+#: the root seeds that chose the settings (16 episodes each), and the two that chose nothing
+TUNING_SEEDS = (3600, 3601, 3602)
+HELDOUT_SEEDS = (3603, 3604)
+EPISODES = 16
+#: trials per episode above which an episode counts as a tail episode (issue 36's target: none)
+TAIL = 250
+
+#: each task: its default regimen, its evaluation's unit and metres -> unit
+TASKS = {"rolling": ("one-stage-gp.yaml", "m", 1.0), "stand": ("stand-kick-noisy-gp.yaml", "cm", 100.0)}
+
+#: each default regimen as it was before issue 36's corners work (overrides of the shipped file)
+BEFORE = {
+    "rolling": (("stages.0.reach", "feasibility"), ("stages.0.goal_budget", "60"), ("learner.length_prior", "none")),
+    "stand": (("stages.0.reach", "feasibility"), ("learner.length_prior", "none")),
+}
+
+#: the rolling default's candidates on the tuning seeds: (cell, what it is, overrides of the shipped file)
+CANDIDATES = (
+    ("before", "before: the feasibility rule alone, 60 trials a goal, maximum likelihood", BEFORE["rolling"]),
+    ("limits-60", "reach: limits, 60 trials a goal", (("stages.0.goal_budget", "60"), ("learner.length_prior", "none"))),
+    ("limits-30", "reach: limits, 30 a goal", (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"))),
+    ("limits-20", "reach: limits, 20 a goal", (("learner.length_prior", "none"),)),
+    ("limits-30-lognormal", "reach: limits, 30 a goal, log-normal prior", (("stages.0.goal_budget", "30"),)),
+    ("shipped", "reach: limits, 20 a goal, log-normal prior (as shipped)", ()),
+    ("limits-30-gamma", "reach: limits, 30 a goal, gamma prior",
+     (("stages.0.goal_budget", "30"), ("learner.length_prior", "gamma"))),
+    ("limits-30-perturbed", "reach: limits, 30 a goal, 5 perturbed demonstrations (scale 0.15) for the backend's",
+     (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"),
+      ("stages.0.demonstrations", "{perturb: 5, scale: 0.15}"))),
+    ("limits-30-informative", "reach: limits, 30 a goal, informative goals (32 candidates)",
+     (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"), ("stages.0.goal_sampling", "informative"),
+      ("stages.0.goal_candidates", "32"))),
+    ("limits-30-w3", "reach: limits, 30 a goal, variance weight 3",
+     (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"), ("learner.variance_weight", "3.0"))),
+)
+
+#: ``quick``: the smoke run's sizes (analytic backend, 2 episodes, one seed each, a short budget)
+QUICK = {"backend": "analytic", "episodes": 2, "budget": 60}
+
+
+def describe() -> str:
+    """One line: what the study measures."""
+    return summary_line(__doc__)
+
+
+#: what a task's cells add on the analytic backend (a smoke run): the stand default's tracker noise is an
+#: option of the PyBullet backend's (the analytic backend's is ``noise``), and its demonstrations are kicks
+#: in the PyBullet backend's h space (the analytic stand's own are its backend's)
+ANALYTIC = {"rolling": (), "stand": (("backend_options", "{noise: 0.007}"), ("demonstrations", "{source: backend}"))}
+
+
+def _pair(task: str, analytic: bool = False) -> tuple[Cell, Cell]:
+    path = regimen(TASKS[task][0])
+    extra = ANALYTIC[task] if analytic else ()
+    return Cell(path, BEFORE[task] + extra, "before"), Cell(path, extra, "shipped")
+
+
+def _studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, sets: tuple) -> list:
+    """(folder, part, task, seed, Study) of every study of the report."""
+    rolling = regimen(TASKS["rolling"][0])
+    out = []
+    for seed in tuning:
+        out.append((f"tuning-rolling-{seed}", "tuning", "rolling", seed,
+                    Study(tuple(Cell(rolling, o, k) for k, _, o in CANDIDATES), seed=seed, episodes=episodes,
+                          backend=backend, sets=sets)))
+        out.append((f"tuning-stand-{seed}", "tuning", "stand", seed,
+                    Study(_pair("stand", backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
+                          sets=sets)))
+    for seed in heldout:
+        for task in TASKS:
+            out.append((f"heldout-{task}-{seed}", "heldout", task, seed,
+                        Study(_pair(task, backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
+                              sets=sets)))
+    return out
+
+
+def episode_facts(run) -> list[dict]:
+    """Per episode of ``run``: its trials, the spending of :func:`~kickctl.comparison.trial_spending`, the goals
+    found out of reach (by why), kicks sent that the robot refused (training and evaluation) and its
+    evaluation's mean and worst error (None if not evaluated)."""
+    from kickctl.record import TrialRecord, UnreachableGoal
+    from kickctl.runs import read_log
+
+    out = []
+    for i in range(run.episodes()):
+        entries = read_log(run.trials_path(i))
+        trials = [e for e in entries if isinstance(e, TrialRecord)]
+        ev = run.evaluation(i) or {}
+        kicks = ev.get("kicks") or ev.get("conditions") or []
+        why: dict[str, int] = {}
+        for e in entries:
+            if isinstance(e, UnreachableGoal):
+                why[e.why] = why.get(e.why, 0) + 1
+        out.append({"trials": len(trials), "spending": trial_spending(trials), "unreachable": why,
+                    "refused_sent": sum(t.reason in ("limits", "refused") for t in trials),
+                    "refused_evaluated": sum(k.get("reason") in ("limits", "refused") for k in kicks),
+                    "mean_error": ev.get("mean_error"), "worst_error": ev.get("worst_error")})
+    return out
+
+
+def _pooled(facts: dict, folders: list[str], cell: str) -> list[dict]:
+    return [f for folder in folders for f in facts[folder][cell]]
+
+
+def _row(label: str, eps: list[dict], scale: float, against: list[dict] | None = None) -> str:
+    """A table row: episodes, trials (mean ± s.e. (median), p90, max, tail episodes), evaluation mean and worst
+    error; with ``against`` (the reference row's episodes, or an empty list for the reference row itself), two
+    more columns: the Mann-Whitney p of the trials and of the mean error against it."""
+    n = np.array([e["trials"] for e in eps], float)
+    cells = [label, str(len(eps)), fmt_mean(describe_values(n), 3, se_digits=2, median=True),
+             f"{np.percentile(n, 90):.0f}", f"{n.max():.0f}", str(int((n > TAIL).sum())),
+             fmt_mean(describe_values([e["mean_error"] for e in eps]), 3, se_digits=2, median=True, scale=scale),
+             fmt_mean(describe_values([e["worst_error"] for e in eps]), 3, se_digits=2, median=True, scale=scale)]
+    if against is not None:
+        cells += [fmt_p(rank_test(n, [e["trials"] for e in against])) if against else "-",
+                  fmt_p(rank_test([e["mean_error"] for e in eps], [e["mean_error"] for e in against])) if against
+                  else "-"]
+    return "| " + " | ".join(cells) + " |"
+
+
+def _spending_row(label: str, eps: list[dict]) -> str:
+    total = sum(e["trials"] for e in eps) or 1
+    s = {k: sum(e["spending"][k] for e in eps) for k in ("demos", "fresh", "first_ok", "reached_more", "given_up")}
+    unreach = sum(sum(e["unreachable"].values()) for e in eps)
+    box = sum(e["unreachable"].get("box_kicks_miss", 0) for e in eps)
+    per = len(eps)
+    share = (lambda k: f"{s[k] / per:.1f} ({s[k] / total:.0%})")
+    return (f"| {label} | {total / per:.1f} | {share('demos')} | {s['fresh'] / per:.1f} "
+            f"({s['first_ok'] / max(s['fresh'], 1):.0%} at the first attempt) | {share('reached_more')} | "
+            f"{share('given_up')} | {unreach / per:.2f} ({box / per:.2f} by the box) | "
+            f"{sum(e['refused_sent'] for e in eps)} / {sum(e['refused_evaluated'] for e in eps)} |")
+
+
+def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes: int = EPISODES,
+        tuning_seeds: list[int] | None = None, heldout_seeds: list[int] | None = None, backend: str | None = None,
+        budget: int | None = None, quick: bool = False) -> Path:
+    """Run or reuse the report's studies under ``out`` and write docs/every-kick.md (default ``out/every-kick.md``).
+    ``quick``: :data:`QUICK`'s sizes and one seed of each part, for a smoke run (options given still win)."""
+    log = log or stderr_log()
+    given = {"episodes": episodes if episodes != EPISODES else None, "backend": backend, "budget": budget}
+    if quick:
+        episodes = given["episodes"] or QUICK["episodes"]
+        backend, budget = backend or QUICK["backend"], budget or QUICK["budget"]
+        tuning_seeds, heldout_seeds = tuning_seeds or list(TUNING_SEEDS[:1]), heldout_seeds or list(HELDOUT_SEEDS[:1])
+    tuning = tuple(tuning_seeds or TUNING_SEEDS)
+    heldout = tuple(heldout_seeds or HELDOUT_SEEDS)
+    sets = () if budget is None else (f"budget={budget}",)
+    facts: dict[str, dict[str, list]] = {}
+    results, folders = [], {}
+    from kickctl.runs import Run
+
+    for folder, part, task, seed, study in _studies(tuning, heldout, episodes, backend, sets):
+        res = run_study(study, out, folder, jobs=jobs, log=log)
+        log(f"{folder}: {res.how} {res.path}")
+        results.append(res)
+        folders.setdefault((part, task), []).append(folder)
+        facts[folder] = {c.name: episode_facts(Run.open(res.path / c.name)) for c in study.sweep_cells()}
+
+    def rows_of(part: str, task: str, cells, tests: bool = False) -> list[str]:
+        scale = TASKS[task][2]
+        fs = folders[(part, task)]
+        before = _pooled(facts, fs, "before")
+        return [_row(label, _pooled(facts, fs, cell), scale,
+                     against=None if not tests else ([] if cell == "before" else before)) for cell, label in cells]
+
+    tuning_rows = rows_of("tuning", "rolling", [(k, f"`{k}`: {d}") for k, d, _ in CANDIDATES])
+    pair = [("before", "before issue 36's corners work"), ("shipped", "as shipped")]
+    sections = []
+    for task in TASKS:
+        unit = TASKS[task][1]
+        fs = folders[("heldout", task)]
+        sections.append({
+            "task": task, "regimen": TASKS[task][0], "unit": unit, "paths": [str(Path(out) / f) for f in fs],
+            "rows": rows_of("heldout", task, pair, tests=True),
+            "spending": [_spending_row(label, _pooled(facts, fs, cell)) for cell, label in pair],
+            "per_seed": [_row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
+                         for f in fs for cell, label in pair],
+            "before": BEFORE[task]})
+    cmd = command(NAME, jobs=jobs, out=out, quick=True if quick else None, **given,
+                  tuning_seeds=list(tuning) if tuning != TUNING_SEEDS and not quick else None,
+                  heldout_seeds=list(heldout) if heldout != HELDOUT_SEEDS and not quick else None)
+    return write_doc(render(TEMPLATES / "every-kick.md.j2", cmd=cmd, now=stamp(results),
+                            episodes=episodes, backend=backend or "PyBullet", tuning=tuning, heldout=heldout,
+                            tail=TAIL, tuning_rows=tuning_rows,
+                            stand_tuning=rows_of("tuning", "stand", pair, tests=True),
+                            sections=sections, fmt=fmt_value), doc, out, DOC)
