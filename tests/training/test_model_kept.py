@@ -9,6 +9,7 @@ are counted by wrapping the optimiser (no timing here: benchmarks/bench_evaluate
 from __future__ import annotations
 
 import dataclasses
+import gzip
 import json
 import signal
 
@@ -28,8 +29,7 @@ from kickctl.regimen import load_regimen
 from kickctl.runs import Run, read_log, read_trials
 from kickctl.tasks import task_of
 from kickctl.training.episode import train_episode
-from tests.support.golden import load
-from tests.support.paths import ROOT
+from tests.support.paths import DATA, ROOT
 
 GP = ROOT / "regimens" / "one-stage-gp.yaml"
 SETS = ["backend=analytic", "stages.0.prowess=1000"]  # prowess out of reach: every episode runs its budget
@@ -41,7 +41,7 @@ def optimisations(monkeypatch):
     """The hyper-parameter optimisations run from here on (one entry per GP optimised), the cache emptied."""
     calls = []
     real = _scheduled.optimise_lml
-    monkeypatch.setattr(_scheduled, "optimise_lml", lambda *a: calls.append(a[0].shape[0]) or real(*a))
+    monkeypatch.setattr(_scheduled, "optimise_lml", lambda *a, **k: calls.append(a[0].shape[0]) or real(*a, **k))
     REFITS.clear()
     return calls
 
@@ -73,7 +73,10 @@ def _predictions(model, reg, n=12):
 
 def test_the_format_moves_and_a_version_1_log_still_reads():
     assert TRIAL_RECORD_VERSION == 2
-    rec = load("analytic-one-stage-gp")  # a GP episode recorded before the version moved
+    # a GP episode recorded before the version moved (the golden case analytic-one-stage-gp as it was recorded
+    # then, kept here when the case was re-recorded for issue 36's default regimen)
+    with gzip.open(DATA / "logs" / "gp-episode-v1.json.gz", "rt") as f:
+        rec = json.load(f)
     assert rec["trial_record_version"] == 1
     lines = rec["episodes"][0]["lines"]
     for version in (1, 2):  # as the run's own version says, and as today's (a resumed old run)
@@ -199,10 +202,11 @@ def test_a_replay_takes_the_logged_refits_and_checks_them_when_asked(episode, op
     # and the kicks after it are no longer the logged ones
     at = next(r.trial for r in records if r.model and r.model[0]["n"] == 28)
     theta = [list(t) for t in records[at].model[0]["theta"]]
-    theta[0][1] += 1e-3
+    j = 1 + int(np.argmin(theta[0][1:-1]))   # the shortest length scale: the one the kicks move with most
+    theta[0][j] += 1e-3
     moved = list(records)
     moved[at] = dataclasses.replace(records[at], model=({**records[at].model[0], "theta": theta},))
-    with pytest.raises(ReplayMismatch, match=rf"logged trial {at}: model\[stage 0, n 28\]\.theta\[0\]\[1\]"):
+    with pytest.raises(ReplayMismatch, match=rf"logged trial {at}: model\[stage 0, n 28\]\.theta\[0\]\[{j}\]"):
         _train(40, replay=moved, check=dataclasses.replace(cmp, models=True))
     with pytest.raises(ReplayMismatch, match=r"logged trial \d+: (h|h_stage|xf)\["):
         _train(40, replay=moved, check=cmp)
