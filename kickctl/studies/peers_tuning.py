@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from kickctl.studies import peers
+from kickctl.studies import TEMPLATES, peers
 from kickctl.study.common import command, flow, regimen, stderr_log, summary_line, write_doc
 
 NAME = "peers-tuning"
@@ -66,7 +66,7 @@ def tune(args, tasks, log) -> str:
         lines.append(f"| {task.key} | {kind} | `{flow(opt) if opt else 'the regimen as it is'}` | "
                      + " | ".join("-" if not math.isfinite(meds[t]) else f"{meds[t]:.3g}" for t in meds)
                      + f" | {score:.3f} |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines) + "\n\n" + (TEMPLATES / "peers-tuning-issue21.md.j2").read_text(encoding="utf-8")
 
 
 def describe() -> str:

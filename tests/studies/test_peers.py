@@ -35,12 +35,14 @@ def test_each_default_regimen_is_its_task_regimen_with_the_report_cells_learner(
         assert default.learner.kind == options["kind"]
         assert {k: v for k, v in default.learner.model_dump().items() if k in options} == options
         a, b = default.model_dump(mode="json"), base.model_dump(mode="json")
-        assert sorted(k for k in a if a[k] != b[k]) == ["description", "learner"], task.key
-        # the file says so itself: it extends the task regimen and sets the learner, nothing else
+        assert sorted(k for k in a if a[k] != b[k]) == ["description", "learner"] + (["stages"] if method.stage else []), \
+            task.key
+        # the file says so itself: it extends the task regimen and sets the learner (and the cell's stage fields)
         tree = yaml.safe_load(Path(regimen(task.default)).read_text())
         assert tree["extends"] == Path(task.regimen).name
-        assert set(tree) == {"extends", "description", "learner"}
+        assert set(tree) == {"extends", "description", "learner"} | ({"stages"} if method.stage else set())
         assert tree["learner"] == options
+        assert tree.get("stages", {}) == ({0: {k: yaml.safe_load(v) for k, v in method.stage}} if method.stage else {})
         assert peers.same_regimen(default, peers.cell_regimen(task, method)) == []
 
 

@@ -14,7 +14,8 @@ from kickctl.study.common import flow as _flow, regimen
 
 __all__ = ["CHECKPOINTS", "CREPS_CHECKPOINTS", "TABLE_AT", "EPISODES", "CREPS_EPISODES", "CREPS_BUDGET",
            "GPREPS_EPISODES", "BOTORCH_EPISODES", "REPORT_SEED", "TUNING_SEED", "HELDOUT_TASKS", "TaskDef", "TASKS",
-           "DEMO_ALLOWANCE", "GP_INVERSE", "GP_FORWARD", "CREPS", "BOTORCH", "GPREPS", "GP_FORWARD_VW10", "TUNED",
+           "DEMO_ALLOWANCE", "GP_INVERSE", "GP_FORWARD", "CREPS", "BOTORCH", "GPREPS", "GP_FORWARD_VW10",
+           "DEFAULT_ROLLING_STAGE", "TUNED",
            "Method", "METHODS", "creps_stages", "gpreps_stages", "tuned", "cell_grid", "run_cells", "study_of",
            "cells_for", "gather", "at_checkpoint", "creps_at", "last_trial", "censored_median", "to_levels",
            "heldout_cells", "TUNE"]
@@ -81,12 +82,16 @@ BOTORCH = {"kind": "botorch", "acquisition": "qucb"}
 GPREPS: dict = {}
 #: The variance weight docs/worst-case.md chose by the mean worst case on root seed 8081 (checked on 9191) when
 #: first run, 2026-12-22 (rerun on 2026-12-25 it picks 3.0): the one docs/peers.md compares
-GP_FORWARD_VW10 = {"kind": "gp-forward", "starts": 4, "variance_weight": 10.0}
+GP_FORWARD_VW10 = {"kind": "gp-forward", "starts": 4, "variance_weight": 10.0, "length_prior": "lognormal"}
+#: The rolling default's first-stage settings besides its learner (issue 36, docs/every-kick.md: chosen on
+#: root seeds 3600-3602 with the log-normal length prior above)
+DEFAULT_ROLLING_STAGE = (("goal_budget", "20"),)
 #: Per task, each peer's candidate (of TUNE) with the best score in docs/peers-tuning.md (root seed
 #: TUNING_SEED, 3 episodes per candidate): the report runs every peer at its best.
 TUNED = {
+    # (the stand's gp-forward with issue 36's log-normal length prior, docs/every-kick.md, as its default has)
     "stand": {"gp-inverse": {"kind": "gp-inverse"},
-              "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
+              "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0, "length_prior": "lognormal"},
               "creps": {"epsilon": 1.0, "batch": 100, "std": 0.15}},
     "rolling-1": {"gp-inverse": {"kind": "gp-inverse", "outputs": "shared"},
                   "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
@@ -107,6 +112,8 @@ class Method:
     creps: dict | None = None       # every stage's strategy made creps with these options
     note: str = ""
     gpreps: dict | None = None      # every stage's strategy made gpreps with these options
+    #: overrides of the first stage's fields (``--set stages.0.KEY=VALUE``): a default regimen's own
+    stage: tuple[tuple[str, str], ...] = ()
     #: the task keys it runs on (None: every task)
     tasks: tuple[str, ...] | None = None
 
@@ -124,7 +131,8 @@ METHODS = (
     Method("botorch", "BoTorch (contextual BO)", learner=BOTORCH, tasks=("stand", "rolling-1")),
     Method("gpreps", "GPREPS", gpreps=GPREPS, tasks=("stand", "rolling-1")),
     # the GP forward model with the variance weight docs/worst-case.md first chose (GP_FORWARD_VW10)
-    Method("gp-forward-vw10", "GP forward, variance weight 10", learner=GP_FORWARD_VW10, tasks=("rolling-1",)),
+    Method("gp-forward-vw10", "GP forward, variance weight 10 (the default)", learner=GP_FORWARD_VW10,
+           tasks=("rolling-1",), stage=DEFAULT_ROLLING_STAGE),
 )
 
 
@@ -196,6 +204,7 @@ def cell_grid(task: TaskDef, m: Method, budget: int, analytic: bool = False) -> 
         grid.append(("stages", _flow(creps_stages(task, m.creps, budget, analytic))))
     if m.gpreps is not None:
         grid.append(("stages", _flow(gpreps_stages(task, m.gpreps, budget, analytic))))
+    grid += [(f"stages.0.{k}", v) for k, v in m.stage]
     grid.append(("budget", str(budget)))
     return tuple(grid)
 
@@ -316,7 +325,11 @@ def heldout_cells(tasks, analytic: bool = False):
 TUNE = {
     "gp-inverse": [GP_INVERSE, {"kind": "gp-inverse", "outputs": "shared"}, {"kind": "gp-inverse", "n_restarts_optimizer": 0,
                                                                             "refit_growth": 1.1}],
-    "gp-forward": [{"kind": "gp-forward"}, {"kind": "gp-forward", "starts": 4}, {"kind": "gp-forward", "starts": 4,
-                                                                                "variance_weight": 1.0}],
+    # each candidate spells out its solve options: the schema's defaults moved to the tuned ones (issue 19),
+    # and a candidate that named fewer became the third one (docs/peers-tuning.md rerun on 2026-12-25 had
+    # three identical rows)
+    "gp-forward": [{"kind": "gp-forward", "starts": 8, "variance_weight": 0.0},
+                   {"kind": "gp-forward", "starts": 4, "variance_weight": 0.0},
+                   {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0}],
     "creps": [{"epsilon": e, "batch": 100, "std": s} for e in (0.5, 1.0) for s in (0.05, 0.15)],
 }

@@ -188,7 +188,8 @@ def pick_lines(task: TaskDef, cells: dict, info: dict) -> tuple[str, list[str]]:
         diff = same_regimen(load_regimen(regimen(task.default)), cell_regimen(task, method))
         lines.append(f"  `{task.default}`, the task's default regimen, is "
                      + ("that cell's regimen (`" + task.regimen + "` with "
-                        + (f"`learner: {_flow(method.learner)}`" if method.learner else "its learner") + "), "
+                        + (f"`learner: {_flow(method.learner)}`" if method.learner else "its learner")
+                        + "".join(f", `stages.0.{k}: {v}`" for k, v in method.stage) + "), "
                         "so its trials are the cell's, episode for episode (up to the smaller of the two budgets)." if not diff else
                         f"**not** that cell's regimen: it differs in {', '.join(diff)}."))
     return ours, lines
