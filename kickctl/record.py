@@ -289,6 +289,8 @@ UNREACHABLE_REASONS = {
     "no_feasible_kick": "no kick the learner found for it would be executed (refused before moving)",
     "feasible_kicks_miss": "the best executable kick is predicted to miss it by far more than the tolerance",
     "refused": "the kick chosen for it would be refused before moving",
+    "box_kicks_miss": "the best kick in the h box, held on its end, is predicted to miss it by far more than the "
+                      "tolerance, and so is the mean's own optimum (reach: limits)",
 }
 
 
