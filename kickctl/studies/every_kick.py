@@ -53,7 +53,7 @@ BEFORE = {
 
 #: the rolling default's candidates on the tuning seeds: (cell, what it is, overrides of the shipped file)
 CANDIDATES = (
-    ("before", "before: the feasibility rule alone, 60 trials a goal, maximum likelihood", BEFORE["rolling"]),
+    ("before", "the feasibility rule alone, 60 trials a goal, maximum likelihood", BEFORE["rolling"]),
     ("limits-60", "reach: limits, 60 trials a goal", (("stages.0.goal_budget", "60"), ("learner.length_prior", "none"))),
     ("limits-30", "reach: limits, 30 a goal", (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"))),
     ("limits-20", "reach: limits, 20 a goal", (("learner.length_prior", "none"),)),
@@ -168,6 +168,19 @@ def _spending_row(label: str, eps: list[dict]) -> str:
             f"{sum(e['refused_sent'] for e in eps)} / {sum(e['refused_evaluated'] for e in eps)} |")
 
 
+def saved_line(before: list[dict], after: list[dict]) -> str:
+    """Where the trials an episode saved came from: the change of each part of the spending, per episode."""
+    def per(eps, key):
+        return sum(e["spending"][key] for e in eps) / len(eps)
+
+    parts = [("demonstrations", "demos"), ("first attempts at fresh goals", "fresh"),
+             ("further trials at goals reached", "reached_more"), ("further trials at goals given up", "given_up")]
+    total = per(before, "trials") - per(after, "trials")
+    return (f"Trials per episode: {per(before, 'trials'):.1f} before, {per(after, 'trials'):.1f} as shipped "
+            f"({total:+.1f} saved); by part, before minus after: "
+            + "; ".join(f"{label} {per(before, k) - per(after, k):+.1f}" for label, k in parts) + ".")
+
+
 def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes: int = EPISODES,
         tuning_seeds: list[int] | None = None, heldout_seeds: list[int] | None = None, backend: str | None = None,
         budget: int | None = None, quick: bool = False) -> Path:
@@ -201,6 +214,9 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                      against=None if not tests else ([] if cell == "before" else before)) for cell, label in cells]
 
     tuning_rows = rows_of("tuning", "rolling", [(k, f"`{k}`: {d}") for k, d, _ in CANDIDATES])
+    mean_trials = {k: float(np.mean([e["trials"] for e in _pooled(facts, folders[("tuning", "rolling")], k)]))
+                   for k in ("before", "limits-60")}
+    rule_alone = f"{mean_trials['before']:.1f} trials per episode to {mean_trials['limits-60']:.1f}"
     pair = [("before", "before issue 36's corners work"), ("shipped", "as shipped")]
     sections = []
     for task in TASKS:
@@ -210,6 +226,7 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
             "task": task, "regimen": TASKS[task][0], "unit": unit, "paths": [str(Path(out) / f) for f in fs],
             "rows": rows_of("heldout", task, pair, tests=True),
             "spending": [_spending_row(label, _pooled(facts, fs, cell)) for cell, label in pair],
+            "saved": saved_line(_pooled(facts, fs, "before"), _pooled(facts, fs, "shipped")),
             "per_seed": [_row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
                          for f in fs for cell, label in pair],
             "before": BEFORE[task]})
@@ -218,6 +235,6 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                   heldout_seeds=list(heldout) if heldout != HELDOUT_SEEDS and not quick else None)
     return write_doc(render(TEMPLATES / "every-kick.md.j2", cmd=cmd, now=stamp(results),
                             episodes=episodes, backend=backend or "PyBullet", tuning=tuning, heldout=heldout,
-                            tail=TAIL, tuning_rows=tuning_rows,
+                            tail=TAIL, tuning_rows=tuning_rows, rule_alone=rule_alone,
                             stand_tuning=rows_of("tuning", "stand", pair, tests=True),
                             sections=sections, fmt=fmt_value), doc, out, DOC)
