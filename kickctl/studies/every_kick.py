@@ -86,14 +86,17 @@ def describe() -> str:
 ANALYTIC = {"rolling": (), "stand": (("backend_options", "{noise: 0.007}"), ("demonstrations", "{source: backend}"))}
 
 
-def _pair(task: str, analytic: bool = False) -> tuple[Cell, Cell]:
+def pair(task: str, analytic: bool = False) -> tuple[Cell, Cell]:
+    """The task's two held-out cells: its default regimen as it was before (:data:`BEFORE`) and as shipped
+    (``analytic``: with :data:`ANALYTIC`'s overrides too)."""
     path = regimen(TASKS[task][0])
     extra = ANALYTIC[task] if analytic else ()
     return Cell(path, BEFORE[task] + extra, "before"), Cell(path, extra, "shipped")
 
 
-def _studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, sets: tuple) -> list:
-    """(folder, part, task, seed, Study) of every study of the report."""
+def studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, sets: tuple) -> list:
+    """(folder, part, task, seed, Study) of every study of the report: per tuning seed the rolling candidates
+    and the stand pair, per held-out seed each task's pair."""
     rolling = regimen(TASKS["rolling"][0])
     out = []
     for seed in tuning:
@@ -101,12 +104,12 @@ def _studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, 
                     Study(tuple(Cell(rolling, o, k) for k, _, o in CANDIDATES), seed=seed, episodes=episodes,
                           backend=backend, sets=sets)))
         out.append((f"tuning-stand-{seed}", "tuning", "stand", seed,
-                    Study(_pair("stand", backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
+                    Study(pair("stand", backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
                           sets=sets)))
     for seed in heldout:
         for task in TASKS:
             out.append((f"heldout-{task}-{seed}", "heldout", task, seed,
-                        Study(_pair(task, backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
+                        Study(pair(task, backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
                               sets=sets)))
     return out
 
@@ -135,11 +138,12 @@ def episode_facts(run) -> list[dict]:
     return out
 
 
-def _pooled(facts: dict, folders: list[str], cell: str) -> list[dict]:
+def pooled(facts: dict, folders: list[str], cell: str) -> list[dict]:
+    """The :func:`episode_facts` of cell ``cell`` in every study folder of ``folders``, in order."""
     return [f for folder in folders for f in facts[folder][cell]]
 
 
-def _row(label: str, eps: list[dict], scale: float, against: list[dict] | None = None) -> str:
+def row(label: str, eps: list[dict], scale: float, against: list[dict] | None = None) -> str:
     """A table row: episodes, trials (mean ± s.e. (median), p90, max, tail episodes), evaluation mean and worst
     error; with ``against`` (the reference row's episodes, or an empty list for the reference row itself), two
     more columns: the Mann-Whitney p of the trials and of the mean error against it."""
@@ -155,7 +159,9 @@ def _row(label: str, eps: list[dict], scale: float, against: list[dict] | None =
     return "| " + " | ".join(cells) + " |"
 
 
-def _spending_row(label: str, eps: list[dict]) -> str:
+def spending_row(label: str, eps: list[dict]) -> str:
+    """A row of the spending table: per episode, each part of the trials (and its share), the goals found out
+    of reach, and the refused kicks sent in training / in evaluation (totals)."""
     total = sum(e["trials"] for e in eps) or 1
     s = {k: sum(e["spending"][k] for e in eps) for k in ("demos", "fresh", "first_ok", "reached_more", "given_up")}
     unreach = sum(sum(e["unreachable"].values()) for e in eps)
@@ -199,7 +205,7 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
     results, folders = [], {}
     from kickctl.runs import Run
 
-    for folder, part, task, seed, study in _studies(tuning, heldout, episodes, backend, sets):
+    for folder, part, task, seed, study in studies(tuning, heldout, episodes, backend, sets):
         res = run_study(study, out, folder, jobs=jobs, log=log)
         log(f"{folder}: {res.how} {res.path}")
         results.append(res)
@@ -209,12 +215,12 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
     def rows_of(part: str, task: str, cells, tests: bool = False) -> list[str]:
         scale = TASKS[task][2]
         fs = folders[(part, task)]
-        before = _pooled(facts, fs, "before")
-        return [_row(label, _pooled(facts, fs, cell), scale,
+        before = pooled(facts, fs, "before")
+        return [row(label, pooled(facts, fs, cell), scale,
                      against=None if not tests else ([] if cell == "before" else before)) for cell, label in cells]
 
     tuning_rows = rows_of("tuning", "rolling", [(k, f"`{k}`: {d}") for k, d, _ in CANDIDATES])
-    mean_trials = {k: float(np.mean([e["trials"] for e in _pooled(facts, folders[("tuning", "rolling")], k)]))
+    mean_trials = {k: float(np.mean([e["trials"] for e in pooled(facts, folders[("tuning", "rolling")], k)]))
                    for k in ("before", "limits-60")}
     rule_alone = f"{mean_trials['before']:.1f} trials per episode to {mean_trials['limits-60']:.1f}"
     pair = [("before", "before issue 36's corners work"), ("shipped", "as shipped")]
@@ -225,9 +231,9 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
         sections.append({
             "task": task, "regimen": TASKS[task][0], "unit": unit, "paths": [str(Path(out) / f) for f in fs],
             "rows": rows_of("heldout", task, pair, tests=True),
-            "spending": [_spending_row(label, _pooled(facts, fs, cell)) for cell, label in pair],
-            "saved": saved_line(_pooled(facts, fs, "before"), _pooled(facts, fs, "shipped")),
-            "per_seed": [_row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
+            "spending": [spending_row(label, pooled(facts, fs, cell)) for cell, label in pair],
+            "saved": saved_line(pooled(facts, fs, "before"), pooled(facts, fs, "shipped")),
+            "per_seed": [row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
                          for f in fs for cell, label in pair],
             "before": BEFORE[task]})
     cmd = command(NAME, jobs=jobs, out=out, quick=True if quick else None, **given,

@@ -14,7 +14,7 @@ from kickctl.studies import every_kick as ek
 
 def test_before_is_the_shipped_default_with_issue_36s_settings_undone():
     for task, (file, _, _) in ek.TASKS.items():
-        before, shipped = ek._pair(task)
+        before, shipped = ek.pair(task)
         a = load_regimen(before.regimen, [f"{k}={v}" for k, v in before.overrides])
         b = load_regimen(shipped.regimen)
         assert a.stages[0].reach == "feasibility" and b.stages[0].reach == "limits"
@@ -30,7 +30,7 @@ def test_before_is_the_shipped_default_with_issue_36s_settings_undone():
 
 
 def test_the_tuning_and_held_out_seeds_are_apart():
-    studies = ek._studies(ek.TUNING_SEEDS, ek.HELDOUT_SEEDS, 16, None, ())
+    studies = ek.studies(ek.TUNING_SEEDS, ek.HELDOUT_SEEDS, 16, None, ())
     seeds = {(part, seed) for _, part, _, seed, _ in studies}
     assert {s for p, s in seeds if p == "tuning"}.isdisjoint({s for p, s in seeds if p == "heldout"})
     assert len({f for f, *_ in studies}) == len(studies)
@@ -66,7 +66,7 @@ def test_the_rows_and_the_saved_line_are_the_facts_numbers():
     eps = [{"trials": t, "mean_error": e, "worst_error": 2 * e, "unreachable": {},
             "spending": {"trials": t, "demos": 5, "fresh": 10, "first_ok": 8, "reached_more": t - 15, "given_up": 0},
             "refused_sent": 0, "refused_evaluated": 0} for t, e in [(20, 0.1), (40, 0.2), (300, 0.3)]]
-    row = ek._row("x", eps, 1.0).split(" | ")
+    row = ek.row("x", eps, 1.0).split(" | ")
     assert row[1] == "3" and row[2].startswith("120 ± ") and row[2].endswith("(40)")
     assert row[3] == f"{np.percentile([20, 40, 300], 90):.0f}" and row[4] == "300" and row[5] == "1"
     fewer = [{**e, "trials": e["trials"] - 10, "spending": {**e["spending"], "trials": e["trials"] - 10,
