@@ -3,6 +3,7 @@ model is sure of it, with no trial spent on the verdict; the length-scale priors
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -109,6 +110,7 @@ def _regimen(reach: str, goal_budget: int = 40):
     })
 
 
+@functools.lru_cache(maxsize=None)
 def _episode(reach: str, seed: int):
     log = []
     res = train_episode(_regimen(reach), NarrowYaw(STAND), np.random.SeedSequence(seed), on_trial=log.append)
@@ -140,7 +142,8 @@ def test_goals_beyond_the_box_are_left_once_the_model_is_sure_and_kicked_at_for_
 
 
 def test_the_box_rule_is_never_asked_before_a_goals_first_kick():
-    res, trials, events = _episode("limits", 3)
+    res, trials, events = _episode("limits", 1)
+    assert events
     for e in events:
         assert any(t.goal == e.goal and t.kind != "demo" for t in trials)
 
