@@ -96,7 +96,8 @@ TUNED = {
     "rolling-1": {"gp-inverse": {"kind": "gp-inverse", "outputs": "shared"},
                   "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
                   "creps": {"epsilon": 0.5, "batch": 100, "std": 0.15}},
-    "rolling-4": {"gp-inverse": {"kind": "gp-inverse"},
+    # (rolling-4's gp-inverse: the third candidate, by 0.002 over the first, when rerun on 2026-12-25)
+    "rolling-4": {"gp-inverse": {"kind": "gp-inverse", "n_restarts_optimizer": 0, "refit_growth": 1.1},
                   "gp-forward": {"kind": "gp-forward", "starts": 4, "variance_weight": 1.0},
                   "creps": {"epsilon": 0.5, "batch": 100, "std": 0.15}},
 }
