@@ -59,9 +59,10 @@ class Practice(Protocol):
     def predict(self, x0: np.ndarray, xf: np.ndarray) -> np.ndarray:
         """This stage's estimate of its part of h for desired conditions."""
 
-    def check_reach(self, x0: np.ndarray, xf: np.ndarray, trials: int) -> None:
+    def check_reach(self, x0: np.ndarray, xf: np.ndarray, trials: int) -> np.ndarray | None:
         """Raise if the goal, with ``trials`` kicks at it so far, is now found out of reach (asked before
-        each further trial at it)."""
+        each further trial at it); else the goal's kick, as :meth:`predict` answers it now, if it solved
+        for one (None if it asked nothing)."""
 
     def trial(self, kind: str, x0: np.ndarray, xf: np.ndarray, h_stage: np.ndarray,
               walk: dict | None = None) -> TrialResult:
@@ -132,9 +133,10 @@ class _Attempts:
             return False
         return True
 
-    def check_reach(self) -> None:
-        """Ask the context whether the goal is out of reach now (it raises if so), with the trials spent here."""
-        self.ctx.check_reach(self.x0, self.xf, self.res.trials)
+    def check_reach(self) -> np.ndarray | None:
+        """Ask the context whether the goal is out of reach now (it raises if so), with the trials spent here;
+        the goal's kick if it solved for one."""
+        return self.ctx.check_reach(self.x0, self.xf, self.res.trials)
 
     def repeats(self, h: np.ndarray) -> bool:
         """Whether ``h`` was already tried at the goal itself (checked before an attempt)."""
@@ -165,8 +167,9 @@ def zero_beat(ctx: Practice, x0: np.ndarray, xf: np.ndarray, *, budget: int,
     """
     a = _Attempts(ctx, x0, xf, first)
     while a.may_continue(budget):
-        a.check_reach()
-        h = ctx.predict(x0, xf)
+        h = a.check_reach()   # the goal's kick, solved once when the reach rule asks for it
+        if h is None:
+            h = ctx.predict(x0, xf)
         if a.repeats(h):
             return a.limit_cycle()
         a.trial("practice", x0, xf, h, at_goal=True)

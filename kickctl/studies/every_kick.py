@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from kickctl.comparison import describe as describe_values, rank_test, trial_spending
-from kickctl.format import fmt_mean, fmt_p, fmt_value
+from kickctl.format import fmt_mean, fmt_p
 from kickctl.studies import TEMPLATES
 from kickctl.study import Cell, Study, run_study
 from kickctl.study.common import command, regimen, render, stamp, stderr_log, summary_line, write_doc
@@ -126,7 +126,7 @@ def episode_facts(run) -> list[dict]:
         entries = read_log(run.trials_path(i))
         trials = [e for e in entries if isinstance(e, TrialRecord)]
         ev = run.evaluation(i) or {}
-        kicks = ev.get("kicks") or ev.get("conditions") or []
+        kicks = ev.get("conditions") or []
         why: dict[str, int] = {}
         for e in entries:
             if isinstance(e, UnreachableGoal):
@@ -243,4 +243,4 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                             episodes=episodes, backend=backend or "PyBullet", tuning=tuning, heldout=heldout,
                             tail=TAIL, tuning_rows=tuning_rows, rule_alone=rule_alone,
                             stand_tuning=rows_of("tuning", "stand", pair, tests=True),
-                            sections=sections, fmt=fmt_value), doc, out, DOC)
+                            sections=sections), doc, out, DOC)

@@ -115,25 +115,30 @@ class _Episode:
     def predict(self, x0, xf) -> np.ndarray:
         """The stage's kick for the target, one the backend executes; :class:`_Unreachable` if there is none
         that is predicted to reach it (:func:`~kickctl.training.reach.unreachable`)."""
-        out, info = self.stack.stage_output(self.plan.index, x0, xf, feasible=True)
-        why = unreachable(info, self.plan.spec.tolerance)
-        if why is not None:
-            raise _Unreachable("goal", x0, xf, why, self.stack.kick(self.plan.index, x0, xf, out)[0])
-        return out
+        return self._answer(x0, xf)
 
-    def check_reach(self, x0, xf, trials: int) -> None:
+    def check_reach(self, x0, xf, trials: int) -> np.ndarray | None:
         """:class:`_Unreachable` if the goal ``(x0, xf)``, with ``trials`` kicks at it so far, is now found out
         of reach by the stage's ``reach: limits`` rule (:func:`~kickctl.training.reach.held_by_limits`; asked
-        between practice trials at it, from :data:`~kickctl.training.reach.EVIDENCE` kicks on). A no-op under
-        ``reach: feasibility`` and for a learner without an outcome model."""
+        between practice trials at it, from :data:`~kickctl.training.reach.EVIDENCE` kicks on); else the
+        goal's kick it solved for (what :meth:`predict` would answer now), or None where it asked nothing:
+        under ``reach: feasibility``, before EVIDENCE kicks, and for a learner without an outcome model."""
         i, spec = self.plan.index, self.plan.spec
         if spec.reach != "limits" or trials < EVIDENCE or not self.stack.predicts_outcomes(i):
-            return
+            return None
+        return self._answer(x0, xf, limits=True)
+
+    def _answer(self, x0, xf, *, limits: bool = False) -> np.ndarray:
+        """The stage's answer for the target with the reach rules applied (``limits``: the box's too)."""
+        i, tolerance = self.plan.index, self.plan.spec.tolerance
         out, info = self.stack.stage_output(i, x0, xf, feasible=True)
-        why = unreachable(info, spec.tolerance) or held_by_limits(info, spec.tolerance, lambda: self.stack.stage_output(
-            i, x0, xf, feasible=True, solve={"variance_weight": 0.0})[1])
+        why = unreachable(info, tolerance)
+        if why is None and limits:
+            why = held_by_limits(info, tolerance, lambda: self.stack.stage_output(
+                i, x0, xf, feasible=True, solve={"variance_weight": 0.0})[1])
         if why is not None:
             raise _Unreachable("goal", x0, xf, why, self.stack.kick(i, x0, xf, out)[0])
+        return out
 
     def log_unreachable(self, u: _Unreachable) -> None:
         """Log a target found out of reach (no trial: nothing was sent), or check it against the log."""

@@ -125,14 +125,12 @@ class _ScheduledGP:
             if kept is not None and self.verify is None:
                 found = kept  # the log's: authoritative, not optimised again
             else:
-                key = (self.entropy, self.n_restarts, self.outputs, self.start, self.growth, self._carried, r, digest)
-                if self.length_prior != "none":  # (a key without it is the maximum-likelihood one, as before)
-                    key += (self.length_prior,)
+                key = (self.entropy, self.n_restarts, self.outputs, self.length_prior, self.start, self.growth,
+                       self._carried, r, digest)
                 found = self.cache.get(key)
                 if found is None:
                     found = tuple(optimise_lml(Z[:r], y[:r], self._restart_draws(r, j, d) if thetas is None else [],
-                                               None if thetas is None else thetas[j],
-                                               **({} if self.length_prior == "none" else {"prior": self.length_prior}))
+                                               None if thetas is None else thetas[j], prior=self.length_prior)
                                   for j, y in enumerate(groups))
                     self.optimisations += 1
                     self.cache.put(key, found)

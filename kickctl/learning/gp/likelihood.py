@@ -31,8 +31,8 @@ from scipy.linalg import lapack as _lapack
 
 from kickctl.learning.gp.compiled_likelihood import lml_gradient, lml_kernel
 from kickctl.learning.gp.kernel import JITTER, LENGTH_SCALE, NOISE_LEVEL, log_bounds
-from kickctl.learning.params import LENGTH_PRIORS
 from kickctl.learning.gp.optim import box_newton, first_of_tied
+from kickctl.learning.params import LENGTH_PRIORS
 
 __all__ = ["RefitCache", "REFITS", "optimise_lml", "length_prior", "LENGTH_PRIORS", "LENGTH_GAMMA", "REFIT_POINTS", "LBFGS_OPTIONS", "LML_FD_STEP",
            "LML_NEWTON_OPTIONS"]
