@@ -39,7 +39,7 @@ from typing import Any, Callable, Sequence
 from kickctl import stopping
 from kickctl.flatten import flatten
 from kickctl.record import READ_VERSIONS, TRIAL_RECORD_VERSION
-from kickctl.regimen import RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
+from kickctl.regimen import POLICY_SEARCHES, RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
 from kickctl.runs import SWEEP_JSON, Run, RunError, Sweep, make_dir, now_iso, open_sweep
 from kickctl.training import (BackendSpec, TrainResult, build_backend, create_run, evaluate_jobs, evaluation_jobs,
                               prepare_resume, take_over, train_runs)
@@ -224,6 +224,25 @@ def _same_value(a: str | None, b: str | None) -> bool:
     return a == b or {a, b} == {None, UNSET}
 
 
+#: the learner kinds whose goal-loop stages consult their ``reach`` field (only a forward model that
+#: predicts outcomes: :meth:`kickctl.training.episode.Episode.check_reach`)
+REACH_KINDS = ("gp-forward",)
+_REACH = re.compile(r"stages\.(\d+)\.reach")
+
+
+def _inert(flat: dict, key: str) -> bool:
+    """Whether the flattened field ``key`` decides no trial of the cell ``flat``: a stage's ``reach`` (issue
+    36; a cell recorded before it has none) where the stage searches a policy or its learner predicts no
+    outcomes. So an LWR or deep-RL sweep made before the field existed is still the same sweep."""
+    m = _REACH.fullmatch(key)
+    if m is None:
+        return False
+    if flat.get(f"stages.{m[1]}.strategy") in POLICY_SEARCHES:
+        return True
+    own = flat.get(f"stages.{m[1]}.learner.kind")
+    return (flat.get("learner.kind") if own in (None, UNSET) else own) not in REACH_KINDS
+
+
 def _without_unset(fp: dict) -> dict:
     """``fp`` without its hash and without the cells' :data:`UNSET` fields."""
     cells = [{"name": c.get("name"), "regimen": {k: v for k, v in c.get("regimen", {}).items() if v != UNSET}}
@@ -233,13 +252,15 @@ def _without_unset(fp: dict) -> dict:
 
 def fingerprint_diff(old: dict, new: dict) -> list[str]:
     """What differs between two fingerprints, one line each (``cell X: stages.0.tolerance: 0.3 -> 0.2``).
-    A field present on one side only, :data:`UNSET` where present, is no difference (:func:`_same_value`)."""
+    A field present on one side only, :data:`UNSET` where present, is no difference (:func:`_same_value`),
+    nor is a field that decides no trial of the cell on either side (:func:`_inert`)."""
     if old.get("hash") == new.get("hash") or _without_unset(old) == _without_unset(new):
         return []
     out = [f"{key}: {old.get(key)!r} -> {new.get(key)!r}"
            for key in ("trial_record_version", "seed", "episodes", "backend") if old.get(key) != new.get(key)]
     was = {c["name"]: c["regimen"] for c in old.get("cells", [])}
     now = {c["name"]: c["regimen"] for c in new.get("cells", [])}
+    inert = False  # a field told apart that decides no trial (:func:`_inert`)
     for name in [c["name"] for c in old.get("cells", [])]:
         if name not in now:
             out.append(f"cell {name}: in the sweep folder, not asked for")
@@ -248,11 +269,15 @@ def fingerprint_diff(old: dict, new: dict) -> list[str]:
             out.append(f"cell {name}: asked for, not in the sweep folder")
             continue
         for key in dict.fromkeys([*was[name], *flat]):
-            if not _same_value(was[name].get(key), flat.get(key)):
+            if _same_value(was[name].get(key), flat.get(key)):
+                continue
+            if _inert(was[name], key) and _inert(flat, key):
+                inert = True
+            else:
                 out.append(f"cell {name}: {key}: {_short(was[name].get(key))} -> {_short(flat.get(key))}")
     if [c["name"] for c in old.get("cells", [])] != list(now) and set(was) == set(now):
         out.append("the cells are in another order")
-    return out or ["the fingerprint differs (hash only)"]
+    return out or ([] if inert else ["the fingerprint differs (hash only)"])
 
 
 def recorded_fingerprint(sweep: "Sweep") -> dict:

@@ -267,3 +267,51 @@ def test_a_field_the_schema_gained_later_unset_is_the_same_sweep_and_set_another
     flat[nulls[0]] = "1"
     changed = {**wanted, "hash": "x", "cells": [wanted["cells"][0], {"name": "b", "regimen": flat}]}
     assert fingerprint_diff(rec["fingerprint"], changed) == [f"cell b: {nulls[0]}: (absent) -> 1"]
+
+
+def test_a_sweep_recorded_before_the_reach_field_is_the_same_where_reach_decides_nothing(done, tmp_path):
+    """Issue 36 gave goal-loop stages ``reach`` (default ``limits``). It is asked only of a forward model
+    that predicts outcomes, so an LWR sweep recorded without it is still the same sweep, while a
+    gp-forward cell recorded without it (the ``feasibility`` rule, then) is another."""
+    import hashlib
+
+    from kickctl.sweeps import fingerprint_diff
+
+    tmp, reg, study, path = done
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    rec = json.loads((copy / "sweep.json").read_text())
+    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
+    reach = [k for k in body["cells"][0]["regimen"] if k.endswith(".reach")]
+    assert len(reach) == 4 and body["cells"][0]["regimen"]["learner.kind"] == "lwr"
+    for cell in body["cells"]:  # what a kickctl before the field recorded
+        for k in reach:
+            del cell["regimen"][k]
+    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
+                          .hexdigest(), **body}
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    before = _trial_lines(copy)
+    assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
+
+    wanted = study.fingerprint()
+    cell = dict(wanted["cells"][0]["regimen"])
+
+    def diff(old: dict, new: dict) -> list[str]:
+        return fingerprint_diff({**wanted, "hash": "old", "cells": [{"name": "a", "regimen": old}]},
+                                {**wanted, "hash": "new", "cells": [{"name": "a", "regimen": new}]})
+
+    without = {k: v for k, v in cell.items() if k != "stages.0.reach"}
+    assert diff(without, cell) == []  # LWR: reach decides nothing
+    gp = {**cell, "learner.kind": "gp-forward"}
+    assert diff({k: v for k, v in gp.items() if k != "stages.0.reach"}, gp) == \
+        ["cell a: stages.0.reach: (absent) -> limits"]
+    assert diff({**gp, "stages.0.reach": "feasibility"}, gp) == ["cell a: stages.0.reach: feasibility -> limits"]
+    # a stage's own learner overrides the regimen's, and a policy search asks no reach rule
+    staged = {**cell, "stages.0.learner.kind": "gp-forward"}
+    assert diff({**staged, "stages.0.reach": "feasibility"}, staged) == \
+        ["cell a: stages.0.reach: feasibility -> limits"]
+    assert diff({**gp, "stages.0.strategy": "creps", "stages.0.reach": "feasibility"},
+                {**gp, "stages.0.strategy": "creps"}) == []
+    # an inert field does not hide a real difference beside it
+    assert diff({**without, "stages.1.tolerance": "9"}, cell) == [
+        f"cell a: stages.1.tolerance: 9 -> {cell['stages.1.tolerance']}"]
