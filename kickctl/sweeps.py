@@ -39,7 +39,7 @@ from typing import Any, Callable, Sequence
 from kickctl import stopping
 from kickctl.flatten import flatten
 from kickctl.record import READ_VERSIONS, TRIAL_RECORD_VERSION
-from kickctl.regimen import POLICY_SEARCHES, RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
+from kickctl.regimen import GOAL_LOOP_FIELDS, POLICY_SEARCHES, RL_KINDS, RegimenError, RegimenIssue, check_against_backend, load_regimen, parse_set, resolve_regimen
 from kickctl.runs import SWEEP_JSON, Run, RunError, Sweep, make_dir, now_iso, open_sweep
 from kickctl.training import (BackendSpec, TrainResult, build_backend, create_run, evaluate_jobs, evaluation_jobs,
                               prepare_resume, take_over, train_runs)
@@ -227,19 +227,29 @@ def _same_value(a: str | None, b: str | None) -> bool:
 #: the learner kinds whose goal-loop stages consult their ``reach`` field (only a forward model that
 #: predicts outcomes: :meth:`kickctl.training.episode.Episode.check_reach`)
 REACH_KINDS = ("gp-forward",)
-_REACH = re.compile(r"stages\.(\d+)\.reach")
+_STAGE_FIELD = re.compile(r"stages\.(\d+)\.([a-z_]+)(\..*)?")
 
 
 def _inert(flat: dict, key: str) -> bool:
-    """Whether the flattened field ``key`` decides no trial of the cell ``flat``: a stage's ``reach`` (issue
-    36; a cell recorded before it has none) where the stage searches a policy or its learner predicts no
-    outcomes. So an LWR or deep-RL sweep made before the field existed is still the same sweep."""
-    m = _REACH.fullmatch(key)
+    """Whether the flattened field ``key`` decides no trial of the cell ``flat``, so that a sweep recorded
+    before a default changed, where the change decides nothing, is still the same sweep:
+
+    * a stage's goal-loop fields (prowess, ``goal_budget``, ...) under a deep-RL or evolution-strategy
+      peer (:data:`~kickctl.regimen.RL_KINDS`: :mod:`kickctl.training.rl` runs its own loop);
+    * a stage's ``reach`` (issue 36; a cell recorded before it has none) where the stage searches a
+      policy or its learner predicts no outcomes (LWR, the GP inverse model, BoTorch).
+    """
+    m = _STAGE_FIELD.fullmatch(key)
     if m is None:
         return False
-    if flat.get(f"stages.{m[1]}.strategy") in POLICY_SEARCHES:
+    stage, field = m[1], m[2]
+    if field in GOAL_LOOP_FIELDS and flat.get("learner.kind") in RL_KINDS:
         return True
-    own = flat.get(f"stages.{m[1]}.learner.kind")
+    if field != "reach" or m[3]:
+        return False
+    if flat.get(f"stages.{stage}.strategy") in POLICY_SEARCHES:
+        return True
+    own = flat.get(f"stages.{stage}.learner.kind")
     return (flat.get("learner.kind") if own in (None, UNSET) else own) not in REACH_KINDS
 
 

@@ -15,7 +15,7 @@ so that importing the schema, or this package, stays light.
 from __future__ import annotations
 
 from kickctl.regimen.schema import (
-    LEARNERS, POLICY_SEARCHES, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec,
+    GOAL_LOOP_FIELDS, LEARNERS, POLICY_SEARCHES, BackendDemos, BoTorchSpec, ConditionValue, CREPSSpec, DemonstrationSpec, EvaluationSpec,
     ExplicitDemo, GoalSpec, GPForwardSpec, GPInverseSpec, GPREPSSpec, LearnerChoice, LearnerSpec, PerturbDemos, Regimen,
     RL_KINDS, SB3_ALGOS, CMAESSpec, SB3Spec, StageSpec,
 )
@@ -23,7 +23,7 @@ from kickctl.regimen.schema import (
 __all__ = [
     "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
     "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
-    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS",
+    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS", "GOAL_LOOP_FIELDS",
     # served by kickctl.regimen.load, imported on first use (see __getattr__)
     "Source", "RegimenError", "RegimenIssue", "ResolvedRegimen", "format_path", "load_regimen",
     "resolve_regimen", "regimen_from_text", "check_against_backend", "parse_set", "dump_regimen",

@@ -312,6 +312,13 @@ def test_a_sweep_recorded_before_the_reach_field_is_the_same_where_reach_decides
         ["cell a: stages.0.reach: feasibility -> limits"]
     assert diff({**gp, "stages.0.strategy": "creps", "stages.0.reach": "feasibility"},
                 {**gp, "stages.0.strategy": "creps"}) == []
+    # a deep-RL peer runs its own loop: a stage's goal-loop fields decide none of its kicks, its tolerance does
+    sac = {**cell, "learner.kind": "sb3"}
+    assert diff({**sac, "stages.0.goal_budget": "60", "stages.0.prowess": "3"}, sac) == []
+    assert diff({**sac, "stages.0.tolerance": "9"}, sac) == [
+        f"cell a: stages.0.tolerance: 9 -> {cell['stages.0.tolerance']}"]
+    assert diff({**cell, "stages.0.goal_budget": "7"}, cell) == [
+        f"cell a: stages.0.goal_budget: 7 -> {cell['stages.0.goal_budget']}"]
     # an inert field does not hide a real difference beside it
     assert diff({**without, "stages.1.tolerance": "9"}, cell) == [
         f"cell a: stages.1.tolerance: 9 -> {cell['stages.1.tolerance']}"]

@@ -48,12 +48,12 @@ from kickctl.regimen.schema.learners import (BoTorchSpec, CMAESSpec, DEFAULT_LEA
                                              GPInverseSpec, LEARNERS, LearnerChoice, LearnerSpec, RL_KINDS, SB3Spec,
                                              SB3_ALGOS, default_learner)
 from kickctl.regimen.schema.stages import (BackendDemos, CREPSSpec, ConditionValue, DemonstrationSpec, ExplicitDemo,
-                                           GPREPSSpec, POLICY_SEARCHES, PerturbDemos, PredictedErrorStop, ProwessStop,
+                                           GOAL_LOOP_FIELDS, GPREPSSpec, POLICY_SEARCHES, PerturbDemos, PredictedErrorStop, ProwessStop,
                                            StageSpec, StopCalibration, StopChoice)
 from kickctl.regimen.schema.regimen import EvaluationSpec, GoalSpec, Regimen
 
 __all__ = [
     "LearnerSpec", "GPInverseSpec", "GPForwardSpec", "BoTorchSpec", "LearnerChoice", "LEARNERS", "CREPSSpec",
     "GPREPSSpec", "POLICY_SEARCHES", "PerturbDemos", "ExplicitDemo", "BackendDemos", "DemonstrationSpec", "StageSpec", "EvaluationSpec", "Regimen",
-    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS",
+    "ConditionValue", "GoalSpec", "SB3Spec", "CMAESSpec", "RL_KINDS", "SB3_ALGOS", "GOAL_LOOP_FIELDS",
 ]

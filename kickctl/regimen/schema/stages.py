@@ -15,7 +15,8 @@ from kickctl.regimen.schema.base import _Model, _at_most
 from kickctl.regimen.schema.learners import LearnerChoice, _GPModelOptions
 
 __all__ = ["ConditionValue", "CREPSSpec", "GPREPSSpec", "ExplicitDemo", "PerturbDemos", "BackendDemos",
-           "DemonstrationSpec", "ProwessStop", "StopCalibration", "PredictedErrorStop", "StopChoice", "StageSpec", "POLICY_SEARCHES"]
+           "DemonstrationSpec", "ProwessStop", "StopCalibration", "PredictedErrorStop", "StopChoice", "StageSpec", "POLICY_SEARCHES",
+           "GOAL_LOOP_FIELDS"]
 
 
 ConditionValue = Union[float, tuple[float, float], Literal["range", "demonstrated"]]
@@ -256,7 +257,7 @@ class StageSpec(_Model):
                 raise ValueError(f"{search}: its options are for strategy {search!r} (this stage's strategy is "
                                  f"{self.strategy!r})")
         if self.strategy in POLICY_SEARCHES:
-            for name in _GOAL_LOOP_FIELDS:  # (at its default it says nothing: a resolved regimen lists every field)
+            for name in GOAL_LOOP_FIELDS:  # (at its default it says nothing: a resolved regimen lists every field)
                 if getattr(self, name) != type(self).model_fields[name].default:
                     raise ValueError(f"{name}: does not apply to strategy {self.strategy!r} (a policy search over "
                                      f"rollouts; its options go under {self.strategy})")
@@ -277,6 +278,6 @@ POLICY_SEARCHES = ("creps", "gpreps")
 
 #: Stage fields of the goal-by-goal loops, which a policy-search stage does not have (its
 #: length is its rollouts; the episode's budget still caps it).
-_GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step",
+GOAL_LOOP_FIELDS = ("delta", "prowess", "stop", "repeats", "eta", "mu", "goal_sampling", "goal_candidates", "walk_step",
                      "goal_budget", "reach", "base_at",
                      "stage_budget", "learner")
