@@ -36,6 +36,22 @@ def _trial_lines(sweep: Path) -> int:
     return sum(len(p.read_text().splitlines()) for p in sweep.glob("*/episodes/*/trials.jsonl"))
 
 
+def _recorded_as(path: Path, tmp_path: Path, edit) -> tuple[Path, dict]:
+    """A copy of the sweep folder ``path`` (as ``tmp_path / "s"``) whose recorded fingerprint is what another
+    kickctl recorded: its body changed in place by ``edit(body)``, hashed again; the copy and its record."""
+    import hashlib
+
+    copy = tmp_path / "s"
+    shutil.copytree(path, copy)
+    rec = json.loads((copy / "sweep.json").read_text())
+    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
+    edit(body)
+    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
+                          .hexdigest(), **body}
+    (copy / "sweep.json").write_text(json.dumps(rec))
+    return copy, rec
+
+
 @pytest.fixture(scope="module")
 def done(tmp_path_factory):
     """One finished study of two cells (2 episodes each), with curves at 10 and 20 trials."""
@@ -90,19 +106,10 @@ def test_a_sweep_made_before_the_fingerprint_is_judged_by_what_its_runs_logged(d
 
 @pytest.mark.parametrize("version", [1, 99])
 def test_a_sweep_logged_in_an_older_readable_record_format_is_the_same_sweep(done, tmp_path, version):
-    import hashlib
-
     from kickctl.runs import Run
 
     tmp, reg, study, path = done
-    copy = tmp_path / "s"
-    shutil.copytree(path, copy)
-    rec = json.loads((copy / "sweep.json").read_text())
-    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
-    body["trial_record_version"] = version  # what a kickctl of that format recorded
-    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
-                          .hexdigest(), **body}
-    (copy / "sweep.json").write_text(json.dumps(rec))
+    copy, _ = _recorded_as(path, tmp_path, lambda body: body.update(trial_record_version=version))
     for run_json in copy.glob("*/run.json"):
         Run(run_json.parent).update_info(trial_record_version=version)
     before = _trial_lines(copy)
@@ -244,20 +251,15 @@ def test_the_common_curves_figure_draws_every_cell_with_its_band(done, tmp_path)
 def test_a_field_the_schema_gained_later_unset_is_the_same_sweep_and_set_another(done, tmp_path):
     """A sweep recorded before a field existed (its cells lack the key) is reused while the field is
     unset (null), and refused, naming the field, once a cell sets it."""
-    import hashlib
-
     tmp, reg, study, path = done
-    copy = tmp_path / "s"
-    shutil.copytree(path, copy)
-    rec = json.loads((copy / "sweep.json").read_text())
-    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
-    nulls = [k for k, v in body["cells"][0]["regimen"].items() if v == "null"]
+    nulls = [k for k, v in study.fingerprint()["cells"][0]["regimen"].items() if v == "null"]
     assert nulls, "the test regimen has no unset field to drop"
-    for cell in body["cells"]:  # what a kickctl without that field recorded
-        del cell["regimen"][nulls[0]]
-    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
-                          .hexdigest(), **body}
-    (copy / "sweep.json").write_text(json.dumps(rec))
+
+    def drop(body):  # what a kickctl without that field recorded
+        for cell in body["cells"]:
+            del cell["regimen"][nulls[0]]
+
+    copy, rec = _recorded_as(path, tmp_path, drop)
     before = _trial_lines(copy)
     assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
     # the same field dropped from the record but set by a cell today is a difference
@@ -273,27 +275,22 @@ def test_a_sweep_recorded_before_the_reach_field_is_the_same_where_reach_decides
     """Issue 36 gave goal-loop stages ``reach`` (default ``limits``). It is asked only of a forward model
     that predicts outcomes, so an LWR sweep recorded without it is still the same sweep, while a
     gp-forward cell recorded without it (the ``feasibility`` rule, then) is another."""
-    import hashlib
-
     from kickctl.sweeps import fingerprint_diff
 
     tmp, reg, study, path = done
-    copy = tmp_path / "s"
-    shutil.copytree(path, copy)
-    rec = json.loads((copy / "sweep.json").read_text())
-    body = {k: v for k, v in rec["fingerprint"].items() if k != "hash"}
-    reach = [k for k in body["cells"][0]["regimen"] if k.endswith(".reach")]
-    assert len(reach) == 4 and body["cells"][0]["regimen"]["learner.kind"] == "lwr"
-    for cell in body["cells"]:  # what a kickctl before the field recorded
-        for k in reach:
-            del cell["regimen"][k]
-    rec["fingerprint"] = {"hash": hashlib.sha256(json.dumps(body, sort_keys=True, separators=(",", ":")).encode())
-                          .hexdigest(), **body}
-    (copy / "sweep.json").write_text(json.dumps(rec))
+    wanted = study.fingerprint()
+    reach = [k for k in wanted["cells"][0]["regimen"] if k.endswith(".reach")]
+    assert len(reach) == 4 and wanted["cells"][0]["regimen"]["learner.kind"] == "lwr"
+
+    def drop(body):  # what a kickctl before the field recorded
+        for cell in body["cells"]:
+            for k in reach:
+                del cell["regimen"][k]
+
+    copy, _ = _recorded_as(path, tmp_path, drop)
     before = _trial_lines(copy)
     assert run_study(study, tmp_path, "s").how == "reused" and _trial_lines(copy) == before
 
-    wanted = study.fingerprint()
     cell = dict(wanted["cells"][0]["regimen"])
 
     def diff(old: dict, new: dict) -> list[str]:
