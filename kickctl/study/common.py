@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable, Iterable
 
 __all__ = ["HELDOUT_SEED", "REGIMENS", "regimen", "render", "flow", "stderr_log", "stamp", "wall_seconds",
-           "summary_line", "command", "write_doc"]
+           "summary_line", "command", "write_doc", "kept_measurement"]
 
 #: The held-out root seed of the reports (docs/results.md's): it chose no setting, so rows run on it
 #: in several reports are the same episodes and comparable.
@@ -125,3 +125,25 @@ def write_doc(text: str, doc: Path | str | None, out: Path | str, name: str) -> 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     return path
+
+
+def kept_measurement(path: Path | str, key: dict, measure: Callable[[], dict]) -> dict:
+    """A measurement a study makes at report time (a timing, not a run), kept at ``path`` beside its runs.
+
+    Read back when the file holds the same ``key`` (what was measured: its inputs, as JSON), else made
+    (``measure()``) and written atomically with it. So a report whose runs are reused is written again byte
+    for byte, its timings those of the first measurement; a key that changed (other inputs) measures again."""
+    from kickctl.io import jsonable
+    from kickctl.runs.atomic import read_json, write_json_atomic
+
+    path, key = Path(path), jsonable(key)
+    try:
+        kept = read_json(path)
+    except (OSError, ValueError):
+        kept = None
+    if isinstance(kept, dict) and kept.get("key") == key and "value" in kept:
+        return kept["value"]
+    value = measure()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json_atomic(path, {"key": key, "value": value})
+    return read_json(path)["value"]   # as read back: a first report and a later one see the same values

@@ -38,3 +38,24 @@ def test_the_cells_are_named_and_their_regimens_found_from_any_folder(monkeypatc
 
     hand = [c for c in short if c.name == "rolling-hand"]
     assert len(Study(tuple(hand), seed=1, episodes=1).fingerprint()["hash"]) == 64   # resolves outside a checkout
+
+
+def test_the_decompose_timings_are_kept_while_it_writes_and_finds_the_same(monkeypatch, tmp_path):
+    """The report times ``kickctl decompose``; a report of reused runs must be the same bytes, so the timings
+    are kept while the regimen written and the analysis found are the same, and measured again otherwise."""
+    from kickctl.studies import decomposition as dm
+
+    task, runs, found = dm.TASKS[0], [], {"stages": [1, 2]}
+
+    def once(t, seed, out):   # a stand-in for the subprocess: writes the regimen, finds ``found``
+        runs.append(seed)
+        dm.auto_path(out, t).write_text(f"found: {found['stages']}\n")
+        return {"summary": {**found, "seconds": {"probes": 0.1 * len(runs)}}, "wall": float(len(runs)), "load": 0.5}
+
+    monkeypatch.setattr(dm, "_decompose_once", once)
+    first = dm.run_decompose(task, 7, 3, tmp_path)
+    assert first["walls"] == [1.0, 2.0, 3.0] and first["summary"]["seconds"] == {"probes": 0.30000000000000004}
+    assert dm.run_decompose(task, 7, 3, tmp_path) == first and len(runs) == 4   # one run, to see what it writes
+    found["stages"] = [1]   # the analysis finds other stages: timed again
+    assert dm.run_decompose(task, 7, 3, tmp_path)["walls"] == [5.0, 6.0, 7.0]
+    assert dm.run_decompose(task, 8, 3, tmp_path)["walls"] == [8.0, 9.0, 10.0]   # another seed too

@@ -144,11 +144,18 @@ def test_the_peer_targets_compare_with_the_better_peer_and_name_every_worse_chec
 @pytest.fixture(scope="module")
 def tiny(tmp_path_factory):
     """The report's run on the stand task, analytic backend, quick sizes; the compute-per-trial
-    timing (a minute of GP fits, and a measurement, not the report's structure) replaced by fixed numbers."""
+    timing (a minute of GP fits, and a measurement, not the report's structure) replaced by fixed numbers.
+    Run twice: the second reuses every study and the kept timing, and writes the same report."""
     out = tmp_path_factory.mktemp("peers")
     fake = {m.key: {25: 1.0 + i, 50: 2.0 + i} for i, m in enumerate(peers.METHODS)}
+    measured = []
+
+    def timing(*a, **k):
+        measured.append(a)
+        return {k: dict(v) for k, v in fake.items()}
+
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(peers, "compute_per_trial", lambda *a, **k: {k: dict(v) for k, v in fake.items()})
+        mp.setattr(peers, "compute_per_trial", timing)
         options = dict(quick=True, tasks=["stand"], methods=["lwr", "gp-inverse", "gp-forward", "creps", "gpreps"],
                        episodes=1, creps_episodes=1, budget=30, creps_budget=200)
         assert peers.run(out, jobs=1, doc=out / "peers.md", **options) == out / "peers.md"
@@ -157,6 +164,7 @@ def tiny(tmp_path_factory):
         peers.run(out, jobs=1, doc=out / "peers.md", **options)   # again: every study reused, no trial run
         assert sum(len(p.read_text().splitlines()) for p in out.glob("*/*/episodes/*/trials.jsonl")) == lines
         assert (out / "peers.md").read_text() == text   # and the same report
+        assert len(measured) == 1   # its timing kept in OUT/compute-per-trial.json, not measured again
     return out, text
 
 

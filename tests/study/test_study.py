@@ -319,3 +319,23 @@ def test_a_sweep_recorded_before_the_reach_field_is_the_same_where_reach_decides
     # an inert field does not hide a real difference beside it
     assert diff({**without, "stages.1.tolerance": "9"}, cell) == [
         f"cell a: stages.1.tolerance: 9 -> {cell['stages.1.tolerance']}"]
+
+
+def test_a_kept_measurement_is_read_back_for_the_same_key_and_made_again_for_another(tmp_path):
+    from kickctl.study.common import kept_measurement
+
+    path, calls = tmp_path / "m" / "timing.json", []
+
+    def measure(value):
+        def f():
+            calls.append(value)
+            return {"seconds": value, "walls": [value, 0.1 + value]}
+        return f
+
+    first = kept_measurement(path, {"task": "stand", "seed": 1}, measure(1.25))
+    assert first == {"seconds": 1.25, "walls": [1.25, 1.35]} and calls == [1.25]
+    assert kept_measurement(path, {"seed": 1, "task": "stand"}, measure(9.0)) == first and calls == [1.25]
+    assert kept_measurement(path, {"task": "stand", "seed": 2}, measure(2.5))["seconds"] == 2.5
+    assert calls == [1.25, 2.5] and json.loads(path.read_text())["key"] == {"task": "stand", "seed": 2}
+    path.write_text('{"key": {"task": "stand", "se')   # a torn file (not atomic: by hand) is measured again
+    assert kept_measurement(path, {"task": "stand", "seed": 2}, measure(3.0))["seconds"] == 3.0

@@ -55,7 +55,8 @@ from kickctl.studies.peers.tables import (PEERS_21, PEER_FACTOR, PICK_AT, STAND_
                                           peer_targets_lines, pick_lines, pick_score, same_regimen, targets_lines,
                                           task_section, why_lines, wins_lines)
 from kickctl.studies.peers.report import write_report
-from kickctl.study.common import HELDOUT_SEED, command, stamp, stderr_log, summary_line, wall_seconds, write_doc
+from kickctl.study.common import (HELDOUT_SEED, command, kept_measurement, stamp, stderr_log, summary_line,
+                                  wall_seconds, write_doc)
 
 __all__ = ["NAME", "DOC", "describe", "QUICK", "run", "CHECKPOINTS", "CREPS_CHECKPOINTS", "TABLE_AT", "EPISODES",
            "CREPS_EPISODES", "CREPS_BUDGET", "GPREPS_EPISODES", "BOTORCH_EPISODES", "REPORT_SEED", "TUNING_SEED",
@@ -140,8 +141,25 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, seed: in
     stream_task = next((t for t in tasks if t.key == "rolling-1"), tasks[0])
     stream_cell = cells.get(f"{stream_task.key}-creps") or max(
         (c for n, c in cells.items() if n.startswith(stream_task.key + "-")), key=lambda c: len(c["run"].trials(0)))
-    compute = compute_per_trial(stream_cell["run"].trials(0), stream_task, args.backend, methods=methods)
-    compute["_task"] = stream_task.label
+    compute = _compute(stream_cell["run"], stream_task, args, methods)
     args.img.mkdir(parents=True, exist_ok=True)
     args.stamp = stamp(made)
     return write_doc(write_report(args, tasks, cells, compute, walls, doc, args.img, heldout), doc, out, DOC)
+
+
+def _compute(run, task: TaskDef, args, methods) -> dict:
+    """:func:`compute_per_trial` on the first episode of ``run`` (the stream cell), kept in
+    ``OUT/compute-per-trial.json`` (:func:`~kickctl.study.common.kept_measurement`): measured again only when
+    that episode's log, the methods, the task or the backend changed."""
+    import hashlib
+
+    log = run.path / "episodes" / "000" / "trials.jsonl"
+    key = {"stream": run.path.name, "log_sha256": hashlib.sha256(log.read_bytes()).hexdigest(), "task": task.key,
+           "backend": args.backend, "methods": [m.key for m in methods]}
+
+    def measure() -> dict:
+        ms = compute_per_trial(run.trials(0), task, args.backend, methods=methods)
+        return {m: sorted([int(n), v] for n, v in by_size.items()) for m, by_size in ms.items()}
+
+    kept = kept_measurement(Path(args.out) / "compute-per-trial.json", key, measure)
+    return {**{m: {n: v for n, v in pairs} for m, pairs in kept.items()}, "_task": task.label}
