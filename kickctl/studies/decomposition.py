@@ -95,7 +95,7 @@ def auto_path(out: Path, task: Task) -> Path:
     return Path(out) / "regimens" / task.auto
 
 
-def _decompose_once(task: Task, seed: int, out: Path) -> dict:
+def decompose_once(task: Task, seed: int, out: Path) -> dict:
     """One timed ``kickctl decompose`` writing :func:`auto_path`: its summary, wall time (s) and the 1-minute
     load average before it."""
     load = os.getloadavg()[0]
@@ -120,12 +120,12 @@ def run_decompose(task: Task, seed: int, repeats: int, out: Path) -> dict:
 
     auto = auto_path(out, task)
     auto.parent.mkdir(parents=True, exist_ok=True)
-    first = _decompose_once(task, seed, out)
+    first = decompose_once(task, seed, out)
     key = {"task": task.name, "seed": seed, "repeats": repeats, "regimen_sha256": hashlib.sha256(auto.read_bytes())
            .hexdigest(), "found": {k: v for k, v in first["summary"].items() if k != "seconds"}}
 
     def measure() -> dict:
-        runs = [first] + [_decompose_once(task, seed, out) for _ in range(repeats - 1)]
+        runs = [first] + [decompose_once(task, seed, out) for _ in range(repeats - 1)]
         return {"summary": runs[-1]["summary"], "walls": [r["wall"] for r in runs], "loads": [r["load"] for r in runs]}
 
     return kept_measurement(auto.with_name(auto.name + ".timing.json"), key, measure)

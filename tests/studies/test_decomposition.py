@@ -52,7 +52,7 @@ def test_the_decompose_timings_are_kept_while_it_writes_and_finds_the_same(monke
         dm.auto_path(out, t).write_text(f"found: {found['stages']}\n")
         return {"summary": {**found, "seconds": {"probes": 0.1 * len(runs)}}, "wall": float(len(runs)), "load": 0.5}
 
-    monkeypatch.setattr(dm, "_decompose_once", once)
+    monkeypatch.setattr(dm, "decompose_once", once)
     first = dm.run_decompose(task, 7, 3, tmp_path)
     assert first["walls"] == [1.0, 2.0, 3.0] and first["summary"]["seconds"] == {"probes": 0.30000000000000004}
     assert dm.run_decompose(task, 7, 3, tmp_path) == first and len(runs) == 4   # one run, to see what it writes
