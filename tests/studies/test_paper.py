@@ -249,3 +249,11 @@ def test_the_profile_finds_the_backends_trials():
 #: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
 pytestmark = pytest.mark.cost(15)
+
+
+def test_written_again_from_the_same_runs_the_report_is_the_same_bytes(quick, tmp_path):
+    """Every sweep reused, and the episode profile (a timing) read back from ``OUT/profile.json``."""
+    paper, out, report, _ = quick
+    assert json.loads((out / "profile.json").read_text())["value"]["lines"][0].startswith("cProfile of one")
+    again = paper.run(out, jobs=1, doc=tmp_path / "results.md", quick=True, only=list(QUICK))
+    assert again.read_bytes() == report.read_bytes()

@@ -54,7 +54,7 @@ from kickctl.studies.paper.tables import (DEFAULT_AGAINST, HELDOUT_PAIRS, TUNED_
                                           stand_paper_lines, sweep_lines, target_lines, tests_lines)
 from kickctl.studies.paper.measures import profile_lines, sensitivity
 from kickctl.studies.paper.report import CAPTIONS, figures_of, write_report
-from kickctl.study.common import command, stamp, stderr_log, summary_line, write_doc
+from kickctl.study.common import command, kept_measurement, regimen, stamp, stderr_log, summary_line, write_doc
 
 __all__ = ["NAME", "DOC", "describe", "QUICK", "arguments", "run", "PAPER", "STRETCH", "DEFAULT_TARGETS",
            "TUNING_SEED", "STAGED_GP_BUDGET", "REPORT_HELDOUT_SEED", "QUICK_SETS", "Variant", "VARIANTS", "HELDOUT",
@@ -131,9 +131,27 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
     roll = any(r["variant"].task == "rolling" for r in tuned + heldout)
     sens = sensitivity(args.backend) if roll else []
     try:
-        prof = profile_lines(args.backend, 60 if args.quick else 400) if roll else []
+        prof = _profile(args) if roll else []
     except Exception as e:  # a profile is never worth losing the report over
         prof = [f"(profile failed: {type(e).__name__}: {e})"]
     sens = sens + ([""] + ["### Where a trial's time goes", ""] + prof if prof else [])
     started = stamp(s["sweep"] for s in sweeps.values())
     return write_doc(write_report(tuned, heldout, plans, sweeps, args, figures, started, doc, sens), doc, out, DOC)
+
+
+def _profile(args) -> list[str]:
+    """:func:`profile_lines` of the as-specified episode, kept in ``OUT/profile.json``
+    (:func:`~kickctl.study.common.kept_measurement`): profiled again only when the regimen it trains, as
+    resolved, its length or the backend changed."""
+    import hashlib
+    import json
+
+    from kickctl.flatten import flatten
+    from kickctl.regimen import load_regimen
+
+    trials = 60 if args.quick else 400
+    flat = flatten(load_regimen(regimen("paper-4stage.yaml"), [f"budget={trials}"]).model_dump(mode="json"))
+    key = {"backend": args.backend, "trials": trials,
+           "regimen_sha256": hashlib.sha256(json.dumps(flat, sort_keys=True).encode()).hexdigest()}
+    return kept_measurement(Path(args.out) / "profile.json", key,
+                            lambda: {"lines": profile_lines(args.backend, trials)})["lines"]
