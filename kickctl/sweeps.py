@@ -234,11 +234,15 @@ def _inert(flat: dict, key: str) -> bool:
     """Whether the flattened field ``key`` decides no trial of the cell ``flat``, so that a sweep recorded
     before a default changed, where the change decides nothing, is still the same sweep:
 
+    * the regimen's ``description`` (prose: a regimen ``kickctl decompose`` writes names its source's path,
+      which is another on another installation);
     * a stage's goal-loop fields (prowess, ``goal_budget``, ...) under a deep-RL or evolution-strategy
       peer (:data:`~kickctl.regimen.RL_KINDS`: :mod:`kickctl.training.rl` runs its own loop);
     * a stage's ``reach`` (issue 36; a cell recorded before it has none) where the stage searches a
       policy or its learner predicts no outcomes (LWR, the GP inverse model, BoTorch).
     """
+    if key == "description":
+        return True
     m = _STAGE_FIELD.fullmatch(key)
     if m is None:
         return False

@@ -316,6 +316,7 @@ def test_a_sweep_recorded_before_the_reach_field_is_the_same_where_reach_decides
         f"cell a: stages.0.tolerance: 9 -> {cell['stages.0.tolerance']}"]
     assert diff({**cell, "stages.0.goal_budget": "7"}, cell) == [
         f"cell a: stages.0.goal_budget: 7 -> {cell['stages.0.goal_budget']}"]
+    assert diff({**cell, "description": "Stages found from /elsewhere/paper-4stage.yaml"}, cell) == []  # prose
     # an inert field does not hide a real difference beside it
     assert diff({**without, "stages.1.tolerance": "9"}, cell) == [
         f"cell a: stages.1.tolerance: 9 -> {cell['stages.1.tolerance']}"]
