@@ -252,8 +252,10 @@ pytestmark = pytest.mark.cost(15)
 
 
 def test_written_again_from_the_same_runs_the_report_is_the_same_bytes(quick, tmp_path):
-    """Every sweep reused, and the episode profile (a timing) read back from ``OUT/profile.json``."""
-    paper, out, report, _ = quick
+    """Every sweep reused, and the episode profile (a timing) read back from ``OUT/profile.json``. (Both
+    written here: other tests of the module resume and evaluate these sweeps again, which their report says.)"""
+    paper, out, _, _ = quick
     assert json.loads((out / "profile.json").read_text())["value"]["lines"][0].startswith("cProfile of one")
-    again = paper.run(out, jobs=1, doc=tmp_path / "results.md", quick=True, only=list(QUICK))
-    assert again.read_bytes() == report.read_bytes()
+    first, again = (paper.run(out, jobs=1, doc=tmp_path / name / "results.md", quick=True, only=list(QUICK))
+                    for name in ("a", "b"))
+    assert again.read_bytes() == first.read_bytes()
