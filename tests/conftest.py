@@ -69,16 +69,6 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -cost(item))
 
 
-def pytest_configure(config):
-    """Fill numba's cache of the GP's compiled functions once, in this process, before pytest-xdist starts
-    its workers (:mod:`tests.support.numba_cache`: from a fresh clone, each early process compiled them)."""
-    if hasattr(config, "workerinput") or config.option.collectonly:
-        return
-    from tests.support import numba_cache
-
-    numba_cache.ensure()
-
-
 def pytest_collection_finish(session):
     """Start the MLflow tracking server of tests/test_export_mlflow.py now, if those tests are to run, so that
     its slow start (a fresh store migrated: 10-30 s of one core) overlaps the tests before them."""
