@@ -143,15 +143,12 @@ def _profile(args) -> list[str]:
     """:func:`profile_lines` of the as-specified episode, kept in ``OUT/profile.json``
     (:func:`~kickctl.study.common.kept_measurement`): profiled again only when the regimen it trains, as
     resolved, its length or the backend changed."""
-    import hashlib
-    import json
-
-    from kickctl.flatten import flatten
     from kickctl.regimen import load_regimen
+    from kickctl.sweeps import fingerprint_of
 
     trials = 60 if args.quick else 400
-    flat = flatten(load_regimen(regimen("paper-4stage.yaml"), [f"budget={trials}"]).model_dump(mode="json"))
-    key = {"backend": args.backend, "trials": trials,
-           "regimen_sha256": hashlib.sha256(json.dumps(flat, sort_keys=True).encode()).hexdigest()}
+    reg = load_regimen(regimen("paper-4stage.yaml"), [f"budget={trials}"])
+    key = {"trials": trials, "fingerprint": fingerprint_of(["profile"], [reg.model_dump(mode="json")], seed=reg.seed,
+                                                           episodes=1, backend=args.backend)["hash"]}
     return kept_measurement(Path(args.out) / "profile.json", key,
                             lambda: {"lines": profile_lines(args.backend, trials)})["lines"]
