@@ -353,12 +353,17 @@ def write_report(path: Path | str, out: Path | str | None = None, *, log=None) -
     """Write the report of ``path`` to ``out`` (default ``report.html`` inside it); its path."""
     from kickctl.runs import write_text_atomic
 
-    page = build_report(path, log=log)
-    out = Path(out) if out is not None else Path(path) / "report.html"
-    if out.is_dir():
-        raise ReportError(f"-o {out}: is a folder; expected a file to write the report to")
-    if not out.parent.is_dir():
-        raise ReportError(f"-o {out}: no folder {out.parent}")
+    def check(out: Path) -> Path:
+        if out.is_dir():
+            raise ReportError(f"-o {out}: is a folder; expected a file to write the report to")
+        if not out.parent.is_dir():
+            raise ReportError(f"-o {out}: no folder {out.parent}")
+        return out
+
+    # a given -o is refused before the page is built (seconds of figures and GIFs), not after
+    out = check(Path(out)) if out is not None else None
+    page = build_report(path, log=log)  # refuses a path that is no run or sweep
+    out = out if out is not None else check(Path(path) / "report.html")
     write_text_atomic(out, page.encode("utf-8"))
     return out
 

@@ -195,6 +195,7 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, target, message):
 def test_output_into_a_missing_folder_is_refused(sweep_dir, tmp_path):
     res = cli("report", sweep_dir, "-o", tmp_path / "no" / "r.html")
     assert res.exit_code == 2 and "no folder" in res.stderr
+    assert "rendered" not in res.stderr  # refused before the page was built, not after
 
 
 #: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
