@@ -1,9 +1,10 @@
 """Open an HTML file in headless Chromium (Debian's ``chromium``) and report what a reader would see.
 
-No driver library: Chromium itself loads the page twice, once to dump the DOM after the load
-event and once to take a screenshot. A probe script, put first in a copy of the page, records
-errors (uncaught exceptions, resources that fail to load, ``console.error``) and, on load, every
-image's ``complete``/``naturalWidth``/``naturalHeight``, into an element of the dumped DOM.
+No driver library: Chromium itself loads the page once, then dumps the DOM and takes a screenshot
+(one launch: each costs about a second of both cores). A probe script, put first in a copy of the
+page, records errors (uncaught exceptions, resources that fail to load, ``console.error``) and, on
+load, every image's ``complete``/``naturalWidth``/``naturalHeight``, into a hidden element of the
+dumped DOM (hidden, so the screenshot is the page's own).
 Chromium logs every console message of the page to stderr (``--enable-logging=stderr``) as
 ``CONSOLE`` lines; those are collected too (the report has no script, so it should log nothing).
 """
@@ -37,6 +38,7 @@ window.__kickctl_errors = [];
     });
     var out = document.createElement("pre");
     out.id = "kickctl-probe";
+    out.style.display = "none";
     out.textContent = JSON.stringify({errors: window.__kickctl_errors, images: images});
     document.body.appendChild(out);
   });
@@ -78,23 +80,21 @@ def open_page(html_file: Path | str, *, width: int = 1280, height: int = 2400, t
         assert probed != text, "no <head> in the page"
         page = html_file.with_name(f".probe-{os.getpid()}-{html_file.name}")
         page.write_text(probed, encoding="utf-8")  # beside the original: same folder, same relative links
+        shot = work / "screenshot.png"
         try:
-            dom = _run(binary, ["--dump-dom", page.resolve().as_uri()], str(work / "p1"), timeout)
+            res = _run(binary, ["--dump-dom", f"--screenshot={shot}", f"--window-size={width},{height}",
+                                page.resolve().as_uri()], str(work / "profile"), timeout)
         finally:
             page.unlink()
-        m = re.search(r'<pre id="kickctl-probe">(.*?)</pre>', dom.stdout, re.S)
+        m = re.search(r'<pre id="kickctl-probe"[^>]*>(.*?)</pre>', res.stdout, re.S)
         if not m:
-            raise RuntimeError(f"chromium dumped no probe (exit {dom.returncode}): {dom.stderr[-2000:]}")
+            raise RuntimeError(f"chromium dumped no probe (exit {res.returncode}): {res.stderr[-2000:]}")
+        if not shot.is_file():
+            raise RuntimeError(f"chromium wrote no screenshot (exit {res.returncode}): {res.stderr[-2000:]}")
         import html as _html
 
         probe = json.loads(_html.unescape(m.group(1)))
-        console = [line for line in dom.stderr.splitlines() if ":CONSOLE" in line]
-        shot = work / "screenshot.png"
-        res = _run(binary, [f"--screenshot={shot}", f"--window-size={width},{height}", html_file.resolve().as_uri()],
-                   str(work / "p2"), timeout)
-        if not shot.is_file():
-            raise RuntimeError(f"chromium wrote no screenshot (exit {res.returncode}): {res.stderr[-2000:]}")
-        console += [line for line in res.stderr.splitlines() if ":CONSOLE" in line]
+        console = [line for line in res.stderr.splitlines() if ":CONSOLE" in line]
         kept = Path(tempfile.mkdtemp(prefix="kickctl-shot-")) / "screenshot.png"
         shutil.copy(shot, kept)
         return {"errors": probe["errors"], "console": console, "images": probe["images"], "screenshot": kept}
@@ -108,6 +108,7 @@ def blankness(png: Path) -> dict:
     import numpy as np
     from PIL import Image
 
-    a = np.asarray(Image.open(png).convert("RGB")).reshape(-1, 3)
-    colours, counts = np.unique(a, axis=0, return_counts=True)
-    return {"ink": float(1 - counts.max() / counts.sum()), "colours": int(len(colours))}
+    a = np.asarray(Image.open(png).convert("RGB")).reshape(-1, 3).astype(np.uint32)
+    # one integer per colour: np.unique(axis=0) on the rows sorts them lexicographically, 25 times slower
+    _, counts = np.unique(a[:, 0] << 16 | a[:, 1] << 8 | a[:, 2], return_counts=True)
+    return {"ink": float(1 - counts.max() / counts.sum()), "colours": int(len(counts))}

@@ -16,8 +16,9 @@ def check_png(path, *, size=None, min_ink: float = 0.01):
     if size is not None:
         w, h = size
         assert abs(img.shape[1] - w) <= 1 and abs(img.shape[0] - h) <= 1, (img.shape, w, h)
-    rgb = np.round(img[..., :3] * 255).astype(np.uint8).reshape(-1, 3)
-    colours, counts = np.unique(rgb, axis=0, return_counts=True)
+    rgb = np.round(img[..., :3] * 255).astype(np.uint32).reshape(-1, 3)
+    # one integer per colour (np.unique(axis=0) sorts the rows lexicographically: 25 times slower)
+    _, counts = np.unique(rgb[:, 0] << 16 | rgb[:, 1] << 8 | rgb[:, 2], return_counts=True)
     ink = 1.0 - counts.max() / len(rgb)
     assert ink >= min_ink, f"{path}: only {ink:.2%} of the pixels are not the background"
     return img
