@@ -41,6 +41,7 @@ This module imports nothing of kickctl, so it sits in the lowest layer itself.
 from __future__ import annotations
 
 import ast
+import functools
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -184,6 +185,28 @@ def _is_type_checking(test: ast.expr) -> bool:
         (isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
 
 
+@functools.lru_cache(maxsize=1024)
+def _parsed(source: str) -> ast.Module:
+    """``source`` parsed (the checks read a file several times; none changes a tree)."""
+    return ast.parse(source)
+
+
+def _statements(body: list[ast.stmt]):
+    """Every statement in ``body`` and in the statements nested in it (an import is a statement, so no
+    expression is visited: a tenth of the nodes), leaving out the body of an ``if TYPE_CHECKING:``."""
+    for node in body:
+        yield node
+        if isinstance(node, ast.If) and _is_type_checking(node.test):
+            yield from _statements(node.orelse)
+            continue
+        for field in ("body", "orelse", "finalbody"):
+            nested = getattr(node, field, None)
+            if isinstance(nested, list):
+                yield from _statements(nested)
+        for clause in (*getattr(node, "handlers", ()), *getattr(node, "cases", ())):
+            yield from _statements(clause.body)
+
+
 def imports_of(source: str, module: str, is_package: bool, known: set[str]) -> list[tuple[int, str]]:
     """``(line, imported module)`` for every import of the package in ``source``.
 
@@ -191,16 +214,9 @@ def imports_of(source: str, module: str, is_package: bool, known: set[str]) -> l
     relative imports are resolved against ``module``. Imports under ``if TYPE_CHECKING:`` are
     left out.
     """
-    tree = ast.parse(source)
-    exempt: set[int] = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.If) and _is_type_checking(node.test):
-            exempt.update(id(n) for stmt in node.body for n in ast.walk(stmt))
     package = module if is_package else module.rpartition(".")[0]
     found: list[tuple[int, str]] = []
-    for node in ast.walk(tree):
-        if id(node) in exempt:
-            continue
+    for node in _statements(_parsed(source).body):
         if isinstance(node, ast.Import):
             found += [(node.lineno, a.name) for a in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -322,7 +338,7 @@ def private_reaches(source: str, known: set[str]) -> list[tuple[int, str, str]]:
     (``monkeypatch.setattr(x, "_y", ...)``, ``getattr(x, "_y")``). ``known`` is the package's
     module names. Private attributes of objects are not seen: only names of modules are.
     """
-    tree = ast.parse(source)
+    tree = _parsed(source)
     bound: dict[str, str] = {}     # a local name -> the module of the package it is
     found: set[tuple[int, str, str]] = set()
     for node in ast.walk(tree):
