@@ -112,6 +112,10 @@ TEST_PRIVATE: dict[tuple[str, str], str] = {
     ("kickctl.learning.gp.likelihood", "_neg_lml"): "the compiled likelihood against the numpy reference",
     ("kickctl.learning.gp.likelihood", "_neg_lml_numpy"): "the numpy reference the compiled likelihood is held to",
     ("kickctl.learning.gp.compiled", "_eigh"): "the compiled eigen-decomposition against numpy's",
+    ("kickctl.regimen.load.source", "_parsed"): "a regimen read by libyaml's parser against PyYAML's own, "
+                                                "node by node with its file positions",
+    ("kickctl.regimen.load.source", "_Loader"): "PyYAML's own parser, the reference the libyaml path is held to",
+    ("kickctl.regimen.load.source", "_CLoader"): "libyaml's parser, the fast path held to PyYAML's own",
     ("kickctl.learning.gp", "_scheduled"): "counts the refits by wrapping the module's optimise_lml "
                                            "(the schedule is a pure function of the data size)",
     # a part of a run's machinery driven on its own

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from kickctl.regimen import RegimenError, load, parse_set, regimen_from_text
+from kickctl.regimen.load import source
 from tests.support.paths import REGIMENS
 
 #: A refusal taking longer than this is a regression (the alias bomb once ran for minutes); it is
@@ -132,7 +133,8 @@ def _expanded(node: yaml.Node, memo: dict | None = None) -> tuple[int, int]:
     return memo[id(node)]
 
 
-#: libyaml's composer where PyYAML has it: another parser than the loader's, and faster
+#: libyaml's composer where PyYAML has it (faster; the loader's too, but what is checked is the loader's count
+#: of the event stream, here held to a walk of the composed tree)
 _COMPOSER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
 
 
@@ -188,3 +190,48 @@ def test_a_file_at_the_size_limit_is_read(tmp_path):
     path.write_text(STAND + "#" * (load.MAX_FILE_BYTES - len(STAND.encode()) - 1) + "\n")
     assert os.path.getsize(path) == load.MAX_FILE_BYTES
     assert load.load_regimen(path).task == "stand"
+
+
+# -- libyaml's parser, where PyYAML has it, reads what PyYAML's own reads ------------------------------------
+
+def _tree(node) -> tuple:
+    """A parsed regimen's every value with the file position of it (and of its key) as plain data."""
+    def walk(n):
+        v = n.value
+        inner = ({k: walk(c) for k, c in v.items()} if isinstance(v, dict)
+                 else [walk(c) for c in v] if isinstance(v, list) else v)
+        key = None if n.key_source is None else (n.key_source.line, n.key_source.col)
+        return inner, (n.source.line, n.source.col), key
+    return walk(node)
+
+
+@pytest.mark.skipif(source._CLoader is None, reason="PyYAML was built without libyaml")
+def test_libyaml_reads_every_regimen_as_pyyaml_does_to_the_column():
+    files = sorted({*REGIMENS.glob("*.yaml"), *(REGIMENS.parent / "tests").rglob("*.yaml")})
+    assert len(files) > 40
+    for path in files:
+        text = path.read_text()
+        try:
+            want = _tree(source._parsed(text, path.name, source._Loader))
+        except RegimenError:
+            continue  # refused files are read by PyYAML's parser alone (below)
+        assert _tree(source._parsed(text, path.name, source._CLoader)) == want, path
+
+
+@pytest.mark.skipif(source._CLoader is None, reason="PyYAML was built without libyaml")
+def test_a_refused_document_gets_pyyamls_message_and_position():
+    rng = np.random.default_rng(11)
+    broken = ["task: [stand\n", "a: 1\n b: 2\n", "task: stand\ntask: rolling\n", "x: !!python/name:os.system\n",
+              "a: *nowhere\n", "\tbudget: 3\n", "k: 'open\n"]
+    for _ in range(60):  # random documents cut short: unclosed brackets at random places
+        text = _random_document(rng)
+        broken.append("budget: " + text[: int(rng.integers(1, len(text)))])
+    for text in broken:
+        try:
+            source._parsed(text, "f.yaml", source._Loader)
+            continue   # (a cut that is still YAML)
+        except RegimenError as e:
+            want = str(e)
+        with pytest.raises(RegimenError) as got:
+            regimen_from_text(text, "f.yaml")
+        assert str(got.value) == want, text

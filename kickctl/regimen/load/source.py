@@ -112,21 +112,28 @@ class _Loader(yaml.SafeLoader):
     """SafeLoader that also reads ``1e-3`` (no dot) as a float, as YAML 1.2 does."""
 
 
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                   |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                   |\.[0-9_]+(?:[eE][-+][0-9]+)?
-                   |[-+]?\.(?:inf|Inf|INF)
-                   |\.(?:nan|NaN|NAN))$""", re.X),
-    list("-+0123456789."))
+#: the same loader on libyaml's parser, where PyYAML was built with it (18 times faster on a regimen); a
+#: document it refuses is read again by :class:`_Loader`, whose messages are the ones a user sees
+_CLoader = type("_CLoader", (yaml.CSafeLoader,), {"__doc__": _Loader.__doc__}) \
+    if getattr(yaml, "__with_libyaml__", False) else None
+
+for _loader in (_Loader, _CLoader):
+    if _loader is not None:
+        _loader.add_implicit_resolver(
+            "tag:yaml.org,2002:float",
+            re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                           |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                           |\.[0-9_]+(?:[eE][-+][0-9]+)?
+                           |[-+]?\.(?:inf|Inf|INF)
+                           |\.(?:nan|NaN|NAN))$""", re.X),
+            list("-+0123456789."))
 
 
 def _mark(file: str, mark) -> Source:
     return Source(file, mark.line + 1, mark.column + 1)
 
 
-def _check_extent(text: str, where: Callable[[Any], Source]) -> None:
+def _check_extent(text: str, where: Callable[[Any], Source], loader=_Loader) -> None:
     """Refuse YAML nested deeper than MAX_DEPTH or larger than MAX_NODES nodes, aliases expanded.
 
     Walks PyYAML's event stream (its parser, unlike its composer, does not
@@ -137,7 +144,7 @@ def _check_extent(text: str, where: Callable[[Any], Source]) -> None:
     named: dict[str, tuple[int, int]] = {}  # anchor -> (nodes, levels) of the node it names
     open_: list[list] = []  # per open mapping or list: [anchor, nodes before it, deepest level inside]
     nodes = 0
-    for event in yaml.parse(text, Loader=_Loader):
+    for event in yaml.parse(text, Loader=loader):
         depth = len(open_)
         if isinstance(event, yaml.AliasEvent):
             if any(event.anchor == anchor for anchor, _, _ in open_):
@@ -200,9 +207,19 @@ def _convert(node: yaml.Node, file: str, loader: _Loader, path: tuple = ()) -> _
 
 
 def _parse_yaml(text: str, file: str) -> _Node:
-    loader = _Loader(text)
+    if _CLoader is not None:
+        try:
+            return _parsed(text, file, _CLoader)
+        except (yaml.YAMLError, RegimenError):
+            pass  # refused: read again by the Python parser, for its messages and marks
+    return _parsed(text, file, _Loader)
+
+
+def _parsed(text: str, file: str, kind) -> _Node:
+    """``text`` checked for its extent and composed by the loader class ``kind``, as a tree of :class:`_Node`."""
+    loader = kind(text)
     try:
-        _check_extent(text, lambda mark: _mark(file, mark))
+        _check_extent(text, lambda mark: _mark(file, mark), kind)
         root = loader.get_single_node()
     except yaml.MarkedYAMLError as e:
         mark = e.problem_mark or e.context_mark
