@@ -55,7 +55,7 @@ def pytest_collection_modifyitems(config, items):
     order (a stable sort on the file's mark); the other files follow in their collection order.
 
     A slow file says so (at its end), ``pytestmark = pytest.mark.cost(58)``: about the seconds it takes on one
-    worker of the idle 2-core machine (only the order matters). ``--dist loadfile --no-loadscope-reorder``
+    worker of the full suite on the 2-core machine (only the order matters). ``--dist loadfile --no-loadscope-reorder``
     (pyproject's addopts) hands the files to the two xdist workers in this order, each to the next worker
     free: the longest files start first and the short ones fill the end, so neither worker idles while the
     other finishes a slow file (xdist's own order, by number of tests, put the slow files of few tests,

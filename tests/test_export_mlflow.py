@@ -186,6 +186,7 @@ def test_an_unreachable_server_is_one_line_and_exit_1_before_any_trial(tmp_path,
     assert not (tmp_path / "x").exists()
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
-#: the imports): tests/conftest.py runs the costliest files first
-pytestmark = [pytestmark, pytest.mark.cost(20)]
+#: about the seconds this file's tests take once the server is up; its fixture waits for the server that
+#: tests/conftest.py starts at collection, so the file is put after the costlier ones (it waited 12 s when
+#: its mark was the 19 s the file took with the wait): tests/conftest.py runs the costliest files first
+pytestmark = [pytestmark, pytest.mark.cost(8)]

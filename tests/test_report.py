@@ -198,6 +198,6 @@ def test_output_into_a_missing_folder_is_refused(sweep_dir, tmp_path):
     assert "rendered" not in res.stderr  # refused before the page was built, not after
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(40)
+pytestmark = pytest.mark.cost(10)

@@ -308,6 +308,6 @@ def test_trial_spending_of_real_episodes_adds_up_to_their_summaries(runs):
                 assert got["first_ok"] >= prowess
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(27)
+pytestmark = pytest.mark.cost(5)

@@ -242,6 +242,6 @@ def test_an_interrupted_evaluation_keeps_the_evaluations_that_had_ended(tmp_path
     assert timeless(run.evaluation(written[0])) == timeless(reference[(str(run.path), written[0])])
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(40)
+pytestmark = pytest.mark.cost(52)

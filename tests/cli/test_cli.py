@@ -571,6 +571,6 @@ def test_bridge_exits_1_when_the_cell_crashes():
             proc.wait()
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(37)
+pytestmark = pytest.mark.cost(33)

@@ -223,6 +223,6 @@ def test_python_api_page_runs(tmp_path, monkeypatch, capsys):
     assert [line.split()[0] for line in out[1:]] == ["exact", "noisy", "exact", "noisy"]
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(27)
+pytestmark = pytest.mark.cost(21)

@@ -125,6 +125,6 @@ def test_every_case_replays_the_regimen_its_command_runs_today(name):
     assert not changed, f"{name}: the recording's regimen differs from today's in {changed}: re-record the case"
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(27)
+pytestmark = pytest.mark.cost(23)

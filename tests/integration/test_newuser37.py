@@ -26,7 +26,9 @@ ROLLING = REGIMENS / "paper-4stage.yaml"
 
 
 def train(out: Path, name: str, regimen: Path = STAND, *extra) -> Path:
-    res = cli("train", regimen, "--backend", "analytic", "--episodes", "1", "--out", out, "--name", name, *extra)
+    """A one-episode analytic run (no training figures: the tests that read figures draw their own)."""
+    res = cli("train", regimen, "--backend", "analytic", "--episodes", "1", "--out", out, "--name", name,
+              "--no-figures", *extra)
     assert res.exit_code == 0, res.output
     return out / name
 
@@ -523,6 +525,6 @@ def test_help_at_80_columns_cuts_nothing_shows_no_markup_and_wraps_its_paragraph
         assert "backend_options.token_file=FILE" in text
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(25)
+pytestmark = pytest.mark.cost(37)

@@ -138,6 +138,6 @@ def test_a_ray_task_continues_on_a_worker_with_other_cpu_settings(tmp_path):
     assert summary["machine"] == _fingerprint("zen") != _fingerprint("sandybridge")  # it ran with the other kernels
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(30)
+pytestmark = pytest.mark.cost(22)

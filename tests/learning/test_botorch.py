@@ -131,6 +131,6 @@ def test_without_botorch_the_learner_is_refused_naming_the_extra(monkeypatch, tm
     assert line.startswith("error: learner 'botorch' needs BoTorch and torch, the 'bo' extra") and "CPU-only" in line
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(18)
+pytestmark = pytest.mark.cost(11)

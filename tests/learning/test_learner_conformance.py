@@ -300,6 +300,6 @@ def test_the_output_is_finite_on_degenerate_memories(kind, use, case, request):
         assert a.tobytes() == b.tobytes()
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(27)
+pytestmark = pytest.mark.cost(23)

@@ -209,6 +209,6 @@ def test_spread_goals_land_where_the_memory_is_thinnest():
     assert gaps["spread"] > 1.2 * gaps["uniform"], gaps
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(35)
+pytestmark = pytest.mark.cost(9)

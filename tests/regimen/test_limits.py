@@ -235,3 +235,8 @@ def test_a_refused_document_gets_pyyamls_message_and_position():
         with pytest.raises(RegimenError) as got:
             regimen_from_text(text, "f.yaml")
         assert str(got.value) == want, text
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(14)

@@ -246,9 +246,9 @@ def test_the_profile_finds_the_backends_trials():
     trials, learner = rows["backend trials"][0], rows["learner (memory.predict: neighbours, PRESS, local fits)"][0]
     assert 0 < trials < whole and 0 < learner < whole and trials + learner <= whole, rows
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(15)
+pytestmark = pytest.mark.cost(10)
 
 
 def test_written_again_from_the_same_runs_the_report_is_the_same_bytes(quick, tmp_path):

@@ -197,6 +197,6 @@ def test_an_edited_cell_refuses_the_reused_sweep(tiny):
                         backend="analytic", log=print)
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(18)
+pytestmark = pytest.mark.cost(5)

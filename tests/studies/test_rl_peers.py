@@ -177,6 +177,6 @@ def test_tuning_runs_its_trials_on_the_tuning_seed_scores_them_from_their_curves
     assert tune() == got and _trial_lines(tmp_path) == lines   # reused: no trial run again
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(8)
+pytestmark = pytest.mark.cost(4)

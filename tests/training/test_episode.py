@@ -151,6 +151,6 @@ def test_an_episode_without_a_feasible_first_demonstration_ends_cleanly():
     assert all(r.kind == "demo" for r in recs) and not res.model.usable
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(35)
+pytestmark = pytest.mark.cost(9)

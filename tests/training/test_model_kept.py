@@ -230,6 +230,6 @@ def test_kernel_values_are_scikit_learns_bit_for_bit(d):
         assert (c, noise) == (want[0], want[2]) and length.tobytes() == np.ascontiguousarray(want[1]).tobytes()
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(17)
+pytestmark = pytest.mark.cost(7)

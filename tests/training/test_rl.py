@@ -289,6 +289,6 @@ def test_without_the_rl_extra_the_peers_are_refused_naming_it(monkeypatch, tmp_p
     assert line.startswith("error: learner 'sb3' needs Stable-Baselines3") and "'rl' extra" in line
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(27)
+pytestmark = pytest.mark.cost(25)

@@ -259,6 +259,6 @@ def test_bridge_help_names_its_default():
     assert "tcp://127.0.0.1:47300" in r.stdout
 
 
-#: about the seconds this file takes on one worker of the idle 2-core machine (at the end, out of the way of
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of the way of
 #: the imports): tests/conftest.py runs the costliest files first
-pytestmark = pytest.mark.cost(45)
+pytestmark = pytest.mark.cost(25)
