@@ -69,23 +69,61 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: -cost(item))
 
 
-def pytest_collection_finish(session):
-    """Start the MLflow tracking server of tests/test_export_mlflow.py now, if those tests are to run, so that
-    its slow start (a fresh store migrated: 10-30 s of one core) overlaps the tests before them."""
+MLFLOW_TESTS = "tests/test_export_mlflow.py"
+
+
+def _mlflow_tests_selected(config) -> bool:
+    """Whether the paths pytest was given include tests/test_export_mlflow.py, and MLflow is installed."""
     import importlib.util
+    from pathlib import Path
 
-    if session.config.option.collectonly or importlib.util.find_spec("mlflow") is None \
-            or hasattr(session.config, "workerinput"):  # a pytest-xdist worker: its fixture starts one if it runs them
+    if config.option.collectonly or importlib.util.find_spec("mlflow") is None:
+        return False
+    target = (Path(config.rootpath) / MLFLOW_TESTS).resolve()
+    for arg in config.args:
+        path = (Path(config.invocation_params.dir) / arg.split("::")[0]).resolve()
+        if path == target or path in target.parents:
+            return True
+    return False
+
+
+def _start_mlflow(config) -> None:
+    from tests.support import mlflow_server
+
+    config.kickctl_mlflow_server = mlflow_server.start()
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_configure_node(node):
+    """pytest-xdist's controller, as it sets up each worker: start the MLflow tracking server of
+    tests/test_export_mlflow.py once, before the workers collect, if that file is among the paths given, and
+    hand each worker its address. Its slow start (a fresh store migrated: 5-10 s of one core, twice that on
+    the loaded machine) then overlaps the workers' start and the tests before that file, which its fixture
+    only waits for (it starts one itself when it finds none)."""
+    config = node.config
+    if not hasattr(config, "kickctl_mlflow_server"):
+        config.kickctl_mlflow_server = None
+        if _mlflow_tests_selected(config):
+            _start_mlflow(config)
+    if config.kickctl_mlflow_server is not None:
+        node.workerinput["kickctl_mlflow_uri"] = config.kickctl_mlflow_server.uri
+
+
+def pytest_collection_finish(session):
+    """Without pytest-xdist (``-n0``): start the MLflow server now, if its tests are to run, so that its start
+    overlaps the tests before them as far as one process can (not at all; it is started, not waited for)."""
+    config = session.config
+    if hasattr(config, "workerinput") or hasattr(config, "kickctl_mlflow_server") \
+            or config.option.collectonly:   # a worker (its controller started it), or already started
         return
-    if any(item.nodeid.startswith("tests/test_export_mlflow.py") for item in session.items):
-        from tests.support import mlflow_server
-
-        session.config.kickctl_mlflow_server = mlflow_server.start()
+    config.kickctl_mlflow_server = None
+    if any(item.nodeid.startswith(MLFLOW_TESTS) for item in session.items) and _mlflow_tests_selected(config):
+        _start_mlflow(config)
 
 
 def pytest_sessionfinish(session):
     srv = getattr(session.config, "kickctl_mlflow_server", None)
-    if srv is not None:  # started, never used (its tests deselected or skipped)
+    if srv is not None:  # the controller's (or -n0's) server: stopped once every worker is done
         srv.stop()
 
 

@@ -35,10 +35,16 @@ STAND = ROOT / "regimens" / "stand-kick.yaml"
 
 @pytest.fixture(scope="module")
 def server(request, tmp_path_factory):
-    """``mlflow server`` on a SQLite store, on loopback (tests/support/mlflow_server.py): the one conftest started
-    early, else one started here; stopped (its process group) at the end."""
+    """``mlflow server`` on a SQLite store, on loopback (tests/support/mlflow_server.py): its URI once it answers.
+
+    The one tests/conftest.py started early (by pytest-xdist's controller, which stops it at the session's end;
+    or, with ``-n0``, by this process), else one started here and stopped (its process group) at the end."""
     from tests.support import mlflow_server
 
+    uri = getattr(request.config, "workerinput", {}).get("kickctl_mlflow_uri")
+    if uri is not None:
+        yield mlflow_server.wait_for(uri)
+        return
     srv = getattr(request.config, "kickctl_mlflow_server", None)
     if srv is None:
         srv = mlflow_server.start(tmp_path_factory.mktemp("mlflow"))

@@ -1,8 +1,9 @@
 """An ``mlflow server`` on a SQLite store, on loopback, for tests/test_export_mlflow.py (a plain helper).
 
-Its start (migrating a fresh store) takes 10-30 s of one core. ``tests/conftest.py`` starts it as soon as
-the collected tests include that file, so it comes up on the other core while the tests before it run; the
-file's fixture then only waits for it (or starts one itself, run alone).
+Its start (migrating a fresh store) takes 5-10 s of one core, twice that on the loaded machine.
+``tests/conftest.py`` starts it once, in pytest-xdist's controller as it sets up the workers, if the paths
+given include that file, so that it comes up while the workers start and run the files before it; the
+file's fixture then only waits for it (or starts one itself, when it finds none).
 """
 
 from __future__ import annotations
@@ -28,17 +29,8 @@ class Server:
 
     def wait(self, timeout: float = 300.0) -> str:
         """The URI once /health answers; RuntimeError with the server's log if it died or timed out."""
-        deadline = time.monotonic() + timeout  # a fresh SQLite store is migrated first: slow on a loaded machine
-        while True:
-            try:
-                with urllib.request.urlopen(f"{self.uri}/health", timeout=2) as r:
-                    if r.status == 200:
-                        return self.uri
-            except OSError:
-                pass
-            if self.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"mlflow server did not start: {(self.root / 'server.log').read_text()[-3000:]}")
-            time.sleep(0.5)
+        return wait_for(self.uri, timeout, self)
+
 
     def stop(self) -> None:
         if self.proc.poll() is None:
@@ -49,6 +41,24 @@ class Server:
                 os.killpg(self.proc.pid, signal.SIGKILL)
                 self.proc.wait(timeout=10)
         self.log.close()
+
+
+def wait_for(uri: str, timeout: float = 300.0, server: Server | None = None) -> str:
+    """``uri`` once its /health answers (a server started by another process: pytest-xdist's controller);
+    RuntimeError if it does not within ``timeout`` s, with the log of ``server`` when given and it died."""
+    deadline = time.monotonic() + timeout  # a fresh SQLite store is migrated first: slow on a loaded machine
+    while True:
+        try:
+            with urllib.request.urlopen(f"{uri}/health", timeout=2) as r:
+                if r.status == 200:
+                    return uri
+        except OSError:
+            pass
+        died = server is not None and server.proc.poll() is not None
+        if died or time.monotonic() > deadline:
+            log = (server.root / "server.log").read_text()[-3000:] if server is not None else "(started elsewhere)"
+            raise RuntimeError(f"mlflow server at {uri} did not start: {log}")
+        time.sleep(0.5)
 
 
 def _free_port() -> int:
