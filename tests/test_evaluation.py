@@ -204,3 +204,8 @@ def test_evaluate_at_writes_each_curve_and_its_final_point_is_the_evaluation(tmp
 def test_evaluate_at_refuses_what_is_not_ascending_trial_counts(at, tmp_path):
     res = _cli("evaluate", tmp_path, "--at", at)
     assert res.exit_code == 2 and res.stderr.startswith("error: --at: expected") and "Traceback" not in res.output
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(3)

@@ -353,3 +353,8 @@ def test_a_private_reach_planted_in_a_test_fails_the_check(tmp_path):
     # the allowances these two files do not use are reported: an allowance is for a test that needs it
     unused = {v.target for v in found if v.file == str(tests)}
     assert unused == {f"{m}.{n}" for m, n in layers.TEST_PRIVATE} - {"kickctl.learning.creps._dual"}
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(12)

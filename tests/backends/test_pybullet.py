@@ -424,3 +424,8 @@ def test_outcomes_and_description_are_json_ready(pybullet_stand, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="display"):
         PyBulletBackend(STAND, gui=True)
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(5)

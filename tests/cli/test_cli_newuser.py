@@ -162,3 +162,8 @@ def test_resuming_a_finished_sweep_reports_the_episodes_evaluated(tmp_path):
     again = cli("sweep", "--resume", tmp_path / "g")
     assert again.exit_code == 0, again.output
     assert "2 cell(s), 4 episode(s) evaluated (0 by this call)" in again.stdout
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(3)

@@ -312,3 +312,8 @@ def test_vector_environments_kick_as_the_backend_does(pybullet_worlds):
             out = be.trial(x0[i], h[i])
             assert xf[i] == [None if not np.isfinite(v) else v for v in out.xf]
             assert reward[i] == -out.score(be.task, goal[i])[1]
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(5)

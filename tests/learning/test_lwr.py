@@ -670,3 +670,8 @@ def test_top_level_export():
     import kickctl
 
     assert kickctl.LocallyWeightedRegression is LocallyWeightedRegression
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(6)

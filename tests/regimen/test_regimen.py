@@ -347,3 +347,8 @@ def test_a_task_that_is_not_a_name_is_refused_like_a_wrong_name(value):
     with pytest.raises(RegimenError, match=r"<regimen>:\d+:7 task: expected 'rolling', 'stand', 'rolling-5d' or "
                                            r"'rolling-6d' \(got "):
         regimen_from_text(text)
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(5)

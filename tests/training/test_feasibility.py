@@ -283,3 +283,8 @@ def test_an_unreachable_verdict_needs_no_kick_or_a_sure_miss_of_a_constrained_on
     assert unreachable({**sure, "residual": edge - 1e-9}, 0.3) is None
     assert unreachable({**sure, "constrained": False, "residual": 5.0}, 0.3) is None   # unconstrained: tried
     assert unreachable({"feasible": True, "constrained": True}, 0.3) is None          # no outcome model
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(5)

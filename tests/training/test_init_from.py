@@ -148,3 +148,8 @@ def test_a_spread_goal_regimen_re_learns_on_its_prior_from_an_empty_correction_m
     summary = json.loads((tmp_path / "eleven" / "episodes" / "000" / "summary.json").read_text())
     assert summary["status"] in ("completed", "not_converged") and summary["trials_total"] > 0
     assert read_trials(tmp_path / "eleven" / "episodes" / "000" / "trials.jsonl")[0].kind == "goal"
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(4)

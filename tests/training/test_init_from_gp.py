@@ -219,3 +219,8 @@ def test_a_reports_initialised_run_is_made_then_reused_and_another_regimen_is_re
     with pytest.raises(FingerprintMismatch, match="budget"):
         run_initialised(tmp_path, "i", other, source=src, seed=5, episodes=2)
     assert {p: p.read_bytes() for p in sorted((tmp_path / "i").rglob("*.jsonl"))} == before
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(8)

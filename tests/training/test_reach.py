@@ -213,3 +213,8 @@ def test_a_run_stored_before_the_reach_field_resumes_with_the_rule_it_was_made_w
     del tree["stages"][0]["reach"]
     path.write_text(yaml.safe_dump(tree))
     assert resolve_stored_regimen(path).regimen.stages[0].reach == "feasibility"  # older: what it meant then
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(8)

@@ -540,3 +540,8 @@ def test_journal_holds_every_request_received(tmp_path):
     assert kinds == ["hello", "auth", "describe", "status", "estop", "bye", None]
     assert got[-1]["action"] == "bad_request"
     assert "mac" not in journal.read_text()                       # the proof of the token is not kept
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(8)

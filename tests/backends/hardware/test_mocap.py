@@ -186,3 +186,8 @@ def test_tracker_model_statistics(global_random_seed):
     assert abs(fp[good].std() - 0.002) < 2e-4
     jumps = np.linalg.norm(fp[~drop & mis], axis=1)
     assert abs(mis.mean() - 0.02) < 4 * se(0.02) and np.allclose(jumps, 0.22, atol=0.01)
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(4)

@@ -280,3 +280,8 @@ def test_a_shared_refit_cache_saves_the_refits_and_changes_nothing():
     shared, own = (pickle.loads(pickle.dumps(GPForward(seed=2, cache=c).fit(X0[:9], H[:9], XF[:9])))
                    for c in (None, small))
     assert shared._gp.cache is REFITS and own._gp.cache is not small and len(own._gp.cache) == 3
+
+
+#: about the seconds this file takes on one worker of the full suite on the 2-core machine (at the end, out of
+#: the way of the imports): tests/conftest.py runs the costliest files first
+pytestmark = pytest.mark.cost(4)
