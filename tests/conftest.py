@@ -72,12 +72,18 @@ def pytest_collection_modifyitems(config, items):
 MLFLOW_TESTS = "tests/test_export_mlflow.py"
 
 
+def _mlflow_installed(config) -> bool:
+    """Whether MLflow is installed and tests are to run (not ``--collect-only``)."""
+    import importlib.util
+
+    return not config.option.collectonly and importlib.util.find_spec("mlflow") is not None
+
+
 def _mlflow_tests_selected(config) -> bool:
     """Whether the paths pytest was given include tests/test_export_mlflow.py, and MLflow is installed."""
-    import importlib.util
     from pathlib import Path
 
-    if config.option.collectonly or importlib.util.find_spec("mlflow") is None:
+    if not _mlflow_installed(config):
         return False
     target = (Path(config.rootpath) / MLFLOW_TESTS).resolve()
     for arg in config.args:
@@ -113,11 +119,10 @@ def pytest_collection_finish(session):
     """Without pytest-xdist (``-n0``): start the MLflow server now, if its tests are to run, so that its start
     overlaps the tests before them as far as one process can (not at all; it is started, not waited for)."""
     config = session.config
-    if hasattr(config, "workerinput") or hasattr(config, "kickctl_mlflow_server") \
-            or config.option.collectonly:   # a worker (its controller started it), or already started
+    if hasattr(config, "workerinput"):   # a pytest-xdist worker: its controller started the server
         return
     config.kickctl_mlflow_server = None
-    if any(item.nodeid.startswith(MLFLOW_TESTS) for item in session.items) and _mlflow_tests_selected(config):
+    if _mlflow_installed(config) and any(item.nodeid.startswith(MLFLOW_TESTS) for item in session.items):
         _start_mlflow(config)
 
 

@@ -194,6 +194,8 @@ def test_a_file_at_the_size_limit_is_read(tmp_path):
 
 # -- libyaml's parser, where PyYAML has it, reads what PyYAML's own reads ------------------------------------
 
+_WITH_LIBYAML = pytest.mark.skipif(source._CLoader is None, reason="PyYAML was built without libyaml")
+
 def _tree(node) -> tuple:
     """A parsed regimen's every value with the file position of it (and of its key) as plain data."""
     def walk(n):
@@ -205,7 +207,7 @@ def _tree(node) -> tuple:
     return walk(node)
 
 
-@pytest.mark.skipif(source._CLoader is None, reason="PyYAML was built without libyaml")
+@_WITH_LIBYAML
 def test_libyaml_reads_every_regimen_as_pyyaml_does_to_the_column():
     files = sorted({*REGIMENS.glob("*.yaml"), *(REGIMENS.parent / "tests").rglob("*.yaml")})
     assert len(files) > 40
@@ -218,7 +220,7 @@ def test_libyaml_reads_every_regimen_as_pyyaml_does_to_the_column():
         assert _tree(source._parsed(text, path.name, source._CLoader)) == want, path
 
 
-@pytest.mark.skipif(source._CLoader is None, reason="PyYAML was built without libyaml")
+@_WITH_LIBYAML
 def test_a_refused_document_gets_pyyamls_message_and_position():
     rng = np.random.default_rng(11)
     broken = ["task: [stand\n", "a: 1\n b: 2\n", "task: stand\ntask: rolling\n", "x: !!python/name:os.system\n",

@@ -31,7 +31,6 @@ class Server:
         """The URI once /health answers; RuntimeError with the server's log if it died or timed out."""
         return wait_for(self.uri, timeout, self)
 
-
     def stop(self) -> None:
         if self.proc.poll() is None:
             try:

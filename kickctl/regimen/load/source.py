@@ -127,6 +127,7 @@ for _loader in (_Loader, _CLoader):
                            |[-+]?\.(?:inf|Inf|INF)
                            |\.(?:nan|NaN|NAN))$""", re.X),
             list("-+0123456789."))
+del _loader
 
 
 def _mark(file: str, mark) -> Source:
