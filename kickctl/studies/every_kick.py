@@ -71,6 +71,60 @@ CANDIDATES = (
      (("stages.0.goal_budget", "30"), ("learner.length_prior", "none"), ("learner.variance_weight", "3.0"))),
 )
 
+#: Issue 36's targets that the shipped defaults miss on the held-out seeds, per task: trials per episode at most,
+#: evaluation mean error at most and mean worst case at most (metres; None: no target)
+TARGETS = {"rolling": (60, 0.05, 0.25), "stand": (12, 0.016, None)}
+
+#: After shipping: the loop's own settings around each shipped default, on the tuning seeds (cell, what it is,
+#: overrides of the shipped file): can a setting of the loop reach :data:`TARGETS`?
+KNOBS = {
+    "rolling": (
+        ("delta-0.15", "the goal attempted once the walk is within 0.15 (normalised) of it, not 0.1",
+         (("stages.0.delta", "0.15"),)),
+        ("delta-0.2", "within 0.2", (("stages.0.delta", "0.2"),)),
+        ("delta-0.3", "within 0.3", (("stages.0.delta", "0.3"),)),
+        ("goal-15", "15 trials a goal, not 20", (("stages.0.goal_budget", "15"),)),
+        ("goal-10", "10 trials a goal", (("stages.0.goal_budget", "10"),)),
+        ("delta-0.2-goal-15", "within 0.2, 15 trials a goal",
+         (("stages.0.delta", "0.2"), ("stages.0.goal_budget", "15"))),
+        ("prowess-8", "prowess 8, not 10", (("stages.0.prowess", "8"),)),
+        ("spread-16", "spread goals from 16 candidates, not 8", (("stages.0.goal_candidates", "16"),)),
+        ("delta-0.3-spread-16", "within 0.3, spread from 16 candidates",
+         (("stages.0.delta", "0.3"), ("stages.0.goal_candidates", "16"))),
+        ("walk-0.1", "walk step 0.1, not 0.05", (("stages.0.walk_step", "0.1"),)),
+        ("zero-beat", "the zero-beat loop, not the directed walk", (("stages.0.strategy", "zero-beat"),)),
+        ("tolerance-0.25", "training tolerance 0.25 m, not 0.3", (("stages.0.tolerance", "0.25"),)),
+        ("calibrated-95", "the calibrated predicted-error stop rule at 95 %, not prowess",
+         (("stages.0.stop",
+           "{kind: predicted-error, confidence: 0.95, at: tolerance, calibrate: {kicks: 8, level: 0.5}}"),)),
+    ),
+    "stand": (
+        ("prowess-6", "prowess 6, not 8", (("stages.0.prowess", "6"),)),
+        ("spread", "spread goals (the farthest of 8 candidates from the memory), not uniform",
+         (("stages.0.goal_sampling", "spread"),)),
+        ("spread-prowess-6", "spread goals, prowess 6",
+         (("stages.0.goal_sampling", "spread"), ("stages.0.prowess", "6"))),
+        ("spread-prowess-5", "spread goals, prowess 5",
+         (("stages.0.goal_sampling", "spread"), ("stages.0.prowess", "5"))),
+        ("spread-prowess-4", "spread goals, prowess 4",
+         (("stages.0.goal_sampling", "spread"), ("stages.0.prowess", "4"))),
+        ("spread-16-prowess-5", "spread goals from 16 candidates, prowess 5",
+         (("stages.0.goal_sampling", "spread"), ("stages.0.goal_candidates", "16"), ("stages.0.prowess", "5"))),
+        ("informative-prowess-5", "informative goals, prowess 5",
+         (("stages.0.goal_sampling", "informative"), ("stages.0.prowess", "5"))),
+        ("delta-0.2", "the goal attempted once the walk is within 0.2 of it, not 0.1", (("stages.0.delta", "0.2"),)),
+        ("tolerance-0.03-prowess-5", "training tolerance 3 cm, not 5, prowess 5",
+         (("stages.0.tolerance", "0.03"), ("stages.0.prowess", "5"))),
+        ("demos-3", "3 of the 5 demonstrations (the middle one and two opposite corners)",
+         (("demonstrations", "[{h: [-0.00012, 0.55, 6.40675, 0.56]}, {h: [-0.165, 0.47, 5.7, 0.56]}, "
+                             "{h: [0.165, 0.63, 7.7, 0.56]}]"),)),
+    ),
+}
+#: the settings of :data:`KNOBS` run again on the held-out seeds: the points of the tuning frontier nearest the
+#: targets (chosen on the tuning seeds' runs: rolling's fewest trials at a mean error within its target, and its
+#: least worst case at the shipped trials; stand's fewest trials at the shipped error, and its least error)
+KNOB_CHECKS = {"rolling": ("delta-0.2-goal-15", "delta-0.3-spread-16"), "stand": ("spread-prowess-5", "spread")}
+
 #: ``quick``: the smoke run's sizes (analytic backend, 2 episodes, one seed each, a short budget)
 QUICK = {"backend": "analytic", "episodes": 2, "budget": 60}
 
@@ -111,7 +165,36 @@ def studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, s
             out.append((f"heldout-{task}-{seed}", "heldout", task, seed,
                         Study(pair(task, backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
                               sets=sets)))
+    for part, seeds, chosen in (("knobs", tuning, None), ("knobs-heldout", heldout, KNOB_CHECKS)):
+        for seed in seeds:
+            for task in TASKS:
+                out.append((f"{part}-{task}-{seed}", part, task, seed,
+                            Study(knob_cells(task, backend == "analytic", None if chosen is None else chosen[task]),
+                                  seed=seed, episodes=episodes, backend=backend, sets=sets)))
     return out
+
+
+def knob_cells(task: str, analytic: bool = False, names: tuple | None = None) -> tuple[Cell, ...]:
+    """The cells of the task's :data:`KNOBS` (only ``names``, if given; ``analytic``: with :data:`ANALYTIC`'s
+    overrides after the candidate's)."""
+    path = regimen(TASKS[task][0])
+    extra = ANALYTIC[task] if analytic else ()
+    return tuple(Cell(path, o + extra, k) for k, _, o in KNOBS[task] if names is None or k in names)
+
+
+def reaching(eps: list[dict], task: str) -> bool:
+    """Whether the pooled episodes ``eps`` meet the task's :data:`TARGETS` (mean trials, mean of the mean errors,
+    mean of the worst cases)."""
+    trials, error, worst = TARGETS[task]
+    return (np.mean([e["trials"] for e in eps]) <= trials and np.mean([e["mean_error"] for e in eps]) <= error
+            and (worst is None or np.mean([e["worst_error"] for e in eps]) <= worst))
+
+
+def dominates(eps: list[dict], ref: list[dict]) -> bool:
+    """Whether ``eps`` take fewer trials than ``ref`` on average at a mean error and a mean worst case no larger."""
+    m = (lambda es, k: float(np.mean([e[k] for e in es])))
+    return (m(eps, "trials") < m(ref, "trials") and m(eps, "mean_error") <= m(ref, "mean_error")
+            and m(eps, "worst_error") <= m(ref, "worst_error"))
 
 
 def episode_facts(run) -> list[dict]:
@@ -236,6 +319,30 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
             "per_seed": [row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
                          for f in fs for cell, label in pair],
             "before": BEFORE[task]})
+    knobs = []
+    for task in TASKS:
+        scale = TASKS[task][2]
+        ref = pooled(facts, folders[("tuning", task)], "shipped")
+        held_ref = pooled(facts, folders[("heldout", task)], "shipped")
+        cand = {k: pooled(facts, folders[("knobs", task)], k) for k, _, _ in KNOBS[task]}
+        checks = [k for k, _, _ in KNOBS[task] if k in KNOB_CHECKS[task]]
+        held = {k: pooled(facts, folders[("knobs-heldout", task)], k) for k in checks}
+        label = {k: f"`{k}`: {d}" for k, d, _ in KNOBS[task]}
+        targets = TARGETS[task]
+        knobs.append({
+            "task": task, "regimen": TASKS[task][0], "unit": TASKS[task][1],
+            "targets": f"at most {targets[0]} trials per episode, a mean error of at most {targets[1] * scale:g} "
+                       f"{TASKS[task][1]}" + ("" if targets[2] is None else f" and a mean worst case of at most "
+                                                                             f"{targets[2] * scale:g} {TASKS[task][1]}"),
+            "rows": [row("`shipped`: as shipped", ref, scale, against=[])]
+                    + [row(label[k], eps, scale, against=ref) for k, eps in cand.items()],
+            "held_rows": [row("`shipped`: as shipped", held_ref, scale, against=[])]
+                         + [row(label[k], eps, scale, against=held_ref) for k, eps in held.items()],
+            "reaching": names(k for k, eps in cand.items() if reaching(eps, task)),
+            "held_reaching": names(k for k, eps in held.items() if reaching(eps, task)),
+            "dominating": names(k for k, eps in cand.items() if dominates(eps, ref)),
+            "held_dominating": names(k for k, eps in held.items() if dominates(eps, held_ref)),
+            "shipped_reaches": "yes" if reaching(ref, task) else "no"})
     cmd = command(NAME, jobs=jobs, out=out, quick=True if quick else None, **given,
                   tuning_seeds=list(tuning) if tuning != TUNING_SEEDS and not quick else None,
                   heldout_seeds=list(heldout) if heldout != HELDOUT_SEEDS and not quick else None)
@@ -243,4 +350,15 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                             episodes=episodes, backend=backend or "PyBullet", tuning=tuning, heldout=heldout,
                             tail=TAIL, tuning_rows=tuning_rows, rule_alone=rule_alone,
                             stand_tuning=rows_of("tuning", "stand", pair, tests=True),
-                            sections=sections), doc, out, DOC)
+                            sections=sections, knobs=knobs, tuning_folders=folders_of(out, "knobs", tuning),
+                            heldout_folders=folders_of(out, "knobs-heldout", heldout)), doc, out, DOC)
+
+
+def names(cells) -> str:
+    """Cell names as the report lists them (```a`, `b```), or "none"."""
+    return ", ".join(f"`{c}`" for c in cells) or "none"
+
+
+def folders_of(out: Path, part: str, seeds: tuple) -> list[str]:
+    """The study folders of ``part`` under ``out``, per seed and task."""
+    return [str(Path(out) / f"{part}-{task}-{seed}") for seed in seeds for task in TASKS]
