@@ -73,3 +73,49 @@ def test_the_rows_and_the_saved_line_are_the_facts_numbers():
                                                            "reached_more": e["trials"] - 25}} for e in eps]
     line = ek.saved_line(eps, fewer)
     assert "(+10.0 saved)" in line and "further trials at goals reached +10.0" in line
+
+
+def _differences(a, b, path=()):
+    """The paths at which two JSON-like values differ."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return [p for k in a.keys() | b.keys() for p in _differences(a.get(k), b.get(k), path + (k,))]
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b) and path[-1:] != ("demonstrations",):
+        return [p for i, (x, y) in enumerate(zip(a, b)) for p in _differences(x, y, path + (str(i),))]
+    return [] if a == b else [path]
+
+
+@pytest.mark.parametrize("task", sorted(ek.KNOBS))
+def test_every_knob_is_the_shipped_default_with_only_its_own_settings_changed(task):
+    shipped = load_regimen(ek.regimen(ek.TASKS[task][0])).model_dump(mode="json")
+    cells = ek.knob_cells(task)
+    assert [c.name for c in cells] == [k for k, _, _ in ek.KNOBS[task]]
+    assert len({c.name for c in cells}) == len(cells)
+    for cell in cells:
+        mine = load_regimen(cell.regimen, [f"{k}={v}" for k, v in cell.overrides]).model_dump(mode="json")
+        changed = {".".join(p) for p in _differences(mine, shipped)}
+        keys = [k for k, _ in cell.overrides]
+        # each setting named changes the regimen (no candidate that is the shipped file again), and nothing else
+        # changes: a path that differs lies under one of the keys
+        for key in keys:
+            assert any(p == key or p.startswith(key + ".") for p in changed), (cell.name, key, changed)
+        for p in changed:
+            assert any(p == key or p.startswith(key + ".") for key in keys), (cell.name, p)
+    # the held-out checks are candidates of the tuning part, and run on seeds that chose nothing
+    assert set(ek.KNOB_CHECKS[task]) <= {c.name for c in cells}
+    studies = ek.studies(ek.TUNING_SEEDS, ek.HELDOUT_SEEDS, 16, None, ())
+    assert {s for _, part, t, s, _ in studies if part == "knobs-heldout" and t == task} == set(ek.HELDOUT_SEEDS)
+    assert {s for _, part, t, s, _ in studies if part == "knobs" and t == task} == set(ek.TUNING_SEEDS)
+
+
+def test_reaching_and_dominating_are_the_pooled_means_against_the_targets():
+    eps = [{"trials": t, "mean_error": e, "worst_error": w} for t, e, w in [(50, 0.04, 0.2), (70, 0.06, 0.3)]]
+    # means: 60 trials, 0.05 m, 0.25 m: on the rolling targets exactly
+    assert ek.reaching(eps, "rolling")
+    assert not ek.reaching([{**eps[0], "trials": 71}, eps[1]], "rolling")
+    assert not ek.reaching([{**eps[0], "worst_error": 0.21}, eps[1]], "rolling")
+    assert not ek.reaching(eps, "stand")  # 60 trials, over 12; the stand has no worst-case target
+    assert ek.reaching([{"trials": 12, "mean_error": 0.016, "worst_error": 9.0}], "stand")
+    ref = [{"trials": 61, "mean_error": 0.05, "worst_error": 0.25}]
+    assert ek.dominates(eps, ref) and not ek.dominates(eps, [{**ref[0], "trials": 60}])
+    assert not ek.dominates(eps, [{**ref[0], "mean_error": 0.049}]) and not ek.dominates(ref, ref)
+    assert ek.names(["a", "b"]) == "`a`, `b`" and ek.names([]) == "none"
