@@ -5,8 +5,8 @@ Usage::
     kickctl study run every-kick --jobs 2 --out runs/every-kick --doc docs/every-kick.md   # 16 episodes a cell
     kickctl study run every-kick --out /tmp/ek --option quick=true                       # smoke run
 
-Two parts, each a set of studies (:mod:`kickctl.study`: a study per root seed, every cell on the same episode
-seeds), trained on the PyBullet backend and evaluated with each regimen's own evaluation:
+Four parts, each a set of studies (:mod:`kickctl.study`: a study per root seed, every cell on the same episode
+seeds), evaluated with each regimen's own evaluation; all but the third train on the PyBullet backend:
 
 * **Tuning** (root seeds :data:`TUNING_SEEDS`): the candidates of :data:`CANDIDATES` on the rolling default
   (``one-stage-gp.yaml``), and before and after on the stand default (``stand-kick-noisy-gp.yaml``). These
@@ -14,6 +14,12 @@ seeds), trained on the PyBullet backend and evaluated with each regimen's own ev
 * **Held-out** (root seeds :data:`HELDOUT_SEEDS`, which chose nothing): each default regimen as it was before
   issue 36's corners work (:data:`BEFORE`: the feasibility rule alone, 60 trials a goal, maximum likelihood)
   and as shipped. The report's claims are these runs'.
+* **Against BoTorch** (:data:`BOTORCH`: a root seed that chose nothing, PyBullet and analytic): the rolling
+  default as shipped against the same file with only the learner swapped for the contextual-BO peer's, their
+  anytime curves at the target's checkpoints.
+* **After shipping** (:data:`KNOBS` on the tuning seeds, :data:`KNOB_CHECKS` on the held-out seeds): can a
+  setting of the loop reach the targets the shipped defaults miss (:data:`TARGETS`)? Each candidate is a shipped
+  default with one or two of its loop's settings changed.
 
 A study folder that exists is reused (finished) or resumed (stopped) when the fingerprint of its resolved
 cells is this command's, and refused, naming what differs, otherwise. Statistics come from
@@ -121,9 +127,17 @@ KNOBS = {
     ),
 }
 #: the settings of :data:`KNOBS` run again on the held-out seeds: the points of the tuning frontier nearest the
-#: targets (chosen on the tuning seeds' runs: rolling's fewest trials at a mean error within its target, and its
-#: least worst case at the shipped trials; stand's fewest trials at the shipped error, and its least error)
-KNOB_CHECKS = {"rolling": ("delta-0.2-goal-15", "delta-0.3-spread-16"), "stand": ("spread-prowess-5", "spread")}
+#: targets, chosen on the tuning seeds' runs alone: rolling's one candidate meeting every target there, its fewest
+#: trials at a mean error within the target, and its least worst case at the shipped trials; stand's fewest
+#: trials at the shipped error, and its least error
+KNOB_CHECKS = {"rolling": ("delta-0.2", "delta-0.2-goal-15", "delta-0.3-spread-16"),
+               "stand": ("spread-prowess-5", "spread")}
+
+#: Against BoTorch (issue 36's target): the rolling default as shipped and the same file with only the learner
+#: swapped for the contextual-BO peer's (docs/peers.md's BoTorch cell: qUCB), on a root seed that chose nothing,
+#: on both backends; the budget caps both at the last checkpoint (a trial up to it does not depend on the budget)
+BOTORCH = {"seed": 20261225, "episodes": 8, "checkpoints": (25, 50, 100), "backends": ("pybullet", "analytic"),
+           "learner": "{kind: botorch, acquisition: qucb}"}
 
 #: ``quick``: the smoke run's sizes (analytic backend, 2 episodes, one seed each, a short budget)
 QUICK = {"backend": "analytic", "episodes": 2, "budget": 60}
@@ -148,9 +162,12 @@ def pair(task: str, analytic: bool = False) -> tuple[Cell, Cell]:
     return Cell(path, BEFORE[task] + extra, "before"), Cell(path, extra, "shipped")
 
 
-def studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, sets: tuple) -> list:
+def studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, sets: tuple,
+            budget: int | None = None) -> list:
     """(folder, part, task, seed, Study) of every study of the report: per tuning seed the rolling candidates
-    and the stand pair, per held-out seed each task's pair."""
+    and the stand pair, per held-out seed each task's pair; the BoTorch comparison per backend (its "task" is the
+    backend; ``budget``: the budget of a smoke run); the loop's settings per tuning seed and their checks per
+    held-out seed."""
     rolling = regimen(TASKS["rolling"][0])
     out = []
     for seed in tuning:
@@ -165,6 +182,12 @@ def studies(tuning: tuple, heldout: tuple, episodes: int, backend: str | None, s
             out.append((f"heldout-{task}-{seed}", "heldout", task, seed,
                         Study(pair(task, backend == "analytic"), seed=seed, episodes=episodes, backend=backend,
                               sets=sets)))
+    rolling_bo = (Cell(rolling, (), "default"), Cell(rolling, (("learner", BOTORCH["learner"]),), "botorch"))
+    at = BOTORCH["checkpoints"] if budget is None else tuple(t for t in BOTORCH["checkpoints"] if t <= budget)
+    for b in (BOTORCH["backends"] if backend is None else (backend,)):
+        out.append((f"botorch-{b}-{BOTORCH['seed']}", "botorch", b, BOTORCH["seed"],
+                    Study(rolling_bo, seed=BOTORCH["seed"], episodes=min(episodes, BOTORCH["episodes"]), backend=b,
+                          sets=(f"budget={at[-1] if budget is None else budget}",), checkpoints=at)))
     for part, seeds, chosen in (("knobs", tuning, None), ("knobs-heldout", heldout, KNOB_CHECKS)):
         for seed in seeds:
             for task in TASKS:
@@ -285,13 +308,14 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
     heldout = tuple(heldout_seeds or HELDOUT_SEEDS)
     sets = () if budget is None else (f"budget={budget}",)
     facts: dict[str, dict[str, list]] = {}
-    results, folders = [], {}
+    results, folders, specs = [], {}, {}
     from kickctl.runs import Run
 
-    for folder, part, task, seed, study in studies(tuning, heldout, episodes, backend, sets):
+    for folder, part, task, seed, study in studies(tuning, heldout, episodes, backend, sets, budget):
         res = run_study(study, out, folder, jobs=jobs, log=log)
         log(f"{folder}: {res.how} {res.path}")
         results.append(res)
+        specs[folder] = study
         folders.setdefault((part, task), []).append(folder)
         facts[folder] = {c.name: episode_facts(Run.open(res.path / c.name)) for c in study.sweep_cells()}
 
@@ -319,6 +343,10 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
             "per_seed": [row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
                          for f in fs for cell, label in pair],
             "before": BEFORE[task]})
+    botorch = []
+    for b in sorted({t for p, t in folders if p == "botorch"}, key=lambda b: BOTORCH["backends"].index(b)):
+        folder = folders[("botorch", b)][0]
+        botorch.append(botorch_section(out, folder, b, specs[folder].checkpoints))
     knobs = []
     for task in TASKS:
         scale = TASKS[task][2]
@@ -328,12 +356,12 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
         checks = [k for k, _, _ in KNOBS[task] if k in KNOB_CHECKS[task]]
         held = {k: pooled(facts, folders[("knobs-heldout", task)], k) for k in checks}
         label = {k: f"`{k}`: {d}" for k, d, _ in KNOBS[task]}
-        targets = TARGETS[task]
+        (trials, error, worst), unit = TARGETS[task], TASKS[task][1]
+        wanted = f"at most {trials} trials per episode, a mean error of at most {error * scale:g} {unit}"
+        if worst is not None:
+            wanted += f" and a mean worst case of at most {worst * scale:g} {unit}"
         knobs.append({
-            "task": task, "regimen": TASKS[task][0], "unit": TASKS[task][1],
-            "targets": f"at most {targets[0]} trials per episode, a mean error of at most {targets[1] * scale:g} "
-                       f"{TASKS[task][1]}" + ("" if targets[2] is None else f" and a mean worst case of at most "
-                                                                             f"{targets[2] * scale:g} {TASKS[task][1]}"),
+            "task": task, "regimen": TASKS[task][0], "unit": unit, "targets": wanted,
             "rows": [row("`shipped`: as shipped", ref, scale, against=[])]
                     + [row(label[k], eps, scale, against=ref) for k, eps in cand.items()],
             "held_rows": [row("`shipped`: as shipped", held_ref, scale, against=[])]
@@ -350,8 +378,40 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                             episodes=episodes, backend=backend or "PyBullet", tuning=tuning, heldout=heldout,
                             tail=TAIL, tuning_rows=tuning_rows, rule_alone=rule_alone,
                             stand_tuning=rows_of("tuning", "stand", pair, tests=True),
-                            sections=sections, knobs=knobs, tuning_folders=folders_of(out, "knobs", tuning),
+                            sections=sections, knobs=knobs, botorch=botorch, bo=BOTORCH,
+                            tuning_folders=folders_of(out, "knobs", tuning),
                             heldout_folders=folders_of(out, "knobs-heldout", heldout)), doc, out, DOC)
+
+
+def botorch_section(out: Path, folder: str, backend: str, at: tuple) -> dict:
+    """The BoTorch comparison on ``backend``: per learner, the across-episode mean and median of the episodes'
+    evaluation mean error at each checkpoint of ``at`` and the mean of their worst cases at the last
+    (:func:`~kickctl.comparison.run_curves`), and whether the default's mean and median are at or below BoTorch's
+    at every checkpoint."""
+    from kickctl.comparison import run_curves
+    from kickctl.runs import Run
+
+    curves, worst = {}, {}
+    for cell in ("default", "botorch"):
+        run = Run.open(Path(out) / folder / cell)
+        curves[cell] = {r["trials"]: r for r in run_curves(run)}
+        worst[cell] = {r["trials"]: r for r in run_curves(run, "worst_error")}
+    def at_t(rows: dict, t: int) -> dict:
+        # run_curves ends at the run's last trial: a checkpoint past it is that row (every episode has stopped,
+        # each counted with its final model)
+        return rows[max(k for k in rows if k <= t)]
+
+    rows = []
+    for cell, label in (("default", "the default (GP forward), as shipped"), ("botorch", "BoTorch (qUCB)")):
+        c, w = curves[cell], worst[cell]
+        rows.append("| " + " | ".join([label, str(at_t(c, at[0])["n"])]
+                                      + [f"{at_t(c, t)['mean']:.3g} / {at_t(c, t)['median']:.3g}" for t in at]
+                                      + [f"{at_t(w, at[-1])['mean']:.3g}"]) + " |")
+    met = {k: all(at_t(curves["default"], t)[k] <= at_t(curves["botorch"], t)[k] for t in at)
+           for k in ("mean", "median")}
+    return {"backend": backend, "path": str(Path(out) / folder), "at": at, "rows": rows,
+            "met": "yes" if met["mean"] and met["median"] else
+                   f"no (the mean: {'yes' if met['mean'] else 'no'}; the median: {'yes' if met['median'] else 'no'})"}
 
 
 def names(cells) -> str:

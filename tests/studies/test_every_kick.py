@@ -105,6 +105,8 @@ def test_every_knob_is_the_shipped_default_with_only_its_own_settings_changed(ta
     studies = ek.studies(ek.TUNING_SEEDS, ek.HELDOUT_SEEDS, 16, None, ())
     assert {s for _, part, t, s, _ in studies if part == "knobs-heldout" and t == task} == set(ek.HELDOUT_SEEDS)
     assert {s for _, part, t, s, _ in studies if part == "knobs" and t == task} == set(ek.TUNING_SEEDS)
+    # the BoTorch comparison's seed chose nothing either
+    assert ek.BOTORCH["seed"] not in ek.TUNING_SEEDS + ek.HELDOUT_SEEDS
 
 
 def test_reaching_and_dominating_are_the_pooled_means_against_the_targets():
