@@ -4,6 +4,7 @@ Run by hand (not part of the test suite)::
 
     .venv/bin/python benchmarks/bench_evaluate.py               # 5 repeats each; a few minutes
     .venv/bin/python benchmarks/bench_evaluate.py --repeats 3
+    .venv/bin/python benchmarks/bench_evaluate.py --parts        # where the GP episode's time goes; a minute
 
 Setting: one episode of ``regimens/one-stage-gp.yaml`` (the rolling task's default, the GP forward
 model) and one of ``regimens/one-stage-improved.yaml`` (LWR), both on the analytic backend, seed 5,
@@ -17,6 +18,15 @@ by wall clock, the median of ``--repeats``, GP and LWR alternated so that both s
   with the hyper-parameters it kept (trial record version 2);
 * ``evaluate, v1 log``: the same on a copy of the GP run's log without the kept refits (as a run
   logged before version 2 is), which optimises them again: what the kept model saves.
+
+``--parts`` times, in one process, what the GP episode spends in the hyper-parameter optimisations of its refits
+(every ``optimise_lml`` call) and in its solves (every ``GPForward.solve_many`` call), each episode after a
+first one (which also pays numba's cache load) with the refit cache emptied, against LWR's whole episode in
+the same process: the optimisations and the solves are the logged decisions' own arithmetic, so their sum over
+LWR's episode is a floor under the ratio that no other cut of the episode can go below. Measured on 2026-12-25
+(load average 0.5, medians of 3 and of 5): LWR's episode 0.52 and 0.54 s; the GP's 3.07 and 3.15 s (5.9 and 5.8
+times), of which the optimisations 1.38 and 1.48 s and the solves 0.81 and 0.80 s: a floor of 4.2 times in both,
+over the target of 3.
 
 Issue 36's targets: evaluate at most 1.5 times LWR's, the episode at most 3 times LWR's. The machine
 may be shared: the table says the load average, and the ratios (measured in one session) are what
@@ -48,7 +58,8 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SETS = ["--backend", "analytic", "--seed", "5", "--set", "budget=250", "--set", "stages.0.prowess=1000"]
+OVERRIDES = ["budget=250", "stages.0.prowess=1000"]
+SETS = ["--backend", "analytic", "--seed", "5"] + [a for o in OVERRIDES for a in ("--set", o)]
 REGIMENS = {"gp": ROOT / "regimens" / "one-stage-gp.yaml", "lwr": ROOT / "regimens" / "one-stage-improved.yaml"}
 TARGETS = {"evaluate": 1.5, "episode": 3.0}
 
@@ -74,10 +85,65 @@ def without_refits(run: Path, to: Path) -> Path:
     return to
 
 
+def parts(repeats: int) -> None:
+    """``--parts``: the GP episode's refit optimisations and solves against LWR's episode, in this process."""
+    import functools
+
+    from kickctl.api.training import train
+    from kickctl.learning.gp import _scheduled, forward
+    from kickctl.learning.gp.likelihood import REFITS
+
+    spent = {"optimisations": 0.0, "solves": 0.0}
+
+    def timed(owner, name, key):
+        inner = getattr(owner, name)
+
+        @functools.wraps(inner)
+        def wrapper(*a, **k):
+            t0 = time.perf_counter()
+            try:
+                return inner(*a, **k)
+            finally:
+                spent[key] += time.perf_counter() - t0
+        setattr(owner, name, wrapper)
+
+    timed(_scheduled, "optimise_lml", "optimisations")
+    timed(forward.GPForward, "solve_many", "solves")
+    rows: dict[str, list[float]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeats + 1):
+            for name, regimen in REGIMENS.items():
+                REFITS.clear()
+                spent.update(optimisations=0.0, solves=0.0)
+                train(regimen, backend="analytic", seed=5, sets=OVERRIDES, out=tmp, name=f"{name}-{r}")
+                wall = json.loads((Path(tmp) / f"{name}-{r}" / "episodes" / "000" / "summary.json").read_text())
+                if r == 0:
+                    continue  # numba's cache load and the imports
+                rows.setdefault(f"{name} episode", []).append(wall["wall_time"])
+                if name == "gp":
+                    for key, value in spent.items():
+                        rows.setdefault(f"gp {key}", []).append(value)
+    med = {k: statistics.median(v) for k, v in rows.items()}
+    lwr = med["lwr episode"]
+    print(f"250-trial episodes, analytic backend, seed 5, in one process after a first of each; median of {repeats} "
+          f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)\n")
+    print(f"{'what':<44} {'s':>7} {'/ LWR episode':>14}")
+    for label, value in (("LWR episode", lwr), ("GP episode", med["gp episode"]),
+                         ("  of which the refits' optimisations", med["gp optimisations"]),
+                         ("  of which the solves", med["gp solves"]),
+                         ("  optimisations + solves (the floor)", med["gp optimisations"] + med["gp solves"])):
+        print(f"{label:<44} {value:7.2f} {value / lwr:14.2f}")
+    print(f"\ntarget: the GP episode at most {TARGETS['episode']:.1f} times LWR's")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--parts", action="store_true", help="where the GP episode's time goes (in one process)")
     args = ap.parse_args(argv)
+    if args.parts:
+        parts(args.repeats)
+        return 0
     times: dict[str, list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
