@@ -396,6 +396,7 @@ def botorch_section(out: Path, folder: str, backend: str, at: tuple) -> dict:
         run = Run.open(Path(out) / folder / cell)
         curves[cell] = {r["trials"]: r for r in run_curves(run)}
         worst[cell] = {r["trials"]: r for r in run_curves(run, "worst_error")}
+
     def at_t(rows: dict, t: int) -> dict:
         # run_curves ends at the run's last trial: a checkpoint past it is that row (every episode has stopped,
         # each counted with its final model)
