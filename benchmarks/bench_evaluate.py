@@ -116,10 +116,10 @@ def parts(repeats: int) -> None:
                 REFITS.clear()
                 spent.update(optimisations=0.0, solves=0.0)
                 train(regimen, backend="analytic", seed=5, sets=OVERRIDES, out=tmp, name=f"{name}-{r}")
-                wall = json.loads((Path(tmp) / f"{name}-{r}" / "episodes" / "000" / "summary.json").read_text())
+                summary = json.loads((Path(tmp) / f"{name}-{r}" / "episodes" / "000" / "summary.json").read_text())
                 if r == 0:
                     continue  # numba's cache load and the imports
-                rows.setdefault(f"{name} episode", []).append(wall["wall_time"])
+                rows.setdefault(f"{name} episode", []).append(summary["wall_time"])
                 if name == "gp":
                     for key, value in spent.items():
                         rows.setdefault(f"gp {key}", []).append(value)

@@ -205,19 +205,21 @@ def knob_cells(task: str, analytic: bool = False, names: tuple | None = None) ->
     return tuple(Cell(path, o + extra, k) for k, _, o in KNOBS[task] if names is None or k in names)
 
 
+def _means(eps: list[dict]) -> tuple[float, float, float]:
+    """The pooled episodes' mean trials, mean of their mean errors and mean of their worst cases."""
+    return tuple(float(np.mean([e[k] for e in eps])) for k in ("trials", "mean_error", "worst_error"))
+
+
 def reaching(eps: list[dict], task: str) -> bool:
-    """Whether the pooled episodes ``eps`` meet the task's :data:`TARGETS` (mean trials, mean of the mean errors,
-    mean of the worst cases)."""
-    trials, error, worst = TARGETS[task]
-    return (np.mean([e["trials"] for e in eps]) <= trials and np.mean([e["mean_error"] for e in eps]) <= error
-            and (worst is None or np.mean([e["worst_error"] for e in eps]) <= worst))
+    """Whether the pooled episodes ``eps`` meet the task's :data:`TARGETS` (:func:`_means`)."""
+    (trials, error, worst), (t, e, w) = TARGETS[task], _means(eps)
+    return t <= trials and e <= error and (worst is None or w <= worst)
 
 
 def dominates(eps: list[dict], ref: list[dict]) -> bool:
     """Whether ``eps`` take fewer trials than ``ref`` on average at a mean error and a mean worst case no larger."""
-    m = (lambda es, k: float(np.mean([e[k] for e in es])))
-    return (m(eps, "trials") < m(ref, "trials") and m(eps, "mean_error") <= m(ref, "mean_error")
-            and m(eps, "worst_error") <= m(ref, "worst_error"))
+    (t, e, w), (tr, er, wr) = _means(eps), _means(ref)
+    return t < tr and e <= er and w <= wr
 
 
 def episode_facts(run) -> list[dict]:
@@ -343,6 +345,9 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
             "per_seed": [row(f"root seed {f.rsplit('-', 1)[1]}, {label}", facts[f][cell], TASKS[task][2])
                          for f in fs for cell, label in pair],
             "before": BEFORE[task]})
+    def paths_of(part: str) -> list[str]:
+        return [str(Path(out) / f) for (p, _), fs in folders.items() if p == part for f in fs]
+
     botorch = []
     for b in sorted({t for p, t in folders if p == "botorch"}, key=lambda b: BOTORCH["backends"].index(b)):
         folder = folders[("botorch", b)][0]
@@ -379,8 +384,8 @@ def run(out: Path, *, jobs: int = 2, doc: Path | None = None, log=None, episodes
                             tail=TAIL, tuning_rows=tuning_rows, rule_alone=rule_alone,
                             stand_tuning=rows_of("tuning", "stand", pair, tests=True),
                             sections=sections, knobs=knobs, botorch=botorch, bo=BOTORCH,
-                            tuning_folders=folders_of(out, "knobs", tuning),
-                            heldout_folders=folders_of(out, "knobs-heldout", heldout)), doc, out, DOC)
+                            tuning_folders=paths_of("knobs"), heldout_folders=paths_of("knobs-heldout")), doc, out,
+                 DOC)
 
 
 def botorch_section(out: Path, folder: str, backend: str, at: tuple) -> dict:
@@ -418,8 +423,3 @@ def botorch_section(out: Path, folder: str, backend: str, at: tuple) -> dict:
 def names(cells) -> str:
     """Cell names as the report lists them (```a`, `b```), or "none"."""
     return ", ".join(f"`{c}`" for c in cells) or "none"
-
-
-def folders_of(out: Path, part: str, seeds: tuple) -> list[str]:
-    """The study folders of ``part`` under ``out``, per seed and task."""
-    return [str(Path(out) / f"{part}-{task}-{seed}") for seed in seeds for task in TASKS]
